@@ -1,0 +1,10 @@
+# Benchmarks: each prints what it measured and on what. Run: build/bench/bench_ring_camera
+find_package(benchmark REQUIRED)
+file(GLOB bench_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp")
+foreach(source ${bench_sources})
+  get_filename_component(name ${source} NAME_WE)
+  string(REGEX REPLACE "_bench$" "" name ${name})
+  add_executable(bench_${name} ${source})
+  target_link_libraries(bench_${name} PRIVATE omnicap::core benchmark::benchmark benchmark::benchmark_main)
+  omnicap_settings(bench_${name})
+endforeach()

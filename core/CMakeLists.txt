@@ -1,0 +1,1 @@
+omnicap_layer(core DEPS Eigen3::Eigen tl::expected fmt::fmt)

@@ -1,0 +1,139 @@
+#pragma once
+// The ring camera model of shared/spec/geometry.md (Schroers et al. Sec. 4.1, Eq. 1-3, 8-9):
+// ideal poses, projection and back-projection with OpenCV's distortion model, azimuth, the
+// cylindrical phi space, the slice column/row mapping and the eye angle. Pure functions, callable
+// from any thread.
+
+#include <optional>
+
+#include <Eigen/Core>
+
+#include "omnicap/core/camera_types.h"
+#include "omnicap/core/error.h"
+
+namespace omnicap {
+
+inline constexpr double kPi = 3.14159265358979323846;
+inline constexpr double kTwoPi = 2.0 * kPi;
+
+[[nodiscard]] constexpr double deg_to_rad(double deg) { return deg * (kPi / 180.0); }
+[[nodiscard]] constexpr double rad_to_deg(double rad) { return rad * (180.0 / kPi); }
+
+/// Wraps an angle into [0, 2 pi). Exactly 2 pi (which fmod can produce after rounding) maps to 0.
+[[nodiscard]] double wrap_two_pi(double angle_rad);
+
+/// Wraps an angle into [-pi, pi).
+[[nodiscard]] double wrap_pi(double angle_rad);
+
+// ---------------------------------------------------------------------------------------------
+// Poses (Eq. 2)
+
+/// The ideal pose of the ring camera at ring angle alpha on a ring of radius r:
+/// R = [[-sin a, 0, -cos a], [0, 1, 0], [cos a, 0, -sin a]], t = (0, 0, -r).
+[[nodiscard]] CamFromWorld ideal_cam_from_world(double alpha_rad, double radius_m);
+
+/// The unit direction the ideal camera at ring angle alpha looks along: (cos a, 0, -sin a).
+[[nodiscard]] Eigen::Vector3d ring_outward(double alpha_rad);
+
+/// Azimuth of a world direction: theta(d) = atan2(-d_z, d_x) in [0, 2 pi). The direction's Y
+/// component is ignored; a vertical direction (d_x = d_z = 0) has azimuth 0.
+[[nodiscard]] double azimuth(const Eigen::Vector3d& direction);
+
+// ---------------------------------------------------------------------------------------------
+// Projection (Eq. 1 and 3) with OpenCV's k1 k2 p1 p2 k3 model
+
+/// Applies the distortion model to normalised image coordinates (x/z, y/z).
+[[nodiscard]] Eigen::Vector2d distort_normalized(const Distortion& d, const Eigen::Vector2d& xy);
+
+/// Inverts distort_normalized by Newton's method. Fails when the model cannot be inverted at
+/// this point (it folds over, or the iteration does not converge to 1e-12).
+[[nodiscard]] Result<Eigen::Vector2d> undistort_normalized(const Distortion& d,
+                                                           const Eigen::Vector2d& distorted);
+
+/// Pixel of a point given in camera coordinates, or nullopt when it is not in front of the camera
+/// (z <= 0). Pixels outside the image are still returned.
+[[nodiscard]] std::optional<Eigen::Vector2d> project_camera_point(const Intrinsics& k,
+                                                                  const Distortion& d,
+                                                                  const Eigen::Vector3d& x_cam);
+
+/// Pixel of a world point seen by a camera with pose cam_from_world; nullopt behind the camera.
+[[nodiscard]] std::optional<Eigen::Vector2d> project_world_point(const Intrinsics& k,
+                                                                 const Distortion& d,
+                                                                 const CamFromWorld& cam_from_world,
+                                                                 const Eigen::Vector3d& world);
+
+/// A ray in world coordinates: origin + lambda * direction, lambda >= 0, |direction| = 1.
+struct Ray {
+  Eigen::Vector3d origin;
+  Eigen::Vector3d direction;
+};
+
+/// The world ray through pixel (u, v). Fails where the distortion cannot be inverted.
+[[nodiscard]] Result<Ray> back_project(const Intrinsics& k, const Distortion& d,
+                                       const CamFromWorld& cam_from_world,
+                                       const Eigen::Vector2d& pixel);
+
+// ---------------------------------------------------------------------------------------------
+// The cylindrical phi space (Eq. 8-9), for an ideal (undistorted) camera
+
+/// omega(u) = atan((u - cx) / fx): the horizontal angle of column u from the optical axis.
+[[nodiscard]] double column_angle(const Intrinsics& k, double u);
+
+/// The inverse of column_angle: u = cx + fx tan(omega). |omega| must be below pi/2.
+[[nodiscard]] double column_of_angle(const Intrinsics& k, double omega_rad);
+
+/// A point of phi space: the column's angle omega and the cylindrical height s.
+struct PhiPoint {
+  double omega = 0;
+  double s = 0;
+};
+
+/// (u, v) -> (omega(u), s = (v - cy) cos(omega(u))).
+[[nodiscard]] PhiPoint to_phi_space(const Intrinsics& k, const Eigen::Vector2d& pixel);
+
+/// (omega, s) -> (u = cx + fx tan(omega), v = cy + s / cos(omega)).
+[[nodiscard]] Eigen::Vector2d from_phi_space(const Intrinsics& k, const PhiPoint& p);
+
+// ---------------------------------------------------------------------------------------------
+// Panorama slices (geometry.md "Panorama slices")
+
+/// Width and height of a slice panorama made from the ideal camera k: N = round(2 pi fy)
+/// (square pixels), H = k.height.
+struct SliceSize {
+  int width = 0;
+  int height = 0;
+};
+[[nodiscard]] SliceSize slice_size(const Intrinsics& ideal);
+
+/// Azimuth of slice column c (fractional columns allowed): theta_c = 2 pi (c + 0.5) / N.
+[[nodiscard]] double slice_column_azimuth(double column, int slice_width);
+
+/// The inverse of slice_column_azimuth for an azimuth in [0, 2 pi): c = theta N / (2 pi) - 0.5,
+/// in [-0.5, N - 0.5).
+[[nodiscard]] double slice_column_of_azimuth(double azimuth_rad, int slice_width);
+
+/// The ring angle that supplies slice column c of the slice at column angle omega:
+/// alpha = theta_c - omega, wrapped into [0, 2 pi).
+[[nodiscard]] double slice_ring_angle(double column, int slice_width, double omega_rad);
+
+/// The source image row that slice row k reads at column angle omega: v = cy + (k - cy) / cos(omega).
+[[nodiscard]] double slice_source_row(const Intrinsics& ideal, double row, double omega_rad);
+
+/// The slice row of source row v at column angle omega: k = cy + (v - cy) cos(omega).
+[[nodiscard]] double slice_row_of_source_row(const Intrinsics& ideal, double v, double omega_rad);
+
+// ---------------------------------------------------------------------------------------------
+// Eyes
+
+/// The eye angle w with 2 r sin(w) = ipd. Fails (with the reason) when ipd <= 0, r <= 0 or
+/// ipd > 2 r (the ring is too small for that viewing circle).
+[[nodiscard]] Result<double> eye_angle(double ipd_m, double radius_m);
+
+/// Source columns of the two eyes for eye angle w: left u = cx + fx tan(w), right u = cx - fx tan(w).
+struct EyeColumns {
+  double left = 0;
+  double right = 0;
+};
+[[nodiscard]] EyeColumns eye_columns(const Intrinsics& ideal, double eye_angle_rad);
+
+}  // namespace omnicap

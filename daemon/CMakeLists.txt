@@ -1,0 +1,1 @@
+omnicap_layer(daemon DEPS omnicap::pipeline)

@@ -1,0 +1,1 @@
+omnicap_layer(drivers DEPS omnicap::config)

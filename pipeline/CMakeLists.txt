@@ -1,0 +1,1 @@
+omnicap_layer(pipeline DEPS omnicap::drivers)

@@ -1,0 +1,1 @@
+omnicap_layer(preview DEPS omnicap::pipeline)

@@ -1,0 +1,32 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# omnicap_test_area(AREA DEPS ...): every tests/AREA/*.cpp becomes one test binary test_AREA;
+# CTest names each test AREA/Suite.Test, so `ctest -R '^core/'` runs one area.
+function(omnicap_test_area area)
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp")
+  if(NOT sources)
+    message(WARNING "TEMP tests/${area}/ has no test sources")
+    return()
+  endif()
+  set(target test_${area})
+  add_executable(${target} ${sources})
+  target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${target} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+  target_compile_definitions(${target} PRIVATE
+    OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>")
+  omnicap_settings(${target})
+  gtest_discover_tests(${target} TEST_PREFIX "${area}/" DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS ${area})
+endfunction()
+
+omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
+omnicap_test_area(config DEPS omnicap::config yaml-cpp)
+omnicap_test_area(tools DEPS omnicap::config nlohmann_json::nlohmann_json)
+add_dependencies(test_tools omnicap)
+
+# The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
+add_test(NAME layout/layering
+         COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,8 @@
+# The `omnicap` command-line tool. May use every layer; holds no logic of its own beyond parsing
+# arguments and formatting results.
+file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp")
+add_executable(omnicap ${sources})
+target_link_libraries(omnicap PRIVATE omnicap::config omnicap::core CLI11::CLI11
+                                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
+target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
+omnicap_settings(omnicap)

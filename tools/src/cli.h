@@ -1,0 +1,39 @@
+#pragma once
+// Shared pieces of the omnicap subcommands: exit codes and the error type that carries a
+// user-facing message to main(), the only place that turns it into an exit code.
+
+#include <stdexcept>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "omnicap/core/error.h"
+
+namespace omnicap::cli {
+
+/// Exit codes of every omnicap command (shared/spec/interfaces.md).
+enum ExitCode : int {
+  kExitOk = 0,
+  kExitFailure = 1,   // something went wrong that is not the input's fault
+  kExitBadInput = 2,  // bad arguments or a bad file: the message names which and why
+};
+
+/// Thrown by a subcommand for bad input; main() prints the message and exits with 2.
+class BadInput : public std::runtime_error {
+ public:
+  explicit BadInput(const std::string& message) : std::runtime_error(message) {}
+  explicit BadInput(const Error& error) : std::runtime_error(error.message()) {}
+};
+
+/// The value of a Result, or BadInput with its error.
+template <typename T>
+T value_or_bad_input(Result<T> result) {
+  if (!result) throw BadInput(result.error());
+  if constexpr (!std::is_void_v<T>) return std::move(*result);
+}
+
+// Each adds its subcommands to the app; their callbacks run after parsing.
+void add_rig_commands(CLI::App& app);
+void add_analyze_commands(CLI::App& app);
+
+}  // namespace omnicap::cli

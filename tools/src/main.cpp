@@ -1,0 +1,66 @@
+// omnicap: the command-line tool. Results go to stdout, logs to stderr.
+
+#include <cstdio>
+#include <exception>
+#include <iostream>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "cli.h"
+
+namespace {
+
+void set_up_logging(const std::string& level) {
+  auto logger = spdlog::stderr_color_mt("omnicap");
+  logger->set_pattern("%^[%l]%$ %v");
+  logger->set_level(spdlog::level::from_str(level));
+  spdlog::set_default_logger(logger);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace omnicap::cli;
+  CLI::App app{
+      "omnicap: plan, check and drive an omnistereo camera rig.\n"
+      "Run `omnicap COMMAND --help` for the options of each command. Results are printed on "
+      "stdout, logs on stderr; exit code 0 is success, 2 is bad input (the message says which "
+      "file, field or option and why), 1 is any other failure.",
+      "omnicap"};
+  app.set_version_flag("--version", std::string("omnicap ") + OMNICAP_VERSION);
+  std::string log_level = "warn";
+  app.add_option("--log-level", log_level, "How much to log on stderr")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
+      ->capture_default_str();
+  app.require_subcommand(1);
+  app.fallthrough();  // --log-level may follow the subcommand too
+  app.parse_complete_callback([&] { set_up_logging(log_level); });
+
+  add_rig_commands(app);
+  add_analyze_commands(app);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    // CLI11's own exit codes differ per error kind; every bad command line is bad input here.
+    std::cerr << "omnicap: " << e.what() << "\nRun `omnicap --help` for usage.\n";
+    return kExitBadInput;
+  } catch (const BadInput& e) {
+    std::cerr << "omnicap: " << e.what() << "\n";
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "omnicap: internal error: " << e.what() << "\n";
+    return kExitFailure;
+  }
+  std::fflush(stdout);
+  return kExitOk;
+}
