@@ -3,6 +3,7 @@
 file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp")
 add_executable(omnicap ${sources})
 target_link_libraries(omnicap PRIVATE omnicap::config omnicap::core CLI11::CLI11
-                                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
+                                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt
+                                      opencv_core opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)

@@ -4,8 +4,8 @@
 #include <string>
 #include <unordered_map>
 
-#include <Eigen/Dense>
 #include <fmt/format.h>
+#include <Eigen/Dense>
 
 #include "rig_internal.h"
 
@@ -29,15 +29,15 @@ class Checker {
   [[nodiscard]] Result<void> intrinsics(const Intrinsics& k, const std::string& prefix) const {
     for (const auto& [name, side] : {std::pair{"width", k.width}, std::pair{"height", k.height}}) {
       if (side < 1 || side > kMaxImageSide) {
-        return error(prefix + "." + name,
-                     fmt::format("{} must be in [1, {}] pixels, got {}", name, kMaxImageSide, side));
+        return error(prefix + "." + name, fmt::format("{} must be in [1, {}] pixels, got {}", name,
+                                                      kMaxImageSide, side));
       }
     }
     for (const auto& [name, f] : {std::pair{"fx", k.fx}, std::pair{"fy", k.fy}}) {
       if (auto r = finite(prefix + "." + name, f); !r) return r;
       if (!(f > 0 && f < kMaxFocalPx)) {
-        return error(prefix + "." + name,
-                     fmt::format("{} must be > 0 and < {} pixels, got {}", name, kMaxFocalPxText, f));
+        return error(prefix + "." + name, fmt::format("{} must be > 0 and < {} pixels, got {}",
+                                                      name, kMaxFocalPxText, f));
       }
     }
     const struct {
@@ -49,9 +49,10 @@ class Checker {
       if (auto r = finite(prefix + "." + c.name, c.value); !r) return r;
       const double hi = c.side - 0.5;
       if (!(c.value >= -0.5 && c.value <= hi)) {
-        return error(prefix + "." + c.name,
-                     fmt::format("principal point outside the image: {} must be in [-0.5, {}], got {}",
-                                 c.name, hi, c.value));
+        return error(
+            prefix + "." + c.name,
+            fmt::format("principal point outside the image: {} must be in [-0.5, {}], got {}",
+                        c.name, hi, c.value));
       }
     }
     return {};
@@ -101,8 +102,8 @@ class Checker {
     const double orthogonality = (R.transpose() * R - Eigen::Matrix3d::Identity()).norm();
     const double det = R.determinant();
     if (orthogonality > kRotationTolerance) {
-      return error(p + ".R", fmt::format("not a rotation (det = {:.2f}, |R^T R - I| = {:.1e})",
-                                         det, orthogonality));
+      return error(p + ".R", fmt::format("not a rotation (det = {:.2f}, |R^T R - I| = {:.1e})", det,
+                                         orthogonality));
     }
     if (!(std::abs(det - 1.0) <= kRotationTolerance)) {
       return error(p + ".R", fmt::format("not a rotation (det = {:.2f})", det));
@@ -152,8 +153,8 @@ Result<void> check_rig(const Rig& rig, const Locations& locations, std::string_v
     const std::string p = fmt::format("cameras[{}]", i);
     if (auto r = check.camera(c, p); !r) return r;
     if (const auto [it, inserted] = first_with_id.emplace(c.id, i); !inserted) {
-      return check.error(p + ".id", fmt::format("duplicate id '{}' (also cameras[{}].id)", c.id,
-                                                it->second));
+      return check.error(p + ".id",
+                         fmt::format("duplicate id '{}' (also cameras[{}].id)", c.id, it->second));
     }
     if (i > 0 && !(c.alpha_deg > rig.cameras[i - 1].alpha_deg)) {
       return check.error(

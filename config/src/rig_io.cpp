@@ -18,7 +18,9 @@ namespace {
 
 constexpr std::size_t kMaxRigFileBytes = 16u << 20;
 
-std::string errno_text(int error) { return std::strerror(error); }
+std::string errno_text(int error) {
+  return std::strerror(error);
+}
 
 /// Closes a file descriptor on scope exit unless released.
 class Fd {
@@ -73,7 +75,8 @@ Result<Rig> load_rig_file(const std::filesystem::path& path) {
     if (n == 0) break;
     text.append(buffer, static_cast<std::size_t>(n));
     if (text.size() > kMaxRigFileBytes) {
-      return fail(name, fmt::format("too large for a rig file (over {} MiB)", kMaxRigFileBytes >> 20));
+      return fail(name,
+                  fmt::format("too large for a rig file (over {} MiB)", kMaxRigFileBytes >> 20));
     }
   }
   return parse_rig(text, name);

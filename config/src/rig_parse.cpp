@@ -3,6 +3,7 @@
 // Mark); its parser's exceptions are caught at the top and turned into errors.
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <climits>
 #include <initializer_list>
@@ -57,6 +58,12 @@ std::string describe(const YAML::Node& node) {
       break;
   }
   return "an undefined value";
+}
+
+std::string lowercase(std::string_view s) {
+  std::string out(s);
+  for (char& ch : out) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return out;
 }
 
 /// Levenshtein distance, for "did you mean".
@@ -115,9 +122,9 @@ class Reader {
   [[nodiscard]] Result<Fields> map(const YAML::Node& node, TextPos pos, const std::string& path,
                                    std::initializer_list<std::string_view> allowed) {
     if (!node.IsMap()) {
-      return error(pos, path,
-                   fmt::format("expected a map with fields {}, got {}", list(allowed),
-                               describe(node)));
+      return error(
+          pos, path,
+          fmt::format("expected a map with fields {}, got {}", list(allowed), describe(node)));
     }
     locations.set(path, pos);
     Fields out{pos, path, {}};
@@ -195,27 +202,29 @@ class Reader {
       return error(pos, path, fmt::format("expected a string, got {}", describe(node)));
     }
     if (strict && node.Tag() == "?" && detail::plain_scalar_is_not_string(node.Scalar())) {
-      return error(pos, path,
-                   fmt::format("expected a string, got {}; quote it (\"{}\") if it is meant as text",
-                               describe(node), node.Scalar()));
+      return error(
+          pos, path,
+          fmt::format("expected a string, got {}; quote it (\"{}\") if it is meant as text",
+                      describe(node), node.Scalar()));
     }
     return node.Scalar();
   }
 
   [[nodiscard]] Result<Intrinsics> intrinsics(const Field& field) {
-    auto fields = map(field.value, field.pos, field.path, {"width", "height", "fx", "fy", "cx", "cy"});
+    auto fields =
+        map(field.value, field.pos, field.path, {"width", "height", "fx", "fy", "cx", "cy"});
     if (!fields) return tl::unexpected(fields.error());
     Intrinsics k;
-    for (const auto& [name, target] : {std::pair{"width", &k.width}, std::pair{"height", &k.height}}) {
+    for (const auto& [name, target] :
+         {std::pair{"width", &k.width}, std::pair{"height", &k.height}}) {
       auto f = required(*fields, name);
       if (!f) return tl::unexpected(f.error());
       auto v = integer((*f)->value, (*f)->pos, (*f)->path);
       if (!v) return tl::unexpected(v.error());
       *target = *v;
     }
-    for (const auto& [name, target] :
-         {std::pair{"fx", &k.fx}, std::pair{"fy", &k.fy}, std::pair{"cx", &k.cx},
-          std::pair{"cy", &k.cy}}) {
+    for (const auto& [name, target] : {std::pair{"fx", &k.fx}, std::pair{"fy", &k.fy},
+                                       std::pair{"cx", &k.cx}, std::pair{"cy", &k.cy}}) {
       auto f = required(*fields, name);
       if (!f) return tl::unexpected(f.error());
       auto v = number((*f)->value, (*f)->pos, (*f)->path);
@@ -230,9 +239,9 @@ class Reader {
                                                     const std::string& path, std::size_t n,
                                                     std::string_view shape) {
     if (!node.IsSequence()) {
-      return error(pos, path,
-                   fmt::format("expected a sequence of {} numbers {}, got {}", n, shape,
-                               describe(node)));
+      return error(
+          pos, path,
+          fmt::format("expected a sequence of {} numbers {}, got {}", n, shape, describe(node)));
     }
     if (node.size() != n) {
       return error(pos, path, fmt::format("expected {} numbers {}, got {}", n, shape, node.size()));
@@ -257,11 +266,11 @@ class Reader {
     auto r_field = required(*fields, "R");
     if (!r_field) return tl::unexpected(r_field.error());
     const Field& rf = **r_field;
-    constexpr std::string_view kMatrixShape =
-        "[[r11, r12, r13], [r21, r22, r23], [r31, r32, r33]]";
+    constexpr std::string_view kMatrixShape = "[[r11, r12, r13], [r21, r22, r23], [r31, r32, r33]]";
     if (!rf.value.IsSequence()) {
-      return error(rf.pos, rf.path,
-                   fmt::format("expected a 3x3 matrix {}, got {}", kMatrixShape, describe(rf.value)));
+      return error(
+          rf.pos, rf.path,
+          fmt::format("expected a 3x3 matrix {}, got {}", kMatrixShape, describe(rf.value)));
     }
     if (rf.value.size() != 3) {
       return error(rf.pos, rf.path,
@@ -271,11 +280,11 @@ class Reader {
     for (std::size_t i = 0; i < 3; ++i) {
       const YAML::Node row = rf.value[i];
       if (!row.IsSequence() || row.size() != 3) {
-        return error(rf.pos, rf.path,
-                     fmt::format("not 3x3: row {} is {}; expected {}", i,
-                                 row.IsSequence() ? fmt::format("{} numbers", row.size())
-                                                  : describe(row),
-                                 kMatrixShape));
+        return error(
+            rf.pos, rf.path,
+            fmt::format("not 3x3: row {} is {}; expected {}", i,
+                        row.IsSequence() ? fmt::format("{} numbers", row.size()) : describe(row),
+                        kMatrixShape));
       }
       const TextPos row_pos = text_pos(row.Mark(), rf.pos);
       auto values = numbers(row, row_pos, fmt::format("{}[{}]", rf.path, i), 3, "");
@@ -313,7 +322,8 @@ class Reader {
 
     auto source = required(*fields, "source");
     if (!source) return tl::unexpected(source.error());
-    auto source_fields = map((*source)->value, (*source)->pos, (*source)->path, {"driver", "device"});
+    auto source_fields =
+        map((*source)->value, (*source)->pos, (*source)->path, {"driver", "device"});
     if (!source_fields) return tl::unexpected(source_fields.error());
     auto driver = required(*source_fields, "driver");
     if (!driver) return tl::unexpected(driver.error());
@@ -357,7 +367,8 @@ class Reader {
 
     auto rig_field = required(*top, "rig");
     if (!rig_field) return tl::unexpected(rig_field.error());
-    auto rig_fields = map((*rig_field)->value, (*rig_field)->pos, "rig", {"name", "radius_m", "ideal"});
+    auto rig_fields =
+        map((*rig_field)->value, (*rig_field)->pos, "rig", {"name", "radius_m", "ideal"});
     if (!rig_fields) return tl::unexpected(rig_fields.error());
     auto name = required(*rig_fields, "name");
     if (!name) return tl::unexpected(name.error());
@@ -407,8 +418,12 @@ class Reader {
                                 std::initializer_list<std::string_view> allowed) {
     std::string_view best;
     std::size_t best_distance = 3;
+    const std::string lower = lowercase(name);
     for (const std::string_view a : allowed) {
-      const std::size_t d = (a.starts_with(name) || name.starts_with(a)) ? 0 : edit_distance(name, a);
+      const std::string candidate = lowercase(a);
+      const std::size_t d = (candidate.starts_with(lower) || lower.starts_with(candidate))
+                                ? (candidate == lower ? 0 : 1)
+                                : edit_distance(lower, candidate);
       if (d < best_distance) {
         best = a;
         best_distance = d;

@@ -43,7 +43,9 @@ std::string replaced(int first, int last, const std::string& text) {
   lines.insert(lines.end(), kBase.begin() + last, kBase.end());
   return join_lines(lines);
 }
-std::string replaced(int line, const std::string& text) { return replaced(line, line, text); }
+std::string replaced(int line, const std::string& text) {
+  return replaced(line, line, text);
+}
 /// kBase with `text` inserted after line `line`.
 std::string inserted_after(int line, const std::string& text) {
   return replaced(line + 1, line, text);
@@ -56,9 +58,12 @@ struct BrokenRig {
   std::string reason;  // substring
 };
 
-std::ostream& operator<<(std::ostream& os, const BrokenRig& c) { return os << c.name; }
+std::ostream& operator<<(std::ostream& os, const BrokenRig& c) {
+  return os << c.name;
+}
 
-const std::string kPose = "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]";
+const std::string kPose =
+    "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]";
 
 std::vector<BrokenRig> broken_rigs() {
   const std::string kCam0Source = "    source: { driver: sim, device: \"\" }";
@@ -75,7 +80,8 @@ std::vector<BrokenRig> broken_rigs() {
        "2 YAML documents; a rig file holds one"},
       {"TopLevelSequence", "- rig\n- cameras\n", "t.yaml:1:1",
        "expected a map with fields rig, cameras, got a sequence"},
-      {"TopLevelScalar", "hello\n", "t.yaml:1:1", "expected a map with fields rig, cameras, got 'hello'"},
+      {"TopLevelScalar", "hello\n", "t.yaml:1:1",
+       "expected a map with fields rig, cameras, got 'hello'"},
       // --- missing required fields
       {"MissingRig", replaced(1, 3, ""), "t.yaml:1:1: rig", "missing required field 'rig'"},
       {"MissingRigName", replaced(2, ""), "t.yaml:2:3: rig.name", "missing required field 'name'"},
@@ -108,8 +114,9 @@ std::vector<BrokenRig> broken_rigs() {
       {"RadiusEmpty", replaced(3, "  radius_m:"), "t.yaml:3:3: rig.radius_m",
        "expected a number, got an empty value"},
       {"WidthFloat",
-       replaced(12,
-                "    intrinsics: { width: 640.5, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           12,
+           "    intrinsics: { width: 640.5, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:12:26: cameras[1].intrinsics.width", "expected an integer, got '640.5'"},
       {"HeightHuge",
        replaced(8,
@@ -139,8 +146,8 @@ std::vector<BrokenRig> broken_rigs() {
       {"UnknownTopLevel", inserted_after(12, "extra: 1"), "t.yaml:13:1: extra",
        "unknown field 'extra'; expected one of rig, cameras"},
       {"UnknownIntrinsicsField",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 480, f: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           8, "    intrinsics: { width: 640, height: 480, f: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:44: cameras[0].intrinsics.f", "unknown field 'f'"},
       {"DuplicateField", inserted_after(3, "  radius_m: 0.3"), "t.yaml:4:3: rig.radius_m",
        "duplicate field 'radius_m' (first given at line 3)"},
@@ -148,7 +155,8 @@ std::vector<BrokenRig> broken_rigs() {
       {"EmptyCameras", replaced(4, 12, "cameras: []"), "t.yaml:4:10: cameras", "no cameras"},
       {"IdWithSpace", replaced(9, "  - id: cam 1"), "t.yaml:9:9: cameras[1].id",
        "malformed id 'cam 1': use only [A-Za-z0-9_-]"},
-      {"IdWithSlash", replaced(5, "  - id: a/b"), "t.yaml:5:9: cameras[0].id", "malformed id 'a/b'"},
+      {"IdWithSlash", replaced(5, "  - id: a/b"), "t.yaml:5:9: cameras[0].id",
+       "malformed id 'a/b'"},
       {"IdEmpty", replaced(5, "  - id: \"\""), "t.yaml:5:9: cameras[0].id", "empty id"},
       {"IdTooLong", replaced(5, "  - id: " + std::string(65, 'x')), "t.yaml:5:9: cameras[0].id",
        "id longer than 64 characters"},
@@ -175,30 +183,37 @@ std::vector<BrokenRig> broken_rigs() {
        "not finite (inf)"},
       // --- intrinsics
       {"FxInf",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 480, fx: .inf, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           8,
+           "    intrinsics: { width: 640, height: 480, fx: .inf, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:48: cameras[0].intrinsics.fx", "not finite (inf)"},
       {"WidthZero",
-       replaced(8, "    intrinsics: { width: 0, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           8, "    intrinsics: { width: 0, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:26: cameras[0].intrinsics.width", "width must be in [1, 65536] pixels, got 0"},
       {"WidthTooLarge",
        replaced(
-           8, "    intrinsics: { width: 70000, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
+           8,
+           "    intrinsics: { width: 70000, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:26: cameras[0].intrinsics.width", "got 70000"},
       {"FxNegative",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 480, fx: -500, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           8,
+           "    intrinsics: { width: 640, height: 480, fx: -500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:48: cameras[0].intrinsics.fx", "fx must be > 0 and < 1e6 pixels, got -500"},
       {"FyAbsurd",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 480, fx: 500, fy: 1e7, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           8,
+           "    intrinsics: { width: 640, height: 480, fx: 500, fy: 1e7, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:57: cameras[0].intrinsics.fy", "fy must be > 0 and < 1e6 pixels"},
       {"CxOutsideImage",
-       replaced(8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 700, cy: 239.5 }"),
+       replaced(
+           8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 700, cy: 239.5 }"),
        "t.yaml:8:66: cameras[0].intrinsics.cx",
        "principal point outside the image: cx must be in [-0.5, 639.5], got 700"},
       {"CyOutsideImage",
-       replaced(8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5, cy: -1 }"),
+       replaced(8,
+                "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5, cy: -1 }"),
        "t.yaml:8:77: cameras[0].intrinsics.cy", "cy must be in [-0.5, 479.5], got -1"},
       // --- distortion
       {"DistortionFour", inserted_after(8, "    distortion: [0, 0, 0, 0]"),
@@ -222,36 +237,50 @@ std::vector<BrokenRig> broken_rigs() {
        inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not 3x3: 2 rows"},
       {"PoseRShortRow",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
+       inserted_after(8,
+                      "    pose:\n      R: [[1, 0, 0], [0, 1], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not 3x3: row 1 is 2 numbers"},
       {"PoseRScalar", inserted_after(8, "    pose:\n      R: identity\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "expected a 3x3 matrix"},
       {"PoseReflection",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n      t: [0, 0, -0.2]"),
+       inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = -1.00)"},
       {"PoseNotOrthogonal",
-       inserted_after(12, "    pose:\n      R: [[2, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
+       inserted_after(
+           12, "    pose:\n      R: [[2, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:14:10: cameras[1].pose.R", "not a rotation (det = 2.00"},
+      {"PoseShear",
+       inserted_after(
+           8, "    pose:\n      R: [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
+       "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = 1.00, |R^T R - I| = 7.1e-01)"},
       {"PoseRElementWord",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, x, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
+       inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, x, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:26: cameras[0].pose.R[1][1]", "expected a number, got 'x'"},
       {"PoseTTwo",
        inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0]"),
        "t.yaml:11:10: cameras[0].pose.t", "expected 3 numbers [tx, ty, tz], got 2"},
       {"PoseTAbsurd",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, 500]"),
+       inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, 500]"),
        "t.yaml:11:10: cameras[0].pose.t", "absurd translation |t| = 500 m (at most 100 m)"},
       {"PoseTInf",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, -.inf, 0]"),
+       inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, -.inf, 0]"),
        "t.yaml:11:14: cameras[0].pose.t[1]", "not finite (-inf)"},
       {"PoseUnknownField", inserted_after(8, kPose + "\n      T: [0, 0, 0]"),
-       "t.yaml:12:7: cameras[0].pose.T", "unknown field 'T'; expected one of R, t"},
+       "t.yaml:12:7: cameras[0].pose.T",
+       "unknown field 'T'; expected one of R, t (did you mean 't'?)"},
       // --- ideal camera
       {"IdealFxZero",
-       inserted_after(3, "  ideal: { width: 640, height: 480, fx: 0, fy: 500, cx: 319.5, cy: 239.5 }"),
+       inserted_after(3,
+                      "  ideal: { width: 640, height: 480, fx: 0, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:4:41: rig.ideal.fx", "fx must be > 0"},
       {"IdealOmittedSizesDiffer",
-       replaced(12, "    intrinsics: { width: 800, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
+       replaced(
+           12,
+           "    intrinsics: { width: 800, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:12:17: cameras[1].intrinsics",
        "size 800x480 differs from cameras[0] (640x480); give rig.ideal"},
       // --- name
@@ -261,7 +290,8 @@ std::vector<BrokenRig> broken_rigs() {
       // --- JSON style
       {"JsonNegativeRadius", R"({"rig": {"name": "x", "radius_m": -1}, "cameras": []})",
        "t.yaml:1:35: rig.radius_m", "must be positive, got -1"},
-      {"JsonUnknownKey", R"({"rig": {"name": "x", "radius_m": 1, "ideal": {"w": 1}}, "cameras": []})",
+      {"JsonUnknownKey",
+       R"({"rig": {"name": "x", "radius_m": 1, "ideal": {"w": 1}}, "cameras": []})",
        "t.yaml:1:48: rig.ideal.w", "unknown field 'w'"},
   };
 }
@@ -271,9 +301,9 @@ TEST(RigErrors, BaseIsValid) {
   ASSERT_TRUE(rig) << rig.error().message();
   EXPECT_EQ(rig->cameras.size(), 2u);
   // Sanity check of the editing helpers the cases use.
-  EXPECT_EQ(replaced(3, "X"), join_lines({kBase[0], kBase[1], "X", kBase[3], kBase[4], kBase[5],
-                                          kBase[6], kBase[7], kBase[8], kBase[9], kBase[10],
-                                          kBase[11]}));
+  EXPECT_EQ(replaced(3, "X"),
+            join_lines({kBase[0], kBase[1], "X", kBase[3], kBase[4], kBase[5], kBase[6], kBase[7],
+                        kBase[8], kBase[9], kBase[10], kBase[11]}));
   EXPECT_EQ(inserted_after(12, "Y"), join_lines(kBase) + "Y\n");
 }
 
@@ -289,8 +319,8 @@ TEST_P(BrokenRigTest, IsRefusedWithLocationAndReason) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Rig, BrokenRigTest, ::testing::ValuesIn(broken_rigs()),
-                         [](const ::testing::TestParamInfo<BrokenRig>& info) {
-                           return info.param.name;
+                         [](const ::testing::TestParamInfo<BrokenRig>& param_info) {
+                           return param_info.param.name;
                          });
 
 TEST(RigErrors, CaseNamesAreUnique) {

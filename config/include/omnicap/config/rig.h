@@ -55,7 +55,8 @@ struct CameraSpec {
   /// Whether the file gave a `distortion` entry (rig_to_yaml writes it back only then, or when
   /// the coefficients are not all zero).
   bool distortion_given = false;
-  /// Measured world -> camera pose; nullopt = the ideal pose at alpha_deg (see Rig::cam_from_world).
+  /// Measured world -> camera pose; nullopt = the ideal pose at alpha_deg (see
+  /// Rig::cam_from_world).
   std::optional<CamFromWorld> pose;
 
   bool operator==(const CameraSpec&) const = default;
