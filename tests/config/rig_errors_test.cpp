@@ -253,7 +253,7 @@ std::vector<BrokenRig> broken_rigs() {
       {"PoseShear",
        inserted_after(
            8, "    pose:\n      R: [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
-       "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = 1.00, |R^T R - I| = 7.1e-01)"},
+       "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = 1.00, |R^T R - I| = 7.5e-01)"},
       {"PoseRElementWord",
        inserted_after(
            8, "    pose:\n      R: [[1, 0, 0], [0, x, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
