@@ -82,7 +82,7 @@ TEST(Cli, BadCommandLinesExitWithTwo) {
     EXPECT_FALSE(r.err.empty());
     EXPECT_TRUE(r.out.empty()) << r.out;
   }
-  EXPECT_THAT(omnicap({"--no-such-option"}).err, HasSubstr("--no-such-option"));
+  EXPECT_THAT(omnicap({"rig", "check", kSim16Path, "--bogus"}).err, HasSubstr("--bogus"));
 }
 
 TEST(Cli, RigCheckSummarisesAValidRig) {

@@ -22,6 +22,8 @@ struct CoverageOptions {
   std::optional<double> radius_m;
   std::optional<double> hfov_deg;
   double ipd_mm = 64;
+  std::string plot_path;
+  std::vector<double> plot_hfovs_deg{60, 80, 100, 120, 150};
   bool json = false;
 };
 
@@ -36,12 +38,15 @@ void run_coverage(const CoverageOptions& o) {
 
   StereoCoverage coverage;
   nlohmann::json out;
+  double radius_m = 0;
   if (explicit_ring) {
+    radius_m = *o.radius_m;
     coverage = value_or_bad_input(minimum_visible_depth(*o.cameras, *o.radius_m, deg_to_rad(*o.hfov_deg)));
     out = {{"cameras", *o.cameras}, {"radius_m", *o.radius_m}, {"hfov_deg", *o.hfov_deg}};
   } else {
     const LoadedRig loaded = load_rig_or_default(o.rig_path);
     const config::Rig& rig = loaded.rig;
+    radius_m = rig.radius_m;
     const double gap = widest_ring_gap_rad(rig);
     const double hfov = narrowest_hfov_rad(rig);
     coverage = value_or_bad_input(minimum_visible_depth_for_spacing(gap, rig.radius_m, hfov));
@@ -66,6 +71,8 @@ void run_coverage(const CoverageOptions& o) {
   out["stereo_coverage"] = coverage.stereo_coverage;
   out["min_depth_from_center_m"] = optional_number(coverage.min_depth_from_center_m);
   out["min_depth_from_ring_m"] = optional_number(coverage.min_depth_from_ring_m);
+
+  if (!o.plot_path.empty()) write_coverage_plot(radius_m, o.plot_hfovs_deg, o.plot_path);
 
   if (o.json) {
     std::cout << out.dump() << "\n";
@@ -99,6 +106,7 @@ void run_coverage(const CoverageOptions& o) {
                  eyes["right_column"].get<double>(),
                  eyes["inside_image"].get<bool>() ? "" : " (OUTSIDE the image: no stereo at this ipd)");
   }
+  if (!o.plot_path.empty()) fmt::print("  plot written to {}\n", o.plot_path);
 }
 
 }  // namespace
@@ -125,7 +133,16 @@ void add_analyze_commands(CLI::App& app) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   coverage->add_flag("--json", o->json, "Print one JSON object (shared/spec/interfaces.md)");
+  coverage->add_option("--plot", o->plot_path,
+                       "Also plot minimum depth vs number of cameras (Fig. 6) to FILE.svg or FILE.png");
+  coverage->add_option("--plot-hfov-deg", o->plot_hfovs_deg, "The fields of view of the plot")
+      ->delimiter(',')
+      ->capture_default_str();
   coverage->callback([o] { run_coverage(*o); });
+
+  add_schroers_commands(app, *analyze);
+  add_analyze_sampling(*analyze);
+  add_analyze_epipolar(*analyze);
 }
 
 }  // namespace omnicap::cli

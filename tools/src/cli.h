@@ -4,6 +4,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -35,5 +36,14 @@ T value_or_bad_input(Result<T> result) {
 // Each adds its subcommands to the app; their callbacks run after parsing.
 void add_rig_commands(CLI::App& app);
 void add_analyze_commands(CLI::App& app);
+void add_sim_commands(CLI::App& app);  // sim render | perturb (sim_commands.cpp)
+void add_analyze_sampling(CLI::App& analyze);   // Huang Sec. 3 (analyze_huang.cpp)
+void add_analyze_epipolar(CLI::App& analyze);   // Huang Theorem 2.1 (analyze_huang.cpp)
+void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project
+
+/// The minimum-depth plot of analyze coverage (Schroers Fig. 6): depth vs number of cameras for
+/// each field of view, on a ring of radius_m.
+void write_coverage_plot(double radius_m, const std::vector<double>& hfovs_deg,
+                         const std::string& path);
 
 }  // namespace omnicap::cli

@@ -17,8 +17,8 @@
 namespace omnicap::cli {
 namespace {
 
-constexpr int kWidth = 960, kHeight = 600;
-constexpr int kLeft = 90, kRight = 230, kTop = 56, kBottom = 72;  // plot area margins
+constexpr int kWidth = 1040, kHeight = 600;
+constexpr int kLeft = 90, kRight = 300, kTop = 56, kBottom = 72;  // plot area margins
 
 struct Rgb {
   int r, g, b;
