@@ -7,8 +7,7 @@ function(omnicap_test_area area)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp")
   if(NOT sources)
-    message(WARNING "TEMP tests/${area}/ has no test sources")
-    return()
+    message(FATAL_ERROR "tests/${area}/ has no test sources")
   endif()
   set(target test_${area})
   add_executable(${target} ${sources})
@@ -26,7 +25,22 @@ omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
 omnicap_test_area(tools DEPS omnicap::config nlohmann_json::nlohmann_json)
 add_dependencies(test_tools omnicap)
+omnicap_test_area(sim DEPS omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
+                            nlohmann_json::nlohmann_json)
+add_dependencies(test_sim omnicap)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering
          COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${PROJECT_SOURCE_DIR}")
+# ...and it does catch a violation: a fixture tree where core/ includes config/ must fail.
+add_test(NAME layout/layering_catches_violations
+         COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture")
+set_tests_properties(layout/layering_catches_violations PROPERTIES PASS_REGULAR_EXPRESSION
+  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/")
+# The fixture's sources end in .txt in the repo so that no glob builds them; copy them as .cpp.
+file(GLOB_RECURSE layering_fixture RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture"
+     "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture/*.cpp.txt")
+foreach(f ${layering_fixture})
+  string(REGEX REPLACE "\\.txt$" "" out "${f}")
+  configure_file("layout/fixture/${f}" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture/${out}" COPYONLY)
+endforeach()
