@@ -21,8 +21,8 @@ Result<StereoCoverage> minimum_visible_depth(int cameras, double radius_m, doubl
 Result<StereoCoverage> minimum_visible_depth_for_spacing(double spacing_rad, double radius_m,
                                                          double hfov_rad) {
   if (!(spacing_rad > 0 && spacing_rad <= kPi))
-    return fail("spacing", fmt::format("must lie in (0, 180] degrees (got {:g})",
-                                       rad_to_deg(spacing_rad)));
+    return fail("spacing",
+                fmt::format("must lie in (0, 180] degrees (got {:g})", rad_to_deg(spacing_rad)));
   if (!(radius_m >= 0) || !std::isfinite(radius_m))
     return fail("radius", fmt::format("must be a finite distance >= 0 (got {})", radius_m));
   if (!(hfov_rad > 0 && hfov_rad < kPi))

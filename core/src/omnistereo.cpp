@@ -77,8 +77,8 @@ SliceProjection project_to_slice(const Intrinsics& ideal, double radius_m, doubl
   return out;
 }
 
-std::optional<double> horizontal_parallax_px(double depth_m, double radius_m,
-                                             double eye_angle_rad, int pano_width) {
+std::optional<double> horizontal_parallax_px(double depth_m, double radius_m, double eye_angle_rad,
+                                             int pano_width) {
   const double offset = radius_m * std::sin(eye_angle_rad);
   if (!std::isfinite(depth_m) || !std::isfinite(offset) || !(depth_m > std::abs(offset)))
     return std::nullopt;
@@ -103,7 +103,8 @@ std::optional<double> worst_error_for_point(const InterpolationErrorQuery& q, do
   double worst = 0;
   for (int s = 0; s <= q.alpha_steps; ++s) {
     const double t = static_cast<double>(s) / q.alpha_steps;  // Eq. 7 with alpha_i = 0
-    const auto truth = project_world_point(k, {}, ideal_cam_from_world(t * spacing, q.radius_m), world);
+    const auto truth =
+        project_world_point(k, {}, ideal_cam_from_world(t * spacing, q.radius_m), world);
     if (!truth) return std::nullopt;
     const Eigen::Vector2d interpolated =
         from_phi_space(k, {(1 - t) * pi.omega + t * pj.omega, (1 - t) * pi.s + t * pj.s});
@@ -135,9 +136,10 @@ Result<InterpolationError> interpolation_error(const InterpolationErrorQuery& q)
   // At infinity both cameras see azimuths in [spacing - hfov/2, hfov/2]; nearer points see less.
   const double lo = spacing - half_fov, hi = half_fov;
   if (!(hi > lo))
-    return fail("hfov", fmt::format("half the field of view ({:.2f} deg) does not exceed the camera "
-                                    "spacing ({:.2f} deg): no point is seen by two cameras",
-                                    rad_to_deg(half_fov), rad_to_deg(spacing)));
+    return fail("hfov",
+                fmt::format("half the field of view ({:.2f} deg) does not exceed the camera "
+                            "spacing ({:.2f} deg): no point is seen by two cameras",
+                            rad_to_deg(half_fov), rad_to_deg(spacing)));
   InterpolationError out;
   for (int s = 0; s <= q.azimuth_steps; ++s) {
     const double azimuth = lo + (hi - lo) * s / q.azimuth_steps;

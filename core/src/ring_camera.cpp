@@ -3,8 +3,8 @@
 #include <cmath>
 #include <string>
 
-#include <Eigen/Dense>
 #include <fmt/core.h>
+#include <Eigen/Dense>
 
 namespace omnicap {
 
@@ -16,7 +16,9 @@ double wrap_two_pi(double angle_rad) {
   return r + 0.0;
 }
 
-double wrap_pi(double angle_rad) { return wrap_two_pi(angle_rad + kPi) - kPi; }
+double wrap_pi(double angle_rad) {
+  return wrap_two_pi(angle_rad + kPi) - kPi;
+}
 
 CamFromWorld ideal_cam_from_world(double alpha_rad, double radius_m) {
   const double s = std::sin(alpha_rad);
@@ -97,8 +99,8 @@ Result<Eigen::Vector2d> undistort_normalized(const Distortion& d,
     if (scale < 1e-12) break;
   }
   if (!(residual <= kTolerance * (1 + distorted.norm())))
-    return fail("", fmt::format("distortion model cannot be inverted here (residual {:.3g})",
-                                residual));
+    return fail(
+        "", fmt::format("distortion model cannot be inverted here (residual {:.3g})", residual));
   // A solution where the map folds over (det <= 0) is not on the lens' valid branch.
   if (!(e.jacobian.determinant() > 0))
     return fail("", "distortion model folds over at this point (outside its valid radius)");
@@ -127,7 +129,9 @@ Result<Ray> back_project(const Intrinsics& k, const Distortion& d,
   return Ray{cam_from_world.centre(), cam_from_world.rotation.transpose() * in_camera};
 }
 
-double column_angle(const Intrinsics& k, double u) { return std::atan((u - k.cx) / k.fx); }
+double column_angle(const Intrinsics& k, double u) {
+  return std::atan((u - k.cx) / k.fx);
+}
 
 double column_of_angle(const Intrinsics& k, double omega_rad) {
   return k.cx + k.fx * std::tan(omega_rad);

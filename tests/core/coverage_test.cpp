@@ -44,7 +44,8 @@ TEST(Coverage, MinimumDepthMatchesBruteForce) {
   for (int trial = 0; trial < 40; ++trial) {
     const int n = rnd.integer(5, 24);  // 4 cameras would need more than 180 degrees
     const double radius = rnd.uniform(0.05, 1.0);
-    const double hfov = rnd.uniform(2 * kTwoPi / n + 0.05, std::min(kPi - 0.05, 2 * kTwoPi / n + 1.5));
+    const double hfov =
+        rnd.uniform(2 * kTwoPi / n + 0.05, std::min(kPi - 0.05, 2 * kTwoPi / n + 1.5));
     const auto coverage = minimum_visible_depth(n, radius, hfov);
     ASSERT_TRUE(coverage.has_value());
     ASSERT_TRUE(coverage->stereo_coverage);

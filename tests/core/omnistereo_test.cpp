@@ -88,7 +88,11 @@ TEST(SchroersProjection, MatchesBruteForceRingAngleScan) {
   test::Random rnd(43);
   double worst_alpha = 0, worst_row = 0;
   for (int i = 0; i < 1000; ++i) {
-    const Intrinsics k{800, 600, rnd.uniform(300, 900), rnd.uniform(300, 900), rnd.uniform(350, 450),
+    const Intrinsics k{800,
+                       600,
+                       rnd.uniform(300, 900),
+                       rnd.uniform(300, 900),
+                       rnd.uniform(350, 450),
                        rnd.uniform(250, 350)};
     const double r = rnd.uniform(0.05, 1.0);
     const double omega = rnd.uniform(-0.6, 0.6);
@@ -101,7 +105,8 @@ TEST(SchroersProjection, MatchesBruteForceRingAngleScan) {
     const double u = column_of_angle(k, omega);
     const auto brute = brute_force_ring_angles(k, r, u, X);
     ASSERT_EQ(brute.size(), 1u) << "exactly one ring camera sees a point outside the ring";
-    const double alpha_error = std::abs(wrap_pi(p.point->ring_angle - static_cast<double>(brute[0])));
+    const double alpha_error =
+        std::abs(wrap_pi(p.point->ring_angle - static_cast<double>(brute[0])));
     worst_alpha = std::max(worst_alpha, alpha_error);
     ASSERT_LT(alpha_error, 1e-9);
     const LongProjection truth = project_long(k, r, brute[0], X);
@@ -111,10 +116,13 @@ TEST(SchroersProjection, MatchesBruteForceRingAngleScan) {
     ASSERT_NEAR(p.point->source_pixel.x(), u, 1e-12);
     // The column is the azimuth of the ray that sees it: alpha + omega.
     const int n = slice_size(k).width;
-    ASSERT_NEAR(p.point->column, slice_column_of_azimuth(wrap_two_pi(p.point->ring_angle + omega), n), 1e-9);
+    ASSERT_NEAR(p.point->column,
+                slice_column_of_azimuth(wrap_two_pi(p.point->ring_angle + omega), n), 1e-9);
   }
-  std::printf("slice projection vs brute force: largest ring-angle error %.3g rad, largest relative row error %.3g\n",
-              worst_alpha, worst_row);
+  std::printf(
+      "slice projection vs brute force: largest ring-angle error %.3g rad, largest relative row "
+      "error %.3g\n",
+      worst_alpha, worst_row);
 }
 
 TEST(SchroersProjection, PapersSignOfCDoesNotProject) {
@@ -204,7 +212,8 @@ Eigen::Vector2d phi_d_interpolate(const Intrinsics& k, double r, double d, doubl
   auto to_cylinder = [&](double alpha, const Eigen::Vector2d& x) {
     const Ray ray = *back_project(k, {}, ideal_cam_from_world(alpha, r), x);
     // |origin + l dir|_horizontal = d: a quadratic in l; the far root lies ahead of the camera.
-    const Eigen::Vector2d o(ray.origin.x(), ray.origin.z()), v(ray.direction.x(), ray.direction.z());
+    const Eigen::Vector2d o(ray.origin.x(), ray.origin.z()),
+        v(ray.direction.x(), ray.direction.z());
     const double a = v.squaredNorm(), b = 2 * o.dot(v), c = o.squaredNorm() - d * d;
     const double l = (-b + std::sqrt(b * b - 4 * a * c)) / (2 * a);
     const Eigen::Vector3d p = ray.origin + l * ray.direction;
@@ -221,7 +230,8 @@ Eigen::Vector2d phi_d_interpolate(const Intrinsics& k, double r, double d, doubl
 
 TEST(SchroersInterpolation, TrueTrajectoryIsTheExactCylinderInterpolation) {
   test::Random rnd(53);
-  const Intrinsics k{2000, 2000, 1000 / std::tan(deg_to_rad(50)), 1000 / std::tan(deg_to_rad(50)), 999.5, 999.5};
+  const Intrinsics k{2000,  2000, 1000 / std::tan(deg_to_rad(50)), 1000 / std::tan(deg_to_rad(50)),
+                     999.5, 999.5};
   const double spacing = kTwoPi / 20;
   for (int i = 0; i < 500; ++i) {
     const double d = rnd.uniform(1.0, 20.0);
@@ -240,7 +250,8 @@ TEST(SchroersInterpolation, TrueTrajectoryIsTheExactCylinderInterpolation) {
   }
 }
 
-InterpolationErrorQuery paper_query(int cameras, double hfov_deg, double depth, double elevation_deg) {
+InterpolationErrorQuery paper_query(int cameras, double hfov_deg, double depth,
+                                    double elevation_deg) {
   const double f = 1000 / std::tan(deg_to_rad(hfov_deg / 2));
   InterpolationErrorQuery q;
   q.cameras = cameras;
@@ -274,16 +285,20 @@ TEST(SchroersInterpolation, ErrorBehavesAsFigure7Says) {
   const auto raised = interpolation_error(paper_query(20, 100, 2, 30));
   ASSERT_TRUE(level && raised);
   EXPECT_GT(raised->max_px, level->max_px);
-  std::printf("interp error, 20 cameras, 100 deg, 2000 px, r = 0.2 m, d = 2 m: %.3f px at 0 deg, %.3f px at 30 deg\n",
-              level->max_px, raised->max_px);
+  std::printf(
+      "interp error, 20 cameras, 100 deg, 2000 px, r = 0.2 m, d = 2 m: %.3f px at 0 deg, %.3f px "
+      "at 30 deg\n",
+      level->max_px, raised->max_px);
 }
 
 TEST(SchroersInterpolation, HardCasesFailWithAReason) {
   // Below the minimum visible depth only the directions between the cameras are seen by both...
   const auto c = minimum_visible_depth(20, kRadius, deg_to_rad(100));
   ASSERT_TRUE(c.has_value());
-  const auto inside = interpolation_error(paper_query(20, 100, *c->min_depth_from_center_m * 0.9, 0));
-  const auto outside = interpolation_error(paper_query(20, 100, *c->min_depth_from_center_m * 1.1, 0));
+  const auto inside =
+      interpolation_error(paper_query(20, 100, *c->min_depth_from_center_m * 0.9, 0));
+  const auto outside =
+      interpolation_error(paper_query(20, 100, *c->min_depth_from_center_m * 1.1, 0));
   ASSERT_TRUE(inside && outside);
   EXPECT_LT(inside->azimuths_seen, outside->azimuths_seen);
   // ...and just outside the ring none is.

@@ -19,10 +19,14 @@ const Intrinsics kSim16{1024, 1024, 610.1778394082355, 610.1778394082355, 511.5,
 constexpr double kRadius = 0.20;
 
 // Angle between two azimuths, in (-pi, pi]: compares angles across the 0/2pi seam.
-double angle_difference(double a, double b) { return wrap_pi(a - b); }
+double angle_difference(double a, double b) {
+  return wrap_pi(a - b);
+}
 
 // The left of a viewer looking along azimuth theta: the opposite of increasing azimuth.
-Eigen::Vector3d left_of(double theta) { return {std::sin(theta), 0, std::cos(theta)}; }
+Eigen::Vector3d left_of(double theta) {
+  return {std::sin(theta), 0, std::cos(theta)};
+}
 
 // Distance from point p to the line through a ray.
 double distance_to_ray(const Ray& ray, const Eigen::Vector3d& p) {
@@ -69,7 +73,8 @@ TEST(IdealPose, CentreAxisAndImageXFollowTheSpec) {
     ASSERT_NEAR(x_cam.z(), 3.0, 1e-13);
     ASSERT_NEAR(angle_difference(azimuth(ring_outward(alpha)), alpha), 0, 1e-14);
     // Image x grows towards the viewer's right, which is where azimuth grows.
-    const Eigen::Vector3d right_point = pose.rotation.transpose() * (Eigen::Vector3d(0.1, 0, 1) - pose.translation);
+    const Eigen::Vector3d right_point =
+        pose.rotation.transpose() * (Eigen::Vector3d(0.1, 0, 1) - pose.translation);
     ASSERT_GT(angle_difference(azimuth(right_point - centre), alpha), 0);
     // Y is shared with the world: image rows grow downwards, as world Y does.
     ASSERT_NEAR(pose.rotation(1, 1), 1.0, 0);
@@ -97,14 +102,19 @@ TEST(Projection, BackProjectedRayPassesThroughThePoint) {
     CamFromWorld pose;
     pose.rotation = rnd.rotation();
     pose.translation = rnd.vector(-2, 2);
-    const Intrinsics k{640, 480, rnd.uniform(200, 2000), rnd.uniform(200, 2000),
-                       rnd.uniform(200, 440), rnd.uniform(150, 330)};
+    const Intrinsics k{640,
+                       480,
+                       rnd.uniform(200, 2000),
+                       rnd.uniform(200, 2000),
+                       rnd.uniform(200, 440),
+                       rnd.uniform(150, 330)};
     // Lenses and angles (up to about 40 degrees off axis) where the model is monotone
     // (d r_distorted / d r >= 0.5): beyond its fold a pixel is the image of two rays.
     const Distortion d{rnd.uniform(-0.2, 0.2), rnd.uniform(-0.05, 0.05), rnd.uniform(-0.01, 0.01),
                        rnd.uniform(-0.01, 0.01), rnd.uniform(-0.01, 0.01)};
     const Eigen::Vector3d in_cam(rnd.uniform(-0.56, 0.56), rnd.uniform(-0.56, 0.56), 1.0);
-    const Eigen::Vector3d world = pose.rotation.transpose() * (in_cam * rnd.uniform(0.1, 50) - pose.translation);
+    const Eigen::Vector3d world =
+        pose.rotation.transpose() * (in_cam * rnd.uniform(0.1, 50) - pose.translation);
     const auto pixel = project_world_point(k, d, pose, world);
     ASSERT_TRUE(pixel.has_value());
     const auto ray = back_project(k, d, pose, *pixel);
@@ -126,14 +136,20 @@ TEST(Projection, MatchesOpenCvProjectPoints) {
   for (int i = 0; i < 2000; ++i) {
     const Eigen::Matrix3d rotation = rnd.rotation();
     const Eigen::Vector3d translation = rnd.vector(-1, 1);
-    const Intrinsics k{1024, 768, rnd.uniform(300, 1500), rnd.uniform(300, 1500),
-                       rnd.uniform(400, 600), rnd.uniform(300, 450)};
+    const Intrinsics k{1024,
+                       768,
+                       rnd.uniform(300, 1500),
+                       rnd.uniform(300, 1500),
+                       rnd.uniform(400, 600),
+                       rnd.uniform(300, 450)};
     const Distortion d{rnd.uniform(-0.4, 0.4), rnd.uniform(-0.2, 0.2), rnd.uniform(-0.02, 0.02),
                        rnd.uniform(-0.02, 0.02), rnd.uniform(-0.1, 0.1)};
-    const Eigen::Vector3d in_cam(rnd.uniform(-0.8, 0.8), rnd.uniform(-0.8, 0.8), rnd.uniform(0.5, 20));
+    const Eigen::Vector3d in_cam(rnd.uniform(-0.8, 0.8), rnd.uniform(-0.8, 0.8),
+                                 rnd.uniform(0.5, 20));
     const Eigen::Vector3d world = rotation.transpose() * (in_cam - translation);
 
-    cv::Mat rmat(3, 3, CV_64F), rvec, tvec = (cv::Mat_<double>(3, 1) << translation.x(), translation.y(), translation.z());
+    cv::Mat rmat(3, 3, CV_64F), rvec,
+        tvec = (cv::Mat_<double>(3, 1) << translation.x(), translation.y(), translation.z());
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) rmat.at<double>(r, c) = rotation(r, c);
     cv::Rodrigues(rmat, rvec);
@@ -157,13 +173,14 @@ TEST(Projection, UndistortAgreesWithOpenCv) {
   int refused = 0;
   for (int i = 0; i < 1000; ++i) {
     const Intrinsics k{1024, 768, 800, 800, 512, 384};
-    const Distortion d{rnd.uniform(-0.25, 0.25), rnd.uniform(-0.05, 0.05), rnd.uniform(-0.005, 0.005),
-                       rnd.uniform(-0.005, 0.005), 0.0};
+    const Distortion d{rnd.uniform(-0.25, 0.25), rnd.uniform(-0.05, 0.05),
+                       rnd.uniform(-0.005, 0.005), rnd.uniform(-0.005, 0.005), 0.0};
     const cv::Point2d pixel(rnd.uniform(0, 1023), rnd.uniform(0, 767));
     std::vector<cv::Point2d> src{pixel}, dst;
     const cv::Matx33d camera_matrix(k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
-    cv::undistortPoints(src, dst, camera_matrix, d.as_array(), cv::noArray(), cv::noArray(),
-                        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
+    cv::undistortPoints(
+        src, dst, camera_matrix, d.as_array(), cv::noArray(), cv::noArray(),
+        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
     const Eigen::Vector2d distorted((pixel.x - k.cx) / k.fx, (pixel.y - k.cy) / k.fy);
     const auto ours = undistort_normalized(d, distorted);
     if (!ours) {
@@ -192,11 +209,13 @@ TEST(Projection, PointsBehindOrBesideTheCameraAreNotProjected) {
   EXPECT_FALSE(project_camera_point(kSim16, {}, {1, 1, 0}).has_value());
   EXPECT_FALSE(project_camera_point(kSim16, {}, {1, 1, -1e-300}).has_value());
   EXPECT_FALSE(project_camera_point(kSim16, {}, {1, 1, std::nan("")}).has_value());
-  EXPECT_TRUE(project_camera_point(kSim16, {}, {1e6, 0, 1e-3}).has_value());  // grazing but in front
+  EXPECT_TRUE(
+      project_camera_point(kSim16, {}, {1e6, 0, 1e-3}).has_value());  // grazing but in front
 }
 
 TEST(Projection, StrongDistortionOutsideItsValidRadiusIsRefused) {
-  // k1 = -0.5: r_d = r (1 - 0.5 r^2) peaks at r = 0.816 (r_d = 0.544); beyond that no ray maps here.
+  // k1 = -0.5: r_d = r (1 - 0.5 r^2) peaks at r = 0.816 (r_d = 0.544); beyond that no ray maps
+  // here.
   const Distortion barrel{-0.5, 0, 0, 0, 0};
   EXPECT_TRUE(undistort_normalized(barrel, {0.5, 0}).has_value());
   const auto refused = undistort_normalized(barrel, {0.6, 0});
@@ -232,7 +251,8 @@ TEST(PhiSpace, RoundTripsUpToGrazingColumns) {
   EXPECT_GT(rad_to_deg(column_angle(wide, 3999.5)), 89.9);
   for (int i = 0; i < 20000; ++i) {
     const Intrinsics& k = (i % 2) ? kSim16 : wide;
-    const Eigen::Vector2d pixel(rnd.uniform(-0.5, k.width - 0.5), rnd.uniform(-0.5, k.height - 0.5));
+    const Eigen::Vector2d pixel(rnd.uniform(-0.5, k.width - 0.5),
+                                rnd.uniform(-0.5, k.height - 0.5));
     const PhiPoint p = to_phi_space(k, pixel);
     ASSERT_LT(std::abs(p.omega), kPi / 2);
     const Eigen::Vector2d back = from_phi_space(k, p);
@@ -281,7 +301,8 @@ TEST(Slices, PointsAtInfinitySitAtTheirAzimuthAndElevationInEverySlice) {
     const double omega = rnd.uniform(-0.6, 0.6);
     const double column = slice_column_of_azimuth(theta, n);
     const double alpha = slice_ring_angle(column, n, omega);
-    const auto pixel = project_world_point(kSim16, {}, ideal_cam_from_world(alpha, kRadius), far_point);
+    const auto pixel =
+        project_world_point(kSim16, {}, ideal_cam_from_world(alpha, kRadius), far_point);
     ASSERT_TRUE(pixel.has_value());
     // Seen through the slice's column u(omega)...
     ASSERT_NEAR(pixel->x(), column_of_angle(kSim16, omega), 1e-5);

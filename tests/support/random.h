@@ -12,7 +12,9 @@ class Random {
  public:
   explicit Random(std::uint64_t seed = 20261214) : engine_(seed) {}
 
-  double uniform(double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(engine_); }
+  double uniform(double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(engine_);
+  }
   int integer(int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(engine_); }
 
   Eigen::Vector3d vector(double lo, double hi) {

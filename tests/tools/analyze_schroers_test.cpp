@@ -31,7 +31,8 @@ nlohmann::json json_of(const std::vector<std::string>& args) {
 const double kFx = 512 / std::tan(40 * M_PI / 180);  // sim16: 80 degrees over 1024 px
 
 TEST(SchroersCli, ParallaxJsonFollowsTheSpec) {
-  const auto j = json_of({"analyze", "parallax", "--ipd-mm", "64", "--depth-m", "0.5,1,2,5", "--json"});
+  const auto j =
+      json_of({"analyze", "parallax", "--ipd-mm", "64", "--depth-m", "0.5,1,2,5", "--json"});
   const double w = std::asin(0.064 / 0.4);
   EXPECT_NEAR(j.at("omega_deg").get<double>(), w * 180 / M_PI, 1e-12);
   const int n = j.at("width").get<int>();
@@ -74,8 +75,9 @@ TEST(SchroersCli, ProjectFindsThePointOrSaysWhyNot) {
 }
 
 TEST(SchroersCli, InterpErrorSeriesShrinkWithDepth) {
-  const auto j = json_of({"analyze", "interp-error", "--cameras", "20", "--hfov-deg", "100",
-                          "--size-px", "2000", "--depth-m", "0.202,1,4,16", "--elevation-deg", "0,30", "--json"});
+  const auto j =
+      json_of({"analyze", "interp-error", "--cameras", "20", "--hfov-deg", "100", "--size-px",
+               "2000", "--depth-m", "0.202,1,4,16", "--elevation-deg", "0,30", "--json"});
   ASSERT_EQ(j.at("series").size(), 2u);
   for (const auto& series : j["series"]) {
     const auto& rows = series.at("rows");

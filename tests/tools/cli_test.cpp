@@ -147,8 +147,8 @@ TEST(Cli, CoverageWithoutStereoGivesNulls) {
   EXPECT_FALSE(j.at("stereo_coverage").get<bool>());
   EXPECT_TRUE(j.at("min_depth_from_center_m").is_null());
   EXPECT_TRUE(j.at("min_depth_from_ring_m").is_null());
-  const auto table = omnicap({"analyze", "coverage", "--cameras", "16", "--radius-m", "0.2",
-                              "--hfov-deg", "40"});
+  const auto table =
+      omnicap({"analyze", "coverage", "--cameras", "16", "--radius-m", "0.2", "--hfov-deg", "40"});
   EXPECT_THAT(table.out, HasSubstr("NO"));
 }
 
@@ -159,7 +159,8 @@ TEST(Cli, CoverageOfTheDefaultRigWithLogsOnStderr) {
   const auto j = nlohmann::json::parse(r.out);  // stdout holds the JSON and nothing else
   EXPECT_EQ(j.at("cameras").get<int>(), 16);
   EXPECT_NEAR(j.at("hfov_deg").get<double>(), 80.0, 1e-9);
-  EXPECT_NEAR(j.at("eyes").at("omega_deg").get<double>(), std::asin(0.064 / 0.4) * 180 / M_PI, 1e-9);
+  EXPECT_NEAR(j.at("eyes").at("omega_deg").get<double>(), std::asin(0.064 / 0.4) * 180 / M_PI,
+              1e-9);
 
   const auto quiet = omnicap({"analyze", "coverage"});
   EXPECT_EQ(quiet.exit_code, 0);

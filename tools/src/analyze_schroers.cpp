@@ -65,24 +65,32 @@ void run_parallax(const ParallaxOptions& o) {
   const auto coverage = minimum_visible_depth_for_spacing(widest_ring_gap_rad(rig), rig.radius_m,
                                                           narrowest_hfov_rad(rig));
   // Infinite without stereo coverage: every depth is then "below" it.
-  const double min_depth = coverage ? coverage->min_depth_from_center_m.value_or(INFINITY) : INFINITY;
-  json out{{"rig", loaded.label}, {"ipd_mm", o.ipd_mm}, {"omega_deg", rad_to_deg(w)},
+  const double min_depth =
+      coverage ? coverage->min_depth_from_center_m.value_or(INFINITY) : INFINITY;
+  json out{{"rig", loaded.label}, {"ipd_mm", o.ipd_mm},    {"omega_deg", rad_to_deg(w)},
            {"width", size.width}, {"height", size.height}, {"rows", json::array()}};
   for (const double d : o.depths_m) {
-    if (!(d > 0) || !std::isfinite(d)) throw BadInput(fmt::format("--depth-m: {} is not a positive depth", d));
+    if (!(d > 0) || !std::isfinite(d))
+      throw BadInput(fmt::format("--depth-m: {} is not a positive depth", d));
     out["rows"].push_back(parallax_row(d, rig.radius_m, w, size, min_depth));
   }
 
   if (!o.plot_path.empty()) {
     PlotSpec plot{fmt::format("Horizontal parallax vs depth, {} (r = {:.2f} m, panorama {} x {})",
                               rig.name, rig.radius_m, size.width, size.height),
-                  "depth from the rig centre (m)", "horizontal parallax (px)", true, true, {}};
+                  "depth from the rig centre (m)",
+                  "horizontal parallax (px)",
+                  true,
+                  true,
+                  {}};
     const std::vector<double> depths = log_space(rig.radius_m * 1.05, 100, 200);
     for (const double ipd : o.plot_ipds_mm) {
       const auto wi = eye_angle(ipd / 1000, rig.radius_m);
       if (!wi) throw BadInput(fmt::format("--plot-ipd-mm {}: {}", ipd, wi.error().message()));
-      PlotSeries series{fmt::format("ipd {:g} mm (VCB {:.1f} deg)", ipd, rad_to_deg(2 * *wi)), depths, {}};
-      for (const double d : depths) series.y.push_back(horizontal_parallax_px(d, rig.radius_m, *wi, size.width).value_or(NAN));
+      PlotSeries series{
+          fmt::format("ipd {:g} mm (VCB {:.1f} deg)", ipd, rad_to_deg(2 * *wi)), depths, {}};
+      for (const double d : depths)
+        series.y.push_back(horizontal_parallax_px(d, rig.radius_m, *wi, size.width).value_or(NAN));
       plot.series.push_back(std::move(series));
     }
     write_plot(plot, o.plot_path);
@@ -92,8 +100,10 @@ void run_parallax(const ParallaxOptions& o) {
     std::cout << out.dump() << "\n";
     return;
   }
-  fmt::print("Stereo parallax of {} at ipd {:g} mm: eye angle omega = {:.3f} deg (VCB {:.3f} deg), panorama {} x {}\n",
-             loaded.label, o.ipd_mm, rad_to_deg(w), rad_to_deg(2 * w), size.width, size.height);
+  fmt::print(
+      "Stereo parallax of {} at ipd {:g} mm: eye angle omega = {:.3f} deg (VCB {:.3f} deg), "
+      "panorama {} x {}\n",
+      loaded.label, o.ipd_mm, rad_to_deg(w), rad_to_deg(2 * w), size.width, size.height);
   fmt::print("  {:>10}  {:>12}  {:>10}  {}\n", "depth (m)", "parallax px", "% height", "");
   for (const auto& row : out["rows"]) {
     if (row.contains("valid")) {
@@ -101,9 +111,10 @@ void run_parallax(const ParallaxOptions& o) {
                  row["reason"].get<std::string>());
       continue;
     }
-    fmt::print("  {:>10.3f}  {:>12.2f}  {:>10.3f}  {}\n", row["depth_m"].get<double>(),
-               row["parallax_px"].get<double>(), row["parallax_pct_height"].get<double>(),
-               row["below_min_visible_depth"].get<bool>() ? "closer than the minimum visible depth" : "");
+    fmt::print(
+        "  {:>10.3f}  {:>12.2f}  {:>10.3f}  {}\n", row["depth_m"].get<double>(),
+        row["parallax_px"].get<double>(), row["parallax_pct_height"].get<double>(),
+        row["below_min_visible_depth"].get<bool>() ? "closer than the minimum visible depth" : "");
   }
   if (!o.plot_path.empty()) fmt::print("plot written to {}\n", o.plot_path);
 }
@@ -134,24 +145,35 @@ void run_interp_error(const InterpOptions& o) {
     base = {*o.size_px, *o.size_px, 0, 0, (*o.size_px - 1) / 2.0, (*o.size_px - 1) / 2.0};
     base.fx = base.fy = (*o.size_px / 2.0) / std::tan(fov / 2);
   }
-  const std::vector<int> cameras = o.cameras.empty() ? std::vector<int>{int(rig.cameras.size())} : o.cameras;
+  const std::vector<int> cameras =
+      o.cameras.empty() ? std::vector<int>{int(rig.cameras.size())} : o.cameras;
   const std::vector<double> hfovs =
       o.hfovs_deg.empty() ? std::vector<double>{rad_to_deg(horizontal_fov(base))} : o.hfovs_deg;
 
-  json out{{"rig", loaded.label}, {"radius_m", radius}, {"width", base.width}, {"height", base.height},
+  json out{{"rig", loaded.label},
+           {"radius_m", radius},
+           {"width", base.width},
+           {"height", base.height},
            {"series", json::array()}};
-  PlotSpec plot{fmt::format("Phi-space interpolation error vs depth (r = {:.2f} m, {} x {} px)", radius,
-                            base.width, base.height),
+  PlotSpec plot{fmt::format("Phi-space interpolation error vs depth (r = {:.2f} m, {} x {} px)",
+                            radius, base.width, base.height),
                 "distance from the rig centre (m)",
-                o.plot_measure == "worst" ? "worst interpolation error (px)" : "interpolation error midway (px)",
-                true, true, {}};
+                o.plot_measure == "worst" ? "worst interpolation error (px)"
+                                          : "interpolation error midway (px)",
+                true,
+                true,
+                {}};
   for (const int n : cameras) {
     for (const double hfov : hfovs) {
-      if (!(hfov > 0 && hfov < 180)) throw BadInput(fmt::format("--hfov-deg: {} is not in (0, 180)", hfov));
+      if (!(hfov > 0 && hfov < 180))
+        throw BadInput(fmt::format("--hfov-deg: {} is not in (0, 180)", hfov));
       Intrinsics k = base;
       k.fx = k.fy = ((k.cx + 0.5)) / std::tan(deg_to_rad(hfov) / 2);
       for (const double elevation : o.elevations_deg) {
-        json series{{"cameras", n}, {"hfov_deg", hfov}, {"elevation_deg", elevation}, {"rows", json::array()}};
+        json series{{"cameras", n},
+                    {"hfov_deg", hfov},
+                    {"elevation_deg", elevation},
+                    {"rows", json::array()}};
         auto query = [&](double depth) {
           InterpolationErrorQuery q;
           q.cameras = n;
@@ -177,7 +199,9 @@ void run_interp_error(const InterpOptions& o) {
         }
         out["series"].push_back(series);
         if (!o.plot_path.empty()) {
-          PlotSeries line{fmt::format("{} cams, {:g} fov, {:g} elev", n, hfov, elevation), log_space(radius * 1.5, 100, 120), {}};
+          PlotSeries line{fmt::format("{} cams, {:g} fov, {:g} elev", n, hfov, elevation),
+                          log_space(radius * 1.5, 100, 120),
+                          {}};
           for (const double d : line.x) {
             const auto e = query(d);
             line.y.push_back(!e ? NAN : o.plot_measure == "worst" ? e->max_px : e->at_bisector_px);
@@ -193,17 +217,21 @@ void run_interp_error(const InterpOptions& o) {
     std::cout << out.dump() << "\n";
     return;
   }
-  fmt::print("Phi-space interpolation error (Schroers Sec. 5.4): worst distance, in source pixels of a {} x {} image,\n"
-             "between the linear phi-space path and the true path of a point between two adjacent cameras (r = {:.3f} m)\n",
-             base.width, base.height, radius);
+  fmt::print(
+      "Phi-space interpolation error (Schroers Sec. 5.4): worst distance, in source pixels of a {} "
+      "x {} image,\n"
+      "between the linear phi-space path and the true path of a point between two adjacent cameras "
+      "(r = {:.3f} m)\n",
+      base.width, base.height, radius);
   for (const auto& series : out["series"]) {
     fmt::print("\n  {} cameras, hfov {:g} deg, elevation {:g} deg\n", series["cameras"].get<int>(),
                series["hfov_deg"].get<double>(), series["elevation_deg"].get<double>());
-    fmt::print("  {:>10}  {:>10}  {:>10}  {:>12}\n", "depth (m)", "worst px", "% height", "midway px");
+    fmt::print("  {:>10}  {:>10}  {:>10}  {:>12}\n", "depth (m)", "worst px", "% height",
+               "midway px");
     for (const auto& row : series["rows"]) {
       if (row.contains("valid"))
-        fmt::print("  {:>10.3f}  {:>10}  {:>10}  {:>12}  {}\n", row["depth_m"].get<double>(), "-", "-", "-",
-                   row["reason"].get<std::string>());
+        fmt::print("  {:>10.3f}  {:>10}  {:>10}  {:>12}  {}\n", row["depth_m"].get<double>(), "-",
+                   "-", "-", row["reason"].get<std::string>());
       else
         fmt::print("  {:>10.3f}  {:>10.3f}  {:>10.4f}  {:>12.3f}\n", row["depth_m"].get<double>(),
                    row["error_px"].get<double>(), row["error_pct_height"].get<double>(),
@@ -230,10 +258,11 @@ void run_project(const ProjectOptions& o) {
   const double omega = deg_to_rad(o.omega_deg);
   const double u = column_of_angle(k, omega);
   if (!(std::abs(omega) < kPi / 2) || u < -0.5 || u > k.width - 0.5)
-    throw BadInput(fmt::format("--omega-deg {:g}: outside the ideal camera's field of view "
-                               "(columns -0.5 .. {:g} span {:.2f} .. {:.2f} deg)",
-                               o.omega_deg, k.width - 0.5, rad_to_deg(column_angle(k, -0.5)),
-                               rad_to_deg(column_angle(k, k.width - 0.5))));
+    throw BadInput(
+        fmt::format("--omega-deg {:g}: outside the ideal camera's field of view "
+                    "(columns -0.5 .. {:g} span {:.2f} .. {:.2f} deg)",
+                    o.omega_deg, k.width - 0.5, rad_to_deg(column_angle(k, -0.5)),
+                    rad_to_deg(column_angle(k, k.width - 0.5))));
   const Eigen::Vector3d world(o.point[0], o.point[1], o.point[2]);
   const SliceProjection p = project_to_slice(k, rig.radius_m, omega, world);
   json out;
@@ -253,21 +282,31 @@ void run_project(const ProjectOptions& o) {
     return;
   }
   const SliceSize size = slice_size(k);
-  fmt::print("Point ({:g}, {:g}, {:g}) m in the slice at omega = {:g} deg (column u = {:.2f}) of {}, {} x {}:\n",
-             world.x(), world.y(), world.z(), o.omega_deg, u, loaded.label, size.width, size.height);
+  fmt::print(
+      "Point ({:g}, {:g}, {:g}) m in the slice at omega = {:g} deg (column u = {:.2f}) of {}, {} x "
+      "{}:\n",
+      world.x(), world.y(), world.z(), o.omega_deg, u, loaded.label, size.width, size.height);
   if (p.point)
-    fmt::print("  column {:.3f}, row {:.3f}{}\n  seen by the ring camera at alpha = {:.3f} deg, source pixel ({:.3f}, {:.3f})\n",
-               p.point->column, p.point->row, out["in_frame"].get<bool>() ? "" : " (above or below the frame)",
-               rad_to_deg(p.point->ring_angle), p.point->source_pixel.x(), p.point->source_pixel.y());
+    fmt::print(
+        "  column {:.3f}, row {:.3f}{}\n  seen by the ring camera at alpha = {:.3f} deg, source "
+        "pixel ({:.3f}, {:.3f})\n",
+        p.point->column, p.point->row,
+        out["in_frame"].get<bool>() ? "" : " (above or below the frame)",
+        rad_to_deg(p.point->ring_angle), p.point->source_pixel.x(), p.point->source_pixel.y());
   else
     fmt::print("  not visible: {}\n", describe(p.miss));
 }
 
 }  // namespace
 
-void write_coverage_plot(double radius_m, const std::vector<double>& hfovs_deg, const std::string& path) {
+void write_coverage_plot(double radius_m, const std::vector<double>& hfovs_deg,
+                         const std::string& path) {
   PlotSpec plot{fmt::format("Minimum visible depth vs number of cameras (r = {:.2f} m)", radius_m),
-                "number of cameras", "minimum visible depth from the ring (m)", false, true, {}};
+                "number of cameras",
+                "minimum visible depth from the ring (m)",
+                false,
+                true,
+                {}};
   for (const double hfov : hfovs_deg) {
     PlotSeries s{fmt::format("hfov {:g} deg", hfov), {}, {}};
     for (int n = 3; n <= 40; ++n) {
@@ -286,14 +325,21 @@ void add_schroers_commands(CLI::App& app, CLI::App& analyze) {
     auto o = std::make_shared<ParallaxOptions>();
     CLI::App* c = analyze.add_subcommand(
         "parallax",
-        "Horizontal stereo parallax vs depth (Schroers et al. Fig. 5) for a point on the ring plane "
+        "Horizontal stereo parallax vs depth (Schroers et al. Fig. 5) for a point on the ring "
+        "plane "
         "at a horizontal distance from the rig centre, in panorama pixels and % of its height.");
     c->add_option("--rig", o->rig_path, "Rig file; the built-in sim16 rig when omitted");
     c->add_option("--ipd-mm", o->ipd_mm, "Interpupillary distance (the viewing circle's diameter)")
-        ->check(CLI::PositiveNumber)->capture_default_str();
-    c->add_option("--depth-m", o->depths_m, "Depths, comma-separated, in metres")->delimiter(',')->capture_default_str();
-    c->add_option("--plot", o->plot_path, "Also plot parallax vs depth for several ipds to FILE.svg or FILE.png");
-    c->add_option("--plot-ipd-mm", o->plot_ipds_mm, "The ipds of the plot, comma-separated")->delimiter(',')->capture_default_str();
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    c->add_option("--depth-m", o->depths_m, "Depths, comma-separated, in metres")
+        ->delimiter(',')
+        ->capture_default_str();
+    c->add_option("--plot", o->plot_path,
+                  "Also plot parallax vs depth for several ipds to FILE.svg or FILE.png");
+    c->add_option("--plot-ipd-mm", o->plot_ipds_mm, "The ipds of the plot, comma-separated")
+        ->delimiter(',')
+        ->capture_default_str();
     c->add_flag("--json", o->json_out, "Print one JSON object (shared/spec/interfaces.md)");
     c->callback([o] { run_parallax(*o); });
   }
@@ -302,24 +348,39 @@ void add_schroers_commands(CLI::App& app, CLI::App& analyze) {
     CLI::App* c = analyze.add_subcommand(
         "interp-error",
         "Error of interpolating views in phi space (Schroers et al. Sec. 5.4, Fig. 7): the worst "
-        "distance in source pixels between the linear phi-space path and the true path of a point at "
+        "distance in source pixels between the linear phi-space path and the true path of a point "
+        "at "
         "a depth and elevation, over every position two adjacent cameras both see. The ring comes "
         "from --rig (default: built-in sim16); --cameras, --hfov-deg, --radius-m and --size-px "
         "override it, and lists give one series each (e.g. --hfov-deg 60,80,100 for Fig. 7a).");
     c->add_option("--rig", o->rig_path, "Rig file; the built-in sim16 rig when omitted");
-    c->add_option("--cameras", o->cameras, "Numbers of evenly spaced cameras, comma-separated")->delimiter(',')->check(CLI::Range(2, 10000));
-    c->add_option("--hfov-deg", o->hfovs_deg, "Horizontal fields of view, comma-separated")->delimiter(',');
-    c->add_option("--radius-m", o->radius_m, "Ring radius in metres")->check(CLI::NonNegativeNumber);
-    c->add_option("--size-px", o->size_px, "Square source image size, e.g. 2000 as in the paper")->check(CLI::Range(2, 100000));
-    c->add_option("--elevation-deg", o->elevations_deg, "Elevations above/below the ring plane, comma-separated")
-        ->delimiter(',')->check(CLI::Range(-89.9, 89.9))->capture_default_str();
-    c->add_option("--depth-m", o->depths_m, "Distances from the rig centre, comma-separated, in metres")
-        ->delimiter(',')->check(CLI::PositiveNumber)->capture_default_str();
-    c->add_option("--plot", o->plot_path, "Also plot error vs depth for every series to FILE.svg or FILE.png");
-    c->add_option("--plot-measure", o->plot_measure,
-                  "What the plot shows: the worst error over every position both cameras see, or the "
-                  "error of a point midway between them (the trend of the paper's Fig. 7a)")
-        ->check(CLI::IsMember({"worst", "midway"}))->capture_default_str();
+    c->add_option("--cameras", o->cameras, "Numbers of evenly spaced cameras, comma-separated")
+        ->delimiter(',')
+        ->check(CLI::Range(2, 10000));
+    c->add_option("--hfov-deg", o->hfovs_deg, "Horizontal fields of view, comma-separated")
+        ->delimiter(',');
+    c->add_option("--radius-m", o->radius_m, "Ring radius in metres")
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--size-px", o->size_px, "Square source image size, e.g. 2000 as in the paper")
+        ->check(CLI::Range(2, 100000));
+    c->add_option("--elevation-deg", o->elevations_deg,
+                  "Elevations above/below the ring plane, comma-separated")
+        ->delimiter(',')
+        ->check(CLI::Range(-89.9, 89.9))
+        ->capture_default_str();
+    c->add_option("--depth-m", o->depths_m,
+                  "Distances from the rig centre, comma-separated, in metres")
+        ->delimiter(',')
+        ->check(CLI::PositiveNumber)
+        ->capture_default_str();
+    c->add_option("--plot", o->plot_path,
+                  "Also plot error vs depth for every series to FILE.svg or FILE.png");
+    c->add_option(
+         "--plot-measure", o->plot_measure,
+         "What the plot shows: the worst error over every position both cameras see, or the "
+         "error of a point midway between them (the trend of the paper's Fig. 7a)")
+        ->check(CLI::IsMember({"worst", "midway"}))
+        ->capture_default_str();
     c->add_flag("--json", o->json_out, "Print one JSON object");
     c->callback([o] { run_interp_error(*o); });
   }
@@ -329,10 +390,15 @@ void add_schroers_commands(CLI::App& app, CLI::App& analyze) {
         "project",
         "Where a world point lands in the panorama slice of eye angle omega (Schroers et al. "
         "Eq. 13-16): fractional column and row, or why no ring camera's column sees it (inside the "
-        "viewing circle, inside the ring). World frame: shared/spec/geometry.md (Y down, ring in Y = 0).");
+        "viewing circle, inside the ring). World frame: shared/spec/geometry.md (Y down, ring in Y "
+        "= 0).");
     c->add_option("--rig", o->rig_path, "Rig file; the built-in sim16 rig when omitted");
-    c->add_option("--omega-deg", o->omega_deg, "Column angle of the slice; +omega is the left eye")->required();
-    c->add_option("--point", o->point, "World point X,Y,Z in metres")->delimiter(',')->expected(3)->required();
+    c->add_option("--omega-deg", o->omega_deg, "Column angle of the slice; +omega is the left eye")
+        ->required();
+    c->add_option("--point", o->point, "World point X,Y,Z in metres")
+        ->delimiter(',')
+        ->expected(3)
+        ->required();
     c->add_flag("--json", o->json_out, "Print one JSON object (shared/spec/interfaces.md)");
     c->callback([o] { run_project(*o); });
   }

@@ -24,8 +24,8 @@ struct Rgb {
   int r, g, b;
 };
 // A palette that stays distinct for colour-blind readers (Okabe and Ito).
-constexpr Rgb kPalette[] = {{0, 114, 178},  {213, 94, 0},   {0, 158, 115}, {204, 121, 167},
-                            {230, 159, 0},  {86, 180, 233}, {0, 0, 0},     {240, 228, 66}};
+constexpr Rgb kPalette[] = {{0, 114, 178}, {213, 94, 0},   {0, 158, 115}, {204, 121, 167},
+                            {230, 159, 0}, {86, 180, 233}, {0, 0, 0},     {240, 228, 66}};
 constexpr Rgb kGrid{220, 220, 220}, kAxis{60, 60, 60};
 
 enum class Anchor { start, middle, end };
@@ -35,7 +35,8 @@ class Canvas {
  public:
   virtual ~Canvas() = default;
   virtual void line(double x1, double y1, double x2, double y2, Rgb c, double width) = 0;
-  virtual void polyline(const std::vector<std::pair<double, double>>& points, Rgb c, double width) = 0;
+  virtual void polyline(const std::vector<std::pair<double, double>>& points, Rgb c,
+                        double width) = 0;
   virtual void text(double x, double y, const std::string& s, double size, Anchor anchor,
                     bool vertical = false) = 0;
 };
@@ -44,11 +45,20 @@ std::string escape_xml(const std::string& s) {
   std::string out;
   for (char ch : s) {
     switch (ch) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += ch;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += ch;
     }
   }
   return out;
@@ -58,7 +68,8 @@ class SvgCanvas final : public Canvas {
  public:
   SvgCanvas() {
     svg_ << fmt::format(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {} {}\" "
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" viewBox=\"0 0 {} "
+        "{}\" "
         "font-family=\"DejaVu Sans, Arial, sans-serif\">\n<rect width=\"100%\" height=\"100%\" "
         "fill=\"white\"/>\n",
         kWidth, kHeight, kWidth, kHeight);
@@ -69,18 +80,20 @@ class SvgCanvas final : public Canvas {
         "stroke-width=\"{}\"/>\n",
         x1, y1, x2, y2, c.r, c.g, c.b, width);
   }
-  void polyline(const std::vector<std::pair<double, double>>& points, Rgb c, double width) override {
+  void polyline(const std::vector<std::pair<double, double>>& points, Rgb c,
+                double width) override {
     svg_ << "<polyline fill=\"none\" stroke-linejoin=\"round\" points=\"";
     for (const auto& [x, y] : points) svg_ << fmt::format("{:.2f},{:.2f} ", x, y);
-    svg_ << fmt::format("\" stroke=\"rgb({},{},{})\" stroke-width=\"{}\"/>\n", c.r, c.g, c.b, width);
+    svg_ << fmt::format("\" stroke=\"rgb({},{},{})\" stroke-width=\"{}\"/>\n", c.r, c.g, c.b,
+                        width);
   }
   void text(double x, double y, const std::string& s, double size, Anchor anchor,
             bool vertical) override {
     const char* a = anchor == Anchor::start ? "start" : anchor == Anchor::middle ? "middle" : "end";
-    svg_ << fmt::format("<text x=\"{:.2f}\" y=\"{:.2f}\" font-size=\"{}\" text-anchor=\"{}\"{}>{}</text>\n",
-                        x, y, size, a,
-                        vertical ? fmt::format(" transform=\"rotate(-90 {:.2f} {:.2f})\"", x, y) : "",
-                        escape_xml(s));
+    svg_ << fmt::format(
+        "<text x=\"{:.2f}\" y=\"{:.2f}\" font-size=\"{}\" text-anchor=\"{}\"{}>{}</text>\n", x, y,
+        size, a, vertical ? fmt::format(" transform=\"rotate(-90 {:.2f} {:.2f})\"", x, y) : "",
+        escape_xml(s));
   }
   std::string finish() { return svg_.str() + "</svg>\n"; }
 
@@ -95,7 +108,8 @@ class PngCanvas final : public Canvas {
     cv::line(image_, p(x1, y1), p(x2, y2), bgr(c), std::max(1, int(std::lround(width * kScale))),
              cv::LINE_AA);
   }
-  void polyline(const std::vector<std::pair<double, double>>& points, Rgb c, double width) override {
+  void polyline(const std::vector<std::pair<double, double>>& points, Rgb c,
+                double width) override {
     std::vector<cv::Point> pts;
     for (const auto& [x, y] : points) pts.push_back(p(x, y));
     cv::polylines(image_, pts, false, bgr(c), std::max(1, int(std::lround(width * kScale))),
@@ -106,15 +120,19 @@ class PngCanvas final : public Canvas {
     const double scale = size * kScale / 30.0;
     const int thickness = std::max(1, int(std::lround(scale * 1.6)));
     int baseline = 0;
-    const cv::Size extent = cv::getTextSize(s, cv::FONT_HERSHEY_SIMPLEX, scale, thickness, &baseline);
-    const double shift = anchor == Anchor::start ? 0 : anchor == Anchor::middle ? extent.width / 2.0 : extent.width;
+    const cv::Size extent =
+        cv::getTextSize(s, cv::FONT_HERSHEY_SIMPLEX, scale, thickness, &baseline);
+    const double shift = anchor == Anchor::start    ? 0
+                         : anchor == Anchor::middle ? extent.width / 2.0
+                                                    : extent.width;
     if (!vertical) {
-      cv::putText(image_, s, cv::Point(int(x * kScale - shift), int(y * kScale)), cv::FONT_HERSHEY_SIMPLEX,
-                  scale, cv::Scalar(40, 40, 40), thickness, cv::LINE_AA);
+      cv::putText(image_, s, cv::Point(int(x * kScale - shift), int(y * kScale)),
+                  cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(40, 40, 40), thickness, cv::LINE_AA);
       return;
     }
     // Vertical text: draw it level on its own image, rotate, and paste it (white is transparent).
-    cv::Mat level(extent.height + baseline + 4, extent.width + 4, CV_8UC3, cv::Scalar(255, 255, 255));
+    cv::Mat level(extent.height + baseline + 4, extent.width + 4, CV_8UC3,
+                  cv::Scalar(255, 255, 255));
     cv::putText(level, s, cv::Point(2, extent.height + 2), cv::FONT_HERSHEY_SIMPLEX, scale,
                 cv::Scalar(40, 40, 40), thickness, cv::LINE_AA);
     cv::Mat turned;
@@ -132,7 +150,9 @@ class PngCanvas final : public Canvas {
 
  private:
   static constexpr int kScale = 2;  // drawn at twice the size and shrunk, for smooth lines
-  static cv::Point p(double x, double y) { return {int(std::lround(x * kScale)), int(std::lround(y * kScale))}; }
+  static cv::Point p(double x, double y) {
+    return {int(std::lround(x * kScale)), int(std::lround(y * kScale))};
+  }
   static cv::Scalar bgr(Rgb c) { return {double(c.b), double(c.g), double(c.r)}; }
   cv::Mat image_;
 };
@@ -144,7 +164,8 @@ struct Axis {
   std::vector<double> ticks;
 
   [[nodiscard]] double t(double v) const {  // 0..1 along the axis
-    return log ? (std::log10(v) - std::log10(lo)) / (std::log10(hi) - std::log10(lo)) : (v - lo) / (hi - lo);
+    return log ? (std::log10(v) - std::log10(lo)) / (std::log10(hi) - std::log10(lo))
+               : (v - lo) / (hi - lo);
   }
 };
 
@@ -176,7 +197,8 @@ Axis make_axis(std::vector<double> values, bool log) {
     const double step = nice_step(hi - lo, 6);
     lo = std::floor(lo / step) * step;
     hi = std::ceil(hi / step) * step;
-    for (double v = lo; v <= hi + step * 1e-9; v += step) a.ticks.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+    for (double v = lo; v <= hi + step * 1e-9; v += step)
+      a.ticks.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
   }
   a.lo = lo;
   a.hi = hi;
@@ -227,8 +249,9 @@ void draw(const PlotSpec& spec, Canvas& c) {
     };
     for (std::size_t j = 0; j < std::min(s.x.size(), s.y.size()); ++j) {
       const double x = s.x[j], y = s.y[j];
-      const bool ok = std::isfinite(x) && std::isfinite(y) && (!spec.log_x || x > 0) && (!spec.log_y || y > 0) &&
-                      x >= ax.lo && x <= ax.hi && y >= ay.lo && y <= ay.hi;
+      const bool ok = std::isfinite(x) && std::isfinite(y) && (!spec.log_x || x > 0) &&
+                      (!spec.log_y || y > 0) && x >= ax.lo && x <= ax.hi && y >= ay.lo &&
+                      y <= ay.hi;
       if (ok) {
         run.emplace_back(px(x), py(y));
       } else {
@@ -248,7 +271,8 @@ void write_plot(const PlotSpec& spec, const std::string& path) {
   namespace fs = std::filesystem;
   const std::string ext = fs::path(path).extension().string();
   if (ext != ".svg" && ext != ".png")
-    throw BadInput(fmt::format("{}: --plot: unknown format '{}'; use a .svg or .png file name", path, ext));
+    throw BadInput(
+        fmt::format("{}: --plot: unknown format '{}'; use a .svg or .png file name", path, ext));
   const fs::path target(path);
   const fs::path temp = target.parent_path() / ("." + target.filename().string() + ".partial");
   bool written = false;
@@ -274,7 +298,8 @@ void write_plot(const PlotSpec& spec, const std::string& path) {
   if (!written || ec) {
     fs::remove(temp, ec);
     fs::remove(temp.string() + ".png", ec);
-    throw BadInput(fmt::format("{}: cannot write the plot (is the directory there and writable?)", path));
+    throw BadInput(
+        fmt::format("{}: cannot write the plot (is the directory there and writable?)", path));
   }
 }
 

@@ -32,9 +32,10 @@ void print_summary(const LoadedRig& loaded) {
   fmt::print("{}: OK\n", loaded.label);
   fmt::print("  rig        {}, {} cameras on a {:.3f} m ring\n", rig.name, rig.cameras.size(),
              rig.radius_m);
-  fmt::print("  ideal      {} x {}, fx {:.2f}, fy {:.2f}, cx {:.2f}, cy {:.2f} (hfov {:.1f} deg){}\n",
-             k.width, k.height, k.fx, k.fy, k.cx, k.cy, rad_to_deg(horizontal_fov(k)),
-             rig.ideal_given ? "" : ", the mean of the cameras'");
+  fmt::print(
+      "  ideal      {} x {}, fx {:.2f}, fy {:.2f}, cx {:.2f}, cy {:.2f} (hfov {:.1f} deg){}\n",
+      k.width, k.height, k.fx, k.fy, k.cx, k.cy, rad_to_deg(horizontal_fov(k)),
+      rig.ideal_given ? "" : ", the mean of the cameras'");
   fmt::print("  cameras    {} .. {}, ring angles {:.1f} .. {:.1f} deg, widest gap {:.2f} deg\n",
              rig.cameras.front().id, rig.cameras.back().id, rig.cameras.front().alpha_deg,
              rig.cameras.back().alpha_deg, rad_to_deg(widest_ring_gap_rad(rig)));
@@ -46,7 +47,8 @@ void print_summary(const LoadedRig& loaded) {
 }  // namespace
 
 void add_rig_commands(CLI::App& app) {
-  CLI::App* rig = app.add_subcommand("rig", "Check or print a rig file (shared/spec/interfaces.md)");
+  CLI::App* rig =
+      app.add_subcommand("rig", "Check or print a rig file (shared/spec/interfaces.md)");
   rig->require_subcommand(1);
 
   auto check_path = std::make_shared<std::string>();
@@ -64,7 +66,8 @@ void add_rig_commands(CLI::App& app) {
       "Print a rig as a normalised rig file: the built-in default without RIG, so it can be copied "
       "and edited.");
   show->add_option("RIG", *show_path, "The rig file; the built-in sim16 rig when omitted");
-  show->callback([show_path] { std::cout << config::rig_to_yaml(load_rig_or_default(*show_path).rig); });
+  show->callback(
+      [show_path] { std::cout << config::rig_to_yaml(load_rig_or_default(*show_path).rig); });
 }
 
 }  // namespace omnicap::cli

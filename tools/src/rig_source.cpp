@@ -32,7 +32,8 @@ double widest_ring_gap_rad(const config::Rig& rig) {
 
 double narrowest_hfov_rad(const config::Rig& rig) {
   double narrowest = std::numeric_limits<double>::infinity();
-  for (const auto& cam : rig.cameras) narrowest = std::min(narrowest, horizontal_fov(cam.intrinsics));
+  for (const auto& cam : rig.cameras)
+    narrowest = std::min(narrowest, horizontal_fov(cam.intrinsics));
   return narrowest;
 }
 

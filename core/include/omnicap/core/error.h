@@ -16,7 +16,9 @@ struct Error {
   std::string reason;
 
   /// "where: reason", or just the reason when there is no location.
-  [[nodiscard]] std::string message() const { return where.empty() ? reason : where + ": " + reason; }
+  [[nodiscard]] std::string message() const {
+    return where.empty() ? reason : where + ": " + reason;
+  }
 };
 
 template <typename T>

@@ -87,10 +87,10 @@ struct InterpolationErrorQuery {
 };
 
 struct InterpolationError {
-  double max_px = 0;            // worst over alpha and over every azimuth both cameras see
-  double at_bisector_px = 0;    // worst over alpha for the point midway between the cameras
-  double worst_azimuth_rad = 0; // the point's azimuth of max_px (camera i looks along 0)
-  int azimuths_seen = 0;        // how many sampled azimuths both cameras saw
+  double max_px = 0;             // worst over alpha and over every azimuth both cameras see
+  double at_bisector_px = 0;     // worst over alpha for the point midway between the cameras
+  double worst_azimuth_rad = 0;  // the point's azimuth of max_px (camera i looks along 0)
+  int azimuths_seen = 0;         // how many sampled azimuths both cameras saw
 };
 
 /// Fails, with the reason, when no sampled position at that depth and elevation is seen by both

@@ -16,8 +16,12 @@ namespace omnicap {
 inline constexpr double kPi = 3.14159265358979323846;
 inline constexpr double kTwoPi = 2.0 * kPi;
 
-[[nodiscard]] constexpr double deg_to_rad(double deg) { return deg * (kPi / 180.0); }
-[[nodiscard]] constexpr double rad_to_deg(double rad) { return rad * (180.0 / kPi); }
+[[nodiscard]] constexpr double deg_to_rad(double deg) {
+  return deg * (kPi / 180.0);
+}
+[[nodiscard]] constexpr double rad_to_deg(double rad) {
+  return rad * (180.0 / kPi);
+}
 
 /// Wraps an angle into [0, 2 pi). Exactly 2 pi (which fmod can produce after rounding) maps to 0.
 [[nodiscard]] double wrap_two_pi(double angle_rad);
@@ -116,7 +120,8 @@ struct SliceSize {
 /// alpha = theta_c - omega, wrapped into [0, 2 pi).
 [[nodiscard]] double slice_ring_angle(double column, int slice_width, double omega_rad);
 
-/// The source image row that slice row k reads at column angle omega: v = cy + (k - cy) / cos(omega).
+/// The source image row that slice row k reads at column angle omega: v = cy + (k - cy) /
+/// cos(omega).
 [[nodiscard]] double slice_source_row(const Intrinsics& ideal, double row, double omega_rad);
 
 /// The slice row of source row v at column angle omega: k = cy + (v - cy) cos(omega).
@@ -129,7 +134,8 @@ struct SliceSize {
 /// ipd > 2 r (the ring is too small for that viewing circle).
 [[nodiscard]] Result<double> eye_angle(double ipd_m, double radius_m);
 
-/// Source columns of the two eyes for eye angle w: left u = cx + fx tan(w), right u = cx - fx tan(w).
+/// Source columns of the two eyes for eye angle w: left u = cx + fx tan(w), right u = cx - fx
+/// tan(w).
 struct EyeColumns {
   double left = 0;
   double right = 0;
