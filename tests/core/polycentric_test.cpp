@@ -15,21 +15,17 @@
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 
+#include "support/long_geometry.h"
 #include "support/random.h"
 
 namespace omnicap {
 namespace {
 
-using LD = long double;
-using V3 = Eigen::Matrix<LD, 3, 1>;
-using M3 = Eigen::Matrix<LD, 3, 3>;
-constexpr LD kPiL = 3.141592653589793238462643383279502884L;
-
-// v turned by angle about +Y (right-handed: Z turns towards X).
-V3 turn_about_y(LD angle, const V3& v) {
-  const LD c = std::cos(angle), s = std::sin(angle);
-  return {c * v.x() + s * v.z(), v.y(), -s * v.x() + c * v.z()};
-}
+using test::kPiL;
+using test::LD;
+using test::M3;
+using test::turn_about_y;
+using test::V3;
 
 struct LineRay {
   V3 origin;

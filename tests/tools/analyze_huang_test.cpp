@@ -19,51 +19,24 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
-#include "support/process.h"
+#include "support/cli.h"
+#include "support/long_geometry.h"
 
 namespace omnicap {
 namespace {
 
+using test::json_of;
+using test::omnicap;
+using test::TempDir;
+
 using ::testing::HasSubstr;
 using ::testing::Not;
 namespace fs = std::filesystem;
-using LD = long double;
-using V3 = Eigen::Matrix<LD, 3, 1>;
-using M3 = Eigen::Matrix<LD, 3, 3>;
-constexpr LD kPiL = 3.141592653589793238462643383279502884L;
-
-test::ProcessResult omnicap(const std::vector<std::string>& args) {
-  return test::run_process(OMNICAP_CLI_PATH, args);
-}
-
-nlohmann::json json_of(const std::vector<std::string>& args) {
-  const auto r = omnicap(args);
-  EXPECT_EQ(r.exit_code, 0) << r.err;
-  return nlohmann::json::parse(r.out);
-}
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "omnicap-huang-XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string write(const std::string& name, const std::string& text) const {
-    std::ofstream(path_ / name) << text;
-    return (path_ / name).string();
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-// v turned by angle about +Y (Z towards X).
-V3 turn_about_y(LD angle, const V3& v) {
-  const LD c = std::cos(angle), s = std::sin(angle);
-  return {c * v.x() + s * v.z(), v.y(), -s * v.x() + c * v.z()};
-}
+using test::kPiL;
+using test::LD;
+using test::M3;
+using test::turn_about_y;
+using test::V3;
 
 struct LineRay {
   V3 origin;

@@ -10,23 +10,16 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "support/process.h"
+#include "support/cli.h"
 
 namespace omnicap {
 namespace {
 
+using test::json_of;
+using test::omnicap;
+
 using ::testing::HasSubstr;
 namespace fs = std::filesystem;
-
-test::ProcessResult omnicap(const std::vector<std::string>& args) {
-  return test::run_process(OMNICAP_CLI_PATH, args);
-}
-
-nlohmann::json json_of(const std::vector<std::string>& args) {
-  const auto r = omnicap(args);
-  EXPECT_EQ(r.exit_code, 0) << r.err;
-  return nlohmann::json::parse(r.out);
-}
 
 const double kFx = 512 / std::tan(40 * M_PI / 180);  // sim16: 80 degrees over 1024 px
 

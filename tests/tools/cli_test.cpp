@@ -10,37 +10,19 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "support/process.h"
+#include "support/cli.h"
 
 namespace omnicap {
 namespace {
+
+using test::omnicap;
+using test::TempDir;
 
 using ::testing::HasSubstr;
 using ::testing::Not;
 namespace fs = std::filesystem;
 
-test::ProcessResult omnicap(const std::vector<std::string>& args) {
-  return test::run_process(OMNICAP_CLI_PATH, args);
-}
-
 const std::string kSim16Path = std::string(OMNICAP_SOURCE_DIR) + "/config/rigs/sim16.yaml";
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "omnicap-cli-XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  fs::path write(const std::string& name, const std::string& text) const {
-    std::ofstream(path_ / name) << text;
-    return path_ / name;
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
 
 TEST(Cli, VersionAndHelp) {
   const auto version = omnicap({"--version"});

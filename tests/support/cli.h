@@ -1,0 +1,53 @@
+#pragma once
+// Running the real omnicap binary in tests, and a scratch directory for the files it reads and
+// writes.
+
+#include <stdlib.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "support/process.h"
+
+namespace omnicap::test {
+
+/// Runs build/tools/omnicap (OMNICAP_CLI_PATH) with args.
+inline ProcessResult omnicap(const std::vector<std::string>& args) {
+  return run_process(OMNICAP_CLI_PATH, args);
+}
+
+/// Runs omnicap, expects exit 0, and parses its stdout as one JSON object.
+inline nlohmann::json json_of(const std::vector<std::string>& args) {
+  const auto r = omnicap(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return nlohmann::json::parse(r.out);
+}
+
+/// A fresh directory under the system temp directory, removed with everything in it.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "omnicap-test") {
+    std::string pattern = (std::filesystem::temp_directory_path() / (prefix + "-XXXXXX")).string();
+    path_ = ::mkdtemp(pattern.data());
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  /// Writes text to name inside the directory and returns its path.
+  std::filesystem::path write(const std::string& name, const std::string& text) const {
+    std::ofstream(path_ / name) << text;
+    return path_ / name;
+  }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+}  // namespace omnicap::test
