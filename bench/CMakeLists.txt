@@ -8,3 +8,7 @@ foreach(source ${bench_sources})
   target_link_libraries(bench_${name} PRIVATE omnicap::core benchmark::benchmark benchmark::benchmark_main)
   omnicap_settings(bench_${name})
 endforeach()
+target_link_libraries(bench_frame_ring PRIVATE omnicap::pipeline)
+# The sim renderer's benchmark renders the example scenes with the drivers layer.
+target_link_libraries(bench_sim_render PRIVATE omnicap::drivers)
+target_compile_definitions(bench_sim_render PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -28,6 +28,8 @@ add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
+omnicap_test_area(drivers DEPS omnicap::drivers)
+omnicap_test_area(pipeline DEPS omnicap::pipeline)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

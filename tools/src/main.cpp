@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
 
   add_rig_commands(app);
   add_analyze_commands(app);
+  add_sim_commands(app);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,195 @@
+// No heap allocation per frame in steady state: this file replaces the global operator new of
+// the test_pipeline binary with one that counts every allocation, runs the ring on its threads
+// (producers, synchronizer, a lossless and a latest-only consumer) past a warm-up, and then
+// requires that thousands more frames cause no allocation at all, on any thread.
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <cstdlib>
+#include <new>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "omnicap/pipeline/frame_ring.h"
+#include "pipeline/ring_support.h"
+
+// Our operator delete frees what our operator new malloc'ed; g++ sees only the new-expression and
+// free() meeting once it inlines them.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
+namespace {
+
+std::atomic<std::uint64_t> g_allocations{0};
+
+void* counted_alloc(std::size_t size, std::size_t alignment = 0) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (size == 0) size = 1;
+  void* p = nullptr;
+  if (alignment <= alignof(std::max_align_t)) {
+    p = std::malloc(size);
+  } else if (posix_memalign(&p, alignment, size) != 0) {
+    p = nullptr;
+  }
+  return p;
+}
+
+}  // namespace
+
+// The replaceable allocation functions ([new.delete]); the deletes just free.
+void* operator new(std::size_t size) {
+  if (void* p = counted_alloc(size)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) {
+  if (void* p = counted_alloc(size)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
+  return counted_alloc(size);
+}
+void* operator new[](std::size_t size, const std::nothrow_t&) noexcept {
+  return counted_alloc(size);
+}
+void* operator new(std::size_t size, std::align_val_t a) {
+  if (void* p = counted_alloc(size, static_cast<std::size_t>(a))) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size, std::align_val_t a) {
+  if (void* p = counted_alloc(size, static_cast<std::size_t>(a))) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t size, std::align_val_t a, const std::nothrow_t&) noexcept {
+  return counted_alloc(size, static_cast<std::size_t>(a));
+}
+void* operator new[](std::size_t size, std::align_val_t a, const std::nothrow_t&) noexcept {
+  return counted_alloc(size, static_cast<std::size_t>(a));
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+
+namespace omnicap::pipeline {
+namespace {
+
+TEST(Allocation, TheCounterSeesAllocations) {
+  const std::uint64_t before = g_allocations.load();
+  auto* v = new std::vector<int>(100);
+  delete v;
+  EXPECT_GE(g_allocations.load() - before, 1u);
+}
+
+TEST(Allocation, NonePerFrameInSteadyState) {
+  constexpr std::size_t kCameras = 8;
+  constexpr std::uint64_t kWarmup = 300;
+  constexpr std::uint64_t kMeasured = 2000;  // 16000 frames
+  FrameRingConfig config;
+  for (std::size_t i = 0; i < kCameras; ++i) {
+    config.cameras.push_back({"cam" + std::to_string(i), 16, 4096, FrameIdSpace::gige_vision()});
+  }
+  config.clock = ClockDomain::shared;
+  config.deadline_ns = 20'000'000'000;
+  config.lossless = {LosslessOptions{"recorder", 8, 32}};
+  config.latest = {LatestOptions{"preview", true}};
+  auto made = FrameRing::create(config);
+  ASSERT_TRUE(made.has_value());
+  FrameRing& ring = **made;
+  ASSERT_TRUE(ring.start().has_value());
+
+  std::atomic<std::uint64_t> consumed{0};
+  std::atomic<bool> done{false};
+  std::thread recorder([&] {
+    std::uint64_t expected = 0;
+    bool ok = true;
+    for (;;) {
+      std::optional<LosslessConsumer::Delivery> d =
+          ring.lossless(0).pop_wait(std::chrono::milliseconds(20));
+      if (!d) {
+        if (ring.lossless(0).closed()) break;
+        continue;
+      }
+      ok = ok && d->set->sequence() == expected && d->set->complete();
+      ++expected;
+      d.reset();
+      consumed.store(expected, std::memory_order_release);
+    }
+    if (!ok) consumed.store(0);
+  });
+  std::thread preview([&] {
+    while (!done.load(std::memory_order_acquire)) {
+      std::optional<SetRef> s = ring.latest(0).take();
+      s.reset();
+      std::this_thread::sleep_for(std::chrono::microseconds(300));
+    }
+  });
+  std::vector<std::thread> producers;
+  for (std::size_t c = 0; c < kCameras; ++c) {
+    producers.emplace_back([&ring, c] {
+      std::uint64_t id = 65400;  // across the wrap
+      for (std::uint64_t t = 0; t < kWarmup + kMeasured; ++t) {
+        while (!testing::emit(ring, c, id, t, static_cast<std::int64_t>(t) * 1000,
+                              FrameRing::now_ns(), t, false)) {
+          std::this_thread::yield();
+        }
+        id = id == 65535 ? 1 : id + 1;
+      }
+    });
+  }
+  auto wait_for = [&](std::uint64_t n) {
+    while (consumed.load(std::memory_order_acquire) < n) {
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+  };
+  wait_for(kWarmup);
+  const std::uint64_t before = g_allocations.load();
+  wait_for(kWarmup + kMeasured - 50);
+  const std::uint64_t after = g_allocations.load();
+  for (auto& p : producers) p.join();
+  ring.stop();
+  done = true;
+  recorder.join();
+  preview.join();
+
+  EXPECT_EQ(after - before, 0u) << "allocations while about " << (kMeasured - 50) * kCameras
+                                << " frames went through the ring";
+  EXPECT_EQ(consumed.load(), kWarmup + kMeasured) << "every set, in order, complete";
+  EXPECT_EQ(ring.stats().sets_complete, kWarmup + kMeasured);
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline
