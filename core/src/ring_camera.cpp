@@ -101,7 +101,17 @@ Result<Eigen::Vector2d> undistort_normalized(const Distortion& d,
   if (!(residual <= kTolerance * (1 + distorted.norm())))
     return fail(
         "", fmt::format("distortion model cannot be inverted here (residual {:.3g})", residual));
-  // A solution where the map folds over (det <= 0) is not on the lens' valid branch.
+  // The lens' valid branch is the one connected to the centre: the radial map r -> r radial(r^2)
+  // must rise all the way out to the solution. Past its fold the Jacobian can turn positive
+  // again (where radial(r^2) < 0, on the mirrored branch), so its sign at the solution is not
+  // enough; sample the radial derivative 1 + 3 k1 r^2 + 5 k2 r^4 + 7 k3 r^6 along [0, r].
+  const double r2_solution = p.squaredNorm();
+  constexpr int kSamples = 32;
+  for (int i = 1; i <= kSamples; ++i) {
+    const double r2 = r2_solution * i / kSamples;
+    if (!(1 + r2 * (3 * d.k1 + r2 * (5 * d.k2 + r2 * 7 * d.k3)) > 0))
+      return fail("", "distortion model folds over before this point (outside its valid radius)");
+  }
   if (!(e.jacobian.determinant() > 0))
     return fail("", "distortion model folds over at this point (outside its valid radius)");
   return p;

@@ -224,6 +224,31 @@ TEST(Projection, StrongDistortionOutsideItsValidRadiusIsRefused) {
   EXPECT_FALSE(undistort_normalized(barrel, {std::nan(""), 0}).has_value());
 }
 
+TEST(Projection, MirroredBranchOfTheLensIsRefused) {
+  // k1 = -0.3: r (1 - 0.3 r^2) folds at r = 1.054 and is negative beyond 1.826, where the
+  // Jacobian's determinant is positive again. A distorted point like (-1.2, -1) has a root
+  // there (r ~ 2.1, pointing away from the pixel); it is not a ray of the lens.
+  const Distortion barrel{-0.3, 0, 0, 0, 0};
+  for (const Eigen::Vector2d& distorted :
+       {Eigen::Vector2d(-1.2, -1.0), Eigen::Vector2d(0.9, 0.9), Eigen::Vector2d(-1.19, 1.19)}) {
+    const auto r = undistort_normalized(barrel, distorted);
+    if (r) {
+      // If anything comes back it must be on the valid branch: same direction, inside the fold.
+      EXPECT_GT(r->dot(distorted), 0);
+      EXPECT_LT(r->norm(), 1.0541);
+    }
+  }
+  // Every answer it gives for a dense grid of pixels is on the rising branch.
+  for (double x = -1.5; x <= 1.5; x += 0.01) {
+    for (double y = -1.5; y <= 1.5; y += 0.05) {
+      const auto r = undistort_normalized(barrel, {x, y});
+      if (!r) continue;
+      ASSERT_LT(r->squaredNorm(), 1.0 / 0.9 + 1e-9) << x << " " << y;
+      ASSERT_GE(r->dot(Eigen::Vector2d(x, y)), 0) << x << " " << y;
+    }
+  }
+}
+
 TEST(PhiSpace, RaysThroughAColumnHaveAzimuthAlphaPlusOmega) {
   test::Random rnd(17);
   // Ring angles near the seam on purpose: alpha + omega wraps past 0 and 2 pi.

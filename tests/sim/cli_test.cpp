@@ -1,8 +1,6 @@
 // `omnicap sim render` and `omnicap sim perturb` run as real processes: the files they write, what
 // they refuse, and a marker that lands in the written truth where `omnicap project` says.
 
-#include <stdlib.h>
-
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -21,7 +19,7 @@
 #include "omnicap/config/rig.h"
 #include "omnicap/core/ring_camera.h"
 #include "sim_test_support.h"
-#include "support/process.h"
+#include "support/cli.h"
 
 namespace omnicap {
 namespace {
@@ -30,30 +28,10 @@ using ::testing::HasSubstr;
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-test::ProcessResult omnicap(const std::vector<std::string>& args) {
-  return test::run_process(OMNICAP_CLI_PATH, args);
-}
+using test::omnicap;
+using test::TempDir;
 
 const std::string kIndoor = std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/indoor.yaml";
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "omnicap-sim-XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  ~TempDir() { fs::remove_all(path_); }
-  fs::path write(const std::string& name, const std::string& text) const {
-    std::ofstream(path_ / name) << text;
-    return path_ / name;
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
 
 /// A 4-camera 64 x 64 rig saved in dir.
 fs::path small_rig_file(const TempDir& dir) {
@@ -70,7 +48,7 @@ std::vector<std::string> file_names(const fs::path& dir) {
 }
 
 TEST(SimCli, RenderWritesEveryCameraAndTheTruth) {
-  TempDir dir;
+  TempDir dir("omnicap-sim");
   const fs::path rig = small_rig_file(dir);
   const fs::path out = dir.path() / "out";
   const auto r = omnicap({"sim", "render", "--rig", rig.string(), "--scene", kIndoor, "--out",
@@ -120,7 +98,7 @@ std::optional<Eigen::Vector2d> centroid_near(const cv::Mat& bgr, const Eigen::Ve
 }
 
 TEST(SimCli, MarkerLandsInTheWrittenTruthWhereOmnicapProjectSays) {
-  TempDir dir;
+  TempDir dir("omnicap-sim");
   const fs::path rig_path = small_rig_file(dir);
   const config::Rig rig = *config::load_rig_file(rig_path);
   const Eigen::Vector3d point(1.159, -0.12, -0.163);  // azimuth 8 deg, 1.17 m out
@@ -161,7 +139,7 @@ TEST(SimCli, MarkerLandsInTheWrittenTruthWhereOmnicapProjectSays) {
 }
 
 TEST(SimCli, RenderRefusesBadInputWithExitTwoAndWritesNothing) {
-  TempDir dir;
+  TempDir dir("omnicap-sim");
   const fs::path rig = small_rig_file(dir);
   const fs::path broken = dir.write(
       "broken.yaml", "scene: { name: b }\nobjects:\n  - type: sphere\n    radius_m: -1\n");
@@ -193,7 +171,7 @@ TEST(SimCli, RenderRefusesBadInputWithExitTwoAndWritesNothing) {
 }
 
 TEST(SimCli, PerturbWritesARigWithNoisyPoses) {
-  TempDir dir;
+  TempDir dir("omnicap-sim");
   const fs::path out = dir.path() / "noisy.yaml";
   const auto r = omnicap({"sim", "perturb", "--rot-deg", "0.5", "--trans-mm", "2", "--seed", "9",
                           "--out", out.string()});
