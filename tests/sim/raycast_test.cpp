@@ -110,7 +110,8 @@ TEST(Intersect, AgreesWithRayMarchingForEveryShape) {
   for (const SceneObject& o : test_shapes()) {
     const std::string name = std::string(config::to_string(o.shape)) + (o.caps ? " with caps" : "");
     int hits = 0, misses = 0, from_inside = 0, marched = 0;
-    for (int i = 0; i < test::points(300); ++i) {
+    const int rays = test::points(300);  // fewer in sanitizer builds: the bounds below scale
+    for (int i = 0; i < rays; ++i) {
       // Origins outside and inside; directions at the shape half of the time.
       const Eigen::Vector3d origin =
           i % 3 == 0 ? random.vector(-0.15, 0.15) : random.vector(-2.5, 2.5);
@@ -157,9 +158,9 @@ TEST(Intersect, AgreesWithRayMarchingForEveryShape) {
                                        << " vs gradient " << gradient.transpose();
       }
     }
-    EXPECT_GT(hits, 60) << name;
+    EXPECT_GT(hits, rays / 5) << name;
     EXPECT_GT(marched, hits * 9 / 10) << name << ": ray marching finds nearly every hit";
-    EXPECT_GT(misses, 10) << name;
+    EXPECT_GT(misses, rays / 30) << name;
     if (o.shape != ShapeKind::plane && o.shape != ShapeKind::disc) {
       EXPECT_GT(from_inside, 0) << name;
     }
