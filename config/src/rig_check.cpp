@@ -3,6 +3,7 @@
 #include <cmath>
 #include <string>
 #include <unordered_map>
+#include <utility>
 
 #include <fmt/format.h>
 #include <Eigen/Dense>
@@ -125,15 +126,19 @@ class Checker {
 
 }  // namespace
 
+std::optional<std::string> name_problem(std::string_view name, std::string_view what) {
+  if (name.empty()) return fmt::format("empty {} name", what);
+  for (const char ch : name) {
+    if (static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f)
+      return fmt::format("the {} name holds a control character", what);
+  }
+  return std::nullopt;
+}
+
 Result<void> check_rig(const Rig& rig, const Locations& locations, std::string_view source) {
   const Checker check(locations, source);
 
-  if (rig.name.empty()) return check.error("rig.name", "empty rig name");
-  for (const char ch : rig.name) {
-    if (static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f) {
-      return check.error("rig.name", "the rig name holds a control character");
-    }
-  }
+  if (auto why = name_problem(rig.name, "rig")) return check.error("rig.name", std::move(*why));
   if (auto r = check.finite("rig.radius_m", rig.radius_m); !r) return r;
   if (!(rig.radius_m > 0)) {
     return check.error("rig.radius_m", fmt::format("must be positive, got {}", rig.radius_m));

@@ -2,6 +2,7 @@
 // Shared by the rig sources; not part of the public interface.
 
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -55,5 +56,9 @@ class Locations {
 /// Whether a plain (unquoted) scalar with this text would resolve to something other than a
 /// string in YAML (null, a bool or a number).
 [[nodiscard]] bool plain_scalar_is_not_string(std::string_view text);
+
+/// What is wrong with the display name of a rig or scene (`what` is "rig" or "scene"): empty,
+/// or holding a control character; nullopt when it is fine.
+[[nodiscard]] std::optional<std::string> name_problem(std::string_view name, std::string_view what);
 
 }  // namespace omnicap::config::detail

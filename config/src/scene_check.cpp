@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 #include <unordered_map>
+#include <utility>
 
 #include <fmt/format.h>
 #include <Eigen/Dense>
@@ -201,11 +202,8 @@ class Checker {
 
 Result<void> check_scene(const Scene& scene, const Locations& locations, std::string_view source) {
   const Checker check(locations, source);
-  if (scene.name.empty()) return check.error("scene.name", "empty scene name");
-  for (const char ch : scene.name) {
-    if (static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f) {
-      return check.error("scene.name", "the scene name holds a control character");
-    }
+  if (auto why = name_problem(scene.name, "scene")) {
+    return check.error("scene.name", std::move(*why));
   }
   if (auto r = check.color("scene.background", scene.background); !r) return r;
   for (const auto& [name, value] :
