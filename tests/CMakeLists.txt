@@ -25,7 +25,7 @@ omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
 omnicap_test_area(tools DEPS omnicap::config nlohmann_json::nlohmann_json)
 add_dependencies(test_tools omnicap)
-omnicap_test_area(sim DEPS omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
+omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
