@@ -30,6 +30,8 @@ omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config om
 add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
 omnicap_test_area(pipeline DEPS omnicap::pipeline)
+# Sim cameras through the frame ring: the capture path end to end.
+omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

@@ -2,6 +2,8 @@
 
 #include "omnicap/config/sim_setup.h"
 
+#include "sim_setup_internal.h"
+
 #include <cmath>
 #include <string>
 
@@ -40,43 +42,44 @@ SimCameraSetup SimSetup::camera(std::string_view id) const {
   return perfect;
 }
 
-Result<void> check_sim_setup(const SimSetup& setup, const Rig& rig, std::string_view source_name) {
+namespace detail {
+
+// `where` is the field path alone: the parser turns it into a line and column.
+Result<void> check_sim_values(const SimSetup& setup) {
   auto in = [](double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; };
   if (!in(setup.time_s, -1e6, 1e6)) {
-    return fail(at(source_name, "sim.time_s"), fmt::format("must be finite, got {}", setup.time_s));
+    return fail("sim.time_s", fmt::format("must be in [-1e6, 1e6] seconds, got {}", setup.time_s));
   }
   if (setup.cached_frames < 1 || setup.cached_frames > 1000) {
-    return fail(at(source_name, "sim.cached_frames"),
+    return fail("sim.cached_frames",
                 fmt::format("must be in [1, 1000], got {}", setup.cached_frames));
   }
   if (!in(setup.cached_interval_s, 1e-6, 3600)) {
-    return fail(at(source_name, "sim.cached_interval_s"),
+    return fail("sim.cached_interval_s",
                 fmt::format("must be in [1e-6, 3600] seconds, got {}", setup.cached_interval_s));
   }
   if (setup.supersample < 1 || setup.supersample > 16) {
-    return fail(at(source_name, "sim.supersample"),
-                fmt::format("must be in [1, 16], got {}", setup.supersample));
+    return fail("sim.supersample", fmt::format("must be in [1, 16], got {}", setup.supersample));
   }
   if (!in(setup.transfer_latency_us, 0, 1e7)) {
-    return fail(at(source_name, "sim.transfer_latency_us"),
+    return fail("sim.transfer_latency_us",
                 fmt::format("must be in [0, 1e7], got {}", setup.transfer_latency_us));
   }
   if (setup.onboard_frames < 0 || setup.onboard_frames > 1024) {
-    return fail(at(source_name, "sim.onboard_frames"),
+    return fail("sim.onboard_frames",
                 fmt::format("must be in [0, 1024], got {}", setup.onboard_frames));
   }
   if (setup.trigger_lines < 0 || setup.trigger_lines > 16) {
-    return fail(at(source_name, "sim.trigger_lines"),
+    return fail("sim.trigger_lines",
                 fmt::format("must be in [0, 16], got {}", setup.trigger_lines));
   }
   if (setup.frame_id_cycle == 1) {
-    return fail(at(source_name, "sim.frame_id.cycle"),
-                "must be 0 (no wrap), 65535 (GigE Vision) or at least 2");
+    return fail("sim.frame_id.cycle", "must be 0 (no wrap), 65535 (GigE Vision) or at least 2");
   }
   const bool gige = setup.frame_id_cycle == 65535;
   if (gige ? (setup.first_frame_id < 1 || setup.first_frame_id > 65535)
            : (setup.frame_id_cycle != 0 && setup.first_frame_id >= setup.frame_id_cycle)) {
-    return fail(at(source_name, "sim.frame_id.first"),
+    return fail("sim.frame_id.first",
                 gige ? fmt::format("must be in [1, 65535] (GigE Vision ids skip 0), got {}",
                                    setup.first_frame_id)
                      : fmt::format("must be below the cycle {}, got {}", setup.frame_id_cycle,
@@ -84,62 +87,69 @@ Result<void> check_sim_setup(const SimSetup& setup, const Rig& rig, std::string_
   }
   const SimNoise& noise = setup.noise;
   if (!in(noise.full_well_e, 1, 1e7)) {
-    return fail(at(source_name, "sim.noise.full_well_e"),
+    return fail("sim.noise.full_well_e",
                 fmt::format("must be in [1, 1e7] electrons, got {}", noise.full_well_e));
   }
   if (!in(noise.read_noise_e, 0, 1e5)) {
-    return fail(at(source_name, "sim.noise.read_noise_e"),
+    return fail("sim.noise.read_noise_e",
                 fmt::format("must be in [0, 1e5] electrons, got {}", noise.read_noise_e));
   }
   if (noise.variants < 1 || noise.variants > 64) {
-    return fail(at(source_name, "sim.noise.variants"),
-                fmt::format("must be in [1, 64], got {}", noise.variants));
+    return fail("sim.noise.variants", fmt::format("must be in [1, 64], got {}", noise.variants));
   }
   for (std::size_t i = 0; i < setup.cameras.size(); ++i) {
     const SimCameraSetup& c = setup.cameras[i];
     const std::string path = fmt::format("cameras.{}", c.id);
-    if (!rig.camera_index(c.id)) {
-      return fail(at(source_name, path), fmt::format("no camera '{}' in rig '{}'", c.id, rig.name));
-    }
     for (std::size_t j = 0; j < i; ++j) {
       if (setup.cameras[j].id == c.id) {
-        return fail(at(source_name, path), fmt::format("camera '{}' is listed twice", c.id));
+        return fail(path, fmt::format("camera '{}' is listed twice", c.id));
       }
     }
     if (!in(c.clock_offset_ms, -1e12, 1e12)) {
-      return fail(at(source_name, path + ".clock_offset_ms"),
+      return fail(path + ".clock_offset_ms",
                   fmt::format("must be finite, got {}", c.clock_offset_ms));
     }
     if (!in(c.drift_ppm, -1e4, 1e4)) {
-      return fail(at(source_name, path + ".drift_ppm"),
-                  fmt::format("must be in [-1e4, 1e4], got {}", c.drift_ppm));
+      return fail(path + ".drift_ppm", fmt::format("must be in [-1e4, 1e4], got {}", c.drift_ppm));
     }
     if (!in(c.phase_us, -1e6, 1e6)) {
-      return fail(at(source_name, path + ".phase_us"),
-                  fmt::format("must be in [-1e6, 1e6], got {}", c.phase_us));
+      return fail(path + ".phase_us", fmt::format("must be in [-1e6, 1e6], got {}", c.phase_us));
     }
     if (!in(c.jitter_us, 0, 1e6)) {
-      return fail(at(source_name, path + ".jitter_us"),
-                  fmt::format("must be in [0, 1e6], got {}", c.jitter_us));
+      return fail(path + ".jitter_us", fmt::format("must be in [0, 1e6], got {}", c.jitter_us));
     }
     for (std::size_t k = 0; k < c.faults.size(); ++k) {
       const SimFault& f = c.faults[k];
       const std::string fault = fmt::format("{}.faults[{}]", path, k);
       if (k > 0 && f.at_frame < c.faults[k - 1].at_frame) {
-        return fail(at(source_name, fault + ".at_frame"),
+        return fail(fault + ".at_frame",
                     fmt::format("faults must be in at_frame order: {} comes after {}", f.at_frame,
                                 c.faults[k - 1].at_frame));
       }
       const bool timed = f.kind == SimFaultKind::stall || f.kind == SimFaultKind::disconnect;
       if (timed && !in(f.duration_ms, 0, 3.6e6)) {
-        return fail(at(source_name, fault + ".duration_ms"),
+        return fail(fault + ".duration_ms",
                     fmt::format("must be in [0, 3.6e6] ms, got {}", f.duration_ms));
       }
       if (!timed && (f.frames < 1 || f.frames > 1'000'000)) {
-        return fail(at(source_name, fault + ".frames"),
-                    fmt::format("must be in [1, 1000000], got {}", f.frames));
+        return fail(fault + ".frames", fmt::format("must be in [1, 1000000], got {}", f.frames));
       }
     }
+  }
+  return {};
+}
+
+}  // namespace detail
+
+Result<void> check_sim_setup(const SimSetup& setup, const Rig& rig, std::string_view source_name) {
+  for (const SimCameraSetup& c : setup.cameras) {
+    if (!rig.camera_index(c.id)) {
+      return fail(at(source_name, "cameras." + c.id),
+                  fmt::format("no camera '{}' in rig '{}'", c.id, rig.name));
+    }
+  }
+  if (auto ok = detail::check_sim_values(setup); !ok) {
+    return fail(at(source_name, ok.error().where), ok.error().reason);
   }
   return {};
 }

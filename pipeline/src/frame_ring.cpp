@@ -344,7 +344,9 @@ StepResult FrameRing::step(std::int64_t now_ns) {
 
 void FrameRing::finish(std::int64_t now_ns) {
   step_impl(now_ns);
+  finishing_ = true;
   publish_ready(now_ns, true);
+  finishing_ = false;
   flush_backlogs();
 }
 
@@ -536,6 +538,7 @@ void FrameRing::publish_head(bool forced) {
   std::int64_t lo = std::numeric_limits<std::int64_t>::max();
   std::int64_t hi = std::numeric_limits<std::int64_t>::min();
   double sum = 0;
+  bool only_stopped_missing = true;
   for (std::size_t c = 0; c < set.members_.size(); ++c) {
     SetMember& m = set.members_[c];
     if (m.status == MemberStatus::present) {
@@ -546,7 +549,10 @@ void FrameRing::publish_head(bool forced) {
     } else {
       if (m.status == MemberStatus::timeout && connected_[c] == 0) {
         m.status = MemberStatus::disconnected;
+      } else if (m.status == MemberStatus::timeout && finishing_) {
+        m.status = MemberStatus::stopped;
       }
+      only_stopped_missing = only_stopped_missing && m.status == MemberStatus::stopped;
       bump(sync_[c].missing);
     }
   }
@@ -565,7 +571,9 @@ void FrameRing::publish_head(bool forced) {
       bump(sets_skew_exceeded_);
     }
   }
-  bump(set.complete() ? sets_complete_ : sets_incomplete_);
+  bump(set.complete()         ? sets_complete_
+       : only_stopped_missing ? sets_cut_at_stop_
+                              : sets_incomplete_);
   if (forced) bump(sets_forced_);
   SetRef published = std::move(os.set);
   --open_count_;
@@ -642,6 +650,7 @@ RingStats FrameRing::stats() const {
   RingStats s;
   s.sets_complete = sets_complete_.load(std::memory_order_relaxed);
   s.sets_incomplete = sets_incomplete_.load(std::memory_order_relaxed);
+  s.sets_cut_at_stop = sets_cut_at_stop_.load(std::memory_order_relaxed);
   s.sets_skew_exceeded = sets_skew_exceeded_.load(std::memory_order_relaxed);
   s.sets_forced = sets_forced_.load(std::memory_order_relaxed);
   s.keys_skipped = keys_skipped_.load(std::memory_order_relaxed);

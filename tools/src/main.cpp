@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   add_rig_commands(app);
   add_analyze_commands(app);
   add_sim_commands(app);
+  add_capture_command(app);
 
   try {
     app.parse(argc, argv);

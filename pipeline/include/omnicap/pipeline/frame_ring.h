@@ -24,10 +24,12 @@
 // Publishing. Sets are published strictly in key order: a set goes out when every camera has
 // either delivered its frame or been accounted for, or, incomplete, when its deadline
 // (`deadline_ns` after it was opened) passes, its missing cameras marked timeout (or
-// disconnected). A frame for a set already published is late: released and counted. At most
-// `window` sets are open; a frame beyond the window forces the oldest out (counted). Per set the
-// ring measures the skew; per camera frames, gaps, drops, late frames; and the occupancy of every
-// queue, pool and the window, with high-water marks.
+// disconnected). Sets still open when the ring stops go out with their missing cameras marked
+// stopped (the end of the take), counted apart from the incomplete ones. A frame for a set already
+// published is late: released and counted. At most `window` sets are open; a frame beyond the
+// window forces the oldest out (counted). Per set the ring measures the skew; per camera frames,
+// gaps, drops, late frames; and the occupancy of every queue, pool and the window, with high-water
+// marks.
 //
 // Consumers, each with its policy, fixed at create():
 //  - lossless (the recorder): every published set, in order, through its own SPSC queue.
@@ -305,6 +307,9 @@ struct ConsumerStats {
 struct RingStats {
   std::uint64_t sets_complete = 0;
   std::uint64_t sets_incomplete = 0;
+  /// Published by stop() or finish() still open and missing only cameras marked `stopped`: cut
+  /// by the end of the capture, not incomplete.
+  std::uint64_t sets_cut_at_stop = 0;
   std::uint64_t sets_skew_exceeded = 0;
   std::uint64_t sets_forced = 0;   ///< published early: a frame came beyond the window
   std::uint64_t keys_skipped = 0;  ///< set numbers no camera delivered anything for
@@ -424,6 +429,7 @@ class FrameRing {
   double grid_origin_ns_ = 0;   // timestamp grouping: rig time of slot 0
   std::uint32_t open_count_ = 0;
   bool stepped_ = false;
+  bool finishing_ = false;  // finish() publishes what is open: missing cameras are `stopped`
 
   // Shared.
   Waker waker_;
@@ -435,6 +441,7 @@ class FrameRing {
   DurationHistogram skew_;
   alignas(kCacheLine) std::atomic<std::uint64_t> sets_complete_{0};
   std::atomic<std::uint64_t> sets_incomplete_{0};
+  std::atomic<std::uint64_t> sets_cut_at_stop_{0};
   std::atomic<std::uint64_t> sets_skew_exceeded_{0};
   std::atomic<std::uint64_t> sets_forced_{0};
   std::atomic<std::uint64_t> keys_skipped_{0};

@@ -41,6 +41,9 @@ enum class MemberStatus : std::uint8_t {
   disconnected,
   /// Its frame came but was refused: outside the timestamp tolerance, or no room for the set.
   rejected,
+  /// The capture stopped before its frame for this set came (the set was still open at stop,
+  /// within its deadline): the end of a take, not a loss.
+  stopped,
 };
 
 [[nodiscard]] constexpr std::string_view to_string(MemberStatus status) {
@@ -59,6 +62,8 @@ enum class MemberStatus : std::uint8_t {
       return "disconnected";
     case MemberStatus::rejected:
       return "rejected";
+    case MemberStatus::stopped:
+      return "stopped";
   }
   return "?";
 }

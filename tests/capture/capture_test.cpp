@@ -1,0 +1,279 @@
+// Sim cameras through the synchronized frame ring (CaptureSession): sets stay correct and every
+// frame is accounted for, also when a camera drops frames, corrupts them, stalls, disconnects
+// and comes back, or runs on a drifting clock; triggered rigs group by trigger sequence.
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <optional>
+#include <thread>
+#include <vector>
+
+#include "omnicap/config/sim_setup.h"
+#include "omnicap/drivers/sim/sim_driver.h"
+#include "omnicap/pipeline/capture_session.h"
+#include "sim/sim_test_support.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+using namespace std::chrono_literals;
+
+/// What the lossless consumer saw of one set.
+struct SeenSet {
+  std::uint64_t sequence = 0;
+  std::int64_t skew_ns = 0;
+  std::vector<MemberStatus> status;
+  std::vector<std::uint64_t> frame_id;
+  std::vector<std::optional<std::uint64_t>> trigger;
+  std::vector<std::int64_t> rig_time_ns;
+};
+
+/// A capture of a small sim rig, with a consumer thread that copies out every set.
+class Capture {
+ public:
+  Capture(config::SimSetup setup, drivers::CameraConfig camera, int cameras = 4,
+          std::int64_t deadline_ns = 0) {
+    auto driver = drivers::sim::SimDriver::create(test::small_rig(cameras, 16),
+                                                  *config::default_scene(), std::move(setup));
+    EXPECT_TRUE(driver) << driver.error().message();
+    driver_ = std::move(*driver);
+    std::vector<std::unique_ptr<drivers::Camera>> list;
+    const auto infos = driver_->discover();
+    for (const auto& info : *infos) list.push_back(std::move(*driver_->create(info)));
+    CaptureSettings settings;
+    settings.camera = camera;
+    settings.deadline_ns = deadline_ns;
+    settings.lossless.push_back({});
+    auto session = CaptureSession::create(std::move(list), settings);
+    EXPECT_TRUE(session) << session.error().message();
+    session_ = std::move(*session);
+  }
+
+  void run(std::chrono::milliseconds how_long, bool hardware_line = false) {
+    std::thread consumer([this] {
+      LosslessConsumer& c = session_->ring().lossless(0);
+      while (auto d = c.pop_wait(200ms)) record(*d->set, d->lost_before);
+    });
+    ASSERT_TRUE(session_->start());
+    drivers::sim::SimTriggerLine* line = nullptr;
+    if (hardware_line) {
+      line = *driver_->trigger_line(0);
+      ASSERT_TRUE(line->start(session_->configs()[0].frame_rate_hz));
+    }
+    std::this_thread::sleep_for(how_long);
+    if (line != nullptr) line->stop();
+    session_->stop();
+    consumer.join();
+    stats = session_->ring().stats();
+  }
+
+  std::vector<SeenSet> sets;
+  std::uint64_t lost_sets = 0;
+  RingStats stats;
+  CaptureSession& session() { return *session_; }
+
+ private:
+  void record(const RigFrameSet& set, std::uint64_t lost_before) {
+    lost_sets += lost_before;
+    SeenSet seen;
+    seen.sequence = set.sequence();
+    seen.skew_ns = set.skew_ns();
+    for (const SetMember& m : set.members()) {
+      seen.status.push_back(m.status);
+      seen.frame_id.push_back(m.frame ? m.frame.info().frame_id : 0);
+      seen.trigger.push_back(m.frame ? m.frame.info().trigger_sequence : std::nullopt);
+      seen.rig_time_ns.push_back(m.rig_time_ns);
+    }
+    sets.push_back(std::move(seen));
+  }
+
+  std::unique_ptr<drivers::sim::SimDriver> driver_;
+  std::unique_ptr<CaptureSession> session_;
+};
+
+double ms_of(std::int64_t ns) {
+  return static_cast<double>(ns) / 1e6;
+}
+
+drivers::CameraConfig config_at(double fps) {
+  drivers::CameraConfig c;
+  c.frame_rate_hz = fps;
+  c.exposure_us = 1000;
+  return c;
+}
+
+/// The invariants of every capture: sets in order, never mixed (present frames within the
+/// tolerance of each other), each camera's frames in id order across sets, and every frame that
+/// reached the ring either in exactly one set or counted as late, rejected or dropped.
+void expect_sound(const Capture& cap, std::int64_t tolerance_ns) {
+  ASSERT_FALSE(cap.sets.empty());
+  EXPECT_EQ(cap.lost_sets, 0u);
+  const std::size_t cameras = cap.stats.cameras.size();
+  std::vector<std::uint64_t> present(cameras, 0);
+  std::vector<std::uint64_t> last_id(cameras, 0);
+  for (std::size_t s = 0; s < cap.sets.size(); ++s) {
+    const SeenSet& set = cap.sets[s];
+    if (s > 0) {
+      EXPECT_GT(set.sequence, cap.sets[s - 1].sequence);
+    }
+    std::int64_t lo = INT64_MAX;
+    std::int64_t hi = INT64_MIN;
+    for (std::size_t c = 0; c < cameras; ++c) {
+      if (set.status[c] != MemberStatus::present) continue;
+      ++present[c];
+      lo = std::min(lo, set.rig_time_ns[c]);
+      hi = std::max(hi, set.rig_time_ns[c]);
+      last_id[c] = set.frame_id[c];
+    }
+    if (lo <= hi) {
+      EXPECT_LE(hi - lo, 2 * tolerance_ns) << "set " << set.sequence << " is mixed";
+    }
+  }
+  const RingStats& st = cap.stats;
+  EXPECT_EQ(st.sets_complete + st.sets_incomplete + st.sets_cut_at_stop, cap.sets.size());
+  // Only the sets still open when the capture stopped may be cut: the last few.
+  EXPECT_LE(st.sets_cut_at_stop, 3u);
+  for (std::size_t c = 0; c < cameras; ++c) {
+    const CameraStats& k = st.cameras[c];
+    EXPECT_EQ(k.in_sets, present[c]) << k.id;
+    EXPECT_EQ(k.in_sets + k.missing_in_sets, cap.sets.size()) << k.id;
+    EXPECT_EQ(k.frames, k.in_sets + k.late + k.rejected + k.duplicates + k.overflow) << k.id;
+  }
+}
+
+TEST(Capture, PerfectFreeRunningCamerasGiveCompleteSetsAndNoLoss) {
+  Capture cap({}, config_at(100));
+  cap.run(1200ms);
+  expect_sound(cap, 2'000'000);
+  EXPECT_GE(cap.sets.size(), 100u);
+  EXPECT_EQ(cap.stats.sets_incomplete, 0u);
+  EXPECT_EQ(cap.stats.skew_max_ns, 0);  // a shared clock and one grid: the same instant
+  for (const auto& c : cap.stats.cameras) {
+    EXPECT_EQ(c.id_gaps + c.overflow + c.late + c.rejected, 0u) << c.id;
+  }
+  for (std::size_t s = 1; s < cap.sets.size(); ++s) {
+    EXPECT_EQ(cap.sets[s].sequence, cap.sets[s - 1].sequence + 1);
+    for (std::size_t c = 0; c < 4; ++c) {
+      EXPECT_EQ(cap.sets[s].frame_id[c], cap.sets[s - 1].frame_id[c] + 1);
+    }
+  }
+}
+
+TEST(Capture, EveryInjectedFaultIsCountedOnItsCameraAndSetsStayCorrect) {
+  config::SimSetup setup;
+  setup.onboard_frames = 4;
+  setup.cameras.push_back({"cam00", 0, 0, 0, 0, {{config::SimFaultKind::drop, 20, 3, 0}}});
+  setup.cameras.push_back({"cam01", 0, 0, 0, 0, {{config::SimFaultKind::corrupt, 20, 2, 0}}});
+  setup.cameras.push_back({"cam02", 0, 0, 0, 0, {{config::SimFaultKind::stall, 30, 1, 300}}});
+  setup.cameras.push_back({"cam03", 0, 0, 0, 0, {{config::SimFaultKind::disconnect, 40, 1, 300}}});
+  Capture cap(setup, config_at(100), 4, 100'000'000);
+  cap.run(1500ms);
+  expect_sound(cap, 2'000'000);
+  const auto& st = cap.stats.cameras;
+  auto count = [&](std::size_t camera, MemberStatus status) {
+    std::size_t n = 0;
+    for (const auto& s : cap.sets) n += s.status[camera] == status ? 1 : 0;
+    return n;
+  };
+  // drop: three frames missing from the ids, three sets say so.
+  EXPECT_EQ(st[0].id_gaps, 3u);
+  EXPECT_EQ(st[0].driver_lost, 0u);
+  EXPECT_EQ(count(0, MemberStatus::lost), 3u);
+  EXPECT_EQ(st[0].missing_in_sets, 3u);
+  // corrupt: reported by the driver and seen as a gap.
+  EXPECT_EQ(st[1].id_gaps, 2u);
+  EXPECT_EQ(st[1].driver_lost, 2u);
+  EXPECT_EQ(count(1, MemberStatus::lost), 2u);
+  // stall of 300 ms, longer than the 100 ms deadline: its sets went out without it (timeout),
+  // the 4 frames it held came after them (late), the rest never came (ids skipped).
+  EXPECT_EQ(st[2].late, 4u);
+  EXPECT_GE(st[2].id_gaps, 20u);
+  EXPECT_GE(count(2, MemberStatus::timeout), 20u);
+  EXPECT_EQ(st[2].missing_in_sets, count(2, MemberStatus::timeout) + count(2, MemberStatus::lost));
+  // disconnect: the sets meanwhile mark it disconnected; it came back with ids from 1.
+  EXPECT_EQ(st[3].disconnects, 1u);
+  EXPECT_EQ(st[3].reconnects, 1u);
+  EXPECT_TRUE(st[3].connected);
+  EXPECT_GE(count(3, MemberStatus::disconnected), 20u);
+  EXPECT_EQ(st[3].id_gaps, 0u);  // its ids start over at 1: a new count, not a gap
+  // After the faults every camera is back in every set.
+  for (std::size_t c = 0; c < 4; ++c) {
+    EXPECT_EQ(cap.sets.back().status[c], MemberStatus::present) << c;
+  }
+}
+
+TEST(Capture, ADriftingClockIsEstimatedAndItsFramesStayInTheirSets) {
+  config::SimSetup setup;
+  // 40 ms ahead and 300 ppm fast: 0.4 ms of slide over the run, inside the 2 ms tolerance.
+  setup.cameras.push_back({"cam01", 40.0, 300, 0, 0, {}});
+  Capture cap(setup, config_at(100));
+  cap.run(1300ms);
+  expect_sound(cap, 2'000'000);
+  EXPECT_EQ(cap.stats.sets_incomplete, 0u);
+  // host minus device: -40 ms, plus the exposure and transfer the host timestamps include.
+  EXPECT_NEAR(ms_of(cap.stats.cameras[1].clock_offset_ns), -40.0 + 3.0, 3.0);
+  EXPECT_NEAR(ms_of(cap.stats.cameras[0].clock_offset_ns), 3.0, 3.0);
+}
+
+TEST(Capture, AClockDriftingPastTheToleranceIsRefusedAndCountedNotMixedIn) {
+  config::SimSetup setup;
+  // 1 % fast: it gains 0.1 ms a frame and leaves the 2 ms tolerance within the run.
+  setup.cameras.push_back({"cam02", 0, 10000, 0, 0, {}});
+  Capture cap(setup, config_at(100));
+  cap.run(1500ms);
+  expect_sound(cap, 2'000'000);
+  const CameraStats& drifting = cap.stats.cameras[2];
+  EXPECT_GT(drifting.missing_in_sets + drifting.rejected, 0u);
+  for (std::size_t c : {0u, 1u, 3u}) {
+    for (const SeenSet& s : cap.sets) {
+      EXPECT_TRUE(s.status[c] == MemberStatus::present || s.status[c] == MemberStatus::stopped)
+          << "camera " << c << " set " << s.sequence << ": " << to_string(s.status[c]);
+    }
+  }
+}
+
+TEST(Capture, HardwareTriggeredCamerasAreGroupedByTriggerSequence) {
+  drivers::CameraConfig c = config_at(100);
+  c.trigger.mode = drivers::TriggerMode::hardware;
+  Capture cap({}, c);
+  cap.run(800ms, true);
+  expect_sound(cap, 2'000'000);
+  EXPECT_GE(cap.sets.size(), 50u);
+  EXPECT_EQ(cap.stats.sets_incomplete, 0u);
+  for (const SeenSet& s : cap.sets) {
+    for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(s.trigger[k], s.sequence);
+    EXPECT_EQ(s.skew_ns, 0);
+  }
+}
+
+TEST(Capture, SoftwareTriggersFromTheSessionReachEveryCamera) {
+  drivers::CameraConfig c = config_at(50);
+  c.trigger.mode = drivers::TriggerMode::software;
+  Capture cap({}, c);
+  cap.run(800ms);
+  expect_sound(cap, 2'000'000);
+  EXPECT_GE(cap.sets.size(), 30u);
+  EXPECT_EQ(cap.stats.sets_incomplete, 0u);
+  EXPECT_EQ(cap.sets.size(), cap.session().triggers_sent());
+}
+
+TEST(Capture, ACameraConfigurationErrorNamesTheCameraAndTheField) {
+  auto driver =
+      drivers::sim::SimDriver::create(test::small_rig(2, 16), *config::default_scene(), {});
+  ASSERT_TRUE(driver);
+  std::vector<std::unique_ptr<drivers::Camera>> list;
+  const auto infos = (*driver)->discover();
+  for (const auto& info : *infos) list.push_back(std::move(*(*driver)->create(info)));
+  CaptureSettings settings;
+  settings.camera = config_at(100);
+  settings.camera.gain_db = 40;
+  auto session = CaptureSession::create(std::move(list), settings);
+  ASSERT_FALSE(session);
+  EXPECT_EQ(session.error().where, "sim:cam00: gain_db");
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline
