@@ -13,19 +13,9 @@
 namespace omnicap::config::detail {
 namespace {
 
-class Checker {
+class Checker : public LocatedChecker {
  public:
-  Checker(const Locations& locations, std::string_view source)
-      : locations_(locations), source_(source) {}
-
-  [[nodiscard]] tl::unexpected<Error> error(std::string_view path, std::string reason) const {
-    return fail(locations_.where(source_, path), std::move(reason));
-  }
-
-  [[nodiscard]] Result<void> finite(const std::string& path, double value) const {
-    if (!std::isfinite(value)) return error(path, fmt::format("not finite ({})", value));
-    return {};
-  }
+  using LocatedChecker::LocatedChecker;
 
   [[nodiscard]] Result<void> intrinsics(const Intrinsics& k, const std::string& prefix) const {
     for (const auto& [name, side] : {std::pair{"width", k.width}, std::pair{"height", k.height}}) {
@@ -118,10 +108,6 @@ class Checker {
     }
     return {};
   }
-
- private:
-  const Locations& locations_;
-  std::string_view source_;
 };
 
 }  // namespace

@@ -16,19 +16,9 @@ namespace {
 
 constexpr double kRotationToleranceScene = 1e-6;
 
-class Checker {
+class Checker : public LocatedChecker {
  public:
-  Checker(const Locations& locations, std::string_view source)
-      : locations_(locations), source_(source) {}
-
-  [[nodiscard]] tl::unexpected<Error> error(std::string_view path, std::string reason) const {
-    return fail(locations_.where(source_, path), std::move(reason));
-  }
-
-  [[nodiscard]] Result<void> finite(const std::string& path, double value) const {
-    if (!std::isfinite(value)) return error(path, fmt::format("not finite ({})", value));
-    return {};
-  }
+  using LocatedChecker::LocatedChecker;
 
   /// Finite and in (0, kMaxSceneExtentM].
   [[nodiscard]] Result<void> length(const std::string& path, double value) const {
@@ -192,10 +182,6 @@ class Checker {
     }
     return {};
   }
-
- private:
-  const Locations& locations_;
-  std::string_view source_;
 };
 
 }  // namespace

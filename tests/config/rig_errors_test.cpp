@@ -1,19 +1,19 @@
 // Broken rig files: each is refused with the exact location (file:line:col: field path) and a
 // reason, and nothing else comes back.
 
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "omnicap/config/rig.h"
+#include "support/broken_files.h"
 
 namespace omnicap::config {
 namespace {
 
 // A valid two-camera rig; the cases below edit its lines (numbered from 1).
-const std::vector<std::string> kBase = {
+const test::BaseLines kBase = {
     /*  1 */ "rig:",
     /*  2 */ "  name: test",
     /*  3 */ "  radius_m: 0.2",
@@ -28,264 +28,240 @@ const std::vector<std::string> kBase = {
     /* 12 */ "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }",
 };
 
-std::string join_lines(const std::vector<std::string>& lines) {
-  std::string out;
-  for (const std::string& l : lines) out += l + "\n";
-  return out;
-}
-
-/// kBase with lines first..last (1-based, inclusive) replaced by `text` (any number of lines;
-/// empty deletes them).
-std::string replaced(int first, int last, const std::string& text) {
-  std::vector<std::string> lines(kBase.begin(), kBase.begin() + (first - 1));
-  std::istringstream in(text);
-  for (std::string l; std::getline(in, l);) lines.push_back(l);
-  lines.insert(lines.end(), kBase.begin() + last, kBase.end());
-  return join_lines(lines);
-}
-std::string replaced(int line, const std::string& text) {
-  return replaced(line, line, text);
-}
-/// kBase with `text` inserted after line `line`.
-std::string inserted_after(int line, const std::string& text) {
-  return replaced(line + 1, line, text);
-}
-
-struct BrokenRig {
-  std::string name;
-  std::string yaml;
-  std::string where;   // exact
-  std::string reason;  // substring
-};
-
-std::ostream& operator<<(std::ostream& os, const BrokenRig& c) {
-  return os << c.name;
-}
-
 const std::string kPose =
     "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]";
 
-std::vector<BrokenRig> broken_rigs() {
+std::vector<test::BrokenFile> broken_rigs() {
   const std::string kCam0Source = "    source: { driver: sim, device: \"\" }";
   return {
       // --- YAML syntax and document shape
-      {"SyntaxUnclosedFlowMap", replaced(8, "    intrinsics: { width: 640, height: 480"),
+      {"SyntaxUnclosedFlowMap", kBase.replaced(8, "    intrinsics: { width: 640, height: 480"),
        "t.yaml:9:7", "YAML syntax error: end of map flow not found"},
-      {"SyntaxTab", replaced(3, "\tradius_m: 0.2"), "t.yaml:3:1", "YAML syntax error: illegal tab"},
-      {"SyntaxBadIndentation", inserted_after(3, " x: 1"), "t.yaml:4:2",
+      {"SyntaxTab", kBase.replaced(3, "\tradius_m: 0.2"), "t.yaml:3:1",
+       "YAML syntax error: illegal tab"},
+      {"SyntaxBadIndentation", kBase.inserted_after(3, " x: 1"), "t.yaml:4:2",
        "YAML syntax error: end of map not found"},
       {"EmptyFile", "", "t.yaml:1:1", "empty rig file"},
       {"OnlyComments", "# nothing here\n", "t.yaml:1:1", "empty rig file"},
-      {"TwoDocuments", inserted_after(12, "---\nrig: {}"), "t.yaml:14:1",
+      {"TwoDocuments", kBase.inserted_after(12, "---\nrig: {}"), "t.yaml:14:1",
        "2 YAML documents; a rig file holds one"},
       {"TopLevelSequence", "- rig\n- cameras\n", "t.yaml:1:1",
        "expected a map with fields rig, cameras, got a sequence"},
       {"TopLevelScalar", "hello\n", "t.yaml:1:1",
        "expected a map with fields rig, cameras, got 'hello'"},
       // --- missing required fields
-      {"MissingRig", replaced(1, 3, ""), "t.yaml:1:1: rig", "missing required field 'rig'"},
-      {"MissingRigName", replaced(2, ""), "t.yaml:2:3: rig.name", "missing required field 'name'"},
-      {"MissingRadius", replaced(3, ""), "t.yaml:2:3: rig.radius_m",
+      {"MissingRig", kBase.replaced(1, 3, ""), "t.yaml:1:1: rig", "missing required field 'rig'"},
+      {"MissingRigName", kBase.replaced(2, ""), "t.yaml:2:3: rig.name",
+       "missing required field 'name'"},
+      {"MissingRadius", kBase.replaced(3, ""), "t.yaml:2:3: rig.radius_m",
        "missing required field 'radius_m'"},
-      {"MissingCameras", replaced(4, 12, ""), "t.yaml:1:1: cameras",
+      {"MissingCameras", kBase.replaced(4, 12, ""), "t.yaml:1:1: cameras",
        "missing required field 'cameras'"},
-      {"MissingId", replaced(9, 10, "  - alpha_deg: 180"), "t.yaml:9:5: cameras[1].id",
+      {"MissingId", kBase.replaced(9, 10, "  - alpha_deg: 180"), "t.yaml:9:5: cameras[1].id",
        "missing required field 'id'"},
-      {"MissingAlpha", replaced(6, ""), "t.yaml:5:5: cameras[0].alpha_deg",
+      {"MissingAlpha", kBase.replaced(6, ""), "t.yaml:5:5: cameras[0].alpha_deg",
        "missing required field 'alpha_deg'"},
-      {"MissingSource", replaced(11, ""), "t.yaml:9:5: cameras[1].source",
+      {"MissingSource", kBase.replaced(11, ""), "t.yaml:9:5: cameras[1].source",
        "missing required field 'source'"},
-      {"MissingDriver", replaced(7, "    source: { device: \"\" }"),
+      {"MissingDriver", kBase.replaced(7, "    source: { device: \"\" }"),
        "t.yaml:7:13: cameras[0].source.driver", "missing required field 'driver'"},
-      {"MissingIntrinsics", replaced(12, ""), "t.yaml:9:5: cameras[1].intrinsics",
+      {"MissingIntrinsics", kBase.replaced(12, ""), "t.yaml:9:5: cameras[1].intrinsics",
        "missing required field 'intrinsics'"},
       {"MissingCy",
-       replaced(8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5 }"),
+       kBase.replaced(8,
+                      "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5 }"),
        "t.yaml:8:17: cameras[0].intrinsics.cy", "missing required field 'cy'"},
-      {"MissingPoseT", inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]"),
+      {"MissingPoseT",
+       kBase.inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]"),
        "t.yaml:10:7: cameras[0].pose.t", "missing required field 't'"},
-      {"MissingIdealHeight", inserted_after(3, "  ideal: { width: 640 }"),
+      {"MissingIdealHeight", kBase.inserted_after(3, "  ideal: { width: 640 }"),
        "t.yaml:4:10: rig.ideal.height", "missing required field 'height'"},
       // --- wrong types
-      {"RadiusQuoted", replaced(3, "  radius_m: \"0.2\""), "t.yaml:3:13: rig.radius_m",
+      {"RadiusQuoted", kBase.replaced(3, "  radius_m: \"0.2\""), "t.yaml:3:13: rig.radius_m",
        "expected a number, got the string \"0.2\""},
-      {"RadiusWord", replaced(3, "  radius_m: abc"), "t.yaml:3:13: rig.radius_m",
+      {"RadiusWord", kBase.replaced(3, "  radius_m: abc"), "t.yaml:3:13: rig.radius_m",
        "expected a number, got 'abc'"},
-      {"RadiusEmpty", replaced(3, "  radius_m:"), "t.yaml:3:3: rig.radius_m",
+      {"RadiusEmpty", kBase.replaced(3, "  radius_m:"), "t.yaml:3:3: rig.radius_m",
        "expected a number, got an empty value"},
       {"WidthFloat",
-       replaced(
+       kBase.replaced(
            12,
            "    intrinsics: { width: 640.5, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:12:26: cameras[1].intrinsics.width", "expected an integer, got '640.5'"},
       {"HeightHuge",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 99999999999, fx: 500, fy: 500, cx: 319.5, "
-                "cy: 239.5 }"),
+       kBase.replaced(
+           8,
+           "    intrinsics: { width: 640, height: 99999999999, fx: 500, fy: 500, cx: 319.5, "
+           "cy: 239.5 }"),
        "t.yaml:8:39: cameras[0].intrinsics.height", "integer out of range"},
-      {"SourceSequence", replaced(7, "    source: [sim, \"\"]"), "t.yaml:7:13: cameras[0].source",
+      {"SourceSequence", kBase.replaced(7, "    source: [sim, \"\"]"),
+       "t.yaml:7:13: cameras[0].source",
        "expected a map with fields driver, device, got a sequence"},
-      {"IntrinsicsScalar", replaced(12, "    intrinsics: 640x480"),
+      {"IntrinsicsScalar", kBase.replaced(12, "    intrinsics: 640x480"),
        "t.yaml:12:17: cameras[1].intrinsics", "expected a map with fields width, height"},
-      {"CamerasMap", replaced(4, 12, "cameras: { id: a }"), "t.yaml:4:10: cameras",
+      {"CamerasMap", kBase.replaced(4, 12, "cameras: { id: a }"), "t.yaml:4:10: cameras",
        "expected a sequence of cameras, got a map"},
-      {"CameraNotMap", replaced(9, 12, "  - b"), "t.yaml:9:5: cameras[1]",
+      {"CameraNotMap", kBase.replaced(9, 12, "  - b"), "t.yaml:9:5: cameras[1]",
        "expected a map with fields id, alpha_deg, source, intrinsics, distortion, pose, got 'b'"},
-      {"IdSequence", replaced(9, "  - id: [b]"), "t.yaml:9:9: cameras[1].id",
+      {"IdSequence", kBase.replaced(9, "  - id: [b]"), "t.yaml:9:9: cameras[1].id",
        "expected a string, got a sequence"},
-      {"DeviceNumber", replaced(7, "    source: { driver: sim, device: 42 }"),
+      {"DeviceNumber", kBase.replaced(7, "    source: { driver: sim, device: 42 }"),
        "t.yaml:7:36: cameras[0].source.device", "expected a string, got '42'; quote it"},
-      {"DeviceSequence", replaced(7, "    source: { driver: sim, device: [a] }"),
+      {"DeviceSequence", kBase.replaced(7, "    source: { driver: sim, device: [a] }"),
        "t.yaml:7:36: cameras[0].source.device", "expected a string, got a sequence"},
       // --- unknown and duplicate fields
-      {"UnknownRadiusTypo", replaced(3, "  radius: 0.2"), "t.yaml:3:3: rig.radius",
+      {"UnknownRadiusTypo", kBase.replaced(3, "  radius: 0.2"), "t.yaml:3:3: rig.radius",
        "unknown field 'radius'; expected one of name, radius_m, ideal (did you mean 'radius_m'?)"},
-      {"UnknownCameraField", replaced(6, "    alpha: 0"), "t.yaml:6:5: cameras[0].alpha",
+      {"UnknownCameraField", kBase.replaced(6, "    alpha: 0"), "t.yaml:6:5: cameras[0].alpha",
        "unknown field 'alpha'; expected one of id, alpha_deg, source, intrinsics, distortion, "
        "pose"},
-      {"UnknownTopLevel", inserted_after(12, "extra: 1"), "t.yaml:13:1: extra",
+      {"UnknownTopLevel", kBase.inserted_after(12, "extra: 1"), "t.yaml:13:1: extra",
        "unknown field 'extra'; expected one of rig, cameras"},
       {"UnknownIntrinsicsField",
-       replaced(
+       kBase.replaced(
            8, "    intrinsics: { width: 640, height: 480, f: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:44: cameras[0].intrinsics.f", "unknown field 'f'"},
-      {"DuplicateField", inserted_after(3, "  radius_m: 0.3"), "t.yaml:4:3: rig.radius_m",
+      {"DuplicateField", kBase.inserted_after(3, "  radius_m: 0.3"), "t.yaml:4:3: rig.radius_m",
        "duplicate field 'radius_m' (first given at line 3)"},
       // --- cameras and ids
-      {"EmptyCameras", replaced(4, 12, "cameras: []"), "t.yaml:4:10: cameras", "no cameras"},
-      {"IdWithSpace", replaced(9, "  - id: cam 1"), "t.yaml:9:9: cameras[1].id",
+      {"EmptyCameras", kBase.replaced(4, 12, "cameras: []"), "t.yaml:4:10: cameras", "no cameras"},
+      {"IdWithSpace", kBase.replaced(9, "  - id: cam 1"), "t.yaml:9:9: cameras[1].id",
        "malformed id 'cam 1': use only [A-Za-z0-9_-]"},
-      {"IdWithSlash", replaced(5, "  - id: a/b"), "t.yaml:5:9: cameras[0].id",
+      {"IdWithSlash", kBase.replaced(5, "  - id: a/b"), "t.yaml:5:9: cameras[0].id",
        "malformed id 'a/b'"},
-      {"IdEmpty", replaced(5, "  - id: \"\""), "t.yaml:5:9: cameras[0].id", "empty id"},
-      {"IdTooLong", replaced(5, "  - id: " + std::string(65, 'x')), "t.yaml:5:9: cameras[0].id",
-       "id longer than 64 characters"},
-      {"DuplicateId", replaced(9, "  - id: a"), "t.yaml:9:9: cameras[1].id",
+      {"IdEmpty", kBase.replaced(5, "  - id: \"\""), "t.yaml:5:9: cameras[0].id", "empty id"},
+      {"IdTooLong", kBase.replaced(5, "  - id: " + std::string(65, 'x')),
+       "t.yaml:5:9: cameras[0].id", "id longer than 64 characters"},
+      {"DuplicateId", kBase.replaced(9, "  - id: a"), "t.yaml:9:9: cameras[1].id",
        "duplicate id 'a' (also cameras[0].id)"},
       // --- ring order and angles
-      {"AlphaNotIncreasing", replaced(10, "    alpha_deg: 0"), "t.yaml:10:16: cameras[1].alpha_deg",
+      {"AlphaNotIncreasing", kBase.replaced(10, "    alpha_deg: 0"),
+       "t.yaml:10:16: cameras[1].alpha_deg",
        "0 is not greater than cameras[0].alpha_deg = 0: alpha_deg must be strictly increasing"},
-      {"AlphaDecreasing", replaced(6, "    alpha_deg: 200"), "t.yaml:10:16: cameras[1].alpha_deg",
-       "180 is not greater than cameras[0].alpha_deg = 200"},
-      {"Alpha360", replaced(10, "    alpha_deg: 360"), "t.yaml:10:16: cameras[1].alpha_deg",
+      {"AlphaDecreasing", kBase.replaced(6, "    alpha_deg: 200"),
+       "t.yaml:10:16: cameras[1].alpha_deg", "180 is not greater than cameras[0].alpha_deg = 200"},
+      {"Alpha360", kBase.replaced(10, "    alpha_deg: 360"), "t.yaml:10:16: cameras[1].alpha_deg",
        "must be in [0, 360), got 360"},
-      {"AlphaNegative", replaced(6, "    alpha_deg: -10"), "t.yaml:6:16: cameras[0].alpha_deg",
-       "must be in [0, 360), got -10"},
+      {"AlphaNegative", kBase.replaced(6, "    alpha_deg: -10"),
+       "t.yaml:6:16: cameras[0].alpha_deg", "must be in [0, 360), got -10"},
       // --- radius
-      {"RadiusZero", replaced(3, "  radius_m: 0"), "t.yaml:3:13: rig.radius_m",
+      {"RadiusZero", kBase.replaced(3, "  radius_m: 0"), "t.yaml:3:13: rig.radius_m",
        "must be positive, got 0"},
-      {"RadiusNegative", replaced(3, "  radius_m: -0.2"), "t.yaml:3:13: rig.radius_m",
+      {"RadiusNegative", kBase.replaced(3, "  radius_m: -0.2"), "t.yaml:3:13: rig.radius_m",
        "must be positive, got -0.2"},
-      {"RadiusAbsurd", replaced(3, "  radius_m: 150"), "t.yaml:3:13: rig.radius_m",
+      {"RadiusAbsurd", kBase.replaced(3, "  radius_m: 150"), "t.yaml:3:13: rig.radius_m",
        "absurd ring radius 150 m (at most 100 m)"},
-      {"RadiusNan", replaced(3, "  radius_m: .nan"), "t.yaml:3:13: rig.radius_m", "not finite"},
-      {"RadiusOverflow", replaced(3, "  radius_m: 1e400"), "t.yaml:3:13: rig.radius_m",
+      {"RadiusNan", kBase.replaced(3, "  radius_m: .nan"), "t.yaml:3:13: rig.radius_m",
+       "not finite"},
+      {"RadiusOverflow", kBase.replaced(3, "  radius_m: 1e400"), "t.yaml:3:13: rig.radius_m",
        "not finite (inf)"},
       // --- intrinsics
       {"FxInf",
-       replaced(
+       kBase.replaced(
            8,
            "    intrinsics: { width: 640, height: 480, fx: .inf, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:48: cameras[0].intrinsics.fx", "not finite (inf)"},
       {"WidthZero",
-       replaced(
+       kBase.replaced(
            8, "    intrinsics: { width: 0, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:26: cameras[0].intrinsics.width", "width must be in [1, 65536] pixels, got 0"},
       {"WidthTooLarge",
-       replaced(
+       kBase.replaced(
            8,
            "    intrinsics: { width: 70000, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:26: cameras[0].intrinsics.width", "got 70000"},
       {"FxNegative",
-       replaced(
+       kBase.replaced(
            8,
            "    intrinsics: { width: 640, height: 480, fx: -500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:48: cameras[0].intrinsics.fx", "fx must be > 0 and < 1e6 pixels, got -500"},
       {"FyAbsurd",
-       replaced(
+       kBase.replaced(
            8,
            "    intrinsics: { width: 640, height: 480, fx: 500, fy: 1e7, cx: 319.5, cy: 239.5 }"),
        "t.yaml:8:57: cameras[0].intrinsics.fy", "fy must be > 0 and < 1e6 pixels"},
       {"CxOutsideImage",
-       replaced(
+       kBase.replaced(
            8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 700, cy: 239.5 }"),
        "t.yaml:8:66: cameras[0].intrinsics.cx",
        "principal point outside the image: cx must be in [-0.5, 639.5], got 700"},
       {"CyOutsideImage",
-       replaced(8,
-                "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5, cy: -1 }"),
+       kBase.replaced(
+           8, "    intrinsics: { width: 640, height: 480, fx: 500, fy: 500, cx: 319.5, cy: -1 }"),
        "t.yaml:8:77: cameras[0].intrinsics.cy", "cy must be in [-0.5, 479.5], got -1"},
       // --- distortion
-      {"DistortionFour", inserted_after(8, "    distortion: [0, 0, 0, 0]"),
+      {"DistortionFour", kBase.inserted_after(8, "    distortion: [0, 0, 0, 0]"),
        "t.yaml:9:17: cameras[0].distortion", "expected 5 numbers [k1, k2, p1, p2, k3], got 4"},
-      {"DistortionMap", inserted_after(8, "    distortion: { k1: 0 }"),
+      {"DistortionMap", kBase.inserted_after(8, "    distortion: { k1: 0 }"),
        "t.yaml:9:17: cameras[0].distortion", "expected a sequence of 5 numbers"},
-      {"DistortionNan", inserted_after(8, "    distortion: [0, 0, .nan, 0, 0]"),
+      {"DistortionNan", kBase.inserted_after(8, "    distortion: [0, 0, .nan, 0, 0]"),
        "t.yaml:9:24: cameras[0].distortion[2]", "not finite (nan)"},
-      {"DistortionAbsurd", inserted_after(12, "    distortion: [0, 2000, 0, 0, 0]"),
+      {"DistortionAbsurd", kBase.inserted_after(12, "    distortion: [0, 2000, 0, 0, 0]"),
        "t.yaml:13:21: cameras[1].distortion[1]", "absurd distortion coefficient 2000"},
-      {"DistortionString", inserted_after(8, "    distortion: [0, zero, 0, 0, 0]"),
+      {"DistortionString", kBase.inserted_after(8, "    distortion: [0, zero, 0, 0, 0]"),
        "t.yaml:9:21: cameras[0].distortion[1]", "expected a number, got 'zero'"},
       // --- source
-      {"UnknownDriver", replaced(7, "    source: { driver: gige, device: \"\" }"),
+      {"UnknownDriver", kBase.replaced(7, "    source: { driver: gige, device: \"\" }"),
        "t.yaml:7:23: cameras[0].source.driver",
        "unknown driver 'gige'; expected one of sim, aravis, v4l2"},
-      {"DriverWrongCase", replaced(11, "    source: { driver: SIM, device: \"\" }"),
+      {"DriverWrongCase", kBase.replaced(11, "    source: { driver: SIM, device: \"\" }"),
        "t.yaml:11:23: cameras[1].source.driver", "unknown driver 'SIM'"},
       // --- pose
       {"PoseRTwoRows",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0]]\n      t: [0, 0, -0.2]"),
+       kBase.inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not 3x3: 2 rows"},
       {"PoseRShortRow",
-       inserted_after(8,
-                      "    pose:\n      R: [[1, 0, 0], [0, 1], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
+       kBase.inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, 1], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not 3x3: row 1 is 2 numbers"},
-      {"PoseRScalar", inserted_after(8, "    pose:\n      R: identity\n      t: [0, 0, -0.2]"),
+      {"PoseRScalar",
+       kBase.inserted_after(8, "    pose:\n      R: identity\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "expected a 3x3 matrix"},
       {"PoseReflection",
-       inserted_after(
+       kBase.inserted_after(
            8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = -1.00)"},
       {"PoseNotOrthogonal",
-       inserted_after(
+       kBase.inserted_after(
            12, "    pose:\n      R: [[2, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:14:10: cameras[1].pose.R", "not a rotation (det = 2.00"},
       {"PoseShear",
-       inserted_after(
+       kBase.inserted_after(
            8, "    pose:\n      R: [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:10: cameras[0].pose.R", "not a rotation (det = 1.00, |R^T R - I| = 7.5e-01)"},
       {"PoseRElementWord",
-       inserted_after(
+       kBase.inserted_after(
            8, "    pose:\n      R: [[1, 0, 0], [0, x, 0], [0, 0, 1]]\n      t: [0, 0, -0.2]"),
        "t.yaml:10:26: cameras[0].pose.R[1][1]", "expected a number, got 'x'"},
       {"PoseTTwo",
-       inserted_after(8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0]"),
+       kBase.inserted_after(
+           8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0]"),
        "t.yaml:11:10: cameras[0].pose.t", "expected 3 numbers [tx, ty, tz], got 2"},
       {"PoseTAbsurd",
-       inserted_after(
+       kBase.inserted_after(
            8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, 0, 500]"),
        "t.yaml:11:10: cameras[0].pose.t", "absurd translation |t| = 500 m (at most 100 m)"},
       {"PoseTInf",
-       inserted_after(
+       kBase.inserted_after(
            8, "    pose:\n      R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n      t: [0, -.inf, 0]"),
        "t.yaml:11:14: cameras[0].pose.t[1]", "not finite (-inf)"},
-      {"PoseUnknownField", inserted_after(8, kPose + "\n      T: [0, 0, 0]"),
+      {"PoseUnknownField", kBase.inserted_after(8, kPose + "\n      T: [0, 0, 0]"),
        "t.yaml:12:7: cameras[0].pose.T",
        "unknown field 'T'; expected one of R, t (did you mean 't'?)"},
       // --- ideal camera
       {"IdealFxZero",
-       inserted_after(3,
-                      "  ideal: { width: 640, height: 480, fx: 0, fy: 500, cx: 319.5, cy: 239.5 }"),
+       kBase.inserted_after(
+           3, "  ideal: { width: 640, height: 480, fx: 0, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:4:41: rig.ideal.fx", "fx must be > 0"},
       {"IdealOmittedSizesDiffer",
-       replaced(
+       kBase.replaced(
            12,
            "    intrinsics: { width: 800, height: 480, fx: 500, fy: 500, cx: 319.5, cy: 239.5 }"),
        "t.yaml:12:17: cameras[1].intrinsics",
        "size 800x480 differs from cameras[0] (640x480); give rig.ideal"},
       // --- name
-      {"NameEmpty", replaced(2, "  name: \"\""), "t.yaml:2:9: rig.name", "empty rig name"},
-      {"NameMap", replaced(2, "  name: { a: 1 }"), "t.yaml:2:9: rig.name",
+      {"NameEmpty", kBase.replaced(2, "  name: \"\""), "t.yaml:2:9: rig.name", "empty rig name"},
+      {"NameMap", kBase.replaced(2, "  name: { a: 1 }"), "t.yaml:2:9: rig.name",
        "expected a string, got a map"},
       // --- JSON style
       {"JsonNegativeRadius", R"({"rig": {"name": "x", "radius_m": -1}, "cameras": []})",
@@ -297,42 +273,32 @@ std::vector<BrokenRig> broken_rigs() {
 }
 
 TEST(RigErrors, BaseIsValid) {
-  const auto rig = parse_rig(join_lines(kBase), "t.yaml");
+  const auto rig = parse_rig(kBase.text(), "t.yaml");
   ASSERT_TRUE(rig) << rig.error().message();
   EXPECT_EQ(rig->cameras.size(), 2u);
   // Sanity check of the editing helpers the cases use.
-  EXPECT_EQ(replaced(3, "X"),
-            join_lines({kBase[0], kBase[1], "X", kBase[3], kBase[4], kBase[5], kBase[6], kBase[7],
-                        kBase[8], kBase[9], kBase[10], kBase[11]}));
-  EXPECT_EQ(inserted_after(12, "Y"), join_lines(kBase) + "Y\n");
+  EXPECT_EQ(kBase.replaced(3, "X"),
+            test::join_lines({kBase[0], kBase[1], "X", kBase[3], kBase[4], kBase[5], kBase[6],
+                              kBase[7], kBase[8], kBase[9], kBase[10], kBase[11]}));
+  EXPECT_EQ(kBase.inserted_after(12, "Y"), kBase.text() + "Y\n");
 }
 
-class BrokenRigTest : public ::testing::TestWithParam<BrokenRig> {};
+class BrokenRigTest : public ::testing::TestWithParam<test::BrokenFile> {};
 
 TEST_P(BrokenRigTest, IsRefusedWithLocationAndReason) {
-  const BrokenRig& c = GetParam();
-  const Result<Rig> rig = parse_rig(c.yaml, "t.yaml");
-  ASSERT_FALSE(rig) << "accepted:\n" << c.yaml;
-  EXPECT_EQ(rig.error().where, c.where) << rig.error().message() << "\nin:\n" << c.yaml;
-  EXPECT_NE(rig.error().reason.find(c.reason), std::string::npos)
-      << "reason: " << rig.error().reason << "\nexpected to contain: " << c.reason;
+  test::expect_refused(parse_rig(GetParam().yaml, "t.yaml"), GetParam());
 }
 
-INSTANTIATE_TEST_SUITE_P(Rig, BrokenRigTest, ::testing::ValuesIn(broken_rigs()),
-                         [](const ::testing::TestParamInfo<BrokenRig>& param_info) {
-                           return param_info.param.name;
-                         });
+INSTANTIATE_TEST_SUITE_P(Rig, BrokenRigTest, ::testing::ValuesIn(broken_rigs()), test::case_name);
 
 TEST(RigErrors, CaseNamesAreUnique) {
   const auto cases = broken_rigs();
-  for (std::size_t i = 0; i < cases.size(); ++i) {
-    for (std::size_t j = i + 1; j < cases.size(); ++j) EXPECT_NE(cases[i].name, cases[j].name);
-  }
+  test::expect_unique_names(cases);
   EXPECT_GE(cases.size(), 15u);
 }
 
 TEST(RigErrors, MessageJoinsWhereAndReason) {
-  const auto rig = parse_rig(replaced(3, "  radius_m: 0"), "rigs/a.yaml");
+  const auto rig = parse_rig(kBase.replaced(3, "  radius_m: 0"), "rigs/a.yaml");
   ASSERT_FALSE(rig);
   EXPECT_EQ(rig.error().message(), "rigs/a.yaml:3:13: rig.radius_m: must be positive, got 0");
 }

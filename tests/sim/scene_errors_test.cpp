@@ -1,20 +1,19 @@
 // Broken scene files: each is refused with the exact location (file:line:col: field path) and a
 // reason, and nothing else comes back.
 
-#include <algorithm>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "omnicap/config/scene.h"
+#include "support/broken_files.h"
 
 namespace omnicap::config {
 namespace {
 
 // A valid scene; the cases below edit its lines (numbered from 1).
-const std::vector<std::string> kBase = {
+const test::BaseLines kBase = {
     /*  1 */ "scene:",
     /*  2 */ "  name: test",
     /*  3 */ "  background: [0, 0, 0]",
@@ -30,187 +29,152 @@ const std::vector<std::string> kBase = {
     /* 13 */ "    motion: { velocity_m_s: [0.1, 0, 0] }",
 };
 
-std::string join_lines(const std::vector<std::string>& lines) {
-  std::string out;
-  for (const std::string& l : lines) out += l + "\n";
-  return out;
-}
-
-/// kBase with lines first..last (1-based, inclusive) replaced by `text` (any number of lines;
-/// empty deletes them).
-std::string replaced(int first, int last, const std::string& text) {
-  std::vector<std::string> lines(kBase.begin(), kBase.begin() + (first - 1));
-  std::istringstream in(text);
-  for (std::string l; std::getline(in, l);) lines.push_back(l);
-  lines.insert(lines.end(), kBase.begin() + last, kBase.end());
-  return join_lines(lines);
-}
-std::string replaced(int line, const std::string& text) {
-  return replaced(line, line, text);
-}
-std::string inserted_after(int line, const std::string& text) {
-  return replaced(line + 1, line, text);
-}
-
-struct BrokenScene {
-  std::string name;
-  std::string yaml;
-  std::string where;   // exact
-  std::string reason;  // substring
-};
-
-std::ostream& operator<<(std::ostream& os, const BrokenScene& c) {
-  return os << c.name;
-}
-
-std::vector<BrokenScene> broken_scenes() {
+std::vector<test::BrokenFile> broken_scenes() {
   return {
       // --- YAML syntax and document shape
-      {"SyntaxUnclosedFlowMap", replaced(9, "    texture: { type: checker"), "s.yaml:10:9",
+      {"SyntaxUnclosedFlowMap", kBase.replaced(9, "    texture: { type: checker"), "s.yaml:10:9",
        "YAML syntax error"},
       {"EmptyFile", "", "s.yaml:1:1", "empty scene file"},
-      {"TwoDocuments", inserted_after(13, "---\nscene: {}"), "s.yaml:15:1",
+      {"TwoDocuments", kBase.inserted_after(13, "---\nscene: {}"), "s.yaml:15:1",
        "2 YAML documents; a scene file holds one"},
       {"TopLevelSequence", "- scene\n", "s.yaml:1:1",
        "expected a map with fields scene, objects, got a sequence"},
       // --- missing fields
-      {"MissingScene", replaced(1, 3, ""), "s.yaml:1:1: scene", "missing required field 'scene'"},
-      {"MissingName", replaced(2, ""), "s.yaml:2:3: scene.name", "missing required field 'name'"},
-      {"MissingObjects", replaced(4, 13, ""), "s.yaml:1:1: objects",
+      {"MissingScene", kBase.replaced(1, 3, ""), "s.yaml:1:1: scene",
+       "missing required field 'scene'"},
+      {"MissingName", kBase.replaced(2, ""), "s.yaml:2:3: scene.name",
+       "missing required field 'name'"},
+      {"MissingObjects", kBase.replaced(4, 13, ""), "s.yaml:1:1: objects",
        "missing required field 'objects'"},
-      {"MissingType", replaced(6, ""), "s.yaml:5:5: objects[0].type",
+      {"MissingType", kBase.replaced(6, ""), "s.yaml:5:5: objects[0].type",
        "missing required field 'type' (one of sphere, box, plane, disc, cylinder)"},
-      {"MissingRadius", replaced(8, ""), "s.yaml:5:5: objects[0].radius_m",
+      {"MissingRadius", kBase.replaced(8, ""), "s.yaml:5:5: objects[0].radius_m",
        "missing required field 'radius_m'"},
-      {"MissingCell", replaced(9, "    texture: { type: checker, colors: [0.2, 0.8] }"),
+      {"MissingCell", kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8] }"),
        "s.yaml:9:14: objects[0].texture.cell_m", "missing required field 'cell_m'"},
-      {"MissingSolidColor", replaced(9, "    texture: { type: solid }"),
+      {"MissingSolidColor", kBase.replaced(9, "    texture: { type: solid }"),
        "s.yaml:9:14: objects[0].texture.color", "missing required field 'color'"},
       // --- unknown names
-      {"UnknownObjectType", replaced(6, "    type: sphre"), "s.yaml:6:11: objects[0].type",
+      {"UnknownObjectType", kBase.replaced(6, "    type: sphre"), "s.yaml:6:11: objects[0].type",
        "unknown object type 'sphre'; expected one of sphere, box, plane, disc, cylinder (did you "
        "mean 'sphere'?)"},
       {"UnknownTextureType",
-       replaced(9, "    texture: { type: chequer, colors: [0.2, 0.8], cell_m: 0.1 }"),
+       kBase.replaced(9, "    texture: { type: chequer, colors: [0.2, 0.8], cell_m: 0.1 }"),
        "s.yaml:9:22: objects[0].texture.type",
        "unknown texture type 'chequer'; expected one of solid, stripes, checker, sinusoids, noise "
        "(did you mean 'checker'?)"},
-      {"FieldOfAnotherShape", replaced(8, "    size_m: [1, 1, 1]"), "s.yaml:8:5: objects[0].size_m",
+      {"FieldOfAnotherShape", kBase.replaced(8, "    size_m: [1, 1, 1]"),
+       "s.yaml:8:5: objects[0].size_m",
        "unknown field 'size_m' for a sphere; expected one of type, name, position, rotation, "
        "texture, motion, radius_m"},
-      {"FieldTypo", replaced(8, "    radius: 0.5"), "s.yaml:8:5: objects[0].radius",
+      {"FieldTypo", kBase.replaced(8, "    radius: 0.5"), "s.yaml:8:5: objects[0].radius",
        "(did you mean 'radius_m'?)"},
       {"FieldOfAnotherTexture",
-       replaced(9, "    texture: { type: checker, colors: [0.2, 0.8], period_m: 0.1 }"),
+       kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8], period_m: 0.1 }"),
        "s.yaml:9:51: objects[0].texture.period_m",
        "unknown field 'period_m' for a checker texture"},
-      {"UnknownTopLevel", inserted_after(13, "lights: []"), "s.yaml:14:1: lights",
+      {"UnknownTopLevel", kBase.inserted_after(13, "lights: []"), "s.yaml:14:1: lights",
        "unknown field 'lights'; expected one of scene, objects"},
-      {"DuplicateField", inserted_after(8, "    radius_m: 0.6"), "s.yaml:9:5: objects[0].radius_m",
-       "duplicate field 'radius_m' (first given at line 8)"},
+      {"DuplicateField", kBase.inserted_after(8, "    radius_m: 0.6"),
+       "s.yaml:9:5: objects[0].radius_m", "duplicate field 'radius_m' (first given at line 8)"},
       // --- wrong types and shapes
-      {"RadiusWord", replaced(8, "    radius_m: big"), "s.yaml:8:15: objects[0].radius_m",
+      {"RadiusWord", kBase.replaced(8, "    radius_m: big"), "s.yaml:8:15: objects[0].radius_m",
        "expected a number, got 'big'"},
-      {"PositionTwoNumbers", replaced(7, "    position: [1, 0]"),
+      {"PositionTwoNumbers", kBase.replaced(7, "    position: [1, 0]"),
        "s.yaml:7:15: objects[0].position", "expected 3 numbers [x, y, z], got 2"},
-      {"PositionElementWord", replaced(7, "    position: [1, x, 0]"),
+      {"PositionElementWord", kBase.replaced(7, "    position: [1, x, 0]"),
        "s.yaml:7:19: objects[0].position[1]", "expected a number, got 'x'"},
-      {"ObjectsMap", replaced(4, 13, "objects: { a: 1 }"), "s.yaml:4:10: objects",
+      {"ObjectsMap", kBase.replaced(4, 13, "objects: { a: 1 }"), "s.yaml:4:10: objects",
        "expected a sequence of objects, got a map"},
-      {"ObjectScalar", replaced(10, 13, "  - box"), "s.yaml:10:5: objects[1]",
+      {"ObjectScalar", kBase.replaced(10, 13, "  - box"), "s.yaml:10:5: objects[1]",
        "expected a map describing an object (with a field 'type': sphere, box, plane, disc, "
        "cylinder), got 'box'"},
       {"ColorsThree",
-       replaced(9, "    texture: { type: checker, colors: [0.2, 0.8, 0.5], cell_m: 0.1 }"),
+       kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8, 0.5], cell_m: 0.1 }"),
        "s.yaml:9:39: objects[0].texture.colors", "expected a sequence of 2 colors [A, B], got 3"},
       {"CapsNotBool",
-       replaced(10, 11, "  - type: cylinder\n    radius_m: 1\n    height_m: 2\n    caps: yes"),
+       kBase.replaced(10, 11,
+                      "  - type: cylinder\n    radius_m: 1\n    height_m: 2\n    caps: yes"),
        "s.yaml:13:11: objects[1].caps", "expected true or false, got 'yes'"},
       {"HarmonicsFloat",
-       replaced(9,
-                "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0.1, harmonics: 2.5 }"),
+       kBase.replaced(
+           9, "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0.1, harmonics: 2.5 }"),
        "s.yaml:9:75: objects[0].texture.harmonics", "expected an integer, got '2.5'"},
-      {"NameNumber", replaced(5, "  - name: 42"), "s.yaml:5:11: objects[0].name",
+      {"NameNumber", kBase.replaced(5, "  - name: 42"), "s.yaml:5:11: objects[0].name",
        "expected a string, got '42'; quote it"},
       // --- values
-      {"RadiusNegative", replaced(8, "    radius_m: -0.5"), "s.yaml:8:15: objects[0].radius_m",
-       "must be positive, got -0.5"},
-      {"RadiusInfinite", replaced(8, "    radius_m: .inf"), "s.yaml:8:15: objects[0].radius_m",
-       "not finite (inf)"},
-      {"BoxSizeZero", replaced(11, "    size_m: [1, 0, 3]"), "s.yaml:11:17: objects[1].size_m[1]",
-       "must be positive, got 0"},
-      {"BackgroundOutOfRange", replaced(3, "  background: [0, 1.5, 0]"),
+      {"RadiusNegative", kBase.replaced(8, "    radius_m: -0.5"),
+       "s.yaml:8:15: objects[0].radius_m", "must be positive, got -0.5"},
+      {"RadiusInfinite", kBase.replaced(8, "    radius_m: .inf"),
+       "s.yaml:8:15: objects[0].radius_m", "not finite (inf)"},
+      {"BoxSizeZero", kBase.replaced(11, "    size_m: [1, 0, 3]"),
+       "s.yaml:11:17: objects[1].size_m[1]", "must be positive, got 0"},
+      {"BackgroundOutOfRange", kBase.replaced(3, "  background: [0, 1.5, 0]"),
        "s.yaml:3:19: scene.background[1]", "color component must be in [0, 1], got 1.5"},
       {"GreyOutOfRange",
-       replaced(9, "    texture: { type: checker, colors: [0.2, -0.1], cell_m: 0.1 }"),
+       kBase.replaced(9, "    texture: { type: checker, colors: [0.2, -0.1], cell_m: 0.1 }"),
        "s.yaml:9:45: objects[0].texture.colors[1][0]",
        "color component must be in [0, 1], got -0.1"},
-      {"CellZero", replaced(9, "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0 }"),
+      {"CellZero",
+       kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0 }"),
        "s.yaml:9:59: objects[0].texture.cell_m", "must be positive, got 0"},
       {"HarmonicsZero",
-       replaced(9, "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0.1, harmonics: 0 }"),
+       kBase.replaced(
+           9, "    texture: { type: checker, colors: [0.2, 0.8], cell_m: 0.1, harmonics: 0 }"),
        "s.yaml:9:75: objects[0].texture.harmonics", "must be an integer in [1, 32], got 0"},
-      {"ZeroRotationAxis", replaced(12, "    rotation: { axis: [0, 0, 0], angle_deg: 30 }"),
+      {"ZeroRotationAxis", kBase.replaced(12, "    rotation: { axis: [0, 0, 0], angle_deg: 30 }"),
        "s.yaml:12:23: objects[1].rotation.axis", "zero vector: a direction needs a length"},
       {"RotationAndNormal",
-       replaced(10, 13,
-                "  - type: plane\n    rotation: { axis: [1, 0, 0], angle_deg: 90 }\n    normal: "
-                "[0, -1, 0]"),
+       kBase.replaced(
+           10, 13,
+           "  - type: plane\n    rotation: { axis: [1, 0, 0], angle_deg: 90 }\n    normal: "
+           "[0, -1, 0]"),
        "s.yaml:12:13: objects[1].normal", "give either rotation or normal, not both"},
-      {"DuplicateName", inserted_after(10, "    name: ball"), "s.yaml:11:11: objects[1].name",
+      {"DuplicateName", kBase.inserted_after(10, "    name: ball"), "s.yaml:11:11: objects[1].name",
        "duplicate name 'ball' (also objects[0].name)"},
-      {"MalformedName", replaced(5, "  - name: my ball"), "s.yaml:5:11: objects[0].name",
+      {"MalformedName", kBase.replaced(5, "  - name: my ball"), "s.yaml:5:11: objects[0].name",
        "malformed name 'my ball': use only [A-Za-z0-9_-]"},
-      {"NoWaves", replaced(9, "    texture: { type: sinusoids, waves: [] }"),
+      {"NoWaves", kBase.replaced(9, "    texture: { type: sinusoids, waves: [] }"),
        "s.yaml:9:40: objects[0].texture.waves", "no waves"},
       {"WaveNegativeFrequency",
-       replaced(9,
-                "    texture: { type: sinusoids, waves: [{ direction: [1, 0, 0], "
-                "frequency_per_m: -2, amplitude: 0.2 }] }"),
+       kBase.replaced(9,
+                      "    texture: { type: sinusoids, waves: [{ direction: [1, 0, 0], "
+                      "frequency_per_m: -2, amplitude: 0.2 }] }"),
        "s.yaml:9:82: objects[0].texture.waves[0].frequency_per_m", "must not be negative, got -2"},
       {"NoiseOctaves",
-       replaced(9, "    texture: { type: noise, max_frequency_per_m: 4, octaves: 9 }"),
+       kBase.replaced(9, "    texture: { type: noise, max_frequency_per_m: 4, octaves: 9 }"),
        "s.yaml:9:62: objects[0].texture.octaves", "must be an integer in [1, 8], got 9"},
       {"SeedNegative",
-       replaced(9, "    texture: { type: noise, max_frequency_per_m: 4, seed: -1 }"),
+       kBase.replaced(9, "    texture: { type: noise, max_frequency_per_m: 4, seed: -1 }"),
        "s.yaml:9:59: objects[0].texture.seed", "must be an integer in [0, "},
-      {"MotionUnknownField", replaced(13, "    motion: { velocity: [0.1, 0, 0] }"),
+      {"MotionUnknownField", kBase.replaced(13, "    motion: { velocity: [0.1, 0, 0] }"),
        "s.yaml:13:15: objects[1].motion.velocity",
        "unknown field 'velocity'; expected one of velocity_m_s, angular_velocity_deg_s (did you "
        "mean 'velocity_m_s'?)"},
-      {"LightNegativeAmbient", inserted_after(3, "  light: { ambient: -1 }"),
+      {"LightNegativeAmbient", kBase.inserted_after(3, "  light: { ambient: -1 }"),
        "s.yaml:4:21: scene.light.ambient", "must not be negative, got -1"},
-      {"PositionAbsurd", replaced(7, "    position: [1e6, 0, 0]"),
+      {"PositionAbsurd", kBase.replaced(7, "    position: [1e6, 0, 0]"),
        "s.yaml:7:15: objects[0].position", "absurd position"},
   };
 }
 
-class BrokenSceneTest : public ::testing::TestWithParam<BrokenScene> {};
+class BrokenSceneTest : public ::testing::TestWithParam<test::BrokenFile> {};
 
 TEST(SceneErrors, BaseIsValid) {
-  const auto scene = parse_scene(join_lines(kBase), "s.yaml");
+  const auto scene = parse_scene(kBase.text(), "s.yaml");
   ASSERT_TRUE(scene) << scene.error().message();
   EXPECT_EQ(scene->objects.size(), 2u);
 }
 
 TEST_P(BrokenSceneTest, IsRefusedWithLocationAndReason) {
-  const BrokenScene& c = GetParam();
-  const auto scene = parse_scene(c.yaml, "s.yaml");
-  ASSERT_FALSE(scene) << c.yaml;
-  EXPECT_EQ(scene.error().where, c.where) << scene.error().message();
-  EXPECT_NE(scene.error().reason.find(c.reason), std::string::npos) << scene.error().message();
+  test::expect_refused(parse_scene(GetParam().yaml, "s.yaml"), GetParam());
 }
 
 INSTANTIATE_TEST_SUITE_P(Scene, BrokenSceneTest, ::testing::ValuesIn(broken_scenes()),
-                         [](const ::testing::TestParamInfo<BrokenScene>& param_info) {
-                           return param_info.param.name;
-                         });
+                         test::case_name);
 
 TEST(SceneErrors, CaseNamesAreUnique) {
-  std::vector<std::string> names;
-  for (const BrokenScene& c : broken_scenes()) names.push_back(c.name);
-  std::sort(names.begin(), names.end());
-  EXPECT_EQ(std::adjacent_find(names.begin(), names.end()), names.end());
+  test::expect_unique_names(broken_scenes());
 }
 
 TEST(SceneErrors, ValidateSceneNamesTheFieldWithoutLines) {
