@@ -31,7 +31,9 @@ add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
 omnicap_test_area(pipeline DEPS omnicap::pipeline)
 # Sim cameras through the frame ring: the capture path end to end.
-omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config)
+omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config
+                           nlohmann_json::nlohmann_json)
+add_dependencies(test_capture omnicap)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

@@ -11,37 +11,17 @@
 
 #include <fmt/format.h>
 
+#include "config_file.h"
 #include "omnicap/config/rig.h"
 
 namespace omnicap::config {
 namespace {
 
-constexpr std::size_t kMaxRigFileBytes = 16u << 20;
+using detail::Fd;
 
 std::string errno_text(int error) {
   return std::strerror(error);
 }
-
-/// Closes a file descriptor on scope exit unless released.
-class Fd {
- public:
-  explicit Fd(int fd) : fd_(fd) {}
-  Fd(const Fd&) = delete;
-  Fd& operator=(const Fd&) = delete;
-  ~Fd() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  [[nodiscard]] int get() const { return fd_; }
-  /// Closes now; returns 0 or the errno of close().
-  int close() {
-    const int fd = fd_;
-    fd_ = -1;
-    return ::close(fd) == 0 ? 0 : errno;
-  }
-
- private:
-  int fd_;
-};
 
 int write_all(int fd, std::string_view data) {
   while (!data.empty()) {
@@ -58,28 +38,9 @@ int write_all(int fd, std::string_view data) {
 }  // namespace
 
 Result<Rig> load_rig_file(const std::filesystem::path& path) {
-  const std::string name = path.string();
-  Fd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC));
-  if (fd.get() < 0) return fail(name, "cannot open: " + errno_text(errno));
-  struct stat st {};
-  if (::fstat(fd.get(), &st) != 0) return fail(name, "cannot read: " + errno_text(errno));
-  if (S_ISDIR(st.st_mode)) return fail(name, "cannot read: is a directory, not a rig file");
-  std::string text;
-  char buffer[1 << 16];
-  for (;;) {
-    const ssize_t n = ::read(fd.get(), buffer, sizeof buffer);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return fail(name, "cannot read: " + errno_text(errno));
-    }
-    if (n == 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-    if (text.size() > kMaxRigFileBytes) {
-      return fail(name,
-                  fmt::format("too large for a rig file (over {} MiB)", kMaxRigFileBytes >> 20));
-    }
-  }
-  return parse_rig(text, name);
+  auto text = detail::read_config_file(path, "rig file");
+  if (!text) return tl::unexpected(text.error());
+  return parse_rig(*text, path.string());
 }
 
 Result<void> save_rig_file(const Rig& rig, const std::filesystem::path& path) {

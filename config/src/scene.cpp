@@ -2,17 +2,12 @@
 
 #include "omnicap/config/scene.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <cerrno>
-#include <cstring>
 #include <string>
 
 #include <fmt/format.h>
 #include <Eigen/Geometry>
 
+#include "config_file.h"
 #include "scene_internal.h"
 
 namespace omnicap::config {
@@ -70,35 +65,9 @@ Result<void> validate_scene(const Scene& scene, std::string_view source_name) {
 }
 
 Result<Scene> load_scene_file(const std::filesystem::path& path) {
-  constexpr std::size_t kMaxSceneFileBytes = 16u << 20;
-  const std::string name = path.string();
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return fail(name, fmt::format("cannot open: {}", std::strerror(errno)));
-  std::string text;
-  std::string failure;
-  struct stat st {};
-  if (::fstat(fd, &st) != 0) {
-    failure = fmt::format("cannot read: {}", std::strerror(errno));
-  } else if (S_ISDIR(st.st_mode)) {
-    failure = "cannot read: is a directory, not a scene file";
-  }
-  char buffer[1 << 16];
-  while (failure.empty()) {
-    const ssize_t n = ::read(fd, buffer, sizeof buffer);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      failure = fmt::format("cannot read: {}", std::strerror(errno));
-      break;
-    }
-    if (n == 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-    if (text.size() > kMaxSceneFileBytes) {
-      failure = fmt::format("too large for a scene file (over {} MiB)", kMaxSceneFileBytes >> 20);
-    }
-  }
-  ::close(fd);
-  if (!failure.empty()) return fail(name, failure);
-  return parse_scene(text, name);
+  auto text = detail::read_config_file(path, "scene file");
+  if (!text) return tl::unexpected(text.error());
+  return parse_scene(*text, path.string());
 }
 
 }  // namespace omnicap::config

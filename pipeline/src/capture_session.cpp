@@ -83,6 +83,7 @@ Result<void> CaptureSession::start() {
     }
   }
   started_ = true;
+  ring_->mark_take_start(FrameRing::now_ns());
   if (configs_.front().trigger.mode == drivers::TriggerMode::software) {
     stop_triggers_.store(false);
     trigger_thread_ = std::thread([this] { run_triggers(); });

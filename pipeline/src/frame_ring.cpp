@@ -51,6 +51,7 @@ struct FrameRing::CameraSync {
   std::atomic<std::uint64_t> rejected{0};
   std::atomic<std::uint64_t> duplicates{0};
   std::atomic<std::uint64_t> missing{0};
+  std::atomic<std::uint64_t> at_edges{0};  // not in sets at the take's start or stop
 };
 
 // ---- CameraPort ---------------------------------------------------------------------------------
@@ -538,23 +539,37 @@ void FrameRing::publish_head(bool forced) {
   std::int64_t lo = std::numeric_limits<std::int64_t>::max();
   std::int64_t hi = std::numeric_limits<std::int64_t>::min();
   double sum = 0;
-  bool only_stopped_missing = true;
+  for (const SetMember& m : set.members_) {
+    if (m.status != MemberStatus::present) continue;
+    lo = std::min(lo, m.rig_time_ns);
+    hi = std::max(hi, m.rig_time_ns);
+    sum += static_cast<double>(m.rig_time_ns);
+  }
+  // A set from before every camera was streaming (mark_take_start) misses cameras that had not
+  // begun yet: the edge of the take, like a set still open at stop.
+  const bool before_take =
+      set.present_ > 0 && sum / static_cast<double>(set.present_) <
+                              static_cast<double>(take_start_ns_.load(std::memory_order_relaxed));
+  MemberStatus edge = MemberStatus::present;  // what every missing camera is, if all the same
   for (std::size_t c = 0; c < set.members_.size(); ++c) {
     SetMember& m = set.members_[c];
     if (m.status == MemberStatus::present) {
-      lo = std::min(lo, m.rig_time_ns);
-      hi = std::max(hi, m.rig_time_ns);
-      sum += static_cast<double>(m.rig_time_ns);
       bump(sync_[c].in_sets);
-    } else {
-      if (m.status == MemberStatus::timeout && connected_[c] == 0) {
-        m.status = MemberStatus::disconnected;
-      } else if (m.status == MemberStatus::timeout && finishing_) {
-        m.status = MemberStatus::stopped;
-      }
-      only_stopped_missing = only_stopped_missing && m.status == MemberStatus::stopped;
-      bump(sync_[c].missing);
+      continue;
     }
+    const bool absent = m.status == MemberStatus::timeout || m.status == MemberStatus::skipped;
+    if (m.status == MemberStatus::timeout && connected_[c] == 0) {
+      m.status = MemberStatus::disconnected;
+    } else if (absent && before_take) {
+      m.status = MemberStatus::not_started;
+    } else if (m.status == MemberStatus::timeout && finishing_) {
+      m.status = MemberStatus::stopped;
+    }
+    const bool at_edge = m.status == MemberStatus::not_started || m.status == MemberStatus::stopped;
+    edge = edge == MemberStatus::present && at_edge ? m.status
+           : at_edge && edge == m.status            ? edge
+                                                    : MemberStatus::timeout;
+    bump(at_edge ? sync_[c].at_edges : sync_[c].missing);
   }
   if (set.present_ > 0) {
     set.time_ns_ = static_cast<std::int64_t>(sum / static_cast<double>(set.present_));
@@ -571,9 +586,10 @@ void FrameRing::publish_head(bool forced) {
       bump(sets_skew_exceeded_);
     }
   }
-  bump(set.complete()         ? sets_complete_
-       : only_stopped_missing ? sets_cut_at_stop_
-                              : sets_incomplete_);
+  bump(set.complete()                      ? sets_complete_
+       : edge == MemberStatus::not_started ? sets_cut_at_start_
+       : edge == MemberStatus::stopped     ? sets_cut_at_stop_
+                                           : sets_incomplete_);
   if (forced) bump(sets_forced_);
   SetRef published = std::move(os.set);
   --open_count_;
@@ -651,6 +667,7 @@ RingStats FrameRing::stats() const {
   s.sets_complete = sets_complete_.load(std::memory_order_relaxed);
   s.sets_incomplete = sets_incomplete_.load(std::memory_order_relaxed);
   s.sets_cut_at_stop = sets_cut_at_stop_.load(std::memory_order_relaxed);
+  s.sets_cut_at_start = sets_cut_at_start_.load(std::memory_order_relaxed);
   s.sets_skew_exceeded = sets_skew_exceeded_.load(std::memory_order_relaxed);
   s.sets_forced = sets_forced_.load(std::memory_order_relaxed);
   s.keys_skipped = keys_skipped_.load(std::memory_order_relaxed);
@@ -686,6 +703,7 @@ RingStats FrameRing::stats() const {
     cs.rejected = y.rejected.load(std::memory_order_relaxed);
     cs.duplicates = y.duplicates.load(std::memory_order_relaxed);
     cs.missing_in_sets = y.missing.load(std::memory_order_relaxed);
+    cs.edge_sets = y.at_edges.load(std::memory_order_relaxed);
     cs.errors = p.errors_.load(std::memory_order_relaxed);
     cs.disconnects = p.disconnects_.load(std::memory_order_relaxed);
     cs.reconnects = p.reconnects_.load(std::memory_order_relaxed);

@@ -133,13 +133,16 @@ void expect_sound(const Capture& cap, std::int64_t tolerance_ns) {
     }
   }
   const RingStats& st = cap.stats;
-  EXPECT_EQ(st.sets_complete + st.sets_incomplete + st.sets_cut_at_stop, cap.sets.size());
-  // Only the sets still open when the capture stopped may be cut: the last few.
+  EXPECT_EQ(st.sets_complete + st.sets_incomplete + st.sets_cut_at_start + st.sets_cut_at_stop,
+            cap.sets.size());
+  // Only the first and last sets may be cut by the take's edges (cameras starting one after
+  // another, and stopping).
+  EXPECT_LE(st.sets_cut_at_start, 1u);
   EXPECT_LE(st.sets_cut_at_stop, 3u);
   for (std::size_t c = 0; c < cameras; ++c) {
     const CameraStats& k = st.cameras[c];
     EXPECT_EQ(k.in_sets, present[c]) << k.id;
-    EXPECT_EQ(k.in_sets + k.missing_in_sets, cap.sets.size()) << k.id;
+    EXPECT_EQ(k.in_sets + k.missing_in_sets + k.edge_sets, cap.sets.size()) << k.id;
     EXPECT_EQ(k.frames, k.in_sets + k.late + k.rejected + k.duplicates + k.overflow) << k.id;
   }
 }
@@ -157,7 +160,13 @@ TEST(Capture, PerfectFreeRunningCamerasGiveCompleteSetsAndNoLoss) {
   for (std::size_t s = 1; s < cap.sets.size(); ++s) {
     EXPECT_EQ(cap.sets[s].sequence, cap.sets[s - 1].sequence + 1);
     for (std::size_t c = 0; c < 4; ++c) {
-      EXPECT_EQ(cap.sets[s].frame_id[c], cap.sets[s - 1].frame_id[c] + 1);
+      const bool both = cap.sets[s].status[c] == MemberStatus::present &&
+                        cap.sets[s - 1].status[c] == MemberStatus::present;
+      if (both) {
+        EXPECT_EQ(cap.sets[s].frame_id[c], cap.sets[s - 1].frame_id[c] + 1);
+      } else {  // only the take's edges may lack a camera
+        EXPECT_TRUE(s == 1 || s + 1 == cap.sets.size()) << "set " << s;
+      }
     }
   }
 }
@@ -229,7 +238,8 @@ TEST(Capture, AClockDriftingPastTheToleranceIsRefusedAndCountedNotMixedIn) {
   EXPECT_GT(drifting.missing_in_sets + drifting.rejected, 0u);
   for (std::size_t c : {0u, 1u, 3u}) {
     for (const SeenSet& s : cap.sets) {
-      EXPECT_TRUE(s.status[c] == MemberStatus::present || s.status[c] == MemberStatus::stopped)
+      EXPECT_TRUE(s.status[c] == MemberStatus::present || s.status[c] == MemberStatus::stopped ||
+                  s.status[c] == MemberStatus::not_started)
           << "camera " << c << " set " << s.sequence << ": " << to_string(s.status[c]);
     }
   }

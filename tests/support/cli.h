@@ -17,8 +17,8 @@
 namespace omnicap::test {
 
 /// Runs build/tools/omnicap (OMNICAP_CLI_PATH) with args.
-inline ProcessResult omnicap(const std::vector<std::string>& args) {
-  return run_process(OMNICAP_CLI_PATH, args);
+inline ProcessResult omnicap(const std::vector<std::string>& args, SignalAfter send = {}) {
+  return run_process(OMNICAP_CLI_PATH, args, send);
 }
 
 /// Runs omnicap, expects exit 0, and parses its stdout as one JSON object.

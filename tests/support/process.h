@@ -3,6 +3,7 @@
 // exit code, so tools are tested as a user runs them.
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -38,8 +39,16 @@ inline std::string temp_file(int& fd) {
 }
 }  // namespace detail
 
-/// Runs program with args (no shell), stdin from /dev/null; waits for it to end.
-inline ProcessResult run_process(const std::string& program, const std::vector<std::string>& args) {
+/// Signal to send the program while it runs: `signal` after `after_ms` milliseconds.
+struct SignalAfter {
+  int signal = SIGINT;
+  int after_ms = -1;  // < 0: none
+};
+
+/// Runs program with args (no shell), stdin from /dev/null; waits for it to end (sending it
+/// `send` on the way, if asked).
+inline ProcessResult run_process(const std::string& program, const std::vector<std::string>& args,
+                                 SignalAfter send = {}) {
   int out_fd = -1, err_fd = -1;
   const std::string out_path = detail::temp_file(out_fd);
   const std::string err_path = detail::temp_file(err_fd);
@@ -60,6 +69,10 @@ inline ProcessResult run_process(const std::string& program, const std::vector<s
   }
   ::close(out_fd);
   ::close(err_fd);
+  if (send.after_ms >= 0) {
+    ::usleep(static_cast<useconds_t>(send.after_ms) * 1000);
+    ::kill(pid, send.signal);
+  }
   int status = 0;
   ::waitpid(pid, &status, 0);
   ProcessResult r;

@@ -143,6 +143,7 @@ json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool
                        {"late", c.late},
                        {"in_sets", c.in_sets},
                        {"missing_in_sets", c.missing_in_sets},
+                       {"edge_sets", c.edge_sets},
                        {"id_gaps", c.id_gaps},
                        {"driver_lost", c.driver_lost},
                        {"overflow", c.overflow},
@@ -162,6 +163,7 @@ json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool
           {"triggers_sent", triggers},
           {"sets_complete", st.sets_complete},
           {"sets_incomplete", st.sets_incomplete},
+          {"sets_cut_at_start", st.sets_cut_at_start},
           {"sets_cut_at_stop", st.sets_cut_at_stop},
           {"sets_skew_exceeded", st.sets_skew_exceeded},
           {"sets_forced", st.sets_forced},
@@ -180,10 +182,10 @@ void print_report(const LoadedRig& rig, double seconds, bool interrupted,
   fmt::print("{} {}: {:.1f} s{}\n", "capture", rig.label, seconds,
              interrupted ? " (interrupted)" : "");
   fmt::print(
-      "sets: {} complete, {} incomplete, {} cut by the stop ({} over the skew tolerance, {} forced "
-      "out)\n",
-      st.sets_complete, st.sets_incomplete, st.sets_cut_at_stop, st.sets_skew_exceeded,
-      st.sets_forced);
+      "sets: {} complete, {} incomplete; {} from before every camera streamed, {} cut by the stop; "
+      "{} over the skew tolerance, {} forced out\n",
+      st.sets_complete, st.sets_incomplete, st.sets_cut_at_start, st.sets_cut_at_stop,
+      st.sets_skew_exceeded, st.sets_forced);
   fmt::print("skew: p50 {:.1f} us, p99 {:.1f} us, max {:.1f} us\n", st.skew_p50_ns / 1e3,
              st.skew_p99_ns / 1e3, st.skew_max_ns / 1e3);
   fmt::print("recorder: {} sets taken in order, {} lost to overflow\n", counter.taken(),

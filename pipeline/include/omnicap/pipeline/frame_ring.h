@@ -25,11 +25,12 @@
 // either delivered its frame or been accounted for, or, incomplete, when its deadline
 // (`deadline_ns` after it was opened) passes, its missing cameras marked timeout (or
 // disconnected). Sets still open when the ring stops go out with their missing cameras marked
-// stopped (the end of the take), counted apart from the incomplete ones. A frame for a set already
-// published is late: released and counted. At most `window` sets are open; a frame beyond the
-// window forces the oldest out (counted). Per set the ring measures the skew; per camera frames,
-// gaps, drops, late frames; and the occupancy of every queue, pool and the window, with high-water
-// marks.
+// stopped (the end of the take), counted apart from the incomplete ones; so are the sets from
+// before every camera was streaming (mark_take_start), their missing cameras not_started. A frame
+// for a set already published is late: released and counted. At most `window` sets are open; a
+// frame beyond the window forces the oldest out (counted). Per set the ring measures the skew; per
+// camera frames, gaps, drops, late frames; and the occupancy of every queue, pool and the window,
+// with high-water marks.
 //
 // Consumers, each with its policy, fixed at create():
 //  - lossless (the recorder): every published set, in order, through its own SPSC queue.
@@ -54,6 +55,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -277,7 +279,9 @@ struct CameraStats {
   std::uint64_t late = 0;            ///< arrived after their set was published
   std::uint64_t rejected = 0;  ///< outside the tolerance, no trigger sequence, or no room for a set
   std::uint64_t duplicates = 0;       ///< a second frame for the same set
-  std::uint64_t missing_in_sets = 0;  ///< published sets without this camera
+  std::uint64_t missing_in_sets = 0;  ///< published sets without this camera (a loss)
+  /// Published sets without it at the take's edges: not_started or stopped (not a loss).
+  std::uint64_t edge_sets = 0;
   std::uint64_t errors = 0;
   std::uint64_t disconnects = 0;
   std::uint64_t reconnects = 0;
@@ -310,6 +314,9 @@ struct RingStats {
   /// Published by stop() or finish() still open and missing only cameras marked `stopped`: cut
   /// by the end of the capture, not incomplete.
   std::uint64_t sets_cut_at_stop = 0;
+  /// From before the take started (FrameRing::mark_take_start) and missing only cameras marked
+  /// `not_started`.
+  std::uint64_t sets_cut_at_start = 0;
   std::uint64_t sets_skew_exceeded = 0;
   std::uint64_t sets_forced = 0;   ///< published early: a frame came beyond the window
   std::uint64_t keys_skipped = 0;  ///< set numbers no camera delivered anything for
@@ -373,6 +380,14 @@ class FrameRing {
   /// Caller-driven: closes the consumers; sets still held back for a lossless one count as its
   /// overflow (call finish() first, and let it take what is queued).
   void close_consumers();
+
+  /// Any thread: every camera is streaming from `host_ns` (steady clock) on. Sets from before it
+  /// (their mean rig time) that miss cameras which had not begun yet are the take's edge: their
+  /// missing cameras are marked not_started and the sets counted as cut at start, not
+  /// incomplete. Free-running cameras started one after another need it; triggered rigs do not.
+  void mark_take_start(std::int64_t host_ns) noexcept {
+    take_start_ns_.store(host_ns, std::memory_order_relaxed);
+  }
 
   /// Any thread. Allocates (names, vectors): not for the per-frame path.
   [[nodiscard]] RingStats stats() const;
@@ -442,6 +457,8 @@ class FrameRing {
   alignas(kCacheLine) std::atomic<std::uint64_t> sets_complete_{0};
   std::atomic<std::uint64_t> sets_incomplete_{0};
   std::atomic<std::uint64_t> sets_cut_at_stop_{0};
+  std::atomic<std::uint64_t> sets_cut_at_start_{0};
+  std::atomic<std::int64_t> take_start_ns_{std::numeric_limits<std::int64_t>::min()};
   std::atomic<std::uint64_t> sets_skew_exceeded_{0};
   std::atomic<std::uint64_t> sets_forced_{0};
   std::atomic<std::uint64_t> keys_skipped_{0};

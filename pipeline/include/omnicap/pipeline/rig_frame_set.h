@@ -44,6 +44,9 @@ enum class MemberStatus : std::uint8_t {
   /// The capture stopped before its frame for this set came (the set was still open at stop,
   /// within its deadline): the end of a take, not a loss.
   stopped,
+  /// The set is from before every camera was streaming (FrameRing::mark_take_start) and this one
+  /// had not begun yet: the start of a take, not a loss.
+  not_started,
 };
 
 [[nodiscard]] constexpr std::string_view to_string(MemberStatus status) {
@@ -64,6 +67,8 @@ enum class MemberStatus : std::uint8_t {
       return "rejected";
     case MemberStatus::stopped:
       return "stopped";
+    case MemberStatus::not_started:
+      return "not-started";
   }
   return "?";
 }
