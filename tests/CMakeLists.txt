@@ -23,7 +23,7 @@ endfunction()
 
 omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
-omnicap_test_area(tools DEPS omnicap::config nlohmann_json::nlohmann_json)
+omnicap_test_area(tools DEPS omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
 add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
@@ -31,9 +31,7 @@ add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
 omnicap_test_area(pipeline DEPS omnicap::pipeline)
 # Sim cameras through the frame ring: the capture path end to end.
-omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config
-                           nlohmann_json::nlohmann_json)
-add_dependencies(test_capture omnicap)
+omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

@@ -476,7 +476,10 @@ void FrameRing::place(std::size_t camera, CameraPort::Item&& item, std::int64_t 
   // What this frame says about the sets the camera skipped since its previous one.
   const std::uint64_t from = cs.has_key ? cs.last_key + 1 : next_key_;
   if (key > from) {
-    const MemberStatus why = item.dropped_before > 0       ? MemberStatus::overflow
+    // Sets before a camera's very first frame: it had not begun (publish_head checks that they
+    // are from the start of the take).
+    const MemberStatus why = !cs.has_key                   ? MemberStatus::not_started
+                             : item.dropped_before > 0     ? MemberStatus::overflow
                              : item.ids_missing_before > 0 ? MemberStatus::lost
                              : item.reconnected            ? MemberStatus::disconnected
                                                            : MemberStatus::skipped;
@@ -545,11 +548,15 @@ void FrameRing::publish_head(bool forced) {
     hi = std::max(hi, m.rig_time_ns);
     sum += static_cast<double>(m.rig_time_ns);
   }
-  // A set from before every camera was streaming (mark_take_start) misses cameras that had not
-  // begun yet: the edge of the take, like a set still open at stop.
-  const bool before_take =
-      set.present_ > 0 && sum / static_cast<double>(set.present_) <
-                              static_cast<double>(take_start_ns_.load(std::memory_order_relaxed));
+  // A camera that had sent nothing yet is not_started in a set from the take's start: before
+  // every camera was streaming (mark_take_start), give or take a deadline for the first frames
+  // to come (rig times carry the transfer latency until the clock estimates settle). Later, or
+  // without a take start, it is a loss like any other.
+  const std::int64_t take_start = take_start_ns_.load(std::memory_order_relaxed);
+  const bool at_take_start =
+      take_start != std::numeric_limits<std::int64_t>::min() && set.present_ > 0 &&
+      sum / static_cast<double>(set.present_) <
+          static_cast<double>(take_start) + static_cast<double>(config_.deadline_ns);
   MemberStatus edge = MemberStatus::present;  // what every missing camera is, if all the same
   for (std::size_t c = 0; c < set.members_.size(); ++c) {
     SetMember& m = set.members_[c];
@@ -557,11 +564,13 @@ void FrameRing::publish_head(bool forced) {
       bump(sync_[c].in_sets);
       continue;
     }
-    const bool absent = m.status == MemberStatus::timeout || m.status == MemberStatus::skipped;
+    if (m.status == MemberStatus::timeout && !sync_[c].has_key)
+      m.status = MemberStatus::not_started;
+    if (m.status == MemberStatus::not_started && !at_take_start) {
+      m.status = sync_[c].has_key ? MemberStatus::skipped : MemberStatus::timeout;
+    }
     if (m.status == MemberStatus::timeout && connected_[c] == 0) {
       m.status = MemberStatus::disconnected;
-    } else if (absent && before_take) {
-      m.status = MemberStatus::not_started;
     } else if (m.status == MemberStatus::timeout && finishing_) {
       m.status = MemberStatus::stopped;
     }

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -14,7 +15,7 @@
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/capture_session.h"
-#include "sim/sim_test_support.h"
+#include "support/small_rig.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -135,10 +136,28 @@ void expect_sound(const Capture& cap, std::int64_t tolerance_ns) {
   const RingStats& st = cap.stats;
   EXPECT_EQ(st.sets_complete + st.sets_incomplete + st.sets_cut_at_start + st.sets_cut_at_stop,
             cap.sets.size());
-  // Only the first and last sets may be cut by the take's edges (cameras starting one after
-  // another, and stopping).
-  EXPECT_LE(st.sets_cut_at_start, 1u);
-  EXPECT_LE(st.sets_cut_at_stop, 3u);
+  // The take's edges (cameras starting one after another, and stopping) touch only its first
+  // and last sets: not_started only before any set has every camera, stopped only after.
+  const auto edge_of = [&](const SeenSet& s, MemberStatus edge) {
+    return std::find(s.status.begin(), s.status.end(), edge) != s.status.end();
+  };
+  std::size_t first_full = cap.sets.size();
+  std::size_t last_full = 0;
+  for (std::size_t s = 0; s < cap.sets.size(); ++s) {
+    const bool full = std::count(cap.sets[s].status.begin(), cap.sets[s].status.end(),
+                                 MemberStatus::present) == static_cast<long>(cameras);
+    if (full) first_full = std::min(first_full, s);
+    if (full) last_full = s;
+  }
+  for (std::size_t s = 0; s < cap.sets.size(); ++s) {
+    if (edge_of(cap.sets[s], MemberStatus::not_started)) {
+      EXPECT_LT(s, first_full) << s;
+    }
+    if (edge_of(cap.sets[s], MemberStatus::stopped)) {
+      EXPECT_GT(s, last_full) << s;
+    }
+  }
+  EXPECT_LE(st.sets_cut_at_start + st.sets_cut_at_stop, 10u);
   for (std::size_t c = 0; c < cameras; ++c) {
     const CameraStats& k = st.cameras[c];
     EXPECT_EQ(k.in_sets, present[c]) << k.id;
@@ -165,7 +184,11 @@ TEST(Capture, PerfectFreeRunningCamerasGiveCompleteSetsAndNoLoss) {
       if (both) {
         EXPECT_EQ(cap.sets[s].frame_id[c], cap.sets[s - 1].frame_id[c] + 1);
       } else {  // only the take's edges may lack a camera
-        EXPECT_TRUE(s == 1 || s + 1 == cap.sets.size()) << "set " << s;
+        const MemberStatus why = cap.sets[s].status[c] == MemberStatus::present
+                                     ? cap.sets[s - 1].status[c]
+                                     : cap.sets[s].status[c];
+        EXPECT_TRUE(why == MemberStatus::not_started || why == MemberStatus::stopped)
+            << "set " << s << ": " << to_string(why);
       }
     }
   }
@@ -208,10 +231,14 @@ TEST(Capture, EveryInjectedFaultIsCountedOnItsCameraAndSetsStayCorrect) {
   EXPECT_TRUE(st[3].connected);
   EXPECT_GE(count(3, MemberStatus::disconnected), 20u);
   EXPECT_EQ(st[3].id_gaps, 0u);  // its ids start over at 1: a new count, not a gap
-  // After the faults every camera is back in every set.
-  for (std::size_t c = 0; c < 4; ++c) {
-    EXPECT_EQ(cap.sets.back().status[c], MemberStatus::present) << c;
+  // After the faults every camera is back in every set (but those cut by the stop).
+  auto last = cap.sets.rbegin();
+  while (last != cap.sets.rend() &&
+         std::count(last->status.begin(), last->status.end(), MemberStatus::stopped) > 0) {
+    ++last;
   }
+  ASSERT_NE(last, cap.sets.rend());
+  for (std::size_t c = 0; c < 4; ++c) EXPECT_EQ(last->status[c], MemberStatus::present) << c;
 }
 
 TEST(Capture, ADriftingClockIsEstimatedAndItsFramesStayInTheirSets) {

@@ -540,3 +540,67 @@ TEST(FrameRing, ConfigErrorsNameTheField) {
 
 }  // namespace
 }  // namespace omnicap::pipeline
+
+namespace omnicap::pipeline {
+namespace {
+
+/// Triggers 0..9 from cameras 0 and 1, and from camera 2 from `camera2_from` on (never when
+/// past 9); the take started at 1.5 frame periods; returns the statuses of camera 2 per set.
+std::vector<MemberStatus> take_with_a_late_camera(std::uint64_t camera2_from, RingStats& st) {
+  auto ring = make(triggered(3));
+  ring->mark_take_start(kPeriod * 3 / 2);
+  for (std::uint64_t t = 0; t < 10; ++t) {
+    const auto now = static_cast<std::int64_t>(t) * kPeriod;
+    trigger_all(
+        *ring, t, now,
+        t >= camera2_from ? std::vector<std::size_t>{0, 1, 2} : std::vector<std::size_t>{0, 1});
+    ring->step(now);
+  }
+  ring->step(20 * kPeriod);  // every deadline has passed
+  ring->finish(20 * kPeriod);
+  std::vector<MemberStatus> out;
+  for (const auto& d : take_all(*ring)) out.push_back((*d.set)[2].status);
+  st = ring->stats();
+  return out;
+}
+
+TEST(FrameRing, SetsBeforeACameraFirstStreamedAreTheTakesStartNotALoss) {
+  RingStats st;
+  const auto status = take_with_a_late_camera(2, st);
+  ASSERT_EQ(status.size(), 10u);
+  EXPECT_EQ(status[0], MemberStatus::not_started);
+  EXPECT_EQ(status[1], MemberStatus::not_started);
+  EXPECT_EQ(status[2], MemberStatus::present);
+  EXPECT_EQ(st.sets_cut_at_start, 2u);
+  EXPECT_EQ(st.sets_incomplete, 0u);
+  EXPECT_EQ(st.cameras[2].edge_sets, 2u);
+  EXPECT_EQ(st.cameras[2].missing_in_sets, 0u);
+}
+
+TEST(FrameRing, ACameraThatNeverStartsIsMissingOnceTheTakeStartIsADeadlinePast) {
+  RingStats st;
+  const auto status = take_with_a_late_camera(99, st);
+  ASSERT_EQ(status.size(), 10u);
+  // Take start 1.5 periods + the 100 ms deadline = 4.5 periods: sets 0..4 are its start.
+  for (std::size_t k = 0; k < 10; ++k) {
+    EXPECT_EQ(status[k], k <= 4 ? MemberStatus::not_started : MemberStatus::timeout) << k;
+  }
+  EXPECT_EQ(st.sets_cut_at_start, 5u);
+  EXPECT_EQ(st.sets_incomplete, 5u);
+  EXPECT_EQ(st.cameras[2].missing_in_sets, 5u);
+}
+
+TEST(FrameRing, SetsStillOpenAtTheEndAreCutByTheStopNotIncomplete) {
+  auto ring = make(triggered(2));
+  trigger_all(*ring, 0, 0, {0, 1});
+  trigger_all(*ring, 1, kPeriod, {0});  // camera 1's frame 1 was still on its way at the stop
+  ring->finish(kPeriod);
+  const auto got = take_all(*ring);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ((*got[1].set)[1].status, MemberStatus::stopped);
+  EXPECT_EQ(ring->stats().sets_cut_at_stop, 1u);
+  EXPECT_EQ(ring->stats().sets_incomplete, 0u);
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline

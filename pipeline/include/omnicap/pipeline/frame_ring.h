@@ -381,10 +381,11 @@ class FrameRing {
   /// overflow (call finish() first, and let it take what is queued).
   void close_consumers();
 
-  /// Any thread: every camera is streaming from `host_ns` (steady clock) on. Sets from before it
-  /// (their mean rig time) that miss cameras which had not begun yet are the take's edge: their
-  /// missing cameras are marked not_started and the sets counted as cut at start, not
-  /// incomplete. Free-running cameras started one after another need it; triggered rigs do not.
+  /// Any thread: every camera is streaming from `host_ns` (steady clock) on. In a set from
+  /// before it (its mean rig time, with a deadline's grace for the clock estimates to settle), a
+  /// camera that had sent no frame yet is not_started, and a set missing only such cameras is
+  /// counted as cut at start, not incomplete. Later, a camera that never started is missing like
+  /// any other. Free-running cameras started one after another need it; triggered rigs do not.
   void mark_take_start(std::int64_t host_ns) noexcept {
     take_start_ns_.store(host_ns, std::memory_order_relaxed);
   }

@@ -7,8 +7,8 @@
 #include <string>
 
 #include "omnicap/config/rig.h"
-#include "sim/sim_test_support.h"
 #include "support/cli.h"
+#include "support/small_rig.h"
 
 namespace omnicap::test {
 namespace {
