@@ -12,3 +12,5 @@ target_link_libraries(bench_frame_ring PRIVATE omnicap::pipeline)
 # The sim renderer's benchmark renders the example scenes with the drivers layer.
 target_link_libraries(bench_sim_render PRIVATE omnicap::drivers)
 target_compile_definitions(bench_sim_render PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The capture path on the real sim driver (drivers + pipeline).
+target_link_libraries(bench_capture PRIVATE omnicap::pipeline omnicap::drivers omnicap::config)
