@@ -118,6 +118,9 @@ TEST(CaptureCli, BadInputIsRefusedWithTheFileFieldOrCamera) {
   EXPECT_NE(r.err.find("cameras[2] (cam02): driver aravis cannot be captured from yet"),
             std::string::npos)
       << r.err;
+  // ...unless the whole rig is simulated: a rehearsal before the cameras arrive.
+  r = omnicap({"capture", "--rig", small_rig_file(dir, mixed), "--seconds", "0.5", "--simulate"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
 
   r = omnicap({"capture", "--rig", rig, "--seconds", "0"});
   EXPECT_EQ(r.exit_code, 2);

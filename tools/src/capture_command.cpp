@@ -45,6 +45,7 @@ struct CaptureArgs {
   double seconds = 10;
   bool json = false;
   bool strict = false;
+  bool simulate = false;
   double fps = 30;
   std::string pixel_format = "Mono8";
   double exposure_us = 0;  // 0: half a frame, at most 10 ms
@@ -201,12 +202,14 @@ void print_report(const LoadedRig& rig, double seconds, bool interrupted,
 
 void run_capture(const CaptureArgs& a) {
   if (!(a.seconds > 0)) throw BadInput(fmt::format("--seconds {}: must be positive", a.seconds));
-  const LoadedRig rig = load_rig_or_default(a.rig_path);
+  LoadedRig rig = load_rig_or_default(a.rig_path);
   for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
-    const config::CameraSpec& c = rig.rig.cameras[i];
+    config::CameraSpec& c = rig.rig.cameras[i];
+    if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
     if (c.source.driver != config::Driver::sim) {
       throw BadInput(fmt::format(
-          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are)",
+          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are; "
+          "--simulate runs every camera of the rig on the sim)",
           rig.label, i, c.id, config::to_string(c.source.driver)));
     }
   }
@@ -318,6 +321,8 @@ void add_capture_command(CLI::App& app) {
   cmd->add_option("--rig", a->rig_path, "Rig file (default: the built-in sim16)");
   cmd->add_option("--seconds", a->seconds, "How long to capture")->capture_default_str();
   cmd->add_flag("--json", a->json, "Print the statistics as one JSON object");
+  cmd->add_flag("--simulate", a->simulate,
+                "Run every camera of the rig on the sim, whatever its driver (a rehearsal)");
   cmd->add_flag("--strict", a->strict,
                 "Exit 1 when any set was incomplete or any frame dropped, late or rejected");
   cmd->add_option("--sim", a->sim_path,

@@ -30,26 +30,19 @@
 #include "omnicap/drivers/camera.h"
 #include "omnicap/pipeline/cache_line.h"
 #include "omnicap/pipeline/index_stack.h"
+#include "omnicap/pipeline/pooled_ref.h"
 
 namespace omnicap::pipeline {
 
 class BufferPool;
 
-/// A shared, immutable view of one frame in a pool. Copying adds a reference, destroying drops
-/// one; the last one gives the buffer back. Empty when default-constructed or moved from. Two
-/// words, no allocation. Any thread; one FrameRef object is not shared between threads
-/// unsynchronized (copy it instead).
-class FrameRef {
+/// A shared, immutable view of one frame in a pool (a PooledRef: copying adds a reference,
+/// destroying drops one; the last one gives the buffer back). Empty when default-constructed or
+/// moved from. Any thread; one FrameRef object is not shared between threads unsynchronized.
+class FrameRef : public PooledRef<BufferPool> {
  public:
   FrameRef() = default;
-  FrameRef(const FrameRef& other) noexcept;
-  FrameRef(FrameRef&& other) noexcept
-      : pool_(std::exchange(other.pool_, nullptr)), index_(other.index_) {}
-  FrameRef& operator=(const FrameRef& other) noexcept;
-  FrameRef& operator=(FrameRef&& other) noexcept;
-  ~FrameRef() { reset(); }
 
-  [[nodiscard]] explicit operator bool() const noexcept { return pool_ != nullptr; }
   /// What the driver reported. Requires a non-empty ref.
   [[nodiscard]] const drivers::FrameInfo& info() const noexcept;
   /// The frame's bytes (info().bytes_used of them). Requires a non-empty ref.
@@ -58,15 +51,10 @@ class FrameRef {
   [[nodiscard]] const BufferPool* pool() const noexcept { return pool_; }
   /// How many FrameRefs share the buffer now (for tests and statistics; racy by nature).
   [[nodiscard]] std::uint32_t use_count() const noexcept;
-  /// Drops this reference now.
-  void reset() noexcept;
 
  private:
   friend class BufferPool;
-  FrameRef(BufferPool* pool, std::uint32_t index) noexcept : pool_(pool), index_(index) {}
-
-  BufferPool* pool_ = nullptr;
-  std::uint32_t index_ = 0;
+  FrameRef(BufferPool* pool, std::uint32_t index) noexcept : PooledRef(pool, index) {}
 };
 
 class BufferPool final : public drivers::BufferSource, public drivers::BufferOwner {
@@ -112,6 +100,7 @@ class BufferPool final : public drivers::BufferSource, public drivers::BufferOwn
 
  private:
   friend class FrameRef;
+  friend class PooledRef<BufferPool>;
   struct alignas(kCacheLine) Slot {
     std::atomic<std::uint32_t> refs{0};
     drivers::FrameInfo info;
@@ -139,34 +128,6 @@ class BufferPool final : public drivers::BufferSource, public drivers::BufferOwn
   std::atomic<std::uint64_t> exhausted_{0};
   std::atomic<std::uint64_t> too_large_{0};
 };
-
-inline FrameRef::FrameRef(const FrameRef& other) noexcept
-    : pool_(other.pool_), index_(other.index_) {
-  if (pool_ != nullptr) pool_->add_ref(index_);
-}
-
-inline FrameRef& FrameRef::operator=(const FrameRef& other) noexcept {
-  if (this != &other) {
-    if (other.pool_ != nullptr) other.pool_->add_ref(other.index_);
-    reset();
-    pool_ = other.pool_;
-    index_ = other.index_;
-  }
-  return *this;
-}
-
-inline FrameRef& FrameRef::operator=(FrameRef&& other) noexcept {
-  if (this != &other) {
-    reset();
-    pool_ = std::exchange(other.pool_, nullptr);
-    index_ = other.index_;
-  }
-  return *this;
-}
-
-inline void FrameRef::reset() noexcept {
-  if (pool_ != nullptr) std::exchange(pool_, nullptr)->drop_ref(index_);
-}
 
 inline const drivers::FrameInfo& FrameRef::info() const noexcept {
   return pool_->slots_[index_].info;

@@ -21,6 +21,7 @@
 
 #include "omnicap/pipeline/buffer_pool.h"
 #include "omnicap/pipeline/index_stack.h"
+#include "omnicap/pipeline/pooled_ref.h"
 
 namespace omnicap::pipeline {
 
@@ -122,30 +123,19 @@ class RigFrameSet {
 
 class SetPool;
 
-/// A shared handle on a published set (const access). Copy = one more reference; the last one
-/// returns the set to its pool. Any thread; one SetRef object is not shared between threads
-/// unsynchronized.
-class SetRef {
+/// A shared handle on a published set (const access), a PooledRef: copy = one more reference;
+/// the last one returns the set to its pool. Any thread; one SetRef object is not shared between
+/// threads unsynchronized.
+class SetRef : public PooledRef<SetPool> {
  public:
   SetRef() = default;
-  SetRef(const SetRef& other) noexcept;
-  SetRef(SetRef&& other) noexcept
-      : pool_(std::exchange(other.pool_, nullptr)), index_(other.index_) {}
-  SetRef& operator=(const SetRef& other) noexcept;
-  SetRef& operator=(SetRef&& other) noexcept;
-  ~SetRef() { reset(); }
 
-  [[nodiscard]] explicit operator bool() const noexcept { return pool_ != nullptr; }
   [[nodiscard]] const RigFrameSet& operator*() const noexcept;
   [[nodiscard]] const RigFrameSet* operator->() const noexcept { return &**this; }
-  void reset() noexcept;
 
  private:
   friend class SetPool;
-  SetRef(SetPool* pool, std::uint32_t index) noexcept : pool_(pool), index_(index) {}
-
-  SetPool* pool_ = nullptr;
-  std::uint32_t index_ = 0;
+  SetRef(SetPool* pool, std::uint32_t index) noexcept : PooledRef(pool, index) {}
 };
 
 /// A fixed number of sets of `cameras` members each, allocated at construction.
@@ -195,6 +185,7 @@ class SetPool {
 
  private:
   friend class SetRef;
+  friend class PooledRef<SetPool>;
   struct alignas(kCacheLine) Slot {
     std::atomic<std::uint32_t> refs{0};
     RigFrameSet set;
@@ -217,33 +208,6 @@ class SetPool {
   std::atomic<std::uint32_t> in_use_{0};
   std::atomic<std::uint32_t> high_water_{0};
 };
-
-inline SetRef::SetRef(const SetRef& other) noexcept : pool_(other.pool_), index_(other.index_) {
-  if (pool_ != nullptr) pool_->add_ref(index_);
-}
-
-inline SetRef& SetRef::operator=(const SetRef& other) noexcept {
-  if (this != &other) {
-    if (other.pool_ != nullptr) other.pool_->add_ref(other.index_);
-    reset();
-    pool_ = other.pool_;
-    index_ = other.index_;
-  }
-  return *this;
-}
-
-inline SetRef& SetRef::operator=(SetRef&& other) noexcept {
-  if (this != &other) {
-    reset();
-    pool_ = std::exchange(other.pool_, nullptr);
-    index_ = other.index_;
-  }
-  return *this;
-}
-
-inline void SetRef::reset() noexcept {
-  if (pool_ != nullptr) std::exchange(pool_, nullptr)->drop_ref(index_);
-}
 
 inline const RigFrameSet& SetRef::operator*() const noexcept {
   return pool_->slots_[index_].set;
