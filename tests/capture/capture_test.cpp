@@ -293,7 +293,13 @@ TEST(Capture, HardwareTriggeredCamerasAreGroupedByTriggerSequence) {
   EXPECT_GE(cap.sets.size(), 50u);
   EXPECT_EQ(cap.stats.sets_incomplete, 0u);
   for (const SeenSet& s : cap.sets) {
-    for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(s.trigger[k], s.sequence);
+    for (std::size_t k = 0; k < 4; ++k) {
+      if (s.status[k] == MemberStatus::present) {
+        EXPECT_EQ(s.trigger[k], s.sequence);
+      } else {  // the last set may still have been on its way at the stop
+        EXPECT_EQ(s.status[k], MemberStatus::stopped);
+      }
+    }
     EXPECT_EQ(s.skew_ns, 0);
   }
 }
