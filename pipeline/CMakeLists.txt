@@ -1,4 +1,6 @@
-# The pipeline layer: buffer pools, the synchronized frame ring, the worker pool (issue 5), and
-# later rectify, flow, interpolate, slices, record. std::thread based (see README.md).
+# The pipeline layer: buffer pools, the synchronized frame ring, the worker pool (issue 5),
+# rectification (issue 6), and later flow, interpolate, slices, record. std::thread based (see
+# README.md); OpenCV for images.
 find_package(Threads REQUIRED)
-omnicap_layer(pipeline DEPS omnicap::drivers Threads::Threads PRIVATE_DEPS spdlog::spdlog)
+omnicap_layer(pipeline DEPS omnicap::drivers Threads::Threads opencv_core
+              PRIVATE_DEPS spdlog::spdlog fmt::fmt opencv_imgproc)

@@ -29,7 +29,7 @@ omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config om
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
-omnicap_test_area(pipeline DEPS omnicap::pipeline)
+omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # Sim cameras through the frame ring: the capture path end to end.
 omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config)
 

@@ -1,5 +1,6 @@
 #include "omnicap/core/ring_camera.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -128,6 +129,24 @@ std::optional<Eigen::Vector2d> project_world_point(const Intrinsics& k, const Di
                                                    const CamFromWorld& cam_from_world,
                                                    const Eigen::Vector3d& world) {
   return project_camera_point(k, d, cam_from_world.apply(world));
+}
+
+Intrinsics scaled_intrinsics(const Intrinsics& k, double scale) {
+  Intrinsics out;
+  out.fx = k.fx * scale;
+  out.fy = k.fy * scale;
+  out.cx = (k.cx + 0.5) * scale - 0.5;
+  out.cy = (k.cy + 0.5) * scale - 0.5;
+  out.width = std::max(1, static_cast<int>(std::lround(k.width * scale)));
+  out.height = std::max(1, static_cast<int>(std::lround(k.height * scale)));
+  return out;
+}
+
+bool distortion_is_monotonic_at(const Distortion& d, const Eigen::Vector2d& xy) {
+  const double r2 = xy.squaredNorm();
+  const double factor = 1 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3));
+  const double slope = 1 + r2 * (3 * d.k1 + r2 * (5 * d.k2 + r2 * 7 * d.k3));
+  return factor > 0 && slope > 0;
 }
 
 Result<Ray> back_project(const Intrinsics& k, const Distortion& d,

@@ -72,6 +72,17 @@ struct Ray {
   Eigen::Vector3d direction;
 };
 
+/// The camera `k` at working scale `scale` (0 < scale <= 1), as shared/spec/interfaces.md
+/// defines it for `omnicap render --scale`: fx*S, fy*S, (cx + 0.5)*S - 0.5, (cy + 0.5)*S - 0.5,
+/// width*S and height*S rounded (at least 1). Pure; any thread.
+[[nodiscard]] Intrinsics scaled_intrinsics(const Intrinsics& k, double scale);
+
+/// Whether the lens model maps normalised point `xy` one to one near it: the radial factor
+/// 1 + k1 r^2 + k2 r^4 + k3 r^6 and its radial derivative (r times it, d/dr) are positive. Past
+/// the first fold the polynomial sends farther rays back towards the centre, where they would
+/// sample the wrong pixels. Pure; any thread.
+[[nodiscard]] bool distortion_is_monotonic_at(const Distortion& d, const Eigen::Vector2d& xy);
+
 /// The world ray through pixel (u, v). Fails where the distortion cannot be inverted.
 [[nodiscard]] Result<Ray> back_project(const Intrinsics& k, const Distortion& d,
                                        const CamFromWorld& cam_from_world,

@@ -1,0 +1,187 @@
+// Rectification against the sim renderer's ground truth: a camera with a real pose (rotated off
+// its ideal one), other intrinsics and lens distortion, filming a scene at (practically)
+// infinity, rectified onto the ideal camera at its ring angle, matches what the ideal camera
+// itself sees; ignoring the pose does not. Also the identity case, working scales, coverage and
+// refusals.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/render.h"
+#include "omnicap/pipeline/rectify.h"
+#include "support/small_rig.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+/// A textured sphere of radius 10 km around the rig: the plane at infinity for a 0.2 m ring
+/// (the parallax of the camera's offset is 2e-5 rad, 0.003 px here).
+config::Scene sky() {
+  config::Scene scene;
+  scene.name = "sky";
+  config::SceneObject dome;
+  dome.shape = config::ShapeKind::sphere;
+  dome.radius = 1e4;
+  dome.texture.kind = config::TextureKind::noise;
+  dome.texture.colors = {config::Color(0.1, 0.2, 0.3), config::Color(0.9, 0.8, 0.6)};
+  dome.texture.max_frequency_per_m = 0.004;  // features of ~1.5 degrees: well sampled
+  dome.texture.octaves = 3;
+  scene.objects.push_back(dome);
+  return scene;
+}
+
+/// PSNR (8-bit scale) of two CV_32FC3 images over `mask` (CV_8U, non-zero = counted).
+double psnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  diff = diff.mul(diff);
+  const cv::Scalar sum = cv::sum(diff.setTo(0, mask == 0));
+  const double n = 3.0 * cv::countNonZero(mask);
+  const double mse = (sum[0] + sum[1] + sum[2]) / n;
+  return 10 * std::log10(1.0 / mse);
+}
+
+/// Camera 1 of a 4-camera rig, turned 2 degrees off its ideal pose, with its own intrinsics and
+/// barrel distortion.
+config::Rig off_rig() {
+  config::Rig rig = test::small_rig(4, 128, 80);
+  config::CameraSpec& c = rig.cameras[1];
+  c.intrinsics.fx *= 0.93;
+  c.intrinsics.fy *= 0.94;
+  c.intrinsics.cx += 3.5;
+  c.intrinsics.cy -= 2.0;
+  c.distortion = {-0.12, 0.02, 0.001, -0.0005, 0};
+  c.distortion_given = true;
+  const CamFromWorld ideal = ideal_cam_from_world(deg_to_rad(c.alpha_deg), rig.radius_m);
+  const Eigen::Matrix3d turn =
+      Eigen::AngleAxisd(deg_to_rad(2.0), Eigen::Vector3d(0.3, 1, 0.2).normalized())
+          .toRotationMatrix();
+  CamFromWorld pose;
+  pose.rotation = turn * ideal.rotation;
+  pose.translation = ideal.translation + Eigen::Vector3d(0.004, -0.002, 0.003);
+  c.pose = pose;
+  return rig;
+}
+
+drivers::sim::RenderOptions fine() {
+  drivers::sim::RenderOptions o;
+  o.supersample = 3;
+  return o;
+}
+
+/// What the ideal camera at camera i's ring angle sees, at the working scale.
+cv::Mat truth(const drivers::sim::SceneSnapshot& scene, const config::Rig& rig, std::size_t i,
+              double scale) {
+  const CamFromWorld ideal =
+      ideal_cam_from_world(deg_to_rad(rig.cameras[i].alpha_deg), rig.radius_m);
+  return *drivers::sim::render_camera(scene, scaled_intrinsics(rig.ideal, scale), {}, ideal,
+                                      fine());
+}
+
+/// The pixels at least `margin` pixels inside the area the map covers.
+cv::Mat inner(const RectifyMap& map, int margin) {
+  cv::Mat ones(map.input.height, map.input.width, CV_8U, cv::Scalar(255));
+  cv::Mat covered;
+  cv::Mat scratch;
+  EXPECT_TRUE(rectify(map, ones, covered, scratch));
+  cv::Mat eroded;
+  cv::erode(covered == 255, eroded, cv::Mat(), cv::Point(-1, -1), margin);
+  return eroded;
+}
+
+TEST(Rectify, AnIdealCameraIsLeftAsItIs) {
+  const config::Rig rig = test::small_rig(4, 64);
+  const auto map = make_rectify_map(rig, 2);
+  ASSERT_TRUE(map) << map.error().message();
+  EXPECT_DOUBLE_EQ(map->coverage, 1.0);
+  cv::Mat image(64, 64, CV_8UC3);
+  cv::randu(image, 0, 255);
+  cv::Mat out;
+  cv::Mat scratch;
+  ASSERT_TRUE(rectify(*map, image, out, scratch));
+  EXPECT_EQ(cv::norm(image, out, cv::NORM_INF), 0.0);
+}
+
+TEST(Rectify, APosedDistortedCameraMatchesTheIdealCameraAtInfinity) {
+  const config::Rig rig = off_rig();
+  const drivers::sim::SceneSnapshot scene(sky(), 0);
+  const cv::Mat input = *drivers::sim::render_rig_camera(scene, rig, 1, fine());
+  const cv::Mat expected = truth(scene, rig, 1, 1);
+
+  const auto map = make_rectify_map(rig, 1);
+  ASSERT_TRUE(map) << map.error().message();
+  // 7 % wider than the ideal camera, plus barrel distortion: it sees all of the ideal view.
+  EXPECT_DOUBLE_EQ(map->coverage, 1.0);
+  cv::Mat out;
+  cv::Mat scratch;
+  ASSERT_TRUE(rectify(*map, input, out, scratch));
+  const cv::Mat mask = inner(*map, 3);
+  const double aligned = psnr(out, expected, mask);
+  EXPECT_GT(aligned, 38) << "rectified vs the ideal camera";
+  RecordProperty("psnr_db", std::to_string(aligned));
+
+  // Without the measured pose (and lens) the same image is far off: the pose is what aligns it.
+  config::Rig assumed = rig;
+  assumed.cameras[1].pose.reset();
+  const auto naive = make_rectify_map(assumed, 1);
+  ASSERT_TRUE(naive);
+  cv::Mat naive_out;
+  ASSERT_TRUE(rectify(*naive, input, naive_out, scratch));
+  const double unaligned = psnr(naive_out, expected, mask & inner(*naive, 3));
+  EXPECT_LT(unaligned, aligned - 10);
+  RecordProperty("psnr_without_pose_db", std::to_string(unaligned));
+}
+
+TEST(Rectify, AWorkingScaleShrinksTheInputThenRemaps) {
+  const config::Rig rig = off_rig();
+  const drivers::sim::SceneSnapshot scene(sky(), 0);
+  const cv::Mat input = *drivers::sim::render_rig_camera(scene, rig, 1, fine());
+  const auto map = make_rectify_map(rig, 1, 0.5);
+  ASSERT_TRUE(map) << map.error().message();
+  EXPECT_EQ(map->ideal.width, 64);
+  cv::Mat out;
+  cv::Mat scratch;
+  ASSERT_TRUE(rectify(*map, input, out, scratch));
+  ASSERT_EQ(out.size(), cv::Size(64, 64));
+  EXPECT_GT(psnr(out, truth(scene, rig, 1, 0.5), inner(*map, 2)), 34);
+}
+
+TEST(Rectify, PixelsPastTheLensFoldOrOutsideTheImageAreNotSampled) {
+  config::Rig rig = test::small_rig(4, 64, 120);   // wide: the corners reach far out
+  rig.cameras[0].distortion = {-0.3, 0, 0, 0, 0};  // folds at r^2 = 1/0.9
+  rig.cameras[0].distortion_given = true;
+  const auto map = make_rectify_map(rig, 0);
+  ASSERT_TRUE(map);
+  EXPECT_LT(map->coverage, 1.0);
+  cv::Mat white(64, 64, CV_8U, cv::Scalar(255));
+  cv::Mat out;
+  cv::Mat scratch;
+  ASSERT_TRUE(rectify(*map, white, out, scratch));
+  EXPECT_EQ(out.at<std::uint8_t>(0, 0), 0);      // a corner: past the fold
+  EXPECT_EQ(out.at<std::uint8_t>(32, 32), 255);  // the centre
+}
+
+TEST(Rectify, RefusesABadScaleCameraOrFrameSize) {
+  const config::Rig rig = test::small_rig(4, 32);
+  auto bad = make_rectify_map(rig, 0, 1.5);
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().where, "scale");
+  bad = make_rectify_map(rig, 9);
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().reason.find("no camera 9"), std::string::npos);
+  const auto map = make_rectify_map(rig, 0);
+  cv::Mat out;
+  cv::Mat scratch;
+  const auto refused = rectify(*map, cv::Mat(16, 16, CV_8U), out, scratch);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().reason.find("a 16x16 frame for a 32x32 camera"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline
