@@ -374,5 +374,34 @@ TEST(Eyes, LeftColumnRaysPassTheCentreOnTheViewersLeft) {
   }
 }
 
+TEST(ScaledIntrinsics, FollowTheRenderScaleOfTheInterfacesSpec) {
+  const Intrinsics k{1024, 1024, 610.18, 610.18, 511.5, 511.5};
+  const Intrinsics q = scaled_intrinsics(k, 0.25);
+  EXPECT_EQ(q.width, 256);
+  EXPECT_EQ(q.height, 256);
+  EXPECT_DOUBLE_EQ(q.fx, 610.18 * 0.25);
+  EXPECT_DOUBLE_EQ(q.cx, 127.5);  // (511.5 + 0.5) * 0.25 - 0.5: pixel centres stay centred
+  EXPECT_EQ(scaled_intrinsics(k, 1.0), k);
+  EXPECT_EQ(scaled_intrinsics(k, 1e-6).width, 1);
+}
+
+TEST(DistortionMonotonic, AgreesWithTheSlopeOfTheDistortedRadius) {
+  // Brute force: the distorted radius along a ray must grow with the undistorted one.
+  for (const Distortion d : {Distortion{-0.3, 0, 0, 0, 0}, Distortion{-0.2, 0.05, 0, 0, -0.01},
+                             Distortion{0.1, 0, 0, 0, 0}}) {
+    for (double r = 0.05; r < 3; r += 0.05) {
+      const Eigen::Vector2d xy(r * 0.6, r * 0.8);
+      // The signed radial position of the distorted point (negative: mirrored through the centre).
+      const Eigen::Vector2d along = xy / r;
+      const auto radial = [&](double rr) { return distort_normalized(d, along * rr).dot(along); };
+      const double h = 1e-6;
+      const double slope = (radial(r + h) - radial(r)) / h;
+      const double factor = radial(r) / r;
+      if (std::abs(slope) < 1e-4) continue;  // at the fold itself
+      EXPECT_EQ(distortion_is_monotonic_at(d, xy), slope > 0 && factor > 0) << d.k1 << " r " << r;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace omnicap
