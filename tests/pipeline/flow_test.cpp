@@ -1,0 +1,144 @@
+// Flow between neighbouring ideal cameras against the sim's ground truth: for every pixel of
+// camera i whose surface camera j also sees, the true match comes from casting the ray, hitting
+// the scene and projecting the point into j. Each preset finds it, and far better than the
+// homography alone (the flow-free baseline of Schroers Fig. 10) on the near objects of the indoor
+// scene.
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <Eigen/LU>
+
+#include "omnicap/config/sim_setup.h"
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/render.h"
+#include "omnicap/pipeline/flow.h"
+#include "support/small_rig.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+struct Pair {
+  config::Rig rig = test::small_rig(12, 192, 80);  // 30 degrees apart: 50 degrees of overlap
+  drivers::sim::SceneSnapshot scene{*config::default_scene(), 0};
+  cv::Mat from, to;                      // 8-bit BGR renders of cameras 0 and 1
+  std::vector<cv::Point> pixels;         // of `from`, seen by both
+  std::vector<Eigen::Vector2d> matches;  // where they are in `to`
+
+  Pair() {
+    drivers::sim::RenderOptions o;
+    o.supersample = 2;
+    from = drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(scene, rig, 0, o));
+    to = drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(scene, rig, 1, o));
+    const CamFromWorld pose_from = rig.cam_from_world(0);
+    const CamFromWorld pose_to = rig.cam_from_world(1);
+    const Intrinsics& k = rig.ideal;
+    for (int y = 8; y < k.height - 8; y += 2) {
+      for (int x = 8; x < k.width - 8; x += 2) {
+        const Ray ray = *back_project(k, {}, pose_from, Eigen::Vector2d(x, y));
+        const auto hit = scene.intersect(ray);
+        if (!hit) continue;
+        const Eigen::Vector3d point = ray.origin + hit->distance * ray.direction;
+        const auto q = project_world_point(k, {}, pose_to, point);
+        if (!q || q->x() < 8 || q->y() < 8 || q->x() > k.width - 9 || q->y() > k.height - 9) {
+          continue;
+        }
+        // Not hidden from `to` behind something else.
+        const Ray back = *back_project(k, {}, pose_to, *q);
+        const auto seen = scene.intersect(back);
+        if (!seen || (back.origin + seen->distance * back.direction - point).norm() > 1e-3)
+          continue;
+        pixels.emplace_back(x, y);
+        matches.push_back(*q);
+      }
+    }
+  }
+
+  /// Endpoint errors of a correspondence field (CV_32FC2, absolute coordinates in `to`).
+  [[nodiscard]] std::vector<double> errors(const cv::Mat& field) const {
+    std::vector<double> out;
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+      const cv::Vec2f q = field.at<cv::Vec2f>(pixels[i]);
+      out.push_back((Eigen::Vector2d(q[0], q[1]) - matches[i]).norm());
+    }
+    return out;
+  }
+};
+
+double quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+}
+
+const Pair& pair() {
+  static const Pair p;
+  return p;
+}
+
+TEST(RingHomography, MapsDirectionsBetweenIdealCamerasExactly) {
+  const Intrinsics k{256, 200, 300, 310, 127.5, 99.5};
+  const double a = deg_to_rad(10);
+  const double b = deg_to_rad(40);
+  const Eigen::Matrix3d h = ring_homography(k, a, b);
+  // A point very far away in a direction both see.
+  const Eigen::Vector3d far =
+      1e9 * Eigen::Vector3d(std::cos(deg_to_rad(25)), 0.1, -std::sin(deg_to_rad(25)));
+  const auto in_a = project_world_point(k, {}, ideal_cam_from_world(a, 0.2), far);
+  const auto in_b = project_world_point(k, {}, ideal_cam_from_world(b, 0.2), far);
+  ASSERT_TRUE(in_a && in_b);
+  const Eigen::Vector3d mapped = h * Eigen::Vector3d(in_b->x(), in_b->y(), 1);
+  EXPECT_NEAR((mapped.head<2>() / mapped.z() - *in_a).norm(), 0, 1e-6);
+}
+
+TEST(NeighbourFlow, FindsTheTrueMatchesFarBetterThanTheHomographyAlone) {
+  const Pair& p = pair();
+  ASSERT_GT(p.pixels.size(), 500u);
+  const Eigen::Matrix3d h = ring_homography(p.rig.ideal, deg_to_rad(p.rig.cameras[0].alpha_deg),
+                                            deg_to_rad(p.rig.cameras[1].alpha_deg));
+  // The baseline: every point treated as if at infinity.
+  cv::Mat baseline(p.from.size(), CV_32FC2);
+  const Eigen::Matrix3d inverse = h.inverse();
+  for (int y = 0; y < baseline.rows; ++y) {
+    for (int x = 0; x < baseline.cols; ++x) {
+      const Eigen::Vector3d q = inverse * Eigen::Vector3d(x, y, 1);
+      baseline.at<cv::Vec2f>(y, x) =
+          cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+    }
+  }
+  const double baseline_median = quantile(p.errors(baseline), 0.5);
+  EXPECT_GT(baseline_median, 2.0) << "the scene is not near enough to need flow";
+  for (FlowPreset preset : {FlowPreset::preview, FlowPreset::balanced, FlowPreset::best}) {
+    NeighbourFlow flow(preset);
+    cv::Mat field;
+    ASSERT_TRUE(flow.compute(p.from, p.to, h, field));
+    const auto e = p.errors(field);
+    const double median = quantile(e, 0.5);
+    RecordProperty(std::string(to_string(preset)) + "_median_epe_px", std::to_string(median));
+    RecordProperty(std::string(to_string(preset)) + "_p90_epe_px",
+                   std::to_string(quantile(e, 0.9)));
+    EXPECT_LT(median, preset == FlowPreset::preview ? 1.0 : 0.5) << to_string(preset);
+    EXPECT_LT(median, baseline_median / 4) << to_string(preset);
+  }
+  RecordProperty("homography_only_median_epe_px", std::to_string(baseline_median));
+}
+
+TEST(NeighbourFlow, RefusesImagesOfDifferentSizesAndNamesThePresets) {
+  NeighbourFlow flow(FlowPreset::preview);
+  cv::Mat out;
+  const auto refused =
+      flow.compute(cv::Mat(8, 8, CV_8U), cv::Mat(8, 9, CV_8U), Eigen::Matrix3d::Identity(), out);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().reason.find("8x8 and 9x8"), std::string::npos);
+  EXPECT_EQ(*parse_flow_preset("best"), FlowPreset::best);
+  const auto bad = parse_flow_preset("fast");
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().message(),
+            "quality: unknown quality 'fast'; expected one of preview, balanced, best");
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline
