@@ -99,8 +99,9 @@ Result<void> SimTriggerLine::start(double rate_hz) {
     for (std::int64_t next = now_ns(); !state->stop; next += period_ns) {
       if (state->wake.wait_until(guard, at(next), [state] { return state->stop; })) break;
       const std::int64_t now = now_ns();
-      // A generator held back does not catch up with a burst of pulses (no real one would).
-      if (now - next > period_ns / 2) next = now;
+      // A generator held back does not catch up with a burst of pulses (no real one would): the
+      // next one comes at least 3/4 of a period after this one.
+      next = std::max(next, now - period_ns / 4);
       state->send(now);
     }
   });

@@ -104,9 +104,9 @@ void CaptureSession::run_triggers() {
       }
     }
     triggers_sent_.fetch_add(1, std::memory_order_relaxed);
-    next += period;
-    const auto now = Clock::now();
-    if (now - next > period / 2) next = now;  // held back: no burst of triggers to catch up
+    // Held back (a loaded host): no burst to catch up, and never closer than 3/4 of a period to
+    // the last trigger, which would land in the exposure still running (an overrun).
+    next = std::max(next + period, Clock::now() + period * 3 / 4);
     std::this_thread::sleep_until(next);
   }
 }

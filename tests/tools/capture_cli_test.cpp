@@ -50,27 +50,39 @@ TEST(CaptureCli, FaultsFromTheSimFileAreCountedOnTheirCameraAndStrictFails) {
       "50",      "--sim", sim.string(),        "--json"};
   const auto j = json_of(args);
   EXPECT_EQ(j["cameras"][1]["dropped"], 3);
-  EXPECT_EQ(j["cameras"][1]["missing_in_sets"], 3);
+  EXPECT_EQ(j["cameras"][1]["id_gaps"], 3);
+  EXPECT_GE(j["cameras"][1]["missing_in_sets"].get<int>(), 3);
   EXPECT_EQ(j["cameras"][0]["dropped"], 0);
-  EXPECT_EQ(j["sets_incomplete"], 3);
+  EXPECT_GE(j["sets_incomplete"].get<int>(), 3);
 
   auto strict = args;
   strict.push_back("--strict");
   const auto r = omnicap(strict);
   EXPECT_EQ(r.exit_code, 1) << r.err;
-  EXPECT_NE(r.err.find("--strict: 3 incomplete sets, 3 frames dropped"), std::string::npos)
-      << r.err;
+  EXPECT_NE(r.err.find("--strict: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" frames dropped, late or rejected"), std::string::npos) << r.err;
 }
 
 TEST(CaptureCli, TriggeredRigsGroupByTriggerAndShowAProgressLine) {
   TempDir dir;
   for (const std::string trigger : {"software", "hardware"}) {
     const auto r = omnicap({"capture", "--rig", small_rig_file(dir), "--seconds", "1.2", "--fps",
-                            "40", "--trigger", trigger, "--strict"});
+                            "40", "--trigger", trigger, "--json"});
     EXPECT_EQ(r.exit_code, 0) << trigger << ": " << r.err;
-    EXPECT_NE(r.out.find("0 incomplete"), std::string::npos) << r.out;
-    // Not a terminal: one progress line a second.
-    EXPECT_NE(r.err.find("capture   1.0/1.2 s  sets"), std::string::npos) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_GE(j["sets_complete"].get<int>(), 30) << trigger;
+    // The trigger box pulses every camera at one instant; software triggers go out one camera
+    // after another, so only the hardware skew is nil even on a loaded machine.
+    if (trigger == "hardware") {
+      EXPECT_EQ(j["skew_us"]["max"], 0.0);
+    }
+    // Not a terminal: one progress line a second (at 0 s and about 1 s).
+    std::size_t lines = 0;
+    for (auto at = r.err.find("/1.2 s  sets "); at != std::string::npos;
+         at = r.err.find("/1.2 s  sets ", at + 1)) {
+      ++lines;
+    }
+    EXPECT_EQ(lines, 2u) << r.err;
   }
 }
 

@@ -245,21 +245,31 @@ void run_capture(const CaptureArgs& a) {
   settings.lossless.push_back({});
   auto session = value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), settings));
 
-  SetCounter counter(session->ring().lossless(0));
-  std::thread consumer([&] { counter.run(); });
   g_interrupted.store(false);
   std::signal(SIGINT, on_interrupt);
   std::signal(SIGTERM, on_interrupt);
-  if (auto ok = session->start(); !ok) {
-    session->stop();
-    consumer.join();
-    throw BadInput(ok.error());
-  }
   drivers::sim::SimTriggerLine* line = nullptr;
   if (settings.camera.trigger.mode == drivers::TriggerMode::hardware) {
     line = value_or_bad_input(driver->trigger_line(a.trigger_line));
-    value_or_bad_input(line->start(a.fps));
   }
+  value_or_bad_input(session->start());
+  // Started: the ring closes the consumer when it stops (sets wait in its queue meanwhile).
+  SetCounter counter(session->ring().lossless(0));
+  std::thread consumer([&] { counter.run(); });
+  // However this function leaves, the trigger, the cameras and the ring stop and the consumer
+  // ends (a joinable thread must not be destroyed).
+  struct Stopper {
+    drivers::sim::SimTriggerLine*& line;
+    pipeline::CaptureSession& session;
+    std::thread& consumer;
+    void stop() {
+      if (line != nullptr) line->stop();
+      session.stop();
+      if (consumer.joinable()) consumer.join();
+    }
+    ~Stopper() { stop(); }
+  } stopper{line, *session, consumer};
+  if (line != nullptr) value_or_bad_input(line->start(a.fps));
 
   const auto started = Clock::now();
   const auto until = started + std::chrono::duration<double>(a.seconds);
@@ -281,9 +291,7 @@ void run_capture(const CaptureArgs& a) {
   if (tty) std::fprintf(stderr, "\n");
   const bool interrupted = g_interrupted.load();
   const double seconds = std::chrono::duration<double>(Clock::now() - started).count();
-  if (line != nullptr) line->stop();
-  session->stop();
-  consumer.join();
+  stopper.stop();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
 
