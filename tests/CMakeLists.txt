@@ -4,7 +4,7 @@ include(GoogleTest)
 # omnicap_test_area(AREA DEPS ...): every tests/AREA/*.cpp becomes one test binary test_AREA;
 # CTest names each test AREA/Suite.Test, so `ctest -R '^core/'` runs one area.
 function(omnicap_test_area area)
-  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "SERIAL" "" "DEPS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp")
   if(NOT sources)
     message(FATAL_ERROR "tests/${area}/ has no test sources")
@@ -17,8 +17,12 @@ function(omnicap_test_area area)
     OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>")
   omnicap_settings(${target})
+  set(serial FALSE)
+  if(ARG_SERIAL)
+    set(serial TRUE)
+  endif()
   gtest_discover_tests(${target} TEST_PREFIX "${area}/" DISCOVERY_TIMEOUT 60
-                       PROPERTIES LABELS ${area})
+                       PROPERTIES LABELS ${area} RUN_SERIAL ${serial})
 endfunction()
 
 omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
@@ -30,8 +34,9 @@ omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config om
 add_dependencies(test_sim omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers)
 omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
-# Sim cameras through the frame ring: the capture path end to end.
-omnicap_test_area(capture DEPS omnicap::pipeline omnicap::drivers omnicap::config)
+# The sim camera driver and the capture path end to end. They run in real time, so they run alone
+# (RUN_SERIAL): a render test on both cores beside them would hold their threads back.
+omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

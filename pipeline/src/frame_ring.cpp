@@ -243,6 +243,7 @@ FrameRing::FrameRing(FrameRingConfig config) : config_(std::move(config)) {
   }
   sync_ = std::vector<CameraSync>(n);
   connected_.assign(n, 1);
+  times_.assign(n, 0.0);
   for (CameraSync& s : sync_) s.clock = ClockOffsetEstimator(config_.offset_rise_gain);
   window_.resize(config_.window);
   for (const LosslessOptions& l : config_.lossless) {
@@ -585,10 +586,19 @@ void FrameRing::publish_head(bool forced) {
     set.skew_ns_ = hi - lo;
     if (set.present_ >= 2) skew_.record(set.skew_ns_);
     if (config_.group_by == GroupBy::timestamp) {
-      // The grid's phase follows the cameras.
-      const double residual = sum / static_cast<double>(set.present_) -
-                              (grid_origin_ns_ + static_cast<double>(set.sequence_) *
-                                                     static_cast<double>(config_.frame_period_ns));
+      // The grid's phase follows the cameras: the median of their times, so that one camera
+      // drifting off (a bad clock) cannot drag the grid away from the others.
+      std::size_t n = 0;
+      for (const SetMember& m : set.members_) {
+        if (m.status == MemberStatus::present) times_[n++] = static_cast<double>(m.rig_time_ns);
+      }
+      const auto middle = times_.begin() + static_cast<std::ptrdiff_t>(n / 2);
+      std::nth_element(times_.begin(), middle, times_.begin() + static_cast<std::ptrdiff_t>(n));
+      double median = *middle;
+      if (n % 2 == 0) median = (median + *std::max_element(times_.begin(), middle)) / 2;
+      const double residual =
+          median - (grid_origin_ns_ + static_cast<double>(set.sequence_) *
+                                          static_cast<double>(config_.frame_period_ns));
       grid_origin_ns_ += config_.phase_gain * residual;
     } else if (set.skew_ns_ > config_.tolerance_ns) {
       set.skew_exceeded_ = true;

@@ -430,6 +430,7 @@ class FrameRing {
   // Each camera's connection as seen at the start of the step, before its queue was drained:
   // when it says disconnected, every frame the camera sent before it went is already placed.
   std::vector<char> connected_;
+  std::vector<double> times_;    // publish_head's scratch: the present frames' times
   std::vector<OpenSet> window_;  // indexed by key % window
   std::vector<std::unique_ptr<LosslessConsumer>> lossless_;
   std::vector<std::unique_ptr<LatestConsumer>> latest_;

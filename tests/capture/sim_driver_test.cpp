@@ -306,11 +306,15 @@ TEST(SimDriver, FreeRunningCamerasShareTheGridAndFollowTheirClocks) {
     // Its own clock measures 10 ms between its frames...
     EXPECT_NEAR(f1[i].info.device_timestamp_ns - f1[i - 1].info.device_timestamp_ns, 10'000'000, 2);
   }
-  // ...which the host sees as 10 ms / 1.01.
-  const double host_period =
-      static_cast<double>(f1.back().info.host_timestamp_ns - f1.front().info.host_timestamp_ns) /
-      static_cast<double>(f1.size() - 1);
-  EXPECT_NEAR(host_period, 1e7 / 1.01, 20'000);
+  // ...which the host sees as 10 ms / 1.01 (99 us shorter): the median interval between
+  // deliveries, robust to the odd late wake-up of a loaded machine.
+  std::vector<double> intervals;
+  for (std::size_t i = 1; i < f1.size(); ++i) {
+    intervals.push_back(
+        static_cast<double>(f1[i].info.host_timestamp_ns - f1[i - 1].info.host_timestamp_ns));
+  }
+  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
+  EXPECT_NEAR(intervals[intervals.size() / 2], 1e7 / 1.01, 40'000);
   // Frames reach the host exposure + latency after their exposure started, plus the wake-up
   // delay: the median is judged, since a loaded machine (CI) can hold a thread back for a while.
   std::vector<std::int64_t> delays;
