@@ -14,3 +14,5 @@ target_link_libraries(bench_sim_render PRIVATE omnicap::drivers)
 target_compile_definitions(bench_sim_render PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The capture path on the real sim driver (drivers + pipeline).
 target_link_libraries(bench_capture PRIVATE omnicap::pipeline omnicap::drivers omnicap::config)
+# The renderer's rectify and flow stages on sim16.
+target_link_libraries(bench_rectify_flow PRIVATE omnicap::pipeline omnicap::drivers omnicap::config)
