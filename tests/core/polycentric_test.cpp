@@ -23,14 +23,10 @@ namespace {
 
 using test::kPiL;
 using test::LD;
+using test::LineRay;
 using test::M3;
 using test::turn_about_y;
 using test::V3;
-
-struct LineRay {
-  V3 origin;
-  V3 direction;  // unit
-};
 
 // A rotating line camera built from its description, not from Huang's formulas: a turntable turns
 // about the frame's Y axis; at turn angle a the optical centre is the point at distance R along

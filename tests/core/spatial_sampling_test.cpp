@@ -23,14 +23,10 @@ namespace {
 
 using test::kPiL;
 using test::LD;
+using test::LineRay;
 using test::M3;
 using test::turn_about_y;
 using test::V3;
-
-struct LineRay {
-  V3 origin;
-  V3 direction;
-};
 
 // The symmetric pair as two rotating line cameras on one turntable: column c has its optical
 // centre at R along Z turned by c gamma; the right camera's axis is Z turned by c gamma + omega,
@@ -54,32 +50,12 @@ struct SymmetricRig {
   }
 };
 
-struct Meeting {
-  bool meets = false;  // the half-lines meet at a finite point
-  bool parallel = false;
-  V3 point = V3::Zero();
-  LD gap = 0;  // closest approach of the two lines
-};
+using Meeting = test::RayApproach;
 
 // Closest approach of two rays; parallel when their directions are within 1e-10 rad (the double
 // omega of the pair is known to 1e-16 only, so exactly parallel rays come out nearly so).
 Meeting intersect(const LineRay& a, const LineRay& b) {
-  Meeting m;
-  const V3 w0 = a.origin - b.origin;
-  const LD c = a.direction.dot(b.direction);
-  const LD sine = a.direction.cross(b.direction).norm();
-  if (sine < 1e-10L) {
-    m.parallel = true;
-    return m;
-  }
-  const LD den = sine * sine;
-  const LD d = a.direction.dot(w0), e = b.direction.dot(w0);
-  const LD t1 = (c * e - d) / den, t2 = (e - c * d) / den;
-  const V3 p1 = a.origin + t1 * a.direction, p2 = b.origin + t2 * b.direction;
-  m.point = (p1 + p2) / 2;
-  m.gap = (p1 - p2).norm();
-  m.meets = t1 > 0 && t2 > 0;
-  return m;
+  return test::closest_approach(a, b, 1e-10L);
 }
 
 // Sample (i, j, k) is where the right ray of column c meets the left ray of column c + k.
@@ -125,7 +101,7 @@ TEST(SpatialSampling, LayersMatchBruteForce) {
         EXPECT_TRUE(m.parallel) << "W " << width << " omega " << omega << " k " << k;
         continue;
       }
-      ASSERT_TRUE(m.meets) << "W " << width << " omega " << omega << " k " << k;
+      ASSERT_TRUE(m.meets()) << "W " << width << " omega " << omega << " k " << k;
       // sin(omega - k gamma / 2) = sin((q - k) gamma / 2) carries omega's rounding amplified by
       // q / (q - k), for the deepest layer involved (k + 2 for U_k).
       auto conditioning = [&](int deepest) { return 1 + q / std::max(q - deepest, 1e-9); };
@@ -140,12 +116,12 @@ TEST(SpatialSampling, LayersMatchBruteForce) {
       // Horizontally adjacent (i + 2, j, k), at any row j.
       const Meeting at_row = sample(rig, c, k, row);
       const Meeting next = sample(rig, c + 1, k, row);
-      ASSERT_TRUE(at_row.meets && next.meets);
+      ASSERT_TRUE(at_row.meets() && next.meets());
       gap.add(double(at_row.gap / (radius + depth)));  // Cor. 2.3: row j meets row j
       check(g_error, layer.horizontal, (next.point - at_row.point).norm(), k);
       // Vertically adjacent (i, j + 1, k).
       const Meeting above = sample(rig, c, k, row + 1);
-      ASSERT_TRUE(above.meets);
+      ASSERT_TRUE(above.meets());
       ASSERT_TRUE(layer.vertical.has_value());
       check(h_error, *layer.vertical, (above.point - at_row.point).norm(), k);
       // Depth-adjacent (i, j, k + 2): right column c - 1, left column c + k + 1. U_k is a
@@ -153,7 +129,7 @@ TEST(SpatialSampling, LayersMatchBruteForce) {
       // measures it to long double's rounding of the depth.
       const Meeting deeper = sample(rig, c - 1, k + 2, 0);
       if (layer.depth_step) {
-        ASSERT_TRUE(deeper.meets);
+        ASSERT_TRUE(deeper.meets());
         const LD step = (deeper.point - m.point).norm();
         u_error.add(relative(*layer.depth_step, step));
         conditioned.add(double(std::abs(*layer.depth_step - step) / (step + 1e-12L * depth) /
@@ -198,7 +174,7 @@ TEST(SpatialSampling, ResolutionCountsTheRayIntersections) {
       for (int k = 0; k < width; ++k) {
         const Meeting m = sample(rig, c, k, 0);
         if (m.parallel && c == 0) ++parallel_offsets;
-        if (!m.meets || m.parallel) continue;
+        if (!m.meets() || m.parallel) continue;
         ++meetings;
         offsets.insert(k);
       }
@@ -327,7 +303,7 @@ TEST(SpatialSampling, ReproducesThePapersNumbers) {
   const SymmetricRig rig{0.1L, deg_to_rad(45), 5000, 0.035L, 0.00001L};
   for (const int k : {1, 600, 1200, 1248, 1249}) {
     const Meeting m = sample(rig, 17, k, 0);
-    ASSERT_TRUE(m.meets);
+    ASSERT_TRUE(m.meets());
     EXPECT_NEAR(pair->layer(k).depth, double(std::hypot(m.point.x(), m.point.z())),
                 1e-11 * pair->layer(k).depth);
   }
@@ -422,7 +398,7 @@ TEST(SpatialSampling, HardCasesAreAnsweredHonestly) {
     const SymmetricRig rig{1, omega, width, 1, 1};
     const Meeting m = sample(rig, 3, 250, 0);
     if (!m.parallel) {
-      ASSERT_TRUE(m.meets);
+      ASSERT_TRUE(m.meets());
       EXPECT_NEAR(last.depth, double(std::hypot(m.point.x(), m.point.z())),
                   1e-15 * width / above * last.depth);
     }

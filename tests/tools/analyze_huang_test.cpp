@@ -33,15 +33,12 @@ using ::testing::HasSubstr;
 using ::testing::Not;
 namespace fs = std::filesystem;
 using test::kPiL;
+using test::LineRay;
+using Meeting = test::RayApproach;
 using test::LD;
 using test::M3;
 using test::turn_about_y;
 using test::V3;
-
-struct LineRay {
-  V3 origin;
-  V3 direction;
-};
 
 // A rotating line camera: turn angle 2 pi x / W, optical centre at R along the turned Z axis, axis
 // turned by a further omega, sensor line along Y at focal distance f (pixels). Its frame sits at
@@ -60,29 +57,8 @@ struct LineCamera {
   }
 };
 
-struct Meeting {
-  bool parallel = false;
-  LD t1 = 0, t2 = 0;  // along each ray
-  LD gap = 0;         // closest approach
-  V3 point = V3::Zero();
-};
-
 Meeting closest(const LineRay& a, const LineRay& b) {
-  Meeting m;
-  const V3 n = a.direction.cross(b.direction);
-  const LD sine = n.norm();
-  if (sine < 1e-12L) {
-    m.parallel = true;
-    return m;
-  }
-  const V3 w0 = a.origin - b.origin;
-  const LD c = a.direction.dot(b.direction), d = a.direction.dot(w0), e = b.direction.dot(w0);
-  m.t1 = (c * e - d) / (sine * sine);
-  m.t2 = (e - c * d) / (sine * sine);
-  const V3 p1 = a.origin + m.t1 * a.direction, p2 = b.origin + m.t2 * b.direction;
-  m.gap = (p1 - p2).norm();
-  m.point = (p1 + p2) / 2;
-  return m;
+  return test::closest_approach(a, b, 1e-12L);
 }
 
 // ---------------------------------------------------------------------------------------------
