@@ -1,0 +1,161 @@
+#pragma once
+// The omnistereo renderer (Schroers et al. Sec. 4.2, issue 6): one synchronized set of camera
+// images in, the stereo pair and K head-motion slices of shared/spec/geometry.md out.
+//
+//   rectify (rectify.h) -> correspondences between neighbours, both directions (flow.h, or a
+//   baseline's) -> interpolation in phi space (Eq. 6-9, 11-12), sliced.
+//
+// Slice mapping (the default method). A slice at column angle omega_u needs, for each ring angle
+// alpha between cameras i and j = i + 1, one column of the intermediate view L(alpha, .). Rather
+// than synthesizing that view, every source pixel p of I_i with correspondence q in I_j is mapped
+// straight into the slice: in phi space it moves linearly, omega(t) = (1 - t) omega(p) +
+// t omega(q), s(t) likewise (Eq. 11 with t of Eq. 7), so it crosses omega_u at
+// t* = (omega(p) - omega_u) / (omega(p) - omega(q)); that gives its ring angle alpha_i +
+// t* (alpha_j - alpha_i), hence its slice column, and its slice row cy + s(t*). The pixel grid
+// of the strip of I_i that crosses omega_u is rasterized as triangles into the slice (each
+// pixel's footprint is covered: no holes), weighted by 1 - t* (Eq. 12), and the same from I_j
+// backwards with weight t*; the sum is normalized by the weights. A triangle that spans a depth
+// edge (its corners move by different amounts) is torn rather than stretched, a z-test keeps the
+// nearer surface where the warp folds over, and correspondences that fail the forward-backward
+// check are not used. Slice pixels that nothing reaches have no support: they take the
+// homography-only value and are reported (SliceCoverage). Correspondences are computed only in
+// the strips the slices need.
+//
+// The other methods, for comparison (the speed-against-error benchmark):
+//  - reference: the straightforward method: the full intermediate view at every slice column's
+//    ring angle, forward-warped with the same triangles, z-test and weights, then cut at u.
+//  - homography_only: the correspondence of the plane at infinity (u = 0 in Eq. 10; Fig. 10).
+//  - nearest_camera: the column of the nearest camera, no interpolation.
+//  - depth_sgbm: correspondences from OpenCV SGBM depth between neighbours (Sec. 6).
+//
+// Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
+// thread calls render() at a time, which uses `threads` workers of its own. After the first
+// render() of a given input size, later ones allocate nothing (issue 6, item 7).
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "omnicap/config/rig.h"
+#include "omnicap/core/camera_types.h"
+#include "omnicap/core/error.h"
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/pipeline/flow.h"
+
+namespace omnicap::pipeline {
+
+enum class RenderMethod : std::uint8_t {
+  slice_mapping,
+  reference,
+  homography_only,
+  nearest_camera,
+  depth_sgbm,
+};
+
+/// "slice-mapping", "reference", "homography-only", "nearest-camera", "depth-sgbm".
+[[nodiscard]] std::string_view to_string(RenderMethod method);
+[[nodiscard]] Result<RenderMethod> parse_render_method(std::string_view name);
+
+struct RenderSettings {
+  FlowPreset quality = FlowPreset::balanced;
+  RenderMethod method = RenderMethod::slice_mapping;
+  double ipd_m = 0.064;
+  /// Working scale S, 0 < S <= 1 (shared/spec/interfaces.md `--scale`).
+  double scale = 1;
+  /// K head-motion slices at omega evenly spaced over [-max_omega, +max_omega]; 0 = none,
+  /// otherwise at least 2.
+  int head_motion_slices = 0;
+  double max_omega_rad = 0;
+  /// Skip the flow where the pre-aligned neighbours already agree (distant or textureless
+  /// content): the homography is the correspondence there (issue 6, item 5).
+  bool skip_agreeing_flow = true;
+  /// Worker threads of render(); 0 = one per core.
+  unsigned threads = 0;
+};
+
+/// One output slice.
+struct SliceInfo {
+  std::string name;  ///< "left", "right", "slice_00", ...
+  double omega_rad = 0;
+  double column_u = 0;  ///< u = cx + fx tan(omega) of the working-scale ideal camera
+};
+
+/// Wall-clock time of each stage of one render() call.
+struct StageTimings {
+  double rectify_ms = 0;
+  double flow_ms = 0;  ///< correspondences (flow, SGBM or homography), both directions
+  double slice_ms = 0;  ///< interpolation and slicing
+  double total_ms = 0;
+};
+
+/// Where a slice had no support: no correspondence from either neighbour reached the pixel
+/// (objects closer than the minimum visible depth, content one camera sees alone, failed
+/// forward-backward checks). Those pixels hold the homography-only value.
+struct SliceCoverage {
+  double unsupported_fraction = 0;  ///< of the slice's pixels
+  /// Bounding boxes (slice pixels) of the connected unsupported areas of at least
+  /// kMinReportedRegionPx pixels, largest first, at most kMaxReportedRegions.
+  std::vector<cv::Rect> unsupported_regions;
+};
+inline constexpr int kMinReportedRegionPx = 16;
+inline constexpr std::size_t kMaxReportedRegions = 32;
+
+/// How much of the images the correspondence stage worked on (issue 6, item 5).
+struct FlowUsage {
+  double strip_fraction = 0;    ///< of all camera pixels (both directions): inside the strips
+  double flowed_fraction = 0;   ///< of all camera pixels: where flow was computed
+  double skipped_fraction = 0;  ///< of the strips: skipped because the neighbours agreed
+};
+
+struct RenderResult {
+  /// One per slices(), slice_size() each, of the input frames' type (8- or 16-bit, 1 or 3
+  /// channels).
+  std::vector<cv::Mat> slices;
+  /// One per slice, CV_8UC1: 255 where the interpolation had support, 0 where not.
+  std::vector<cv::Mat> support;
+  std::vector<SliceCoverage> coverage;
+  FlowUsage flow_usage;
+  StageTimings timings;
+};
+
+/// Called from render()'s thread between steps: the stage ("rectify", "flow", "slice") and the
+/// fraction of the whole render done, in [0, 1].
+using RenderProgress = std::function<void(std::string_view stage, double fraction)>;
+
+class OmnistereoRenderer {
+ public:
+  /// Checks the settings against the rig (eye angle possible, |omega| below the ideal camera's
+  /// half field of view, K and the scale) and precomputes the rectification tables and the
+  /// strips. Fails naming the setting and the reason.
+  [[nodiscard]] static Result<std::unique_ptr<OmnistereoRenderer>> create(
+      const config::Rig& rig, const RenderSettings& settings);
+
+  ~OmnistereoRenderer();
+  OmnistereoRenderer(const OmnistereoRenderer&) = delete;
+  OmnistereoRenderer& operator=(const OmnistereoRenderer&) = delete;
+
+  /// frames[i] is camera i of the rig at its own full size; all of one type. Fails naming the
+  /// camera whose frame does not fit. `out` is reused: pass the same one every set.
+  [[nodiscard]] Result<void> render(std::span<const cv::Mat> frames, RenderResult& out,
+                                    const RenderProgress& progress = {});
+
+  /// left, right, then the head-motion slices.
+  [[nodiscard]] const std::vector<SliceInfo>& slices() const;
+  [[nodiscard]] const Intrinsics& ideal() const;  ///< at the working scale
+  [[nodiscard]] SliceSize slice_size() const;
+  [[nodiscard]] double eye_angle_rad() const;
+  [[nodiscard]] const RenderSettings& settings() const;
+
+ private:
+  struct Impl;
+  explicit OmnistereoRenderer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace omnicap::pipeline
