@@ -2,6 +2,8 @@
 
 #include "omnicap/pipeline/flow.h"
 
+#include <algorithm>
+#include <array>
 #include <string>
 
 #include <fmt/format.h>
@@ -73,27 +75,107 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   }
   to_gray(from, from_gray_);
   to_gray(to, to_gray_);
-  // `to` seen from `from` as if everything were at infinity: dst(p) = to(H^-1 p).
+  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, FlowSkip{}, out);
+  if (!stats) return tl::unexpected(stats.error());
+  return {};
+}
+
+Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
+                                                    const cv::Mat& to_gray,
+                                                    const Eigen::Matrix3d& to_from, int x0, int x1,
+                                                    const FlowSkip& skip, cv::Mat& out) {
+  if (from_gray.size() != to_gray.size() || from_gray.type() != CV_8UC1 ||
+      to_gray.type() != CV_8UC1) {
+    return fail("flow", fmt::format("needs two 8-bit grey images of one size, got {}x{} and {}x{}",
+                                    from_gray.cols, from_gray.rows, to_gray.cols, to_gray.rows));
+  }
+  if (x0 < 0 || x1 > from_gray.cols || x0 >= x1) {
+    return fail("flow", fmt::format("strip [{}, {}) is not inside the image's {} columns", x0, x1,
+                                    from_gray.cols));
+  }
+  const int width = x1 - x0;
+  const int rows = from_gray.rows;
+  const cv::Mat from_strip = from_gray.colRange(x0, x1);
+  // `to` seen from `from` as if everything were at infinity, in the strip's own columns:
+  // dst(p) = to(H^-1 (p + x0)).
+  Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+  shift(0, 2) = -x0;
+  const Eigen::Matrix3d strip_from_to = shift * to_from;
   cv::Mat h(3, 3, CV_64F);
   for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) h.at<double>(r, c) = to_from(r, c);
+    for (int c = 0; c < 3; ++c) h.at<double>(r, c) = strip_from_to(r, c);
   }
-  cv::warpPerspective(to_gray_, warped_, h, to_gray_.size(), cv::INTER_LINEAR,
+  cv::warpPerspective(to_gray, warped_, h, cv::Size(width, rows), cv::INTER_LINEAR,
                       cv::BORDER_REPLICATE);
-  dis_->calc(from_gray_, warped_, flow_);
-  if (refine_) refine_->calc(from_gray_, warped_, flow_);
+
+  FlowStripStats stats;
+  stats.strip_px = static_cast<std::size_t>(width) * rows;
+  const int bands = skip.enabled ? std::clamp(skip.bands, 1, rows) : 1;
+  // needs[b]: whether band b has a tile where the pre-aligned images disagree.
+  std::array<bool, 64> needs{};
+  const int band_count = std::min(bands, static_cast<int>(needs.size()));
+  auto band_begin = [&](int b) { return b * rows / band_count; };
+  if (skip.enabled) {
+    cv::absdiff(from_strip, warped_, diff_);
+    const int tile = std::max(1, skip.tile_px);
+    const cv::Size grid((width + tile - 1) / tile, (rows + tile - 1) / tile);
+    cv::resize(diff_, tiles_, grid, 0, 0, cv::INTER_AREA);  // each tile's mean difference
+    for (int b = 0; b < band_count; ++b) {
+      const int t0 = band_begin(b) * grid.height / rows;
+      const int t1 = std::max(t0 + 1, (band_begin(b + 1) * grid.height + rows - 1) / rows);
+      for (int ty = t0; ty < std::min(t1, grid.height) && !needs[b]; ++ty) {
+        const auto* t = tiles_.ptr<std::uint8_t>(ty);
+        for (int tx = 0; tx < grid.width; ++tx) {
+          if (t[tx] > skip.max_mean_abs_diff) {
+            needs[b] = true;
+            break;
+          }
+        }
+      }
+    }
+  } else {
+    needs[0] = true;
+  }
+
+  flow_.create(rows, width, CV_32FC2);
+  // Runs of bands that need flow are computed together; context rows above and below keep the
+  // flow at a run's edge as good as inside it.
+  const int context = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
+  for (int b = 0; b < band_count;) {
+    if (!needs[b]) {
+      flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
+      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * width;
+      ++b;
+      continue;
+    }
+    int e = b;
+    while (e < band_count && needs[e]) ++e;
+    const int r0 = band_begin(b);
+    const int r1 = band_begin(e);
+    const int c0 = std::max(0, r0 - context);
+    const int c1 = std::min(rows, r1 + context);
+    // DIS wants continuous images; the strip of a wider image is not.
+    from_strip.rowRange(c0, c1).copyTo(band_from_);
+    warped_.rowRange(c0, c1).copyTo(band_to_);
+    dis_->calc(band_from_, band_to_, band_flow_);
+    if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
+    band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));
+    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * width;
+    b = e;
+  }
+
   // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.
   const Eigen::Matrix3d inverse = to_from.inverse();
-  out.create(from.size(), CV_32FC2);
-  for (int y = 0; y < from.rows; ++y) {
+  out.create(rows, width, CV_32FC2);
+  for (int y = 0; y < rows; ++y) {
     const auto* f = flow_.ptr<cv::Vec2f>(y);
     auto* o = out.ptr<cv::Vec2f>(y);
-    for (int x = 0; x < from.cols; ++x) {
-      const Eigen::Vector3d q = inverse * Eigen::Vector3d(x + f[x][0], y + f[x][1], 1);
+    for (int x = 0; x < width; ++x) {
+      const Eigen::Vector3d q = inverse * Eigen::Vector3d(x0 + x + f[x][0], y + f[x][1], 1);
       o[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
     }
   }
-  return {};
+  return stats;
 }
 
 }  // namespace omnicap::pipeline

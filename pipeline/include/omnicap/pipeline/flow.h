@@ -8,6 +8,7 @@
 // Threading: ring_homography is pure. A NeighbourFlow keeps its OpenCV solvers and buffers: one
 // thread uses it at a time; run one per worker for pairs in parallel.
 
+#include <cstddef>
 #include <cstdint>
 #include <string_view>
 
@@ -37,6 +38,25 @@ enum class FlowPreset : std::uint8_t {
 [[nodiscard]] Eigen::Matrix3d ring_homography(const Intrinsics& ideal, double alpha_from_rad,
                                               double alpha_to_rad);
 
+/// When to skip the flow (issue 6, item 5): the strip is cut into `bands` bands of rows, and a
+/// band whose every tile (about tile_px square) of the pre-aligned neighbours differs by less
+/// than `max_mean_abs_diff` grey levels on average needs no flow: its content is far away or has
+/// no texture, and the homography is its correspondence. Runs of bands that need flow are
+/// computed together, with context rows around them.
+struct FlowSkip {
+  bool enabled = false;
+  int bands = 8;
+  int tile_px = 16;
+  double max_mean_abs_diff = 2.0;
+};
+
+/// What a strip computation did, in pixels of `from`.
+struct FlowStripStats {
+  std::size_t strip_px = 0;    ///< the strip's area
+  std::size_t flowed_px = 0;   ///< where flow was computed (inner rows, without context)
+  std::size_t skipped_px = 0;  ///< where the homography was taken because the images agreed
+};
+
 class NeighbourFlow {
  public:
   explicit NeighbourFlow(FlowPreset preset);
@@ -49,13 +69,22 @@ class NeighbourFlow {
   [[nodiscard]] Result<void> compute(const cv::Mat& from, const cv::Mat& to,
                                      const Eigen::Matrix3d& to_from, cv::Mat& out);
 
+  /// The same for the columns [x0, x1) of `from` only (the strip a slice needs): `out` becomes
+  /// from.rows x (x1 - x0), pixel (x, y) of it holding the match of from's pixel (x0 + x, y).
+  /// `from_gray` and `to_gray` are 8-bit grey. With skip.enabled, bands where the pre-aligned
+  /// images agree take the homography without computing flow.
+  [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
+                                                     const cv::Mat& to_gray,
+                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
+                                                     const FlowSkip& skip, cv::Mat& out);
+
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 
  private:
   FlowPreset preset_;
   cv::Ptr<cv::DISOpticalFlow> dis_;
   cv::Ptr<cv::VariationalRefinement> refine_;
-  cv::Mat from_gray_, to_gray_, warped_, flow_;
+  cv::Mat from_gray_, to_gray_, warped_, flow_, band_from_, band_to_, band_flow_, diff_, tiles_;
 };
 
 }  // namespace omnicap::pipeline

@@ -89,7 +89,7 @@ struct SliceInfo {
 /// Wall-clock time of each stage of one render() call.
 struct StageTimings {
   double rectify_ms = 0;
-  double flow_ms = 0;  ///< correspondences (flow, SGBM or homography), both directions
+  double flow_ms = 0;   ///< correspondences (flow, SGBM or homography), both directions
   double slice_ms = 0;  ///< interpolation and slicing
   double total_ms = 0;
 };

@@ -1,0 +1,1025 @@
+// OmnistereoRenderer (omnistereo_renderer.h): Schroers et al. Sec. 4.2, Eq. 6-12, sliced
+// directly (slice mapping) or through full intermediate views (reference), and the baselines.
+
+#include "omnicap/pipeline/omnistereo_renderer.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <fmt/format.h>
+#include <Eigen/LU>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/core/coverage.h"
+#include "omnicap/pipeline/rectify.h"
+#include "task_pool.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// Tuning of the interpolation, in pixels of the working-scale ideal camera.
+struct Tuning {
+  double consistency_px = 2.0;      // forward-backward check: p -> q -> p' within this of p
+  double tear_px = 2.0;             // a triangle whose corners' parallax differs more is torn
+  double depth_tolerance_px = 1.5;  // z-test: parallax this much larger hides what is behind
+  double max_triangle_px = 12.0;    // a triangle wider or taller than this in the slice is torn
+  double min_weight = 1e-3;         // contributions lighter than this are left out
+};
+
+constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
+
+bool uses_correspondences(RenderMethod m) {
+  return m != RenderMethod::nearest_camera;
+}
+
+// One direction of a neighbour pair: correspondences from camera `from` to camera `to` over the
+// strip [x0, x1) of `from`.
+struct Direction {
+  int pair = 0;
+  bool forward = true;  // from = the pair's first camera i (t = 0), to = j
+  int from = 0;
+  int to = 0;
+  int x0 = 0;
+  int x1 = 0;
+  Eigen::Matrix3d to_from;  // ring_homography(ideal, alpha_from, alpha_to)
+  cv::Mat corr;             // CV_32FC2, rows x (x1 - x0): match in `to`, absolute pixels
+  cv::Mat phi_to;           // CV_32FC2: (omega, s) of the match
+  cv::Mat valid;            // CV_8U: 1 where the match may be used
+  FlowStripStats stats;
+};
+
+struct Pair {
+  int i = 0;
+  int j = 0;
+  double alpha_i = 0;
+  double dalpha = 0;  // alpha_j - alpha_i, wrapped into (0, 2 pi)
+  int forward = 0;    // index into directions
+  int backward = 0;
+};
+
+struct CameraState {
+  double alpha = 0;
+  RectifyMap map;
+  cv::Mat rectified;  // the input's type
+  cv::Mat gray;       // CV_8U, for the flow
+  cv::Mat mask;       // CV_8U: 255 where the camera sees
+};
+
+// Per slice and pair: the integer slice columns [begin, end) (unwrapped: wrap mod N to write)
+// whose ring angle falls in [alpha_i, alpha_j), and the fractional column of t = 0.
+struct PairColumns {
+  int begin = 0;
+  int end = 0;
+  double c_at_t0 = 0;
+  double columns_per_t = 0;
+};
+
+// A vertex of the warped pixel grid: where it lands, its time t, parallax d and weight.
+struct Vertex {
+  float x = 0;  // slice column (local to the strip being filled) or view column
+  float y = 0;
+  float t = 0;
+  float d = 0;  // omega_a - omega_b, larger = nearer
+  float w = 0;
+  bool ok = false;
+};
+
+// Accumulator of one output pixel: weighted colour, weight, and the parallax of what it holds.
+template <int CN>
+struct Cell {
+  std::array<float, CN> sum{};
+  float weight = 0;
+  float depth = -1;
+};
+
+struct Worker {
+  explicit Worker(FlowPreset preset) : flow(preset) {}
+  NeighbourFlow flow;
+  cv::Mat scratch;
+  cv::Mat full_corr;
+  std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
+  std::vector<Vertex> rows[2];
+};
+
+}  // namespace
+
+std::string_view to_string(RenderMethod method) {
+  switch (method) {
+    case RenderMethod::slice_mapping:
+      return "slice-mapping";
+    case RenderMethod::reference:
+      return "reference";
+    case RenderMethod::homography_only:
+      return "homography-only";
+    case RenderMethod::nearest_camera:
+      return "nearest-camera";
+    case RenderMethod::depth_sgbm:
+      return "depth-sgbm";
+  }
+  return "?";
+}
+
+Result<RenderMethod> parse_render_method(std::string_view name) {
+  for (RenderMethod m :
+       {RenderMethod::slice_mapping, RenderMethod::reference, RenderMethod::homography_only,
+        RenderMethod::nearest_camera, RenderMethod::depth_sgbm}) {
+    if (to_string(m) == name) return m;
+  }
+  return fail("method", fmt::format("unknown method '{}'; expected one of slice-mapping, "
+                                    "reference, homography-only, nearest-camera, depth-sgbm",
+                                    name));
+}
+
+struct OmnistereoRenderer::Impl {
+  config::Rig rig;
+  RenderSettings settings;
+  Tuning tuning;
+  Intrinsics ideal;
+  SliceSize size;
+  double eye = 0;
+  std::vector<SliceInfo> slices;
+  std::vector<CameraState> cameras;
+  std::vector<Pair> pairs;
+  std::vector<Direction> directions;
+  std::vector<std::vector<PairColumns>> columns;  // [slice][pair]
+  std::vector<float> omega_of_column;             // omega(x) of the ideal camera's columns
+  std::vector<float> cos_of_column;
+  std::vector<Worker> workers;
+  detail::TaskPool pool;
+  cv::Mat labels, stats, centroids, unsupported;  // coverage regions
+  int max_pair_columns = 0;
+
+  Impl(const config::Rig& r, const RenderSettings& s, unsigned threads)
+      : rig(r), settings(s), pool(threads) {}
+
+  // ---- set-up ---------------------------------------------------------------------------
+
+  Result<void> set_up();
+  void set_up_strips();
+
+  // ---- per set ---------------------------------------------------------------------------
+
+  Result<void> render(std::span<const cv::Mat> frames, RenderResult& out,
+                      const RenderProgress& progress);
+  Result<void> correspond(Direction& d, Worker& w);
+  void finish_direction(Direction& d);
+  void check_consistency(Direction& d);
+  template <typename T, int CN>
+  void render_typed(RenderResult& out, const RenderProgress& progress);
+  template <typename T, int CN>
+  void slice_pair(std::size_t slice, const Pair& pair, Worker& w, cv::Mat& image, cv::Mat& support);
+  template <typename T, int CN>
+  void reference_column(std::size_t slice, int column, Worker& w, cv::Mat& image, cv::Mat& support);
+  template <typename T, int CN>
+  void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
+  template <typename T, int CN>
+  bool sample_infinity(const Pair& pair, double omega_u, double t, double row, bool nearest,
+                       std::array<float, CN>& colour) const;
+  void report_coverage(const cv::Mat& support, SliceCoverage& coverage);
+
+  [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
+};
+
+// ---- set-up -------------------------------------------------------------------------------
+
+Result<void> OmnistereoRenderer::Impl::set_up() {
+  if (!(settings.scale > 0 && settings.scale <= 1)) {
+    return fail("scale", fmt::format("must be in (0, 1], got {}", settings.scale));
+  }
+  if (rig.cameras.size() < 2) {
+    return fail("rig", fmt::format("rig '{}' has {} camera(s); the renderer needs at least 2",
+                                   rig.name, rig.cameras.size()));
+  }
+  ideal = scaled_intrinsics(rig.ideal, settings.scale);
+  size = omnicap::slice_size(ideal);
+  const double half_fov = 0.5 * horizontal_fov(ideal);
+  auto eye_result = eye_angle(settings.ipd_m, rig.radius_m);
+  if (!eye_result) return fail("ipd_mm", eye_result.error().message());
+  eye = *eye_result;
+  if (eye >= half_fov) {
+    return fail("ipd_mm", fmt::format("an ipd of {} mm needs eye angle {:.2f} deg, outside the "
+                                      "ideal camera's half field of view {:.2f} deg",
+                                      settings.ipd_m * 1e3, rad_to_deg(eye), rad_to_deg(half_fov)));
+  }
+  slices.push_back({"left", eye, column_of_angle(ideal, eye)});
+  slices.push_back({"right", -eye, column_of_angle(ideal, -eye)});
+  const int k = settings.head_motion_slices;
+  if (k == 1 || k < 0) {
+    return fail("slices", fmt::format("needs 0 or at least 2 head-motion slices, got {}", k));
+  }
+  if (k >= 2) {
+    const double w = settings.max_omega_rad;
+    if (!(w > 0 && w < half_fov)) {
+      return fail("max_omega_deg",
+                  fmt::format("must be in (0, {:.2f}) deg (the ideal camera's half field of "
+                              "view), got {:.2f}",
+                              rad_to_deg(half_fov), rad_to_deg(w)));
+    }
+    for (int i = 0; i < k; ++i) {
+      const double omega = -w + 2 * w * i / (k - 1);
+      slices.push_back({fmt::format("slice_{:02d}", i), omega, column_of_angle(ideal, omega)});
+    }
+  }
+
+  const auto n = static_cast<int>(rig.cameras.size());
+  cameras.resize(n);
+  for (int i = 0; i < n; ++i) {
+    auto map = make_rectify_map(rig, static_cast<std::size_t>(i), settings.scale);
+    if (!map) return tl::unexpected(map.error());
+    CameraState& c = cameras[i];
+    c.alpha = deg_to_rad(rig.cameras[i].alpha_deg);
+    c.map = std::move(*map);
+    // Where the camera sees: its rectified image of an all-white frame.
+    const cv::Mat white(c.map.input.height, c.map.input.width, CV_8U, cv::Scalar(255));
+    cv::Mat scratch;
+    auto ok = rectify(c.map, white, c.mask, scratch);
+    if (!ok) return tl::unexpected(ok.error());
+    cv::threshold(c.mask, c.mask, 254, 255, cv::THRESH_BINARY);
+  }
+  for (int i = 0; i < n; ++i) {
+    Pair p;
+    p.i = i;
+    p.j = (i + 1) % n;
+    p.alpha_i = cameras[i].alpha;
+    p.dalpha = wrap_two_pi(cameras[p.j].alpha - cameras[i].alpha);
+    if (n == 2 && i == 1) p.dalpha = kTwoPi - pairs[0].dalpha;
+    p.forward = static_cast<int>(directions.size());
+    directions.push_back({});
+    p.backward = static_cast<int>(directions.size());
+    directions.push_back({});
+    Direction& f = directions[p.forward];
+    f.pair = i;
+    f.forward = true;
+    f.from = p.i;
+    f.to = p.j;
+    Direction& b = directions[p.backward];
+    b.pair = i;
+    b.forward = false;
+    b.from = p.j;
+    b.to = p.i;
+    for (Direction* d : {&f, &b}) {
+      d->to_from = ring_homography(ideal, cameras[d->from].alpha, cameras[d->to].alpha);
+    }
+    pairs.push_back(p);
+  }
+
+  omega_of_column.resize(ideal.width);
+  cos_of_column.resize(ideal.width);
+  for (int x = 0; x < ideal.width; ++x) {
+    const double omega = column_angle(ideal, x);
+    omega_of_column[x] = static_cast<float>(omega);
+    cos_of_column[x] = static_cast<float>(std::cos(omega));
+  }
+
+  const double per_radian = size.width / kTwoPi;
+  columns.assign(slices.size(), std::vector<PairColumns>(pairs.size()));
+  for (std::size_t s = 0; s < slices.size(); ++s) {
+    for (std::size_t p = 0; p < pairs.size(); ++p) {
+      PairColumns& c = columns[s][p];
+      // Unwrapped so that every pair's range follows the previous one's around the circle.
+      double start = pairs[p].alpha_i + slices[s].omega_rad;
+      start -= kTwoPi * std::floor(start / kTwoPi);
+      c.c_at_t0 = start * per_radian - 0.5;
+      c.columns_per_t = pairs[p].dalpha * per_radian;
+      c.begin = static_cast<int>(std::ceil(c.c_at_t0));
+    }
+    // Each pair ends where the next begins (modulo N), so every column has exactly one pair.
+    for (std::size_t p = 0; p < pairs.size(); ++p) {
+      PairColumns& c = columns[s][p];
+      const int next = columns[s][(p + 1) % pairs.size()].begin;
+      const double laps = std::round((c.c_at_t0 + c.columns_per_t - next) / size.width);
+      c.end = next + static_cast<int>(laps) * size.width;
+      max_pair_columns = std::max(max_pair_columns, c.end - c.begin);
+    }
+  }
+  set_up_strips();
+
+  const unsigned worker_count = pool.size();
+  workers.reserve(worker_count);
+  for (unsigned i = 0; i < worker_count; ++i) workers.emplace_back(settings.quality);
+  constexpr int kMaxChannels = 3;
+  const std::size_t cell_floats = kMaxChannels + 2;
+  const std::size_t cells = settings.method == RenderMethod::reference
+                                ? static_cast<std::size_t>(ideal.width) * ideal.height
+                                : static_cast<std::size_t>(max_pair_columns) * size.height;
+  for (Worker& w : workers) {
+    w.cells.resize(cells * cell_floats);
+    for (auto& r : w.rows) r.resize(ideal.width);
+  }
+  return {};
+}
+
+void OmnistereoRenderer::Impl::set_up_strips() {
+  double lo = 0;
+  double hi = 0;
+  for (const SliceInfo& s : slices) {
+    lo = std::min(lo, s.omega_rad);
+    hi = std::max(hi, s.omega_rad);
+  }
+  const double margin = 2 * pixel_angle();
+  const double half_fov = 0.5 * horizontal_fov(ideal);
+  for (Direction& d : directions) {
+    const Pair& p = pairs[d.pair];
+    if (settings.method == RenderMethod::reference) {
+      d.x0 = 0;
+      d.x1 = ideal.width;
+      continue;
+    }
+    // A pixel crosses the slice at omega_u if omega_u lies between where it is in camera i and
+    // where it is in camera j, which differ by dalpha plus the parallax of its depth. The
+    // parallax allowed for: that of a point at twice the pair's minimum visible depth (nearer
+    // content inside the strip is still found; beyond it, it is reported as unsupported).
+    const double baseline = 2 * rig.radius_m * std::sin(0.5 * p.dalpha);
+    auto coverage = minimum_visible_depth_for_spacing(p.dalpha, rig.radius_m, 2 * half_fov);
+    double near = 4 * rig.radius_m;
+    if (coverage && coverage->min_depth_from_center_m) {
+      near = 2 * *coverage->min_depth_from_center_m;
+    }
+    const double parallax = std::atan2(baseline, std::max(near - rig.radius_m, 0.05));
+    double a = 0;
+    double b = 0;
+    if (d.forward) {
+      a = lo - margin;
+      b = hi + p.dalpha + parallax + margin;
+    } else {
+      a = lo - p.dalpha - parallax - margin;
+      b = hi + margin;
+    }
+    const double xa = column_of_angle(ideal, std::clamp(a, -kHalfPiLimit, kHalfPiLimit));
+    const double xb = column_of_angle(ideal, std::clamp(b, -kHalfPiLimit, kHalfPiLimit));
+    d.x0 = std::clamp(static_cast<int>(std::floor(xa)), 0, ideal.width - 1);
+    d.x1 = std::clamp(static_cast<int>(std::ceil(xb)) + 1, d.x0 + 1, ideal.width);
+  }
+}
+
+// ---- correspondences ----------------------------------------------------------------------
+
+Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
+  const CameraState& from = cameras[d.from];
+  const CameraState& to = cameras[d.to];
+  const int rows = ideal.height;
+  const int width = d.x1 - d.x0;
+  d.stats = {};
+  d.stats.strip_px = static_cast<std::size_t>(width) * rows;
+  switch (settings.method) {
+    case RenderMethod::slice_mapping:
+    case RenderMethod::reference: {
+      FlowSkip skip;
+      skip.enabled = settings.skip_agreeing_flow;
+      skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
+      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, skip, d.corr);
+      if (!strip) return tl::unexpected(strip.error());
+      d.stats = *strip;
+      break;
+    }
+    case RenderMethod::homography_only: {
+      const Eigen::Matrix3d h = d.to_from.inverse();
+      d.corr.create(rows, width, CV_32FC2);
+      for (int y = 0; y < rows; ++y) {
+        auto* o = d.corr.ptr<cv::Vec2f>(y);
+        for (int x = 0; x < width; ++x) {
+          const Eigen::Vector3d q = h * Eigen::Vector3d(d.x0 + x, y, 1);
+          o[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+        }
+      }
+      break;
+    }
+    case RenderMethod::depth_sgbm: {
+      return fail("method", "depth-sgbm: TEMPORARY until the SGBM baseline lands");
+    }
+    case RenderMethod::nearest_camera:
+      break;
+  }
+  finish_direction(d);
+  return {};
+}
+
+// The match's phi-space coordinates, and validity from the two cameras' views.
+void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
+  const int rows = ideal.height;
+  const int width = d.x1 - d.x0;
+  const cv::Mat& from_mask = cameras[d.from].mask;
+  const cv::Mat& to_mask = cameras[d.to].mask;
+  d.phi_to.create(rows, width, CV_32FC2);
+  d.valid.create(rows, width, CV_8U);
+  const double fx = ideal.fx;
+  for (int y = 0; y < rows; ++y) {
+    const auto* q = d.corr.ptr<cv::Vec2f>(y);
+    auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
+    auto* ok = d.valid.ptr<std::uint8_t>(y);
+    const auto* seen = from_mask.ptr<std::uint8_t>(y) + d.x0;
+    for (int x = 0; x < width; ++x) {
+      const double omega = std::atan((q[x][0] - ideal.cx) / fx);
+      phi[x] = cv::Vec2f(static_cast<float>(omega),
+                         static_cast<float>((q[x][1] - ideal.cy) * std::cos(omega)));
+      const int qx = static_cast<int>(std::lround(q[x][0]));
+      const int qy = static_cast<int>(std::lround(q[x][1]));
+      ok[x] = seen[x] != 0 && qx >= 0 && qy >= 0 && qx < ideal.width && qy < rows &&
+              to_mask.at<std::uint8_t>(qy, qx) != 0;
+    }
+  }
+}
+
+// Forward-backward check: p -> q (this direction) -> p' (the other) must come back to p.
+// Matches whose q falls outside the other direction's strip are left unchecked.
+void OmnistereoRenderer::Impl::check_consistency(Direction& d) {
+  const Pair& p = pairs[d.pair];
+  const Direction& r = directions[d.forward ? p.backward : p.forward];
+  const int rows = ideal.height;
+  const int width = d.x1 - d.x0;
+  const float limit2 = static_cast<float>(tuning.consistency_px * tuning.consistency_px);
+  for (int y = 0; y < rows; ++y) {
+    const auto* q = d.corr.ptr<cv::Vec2f>(y);
+    auto* ok = d.valid.ptr<std::uint8_t>(y);
+    for (int x = 0; x < width; ++x) {
+      if (ok[x] == 0) continue;
+      const float rx = q[x][0] - static_cast<float>(r.x0);
+      const float ry = q[x][1];
+      const int ix = static_cast<int>(std::floor(rx));
+      const int iy = static_cast<int>(std::floor(ry));
+      if (ix < 0 || iy < 0 || ix + 1 >= r.x1 - r.x0 || iy + 1 >= rows) continue;
+      const float fx = rx - ix;
+      const float fy = ry - iy;
+      const auto* r0 = r.corr.ptr<cv::Vec2f>(iy) + ix;
+      const auto* r1 = r.corr.ptr<cv::Vec2f>(iy + 1) + ix;
+      const cv::Vec2f back =
+          (r0[0] * (1 - fx) + r0[1] * fx) * (1 - fy) + (r1[0] * (1 - fx) + r1[1] * fx) * fy;
+      const float ex = back[0] - static_cast<float>(d.x0 + x);
+      const float ey = back[1] - static_cast<float>(y);
+      if (ex * ex + ey * ey > limit2) ok[x] = 0;
+    }
+  }
+}
+
+// ---- rasterization ------------------------------------------------------------------------
+
+namespace {
+
+// Adds one weighted colour to a cell with the z-test: clearly nearer content (larger parallax)
+// replaces what the cell holds, clearly farther content is hidden, the rest is blended.
+template <int CN>
+inline void deposit(Cell<CN>& cell, const std::array<float, CN>& colour, float weight, float depth,
+                    float tolerance) {
+  if (depth > cell.depth + tolerance) {
+    cell.sum.fill(0);
+    cell.weight = 0;
+    cell.depth = depth;
+  } else if (depth < cell.depth - tolerance) {
+    return;
+  } else {
+    cell.depth = std::max(cell.depth, depth);
+  }
+  for (int c = 0; c < CN; ++c) cell.sum[c] += weight * colour[c];
+  cell.weight += weight;
+}
+
+struct RasterLimits {
+  int width = 0;  // cells per row
+  int height = 0;
+  float tear = 0;        // parallax spread that tears a triangle
+  float max_extent = 0;  // largest width or height of a triangle kept
+  float depth_tolerance = 0;
+  float min_weight = 0;
+};
+
+// Rasterizes the triangle (a, b, c) into `cells`: every cell centre (x, y) inside it gets the
+// barycentric blend of the corners' colours, weights and parallaxes.
+template <int CN>
+void raster_triangle(const Vertex& a, const Vertex& b, const Vertex& c,
+                     const std::array<float, CN>& ca, const std::array<float, CN>& cb,
+                     const std::array<float, CN>& cc, const RasterLimits& lim, Cell<CN>* cells) {
+  if (!a.ok || !b.ok || !c.ok) return;
+  const float dmin = std::min({a.d, b.d, c.d});
+  const float dmax = std::max({a.d, b.d, c.d});
+  if (dmax - dmin > lim.tear) return;
+  const float xmin_f = std::min({a.x, b.x, c.x});
+  const float xmax_f = std::max({a.x, b.x, c.x});
+  const float ymin_f = std::min({a.y, b.y, c.y});
+  const float ymax_f = std::max({a.y, b.y, c.y});
+  if (xmax_f - xmin_f > lim.max_extent || ymax_f - ymin_f > lim.max_extent) return;
+  const int x0 = std::max(0, static_cast<int>(std::ceil(xmin_f)));
+  const int x1 = std::min(lim.width - 1, static_cast<int>(std::floor(xmax_f)));
+  const int y0 = std::max(0, static_cast<int>(std::ceil(ymin_f)));
+  const int y1 = std::min(lim.height - 1, static_cast<int>(std::floor(ymax_f)));
+  if (x0 > x1 || y0 > y1) return;
+  const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+  if (std::abs(area) < 1e-12F) return;
+  const float inv = 1.0F / area;
+  constexpr float kEdge = -1e-5F;  // inclusive edges: shared edges count twice, then normalize
+  for (int y = y0; y <= y1; ++y) {
+    const auto py = static_cast<float>(y);
+    for (int x = x0; x <= x1; ++x) {
+      const auto px = static_cast<float>(x);
+      const float l1 = ((px - a.x) * (c.y - a.y) - (py - a.y) * (c.x - a.x)) * inv;
+      const float l2 = ((b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)) * inv;
+      const float l0 = 1 - l1 - l2;
+      if (l0 < kEdge || l1 < kEdge || l2 < kEdge) continue;
+      const float weight = l0 * a.w + l1 * b.w + l2 * c.w;
+      if (weight < lim.min_weight) continue;
+      std::array<float, CN> colour;
+      for (int k = 0; k < CN; ++k) colour[k] = l0 * ca[k] + l1 * cb[k] + l2 * cc[k];
+      deposit<CN>(cells[static_cast<std::size_t>(y) * lim.width + x], colour, weight,
+                  l0 * a.d + l1 * b.d + l2 * c.d, lim.depth_tolerance);
+    }
+  }
+}
+
+template <typename T, int CN>
+inline std::array<float, CN> pixel_colour(const cv::Mat& image, int x, int y) {
+  std::array<float, CN> c;
+  const T* p = image.ptr<T>(y) + static_cast<std::ptrdiff_t>(x) * CN;
+  for (int k = 0; k < CN; ++k) c[k] = static_cast<float>(p[k]);
+  return c;
+}
+
+template <typename T, int CN>
+inline void store(const std::array<float, CN>& colour, T* out) {
+  for (int k = 0; k < CN; ++k) out[k] = cv::saturate_cast<T>(colour[k]);
+}
+
+}  // namespace
+
+// The phi-space position (omega_a at t = 0, omega_b at t = 1) of a direction's strip vertex.
+struct PhiEnds {
+  float omega_a, s_a, omega_b, s_b;
+};
+
+// Slice mapping (see the header): rasterizes both directions of `pair` into the slice columns
+// the pair supplies.
+template <typename T, int CN>
+void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, Worker& w,
+                                          cv::Mat& image, cv::Mat& support) {
+  const PairColumns& pc = columns[slice][static_cast<std::size_t>(&pair - pairs.data())];
+  const int width = pc.end - pc.begin;
+  if (width <= 0) return;
+  const int rows = size.height;
+  auto* cells = reinterpret_cast<Cell<CN>*>(w.cells.data());
+  std::fill(cells, cells + static_cast<std::size_t>(width) * rows, Cell<CN>{});
+  const auto omega_u = static_cast<float>(slices[slice].omega_rad);
+  const RasterLimits lim{width,
+                         rows,
+                         static_cast<float>(tuning.tear_px * pixel_angle()),
+                         static_cast<float>(tuning.max_triangle_px),
+                         static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
+                         static_cast<float>(tuning.min_weight)};
+  const auto cy = static_cast<float>(ideal.cy);
+  const float c0 = static_cast<float>(pc.c_at_t0 - pc.begin);
+  const auto cpt = static_cast<float>(pc.columns_per_t);
+  const auto dmin = static_cast<float>(0.25 * pair.dalpha);
+
+  for (const int di : {pair.forward, pair.backward}) {
+    const Direction& d = directions[di];
+    const cv::Mat& src = cameras[d.from].rectified;
+    const int sw = d.x1 - d.x0;
+    auto make_row = [&](int y, std::vector<Vertex>& out) {
+      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
+      const auto* ok = d.valid.ptr<std::uint8_t>(y);
+      const float dy = static_cast<float>(y) - cy;
+      for (int x = 0; x < sw; ++x) {
+        const float om = omega_of_column[d.x0 + x];
+        const float s = dy * cos_of_column[d.x0 + x];
+        const PhiEnds e =
+            d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
+        Vertex& v = out[x];
+        v.d = e.omega_a - e.omega_b;
+        v.ok = ok[x] != 0 && v.d > dmin;
+        if (!v.ok) continue;
+        v.t = (e.omega_a - omega_u) / v.d;
+        v.x = c0 + v.t * cpt;
+        v.y = cy + (1 - v.t) * e.s_a + v.t * e.s_b;
+        v.w = d.forward ? 1 - v.t : v.t;
+        v.w = std::clamp(v.w, 0.0F, 1.0F);
+      }
+    };
+    make_row(0, w.rows[0]);
+    for (int y = 0; y + 1 < rows; ++y) {
+      std::vector<Vertex>& top = w.rows[y % 2];
+      std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
+      make_row(y + 1, bottom);
+      for (int x = 0; x + 1 < sw; ++x) {
+        const Vertex& v00 = top[x];
+        const Vertex& v10 = top[x + 1];
+        const Vertex& v01 = bottom[x];
+        const Vertex& v11 = bottom[x + 1];
+        // Quads wholly before t = 0 or after t = 1 belong to other pairs.
+        if (v00.ok && v10.ok && v01.ok && v11.ok &&
+            ((v00.t < 0 && v10.t < 0 && v01.t < 0 && v11.t < 0) ||
+             (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
+          continue;
+        }
+        const auto k00 = pixel_colour<T, CN>(src, d.x0 + x, y);
+        const auto k10 = pixel_colour<T, CN>(src, d.x0 + x + 1, y);
+        const auto k01 = pixel_colour<T, CN>(src, d.x0 + x, y + 1);
+        const auto k11 = pixel_colour<T, CN>(src, d.x0 + x + 1, y + 1);
+        raster_triangle<CN>(v00, v10, v11, k00, k10, k11, lim, cells);
+        raster_triangle<CN>(v00, v11, v01, k00, k11, k01, lim, cells);
+      }
+    }
+  }
+
+  for (int x = 0; x < width; ++x) {
+    int column = (pc.begin + x) % size.width;
+    if (column < 0) column += size.width;
+    const double t = (pc.begin + x - pc.c_at_t0) / pc.columns_per_t;
+    for (int y = 0; y < rows; ++y) {
+      const Cell<CN>& cell = cells[static_cast<std::size_t>(y) * width + x];
+      T* out = image.ptr<T>(y) + static_cast<std::ptrdiff_t>(column) * CN;
+      std::array<float, CN> colour{};
+      if (cell.weight > 0) {
+        for (int k = 0; k < CN; ++k) colour[k] = cell.sum[k] / cell.weight;
+        support.at<std::uint8_t>(y, column) = 255;
+      } else {
+        sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, false, colour);
+        support.at<std::uint8_t>(y, column) = 0;
+      }
+      store<T, CN>(colour, out);
+    }
+  }
+}
+
+// The straightforward method: the intermediate view at the column's ring angle, forward-warped
+// in full (Eq. 11-12), then read at (u, v) for every row of the column.
+template <typename T, int CN>
+void OmnistereoRenderer::Impl::reference_column(std::size_t slice, int column, Worker& w,
+                                                cv::Mat& image, cv::Mat& support) {
+  // Which pair supplies this (unwrapped) column.
+  std::size_t pi = 0;
+  for (; pi < pairs.size(); ++pi) {
+    const PairColumns& pc = columns[slice][pi];
+    if (column >= pc.begin && column < pc.end) break;
+  }
+  if (pi == pairs.size()) return;
+  const Pair& pair = pairs[pi];
+  const PairColumns& pc = columns[slice][pi];
+  const auto t = static_cast<float>((column - pc.c_at_t0) / pc.columns_per_t);
+  const int vw = ideal.width;
+  const int vh = ideal.height;
+  auto* cells = reinterpret_cast<Cell<CN>*>(w.cells.data());
+  std::fill(cells, cells + static_cast<std::size_t>(vw) * vh, Cell<CN>{});
+  const RasterLimits lim{vw,
+                         vh,
+                         static_cast<float>(tuning.tear_px * pixel_angle()),
+                         static_cast<float>(tuning.max_triangle_px),
+                         static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
+                         static_cast<float>(tuning.min_weight)};
+  const auto cx = static_cast<float>(ideal.cx);
+  const auto cy = static_cast<float>(ideal.cy);
+  const auto fx = static_cast<float>(ideal.fx);
+  const auto dmin = static_cast<float>(0.25 * pair.dalpha);
+  for (const int di : {pair.forward, pair.backward}) {
+    const Direction& d = directions[di];
+    const cv::Mat& src = cameras[d.from].rectified;
+    const int sw = d.x1 - d.x0;
+    const float weight = d.forward ? 1 - t : t;
+    if (weight < lim.min_weight) continue;
+    auto make_row = [&](int y, std::vector<Vertex>& out) {
+      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
+      const auto* ok = d.valid.ptr<std::uint8_t>(y);
+      const float dy = static_cast<float>(y) - cy;
+      for (int x = 0; x < sw; ++x) {
+        const float om = omega_of_column[d.x0 + x];
+        const float s = dy * cos_of_column[d.x0 + x];
+        const PhiEnds e =
+            d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
+        Vertex& v = out[x];
+        v.d = e.omega_a - e.omega_b;
+        v.ok = ok[x] != 0 && v.d > dmin;
+        if (!v.ok) continue;
+        // Eq. 11: linear in phi space, back to the image by phi^-1.
+        const float omega_t = (1 - t) * e.omega_a + t * e.omega_b;
+        const float s_t = (1 - t) * e.s_a + t * e.s_b;
+        v.ok = std::abs(omega_t) < static_cast<float>(kHalfPiLimit);
+        v.x = cx + fx * std::tan(omega_t);
+        v.y = cy + s_t / std::cos(omega_t);
+        v.t = t;
+        v.w = weight;
+      }
+    };
+    make_row(0, w.rows[0]);
+    for (int y = 0; y + 1 < vh; ++y) {
+      std::vector<Vertex>& top = w.rows[y % 2];
+      std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
+      make_row(y + 1, bottom);
+      for (int x = 0; x + 1 < sw; ++x) {
+        const auto k00 = pixel_colour<T, CN>(src, d.x0 + x, y);
+        const auto k10 = pixel_colour<T, CN>(src, d.x0 + x + 1, y);
+        const auto k01 = pixel_colour<T, CN>(src, d.x0 + x, y + 1);
+        const auto k11 = pixel_colour<T, CN>(src, d.x0 + x + 1, y + 1);
+        raster_triangle<CN>(top[x], top[x + 1], bottom[x + 1], k00, k10, k11, lim, cells);
+        raster_triangle<CN>(top[x], bottom[x + 1], bottom[x], k00, k11, k01, lim, cells);
+      }
+    }
+  }
+  // Read the view at column u, row v(k), bilinearly over the cells that were reached.
+  int wrapped = column % size.width;
+  if (wrapped < 0) wrapped += size.width;
+  const double omega_u = slices[slice].omega_rad;
+  const double u = slices[slice].column_u;
+  const int ux = static_cast<int>(std::floor(u));
+  const auto fu = static_cast<float>(u - ux);
+  for (int k = 0; k < size.height; ++k) {
+    const double v = slice_source_row(ideal, k, omega_u);
+    const int vy = static_cast<int>(std::floor(v));
+    const auto fv = static_cast<float>(v - vy);
+    std::array<float, CN> colour{};
+    float total = 0;
+    for (int dy = 0; dy < 2; ++dy) {
+      for (int dx = 0; dx < 2; ++dx) {
+        const int x = ux + dx;
+        const int y = vy + dy;
+        if (x < 0 || y < 0 || x >= vw || y >= vh) continue;
+        const Cell<CN>& cell = cells[static_cast<std::size_t>(y) * vw + x];
+        if (cell.weight <= 0) continue;
+        const float b = (dx ? fu : 1 - fu) * (dy ? fv : 1 - fv);
+        for (int c = 0; c < CN; ++c) colour[c] += b * cell.sum[c] / cell.weight;
+        total += b;
+      }
+    }
+    T* out = image.ptr<T>(k) + static_cast<std::ptrdiff_t>(wrapped) * CN;
+    if (total > 1e-6F) {
+      for (int c = 0; c < CN; ++c) colour[c] /= total;
+      support.at<std::uint8_t>(k, wrapped) = 255;
+    } else {
+      sample_infinity<T, CN>(pair, omega_u, t, k, false, colour);
+      support.at<std::uint8_t>(k, wrapped) = 0;
+    }
+    store<T, CN>(colour, out);
+  }
+}
+
+// Where a point at infinity seen at slice column angle omega_u and time t is in cameras i and
+// j, sampled bilinearly: blended by (1 - t, t), or from the nearer camera alone. False when
+// neither camera sees it.
+template <typename T, int CN>
+bool OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, double t,
+                                               double row, bool nearest,
+                                               std::array<float, CN>& colour) const {
+  colour.fill(0);
+  float total = 0;
+  for (int side = 0; side < 2; ++side) {
+    const double weight =
+        nearest ? ((t < 0.5) == (side == 0) ? 1.0 : 0.0) : (side == 0 ? 1 - t : t);
+    if (weight <= 0) continue;
+    const CameraState& cam = cameras[side == 0 ? pair.i : pair.j];
+    const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
+    if (std::abs(omega) >= kHalfPiLimit) continue;
+    const double x = column_of_angle(ideal, omega);
+    const double y = ideal.cy + (row - ideal.cy) / std::cos(omega);
+    const int ix = static_cast<int>(std::floor(x));
+    const int iy = static_cast<int>(std::floor(y));
+    if (ix < 0 || iy < 0 || ix + 1 >= ideal.width || iy + 1 >= ideal.height) continue;
+    if (cam.mask.at<std::uint8_t>(iy, ix) == 0) continue;
+    const auto fx = static_cast<float>(x - ix);
+    const auto fy = static_cast<float>(y - iy);
+    const auto p00 = pixel_colour<T, CN>(cam.rectified, ix, iy);
+    const auto p10 = pixel_colour<T, CN>(cam.rectified, ix + 1, iy);
+    const auto p01 = pixel_colour<T, CN>(cam.rectified, ix, iy + 1);
+    const auto p11 = pixel_colour<T, CN>(cam.rectified, ix + 1, iy + 1);
+    const auto wf = static_cast<float>(weight);
+    for (int k = 0; k < CN; ++k) {
+      colour[k] += wf * ((p00[k] * (1 - fx) + p10[k] * fx) * (1 - fy) +
+                         (p01[k] * (1 - fx) + p11[k] * fx) * fy);
+    }
+    total += wf;
+  }
+  if (total <= 0) return false;
+  for (int k = 0; k < CN; ++k) colour[k] /= total;
+  return true;
+}
+
+// The nearest-camera baseline: each slice column from the nearer camera, aligned for infinity.
+template <typename T, int CN>
+void OmnistereoRenderer::Impl::nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image,
+                                            cv::Mat& support) {
+  const PairColumns& pc = columns[slice][static_cast<std::size_t>(&pair - pairs.data())];
+  for (int c = pc.begin; c < pc.end; ++c) {
+    int column = c % size.width;
+    if (column < 0) column += size.width;
+    const double t = (c - pc.c_at_t0) / pc.columns_per_t;
+    for (int y = 0; y < size.height; ++y) {
+      std::array<float, CN> colour{};
+      const bool seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, true, colour);
+      support.at<std::uint8_t>(y, column) = seen ? 255 : 0;
+      store<T, CN>(colour, image.ptr<T>(y) + static_cast<std::ptrdiff_t>(column) * CN);
+    }
+  }
+}
+
+void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, SliceCoverage& coverage) {
+  cv::compare(support, 0, unsupported, cv::CMP_EQ);
+  const int total = support.rows * support.cols;
+  coverage.unsupported_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
+  coverage.unsupported_regions.clear();
+  if (coverage.unsupported_fraction == 0) return;
+  const int count = cv::connectedComponentsWithStats(unsupported, labels, stats, centroids, 8);
+  for (int i = 1; i < count; ++i) {
+    const int area = stats.at<int>(i, cv::CC_STAT_AREA);
+    if (area < kMinReportedRegionPx) continue;
+    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
+                       stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
+    auto& regions = coverage.unsupported_regions;
+    if (regions.size() < kMaxReportedRegions) {
+      regions.push_back(box);
+    } else if (box.area() > regions.back().area()) {
+      regions.back() = box;
+    } else {
+      continue;
+    }
+    std::sort(regions.begin(), regions.end(),
+              [](const cv::Rect& a, const cv::Rect& b) { return a.area() > b.area(); });
+  }
+}
+
+// ---- per set ------------------------------------------------------------------------------
+
+template <typename T, int CN>
+void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgress& progress) {
+  const int type = CV_MAKETYPE(cv::DataType<T>::depth, CN);
+  out.slices.resize(slices.size());
+  out.support.resize(slices.size());
+  out.coverage.resize(slices.size());
+  for (std::size_t s = 0; s < slices.size(); ++s) {
+    out.slices[s].create(size.height, size.width, type);
+    out.support[s].create(size.height, size.width, CV_8U);
+  }
+  const double done_before = uses_correspondences(settings.method) ? 0.5 : 0.1;
+  for (std::size_t s = 0; s < slices.size(); ++s) {
+    cv::Mat& image = out.slices[s];
+    cv::Mat& support = out.support[s];
+    const double share = (1 - done_before) / static_cast<double>(slices.size());
+    if (settings.method == RenderMethod::reference) {
+      // Every unwrapped column of every pair, in blocks so that progress can be reported.
+      const int first = columns[s].front().begin;
+      const int last = columns[s].back().end;
+      constexpr int kBlock = 64;
+      for (int b = first; b < last; b += kBlock) {
+        const int count = std::min(kBlock, last - b);
+        pool.run(count, [&](int i, unsigned worker) {
+          reference_column<T, CN>(s, b + i, workers[worker], image, support);
+        });
+        if (progress) {
+          progress("slice",
+                   done_before + share * (static_cast<double>(s) +
+                                          static_cast<double>(b + count - first) / (last - first)));
+        }
+      }
+    } else {
+      pool.run(static_cast<int>(pairs.size()), [&](int p, unsigned worker) {
+        if (settings.method == RenderMethod::nearest_camera) {
+          nearest_pair<T, CN>(s, pairs[p], image, support);
+        } else {
+          slice_pair<T, CN>(s, pairs[p], workers[worker], image, support);
+        }
+      });
+      if (progress) progress("slice", done_before + share * static_cast<double>(s + 1));
+    }
+    report_coverage(support, out.coverage[s]);
+  }
+}
+
+Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, RenderResult& out,
+                                              const RenderProgress& progress) {
+  const auto start = Clock::now();
+  if (frames.size() != cameras.size()) {
+    return fail("frames", fmt::format("got {} frames for the {} cameras of rig '{}'", frames.size(),
+                                      cameras.size(), rig.name));
+  }
+  const int type = frames[0].type();
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const cv::Mat& f = frames[i];
+    const Intrinsics& k = rig.cameras[i].intrinsics;
+    if (f.cols != k.width || f.rows != k.height) {
+      return fail(rig.cameras[i].id,
+                  fmt::format("frame is {}x{}, the camera's intrinsics say {}x{}", f.cols, f.rows,
+                              k.width, k.height));
+    }
+    if (f.type() != type) {
+      return fail(
+          rig.cameras[i].id,
+          fmt::format("frame type {} differs from {}'s ({}): all frames must be of one type",
+                      cv::typeToString(f.type()), rig.cameras[0].id, cv::typeToString(type)));
+    }
+  }
+  const int depth = CV_MAT_DEPTH(type);
+  const int channels = CV_MAT_CN(type);
+  if ((depth != CV_8U && depth != CV_16U) || (channels != 1 && channels != 3)) {
+    return fail(rig.cameras[0].id, fmt::format("frames of type {} are not supported: 8- or "
+                                               "16-bit, grey or 3-channel colour",
+                                               cv::typeToString(type)));
+  }
+
+  // Rectify, and the 8-bit grey images the flow works on.
+  const bool need_gray = settings.method != RenderMethod::nearest_camera &&
+                         settings.method != RenderMethod::homography_only;
+  std::array<Error, 1> first_error;
+  std::atomic<bool> failed{false};
+  pool.run(static_cast<int>(cameras.size()), [&](int i, unsigned worker) {
+    CameraState& c = cameras[i];
+    auto ok = rectify(c.map, frames[i], c.rectified, workers[worker].scratch);
+    if (!ok && !failed.exchange(true)) first_error[0] = ok.error();
+    if (!ok || !need_gray) return;
+    const cv::Mat* src = &c.rectified;
+    cv::Mat& scratch = workers[worker].scratch;
+    if (channels == 3) {
+      cv::cvtColor(c.rectified, scratch, cv::COLOR_BGR2GRAY);
+      src = &scratch;
+    }
+    if (depth == CV_16U) {
+      src->convertTo(c.gray, CV_8U, 1.0 / 257);
+    } else {
+      src->copyTo(c.gray);
+    }
+  });
+  if (failed) return tl::unexpected(first_error[0]);
+  out.timings.rectify_ms = ms_since(start);
+  if (progress) progress("rectify", 0.1);
+
+  const auto flow_start = Clock::now();
+  out.flow_usage = {};
+  if (uses_correspondences(settings.method)) {
+    pool.run(static_cast<int>(directions.size()), [&](int i, unsigned worker) {
+      auto ok = correspond(directions[i], workers[worker]);
+      if (!ok && !failed.exchange(true)) first_error[0] = ok.error();
+    });
+    if (failed) return tl::unexpected(first_error[0]);
+    if (settings.method != RenderMethod::homography_only) {
+      pool.run(static_cast<int>(directions.size()),
+               [&](int i, unsigned) { check_consistency(directions[i]); });
+    }
+    std::size_t strip = 0;
+    std::size_t flowed = 0;
+    std::size_t skipped = 0;
+    for (const Direction& d : directions) {
+      strip += d.stats.strip_px;
+      flowed += d.stats.flowed_px;
+      skipped += d.stats.skipped_px;
+    }
+    const double all = 2.0 * static_cast<double>(cameras.size()) * ideal.width * ideal.height;
+    out.flow_usage.strip_fraction = static_cast<double>(strip) / all;
+    out.flow_usage.flowed_fraction = static_cast<double>(flowed) / all;
+    out.flow_usage.skipped_fraction =
+        strip > 0 ? static_cast<double>(skipped) / static_cast<double>(strip) : 0;
+  }
+  out.timings.flow_ms = ms_since(flow_start);
+  if (progress) progress("flow", uses_correspondences(settings.method) ? 0.5 : 0.1);
+
+  const auto slice_start = Clock::now();
+  if (depth == CV_8U) {
+    if (channels == 1) render_typed<std::uint8_t, 1>(out, progress);
+    if (channels == 3) render_typed<std::uint8_t, 3>(out, progress);
+  } else {
+    if (channels == 1) render_typed<std::uint16_t, 1>(out, progress);
+    if (channels == 3) render_typed<std::uint16_t, 3>(out, progress);
+  }
+  out.timings.slice_ms = ms_since(slice_start);
+  out.timings.total_ms = ms_since(start);
+  return {};
+}
+
+// ---- the public class -------------------------------------------------------------------
+
+Result<std::unique_ptr<OmnistereoRenderer>> OmnistereoRenderer::create(
+    const config::Rig& rig, const RenderSettings& settings) {
+  const unsigned threads =
+      settings.threads > 0 ? settings.threads : std::max(1U, std::thread::hardware_concurrency());
+  auto impl = std::make_unique<Impl>(rig, settings, threads);
+  auto ok = impl->set_up();
+  if (!ok) return tl::unexpected(ok.error());
+  return std::unique_ptr<OmnistereoRenderer>(new OmnistereoRenderer(std::move(impl)));
+}
+
+OmnistereoRenderer::OmnistereoRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+OmnistereoRenderer::~OmnistereoRenderer() = default;
+
+Result<void> OmnistereoRenderer::render(std::span<const cv::Mat> frames, RenderResult& out,
+                                        const RenderProgress& progress) {
+  return impl_->render(frames, out, progress);
+}
+
+const std::vector<SliceInfo>& OmnistereoRenderer::slices() const {
+  return impl_->slices;
+}
+const Intrinsics& OmnistereoRenderer::ideal() const {
+  return impl_->ideal;
+}
+SliceSize OmnistereoRenderer::slice_size() const {
+  return impl_->size;
+}
+double OmnistereoRenderer::eye_angle_rad() const {
+  return impl_->eye;
+}
+const RenderSettings& OmnistereoRenderer::settings() const {
+  return impl_->settings;
+}
+
+}  // namespace omnicap::pipeline

@@ -1,0 +1,66 @@
+// TaskPool (task_pool.h).
+
+#include "task_pool.h"
+
+#include <algorithm>
+
+namespace omnicap::pipeline::detail {
+
+TaskPool::TaskPool(unsigned workers) {
+  const unsigned helpers = std::max(1U, workers) - 1;
+  threads_.reserve(helpers);
+  for (unsigned i = 0; i < helpers; ++i) threads_.emplace_back([this, i] { loop(i + 1); });
+}
+
+TaskPool::~TaskPool() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  start_.notify_all();
+  for (std::thread& t : threads_) t.join();
+}
+
+void TaskPool::work(unsigned worker) {
+  for (int i = next_.fetch_add(1, std::memory_order_relaxed); i < count_;
+       i = next_.fetch_add(1, std::memory_order_relaxed)) {
+    fn_(context_, i, worker);
+  }
+}
+
+void TaskPool::run_erased(int count, Erased fn, void* context) {
+  if (count <= 0) return;
+  {
+    std::lock_guard lock(mutex_);
+    fn_ = fn;
+    context_ = context;
+    count_ = count;
+    next_.store(0, std::memory_order_relaxed);
+    busy_ = static_cast<unsigned>(threads_.size());
+    ++generation_;
+  }
+  start_.notify_all();
+  work(0);
+  std::unique_lock lock(mutex_);
+  done_.wait(lock, [this] { return busy_ == 0; });
+}
+
+void TaskPool::loop(unsigned worker) {
+  std::uint64_t seen = 0;
+  for (;;) {
+    {
+      std::unique_lock lock(mutex_);
+      start_.wait(lock, [&] { return stop_ || generation_ != seen; });
+      if (stop_) return;
+      seen = generation_;
+    }
+    work(worker);
+    {
+      std::lock_guard lock(mutex_);
+      --busy_;
+    }
+    done_.notify_one();
+  }
+}
+
+}  // namespace omnicap::pipeline::detail
