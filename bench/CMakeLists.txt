@@ -16,3 +16,9 @@ target_compile_definitions(bench_sim_render PRIVATE OMNICAP_SOURCE_DIR="${PROJEC
 target_link_libraries(bench_capture PRIVATE omnicap::pipeline omnicap::drivers omnicap::config)
 # The renderer's rectify and flow stages on sim16.
 target_link_libraries(bench_rectify_flow PRIVATE omnicap::pipeline omnicap::drivers omnicap::config)
+# The renderer's speed against error; its plot is drawn by the CLI's plot writer.
+target_sources(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src/plot.cpp")
+target_include_directories(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src")
+target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::drivers omnicap::config
+                      CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
+target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

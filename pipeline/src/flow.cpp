@@ -75,7 +75,7 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   }
   to_gray(from, from_gray_);
   to_gray(to, to_gray_);
-  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, FlowSkip{}, out);
+  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, 0, FlowSkip{}, out);
   if (!stats) return tl::unexpected(stats.error());
   return {};
 }
@@ -83,7 +83,8 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
 Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                                     const cv::Mat& to_gray,
                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                    const FlowSkip& skip, cv::Mat& out) {
+                                                    int context, const FlowSkip& skip,
+                                                    cv::Mat& out) {
   if (from_gray.size() != to_gray.size() || from_gray.type() != CV_8UC1 ||
       to_gray.type() != CV_8UC1) {
     return fail("flow", fmt::format("needs two 8-bit grey images of one size, got {}x{} and {}x{}",
@@ -93,13 +94,17 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     return fail("flow", fmt::format("strip [{}, {}) is not inside the image's {} columns", x0, x1,
                                     from_gray.cols));
   }
-  const int width = x1 - x0;
+  // The flow's own strip: [x0, x1) widened by the context.
+  const int fx0 = std::max(0, x0 - std::max(0, context));
+  const int fx1 = std::min(from_gray.cols, x1 + std::max(0, context));
+  const int inner = x0 - fx0;
+  const int width = fx1 - fx0;
   const int rows = from_gray.rows;
-  const cv::Mat from_strip = from_gray.colRange(x0, x1);
+  const cv::Mat from_strip = from_gray.colRange(fx0, fx1);
   // `to` seen from `from` as if everything were at infinity, in the strip's own columns:
-  // dst(p) = to(H^-1 (p + x0)).
+  // dst(p) = to(H^-1 (p + fx0)).
   Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
-  shift(0, 2) = -x0;
+  shift(0, 2) = -fx0;
   const Eigen::Matrix3d strip_from_to = shift * to_from;
   cv::Mat h(3, 3, CV_64F);
   for (int r = 0; r < 3; ++r) {
@@ -109,7 +114,7 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                       cv::BORDER_REPLICATE);
 
   FlowStripStats stats;
-  stats.strip_px = static_cast<std::size_t>(width) * rows;
+  stats.strip_px = static_cast<std::size_t>(x1 - x0) * rows;
   const int bands = skip.enabled ? std::clamp(skip.bands, 1, rows) : 1;
   // needs[b]: whether band b has a tile where the pre-aligned images disagree.
   std::array<bool, 64> needs{};
@@ -140,11 +145,11 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
   flow_.create(rows, width, CV_32FC2);
   // Runs of bands that need flow are computed together; context rows above and below keep the
   // flow at a run's edge as good as inside it.
-  const int context = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
+  const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
   for (int b = 0; b < band_count;) {
     if (!needs[b]) {
       flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
-      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * width;
+      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * (x1 - x0);
       ++b;
       continue;
     }
@@ -152,25 +157,28 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     while (e < band_count && needs[e]) ++e;
     const int r0 = band_begin(b);
     const int r1 = band_begin(e);
-    const int c0 = std::max(0, r0 - context);
-    const int c1 = std::min(rows, r1 + context);
+    const int c0 = std::max(0, r0 - context_rows);
+    const int c1 = std::min(rows, r1 + context_rows);
     // DIS wants continuous images; the strip of a wider image is not.
     from_strip.rowRange(c0, c1).copyTo(band_from_);
     warped_.rowRange(c0, c1).copyTo(band_to_);
+    // DIS takes a flow of the right size as its initial guess; one left from an earlier pair
+    // would make the result depend on what this solver computed before.
+    if (band_flow_.size() == band_from_.size()) band_flow_.setTo(cv::Scalar(0, 0));
     dis_->calc(band_from_, band_to_, band_flow_);
     if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
     band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));
-    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * width;
+    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * (x1 - x0);
     b = e;
   }
 
   // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.
   const Eigen::Matrix3d inverse = to_from.inverse();
-  out.create(rows, width, CV_32FC2);
+  out.create(rows, x1 - x0, CV_32FC2);
   for (int y = 0; y < rows; ++y) {
-    const auto* f = flow_.ptr<cv::Vec2f>(y);
+    const auto* f = flow_.ptr<cv::Vec2f>(y) + inner;
     auto* o = out.ptr<cv::Vec2f>(y);
-    for (int x = 0; x < width; ++x) {
+    for (int x = 0; x < x1 - x0; ++x) {
       const Eigen::Vector3d q = inverse * Eigen::Vector3d(x0 + x + f[x][0], y + f[x][1], 1);
       o[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
     }

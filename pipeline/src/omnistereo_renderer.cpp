@@ -9,6 +9,8 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <tuple>
+#include <utility>
 
 #include <fmt/format.h>
 #include <Eigen/LU>
@@ -29,7 +31,7 @@ double ms_since(Clock::time_point start) {
 
 // Tuning of the interpolation, in pixels of the working-scale ideal camera.
 struct Tuning {
-  double consistency_px = 2.0;      // forward-backward check: p -> q -> p' within this of p
+  double consistency_px = 3.0;      // forward-backward check: p -> q -> p' within this of p
   double tear_px = 2.0;             // a triangle whose corners' parallax differs more is torn
   double depth_tolerance_px = 1.5;  // z-test: parallax this much larger hides what is behind
   double max_triangle_px = 12.0;    // a triangle wider or taller than this in the slice is torn
@@ -37,6 +39,11 @@ struct Tuning {
 };
 
 constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
+
+// Columns on each side of a strip that the flow sees but does not report: without them the
+// fast presets lose accuracy near the strip's edges (measured on sim16 at scale 0.25, preview:
+// 34.9 dB without, 35.9 dB with 16, the same as flow on whole images).
+constexpr int kFlowContextPx = 16;
 
 bool uses_correspondences(RenderMethod m) {
   return m != RenderMethod::nearest_camera;
@@ -152,7 +159,9 @@ struct OmnistereoRenderer::Impl {
   std::vector<Pair> pairs;
   std::vector<Direction> directions;
   std::vector<std::vector<PairColumns>> columns;  // [slice][pair]
-  std::vector<float> omega_of_column;             // omega(x) of the ideal camera's columns
+  // [slice][direction]: the part of the direction's strip that crosses that slice
+  std::vector<std::vector<std::pair<int, int>>> slice_strips;
+  std::vector<float> omega_of_column;  // omega(x) of the ideal camera's columns
   std::vector<float> cos_of_column;
   std::vector<Worker> workers;
   detail::TaskPool pool;
@@ -166,6 +175,7 @@ struct OmnistereoRenderer::Impl {
 
   Result<void> set_up();
   void set_up_strips();
+  [[nodiscard]] std::pair<int, int> strip_columns(const Direction& d, double lo, double hi) const;
 
   // ---- per set ---------------------------------------------------------------------------
 
@@ -179,7 +189,8 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   void slice_pair(std::size_t slice, const Pair& pair, Worker& w, cv::Mat& image, cv::Mat& support);
   template <typename T, int CN>
-  void reference_column(std::size_t slice, int column, Worker& w, cv::Mat& image, cv::Mat& support);
+  void reference_column(std::size_t slice, std::size_t pair, int column, Worker& w, cv::Mat& image,
+                        cv::Mat& support);
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   template <typename T, int CN>
@@ -319,6 +330,32 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
   return {};
 }
 
+// The columns [x0, x1) of direction d's source camera whose pixels can cross a slice at an
+// omega in [lo, hi]. A pixel crosses omega_u if omega_u lies between where it is in camera i and
+// where it is in camera j, which differ by dalpha plus the parallax of its depth. The parallax
+// allowed for is that of a point at twice the pair's minimum visible depth: nearer content
+// inside the strip is still found; beyond it, it is reported as unsupported.
+std::pair<int, int> OmnistereoRenderer::Impl::strip_columns(const Direction& d, double lo,
+                                                            double hi) const {
+  const Pair& p = pairs[d.pair];
+  const double margin = 2 * pixel_angle();
+  const double half_fov = 0.5 * horizontal_fov(ideal);
+  const double baseline = 2 * rig.radius_m * std::sin(0.5 * p.dalpha);
+  auto coverage = minimum_visible_depth_for_spacing(p.dalpha, rig.radius_m, 2 * half_fov);
+  double near = 4 * rig.radius_m;
+  if (coverage && coverage->min_depth_from_center_m) {
+    near = 2 * *coverage->min_depth_from_center_m;
+  }
+  const double parallax = std::atan2(baseline, std::max(near - rig.radius_m, 0.05));
+  const double a = d.forward ? lo - margin : lo - p.dalpha - parallax - margin;
+  const double b = d.forward ? hi + p.dalpha + parallax + margin : hi + margin;
+  const double xa = column_of_angle(ideal, std::clamp(a, -kHalfPiLimit, kHalfPiLimit));
+  const double xb = column_of_angle(ideal, std::clamp(b, -kHalfPiLimit, kHalfPiLimit));
+  const int x0 = std::clamp(static_cast<int>(std::floor(xa)), 0, ideal.width - 1);
+  const int x1 = std::clamp(static_cast<int>(std::ceil(xb)) + 1, x0 + 1, ideal.width);
+  return {x0, x1};
+}
+
 void OmnistereoRenderer::Impl::set_up_strips() {
   double lo = 0;
   double hi = 0;
@@ -326,39 +363,30 @@ void OmnistereoRenderer::Impl::set_up_strips() {
     lo = std::min(lo, s.omega_rad);
     hi = std::max(hi, s.omega_rad);
   }
-  const double margin = 2 * pixel_angle();
-  const double half_fov = 0.5 * horizontal_fov(ideal);
-  for (Direction& d : directions) {
-    const Pair& p = pairs[d.pair];
+  slice_strips.assign(slices.size(), std::vector<std::pair<int, int>>(directions.size()));
+  for (std::size_t di = 0; di < directions.size(); ++di) {
+    Direction& d = directions[di];
     if (settings.method == RenderMethod::reference) {
       d.x0 = 0;
       d.x1 = ideal.width;
-      continue;
-    }
-    // A pixel crosses the slice at omega_u if omega_u lies between where it is in camera i and
-    // where it is in camera j, which differ by dalpha plus the parallax of its depth. The
-    // parallax allowed for: that of a point at twice the pair's minimum visible depth (nearer
-    // content inside the strip is still found; beyond it, it is reported as unsupported).
-    const double baseline = 2 * rig.radius_m * std::sin(0.5 * p.dalpha);
-    auto coverage = minimum_visible_depth_for_spacing(p.dalpha, rig.radius_m, 2 * half_fov);
-    double near = 4 * rig.radius_m;
-    if (coverage && coverage->min_depth_from_center_m) {
-      near = 2 * *coverage->min_depth_from_center_m;
-    }
-    const double parallax = std::atan2(baseline, std::max(near - rig.radius_m, 0.05));
-    double a = 0;
-    double b = 0;
-    if (d.forward) {
-      a = lo - margin;
-      b = hi + p.dalpha + parallax + margin;
     } else {
-      a = lo - p.dalpha - parallax - margin;
-      b = hi + margin;
+      std::tie(d.x0, d.x1) = strip_columns(d, lo, hi);
     }
-    const double xa = column_of_angle(ideal, std::clamp(a, -kHalfPiLimit, kHalfPiLimit));
-    const double xb = column_of_angle(ideal, std::clamp(b, -kHalfPiLimit, kHalfPiLimit));
-    d.x0 = std::clamp(static_cast<int>(std::floor(xa)), 0, ideal.width - 1);
-    d.x1 = std::clamp(static_cast<int>(std::ceil(xb)) + 1, d.x0 + 1, ideal.width);
+  }
+  // One width for every strip: a flow solver reallocates its pyramids whenever the size of
+  // its images changes, and the workers take the directions in any order.
+  int width = 0;
+  for (const Direction& d : directions) width = std::max(width, d.x1 - d.x0);
+  for (Direction& d : directions) {
+    d.x0 = std::clamp(d.x0 - (width - (d.x1 - d.x0)) / 2, 0, ideal.width - width);
+    d.x1 = d.x0 + width;
+  }
+  for (std::size_t di = 0; di < directions.size(); ++di) {
+    const Direction& d = directions[di];
+    for (std::size_t s = 0; s < slices.size(); ++s) {
+      auto [x0, x1] = strip_columns(d, slices[s].omega_rad, slices[s].omega_rad);
+      slice_strips[s][di] = {std::max(x0, d.x0), std::min(x1, d.x1)};
+    }
   }
 }
 
@@ -377,7 +405,8 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       FlowSkip skip;
       skip.enabled = settings.skip_agreeing_flow;
       skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
-      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, skip, d.corr);
+      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, kFlowContextPx,
+                                        skip, d.corr);
       if (!strip) return tl::unexpected(strip.error());
       d.stats = *strip;
       break;
@@ -412,20 +441,27 @@ void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
   const cv::Mat& to_mask = cameras[d.to].mask;
   d.phi_to.create(rows, width, CV_32FC2);
   d.valid.create(rows, width, CV_8U);
-  const double fx = ideal.fx;
+  const auto cy = static_cast<float>(ideal.cy);
+  const int last = ideal.width - 1;
   for (int y = 0; y < rows; ++y) {
     const auto* q = d.corr.ptr<cv::Vec2f>(y);
     auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
     auto* ok = d.valid.ptr<std::uint8_t>(y);
     const auto* seen = from_mask.ptr<std::uint8_t>(y) + d.x0;
     for (int x = 0; x < width; ++x) {
-      const double omega = std::atan((q[x][0] - ideal.cx) / fx);
-      phi[x] = cv::Vec2f(static_cast<float>(omega),
-                         static_cast<float>((q[x][1] - ideal.cy) * std::cos(omega)));
       const int qx = static_cast<int>(std::lround(q[x][0]));
       const int qy = static_cast<int>(std::lround(q[x][1]));
-      ok[x] = seen[x] != 0 && qx >= 0 && qy >= 0 && qx < ideal.width && qy < rows &&
+      ok[x] = seen[x] != 0 && qx >= 0 && qy >= 0 && qx <= last && qy < rows &&
               to_mask.at<std::uint8_t>(qy, qx) != 0;
+      if (ok[x] == 0) continue;
+      // omega and cos(omega) of the match's column, interpolated between the columns' exact
+      // values (atan is smooth: the error is below 1e-5 px).
+      const float fq = std::clamp(q[x][0], 0.0F, static_cast<float>(last));
+      const int i = std::min(static_cast<int>(fq), last - 1);
+      const float f = fq - static_cast<float>(i);
+      const float omega = omega_of_column[i] + f * (omega_of_column[i + 1] - omega_of_column[i]);
+      const float c = cos_of_column[i] + f * (cos_of_column[i + 1] - cos_of_column[i]);
+      phi[x] = cv::Vec2f(omega, (q[x][1] - cy) * c);
     }
   }
 }
@@ -492,48 +528,6 @@ struct RasterLimits {
   float min_weight = 0;
 };
 
-// Rasterizes the triangle (a, b, c) into `cells`: every cell centre (x, y) inside it gets the
-// barycentric blend of the corners' colours, weights and parallaxes.
-template <int CN>
-void raster_triangle(const Vertex& a, const Vertex& b, const Vertex& c,
-                     const std::array<float, CN>& ca, const std::array<float, CN>& cb,
-                     const std::array<float, CN>& cc, const RasterLimits& lim, Cell<CN>* cells) {
-  if (!a.ok || !b.ok || !c.ok) return;
-  const float dmin = std::min({a.d, b.d, c.d});
-  const float dmax = std::max({a.d, b.d, c.d});
-  if (dmax - dmin > lim.tear) return;
-  const float xmin_f = std::min({a.x, b.x, c.x});
-  const float xmax_f = std::max({a.x, b.x, c.x});
-  const float ymin_f = std::min({a.y, b.y, c.y});
-  const float ymax_f = std::max({a.y, b.y, c.y});
-  if (xmax_f - xmin_f > lim.max_extent || ymax_f - ymin_f > lim.max_extent) return;
-  const int x0 = std::max(0, static_cast<int>(std::ceil(xmin_f)));
-  const int x1 = std::min(lim.width - 1, static_cast<int>(std::floor(xmax_f)));
-  const int y0 = std::max(0, static_cast<int>(std::ceil(ymin_f)));
-  const int y1 = std::min(lim.height - 1, static_cast<int>(std::floor(ymax_f)));
-  if (x0 > x1 || y0 > y1) return;
-  const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
-  if (std::abs(area) < 1e-12F) return;
-  const float inv = 1.0F / area;
-  constexpr float kEdge = -1e-5F;  // inclusive edges: shared edges count twice, then normalize
-  for (int y = y0; y <= y1; ++y) {
-    const auto py = static_cast<float>(y);
-    for (int x = x0; x <= x1; ++x) {
-      const auto px = static_cast<float>(x);
-      const float l1 = ((px - a.x) * (c.y - a.y) - (py - a.y) * (c.x - a.x)) * inv;
-      const float l2 = ((b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)) * inv;
-      const float l0 = 1 - l1 - l2;
-      if (l0 < kEdge || l1 < kEdge || l2 < kEdge) continue;
-      const float weight = l0 * a.w + l1 * b.w + l2 * c.w;
-      if (weight < lim.min_weight) continue;
-      std::array<float, CN> colour;
-      for (int k = 0; k < CN; ++k) colour[k] = l0 * ca[k] + l1 * cb[k] + l2 * cc[k];
-      deposit<CN>(cells[static_cast<std::size_t>(y) * lim.width + x], colour, weight,
-                  l0 * a.d + l1 * b.d + l2 * c.d, lim.depth_tolerance);
-    }
-  }
-}
-
 template <typename T, int CN>
 inline std::array<float, CN> pixel_colour(const cv::Mat& image, int x, int y) {
   std::array<float, CN> c;
@@ -545,6 +539,92 @@ inline std::array<float, CN> pixel_colour(const cv::Mat& image, int x, int y) {
 template <typename T, int CN>
 inline void store(const std::array<float, CN>& colour, T* out) {
   for (int k = 0; k < CN; ++k) out[k] = cv::saturate_cast<T>(colour[k]);
+}
+
+// A triangle of the warped grid, ready for barycentric tests.
+struct Triangle {
+  const Vertex* v[3];
+  int colour[3];  // which of the quad's four colours
+  float inv_area = 0;
+  bool usable = false;
+};
+
+inline Triangle make_triangle(const Vertex& a, const Vertex& b, const Vertex& c, int ca, int cb,
+                              int cc) {
+  Triangle t{{&a, &b, &c}, {ca, cb, cc}};
+  if (!a.ok || !b.ok || !c.ok) return t;
+  const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+  if (std::abs(area) < 1e-12F) return t;
+  t.inv_area = 1.0F / area;
+  t.usable = true;
+  return t;
+}
+
+// Rasterizes the quad of source pixels (sx, sy) .. (sx + 1, sy + 1), whose corners have landed
+// at v00 .. v11, into `cells` as two triangles: every cell centre inside gets the barycentric
+// blend of the corners' colours, weights and parallaxes. Most quads cover zero or one cell, so
+// the bounding box is tested first and the colours are read only for a quad that covers one.
+template <typename T, int CN>
+void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const Vertex& v11,
+                 const cv::Mat& src, int sx, int sy, const RasterLimits& lim, Cell<CN>* cells) {
+  if (!v00.ok || !v11.ok || (!v10.ok && !v01.ok)) return;
+  float xmin = std::min(v00.x, v11.x);
+  float xmax = std::max(v00.x, v11.x);
+  float ymin = std::min(v00.y, v11.y);
+  float ymax = std::max(v00.y, v11.y);
+  float dmin = std::min(v00.d, v11.d);
+  float dmax = std::max(v00.d, v11.d);
+  for (const Vertex* v : {&v10, &v01}) {
+    if (!v->ok) continue;
+    xmin = std::min(xmin, v->x);
+    xmax = std::max(xmax, v->x);
+    ymin = std::min(ymin, v->y);
+    ymax = std::max(ymax, v->y);
+    dmin = std::min(dmin, v->d);
+    dmax = std::max(dmax, v->d);
+  }
+  const int x0 = std::max(0, static_cast<int>(std::ceil(xmin)));
+  const int x1 = std::min(lim.width - 1, static_cast<int>(std::floor(xmax)));
+  if (x0 > x1) return;
+  const int y0 = std::max(0, static_cast<int>(std::ceil(ymin)));
+  const int y1 = std::min(lim.height - 1, static_cast<int>(std::floor(ymax)));
+  if (y0 > y1) return;
+  // Torn: the corners are at different depths (an occlusion edge), or stretched far apart.
+  if (dmax - dmin > lim.tear) return;
+  if (xmax - xmin > lim.max_extent || ymax - ymin > lim.max_extent) return;
+  const std::array<std::array<float, CN>, 4> colour{
+      pixel_colour<T, CN>(src, sx, sy), pixel_colour<T, CN>(src, sx + 1, sy),
+      pixel_colour<T, CN>(src, sx, sy + 1), pixel_colour<T, CN>(src, sx + 1, sy + 1)};
+  const std::array<Triangle, 2> triangles{make_triangle(v00, v10, v11, 0, 1, 3),
+                                          make_triangle(v00, v11, v01, 0, 3, 2)};
+  constexpr float kEdge = -1e-5F;  // inclusive edges: shared edges count twice, then normalize
+  for (int y = y0; y <= y1; ++y) {
+    const auto py = static_cast<float>(y);
+    for (int x = x0; x <= x1; ++x) {
+      const auto px = static_cast<float>(x);
+      for (const Triangle& t : triangles) {
+        if (!t.usable) continue;
+        const Vertex& a = *t.v[0];
+        const Vertex& b = *t.v[1];
+        const Vertex& c = *t.v[2];
+        const float l1 = ((px - a.x) * (c.y - a.y) - (py - a.y) * (c.x - a.x)) * t.inv_area;
+        const float l2 = ((b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)) * t.inv_area;
+        const float l0 = 1 - l1 - l2;
+        if (l0 < kEdge || l1 < kEdge || l2 < kEdge) continue;
+        const float weight = l0 * a.w + l1 * b.w + l2 * c.w;
+        if (weight >= lim.min_weight) {
+          std::array<float, CN> blend;
+          const auto& ca = colour[t.colour[0]];
+          const auto& cb = colour[t.colour[1]];
+          const auto& cc = colour[t.colour[2]];
+          for (int k = 0; k < CN; ++k) blend[k] = l0 * ca[k] + l1 * cb[k] + l2 * cc[k];
+          deposit<CN>(cells[static_cast<std::size_t>(y) * lim.width + x], blend, weight,
+                      l0 * a.d + l1 * b.d + l2 * c.d, lim.depth_tolerance);
+        }
+        break;  // the other triangle of the quad does not hold this point too
+      }
+    }
+  }
 }
 
 }  // namespace
@@ -580,14 +660,17 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
     const cv::Mat& src = cameras[d.from].rectified;
-    const int sw = d.x1 - d.x0;
+    // Only the part of the strip that crosses this slice; x is relative to sx0.
+    const auto [sx0, sx1] = slice_strips[slice][static_cast<std::size_t>(di)];
+    const int sw = sx1 - sx0;
+    const int skip = sx0 - d.x0;
     auto make_row = [&](int y, std::vector<Vertex>& out) {
-      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
-      const auto* ok = d.valid.ptr<std::uint8_t>(y);
+      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
+      const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
       const float dy = static_cast<float>(y) - cy;
       for (int x = 0; x < sw; ++x) {
-        const float om = omega_of_column[d.x0 + x];
-        const float s = dy * cos_of_column[d.x0 + x];
+        const float om = omega_of_column[sx0 + x];
+        const float s = dy * cos_of_column[sx0 + x];
         const PhiEnds e =
             d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
         Vertex& v = out[x];
@@ -617,12 +700,7 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
              (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
           continue;
         }
-        const auto k00 = pixel_colour<T, CN>(src, d.x0 + x, y);
-        const auto k10 = pixel_colour<T, CN>(src, d.x0 + x + 1, y);
-        const auto k01 = pixel_colour<T, CN>(src, d.x0 + x, y + 1);
-        const auto k11 = pixel_colour<T, CN>(src, d.x0 + x + 1, y + 1);
-        raster_triangle<CN>(v00, v10, v11, k00, k10, k11, lim, cells);
-        raster_triangle<CN>(v00, v11, v01, k00, k11, k01, lim, cells);
+        raster_quad<T, CN>(v00, v10, v01, v11, src, sx0 + x, y, lim, cells);
       }
     }
   }
@@ -650,15 +728,8 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
 // The straightforward method: the intermediate view at the column's ring angle, forward-warped
 // in full (Eq. 11-12), then read at (u, v) for every row of the column.
 template <typename T, int CN>
-void OmnistereoRenderer::Impl::reference_column(std::size_t slice, int column, Worker& w,
-                                                cv::Mat& image, cv::Mat& support) {
-  // Which pair supplies this (unwrapped) column.
-  std::size_t pi = 0;
-  for (; pi < pairs.size(); ++pi) {
-    const PairColumns& pc = columns[slice][pi];
-    if (column >= pc.begin && column < pc.end) break;
-  }
-  if (pi == pairs.size()) return;
+void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t pi, int column,
+                                                Worker& w, cv::Mat& image, cv::Mat& support) {
   const Pair& pair = pairs[pi];
   const PairColumns& pc = columns[slice][pi];
   const auto t = static_cast<float>((column - pc.c_at_t0) / pc.columns_per_t);
@@ -711,12 +782,8 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, int column, W
       std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
       make_row(y + 1, bottom);
       for (int x = 0; x + 1 < sw; ++x) {
-        const auto k00 = pixel_colour<T, CN>(src, d.x0 + x, y);
-        const auto k10 = pixel_colour<T, CN>(src, d.x0 + x + 1, y);
-        const auto k01 = pixel_colour<T, CN>(src, d.x0 + x, y + 1);
-        const auto k11 = pixel_colour<T, CN>(src, d.x0 + x + 1, y + 1);
-        raster_triangle<CN>(top[x], top[x + 1], bottom[x + 1], k00, k10, k11, lim, cells);
-        raster_triangle<CN>(top[x], bottom[x + 1], bottom[x], k00, k11, k01, lim, cells);
+        raster_quad<T, CN>(top[x], top[x + 1], bottom[x], bottom[x + 1], src, d.x0 + x, y, lim,
+                           cells);
       }
     }
   }
@@ -773,8 +840,12 @@ bool OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u,
     const CameraState& cam = cameras[side == 0 ? pair.i : pair.j];
     const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
     if (std::abs(omega) >= kHalfPiLimit) continue;
-    const double x = column_of_angle(ideal, omega);
-    const double y = ideal.cy + (row - ideal.cy) / std::cos(omega);
+    double x = column_of_angle(ideal, omega);
+    double y = ideal.cy + (row - ideal.cy) / std::cos(omega);
+    // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
+    if (x < -0.5 || y < -0.5 || x > ideal.width - 0.5 || y > ideal.height - 0.5) continue;
+    x = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
+    y = std::clamp(y, 0.0, ideal.height - 1.0 - 1e-9);
     const int ix = static_cast<int>(std::floor(x));
     const int iy = static_cast<int>(std::floor(y));
     if (ix < 0 || iy < 0 || ix + 1 >= ideal.width || iy + 1 >= ideal.height) continue;
@@ -858,19 +929,21 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
     cv::Mat& support = out.support[s];
     const double share = (1 - done_before) / static_cast<double>(slices.size());
     if (settings.method == RenderMethod::reference) {
-      // Every unwrapped column of every pair, in blocks so that progress can be reported.
-      const int first = columns[s].front().begin;
-      const int last = columns[s].back().end;
+      // Every column of every pair, in blocks so that progress can be reported.
       constexpr int kBlock = 64;
-      for (int b = first; b < last; b += kBlock) {
-        const int count = std::min(kBlock, last - b);
-        pool.run(count, [&](int i, unsigned worker) {
-          reference_column<T, CN>(s, b + i, workers[worker], image, support);
-        });
-        if (progress) {
-          progress("slice",
-                   done_before + share * (static_cast<double>(s) +
-                                          static_cast<double>(b + count - first) / (last - first)));
+      int done = 0;
+      for (std::size_t p = 0; p < pairs.size(); ++p) {
+        const PairColumns& pc = columns[s][p];
+        for (int b = pc.begin; b < pc.end; b += kBlock) {
+          const int count = std::min(kBlock, pc.end - b);
+          pool.run(count, [&](int i, unsigned worker) {
+            reference_column<T, CN>(s, p, b + i, workers[worker], image, support);
+          });
+          done += count;
+          if (progress) {
+            progress("slice", done_before + share * (static_cast<double>(s) +
+                                                     static_cast<double>(done) / size.width));
+          }
         }
       }
     } else {

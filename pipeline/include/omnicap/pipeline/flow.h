@@ -71,12 +71,14 @@ class NeighbourFlow {
 
   /// The same for the columns [x0, x1) of `from` only (the strip a slice needs): `out` becomes
   /// from.rows x (x1 - x0), pixel (x, y) of it holding the match of from's pixel (x0 + x, y).
-  /// `from_gray` and `to_gray` are 8-bit grey. With skip.enabled, bands where the pre-aligned
-  /// images agree take the homography without computing flow.
+  /// The flow is computed over `context` more columns on each side (where the image has them),
+  /// which are not reported. `from_gray` and `to_gray` are 8-bit grey. With skip.enabled, bands
+  /// where the pre-aligned images agree take the homography without computing flow.
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
                                                      const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                     const FlowSkip& skip, cv::Mat& out);
+                                                     int context, const FlowSkip& skip,
+                                                     cv::Mat& out);
 
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 
