@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   add_analyze_commands(app);
   add_sim_commands(app);
   add_capture_command(app);
+  add_render_command(app);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,493 @@
+// omnicap render: one synchronized set of camera frames (DIR/<id>.png) through the omnistereo
+// renderer (pipeline/omnistereo_renderer.h) to the stereo pair, the head-motion slices and
+// render.json (shared/spec/interfaces.md, "Offline render").
+//
+// Every input is checked and the whole render done before OUTDIR is touched, so bad input leaves
+// nothing behind. The files are then written into a hidden directory inside OUTDIR and renamed
+// to their names only once all of them are complete, render.json last: a render.json in OUTDIR
+// always describes the images beside it.
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "cli.h"
+#include "omnicap/core/coverage.h"
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/pipeline/flow.h"
+#include "omnicap/pipeline/omnistereo_renderer.h"
+#include "rig_source.h"
+
+namespace omnicap::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+// Version of render.json's layout; bump when a field changes meaning (interfaces.md).
+constexpr int kRenderJsonSchema = 1;
+
+struct RenderArgs {
+  std::string rig_path;
+  std::string frames_dir;
+  std::string out_dir;
+  std::string quality = "balanced";
+  std::string method = "slice-mapping";
+  double ipd_mm = 64;
+  double scale = 1;
+  std::optional<int> slices;
+  std::optional<double> max_omega_deg;
+  unsigned threads = 0;
+  bool no_skip_flow = false;
+  bool json = false;
+};
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+/// The progress line on stderr, as `omnicap capture` shows it: rewritten in place on a terminal
+/// (at most every 100 ms), otherwise one line per stage and at most one a second in between.
+class ProgressLine {
+ public:
+  ProgressLine() : tty_(::isatty(STDERR_FILENO) != 0) {}
+  ProgressLine(const ProgressLine&) = delete;
+  ProgressLine& operator=(const ProgressLine&) = delete;
+  ~ProgressLine() { end(); }
+
+  void show(std::string_view stage, const std::string& text) {
+    const auto now = Clock::now();
+    const bool new_stage = stage != stage_;
+    if (!new_stage && now < next_) return;
+    stage_ = std::string(stage);
+    next_ = now + (tty_ ? std::chrono::milliseconds(100) : std::chrono::milliseconds(1000));
+    const std::string line = fmt::format("render: {}", text);
+    if (tty_) {
+      // Pad over the rest of a longer previous line.
+      const std::size_t pad = shown_ > line.size() ? shown_ - line.size() : 0;
+      std::fprintf(stderr, "\r%s%*s", line.c_str(), static_cast<int>(pad), "");
+      shown_ = line.size();
+    } else {
+      std::fprintf(stderr, "%s\n", line.c_str());
+    }
+    std::fflush(stderr);
+  }
+
+  /// Ends a line left open on the terminal, before other messages.
+  void end() {
+    if (tty_ && shown_ > 0) std::fprintf(stderr, "\n");
+    shown_ = 0;
+    stage_.clear();
+  }
+
+ private:
+  bool tty_;
+  std::string stage_;
+  Clock::time_point next_{};
+  std::size_t shown_ = 0;
+};
+
+std::string type_name(int type) {
+  const int bits = CV_MAT_DEPTH(type) == CV_16U ? 16 : 8;
+  return fmt::format("{}-bit {}", bits, CV_MAT_CN(type) == 1 ? "grey" : "RGB");
+}
+
+/// The frames of one set, all of one type.
+struct Frames {
+  std::vector<cv::Mat> images;
+  int type = -1;
+};
+
+/// Reads DIR/<id>.png for every camera of the rig, in ring order. A 2- or 4-channel PNG loses its
+/// alpha (noted on stderr): the renderer has no use for it and exports often add an opaque one.
+/// Refuses a missing or unreadable file, a size other than the camera's intrinsics, a depth other
+/// than 8 or 16 bits, and frames of different types (a sign of files from different sources; no
+/// silent conversion).
+Frames read_frames(const LoadedRig& loaded, const fs::path& dir, ProgressLine& progress) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec))
+    throw BadInput(fmt::format("--frames {}: not a directory", dir.string()));
+  const config::Rig& rig = loaded.rig;
+  Frames frames;
+  fs::path first;
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    const config::CameraSpec& cam = rig.cameras[i];
+    const fs::path path = dir / (cam.id + ".png");
+    progress.show("read", fmt::format("reading frames {}/{}", i + 1, rig.cameras.size()));
+    if (!fs::exists(path, ec))
+      throw BadInput(fmt::format("{}: missing (the frame of camera {} of {})", path.string(),
+                                 cam.id, loaded.label));
+    if (!fs::is_regular_file(path, ec))
+      throw BadInput(fmt::format("{}: not a regular file", path.string()));
+    cv::Mat image;
+    try {
+      image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception& e) {
+      throw BadInput(fmt::format("{}: cannot be read as an image: {}", path.string(), e.what()));
+    }
+    if (image.empty())
+      throw BadInput(
+          fmt::format("{}: cannot be read as an image (not a PNG, or damaged)", path.string()));
+    if (image.depth() != CV_8U && image.depth() != CV_16U)
+      throw BadInput(fmt::format("{}: {}-byte samples; only 8- and 16-bit frames can be rendered",
+                                 path.string(), image.elemSize1()));
+    if (image.channels() == 2 || image.channels() == 4) {
+      progress.end();
+      fmt::print(stderr, "render: note: {}: {} channels, alpha dropped\n", path.string(),
+                 image.channels());
+      cv::Mat colour;
+      if (image.channels() == 2) {
+        cv::extractChannel(image, colour, 0);
+      } else {
+        cv::cvtColor(image, colour, cv::COLOR_BGRA2BGR);
+      }
+      image = colour;
+    }
+    if (image.channels() != 1 && image.channels() != 3)
+      throw BadInput(fmt::format("{}: {} channels; frames are grey (1) or RGB (3)", path.string(),
+                                 image.channels()));
+    if (image.cols != cam.intrinsics.width || image.rows != cam.intrinsics.height)
+      throw BadInput(fmt::format("{}: {}x{} pixels, but camera {} is {}x{} in {}", path.string(),
+                                 image.cols, image.rows, cam.id, cam.intrinsics.width,
+                                 cam.intrinsics.height, loaded.label));
+    if (frames.type < 0) {
+      frames.type = image.type();
+      first = path;
+    } else if (image.type() != frames.type) {
+      throw BadInput(fmt::format("{}: {}, but {} is {}; all frames of a set must be of one type",
+                                 path.string(), type_name(image.type()), first.string(),
+                                 type_name(frames.type)));
+    }
+    frames.images.push_back(std::move(image));
+  }
+  return frames;
+}
+
+/// Refuses an omega whose column u = cx + fx tan(omega) lies outside the working-scale ideal
+/// camera (the renderer would refuse it too, naming its setting rather than the option).
+void check_omega(const Intrinsics& k, double omega_rad, const std::string& what) {
+  const double u = std::abs(omega_rad) < kPi / 2 ? column_of_angle(k, omega_rad) : NAN;
+  if (!(u >= -0.5 && u <= k.width - 0.5)) {
+    throw BadInput(fmt::format(
+        "{} {:.3f} deg: outside the ideal camera's field of view ({:.2f} .. {:.2f} deg)", what,
+        rad_to_deg(omega_rad), rad_to_deg(column_angle(k, -0.5)),
+        rad_to_deg(column_angle(k, k.width - 0.5))));
+  }
+}
+
+/// The renderer's settings from the options, each checked with the option's name.
+pipeline::RenderSettings settings_of(const RenderArgs& a, const config::Rig& rig) {
+  pipeline::RenderSettings s;
+  const auto quality = pipeline::parse_flow_preset(a.quality);
+  if (!quality) throw BadInput(fmt::format("--quality {}: {}", a.quality, quality.error().reason));
+  s.quality = *quality;
+  const auto method = pipeline::parse_render_method(a.method);
+  if (!method) throw BadInput(fmt::format("--method {}: {}", a.method, method.error().reason));
+  s.method = *method;
+  if (!(a.scale > 0 && a.scale <= 1))
+    throw BadInput(fmt::format("--scale {:g}: must be in (0, 1]", a.scale));
+  s.scale = a.scale;
+  const Intrinsics ideal = scaled_intrinsics(rig.ideal, a.scale);
+
+  if (!(std::isfinite(a.ipd_mm) && a.ipd_mm > 0))
+    throw BadInput(fmt::format("--ipd-mm {:g}: must be positive", a.ipd_mm));
+  const auto eye = eye_angle(a.ipd_mm / 1000, rig.radius_m);
+  if (!eye) throw BadInput(fmt::format("--ipd-mm {:g}: {}", a.ipd_mm, eye.error().reason));
+  check_omega(ideal, *eye, fmt::format("--ipd-mm {:g}: eye angle", a.ipd_mm));
+  s.ipd_m = a.ipd_mm / 1000;
+
+  if (a.slices.has_value() != a.max_omega_deg.has_value())
+    throw BadInput("--slices and --max-omega-deg go together");
+  if (a.slices) {
+    if (*a.slices < 2) throw BadInput(fmt::format("--slices {}: at least 2", *a.slices));
+    const double w = *a.max_omega_deg;
+    if (!(std::isfinite(w) && w > 0))
+      throw BadInput(fmt::format("--max-omega-deg {:g}: must be positive", w));
+    check_omega(ideal, deg_to_rad(w), fmt::format("--max-omega-deg {:g}: omega", w));
+    check_omega(ideal, -deg_to_rad(w), fmt::format("--max-omega-deg {:g}: omega", w));
+    s.head_motion_slices = *a.slices;
+    s.max_omega_rad = deg_to_rad(w);
+  }
+  s.skip_agreeing_flow = !a.no_skip_flow;
+  s.threads = a.threads;
+  return s;
+}
+
+/// Output files: written into a hidden directory inside OUTDIR, moved to their names by
+/// commit(). Whatever is left in the hidden directory (a failure on the way) is removed with it.
+class OutputFiles {
+ public:
+  explicit OutputFiles(const fs::path& out) : out_(out) {
+    std::error_code ec;
+    fs::create_directories(out_, ec);
+    if (ec || !fs::is_directory(out_))
+      throw BadInput(fmt::format("--out {}: cannot create the directory: {}", out_.string(),
+                                 ec ? ec.message() : "a file is in the way"));
+    temp_ = out_ / fmt::format(".render-{}.partial", ::getpid());
+    fs::create_directory(temp_, ec);
+    if (ec)
+      throw std::runtime_error(fmt::format("cannot create '{}': {}", temp_.string(), ec.message()));
+  }
+  OutputFiles(const OutputFiles&) = delete;
+  OutputFiles& operator=(const OutputFiles&) = delete;
+  ~OutputFiles() {
+    std::error_code ignored;
+    fs::remove_all(temp_, ignored);
+  }
+
+  void write_png(const std::string& name, const cv::Mat& image) {
+    const fs::path path = temp_ / name;
+    bool ok = false;
+    try {
+      ok = cv::imwrite(path.string(), image);
+    } catch (const cv::Exception& e) {
+      throw std::runtime_error(fmt::format("cannot write '{}': {}", path.string(), e.what()));
+    }
+    if (!ok) throw std::runtime_error(fmt::format("cannot write '{}'", path.string()));
+    names_.push_back(name);
+  }
+
+  void write_text(const std::string& name, const std::string& text) {
+    const fs::path path = temp_ / name;
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out << text;
+    out.close();
+    if (!out) throw std::runtime_error(fmt::format("cannot write '{}'", path.string()));
+    names_.push_back(name);
+  }
+
+  /// Renames every file to its name in OUTDIR, in the order written (render.json last). An old
+  /// render.json goes first, so that none describes a mix of old and new images meanwhile. When
+  /// a rename fails, the files already moved go too: no half set is left without its render.json.
+  void commit() {
+    std::error_code ec;
+    fs::remove(out_ / "render.json", ec);
+    for (std::size_t i = 0; i < names_.size(); ++i) {
+      const std::string& name = names_[i];
+      fs::rename(temp_ / name, out_ / name, ec);
+      if (ec) {
+        std::error_code ignored;
+        for (std::size_t j = 0; j < i; ++j) fs::remove(out_ / names_[j], ignored);
+        throw std::runtime_error(fmt::format("cannot rename '{}' to '{}': {}",
+                                             (temp_ / name).string(), (out_ / name).string(),
+                                             ec.message()));
+      }
+    }
+  }
+
+ private:
+  fs::path out_;
+  fs::path temp_;
+  std::vector<std::string> names_;
+};
+
+json number_or_null(const std::optional<double>& v) {
+  return v ? json(*v) : json(nullptr);
+}
+
+json intrinsics_json(const Intrinsics& k) {
+  return {{"width", k.width}, {"height", k.height}, {"fx", k.fx},
+          {"fy", k.fy},       {"cx", k.cx},         {"cy", k.cy}};
+}
+
+/// The unsupported areas of one slice, with the azimuths their columns cover (column c spans
+/// azimuths 360 c / N .. 360 (c + 1) / N degrees).
+json coverage_json(const std::string& file, const pipeline::SliceInfo& info,
+                   const pipeline::SliceCoverage& c, int slice_width) {
+  json regions = json::array();
+  for (const cv::Rect& r : c.unsupported_regions) {
+    regions.push_back(
+        {{"box", {r.x, r.y, r.width, r.height}},
+         {"azimuth_deg", {360.0 * r.x / slice_width, 360.0 * (r.x + r.width) / slice_width}}});
+  }
+  return {{"file", file},
+          {"omega_deg", rad_to_deg(info.omega_rad)},
+          {"unsupported_fraction", c.unsupported_fraction},
+          {"regions", regions}};
+}
+
+void run_render(const RenderArgs& a) {
+  const auto started = Clock::now();
+  const LoadedRig loaded = load_rig_or_default(a.rig_path);
+  const config::Rig& rig = loaded.rig;
+  const pipeline::RenderSettings settings = settings_of(a, rig);
+  auto created = pipeline::OmnistereoRenderer::create(rig, settings);
+  if (!created) throw BadInput(fmt::format("render settings: {}", created.error().message()));
+  pipeline::OmnistereoRenderer& renderer = **created;
+
+  ProgressLine progress;
+  auto t0 = Clock::now();
+  const Frames frames = read_frames(loaded, a.frames_dir, progress);
+  const double read_ms = ms_since(t0);
+
+  pipeline::RenderResult result;
+  const Result<void> rendered =
+      renderer.render(frames.images, result, [&](std::string_view stage, double fraction) {
+        progress.show(stage, fmt::format("{} {:3.0f}%", stage, 100 * fraction));
+      });
+  if (!rendered) {
+    progress.end();
+    throw BadInput(fmt::format("--frames {}: {}", a.frames_dir, rendered.error().message()));
+  }
+
+  // File names: left, right, then slice_00.. in the renderer's order (omega from -W to +W).
+  const std::vector<pipeline::SliceInfo>& infos = renderer.slices();
+  if (infos.size() != result.slices.size() || result.coverage.size() != infos.size())
+    throw std::runtime_error("the renderer returned a different number of slices than it lists");
+  std::vector<std::string> files;
+  for (std::size_t i = 0; i < infos.size(); ++i)
+    files.push_back(i == 0   ? std::string("left.png")
+                    : i == 1 ? std::string("right.png")
+                             : fmt::format("slice_{:02d}.png", i - 2));
+  cv::Mat stereo;
+  cv::vconcat(result.slices[0], result.slices[1], stereo);
+
+  t0 = Clock::now();
+  OutputFiles out(a.out_dir);
+  const std::size_t total_files = infos.size() + 1;
+  std::size_t written = 0;
+  const auto write = [&](const std::string& name, const cv::Mat& image) {
+    progress.show("write", fmt::format("writing {}/{} {}", ++written, total_files, name));
+    out.write_png(name, image);
+  };
+  write(files[0], result.slices[0]);
+  write(files[1], result.slices[1]);
+  write("stereo_tb.png", stereo);
+  for (std::size_t i = 2; i < infos.size(); ++i) write(files[i], result.slices[i]);
+  const double write_ms = ms_since(t0);
+  progress.end();
+
+  const SliceSize size = renderer.slice_size();
+  const pipeline::StageTimings& tm = result.timings;
+  const auto coverage = minimum_visible_depth_for_spacing(widest_ring_gap_rad(rig), rig.radius_m,
+                                                          horizontal_fov(rig.ideal));
+  json slices = json::array();
+  json slice_coverage = json::array();
+  for (std::size_t i = 0; i < infos.size(); ++i) {
+    if (i >= 2) {
+      slices.push_back({{"file", files[i]},
+                        {"omega_deg", rad_to_deg(infos[i].omega_rad)},
+                        {"column", infos[i].column_u}});
+    }
+    slice_coverage.push_back(coverage_json(files[i], infos[i], result.coverage[i], size.width));
+  }
+  const double total_ms = ms_since(started);
+  const json info = {
+      {"schema_version", kRenderJsonSchema},
+      {"rig", loaded.label},
+      {"frames", a.frames_dir},
+      {"input",
+       {{"cameras", frames.images.size()},
+        {"bits", CV_MAT_DEPTH(frames.type) == CV_16U ? 16 : 8},
+        {"channels", CV_MAT_CN(frames.type)}}},
+      {"quality", pipeline::to_string(settings.quality)},
+      {"method", pipeline::to_string(settings.method)},
+      {"skip_agreeing_flow", settings.skip_agreeing_flow},
+      {"threads", settings.threads},
+      {"ipd_mm", a.ipd_mm},
+      {"scale", settings.scale},
+      {"width", size.width},
+      {"height", size.height},
+      {"ideal", intrinsics_json(renderer.ideal())},
+      {"eyes",
+       {{"omega_deg", rad_to_deg(renderer.eye_angle_rad())},
+        {"left", {{"file", files[0]}, {"column", infos[0].column_u}}},
+        {"right", {{"file", files[1]}, {"column", infos[1].column_u}}}}},
+      {"stereo",
+       {{"file", "stereo_tb.png"},
+        {"layout", "top-bottom, left eye on top"},
+        {"width", size.width},
+        {"height", 2 * size.height}}},
+      {"slices", slices},
+      // render: the renderer's own total; total: the whole command up to render.json.
+      {"timings_ms",
+       {{"read", read_ms},
+        {"rectify", tm.rectify_ms},
+        {"flow", tm.flow_ms},
+        {"slice", tm.slice_ms},
+        {"render", tm.total_ms},
+        {"write", write_ms},
+        {"total", total_ms}}},
+      {"coverage",
+       {{"min_depth_from_center_m",
+         number_or_null(coverage ? coverage->min_depth_from_center_m : std::nullopt)},
+        {"min_depth_from_ring_m",
+         number_or_null(coverage ? coverage->min_depth_from_ring_m : std::nullopt)},
+        {"stereo_coverage", coverage && coverage->stereo_coverage},
+        {"widest_gap_deg", rad_to_deg(widest_ring_gap_rad(rig))},
+        {"hfov_deg", rad_to_deg(horizontal_fov(rig.ideal))},
+        {"slices", slice_coverage}}},
+      {"flow_usage",
+       {{"strip_fraction", result.flow_usage.strip_fraction},
+        {"flowed_fraction", result.flow_usage.flowed_fraction},
+        {"skipped_fraction", result.flow_usage.skipped_fraction}}},
+  };
+  const std::string text = info.dump(2) + "\n";
+  out.write_text("render.json", text);
+  out.commit();
+
+  if (a.json) std::cout << text;
+  fmt::print(stderr,
+             "render: {} frames ({}) -> {}: {}x{} stereo pair{} in {:.2f} s (read {:.2f}, "
+             "rectify {:.2f}, flow {:.2f}, slice {:.2f}, write {:.2f} s); no support for "
+             "{:.2f}% of left, {:.2f}% of right\n",
+             frames.images.size(), type_name(frames.type), a.out_dir, size.width, size.height,
+             infos.size() > 2 ? fmt::format(" + {} slices", infos.size() - 2) : "", total_ms / 1e3,
+             read_ms / 1e3, tm.rectify_ms / 1e3, tm.flow_ms / 1e3, tm.slice_ms / 1e3,
+             write_ms / 1e3, 100 * result.coverage[0].unsupported_fraction,
+             100 * result.coverage[1].unsupported_fraction);
+}
+
+}  // namespace
+
+void add_render_command(CLI::App& app) {
+  auto a = std::make_shared<RenderArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "render",
+      "Render one set of camera frames (FRAMES/<id>.png per rig camera, 8- or 16-bit, grey or "
+      "RGB, all of one type) to the omnistereo pair: OUT/left.png, right.png, stereo_tb.png (left "
+      "eye on top), slice_NN.png with --slices, and render.json (parameters, timings, coverage). "
+      "Files appear only when complete, render.json last.");
+  cmd->add_option("--rig", a->rig_path, "Rig file (default: the built-in sim16)");
+  cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera")->required();
+  cmd->add_option("--out", a->out_dir, "Output directory (created when missing)")->required();
+  cmd->add_option("--quality", a->quality, "Flow quality: preview, balanced or best")
+      ->capture_default_str();
+  cmd->add_option("--method", a->method,
+                  "slice-mapping, reference, homography-only, nearest-camera or depth-sgbm")
+      ->capture_default_str();
+  cmd->add_option("--ipd-mm", a->ipd_mm, "Interpupillary distance of the eyes")
+      ->capture_default_str();
+  cmd->add_option("--scale", a->scale, "Working scale S of the ideal camera, 0 < S <= 1")
+      ->capture_default_str();
+  cmd->add_option("--slices", a->slices,
+                  "Also K head-motion slices at omega evenly spaced over [-W, W] (K >= 2)");
+  cmd->add_option("--max-omega-deg", a->max_omega_deg, "W for --slices, in degrees");
+  cmd->add_option("--threads", a->threads, "Render threads (0: one per core)")
+      ->capture_default_str();
+  cmd->add_flag("--no-skip-flow", a->no_skip_flow,
+                "Compute the flow even where the pre-aligned neighbours already agree");
+  cmd->add_flag("--json", a->json, "Also print render.json on stdout");
+  cmd->callback([a] { run_render(*a); });
+}
+
+}  // namespace omnicap::cli
