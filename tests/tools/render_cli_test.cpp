@@ -81,12 +81,17 @@ class RenderCli : public ::testing::Test {
     return out;
   }
 
-  /// omnicap render of `frames_dir` for this rig into `out`, with `extra` options.
+  /// omnicap render of `frames_dir` into `out` with `extra` options; this rig and the preview
+  /// quality unless `extra` names others.
   static ProcessResult render(const fs::path& frames_dir, const fs::path& out,
                               const std::vector<std::string>& extra = {}) {
-    std::vector<std::string> args = {
-        "render", "--rig",      rig_path().string(), "--frames", frames_dir.string(),
-        "--out",  out.string(), "--quality",         "preview"};
+    std::vector<std::string> args = {"render", "--frames", frames_dir.string(), "--out",
+                                     out.string()};
+    const auto given = [&](const std::string& option) {
+      return std::find(extra.begin(), extra.end(), option) != extra.end();
+    };
+    if (!given("--rig")) args.insert(args.end(), {"--rig", rig_path().string()});
+    if (!given("--quality")) args.insert(args.end(), {"--quality", "preview"});
     args.insert(args.end(), extra.begin(), extra.end());
     return omnicap(args);
   }
@@ -189,7 +194,7 @@ TEST_F(RenderCli, WritesThePairTheSlicesAndARenderJsonThatDescribesThem) {
       r.err, HasSubstr(fmt::format("-> {}: {}x{} stereo pair + 3 slices", out.string(), n, kSize)));
 }
 
-TEST_F(RenderCli, SixteenBitGreyFramesGiveSixteenBitGreyImagesAtTheWorkingScale) {
+TEST_F(RenderCli, SixteenBitGreyFramesGiveSixteenBitGreyImagesAtTheWorkingScaleAndSettings) {
   const fs::path grey16 = converted_frames("grey16", [](const cv::Mat& bgr) {
     cv::Mat grey, wide;
     cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
@@ -197,7 +202,7 @@ TEST_F(RenderCli, SixteenBitGreyFramesGiveSixteenBitGreyImagesAtTheWorkingScale)
     return wide;
   });
   TempDir dir("omnicap-render-out");
-  const auto r = render(grey16, dir.path(), {"--scale", "0.5"});
+  const auto r = render(grey16, dir.path(), {"--scale", "0.5", "--no-skip-flow", "--threads", "1"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json info = read_json(dir.path() / "render.json");
   const Intrinsics ideal = scaled_intrinsics(test_rig().ideal, 0.5);
@@ -210,6 +215,8 @@ TEST_F(RenderCli, SixteenBitGreyFramesGiveSixteenBitGreyImagesAtTheWorkingScale)
   EXPECT_EQ(info["input"]["bits"], 16);
   EXPECT_EQ(info["input"]["channels"], 1);
   EXPECT_EQ(info["slices"].size(), 0u);
+  EXPECT_EQ(info["skip_agreeing_flow"], false);
+  EXPECT_EQ(info["threads"], 1);
   for (const char* name : {"left.png", "right.png"}) {
     const cv::Mat image = cv::imread((dir.path() / name).string(), cv::IMREAD_UNCHANGED);
     EXPECT_EQ(image.type(), CV_16UC1) << name;
@@ -287,7 +294,7 @@ TEST_F(RenderCli, RefusesBadInputWithExitTwoNamingTheFileOrOptionAndWritesNothin
       {frames(), {"--ipd-mm", "0"}, "--ipd-mm 0: must be positive"},
       {frames(), {"--quality", "fast"}, "--quality fast: "},
       {frames(), {"--method", "magic"}, "--method magic: "},
-      {frames(), {"--rig", (frames() / "no-rig.yaml").string()}, "no-rig.yaml"},
+      {frames(), {"--rig", (frames() / "no-rig.yaml").string()}, "no-rig.yaml: cannot open"},
   };
   TempDir dir("omnicap-render-out");
   const fs::path out = dir.path() / "out";

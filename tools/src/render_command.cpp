@@ -40,7 +40,8 @@ namespace omnicap::cli {
 namespace {
 
 namespace fs = std::filesystem;
-using json = nlohmann::json;
+// render.json keeps its fields in the order written: schema and parameters first.
+using json = nlohmann::ordered_json;
 using Clock = std::chrono::steady_clock;
 
 // Version of render.json's layout; bump when a field changes meaning (interfaces.md).
@@ -330,14 +331,16 @@ void run_render(const RenderArgs& a) {
   const LoadedRig loaded = load_rig_or_default(a.rig_path);
   const config::Rig& rig = loaded.rig;
   const pipeline::RenderSettings settings = settings_of(a, rig);
-  auto created = pipeline::OmnistereoRenderer::create(rig, settings);
-  if (!created) throw BadInput(fmt::format("render settings: {}", created.error().message()));
-  pipeline::OmnistereoRenderer& renderer = **created;
 
+  // The frames before the renderer: its tables take seconds at full scale.
   ProgressLine progress;
   auto t0 = Clock::now();
   const Frames frames = read_frames(loaded, a.frames_dir, progress);
   const double read_ms = ms_since(t0);
+
+  auto created = pipeline::OmnistereoRenderer::create(rig, settings);
+  if (!created) throw BadInput(fmt::format("render settings: {}", created.error().message()));
+  pipeline::OmnistereoRenderer& renderer = **created;
 
   pipeline::RenderResult result;
   const Result<void> rendered =
@@ -345,8 +348,14 @@ void run_render(const RenderArgs& a) {
         progress.show(stage, fmt::format("{} {:3.0f}%", stage, 100 * fraction));
       });
   if (!rendered) {
-    progress.end();
-    throw BadInput(fmt::format("--frames {}: {}", a.frames_dir, rendered.error().message()));
+    // The renderer names the camera whose frame it refuses: name its file instead.
+    const Error& e = rendered.error();
+    for (const config::CameraSpec& cam : rig.cameras) {
+      if (e.where == cam.id)
+        throw BadInput(
+            fmt::format("{}: {}", (fs::path(a.frames_dir) / (cam.id + ".png")).string(), e.reason));
+    }
+    throw BadInput(fmt::format("render: {}", e.message()));
   }
 
   // File names: left, right, then slice_00.. in the renderer's order (omega from -W to +W).
