@@ -1,11 +1,12 @@
 // The renderer's first two stages on sim16 (16 cameras, 1024 x 1024, the indoor scene), per
 // working scale and flow preset: rectifying all 16 frames onto the ideal cameras, and the flow
-// between every pair of neighbours in both directions (32 flows), on one thread each (DESIGN.md:
+// between every pair of neighbours in both directions (32 flows), or the depth-based baseline's
+// SGBM correspondences for the same 32 (Schroers Sec. 6), on one thread each (DESIGN.md:
 // one pair per core beats OpenCV's own threading), so a 2-core machine runs two at a time.
 // Prints the time per set for each stage (the Time column: one set, one core); issue 6's target is
 // 30 sets/s for the whole preview pipeline at scale 0.25. The accuracy of these stages against
-// ground truth is tested in tests/pipeline (rectify_test, flow_test). Rerun:
-// build/bench/bench_rectify_flow   (Google Benchmark prints the machine).
+// ground truth is tested in tests/pipeline (rectify_test, flow_test, depth_correspondence_test).
+// Rerun: build/bench/bench_rectify_flow   (Google Benchmark prints the machine).
 
 #include <memory>
 #include <string>
@@ -18,6 +19,7 @@
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
+#include "omnicap/pipeline/depth_correspondence.h"
 #include "omnicap/pipeline/flow.h"
 #include "omnicap/pipeline/rectify.h"
 
@@ -101,5 +103,34 @@ BENCHMARK(BM_NeighbourFlow32)
     ->Args({100, 1})
     ->Args({100, 2})
     ->Unit(benchmark::kMillisecond);
+
+// One SgbmCorrespondence for all 32 directions, as one worker would run them: every call has a
+// new geometry, so the rectification maps are rebuilt each time (part of the figure).
+void BM_SgbmCorrespondence32(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const config::Rig rig = *config::default_rig();
+  const double scale = scale_of(state);
+  std::vector<cv::Mat> rectified(rig.cameras.size());
+  cv::Mat scratch;
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    (void)pipeline::rectify(*pipeline::make_rectify_map(rig, i, scale), frames()[i], rectified[i],
+                            scratch);
+  }
+  const Intrinsics ideal = scaled_intrinsics(rig.ideal, scale);
+  pipeline::SgbmCorrespondence sgbm;
+  cv::Mat field;
+  const std::size_t n = rig.cameras.size();
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t j = (i + 1) % n;
+      const double ai = deg_to_rad(rig.cameras[i].alpha_deg);
+      const double aj = deg_to_rad(rig.cameras[j].alpha_deg);
+      (void)sgbm.compute(rectified[i], rectified[j], ideal, rig.radius_m, ai, aj, field);
+      (void)sgbm.compute(rectified[j], rectified[i], ideal, rig.radius_m, aj, ai, field);
+    }
+  }
+  state.counters["scale"] = scale;
+}
+BENCHMARK(BM_SgbmCorrespondence32)->Arg(25)->Arg(50)->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -3,4 +3,4 @@
 # README.md); OpenCV for images.
 find_package(Threads REQUIRED)
 omnicap_layer(pipeline DEPS omnicap::drivers Threads::Threads opencv_core
-              PRIVATE_DEPS spdlog::spdlog fmt::fmt opencv_imgproc opencv_video)
+              PRIVATE_DEPS spdlog::spdlog fmt::fmt opencv_imgproc opencv_video opencv_calib3d)

@@ -1,8 +1,8 @@
-// Flow between neighbouring ideal cameras against the sim's ground truth: for every pixel of
-// camera i whose surface camera j also sees, the true match comes from casting the ray, hitting
-// the scene and projecting the point into j. Each preset finds it, and far better than the
-// homography alone (the flow-free baseline of Schroers Fig. 10) on the near objects of the indoor
-// scene.
+// Flow between neighbouring ideal cameras against the sim's ground truth
+// (support/neighbour_truth.h): for every pixel of camera i whose surface camera j also sees, the
+// true match comes from casting the ray, hitting the scene and projecting the point into j. Each
+// preset finds it, and far better than the homography alone (the flow-free baseline of Schroers
+// Fig. 10) on the near objects of the indoor scene.
 
 #include <gtest/gtest.h>
 
@@ -17,62 +17,21 @@
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
 #include "omnicap/pipeline/flow.h"
+#include "support/neighbour_truth.h"
 #include "support/small_rig.h"
 
 namespace omnicap::pipeline {
 namespace {
 
+using test::quantile;
+
 struct Pair {
   config::Rig rig = test::small_rig(12, 192, 80);  // 30 degrees apart: 50 degrees of overlap
   drivers::sim::SceneSnapshot scene{*config::default_scene(), 0};
-  cv::Mat from, to;                      // 8-bit BGR renders of cameras 0 and 1
-  std::vector<cv::Point> pixels;         // of `from`, seen by both
-  std::vector<Eigen::Vector2d> matches;  // where they are in `to`
-
-  Pair() {
-    drivers::sim::RenderOptions o;
-    o.supersample = 2;
-    from = drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(scene, rig, 0, o));
-    to = drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(scene, rig, 1, o));
-    const CamFromWorld pose_from = rig.cam_from_world(0);
-    const CamFromWorld pose_to = rig.cam_from_world(1);
-    const Intrinsics& k = rig.ideal;
-    for (int y = 8; y < k.height - 8; y += 2) {
-      for (int x = 8; x < k.width - 8; x += 2) {
-        const Ray ray = *back_project(k, {}, pose_from, Eigen::Vector2d(x, y));
-        const auto hit = scene.intersect(ray);
-        if (!hit) continue;
-        const Eigen::Vector3d point = ray.origin + hit->distance * ray.direction;
-        const auto q = project_world_point(k, {}, pose_to, point);
-        if (!q || q->x() < 8 || q->y() < 8 || q->x() > k.width - 9 || q->y() > k.height - 9) {
-          continue;
-        }
-        // Not hidden from `to` behind something else.
-        const Ray back = *back_project(k, {}, pose_to, *q);
-        const auto seen = scene.intersect(back);
-        if (!seen || (back.origin + seen->distance * back.direction - point).norm() > 1e-3)
-          continue;
-        pixels.emplace_back(x, y);
-        matches.push_back(*q);
-      }
-    }
-  }
-
-  /// Endpoint errors of a correspondence field (CV_32FC2, absolute coordinates in `to`).
-  [[nodiscard]] std::vector<double> errors(const cv::Mat& field) const {
-    std::vector<double> out;
-    for (std::size_t i = 0; i < pixels.size(); ++i) {
-      const cv::Vec2f q = field.at<cv::Vec2f>(pixels[i]);
-      out.push_back((Eigen::Vector2d(q[0], q[1]) - matches[i]).norm());
-    }
-    return out;
-  }
+  test::NeighbourTruth truth{scene, rig.ideal, rig.radius_m,  // of cameras 0 and 1
+                             deg_to_rad(rig.cameras[0].alpha_deg),
+                             deg_to_rad(rig.cameras[1].alpha_deg)};
 };
-
-double quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
-}
 
 const Pair& pair() {
   static const Pair p;
@@ -96,26 +55,18 @@ TEST(RingHomography, MapsDirectionsBetweenIdealCamerasExactly) {
 
 TEST(NeighbourFlow, FindsTheTrueMatchesFarBetterThanTheHomographyAlone) {
   const Pair& p = pair();
-  ASSERT_GT(p.pixels.size(), 500u);
+  ASSERT_GT(p.truth.pixels.size(), 500u);
   const Eigen::Matrix3d h = ring_homography(p.rig.ideal, deg_to_rad(p.rig.cameras[0].alpha_deg),
                                             deg_to_rad(p.rig.cameras[1].alpha_deg));
   // The baseline: every point treated as if at infinity.
-  cv::Mat baseline(p.from.size(), CV_32FC2);
-  const Eigen::Matrix3d inverse = h.inverse();
-  for (int y = 0; y < baseline.rows; ++y) {
-    for (int x = 0; x < baseline.cols; ++x) {
-      const Eigen::Vector3d q = inverse * Eigen::Vector3d(x, y, 1);
-      baseline.at<cv::Vec2f>(y, x) =
-          cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
-    }
-  }
-  const double baseline_median = quantile(p.errors(baseline), 0.5);
+  const cv::Mat baseline = test::homography_field(h.inverse(), p.truth.from.size());
+  const double baseline_median = quantile(p.truth.errors(baseline), 0.5);
   EXPECT_GT(baseline_median, 2.0) << "the scene is not near enough to need flow";
   for (FlowPreset preset : {FlowPreset::preview, FlowPreset::balanced, FlowPreset::best}) {
     NeighbourFlow flow(preset);
     cv::Mat field;
-    ASSERT_TRUE(flow.compute(p.from, p.to, h, field));
-    const auto e = p.errors(field);
+    ASSERT_TRUE(flow.compute(p.truth.from, p.truth.to, h, field));
+    const auto e = p.truth.errors(field);
     const double median = quantile(e, 0.5);
     RecordProperty(std::string(to_string(preset)) + "_median_epe_px", std::to_string(median));
     RecordProperty(std::string(to_string(preset)) + "_p90_epe_px",

@@ -1,0 +1,339 @@
+// SgbmCorrespondence (depth_correspondence.h). OpenCV references (4.6 docs): cv::stereoRectify,
+// cv::initUndistortRectifyMap and cv::reprojectImageTo3D on the calib3d page "Camera Calibration
+// and 3D Reconstruction"; the cv::StereoSGBM class page, and samples/cpp/stereo_match.cpp for the
+// P1 / P2 penalties.
+
+#include "omnicap/pipeline/depth_correspondence.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/pipeline/flow.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+constexpr const char* kWhere = "sgbm";
+// Disparities below 0 (beyond infinity) are searched too, so that SGBM can interpolate the
+// sub-pixel disparity of distant content instead of stopping at the edge of its range.
+constexpr int kMinDisparity = -2;
+
+cv::Matx33d to_matx(const Eigen::Matrix3d& m) {
+  cv::Matx33d out;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) out(r, c) = m(r, c);
+  }
+  return out;
+}
+
+int auto_block_size(int width) {
+  // About one block per 110 px of width, odd, 3..11: small images need small blocks (on sim16
+  // at scales 0.25 and 0.5, 3 to 9 made no difference above 0.01 px).
+  const int b = static_cast<int>(std::lround(width / 110.0));
+  return std::clamp(b | 1, 3, 11);
+}
+
+/// Where pixel (x, y) of the ideal camera lies after turning it by `rotation`, in pixels of the
+/// ideal focal lengths from the principal point. z <= 0 (behind) is reported as false.
+bool turned(const Intrinsics& k, const cv::Matx33d& rotation, double x, double y, cv::Point2d& p) {
+  const cv::Vec3d d = rotation * cv::Vec3d((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1);
+  if (d[2] <= 0) return false;
+  p = {k.fx * d[0] / d[2], k.fy * d[1] / d[2]};
+  return true;
+}
+
+/// The image's border pixels (their outer edges), turned: the outline of its view.
+template <typename Visit>
+void visit_outline(const Intrinsics& k, const cv::Matx33d& rotation, Visit visit) {
+  const double x1 = k.width - 0.5;
+  const double y1 = k.height - 0.5;
+  cv::Point2d p;
+  for (int x = 0; x <= k.width; ++x) {
+    if (turned(k, rotation, x - 0.5, -0.5, p)) visit(p);
+    if (turned(k, rotation, x - 0.5, y1, p)) visit(p);
+  }
+  for (int y = 0; y <= k.height; ++y) {
+    if (turned(k, rotation, -0.5, y - 0.5, p)) visit(p);
+    if (turned(k, rotation, x1, y - 0.5, p)) visit(p);
+  }
+}
+
+struct Footprint {
+  double left = 1e300, right = -1e300;
+};
+
+Footprint footprint(const Intrinsics& k, const cv::Matx33d& rotation) {
+  Footprint f;
+  visit_outline(k, rotation, [&](const cv::Point2d& p) {
+    f.left = std::min(f.left, p.x);
+    f.right = std::max(f.right, p.x);
+  });
+  return f;
+}
+
+/// The rows the turned view covers between columns left and right (its outline is convex, so
+/// the outline's points there bound it, to within a pixel's step).
+void vertical_extent(const Intrinsics& k, const cv::Matx33d& rotation, double left, double right,
+                     double& top, double& bottom) {
+  top = 1e300;
+  bottom = -1e300;
+  visit_outline(k, rotation, [&](const cv::Point2d& p) {
+    if (p.x < left - 1 || p.x > right + 1) return;
+    top = std::min(top, p.y);
+    bottom = std::max(bottom, p.y);
+  });
+}
+
+/// The disparity (pixels) at rectified (x, y): bilinear where the four neighbours are valid and
+/// within a pixel of each other (one surface), else the nearest one; false where that is invalid.
+bool sample_disparity(const cv::Mat& disparity, float x, float y, int min_valid, double& d) {
+  if (!(x > -0.5F && y > -0.5F && x < disparity.cols - 0.5F && y < disparity.rows - 0.5F)) {
+    return false;
+  }
+  const int xi = std::min(cvRound(x), disparity.cols - 1);
+  const int yi = std::min(cvRound(y), disparity.rows - 1);
+  const int nearest = disparity.at<short>(yi, xi);
+  if (nearest < min_valid) return false;
+  d = nearest / 16.0;
+  const int x0 = static_cast<int>(std::floor(x));
+  const int y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= disparity.cols || y0 + 1 >= disparity.rows) return true;
+  const short* top = disparity.ptr<short>(y0) + x0;
+  const short* bottom = disparity.ptr<short>(y0 + 1) + x0;
+  const int lo = std::min({top[0], top[1], bottom[0], bottom[1]});
+  const int hi = std::max({top[0], top[1], bottom[0], bottom[1]});
+  if (lo < min_valid || hi - lo > 16) return true;
+  const double ax = x - x0;
+  const double ay = y - y0;
+  d = ((1 - ay) * ((1 - ax) * top[0] + ax * top[1]) +
+       ay * ((1 - ax) * bottom[0] + ax * bottom[1])) /
+      16.0;
+  return true;
+}
+
+}  // namespace
+
+SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options)
+    : options_(options), sgbm_(cv::StereoSGBM::create()) {}
+
+Result<void> SgbmCorrespondence::prepare(const Intrinsics& ideal, double radius_m, double apart) {
+  // The relative pose of two ideal ring cameras depends on their angle apart only, so every
+  // forward pair of a ring shares one geometry and every backward pair the other. Angles that
+  // differ by rounding (1e-12 rad moves a match by 1e-9 px) count as the same.
+  const auto same = [&](const Geometry& g) {
+    return g.ready && g.ideal == ideal && g.radius_m == radius_m &&
+           std::abs(g.apart - apart) <= 1e-12;
+  };
+  for (std::size_t i = 0; i < geometries_.size(); ++i) {
+    if (same(geometries_[i])) {
+      current_ = i;
+      return {};
+    }
+  }
+  const std::size_t slot = (current_ + 1) % geometries_.size();  // the least recently used
+  Geometry& g = geometries_[slot];
+  g.ready = false;
+  const CamFromWorld pose_from = ideal_cam_from_world(0, radius_m);
+  const CamFromWorld pose_to = ideal_cam_from_world(apart, radius_m);
+  // x_to = R x_from + T: the relative pose stereoRectify takes (camera 1 = from).
+  const Eigen::Matrix3d r = pose_to.rotation * pose_from.rotation.transpose();
+  const Eigen::Vector3d t = pose_to.translation - r * pose_from.translation;
+  const cv::Matx33d k(ideal.fx, 0, ideal.cx, 0, ideal.fy, ideal.cy, 0, 0, 1);
+  const cv::Matx33d rel_r = to_matx(r);
+  const cv::Vec3d rel_t(t.x(), t.y(), t.z());
+
+  const cv::Size size(ideal.width, ideal.height);
+  const cv::Mat no_distortion;
+  cv::Mat r1, r2, p1, p2, q_unused;
+  cv::stereoRectify(k, no_distortion, k, no_distortion, size, rel_r, rel_t, r1, r2, p1, p2,
+                    q_unused, cv::CALIB_ZERO_DISPARITY);
+  const cv::Matx33d r1m(r1);
+  const cv::Matx33d r2m(r2);
+  // stereoRectify's rotations turn both cameras parallel, the baseline along x: rectified `to`
+  // is rectified `from` moved by R2 T = (Tx, 0, 0), Tx < 0 when `to` is on the right. Ring
+  // neighbours are side by side (the baseline lies in the ring plane): a horizontal pair.
+  const cv::Vec3d shift = r2m * rel_t;
+  const double tx = shift[0];
+  if (std::abs(shift[1]) > 1e-6 * std::abs(tx) || std::abs(shift[2]) > 1e-6 * std::abs(tx)) {
+    return fail(kWhere, "the cameras are not side by side (no horizontal rectification)");
+  }
+  g.flip = tx > 0;
+
+  // Disparity f |Tx| / Z at the nearest depth, 0 at infinity.
+  const double nearest = ideal.fx * std::abs(tx) / options_.min_depth_m;
+  g.min_disparity = kMinDisparity;
+  g.num_disparities = 16 * static_cast<int>(std::ceil((nearest - kMinDisparity + 1) / 16.0));
+  const int max_disparity = g.min_disparity + g.num_disparities;
+
+  // The rectified camera: not stereoRectify's P1/P2, whose free scaling either crops the rows
+  // near the top and bottom of `from` (alpha 0) or shrinks the focal length by a third on
+  // sim16 (alpha 1, the whole of both views). Instead: the ideal focal lengths, and the part of
+  // `from`'s view that can match, i.e. no farther out than `to`'s view plus the disparity
+  // search. SGBM finds nothing in the first max_disparity columns of its left image, so the
+  // rectified image starts that far before `to`'s edge.
+  const Footprint of_from = footprint(ideal, r1m);
+  const Footprint of_to = footprint(ideal, r2m);
+  double left = of_from.left, right = of_from.right;
+  if (g.flip) {
+    right = std::min(right, of_to.right + max_disparity);
+  } else {
+    left = std::max(left, of_to.left - max_disparity);
+  }
+  if (right - left < 1) return fail(kWhere, "the cameras' views do not overlap");
+  double top = 0, bottom = 0;
+  vertical_extent(ideal, r1m, left, right, top, bottom);
+  const double cx = std::ceil(-left);
+  const double cy = std::ceil(-top);
+  g.rect_size = cv::Size(static_cast<int>(std::floor(right) + cx) + 1,
+                         static_cast<int>(std::floor(bottom) + cy) + 1);
+  if (g.rect_size.width > 4 * size.width || g.rect_size.height > 4 * size.height) {
+    return fail(kWhere, fmt::format("the rectified view would be {}x{}, too wide for stereo",
+                                    g.rect_size.width, g.rect_size.height));
+  }
+  const cv::Matx33d k_rect(ideal.fx, 0, cx, 0, ideal.fy, cy, 0, 0, 1);
+  cv::initUndistortRectifyMap(k, no_distortion, r1, k_rect, g.rect_size, CV_16SC2, g.map_from_xy,
+                              g.map_from_frac);
+  cv::initUndistortRectifyMap(k, no_distortion, r2, k_rect, g.rect_size, CV_16SC2, g.map_to_xy,
+                              g.map_to_frac);
+  // Disparity to a point and into `to` (what reprojectImageTo3D's Q and a projection do, folded
+  // into per-pixel terms): pixel p of `from` has the ray r = K^-1 p, and R1 r = (a, b, c). At
+  // disparity d the point lies at rectified depth Z = fx |Tx| / d, i.e. at (Z / c) r in `from`,
+  // and so at (Z / c) R r + T in `to`. Its pixel is, up to scale,
+  //   K R r + d c K T / (fx |Tx|) = H_inf p + d c kt,
+  // H_inf = K R K^-1 being the plane at infinity's ring_homography(ideal, alpha_to, alpha_from).
+  // (The ring angles themselves do not matter, only the angle apart: from's at 0.)
+  const cv::Vec3d kt = k * rel_t * (1 / (ideal.fx * std::abs(tx)));
+  g.kt = cv::Vec3f(static_cast<float>(kt[0]), static_cast<float>(kt[1]), static_cast<float>(kt[2]));
+  const cv::Matx33d to_rect = k_rect * r1m * k.inv();
+  const cv::Matx33d ray_rect = r1m * k.inv();
+  const cv::Matx33d at_infinity = to_matx(ring_homography(ideal, apart, 0));
+  g.rectified_of.create(size, CV_32FC2);
+  g.in_to.create(size, CV_32FC4);
+  for (int y = 0; y < size.height; ++y) {
+    auto* rect = g.rectified_of.ptr<cv::Vec2f>(y);
+    auto* in_to = g.in_to.ptr<cv::Vec4f>(y);
+    for (int x = 0; x < size.width; ++x) {
+      const cv::Vec3d p(x, y, 1);
+      const cv::Vec3d q = to_rect * p;
+      const double c = (ray_rect * p)[2];
+      // Behind the rectified camera (never for ring neighbours): no rectified pixel.
+      rect[x] = c > 0 ? cv::Vec2f(static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2]))
+                      : cv::Vec2f(-1e6F, -1e6F);
+      const cv::Vec3d h = at_infinity * p;
+      in_to[x] = cv::Vec4f(static_cast<float>(h[0]), static_cast<float>(h[1]),
+                           static_cast<float>(h[2]), static_cast<float>(c));
+    }
+  }
+  g.ideal = ideal;
+  g.radius_m = radius_m;
+  g.apart = apart;
+  g.ready = true;
+  current_ = slot;
+  return {};
+}
+
+Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
+                                         const Intrinsics& ideal, double radius_m,
+                                         double alpha_from_rad, double alpha_to_rad, cv::Mat& out) {
+  if (from.size() != to.size()) {
+    return fail(kWhere, fmt::format("needs two images of one size, got {}x{} and {}x{}", from.cols,
+                                    from.rows, to.cols, to.rows));
+  }
+  if (from.type() != to.type()) {
+    return fail(kWhere, fmt::format("needs two images of one type, got {} and {}",
+                                    cv::typeToString(from.type()), cv::typeToString(to.type())));
+  }
+  if (from.depth() != CV_8U || (from.channels() != 1 && from.channels() != 3)) {
+    return fail(kWhere, fmt::format("needs 8-bit grey or BGR images, got {}",
+                                    cv::typeToString(from.type())));
+  }
+  if (from.cols != ideal.width || from.rows != ideal.height) {
+    return fail(kWhere, fmt::format("the images are {}x{} but the ideal camera is {}x{}", from.cols,
+                                    from.rows, ideal.width, ideal.height));
+  }
+  if (!(radius_m > 0)) {
+    return fail(kWhere, fmt::format("the ring radius must be positive, got {} m", radius_m));
+  }
+  const double apart = wrap_pi(alpha_to_rad - alpha_from_rad);
+  if (std::abs(2 * radius_m * std::sin(apart / 2)) < 1e-9) {
+    return fail(kWhere, fmt::format("no baseline: both cameras are at ring angle {} deg",
+                                    rad_to_deg(wrap_two_pi(alpha_from_rad))));
+  }
+  if (std::abs(apart) >= kPi / 2) {
+    return fail(kWhere, fmt::format("the cameras look {} deg apart; stereo needs less than 90",
+                                    rad_to_deg(std::abs(apart))));
+  }
+  if (auto ready = prepare(ideal, radius_m, apart); !ready) return ready;
+  const Geometry& g = geometries_[current_];
+
+  cv::remap(from, rect_from_, g.map_from_xy, g.map_from_frac, cv::INTER_LINEAR,
+            cv::BORDER_CONSTANT);
+  cv::remap(to, rect_to_, g.map_to_xy, g.map_to_frac, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  // SGBM finds x_left - x_right >= minDisparity for pixels of the left image. When `to` is on
+  // the left, mirroring both images puts `from` on the left with the same disparities.
+  if (g.flip) {
+    cv::flip(rect_from_, left_, 1);
+    cv::flip(rect_to_, right_, 1);
+  }
+  const cv::Mat& left = g.flip ? left_ : rect_from_;
+  const cv::Mat& right = g.flip ? right_ : rect_to_;
+  const int block = options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width);
+  const int area = block * block * from.channels();
+  sgbm_->setMinDisparity(g.min_disparity);
+  sgbm_->setNumDisparities(g.num_disparities);
+  sgbm_->setBlockSize(block);
+  sgbm_->setP1(8 * area);  // stereo_match.cpp's smoothness penalties
+  sgbm_->setP2(32 * area);
+  sgbm_->setPreFilterCap(63);
+  sgbm_->setUniquenessRatio(10);
+  sgbm_->setDisp12MaxDiff(1);
+  // Speckles: blobs under ~0.04 % of the image whose disparity differs by more than 2 px.
+  sgbm_->setSpeckleWindowSize(std::max(25, ideal.width * ideal.height / 2500));
+  sgbm_->setSpeckleRange(2);
+  // The three-way variant (OpenCV's fastest) was also the more accurate one on sim16's indoor
+  // scene: median end-point error 0.072 px against 0.080 for MODE_SGBM at scale 0.25.
+  sgbm_->setMode(cv::StereoSGBM::MODE_SGBM_3WAY);
+  if (g.flip) {
+    sgbm_->compute(left, right, mirrored_);
+    cv::flip(mirrored_, disparity_, 1);
+  } else {
+    sgbm_->compute(left, right, disparity_);
+  }
+
+  // SGBM marks invalid pixels with (minDisparity - 1) * 16.
+  const int min_valid = g.min_disparity * 16;
+  const auto max_x = static_cast<float>(ideal.width - 0.5);
+  const auto max_y = static_cast<float>(ideal.height - 0.5);
+  out.create(from.size(), CV_32FC2);
+  valid_.create(from.size(), CV_8U);
+  for (int y = 0; y < from.rows; ++y) {
+    const auto* rect = g.rectified_of.ptr<cv::Vec2f>(y);
+    const auto* in_to = g.in_to.ptr<cv::Vec4f>(y);
+    auto* o = out.ptr<cv::Vec2f>(y);
+    auto* ok = valid_.ptr<std::uint8_t>(y);
+    for (int x = 0; x < from.cols; ++x) {
+      const cv::Vec4f& h = in_to[x];
+      o[x] = cv::Vec2f(h[0] / h[2], h[1] / h[2]);
+      ok[x] = 0;
+      double d = 0;
+      if (!sample_disparity(disparity_, rect[x][0], rect[x][1], min_valid, d)) continue;
+      // Beyond infinity is noise about a distant point: clamp it to infinity.
+      const auto scale = static_cast<float>(std::max(d, 0.0)) * h[3];
+      const cv::Vec3f q(h[0] + scale * g.kt[0], h[1] + scale * g.kt[1], h[2] + scale * g.kt[2]);
+      if (q[2] <= 0) continue;  // behind `to`
+      const float u = q[0] / q[2];
+      const float v = q[1] / q[2];
+      if (u < -0.5F || v < -0.5F || u > max_x || v > max_y) continue;
+      o[x] = cv::Vec2f(u, v);
+      ok[x] = 255;
+    }
+  }
+  return {};
+}
+
+}  // namespace omnicap::pipeline

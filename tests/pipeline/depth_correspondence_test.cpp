@@ -1,0 +1,198 @@
+// The depth-based baseline (Schroers Sec. 6) against the sim's ground truth
+// (support/neighbour_truth.h): two neighbouring ideal cameras of sim16 at a quarter of its size,
+// the true match of every pixel both see from ray casting. Where SGBM finds a depth the match is
+// close to the truth, in both directions of the pair; distant content maps like the plane at
+// infinity; where it finds none the homography's guess is what comes out.
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/config/rig.h"
+#include "omnicap/config/sim_setup.h"
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/pipeline/depth_correspondence.h"
+#include "omnicap/pipeline/flow.h"
+#include "support/neighbour_truth.h"
+
+namespace omnicap::pipeline {
+namespace {
+
+using test::quantile;
+
+constexpr double kScale = 0.25;
+
+struct Sim16Pair {
+  config::Rig rig = *config::default_rig();
+  Intrinsics ideal = scaled_intrinsics(rig.ideal, kScale);  // 256 x 256
+  double a0 = deg_to_rad(rig.cameras[0].alpha_deg);
+  double a1 = deg_to_rad(rig.cameras[1].alpha_deg);  // 22.5 degrees on
+  drivers::sim::SceneSnapshot scene;
+  test::NeighbourTruth forward, backward;  // 0 -> 1 and 1 -> 0
+
+  explicit Sim16Pair(const config::Scene& s)
+      : scene(s, 0),
+        forward(scene, ideal, rig.radius_m, a0, a1),
+        backward(scene, ideal, rig.radius_m, a1, a0) {}
+};
+
+const Sim16Pair& indoor() {
+  static const Sim16Pair p(*config::default_scene());
+  return p;
+}
+
+const Sim16Pair& distant() {
+  static const Sim16Pair p(
+      *config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/distant.yaml"));
+  return p;
+}
+
+/// Of the truth pixels, those SGBM found a depth for.
+std::vector<double> valid_errors(const test::NeighbourTruth& t, const cv::Mat& field,
+                                 const cv::Mat& valid) {
+  return t.errors(field, [&](std::size_t i) { return valid.at<std::uint8_t>(t.pixels[i]) != 0; });
+}
+
+TEST(SgbmCorrespondence, FindsTheTrueMatchesWhereItHasADepth) {
+  const Sim16Pair& p = indoor();
+  SgbmCorrespondence sgbm;
+  for (const bool forward : {true, false}) {
+    const test::NeighbourTruth& t = forward ? p.forward : p.backward;
+    const double from = forward ? p.a0 : p.a1;
+    const double to = forward ? p.a1 : p.a0;
+    ASSERT_GT(t.pixels.size(), 3000u);
+    cv::Mat field;
+    ASSERT_TRUE(sgbm.compute(t.from, t.to, p.ideal, p.rig.radius_m, from, to, field));
+    ASSERT_EQ(field.type(), CV_32FC2);
+    ASSERT_EQ(field.size(), t.from.size());
+    ASSERT_EQ(sgbm.valid().type(), CV_8U);
+    const auto e = valid_errors(t, field, sgbm.valid());
+    const double found = static_cast<double>(e.size()) / static_cast<double>(t.pixels.size());
+    const cv::Mat at_infinity =
+        test::homography_field(ring_homography(p.ideal, to, from), t.from.size());
+    const double baseline = quantile(t.errors(at_infinity), 0.5);
+    const double median = quantile(e, 0.5);
+    const double all_median = quantile(t.errors(field), 0.5);
+    std::printf(
+        "indoor %s: depth for %.1f %% of the truth pixels (%.1f %% of the image), "
+        "EPE median %.3f p90 %.3f px there; over all truth pixels median %.3f "
+        "(homography alone %.3f); %d disparities\n",
+        forward ? "0->1" : "1->0", 100 * found,
+        100 * cv::countNonZero(sgbm.valid()) / static_cast<double>(field.total()), median,
+        quantile(e, 0.9), all_median, baseline, sgbm.num_disparities());
+    // Measured: 99.9 / 98.6 % found, medians 0.072 / 0.082 px, p90 0.27 / 0.31 px.
+    EXPECT_GT(found, 0.9);
+    EXPECT_LT(median, 0.25);
+    EXPECT_LT(quantile(e, 0.9), 1.0);
+    EXPECT_LT(all_median, baseline / 10);
+    // Where it has no depth, the plane at infinity's match, exactly.
+    for (int y = 0; y < field.rows; ++y) {
+      for (int x = 0; x < field.cols; ++x) {
+        if (sgbm.valid().at<std::uint8_t>(y, x) != 0) continue;
+        const cv::Vec2f d = field.at<cv::Vec2f>(y, x) - at_infinity.at<cv::Vec2f>(y, x);
+        ASSERT_LT(cv::norm(d), 1e-3) << x << ", " << y;
+      }
+    }
+  }
+}
+
+TEST(SgbmCorrespondence, MapsDistantContentLikeThePlaneAtInfinity) {
+  const Sim16Pair& p = distant();
+  const test::NeighbourTruth& t = p.forward;
+  SgbmCorrespondence sgbm;
+  cv::Mat field;
+  ASSERT_TRUE(sgbm.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a0, p.a1, field));
+  const cv::Mat at_infinity =
+      test::homography_field(ring_homography(p.ideal, p.a1, p.a0), t.from.size());
+  // Beyond 30 m the true parallax is under 0.4 px at this size.
+  const auto far = [&](std::size_t i) {
+    return t.distances[i] > 30 && sgbm.valid().at<std::uint8_t>(t.pixels[i]) != 0;
+  };
+  const auto from_truth = t.errors(field, far);
+  const auto truth_parallax = t.errors(at_infinity, far);
+  std::vector<double> from_infinity;
+  for (std::size_t i = 0; i < t.pixels.size(); ++i) {
+    if (!far(i)) continue;
+    const cv::Vec2f d = field.at<cv::Vec2f>(t.pixels[i]) - at_infinity.at<cv::Vec2f>(t.pixels[i]);
+    from_infinity.push_back(cv::norm(d));
+  }
+  ASSERT_GT(from_infinity.size(), 1000u);
+  std::printf(
+      "distant, beyond 30 m: %zu pixels with a depth; off the homography median %.3f "
+      "p90 %.3f px (the truth is %.3f / %.3f px off it); EPE median %.3f p90 %.3f px\n",
+      from_infinity.size(), quantile(from_infinity, 0.5), quantile(from_infinity, 0.9),
+      quantile(truth_parallax, 0.5), quantile(truth_parallax, 0.9), quantile(from_truth, 0.5),
+      quantile(from_truth, 0.9));
+  // Measured: 0.058 / 0.22 px off the homography, EPE 0.17 / 0.27 px (SGBM's sub-pixel
+  // disparities of a fraction of a pixel lean towards 0).
+  EXPECT_LT(quantile(from_infinity, 0.5), 0.25);
+  EXPECT_LT(quantile(from_infinity, 0.9), 0.6);
+  EXPECT_LT(quantile(from_truth, 0.5), 0.4);
+}
+
+TEST(SgbmCorrespondence, GivesTheSameMatchesWhateverItComputedBefore) {
+  const Sim16Pair& p = indoor();
+  const test::NeighbourTruth& t = p.forward;
+  SgbmCorrespondence reused;
+  cv::Mat first, other, again;
+  ASSERT_TRUE(reused.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a0, p.a1, first));
+  const cv::Mat first_valid = reused.valid().clone();
+  ASSERT_TRUE(reused.compute(t.to, t.from, p.ideal, p.rig.radius_m, p.a1, p.a0, other));
+  ASSERT_TRUE(reused.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a0, p.a1, again));
+  EXPECT_EQ(cv::norm(first, again, cv::NORM_INF), 0);
+  EXPECT_EQ(cv::norm(first_valid, reused.valid(), cv::NORM_INF), 0);
+  // Only the angle apart matters: the same images as cameras 1 and 2 (45 degrees) match alike,
+  // from the kept rectification or a new one.
+  const double a2 = deg_to_rad(p.rig.cameras[2].alpha_deg);
+  SgbmCorrespondence fresh;
+  cv::Mat kept, anew;
+  ASSERT_TRUE(reused.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a1, a2, kept));
+  ASSERT_TRUE(fresh.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a1, a2, anew));
+  EXPECT_LT(cv::norm(kept, first, cv::NORM_INF), 1e-3);
+  EXPECT_LT(cv::norm(anew, first, cv::NORM_INF), 1e-3);
+  EXPECT_EQ(cv::norm(fresh.valid(), first_valid, cv::NORM_INF), 0);
+  // Grey images work too, and find about as much.
+  cv::Mat grey_from, grey_to, grey;
+  cv::cvtColor(t.from, grey_from, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(t.to, grey_to, cv::COLOR_BGR2GRAY);
+  ASSERT_TRUE(reused.compute(grey_from, grey_to, p.ideal, p.rig.radius_m, p.a0, p.a1, grey));
+  EXPECT_LT(quantile(t.errors(grey), 0.5), 0.25);
+}
+
+TEST(SgbmCorrespondence, RefusesBadInputsNamingTheReason) {
+  const Intrinsics k = scaled_intrinsics(config::default_rig()->ideal, 1.0 / 16);  // 64 x 64
+  const cv::Mat bgr(64, 64, CV_8UC3, cv::Scalar::all(128));
+  const double a = deg_to_rad(22.5);
+  SgbmCorrespondence sgbm;
+  cv::Mat out;
+  const auto reason = [&](const cv::Mat& from, const cv::Mat& to, const Intrinsics& ideal,
+                          double radius, double alpha_from, double alpha_to) {
+    const auto r = sgbm.compute(from, to, ideal, radius, alpha_from, alpha_to, out);
+    EXPECT_FALSE(r);
+    return r ? std::string() : r.error().message();
+  };
+  EXPECT_EQ(reason(bgr, cv::Mat(64, 63, CV_8UC3), k, 0.2, 0, a),
+            "sgbm: needs two images of one size, got 64x64 and 63x64");
+  EXPECT_EQ(reason(bgr, cv::Mat(64, 64, CV_8UC1), k, 0.2, 0, a),
+            "sgbm: needs two images of one type, got CV_8UC3 and CV_8UC1");
+  EXPECT_EQ(reason(cv::Mat(64, 64, CV_16UC1), cv::Mat(64, 64, CV_16UC1), k, 0.2, 0, a),
+            "sgbm: needs 8-bit grey or BGR images, got CV_16UC1");
+  EXPECT_EQ(reason(bgr, bgr, scaled_intrinsics(k, 0.5), 0.2, 0, a),
+            "sgbm: the images are 64x64 but the ideal camera is 32x32");
+  EXPECT_EQ(reason(bgr, bgr, k, 0, 0, a), "sgbm: the ring radius must be positive, got 0 m");
+  EXPECT_EQ(reason(bgr, bgr, k, 0.2, a, a),
+            "sgbm: no baseline: both cameras are at ring angle 22.5 deg");
+  EXPECT_EQ(reason(bgr, bgr, k, 0.2, a, a + kTwoPi),
+            "sgbm: no baseline: both cameras are at ring angle 22.5 deg");
+  EXPECT_EQ(reason(bgr, bgr, k, 0.2, 0, deg_to_rad(-95)),
+            "sgbm: the cameras look 95 deg apart; stereo needs less than 90");
+  // A plain image pair of the right kind is accepted.
+  EXPECT_TRUE(sgbm.compute(bgr, bgr, k, 0.2, 0, a, out));
+}
+
+}  // namespace
+}  // namespace omnicap::pipeline
