@@ -74,43 +74,13 @@ T must(Result<T> r, const std::string& what) {
   if constexpr (!std::is_void_v<T>) return std::move(*r);
 }
 
-// Masks of a truth slice (CV_8U, 255 = in): `seen`, pixels whose scene point both cameras that
-// interpolate the column see (the rig cannot know the rest: the corners above and below the
-// cameras' vertical field of view), and `near`, seen pixels closer than near_m to the centre
-// (horizontal distance).
+// The scoring masks of a truth slice: the pixels both interpolating cameras see, and those of
+// them on near objects.
 Masks truth_masks(const drivers::sim::SceneSnapshot& scene, const config::Rig& rig,
                   const Intrinsics& ideal, double omega, double near_m) {
-  const SliceSize size = slice_size(ideal);
-  Masks m{cv::Mat(size.height, size.width, CV_8U, cv::Scalar(0)),
-          cv::Mat(size.height, size.width, CV_8U, cv::Scalar(0))};
-  const std::size_t n = rig.cameras.size();
-  auto sees = [&](std::size_t i, const Eigen::Vector3d& x) {
-    const Intrinsics& k = rig.cameras[i].intrinsics;
-    const auto p = project_world_point(k, rig.cameras[i].distortion, rig.cam_from_world(i), x);
-    return p && p->x() > -0.5 && p->y() > -0.5 && p->x() < k.width - 0.5 && p->y() < k.height - 0.5;
-  };
-  cv::parallel_for_(cv::Range(0, size.height), [&](const cv::Range& rows) {
-    for (int k = rows.start; k < rows.end; ++k) {
-      for (int c = 0; c < size.width; ++c) {
-        const Ray ray = drivers::sim::truth_slice_ray(ideal, rig.radius_m, omega, c, k);
-        const auto hit = scene.intersect(ray);
-        if (!hit) continue;
-        const Eigen::Vector3d p = ray.origin + hit->distance * ray.direction;
-        const double alpha = slice_ring_angle(c, size.width, omega);
-        std::size_t i = n - 1;
-        for (std::size_t j = 0; j + 1 < n; ++j) {
-          if (alpha >= deg_to_rad(rig.cameras[j].alpha_deg) &&
-              alpha < deg_to_rad(rig.cameras[j + 1].alpha_deg)) {
-            i = j;
-          }
-        }
-        if (!sees(i, p) || !sees((i + 1) % n, p)) continue;
-        m.seen.at<std::uint8_t>(k, c) = 255;
-        if (std::hypot(p.x(), p.z()) < near_m) m.near.at<std::uint8_t>(k, c) = 255;
-      }
-    }
-  });
-  return m;
+  auto g = must(drivers::sim::truth_slice_geometry(scene, rig, ideal, omega), "truth geometry");
+  cv::Mat near = (g.distance_m < near_m) & g.seen;
+  return {g.seen, near};
 }
 
 double mean_of(std::optional<double> a, std::optional<double> b) {

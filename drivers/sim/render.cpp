@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <thread>
 #include <vector>
 
@@ -151,6 +152,60 @@ Result<cv::Mat> render_truth_slice(const SceneSnapshot& scene, const Intrinsics&
 Result<cv::Mat> render_truth_slice(const SceneSnapshot& scene, const config::Rig& rig,
                                    double omega_rad, const RenderOptions& options) {
   return render_truth_slice(scene, rig.ideal, rig.radius_m, omega_rad, options);
+}
+
+Result<TruthSliceGeometry> truth_slice_geometry(const SceneSnapshot& scene,
+                                                const config::Rig& rig, const Intrinsics& ideal,
+                                                double omega_rad, const RenderOptions& options) {
+  if (!(std::abs(omega_rad) < kPi / 2)) {
+    return fail("omega",
+                fmt::format("must be inside (-90, 90) degrees, got {:g}", rad_to_deg(omega_rad)));
+  }
+  if (rig.cameras.size() < 2) return fail("rig", "needs at least 2 cameras");
+  const SliceSize size = slice_size(ideal);
+  TruthSliceGeometry g{cv::Mat(size.height, size.width, CV_32F,
+                               cv::Scalar(std::numeric_limits<float>::infinity())),
+                       cv::Mat(size.height, size.width, CV_8U, cv::Scalar(0))};
+  const std::size_t n = rig.cameras.size();
+  auto sees = [&](std::size_t i, const Eigen::Vector3d& x) {
+    const Intrinsics& k = rig.cameras[i].intrinsics;
+    const auto p = project_world_point(k, rig.cameras[i].distortion, rig.cam_from_world(i), x);
+    return p && p->x() > -0.5 && p->y() > -0.5 && p->x() < k.width - 0.5 &&
+           p->y() < k.height - 0.5;
+  };
+  // The pair whose ring angles bracket each column's (cameras in ring order, angles increasing).
+  std::vector<std::size_t> pair_of_column(static_cast<std::size_t>(size.width));
+  for (int c = 0; c < size.width; ++c) {
+    const double alpha = slice_ring_angle(c, size.width, omega_rad);
+    std::size_t i = n - 1;
+    for (std::size_t j = 0; j + 1 < n; ++j) {
+      if (alpha >= deg_to_rad(rig.cameras[j].alpha_deg) &&
+          alpha < deg_to_rad(rig.cameras[j + 1].alpha_deg)) {
+        i = j;
+      }
+    }
+    pair_of_column[static_cast<std::size_t>(c)] = i;
+  }
+  const unsigned threads = std::min<unsigned>(render_threads(options), size.height);
+  std::atomic<int> next{0};
+  auto work = [&] {
+    for (int k = next++; k < size.height; k = next++) {
+      for (int c = 0; c < size.width; ++c) {
+        const Ray ray = truth_slice_ray(ideal, rig.radius_m, omega_rad, c, k);
+        const auto hit = scene.intersect(ray);
+        if (!hit) continue;
+        const Eigen::Vector3d p = ray.origin + hit->distance * ray.direction;
+        g.distance_m.at<float>(k, c) = static_cast<float>(std::hypot(p.x(), p.z()));
+        const std::size_t i = pair_of_column[static_cast<std::size_t>(c)];
+        if (sees(i, p) && sees((i + 1) % n, p)) g.seen.at<std::uint8_t>(k, c) = 255;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  return g;
 }
 
 cv::Mat to_bgr8(const cv::Mat& radiance) {

@@ -162,9 +162,11 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     // DIS wants continuous images; the strip of a wider image is not.
     from_strip.rowRange(c0, c1).copyTo(band_from_);
     warped_.rowRange(c0, c1).copyTo(band_to_);
-    // DIS takes a flow of the right size as its initial guess; one left from an earlier pair
-    // would make the result depend on what this solver computed before.
-    if (band_flow_.size() == band_from_.size()) band_flow_.setTo(cv::Scalar(0, 0));
+    // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
+    // would make the result depend on what this solver computed before. A zeroed one would do,
+    // but OpenCV 4.6's DIS then crashes on a later call of another size (reproduced outside
+    // omnicap with the bands of a 192-pixel strip), so it gets none.
+    band_flow_.release();
     dis_->calc(band_from_, band_to_, band_flow_);
     if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
     band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));

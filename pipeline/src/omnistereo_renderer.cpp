@@ -17,6 +17,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/core/coverage.h"
+#include "omnicap/pipeline/depth_correspondence.h"
 #include "omnicap/pipeline/rectify.h"
 #include "task_pool.h"
 
@@ -112,6 +113,7 @@ struct Cell {
 struct Worker {
   explicit Worker(FlowPreset preset) : flow(preset) {}
   NeighbourFlow flow;
+  SgbmCorrespondence sgbm;
   cv::Mat scratch;
   cv::Mat full_corr;
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
@@ -424,7 +426,14 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       break;
     }
     case RenderMethod::depth_sgbm: {
-      return fail("method", "depth-sgbm: TEMPORARY until the SGBM baseline lands");
+      // SGBM needs the whole rectified pair; the strip is cut from its result. Where it found
+      // no depth the correspondence is the homography's, as depth-based pipelines fall back.
+      auto ok = w.sgbm.compute(from.gray, to.gray, ideal, rig.radius_m, from.alpha, to.alpha,
+                               w.full_corr);
+      if (!ok) return tl::unexpected(ok.error());
+      w.full_corr.colRange(d.x0, d.x1).copyTo(d.corr);
+      d.stats.flowed_px = d.stats.strip_px;
+      break;
     }
     case RenderMethod::nearest_camera:
       break;

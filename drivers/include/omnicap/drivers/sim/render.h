@@ -72,6 +72,23 @@ struct RenderOptions {
                                                  double omega_rad,
                                                  const RenderOptions& options = {});
 
+/// What a truth slice shows, per pixel, for scoring a rendered one: `distance_m` (CV_32F) is
+/// the horizontal distance from the ring centre of the surface the pixel's ray hits (infinity
+/// where it escapes), and `seen` (CV_8U, 255 = yes) whether both rig cameras either side of the
+/// pixel's ring angle have that surface point inside their image (the rig's real poses and
+/// lenses; occlusion is not checked). Pixels not `seen` are ones no interpolation between the
+/// two can know: the corners above and below the cameras' vertical field of view. One ray per
+/// pixel centre, on options.threads threads (supersample and region are ignored).
+struct TruthSliceGeometry {
+  cv::Mat distance_m;
+  cv::Mat seen;
+};
+[[nodiscard]] Result<TruthSliceGeometry> truth_slice_geometry(const SceneSnapshot& scene,
+                                                              const config::Rig& rig,
+                                                              const Intrinsics& ideal,
+                                                              double omega_rad,
+                                                              const RenderOptions& options = {});
+
 /// The ray of slice pixel (column, row) (fractional) of the truth slice at omega: what
 /// render_truth_slice samples. Pure; any thread.
 [[nodiscard]] Ray truth_slice_ray(const Intrinsics& ideal, double radius_m, double omega_rad,
