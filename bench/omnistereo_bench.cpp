@@ -33,6 +33,7 @@
 #include "omnicap/config/scene.h"
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
 #include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
@@ -127,6 +128,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--save", save_dir, "write every rendered pair and the truth as PNGs here");
   std::string cache_dir;
+  std::vector<double> perturb;
+  app.add_option("--perturb", perturb,
+                 "DEG,MM,SEED: film with every camera turned by up to DEG degrees and moved by up "
+                 "to MM millimetres (drivers/sim/perturb.h), render with the nominal rig: the "
+                 "calibration error a real rig has")
+      ->delimiter(',')
+      ->expected(3);
   app.add_option("--cache", cache_dir,
                  "keep the rendered input frames here and reuse them on the next run (the same "
                  "scene only)");
@@ -144,6 +152,14 @@ int main(int argc, char** argv) {
     scene_file = must(config::load_scene_file(p), p.string());
   }
   const drivers::sim::SceneSnapshot scene(scene_file, 0);
+  config::Rig filmed = rig;
+  if (!perturb.empty()) {
+    filmed = drivers::sim::perturbed_rig(rig, deg_to_rad(perturb[0]), perturb[1] / 1000,
+                                         static_cast<std::uint64_t>(perturb[2]));
+    std::printf("filming with a perturbed rig: rotations up to %.2f deg, translations up to %.1f "
+                "mm (seed %.0f); rendering with the nominal one\n",
+                perturb[0], perturb[1], perturb[2]);
+  }
   const unsigned workers =
       threads > 0 ? threads : std::max(1U, std::thread::hardware_concurrency());
   std::printf(
@@ -159,13 +175,15 @@ int main(int argc, char** argv) {
   if (!cache_dir.empty()) std::filesystem::create_directories(cache_dir);
   for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
     const std::string cached =
-        fmt::format("{}/{}_{}.png", cache_dir, scene_file.name, rig.cameras[i].id);
+        perturb.empty() ? fmt::format("{}/{}_{}.png", cache_dir, scene_file.name, rig.cameras[i].id)
+                        : fmt::format("{}/{}_p{}_{}_{}_{}.png", cache_dir, scene_file.name,
+                                      perturb[0], perturb[1], perturb[2], rig.cameras[i].id);
     if (!cache_dir.empty() && std::filesystem::exists(cached)) {
       frames.push_back(cv::imread(cached));
       continue;
     }
     frames.push_back(drivers::sim::to_bgr8(
-        must(drivers::sim::render_rig_camera(scene, rig, i, ro), rig.cameras[i].id)));
+        must(drivers::sim::render_rig_camera(scene, filmed, i, ro), rig.cameras[i].id)));
     if (!cache_dir.empty()) cv::imwrite(cached, frames.back());
   }
   std::printf("rendered the 16 input frames in %.1f s (2x2 supersampled)\n",

@@ -75,7 +75,7 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   }
   to_gray(from, from_gray_);
   to_gray(to, to_gray_);
-  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, 0, FlowSkip{}, out);
+  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, 0, 0, FlowSkip{}, out);
   if (!stats) return tl::unexpected(stats.error());
   return {};
 }
@@ -83,8 +83,9 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
 Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                                     const cv::Mat& to_gray,
                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                    int context, const FlowSkip& skip,
-                                                    cv::Mat& out) {
+                                                    int context_left, int context_right,
+                                                    const FlowSkip& skip, cv::Mat& out,
+                                                    const cv::Mat* initial) {
   if (from_gray.size() != to_gray.size() || from_gray.type() != CV_8UC1 ||
       to_gray.type() != CV_8UC1) {
     return fail("flow", fmt::format("needs two 8-bit grey images of one size, got {}x{} and {}x{}",
@@ -95,8 +96,8 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                     from_gray.cols));
   }
   // The flow's own strip: [x0, x1) widened by the context.
-  const int fx0 = std::max(0, x0 - std::max(0, context));
-  const int fx1 = std::min(from_gray.cols, x1 + std::max(0, context));
+  const int fx0 = std::max(0, x0 - std::max(0, context_left));
+  const int fx1 = std::min(from_gray.cols, x1 + std::max(0, context_right));
   const int inner = x0 - fx0;
   const int width = fx1 - fx0;
   const int rows = from_gray.rows;
@@ -115,15 +116,41 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
 
   FlowStripStats stats;
   stats.strip_px = static_cast<std::size_t>(x1 - x0) * rows;
+  if (initial != nullptr) {
+    if (initial->size() != from_gray.size() || initial->type() != CV_32FC2) {
+      return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
+    }
+    // The initial matches as a flow in the pre-aligned window: H q - p.
+    flow_.create(rows, width, CV_32FC2);
+    for (int y = 0; y < rows; ++y) {
+      const auto* q = initial->ptr<cv::Vec2f>(y) + fx0;
+      auto* f = flow_.ptr<cv::Vec2f>(y);
+      for (int x = 0; x < width; ++x) {
+        const Eigen::Vector3d m = to_from * Eigen::Vector3d(q[x][0], q[x][1], 1);
+        f[x] = cv::Vec2f(static_cast<float>(m.x() / m.z() - (fx0 + x)),
+                         static_cast<float>(m.y() / m.z() - y));
+      }
+    }
+    if (refine_) {
+      from_strip.copyTo(band_from_);
+      refine_->calc(band_from_, warped_, flow_);
+    }
+    stats.flowed_px = stats.strip_px;
+  }
+
   const int bands = skip.enabled ? std::clamp(skip.bands, 1, rows) : 1;
   // needs[b]: whether band b has a tile where the pre-aligned images disagree.
-  std::array<bool, 64> needs{};
+  std::array<bool, 64> needs{};  // all false with an initial correspondence: no DIS
   const int band_count = std::min(bands, static_cast<int>(needs.size()));
   auto band_begin = [&](int b) { return b * rows / band_count; };
-  if (skip.enabled) {
-    cv::absdiff(from_strip, warped_, diff_);
+  if (initial != nullptr) {
+    // nothing to compute: flow_ holds the refined initial correspondence
+  } else if (skip.enabled) {
+    // Agreement over the strip itself: the context may reach where `to` sees nothing.
+    cv::absdiff(from_strip.colRange(inner, inner + (x1 - x0)),
+                warped_.colRange(inner, inner + (x1 - x0)), diff_);
     const int tile = std::max(1, skip.tile_px);
-    const cv::Size grid((width + tile - 1) / tile, (rows + tile - 1) / tile);
+    const cv::Size grid((x1 - x0 + tile - 1) / tile, (rows + tile - 1) / tile);
     cv::resize(diff_, tiles_, grid, 0, 0, cv::INTER_AREA);  // each tile's mean difference
     for (int b = 0; b < band_count; ++b) {
       const int t0 = band_begin(b) * grid.height / rows;
@@ -142,11 +169,11 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     needs[0] = true;
   }
 
-  flow_.create(rows, width, CV_32FC2);
+  if (initial == nullptr) flow_.create(rows, width, CV_32FC2);
   // Runs of bands that need flow are computed together; context rows above and below keep the
   // flow at a run's edge as good as inside it.
   const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
-  for (int b = 0; b < band_count;) {
+  for (int b = 0; b < band_count && initial == nullptr;) {
     if (!needs[b]) {
       flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
       stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * (x1 - x0);

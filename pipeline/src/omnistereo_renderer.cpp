@@ -64,6 +64,8 @@ struct Direction {
   cv::Mat phi_to;           // CV_32FC2: (omega, s) of the match
   cv::Mat valid;            // CV_8U: 1 where the match may be used
   FlowStripStats stats;
+  // How far (pixels) a point at the pair's minimum visible depth moves after the pre-alignment.
+  int reach_px = 0;
 };
 
 struct Pair {
@@ -196,7 +198,7 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   template <typename T, int CN>
-  bool sample_infinity(const Pair& pair, double omega_u, double t, double row, bool nearest,
+  int sample_infinity(const Pair& pair, double omega_u, double t, double row, bool nearest,
                        std::array<float, CN>& colour) const;
   void report_coverage(const cv::Mat& support, SliceCoverage& coverage);
 
@@ -368,12 +370,9 @@ void OmnistereoRenderer::Impl::set_up_strips() {
   slice_strips.assign(slices.size(), std::vector<std::pair<int, int>>(directions.size()));
   for (std::size_t di = 0; di < directions.size(); ++di) {
     Direction& d = directions[di];
-    if (settings.method == RenderMethod::reference) {
-      d.x0 = 0;
-      d.x1 = ideal.width;
-    } else {
-      std::tie(d.x0, d.x1) = strip_columns(d, lo, hi);
-    }
+    // The reference mode too: it is to differ from slice mapping in how it interpolates, not in
+    // its correspondences (pixels outside the strips cannot reach the slices' columns anyway).
+    std::tie(d.x0, d.x1) = strip_columns(d, lo, hi);
   }
   // One width for every strip: a flow solver reallocates its pyramids whenever the size of
   // its images changes, and the workers take the directions in any order.
@@ -382,6 +381,24 @@ void OmnistereoRenderer::Impl::set_up_strips() {
   for (Direction& d : directions) {
     d.x0 = std::clamp(d.x0 - (width - (d.x1 - d.x0)) / 2, 0, ideal.width - width);
     d.x1 = d.x0 + width;
+  }
+  for (Direction& d : directions) {
+    const Pair& p = pairs[d.pair];
+    const double half_fov = 0.5 * horizontal_fov(ideal);
+    auto coverage = minimum_visible_depth_for_spacing(p.dalpha, rig.radius_m, 2 * half_fov);
+    const double near = coverage && coverage->min_depth_from_center_m
+                            ? *coverage->min_depth_from_center_m
+                            : 2 * rig.radius_m;
+    const double parallax = std::atan2(2 * rig.radius_m * std::sin(0.5 * p.dalpha),
+                                       std::max(near - rig.radius_m, 0.05));
+    double reach = 0;
+    for (const int x : {d.x0, d.x1 - 1}) {
+      const double omega = column_angle(ideal, x);
+      const double moved = std::clamp(omega + (d.forward ? -parallax : parallax), -kHalfPiLimit,
+                                      kHalfPiLimit);
+      reach = std::max(reach, std::abs(x - column_of_angle(ideal, moved)));
+    }
+    d.reach_px = static_cast<int>(std::ceil(reach));
   }
   for (std::size_t di = 0; di < directions.size(); ++di) {
     const Direction& d = directions[di];
@@ -407,8 +424,23 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       FlowSkip skip;
       skip.enabled = settings.skip_agreeing_flow;
       skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
-      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, kFlowContextPx,
-                                        skip, d.corr);
+      // The window reaches as far as the nearest content moves: left of the strip going
+      // forward (to camera j, content shifts to smaller omega after the pre-alignment), right
+      // going backward.
+      const int left = kFlowContextPx + (d.forward ? d.reach_px : 0);
+      const int right = kFlowContextPx + (d.forward ? 0 : d.reach_px);
+      // `best`: the depth from stereo matching is the starting point of the variational
+      // refinement (Eq. 10 is not convex: it needs a good initialization, Sec. 4.2), which
+      // keeps the flow free to leave the epipolar lines.
+      const cv::Mat* initial = nullptr;
+      if (settings.quality == FlowPreset::best) {
+        auto ok = w.sgbm.compute(from.gray, to.gray, ideal, rig.radius_m, from.alpha, to.alpha,
+                                 w.full_corr);
+        if (!ok) return tl::unexpected(ok.error());
+        initial = &w.full_corr;
+      }
+      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, left, right,
+                                        skip, d.corr, initial);
       if (!strip) return tl::unexpected(strip.error());
       d.stats = *strip;
       break;
@@ -724,10 +756,10 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
       std::array<float, CN> colour{};
       if (cell.weight > 0) {
         for (int k = 0; k < CN; ++k) colour[k] = cell.sum[k] / cell.weight;
-        support.at<std::uint8_t>(y, column) = 255;
+        support.at<std::uint8_t>(y, column) = kSupported;
       } else {
-        sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, false, colour);
-        support.at<std::uint8_t>(y, column) = 0;
+        const int seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, false, colour);
+        support.at<std::uint8_t>(y, column) = seen == 2 ? kUnsupported : kOutOfView;
       }
       store<T, CN>(colour, out);
     }
@@ -752,9 +784,10 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
                          static_cast<float>(tuning.max_triangle_px),
                          static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
                          static_cast<float>(tuning.min_weight)};
-  const auto cx = static_cast<float>(ideal.cx);
   const auto cy = static_cast<float>(ideal.cy);
   const auto fx = static_cast<float>(ideal.fx);
+  const auto omega_u = static_cast<float>(slices[slice].omega_rad);
+  const int view_u = std::clamp(static_cast<int>(std::lround(slices[slice].column_u)), 0, vw - 1);
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
@@ -775,12 +808,14 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
         v.d = e.omega_a - e.omega_b;
         v.ok = ok[x] != 0 && v.d > dmin;
         if (!v.ok) continue;
-        // Eq. 11: linear in phi space, back to the image by phi^-1.
+        // Eq. 11: linear in phi space. The view is kept in phi space too, fx pixels per
+        // radian of omega and one per unit of s, placed so that omega_u falls on column
+        // view_u and s = k - cy on row k: cutting the slice's column out of it then needs no
+        // second resampling (phi^-1 to the image and back would blur the reference).
         const float omega_t = (1 - t) * e.omega_a + t * e.omega_b;
         const float s_t = (1 - t) * e.s_a + t * e.s_b;
-        v.ok = std::abs(omega_t) < static_cast<float>(kHalfPiLimit);
-        v.x = cx + fx * std::tan(omega_t);
-        v.y = cy + s_t / std::cos(omega_t);
+        v.x = view_u + fx * (omega_t - omega_u);
+        v.y = cy + s_t;
         v.t = t;
         v.w = weight;
       }
@@ -796,56 +831,39 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
       }
     }
   }
-  // Read the view at column u, row v(k), bilinearly over the cells that were reached.
+  // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;
   if (wrapped < 0) wrapped += size.width;
-  const double omega_u = slices[slice].omega_rad;
-  const double u = slices[slice].column_u;
-  const int ux = static_cast<int>(std::floor(u));
-  const auto fu = static_cast<float>(u - ux);
   for (int k = 0; k < size.height; ++k) {
-    const double v = slice_source_row(ideal, k, omega_u);
-    const int vy = static_cast<int>(std::floor(v));
-    const auto fv = static_cast<float>(v - vy);
+    const Cell<CN>& cell = cells[static_cast<std::size_t>(k) * vw + view_u];
     std::array<float, CN> colour{};
     float total = 0;
-    for (int dy = 0; dy < 2; ++dy) {
-      for (int dx = 0; dx < 2; ++dx) {
-        const int x = ux + dx;
-        const int y = vy + dy;
-        if (x < 0 || y < 0 || x >= vw || y >= vh) continue;
-        const Cell<CN>& cell = cells[static_cast<std::size_t>(y) * vw + x];
-        if (cell.weight <= 0) continue;
-        const float b = (dx ? fu : 1 - fu) * (dy ? fv : 1 - fv);
-        for (int c = 0; c < CN; ++c) colour[c] += b * cell.sum[c] / cell.weight;
-        total += b;
-      }
+    if (cell.weight > 0) {
+      for (int c = 0; c < CN; ++c) colour[c] = cell.sum[c] / cell.weight;
+      total = 1;
     }
     T* out = image.ptr<T>(k) + static_cast<std::ptrdiff_t>(wrapped) * CN;
     if (total > 1e-6F) {
       for (int c = 0; c < CN; ++c) colour[c] /= total;
-      support.at<std::uint8_t>(k, wrapped) = 255;
+      support.at<std::uint8_t>(k, wrapped) = kSupported;
     } else {
-      sample_infinity<T, CN>(pair, omega_u, t, k, false, colour);
-      support.at<std::uint8_t>(k, wrapped) = 0;
+      const int seen = sample_infinity<T, CN>(pair, omega_u, t, k, false, colour);
+      support.at<std::uint8_t>(k, wrapped) = seen == 2 ? kUnsupported : kOutOfView;
     }
     store<T, CN>(colour, out);
   }
 }
 
 // Where a point at infinity seen at slice column angle omega_u and time t is in cameras i and
-// j, sampled bilinearly: blended by (1 - t, t), or from the nearer camera alone. False when
-// neither camera sees it.
+// j, sampled bilinearly: blended by (1 - t, t), or from the nearer camera alone (the other one
+// when the nearer does not see it). Returns how many of the two see it (0, 1 or 2).
 template <typename T, int CN>
-bool OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, double t,
-                                               double row, bool nearest,
-                                               std::array<float, CN>& colour) const {
-  colour.fill(0);
-  float total = 0;
+int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, double t,
+                                              double row, bool nearest,
+                                              std::array<float, CN>& colour) const {
+  std::array<std::array<float, CN>, 2> sample{};
+  std::array<bool, 2> seen{false, false};
   for (int side = 0; side < 2; ++side) {
-    const double weight =
-        nearest ? ((t < 0.5) == (side == 0) ? 1.0 : 0.0) : (side == 0 ? 1 - t : t);
-    if (weight <= 0) continue;
     const CameraState& cam = cameras[side == 0 ? pair.i : pair.j];
     const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
     if (std::abs(omega) >= kHalfPiLimit) continue;
@@ -857,7 +875,6 @@ bool OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u,
     y = std::clamp(y, 0.0, ideal.height - 1.0 - 1e-9);
     const int ix = static_cast<int>(std::floor(x));
     const int iy = static_cast<int>(std::floor(y));
-    if (ix < 0 || iy < 0 || ix + 1 >= ideal.width || iy + 1 >= ideal.height) continue;
     if (cam.mask.at<std::uint8_t>(iy, ix) == 0) continue;
     const auto fx = static_cast<float>(x - ix);
     const auto fy = static_cast<float>(y - iy);
@@ -865,16 +882,23 @@ bool OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u,
     const auto p10 = pixel_colour<T, CN>(cam.rectified, ix + 1, iy);
     const auto p01 = pixel_colour<T, CN>(cam.rectified, ix, iy + 1);
     const auto p11 = pixel_colour<T, CN>(cam.rectified, ix + 1, iy + 1);
-    const auto wf = static_cast<float>(weight);
     for (int k = 0; k < CN; ++k) {
-      colour[k] += wf * ((p00[k] * (1 - fx) + p10[k] * fx) * (1 - fy) +
-                         (p01[k] * (1 - fx) + p11[k] * fx) * fy);
+      sample[side][k] = (p00[k] * (1 - fx) + p10[k] * fx) * (1 - fy) +
+                        (p01[k] * (1 - fx) + p11[k] * fx) * fy;
     }
-    total += wf;
+    seen[side] = true;
   }
-  if (total <= 0) return false;
-  for (int k = 0; k < CN; ++k) colour[k] /= total;
-  return true;
+  colour.fill(0);
+  const int count = static_cast<int>(seen[0]) + static_cast<int>(seen[1]);
+  if (count == 0) return 0;
+  std::array<double, 2> weight{1 - t, t};
+  if (nearest) weight = t < 0.5 ? std::array<double, 2>{1, 0} : std::array<double, 2>{0, 1};
+  if (count == 1) weight = {seen[0] ? 1.0 : 0.0, seen[1] ? 1.0 : 0.0};
+  const double total = weight[0] + weight[1];
+  for (int k = 0; k < CN; ++k) {
+    colour[k] = static_cast<float>((weight[0] * sample[0][k] + weight[1] * sample[1][k]) / total);
+  }
+  return count;
 }
 
 // The nearest-camera baseline: each slice column from the nearer camera, aligned for infinity.
@@ -888,16 +912,18 @@ void OmnistereoRenderer::Impl::nearest_pair(std::size_t slice, const Pair& pair,
     const double t = (c - pc.c_at_t0) / pc.columns_per_t;
     for (int y = 0; y < size.height; ++y) {
       std::array<float, CN> colour{};
-      const bool seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, true, colour);
-      support.at<std::uint8_t>(y, column) = seen ? 255 : 0;
+      const int seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, true, colour);
+      support.at<std::uint8_t>(y, column) = seen == 2 ? kSupported : kOutOfView;
       store<T, CN>(colour, image.ptr<T>(y) + static_cast<std::ptrdiff_t>(column) * CN);
     }
   }
 }
 
 void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, SliceCoverage& coverage) {
-  cv::compare(support, 0, unsupported, cv::CMP_EQ);
   const int total = support.rows * support.cols;
+  cv::compare(support, kOutOfView, unsupported, cv::CMP_EQ);
+  coverage.out_of_view_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
+  cv::compare(support, kUnsupported, unsupported, cv::CMP_EQ);
   coverage.unsupported_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
   coverage.unsupported_regions.clear();
   if (coverage.unsupported_fraction == 0) return;

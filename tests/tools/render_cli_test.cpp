@@ -174,8 +174,10 @@ TEST_F(RenderCli, WritesThePairTheSlicesAndARenderJsonThatDescribesThem) {
   EXPECT_EQ(cov["slices"][4]["file"], "slice_02.png");
   for (const json& s : cov["slices"]) {
     const double f = s["unsupported_fraction"].get<double>();
+    const double out_of_view = s["out_of_view_fraction"].get<double>();
     EXPECT_GE(f, 0);
-    EXPECT_LE(f, 1);
+    EXPECT_GE(out_of_view, 0);
+    EXPECT_LE(f + out_of_view, 1);
     for (const json& region : s["regions"]) {
       const int x = region["box"][0], y = region["box"][1];
       const int w = region["box"][2], h = region["box"][3];

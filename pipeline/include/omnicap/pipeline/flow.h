@@ -25,7 +25,8 @@ namespace omnicap::pipeline {
 enum class FlowPreset : std::uint8_t {
   preview,   ///< DIS ultrafast
   balanced,  ///< DIS medium
-  best,      ///< DIS medium, then variational refinement
+  best,      ///< DIS medium, then variational refinement; in the renderer the refinement
+             ///< starts from SGBM depth instead (omnistereo_renderer.h)
 };
 
 [[nodiscard]] std::string_view to_string(FlowPreset preset);
@@ -71,14 +72,19 @@ class NeighbourFlow {
 
   /// The same for the columns [x0, x1) of `from` only (the strip a slice needs): `out` becomes
   /// from.rows x (x1 - x0), pixel (x, y) of it holding the match of from's pixel (x0 + x, y).
-  /// The flow is computed over `context` more columns on each side (where the image has them),
-  /// which are not reported. `from_gray` and `to_gray` are 8-bit grey. With skip.enabled, bands
-  /// where the pre-aligned images agree take the homography without computing flow.
+  /// The flow is computed over context_left and context_right more columns on each side (where
+  /// the image has them), which are not reported: a match can only be found inside that window,
+  /// so it must reach as far as near content moves. `from_gray` and `to_gray` are 8-bit grey.
+  /// With skip.enabled, bands where the pre-aligned images agree take the homography without
+  /// computing flow. With `initial` (a correspondence of the same form as `out`, for the whole
+  /// of `from`), DIS is not run: the initial matches are the starting point of the variational
+  /// refinement (the `best` preset; other presets return them as they are).
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
-                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                     int context, const FlowSkip& skip,
-                                                     cv::Mat& out);
+                                                     const Eigen::Matrix3d& to_from, int x0,
+                                                     int x1, int context_left, int context_right,
+                                                     const FlowSkip& skip, cv::Mat& out,
+                                                     const cv::Mat* initial = nullptr);
 
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 

@@ -23,14 +23,24 @@
 //
 // The other methods, for comparison (the speed-against-error benchmark):
 //  - reference: the straightforward method: the full intermediate view at every slice column's
-//    ring angle, forward-warped with the same triangles, z-test and weights, then cut at u.
+//    ring angle (every pixel of the strips forward-warped, with the same triangles, z-test and
+//    weights), then its column u cut out. The view is held in phi space (omega, s), where that
+//    column is one column of pixels: warping it back to image coordinates first would add a
+//    resampling that blurs the reference by about 0.8 dB on 192-pixel cameras.
 //  - homography_only: the correspondence of the plane at infinity (u = 0 in Eq. 10; Fig. 10).
 //  - nearest_camera: the column of the nearest camera, no interpolation.
 //  - depth_sgbm: correspondences from OpenCV SGBM depth between neighbours (Sec. 6).
 //
+// Quality presets (RenderSettings::quality): preview and balanced are DIS flow (ultrafast,
+// medium). best starts the variational refinement of Eq. 10 from the correspondence of SGBM
+// depth between the neighbours (depth_correspondence.h) rather than from DIS: coarse-to-fine
+// flow loses small near objects that move far (on sim16's indoor scene, near objects: 24.6 dB
+// with DIS + refinement, 32.5 dB so), and Eq. 10 is not convex, so it needs a good start.
+//
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
-// thread calls render() at a time, which uses `threads` workers of its own. After the first
-// render() of a given input size, later ones allocate nothing (issue 6, item 7).
+// thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
+// made once; what still allocates per set is inside OpenCV (DIS's output, which must start
+// empty, see flow.cpp; SGBM; connected components for the coverage report).
 
 #include <cstdint>
 #include <functional>
@@ -95,15 +105,22 @@ struct StageTimings {
 };
 
 /// Where a slice had no support: no correspondence from either neighbour reached the pixel
-/// (objects closer than the minimum visible depth, content one camera sees alone, failed
-/// forward-backward checks). Those pixels hold the homography-only value.
+/// although both cameras see its direction (objects closer than the minimum visible depth,
+/// content one camera sees alone, failed forward-backward checks). Those pixels hold the
+/// homography-only value. Apart from them: pixels out of view, whose direction (at infinity) one
+/// of the two cameras does not see at all (the corners above and below the cameras' vertical
+/// field of view at large omega); they hold what the other camera sees there, or black.
 struct SliceCoverage {
   double unsupported_fraction = 0;  ///< of the slice's pixels
+  double out_of_view_fraction = 0;  ///< of the slice's pixels
   /// Bounding boxes (slice pixels) of the connected unsupported areas of at least
   /// kMinReportedRegionPx pixels, largest first, at most kMaxReportedRegions.
   std::vector<cv::Rect> unsupported_regions;
 };
 inline constexpr int kMinReportedRegionPx = 16;
+inline constexpr std::uint8_t kSupported = 255;
+inline constexpr std::uint8_t kOutOfView = 128;
+inline constexpr std::uint8_t kUnsupported = 0;
 inline constexpr std::size_t kMaxReportedRegions = 32;
 
 /// How much of the images the correspondence stage worked on (issue 6, item 5).
@@ -117,7 +134,8 @@ struct RenderResult {
   /// One per slices(), slice_size() each, of the input frames' type (8- or 16-bit, 1 or 3
   /// channels).
   std::vector<cv::Mat> slices;
-  /// One per slice, CV_8UC1: 255 where the interpolation had support, 0 where not.
+  /// One per slice, CV_8UC1: kSupported where the interpolation had support, kUnsupported where
+  /// not, kOutOfView where one of the two cameras does not see that direction (SliceCoverage).
   std::vector<cv::Mat> support;
   std::vector<SliceCoverage> coverage;
   FlowUsage flow_usage;
