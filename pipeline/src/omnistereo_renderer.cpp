@@ -199,7 +199,7 @@ struct OmnistereoRenderer::Impl {
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   template <typename T, int CN>
   int sample_infinity(const Pair& pair, double omega_u, double t, double row, bool nearest,
-                       std::array<float, CN>& colour) const;
+                      std::array<float, CN>& colour) const;
   void report_coverage(const cv::Mat& support, SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
@@ -394,8 +394,8 @@ void OmnistereoRenderer::Impl::set_up_strips() {
     double reach = 0;
     for (const int x : {d.x0, d.x1 - 1}) {
       const double omega = column_angle(ideal, x);
-      const double moved = std::clamp(omega + (d.forward ? -parallax : parallax), -kHalfPiLimit,
-                                      kHalfPiLimit);
+      const double moved =
+          std::clamp(omega + (d.forward ? -parallax : parallax), -kHalfPiLimit, kHalfPiLimit);
       reach = std::max(reach, std::abs(x - column_of_angle(ideal, moved)));
     }
     d.reach_px = static_cast<int>(std::ceil(reach));
@@ -883,8 +883,8 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, 
     const auto p01 = pixel_colour<T, CN>(cam.rectified, ix, iy + 1);
     const auto p11 = pixel_colour<T, CN>(cam.rectified, ix + 1, iy + 1);
     for (int k = 0; k < CN; ++k) {
-      sample[side][k] = (p00[k] * (1 - fx) + p10[k] * fx) * (1 - fy) +
-                        (p01[k] * (1 - fx) + p11[k] * fx) * fy;
+      sample[side][k] =
+          (p00[k] * (1 - fx) + p10[k] * fx) * (1 - fy) + (p01[k] * (1 - fx) + p11[k] * fx) * fy;
     }
     seen[side] = true;
   }

@@ -31,8 +31,8 @@ constexpr double kNearM = 1.5;
 
 config::Scene scene_named(const std::string& name) {
   if (name == "indoor") return *config::default_scene();
-  auto s = config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/" + name +
-                                   ".yaml");
+  auto s =
+      config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/" + name + ".yaml");
   EXPECT_TRUE(s) << name;
   return *s;
 }
@@ -168,10 +168,10 @@ TEST(OmnistereoRenderer, PointsAtInfinityKeepTheirAzimuthAndTheEyesHaveNoVertica
   const auto v = vertical_disparity(out.slices[0], out.slices[1]);
   const auto v_truth = vertical_disparity(set.truth[0], set.truth[1]);
   ASSERT_TRUE(v && v_truth);
-  std::printf("[ figures  ] distant: PSNR %.2f dB; vertical disparity median %.3f px (truth "
-              "%.3f), p90 %.3f px; flow skipped on %.1f %% of the strips\n",
-              sc.psnr, v->median_px, v_truth->median_px, v->p90_px,
-              100 * out.flow_usage.skipped_fraction);
+  std::printf(
+      "[ figures  ] distant: PSNR %.2f dB; vertical disparity median %.3f px (truth "
+      "%.3f), p90 %.3f px; flow skipped on %.1f %% of the strips\n",
+      sc.psnr, v->median_px, v_truth->median_px, v->p90_px, 100 * out.flow_usage.skipped_fraction);
   EXPECT_GT(sc.psnr, 30.0);
   EXPECT_LT(v->median_px, 0.1);
   EXPECT_LT(v->p90_px, 0.5);
@@ -198,9 +198,10 @@ TEST(OmnistereoRenderer, HasNoSeamAtZeroAndThreeHundredSixtyDegrees) {
       const double at_seam =
           *psnr(across_seam(img), across_seam(set.truth[e]), across_seam(set.seen[e]));
       const double overall = *psnr(img, set.truth[e], set.seen[e]);
-      std::printf("[ figures  ] rig at +%.0f deg, eye %d: PSNR %.2f dB across the seam, %.2f dB "
-                  "overall\n",
-                  offset_deg, e, at_seam, overall);
+      std::printf(
+          "[ figures  ] rig at +%.0f deg, eye %d: PSNR %.2f dB across the seam, %.2f dB "
+          "overall\n",
+          offset_deg, e, at_seam, overall);
       EXPECT_GT(at_seam, overall - 2.0) << "offset " << offset_deg << ", eye " << e;
       // And the panorama closes: the last column continues into the first as any two
       // neighbouring columns do.
@@ -250,9 +251,10 @@ TEST(OmnistereoRenderer, UsesTheRigsRealPosesACameraTurnedByTwoDegreesIsCorrecte
                              set.seen[e].colRange(cols));
     const double unturned = *psnr(ideal.slices[e].colRange(cols), set.truth[e].colRange(cols),
                                   set.seen[e].colRange(cols));
-    std::printf("[ figures  ] eye %d, cameras 4-6: %.2f dB with the real pose, %.2f dB with the "
-                "ideal one; %.2f dB from a rig with camera 5 not turned\n",
-                e, good, bad, unturned);
+    std::printf(
+        "[ figures  ] eye %d, cameras 4-6: %.2f dB with the real pose, %.2f dB with the "
+        "ideal one; %.2f dB from a rig with camera 5 not turned\n",
+        e, good, bad, unturned);
     EXPECT_GT(good, bad + 2.0) << "eye " << e;
     // Not quite the unturned rig's: turned 2 degrees, camera 5 no longer sees the last 2
     // degrees on one side, which the right eye's strips reach into (measured: 34.9 and 29.8 dB
@@ -292,10 +294,11 @@ TEST(OmnistereoRenderer, SkipsTheFlowWhereTheNeighboursAlreadyAgree) {
   const RenderResult full = render(set.rig, set.frames, s);
   const Score a = score(set, skipping);
   const Score b = score(set, full);
-  std::printf("[ figures  ] distant: skipping %.1f %% of the strips: %.2f dB in %.1f ms of flow; "
-              "all flowed: %.2f dB in %.1f ms\n",
-              100 * skipping.flow_usage.skipped_fraction, a.psnr, skipping.timings.flow_ms, b.psnr,
-              full.timings.flow_ms);
+  std::printf(
+      "[ figures  ] distant: skipping %.1f %% of the strips: %.2f dB in %.1f ms of flow; "
+      "all flowed: %.2f dB in %.1f ms\n",
+      100 * skipping.flow_usage.skipped_fraction, a.psnr, skipping.timings.flow_ms, b.psnr,
+      full.timings.flow_ms);
   EXPECT_GT(skipping.flow_usage.skipped_fraction, 0.1);
   EXPECT_LT(skipping.flow_usage.flowed_fraction, full.flow_usage.flowed_fraction);
   EXPECT_EQ(full.flow_usage.skipped_fraction, 0);
