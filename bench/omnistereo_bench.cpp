@@ -156,9 +156,10 @@ int main(int argc, char** argv) {
   if (!perturb.empty()) {
     filmed = drivers::sim::perturbed_rig(rig, deg_to_rad(perturb[0]), perturb[1] / 1000,
                                          static_cast<std::uint64_t>(perturb[2]));
-    std::printf("filming with a perturbed rig: rotations up to %.2f deg, translations up to %.1f "
-                "mm (seed %.0f); rendering with the nominal one\n",
-                perturb[0], perturb[1], perturb[2]);
+    std::printf(
+        "filming with a perturbed rig: rotations up to %.2f deg, translations up to %.1f "
+        "mm (seed %.0f); rendering with the nominal one\n",
+        perturb[0], perturb[1], perturb[2]);
   }
   const unsigned workers =
       threads > 0 ? threads : std::max(1U, std::thread::hardware_concurrency());

@@ -154,24 +154,23 @@ Result<cv::Mat> render_truth_slice(const SceneSnapshot& scene, const config::Rig
   return render_truth_slice(scene, rig.ideal, rig.radius_m, omega_rad, options);
 }
 
-Result<TruthSliceGeometry> truth_slice_geometry(const SceneSnapshot& scene,
-                                                const config::Rig& rig, const Intrinsics& ideal,
-                                                double omega_rad, const RenderOptions& options) {
+Result<TruthSliceGeometry> truth_slice_geometry(const SceneSnapshot& scene, const config::Rig& rig,
+                                                const Intrinsics& ideal, double omega_rad,
+                                                const RenderOptions& options) {
   if (!(std::abs(omega_rad) < kPi / 2)) {
     return fail("omega",
                 fmt::format("must be inside (-90, 90) degrees, got {:g}", rad_to_deg(omega_rad)));
   }
   if (rig.cameras.size() < 2) return fail("rig", "needs at least 2 cameras");
   const SliceSize size = slice_size(ideal);
-  TruthSliceGeometry g{cv::Mat(size.height, size.width, CV_32F,
-                               cv::Scalar(std::numeric_limits<float>::infinity())),
-                       cv::Mat(size.height, size.width, CV_8U, cv::Scalar(0))};
+  TruthSliceGeometry g{
+      cv::Mat(size.height, size.width, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity())),
+      cv::Mat(size.height, size.width, CV_8U, cv::Scalar(0))};
   const std::size_t n = rig.cameras.size();
   auto sees = [&](std::size_t i, const Eigen::Vector3d& x) {
     const Intrinsics& k = rig.cameras[i].intrinsics;
     const auto p = project_world_point(k, rig.cameras[i].distortion, rig.cam_from_world(i), x);
-    return p && p->x() > -0.5 && p->y() > -0.5 && p->x() < k.width - 0.5 &&
-           p->y() < k.height - 0.5;
+    return p && p->x() > -0.5 && p->y() > -0.5 && p->x() < k.width - 0.5 && p->y() < k.height - 0.5;
   };
   // The pair whose ring angles bracket each column's (cameras in ring order, angles increasing).
   std::vector<std::size_t> pair_of_column(static_cast<std::size_t>(size.width));

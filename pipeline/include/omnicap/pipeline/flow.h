@@ -81,8 +81,8 @@ class NeighbourFlow {
   /// refinement (the `best` preset; other presets return them as they are).
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
-                                                     const Eigen::Matrix3d& to_from, int x0,
-                                                     int x1, int context_left, int context_right,
+                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
+                                                     int context_left, int context_right,
                                                      const FlowSkip& skip, cv::Mat& out,
                                                      const cv::Mat* initial = nullptr);
 
