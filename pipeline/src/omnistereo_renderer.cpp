@@ -64,8 +64,6 @@ struct Direction {
   cv::Mat phi_to;           // CV_32FC2: (omega, s) of the match
   cv::Mat valid;            // CV_8U: 1 where the match may be used
   FlowStripStats stats;
-  // How far (pixels) a point at the pair's minimum visible depth moves after the pre-alignment.
-  int reach_px = 0;
 };
 
 struct Pair {
@@ -382,24 +380,7 @@ void OmnistereoRenderer::Impl::set_up_strips() {
     d.x0 = std::clamp(d.x0 - (width - (d.x1 - d.x0)) / 2, 0, ideal.width - width);
     d.x1 = d.x0 + width;
   }
-  for (Direction& d : directions) {
-    const Pair& p = pairs[d.pair];
-    const double half_fov = 0.5 * horizontal_fov(ideal);
-    auto coverage = minimum_visible_depth_for_spacing(p.dalpha, rig.radius_m, 2 * half_fov);
-    const double near = coverage && coverage->min_depth_from_center_m
-                            ? *coverage->min_depth_from_center_m
-                            : 2 * rig.radius_m;
-    const double parallax = std::atan2(2 * rig.radius_m * std::sin(0.5 * p.dalpha),
-                                       std::max(near - rig.radius_m, 0.05));
-    double reach = 0;
-    for (const int x : {d.x0, d.x1 - 1}) {
-      const double omega = column_angle(ideal, x);
-      const double moved =
-          std::clamp(omega + (d.forward ? -parallax : parallax), -kHalfPiLimit, kHalfPiLimit);
-      reach = std::max(reach, std::abs(x - column_of_angle(ideal, moved)));
-    }
-    d.reach_px = static_cast<int>(std::ceil(reach));
-  }
+
   for (std::size_t di = 0; di < directions.size(); ++di) {
     const Direction& d = directions[di];
     for (std::size_t s = 0; s < slices.size(); ++s) {
@@ -424,11 +405,12 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       FlowSkip skip;
       skip.enabled = settings.skip_agreeing_flow;
       skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
-      // The window reaches as far as the nearest content moves: left of the strip going
-      // forward (to camera j, content shifts to smaller omega after the pre-alignment), right
-      // going backward.
-      const int left = kFlowContextPx + (d.forward ? d.reach_px : 0);
-      const int right = kFlowContextPx + (d.forward ? 0 : d.reach_px);
+      // The window is the strip and kFlowContextPx on each side. Widening it on the side near
+      // content moves to (by the parallax at the minimum visible depth) was measured: +0.6 dB
+      // on near objects at scale 0.25, but -3 dB at scale 1 (DIS's pyramid follows the image
+      // size), so it is not done.
+      const int left = kFlowContextPx;
+      const int right = kFlowContextPx;
       // `best`: the depth from stereo matching is the starting point of the variational
       // refinement (Eq. 10 is not convex: it needs a good initialization, Sec. 4.2), which
       // keeps the flow free to leave the epipolar lines.

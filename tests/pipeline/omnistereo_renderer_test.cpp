@@ -2,8 +2,9 @@
 // 192 films the indoor scene; the stereo pair it renders is scored against ray-traced truth
 // slices on the pixels both interpolating cameras see (truth_slice_geometry), overall and on
 // near objects. Also: slice mapping against the reference mode, the baselines, the 0/360 seam,
-// a camera whose pose is off by 2 degrees, an object inside the minimum visible depth, skipping
-// the flow where the scene is far, other pixel formats, determinism and bad input.
+// a camera whose pose is off by 2 degrees, an object inside the minimum visible depth,
+// textureless walls, skipping the flow where the scene is far, other pixel formats, determinism
+// and bad input.
 
 #include <gtest/gtest.h>
 
@@ -257,8 +258,8 @@ TEST(OmnistereoRenderer, UsesTheRigsRealPosesACameraTurnedByTwoDegreesIsCorrecte
         e, good, bad, unturned);
     EXPECT_GT(good, bad + 2.0) << "eye " << e;
     // Not quite the unturned rig's: turned 2 degrees, camera 5 no longer sees the last 2
-    // degrees on one side, which the right eye's strips reach into (measured: 34.9 and 29.8 dB
-    // against 35.7 and 34.0).
+    // degrees on one side, which the strips reach into (measured: 36.1 and 33.1 dB against 36.6
+    // and 30.4 from the unturned rig, 29.1 and 26.8 with the ideal pose).
     EXPECT_GT(good, unturned - 6.0) << "eye " << e;
   }
 }
@@ -303,6 +304,64 @@ TEST(OmnistereoRenderer, SkipsTheFlowWhereTheNeighboursAlreadyAgree) {
   EXPECT_LT(skipping.flow_usage.flowed_fraction, full.flow_usage.flowed_fraction);
   EXPECT_EQ(full.flow_usage.skipped_fraction, 0);
   EXPECT_GT(a.psnr, b.psnr - 0.5);
+}
+
+TEST(OmnistereoRenderer, RendersTexturelessSurfacesWithoutInventingStructure) {
+  // A room of untextured walls (only their smooth shading) around one textured ball: the flow
+  // finds nothing to hold on to on the walls, which must still come out right (any match of a
+  // flat surface has its colour) and must not get structure the scene does not have.
+  const std::string yaml = R"(
+scene:
+  name: textureless
+  background: [0.1, 0.1, 0.1]
+  light: { ambient: 0.5, diffuse: 0.5, direction: [0.3, -1.0, 0.2] }
+objects:
+  - name: walls
+    type: cylinder
+    radius_m: 3.0
+    height_m: 3.0
+    caps: true
+  - name: ball
+    type: sphere
+    position: [1.2, 0.2, -0.6]
+    radius_m: 0.3
+    texture: { type: checker, colors: [[0.9, 0.2, 0.1], [0.95, 0.9, 0.8]], cell_m: 0.08 }
+)";
+  auto scene_file = config::parse_scene(yaml, "textureless.yaml");
+  ASSERT_TRUE(scene_file) << scene_file.error().message();
+  const config::Rig rig = test::small_rig(16, 192, 80, 0.2);
+  const drivers::sim::SceneSnapshot scene(*scene_file, 0);
+  const std::vector<cv::Mat> frames = film(rig, scene);
+  const RenderResult out = render(rig, frames, {});
+  const double eye = *eye_angle(0.064, rig.radius_m);
+  for (int e = 0; e < 2; ++e) {
+    const double omega = e == 0 ? eye : -eye;
+    drivers::sim::RenderOptions o;
+    o.supersample = 2;
+    const cv::Mat truth =
+        drivers::sim::to_bgr8(*drivers::sim::render_truth_slice(scene, rig, omega, o));
+    const auto g = *drivers::sim::truth_slice_geometry(scene, rig, rig.ideal, omega);
+    // The walls: every seen pixel farther than 2 m.
+    const cv::Mat walls = (g.distance_m > 2.0) & g.seen;
+    const double p = *psnr(out.slices[e], truth, walls);
+    // Structure the walls do not have: the rendered gradient where the truth is smooth.
+    cv::Mat gray;
+    cv::cvtColor(out.slices[e], gray, cv::COLOR_BGR2GRAY);
+    cv::Mat truth_gray;
+    cv::cvtColor(truth, truth_gray, cv::COLOR_BGR2GRAY);
+    cv::Mat gx;
+    cv::Mat tx;
+    cv::Sobel(gray, gx, CV_32F, 1, 0);
+    cv::Sobel(truth_gray, tx, CV_32F, 1, 0);
+    const cv::Mat excess = cv::abs(gx) - cv::abs(tx);
+    const double extra = cv::mean(excess, walls)[0];
+    std::printf(
+        "[ figures  ] textureless walls, eye %d: PSNR %.2f dB, mean excess gradient %.3f "
+        "grey levels per pixel, unsupported %.2f %%\n",
+        e, p, extra, 100 * out.coverage[e].unsupported_fraction);
+    EXPECT_GT(p, 38.0) << "eye " << e;  // measured: 41.2 and 41.0 dB
+    EXPECT_LT(extra, 1.0) << "eye " << e;
+  }
 }
 
 TEST(OmnistereoRenderer, RendersGreyAndSixteenBitFramesInTheirOwnType) {
