@@ -47,6 +47,17 @@ double scale_of(const benchmark::State& state) {
   return static_cast<double>(state.range(0)) / 100.0;
 }
 
+/// sim16's frames rectified at `scale` (outside the timing of the stages that take them).
+std::vector<cv::Mat> rectified_frames(const config::Rig& rig, double scale) {
+  std::vector<cv::Mat> rectified(rig.cameras.size());
+  cv::Mat scratch;
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    (void)pipeline::rectify(*pipeline::make_rectify_map(rig, i, scale), frames()[i], rectified[i],
+                            scratch);
+  }
+  return rectified;
+}
+
 void BM_Rectify16(benchmark::State& state) {
   cv::setNumThreads(1);
   const config::Rig rig = *config::default_rig();
@@ -72,12 +83,7 @@ void BM_NeighbourFlow32(benchmark::State& state) {
   const config::Rig rig = *config::default_rig();
   const double scale = scale_of(state);
   const auto preset = static_cast<pipeline::FlowPreset>(state.range(1));
-  std::vector<cv::Mat> rectified(rig.cameras.size());
-  cv::Mat scratch;
-  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
-    (void)pipeline::rectify(*pipeline::make_rectify_map(rig, i, scale), frames()[i], rectified[i],
-                            scratch);
-  }
+  const std::vector<cv::Mat> rectified = rectified_frames(rig, scale);
   const Intrinsics ideal = scaled_intrinsics(rig.ideal, scale);
   pipeline::NeighbourFlow flow(preset);
   cv::Mat field;
@@ -110,12 +116,7 @@ void BM_SgbmCorrespondence32(benchmark::State& state) {
   cv::setNumThreads(1);
   const config::Rig rig = *config::default_rig();
   const double scale = scale_of(state);
-  std::vector<cv::Mat> rectified(rig.cameras.size());
-  cv::Mat scratch;
-  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
-    (void)pipeline::rectify(*pipeline::make_rectify_map(rig, i, scale), frames()[i], rectified[i],
-                            scratch);
-  }
+  const std::vector<cv::Mat> rectified = rectified_frames(rig, scale);
   const Intrinsics ideal = scaled_intrinsics(rig.ideal, scale);
   pipeline::SgbmCorrespondence sgbm;
   cv::Mat field;

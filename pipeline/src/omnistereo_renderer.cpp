@@ -110,6 +110,20 @@ struct Cell {
   float depth = -1;
 };
 
+struct RasterLimits {
+  int width = 0;  // cells per row
+  int height = 0;
+  float tear = 0;        // parallax spread that tears a triangle
+  float max_extent = 0;  // largest width or height of a triangle kept
+  float depth_tolerance = 0;
+  float min_weight = 0;
+};
+
+// The phi-space position (omega_a at t = 0, omega_b at t = 1) of a direction's strip vertex.
+struct PhiEnds {
+  float omega_a, s_a, omega_b, s_b;
+};
+
 struct Worker {
   explicit Worker(FlowPreset preset) : flow(preset) {}
   NeighbourFlow flow;
@@ -193,6 +207,10 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   void reference_column(std::size_t slice, std::size_t pair, int column, Worker& w, cv::Mat& image,
                         cv::Mat& support);
+  [[nodiscard]] RasterLimits raster_limits(int width, int height) const;
+  template <typename T, int CN, typename Place>
+  void rasterize(const Direction& d, int x0, int x1, float dmin, const RasterLimits& lim,
+                 Cell<CN>* cells, Worker& w, Place&& place);
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   template <typename T, int CN>
@@ -542,15 +560,6 @@ inline void deposit(Cell<CN>& cell, const std::array<float, CN>& colour, float w
   cell.weight += weight;
 }
 
-struct RasterLimits {
-  int width = 0;  // cells per row
-  int height = 0;
-  float tear = 0;        // parallax spread that tears a triangle
-  float max_extent = 0;  // largest width or height of a triangle kept
-  float depth_tolerance = 0;
-  float min_weight = 0;
-};
-
 template <typename T, int CN>
 inline std::array<float, CN> pixel_colour(const cv::Mat& image, int x, int y) {
   std::array<float, CN> c;
@@ -652,10 +661,62 @@ void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const 
 
 }  // namespace
 
-// The phi-space position (omega_a at t = 0, omega_b at t = 1) of a direction's strip vertex.
-struct PhiEnds {
-  float omega_a, s_a, omega_b, s_b;
-};
+RasterLimits OmnistereoRenderer::Impl::raster_limits(int width, int height) const {
+  return {width,
+          height,
+          static_cast<float>(tuning.tear_px * pixel_angle()),
+          static_cast<float>(tuning.max_triangle_px),
+          static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
+          static_cast<float>(tuning.min_weight)};
+}
+
+// Warps the pixel grid of direction d's columns [x0, x1) and rasterizes it into `cells`. Each
+// vertex gets its phi-space ends (Eq. 8-9: where it is at t = 0 and t = 1), its parallax and
+// whether its match may be used; `place(ends, vertex)` then says where it lands and with what
+// time and weight.
+template <typename T, int CN, typename Place>
+void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, float dmin,
+                                         const RasterLimits& lim, Cell<CN>* cells, Worker& w,
+                                         Place&& place) {
+  const cv::Mat& src = cameras[d.from].rectified;
+  const int sw = x1 - x0;
+  const int skip = x0 - d.x0;
+  const auto cy = static_cast<float>(ideal.cy);
+  auto make_row = [&](int y, std::vector<Vertex>& out) {
+    const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
+    const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
+    const float dy = static_cast<float>(y) - cy;
+    for (int x = 0; x < sw; ++x) {
+      const float om = omega_of_column[x0 + x];
+      const float s = dy * cos_of_column[x0 + x];
+      const PhiEnds e =
+          d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
+      Vertex& v = out[x];
+      v.d = e.omega_a - e.omega_b;
+      v.ok = ok[x] != 0 && v.d > dmin;
+      if (v.ok) place(e, v);
+    }
+  };
+  make_row(0, w.rows[0]);
+  for (int y = 0; y + 1 < ideal.height; ++y) {
+    std::vector<Vertex>& top = w.rows[y % 2];
+    std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
+    make_row(y + 1, bottom);
+    for (int x = 0; x + 1 < sw; ++x) {
+      const Vertex& v00 = top[x];
+      const Vertex& v10 = top[x + 1];
+      const Vertex& v01 = bottom[x];
+      const Vertex& v11 = bottom[x + 1];
+      // Quads wholly before t = 0 or after t = 1 belong to other pairs.
+      if (v00.ok && v10.ok && v01.ok && v11.ok &&
+          ((v00.t < 0 && v10.t < 0 && v01.t < 0 && v11.t < 0) ||
+           (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
+        continue;
+      }
+      raster_quad<T, CN>(v00, v10, v01, v11, src, x0 + x, y, lim, cells);
+    }
+  }
+}
 
 // Slice mapping (see the header): rasterizes both directions of `pair` into the slice columns
 // the pair supplies.
@@ -669,12 +730,7 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
   auto* cells = reinterpret_cast<Cell<CN>*>(w.cells.data());
   std::fill(cells, cells + static_cast<std::size_t>(width) * rows, Cell<CN>{});
   const auto omega_u = static_cast<float>(slices[slice].omega_rad);
-  const RasterLimits lim{width,
-                         rows,
-                         static_cast<float>(tuning.tear_px * pixel_angle()),
-                         static_cast<float>(tuning.max_triangle_px),
-                         static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
-                         static_cast<float>(tuning.min_weight)};
+  const RasterLimits lim = raster_limits(width, rows);
   const auto cy = static_cast<float>(ideal.cy);
   const float c0 = static_cast<float>(pc.c_at_t0 - pc.begin);
   const auto cpt = static_cast<float>(pc.columns_per_t);
@@ -682,50 +738,14 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
 
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
-    const cv::Mat& src = cameras[d.from].rectified;
-    // Only the part of the strip that crosses this slice; x is relative to sx0.
+    // Only the part of the strip that crosses this slice.
     const auto [sx0, sx1] = slice_strips[slice][static_cast<std::size_t>(di)];
-    const int sw = sx1 - sx0;
-    const int skip = sx0 - d.x0;
-    auto make_row = [&](int y, std::vector<Vertex>& out) {
-      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
-      const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
-      const float dy = static_cast<float>(y) - cy;
-      for (int x = 0; x < sw; ++x) {
-        const float om = omega_of_column[sx0 + x];
-        const float s = dy * cos_of_column[sx0 + x];
-        const PhiEnds e =
-            d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
-        Vertex& v = out[x];
-        v.d = e.omega_a - e.omega_b;
-        v.ok = ok[x] != 0 && v.d > dmin;
-        if (!v.ok) continue;
-        v.t = (e.omega_a - omega_u) / v.d;
-        v.x = c0 + v.t * cpt;
-        v.y = cy + (1 - v.t) * e.s_a + v.t * e.s_b;
-        v.w = d.forward ? 1 - v.t : v.t;
-        v.w = std::clamp(v.w, 0.0F, 1.0F);
-      }
-    };
-    make_row(0, w.rows[0]);
-    for (int y = 0; y + 1 < rows; ++y) {
-      std::vector<Vertex>& top = w.rows[y % 2];
-      std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
-      make_row(y + 1, bottom);
-      for (int x = 0; x + 1 < sw; ++x) {
-        const Vertex& v00 = top[x];
-        const Vertex& v10 = top[x + 1];
-        const Vertex& v01 = bottom[x];
-        const Vertex& v11 = bottom[x + 1];
-        // Quads wholly before t = 0 or after t = 1 belong to other pairs.
-        if (v00.ok && v10.ok && v01.ok && v11.ok &&
-            ((v00.t < 0 && v10.t < 0 && v01.t < 0 && v11.t < 0) ||
-             (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
-          continue;
-        }
-        raster_quad<T, CN>(v00, v10, v01, v11, src, sx0 + x, y, lim, cells);
-      }
-    }
+    rasterize<T, CN>(d, sx0, sx1, dmin, lim, cells, w, [&](const PhiEnds& e, Vertex& v) {
+      v.t = (e.omega_a - omega_u) / v.d;
+      v.x = c0 + v.t * cpt;
+      v.y = cy + (1 - v.t) * e.s_a + v.t * e.s_b;
+      v.w = std::clamp(d.forward ? 1 - v.t : v.t, 0.0F, 1.0F);
+    });
   }
 
   for (int x = 0; x < width; ++x) {
@@ -760,12 +780,7 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   const int vh = ideal.height;
   auto* cells = reinterpret_cast<Cell<CN>*>(w.cells.data());
   std::fill(cells, cells + static_cast<std::size_t>(vw) * vh, Cell<CN>{});
-  const RasterLimits lim{vw,
-                         vh,
-                         static_cast<float>(tuning.tear_px * pixel_angle()),
-                         static_cast<float>(tuning.max_triangle_px),
-                         static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
-                         static_cast<float>(tuning.min_weight)};
+  const RasterLimits lim = raster_limits(vw, vh);
   const auto cy = static_cast<float>(ideal.cy);
   const auto fx = static_cast<float>(ideal.fx);
   const auto omega_u = static_cast<float>(slices[slice].omega_rad);
@@ -773,45 +788,20 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
-    const cv::Mat& src = cameras[d.from].rectified;
-    const int sw = d.x1 - d.x0;
     const float weight = d.forward ? 1 - t : t;
     if (weight < lim.min_weight) continue;
-    auto make_row = [&](int y, std::vector<Vertex>& out) {
-      const auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
-      const auto* ok = d.valid.ptr<std::uint8_t>(y);
-      const float dy = static_cast<float>(y) - cy;
-      for (int x = 0; x < sw; ++x) {
-        const float om = omega_of_column[d.x0 + x];
-        const float s = dy * cos_of_column[d.x0 + x];
-        const PhiEnds e =
-            d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
-        Vertex& v = out[x];
-        v.d = e.omega_a - e.omega_b;
-        v.ok = ok[x] != 0 && v.d > dmin;
-        if (!v.ok) continue;
-        // Eq. 11: linear in phi space. The view is kept in phi space too, fx pixels per
-        // radian of omega and one per unit of s, placed so that omega_u falls on column
-        // view_u and s = k - cy on row k: cutting the slice's column out of it then needs no
-        // second resampling (phi^-1 to the image and back would blur the reference).
-        const float omega_t = (1 - t) * e.omega_a + t * e.omega_b;
-        const float s_t = (1 - t) * e.s_a + t * e.s_b;
-        v.x = view_u + fx * (omega_t - omega_u);
-        v.y = cy + s_t;
-        v.t = t;
-        v.w = weight;
-      }
-    };
-    make_row(0, w.rows[0]);
-    for (int y = 0; y + 1 < vh; ++y) {
-      std::vector<Vertex>& top = w.rows[y % 2];
-      std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
-      make_row(y + 1, bottom);
-      for (int x = 0; x + 1 < sw; ++x) {
-        raster_quad<T, CN>(top[x], top[x + 1], bottom[x], bottom[x + 1], src, d.x0 + x, y, lim,
-                           cells);
-      }
-    }
+    rasterize<T, CN>(d, d.x0, d.x1, dmin, lim, cells, w, [&](const PhiEnds& e, Vertex& v) {
+      // Eq. 11: linear in phi space. The view is kept in phi space too, fx pixels per radian
+      // of omega and one per unit of s, placed so that omega_u falls on column view_u and
+      // s = k - cy on row k: cutting the slice's column out of it then needs no second
+      // resampling (phi^-1 to the image and back would blur the reference).
+      const float omega_t = (1 - t) * e.omega_a + t * e.omega_b;
+      const float s_t = (1 - t) * e.s_a + t * e.s_b;
+      v.x = view_u + fx * (omega_t - omega_u);
+      v.y = cy + s_t;
+      v.t = t;
+      v.w = weight;
+    });
   }
   // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;
