@@ -46,6 +46,20 @@ constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
 // 34.9 dB without, 35.9 dB with 16, the same as flow on whole images).
 constexpr int kFlowContextPx = 16;
 
+// floor and ceil of a float that fits an int, without a libm call: the baseline x86-64 build
+// has no SSE4.1 rounding instruction, and these run once per pixel of every strip.
+inline int floor_int(float v) {
+  const auto i = static_cast<int>(v);
+  return i - static_cast<int>(v < static_cast<float>(i));
+}
+inline int ceil_int(float v) {
+  const auto i = static_cast<int>(v);
+  return i + static_cast<int>(v > static_cast<float>(i));
+}
+inline int round_int(float v) {
+  return floor_int(v + 0.5F);
+}
+
 bool uses_correspondences(RenderMethod m) {
   return m != RenderMethod::nearest_camera;
 }
@@ -490,8 +504,13 @@ void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
     auto* ok = d.valid.ptr<std::uint8_t>(y);
     const auto* seen = from_mask.ptr<std::uint8_t>(y) + d.x0;
     for (int x = 0; x < width; ++x) {
-      const int qx = static_cast<int>(std::lround(q[x][0]));
-      const int qy = static_cast<int>(std::lround(q[x][1]));
+      // Matches far outside (a failed flow) would overflow the int conversion.
+      if (!(std::abs(q[x][0]) < 1e6F && std::abs(q[x][1]) < 1e6F)) {
+        ok[x] = 0;
+        continue;
+      }
+      const int qx = round_int(q[x][0]);
+      const int qy = round_int(q[x][1]);
       ok[x] = seen[x] != 0 && qx >= 0 && qy >= 0 && qx <= last && qy < rows &&
               to_mask.at<std::uint8_t>(qy, qx) != 0;
       if (ok[x] == 0) continue;
@@ -522,8 +541,8 @@ void OmnistereoRenderer::Impl::check_consistency(Direction& d) {
       if (ok[x] == 0) continue;
       const float rx = q[x][0] - static_cast<float>(r.x0);
       const float ry = q[x][1];
-      const int ix = static_cast<int>(std::floor(rx));
-      const int iy = static_cast<int>(std::floor(ry));
+      const int ix = floor_int(rx);
+      const int iy = floor_int(ry);
       if (ix < 0 || iy < 0 || ix + 1 >= r.x1 - r.x0 || iy + 1 >= rows) continue;
       const float fx = rx - ix;
       const float fy = ry - iy;
@@ -615,11 +634,17 @@ void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const 
     dmin = std::min(dmin, v->d);
     dmax = std::max(dmax, v->d);
   }
-  const int x0 = std::max(0, static_cast<int>(std::ceil(xmin)));
-  const int x1 = std::min(lim.width - 1, static_cast<int>(std::floor(xmax)));
+  // Vertices far outside the cells cannot cover one (and would overflow the int conversion).
+  if (!(xmax >= 0 && xmin < static_cast<float>(lim.width) && ymax >= 0 &&
+        ymin < static_cast<float>(lim.height))) {
+    return;
+  }
+  const int x0 = ceil_int(std::max(xmin, 0.0F));
+  const int x1 = std::min(lim.width - 1, floor_int(std::min(xmax, static_cast<float>(lim.width))));
   if (x0 > x1) return;
-  const int y0 = std::max(0, static_cast<int>(std::ceil(ymin)));
-  const int y1 = std::min(lim.height - 1, static_cast<int>(std::floor(ymax)));
+  const int y0 = ceil_int(std::max(ymin, 0.0F));
+  const int y1 =
+      std::min(lim.height - 1, floor_int(std::min(ymax, static_cast<float>(lim.height))));
   if (y0 > y1) return;
   // Torn: the corners are at different depths (an occlusion edge), or stretched far apart.
   if (dmax - dmin > lim.tear) return;
