@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <new>
 #include <thread>
@@ -13,8 +14,12 @@
 
 #include <gtest/gtest.h>
 
+#include <opencv2/imgproc.hpp>
+
 #include "omnicap/pipeline/frame_ring.h"
+#include "omnicap/pipeline/omnistereo_renderer.h"
 #include "pipeline/ring_support.h"
+#include "support/small_rig.h"
 
 // Our operator delete frees what our operator new malloc'ed; g++ sees only the new-expression and
 // free() meeting once it inlines them.
@@ -193,3 +198,35 @@ TEST(Allocation, NonePerFrameInSteadyState) {
 
 }  // namespace
 }  // namespace omnicap::pipeline
+
+// The renderer's steady state (issue 6, item 7): its own buffers are made once, but OpenCV still
+// allocates inside a render (DIS's output, which must start empty, see flow.cpp; its pyramids;
+// connected components). This measures how many operator-new allocations one set costs once
+// warm, prints it, and requires that it does not grow from set to set: nothing accumulates.
+TEST(Allocation, RendererAllocationsPerSetDoNotGrow) {
+  const omnicap::config::Rig rig = omnicap::test::small_rig(8, 96, 90, 0.2);
+  std::vector<cv::Mat> frames;
+  cv::RNG rng(5);
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    cv::Mat f(96, 96, CV_8UC3);
+    rng.fill(f, cv::RNG::UNIFORM, 0, 255);
+    cv::GaussianBlur(f, f, cv::Size(5, 5), 1.5);
+    frames.push_back(f);
+  }
+  auto renderer = omnicap::pipeline::OmnistereoRenderer::create(rig, {});
+  ASSERT_TRUE(renderer) << renderer.error().message();
+  omnicap::pipeline::RenderResult out;
+  for (int warm = 0; warm < 2; ++warm) ASSERT_TRUE((*renderer)->render(frames, out));
+  std::vector<std::uint64_t> per_set;
+  for (int set = 0; set < 3; ++set) {
+    const std::uint64_t before = g_allocations.load();
+    ASSERT_TRUE((*renderer)->render(frames, out));
+    per_set.push_back(g_allocations.load() - before);
+  }
+  std::printf("[ figures  ] operator-new allocations per rendered set, warm: %llu, %llu, %llu\n",
+              static_cast<unsigned long long>(per_set[0]),
+              static_cast<unsigned long long>(per_set[1]),
+              static_cast<unsigned long long>(per_set[2]));
+  EXPECT_LE(per_set[2], per_set[0]);
+  EXPECT_LE(per_set[1], per_set[0]);
+}
