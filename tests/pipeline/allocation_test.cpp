@@ -3,6 +3,7 @@
 // (producers, synchronizer, a lossless and a latest-only consumer) past a warm-up, and then
 // requires that thousands more frames cause no allocation at all, on any thread.
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -203,7 +204,7 @@ TEST(Allocation, NonePerFrameInSteadyState) {
 // allocates inside a render (DIS's output, which must start empty, see flow.cpp; its pyramids;
 // connected components). This measures how many operator-new allocations one set costs once
 // warm, prints it, and requires that it does not grow from set to set: nothing accumulates.
-TEST(Allocation, RendererAllocationsPerSetDoNotGrow) {
+TEST(Allocation, RendererAllocationsPerSetAreSteady) {
   const omnicap::config::Rig rig = omnicap::test::small_rig(8, 96, 90, 0.2);
   std::vector<cv::Mat> frames;
   cv::RNG rng(5);
@@ -218,15 +219,17 @@ TEST(Allocation, RendererAllocationsPerSetDoNotGrow) {
   omnicap::pipeline::RenderResult out;
   for (int warm = 0; warm < 2; ++warm) ASSERT_TRUE((*renderer)->render(frames, out));
   std::vector<std::uint64_t> per_set;
-  for (int set = 0; set < 3; ++set) {
+  for (int set = 0; set < 4; ++set) {
     const std::uint64_t before = g_allocations.load();
     ASSERT_TRUE((*renderer)->render(frames, out));
     per_set.push_back(g_allocations.load() - before);
   }
-  std::printf("[ figures  ] operator-new allocations per rendered set, warm: %llu, %llu, %llu\n",
-              static_cast<unsigned long long>(per_set[0]),
-              static_cast<unsigned long long>(per_set[1]),
-              static_cast<unsigned long long>(per_set[2]));
-  EXPECT_LE(per_set[2], per_set[0]);
-  EXPECT_LE(per_set[1], per_set[0]);
+  std::printf("[ figures  ] operator-new allocations per rendered set, warm:");
+  for (const std::uint64_t n : per_set) std::printf(" %llu", static_cast<unsigned long long>(n));
+  std::printf("\n");
+  // OpenCV's thread pool makes the odd one-off allocation at its own time (seen: one more in
+  // one set under ASan); growth would show in every set.
+  const auto [low, high] = std::minmax_element(per_set.begin(), per_set.end());
+  EXPECT_LE(*high - *low, *low / 100 + 2);
+  EXPECT_LE(per_set.back(), per_set.front() + *low / 100 + 2);
 }
