@@ -80,6 +80,94 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   return {};
 }
 
+// flow_ over the window from_strip (its columns start at fx0 of the image): the initial
+// matches as a flow in the pre-aligned window, H q - p, refined by the variational refinement
+// where the preset has it.
+void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
+                                   const Eigen::Matrix3d& to_from, int fx0) {
+  flow_.create(from_strip.rows, from_strip.cols, CV_32FC2);
+  for (int y = 0; y < from_strip.rows; ++y) {
+    const auto* q = initial.ptr<cv::Vec2f>(y) + fx0;
+    auto* f = flow_.ptr<cv::Vec2f>(y);
+    for (int x = 0; x < from_strip.cols; ++x) {
+      const Eigen::Vector3d m = to_from * Eigen::Vector3d(q[x][0], q[x][1], 1);
+      f[x] = cv::Vec2f(static_cast<float>(m.x() / m.z() - (fx0 + x)),
+                       static_cast<float>(m.y() / m.z() - y));
+    }
+  }
+  if (refine_) {
+    from_strip.copyTo(band_from_);
+    refine_->calc(band_from_, warped_, flow_);
+  }
+}
+
+// flow_ over the window from_strip by DIS against warped_, band by band: with skip.enabled, a
+// band whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
+// homography (zero flow); runs of bands that need flow are computed together.
+void NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int width,
+                                  const FlowSkip& skip, FlowStripStats& stats) {
+  const int rows = from_strip.rows;
+  // needs[b]: whether band b has a tile where the pre-aligned images disagree.
+  std::array<bool, 64> needs{};
+  const int band_count =
+      std::min(skip.enabled ? std::clamp(skip.bands, 1, rows) : 1, static_cast<int>(needs.size()));
+  auto band_begin = [&](int b) { return b * rows / band_count; };
+  if (skip.enabled) {
+    // Agreement over the strip itself: the context may reach where `to` sees nothing.
+    cv::absdiff(from_strip.colRange(inner, inner + width), warped_.colRange(inner, inner + width),
+                diff_);
+    const int tile = std::max(1, skip.tile_px);
+    const cv::Size grid((width + tile - 1) / tile, (rows + tile - 1) / tile);
+    cv::resize(diff_, tiles_, grid, 0, 0, cv::INTER_AREA);  // each tile's mean difference
+    for (int b = 0; b < band_count; ++b) {
+      const int t0 = band_begin(b) * grid.height / rows;
+      const int t1 = std::max(t0 + 1, (band_begin(b + 1) * grid.height + rows - 1) / rows);
+      for (int ty = t0; ty < std::min(t1, grid.height) && !needs[b]; ++ty) {
+        const auto* t = tiles_.ptr<std::uint8_t>(ty);
+        for (int tx = 0; tx < grid.width; ++tx) {
+          if (t[tx] > skip.max_mean_abs_diff) {
+            needs[b] = true;
+            break;
+          }
+        }
+      }
+    }
+  } else {
+    needs[0] = true;
+  }
+
+  flow_.create(rows, from_strip.cols, CV_32FC2);
+  // Context rows above and below a run keep the flow at its edge as good as inside it.
+  const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
+  for (int b = 0; b < band_count;) {
+    if (!needs[b]) {
+      flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
+      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * width;
+      ++b;
+      continue;
+    }
+    int e = b;
+    while (e < band_count && needs[e]) ++e;
+    const int r0 = band_begin(b);
+    const int r1 = band_begin(e);
+    const int c0 = std::max(0, r0 - context_rows);
+    const int c1 = std::min(rows, r1 + context_rows);
+    // DIS wants continuous images; the strip of a wider image is not.
+    from_strip.rowRange(c0, c1).copyTo(band_from_);
+    warped_.rowRange(c0, c1).copyTo(band_to_);
+    // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
+    // would make the result depend on what this solver computed before. A zeroed one would do,
+    // but OpenCV 4.6's DIS then crashes on a later call of another size (reproduced outside
+    // omnicap with the bands of a 192-pixel strip), so it gets none.
+    band_flow_.release();
+    dis_->calc(band_from_, band_to_, band_flow_);
+    if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
+    band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));
+    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * width;
+    b = e;
+  }
+}
+
 Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                                     const cv::Mat& to_gray,
                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
@@ -120,85 +208,10 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     if (initial->size() != from_gray.size() || initial->type() != CV_32FC2) {
       return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
     }
-    // The initial matches as a flow in the pre-aligned window: H q - p.
-    flow_.create(rows, width, CV_32FC2);
-    for (int y = 0; y < rows; ++y) {
-      const auto* q = initial->ptr<cv::Vec2f>(y) + fx0;
-      auto* f = flow_.ptr<cv::Vec2f>(y);
-      for (int x = 0; x < width; ++x) {
-        const Eigen::Vector3d m = to_from * Eigen::Vector3d(q[x][0], q[x][1], 1);
-        f[x] = cv::Vec2f(static_cast<float>(m.x() / m.z() - (fx0 + x)),
-                         static_cast<float>(m.y() / m.z() - y));
-      }
-    }
-    if (refine_) {
-      from_strip.copyTo(band_from_);
-      refine_->calc(band_from_, warped_, flow_);
-    }
+    refine_initial(from_strip, *initial, to_from, fx0);
     stats.flowed_px = stats.strip_px;
-  }
-
-  const int bands = skip.enabled ? std::clamp(skip.bands, 1, rows) : 1;
-  // needs[b]: whether band b has a tile where the pre-aligned images disagree.
-  std::array<bool, 64> needs{};  // all false with an initial correspondence: no DIS
-  const int band_count = std::min(bands, static_cast<int>(needs.size()));
-  auto band_begin = [&](int b) { return b * rows / band_count; };
-  if (initial != nullptr) {
-    // nothing to compute: flow_ holds the refined initial correspondence
-  } else if (skip.enabled) {
-    // Agreement over the strip itself: the context may reach where `to` sees nothing.
-    cv::absdiff(from_strip.colRange(inner, inner + (x1 - x0)),
-                warped_.colRange(inner, inner + (x1 - x0)), diff_);
-    const int tile = std::max(1, skip.tile_px);
-    const cv::Size grid((x1 - x0 + tile - 1) / tile, (rows + tile - 1) / tile);
-    cv::resize(diff_, tiles_, grid, 0, 0, cv::INTER_AREA);  // each tile's mean difference
-    for (int b = 0; b < band_count; ++b) {
-      const int t0 = band_begin(b) * grid.height / rows;
-      const int t1 = std::max(t0 + 1, (band_begin(b + 1) * grid.height + rows - 1) / rows);
-      for (int ty = t0; ty < std::min(t1, grid.height) && !needs[b]; ++ty) {
-        const auto* t = tiles_.ptr<std::uint8_t>(ty);
-        for (int tx = 0; tx < grid.width; ++tx) {
-          if (t[tx] > skip.max_mean_abs_diff) {
-            needs[b] = true;
-            break;
-          }
-        }
-      }
-    }
   } else {
-    needs[0] = true;
-  }
-
-  if (initial == nullptr) flow_.create(rows, width, CV_32FC2);
-  // Runs of bands that need flow are computed together; context rows above and below keep the
-  // flow at a run's edge as good as inside it.
-  const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
-  for (int b = 0; b < band_count && initial == nullptr;) {
-    if (!needs[b]) {
-      flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
-      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * (x1 - x0);
-      ++b;
-      continue;
-    }
-    int e = b;
-    while (e < band_count && needs[e]) ++e;
-    const int r0 = band_begin(b);
-    const int r1 = band_begin(e);
-    const int c0 = std::max(0, r0 - context_rows);
-    const int c1 = std::min(rows, r1 + context_rows);
-    // DIS wants continuous images; the strip of a wider image is not.
-    from_strip.rowRange(c0, c1).copyTo(band_from_);
-    warped_.rowRange(c0, c1).copyTo(band_to_);
-    // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
-    // would make the result depend on what this solver computed before. A zeroed one would do,
-    // but OpenCV 4.6's DIS then crashes on a later call of another size (reproduced outside
-    // omnicap with the bands of a 192-pixel strip), so it gets none.
-    band_flow_.release();
-    dis_->calc(band_from_, band_to_, band_flow_);
-    if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
-    band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));
-    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * (x1 - x0);
-    b = e;
+    flow_by_bands(from_strip, inner, x1 - x0, skip, stats);
   }
 
   // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.

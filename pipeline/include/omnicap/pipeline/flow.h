@@ -89,6 +89,11 @@ class NeighbourFlow {
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 
  private:
+  void refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
+                      const Eigen::Matrix3d& to_from, int fx0);
+  void flow_by_bands(const cv::Mat& from_strip, int inner, int width, const FlowSkip& skip,
+                     FlowStripStats& stats);
+
   FlowPreset preset_;
   cv::Ptr<cv::DISOpticalFlow> dis_;
   cv::Ptr<cv::VariationalRefinement> refine_;
