@@ -152,6 +152,39 @@ TEST(Rectify, AWorkingScaleShrinksTheInputThenRemaps) {
   EXPECT_GT(psnr(out, truth(scene, rig, 1, 0.5), inner(*map, 2)), 34);
 }
 
+// The shrink before the remap is our own block mean for the factors 2 and 4 (faster than
+// OpenCV's): it must give what cv::resize's area averaging gives, for every type rectify takes,
+// to within one level of rounding; other factors go through cv::resize itself.
+TEST(Rectify, TheShrinkAveragesLikeOpenCvsAreaResizeForEveryType) {
+  const config::Rig rig = test::small_rig(4, 96);
+  for (const double scale : {0.5, 0.25, 1.0 / 3.0, 0.4}) {
+    const auto map = make_rectify_map(rig, 1, scale);
+    ASSERT_TRUE(map) << map.error().message();
+    for (const int type : {CV_8UC1, CV_8UC3, CV_16UC1, CV_16UC3}) {
+      cv::Mat input(96, 96, type);
+      cv::randu(input, 0, CV_MAT_DEPTH(type) == CV_8U ? 256 : 65536);
+      cv::Mat out;
+      cv::Mat scratch;
+      ASSERT_TRUE(rectify(*map, input, out, scratch));
+      cv::Mat shrunk;
+      cv::resize(input, shrunk, cv::Size(map->ideal.width, map->ideal.height), 0, 0,
+                 cv::INTER_AREA);
+      cv::Mat expected;
+      cv::remap(shrunk, expected, map->map_xy, map->map_frac, cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                cv::Scalar());
+      ASSERT_EQ(out.size(), expected.size());
+      ASSERT_EQ(out.type(), type);
+      EXPECT_LE(cv::norm(out, expected, cv::NORM_INF), 1.0)
+          << "scale " << scale << ", type " << cv::typeToString(type);
+      // A mean that is off by a whole block would differ everywhere; rounding differs rarely.
+      cv::Mat differs;
+      cv::compare(out.reshape(1), expected.reshape(1), differs, cv::CMP_NE);
+      EXPECT_LT(cv::countNonZero(differs), differs.total() / 10)
+          << "scale " << scale << ", type " << cv::typeToString(type);
+    }
+  }
+}
+
 TEST(Rectify, PixelsPastTheLensFoldOrOutsideTheImageAreNotSampled) {
   config::Rig rig = test::small_rig(4, 64, 120);   // wide: the corners reach far out
   rig.cameras[0].distortion = {-0.3, 0, 0, 0, 0};  // folds at r^2 = 1/0.9
