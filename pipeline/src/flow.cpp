@@ -21,6 +21,21 @@ Eigen::Matrix3d k_matrix(const Intrinsics& k) {
   return m;
 }
 
+// A homography (row-major floats) applied to (x, y). Float is enough: coordinates of a few
+// thousand pixels keep 1e-4 px.
+inline cv::Vec2f apply(const std::array<float, 9>& h, float x, float y) {
+  const float w = 1 / (h[6] * x + h[7] * y + h[8]);
+  return {(h[0] * x + h[1] * y + h[2]) * w, (h[3] * x + h[4] * y + h[5]) * w};
+}
+
+std::array<float, 9> to_floats(const Eigen::Matrix3d& m) {
+  std::array<float, 9> out;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) out[r * 3 + c] = static_cast<float>(m(r, c));
+  }
+  return out;
+}
+
 void to_gray(const cv::Mat& in, cv::Mat& out) {
   if (in.channels() == 3) {
     cv::cvtColor(in, out, cv::COLOR_BGR2GRAY);
@@ -75,7 +90,9 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   }
   to_gray(from, from_gray_);
   to_gray(to, to_gray_);
-  auto stats = compute_strip(from_gray_, to_gray_, to_from, 0, from.cols, 0, 0, FlowSkip{}, out);
+  auto alignment = make_strip_alignment(from.size(), to_from, 0, from.cols, 0, 0);
+  if (!alignment) return tl::unexpected(alignment.error());
+  auto stats = compute_strip(from_gray_, to_gray_, *alignment, FlowSkip{}, out);
   if (!stats) return tl::unexpected(stats.error());
   return {};
 }
@@ -84,15 +101,16 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
 // matches as a flow in the pre-aligned window, H q - p, refined by the variational refinement
 // where the preset has it.
 void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
-                                   const Eigen::Matrix3d& to_from, int fx0) {
+                                   const StripAlignment& alignment) {
+  const int fx0 = alignment.window_x0;
+  const std::array<float, 9>& h = alignment.to_from;
   flow_.create(from_strip.rows, from_strip.cols, CV_32FC2);
   for (int y = 0; y < from_strip.rows; ++y) {
     const auto* q = initial.ptr<cv::Vec2f>(y) + fx0;
     auto* f = flow_.ptr<cv::Vec2f>(y);
     for (int x = 0; x < from_strip.cols; ++x) {
-      const Eigen::Vector3d m = to_from * Eigen::Vector3d(q[x][0], q[x][1], 1);
-      f[x] = cv::Vec2f(static_cast<float>(m.x() / m.z() - (fx0 + x)),
-                       static_cast<float>(m.y() / m.z() - y));
+      const cv::Vec2f m = apply(h, q[x][0], q[x][1]);
+      f[x] = cv::Vec2f(m[0] - static_cast<float>(fx0 + x), m[1] - static_cast<float>(y));
     }
   }
   if (refine_) {
@@ -168,39 +186,55 @@ void NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int widt
   }
 }
 
+Result<StripAlignment> make_strip_alignment(cv::Size image, const Eigen::Matrix3d& to_from, int x0,
+                                            int x1, int context_left, int context_right) {
+  if (x0 < 0 || x1 > image.width || x0 >= x1) {
+    return fail("flow", fmt::format("strip [{}, {}) is not inside the image's {} columns", x0, x1,
+                                    image.width));
+  }
+  StripAlignment a;
+  a.image = image;
+  a.x0 = x0;
+  a.x1 = x1;
+  a.window_x0 = std::max(0, x0 - std::max(0, context_left));
+  a.window_x1 = std::min(image.width, x1 + std::max(0, context_right));
+  const Eigen::Matrix3d inverse = to_from.inverse();
+  a.to_from = to_floats(to_from);
+  a.to_from_inverse = to_floats(inverse);
+  // dst(p) = to(H^-1 (p + window_x0)), in double: the tables are made once.
+  const int width = a.window_x1 - a.window_x0;
+  cv::Mat map(image.height, width, CV_32FC2);
+  for (int y = 0; y < image.height; ++y) {
+    auto* m = map.ptr<cv::Vec2f>(y);
+    for (int x = 0; x < width; ++x) {
+      const Eigen::Vector3d q = inverse * Eigen::Vector3d(a.window_x0 + x, y, 1);
+      m[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+    }
+  }
+  cv::convertMaps(map, cv::noArray(), a.map_xy, a.map_frac, CV_16SC2);
+  return a;
+}
+
 Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                                     const cv::Mat& to_gray,
-                                                    const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                    int context_left, int context_right,
+                                                    const StripAlignment& alignment,
                                                     const FlowSkip& skip, cv::Mat& out,
                                                     const cv::Mat* initial) {
-  if (from_gray.size() != to_gray.size() || from_gray.type() != CV_8UC1 ||
-      to_gray.type() != CV_8UC1) {
-    return fail("flow", fmt::format("needs two 8-bit grey images of one size, got {}x{} and {}x{}",
-                                    from_gray.cols, from_gray.rows, to_gray.cols, to_gray.rows));
+  if (from_gray.size() != alignment.image || to_gray.size() != alignment.image ||
+      from_gray.type() != CV_8UC1 || to_gray.type() != CV_8UC1) {
+    return fail("flow", fmt::format("needs two 8-bit grey images of {}x{}, got {}x{} and {}x{}",
+                                    alignment.image.width, alignment.image.height, from_gray.cols,
+                                    from_gray.rows, to_gray.cols, to_gray.rows));
   }
-  if (x0 < 0 || x1 > from_gray.cols || x0 >= x1) {
-    return fail("flow", fmt::format("strip [{}, {}) is not inside the image's {} columns", x0, x1,
-                                    from_gray.cols));
-  }
-  // The flow's own strip: [x0, x1) widened by the context.
-  const int fx0 = std::max(0, x0 - std::max(0, context_left));
-  const int fx1 = std::min(from_gray.cols, x1 + std::max(0, context_right));
+  const int x0 = alignment.x0;
+  const int x1 = alignment.x1;
+  const int fx0 = alignment.window_x0;
   const int inner = x0 - fx0;
-  const int width = fx1 - fx0;
   const int rows = from_gray.rows;
-  const cv::Mat from_strip = from_gray.colRange(fx0, fx1);
-  // `to` seen from `from` as if everything were at infinity, in the strip's own columns:
-  // dst(p) = to(H^-1 (p + fx0)).
-  Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
-  shift(0, 2) = -fx0;
-  const Eigen::Matrix3d strip_from_to = shift * to_from;
-  cv::Mat h(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) h.at<double>(r, c) = strip_from_to(r, c);
-  }
-  cv::warpPerspective(to_gray, warped_, h, cv::Size(width, rows), cv::INTER_LINEAR,
-                      cv::BORDER_REPLICATE);
+  const cv::Mat from_strip = from_gray.colRange(fx0, alignment.window_x1);
+  // `to` seen from `from` as if everything were at infinity, in the window's own columns.
+  cv::remap(to_gray, warped_, alignment.map_xy, alignment.map_frac, cv::INTER_LINEAR,
+            cv::BORDER_REPLICATE);
 
   FlowStripStats stats;
   stats.strip_px = static_cast<std::size_t>(x1 - x0) * rows;
@@ -208,21 +242,20 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     if (initial->size() != from_gray.size() || initial->type() != CV_32FC2) {
       return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
     }
-    refine_initial(from_strip, *initial, to_from, fx0);
+    refine_initial(from_strip, *initial, alignment);
     stats.flowed_px = stats.strip_px;
   } else {
     flow_by_bands(from_strip, inner, x1 - x0, skip, stats);
   }
 
   // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.
-  const Eigen::Matrix3d inverse = to_from.inverse();
+  const std::array<float, 9>& h = alignment.to_from_inverse;
   out.create(rows, x1 - x0, CV_32FC2);
   for (int y = 0; y < rows; ++y) {
     const auto* f = flow_.ptr<cv::Vec2f>(y) + inner;
     auto* o = out.ptr<cv::Vec2f>(y);
     for (int x = 0; x < x1 - x0; ++x) {
-      const Eigen::Vector3d q = inverse * Eigen::Vector3d(x0 + x + f[x][0], y + f[x][1], 1);
-      o[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+      o[x] = apply(h, static_cast<float>(x0 + x) + f[x][0], static_cast<float>(y) + f[x][1]);
     }
   }
   return stats;

@@ -73,10 +73,11 @@ struct Direction {
   int to = 0;
   int x0 = 0;
   int x1 = 0;
-  Eigen::Matrix3d to_from;  // ring_homography(ideal, alpha_from, alpha_to)
-  cv::Mat corr;             // CV_32FC2, rows x (x1 - x0): match in `to`, absolute pixels
-  cv::Mat phi_to;           // CV_32FC2: (omega, s) of the match
-  cv::Mat valid;            // CV_8U: 1 where the match may be used
+  Eigen::Matrix3d to_from;   // ring_homography(ideal, alpha_from, alpha_to)
+  StripAlignment alignment;  // of the strip, for the flow
+  cv::Mat corr;              // CV_32FC2, rows x (x1 - x0): match in `to`, absolute pixels
+  cv::Mat phi_to;            // CV_32FC2: (omega, s) of the match
+  cv::Mat valid;             // CV_8U: 1 where the match may be used
   FlowStripStats stats;
 };
 
@@ -133,6 +134,16 @@ struct RasterLimits {
   float min_weight = 0;
 };
 
+// Where a point at infinity, seen at a slice column's angle omega_u and time t, falls in the
+// pair's cameras i (side 0) and j (side 1): the same camera column for every row of the slice
+// column, and rows scaled by 1 / cos(omega) about cy, so it is found once per column.
+struct InfinityColumn {
+  std::array<bool, 2> in_view{};  // the column lies inside that camera's image
+  std::array<double, 2> x{};
+  std::array<double, 2> inv_cos{};
+  double t = 0;
+};
+
 // The phi-space position (omega_a at t = 0, omega_b at t = 1) of a direction's strip vertex.
 struct PhiEnds {
   float omega_a, s_a, omega_b, s_b;
@@ -146,6 +157,8 @@ struct Worker {
   cv::Mat full_corr;
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
   std::vector<Vertex> rows[2];
+  std::vector<float> colours[2];  // the source colour of each vertex of rows[k], CN floats each
+  std::vector<InfinityColumn> infinity;  // per slice column of the pair being filled
 };
 
 }  // namespace
@@ -204,7 +217,7 @@ struct OmnistereoRenderer::Impl {
   // ---- set-up ---------------------------------------------------------------------------
 
   Result<void> set_up();
-  void set_up_strips();
+  Result<void> set_up_strips();
   [[nodiscard]] std::pair<int, int> strip_columns(const Direction& d, double lo, double hi) const;
 
   // ---- per set ---------------------------------------------------------------------------
@@ -227,8 +240,9 @@ struct OmnistereoRenderer::Impl {
                  Cell<CN>* cells, Worker& w, Place&& place);
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
+  [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const;
   template <typename T, int CN>
-  int sample_infinity(const Pair& pair, double omega_u, double t, double row, bool nearest,
+  int sample_infinity(const Pair& pair, const InfinityColumn& column, double row, bool nearest,
                       std::array<float, CN>& colour) const;
   void report_coverage(const cv::Mat& support, SliceCoverage& coverage);
 
@@ -347,7 +361,7 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
       max_pair_columns = std::max(max_pair_columns, c.end - c.begin);
     }
   }
-  set_up_strips();
+  if (auto ok = set_up_strips(); !ok) return ok;
 
   const unsigned worker_count = pool.size();
   workers.reserve(worker_count);
@@ -360,6 +374,8 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
   for (Worker& w : workers) {
     w.cells.resize(cells * cell_floats);
     for (auto& r : w.rows) r.resize(ideal.width);
+    for (auto& c : w.colours) c.resize(static_cast<std::size_t>(ideal.width) * kMaxChannels);
+    w.infinity.resize(static_cast<std::size_t>(max_pair_columns));
   }
   return {};
 }
@@ -390,7 +406,7 @@ std::pair<int, int> OmnistereoRenderer::Impl::strip_columns(const Direction& d, 
   return {x0, x1};
 }
 
-void OmnistereoRenderer::Impl::set_up_strips() {
+Result<void> OmnistereoRenderer::Impl::set_up_strips() {
   double lo = 0;
   double hi = 0;
   for (const SliceInfo& s : slices) {
@@ -413,6 +429,17 @@ void OmnistereoRenderer::Impl::set_up_strips() {
     d.x1 = d.x0 + width;
   }
 
+  for (Direction& d : directions) {
+    // The flow's window is the strip and kFlowContextPx on each side. Widening it on the side
+    // near content moves to (by the parallax at the minimum visible depth) was measured:
+    // +0.6 dB on near objects at scale 0.25, but -3 dB at scale 1 (DIS's pyramid follows the
+    // image size), so it is not done.
+    auto alignment = make_strip_alignment(cv::Size(ideal.width, ideal.height), d.to_from, d.x0,
+                                          d.x1, kFlowContextPx, kFlowContextPx);
+    if (!alignment) return tl::unexpected(alignment.error());
+    d.alignment = std::move(*alignment);
+  }
+
   for (std::size_t di = 0; di < directions.size(); ++di) {
     const Direction& d = directions[di];
     for (std::size_t s = 0; s < slices.size(); ++s) {
@@ -420,6 +447,7 @@ void OmnistereoRenderer::Impl::set_up_strips() {
       slice_strips[s][di] = {std::max(x0, d.x0), std::min(x1, d.x1)};
     }
   }
+  return {};
 }
 
 // ---- correspondences ----------------------------------------------------------------------
@@ -437,12 +465,6 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       FlowSkip skip;
       skip.enabled = settings.skip_agreeing_flow;
       skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
-      // The window is the strip and kFlowContextPx on each side. Widening it on the side near
-      // content moves to (by the parallax at the minimum visible depth) was measured: +0.6 dB
-      // on near objects at scale 0.25, but -3 dB at scale 1 (DIS's pyramid follows the image
-      // size), so it is not done.
-      const int left = kFlowContextPx;
-      const int right = kFlowContextPx;
       // `best`: the depth from stereo matching is the starting point of the variational
       // refinement (Eq. 10 is not convex: it needs a good initialization, Sec. 4.2), which
       // keeps the flow free to leave the epipolar lines.
@@ -453,8 +475,7 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
         if (!ok) return tl::unexpected(ok.error());
         initial = &w.full_corr;
       }
-      auto strip = w.flow.compute_strip(from.gray, to.gray, d.to_from, d.x0, d.x1, left, right,
-                                        skip, d.corr, initial);
+      auto strip = w.flow.compute_strip(from.gray, to.gray, d.alignment, skip, d.corr, initial);
       if (!strip) return tl::unexpected(strip.error());
       d.stats = *strip;
       break;
@@ -592,32 +613,38 @@ inline void store(const std::array<float, CN>& colour, T* out) {
   for (int k = 0; k < CN; ++k) out[k] = cv::saturate_cast<T>(colour[k]);
 }
 
-// A triangle of the warped grid, ready for barycentric tests.
+// A triangle of the warped grid, ready for edge tests: corners a, b, c (indices into the quad's
+// four) and its area, made positive by `sign` (the grid may be mirrored where the flow folds).
 struct Triangle {
-  const Vertex* v[3];
-  int colour[3];  // which of the quad's four colours
-  float inv_area = 0;
+  int corner[3];
+  float sign = 1;
+  float area = 0;
   bool usable = false;
 };
 
-inline Triangle make_triangle(const Vertex& a, const Vertex& b, const Vertex& c, int ca, int cb,
-                              int cc) {
-  Triangle t{{&a, &b, &c}, {ca, cb, cc}};
+inline Triangle make_triangle(const Vertex* const* v, int ia, int ib, int ic) {
+  Triangle t{{ia, ib, ic}};
+  const Vertex& a = *v[ia];
+  const Vertex& b = *v[ib];
+  const Vertex& c = *v[ic];
   if (!a.ok || !b.ok || !c.ok) return t;
   const float area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
   if (std::abs(area) < 1e-12F) return t;
-  t.inv_area = 1.0F / area;
+  t.sign = area < 0 ? -1.0F : 1.0F;
+  t.area = std::abs(area);
   t.usable = true;
   return t;
 }
 
 // Rasterizes the quad of source pixels (sx, sy) .. (sx + 1, sy + 1), whose corners have landed
-// at v00 .. v11, into `cells` as two triangles: every cell centre inside gets the barycentric
-// blend of the corners' colours, weights and parallaxes. Most quads cover zero or one cell, so
-// the bounding box is tested first and the colours are read only for a quad that covers one.
-template <typename T, int CN>
+// at v00 .. v11 with colours c00 .. c11 (CN floats each), into `cells` as two triangles: every
+// cell centre inside gets the barycentric blend of the corners' colours, weights and
+// parallaxes. Most quads cover zero or one cell, so the bounding box is tested first, and a
+// triangle's barycentric coordinates are divided out only for a cell it holds.
+template <int CN>
 void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const Vertex& v11,
-                 const cv::Mat& src, int sx, int sy, const RasterLimits& lim, Cell<CN>* cells) {
+                 const float* c00, const float* c10, const float* c01, const float* c11,
+                 const RasterLimits& lim, Cell<CN>* cells) {
   if (!v00.ok || !v11.ok || (!v10.ok && !v01.ok)) return;
   float xmin = std::min(v00.x, v11.x);
   float xmax = std::max(v00.x, v11.x);
@@ -649,11 +676,10 @@ void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const 
   // Torn: the corners are at different depths (an occlusion edge), or stretched far apart.
   if (dmax - dmin > lim.tear) return;
   if (xmax - xmin > lim.max_extent || ymax - ymin > lim.max_extent) return;
-  const std::array<std::array<float, CN>, 4> colour{
-      pixel_colour<T, CN>(src, sx, sy), pixel_colour<T, CN>(src, sx + 1, sy),
-      pixel_colour<T, CN>(src, sx, sy + 1), pixel_colour<T, CN>(src, sx + 1, sy + 1)};
-  const std::array<Triangle, 2> triangles{make_triangle(v00, v10, v11, 0, 1, 3),
-                                          make_triangle(v00, v11, v01, 0, 3, 2)};
+  const Vertex* const corner[4] = {&v00, &v10, &v01, &v11};
+  const float* const colour[4] = {c00, c10, c01, c11};
+  const std::array<Triangle, 2> triangles{make_triangle(corner, 0, 1, 3),
+                                          make_triangle(corner, 0, 3, 2)};
   constexpr float kEdge = -1e-5F;  // inclusive edges: shared edges count twice, then normalize
   for (int y = y0; y <= y1; ++y) {
     const auto py = static_cast<float>(y);
@@ -661,19 +687,25 @@ void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const 
       const auto px = static_cast<float>(x);
       for (const Triangle& t : triangles) {
         if (!t.usable) continue;
-        const Vertex& a = *t.v[0];
-        const Vertex& b = *t.v[1];
-        const Vertex& c = *t.v[2];
-        const float l1 = ((px - a.x) * (c.y - a.y) - (py - a.y) * (c.x - a.x)) * t.inv_area;
-        const float l2 = ((b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)) * t.inv_area;
-        const float l0 = 1 - l1 - l2;
-        if (l0 < kEdge || l1 < kEdge || l2 < kEdge) continue;
+        const Vertex& a = *corner[t.corner[0]];
+        const Vertex& b = *corner[t.corner[1]];
+        const Vertex& c = *corner[t.corner[2]];
+        // The barycentric coordinates times the area: compared with the edge margin first.
+        const float e1 = ((px - a.x) * (c.y - a.y) - (py - a.y) * (c.x - a.x)) * t.sign;
+        const float e2 = ((b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)) * t.sign;
+        const float e0 = t.area - e1 - e2;
+        const float edge = kEdge * t.area;
+        if (e0 < edge || e1 < edge || e2 < edge) continue;
+        const float inv_area = 1 / t.area;
+        const float l0 = e0 * inv_area;
+        const float l1 = e1 * inv_area;
+        const float l2 = e2 * inv_area;
         const float weight = l0 * a.w + l1 * b.w + l2 * c.w;
         if (weight >= lim.min_weight) {
           std::array<float, CN> blend;
-          const auto& ca = colour[t.colour[0]];
-          const auto& cb = colour[t.colour[1]];
-          const auto& cc = colour[t.colour[2]];
+          const float* ca = colour[t.corner[0]];
+          const float* cb = colour[t.corner[1]];
+          const float* cc = colour[t.corner[2]];
           for (int k = 0; k < CN; ++k) blend[k] = l0 * ca[k] + l1 * cb[k] + l2 * cc[k];
           deposit<CN>(cells[static_cast<std::size_t>(y) * lim.width + x], blend, weight,
                       l0 * a.d + l1 * b.d + l2 * c.d, lim.depth_tolerance);
@@ -707,11 +739,14 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const int sw = x1 - x0;
   const int skip = x0 - d.x0;
   const auto cy = static_cast<float>(ideal.cy);
-  auto make_row = [&](int y, std::vector<Vertex>& out) {
+  auto make_row = [&](int y, std::vector<Vertex>& out, std::vector<float>& colours) {
     const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
     const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
+    const T* pixel = src.ptr<T>(y) + static_cast<std::ptrdiff_t>(x0) * CN;
+    float* colour = colours.data();
     const float dy = static_cast<float>(y) - cy;
     for (int x = 0; x < sw; ++x) {
+      for (int k = 0; k < CN; ++k) colour[x * CN + k] = static_cast<float>(pixel[x * CN + k]);
       const float om = omega_of_column[x0 + x];
       const float s = dy * cos_of_column[x0 + x];
       const PhiEnds e =
@@ -722,11 +757,13 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
       if (v.ok) place(e, v);
     }
   };
-  make_row(0, w.rows[0]);
+  make_row(0, w.rows[0], w.colours[0]);
   for (int y = 0; y + 1 < ideal.height; ++y) {
     std::vector<Vertex>& top = w.rows[y % 2];
     std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
-    make_row(y + 1, bottom);
+    const float* top_colour = w.colours[y % 2].data();
+    const float* bottom_colour = w.colours[(y + 1) % 2].data();
+    make_row(y + 1, bottom, w.colours[(y + 1) % 2]);
     for (int x = 0; x + 1 < sw; ++x) {
       const Vertex& v00 = top[x];
       const Vertex& v10 = top[x + 1];
@@ -738,7 +775,8 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
            (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
         continue;
       }
-      raster_quad<T, CN>(v00, v10, v01, v11, src, x0 + x, y, lim, cells);
+      raster_quad<CN>(v00, v10, v01, v11, top_colour + x * CN, top_colour + (x + 1) * CN,
+                      bottom_colour + x * CN, bottom_colour + (x + 1) * CN, lim, cells);
     }
   }
 }
@@ -773,22 +811,30 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
     });
   }
 
+  // Row by row (the cells' and the image's order); the infinity fallback is per column.
+  InfinityColumn* at = w.infinity.data();
   for (int x = 0; x < width; ++x) {
-    int column = (pc.begin + x) % size.width;
-    if (column < 0) column += size.width;
-    const double t = (pc.begin + x - pc.c_at_t0) / pc.columns_per_t;
-    for (int y = 0; y < rows; ++y) {
-      const Cell<CN>& cell = cells[static_cast<std::size_t>(y) * width + x];
-      T* out = image.ptr<T>(y) + static_cast<std::ptrdiff_t>(column) * CN;
+    at[x] = infinity_column(pair, slices[slice].omega_rad,
+                            (pc.begin + x - pc.c_at_t0) / pc.columns_per_t);
+  }
+  int first = pc.begin % size.width;
+  if (first < 0) first += size.width;
+  for (int y = 0; y < rows; ++y) {
+    const Cell<CN>* row_cells = cells + static_cast<std::size_t>(y) * width;
+    T* out_row = image.ptr<T>(y);
+    auto* support_row = support.ptr<std::uint8_t>(y);
+    int column = first;
+    for (int x = 0; x < width; ++x, column = column + 1 == size.width ? 0 : column + 1) {
+      const Cell<CN>& cell = row_cells[x];
       std::array<float, CN> colour{};
       if (cell.weight > 0) {
         for (int k = 0; k < CN; ++k) colour[k] = cell.sum[k] / cell.weight;
-        support.at<std::uint8_t>(y, column) = kSupported;
+        support_row[column] = kSupported;
       } else {
-        const int seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, false, colour);
-        support.at<std::uint8_t>(y, column) = seen == 2 ? kUnsupported : kOutOfView;
+        const int seen = sample_infinity<T, CN>(pair, at[x], y, false, colour);
+        support_row[column] = seen == 2 ? kUnsupported : kOutOfView;
       }
-      store<T, CN>(colour, out);
+      store<T, CN>(colour, out_row + static_cast<std::ptrdiff_t>(column) * CN);
     }
   }
 }
@@ -831,6 +877,7 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;
   if (wrapped < 0) wrapped += size.width;
+  const InfinityColumn at = infinity_column(pair, omega_u, t);
   for (int k = 0; k < size.height; ++k) {
     const Cell<CN>& cell = cells[static_cast<std::size_t>(k) * vw + view_u];
     std::array<float, CN> colour{};
@@ -844,34 +891,48 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
       for (int c = 0; c < CN; ++c) colour[c] /= total;
       support.at<std::uint8_t>(k, wrapped) = kSupported;
     } else {
-      const int seen = sample_infinity<T, CN>(pair, omega_u, t, k, false, colour);
+      const int seen = sample_infinity<T, CN>(pair, at, k, false, colour);
       support.at<std::uint8_t>(k, wrapped) = seen == 2 ? kUnsupported : kOutOfView;
     }
     store<T, CN>(colour, out);
   }
 }
 
-// Where a point at infinity seen at slice column angle omega_u and time t is in cameras i and
-// j, sampled bilinearly: blended by (1 - t, t), or from the nearer camera alone (the other one
-// when the nearer does not see it). Returns how many of the two see it (0, 1 or 2).
+InfinityColumn OmnistereoRenderer::Impl::infinity_column(const Pair& pair, double omega_u,
+                                                         double t) const {
+  InfinityColumn c;
+  c.t = t;
+  for (int side = 0; side < 2; ++side) {
+    const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
+    if (std::abs(omega) >= kHalfPiLimit) continue;
+    const double x = column_of_angle(ideal, omega);
+    // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
+    if (x < -0.5 || x > ideal.width - 0.5) continue;
+    c.in_view[side] = true;
+    c.x[side] = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
+    c.inv_cos[side] = 1 / std::cos(omega);
+  }
+  return c;
+}
+
+// The point at infinity of `column` at `row`, sampled bilinearly in cameras i and j: blended by
+// (1 - t, t), or from the nearer camera alone (the other one when the nearer does not see it).
+// Returns how many of the two see it (0, 1 or 2).
 template <typename T, int CN>
-int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, double t,
+int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityColumn& column,
                                               double row, bool nearest,
                                               std::array<float, CN>& colour) const {
   std::array<std::array<float, CN>, 2> sample{};
   std::array<bool, 2> seen{false, false};
   for (int side = 0; side < 2; ++side) {
+    if (!column.in_view[side]) continue;
     const CameraState& cam = cameras[side == 0 ? pair.i : pair.j];
-    const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
-    if (std::abs(omega) >= kHalfPiLimit) continue;
-    double x = column_of_angle(ideal, omega);
-    double y = ideal.cy + (row - ideal.cy) / std::cos(omega);
-    // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
-    if (x < -0.5 || y < -0.5 || x > ideal.width - 0.5 || y > ideal.height - 0.5) continue;
-    x = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
+    double y = ideal.cy + (row - ideal.cy) * column.inv_cos[side];
+    if (y < -0.5 || y > ideal.height - 0.5) continue;
     y = std::clamp(y, 0.0, ideal.height - 1.0 - 1e-9);
-    const int ix = static_cast<int>(std::floor(x));
-    const int iy = static_cast<int>(std::floor(y));
+    const double x = column.x[side];
+    const int ix = static_cast<int>(x);  // both are >= 0
+    const int iy = static_cast<int>(y);
     if (cam.mask.at<std::uint8_t>(iy, ix) == 0) continue;
     const auto fx = static_cast<float>(x - ix);
     const auto fy = static_cast<float>(y - iy);
@@ -888,6 +949,7 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, double omega_u, 
   colour.fill(0);
   const int count = static_cast<int>(seen[0]) + static_cast<int>(seen[1]);
   if (count == 0) return 0;
+  const double t = column.t;
   std::array<double, 2> weight{1 - t, t};
   if (nearest) weight = t < 0.5 ? std::array<double, 2>{1, 0} : std::array<double, 2>{0, 1};
   if (count == 1) weight = {seen[0] ? 1.0 : 0.0, seen[1] ? 1.0 : 0.0};
@@ -906,10 +968,11 @@ void OmnistereoRenderer::Impl::nearest_pair(std::size_t slice, const Pair& pair,
   for (int c = pc.begin; c < pc.end; ++c) {
     int column = c % size.width;
     if (column < 0) column += size.width;
-    const double t = (c - pc.c_at_t0) / pc.columns_per_t;
+    const InfinityColumn at =
+        infinity_column(pair, slices[slice].omega_rad, (c - pc.c_at_t0) / pc.columns_per_t);
     for (int y = 0; y < size.height; ++y) {
       std::array<float, CN> colour{};
-      const int seen = sample_infinity<T, CN>(pair, slices[slice].omega_rad, t, y, true, colour);
+      const int seen = sample_infinity<T, CN>(pair, at, y, true, colour);
       support.at<std::uint8_t>(y, column) = seen == 2 ? kSupported : kOutOfView;
       store<T, CN>(colour, image.ptr<T>(y) + static_cast<std::ptrdiff_t>(column) * CN);
     }

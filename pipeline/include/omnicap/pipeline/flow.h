@@ -8,6 +8,7 @@
 // Threading: ring_homography is pure. A NeighbourFlow keeps its OpenCV solvers and buffers: one
 // thread uses it at a time; run one per worker for pairs in parallel.
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <string_view>
@@ -58,6 +59,27 @@ struct FlowStripStats {
   std::size_t skipped_px = 0;  ///< where the homography was taken because the images agreed
 };
 
+/// The pre-alignment of a strip of `from` (the columns [x0, x1) a slice needs): `to` seen from
+/// `from` as if everything were at infinity, over the flow's window, which is the strip widened
+/// by context_left and context_right columns where the image has them (a match can only be
+/// found inside the window, so it must reach as far as near content moves). Made once per
+/// direction and image size: remap tables are 5 times faster per frame than warpPerspective.
+struct StripAlignment {
+  cv::Size image;
+  int x0 = 0, x1 = 0;                    ///< the strip
+  int window_x0 = 0, window_x1 = 0;      ///< the flow's window
+  std::array<float, 9> to_from;          ///< H, row-major: `to`'s pixels to `from`'s
+  std::array<float, 9> to_from_inverse;  ///< H^-1
+  cv::Mat map_xy, map_frac;              ///< cv::remap tables (CV_16SC2, CV_16UC1)
+};
+
+/// The alignment of strip [x0, x1) for images of size `image`; `to_from` is
+/// ring_homography(ideal, alpha_from, alpha_to). Fails for a strip outside the image.
+[[nodiscard]] Result<StripAlignment> make_strip_alignment(cv::Size image,
+                                                          const Eigen::Matrix3d& to_from, int x0,
+                                                          int x1, int context_left,
+                                                          int context_right);
+
 class NeighbourFlow {
  public:
   explicit NeighbourFlow(FlowPreset preset);
@@ -70,19 +92,16 @@ class NeighbourFlow {
   [[nodiscard]] Result<void> compute(const cv::Mat& from, const cv::Mat& to,
                                      const Eigen::Matrix3d& to_from, cv::Mat& out);
 
-  /// The same for the columns [x0, x1) of `from` only (the strip a slice needs): `out` becomes
+  /// The same for the strip `alignment` was made for (make_strip_alignment): `out` becomes
   /// from.rows x (x1 - x0), pixel (x, y) of it holding the match of from's pixel (x0 + x, y).
-  /// The flow is computed over context_left and context_right more columns on each side (where
-  /// the image has them), which are not reported: a match can only be found inside that window,
-  /// so it must reach as far as near content moves. `from_gray` and `to_gray` are 8-bit grey.
-  /// With skip.enabled, bands where the pre-aligned images agree take the homography without
+  /// `from_gray` and `to_gray` are 8-bit grey, of the size the alignment was made for. With
+  /// skip.enabled, bands where the pre-aligned images agree take the homography without
   /// computing flow. With `initial` (a correspondence of the same form as `out`, for the whole
   /// of `from`), DIS is not run: the initial matches are the starting point of the variational
   /// refinement (the `best` preset; other presets return them as they are).
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
-                                                     const Eigen::Matrix3d& to_from, int x0, int x1,
-                                                     int context_left, int context_right,
+                                                     const StripAlignment& alignment,
                                                      const FlowSkip& skip, cv::Mat& out,
                                                      const cv::Mat* initial = nullptr);
 
@@ -90,7 +109,7 @@ class NeighbourFlow {
 
  private:
   void refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
-                      const Eigen::Matrix3d& to_from, int fx0);
+                      const StripAlignment& alignment);
   void flow_by_bands(const cv::Mat& from_strip, int inner, int width, const FlowSkip& skip,
                      FlowStripStats& stats);
 
