@@ -158,7 +158,8 @@ struct Worker {
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
   std::vector<Vertex> rows[2];
   std::vector<float> colours[2];  // the source colour of each vertex of rows[k], CN floats each
-  std::vector<InfinityColumn> infinity;  // per slice column of the pair being filled
+  std::vector<InfinityColumn> infinity;           // per slice column of the pair being filled
+  cv::Mat labels, stats, centroids, unsupported;  // coverage regions
 };
 
 }  // namespace
@@ -208,7 +209,6 @@ struct OmnistereoRenderer::Impl {
   std::vector<float> cos_of_column;
   std::vector<Worker> workers;
   detail::TaskPool pool;
-  cv::Mat labels, stats, centroids, unsupported;  // coverage regions
   int max_pair_columns = 0;
 
   Impl(const config::Rig& r, const RenderSettings& s, unsigned threads)
@@ -244,7 +244,7 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   int sample_infinity(const Pair& pair, const InfinityColumn& column, double row, bool nearest,
                       std::array<float, CN>& colour) const;
-  void report_coverage(const cv::Mat& support, SliceCoverage& coverage);
+  void report_coverage(const cv::Mat& support, Worker& w, SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
 };
@@ -979,7 +979,9 @@ void OmnistereoRenderer::Impl::nearest_pair(std::size_t slice, const Pair& pair,
   }
 }
 
-void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, SliceCoverage& coverage) {
+void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, Worker& w,
+                                               SliceCoverage& coverage) {
+  cv::Mat& unsupported = w.unsupported;
   const int total = support.rows * support.cols;
   cv::compare(support, kOutOfView, unsupported, cv::CMP_EQ);
   coverage.out_of_view_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
@@ -987,7 +989,9 @@ void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, SliceCove
   coverage.unsupported_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
   coverage.unsupported_regions.clear();
   if (coverage.unsupported_fraction == 0) return;
-  const int count = cv::connectedComponentsWithStats(unsupported, labels, stats, centroids, 8);
+  const int count =
+      cv::connectedComponentsWithStats(unsupported, w.labels, w.stats, w.centroids, 8);
+  const cv::Mat& stats = w.stats;
   for (int i = 1; i < count; ++i) {
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);
     if (area < kMinReportedRegionPx) continue;
@@ -1019,11 +1023,11 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
     out.support[s].create(size.height, size.width, CV_8U);
   }
   const double done_before = uses_correspondences(settings.method) ? 0.5 : 0.1;
-  for (std::size_t s = 0; s < slices.size(); ++s) {
-    cv::Mat& image = out.slices[s];
-    cv::Mat& support = out.support[s];
-    const double share = (1 - done_before) / static_cast<double>(slices.size());
-    if (settings.method == RenderMethod::reference) {
+  if (settings.method == RenderMethod::reference) {
+    for (std::size_t s = 0; s < slices.size(); ++s) {
+      cv::Mat& image = out.slices[s];
+      cv::Mat& support = out.support[s];
+      const double share = (1 - done_before) / static_cast<double>(slices.size());
       // Every column of every pair, in blocks so that progress can be reported.
       constexpr int kBlock = 64;
       int done = 0;
@@ -1041,18 +1045,24 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
           }
         }
       }
-    } else {
-      pool.run(static_cast<int>(pairs.size()), [&](int p, unsigned worker) {
-        if (settings.method == RenderMethod::nearest_camera) {
-          nearest_pair<T, CN>(s, pairs[p], image, support);
-        } else {
-          slice_pair<T, CN>(s, pairs[p], workers[worker], image, support);
-        }
-      });
-      if (progress) progress("slice", done_before + share * static_cast<double>(s + 1));
     }
-    report_coverage(support, out.coverage[s]);
+  } else {
+    // Every pair of every slice in one run: pairs fill disjoint columns, slices other images.
+    const auto pair_count = static_cast<int>(pairs.size());
+    pool.run(static_cast<int>(slices.size()) * pair_count, [&](int task, unsigned worker) {
+      const auto s = static_cast<std::size_t>(task / pair_count);
+      const Pair& pair = pairs[static_cast<std::size_t>(task % pair_count)];
+      if (settings.method == RenderMethod::nearest_camera) {
+        nearest_pair<T, CN>(s, pair, out.slices[s], out.support[s]);
+      } else {
+        slice_pair<T, CN>(s, pair, workers[worker], out.slices[s], out.support[s]);
+      }
+    });
+    if (progress) progress("slice", 0.95);
   }
+  pool.run(static_cast<int>(slices.size()), [&](int s, unsigned worker) {
+    report_coverage(out.support[s], workers[worker], out.coverage[s]);
+  });
 }
 
 Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, RenderResult& out,
@@ -1115,15 +1125,24 @@ Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, R
   const auto flow_start = Clock::now();
   out.flow_usage = {};
   if (uses_correspondences(settings.method)) {
-    pool.run(static_cast<int>(directions.size()), [&](int i, unsigned worker) {
-      auto ok = correspond(directions[i], workers[worker]);
-      if (!ok && !failed.exchange(true)) first_error[0] = ok.error();
+    // A pair's two directions one after the other, then their check while both are in cache.
+    const bool check = settings.method != RenderMethod::homography_only;
+    pool.run(static_cast<int>(pairs.size()), [&](int p, unsigned worker) {
+      Direction& forward = directions[pairs[p].forward];
+      Direction& backward = directions[pairs[p].backward];
+      for (Direction* d : {&forward, &backward}) {
+        auto ok = correspond(*d, workers[worker]);
+        if (!ok) {
+          if (!failed.exchange(true)) first_error[0] = ok.error();
+          return;
+        }
+      }
+      if (check) {
+        check_consistency(forward);
+        check_consistency(backward);
+      }
     });
     if (failed) return tl::unexpected(first_error[0]);
-    if (settings.method != RenderMethod::homography_only) {
-      pool.run(static_cast<int>(directions.size()),
-               [&](int i, unsigned) { check_consistency(directions[i]); });
-    }
     std::size_t strip = 0;
     std::size_t flowed = 0;
     std::size_t skipped = 0;
