@@ -21,13 +21,6 @@ Eigen::Matrix3d k_matrix(const Intrinsics& k) {
   return m;
 }
 
-// A homography (row-major floats) applied to (x, y). Float is enough: coordinates of a few
-// thousand pixels keep 1e-4 px.
-inline cv::Vec2f apply(const std::array<float, 9>& h, float x, float y) {
-  const float w = 1 / (h[6] * x + h[7] * y + h[8]);
-  return {(h[0] * x + h[1] * y + h[2]) * w, (h[3] * x + h[4] * y + h[5]) * w};
-}
-
 std::array<float, 9> to_floats(const Eigen::Matrix3d& m) {
   std::array<float, 9> out;
   for (int r = 0; r < 3; ++r) {
@@ -109,7 +102,7 @@ void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& ini
     const auto* q = initial.ptr<cv::Vec2f>(y) + fx0;
     auto* f = flow_.ptr<cv::Vec2f>(y);
     for (int x = 0; x < from_strip.cols; ++x) {
-      const cv::Vec2f m = apply(h, q[x][0], q[x][1]);
+      const cv::Vec2f m = apply_homography(h, q[x][0], q[x][1]);
       f[x] = cv::Vec2f(m[0] - static_cast<float>(fx0 + x), m[1] - static_cast<float>(y));
     }
   }
@@ -255,7 +248,8 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     const auto* f = flow_.ptr<cv::Vec2f>(y) + inner;
     auto* o = out.ptr<cv::Vec2f>(y);
     for (int x = 0; x < x1 - x0; ++x) {
-      o[x] = apply(h, static_cast<float>(x0 + x) + f[x][0], static_cast<float>(y) + f[x][1]);
+      o[x] = apply_homography(h, static_cast<float>(x0 + x) + f[x][0],
+                              static_cast<float>(y) + f[x][1]);
     }
   }
   return stats;

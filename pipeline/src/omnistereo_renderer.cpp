@@ -481,13 +481,12 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       break;
     }
     case RenderMethod::homography_only: {
-      const Eigen::Matrix3d h = d.to_from.inverse();
+      const std::array<float, 9>& h = d.alignment.to_from_inverse;
       d.corr.create(rows, width, CV_32FC2);
       for (int y = 0; y < rows; ++y) {
         auto* o = d.corr.ptr<cv::Vec2f>(y);
         for (int x = 0; x < width; ++x) {
-          const Eigen::Vector3d q = h * Eigen::Vector3d(d.x0 + x, y, 1);
-          o[x] = cv::Vec2f(static_cast<float>(q.x() / q.z()), static_cast<float>(q.y() / q.z()));
+          o[x] = apply_homography(h, static_cast<float>(d.x0 + x), static_cast<float>(y));
         }
       }
       break;

@@ -91,5 +91,49 @@ TEST(NeighbourFlow, RefusesImagesOfDifferentSizesAndNamesThePresets) {
             "quality: unknown quality 'fast'; expected one of preview, balanced, best");
 }
 
+// The strip's pre-alignment is made once per direction: it refuses a strip outside the image,
+// maps the window through H^-1 (here a shift by 3 columns), and the flow refuses images of
+// another size than the one it was made for.
+TEST(NeighbourFlow, AStripAlignmentIsCheckedAndMapsTheWindowThroughTheInverseHomography) {
+  Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+  shift(0, 2) = 3;  // to's pixel x lands on from's x + 3
+  const auto outside = make_strip_alignment(cv::Size(40, 20), shift, 30, 41, 4, 4);
+  ASSERT_FALSE(outside);
+  EXPECT_EQ(outside.error().reason, "strip [30, 41) is not inside the image's 40 columns");
+
+  const auto a = make_strip_alignment(cv::Size(40, 20), shift, 10, 20, 4, 30);
+  ASSERT_TRUE(a) << a.error().message();
+  EXPECT_EQ(a->window_x0, 6);
+  EXPECT_EQ(a->window_x1, 40);  // the context stops at the image's edge
+  const cv::Vec2f back = apply_homography(a->to_from_inverse, 15, 7);
+  EXPECT_NEAR(back[0], 12, 1e-5);
+  EXPECT_NEAR(back[1], 7, 1e-5);
+  const cv::Vec2f there = apply_homography(a->to_from, back[0], back[1]);
+  EXPECT_NEAR(there[0], 15, 1e-5);
+
+  // A ramp shifted by the homography: pre-aligned, the window agrees with `from` exactly, so
+  // the flow is zero and the match is H^-1 p.
+  cv::Mat to(20, 40, CV_8U);
+  cv::Mat from(20, 40, CV_8U);
+  for (int y = 0; y < 20; ++y) {
+    for (int x = 0; x < 40; ++x) {
+      to.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(5 * x + 2 * y);
+      from.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(5 * (x - 3) + 2 * y);
+    }
+  }
+  NeighbourFlow flow(FlowPreset::preview);
+  cv::Mat out;
+  const auto stats = flow.compute_strip(from, to, *a, FlowSkip{}, out);
+  ASSERT_TRUE(stats) << stats.error().message();
+  ASSERT_EQ(out.size(), cv::Size(10, 20));
+  EXPECT_NEAR(out.at<cv::Vec2f>(9, 5)[0], 12, 0.5);
+  EXPECT_NEAR(out.at<cv::Vec2f>(9, 5)[1], 9, 0.5);
+
+  const auto wrong = flow.compute_strip(from.colRange(0, 39).clone(), to, *a, FlowSkip{}, out);
+  ASSERT_FALSE(wrong);
+  EXPECT_NE(wrong.error().reason.find("of 40x20, got 39x20 and 40x20"), std::string::npos)
+      << wrong.error().reason;
+}
+
 }  // namespace
 }  // namespace omnicap::pipeline

@@ -73,6 +73,13 @@ struct StripAlignment {
   cv::Mat map_xy, map_frac;              ///< cv::remap tables (CV_16SC2, CV_16UC1)
 };
 
+/// A homography (row-major, as in StripAlignment) applied to pixel (x, y). Float is enough:
+/// coordinates of a few thousand pixels keep 1e-4 px.
+inline cv::Vec2f apply_homography(const std::array<float, 9>& h, float x, float y) {
+  const float w = 1 / (h[6] * x + h[7] * y + h[8]);
+  return {(h[0] * x + h[1] * y + h[2]) * w, (h[3] * x + h[4] * y + h[5]) * w};
+}
+
 /// The alignment of strip [x0, x1) for images of size `image`; `to_from` is
 /// ring_homography(ideal, alpha_from, alpha_to). Fails for a strip outside the image.
 [[nodiscard]] Result<StripAlignment> make_strip_alignment(cv::Size image,
