@@ -85,8 +85,18 @@ Result<ScalingFactor> finish_scaling(const Camera1D& column, const PlanarPinhole
 }
 
 // The vertex nearest fractional index q in [0, last]; q = k + 0.5 goes to k + 1.
-int nearest_index(double q, int last) {
-  return std::clamp(static_cast<int>(std::floor(q + 0.5)), 0, last);
+// The camera nearest fractional path index q; on a closed path of last + 1 cameras q runs to
+// last + 1, which is camera 0 again.
+int nearest_index(double q, int last, bool closed) {
+  const int k = static_cast<int>(std::floor(q + 0.5));
+  if (closed) return ((k % (last + 1)) + last + 1) % (last + 1);
+  return std::clamp(k, 0, last);
+}
+
+// How far camera j is from fractional path index q, in cameras (around the loop if closed).
+double index_distance(int j, double q, int cameras, bool closed) {
+  const double d = std::abs(j - q);
+  return closed ? std::min(d, cameras - d) : d;
 }
 
 }  // namespace
@@ -312,6 +322,7 @@ Result<VirtualColumn> plan_virtual_column(const PlanarPinhole& view, double x,
   // Step 2.
   std::vector<PlanePoint> vertices(path.size());
   for (std::size_t j = 0; j < path.size(); ++j) vertices[j] = path[j].pose.centre();
+  if (options.closed_path) vertices.push_back(vertices.front());
   auto path_hits = intersect_view_plane(ray, vertices);
   if (!path_hits) return fail("camera path", path_hits.error().message());
   if (path_hits->empty())
@@ -320,7 +331,7 @@ Result<VirtualColumn> plan_virtual_column(const PlanarPinhole& view, double x,
   const int last = static_cast<int>(path.size()) - 1;
   std::optional<PolylineHit> chosen;
   for (const PolylineHit& hit : *path_hits) {
-    const int nearest = nearest_index(hit.polyline_index(), last);
+    const int nearest = nearest_index(hit.polyline_index(), last, options.closed_path);
     const PlanarPinhole& c = path[static_cast<std::size_t>(nearest)];
     if (!((c.pose.centre() - ray.centre()).dot(direction) < focal->lambda)) continue;
     const auto seen = column_of_point(c, out.focal_point);
@@ -334,13 +345,16 @@ Result<VirtualColumn> plan_virtual_column(const PlanarPinhole& view, double x,
                             x));
   out.path_hit = *chosen;
   const double q = chosen->polyline_index();
-  out.nearest_camera = nearest_index(q, last);
+  out.nearest_camera = nearest_index(q, last, options.closed_path);
 
   // Step 8: the `aperture` cameras nearest q by index, then Steps 4, 5 and 7 for each.
   std::vector<int> nearby(path.size());
   for (int j = 0; j <= last; ++j) nearby[static_cast<std::size_t>(j)] = j;
-  std::stable_sort(nearby.begin(), nearby.end(), [q](int a, int b) {
-    const double da = std::abs(a - q), db = std::abs(b - q);
+  const auto cameras = static_cast<int>(path.size());
+  const bool closed = options.closed_path;
+  std::stable_sort(nearby.begin(), nearby.end(), [&](int a, int b) {
+    const double da = index_distance(a, q, cameras, closed);
+    const double db = index_distance(b, q, cameras, closed);
     return da < db || (da == db && a > b);  // ties as nearest_index: q = k + 0.5 goes to k + 1
   });
   nearby.resize(std::min(nearby.size(), static_cast<std::size_t>(options.aperture)));
@@ -355,12 +369,13 @@ Result<VirtualColumn> plan_virtual_column(const PlanarPinhole& view, double x,
     source.tau = seen->tau;
     source.column = seen->column;
     if (options.scaling) {
-      const auto s = scaling_factor(out.camera, c, *out.proxy_point);
+      const auto s = options.polar_scaling ? scaling_factor_polar(out.camera, c, *out.proxy_point)
+                                           : scaling_factor(out.camera, c, *out.proxy_point);
       if (!s) continue;
       source.scale = s->s;
     }
     out.sources.push_back(source);
-    offsets.push_back(std::abs(j - q));
+    offsets.push_back(index_distance(j, q, cameras, closed));
   }
   if (out.sources.empty())
     return fail("camera path",

@@ -1116,6 +1116,56 @@ bool finite(const ScalingFactor& s) {
          std::isfinite(s.z_ik) && std::isfinite(s.z_k) && std::isfinite(s.f_i) && s.s > 0;
 }
 
+// A ring of cameras is a closed path: a ray that leaves the ring between the last camera and
+// the first crosses the segment that joins them, and its aperture takes cameras from both sides
+// of the join. As an open polyline the same ring has no such segment, and the ray's only other
+// crossing (behind the view) has cameras looking away.
+TEST(VirtualCameraPlan, AClosedRingIsCrossedBetweenItsLastAndFirstCameras) {
+  constexpr int kCameras = 8;
+  constexpr double kRadius = 0.2;
+  std::vector<PlanarPinhole> ring;
+  for (int k = 0; k < kCameras; ++k) {
+    const double alpha = 2 * kPi * k / kCameras;  // geometry.md: centre r (cos a, 0, -sin a)
+    ring.push_back({{kRadius * std::cos(alpha), -kRadius * std::sin(alpha), alpha + kPi / 2}, 300});
+  }
+  // From the centre, towards azimuth -22.5 degrees: between camera 7 and camera 0.
+  const PlanarPinhole view{{0, 0, deg_to_rad(-22.5) + kPi / 2}, 300};
+  const auto plane = facing_plane(view.pose, 5, 50);
+  ASSERT_TRUE(plane);
+  ColumnPlanOptions options;
+  options.closed_path = true;
+  const auto plan = plan_virtual_column(view, 0, ring, *plane, *plane, options);
+  ASSERT_TRUE(plan) << plan.error().message();
+  EXPECT_EQ(plan->nearest_camera, 0);
+  EXPECT_NEAR(plan->path_hit.polyline_index(), 7.5, 1e-9);
+  ASSERT_EQ(plan->sources.size(), 3U);
+  std::vector<int> cameras;
+  for (const ColumnSource& source : plan->sources) cameras.push_back(source.camera);
+  EXPECT_NE(std::find(cameras.begin(), cameras.end(), 7), cameras.end());
+  EXPECT_NE(std::find(cameras.begin(), cameras.end(), 0), cameras.end());
+  double weight_7 = 0;
+  double weight_0 = 0;
+  for (const ColumnSource& source : plan->sources) {
+    if (source.camera == 7) weight_7 = source.weight;
+    if (source.camera == 0) weight_0 = source.weight;
+  }
+  EXPECT_NEAR(weight_7, weight_0, 1e-12);  // both half a camera from the crossing
+
+  // The polar form gives the same scales.
+  options.polar_scaling = true;
+  const auto polar = plan_virtual_column(view, 0, ring, *plane, *plane, options);
+  ASSERT_TRUE(polar) << polar.error().message();
+  ASSERT_EQ(polar->sources.size(), plan->sources.size());
+  for (std::size_t i = 0; i < plan->sources.size(); ++i) {
+    EXPECT_NEAR(polar->sources[i].scale, plan->sources[i].scale, 1e-9);
+  }
+
+  options = {};
+  const auto open = plan_virtual_column(view, 0, ring, *plane, *plane, options);
+  ASSERT_FALSE(open);
+  EXPECT_EQ(open.error().where, "camera path");
+}
+
 TEST(VirtualCameraRobustness, NoInfOrNaNForAnyInput) {
   test::Random rnd(112);
   const double inf = std::numeric_limits<double>::infinity();

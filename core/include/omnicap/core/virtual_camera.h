@@ -235,6 +235,12 @@ struct ColumnPlanOptions {
   double source_half_width = 0;
   /// Step 7; false (`--no-scaling`) skips the proxy and leaves every scale at 1.
   bool scaling = true;
+  /// The path is a closed loop (a ring of cameras): the last camera is joined to the first, and
+  /// camera indices are neighbours modulo the path's size (the aperture reaches across the join).
+  bool closed_path = false;
+  /// Step 7 with the polar form of Appendix A (scaling_factor_polar), meant for circular paths;
+  /// it gives the same factor as Eq. 14 and 17.
+  bool polar_scaling = false;
 };
 
 /// One database camera's contribution to a virtual column.
