@@ -89,7 +89,7 @@ TEST(VirtualView, ReadsPoseSizeAndSurfacesAndTheProxyDefaultsToTheFocalSurface) 
 TEST(VirtualView, RefusesMistakesNamingTheFieldAndItsPlace) {
   const std::string pose = "tx: 0\ntz: 0\nphi_deg: 0\nf_px: 100\nwidth: 64\nheight: 48\n";
   const std::pair<std::string, std::string> cases[] = {
-      {pose, "v.yaml:1:1: missing required field 'focal_surface'"},
+      {pose, "v.yaml:1:1: focal_surface: missing required field 'focal_surface'"},
       {pose + "focal_surface: {depth_m: 0}\n",
        "v.yaml:7:26: focal_surface.depth_m: must be a "
        "finite distance > 0"},
