@@ -9,6 +9,8 @@
 
 #include <fmt/core.h>
 
+#include "omnicap/core/ring_camera.h"
+
 namespace omnicap {
 
 namespace {
@@ -100,6 +102,19 @@ double index_distance(int j, double q, int cameras, bool closed) {
 }
 
 }  // namespace
+
+CamFromWorld cam_from_world(const PlanarPose& pose) {
+  const double c = std::cos(pose.phi);
+  const double s = std::sin(pose.phi);
+  CamFromWorld out;
+  out.rotation << c, 0, -s, 0, 1, 0, s, 0, c;
+  out.translation = -out.rotation * Eigen::Vector3d(pose.tx, 0, pose.tz);
+  return out;
+}
+
+PlanarPose ring_pose(double alpha_rad, double radius) {
+  return {radius * std::cos(alpha_rad), -radius * std::sin(alpha_rad), alpha_rad + kPi / 2};
+}
 
 PlanarCameraPoint to_camera(const PlanarPose& pose, const PlanePoint& p) {
   const double c = std::cos(pose.phi);

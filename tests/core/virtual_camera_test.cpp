@@ -1116,6 +1116,28 @@ bool finite(const ScalingFactor& s) {
          std::isfinite(s.z_ik) && std::isfinite(s.z_k) && std::isfinite(s.f_i) && s.s > 0;
 }
 
+// The planar pose is geometry.md's camera: its transform sends the viewing direction to +z and
+// image x to +x, and a ring camera's planar pose is exactly the ideal pose of its ring angle.
+TEST(VirtualCameraPose, AsACameraTransformAndOnTheRing) {
+  const PlanarPose pose{0.3, -1.2, deg_to_rad(35)};
+  const CamFromWorld t = cam_from_world(pose);
+  EXPECT_LT((t.centre() - Eigen::Vector3d(0.3, 0, -1.2)).norm(), 1e-15);
+  const Eigen::Vector3d ahead =
+      t.apply(Eigen::Vector3d(0.3 + std::sin(pose.phi), 0.5, -1.2 + std::cos(pose.phi)));
+  EXPECT_LT((ahead - Eigen::Vector3d(0, 0.5, 1)).norm(), 1e-12);
+  const PlanePoint p(2, 3);
+  const PlanarCameraPoint planar = to_camera(pose, p);
+  const Eigen::Vector3d cam = t.apply(Eigen::Vector3d(p.x(), 0, p.y()));
+  EXPECT_NEAR(cam.x(), planar.x, 1e-12);
+  EXPECT_NEAR(cam.z(), planar.z, 1e-12);
+  for (const double alpha_deg : {0.0, 22.5, 90.0, 200.0, 359.0}) {
+    const CamFromWorld ring = cam_from_world(ring_pose(deg_to_rad(alpha_deg), 0.2));
+    const CamFromWorld ideal = ideal_cam_from_world(deg_to_rad(alpha_deg), 0.2);
+    EXPECT_LT((ring.rotation - ideal.rotation).norm(), 1e-12) << alpha_deg;
+    EXPECT_LT((ring.translation - ideal.translation).norm(), 1e-12) << alpha_deg;
+  }
+}
+
 // A ring of cameras is a closed path: a ray that leaves the ring between the last camera and
 // the first crosses the segment that joins them, and its aperture takes cameras from both sides
 // of the join. As an open polyline the same ring has no such segment, and the ray's only other

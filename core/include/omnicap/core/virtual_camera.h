@@ -48,6 +48,7 @@
 
 #include <Eigen/Core>
 
+#include "omnicap/core/camera_types.h"
 #include "omnicap/core/error.h"
 
 namespace omnicap {
@@ -71,6 +72,15 @@ struct PlanarCameraPoint {
   double x = 0;
   double z = 0;
 };
+
+/// The pose as shared/spec/geometry.md's camera transform x_cam = R X + t: R's rows are the image
+/// x axis (cos phi, 0, -sin phi), the world's Y, and the viewing direction (sin phi, 0, cos phi).
+[[nodiscard]] CamFromWorld cam_from_world(const PlanarPose& pose);
+
+/// The ideal ring camera at ring angle alpha on a ring of `radius` (geometry.md: centre
+/// r (cos a, 0, -sin a), looking outward along azimuth a) as a planar pose: phi = alpha + 90
+/// degrees. cam_from_world of it is core's ideal_cam_from_world(alpha, radius).
+[[nodiscard]] PlanarPose ring_pose(double alpha_rad, double radius);
 
 /// The camera coordinates of plane point p (Eq. 6 and 8), computed from p - t so that they keep
 /// their accuracy far from the origin: x = dx cos phi - dz sin phi, z = dx sin phi + dz cos phi.
