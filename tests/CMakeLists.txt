@@ -27,7 +27,7 @@ endfunction()
 
 omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
-omnicap_test_area(tools DEPS omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
+omnicap_test_area(tools DEPS omnicap::pipeline omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
                               opencv_imgproc opencv_imgcodecs)
 add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs

@@ -26,6 +26,14 @@ class BadInput : public std::runtime_error {
   explicit BadInput(const Error& error) : std::runtime_error(error.message()) {}
 };
 
+/// Thrown by a subcommand that has already said on stderr what went wrong (a view written with
+/// columns missing, a file that could not be written): main() exits with kExitFailure and prints
+/// nothing more.
+class Failed : public std::runtime_error {
+ public:
+  Failed() : std::runtime_error("failed") {}
+};
+
 /// The value of a Result, or BadInput with its error.
 template <typename T>
 T value_or_bad_input(Result<T> result) {
@@ -39,6 +47,7 @@ void add_analyze_commands(CLI::App& app);
 void add_sim_commands(CLI::App& app);          // sim render | perturb (sim_commands.cpp)
 void add_capture_command(CLI::App& app);       // capture (capture_command.cpp)
 void add_render_command(CLI::App& app);        // render (render_command.cpp)
+void add_ibr_command(CLI::App& app);           // ibr (ibr_command.cpp)
 void add_analyze_sampling(CLI::App& analyze);  // Huang Sec. 3 (analyze_huang.cpp)
 void add_analyze_epipolar(CLI::App& analyze);  // Huang Theorem 2.1 (analyze_huang.cpp)
 void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project

@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   add_sim_commands(app);
   add_capture_command(app);
   add_render_command(app);
+  add_ibr_command(app);
 
   try {
     app.parse(argc, argv);
@@ -60,6 +61,8 @@ int main(int argc, char** argv) {
   } catch (const BadInput& e) {
     std::cerr << "omnicap: " << e.what() << "\n";
     return kExitBadInput;
+  } catch (const Failed&) {
+    return kExitFailure;
   } catch (const std::exception& e) {
     std::cerr << "omnicap: internal error: " << e.what() << "\n";
     return kExitFailure;

@@ -30,6 +30,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "cli.h"
+#include "frame_files.h"
 #include "omnicap/core/coverage.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/pipeline/flow.h"
@@ -64,123 +65,6 @@ struct RenderArgs {
 
 double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-/// The progress line on stderr, as `omnicap capture` shows it: rewritten in place on a terminal
-/// (at most every 100 ms), otherwise one line per stage and at most one a second in between.
-class ProgressLine {
- public:
-  ProgressLine() : tty_(::isatty(STDERR_FILENO) != 0) {}
-  ProgressLine(const ProgressLine&) = delete;
-  ProgressLine& operator=(const ProgressLine&) = delete;
-  ~ProgressLine() { end(); }
-
-  void show(std::string_view stage, const std::string& text) {
-    const auto now = Clock::now();
-    const bool new_stage = stage != stage_;
-    if (!new_stage && now < next_) return;
-    stage_ = std::string(stage);
-    next_ = now + (tty_ ? std::chrono::milliseconds(100) : std::chrono::milliseconds(1000));
-    const std::string line = fmt::format("render: {}", text);
-    if (tty_) {
-      // Pad over the rest of a longer previous line.
-      const std::size_t pad = shown_ > line.size() ? shown_ - line.size() : 0;
-      std::fprintf(stderr, "\r%s%*s", line.c_str(), static_cast<int>(pad), "");
-      shown_ = line.size();
-    } else {
-      std::fprintf(stderr, "%s\n", line.c_str());
-    }
-    std::fflush(stderr);
-  }
-
-  /// Ends a line left open on the terminal, before other messages.
-  void end() {
-    if (tty_ && shown_ > 0) std::fprintf(stderr, "\n");
-    shown_ = 0;
-    stage_.clear();
-  }
-
- private:
-  bool tty_;
-  std::string stage_;
-  Clock::time_point next_{};
-  std::size_t shown_ = 0;
-};
-
-std::string type_name(int type) {
-  const int bits = CV_MAT_DEPTH(type) == CV_16U ? 16 : 8;
-  return fmt::format("{}-bit {}", bits, CV_MAT_CN(type) == 1 ? "grey" : "RGB");
-}
-
-/// The frames of one set, all of one type.
-struct Frames {
-  std::vector<cv::Mat> images;
-  int type = -1;
-};
-
-/// Reads DIR/<id>.png for every camera of the rig, in ring order. A 2- or 4-channel PNG loses its
-/// alpha (noted on stderr): the renderer has no use for it and exports often add an opaque one.
-/// Refuses a missing or unreadable file, a size other than the camera's intrinsics, a depth other
-/// than 8 or 16 bits, and frames of different types (a sign of files from different sources; no
-/// silent conversion).
-Frames read_frames(const LoadedRig& loaded, const fs::path& dir, ProgressLine& progress) {
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec))
-    throw BadInput(fmt::format("--frames {}: not a directory", dir.string()));
-  const config::Rig& rig = loaded.rig;
-  Frames frames;
-  fs::path first;
-  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
-    const config::CameraSpec& cam = rig.cameras[i];
-    const fs::path path = dir / (cam.id + ".png");
-    progress.show("read", fmt::format("reading frames {}/{}", i + 1, rig.cameras.size()));
-    if (!fs::exists(path, ec))
-      throw BadInput(fmt::format("{}: missing (the frame of camera {} of {})", path.string(),
-                                 cam.id, loaded.label));
-    if (!fs::is_regular_file(path, ec))
-      throw BadInput(fmt::format("{}: not a regular file", path.string()));
-    cv::Mat image;
-    try {
-      image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-    } catch (const cv::Exception& e) {
-      throw BadInput(fmt::format("{}: cannot be read as an image: {}", path.string(), e.what()));
-    }
-    if (image.empty())
-      throw BadInput(
-          fmt::format("{}: cannot be read as an image (not a PNG, or damaged)", path.string()));
-    if (image.depth() != CV_8U && image.depth() != CV_16U)
-      throw BadInput(fmt::format("{}: {}-byte samples; only 8- and 16-bit frames can be rendered",
-                                 path.string(), image.elemSize1()));
-    if (image.channels() == 2 || image.channels() == 4) {
-      progress.end();
-      fmt::print(stderr, "render: note: {}: {} channels, alpha dropped\n", path.string(),
-                 image.channels());
-      cv::Mat colour;
-      if (image.channels() == 2) {
-        cv::extractChannel(image, colour, 0);
-      } else {
-        cv::cvtColor(image, colour, cv::COLOR_BGRA2BGR);
-      }
-      image = colour;
-    }
-    if (image.channels() != 1 && image.channels() != 3)
-      throw BadInput(fmt::format("{}: {} channels; frames are grey (1) or RGB (3)", path.string(),
-                                 image.channels()));
-    if (image.cols != cam.intrinsics.width || image.rows != cam.intrinsics.height)
-      throw BadInput(fmt::format("{}: {}x{} pixels, but camera {} is {}x{} in {}", path.string(),
-                                 image.cols, image.rows, cam.id, cam.intrinsics.width,
-                                 cam.intrinsics.height, loaded.label));
-    if (frames.type < 0) {
-      frames.type = image.type();
-      first = path;
-    } else if (image.type() != frames.type) {
-      throw BadInput(fmt::format("{}: {}, but {} is {}; all frames of a set must be of one type",
-                                 path.string(), type_name(image.type()), first.string(),
-                                 type_name(frames.type)));
-    }
-    frames.images.push_back(std::move(image));
-  }
-  return frames;
 }
 
 /// Refuses an omega whose column u = cx + fx tan(omega) lies outside the working-scale ideal
@@ -334,9 +218,9 @@ void run_render(const RenderArgs& a) {
   const pipeline::RenderSettings settings = settings_of(a, rig);
 
   // The frames before the renderer: its tables take seconds at full scale.
-  ProgressLine progress;
+  ProgressLine progress("render");
   auto t0 = Clock::now();
-  const Frames frames = read_frames(loaded, a.frames_dir, progress);
+  const Frames frames = read_rig_frames(loaded, a.frames_dir, progress);
   const double read_ms = ms_since(t0);
 
   auto created = pipeline::OmnistereoRenderer::create(rig, settings);

@@ -1,0 +1,125 @@
+// Frame files and the progress line (frame_files.h).
+
+#include "frame_files.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <system_error>
+#include <utility>
+
+#include <fmt/core.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "cli.h"
+
+namespace omnicap::cli {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+ProgressLine::ProgressLine(std::string command)
+    : command_(std::move(command)), tty_(::isatty(STDERR_FILENO) != 0) {}
+
+void ProgressLine::show(std::string_view stage, const std::string& text) {
+  const auto now = Clock::now();
+  const bool new_stage = stage != stage_;
+  if (!new_stage && now < next_) return;
+  stage_ = std::string(stage);
+  next_ = now + (tty_ ? std::chrono::milliseconds(100) : std::chrono::milliseconds(1000));
+  const std::string line = fmt::format("{}: {}", command_, text);
+  if (tty_) {
+    // Pad over the rest of a longer previous line.
+    const std::size_t pad = shown_ > line.size() ? shown_ - line.size() : 0;
+    std::fprintf(stderr, "\r%s%*s", line.c_str(), static_cast<int>(pad), "");
+    shown_ = line.size();
+  } else {
+    std::fprintf(stderr, "%s\n", line.c_str());
+  }
+  std::fflush(stderr);
+}
+
+void ProgressLine::end() {
+  if (tty_ && shown_ > 0) std::fprintf(stderr, "\n");
+  shown_ = 0;
+  stage_.clear();
+}
+
+void ProgressLine::note(const std::string& text) {
+  end();
+  fmt::print(stderr, "{}: note: {}\n", command_, text);
+}
+
+std::string type_name(int type) {
+  const int bits = CV_MAT_DEPTH(type) == CV_16U ? 16 : 8;
+  return fmt::format("{}-bit {}", bits, CV_MAT_CN(type) == 1 ? "grey" : "RGB");
+}
+
+cv::Mat read_frame(const fs::path& path, const std::string& whose, ProgressLine& progress) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw BadInput(fmt::format("{}: missing ({})", path.string(), whose));
+  if (!fs::is_regular_file(path, ec))
+    throw BadInput(fmt::format("{}: not a regular file", path.string()));
+  cv::Mat image;
+  try {
+    image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw BadInput(fmt::format("{}: cannot be read as an image: {}", path.string(), e.what()));
+  }
+  if (image.empty())
+    throw BadInput(
+        fmt::format("{}: cannot be read as an image (not a PNG, or damaged)", path.string()));
+  if (image.depth() != CV_8U && image.depth() != CV_16U)
+    throw BadInput(fmt::format("{}: {}-byte samples; only 8- and 16-bit frames can be rendered",
+                               path.string(), image.elemSize1()));
+  if (image.channels() == 2 || image.channels() == 4) {
+    progress.note(fmt::format("{}: {} channels, alpha dropped", path.string(), image.channels()));
+    cv::Mat colour;
+    if (image.channels() == 2) {
+      cv::extractChannel(image, colour, 0);
+    } else {
+      cv::cvtColor(image, colour, cv::COLOR_BGRA2BGR);
+    }
+    image = colour;
+  }
+  if (image.channels() != 1 && image.channels() != 3)
+    throw BadInput(fmt::format("{}: {} channels; frames are grey (1) or RGB (3)", path.string(),
+                               image.channels()));
+  return image;
+}
+
+void add_frame(Frames& frames, cv::Mat image, const fs::path& path) {
+  if (frames.images.empty()) {
+    frames.type = image.type();
+    frames.first = path;
+  } else if (image.type() != frames.type) {
+    throw BadInput(fmt::format("{}: {}, but {} is {}; all frames of a set must be of one type",
+                               path.string(), type_name(image.type()), frames.first.string(),
+                               type_name(frames.type)));
+  }
+  frames.images.push_back(std::move(image));
+}
+
+Frames read_rig_frames(const LoadedRig& loaded, const fs::path& dir, ProgressLine& progress) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec))
+    throw BadInput(fmt::format("--frames {}: not a directory", dir.string()));
+  const config::Rig& rig = loaded.rig;
+  Frames frames;
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    const config::CameraSpec& cam = rig.cameras[i];
+    const fs::path path = dir / (cam.id + ".png");
+    progress.show("read", fmt::format("reading frames {}/{}", i + 1, rig.cameras.size()));
+    cv::Mat image = read_frame(
+        path, fmt::format("the frame of camera {} of {}", cam.id, loaded.label), progress);
+    if (image.cols != cam.intrinsics.width || image.rows != cam.intrinsics.height)
+      throw BadInput(fmt::format("{}: {}x{} pixels, but camera {} is {}x{} in {}", path.string(),
+                                 image.cols, image.rows, cam.id, cam.intrinsics.width,
+                                 cam.intrinsics.height, loaded.label));
+    add_frame(frames, std::move(image), path);
+  }
+  return frames;
+}
+
+}  // namespace omnicap::cli

@@ -1,0 +1,66 @@
+#pragma once
+// Reading camera frames from image files and the progress line on stderr: shared by the commands
+// that take frames (`omnicap render`, `omnicap ibr`).
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "rig_source.h"
+
+namespace omnicap::cli {
+
+/// The progress line on stderr, as `omnicap capture` shows it: "<command>: <text>", rewritten in
+/// place on a terminal (at most every 100 ms), otherwise one line per stage and at most one a
+/// second in between.
+class ProgressLine {
+ public:
+  explicit ProgressLine(std::string command);
+  ProgressLine(const ProgressLine&) = delete;
+  ProgressLine& operator=(const ProgressLine&) = delete;
+  ~ProgressLine() { end(); }
+
+  void show(std::string_view stage, const std::string& text);
+  /// Ends a line left open on the terminal, before other messages.
+  void end();
+  /// A note on stderr on a line of its own ("<command>: note: <text>").
+  void note(const std::string& text);
+
+ private:
+  std::string command_;
+  bool tty_;
+  std::string stage_;
+  std::chrono::steady_clock::time_point next_{};
+  std::size_t shown_ = 0;
+};
+
+/// "8-bit RGB", "16-bit grey", ...
+[[nodiscard]] std::string type_name(int type);
+
+/// One frame file read as an 8- or 16-bit grey or colour image. A 2- or 4-channel image loses
+/// its alpha (noted on stderr): the renderers have no use for it and exports often add an opaque
+/// one. Throws BadInput naming the file for a missing, unreadable or unsupported one; `whose`
+/// ("the frame of camera cam03 of rig.yaml") says in the message what the file was for.
+[[nodiscard]] cv::Mat read_frame(const std::filesystem::path& path, const std::string& whose,
+                                 ProgressLine& progress);
+
+/// Frames of one type, in order.
+struct Frames {
+  std::vector<cv::Mat> images;
+  int type = -1;
+  std::filesystem::path first;  ///< the first frame's file, for messages
+};
+
+/// Throws BadInput unless `image` is of `frames.type` (the first frame's, set by the first call):
+/// frames from different sources are refused, not converted.
+void add_frame(Frames& frames, cv::Mat image, const std::filesystem::path& path);
+
+/// Reads DIR/<id>.png for every camera of the rig, in ring order, each of its camera's size.
+[[nodiscard]] Frames read_rig_frames(const LoadedRig& loaded, const std::filesystem::path& dir,
+                                     ProgressLine& progress);
+
+}  // namespace omnicap::cli
