@@ -196,7 +196,7 @@ config::Scene wall_and_ball(const Eigen::Vector3d& wall_centre, const Eigen::Vec
 // perspective view from the ring's centre, looking out between cameras and across the join of the
 // last camera and the first, against the view ray-traced from the centre. The focal surface and
 // proxy are the room's round wall.
-TEST(VirtualView, TheRingSeenFromItsCentreMatchesTheRayTracedView) {
+TEST(VirtualView, TheRingSeenFromInsideMatchesTheRayTracedViewAsTheViewMovesForwardAndBack) {
   config::Scene scene;
   scene.name = "round room";
   config::SceneObject wall;
@@ -224,30 +224,36 @@ TEST(VirtualView, TheRingSeenFromItsCentreMatchesTheRayTracedView) {
   auto db = ring_database(rig);
   ASSERT_TRUE(db) << db.error().message();
 
-  // Towards azimuth 350 degrees: the view's 60 degrees span cameras 22, 23, 0 and 1.
-  const PlanarPinhole camera{{0, 0, deg_to_rad(350) + kPi / 2},
-                             0.5 * 120 / std::tan(deg_to_rad(30))};
-  const config::VirtualViewSpec view = view_at(camera, 120, 90, circle(3, 360));
-  const cv::Mat truth = render_view(snapshot, camera, 120, 90);
-  double scaled_db = 0;
-  double unscaled_db = 0;
-  for (const bool scaling : {true, false}) {
-    VirtualViewSettings settings;
-    settings.scaling = scaling;
-    auto renderer = VirtualViewRenderer::create(*db, view, settings);
-    ASSERT_TRUE(renderer) << renderer.error().message();
-    EXPECT_EQ(renderer->planned_columns(), 120);
-    cv::Mat out;
-    auto stats = renderer->render(frames, out);
-    ASSERT_TRUE(stats) << stats.error().message();
-    EXPECT_EQ(stats->black_pixels, 0U);
-    (scaling ? scaled_db : unscaled_db) = psnr_all(out, truth);
+  // Towards azimuth 350 degrees: the view's 60 degrees span cameras 22, 23, 0 and 1. As in the
+  // paper's experiments the view also moves forward and back (here 12 cm either way along its
+  // axis, inside the 20 cm ring).
+  const double phi = deg_to_rad(350) + kPi / 2;
+  const double f = 0.5 * 120 / std::tan(deg_to_rad(30));
+  for (const double offset : {0.0, 0.12, -0.12}) {
+    const PlanarPinhole camera{{offset * std::sin(phi), offset * std::cos(phi), phi}, f};
+    const config::VirtualViewSpec view = view_at(camera, 120, 90, circle(3, 360));
+    const cv::Mat truth = render_view(snapshot, camera, 120, 90);
+    double scaled_db = 0;
+    double unscaled_db = 0;
+    for (const bool scaling : {true, false}) {
+      VirtualViewSettings settings;
+      settings.scaling = scaling;
+      auto renderer = VirtualViewRenderer::create(*db, view, settings);
+      ASSERT_TRUE(renderer) << renderer.error().message();
+      EXPECT_EQ(renderer->planned_columns(), 120);
+      cv::Mat out;
+      auto stats = renderer->render(frames, out);
+      ASSERT_TRUE(stats) << stats.error().message();
+      EXPECT_EQ(stats->black_pixels, 0U);
+      (scaling ? scaled_db : unscaled_db) = psnr_all(out, truth);
+    }
+    std::printf(
+        "[ figures  ] ring of 24, view %+.2f m along its axis: PSNR %.2f dB scaled, "
+        "%.2f dB unscaled\n",
+        offset, scaled_db, unscaled_db);
+    EXPECT_GT(scaled_db, 30) << offset;
+    EXPECT_GT(scaled_db, unscaled_db + 3) << offset;
   }
-  std::printf("[ figures  ] ring of 24 from its centre: PSNR %.2f dB scaled, %.2f dB unscaled\n",
-              scaled_db, unscaled_db);
-  RecordProperty("psnr_scaled_db", std::to_string(scaled_db));
-  EXPECT_GT(scaled_db, 30);
-  EXPECT_GT(scaled_db, unscaled_db + 3);
 }
 
 // A view turned so that its left columns look past the end of the path: those columns are
