@@ -112,5 +112,14 @@ TEST(VirtualView, RefusesMistakesNamingTheFieldAndItsPlace) {
   }
 }
 
+// The example view of the README loads.
+TEST(VirtualView, TheExampleViewLoads) {
+  const auto view =
+      load_virtual_view(std::string(OMNICAP_SOURCE_DIR) + "/config/views/inside_ring.yaml");
+  ASSERT_TRUE(view) << view.error().message();
+  EXPECT_EQ(view->width, 640);
+  EXPECT_NEAR(std::hypot(view->camera.pose.tx, view->camera.pose.tz), 0.1, 1e-4);
+}
+
 }  // namespace
 }  // namespace omnicap::config
