@@ -351,5 +351,36 @@ TEST(VirtualView, AFocalSurfaceBehindTheCamerasIsRefusedColumnByColumn) {
   EXPECT_EQ(refused.error().where, "frame 4");
 }
 
+// The centre column's ray runs along a segment of the path (the path steps 0.2 m forward at
+// x = 0, exactly on the view's axis): the view plane holds that whole segment. The column is
+// still planned from the cameras at its ends, and the view matches the ray-traced one.
+TEST(VirtualView, ARayAlongAPathSegmentIsPlannedFromItsEnds) {
+  const drivers::sim::SceneSnapshot snapshot(wall_and_ball({0, 0, 5.6}, {30, 10, 0.2}, {0.3, 0, 5}),
+                                             0);
+  std::vector<PlanarPinhole> path;
+  for (int j = 0; j <= 6; ++j) path.push_back({{-0.6 + 0.1 * j, 0, 0}, 100});  // to (0, 0)
+  path.push_back({{0, 0.1, 0}, 100});
+  path.push_back({{0, 0.2, 0}, 100});  // the segment along x = 0
+  for (int j = 1; j <= 6; ++j) path.push_back({{0.1 * j, 0.2, 0}, 100});
+  const Dolly d = film_dolly(snapshot, path, cv::Size(100, 130));
+  const PlanarPinhole camera{{0, -1, 0}, 100};
+  const auto plane = facing_plane(camera.pose, 6, 20);
+  ASSERT_TRUE(plane);
+  auto renderer = VirtualViewRenderer::create(d.db, view_at(camera, 61, 60, *plane));
+  ASSERT_TRUE(renderer) << renderer.error().message();
+  EXPECT_EQ(renderer->planned_columns(), 61);  // column 30 is the axis, x = 0
+  cv::Mat out;
+  auto stats = renderer->render(d.frames, out);
+  ASSERT_TRUE(stats);
+  EXPECT_EQ(stats->black_pixels, 0U);
+  const cv::Mat truth = render_view(snapshot, camera, 61, 60);
+  const double all_db = psnr_all(out, truth);
+  const double axis_db = psnr_all(out.colRange(29, 32).clone(), truth.colRange(29, 32).clone());
+  std::printf("[ figures  ] ray along a path segment: PSNR %.2f dB, %.2f dB on the axis columns\n",
+              all_db, axis_db);
+  EXPECT_GT(all_db, 30);
+  EXPECT_GT(axis_db, 30);
+}
+
 }  // namespace
 }  // namespace omnicap::pipeline
