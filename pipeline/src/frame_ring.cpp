@@ -499,8 +499,8 @@ void FrameRing::place(std::size_t camera, CameraPort::Item&& item, std::int64_t 
   RigFrameSet& set = sets_->mutable_set(os->set);
   SetMember& m = set.members_[camera];
   if (m.status == MemberStatus::present) {
+    // Counted as a duplicate only: each frame is in exactly one of the camera's counts.
     bump(cs.duplicates);
-    count_camera_reject(camera);
     return;
   }
   if (!within_tolerance) {

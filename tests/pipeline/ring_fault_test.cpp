@@ -495,6 +495,35 @@ TEST(FrameRing, AFrameOutsideTheTimestampToleranceIsRejected) {
   EXPECT_EQ(ring->stats().sets_incomplete, 1u);
 }
 
+// A camera whose clock runs fast delivers two frames into one slot now and then: the second is
+// a duplicate, counted once as that (not also as rejected), so that every frame a camera sent is
+// in exactly one count (frames = in_sets + late + rejected + duplicates + overflow).
+TEST(FrameRing, ASecondFrameForTheSameSetIsCountedOnceAsADuplicate) {
+  FrameRingConfig config = free_running(2);
+  config.clock = ClockDomain::shared;
+  config.tolerance_ns = 2 * kMs;
+  auto ring = make(config);
+  const std::int64_t start = 1'000'000'000;
+  for (std::uint64_t k = 0; k < 10; ++k) {
+    const std::int64_t t = start + static_cast<std::int64_t>(k) * kPeriod;
+    ASSERT_TRUE(emit(*ring, 0, k + 1, std::nullopt, t, t, k));
+    ASSERT_TRUE(emit(*ring, 1, k + 1, std::nullopt, t, t, k));
+    // Camera 1 sends a second frame 1 ms after its frame 4: the same slot, within tolerance.
+    if (k == 4) {
+      ASSERT_TRUE(emit(*ring, 1, 100, std::nullopt, t + kMs, t + kMs, 99));
+    }
+  }
+  ring->finish(start + 20 * kPeriod);
+  const auto got = take_all(*ring);
+  ASSERT_EQ(got.size(), 10u);
+  EXPECT_TRUE(set_is_consistent(*got[4].set, 4));  // the first frame stays
+  const CameraStats& c = ring->stats().cameras[1];
+  EXPECT_EQ(c.duplicates, 1u);
+  EXPECT_EQ(c.rejected, 0u);
+  EXPECT_EQ(c.frames, 11u);
+  EXPECT_EQ(c.frames, c.in_sets + c.late + c.rejected + c.duplicates + c.overflow);
+}
+
 TEST(FrameRing, NoFreeBufferIsBackPressureCountedAtTheCamera) {
   auto ring = make(triggered(2, 4));
   std::int64_t now = 0;
