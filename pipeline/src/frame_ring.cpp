@@ -505,6 +505,7 @@ void FrameRing::place(std::size_t camera, CameraPort::Item&& item, std::int64_t 
   }
   if (!within_tolerance) {
     m.status = MemberStatus::rejected;
+    m.rig_time_ns = rig_time;  // where the camera is: the grid's phase follows it too
     count_camera_reject(camera);
     return;
   }
@@ -530,6 +531,29 @@ bool FrameRing::publish_ready(std::int64_t now_ns, bool everything) {
     progress = true;
   }
   return progress;
+}
+
+// The grid's phase follows the cameras: the median of their times in a published set, so that
+// one camera drifting off (a bad clock) cannot drag the grid away from the others. Frames refused
+// for being off their slot count too: when every camera is off (the grid was anchored to a first
+// frame that came late, and its offset estimate then dropped), the grid moves to them at once
+// instead of rejecting the whole take.
+void FrameRing::follow_phase(const RigFrameSet& set) {
+  std::size_t n = 0;
+  for (const SetMember& m : set.members_) {
+    if (m.status == MemberStatus::present || m.status == MemberStatus::rejected) {
+      times_[n++] = static_cast<double>(m.rig_time_ns);
+    }
+  }
+  if (n == 0) return;
+  const auto middle = times_.begin() + static_cast<std::ptrdiff_t>(n / 2);
+  std::nth_element(times_.begin(), middle, times_.begin() + static_cast<std::ptrdiff_t>(n));
+  double median = *middle;
+  if (n % 2 == 0) median = (median + *std::max_element(times_.begin(), middle)) / 2;
+  const double residual =
+      median - (grid_origin_ns_ +
+                static_cast<double>(set.sequence_) * static_cast<double>(config_.frame_period_ns));
+  grid_origin_ns_ += (set.present_ == 0 ? 1.0 : config_.phase_gain) * residual;
 }
 
 void FrameRing::publish_head(bool forced) {
@@ -585,25 +609,12 @@ void FrameRing::publish_head(bool forced) {
     set.time_ns_ = static_cast<std::int64_t>(sum / static_cast<double>(set.present_));
     set.skew_ns_ = hi - lo;
     if (set.present_ >= 2) skew_.record(set.skew_ns_);
-    if (config_.group_by == GroupBy::timestamp) {
-      // The grid's phase follows the cameras: the median of their times, so that one camera
-      // drifting off (a bad clock) cannot drag the grid away from the others.
-      std::size_t n = 0;
-      for (const SetMember& m : set.members_) {
-        if (m.status == MemberStatus::present) times_[n++] = static_cast<double>(m.rig_time_ns);
-      }
-      const auto middle = times_.begin() + static_cast<std::ptrdiff_t>(n / 2);
-      std::nth_element(times_.begin(), middle, times_.begin() + static_cast<std::ptrdiff_t>(n));
-      double median = *middle;
-      if (n % 2 == 0) median = (median + *std::max_element(times_.begin(), middle)) / 2;
-      const double residual =
-          median - (grid_origin_ns_ + static_cast<double>(set.sequence_) *
-                                          static_cast<double>(config_.frame_period_ns));
-      grid_origin_ns_ += config_.phase_gain * residual;
-    } else if (set.skew_ns_ > config_.tolerance_ns) {
-      set.skew_exceeded_ = true;
-      bump(sets_skew_exceeded_);
-    }
+  }
+  if (config_.group_by == GroupBy::timestamp) {
+    follow_phase(set);
+  } else if (set.present_ > 0 && set.skew_ns_ > config_.tolerance_ns) {
+    set.skew_exceeded_ = true;
+    bump(sets_skew_exceeded_);
   }
   bump(set.complete()                      ? sets_complete_
        : edge == MemberStatus::not_started ? sets_cut_at_start_

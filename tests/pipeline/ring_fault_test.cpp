@@ -475,6 +475,43 @@ TEST(FrameRing, FreeRunningCamerasWithDriftingClocksGroupByTimestamp) {
   }
 }
 
+// The very first frame can come late (the host was busy): its clock-offset sample, and so its
+// rig time, is then a few ms too late, and the estimate drops back at the next frames. The
+// timestamp grid must not stay anchored to that one late time, or every later frame of every
+// camera sits those ms off its slot (here beyond the 2 ms tolerance: the whole take rejected).
+TEST(FrameRing, AFirstFrameThatArrivedLateDoesNotShiftTheGridForTheWholeTake) {
+  FrameRingConfig config = free_running(2);
+  config.tolerance_ns = 2 * kMs;
+  auto ring = make(config);
+  const std::int64_t start = 2'000'000'000;
+  constexpr std::int64_t kLatency = kMs;  // exposure to host timestamp, normally
+  constexpr std::uint64_t kFrames = 40;
+  std::size_t sets = 0;
+  std::size_t complete = 0;
+  for (std::uint64_t k = 0; k < kFrames; ++k) {
+    const std::int64_t exposure = start + static_cast<std::int64_t>(k) * kPeriod;
+    for (std::size_t c = 0; c < 2; ++c) {
+      const std::int64_t device = exposure + static_cast<std::int64_t>(c) * 40 * kMs;  // c's clock
+      const std::int64_t late = (k == 0 && c == 0) ? 6 * kMs : 0;
+      ASSERT_TRUE(emit(*ring, c, k + 1, std::nullopt, device, exposure + kLatency + late, k));
+    }
+    ring->step(exposure + 2 * kLatency);
+    for (const auto& d : take_all(*ring)) {
+      ++sets;
+      complete += d.set->complete() ? 1 : 0;
+    }
+  }
+  ring->finish(start + static_cast<std::int64_t>(kFrames + 10) * kPeriod);
+  for (const auto& d : take_all(*ring)) {
+    ++sets;
+    complete += d.set->complete() ? 1 : 0;
+  }
+  EXPECT_GE(complete, kFrames - 2) << sets << " sets";
+  for (const CameraStats& c : ring->stats().cameras) {
+    EXPECT_LE(c.rejected + c.late, 2u) << c.id;
+  }
+}
+
 TEST(FrameRing, AFrameOutsideTheTimestampToleranceIsRejected) {
   FrameRingConfig config = free_running(2);
   config.clock = ClockDomain::shared;

@@ -416,6 +416,7 @@ class FrameRing {
                 std::int64_t now_ns);
   bool publish_ready(std::int64_t now_ns, bool everything);
   void publish_head(bool forced);
+  void follow_phase(const RigFrameSet& set);
   void deliver(const SetRef& set);
   bool flush_backlogs();
   [[nodiscard]] bool decided(const RigFrameSet& set) const;
