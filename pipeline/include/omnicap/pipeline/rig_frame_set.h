@@ -79,7 +79,8 @@ struct SetMember {
   FrameRef frame;  ///< empty unless status is present
   MemberStatus status = MemberStatus::timeout;
   /// Present: the frame's exposure start on the rig's clock (the host clock, through the
-  /// camera's estimated offset unless the cameras share a clock), nanoseconds.
+  /// camera's estimated offset unless the cameras share a clock), nanoseconds. Rejected: that of
+  /// the frame that was refused for lying off the set's slot.
   std::int64_t rig_time_ns = 0;
 };
 
