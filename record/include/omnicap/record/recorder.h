@@ -1,0 +1,174 @@
+#pragma once
+// The recorder: a lossless consumer of the frame ring that writes a take (take.h's layout).
+//
+//   ring --LosslessConsumer--> encoder thread --blocks (bounded, 4)--> writer thread --> segments
+//                              a set -> its messages                   one pwrite a chunk,
+//                              into a ChunkBlock                       split, sync, shard, faults
+//
+// Chunks close on a set boundary once they hold chunk_bytes or their first set is chunk_ns old,
+// so a chunk is whole sets and a crash (kill -9) loses at most the chunk being filled (at most
+// chunk_ns of sets, 100 ms by default) plus what waits in the ring and the block queue; each
+// block is written as soon as it is closed, and fdatasync runs every sync_ns (1 s) so a power
+// loss costs at most that much more. The bound is time, not bytes, because the operator thinks in
+// seconds of take and because at 16 x 1 MiB a set already makes a chunk of 16 MiB (one set per
+// chunk), while a small rig's sets would otherwise wait minutes for a size bound.
+//
+// Faults. A write that fails (a full disk, an I/O error) is cut back so the segment still ends on
+// a whole record; the segment is closed if it can be (a reserve file in each shard is deleted
+// first to make room for the summary), and the block goes to a new segment on the next shard
+// still alive. A segment whose file vanished (its directory removed) is given up, its sets
+// counted lost. With no shard left the recorder stops writing, keeps taking sets from the ring
+// (so the cameras do not stall) and counts them, and at finish() writes the loss into the take
+// (an events message and the summary metadata) in the reserve's room. Sets the ring dropped for
+// the recorder (backlog overflow: a slow disk) are written as an events message in the chunk
+// that follows them. Every loss is in the take and in stats().
+//
+// Threading: create(), start() and finish() from the control thread (start() after the ring
+// started, finish() after the ring stopped: the consumer is closed then); stats() from any
+// thread.
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "omnicap/core/error.h"
+#include "omnicap/pipeline/frame_ring.h"
+#include "omnicap/record/mcap_writer.h"
+
+namespace omnicap::record {
+
+struct RecorderOptions {
+  std::filesystem::path take_dir;  ///< created; must not exist or be empty
+  /// More directories (other disks) to write segments to: SHARD/<take name>/.
+  std::vector<std::filesystem::path> shards;
+  std::vector<std::string> camera_ids;  ///< in ring order
+  std::uint64_t chunk_bytes = 8ull << 20;
+  std::int64_t chunk_ns = 100'000'000;
+  /// Start a new segment past this size or age (0: never).
+  std::uint64_t split_bytes = 0;
+  std::int64_t split_ns = 0;
+  std::int64_t sync_ns = 1'000'000'000;
+  /// Bytes kept free in each shard for closing a segment on a full disk.
+  std::uint64_t reserve_bytes = 1ull << 20;
+  /// A slow disk, for rehearsals and tests: the writer writes at most this many bytes a second
+  /// (0: as fast as the disk goes).
+  double max_write_rate = 0;
+  /// Metadata records written at the start of every segment (rig file, config, version).
+  std::vector<mcap::Metadata> metadata;
+  std::string library = "omnicap";
+};
+
+struct RecorderStats {
+  std::uint64_t sets_written = 0;
+  std::uint64_t frames_written = 0;
+  std::uint64_t bytes_written = 0;
+  std::uint64_t segments = 0;
+  std::uint64_t sets_lost_overflow = 0;  ///< dropped by the ring for the recorder
+  std::uint64_t sets_lost_write = 0;     ///< taken but not written (no disk left, a lost segment)
+  std::uint64_t shard_moves = 0;
+  bool failed = false;           ///< no shard left: writing stopped
+  std::string error;             ///< the last write error, if any
+  std::uint64_t free_bytes = 0;  ///< on the current shard
+  std::filesystem::path current_segment;
+};
+
+class Recorder {
+ public:
+  /// Creates the take directory (and the shards' take directories), the manifest and the
+  /// reserves; allocates the blocks. Nothing is written to a segment yet. Control thread.
+  [[nodiscard]] static Result<std::unique_ptr<Recorder>> create(pipeline::LosslessConsumer& input,
+                                                                RecorderOptions options);
+  /// Joins the threads (finish() first).
+  ~Recorder();
+  Recorder(const Recorder&) = delete;
+  Recorder& operator=(const Recorder&) = delete;
+
+  /// Starts the encoder and writer threads. Control thread.
+  void start();
+  /// Waits for the consumer to close (the ring stopped) and everything to be written, closes
+  /// the last segment (renamed from .partial) and joins the threads. Returns the final stats;
+  /// an error only when the take could not be closed at all. Control thread.
+  [[nodiscard]] Result<RecorderStats> finish();
+  /// Any thread.
+  [[nodiscard]] RecorderStats stats() const;
+
+ private:
+  struct Shard {
+    std::filesystem::path dir;
+    bool alive = true;
+  };
+
+  Recorder(pipeline::LosslessConsumer& input, RecorderOptions options);
+  void encode_loop();
+  void write_loop();
+  void encode_set(const pipeline::RigFrameSet& set);
+  void add_event(const std::string& json);
+  void close_block();
+  ChunkBlock* take_free_block();
+  void write_block(ChunkBlock& block);
+  bool open_segment();
+  void close_segment();
+  void give_up_segment(const std::string& why);
+  bool write_events_block();
+  void release_reserve(const std::filesystem::path& dir);
+  [[nodiscard]] std::uint64_t unix_ns(std::int64_t steady_ns) const noexcept {
+    return static_cast<std::uint64_t>(steady_ns + clock_offset_ns_);
+  }
+
+  pipeline::LosslessConsumer& input_;
+  RecorderOptions options_;
+  std::int64_t clock_offset_ns_ = 0;  // Unix minus steady clock
+  std::string take_id_;
+  std::vector<Shard> shards_;
+
+  // Blocks: a fixed set, moving free -> encoder -> queue -> writer -> free.
+  std::vector<std::unique_ptr<ChunkBlock>> blocks_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::vector<ChunkBlock*> free_;
+  std::deque<ChunkBlock*> queue_;
+  bool encoder_done_ = false;
+
+  // Encoder thread.
+  ChunkBuilder builder_;
+  ChunkBlock* open_ = nullptr;
+  std::int64_t open_since_ns_ = 0;
+  mcap::ByteBuffer scratch_;
+  std::string text_;
+  std::vector<std::string> pending_events_;
+
+  // Writer thread.
+  std::unique_ptr<SegmentWriter> segment_;
+  std::uint64_t next_segment_ = 0;
+  std::size_t shard_cursor_ = 0;
+  std::int64_t segment_opened_ns_ = 0;
+  std::int64_t last_sync_ns_ = 0;
+  std::uint64_t segment_sets_ = 0;
+  std::uint64_t segment_first_set_ = 0;
+  std::uint64_t segment_last_set_ = 0;
+  std::vector<std::string> writer_events_;  // to write into the next segment
+  ChunkBuilder events_builder_{3};
+  ChunkBlock events_block_;
+  std::uint64_t lost_first_ = 0;  // sets not written since writing stopped
+  std::uint64_t lost_last_ = 0;
+  std::int64_t throttle_start_ns_ = 0;
+  std::uint64_t throttle_bytes_ = 0;
+
+  std::thread encoder_;
+  std::thread writer_;
+  bool started_ = false;
+  bool finished_ = false;
+
+  // Counters (stats()).
+  mutable std::mutex stats_mutex_;
+  RecorderStats stats_;
+};
+
+}  // namespace omnicap::record

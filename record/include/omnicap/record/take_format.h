@@ -1,0 +1,73 @@
+#pragma once
+// What a take holds, beside the MCAP structure (record/README.md has the whole layout):
+//  - one channel per camera, `/camera/<id>/image`, schema foxglove_msgs/msg/RawImage (ros2msg) in
+//    CDR: the frame's pixels exactly as the camera delivered them, so takes open in Foxglove;
+//  - `/omnicap/sets` (JSON, schema omnicap.RigFrameSet): one message per recorded set, in the
+//    same chunk as its images: the set sequence, and per camera the status, frame id, device,
+//    host and rig timestamps;
+//  - `/omnicap/events` (JSON, schema omnicap.Event): the drop and fault log, written inside the
+//    chunks so that it survives a crash;
+//  - Metadata records: omnicap.take (software version, clocks, take id, segment index),
+//    omnicap.rig (the rig file), omnicap.config (the capture settings), and at a clean close
+//    omnicap.summary (totals, the loss counts).
+// A message's log_time is the set's rig time on the Unix clock (every camera of a set shares
+// it); publish_time is the frame's host arrival time on the Unix clock. Message.sequence is the
+// low 32 bits of the set sequence.
+//
+// Threading: pure functions.
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "omnicap/drivers/camera.h"
+#include "omnicap/record/mcap.h"
+
+namespace omnicap::record {
+
+inline constexpr std::string_view kProfile = "";  // no well-known profile fits ros2msg + json
+inline constexpr std::string_view kSetsTopic = "/omnicap/sets";
+inline constexpr std::string_view kEventsTopic = "/omnicap/events";
+inline constexpr std::uint16_t kRawImageSchemaId = 1;
+inline constexpr std::uint16_t kSetSchemaId = 2;
+inline constexpr std::uint16_t kEventSchemaId = 3;
+inline constexpr std::uint16_t kSetsChannelId = 1;
+inline constexpr std::uint16_t kEventsChannelId = 2;
+/// Camera i's image channel.
+[[nodiscard]] constexpr std::uint16_t camera_channel_id(std::size_t camera) {
+  return static_cast<std::uint16_t>(3 + camera);
+}
+[[nodiscard]] std::string camera_topic(std::string_view camera_id);
+
+/// The schemas every take carries (ids above).
+[[nodiscard]] mcap::Schema raw_image_schema();
+[[nodiscard]] mcap::Schema set_schema();
+[[nodiscard]] mcap::Schema event_schema();
+
+/// foxglove RawImage `encoding` of a pixel format: mono8, mono16, rgb8, bayer_rggb8.
+[[nodiscard]] std::string_view raw_image_encoding(drivers::PixelFormat format);
+[[nodiscard]] std::optional<drivers::PixelFormat> pixel_format_of_encoding(std::string_view enc);
+
+/// The CDR (XCDR1, little-endian) bytes of a RawImage up to and including the data length: the
+/// caller appends `data_bytes` of pixels right after. Returns the number of bytes appended.
+std::size_t write_raw_image_prefix(mcap::ByteBuffer& out, std::uint64_t timestamp_ns,
+                                   std::string_view frame_id, std::uint32_t width,
+                                   std::uint32_t height, std::string_view encoding,
+                                   std::uint32_t step, std::uint32_t data_bytes);
+
+struct RawImageView {
+  std::uint64_t timestamp_ns = 0;
+  std::string frame_id;
+  std::uint32_t width = 0;
+  std::uint32_t height = 0;
+  std::string encoding;
+  std::uint32_t step = 0;
+  std::span<const std::byte> data;
+};
+/// Decodes a CDR RawImage; false when malformed, or when step * height exceeds the data.
+[[nodiscard]] bool parse_raw_image(std::span<const std::byte> message, RawImageView& out);
+
+}  // namespace omnicap::record

@@ -1,0 +1,422 @@
+// The scanning MCAP reader (mcap_reader.h).
+
+#include "omnicap/record/mcap_reader.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+
+#include <fmt/format.h>
+
+namespace omnicap::record {
+
+namespace fs = std::filesystem;
+
+Result<std::unique_ptr<FileSource>> FileSource::open(const fs::path& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return fail(path.string(), std::string("cannot open: ") + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    return fail(path.string(), std::string("cannot stat: ") + std::strerror(err));
+  }
+  return std::unique_ptr<FileSource>(new FileSource(fd, static_cast<std::uint64_t>(st.st_size)));
+}
+
+FileSource::~FileSource() {
+  ::close(fd_);
+}
+
+bool FileSource::read(std::uint64_t offset, std::span<std::byte> out) const {
+  if (offset > size_ || out.size() > size_ - offset) return false;
+  std::size_t done = 0;
+  while (done < out.size()) {
+    const ssize_t n =
+        ::pread(fd_, out.data() + done, out.size() - done, static_cast<off_t>(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    done += static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+bool MemorySource::read(std::uint64_t offset, std::span<std::byte> out) const {
+  if (offset > bytes_.size() || out.size() > bytes_.size() - offset) return false;
+  if (!out.empty()) std::memcpy(out.data(), bytes_.data() + offset, out.size());
+  return true;
+}
+
+std::uint64_t FileScan::crc_errors() const {
+  std::uint64_t n = 0;
+  for (const auto& c : chunks) n += c.crc_ok ? 0 : 1;
+  if (data_end && !data_crc_ok) ++n;
+  if (data_end && !summary_ok) ++n;
+  return n;
+}
+
+bool FileScan::complete() const {
+  return magic_ok && header_ok && data_end && data_crc_ok && summary_ok && damage.empty() &&
+         crc_errors() == 0;
+}
+
+const mcap::Channel* FileScan::channel(std::uint16_t id) const {
+  for (const auto& c : channels) {
+    if (c.id == id) return &c;
+  }
+  return nullptr;
+}
+
+namespace {
+
+// Records other than chunks are small; a larger length is damage, not a record to load.
+constexpr std::uint64_t kMaxSmallRecord = 64ull << 20;
+constexpr std::uint64_t kMaxChunk = 4ull << 30;
+
+bool known_opcode(std::uint8_t op) {
+  return (op >= 0x01 && op <= 0x0f) || op >= 0x80;  // 0x80-0xff: private records
+}
+
+class Scanner {
+ public:
+  Scanner(const ByteSource& src, const MessageCallback& cb) : src_(src), cb_(cb) {}
+
+  FileScan run() {
+    r_.file_size = src_.size();
+    std::array<std::byte, 8> magic{};
+    if (!src_.read(0, magic) || std::memcmp(magic.data(), mcap::kMagic.data(), 8) != 0) {
+      r_.damage.push_back({0, r_.file_size, "not an MCAP file (no magic at the start)"});
+      return std::move(r_);
+    }
+    r_.magic_ok = true;
+    crc_ = mcap::crc32(magic);
+    std::uint64_t pos = 8;
+    r_.valid_end = pos;
+    bool lead = true;
+    while (pos < r_.file_size) {
+      std::string why;
+      const std::uint64_t next = record_at(pos, lead, why);
+      if (next == 0) {
+        // Damage: skip to the next chunk that checks out, or to the end.
+        const std::uint64_t found = resync(pos + 1);
+        r_.damage.push_back({pos, found - pos, why});
+        damaged_ = true;
+        pos = found;
+        continue;
+      }
+      if (!damaged_) r_.valid_end = next;
+      pos = next;
+      if (r_.data_end) break;
+    }
+    if (r_.data_end) read_summary(pos);
+    return std::move(r_);
+  }
+
+ private:
+  // Reads the record at pos; returns the offset after it, or 0 with `why` on damage.
+  std::uint64_t record_at(std::uint64_t pos, bool& lead, std::string& why) {
+    const std::uint64_t left = r_.file_size - pos;
+    std::array<std::byte, mcap::kRecordPrefix> prefix{};
+    if (left < prefix.size() || !src_.read(pos, prefix)) {
+      why = fmt::format("truncated: {} bytes at offset {} are less than a record", left, pos);
+      return 0;
+    }
+    mcap::Cursor pc(prefix);
+    std::uint8_t op = 0;
+    std::uint64_t len = 0;
+    (void)pc.u8(op);
+    (void)pc.u64(len);
+    if (!known_opcode(op)) {
+      why = fmt::format("offset {}: invalid opcode 0x{:02x}", pos, op);
+      return 0;
+    }
+    if (len > left - prefix.size()) {
+      why = fmt::format(
+          "truncated: the record at offset {} (opcode 0x{:02x}) needs {} bytes, {} "
+          "are left",
+          pos, op, len, left - prefix.size());
+      return 0;
+    }
+    if (len > (op == 0x06 ? kMaxChunk : kMaxSmallRecord)) {
+      why = fmt::format("offset {}: record length {} is implausible", pos, len);
+      return 0;
+    }
+    if (pos == 8 && op != static_cast<std::uint8_t>(mcap::Op::header)) {
+      why = "the first record is not a Header";
+      return 0;
+    }
+    buf_.resize(static_cast<std::size_t>(len));
+    if (!src_.read(pos + prefix.size(), buf_)) {
+      why = fmt::format("offset {}: cannot read {} bytes", pos, len);
+      return 0;
+    }
+    const std::span<const std::byte> content(buf_);
+    const std::uint64_t end = pos + prefix.size() + len;
+    switch (static_cast<mcap::Op>(op)) {
+      case mcap::Op::header:
+        if (pos != 8 || !mcap::parse(content, r_.header)) {
+          why = fmt::format("offset {}: malformed or misplaced Header", pos);
+          return 0;
+        }
+        r_.header_ok = true;
+        break;
+      case mcap::Op::schema: {
+        mcap::Schema s;
+        if (!mcap::parse(content, s)) {
+          why = fmt::format("offset {}: malformed Schema", pos);
+          return 0;
+        }
+        add_schema(std::move(s));
+        break;
+      }
+      case mcap::Op::channel: {
+        mcap::Channel c;
+        if (!mcap::parse(content, c)) {
+          why = fmt::format("offset {}: malformed Channel", pos);
+          return 0;
+        }
+        add_channel(std::move(c));
+        break;
+      }
+      case mcap::Op::metadata: {
+        mcap::Metadata m;
+        if (!mcap::parse(content, m)) {
+          why = fmt::format("offset {}: malformed Metadata", pos);
+          return 0;
+        }
+        r_.metadata.push_back(std::move(m));
+        break;
+      }
+      case mcap::Op::chunk:
+        lead = false;
+        if (!chunk(pos, content, prefix, false, why)) return 0;
+        return end;  // the data CRC was taken by chunk()
+      case mcap::Op::message_index: {
+        mcap::MessageIndex mi;
+        if (!mcap::parse(content, mi)) {
+          why = fmt::format("offset {}: malformed Message Index", pos);
+          return 0;
+        }
+        if (!r_.chunks.empty() && r_.chunks.back().index_end == pos) {
+          ScannedChunk& c = r_.chunks.back();
+          c.index_end = end;
+          if (!c.crc_ok) c.counts.emplace_back(mi.channel_id, mi.records.size());
+        }
+        break;
+      }
+      case mcap::Op::message: {
+        mcap::MessageView m;
+        if (!mcap::parse(content, m)) {
+          why = fmt::format("offset {}: malformed Message", pos);
+          return 0;
+        }
+        if (cb_) {
+          ScannedChunk outside;
+          outside.offset = pos;
+          outside.crc_ok = true;
+          cb_(outside, m);
+        }
+        break;
+      }
+      case mcap::Op::data_end: {
+        std::uint32_t stored = 0;
+        if (!mcap::parse_data_end(content, stored)) {
+          why = fmt::format("offset {}: malformed Data End", pos);
+          return 0;
+        }
+        r_.data_end = true;
+        r_.data_crc_ok = !damaged_ && (stored == 0 || stored == crc_);
+        break;
+      }
+      case mcap::Op::footer:
+        why = fmt::format("offset {}: Footer before Data End", pos);
+        return 0;
+      default:
+        break;  // attachments, summary records, private records: skipped
+    }
+    if (lead) r_.lead_end = end;
+    crc_ = mcap::crc32(prefix, crc_);
+    crc_ = mcap::crc32(content, crc_);
+    return end;
+  }
+
+  bool chunk(std::uint64_t pos, std::span<const std::byte> content,
+             std::span<const std::byte> prefix, bool resyncing, std::string& why) {
+    mcap::ChunkView cv;
+    if (!mcap::parse(content, cv)) {
+      why = fmt::format("offset {}: malformed Chunk", pos);
+      return false;
+    }
+    ScannedChunk c;
+    c.offset = pos;
+    c.length = prefix.size() + content.size();
+    c.start_time = cv.message_start_time;
+    c.end_time = cv.message_end_time;
+    c.index_end = pos + c.length;
+    c.found_by_resync = resyncing;
+    const std::uint32_t records_crc = mcap::crc32(cv.records);
+    if (!cv.compression.empty()) {
+      c.problem = "compressed chunk (" + cv.compression + "): not read";
+    } else if (cv.uncompressed_size != cv.records.size()) {
+      c.problem = "uncompressed_size does not match its records";
+    } else if (cv.uncompressed_crc != 0 && cv.uncompressed_crc != records_crc) {
+      c.problem = fmt::format("CRC mismatch (stored {:08x}, computed {:08x})", cv.uncompressed_crc,
+                              records_crc);
+    } else {
+      records_.clear();
+      if (!mcap::split_records(cv.records, records_)) {
+        c.problem = "its records run past its end";
+      } else {
+        c.crc_ok = true;
+        for (const auto& rec : records_) {
+          if (rec.opcode == static_cast<std::uint8_t>(mcap::Op::schema)) {
+            mcap::Schema s;
+            if (mcap::parse(rec.content, s)) add_schema(std::move(s));
+          } else if (rec.opcode == static_cast<std::uint8_t>(mcap::Op::channel)) {
+            mcap::Channel ch;
+            if (mcap::parse(rec.content, ch)) add_channel(std::move(ch));
+          } else if (rec.opcode == static_cast<std::uint8_t>(mcap::Op::message)) {
+            mcap::MessageView m;
+            if (!mcap::parse(rec.content, m)) continue;
+            auto it = std::find_if(c.counts.begin(), c.counts.end(),
+                                   [&](const auto& p) { return p.first == m.header.channel_id; });
+            if (it == c.counts.end()) {
+              c.counts.emplace_back(m.header.channel_id, 1);
+            } else {
+              ++it->second;
+            }
+          }
+        }
+      }
+    }
+    // The data section CRC: the chunk's bytes before its records, then the records' CRC.
+    const std::size_t fields = content.size() - cv.records.size();
+    crc_ = mcap::crc32(prefix, crc_);
+    crc_ = mcap::crc32(content.first(fields), crc_);
+    crc_ = mcap::crc32_combine(crc_, records_crc, cv.records.size());
+    r_.chunks.push_back(std::move(c));
+    if (r_.chunks.back().crc_ok && cb_) {
+      for (const auto& rec : records_) {
+        if (rec.opcode != static_cast<std::uint8_t>(mcap::Op::message)) continue;
+        mcap::MessageView m;
+        if (mcap::parse(rec.content, m)) cb_(r_.chunks.back(), m);
+      }
+    }
+    return true;
+  }
+
+  // The next offset >= from where a chunk parses and its CRC (not 0) holds; the end when none.
+  std::uint64_t resync(std::uint64_t from) {
+    constexpr std::size_t kWindow = 1 << 20;
+    constexpr std::size_t kHead = mcap::kRecordPrefix + mcap::kChunkFieldsBytes;
+    std::vector<std::byte> window;
+    for (std::uint64_t base = from; base + kHead <= r_.file_size; base += kWindow) {
+      const std::size_t n =
+          static_cast<std::size_t>(std::min<std::uint64_t>(kWindow + kHead, r_.file_size - base));
+      window.resize(n);
+      if (!src_.read(base, window)) break;
+      for (std::size_t i = 0; i + kHead <= n && i < kWindow; ++i) {
+        if (window[i] != std::byte{0x06}) continue;
+        mcap::Cursor h(std::span<const std::byte>(window).subspan(i, kHead));
+        std::uint8_t op = 0;
+        std::uint32_t crc = 0, comp = 0;
+        std::uint64_t len = 0, t0 = 0, t1 = 0, usize = 0, rlen = 0;
+        (void)h.u8(op);
+        (void)h.u64(len);
+        (void)h.u64(t0);
+        (void)h.u64(t1);
+        (void)h.u64(usize);
+        (void)h.u32(crc);
+        (void)h.u32(comp);
+        (void)h.u64(rlen);
+        const std::uint64_t at = base + i;
+        if (comp != 0 || crc == 0 || rlen != usize || len != mcap::kChunkFieldsBytes + rlen ||
+            len > r_.file_size - at - mcap::kRecordPrefix || t1 < t0) {
+          continue;
+        }
+        std::vector<std::byte> content(static_cast<std::size_t>(len));
+        if (!src_.read(at + mcap::kRecordPrefix, content)) continue;
+        if (mcap::crc32(std::span<const std::byte>(content).subspan(mcap::kChunkFieldsBytes)) !=
+            crc) {
+          continue;
+        }
+        std::string why;
+        buf_.swap(content);
+        std::array<std::byte, mcap::kRecordPrefix> prefix{};
+        std::copy_n(window.begin() + static_cast<std::ptrdiff_t>(i), prefix.size(), prefix.begin());
+        const bool ok = chunk(at, buf_, prefix, true, why);
+        if (ok) return at + mcap::kRecordPrefix + len;
+      }
+    }
+    return r_.file_size;
+  }
+
+  void read_summary(std::uint64_t data_end) {
+    constexpr std::uint64_t kFooter = mcap::kRecordPrefix + 20;
+    if (r_.file_size < data_end + kFooter + 8) return;
+    const std::uint64_t footer_at = r_.file_size - 8 - kFooter;
+    std::array<std::byte, kFooter + 8> tail{};
+    if (!src_.read(footer_at, tail)) return;
+    if (std::memcmp(tail.data() + kFooter, mcap::kMagic.data(), 8) != 0) return;
+    if (tail[0] != std::byte{0x02}) return;
+    mcap::Cursor fc(std::span<const std::byte>(tail).first(kFooter));
+    std::uint8_t op = 0;
+    std::uint64_t len = 0;
+    mcap::Footer f;
+    if (!fc.u8(op) || !fc.u64(len) || len != 20) return;
+    if (!mcap::parse(std::span<const std::byte>(tail).subspan(mcap::kRecordPrefix, 20), f)) return;
+    if (f.summary_start == 0) {
+      r_.summary_ok = footer_at == data_end;
+      return;
+    }
+    if (f.summary_start != data_end || f.summary_start > footer_at) return;
+    std::vector<std::byte> summary(static_cast<std::size_t>(footer_at - f.summary_start));
+    if (summary.size() > kMaxSmallRecord * 4 || !src_.read(f.summary_start, summary)) return;
+    std::uint32_t crc = mcap::crc32(summary);
+    crc = mcap::crc32(std::span<const std::byte>(tail).first(mcap::kRecordPrefix + 16), crc);
+    if (f.summary_crc != 0 && f.summary_crc != crc) return;
+    std::vector<mcap::RecordView> recs;
+    if (!mcap::split_records(summary, recs)) return;
+    for (const auto& rec : recs) {
+      if (rec.opcode == static_cast<std::uint8_t>(mcap::Op::statistics)) {
+        mcap::Statistics st;
+        if (mcap::parse(rec.content, st)) r_.statistics = st;
+      }
+    }
+    r_.summary_ok = true;
+  }
+
+  void add_schema(mcap::Schema s) {
+    if (s.id == 0) return;  // "A Schema record with an id of zero is invalid"
+    for (const auto& have : r_.schemas) {
+      if (have.id == s.id) return;
+    }
+    r_.schemas.push_back(std::move(s));
+  }
+  void add_channel(mcap::Channel c) {
+    for (const auto& have : r_.channels) {
+      if (have.id == c.id) return;
+    }
+    r_.channels.push_back(std::move(c));
+  }
+
+  const ByteSource& src_;
+  const MessageCallback& cb_;
+  FileScan r_;
+  std::uint32_t crc_ = 0;
+  bool damaged_ = false;
+  std::vector<std::byte> buf_;
+  std::vector<mcap::RecordView> records_;
+};
+
+}  // namespace
+
+FileScan scan(const ByteSource& source, const MessageCallback& on_message) {
+  return Scanner(source, on_message).run();
+}
+
+}  // namespace omnicap::record

@@ -1,0 +1,306 @@
+// MCAP writing: chunks and segment files (mcap_writer.h).
+
+#include "omnicap/record/mcap_writer.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+namespace omnicap::record {
+
+namespace fs = std::filesystem;
+
+// ---- ChunkBuilder ------------------------------------------------------------------------------
+
+ChunkBuilder::ChunkBuilder(std::uint16_t channel_limit) : index_(channel_limit) {
+  used_.reserve(channel_limit);
+}
+
+void ChunkBuilder::begin(ChunkBlock& block) {
+  block_ = &block;
+  block.bytes.clear();
+  block.index_offsets.clear();
+  block.counts.clear();
+  block.messages = block.sets = block.frames = 0;
+  block.first_set = block.last_set = 0;
+  block.start_time = block.end_time = 0;
+  for (std::uint16_t c : used_) index_[c].clear();
+  used_.clear();
+  // "Chunk (op=0x06)": the fields are filled in by finish().
+  block.bytes.begin_record(mcap::Op::chunk);
+  block.bytes.u64(0);   // message_start_time
+  block.bytes.u64(0);   // message_end_time
+  block.bytes.u64(0);   // uncompressed_size
+  block.bytes.u32(0);   // uncompressed_crc
+  block.bytes.str("");  // compression: none
+  block.bytes.u64(0);   // records length
+  records_at_ = block.bytes.size();
+}
+
+void ChunkBuilder::add(const mcap::MessageHeader& header, std::span<const std::byte> prefix,
+                       std::span<const std::byte> payload) {
+  ChunkBlock& b = *block_;
+  auto& index = index_.at(header.channel_id);
+  if (index.empty()) used_.push_back(header.channel_id);
+  index.emplace_back(header.log_time, b.bytes.size() - records_at_);
+  b.bytes.u8(static_cast<std::uint8_t>(mcap::Op::message));
+  b.bytes.u64(mcap::kMessageHeaderBytes + prefix.size() + payload.size());
+  b.bytes.u16(header.channel_id);
+  b.bytes.u32(header.sequence);
+  b.bytes.u64(header.log_time);
+  b.bytes.u64(header.publish_time);
+  b.bytes.append(prefix.data(), prefix.size());
+  b.bytes.append(payload.data(), payload.size());
+  if (b.messages == 0 || header.log_time < b.start_time) b.start_time = header.log_time;
+  if (b.messages == 0 || header.log_time > b.end_time) b.end_time = header.log_time;
+  ++b.messages;
+}
+
+std::uint64_t ChunkBuilder::records_size() const noexcept {
+  return block_ == nullptr ? 0 : block_->bytes.size() - records_at_;
+}
+
+void ChunkBuilder::finish() {
+  ChunkBlock& b = *block_;
+  b.records_size = b.bytes.size() - records_at_;
+  b.records_crc = mcap::crc32(b.bytes.span().subspan(records_at_));
+  b.bytes.end_record(0);
+  b.bytes.patch_u64(mcap::kRecordPrefix + 0, b.start_time);
+  b.bytes.patch_u64(mcap::kRecordPrefix + 8, b.end_time);
+  b.bytes.patch_u64(mcap::kRecordPrefix + 16, b.records_size);
+  b.bytes.patch_u32(mcap::kRecordPrefix + 24, b.records_crc);
+  b.bytes.patch_u64(records_at_ - 8, b.records_size);
+  b.chunk_length = b.bytes.size();
+  // "A sequence of Message Index records occurs immediately after each chunk", one per channel.
+  mcap::MessageIndex mi;
+  for (std::uint16_t c : used_) {
+    b.index_offsets.emplace_back(c, b.bytes.size());
+    b.counts.emplace_back(c, index_[c].size());
+    mi.channel_id = c;
+    mi.records.swap(index_[c]);
+    mcap::write(b.bytes, mi);
+    mi.records.swap(index_[c]);
+  }
+}
+
+// ---- SegmentWriter -----------------------------------------------------------------------------
+
+namespace {
+
+std::string sys_error(int err) {
+  return std::strerror(err);
+}
+
+}  // namespace
+
+SegmentWriter::SegmentWriter(fs::path path, int fd) : path_(std::move(path)), fd_(fd) {}
+
+SegmentWriter::~SegmentWriter() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+fs::path SegmentWriter::partial_path() const {
+  return fs::path(path_.string() + ".partial");
+}
+
+Result<std::unique_ptr<SegmentWriter>> SegmentWriter::create(fs::path path,
+                                                             const SegmentStart& start) {
+  std::error_code ec;
+  if (fs::exists(path, ec)) return fail(path.string(), "already exists");
+  const fs::path partial(path.string() + ".partial");
+  const int fd = ::open(partial.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) return fail(partial.string(), "cannot create: " + sys_error(errno));
+  std::unique_ptr<SegmentWriter> w(new SegmentWriter(std::move(path), fd));
+  w->schemas_ = start.schemas;
+  w->channels_ = start.channels;
+  std::uint16_t top = 0;
+  for (const auto& c : start.channels) top = std::max(top, c.id);
+  w->channel_counts_.assign(std::size_t{top} + 1, 0);
+
+  mcap::ByteBuffer out;
+  mcap::write_magic(out);
+  mcap::write(out, start.header);
+  for (const auto& s : start.schemas) mcap::write(out, s);
+  for (const auto& c : start.channels) mcap::write(out, c);
+  for (const auto& m : start.metadata) {
+    const std::size_t at = out.size();
+    mcap::write(out, m);
+    w->metadata_indexes_.push_back({at, out.size() - at, m.name});
+  }
+  auto written = w->write_all(out.span());
+  if (!written) return tl::unexpected(written.error());
+  return w;
+}
+
+Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n =
+        ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(size_ + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = n < 0 ? errno : ENOSPC;
+      // Cut back to the last whole record so the file stays readable.
+      if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
+      }
+      return fail(partial_path().string(), "write failed: " + sys_error(err));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  data_crc_ = mcap::crc32(bytes, data_crc_);
+  size_ += bytes.size();
+  return {};
+}
+
+Result<void> SegmentWriter::append(const ChunkBlock& block) {
+  if (closed_) return fail(path_.string(), "already closed");
+  const std::uint64_t at = size_;
+  // The block's records were CRC'd once when built: the data section CRC takes the chunk's
+  // prefix, then combines the records' CRC, then the message indexes.
+  const auto bytes = block.bytes.span();
+  const std::size_t records_at = block.chunk_length - block.records_size;
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n =
+        ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(at + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int err = n < 0 ? errno : ENOSPC;
+      if (::ftruncate(fd_, static_cast<off_t>(at)) != 0) { /* reported below */
+      }
+      return fail(partial_path().string(), "write failed: " + sys_error(err));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  std::uint32_t crc = mcap::crc32(bytes.first(records_at), data_crc_);
+  crc = mcap::crc32_combine(crc, block.records_crc, block.records_size);
+  data_crc_ = mcap::crc32(bytes.subspan(block.chunk_length), crc);
+  size_ += bytes.size();
+
+  mcap::ChunkIndex ci;
+  ci.message_start_time = block.start_time;
+  ci.message_end_time = block.end_time;
+  ci.chunk_start_offset = at;
+  ci.chunk_length = block.chunk_length;
+  for (const auto& [c, off] : block.index_offsets)
+    ci.message_index_offsets.emplace_back(c, at + off);
+  ci.message_index_length = bytes.size() - block.chunk_length;
+  ci.compressed_size = block.records_size;
+  ci.uncompressed_size = block.records_size;
+  chunk_indexes_.push_back(std::move(ci));
+  if (block.messages > 0) {
+    if (stats_.message_count == 0 || block.start_time < stats_.message_start_time) {
+      stats_.message_start_time = block.start_time;
+    }
+    stats_.message_end_time = std::max(stats_.message_end_time, block.end_time);
+  }
+  stats_.message_count += block.messages;
+  for (const auto& [c, n] : block.counts) {
+    if (c < channel_counts_.size()) channel_counts_[c] += n;
+  }
+  return {};
+}
+
+Result<void> SegmentWriter::append(const mcap::Metadata& metadata) {
+  mcap::ByteBuffer out;
+  mcap::write(out, metadata);
+  const std::uint64_t at = size_;
+  auto r = write_all(out.span());
+  if (!r) return r;
+  metadata_indexes_.push_back({at, out.size(), metadata.name});
+  return {};
+}
+
+Result<void> SegmentWriter::sync() {
+  if (::fdatasync(fd_) != 0) return fail(partial_path().string(), "fdatasync: " + sys_error(errno));
+  return {};
+}
+
+bool SegmentWriter::removed() const {
+  struct stat st {};
+  if (::fstat(fd_, &st) != 0 || st.st_nlink == 0) return true;
+  struct stat named {};
+  const fs::path name = closed_ ? path_ : partial_path();
+  return ::stat(name.c_str(), &named) != 0 || named.st_ino != st.st_ino;
+}
+
+Result<void> SegmentWriter::close() {
+  if (closed_) return {};
+  mcap::ByteBuffer out;
+  mcap::write_data_end(out, data_crc_);
+  const std::uint64_t summary_start = size_ + out.size();
+  const std::size_t summary_at = out.size();
+  std::vector<mcap::SummaryOffset> groups;
+  auto group = [&](mcap::Op op, auto&& write_records) {
+    const std::size_t at = out.size();
+    write_records();
+    if (out.size() > at) {
+      groups.push_back({static_cast<std::uint8_t>(op), size_ + at, out.size() - at});
+    }
+  };
+  // "All records in the summary section MUST be grouped by opcode"; Channels before Statistics.
+  group(mcap::Op::schema, [&] {
+    for (const auto& s : schemas_) mcap::write(out, s);
+  });
+  group(mcap::Op::channel, [&] {
+    for (const auto& c : channels_) mcap::write(out, c);
+  });
+  group(mcap::Op::statistics, [&] {
+    mcap::Statistics st = stats_;
+    st.schema_count = static_cast<std::uint16_t>(schemas_.size());
+    st.channel_count = static_cast<std::uint32_t>(channels_.size());
+    st.metadata_count = static_cast<std::uint32_t>(metadata_indexes_.size());
+    st.chunk_count = static_cast<std::uint32_t>(chunk_indexes_.size());
+    st.channel_message_counts.clear();
+    for (const auto& c : channels_)
+      st.channel_message_counts.emplace_back(c.id, channel_counts_[c.id]);
+    mcap::write(out, st);
+  });
+  group(mcap::Op::chunk_index, [&] {
+    for (const auto& ci : chunk_indexes_) mcap::write(out, ci);
+  });
+  group(mcap::Op::metadata_index, [&] {
+    for (const auto& mi : metadata_indexes_) mcap::write(out, mi);
+  });
+  const std::uint64_t summary_offset_start = size_ + out.size();
+  for (const auto& g : groups) mcap::write(out, g);
+  const std::size_t footer_at = out.size();
+  mcap::write(out, mcap::Footer{summary_start, summary_offset_start, 0});
+  // "summary_crc: all bytes from the start of the Summary section up through ...
+  // summary_offset_start in the footer record."
+  const std::uint32_t summary_crc = mcap::crc32(
+      out.span().subspan(summary_at, footer_at + mcap::kRecordPrefix + 16 - summary_at));
+  out.patch_u32(footer_at + mcap::kRecordPrefix + 16, summary_crc);
+  mcap::write_magic(out);
+
+  const std::uint64_t before = size_;
+  auto r = write_all(out.span());
+  if (!r) return r;
+  if (::fdatasync(fd_) != 0) {
+    const int err = errno;
+    if (::ftruncate(fd_, static_cast<off_t>(before)) != 0) { /* reported below */
+    }
+    size_ = before;
+    return fail(partial_path().string(), "fdatasync: " + sys_error(err));
+  }
+  std::error_code ec;
+  fs::rename(partial_path(), path_, ec);
+  if (ec)
+    return fail(partial_path().string(),
+                "cannot rename to " + path_.string() + ": " + ec.message());
+  // The rename is durable once the directory is synced.
+  const int dir = ::open(path_.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+  ::close(fd_);
+  fd_ = -1;
+  closed_ = true;
+  return {};
+}
+
+}  // namespace omnicap::record

@@ -1,0 +1,512 @@
+// The lossless recorder (recorder.h).
+
+#include "omnicap/record/recorder.h"
+
+#include <fcntl.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <ctime>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
+
+#include "omnicap/record/take.h"
+#include "omnicap/record/take_format.h"
+
+namespace omnicap::record {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+constexpr const char* kReserveFile = ".omnicap-reserve";
+constexpr std::size_t kBlocks = 4;
+
+std::int64_t steady_ns() {
+  return pipeline::FrameRing::now_ns();
+}
+
+std::uint64_t free_bytes(const fs::path& dir) {
+  struct statvfs v {};
+  if (::statvfs(dir.c_str(), &v) != 0) return 0;
+  return static_cast<std::uint64_t>(v.f_bavail) * v.f_frsize;
+}
+
+std::span<const std::byte> bytes_of(const std::string& s) {
+  return {reinterpret_cast<const std::byte*>(s.data()), s.size()};
+}
+
+Result<void> make_reserve(const fs::path& dir, std::uint64_t bytes) {
+  if (bytes == 0) return {};
+  const fs::path p = dir / kReserveFile;
+  const int fd = ::open(p.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return fail(p.string(), std::string("cannot create: ") + std::strerror(errno));
+  const int err = ::posix_fallocate(fd, 0, static_cast<off_t>(bytes));
+  ::close(fd);
+  if (err != 0) {
+    ::unlink(p.c_str());
+    return fail(dir.string(),
+                fmt::format("cannot reserve {} bytes: {}", bytes, std::strerror(err)));
+  }
+  return {};
+}
+
+}  // namespace
+
+Recorder::Recorder(pipeline::LosslessConsumer& input, RecorderOptions options)
+    : input_(input),
+      options_(std::move(options)),
+      builder_(camera_channel_id(options_.camera_ids.size())) {}
+
+Recorder::~Recorder() {
+  if (started_ && !finished_) (void)finish();
+}
+
+Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& input,
+                                                   RecorderOptions options) {
+  if (options.camera_ids.empty()) return fail("recorder", "no cameras");
+  if (options.camera_ids.size() > 60000) return fail("recorder", "too many cameras");
+  std::error_code ec;
+  const fs::path dir = options.take_dir;
+  if (fs::exists(dir, ec) && !(fs::is_directory(dir, ec) && fs::is_empty(dir, ec))) {
+    return fail(dir.string(),
+                "already exists and is not an empty directory (a take is never "
+                "overwritten)");
+  }
+  fs::create_directories(dir, ec);
+  if (ec) return fail(dir.string(), "cannot create: " + ec.message());
+  std::unique_ptr<Recorder> r(new Recorder(input, std::move(options)));
+  const RecorderOptions& o = r->options_;
+  r->shards_.push_back({fs::absolute(dir), true});
+  for (const auto& s : o.shards) {
+    const fs::path d = fs::absolute(s) / fs::absolute(dir).filename();
+    fs::create_directories(d, ec);
+    if (ec) return fail(d.string(), "cannot create the shard's take directory: " + ec.message());
+    r->shards_.push_back({d, true});
+  }
+  for (const auto& s : r->shards_) {
+    auto reserved = make_reserve(s.dir, o.reserve_bytes);
+    if (!reserved) return tl::unexpected(reserved.error());
+  }
+  const auto wall = std::chrono::system_clock::now();
+  r->clock_offset_ns_ =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(wall.time_since_epoch()).count() -
+      steady_ns();
+  const std::time_t t = std::chrono::system_clock::to_time_t(wall);
+  std::tm tm{};
+  ::gmtime_r(&t, &tm);
+  r->take_id_ =
+      fmt::format("{:04d}{:02d}{:02d}T{:02d}{:02d}{:02d}Z-{}", tm.tm_year + 1900, tm.tm_mon + 1,
+                  tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, ::getpid());
+  TakeManifest manifest{r->take_id_, {}};
+  for (const auto& s : r->shards_) manifest.shards.push_back(s.dir);
+  auto m = write_manifest(dir, manifest);
+  if (!m) return tl::unexpected(m.error());
+  for (std::size_t i = 0; i < kBlocks; ++i) {
+    r->blocks_.push_back(std::make_unique<ChunkBlock>());
+    r->blocks_.back()->bytes.reserve(o.chunk_bytes + (1u << 20));
+    r->free_.push_back(r->blocks_.back().get());
+  }
+  r->scratch_.reserve(4096);
+  return r;
+}
+
+void Recorder::start() {
+  started_ = true;
+  encoder_ = std::thread([this] { encode_loop(); });
+  writer_ = std::thread([this] { write_loop(); });
+}
+
+Result<RecorderStats> Recorder::finish() {
+  if (!started_) return fail(options_.take_dir.string(), "the recorder was not started");
+  if (finished_) return stats();
+  finished_ = true;
+  if (encoder_.joinable()) encoder_.join();
+  if (writer_.joinable()) writer_.join();
+  for (const auto& s : shards_) {
+    std::error_code ec;
+    fs::remove(s.dir / kReserveFile, ec);
+  }
+  return stats();
+}
+
+RecorderStats Recorder::stats() const {
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  return stats_;
+}
+
+// ---- Encoder thread ----------------------------------------------------------------------------
+
+ChunkBlock* Recorder::take_free_block() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  // Waiting here is back-pressure: the ring holds the sets meanwhile (and counts what it drops).
+  cv_.wait(lock, [&] { return !free_.empty(); });
+  ChunkBlock* b = free_.back();
+  free_.pop_back();
+  return b;
+}
+
+void Recorder::close_block() {
+  if (open_ == nullptr) return;
+  builder_.finish();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back(open_);
+  }
+  cv_.notify_all();
+  open_ = nullptr;
+}
+
+void Recorder::add_event(const std::string& text) {
+  if (open_ == nullptr) {
+    open_ = take_free_block();
+    builder_.begin(*open_);
+    open_since_ns_ = steady_ns();
+  }
+  const std::uint64_t t = unix_ns(steady_ns());
+  builder_.add({kEventsChannelId, 0, t, t}, {}, bytes_of(text));
+}
+
+void Recorder::encode_set(const pipeline::RigFrameSet& set) {
+  const std::int64_t now = steady_ns();
+  if (open_ == nullptr) {
+    open_ = take_free_block();
+    builder_.begin(*open_);
+    open_since_ns_ = now;
+  }
+  const std::uint64_t log_time = unix_ns(set.time_ns() != 0 ? set.time_ns() : now);
+  const auto seq32 = static_cast<std::uint32_t>(set.sequence());
+  // The set's message first: a reader meets it before the set's images.
+  text_.clear();
+  auto out = std::back_inserter(text_);
+  fmt::format_to(out, R"({{"sequence":{},"time_ns":{},"skew_ns":{},"complete":{},"members":[)",
+                 set.sequence(), log_time, set.skew_ns(), set.complete() ? "true" : "false");
+  for (std::size_t i = 0; i < set.camera_count(); ++i) {
+    const pipeline::SetMember& m = set[i];
+    fmt::format_to(out, R"({}{{"camera":"{}","status":"{}")", i == 0 ? "" : ",",
+                   options_.camera_ids[i], pipeline::to_string(m.status));
+    if (m.status == pipeline::MemberStatus::present) {
+      const drivers::FrameInfo& info = m.frame.info();
+      fmt::format_to(out, R"(,"frame_id":{},"device_ns":{},"host_ns":{},"rig_ns":{})",
+                     info.frame_id, info.device_timestamp_ns, info.host_timestamp_ns,
+                     m.rig_time_ns);
+    }
+    text_.push_back('}');
+  }
+  text_ += "]}";
+  builder_.add({kSetsChannelId, seq32, log_time, log_time}, {}, bytes_of(text_));
+  std::uint64_t frames = 0;
+  for (std::size_t i = 0; i < set.camera_count(); ++i) {
+    const pipeline::SetMember& m = set[i];
+    if (m.status != pipeline::MemberStatus::present) continue;
+    const drivers::FrameInfo& info = m.frame.info();
+    const auto data = m.frame.data();
+    const std::uint32_t step =
+        info.stride > 0
+            ? static_cast<std::uint32_t>(info.stride)
+            : static_cast<std::uint32_t>(info.width * drivers::bytes_per_pixel(info.pixel_format));
+    scratch_.clear();
+    write_raw_image_prefix(
+        scratch_, unix_ns(m.rig_time_ns), options_.camera_ids[i],
+        static_cast<std::uint32_t>(info.width), static_cast<std::uint32_t>(info.height),
+        raw_image_encoding(info.pixel_format), step, static_cast<std::uint32_t>(data.size()));
+    builder_.add({camera_channel_id(i), seq32, log_time, unix_ns(info.host_timestamp_ns)},
+                 scratch_.span(), data);
+    ++frames;
+  }
+  if (open_->sets == 0) open_->first_set = set.sequence();
+  open_->last_set = set.sequence();
+  ++open_->sets;
+  open_->frames += frames;
+}
+
+void Recorder::encode_loop() {
+  while (true) {
+    auto delivery = input_.pop_wait(std::chrono::milliseconds(20));
+    if (delivery) {
+      if (delivery->lost_before > 0) {
+        const std::uint64_t seq = delivery->set->sequence();
+        {
+          std::lock_guard<std::mutex> lock(stats_mutex_);
+          stats_.sets_lost_overflow += delivery->lost_before;
+        }
+        add_event(json{
+            {"kind", "sets_lost"},
+            {"message", fmt::format("the ring dropped {} sets for the recorder (it fell "
+                                    "behind: a slow disk?)",
+                                    delivery->lost_before)},
+            {"sets_lost", delivery->lost_before},
+            {"first_sequence", seq - delivery->lost_before},
+            {"last_sequence",
+             seq - 1}}.dump());
+      }
+      encode_set(*delivery->set);
+      delivery.reset();  // the frames go back to their pools now: they are copied
+    } else if (input_.closed()) {
+      break;
+    }
+    if (open_ != nullptr && (builder_.records_size() >= options_.chunk_bytes ||
+                             steady_ns() - open_since_ns_ >= options_.chunk_ns)) {
+      close_block();
+    }
+  }
+  close_block();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    encoder_done_ = true;
+  }
+  cv_.notify_all();
+}
+
+// ---- Writer thread -----------------------------------------------------------------------------
+
+void Recorder::write_loop() {
+  while (true) {
+    ChunkBlock* b = nullptr;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait(lock, [&] { return !queue_.empty() || encoder_done_; });
+      if (queue_.empty()) break;
+      b = queue_.front();
+      queue_.pop_front();
+    }
+    write_block(*b);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      free_.push_back(b);
+    }
+    cv_.notify_all();
+  }
+  bool failed = false;
+  std::uint64_t lost = 0;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    failed = stats_.failed;
+    lost = stats_.sets_lost_write;
+  }
+  if (failed && lost > 0) {
+    // Writing stopped: the loss still goes into the take, in a last small segment written in
+    // the room the reserves left.
+    writer_events_.push_back(json{
+        {"kind", "sets_lost"},
+        {"message", "not written: no disk left to write to"},
+        {"sets_lost", lost},
+        {"first_sequence", lost_first_},
+        {"last_sequence",
+         lost_last_}}.dump());
+    for (auto& s : shards_) {
+      release_reserve(s.dir);
+      s.alive = true;
+    }
+    if (!open_segment()) {
+      spdlog::error("recorder: the loss of {} sets could not be written into the take", lost);
+    }
+  }
+  close_segment();
+}
+
+void Recorder::release_reserve(const fs::path& dir) {
+  std::error_code ec;
+  fs::remove(dir / kReserveFile, ec);
+}
+
+bool Recorder::write_events_block() {
+  if (writer_events_.empty() || !segment_) return true;
+  events_builder_.begin(events_block_);
+  const std::uint64_t t = unix_ns(steady_ns());
+  for (const auto& e : writer_events_) {
+    events_builder_.add({kEventsChannelId, 0, t, t}, {}, bytes_of(e));
+  }
+  events_builder_.finish();
+  auto r = segment_->append(events_block_);
+  if (!r) return false;
+  writer_events_.clear();
+  return true;
+}
+
+bool Recorder::open_segment() {
+  const std::size_t n = shards_.size();
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = (shard_cursor_ + k) % n;
+    if (!shards_[i].alive) continue;
+    SegmentStart start;
+    start.header = {std::string(kProfile), options_.library};
+    start.schemas = {raw_image_schema(), set_schema(), event_schema()};
+    start.channels.push_back({kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}});
+    start.channels.push_back(
+        {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}});
+    for (std::size_t c = 0; c < options_.camera_ids.size(); ++c) {
+      start.channels.push_back(
+          {camera_channel_id(c),
+           kRawImageSchemaId,
+           camera_topic(options_.camera_ids[c]),
+           "cdr",
+           {{"camera", options_.camera_ids[c]}, {"index", std::to_string(c)}}});
+    }
+    start.metadata.push_back({"omnicap.take",
+                              {{"take_id", take_id_},
+                               {"segment", std::to_string(next_segment_)},
+                               {"library", options_.library},
+                               {"clock",
+                                "log_time: set rig time, Unix ns; publish_time: host "
+                                "arrival, Unix ns"},
+                               {"unix_minus_steady_ns", std::to_string(clock_offset_ns_)}}});
+    for (const auto& m : options_.metadata) start.metadata.push_back(m);
+    const fs::path path = segment_path(shards_[i].dir, next_segment_);
+    auto w = SegmentWriter::create(path, start);
+    if (!w) {
+      spdlog::error("recorder: {}", w.error().message());
+      shards_[i].alive = false;
+      writer_events_.push_back(
+          json{{"kind", "shard_failed"}, {"message", w.error().message()}}.dump());
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      stats_.error = w.error().message();
+      continue;
+    }
+    segment_ = std::move(*w);
+    ++next_segment_;
+    shard_cursor_ = i + 1;
+    segment_opened_ns_ = last_sync_ns_ = steady_ns();
+    segment_sets_ = 0;
+    (void)write_events_block();
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    ++stats_.segments;
+    stats_.current_segment = segment_->partial_path();
+    stats_.free_bytes = free_bytes(shards_[i].dir);
+    return true;
+  }
+  return false;
+}
+
+void Recorder::close_segment() {
+  if (!segment_) return;
+  (void)write_events_block();
+  auto r = segment_->close();
+  if (!r) {
+    // Make room from the reserve and try once more; otherwise it stays .partial (recover).
+    release_reserve(segment_->path().parent_path());
+    r = segment_->close();
+  }
+  if (!r) {
+    spdlog::error("recorder: {} (left as .partial: `omnicap take recover` rebuilds its index)",
+                  r.error().message());
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.error = r.error().message();
+  }
+  segment_.reset();
+}
+
+void Recorder::give_up_segment(const std::string& why) {
+  spdlog::error("recorder: {}", why);
+  writer_events_.push_back(json{
+      {"kind", "segment_lost"},
+      {"message", why},
+      {"sets_lost", segment_sets_},
+      {"first_sequence", segment_first_set_},
+      {"last_sequence",
+       segment_last_set_}}.dump());
+  for (auto& s : shards_) {
+    if (s.dir == segment_->path().parent_path()) s.alive = false;
+  }
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.sets_lost_write += segment_sets_;
+    stats_.sets_written -= segment_sets_;
+    stats_.error = why;
+  }
+  if (segment_sets_ > 0) {
+    if (lost_first_ == 0 && lost_last_ == 0) lost_first_ = segment_first_set_;
+    lost_last_ = std::max(lost_last_, segment_last_set_);
+  }
+  segment_.reset();
+}
+
+void Recorder::write_block(ChunkBlock& block) {
+  const std::int64_t now = steady_ns();
+  if (segment_ && now - last_sync_ns_ >= options_.sync_ns) {
+    last_sync_ns_ = now;
+    if (segment_->removed()) {
+      give_up_segment(
+          fmt::format("{}: the file is gone (its directory removed?): its {} sets are "
+                      "lost",
+                      segment_->partial_path().string(), segment_sets_));
+    } else {
+      auto synced = segment_->sync();
+      if (!synced) spdlog::warn("recorder: {}", synced.error().message());
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      stats_.free_bytes = free_bytes(segment_->path().parent_path());
+    }
+  }
+  bool failed = false;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    failed = stats_.failed;
+  }
+  if (segment_ && segment_->chunks() > 0 &&
+      ((options_.split_bytes > 0 && segment_->size() + block.bytes.size() > options_.split_bytes) ||
+       (options_.split_ns > 0 && now - segment_opened_ns_ >= options_.split_ns))) {
+    close_segment();
+  }
+  while (!failed) {
+    if (!segment_ && !open_segment()) {
+      failed = true;
+      break;
+    }
+    if (options_.max_write_rate > 0) {
+      // The slow disk of a rehearsal: hold the write until the rate allows it.
+      if (throttle_start_ns_ == 0) throttle_start_ns_ = now;
+      throttle_bytes_ += block.bytes.size();
+      const auto due =
+          throttle_start_ns_ + static_cast<std::int64_t>(static_cast<double>(throttle_bytes_) /
+                                                         options_.max_write_rate * 1e9);
+      const std::int64_t wait = due - steady_ns();
+      if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
+    }
+    auto r = segment_->append(block);
+    if (r) {
+      if (segment_sets_ == 0) segment_first_set_ = block.first_set;
+      segment_last_set_ = block.last_set;
+      segment_sets_ += block.sets;
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      stats_.sets_written += block.sets;
+      stats_.frames_written += block.frames;
+      stats_.bytes_written += block.bytes.size();
+      return;
+    }
+    const std::string why = r.error().message();
+    spdlog::error("recorder: {}", why);
+    const fs::path dir = segment_->path().parent_path();
+    writer_events_.push_back(
+        json{{"kind", "write_failed"},
+             {"message", why + fmt::format(" (segment closed after set {}; moving to the next "
+                                           "shard, if any)",
+                                           segment_last_set_)}}
+            .dump());
+    release_reserve(dir);
+    close_segment();
+    for (auto& s : shards_) {
+      if (s.dir == dir) s.alive = false;
+    }
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.error = why;
+    ++stats_.shard_moves;
+  }
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  if (!stats_.failed) {
+    stats_.failed = true;
+    spdlog::error(
+        "recorder: no shard left to write to: recording stopped (sets still arriving "
+        "are counted as lost)");
+  }
+  stats_.sets_lost_write += block.sets;
+  if (block.sets > 0) {
+    if (lost_first_ == 0 && lost_last_ == 0) lost_first_ = block.first_set;
+    lost_last_ = std::max(lost_last_, block.last_set);
+  }
+}
+
+}  // namespace omnicap::record
