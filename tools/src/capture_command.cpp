@@ -2,11 +2,8 @@
 // report what arrived, per camera and per set. Only the sim driver exists so far (drivers/sim);
 // the Aravis and V4L2 cameras of a rig are refused by name until their drivers come.
 
-#include <unistd.h>
-
 #include <atomic>
 #include <chrono>
-#include <csignal>
 #include <cstdint>
 #include <cstdio>
 #include <iostream>
@@ -25,39 +22,18 @@
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/capture_session.h"
 #include "rig_source.h"
+#include "sim_rig.h"
 
 namespace omnicap::cli {
 namespace {
 
 using json = nlohmann::json;
-using Clock = std::chrono::steady_clock;
-
-std::atomic<bool> g_interrupted{false};
-
-extern "C" void on_interrupt(int /*signal*/) {
-  g_interrupted.store(true);
-}
 
 struct CaptureArgs {
-  std::string rig_path;
-  std::string sim_path;
-  std::string scene_path;
+  SimRigArgs rig;
   double seconds = 10;
   bool json = false;
   bool strict = false;
-  bool simulate = false;
-  double fps = 30;
-  std::string pixel_format = "Mono8";
-  double exposure_us = 0;  // 0: half a frame, at most 10 ms
-  double gain_db = 0;
-  std::string trigger = "free-running";
-  int trigger_line = 0;
-  std::string trigger_edge = "rising";
-  int width = 0;
-  int height = 0;
-  std::uint32_t buffers = 32;
-  double tolerance_ms = 0;
-  double deadline_ms = 0;
 };
 
 /// The lossless consumer of the capture (the recorder's place until there is one): takes every
@@ -117,23 +93,6 @@ std::string progress_line(double elapsed, double total, const pipeline::RingStat
       elapsed, total, st.sets_complete, st.sets_incomplete, ms(st.skew_p99_ns), drops, late);
 }
 
-drivers::CameraConfig camera_config(const CaptureArgs& a) {
-  drivers::CameraConfig c;
-  c.width = a.width;
-  c.height = a.height;
-  c.pixel_format = value_or_bad_input(drivers::parse_pixel_format(a.pixel_format));
-  c.frame_rate_hz = a.fps;
-  c.exposure_us = a.exposure_us > 0 ? a.exposure_us : std::min(10000.0, 0.5e6 / a.fps);
-  c.gain_db = a.gain_db;
-  c.trigger.mode = a.trigger == "software"   ? drivers::TriggerMode::software
-                   : a.trigger == "hardware" ? drivers::TriggerMode::hardware
-                                             : drivers::TriggerMode::free_running;
-  c.trigger.line = a.trigger_line;
-  c.trigger.edge =
-      a.trigger_edge == "falling" ? drivers::TriggerEdge::falling : drivers::TriggerEdge::rising;
-  return c;
-}
-
 json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool interrupted,
                 const pipeline::RingStats& st, const SetCounter& counter, std::uint64_t triggers) {
   json cameras = json::array();
@@ -158,9 +117,9 @@ json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool
   return {{"rig", rig.label},
           {"seconds", seconds},
           {"interrupted", interrupted},
-          {"fps", a.fps},
-          {"trigger", a.trigger},
-          {"pixel_format", a.pixel_format},
+          {"fps", a.rig.fps},
+          {"trigger", a.rig.trigger},
+          {"pixel_format", a.rig.pixel_format},
           {"triggers_sent", triggers},
           {"sets_complete", st.sets_complete},
           {"sets_incomplete", st.sets_incomplete},
@@ -202,56 +161,10 @@ void print_report(const LoadedRig& rig, double seconds, bool interrupted,
 
 void run_capture(const CaptureArgs& a) {
   if (!(a.seconds > 0)) throw BadInput(fmt::format("--seconds {}: must be positive", a.seconds));
-  LoadedRig rig = load_rig_or_default(a.rig_path);
-  for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
-    config::CameraSpec& c = rig.rig.cameras[i];
-    if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
-    if (c.source.driver != config::Driver::sim) {
-      throw BadInput(fmt::format(
-          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are; "
-          "--simulate runs every camera of the rig on the sim)",
-          rig.label, i, c.id, config::to_string(c.source.driver)));
-    }
-  }
-  config::SimSetup setup;
-  if (!a.sim_path.empty()) {
-    setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
-    value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
-  }
-  const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
-  config::Scene scene = scene_path.empty()
-                            ? value_or_bad_input(config::default_scene())
-                            : value_or_bad_input(config::load_scene_file(scene_path));
-  auto driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
-
-  // Render what the cameras film before the clock starts (seconds for a 16-camera rig).
-  const bool tty = ::isatty(STDERR_FILENO) != 0;
-  const std::size_t n = rig.rig.cameras.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
-    value_or_bad_input(driver->images(i));
-  }
-  if (tty) std::fprintf(stderr, "\n");
-
-  std::vector<std::unique_ptr<drivers::Camera>> cameras;
-  for (const drivers::CameraInfo& info : value_or_bad_input(driver->discover())) {
-    cameras.push_back(value_or_bad_input(driver->create(info)));
-  }
-  pipeline::CaptureSettings settings;
-  settings.camera = camera_config(a);
-  settings.buffers = a.buffers;
-  settings.tolerance_ns = static_cast<std::int64_t>(a.tolerance_ms * 1e6);
-  settings.deadline_ns = static_cast<std::int64_t>(a.deadline_ms * 1e6);
-  settings.lossless.push_back({});
-  auto session = value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), settings));
-
-  g_interrupted.store(false);
-  std::signal(SIGINT, on_interrupt);
-  std::signal(SIGTERM, on_interrupt);
-  drivers::sim::SimTriggerLine* line = nullptr;
-  if (settings.camera.trigger.mode == drivers::TriggerMode::hardware) {
-    line = value_or_bad_input(driver->trigger_line(a.trigger_line));
-  }
+  SimRig sim = open_sim_rig(a.rig, {pipeline::LosslessOptions{}});
+  const LoadedRig& rig = sim.rig;
+  pipeline::CaptureSession* session = sim.session.get();
+  drivers::sim::SimTriggerLine* line = sim.line;
   value_or_bad_input(session->start());
   // Started: the ring closes the consumer when it stops (sets wait in its queue meanwhile).
   SetCounter counter(session->ring().lossless(0));
@@ -269,31 +182,14 @@ void run_capture(const CaptureArgs& a) {
     }
     ~Stopper() { stop(); }
   } stopper{line, *session, consumer};
-  if (line != nullptr) value_or_bad_input(line->start(a.fps));
+  if (line != nullptr) value_or_bad_input(line->start(a.rig.fps));
 
-  const auto started = Clock::now();
-  const auto until = started + std::chrono::duration<double>(a.seconds);
-  auto next_progress = started;
-  const auto progress_every = tty ? std::chrono::milliseconds(250) : std::chrono::seconds(1);
-  while (Clock::now() < until && !g_interrupted.load()) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    if (Clock::now() >= next_progress) {
-      next_progress += progress_every;
-      const double elapsed = std::chrono::duration<double>(Clock::now() - started).count();
-      const std::string line_text = progress_line(elapsed, a.seconds, session->ring().stats());
-      if (tty) {
-        std::fprintf(stderr, "\r%s", line_text.c_str());
-      } else {
-        std::fprintf(stderr, "%s\n", line_text.c_str());
-      }
-    }
-  }
-  if (tty) std::fprintf(stderr, "\n");
-  const bool interrupted = g_interrupted.load();
-  const double seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  const RunTime ran = run_with_progress(a.seconds, [&](double elapsed) {
+    return progress_line(elapsed, a.seconds, session->ring().stats());
+  });
+  const bool interrupted = ran.interrupted;
+  const double seconds = ran.seconds;
   stopper.stop();
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
 
   const pipeline::RingStats st = session->ring().stats();
   if (a.json) {
@@ -326,43 +222,11 @@ void add_capture_command(CLI::App& app) {
       "capture",
       "Run the rig's cameras through the synchronized frame ring and report per-camera and "
       "per-set statistics (sim cameras only, for now). Ctrl-C stops early and still reports.");
-  cmd->add_option("--rig", a->rig_path, "Rig file (default: the built-in sim16)");
+  add_sim_rig_options(cmd, a->rig);
   cmd->add_option("--seconds", a->seconds, "How long to capture")->capture_default_str();
   cmd->add_flag("--json", a->json, "Print the statistics as one JSON object");
-  cmd->add_flag("--simulate", a->simulate,
-                "Run every camera of the rig on the sim, whatever its driver (a rehearsal)");
   cmd->add_flag("--strict", a->strict,
                 "Exit 1 when any set was incomplete or any frame dropped, late or rejected");
-  cmd->add_option("--sim", a->sim_path,
-                  "Sim setup file: scene, clocks, noise, faults (docs/sim-format.md)");
-  cmd->add_option("--scene", a->scene_path,
-                  "Scene the sim cameras film (default: the sim file's, else built-in indoor)");
-  cmd->add_option("--fps", a->fps, "Frame rate (triggered: the trigger rate)")
-      ->check(CLI::Range(0.01, 1000.0))
-      ->capture_default_str();
-  cmd->add_option("--pixel-format", a->pixel_format, "Mono8, Mono16, RGB8 or BayerRG8")
-      ->check(CLI::IsMember({"Mono8", "Mono16", "RGB8", "BayerRG8"}))
-      ->capture_default_str();
-  cmd->add_option("--exposure-us", a->exposure_us,
-                  "Exposure (default: half a frame, at most 10000 us)");
-  cmd->add_option("--gain-db", a->gain_db, "Gain")->capture_default_str();
-  cmd->add_option("--trigger", a->trigger, "free-running, software or hardware")
-      ->check(CLI::IsMember({"free-running", "software", "hardware"}))
-      ->capture_default_str();
-  cmd->add_option("--trigger-line", a->trigger_line, "Hardware trigger input line")
-      ->capture_default_str();
-  cmd->add_option("--trigger-edge", a->trigger_edge, "rising or falling")
-      ->check(CLI::IsMember({"rising", "falling"}))
-      ->capture_default_str();
-  cmd->add_option("--width", a->width, "Image width (default: the sensor's)");
-  cmd->add_option("--height", a->height, "Image height (default: the sensor's)");
-  cmd->add_option("--buffers", a->buffers, "Buffers per camera")
-      ->check(CLI::Range(2u, 4096u))
-      ->capture_default_str();
-  cmd->add_option("--tolerance-ms", a->tolerance_ms,
-                  "Grouping tolerance (default: min(2 ms, a quarter frame))");
-  cmd->add_option("--deadline-ms", a->deadline_ms,
-                  "How long a set waits for a missing camera (default: max(100 ms, 3 frames))");
   cmd->callback([a] { run_capture(*a); });
 }
 

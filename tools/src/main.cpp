@@ -44,6 +44,8 @@ int main(int argc, char** argv) {
   add_sim_commands(app);
   add_capture_command(app);
   add_render_command(app);
+  add_record_command(app);
+  add_take_commands(app);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,169 @@
+// The rig, sim and camera options shared by `omnicap capture` and `omnicap record`, and their
+// run loop (sim_rig.h).
+
+#include "sim_rig.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <thread>
+
+#include <fmt/core.h>
+
+#include "cli.h"
+#include "omnicap/config/sim_setup.h"
+
+namespace omnicap::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::atomic<bool> g_interrupted{false};
+
+extern "C" void on_interrupt(int /*signal*/) {
+  g_interrupted.store(true);
+}
+
+drivers::CameraConfig camera_config(const SimRigArgs& a) {
+  drivers::CameraConfig c;
+  c.width = a.width;
+  c.height = a.height;
+  c.pixel_format = value_or_bad_input(drivers::parse_pixel_format(a.pixel_format));
+  c.frame_rate_hz = a.fps;
+  c.exposure_us = a.exposure_us > 0 ? a.exposure_us : std::min(10000.0, 0.5e6 / a.fps);
+  c.gain_db = a.gain_db;
+  c.trigger.mode = a.trigger == "software"   ? drivers::TriggerMode::software
+                   : a.trigger == "hardware" ? drivers::TriggerMode::hardware
+                                             : drivers::TriggerMode::free_running;
+  c.trigger.line = a.trigger_line;
+  c.trigger.edge =
+      a.trigger_edge == "falling" ? drivers::TriggerEdge::falling : drivers::TriggerEdge::rising;
+  return c;
+}
+
+}  // namespace
+
+void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
+  cmd->add_option("--rig", a.rig_path, "Rig file (default: the built-in sim16)");
+  cmd->add_flag("--simulate", a.simulate,
+                "Run every camera of the rig on the sim, whatever its driver (a rehearsal)");
+  cmd->add_option("--sim", a.sim_path,
+                  "Sim setup file: scene, clocks, noise, faults (docs/sim-format.md)");
+  cmd->add_option("--scene", a.scene_path,
+                  "Scene the sim cameras film (default: the sim file's, else built-in indoor)");
+  cmd->add_option("--fps", a.fps, "Frame rate (triggered: the trigger rate)")
+      ->check(CLI::Range(0.01, 1000.0))
+      ->capture_default_str();
+  cmd->add_option("--pixel-format", a.pixel_format, "Mono8, Mono16, RGB8 or BayerRG8")
+      ->check(CLI::IsMember({"Mono8", "Mono16", "RGB8", "BayerRG8"}))
+      ->capture_default_str();
+  cmd->add_option("--exposure-us", a.exposure_us,
+                  "Exposure (default: half a frame, at most 10000 us)");
+  cmd->add_option("--gain-db", a.gain_db, "Gain")->capture_default_str();
+  cmd->add_option("--trigger", a.trigger, "free-running, software or hardware")
+      ->check(CLI::IsMember({"free-running", "software", "hardware"}))
+      ->capture_default_str();
+  cmd->add_option("--trigger-line", a.trigger_line, "Hardware trigger input line")
+      ->capture_default_str();
+  cmd->add_option("--trigger-edge", a.trigger_edge, "rising or falling")
+      ->check(CLI::IsMember({"rising", "falling"}))
+      ->capture_default_str();
+  cmd->add_option("--width", a.width, "Image width (default: the sensor's)");
+  cmd->add_option("--height", a.height, "Image height (default: the sensor's)");
+  cmd->add_option("--buffers", a.buffers, "Buffers per camera")
+      ->check(CLI::Range(2u, 4096u))
+      ->capture_default_str();
+  cmd->add_option("--tolerance-ms", a.tolerance_ms,
+                  "Grouping tolerance (default: min(2 ms, a quarter frame))");
+  cmd->add_option("--deadline-ms", a.deadline_ms,
+                  "How long a set waits for a missing camera (default: max(100 ms, 3 frames))");
+}
+
+SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless) {
+  SimRig out;
+  out.rig = load_rig_or_default(a.rig_path);
+  LoadedRig& rig = out.rig;
+  for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
+    config::CameraSpec& c = rig.rig.cameras[i];
+    if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
+    if (c.source.driver != config::Driver::sim) {
+      throw BadInput(fmt::format(
+          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are; "
+          "--simulate runs every camera of the rig on the sim)",
+          rig.label, i, c.id, config::to_string(c.source.driver)));
+    }
+  }
+  config::SimSetup setup;
+  if (!a.sim_path.empty()) {
+    setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
+    value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
+  }
+  const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
+  config::Scene scene = scene_path.empty()
+                            ? value_or_bad_input(config::default_scene())
+                            : value_or_bad_input(config::load_scene_file(scene_path));
+  out.driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
+
+  // Render what the cameras film before the clock starts (seconds for a 16-camera rig).
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  const std::size_t n = rig.rig.cameras.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
+    value_or_bad_input(out.driver->images(i));
+  }
+  if (tty) std::fprintf(stderr, "\n");
+
+  std::vector<std::unique_ptr<drivers::Camera>> cameras;
+  for (const drivers::CameraInfo& info : value_or_bad_input(out.driver->discover())) {
+    cameras.push_back(value_or_bad_input(out.driver->create(info)));
+  }
+  out.settings.camera = camera_config(a);
+  out.settings.buffers = a.buffers;
+  out.settings.tolerance_ns = static_cast<std::int64_t>(a.tolerance_ms * 1e6);
+  out.settings.deadline_ns = static_cast<std::int64_t>(a.deadline_ms * 1e6);
+  out.settings.lossless = std::move(lossless);
+  out.session =
+      value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), out.settings));
+  if (out.settings.camera.trigger.mode == drivers::TriggerMode::hardware) {
+    out.line = value_or_bad_input(out.driver->trigger_line(a.trigger_line));
+  }
+  return out;
+}
+
+RunTime run_with_progress(double seconds, const std::function<std::string(double)>& progress,
+                          const std::function<bool()>& done) {
+  g_interrupted.store(false);
+  std::signal(SIGINT, on_interrupt);
+  std::signal(SIGTERM, on_interrupt);
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  const auto started = Clock::now();
+  const auto until = started + std::chrono::duration<double>(seconds);
+  auto next_progress = started;
+  const auto progress_every = tty ? std::chrono::milliseconds(250) : std::chrono::seconds(1);
+  while (Clock::now() < until && !g_interrupted.load() && !(done && done())) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (Clock::now() >= next_progress) {
+      next_progress += progress_every;
+      const double elapsed = std::chrono::duration<double>(Clock::now() - started).count();
+      const std::string text = progress(elapsed);
+      if (tty) {
+        std::fprintf(stderr, "\r%s", text.c_str());
+      } else {
+        std::fprintf(stderr, "%s\n", text.c_str());
+      }
+    }
+  }
+  if (tty) std::fprintf(stderr, "\n");
+  RunTime r;
+  r.interrupted = g_interrupted.load();
+  r.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  return r;
+}
+
+}  // namespace omnicap::cli

@@ -1,0 +1,63 @@
+#pragma once
+// What `omnicap capture` and `omnicap record` share: the options that pick a rig and configure
+// its cameras, opening the rig on the sim driver into a CaptureSession, and running for a while
+// with a progress line until the time is up or Ctrl-C.
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "omnicap/drivers/sim/sim_driver.h"
+#include "omnicap/pipeline/capture_session.h"
+#include "rig_source.h"
+
+namespace omnicap::cli {
+
+struct SimRigArgs {
+  std::string rig_path;
+  std::string sim_path;
+  std::string scene_path;
+  bool simulate = false;
+  double fps = 30;
+  std::string pixel_format = "Mono8";
+  double exposure_us = 0;  // 0: half a frame, at most 10 ms
+  double gain_db = 0;
+  std::string trigger = "free-running";
+  int trigger_line = 0;
+  std::string trigger_edge = "rising";
+  int width = 0;
+  int height = 0;
+  std::uint32_t buffers = 32;
+  double tolerance_ms = 0;
+  double deadline_ms = 0;
+};
+
+/// Adds --rig, --sim, --scene, --simulate, --fps, --pixel-format, --exposure-us, --gain-db,
+/// --trigger*, --width, --height, --buffers, --tolerance-ms, --deadline-ms to cmd.
+void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
+
+/// The rig's cameras on the sim, configured, in a session with these lossless consumers (not
+/// started). Throws BadInput naming the file, camera or option.
+struct SimRig {
+  LoadedRig rig;
+  std::unique_ptr<drivers::sim::SimDriver> driver;
+  std::unique_ptr<pipeline::CaptureSession> session;
+  pipeline::CaptureSettings settings;
+  drivers::sim::SimTriggerLine* line = nullptr;  ///< hardware trigger mode only
+};
+SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless);
+
+struct RunTime {
+  double seconds = 0;
+  bool interrupted = false;
+};
+/// Waits `seconds` (or until SIGINT/SIGTERM, or until `done()` says so), printing
+/// progress(elapsed) on stderr: a line rewritten in place on a terminal, one line a second
+/// otherwise.
+RunTime run_with_progress(double seconds, const std::function<std::string(double)>& progress,
+                          const std::function<bool()>& done = {});
+
+}  // namespace omnicap::cli

@@ -1,0 +1,252 @@
+// omnicap take info|verify|recover|export TAKE: what a recorded take holds, whether every CRC
+// holds, the repair of a take left open or damaged, and its frames as PNG or FFV1 (record/).
+
+#include <cstdint>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "cli.h"
+#include "omnicap/record/export.h"
+#include "omnicap/record/take.h"
+
+namespace omnicap::cli {
+namespace {
+
+using json = nlohmann::ordered_json;
+namespace fs = std::filesystem;
+
+struct TakeArgs {
+  std::string take;
+  bool json = false;
+  // export
+  std::string out;
+  std::int64_t set = -1;
+  std::int64_t from = -1;
+  std::int64_t to = -1;
+  bool ffv1 = false;
+};
+
+record::TakeReport inspect(const TakeArgs& a) {
+  return value_or_bad_input(record::inspect_take(a.take));
+}
+
+json optional_json(const std::optional<std::uint64_t>& v) {
+  return v ? json(*v) : json(nullptr);
+}
+
+void run_info(const TakeArgs& a) {
+  const record::TakeReport t = inspect(a);
+  const double seconds =
+      t.last_time_ns > t.first_time_ns ? (t.last_time_ns - t.first_time_ns) / 1e9 : 0;
+  if (a.json) {
+    json segs = json::array();
+    for (const auto& s : t.segments) {
+      segs.push_back({{"file", s.file.string()},
+                      {"partial", s.partial},
+                      {"complete", s.complete},
+                      {"bytes", s.bytes},
+                      {"chunks", s.chunks},
+                      {"sets", s.sets},
+                      {"frames", s.frames},
+                      {"first_set", optional_json(s.first_set)},
+                      {"last_set", optional_json(s.last_set)},
+                      {"crc_errors", s.crc_errors},
+                      {"problems", s.problems}});
+    }
+    json events = json::array();
+    for (const auto& e : t.events) events.push_back(json::parse(e));
+    json meta = json::object();
+    for (const auto& [name, kv] : t.metadata) {
+      json m = json::object();
+      for (const auto& [k, v] : kv) m[k] = v;
+      meta[name] = m;
+    }
+    const json j = {{"take", t.dir.string()},
+                    {"ok", t.ok},
+                    {"cameras", t.cameras},
+                    {"sets", t.sets},
+                    {"frames", t.frames},
+                    {"incomplete_sets", t.incomplete_sets},
+                    {"seconds", seconds},
+                    {"bytes", t.bytes},
+                    {"crc_errors", t.crc_errors},
+                    {"lost", t.lost},
+                    {"lost_in_sets", t.lost_in_sets},
+                    {"sets_lost_by_recorder", t.sets_lost_by_recorder},
+                    {"lost_in_damage", t.lost_in_damage},
+                    {"segments", segs},
+                    {"events", events},
+                    {"metadata", meta},
+                    {"problems", t.problems}};
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  fmt::print("take {}: {} cameras, {} sets, {} frames, {:.2f} s, {:.1f} MB in {} segment(s)\n",
+             t.dir.string(), t.cameras.size(), t.sets, t.frames, seconds, t.bytes / 1e6,
+             t.segments.size());
+  fmt::print(
+      "lost: {} frames ({} missing from recorded sets, {} sets the recorder lost, {} in "
+      "damaged chunks); {} incomplete sets; {} CRC errors\n",
+      t.lost, t.lost_in_sets, t.sets_lost_by_recorder, t.lost_in_damage, t.incomplete_sets,
+      t.crc_errors);
+  for (const auto& s : t.segments) {
+    fmt::print("  {}: {} sets ({}..{}), {} frames, {} chunks, {:.1f} MB{}\n",
+               s.file.filename().string(), s.sets, s.first_set ? std::to_string(*s.first_set) : "-",
+               s.last_set ? std::to_string(*s.last_set) : "-", s.frames, s.chunks, s.bytes / 1e6,
+               s.complete ? "" : (s.partial ? "  (open: .partial)" : "  (damaged)"));
+  }
+  for (const auto& [name, kv] : t.metadata) fmt::print("metadata {}: {} keys\n", name, kv.size());
+  for (const auto& e : t.events) fmt::print("event: {}\n", e);
+  for (const auto& p : t.problems) fmt::print("problem: {}\n", p);
+}
+
+void run_verify(const TakeArgs& a) {
+  const record::TakeReport t = inspect(a);
+  if (a.json) {
+    const json j = {{"ok", t.ok},
+                    {"sets", t.sets},
+                    {"frames", t.frames},
+                    {"cameras", t.cameras.size()},
+                    {"crc_errors", t.crc_errors},
+                    {"lost", t.lost}};
+    std::cout << j.dump() << "\n";
+  } else {
+    fmt::print("{}: {}: {} sets, {} frames, {} cameras, {} CRC errors, {} frames lost\n",
+               t.dir.string(), t.ok ? "ok" : "NOT OK", t.sets, t.frames, t.cameras.size(),
+               t.crc_errors, t.lost);
+  }
+  for (const auto& p : t.problems) std::cerr << "omnicap: " << p << "\n";
+  if (!t.ok) {
+    std::cout.flush();
+    throw std::runtime_error(a.take +
+                             ": the take is not whole (see above; `omnicap take recover` "
+                             "rebuilds what can be read)");
+  }
+}
+
+void run_recover(const TakeArgs& a) {
+  const record::RecoverReport r = value_or_bad_input(record::recover_take(a.take));
+  json segs = json::array();
+  for (const auto& s : r.segments) {
+    json damage = json::array();
+    for (const auto& d : s.damage) {
+      damage.push_back({{"offset", d.offset}, {"length", d.length}, {"reason", d.reason}});
+    }
+    segs.push_back({{"file", s.file.string()},
+                    {"action", s.action},
+                    {"recovered", s.recovered.string()},
+                    {"kept_original", s.kept_original.string()},
+                    {"kept_sets", s.kept_sets},
+                    {"kept_frames", s.kept_frames},
+                    {"first_set", optional_json(s.first_set)},
+                    {"last_set", optional_json(s.last_set)},
+                    {"lost_bytes", s.lost_bytes},
+                    {"damaged_chunks", s.damaged_chunks},
+                    {"lost_frames", s.lost_frames},
+                    {"lost_sets", s.lost_sets},
+                    {"damage", damage}});
+  }
+  if (a.json) {
+    std::cout << json{{"take", a.take}, {"segments", segs}}.dump(2) << "\n";
+    return;
+  }
+  for (const auto& s : r.segments) {
+    fmt::print("{}: {}", s.file.filename().string(), s.action);
+    if (s.action == "recovered") {
+      fmt::print(
+          ": kept {} sets ({}..{}), {} frames; lost {} bytes not whole records, {} damaged "
+          "chunks ({} frames, {} sets)",
+          s.kept_sets, s.first_set ? std::to_string(*s.first_set) : "-",
+          s.last_set ? std::to_string(*s.last_set) : "-", s.kept_frames, s.lost_bytes,
+          s.damaged_chunks, s.lost_frames, s.lost_sets);
+      if (!s.kept_original.empty()) fmt::print("; original kept as {}", s.kept_original.string());
+    }
+    fmt::print("\n");
+    for (const auto& d : s.damage) fmt::print("  damage: {}\n", d.reason);
+  }
+}
+
+void run_export(const TakeArgs& a) {
+  if (a.out.empty()) throw BadInput("--out: required");
+  const bool range = a.from >= 0 || a.to >= 0;
+  if (a.set >= 0 && range) throw BadInput("--set and --from/--to: give one or the other");
+  if (a.set < 0 && !range && !a.ffv1) throw BadInput("give --set N, or --from A --to B, or --ffv1");
+  const std::uint64_t first = a.from >= 0 ? static_cast<std::uint64_t>(a.from) : 0;
+  const std::uint64_t last =
+      a.to >= 0 ? static_cast<std::uint64_t>(a.to) : std::numeric_limits<std::uint64_t>::max();
+  if (first > last) throw BadInput(fmt::format("--from {} is after --to {}", first, last));
+  record::ExportResult r;
+  std::string what;
+  if (a.ffv1) {
+    if (a.set >= 0) {
+      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out));
+    } else {
+      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out));
+    }
+    what = "ffv1";
+  } else if (a.set >= 0) {
+    r = value_or_bad_input(
+        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out));
+    what = "set";
+  } else {
+    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out));
+    what = "range";
+  }
+  if (a.json) {
+    std::cout << json{{"out", a.out},
+                      {"kind", what},
+                      {"sets", r.sets},
+                      {"frames", r.frames},
+                      {"files", r.files}}
+                     .dump()
+              << "\n";
+  } else {
+    fmt::print("exported {} sets, {} frames into {} file(s) under {}\n", r.sets, r.frames, r.files,
+               a.out);
+  }
+}
+
+CLI::App* take_subcommand(CLI::App* take, const std::string& name, const std::string& help,
+                          const std::shared_ptr<TakeArgs>& a) {
+  CLI::App* cmd = take->add_subcommand(name, help);
+  cmd->add_option("TAKE", a->take, "The take directory")->required();
+  cmd->add_flag("--json", a->json, "Print the result as JSON");
+  return cmd;
+}
+
+}  // namespace
+
+void add_take_commands(CLI::App& app) {
+  auto a = std::make_shared<TakeArgs>();
+  CLI::App* take = app.add_subcommand("take", "Inspect, verify, recover and export recorded takes");
+  take->require_subcommand(1);
+  take_subcommand(take, "info", "What the take holds: cameras, sets, segments, losses, metadata", a)
+      ->callback([a] { run_info(*a); });
+  take_subcommand(take, "verify",
+                  "Read every byte and check every CRC; exit 1 when the take is not whole", a)
+      ->callback([a] { run_verify(*a); });
+  take_subcommand(take, "recover",
+                  "Rebuild the index of segments left open or damaged, keeping every intact "
+                  "chunk, and report what was lost",
+                  a)
+      ->callback([a] { run_recover(*a); });
+  CLI::App* ex = take_subcommand(
+      take, "export",
+      "Frames as PNG: --set N (OUT/<id>.png, the input of `omnicap render`) or --from A --to B "
+      "(OUT/<id>/<set>.png); --ffv1: OUT/<id>.mkv per camera (lossless FFV1 in Matroska)",
+      a);
+  ex->add_option("--out", a->out, "Output directory")->required();
+  ex->add_option("--set", a->set, "One set's sequence number");
+  ex->add_option("--from", a->from, "First set of a range");
+  ex->add_option("--to", a->to, "Last set of a range (inclusive)");
+  ex->add_flag("--ffv1", a->ffv1, "Per-camera FFV1 video in Matroska");
+  ex->callback([a] { run_export(*a); });
+}
+
+}  // namespace omnicap::cli
