@@ -13,6 +13,7 @@ option(OMNICAP_WERROR "Treat compiler warnings as errors" ON)
 option(OMNICAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(OMNICAP_BUILD_TESTS "Build the test suite" ON)
 option(OMNICAP_BUILD_BENCH "Build the benchmarks" ON)
+option(OMNICAP_FUZZ "Build the libFuzzer targets (clang)" OFF)
 
 include(cmake/OmnicapTargets.cmake)
 

@@ -54,3 +54,16 @@ foreach(f ${layering_fixture})
   string(REGEX REPLACE "\\.txt$" "" out "${f}")
   configure_file("layout/fixture/${f}" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture/${out}" COPYONLY)
 endforeach()
+# Recording takes (issue 8): the MCAP format in process, and `omnicap record` / `omnicap take`
+# run as a user runs them (real-time capture: alone, like capture/).
+omnicap_test_area(record SERIAL DEPS omnicap::record omnicap::config fmt::fmt
+                                     nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
+add_dependencies(test_record omnicap)
+target_compile_definitions(test_record PRIVATE OMNICAP_NPM_DIR="${CMAKE_BINARY_DIR}/npm-mcap")
+if(OMNICAP_FUZZ)
+  add_executable(fuzz_mcap record/fuzz/mcap_fuzz.cpp)
+  target_include_directories(fuzz_mcap PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/record")
+  target_link_libraries(fuzz_mcap PRIVATE omnicap::record nlohmann_json::nlohmann_json)
+  target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
+endif()

@@ -358,6 +358,13 @@ bool Recorder::open_segment() {
     for (const auto& m : options_.metadata) start.metadata.push_back(m);
     const fs::path path = segment_path(shards_[i].dir, next_segment_);
     auto w = SegmentWriter::create(path, start);
+    std::error_code gone;
+    if (!w && !fs::is_directory(shards_[i].dir, gone) && shards_[i].closed_sets > 0) {
+      shard_gone(shards_[i], 0,
+                 fmt::format("{}: the directory is gone, and {} sets in the segments closed there",
+                             shards_[i].dir.string(), shards_[i].closed_sets));
+      continue;
+    }
     if (!w) {
       spdlog::error("recorder: {}", w.error().message());
       shards_[i].alive = false;
@@ -391,7 +398,11 @@ void Recorder::close_segment() {
     release_reserve(segment_->path().parent_path());
     r = segment_->close();
   }
-  if (!r) {
+  if (r) {
+    for (auto& s : shards_) {
+      if (s.dir == segment_->path().parent_path()) s.closed_sets += segment_sets_;
+    }
+  } else {
     spdlog::error("recorder: {} (left as .partial: `omnicap take recover` rebuilds its index)",
                   r.error().message());
     std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -400,27 +411,27 @@ void Recorder::close_segment() {
   segment_.reset();
 }
 
-void Recorder::give_up_segment(const std::string& why) {
+void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, const std::string& why) {
+  // Everything written to that directory went with it: the open segment and the closed ones.
+  const std::uint64_t lost = open_sets + shard.closed_sets;
+  shard.alive = false;
+  shard.closed_sets = 0;
   spdlog::error("recorder: {}", why);
-  writer_events_.push_back(json{
-      {"kind", "segment_lost"},
-      {"message", why},
-      {"sets_lost", segment_sets_},
-      {"first_sequence", segment_first_set_},
-      {"last_sequence",
-       segment_last_set_}}.dump());
+  writer_events_.push_back(
+      json{{"kind", "segment_lost"}, {"message", why}, {"sets_lost", lost}}.dump());
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.sets_lost_write += lost;
+  stats_.sets_written -= lost;
+  stats_.error = why;
+}
+
+void Recorder::give_up_segment(const std::string& why) {
   for (auto& s : shards_) {
-    if (s.dir == segment_->path().parent_path()) s.alive = false;
-  }
-  {
-    std::lock_guard<std::mutex> lock(stats_mutex_);
-    stats_.sets_lost_write += segment_sets_;
-    stats_.sets_written -= segment_sets_;
-    stats_.error = why;
-  }
-  if (segment_sets_ > 0) {
-    if (lost_first_ == 0 && lost_last_ == 0) lost_first_ = segment_first_set_;
-    lost_last_ = std::max(lost_last_, segment_last_set_);
+    if (s.dir == segment_->path().parent_path()) {
+      shard_gone(
+          s, segment_sets_,
+          fmt::format("{}; with {} sets in segments closed there before", why, s.closed_sets));
+    }
   }
   segment_.reset();
 }

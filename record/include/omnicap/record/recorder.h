@@ -103,7 +103,9 @@ class Recorder {
   struct Shard {
     std::filesystem::path dir;
     bool alive = true;
+    std::uint64_t closed_sets = 0;  // in segments closed there (lost too if the directory goes)
   };
+  void shard_gone(Shard& shard, std::uint64_t open_sets, const std::string& why);
 
   Recorder(pipeline::LosslessConsumer& input, RecorderOptions options);
   void encode_loop();

@@ -1,0 +1,321 @@
+// omnicap record and omnicap take, run as a user runs them on a small sim rig: a take that
+// verifies, read independently by @mcap/core (node), exported as PNG and FFV1; kill -9 of a
+// recording process and its recovery; a full disk (a small tmpfs), a removed shard directory and
+// a slow disk, each counted in the take itself.
+
+#include <gtest/gtest.h>
+#include <sys/mount.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "omnicap/config/rig.h"
+#include "support/cli.h"
+#include "support/small_rig.h"
+
+namespace omnicap::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+std::string rig_file(const TempDir& dir, int cameras = 4, int size = 32) {
+  const auto path = dir.path() / "rig.yaml";
+  EXPECT_TRUE(config::save_rig_file(small_rig(cameras, size), path));
+  return path.string();
+}
+
+json verify(const fs::path& take) {
+  const auto r = omnicap({"take", "verify", take.string(), "--json"});
+  return json::parse(r.out);
+}
+
+bool have(const std::string& tool) {
+  return std::system(("command -v " + tool + " >/dev/null 2>&1").c_str()) == 0;
+}
+
+TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  const auto r = omnicap({"record", "--rig", rig_file(dir), "--seconds", "1.2", "--fps", "50",
+                          "--out", take.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  EXPECT_GE(j["sets_written"].get<int>(), 45);
+  EXPECT_EQ(j["sets_lost_overflow"], 0);
+  EXPECT_EQ(j["sets_lost_write"], 0);
+  EXPECT_EQ(j["segments"], 1);
+  EXPECT_NE(r.err.find("record   0.0/1.2 s  sets "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" MB/s  free "), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(take / "seg-00000.mcap"));
+  EXPECT_FALSE(fs::exists(take / "seg-00000.mcap.partial"));
+
+  const auto vr = omnicap({"take", "verify", take.string(), "--json"});
+  // Exactly the keys of the interface, in its order.
+  EXPECT_EQ(vr.out.rfind(R"({"ok":true,"sets":)", 0), 0u) << vr.out;
+  EXPECT_NE(vr.out.find(R"(,"cameras":4,"crc_errors":0,"lost":0})"), std::string::npos) << vr.out;
+  const auto v = json::parse(vr.out);
+  EXPECT_EQ(v.size(), 6u);
+  EXPECT_EQ(v["ok"], true);
+  EXPECT_EQ(v["sets"], j["sets_written"]);
+  EXPECT_EQ(v["frames"], j["frames_written"]);
+  EXPECT_EQ(v["cameras"], 4);
+  EXPECT_EQ(v["crc_errors"], 0);
+  EXPECT_EQ(v["lost"], 0);
+
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  EXPECT_EQ(info["cameras"][3], "cam03");
+  EXPECT_TRUE(info["metadata"].contains("omnicap.rig"));
+  EXPECT_NE(info["metadata"]["omnicap.rig"]["yaml"].get<std::string>().find("cam03"),
+            std::string::npos);
+  EXPECT_TRUE(info["metadata"].contains("omnicap.config"));
+  EXPECT_TRUE(info["metadata"].contains("omnicap.software"));
+  EXPECT_TRUE(info["metadata"]["omnicap.take"].contains("unix_minus_steady_ns"));
+
+  // A take is never overwritten.
+  const auto again =
+      omnicap({"record", "--rig", rig_file(dir), "--seconds", "0.2", "--out", take.string()});
+  EXPECT_EQ(again.exit_code, 2);
+  EXPECT_NE(again.err.find(take.string() + ": already exists"), std::string::npos) << again.err;
+}
+
+TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
+  if (!have("node") || !have("npm"))
+    GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot run";
+  const std::string npm_dir = OMNICAP_NPM_DIR;
+  if (!fs::exists(fs::path(npm_dir) / "node_modules/@mcap/core/package.json")) {
+    // The independent reader comes from the npm registry, once per build folder.
+    const int rc = std::system(("npm install --silent --no-audit --no-fund --prefix '" + npm_dir +
+                                "' @mcap/core@2.2.2 >/dev/null 2>&1")
+                                   .c_str());
+    ASSERT_EQ(rc, 0) << "npm install @mcap/core into " << npm_dir << " failed";
+  }
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 3, 24), "--seconds", "0.8", "--fps",
+                          "40", "--out", take.string(), "--split-seconds", "0.3", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  ASSERT_GE(j["segments"].get<int>(), 2);
+  std::vector<std::string> args = {"node",
+                                   fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs"};
+  std::uint64_t images = 0, sets = 0;
+  for (const auto& e : fs::directory_iterator(take)) {
+    if (e.path().extension() != ".mcap") continue;
+    setenv("NODE_PATH", (npm_dir + "/node_modules").c_str(), 1);
+    const auto c = run_process(
+        "/usr/bin/env",
+        {"node", (fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs").string(),
+         e.path().string()});
+    ASSERT_EQ(c.exit_code, 0) << c.err;
+    const auto m = json::parse(c.out);
+    EXPECT_TRUE(m["done"].get<bool>()) << m;
+    EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
+    EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
+    EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
+    EXPECT_EQ(m["stream_messages"], m["statistics_messages"]) << m;
+    EXPECT_EQ(m["schemas"][0], "foxglove_msgs/msg/RawImage (ros2msg)");
+    for (const auto& [topic, n] : m["by_topic"].items()) {
+      if (topic.rfind("/camera/", 0) == 0) images += n.get<std::uint64_t>();
+      if (topic == "/omnicap/sets") sets += n.get<std::uint64_t>();
+    }
+  }
+  EXPECT_EQ(images, j["frames_written"].get<std::uint64_t>());
+  EXPECT_EQ(sets, j["sets_written"].get<std::uint64_t>());
+}
+
+TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  ASSERT_EQ(omnicap({"record", "--rig", rig_file(dir, 4, 32), "--seconds", "0.6", "--fps", "30",
+                     "--out", take.string(), "--pixel-format", "Mono16"})
+                .exit_code,
+            0);
+  const fs::path one = dir.path() / "set5";
+  const auto r = omnicap({"take", "export", take.string(), "--set", "5", "--out", one.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (int c = 0; c < 4; ++c) {
+    const cv::Mat img =
+        cv::imread((one / ("cam0" + std::to_string(c) + ".png")).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(img.empty()) << c;
+    EXPECT_EQ(img.depth(), CV_16U);
+    EXPECT_EQ(img.cols, 32);
+  }
+  const fs::path range = dir.path() / "range";
+  ASSERT_EQ(omnicap({"take", "export", take.string(), "--from", "2", "--to", "4", "--out",
+                     range.string()})
+                .exit_code,
+            0);
+  EXPECT_TRUE(fs::exists(range / "cam01" / "00000003.png"));
+  EXPECT_FALSE(fs::exists(range / "cam01" / "00000005.png"));
+  const fs::path video = dir.path() / "video";
+  const auto v =
+      omnicap({"take", "export", take.string(), "--ffv1", "--out", video.string(), "--json"});
+  ASSERT_EQ(v.exit_code, 0) << v.err;
+  EXPECT_EQ(json::parse(v.out)["files"], 4);
+  std::ifstream mkv(video / "cam02.mkv", std::ios::binary);
+  unsigned char ebml[4] = {};
+  mkv.read(reinterpret_cast<char*>(ebml), 4);
+  EXPECT_EQ(ebml[0], 0x1a);  // the EBML magic of Matroska
+  EXPECT_EQ(ebml[3], 0xa3);
+  const auto missing =
+      omnicap({"take", "export", take.string(), "--set", "99999", "--out", one.string()});
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.err.find("no set 99999 (its sets run from 0 to "), std::string::npos)
+      << missing.err;
+}
+
+TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  const auto r = omnicap(
+      {"record", "--rig", rig_file(dir), "--seconds", "30", "--fps", "50", "--out", take.string()},
+      SignalAfter{SIGKILL, 2500});
+  EXPECT_EQ(r.exit_code, 128 + SIGKILL);
+  ASSERT_TRUE(fs::exists(take / "seg-00000.mcap.partial"));
+  const auto before = verify(take);
+  EXPECT_EQ(before["ok"], false);
+  const auto rec = json_of({"take", "recover", take.string(), "--json"});
+  ASSERT_EQ(rec["segments"].size(), 1u);
+  const auto& seg = rec["segments"][0];
+  EXPECT_EQ(seg["action"], "recovered");
+  EXPECT_EQ(seg["first_set"], 0);
+  EXPECT_EQ(seg["damaged_chunks"], 0);
+  // Up to ~2.5 s of 50 sets a second, less the render before the clock started and the one chunk
+  // (100 ms) being filled: the sets kept are many and run without a gap from 0.
+  const auto kept = seg["kept_sets"].get<int>();
+  EXPECT_GE(kept, 25);
+  EXPECT_EQ(seg["last_set"].get<int>(), kept - 1);
+  EXPECT_TRUE(fs::exists(take / "seg-00000.mcap"));
+  EXPECT_FALSE(fs::exists(take / "seg-00000.mcap.partial"));
+  const auto after = verify(take);
+  EXPECT_EQ(after["ok"], true) << after;
+  EXPECT_EQ(after["sets"], kept);
+  EXPECT_EQ(after["crc_errors"], 0);
+  // A second recover finds it whole.
+  EXPECT_EQ(json_of({"take", "recover", take.string(), "--json"})["segments"][0]["action"],
+            "intact");
+}
+
+/// A small tmpfs mounted on a fresh directory (root only), unmounted at the end.
+class SmallDisk {
+ public:
+  SmallDisk(const fs::path& at, const std::string& size) : at_(at) {
+    fs::create_directories(at);
+    ok_ = ::mount("tmpfs", at.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
+  }
+  ~SmallDisk() {
+    if (ok_) ::umount2(at_.c_str(), MNT_DETACH);
+  }
+  [[nodiscard]] bool ok() const { return ok_; }
+
+ private:
+  fs::path at_;
+  bool ok_ = false;
+};
+
+TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
+  if (::geteuid() != 0) GTEST_SKIP() << "mounting a small tmpfs needs root";
+  TempDir dir;
+  SmallDisk disk(dir.path() / "disk", "3m");
+  ASSERT_TRUE(disk.ok());
+  const fs::path take = dir.path() / "disk" / "take";
+  // 4 x 64x64 RGB8 at 50 fps: 2.5 MB/s, the 3 MB disk is full in about a second.
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "3", "--fps", "50",
+                          "--pixel-format", "RGB8", "--out", take.string(), "--json"});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("No space left on device"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("recording stopped early"), std::string::npos) << r.err;
+  const auto j = json::parse(r.out);
+  EXPECT_TRUE(j["failed"].get<bool>());
+  const auto lost = j["sets_lost_write"].get<std::uint64_t>();
+  EXPECT_GT(lost, 0u);
+  EXPECT_GT(j["sets_written"].get<int>(), 10);
+  const auto v = verify(take);
+  EXPECT_EQ(v["ok"], true) << v;  // every segment closed and whole
+  EXPECT_EQ(v["sets"], j["sets_written"]);
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4) << v;  // counted in the take itself
+}
+
+TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
+  if (::geteuid() != 0) GTEST_SKIP() << "mounting a small tmpfs needs root";
+  TempDir dir;
+  SmallDisk disk(dir.path() / "disk", "3m");
+  ASSERT_TRUE(disk.ok());
+  const fs::path take = dir.path() / "disk" / "take";
+  const fs::path other = dir.path() / "other";
+  fs::create_directories(other);
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2", "--fps", "50",
+                          "--pixel-format", "RGB8", "--out", take.string(), "--shard",
+                          other.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  EXPECT_EQ(j["sets_lost_write"], 0);
+  EXPECT_EQ(j["shard_moves"], 1);
+  EXPECT_EQ(j["segments"], 2);
+  EXPECT_TRUE(fs::exists(other / "take" / "seg-00001.mcap"));
+  const auto v = verify(take);
+  EXPECT_EQ(v["ok"], true) << v;
+  EXPECT_EQ(v["sets"], j["sets_written"]);
+  EXPECT_EQ(v["lost"], 0);
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  bool told = false;
+  for (const auto& e : info["events"]) told = told || e["kind"] == "write_failed";
+  EXPECT_TRUE(told) << info["events"];
+}
+
+TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  const fs::path shard = dir.path() / "shard";
+  fs::create_directories(shard);
+  std::thread remover([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1800));
+    std::error_code ec;
+    fs::remove_all(shard / "take", ec);
+  });
+  const auto r = omnicap({"record", "--rig", rig_file(dir), "--seconds", "3", "--fps", "50",
+                          "--out", take.string(), "--shard", shard.string(), "--split-seconds",
+                          "0.25", "--sync-ms", "100", "--json"});
+  remover.join();
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  const auto lost = j["sets_lost_write"].get<std::uint64_t>();
+  const auto v = verify(take);
+  EXPECT_EQ(v["ok"], true) << v;
+  EXPECT_EQ(v["sets"], j["sets_written"]);
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4) << v << r.err;
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  bool told = false;
+  for (const auto& e : info["events"]) {
+    told = told || e["kind"] == "segment_lost" || e["kind"] == "shard_failed";
+  }
+  EXPECT_TRUE(told) << info["events"];
+}
+
+TEST(RecordCli, ASlowDiskLosesWholeSetsCountedInTheTake) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  // 4 x 64x64 Mono8 at 50 fps is 0.8 MB/s; the disk takes 0.2 MB/s.
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps",
+                          "50", "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
+                          "--buffers", "256", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  const auto overflow = j["sets_lost_overflow"].get<std::uint64_t>();
+  EXPECT_GT(overflow, 10u);
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  EXPECT_EQ(info["ok"], true);
+  EXPECT_EQ(info["sets_lost_by_recorder"].get<std::uint64_t>(), overflow);
+  EXPECT_GE(info["lost"].get<std::uint64_t>(), overflow * 4);
+}
+
+}  // namespace
+}  // namespace omnicap::test
