@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -71,18 +70,20 @@ fs::path segment_path(const fs::path& shard, std::uint64_t index) {
 Result<std::vector<fs::path>> segment_files(const fs::path& take_dir) {
   auto manifest = read_manifest(take_dir);
   if (!manifest) return tl::unexpected(manifest.error());
-  static const std::regex name(R"(seg-(\d+)\.mcap(\.partial)?)");
   std::vector<std::pair<std::uint64_t, fs::path>> found;
   for (const auto& shard : manifest->shards) {
     std::error_code ec;
     if (!fs::is_directory(shard, ec)) continue;  // a removed shard: its segments are missing
     for (const auto& e : fs::directory_iterator(shard, ec)) {
-      std::smatch m;
+      // seg-NNNNN.mcap or seg-NNNNN.mcap.partial (no std::regex: GCC 12 warns in it under ASan)
       const std::string file = e.path().filename().string();
-      if (!std::regex_match(file, m, name)) continue;
+      const bool partial = file.ends_with(".mcap.partial");
+      if (!file.starts_with("seg-") || !(partial || file.ends_with(".mcap"))) continue;
+      const std::string digits = file.substr(4, file.size() - 4 - (partial ? 13 : 5));
+      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+      const std::uint64_t index = std::stoull(digits);
       // A closed segment and a .partial of the same number: the closed one is the truth.
-      const std::uint64_t index = std::stoull(m[1].str());
-      if (m[2].matched && fs::exists(shard / file.substr(0, file.size() - 8), ec)) continue;
+      if (partial && fs::exists(shard / file.substr(0, file.size() - 8), ec)) continue;
       found.emplace_back(index, e.path());
     }
   }
