@@ -45,6 +45,8 @@ int main(int argc, char** argv) {
   add_capture_command(app);
   add_render_command(app);
   add_ibr_command(app);
+  add_record_command(app);
+  add_take_commands(app);
 
   try {
     app.parse(argc, argv);
