@@ -38,6 +38,10 @@ omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone
 # (RUN_SERIAL): a render test on both cores beside them would hold their threads back.
 omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config)
+# The Aravis driver against real arv-fake-gv-camera-0.8 processes over UDP. Each test process
+# moves into a private network namespace of its own (tests/aravis/fake_camera.h; needs root) so
+# its fakes get their own addresses; real time and the network, so they run alone too.
+omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

@@ -155,8 +155,8 @@ class Features {
     if (ARV_IS_GC_ENUMERATION(node)) {
       // Name the entries in the message: the commonest mistake is a value the camera lacks.
       if (!has_entry(feature, value)) {
-        return error(feature, fmt::format("'{}' is not one of its values ({})", value,
-                                          entries(feature)));
+        return error(feature,
+                     fmt::format("'{}' is not one of its values ({})", value, entries(feature)));
       }
     }
     arv_gc_feature_node_set_value_from_string(ARV_GC_FEATURE_NODE(node), value.c_str(), &err);
@@ -335,16 +335,49 @@ Result<std::vector<FeatureReport>> describe_features(const DeviceEntry& device) 
   if (!opened) return tl::unexpected(opened.error());
   ArvCamera* camera = *opened;
   ArvDevice* dev = arv_camera_get_device(camera);
-  static const char* const kNames[] = {
-      "DeviceVendorName", "DeviceModelName", "DeviceSerialNumber", "DeviceID", "SensorWidth",
-      "SensorHeight", "Width", "Height", "OffsetX", "OffsetY", "PixelFormat", "AcquisitionMode",
-      "AcquisitionFrameRate", "AcquisitionFrameRateAbs", "AcquisitionFrameRateEnable",
-      "ExposureTime", "ExposureTimeAbs", "Gain", "GainRaw", "TriggerSelector", "TriggerMode",
-      "TriggerSource", "TriggerActivation", "TriggerSoftware", "PayloadSize", "GevSCPSPacketSize",
-      "GevSCPD", "GevTimestampTickFrequency", "GevTimestampControlLatch", "GevTimestampValue",
-      "TimestampLatch", "TimestampLatchValue", "PtpEnable", "PtpStatus", "GevIEEE1588",
-      "GevIEEE1588Status", "ChunkModeActive", "ChunkSelector", "ChunkEnable",
-      "ActionDeviceKey", "ActionGroupKey", "ActionGroupMask", "ActionSelector"};
+  static const char* const kNames[] = {"DeviceVendorName",
+                                       "DeviceModelName",
+                                       "DeviceSerialNumber",
+                                       "DeviceID",
+                                       "SensorWidth",
+                                       "SensorHeight",
+                                       "Width",
+                                       "Height",
+                                       "OffsetX",
+                                       "OffsetY",
+                                       "PixelFormat",
+                                       "AcquisitionMode",
+                                       "AcquisitionFrameRate",
+                                       "AcquisitionFrameRateAbs",
+                                       "AcquisitionFrameRateEnable",
+                                       "ExposureTime",
+                                       "ExposureTimeAbs",
+                                       "Gain",
+                                       "GainRaw",
+                                       "TriggerSelector",
+                                       "TriggerMode",
+                                       "TriggerSource",
+                                       "TriggerActivation",
+                                       "TriggerSoftware",
+                                       "PayloadSize",
+                                       "GevSCPSPacketSize",
+                                       "GevSCPD",
+                                       "GevTimestampTickFrequency",
+                                       "GevTimestampControlLatch",
+                                       "GevTimestampValue",
+                                       "TimestampLatch",
+                                       "TimestampLatchValue",
+                                       "PtpEnable",
+                                       "PtpStatus",
+                                       "GevIEEE1588",
+                                       "GevIEEE1588Status",
+                                       "ChunkModeActive",
+                                       "ChunkSelector",
+                                       "ChunkEnable",
+                                       "ActionDeviceKey",
+                                       "ActionGroupKey",
+                                       "ActionGroupMask",
+                                       "ActionSelector"};
   std::vector<FeatureReport> out;
   for (const char* name : kNames) {
     FeatureReport r;
@@ -371,8 +404,7 @@ Result<std::vector<FeatureReport>> describe_features(const DeviceEntry& device) 
           break;
       }
       if (!ARV_IS_GC_COMMAND(node) && r.access != "WO") {
-        const char* v =
-            arv_gc_feature_node_get_value_as_string(ARV_GC_FEATURE_NODE(node), &err);
+        const char* v = arv_gc_feature_node_get_value_as_string(ARV_GC_FEATURE_NODE(node), &err);
         r.value = err != nullptr ? "(unreadable: " + take(err) + ")" : text_or_empty(v);
       }
       if (ARV_IS_GC_ENUMERATION(node)) {
@@ -449,7 +481,8 @@ struct AravisCamera::Impl {
   std::uint32_t queued = 0;
   std::uint32_t target = 0;
   std::uint64_t popped = 0;
-  std::uint64_t last_underruns = 0;
+  std::uint64_t underruns_at_frame = 0;  // Aravis' underrun count at the last SUCCESS frame
+  std::uint64_t failed_since_frame = 0;  // failed buffers since the last SUCCESS frame
   std::optional<std::uint16_t> last_id;
   std::int64_t last_buffer_ns = 0;
   std::int64_t last_probe_ns = 0;
@@ -515,7 +548,8 @@ struct AravisCamera::Impl {
 
   [[nodiscard]] std::chrono::milliseconds wait_time() const {
     if (disconnected) return options.reconnect_interval;
-    if (streaming) return queued < target ? std::chrono::milliseconds(2) : std::chrono::milliseconds(50);
+    if (streaming)
+      return queued < target ? std::chrono::milliseconds(2) : std::chrono::milliseconds(50);
     return std::chrono::milliseconds(1000);
   }
 
@@ -651,8 +685,9 @@ struct AravisCamera::Impl {
     if (options.ptp) {
       const char* enable = f.has("PtpEnable") ? "PtpEnable" : "GevIEEE1588";
       if (!f.has(enable)) {
-        return f.error("PtpEnable", "PTP was asked for but is not available on this camera "
-                                    "(neither PtpEnable nor GevIEEE1588)");
+        return f.error("PtpEnable",
+                       "PTP was asked for but is not available on this camera "
+                       "(neither PtpEnable nor GevIEEE1588)");
       }
       if (auto ok = f.set(enable, "true"); !ok) return ok;
     }
@@ -709,21 +744,21 @@ struct AravisCamera::Impl {
         g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
                      "socket-buffer-size", static_cast<gint>(t.socket_buffer_bytes), nullptr);
       }
-      g_object_set(stream, "packet-resend",
-                   t.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS
-                                   : ARV_GV_STREAM_PACKET_RESEND_NEVER,
-                   nullptr);
+      g_object_set(
+          stream, "packet-resend",
+          t.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
+          nullptr);
       if (t.packet_timeout_us > 0) {
         g_object_set(stream, "packet-timeout", static_cast<guint>(t.packet_timeout_us), nullptr);
       }
       if (t.frame_retention_us > 0) {
-        g_object_set(stream, "frame-retention", static_cast<guint>(t.frame_retention_us),
-                     nullptr);
+        g_object_set(stream, "frame-retention", static_cast<guint>(t.frame_retention_us), nullptr);
       }
     }
     buffers_done.store(0);
     popped = 0;
-    last_underruns = 0;
+    underruns_at_frame = 0;
+    failed_since_frame = 0;
     queued = 0;
     last_id.reset();
     triggers.clear();
@@ -768,8 +803,8 @@ struct AravisCamera::Impl {
       Slot& slot = slots[index];
       if (slot.arv == nullptr || slot.memory != lease.data().data()) {
         if (slot.arv != nullptr) g_object_unref(slot.arv);
-        slot.arv = arv_buffer_new_full(payload, lease.data().data(),
-                                       GUINT_TO_POINTER(index + 1), nullptr);
+        slot.arv =
+            arv_buffer_new_full(payload, lease.data().data(), GUINT_TO_POINTER(index + 1), nullptr);
         slot.memory = lease.data().data();
       }
       slot.lease = std::move(lease);
@@ -801,14 +836,9 @@ struct AravisCamera::Impl {
     guint64 failures = 0;
     guint64 underruns = 0;
     arv_stream_get_statistics(stream, &completed, &failures, &underruns);
-    if (underruns > last_underruns) {
-      const auto lost = static_cast<std::uint32_t>(underruns - last_underruns);
-      last_underruns = underruns;
-      {
-        std::lock_guard lock(stats_mutex);
-        stats.underruns += lost;
-      }
-      listener->on_lost({lost, LossReason::no_buffer, 0});
+    {
+      std::lock_guard lock(stats_mutex);
+      stats.underrun_packets = underruns;
     }
     if (gige && ARV_IS_GV_STREAM(stream)) {
       guint64 resent = 0;
@@ -823,7 +853,8 @@ struct AravisCamera::Impl {
   }
 
   void handle(ArvBuffer* buffer) {
-    const auto index = static_cast<std::uint32_t>(GPOINTER_TO_UINT(arv_buffer_get_user_data(buffer)));
+    const auto index =
+        static_cast<std::uint32_t>(GPOINTER_TO_UINT(arv_buffer_get_user_data(buffer)));
     if (index == 0 || index > slots.size() || slots[index - 1].arv != buffer) return;  // not ours
     Slot& slot = slots[index - 1];
     const std::int64_t host_now = steady_ns();
@@ -837,6 +868,7 @@ struct AravisCamera::Impl {
         ++stats.failed_by_status[status_slot(status)];
         ++stats.failed;
       }
+      ++failed_since_frame;
       listener->on_lost({1, loss_reason(status), 0});
       g_object_ref(buffer);  // back on the stream at once, lease kept
       arv_stream_push_buffer(stream, buffer);
@@ -847,8 +879,8 @@ struct AravisCamera::Impl {
     std::int64_t device_ns = static_cast<std::int64_t>(arv_buffer_get_timestamp(buffer));
     if (chunk_parser != nullptr && arv_buffer_has_chunks(buffer) != 0) {
       GError* err = nullptr;
-      const gint64 chunk_ts = arv_chunk_parser_get_integer_value(chunk_parser, buffer,
-                                                                 "ChunkTimestamp", &err);
+      const gint64 chunk_ts =
+          arv_chunk_parser_get_integer_value(chunk_parser, buffer, "ChunkTimestamp", &err);
       if (err == nullptr) device_ns = chunk_ts;
       g_clear_error(&err);
       const gint64 chunk_id =
@@ -858,14 +890,31 @@ struct AravisCamera::Impl {
     }
     if (gige && id <= 0xffff) {
       const auto id16 = static_cast<std::uint16_t>(id);
+      guint64 completed = 0;
+      guint64 failures = 0;
+      guint64 underruns = 0;
+      arv_stream_get_statistics(stream, &completed, &failures, &underruns);
       if (last_id) {
         const std::uint32_t gap = frame_id_gap(*last_id, id16);
         if (gap > 0 && gap < 65534) {
-          std::lock_guard lock(stats_mutex);
-          stats.id_gaps += gap;
+          // Ids the failed buffers do not explain, lost while Aravis had no buffer to fill.
+          const std::uint64_t unexplained = gap - std::min<std::uint64_t>(gap, failed_since_frame);
+          const bool starved = underruns > underruns_at_frame;
+          {
+            std::lock_guard lock(stats_mutex);
+            stats.id_gaps += gap;
+            if (starved) stats.no_buffer_frames += unexplained;
+          }
+          if (starved && unexplained > 0) {
+            const std::uint64_t first = *last_id == 65535 ? 1 : *last_id + 1u;
+            listener->on_lost(
+                {static_cast<std::uint32_t>(unexplained), LossReason::no_buffer, first});
+          }
         }
       }
       last_id = id16;
+      underruns_at_frame = underruns;
+      failed_since_frame = 0;
     }
     frame.frame_id = id;
     frame.trigger_sequence = sequence;
@@ -946,22 +995,23 @@ struct AravisCamera::Impl {
     close_stream();
     disconnect_device();
     disconnected = true;
-    next_reconnect_ns = steady_ns() + std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                          options.reconnect_interval)
-                                          .count();
+    next_reconnect_ns =
+        steady_ns() +
+        std::chrono::duration_cast<std::chrono::nanoseconds>(options.reconnect_interval).count();
     (void)state.apply(CameraAction::lose_connection);
     {
       std::lock_guard lock(stats_mutex);
       ++stats.disconnects;
     }
-    listener->on_error({true, fmt::format("{}: connection lost: {}; trying to reconnect every {} ms",
-                                          name, why, options.reconnect_interval.count())});
+    listener->on_error(
+        {true, fmt::format("{}: connection lost: {}; trying to reconnect every {} ms", name, why,
+                           options.reconnect_interval.count())});
   }
 
   void reconnect() {
-    next_reconnect_ns = steady_ns() + std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                          options.reconnect_interval)
-                                          .count();
+    next_reconnect_ns =
+        steady_ns() +
+        std::chrono::duration_cast<std::chrono::nanoseconds>(options.reconnect_interval).count();
     if (!connect()) return;
     auto ok = apply_config(config);
     if (ok) ok = open_stream();
@@ -1146,7 +1196,8 @@ Result<void> AravisCamera::set_feature(const Feature& feature) {
 }
 
 Result<std::string> AravisCamera::feature(const std::string& name) {
-  if (!impl_->thread.joinable()) return fail(impl_->name, "cannot read a feature: camera is closed");
+  if (!impl_->thread.joinable())
+    return fail(impl_->name, "cannot read a feature: camera is closed");
   return impl_->call([&]() -> Result<std::string> {
     if (impl_->camera == nullptr) return fail(impl_->name, "not connected");
     return Features(impl_->camera, impl_->name).get(name);
@@ -1208,21 +1259,39 @@ Result<CameraInfo> info_of(const DeviceEntry& device, bool ptp) {
 
 }  // namespace
 
-Result<std::vector<CameraInfo>> AravisDriver::discover() {
+Result<std::vector<DeviceEntry>> AravisDriver::refresh() {
   auto devices = list_devices();
+  if (!devices) return tl::unexpected(devices.error());
+  known_ = *devices;
+  return devices;
+}
+
+Result<DeviceEntry> AravisDriver::lookup(std::string_view device) {
+  if (!device.empty()) {
+    for (const DeviceEntry& d : known_) {
+      if (d.id == device || d.serial == device || d.address == device || d.physical_id == device) {
+        return d;
+      }
+    }
+  }
+  auto devices = refresh();
+  if (!devices) return tl::unexpected(devices.error());
+  return find_device(*devices, device);
+}
+
+Result<std::vector<CameraInfo>> AravisDriver::discover() {
+  auto devices = refresh();
   if (!devices) return tl::unexpected(devices.error());
   std::vector<CameraInfo> out;
   for (const DeviceEntry& d : *devices) {
     auto info = info_of(d, options_.ptp);
-    if (info) out.push_back(std::move(*info));
+    if (info) out.push_back(std::move(*info));  // e.g. another program controls it
   }
   return out;
 }
 
 Result<CameraInfo> AravisDriver::find(std::string_view device) {
-  auto devices = list_devices();
-  if (!devices) return tl::unexpected(devices.error());
-  auto found = find_device(*devices, device);
+  auto found = lookup(device);
   if (!found) return tl::unexpected(found.error());
   return info_of(*found, options_.ptp);
 }
@@ -1237,9 +1306,7 @@ Result<std::unique_ptr<AravisCamera>> AravisDriver::create_camera(const CameraIn
   if (info.driver != "aravis") {
     return fail(fmt::format("{}:{}", info.driver, info.device), "not an Aravis camera");
   }
-  auto devices = list_devices();
-  if (!devices) return tl::unexpected(devices.error());
-  auto found = find_device(*devices, info.device);
+  auto found = lookup(info.device);
   if (!found) return tl::unexpected(found.error());
   CameraInfo full = info;
   if (full.capabilities == CameraCapabilities{}) {

@@ -150,9 +150,13 @@ struct AravisCameraStats {
   /// Failed buffers by ArvBufferStatus: cleared, timeout, missing packets, wrong packet id, size
   /// mismatch, filling, aborted, unknown.
   std::array<std::uint64_t, 8> failed_by_status{};
-  std::uint64_t failed = 0;          ///< sum of failed_by_status
-  std::uint64_t id_gaps = 0;         ///< block ids missing between SUCCESS frames
-  std::uint64_t underruns = 0;       ///< frames Aravis dropped for want of a queued buffer
+  std::uint64_t failed = 0;   ///< sum of failed_by_status
+  std::uint64_t id_gaps = 0;  ///< block ids missing between SUCCESS frames
+  /// Frames lost because no buffer was queued (consumers held the pool): the part of an id gap
+  /// that failed buffers do not explain, when Aravis counted underruns meanwhile.
+  std::uint64_t no_buffer_frames = 0;
+  /// Aravis' underrun counter: it counts every *packet* that found no buffer, not frames.
+  std::uint64_t underrun_packets = 0;
   std::uint64_t no_pool_buffer = 0;  ///< times the pool had no buffer to queue
   std::uint64_t resent_packets = 0;  ///< GigE: packets the camera resent
   std::uint64_t missing_packets = 0;
@@ -166,7 +170,7 @@ struct AravisCameraStats {
 
 /// The names of ArvBufferStatus values in AravisCameraStats::failed_by_status order.
 inline constexpr std::array<std::string_view, 8> kFailedStatusNames = {
-    "cleared", "timeout",        "missing_packets", "wrong_packet_id",
+    "cleared",       "timeout", "missing_packets", "wrong_packet_id",
     "size_mismatch", "filling", "aborted",         "unknown"};
 
 class AravisDriver;
@@ -216,13 +220,18 @@ class AravisDriver final : public CameraDriver {
   ~AravisDriver() override;
 
   [[nodiscard]] std::string_view name() const override { return "aravis"; }
+  /// The devices found by a new discovery (about a second: Aravis waits that long for GigE
+  /// replies), remembered for find() and create().
+  [[nodiscard]] Result<std::vector<DeviceEntry>> refresh();
   /// Every camera found now, each opened briefly to read its capabilities (a camera another
   /// program controls is skipped, logged). CameraInfo::device is the Aravis device id.
   [[nodiscard]] Result<std::vector<CameraInfo>> discover() override;
   /// The camera `device` names (id, serial, address or physical id; see find_device), its
-  /// capabilities read: what a rig's `source: {driver: aravis, device: ...}` opens.
+  /// capabilities read: what a rig's `source: {driver: aravis, device: ...}` opens. Looks in the
+  /// devices last found first, and discovers again only when `device` is not among them.
   [[nodiscard]] Result<CameraInfo> find(std::string_view device);
-  /// A closed camera for `info` (from discover() or find()).
+  /// A closed camera for `info` (from discover() or find()). Functions of the driver: any thread,
+  /// one call at a time (camera.h).
   [[nodiscard]] Result<std::unique_ptr<Camera>> create(const CameraInfo& info) override;
   /// The same, typed (for stats, features and PTP).
   [[nodiscard]] Result<std::unique_ptr<AravisCamera>> create_camera(const CameraInfo& info);
@@ -231,7 +240,9 @@ class AravisDriver final : public CameraDriver {
 
  private:
   explicit AravisDriver(AravisOptions options) : options_(std::move(options)) {}
+  Result<DeviceEntry> lookup(std::string_view device);
   AravisOptions options_;
+  std::vector<DeviceEntry> known_;  // from the last discovery
 };
 
 }  // namespace omnicap::drivers::aravis

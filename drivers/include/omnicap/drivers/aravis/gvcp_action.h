@@ -9,14 +9,11 @@
 // epan/dissectors/packet-gvcp.c: dissect_gvcp() for the header and its flag bits,
 // dissect_action_cmd() for the payload; all fields big-endian):
 //   byte 0      0x42          GVCP command key
-//   byte 1      flags         0x80 scheduled action (action_time follows), 0x01 acknowledge required
-//   bytes 2-3   0x0100        ACTION_CMD (its acknowledge is ACTION_ACK 0x0101)
-//   bytes 4-5   length        payload bytes after this 8-byte header: 12, or 20 when scheduled
-//   bytes 6-7   req_id        request id, non-zero
-//   bytes 8-11  device_key
-//   bytes 12-15 group_key
-//   bytes 16-19 group_mask
-//   bytes 20-27 action_time   scheduled only: the device clock time (ticks) to act at
+//   byte 1      flags         0x80 scheduled action (action_time follows), 0x01 acknowledge
+//   required bytes 2-3   0x0100        ACTION_CMD (its acknowledge is ACTION_ACK 0x0101) bytes 4-5
+//   length        payload bytes after this 8-byte header: 12, or 20 when scheduled bytes 6-7 req_id
+//   request id, non-zero bytes 8-11  device_key bytes 12-15 group_key bytes 16-19 group_mask bytes
+//   20-27 action_time   scheduled only: the device clock time (ticks) to act at
 
 #include <array>
 #include <cstddef>

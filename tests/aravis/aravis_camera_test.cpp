@@ -1,0 +1,499 @@
+// One real arv-fake-gv-camera-0.8 behind the Aravis driver: discovery, opening by id, serial and
+// address, capabilities, configuration read back from the camera, streaming with every block id
+// accounted for across the 65535 -> 1 wrap, zero copy into the pool, software and hardware
+// trigger, packet loss counted by buffer status, PTP and chunks reported as not available, and
+// clear errors for a wrong feature name or value.
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fake_camera.h"
+#include "omnicap/drivers/aravis/aravis_driver.h"
+#include "omnicap/pipeline/buffer_pool.h"
+
+namespace omnicap::drivers::aravis {
+namespace {
+
+using namespace std::chrono_literals;
+
+TEST(FrameIdGap, CountsMissingIdsAcrossTheWrapThatSkipsZero) {
+  EXPECT_EQ(frame_id_gap(1, 2), 0u);
+  EXPECT_EQ(frame_id_gap(65400, 65401), 0u);
+  EXPECT_EQ(frame_id_gap(65535, 1), 0u);  // 0 is not an id
+  EXPECT_EQ(frame_id_gap(65534, 1), 1u);  // 65535 missing
+  EXPECT_EQ(frame_id_gap(65535, 3), 2u);  // 1 and 2 missing
+  EXPECT_EQ(frame_id_gap(10, 15), 4u);
+  EXPECT_EQ(frame_id_gap(7, 7), 65534u);  // a repeat is a full wrap away
+}
+
+TEST(StreamBufferCount, FollowsTheFrameRateWithinBounds) {
+  EXPECT_EQ(stream_buffer_count(25), 7u);
+  EXPECT_EQ(stream_buffer_count(1), 4u);
+  EXPECT_EQ(stream_buffer_count(1000), 64u);
+  EXPECT_EQ(stream_buffer_count(100, 0.5), 50u);
+}
+
+/// Collects what the driver reports; the leases become FrameRefs of the pool (as the ring does)
+/// and are dropped at once unless `keep` asks to hold them.
+class Collector final : public CameraListener {
+ public:
+  explicit Collector(pipeline::BufferPool& pool) : pool_(pool) {}
+
+  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
+    const bool in_pool = buffer.owner() == &pool_;
+    pipeline::FrameRef ref = pool_.share(std::move(buffer), info);
+    std::lock_guard lock(mutex_);
+    frames.push_back(info);
+    from_pool = from_pool && in_pool;
+    const auto data = ref.data();
+    if (data.size() >= static_cast<std::size_t>(8 * info.stride)) {
+      // Mono8 samples of the fake's diagonal ramp: (0,0), (1,0), (0,1), (5,7).
+      const auto at = [&](int x, int y) {
+        return static_cast<int>(data[static_cast<std::size_t>(y * info.stride + x)]);
+      };
+      samples.push_back({at(0, 0), at(1, 0), at(0, 1), at(5, 7)});
+    }
+    if (keep) {
+      held.push_back(std::move(ref));
+    } else {
+      held.clear();
+    }
+  }
+  void on_lost(const FrameLoss& loss) noexcept override {
+    std::lock_guard lock(mutex_);
+    losses.push_back(loss);
+  }
+  void on_error(const CameraError& error) noexcept override {
+    std::lock_guard lock(mutex_);
+    errors.push_back(error);
+  }
+  void on_back() noexcept override {
+    std::lock_guard lock(mutex_);
+    ++backs;
+  }
+
+  void set_keep(bool k) {
+    std::lock_guard lock(mutex_);
+    keep = k;
+    if (!keep) held.clear();
+  }
+  std::size_t frame_count() {
+    std::lock_guard lock(mutex_);
+    return frames.size();
+  }
+
+  std::vector<FrameInfo> frames;
+  std::vector<FrameLoss> losses;
+  std::vector<CameraError> errors;
+  std::vector<std::array<int, 4>> samples;
+  std::vector<pipeline::FrameRef> held;
+  bool keep = false;
+  bool from_pool = true;
+  int backs = 0;
+
+ private:
+  pipeline::BufferPool& pool_;
+  std::mutex mutex_;
+};
+
+/// The fake scales its pattern by 1 + gain + log10(exposure / 10 ms): at 10 ms and no gain the
+/// ramp is as drawn; at 1 ms it is all black.
+CameraConfig small_config(double fps = 50) {
+  CameraConfig c;
+  c.width = 256;
+  c.height = 256;
+  c.pixel_format = PixelFormat::mono8;
+  c.frame_rate_hz = fps;
+  c.exposure_us = std::min(10000.0, 1e6 / fps);
+  return c;
+}
+
+/// One fake on 127.0.0.2 and a driver.
+class OneFake : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+    fake_ = std::make_unique<test::FakeCamera>(test::test_address(1), "GV01", lost_per_thousand());
+    auto driver = AravisDriver::create(options());
+    ASSERT_TRUE(driver);
+    driver_ = std::move(*driver);
+    ASSERT_TRUE(test::wait_for_devices(*driver_, {fake_->id()}))
+        << "the fake camera was not discovered";
+  }
+  virtual int lost_per_thousand() { return 0; }
+  virtual AravisOptions options() { return {}; }
+
+  std::unique_ptr<AravisCamera> open_camera() {
+    auto info = driver_->find(fake_->id());
+    EXPECT_TRUE(info) << info.error().message();
+    if (!info) return nullptr;
+    auto camera = driver_->create_camera(*info);
+    EXPECT_TRUE(camera) << camera.error().message();
+    if (!camera) return nullptr;
+    auto opened = (*camera)->open();
+    EXPECT_TRUE(opened) << opened.error().message();
+    return std::move(*camera);
+  }
+
+  std::unique_ptr<test::FakeCamera> fake_;
+  std::unique_ptr<AravisDriver> driver_;
+};
+
+TEST_F(OneFake, IsDiscoveredAndFoundByIdSerialAndAddress) {
+  auto devices = list_devices();  // a discovery of its own, through no driver
+  ASSERT_TRUE(devices);
+  ASSERT_EQ(devices->size(), 1u);
+  const DeviceEntry& d = devices->front();
+  EXPECT_EQ(d.id, "Aravis-Fake-GV01");
+  EXPECT_EQ(d.serial, "GV01");
+  EXPECT_EQ(d.address, test::test_address(1));
+  EXPECT_EQ(d.interface, "GigEVision");
+  for (const std::string& name : {d.id, d.serial, d.address}) {
+    auto found = find_device(*devices, name);
+    ASSERT_TRUE(found) << name;
+    EXPECT_EQ(found->id, d.id);
+  }
+  auto missing = find_device(*devices, "GV99");
+  ASSERT_FALSE(missing);
+  EXPECT_NE(missing.error().message().find("GV99"), std::string::npos);
+  EXPECT_NE(missing.error().message().find("Aravis-Fake-GV01"), std::string::npos);
+
+  auto info = driver_->find("GV01");
+  ASSERT_TRUE(info) << info.error().message();
+  const CameraCapabilities& caps = info->capabilities;
+  EXPECT_EQ(caps.max_width, 2048);
+  EXPECT_EQ(caps.max_height, 2048);
+  EXPECT_NE(std::find(caps.pixel_formats.begin(), caps.pixel_formats.end(), PixelFormat::mono8),
+            caps.pixel_formats.end());
+  EXPECT_NE(std::find(caps.pixel_formats.begin(), caps.pixel_formats.end(), PixelFormat::rgb8),
+            caps.pixel_formats.end());
+  EXPECT_TRUE(caps.software_trigger);
+  EXPECT_EQ(caps.trigger_lines, 1);  // the fake's TriggerSource: Software, Line0
+  EXPECT_EQ(caps.frame_id_cycle, 65535u);
+  EXPECT_GE(caps.max_frame_rate_hz, 100);
+  EXPECT_FALSE(caps.shared_clock);
+}
+
+TEST_F(OneFake, ConfigurationReachesTheCamera) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  CameraConfig c = small_config(40);
+  c.pixel_format = PixelFormat::mono16;
+  c.exposure_us = 2500;
+  c.gain_db = 3;
+  ASSERT_TRUE(camera->configure(c));
+  EXPECT_EQ(*camera->feature("Width"), "256");
+  EXPECT_EQ(*camera->feature("Height"), "256");
+  EXPECT_EQ(*camera->feature("OffsetX"), "896");  // centred on the 2048 sensor
+  EXPECT_EQ(*camera->feature("OffsetY"), "896");
+  EXPECT_EQ(*camera->feature("PixelFormat"), "Mono16");
+  EXPECT_DOUBLE_EQ(std::stod(*camera->feature("AcquisitionFrameRate")), 40.0);
+  EXPECT_DOUBLE_EQ(std::stod(*camera->feature("ExposureTimeAbs")), 2500.0);
+  EXPECT_EQ(*camera->feature("GainRaw"), "3");
+  EXPECT_EQ(*camera->feature("TriggerMode"), "Off");
+  EXPECT_EQ(*camera->feature("PayloadSize"), "131072");
+  // A named feature, set and read back.
+  ASSERT_TRUE(camera->set_feature({"TestRegister", "1234"}));
+  EXPECT_EQ(*camera->feature("TestRegister"), "1234");
+}
+
+TEST_F(OneFake, AWrongFeatureNameOrValueIsAnErrorNamingCameraAndFeature) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  auto no_such = camera->set_feature({"NoSuchFeature", "1"});
+  ASSERT_FALSE(no_such);
+  const std::string m1 = no_such.error().message();
+  EXPECT_NE(m1.find("aravis:Aravis-Fake-GV01"), std::string::npos) << m1;
+  EXPECT_NE(m1.find("'NoSuchFeature'"), std::string::npos) << m1;
+  EXPECT_NE(m1.find("no such feature"), std::string::npos) << m1;
+
+  auto bad_entry = camera->set_feature({"PixelFormat", "Mono12"});
+  ASSERT_FALSE(bad_entry);
+  const std::string m2 = bad_entry.error().message();
+  EXPECT_NE(m2.find("'PixelFormat'"), std::string::npos) << m2;
+  EXPECT_NE(m2.find("'Mono12' is not one of its values"), std::string::npos) << m2;
+  EXPECT_NE(m2.find("Mono8"), std::string::npos) << m2;
+
+  auto out_of_range = camera->set_feature({"GainRaw", "99"});
+  ASSERT_FALSE(out_of_range);
+  EXPECT_NE(out_of_range.error().message().find("'GainRaw'"), std::string::npos)
+      << out_of_range.error().message();
+
+  auto read_only = camera->set_feature({"SensorWidth", "100"});
+  ASSERT_FALSE(read_only);
+  EXPECT_NE(read_only.error().message().find("'SensorWidth'"), std::string::npos)
+      << read_only.error().message();
+
+  // Through configure(): a hardware trigger on the falling edge the fake does not have.
+  CameraConfig c = small_config();
+  c.trigger.mode = TriggerMode::hardware;
+  c.trigger.edge = TriggerEdge::falling;
+  auto falling = camera->configure(c);
+  ASSERT_FALSE(falling);
+  const std::string m3 = falling.error().message();
+  EXPECT_NE(m3.find("aravis:Aravis-Fake-GV01: feature 'TriggerActivation'"), std::string::npos)
+      << m3;
+  EXPECT_NE(m3.find("RisingEdge"), std::string::npos) << m3;
+  // And a value the capabilities refuse before the camera is asked.
+  c = small_config();
+  c.width = 4096;
+  auto too_wide = camera->configure(c);
+  ASSERT_FALSE(too_wide);
+  EXPECT_NE(too_wide.error().message().find("aravis:Aravis-Fake-GV01: width"), std::string::npos)
+      << too_wide.error().message();
+}
+
+class OneFakeWithBadOption : public OneFake {
+  AravisOptions options() override {
+    AravisOptions o;
+    o.features = {{"ExposureTimeAbs", "100"}, {"Gian", "2"}};
+    return o;
+  }
+};
+
+TEST_F(OneFakeWithBadOption, ARigFeatureWithATypoFailsConfigure) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  auto ok = camera->configure(small_config());
+  ASSERT_FALSE(ok);
+  EXPECT_NE(ok.error().message().find("aravis:Aravis-Fake-GV01: feature 'Gian'"), std::string::npos)
+      << ok.error().message();
+  EXPECT_EQ(camera->state(), CameraState::open);
+}
+
+TEST_F(OneFake, PtpAndChunksAreReportedNotAvailable) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  auto ptp = camera->ptp_status();
+  ASSERT_TRUE(ptp);
+  EXPECT_EQ(*ptp, "not available");
+  EXPECT_FALSE(camera->chunks_active());
+  ASSERT_TRUE(camera->close());
+
+  AravisOptions with_ptp;
+  with_ptp.ptp = true;
+  auto driver = AravisDriver::create(with_ptp);
+  auto info = (*driver)->find("GV01");
+  ASSERT_TRUE(info);
+  auto ptp_camera = (*driver)->create_camera(*info);
+  ASSERT_TRUE(ptp_camera);
+  ASSERT_TRUE((*ptp_camera)->open());
+  auto refused = (*ptp_camera)->configure(small_config());
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message().find("PTP was asked for but is not available"),
+            std::string::npos)
+      << refused.error().message();
+
+  AravisOptions with_chunks;
+  with_chunks.chunks = true;
+  auto driver2 = AravisDriver::create(with_chunks);
+  auto chunk_camera = (*driver2)->create_camera(*info);
+  ASSERT_TRUE(chunk_camera);
+  ASSERT_TRUE((*ptp_camera)->close());
+  ASSERT_TRUE((*chunk_camera)->open());
+  auto refused2 = (*chunk_camera)->configure(small_config());
+  ASSERT_FALSE(refused2);
+  EXPECT_NE(refused2.error().message().find("chunk timestamps and frame ids"), std::string::npos)
+      << refused2.error().message();
+}
+
+/// Frames `frames` in order, each id the one after the last: GigE Vision's 1..65535 wrap.
+void expect_consecutive(const std::vector<FrameInfo>& frames) {
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    EXPECT_EQ(frame_id_gap(static_cast<std::uint16_t>(frames[i - 1].frame_id),
+                           static_cast<std::uint16_t>(frames[i].frame_id)),
+              0u)
+        << "after " << frames[i - 1].frame_id << " came " << frames[i].frame_id;
+  }
+}
+
+TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  const CameraConfig c = small_config(100);
+  ASSERT_TRUE(camera->configure(c));
+  auto pool = pipeline::BufferPool::create("GV01", 32, frame_bytes(c));
+  ASSERT_TRUE(pool);
+  Collector collector(**pool);
+  ASSERT_TRUE(camera->start(**pool, collector));
+  EXPECT_EQ(camera->state(), CameraState::streaming);
+  // 100 fps for 2.2 s: past the fake's first id 65400, through 65535, on to 1 and beyond.
+  std::this_thread::sleep_for(2200ms);
+  ASSERT_TRUE(camera->stop());
+  EXPECT_EQ((*pool)->in_use(), 0u);  // every buffer back in the pool after stop()
+  const AravisCameraStats st = camera->stats();
+  ASSERT_GE(collector.frames.size(), 180u);
+  // The fake counts from 65400; Aravis never delivers that very first block (measured: the
+  // stream starts at 65401).
+  EXPECT_GE(collector.frames.front().frame_id, 65400u);
+  EXPECT_LE(collector.frames.front().frame_id, 65402u);
+  expect_consecutive(collector.frames);
+  bool wrapped = false;
+  for (const FrameInfo& f : collector.frames) wrapped = wrapped || f.frame_id == 1;
+  EXPECT_TRUE(wrapped);
+  EXPECT_EQ(st.frames, collector.frames.size());
+  EXPECT_EQ(st.failed, 0u);
+  EXPECT_EQ(st.id_gaps, 0u);
+  EXPECT_EQ(st.stream_buffers, stream_buffer_count(100));
+  EXPECT_TRUE(collector.losses.empty());
+  EXPECT_TRUE(collector.from_pool);  // the leases the listener got are the pool's own buffers
+  for (std::size_t i = 1; i < collector.frames.size(); ++i) {
+    const FrameInfo& f = collector.frames[i];
+    EXPECT_EQ(f.width, 256);
+    EXPECT_EQ(f.bytes_used, 65536u);
+    EXPECT_GE(f.host_timestamp_ns, collector.frames[i - 1].host_timestamp_ns);
+    // The fake stamps frames with the host's wall clock: 10 ms apart at 100 fps (after the
+    // first two, which it sends as soon as the acquisition starts).
+    if (i < 3) continue;
+    const std::int64_t dt = f.device_timestamp_ns - collector.frames[i - 1].device_timestamp_ns;
+    EXPECT_NEAR(static_cast<double>(dt), 10e6, 5e6) << i;
+  }
+  // The pixels in the pool are the fake's diagonal ramp (x + y + frame) % 255, whole: the
+  // packets landed where the listener reads them.
+  ASSERT_EQ(collector.samples.size(), collector.frames.size());
+  std::set<int> origins;
+  for (const auto& s : collector.samples) {
+    EXPECT_EQ(s[1], (s[0] + 1) % 255);
+    EXPECT_EQ(s[2], (s[0] + 1) % 255);
+    EXPECT_EQ(s[3], (s[0] + 12) % 255);
+    origins.insert(s[0]);
+  }
+  EXPECT_GT(origins.size(), 100u);  // it moves with every frame
+}
+
+TEST_F(OneFake, ConsumersHoldingEveryBufferAreCountedAsNoBufferLossesNotCorruption) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  const CameraConfig c = small_config(100);
+  ASSERT_TRUE(camera->configure(c));
+  auto pool = pipeline::BufferPool::create("GV01", 16, frame_bytes(c));
+  Collector collector(**pool);
+  collector.set_keep(true);  // a consumer that holds every frame for a while
+  ASSERT_TRUE(camera->start(**pool, collector));
+  std::this_thread::sleep_for(600ms);
+  EXPECT_EQ(collector.frame_count(), 16u);  // every buffer once, none overwritten
+  collector.set_keep(false);                // it lets go: the buffers go back to the stream
+  std::this_thread::sleep_for(600ms);
+  ASSERT_TRUE(camera->stop());
+  const AravisCameraStats st = camera->stats();
+  ASSERT_GT(collector.frames.size(), 40u);
+  const FrameInfo& last_held = collector.frames[15];
+  const FrameInfo& first_after = collector.frames[16];
+  const std::uint32_t gap = frame_id_gap(static_cast<std::uint16_t>(last_held.frame_id),
+                                         static_cast<std::uint16_t>(first_after.frame_id));
+  EXPECT_GT(gap, 30u);                  // ~0.5 s at 100 fps had nowhere to go
+  EXPECT_GT(st.underrun_packets, gap);  // Aravis counts packets, not frames
+  std::uint64_t no_buffer = 0;
+  for (const FrameLoss& l : collector.losses) {
+    if (l.reason == LossReason::no_buffer) no_buffer += l.count;
+  }
+  // Every missing id is a failed buffer (one caught filling when the pool ran dry) or a frame
+  // counted lost for want of a buffer.
+  EXPECT_EQ(no_buffer, st.no_buffer_frames);
+  EXPECT_EQ(st.id_gaps, gap);
+  EXPECT_EQ(st.no_buffer_frames + st.failed, gap);
+  EXPECT_EQ((*pool)->in_use(), 0u);
+}
+
+TEST_F(OneFake, SoftwareTriggerGivesOneFrameWithItsSequencePerTrigger) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  CameraConfig c = small_config(10);
+  c.trigger.mode = TriggerMode::software;
+  ASSERT_TRUE(camera->configure(c));
+  EXPECT_EQ(*camera->feature("TriggerMode"), "On");
+  EXPECT_EQ(*camera->feature("TriggerSource"), "Software");
+  auto pool = pipeline::BufferPool::create("GV01", 16, frame_bytes(c));
+  Collector collector(**pool);
+  ASSERT_TRUE(camera->start(**pool, collector));
+  std::this_thread::sleep_for(300ms);
+  EXPECT_TRUE(collector.frames.empty());  // nothing without a trigger
+  // The fake polls its trigger at 25 Hz: 8 Hz leaves every trigger its own poll.
+  for (std::uint64_t s = 100; s < 108; ++s) {
+    ASSERT_TRUE(camera->trigger(s));
+    std::this_thread::sleep_for(125ms);
+  }
+  std::this_thread::sleep_for(200ms);
+  ASSERT_TRUE(camera->stop());
+  ASSERT_EQ(collector.frames.size(), 8u);
+  for (std::size_t i = 0; i < 8; ++i) {
+    EXPECT_EQ(collector.frames[i].trigger_sequence, 100 + i);
+  }
+  expect_consecutive(collector.frames);
+  EXPECT_EQ(camera->stats().triggers, 8u);
+  EXPECT_EQ(camera->stats().triggers_without_frame, 0u);
+}
+
+TEST_F(OneFake, HardwareTriggerArmsTheInputLine) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  CameraConfig c = small_config(10);
+  c.trigger.mode = TriggerMode::hardware;
+  c.trigger.line = 0;
+  ASSERT_TRUE(camera->configure(c));
+  EXPECT_EQ(*camera->feature("TriggerSelector"), "FrameStart");
+  EXPECT_EQ(*camera->feature("TriggerMode"), "On");
+  EXPECT_EQ(*camera->feature("TriggerSource"), "Line0");
+  EXPECT_EQ(*camera->feature("TriggerActivation"), "RisingEdge");
+  auto refused = camera->trigger(1);
+  ASSERT_FALSE(refused);  // configured, not streaming
+  c.trigger.line = 1;
+  auto no_line = camera->configure(c);
+  ASSERT_FALSE(no_line);
+  EXPECT_NE(no_line.error().message().find("Line1 is not one of Line0..Line0"), std::string::npos)
+      << no_line.error().message();
+}
+
+class OneLossyFake : public OneFake {
+  int lost_per_thousand() override { return 2; }  // 0.2 % of the packets
+  AravisOptions options() override {
+    AravisOptions o;
+    o.stream.packet_resend = false;  // the fake cannot resend
+    return o;
+  }
+};
+
+TEST_F(OneLossyFake, LostPacketsFailBuffersThatAreCountedByStatusAndIdsStillAddUp) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  const CameraConfig c = small_config(50);  // 256x256: 47 packets of 1400 bytes a frame
+  ASSERT_TRUE(camera->configure(c));
+  auto pool = pipeline::BufferPool::create("GV01", 32, frame_bytes(c));
+  Collector collector(**pool);
+  ASSERT_TRUE(camera->start(**pool, collector));
+  std::this_thread::sleep_for(2500ms);
+  ASSERT_TRUE(camera->stop());
+  const AravisCameraStats st = camera->stats();
+  EXPECT_GT(st.frames, 50u);
+  EXPECT_GT(st.failed, 0u);
+  EXPECT_GT(st.failed_by_status[2] + st.failed_by_status[1], 0u);  // missing packets / timeout
+  std::uint64_t reported = 0;
+  for (const FrameLoss& l : collector.losses) {
+    EXPECT_NE(l.reason, LossReason::no_buffer);
+    reported += l.count;
+  }
+  EXPECT_EQ(reported, st.failed);
+  // Every id between the first and the last good frame is a good frame or a failed buffer.
+  std::uint64_t span = 1;
+  for (std::size_t i = 1; i < collector.frames.size(); ++i) {
+    span += 1 + frame_id_gap(static_cast<std::uint16_t>(collector.frames[i - 1].frame_id),
+                             static_cast<std::uint16_t>(collector.frames[i].frame_id));
+  }
+  EXPECT_EQ(st.id_gaps, span - collector.frames.size());
+  // Failed buffers after the last good frame are not inside the span.
+  EXPECT_LE(st.id_gaps, st.failed);
+  EXPECT_GE(st.id_gaps + 3, st.failed);
+  EXPECT_GT(st.missing_packets, 0u);
+}
+
+}  // namespace
+}  // namespace omnicap::drivers::aravis
