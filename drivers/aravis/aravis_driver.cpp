@@ -228,7 +228,7 @@ class Features {
 };
 
 /// What discovery reports of an open camera.
-CameraCapabilities read_capabilities(ArvCamera* camera, bool gige, bool ptp_enabled) {
+CameraCapabilities read_capabilities(ArvCamera* camera, bool gige, bool shared_clock) {
   CameraCapabilities caps;
   GError* err = nullptr;
   gint lo = 0;
@@ -275,7 +275,7 @@ CameraCapabilities read_capabilities(ArvCamera* camera, bool gige, bool ptp_enab
   }
   g_free(static_cast<void*>(sources));
   caps.frame_id_cycle = gige ? 65535 : 0;  // GVSP 16-bit block ids; U3V ids are 64-bit
-  caps.shared_clock = ptp_enabled;
+  caps.shared_clock = shared_clock;
   return caps;
 }
 
@@ -484,6 +484,7 @@ struct AravisCamera::Impl {
   std::uint64_t underruns_at_frame = 0;  // Aravis' underrun count at the last SUCCESS frame
   std::uint64_t failed_since_frame = 0;  // failed buffers since the last SUCCESS frame
   std::optional<std::uint16_t> last_id;
+  int skip_left = 0;  // frames still to skip since the acquisition started
   std::int64_t last_buffer_ns = 0;
   std::int64_t last_probe_ns = 0;
   std::int64_t next_reconnect_ns = 0;
@@ -761,6 +762,7 @@ struct AravisCamera::Impl {
     failed_since_frame = 0;
     queued = 0;
     last_id.reset();
+    skip_left = config.trigger.mode == TriggerMode::free_running ? options.skip_first_frames : 0;
     triggers.clear();
     top_up();
     arv_camera_start_acquisition(camera, &err);
@@ -944,6 +946,16 @@ struct AravisCamera::Impl {
       arv_stream_push_buffer(stream, buffer);
       return;
     }
+    if (skip_left > 0) {
+      --skip_left;
+      {
+        std::lock_guard lock(stats_mutex);
+        ++stats.skipped_at_start;
+      }
+      g_object_ref(buffer);
+      arv_stream_push_buffer(stream, buffer);
+      return;
+    }
     {
       std::lock_guard lock(stats_mutex);
       ++stats.frames;
@@ -980,13 +992,21 @@ struct AravisCamera::Impl {
     last_probe_ns = now;
     guint32 value = 0;
     GError* err = nullptr;
-    // Bootstrap register 0x0000 (version): any GigE Vision device answers it.
+    // The control channel privilege register (GigE Vision bootstrap 0x0A00): a camera that
+    // does not answer is gone; one that answers without our control bits (exclusive 0x1,
+    // control 0x2) has restarted and forgotten us, and will send nothing until we connect again.
     const bool answered =
-        arv_device_read_register(arv_camera_get_device(camera), 0x0000, &value, &err) != 0;
+        arv_device_read_register(arv_camera_get_device(camera), 0x0A00, &value, &err) != 0;
     const std::string why = take(err, "no answer");
+    const double silent_s = static_cast<double>(now - last_buffer_ns) / 1e9;
     if (!answered) {
-      lose(fmt::format("no frame for {:.1f} s and no answer to a register read ({})",
-                       static_cast<double>(now - last_buffer_ns) / 1e9, why));
+      lose(fmt::format("no frame for {:.1f} s and no answer to a register read ({})", silent_s,
+                       why));
+    } else if ((value & 0x3u) == 0) {
+      lose(
+          fmt::format("no frame for {:.1f} s and the camera no longer has us as its controller "
+                      "(it restarted)",
+                      silent_s));
     }
   }
 
@@ -1252,7 +1272,10 @@ Result<CameraInfo> info_of(const DeviceEntry& device, bool ptp) {
   info.vendor = device.vendor;
   info.model = device.model;
   info.serial = device.serial;
-  info.capabilities = read_capabilities(camera, arv_camera_is_gv_device(camera) != 0, ptp);
+  // One clock for the whole rig: PTP, or the host's wall clock, which is what Aravis' fake
+  // camera stamps its frames with (each fake's own offset estimate would differ by its latency).
+  const bool fake = device.vendor == "Aravis" && device.model.starts_with("Fake");
+  info.capabilities = read_capabilities(camera, arv_camera_is_gv_device(camera) != 0, ptp || fake);
   g_object_unref(camera);
   return info;
 }

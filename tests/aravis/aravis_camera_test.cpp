@@ -180,7 +180,7 @@ TEST_F(OneFake, IsDiscoveredAndFoundByIdSerialAndAddress) {
   EXPECT_EQ(caps.trigger_lines, 1);  // the fake's TriggerSource: Software, Line0
   EXPECT_EQ(caps.frame_id_cycle, 65535u);
   EXPECT_GE(caps.max_frame_rate_hz, 100);
-  EXPECT_FALSE(caps.shared_clock);
+  EXPECT_TRUE(caps.shared_clock);  // the fake stamps frames with the host's wall clock
 }
 
 TEST_F(OneFake, ConfigurationReachesTheCamera) {
@@ -333,9 +333,9 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   const AravisCameraStats st = camera->stats();
   ASSERT_GE(collector.frames.size(), 180u);
   // The fake counts from 65400; Aravis never delivers that very first block (measured: the
-  // stream starts at 65401).
-  EXPECT_GE(collector.frames.front().frame_id, 65400u);
-  EXPECT_LE(collector.frames.front().frame_id, 65402u);
+  // stream starts at 65401), and the driver skips the next, sent off the frame grid at once.
+  EXPECT_EQ(collector.frames.front().frame_id, 65402u);
+  EXPECT_EQ(camera->stats().skipped_at_start, 1u);
   expect_consecutive(collector.frames);
   bool wrapped = false;
   for (const FrameInfo& f : collector.frames) wrapped = wrapped || f.frame_id == 1;
@@ -351,9 +351,9 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
     EXPECT_EQ(f.width, 256);
     EXPECT_EQ(f.bytes_used, 65536u);
     EXPECT_GE(f.host_timestamp_ns, collector.frames[i - 1].host_timestamp_ns);
-    // The fake stamps frames with the host's wall clock: 10 ms apart at 100 fps (after the
-    // first two, which it sends as soon as the acquisition starts).
-    if (i < 3) continue;
+    // The fake stamps frames with the host's wall clock, 10 ms apart at 100 fps, on the
+    // clock's 10 ms grid.
+    EXPECT_LT(f.device_timestamp_ns % 10'000'000, 2'000'000) << i;
     const std::int64_t dt = f.device_timestamp_ns - collector.frames[i - 1].device_timestamp_ns;
     EXPECT_NEAR(static_cast<double>(dt), 10e6, 5e6) << i;
   }

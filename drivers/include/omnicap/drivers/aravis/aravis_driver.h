@@ -25,8 +25,9 @@
 // Time. Device timestamps are in nanoseconds of the camera's clock (Aravis scales GigE ticks by
 // the device's tick frequency); host timestamps are the steady clock when the frame's first
 // packet came. The frame ring maps each camera's clock onto the host's (ClockDomain::per_camera)
-// unless every camera runs PTP (then they share one clock). The fake's clock is the host's wall
-// clock.
+// unless every camera reports a shared clock: PTP enabled (AravisOptions::ptp), or Aravis' fake
+// camera, whose clock is the host's wall clock (CameraCapabilities::shared_clock). Mixing PTP
+// cameras and fakes in one rig would wrongly claim one clock.
 //
 // Connection loss. A camera whose heartbeat fails (control-lost, ~5 s after it died) or that
 // stops answering a register read after a stall of frames is reported with on_error
@@ -86,6 +87,11 @@ struct AravisOptions {
   /// Turn on chunk data (timestamp and frame id per frame) where the camera has it; a camera
   /// without chunks fails configure() saying so.
   bool chunks = false;
+  /// Free-running: frames dropped after each acquisition start, not reported as lost. The fake
+  /// camera (and some real ones) sends its first frame the moment the acquisition starts, off
+  /// its frame-period grid, and the frame ring lays its timestamp grid from the first frame it
+  /// sees: one such frame misgroups the whole take.
+  int skip_first_frames = 1;
   /// Seconds of frames the stream holds (stream_buffer_count).
   double stream_buffer_seconds = 0.25;
   /// How often a disconnected camera is tried again.
@@ -146,7 +152,8 @@ struct FeatureReport {
 
 /// Counters of one camera (since it was opened). Any thread reads them (a snapshot).
 struct AravisCameraStats {
-  std::uint64_t frames = 0;  ///< SUCCESS buffers delivered
+  std::uint64_t frames = 0;            ///< SUCCESS buffers delivered
+  std::uint64_t skipped_at_start = 0;  ///< AravisOptions::skip_first_frames, all starts
   /// Failed buffers by ArvBufferStatus: cleared, timeout, missing packets, wrong packet id, size
   /// mismatch, filling, aborted, unknown.
   std::array<std::uint64_t, 8> failed_by_status{};

@@ -1,0 +1,213 @@
+// Rigs of real fake cameras through the capture core (CaptureSession and the frame ring): 16
+// fakes discovered, configured and streaming into sets with every frame id accounted for; a
+// triggered rig grouped by trigger sequence; and a fake killed mid-stream and started again:
+// its loss is counted, it reconnects, and the others stream on untouched.
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "fake_camera.h"
+#include "omnicap/drivers/aravis/aravis_driver.h"
+#include "omnicap/pipeline/capture_session.h"
+
+namespace omnicap::drivers::aravis {
+namespace {
+
+using namespace std::chrono_literals;
+using pipeline::MemberStatus;
+
+/// A rig of `n` fakes on 127.0.0.2.. with serials GV01.., their cameras in a capture session,
+/// and a lossless consumer that checks every set it takes.
+class FakeRig {
+ public:
+  FakeRig(int n, const CameraConfig& config, std::int64_t tolerance_ns = 0) {
+    for (int i = 1; i <= n; ++i) {
+      fakes.push_back(
+          std::make_unique<test::FakeCamera>(test::test_address(i), fmt::format("GV{:02}", i)));
+    }
+    driver = std::move(*AravisDriver::create());
+    std::vector<std::string> ids;
+    for (const auto& f : fakes) ids.push_back(f->id());
+    const auto discovery_started = std::chrono::steady_clock::now();
+    discovered = test::wait_for_devices(*driver, ids);
+    discovery_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - discovery_started).count();
+    if (!discovered) return;
+    std::vector<std::unique_ptr<Camera>> list;
+    for (const auto& f : fakes) {
+      auto info = driver->find(f->serial());
+      EXPECT_TRUE(info) << info.error().message();
+      auto camera = driver->create_camera(*info);
+      EXPECT_TRUE(camera) << camera.error().message();
+      cameras.push_back(camera->get());
+      list.push_back(std::move(*camera));
+    }
+    pipeline::CaptureSettings settings;
+    settings.camera = config;
+    settings.buffers = 32;
+    settings.tolerance_ns = tolerance_ns;
+    settings.lossless.push_back({});
+    auto made = pipeline::CaptureSession::create(std::move(list), settings);
+    EXPECT_TRUE(made) << made.error().message();
+    if (made) session = std::move(*made);
+  }
+
+  void start() {
+    ASSERT_TRUE(session);
+    ASSERT_TRUE(session->start());
+    consumer = std::thread([this] {
+      pipeline::LosslessConsumer& c = session->ring().lossless(0);
+      while (auto d = c.pop_wait(200ms)) {
+        lost_sets += d->lost_before;
+        ++sets;
+        std::size_t present = 0;
+        for (const pipeline::SetMember& m : d->set->members()) {
+          present += m.status == MemberStatus::present ? 1 : 0;
+        }
+        if (present == d->set->members().size()) ++complete;
+      }
+    });
+  }
+
+  void stop() {
+    session->stop();
+    if (consumer.joinable()) consumer.join();
+    stats = session->ring().stats();
+  }
+
+  ~FakeRig() {
+    if (session) session->stop();
+    if (consumer.joinable()) consumer.join();
+  }
+
+  std::vector<std::unique_ptr<test::FakeCamera>> fakes;
+  std::unique_ptr<AravisDriver> driver;
+  std::vector<AravisCamera*> cameras;  // owned by the session
+  std::unique_ptr<pipeline::CaptureSession> session;
+  std::thread consumer;
+  bool discovered = false;
+  double discovery_s = 0;
+  std::uint64_t sets = 0;
+  std::uint64_t complete = 0;
+  std::uint64_t lost_sets = 0;
+  pipeline::RingStats stats;
+};
+
+CameraConfig rig_config(double fps) {
+  CameraConfig c;
+  c.width = 256;
+  c.height = 256;
+  c.frame_rate_hz = fps;
+  c.exposure_us = 10000;
+  return c;
+}
+
+TEST(AravisRing, SixteenFakesStreamIntoCompleteSetsWithEveryFrameAccountedFor) {
+  if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+  // The fake stamps a frame when its process wakes to send it: 16 of them and the driver on two
+  // cores wake several ms late at times, so the grouping tolerance is a quarter frame here (a
+  // real camera stamps the exposure in hardware).
+  FakeRig rig(16, rig_config(20), 12'500'000);
+  ASSERT_TRUE(rig.discovered) << "not all 16 fakes were discovered";
+  std::printf("16 fakes discovered in %.2f s\n", rig.discovery_s);
+  EXPECT_LT(rig.discovery_s, 4.0);
+  ASSERT_TRUE(rig.session);
+  rig.start();
+  std::this_thread::sleep_for(4s);
+  rig.stop();
+  EXPECT_EQ(rig.lost_sets, 0u);
+  std::printf("sets: %llu complete, %llu incomplete; skew p99 %.2f ms\n",
+              static_cast<unsigned long long>(rig.stats.sets_complete),
+              static_cast<unsigned long long>(rig.stats.sets_incomplete),
+              static_cast<double>(rig.stats.skew_p99_ns) / 1e6);
+  // The fakes time their frames on the host clock's period grid: ~80 sets in 4 s, nearly all
+  // complete (a fake that woke more than the tolerance late leaves its set incomplete).
+  EXPECT_GE(rig.stats.sets_complete, 64u);
+  EXPECT_LE(rig.stats.sets_incomplete, rig.stats.sets_complete / 5);
+  EXPECT_EQ(rig.complete, rig.stats.sets_complete);
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    const AravisCameraStats st = rig.cameras[i]->stats();
+    const pipeline::CameraStats& c = rig.stats.cameras[i];
+    EXPECT_GE(st.frames, 70u) << c.id;
+    EXPECT_EQ(st.failed, 0u) << c.id;
+    EXPECT_EQ(st.id_gaps, 0u) << c.id;
+    EXPECT_EQ(c.id_gaps, 0u) << c.id;  // the ring's own count agrees
+    EXPECT_EQ(c.frames, st.frames) << c.id;
+    // Every frame that reached the ring is in a set, or counted (late, off its slot).
+    EXPECT_EQ(c.frames, c.in_sets + c.late + c.rejected + c.duplicates + c.overflow) << c.id;
+    EXPECT_EQ(c.overflow, 0u) << c.id;
+    EXPECT_LE(c.late + c.rejected, c.frames / 20)
+        << c.id << ": late " << c.late << ", rejected " << c.rejected;
+  }
+}
+
+TEST(AravisRing, SoftwareTriggeredFakesAreGroupedByTriggerSequence) {
+  if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+  CameraConfig c = rig_config(8);  // the fake polls its trigger at 25 Hz
+  c.trigger.mode = TriggerMode::software;
+  FakeRig rig(4, c, 60'000'000);  // a 25 Hz poll spreads a set over up to 40 ms
+  ASSERT_TRUE(rig.discovered);
+  ASSERT_TRUE(rig.session);
+  rig.start();
+  std::this_thread::sleep_for(3s);
+  rig.stop();
+  const std::uint64_t triggers = rig.session->triggers_sent();
+  EXPECT_GE(triggers, 20u);
+  EXPECT_GE(rig.stats.sets_complete + 2, triggers);
+  EXPECT_EQ(rig.stats.sets_incomplete, 0u);
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    const AravisCameraStats st = rig.cameras[i]->stats();
+    EXPECT_EQ(st.triggers_without_frame, 0u);
+    EXPECT_EQ(rig.stats.cameras[i].rejected, 0u);
+    EXPECT_GE(st.frames + 2, triggers);
+  }
+}
+
+TEST(AravisRing, AKilledFakeIsCountedReconnectsWhenBackAndTheOthersStreamOn) {
+  if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+  FakeRig rig(4, rig_config(20), 12'500'000);  // the fakes' wake-up jitter, as above
+  ASSERT_TRUE(rig.discovered);
+  ASSERT_TRUE(rig.session);
+  rig.start();
+  std::this_thread::sleep_for(1500ms);
+  rig.fakes[1]->kill();  // GV02: power gone
+  std::this_thread::sleep_for(1000ms);
+  rig.fakes[1]->start();  // back, a new process: it has forgotten us
+  // Detection (a stall probe after 1 s, or Aravis' heartbeat), the reconnect tries every
+  // 500 ms, then frames again.
+  const auto until = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < until && rig.cameras[1]->stats().reconnects == 0) {
+    std::this_thread::sleep_for(100ms);
+  }
+  std::this_thread::sleep_for(1500ms);
+  rig.stop();
+  const AravisCameraStats killed = rig.cameras[1]->stats();
+  EXPECT_EQ(killed.disconnects, 1u);
+  EXPECT_EQ(killed.reconnects, 1u);
+  const pipeline::CameraStats& k = rig.stats.cameras[1];
+  EXPECT_EQ(k.disconnects, 1u);
+  EXPECT_EQ(k.reconnects, 1u);
+  EXPECT_GT(k.missing_in_sets, 20u);  // the sets it missed say so
+  EXPECT_GE(killed.frames, 40u);      // before the kill and after the reconnect
+  for (std::size_t i : {0u, 2u, 3u}) {
+    const AravisCameraStats st = rig.cameras[i]->stats();
+    const pipeline::CameraStats& c = rig.stats.cameras[i];
+    EXPECT_EQ(st.disconnects, 0u) << c.id;
+    EXPECT_EQ(st.id_gaps, 0u) << c.id;
+    EXPECT_EQ(c.id_gaps, 0u) << c.id;
+    EXPECT_EQ(c.frames, c.in_sets + c.late + c.rejected + c.duplicates + c.overflow) << c.id;
+    EXPECT_LE(c.late + c.rejected, c.frames / 20) << c.id;
+    // They streamed through it all: about 20 fps for the whole take.
+    EXPECT_GE(st.frames, killed.frames + 20) << c.id;
+  }
+}
+
+}  // namespace
+}  // namespace omnicap::drivers::aravis
