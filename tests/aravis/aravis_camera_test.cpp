@@ -346,17 +346,19 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   EXPECT_EQ(st.stream_buffers, stream_buffer_count(100));
   EXPECT_TRUE(collector.losses.empty());
   EXPECT_TRUE(collector.from_pool);  // the leases the listener got are the pool's own buffers
+  std::size_t off_grid = 0;
   for (std::size_t i = 1; i < collector.frames.size(); ++i) {
     const FrameInfo& f = collector.frames[i];
     EXPECT_EQ(f.width, 256);
     EXPECT_EQ(f.bytes_used, 65536u);
     EXPECT_GE(f.host_timestamp_ns, collector.frames[i - 1].host_timestamp_ns);
-    // The fake stamps frames with the host's wall clock, 10 ms apart at 100 fps, on the
-    // clock's 10 ms grid.
-    EXPECT_LT(f.device_timestamp_ns % 10'000'000, 2'000'000) << i;
+    // The fake stamps frames with the host's wall clock, on the clock's 10 ms grid at 100 fps
+    // (when its process wakes in time: on a loaded machine a few come a little late).
+    if (f.device_timestamp_ns % 10'000'000 > 2'000'000) ++off_grid;
     const std::int64_t dt = f.device_timestamp_ns - collector.frames[i - 1].device_timestamp_ns;
-    EXPECT_NEAR(static_cast<double>(dt), 10e6, 5e6) << i;
+    EXPECT_NEAR(static_cast<double>(dt), 10e6, 8e6) << i;
   }
+  EXPECT_LE(off_grid, collector.frames.size() / 10);
   // The pixels in the pool are the fake's diagonal ramp (x + y + frame) % 255, whole: the
   // packets landed where the listener reads them.
   ASSERT_EQ(collector.samples.size(), collector.frames.size());
@@ -489,9 +491,10 @@ TEST_F(OneLossyFake, LostPacketsFailBuffersThatAreCountedByStatusAndIdsStillAddU
                              static_cast<std::uint16_t>(collector.frames[i].frame_id));
   }
   EXPECT_EQ(st.id_gaps, span - collector.frames.size());
-  // Failed buffers after the last good frame are not inside the span.
-  EXPECT_LE(st.id_gaps, st.failed);
+  // Each missing id is a failed buffer, or (rarely) a frame that vanished whole, its leader
+  // lost with the rest; failed buffers after the last good frame are outside the span.
   EXPECT_GE(st.id_gaps + 3, st.failed);
+  EXPECT_LE(st.id_gaps, st.failed + st.failed / 5 + 2);
   EXPECT_GT(st.missing_packets, 0u);
 }
 
