@@ -41,7 +41,9 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap
 # The Aravis driver against real arv-fake-gv-camera-0.8 processes over UDP. Each test process
 # moves into a private network namespace of its own (tests/aravis/fake_camera.h; needs root) so
 # its fakes get their own addresses; real time and the network, so they run alone too.
-omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config)
+omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config fmt::fmt
+                            nlohmann_json::nlohmann_json)
+add_dependencies(test_aravis omnicap)
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

@@ -125,9 +125,18 @@ TEST(CaptureCli, BadInputIsRefusedWithTheFileFieldOrCamera) {
 
   config::Rig mixed = small_rig(4, 32);
   mixed.cameras[2].source = {config::Driver::aravis, "GV-1234"};
+  // An Aravis camera is looked for (tests/aravis streams from real fake ones); none is here.
   r = omnicap({"capture", "--rig", small_rig_file(dir, mixed), "--seconds", "1"});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("cameras[2] (cam02): driver aravis cannot be captured from yet"),
+  EXPECT_NE(r.err.find("cameras[2] (cam02): aravis:GV-1234: no camera with this id, serial or "
+                       "address"),
+            std::string::npos)
+      << r.err;
+  config::Rig uvc = small_rig(4, 32);
+  uvc.cameras[1].source = {config::Driver::v4l2, "/dev/video0"};
+  r = omnicap({"capture", "--rig", small_rig_file(dir, uvc), "--seconds", "1"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("cameras[1] (cam01): driver v4l2 cannot be captured from yet"),
             std::string::npos)
       << r.err;
   // ...unless the whole rig is simulated: a rehearsal before the cameras arrive.

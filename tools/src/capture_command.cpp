@@ -1,6 +1,8 @@
 // omnicap capture: run a rig's cameras through the synchronized frame ring for a while and
-// report what arrived, per camera and per set. Only the sim driver exists so far (drivers/sim);
-// the Aravis and V4L2 cameras of a rig are refused by name until their drivers come.
+// report what arrived, per camera and per set. Sim cameras (drivers/sim) and Aravis cameras
+// (drivers/aravis: a rig camera's source: {driver: aravis, device: ID}, the id, serial or address
+// `omnicap cameras` lists) may be mixed in one rig; V4L2 cameras are refused by name until their
+// driver comes.
 
 #include <unistd.h>
 
@@ -22,6 +24,7 @@
 
 #include "cli.h"
 #include "omnicap/config/sim_setup.h"
+#include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/capture_session.h"
 #include "rig_source.h"
@@ -58,6 +61,9 @@ struct CaptureArgs {
   std::uint32_t buffers = 32;
   double tolerance_ms = 0;
   double deadline_ms = 0;
+  std::vector<std::string> features;  // Aravis: NAME=VALUE, set on every Aravis camera
+  int packet_size = 0;
+  std::int64_t packet_delay_ns = 0;
 };
 
 /// The lossless consumer of the capture (the recorder's place until there is one): takes every
@@ -200,42 +206,89 @@ void print_report(const LoadedRig& rig, double seconds, bool interrupted,
   }
 }
 
+/// The Aravis options of the command line: --feature NAME=VALUE (in order), stream tuning.
+drivers::aravis::AravisOptions aravis_options(const CaptureArgs& a) {
+  drivers::aravis::AravisOptions o;
+  for (const std::string& f : a.features) {
+    const auto eq = f.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      throw BadInput(fmt::format("--feature '{}': expected NAME=VALUE (a GenICam feature)", f));
+    }
+    o.features.push_back({f.substr(0, eq), f.substr(eq + 1)});
+  }
+  o.stream.packet_size = a.packet_size;
+  o.stream.packet_delay_ns = a.packet_delay_ns;
+  return o;
+}
+
 void run_capture(const CaptureArgs& a) {
   if (!(a.seconds > 0)) throw BadInput(fmt::format("--seconds {}: must be positive", a.seconds));
   LoadedRig rig = load_rig_or_default(a.rig_path);
+  bool any_sim = false;
+  bool any_aravis = false;
   for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
     config::CameraSpec& c = rig.rig.cameras[i];
     if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
-    if (c.source.driver != config::Driver::sim) {
+    if (c.source.driver == config::Driver::v4l2) {
       throw BadInput(fmt::format(
-          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are; "
-          "--simulate runs every camera of the rig on the sim)",
+          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (sim and aravis cameras "
+          "can; --simulate runs every camera of the rig on the sim)",
           rig.label, i, c.id, config::to_string(c.source.driver)));
     }
+    any_sim = any_sim || c.source.driver == config::Driver::sim;
+    any_aravis = any_aravis || c.source.driver == config::Driver::aravis;
   }
-  config::SimSetup setup;
-  if (!a.sim_path.empty()) {
-    setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
-    value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
+  if (!a.features.empty() && !any_aravis) {
+    throw BadInput("--feature: the rig has no aravis camera to set it on");
   }
-  const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
-  config::Scene scene = scene_path.empty()
-                            ? value_or_bad_input(config::default_scene())
-                            : value_or_bad_input(config::load_scene_file(scene_path));
-  auto driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
+  std::unique_ptr<drivers::sim::SimDriver> driver;
+  if (any_sim) {
+    config::SimSetup setup;
+    if (!a.sim_path.empty()) {
+      setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
+      value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
+    }
+    const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
+    config::Scene scene = scene_path.empty()
+                              ? value_or_bad_input(config::default_scene())
+                              : value_or_bad_input(config::load_scene_file(scene_path));
+    driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
+  }
+  std::unique_ptr<drivers::aravis::AravisDriver> aravis;
+  if (any_aravis) {
+    aravis = value_or_bad_input(drivers::aravis::AravisDriver::create(aravis_options(a)));
+  }
 
-  // Render what the cameras film before the clock starts (seconds for a 16-camera rig).
+  // Render what the sim cameras film before the clock starts (seconds for a 16-camera rig).
   const bool tty = ::isatty(STDERR_FILENO) != 0;
   const std::size_t n = rig.rig.cameras.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
-    value_or_bad_input(driver->images(i));
+  if (driver) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (rig.rig.cameras[i].source.driver != config::Driver::sim) continue;
+      if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
+      value_or_bad_input(driver->images(i));
+    }
+    if (tty) std::fprintf(stderr, "\n");
   }
-  if (tty) std::fprintf(stderr, "\n");
 
+  // The cameras in ring order, each from its own driver.
+  std::vector<drivers::CameraInfo> sim_infos;
+  if (driver) sim_infos = value_or_bad_input(driver->discover());
   std::vector<std::unique_ptr<drivers::Camera>> cameras;
-  for (const drivers::CameraInfo& info : value_or_bad_input(driver->discover())) {
-    cameras.push_back(value_or_bad_input(driver->create(info)));
+  for (std::size_t i = 0; i < n; ++i) {
+    const config::CameraSpec& c = rig.rig.cameras[i];
+    const std::string where = fmt::format("{}: cameras[{}] ({})", rig.label, i, c.id);
+    if (c.source.driver == config::Driver::aravis) {
+      auto info = aravis->find(c.source.device);
+      if (!info) throw BadInput(where + ": " + info.error().message());
+      auto camera = aravis->create(*info);
+      if (!camera) throw BadInput(where + ": " + camera.error().message());
+      cameras.push_back(std::move(*camera));
+      continue;
+    }
+    for (const drivers::CameraInfo& info : sim_infos) {
+      if (info.device == c.id) cameras.push_back(value_or_bad_input(driver->create(info)));
+    }
   }
   pipeline::CaptureSettings settings;
   settings.camera = camera_config(a);
@@ -249,7 +302,8 @@ void run_capture(const CaptureArgs& a) {
   std::signal(SIGINT, on_interrupt);
   std::signal(SIGTERM, on_interrupt);
   drivers::sim::SimTriggerLine* line = nullptr;
-  if (settings.camera.trigger.mode == drivers::TriggerMode::hardware) {
+  // The sim's trigger generator drives the sim cameras; Aravis cameras wait for a real one.
+  if (settings.camera.trigger.mode == drivers::TriggerMode::hardware && driver) {
     line = value_or_bad_input(driver->trigger_line(a.trigger_line));
   }
   value_or_bad_input(session->start());
@@ -325,7 +379,7 @@ void add_capture_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "capture",
       "Run the rig's cameras through the synchronized frame ring and report per-camera and "
-      "per-set statistics (sim cameras only, for now). Ctrl-C stops early and still reports.");
+      "per-set statistics (sim and aravis cameras). Ctrl-C stops early and still reports.");
   cmd->add_option("--rig", a->rig_path, "Rig file (default: the built-in sim16)");
   cmd->add_option("--seconds", a->seconds, "How long to capture")->capture_default_str();
   cmd->add_flag("--json", a->json, "Print the statistics as one JSON object");
@@ -363,6 +417,13 @@ void add_capture_command(CLI::App& app) {
                   "Grouping tolerance (default: min(2 ms, a quarter frame))");
   cmd->add_option("--deadline-ms", a->deadline_ms,
                   "How long a set waits for a missing camera (default: max(100 ms, 3 frames))");
+  cmd->add_option("--feature", a->features,
+                  "Aravis cameras: set a GenICam feature, NAME=VALUE (repeatable, in order, after "
+                  "the standard ones)");
+  cmd->add_option("--packet-size", a->packet_size,
+                  "Aravis GigE cameras: GVSP packet size in bytes (default: the camera's)");
+  cmd->add_option("--packet-delay-ns", a->packet_delay_ns,
+                  "Aravis GigE cameras: inter-packet delay (GevSCPD)");
   cmd->callback([a] { run_capture(*a); });
 }
 

@@ -39,6 +39,7 @@ void add_analyze_commands(CLI::App& app);
 void add_sim_commands(CLI::App& app);          // sim render | perturb (sim_commands.cpp)
 void add_capture_command(CLI::App& app);       // capture (capture_command.cpp)
 void add_render_command(CLI::App& app);        // render (render_command.cpp)
+void add_cameras_command(CLI::App& app);       // cameras (cameras_command.cpp)
 void add_analyze_sampling(CLI::App& analyze);  // Huang Sec. 3 (analyze_huang.cpp)
 void add_analyze_epipolar(CLI::App& analyze);  // Huang Theorem 2.1 (analyze_huang.cpp)
 void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project

@@ -44,6 +44,7 @@ int main(int argc, char** argv) {
   add_sim_commands(app);
   add_capture_command(app);
   add_render_command(app);
+  add_cameras_command(app);
 
   try {
     app.parse(argc, argv);
