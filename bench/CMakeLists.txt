@@ -22,3 +22,8 @@ target_include_directories(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools
 target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::drivers omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The Aravis driver against real fake cameras in a private network namespace (needs root); it
+# shares the tests' fake-camera helper.
+target_sources(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests/aravis/fake_camera.cpp")
+target_include_directories(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests")
+target_link_libraries(bench_aravis PRIVATE omnicap::pipeline omnicap::drivers fmt::fmt)

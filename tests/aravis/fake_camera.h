@@ -47,6 +47,7 @@ class FakeCamera {
   /// Aravis' device id for it ("Aravis-Fake-" + serial).
   [[nodiscard]] std::string id() const { return "Aravis-Fake-" + serial_; }
   [[nodiscard]] bool running() const { return pid_ > 0; }
+  [[nodiscard]] int pid() const { return pid_; }
 
  private:
   void wait_until_bound() const;
