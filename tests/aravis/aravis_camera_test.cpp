@@ -460,6 +460,7 @@ class OneLossyFake : public OneFake {
   AravisOptions options() override {
     AravisOptions o;
     o.stream.packet_resend = false;  // the fake cannot resend
+    o.skip_first_frames = 0;         // the listener sees every id the driver counts from
     return o;
   }
 };

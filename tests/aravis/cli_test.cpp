@@ -92,9 +92,10 @@ TEST_F(CliWithFakes, CamerasFeaturesReportsValuesAndWhatIsNotAvailable) {
 }
 
 TEST_F(CliWithFakes, CaptureRunsARigOfAravisCamerasIntoSets) {
-  const ProcessResult r = run_process(
-      OMNICAP_CLI_PATH, {"capture", "--rig", rig_, "--seconds", "2", "--fps", "20", "--json",
-                         "--tolerance-ms", "12", "--feature", "TestRegister=7"});
+  const ProcessResult r =
+      run_process(OMNICAP_CLI_PATH, {"capture", "--rig", rig_, "--seconds", "2", "--fps", "20",
+                                     "--json", "--width", "256", "--height", "256",
+                                     "--tolerance-ms", "12", "--feature", "TestRegister=7"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json j = json::parse(r.out);
   EXPECT_GE(j.at("sets_complete").get<int>(), 30) << r.out;
