@@ -6,6 +6,7 @@
 //
 //   build/bench/bench_aravis                       # 16 fakes at 512x512, 4 at 2048x2048
 //   build/bench/bench_aravis 8 1024 1024 20 5      # cameras width height fps seconds
+//   build/bench/bench_aravis 4 2048 2048 10 5 8192 # ... and the GVSP packet size (bytes)
 
 #include <sys/resource.h>
 #include <unistd.h>
@@ -77,7 +78,7 @@ double pid_cpu_s(int pid) {
          static_cast<double>(::sysconf(_SC_CLK_TCK));
 }
 
-int run(int n, int width, int height, double fps, double seconds) {
+int run(int n, int width, int height, double fps, double seconds, int packet_size = 0) {
   std::vector<std::unique_ptr<test::FakeCamera>> fakes;
   std::vector<std::string> ids;
   for (int i = 1; i <= n; ++i) {
@@ -85,7 +86,9 @@ int run(int n, int width, int height, double fps, double seconds) {
         std::make_unique<test::FakeCamera>(test::test_address(i), fmt::format("B{:02}", i)));
     ids.push_back(fakes.back()->id());
   }
-  auto driver = std::move(*aravis::AravisDriver::create());
+  aravis::AravisOptions options;
+  options.stream.packet_size = packet_size;
+  auto driver = std::move(*aravis::AravisDriver::create(options));
   if (!test::wait_for_devices(*driver, ids)) {
     std::fprintf(stderr, "bench_aravis: not all %d fakes were discovered\n", n);
     return 1;
@@ -128,9 +131,11 @@ int run(int n, int width, int height, double fps, double seconds) {
   for (int i = 0; i < n; ++i) bytes[i] = counters[i]->bytes.load() - bytes0[i];
   for (auto& camera : cameras) (void)camera->stop();
 
-  fmt::print("{} fakes, {}x{} Mono8 at {} fps, {:.1f} s, {} cores\n", n, width, height, fps, wall,
+  fmt::print("{} fakes, {}x{} Mono8 at {} fps, {:.1f} s, packets of {} bytes, {} cores\n", n, width,
+             height, fps, wall,
+             packet_size > 0 ? std::to_string(packet_size) : std::string("1400 (the fake's)"),
              std::thread::hardware_concurrency());
-  fmt::print("{:<16} {:>9} {:>8} {:>7} {:>8} {:>8} {:>9}\n", "camera", "MB/s", "frames", "failed",
+  fmt::print("{:<16} {:>9} {:>8} {:>7} {:>8} {:>8} {:>9}\n", "camera", "MB/s", "frames*", "failed",
              "id gaps", "no buf", "fake CPU");
   double total = 0;
   double fakes_total = 0;
@@ -148,6 +153,7 @@ int run(int n, int width, int height, double fps, double seconds) {
       "{:.2f}% per camera, {:.2f}% per MB/s; the fakes: {:.1f}% of a core in all\n",
       total, expected * n, 100 * cpu / wall, 100 * cpu / wall / n, 100 * cpu / wall / total,
       100 * fakes_total / wall);
+  fmt::print("(* frames since start, the 0.5 s before the measurement included)\n");
   return 0;
 }
 
@@ -158,12 +164,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "bench_aravis: %s\n", test::private_network_problem().c_str());
     return 1;
   }
-  if (argc == 6) {
+  if (argc == 6 || argc == 7) {
     return run(std::atoi(argv[1]), std::atoi(argv[2]), std::atoi(argv[3]), std::atof(argv[4]),
-               std::atof(argv[5]));
+               std::atof(argv[5]), argc == 7 ? std::atoi(argv[6]) : 0);
   }
   std::printf("Rerun: build/bench/bench_aravis [cameras width height fps seconds]\n\n");
   if (const int rc = run(16, 512, 512, 25, 5); rc != 0) return rc;
   std::printf("\n");
-  return run(4, 2048, 2048, 10, 5);
+  if (const int rc = run(4, 2048, 2048, 10, 5); rc != 0) return rc;
+  std::printf("\n");
+  return run(4, 2048, 2048, 10, 5, 8192);
 }
