@@ -1224,6 +1224,27 @@ Result<std::string> AravisCamera::feature(const std::string& name) {
   });
 }
 
+Result<void> AravisCamera::arm_action_trigger(std::uint32_t device_key, std::uint32_t group_key,
+                                              std::uint32_t group_mask) {
+  if (!impl_->thread.joinable()) return fail(impl_->name, "cannot arm: camera is closed");
+  return impl_->call([&]() -> Result<void> {
+    if (impl_->camera == nullptr) return fail(impl_->name, "not connected");
+    const Features f(impl_->camera, impl_->name);
+    // SFNC's action control: the keys first, then the trigger that listens to Action1.
+    for (const Feature& step :
+         std::initializer_list<Feature>{{"ActionDeviceKey", std::to_string(device_key)},
+                                        {"ActionSelector", "1"},
+                                        {"ActionGroupKey", std::to_string(group_key)},
+                                        {"ActionGroupMask", std::to_string(group_mask)},
+                                        {"TriggerSelector", "FrameStart"},
+                                        {"TriggerMode", "On"},
+                                        {"TriggerSource", "Action1"}}) {
+      if (auto ok = f.set(step.name, step.value); !ok) return ok;
+    }
+    return {};
+  });
+}
+
 Result<std::string> AravisCamera::ptp_status() {
   if (!impl_->thread.joinable()) return fail(impl_->name, "camera is closed");
   return impl_->call([&]() -> Result<std::string> {

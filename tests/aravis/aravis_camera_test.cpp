@@ -270,6 +270,17 @@ TEST_F(OneFakeWithBadOption, ARigFeatureWithATypoFailsConfigure) {
   EXPECT_EQ(camera->state(), CameraState::open);
 }
 
+TEST_F(OneFake, ArmingForActionCommandsNamesTheFeatureTheFakeLacks) {
+  auto camera = open_camera();
+  ASSERT_TRUE(camera);
+  auto armed = camera->arm_action_trigger(0x1234, 1, 0xffffffff);
+  ASSERT_FALSE(armed);  // the fake has no action control
+  EXPECT_NE(armed.error().message().find(
+                "aravis:Aravis-Fake-GV01: feature 'ActionDeviceKey': the camera has no such"),
+            std::string::npos)
+      << armed.error().message();
+}
+
 TEST_F(OneFake, PtpAndChunksAreReportedNotAvailable) {
   auto camera = open_camera();
   ASSERT_TRUE(camera);

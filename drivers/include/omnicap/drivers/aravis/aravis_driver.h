@@ -205,6 +205,11 @@ class AravisCamera final : public Camera {
   [[nodiscard]] Result<void> set_feature(const Feature& feature);
   /// A feature's value as text. Control thread.
   [[nodiscard]] Result<std::string> feature(const std::string& name);
+  /// Arms the camera for GigE Vision action commands (send_action_command): ActionDeviceKey,
+  /// ActionSelector 1 with its ActionGroupKey and ActionGroupMask, and FrameStart triggered by
+  /// Action1. Open or configured; an error names the feature the camera lacks. Control thread.
+  [[nodiscard]] Result<void> arm_action_trigger(std::uint32_t device_key, std::uint32_t group_key,
+                                                std::uint32_t group_mask);
   /// PTP status ("Slave", "Master", ...) or "not available". Control thread.
   [[nodiscard]] Result<std::string> ptp_status();
   /// Whether the camera delivers chunk timestamps and frame ids ("not available" otherwise).
