@@ -287,6 +287,15 @@ std::uint32_t stream_buffer_count(double fps, double seconds) {
   return static_cast<std::uint32_t>(std::clamp(n, 4.0, 64.0));
 }
 
+std::uint64_t hardware_trigger_sequence(std::optional<std::uint64_t> previous, bool ids_continuous,
+                                        std::uint32_t gap, std::int64_t elapsed_ns,
+                                        double rate_hz) {
+  if (!previous) return 0;
+  if (ids_continuous) return *previous + 1 + gap;
+  const double pulses = static_cast<double>(elapsed_ns) * rate_hz / 1e9;
+  return *previous + static_cast<std::uint64_t>(std::max(1.0, std::round(pulses)));
+}
+
 Result<std::vector<DeviceEntry>> list_devices() {
   std::lock_guard lock(library_mutex());
   arv_update_device_list();
@@ -484,7 +493,9 @@ struct AravisCamera::Impl {
   std::uint64_t underruns_at_frame = 0;  // Aravis' underrun count at the last SUCCESS frame
   std::uint64_t failed_since_frame = 0;  // failed buffers since the last SUCCESS frame
   std::optional<std::uint16_t> last_id;
-  int skip_left = 0;  // frames still to skip since the acquisition started
+  int skip_left = 0;                         // frames still to skip since the acquisition started
+  std::optional<std::uint64_t> hw_sequence;  // hardware trigger: the last frame's pulse number
+  std::int64_t hw_host_ns = 0;
   std::int64_t last_buffer_ns = 0;
   std::int64_t last_probe_ns = 0;
   std::int64_t next_reconnect_ns = 0;
@@ -890,6 +901,8 @@ struct AravisCamera::Impl {
       if (err == nullptr) id = static_cast<std::uint64_t>(chunk_id);
       g_clear_error(&err);
     }
+    const bool ids_continuous = last_id.has_value();
+    std::uint32_t id_gap = 0;
     if (gige && id <= 0xffff) {
       const auto id16 = static_cast<std::uint16_t>(id);
       guint64 completed = 0;
@@ -898,6 +911,7 @@ struct AravisCamera::Impl {
       arv_stream_get_statistics(stream, &completed, &failures, &underruns);
       if (last_id) {
         const std::uint32_t gap = frame_id_gap(*last_id, id16);
+        if (gap < 65534) id_gap = gap;
         if (gap > 0 && gap < 65534) {
           // Ids the failed buffers do not explain, lost while Aravis had no buffer to fill.
           const std::uint64_t unexplained = gap - std::min<std::uint64_t>(gap, failed_since_frame);
@@ -920,6 +934,12 @@ struct AravisCamera::Impl {
     }
     frame.frame_id = id;
     frame.trigger_sequence = sequence;
+    if (config.trigger.mode == TriggerMode::hardware) {
+      hw_sequence = hardware_trigger_sequence(hw_sequence, ids_continuous, id_gap,
+                                              host_now - hw_host_ns, config.frame_rate_hz);
+      hw_host_ns = host_now;
+      frame.trigger_sequence = hw_sequence;
+    }
     frame.device_timestamp_ns = device_ns;
     // The system timestamp is the wall clock when the first packet came: as steady-clock time.
     const auto system_ns = static_cast<std::int64_t>(arv_buffer_get_system_timestamp(buffer));
@@ -1091,6 +1111,7 @@ struct AravisCamera::Impl {
     }
     buffers = &source;
     listener = &l;
+    hw_sequence.reset();  // a new take counts its pulses from 0
     target = stream_buffer_count(config.frame_rate_hz, options.stream_buffer_seconds);
     {
       std::lock_guard lock(stats_mutex);

@@ -35,6 +35,15 @@ TEST(FrameIdGap, CountsMissingIdsAcrossTheWrapThatSkipsZero) {
   EXPECT_EQ(frame_id_gap(7, 7), 65534u);  // a repeat is a full wrap away
 }
 
+TEST(HardwareTriggerSequence, CountsPulsesByIdsAndAfterAReconnectByTime) {
+  EXPECT_EQ(hardware_trigger_sequence(std::nullopt, false, 0, 0, 10), 0u);  // the take's first
+  EXPECT_EQ(hardware_trigger_sequence(4, true, 0, 100'000'000, 10), 5u);
+  EXPECT_EQ(hardware_trigger_sequence(4, true, 2, 300'000'000, 10), 7u);  // 2 pulses lost
+  // Ids started over (a reconnect): 1.04 s at 10 Hz is 10 pulses.
+  EXPECT_EQ(hardware_trigger_sequence(4, false, 0, 1'040'000'000, 10), 14u);
+  EXPECT_EQ(hardware_trigger_sequence(4, false, 0, 1'000, 10), 5u);  // at least the next one
+}
+
 TEST(StreamBufferCount, FollowsTheFrameRateWithinBounds) {
   EXPECT_EQ(stream_buffer_count(25), 7u);
   EXPECT_EQ(stream_buffer_count(1), 4u);

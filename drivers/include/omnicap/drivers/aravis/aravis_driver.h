@@ -114,6 +114,15 @@ struct AravisOptions {
   return (n + 65535 - p - 1) % 65535;
 }
 
+/// Hardware trigger: the rig-wide trigger number (FrameInfo::trigger_sequence) of a frame, as
+/// the pulses since the take started. The first frame of a take is pulse 0; a frame whose block
+/// id follows the previous frame's (`ids_continuous`) is `gap` pulses after its successor; after
+/// a reconnect, when the ids started over, the pulses are counted from the host time since the
+/// previous frame at the trigger rate `rate_hz` (at least one). Pure; any thread.
+[[nodiscard]] std::uint64_t hardware_trigger_sequence(std::optional<std::uint64_t> previous,
+                                                      bool ids_continuous, std::uint32_t gap,
+                                                      std::int64_t elapsed_ns, double rate_hz);
+
 /// One device Aravis lists (no connection made).
 struct DeviceEntry {
   std::string id;  ///< Aravis' device id ("Aravis-Fake-GV01", "Basler-21234567")
