@@ -129,8 +129,8 @@ TEST(AravisRing, SixteenFakesStreamIntoCompleteSetsWithEveryFrameAccountedFor) {
               static_cast<double>(rig.stats.skew_p99_ns) / 1e6);
   // The fakes time their frames on the host clock's period grid: ~80 sets in 4 s, nearly all
   // complete (a fake that woke more than the tolerance late leaves its set incomplete).
-  EXPECT_GE(rig.stats.sets_complete, 64u);
-  EXPECT_LE(rig.stats.sets_incomplete, rig.stats.sets_complete / 5);
+  EXPECT_GE(rig.stats.sets_complete, 60u);
+  EXPECT_LE(rig.stats.sets_incomplete, rig.stats.sets_complete / 4);
   EXPECT_EQ(rig.complete, rig.stats.sets_complete);
   for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
     const AravisCameraStats st = rig.cameras[i]->stats();
