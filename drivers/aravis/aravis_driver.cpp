@@ -887,6 +887,18 @@ struct AravisCamera::Impl {
       arv_stream_push_buffer(stream, buffer);
       return;
     }
+    if (skip_left > 0) {
+      // Before any id is tracked: the ids the ring and the counts start from are the first
+      // delivered frame's, as the ring's own id tracking does.
+      --skip_left;
+      {
+        std::lock_guard lock(stats_mutex);
+        ++stats.skipped_at_start;
+      }
+      g_object_ref(buffer);
+      arv_stream_push_buffer(stream, buffer);
+      return;
+    }
     FrameInfo frame;
     std::uint64_t id = arv_buffer_get_frame_id(buffer);
     std::int64_t device_ns = static_cast<std::int64_t>(arv_buffer_get_timestamp(buffer));
@@ -962,16 +974,6 @@ struct AravisCamera::Impl {
         ++stats.failed;
       }
       listener->on_lost({1, LossReason::other, id});
-      g_object_ref(buffer);
-      arv_stream_push_buffer(stream, buffer);
-      return;
-    }
-    if (skip_left > 0) {
-      --skip_left;
-      {
-        std::lock_guard lock(stats_mutex);
-        ++stats.skipped_at_start;
-      }
       g_object_ref(buffer);
       arv_stream_push_buffer(stream, buffer);
       return;
