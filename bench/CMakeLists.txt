@@ -25,3 +25,8 @@ target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJEC
 # Ichimura's virtual view of the sim16 ring: time per view against its error.
 target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::drivers omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs)
+# The Aravis driver against real fake cameras in a private network namespace (needs root); it
+# shares the tests' fake-camera helper.
+target_sources(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests/aravis/fake_camera.cpp")
+target_include_directories(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests")
+target_link_libraries(bench_aravis PRIVATE omnicap::pipeline omnicap::drivers fmt::fmt)

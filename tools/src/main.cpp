@@ -47,6 +47,7 @@ int main(int argc, char** argv) {
   add_ibr_command(app);
   add_record_command(app);
   add_take_commands(app);
+  add_cameras_command(app);
 
   try {
     app.parse(argc, argv);

@@ -45,6 +45,21 @@ drivers::CameraConfig camera_config(const SimRigArgs& a) {
   return c;
 }
 
+/// The Aravis options of the command line: --feature NAME=VALUE (in order), stream tuning.
+drivers::aravis::AravisOptions aravis_options(const SimRigArgs& a) {
+  drivers::aravis::AravisOptions o;
+  for (const std::string& f : a.features) {
+    const auto eq = f.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      throw BadInput(fmt::format("--feature '{}': expected NAME=VALUE (a GenICam feature)", f));
+    }
+    o.features.push_back({f.substr(0, eq), f.substr(eq + 1)});
+  }
+  o.stream.packet_size = a.packet_size;
+  o.stream.packet_delay_ns = a.packet_delay_ns;
+  return o;
+}
+
 }  // namespace
 
 void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
@@ -81,45 +96,82 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
                   "Grouping tolerance (default: min(2 ms, a quarter frame))");
   cmd->add_option("--deadline-ms", a.deadline_ms,
                   "How long a set waits for a missing camera (default: max(100 ms, 3 frames))");
+  cmd->add_option("--feature", a.features,
+                  "Aravis cameras: set a GenICam feature, NAME=VALUE (repeatable, in order, after "
+                  "the standard ones)");
+  cmd->add_option("--packet-size", a.packet_size,
+                  "Aravis GigE cameras: GVSP packet size in bytes (default: the camera's)");
+  cmd->add_option("--packet-delay-ns", a.packet_delay_ns,
+                  "Aravis GigE cameras: inter-packet delay (GevSCPD)");
 }
 
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless) {
   SimRig out;
   out.rig = load_rig_or_default(a.rig_path);
   LoadedRig& rig = out.rig;
+  bool any_sim = false;
+  bool any_aravis = false;
   for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
     config::CameraSpec& c = rig.rig.cameras[i];
     if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
-    if (c.source.driver != config::Driver::sim) {
+    if (c.source.driver == config::Driver::v4l2) {
       throw BadInput(fmt::format(
-          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (only sim cameras are; "
-          "--simulate runs every camera of the rig on the sim)",
+          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (sim and aravis cameras "
+          "can; --simulate runs every camera of the rig on the sim)",
           rig.label, i, c.id, config::to_string(c.source.driver)));
     }
+    any_sim = any_sim || c.source.driver == config::Driver::sim;
+    any_aravis = any_aravis || c.source.driver == config::Driver::aravis;
   }
-  config::SimSetup setup;
-  if (!a.sim_path.empty()) {
-    setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
-    value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
+  if (!a.features.empty() && !any_aravis) {
+    throw BadInput("--feature: the rig has no aravis camera to set it on");
   }
-  const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
-  config::Scene scene = scene_path.empty()
-                            ? value_or_bad_input(config::default_scene())
-                            : value_or_bad_input(config::load_scene_file(scene_path));
-  out.driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
+  if (any_sim) {
+    config::SimSetup setup;
+    if (!a.sim_path.empty()) {
+      setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
+      value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
+    }
+    const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
+    config::Scene scene = scene_path.empty()
+                              ? value_or_bad_input(config::default_scene())
+                              : value_or_bad_input(config::load_scene_file(scene_path));
+    out.driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
+  }
+  if (any_aravis) {
+    out.aravis = value_or_bad_input(drivers::aravis::AravisDriver::create(aravis_options(a)));
+  }
 
-  // Render what the cameras film before the clock starts (seconds for a 16-camera rig).
+  // Render what the sim cameras film before the clock starts (seconds for a 16-camera rig).
   const bool tty = ::isatty(STDERR_FILENO) != 0;
   const std::size_t n = rig.rig.cameras.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
-    value_or_bad_input(out.driver->images(i));
+  if (out.driver) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (rig.rig.cameras[i].source.driver != config::Driver::sim) continue;
+      if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
+      value_or_bad_input(out.driver->images(i));
+    }
+    if (tty) std::fprintf(stderr, "\n");
   }
-  if (tty) std::fprintf(stderr, "\n");
 
+  // The cameras in ring order, each from its own driver.
+  std::vector<drivers::CameraInfo> sim_infos;
+  if (out.driver) sim_infos = value_or_bad_input(out.driver->discover());
   std::vector<std::unique_ptr<drivers::Camera>> cameras;
-  for (const drivers::CameraInfo& info : value_or_bad_input(out.driver->discover())) {
-    cameras.push_back(value_or_bad_input(out.driver->create(info)));
+  for (std::size_t i = 0; i < n; ++i) {
+    const config::CameraSpec& c = rig.rig.cameras[i];
+    const std::string where = fmt::format("{}: cameras[{}] ({})", rig.label, i, c.id);
+    if (c.source.driver == config::Driver::aravis) {
+      auto info = out.aravis->find(c.source.device);
+      if (!info) throw BadInput(where + ": " + info.error().message());
+      auto camera = out.aravis->create(*info);
+      if (!camera) throw BadInput(where + ": " + camera.error().message());
+      cameras.push_back(std::move(*camera));
+      continue;
+    }
+    for (const drivers::CameraInfo& info : sim_infos) {
+      if (info.device == c.id) cameras.push_back(value_or_bad_input(out.driver->create(info)));
+    }
   }
   out.settings.camera = camera_config(a);
   out.settings.buffers = a.buffers;
@@ -128,7 +180,8 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   out.settings.lossless = std::move(lossless);
   out.session =
       value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), out.settings));
-  if (out.settings.camera.trigger.mode == drivers::TriggerMode::hardware) {
+  // The sim's trigger generator drives the sim cameras; Aravis cameras wait for a real one.
+  if (out.settings.camera.trigger.mode == drivers::TriggerMode::hardware && out.driver) {
     out.line = value_or_bad_input(out.driver->trigger_line(a.trigger_line));
   }
   return out;

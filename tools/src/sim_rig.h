@@ -1,7 +1,8 @@
 #pragma once
 // What `omnicap capture` and `omnicap record` share: the options that pick a rig and configure
-// its cameras, opening the rig on the sim driver into a CaptureSession, and running for a while
-// with a progress line until the time is up or Ctrl-C.
+// its cameras, opening the rig's cameras (sim, and Aravis for `source: {driver: aravis, device:
+// ID}`, mixed as the rig says) into a CaptureSession, and running for a while with a progress line
+// until the time is up or Ctrl-C.
 
 #include <functional>
 #include <memory>
@@ -10,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/capture_session.h"
 #include "rig_source.h"
@@ -33,20 +35,29 @@ struct SimRigArgs {
   std::uint32_t buffers = 32;
   double tolerance_ms = 0;
   double deadline_ms = 0;
+  std::vector<std::string> features;  // Aravis: NAME=VALUE, set on every Aravis camera
+  int packet_size = 0;
+  std::int64_t packet_delay_ns = 0;
 };
 
 /// Adds --rig, --sim, --scene, --simulate, --fps, --pixel-format, --exposure-us, --gain-db,
-/// --trigger*, --width, --height, --buffers, --tolerance-ms, --deadline-ms to cmd.
+/// --trigger*, --width, --height, --buffers, --tolerance-ms, --deadline-ms, and the Aravis
+/// cameras' --feature, --packet-size, --packet-delay-ns to cmd.
 void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
 
-/// The rig's cameras on the sim, configured, in a session with these lossless consumers (not
-/// started). Throws BadInput naming the file, camera or option.
+/// The rig's cameras, configured, in a session with these lossless consumers (not started):
+/// sim cameras on the sim driver (`driver`, null when the rig has none), Aravis cameras on
+/// `aravis` (null when none). V4L2 cameras are refused by name for now. Throws BadInput naming
+/// the file, camera or option.
 struct SimRig {
   LoadedRig rig;
   std::unique_ptr<drivers::sim::SimDriver> driver;
+  std::unique_ptr<drivers::aravis::AravisDriver> aravis;  // outlives the session's cameras
   std::unique_ptr<pipeline::CaptureSession> session;
   pipeline::CaptureSettings settings;
-  drivers::sim::SimTriggerLine* line = nullptr;  ///< hardware trigger mode only
+  /// Hardware trigger mode with sim cameras: the sim's trigger generator (Aravis cameras wait
+  /// for a real one).
+  drivers::sim::SimTriggerLine* line = nullptr;
 };
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless);
 
