@@ -313,8 +313,10 @@ TEST(V4l2Driver, ConvertsYuyvAndMjpegToRgbAndGreyAsTheyAre) {
     std::vector<std::uint8_t> damaged(jpeg.begin(), jpeg.begin() + jpeg.size() / 2);
     ASSERT_TRUE(fake->wait_for_queued("/dev/video0", 1s));
     ASSERT_TRUE(fake->emit("/dev/video0", {1, 2, V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, damaged}));
-    ASSERT_TRUE(recorder.wait(
-        [](const Recorder& r) { return r.frames.size() == 1 && r.losses.size() == 1; }));
+    // The loss and then the error that says why: wait for both.
+    ASSERT_TRUE(recorder.wait([](const Recorder& r) {
+      return r.frames.size() == 1 && r.losses.size() == 1 && !r.errors.empty();
+    }));
     const auto& grey = recorder.frames[0].bytes;
     for (int x : {0, 300, 1279}) EXPECT_NEAR(grey[360 * 1280 + x], (x / 5) & 0xff, 3) << x;
     EXPECT_EQ(recorder.losses[0].reason, LossReason::incomplete);

@@ -133,10 +133,12 @@ TEST(CaptureCli, BadInputIsRefusedWithTheFileFieldOrCamera) {
             std::string::npos)
       << r.err;
   config::Rig uvc = small_rig(4, 32);
-  uvc.cameras[1].source = {config::Driver::v4l2, "/dev/video0"};
+  // A V4L2 camera is opened by its node (tests/drivers streams from a scripted fake device);
+  // no /dev/video* exists here.
+  uvc.cameras[1].source = {config::Driver::v4l2, "/dev/video97"};
   r = omnicap({"capture", "--rig", small_rig_file(dir, uvc), "--seconds", "1"});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("cameras[1] (cam01): driver v4l2 cannot be captured from yet"),
+  EXPECT_NE(r.err.find("cameras[1] (cam01): /dev/video97: cannot open: No such file or directory"),
             std::string::npos)
       << r.err;
   // ...unless the whole rig is simulated: a rehearsal before the cameras arrive.

@@ -1,6 +1,7 @@
 // omnicap cameras [--json] [--features]: the GigE Vision and USB3 Vision cameras Aravis finds
 // now (a GVCP discovery broadcast on every network interface; about a second), and with
-// --features the state of the features the driver uses, each camera opened briefly.
+// --features the state of the features the driver uses, each camera opened briefly; then the
+// V4L2 capture devices (/dev/video*, drivers/v4l2), interface "V4L2", with the formats they offer.
 
 #include <iostream>
 #include <memory>
@@ -12,6 +13,7 @@
 
 #include "cli.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
+#include "omnicap/drivers/v4l2/v4l2_driver.h"
 
 namespace omnicap::cli {
 namespace {
@@ -24,10 +26,24 @@ struct CamerasArgs {
   bool features = false;
 };
 
+/// "Mono8, RGB8 up to 1280x720, 60 fps": what a V4L2 device gives.
+std::string offers(const drivers::CameraCapabilities& c) {
+  std::string formats;
+  for (const drivers::PixelFormat f : c.pixel_formats) {
+    formats += (formats.empty() ? "" : ", ") + std::string(drivers::to_string(f));
+  }
+  return fmt::format("{} up to {}x{}, {:g} fps", formats, c.max_width, c.max_height,
+                     c.max_frame_rate_hz);
+}
+
 void run_cameras(const CamerasArgs& a) {
   auto listed = arv::list_devices();
   if (!listed) throw std::runtime_error(listed.error().message());
   const std::vector<arv::DeviceEntry>& devices = *listed;
+  drivers::v4l2::V4l2Driver v4l2;
+  auto found = v4l2.discover();
+  if (!found) throw std::runtime_error(found.error().message());
+  const std::vector<drivers::CameraInfo>& video = *found;
   std::vector<std::vector<arv::FeatureReport>> features(devices.size());
   std::vector<std::string> feature_errors(devices.size());
   if (a.features) {
@@ -68,11 +84,21 @@ void run_cameras(const CamerasArgs& a) {
       }
       cameras.push_back(std::move(c));
     }
+    for (const drivers::CameraInfo& v : video) {
+      // A rig's source: {driver: v4l2, device: <id>} takes the node's path.
+      cameras.push_back({{"id", v.device},
+                         {"vendor", v.vendor},
+                         {"model", v.model},
+                         {"serial", v.serial},
+                         {"address", v.device},
+                         {"interface", "V4L2"},
+                         {"offers", offers(v.capabilities)}});
+    }
     std::cout << json{{"cameras", cameras}}.dump(2) << "\n";
     return;
   }
-  if (devices.empty()) {
-    fmt::print("no GigE Vision or USB3 Vision camera found\n");
+  if (devices.empty() && video.empty()) {
+    fmt::print("no GigE Vision, USB3 Vision or V4L2 camera found\n");
     return;
   }
   fmt::print("{:<28} {:<12} {:<16} {:<14} {:<16} {}\n", "id", "interface", "model", "serial",
@@ -92,6 +118,11 @@ void run_cameras(const CamerasArgs& a) {
       }
     }
   }
+  for (const drivers::CameraInfo& v : video) {
+    fmt::print("{:<28} {:<12} {:<16} {:<14} {:<16} {}\n", v.device, "V4L2", v.model, v.serial,
+               v.device, v.vendor);
+    if (a.features) fmt::print("  offers {}\n", offers(v.capabilities));
+  }
 }
 
 }  // namespace
@@ -101,7 +132,8 @@ void add_cameras_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "cameras",
       "List the GigE Vision and USB3 Vision cameras Aravis finds now (a rig's source: {driver: "
-      "aravis, device: ID} takes the id, serial or address). --features also opens each camera "
+      "aravis, device: ID} takes the id, serial or address), then the V4L2 capture devices "
+      "(source: {driver: v4l2, device: /dev/videoN}). --features also opens each Aravis camera "
       "and prints the features the driver uses (not available ones say so).");
   cmd->add_flag("--json", a->json,
                 "Print {\"cameras\": [{\"id\", \"model\", \"serial\", \"address\", "

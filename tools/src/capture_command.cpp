@@ -1,8 +1,8 @@
 // omnicap capture: run a rig's cameras through the synchronized frame ring for a while and
 // report what arrived, per camera and per set. Sim cameras (drivers/sim) and Aravis cameras
 // (drivers/aravis: a rig camera's source: {driver: aravis, device: ID}, the id, serial or address
-// `omnicap cameras` lists) may be mixed in one rig (sim_rig.h); V4L2 cameras are refused by name
-// until the capture path takes them.
+// `omnicap cameras` lists) and V4L2 cameras (drivers/v4l2: source: {driver: v4l2, device:
+// /dev/videoN}) may be mixed in one rig (sim_rig.h).
 
 #include <atomic>
 #include <chrono>
@@ -223,7 +223,7 @@ void add_capture_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "capture",
       "Run the rig's cameras through the synchronized frame ring and report per-camera and "
-      "per-set statistics (sim and aravis cameras). Ctrl-C stops early and still reports.");
+      "per-set statistics (sim, aravis and v4l2 cameras). Ctrl-C stops early and still reports.");
   add_sim_rig_options(cmd, a->rig);
   cmd->add_option("--seconds", a->seconds, "How long to capture")->capture_default_str();
   cmd->add_flag("--json", a->json, "Print the statistics as one JSON object");

@@ -114,11 +114,8 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
     config::CameraSpec& c = rig.rig.cameras[i];
     if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
-    if (c.source.driver == config::Driver::v4l2) {
-      throw BadInput(fmt::format(
-          "{}: cameras[{}] ({}): driver {} cannot be captured from yet (sim and aravis cameras "
-          "can; --simulate runs every camera of the rig on the sim)",
-          rig.label, i, c.id, config::to_string(c.source.driver)));
+    if (c.source.driver == config::Driver::v4l2 && !out.v4l2) {
+      out.v4l2 = std::make_unique<drivers::v4l2::V4l2Driver>();
     }
     any_sim = any_sim || c.source.driver == config::Driver::sim;
     any_aravis = any_aravis || c.source.driver == config::Driver::aravis;
@@ -161,6 +158,12 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   for (std::size_t i = 0; i < n; ++i) {
     const config::CameraSpec& c = rig.rig.cameras[i];
     const std::string where = fmt::format("{}: cameras[{}] ({})", rig.label, i, c.id);
+    if (c.source.driver == config::Driver::v4l2) {
+      auto info = out.v4l2->probe(c.source.device);
+      if (!info) throw BadInput(where + ": " + info.error().message());
+      cameras.push_back(value_or_bad_input(out.v4l2->create(*info)));
+      continue;
+    }
     if (c.source.driver == config::Driver::aravis) {
       auto info = out.aravis->find(c.source.device);
       if (!info) throw BadInput(where + ": " + info.error().message());

@@ -1,8 +1,8 @@
 #pragma once
 // What `omnicap capture` and `omnicap record` share: the options that pick a rig and configure
-// its cameras, opening the rig's cameras (sim, and Aravis for `source: {driver: aravis, device:
-// ID}`, mixed as the rig says) into a CaptureSession, and running for a while with a progress line
-// until the time is up or Ctrl-C.
+// its cameras, opening the rig's cameras (sim; Aravis for `source: {driver: aravis, device: ID}`;
+// V4L2 for `source: {driver: v4l2, device: /dev/videoN}`; mixed as the rig says) into a
+// CaptureSession, and running for a while with a progress line until the time is up or Ctrl-C.
 
 #include <functional>
 #include <memory>
@@ -13,6 +13,7 @@
 
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/drivers/sim/sim_driver.h"
+#include "omnicap/drivers/v4l2/v4l2_driver.h"
 #include "omnicap/pipeline/capture_session.h"
 #include "rig_source.h"
 
@@ -47,12 +48,14 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
 
 /// The rig's cameras, configured, in a session with these lossless consumers (not started):
 /// sim cameras on the sim driver (`driver`, null when the rig has none), Aravis cameras on
-/// `aravis` (null when none). V4L2 cameras are refused by name for now. Throws BadInput naming
+/// `aravis` (null when none), V4L2 cameras on `v4l2` (null when none; they run free, so a
+/// triggered mode is refused for them when the session configures them). Throws BadInput naming
 /// the file, camera or option.
 struct SimRig {
   LoadedRig rig;
   std::unique_ptr<drivers::sim::SimDriver> driver;
   std::unique_ptr<drivers::aravis::AravisDriver> aravis;  // outlives the session's cameras
+  std::unique_ptr<drivers::v4l2::V4l2Driver> v4l2;
   std::unique_ptr<pipeline::CaptureSession> session;
   pipeline::CaptureSettings settings;
   /// Hardware trigger mode with sim cameras: the sim's trigger generator (Aravis cameras wait
