@@ -145,10 +145,12 @@ std::vector<std::uint8_t> yuyv(int width, int height, int y0, int u, int v) {
 }
 
 /// An open, configured and streaming camera of `fake`'s /dev/video0, with its listener.
+// The camera is declared last: destroyed first, it stops streaming before its buffers and
+// listener go.
 struct Streaming {
-  std::unique_ptr<Camera> camera;
   TestBuffers buffers;
   Recorder recorder;
+  std::unique_ptr<Camera> camera;
   Streaming(const std::shared_ptr<FakeV4l2>& fake, const CameraConfig& config)
       : buffers(8, frame_bytes(config)) {
     V4l2Driver driver(fake);
@@ -325,6 +327,7 @@ TEST(V4l2Driver, ConvertsYuyvAndMjpegToRgbAndGreyAsTheyAre) {
     EXPECT_NE(recorder.errors[0].message.find("damaged JPEG"), std::string::npos)
         << recorder.errors[0].message;
     EXPECT_FALSE(recorder.errors[0].connection_lost);
+    ASSERT_TRUE(s.camera->stop());  // before `big` and `recorder` go
   }
 }
 
