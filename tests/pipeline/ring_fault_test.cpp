@@ -507,7 +507,8 @@ TEST(FrameRing, AFirstFrameThatArrivedLateDoesNotShiftTheGridForTheWholeTake) {
     complete += d.set->complete() ? 1 : 0;
   }
   EXPECT_GE(complete, kFrames - 2) << sets << " sets";
-  for (const CameraStats& c : ring->stats().cameras) {
+  const RingStats stats = ring->stats();  // a range-for over a temporary's member dangles
+  for (const CameraStats& c : stats.cameras) {
     EXPECT_LE(c.rejected + c.late, 2u) << c.id;
   }
 }
@@ -554,7 +555,8 @@ TEST(FrameRing, ASecondFrameForTheSameSetIsCountedOnceAsADuplicate) {
   const auto got = take_all(*ring);
   ASSERT_EQ(got.size(), 10u);
   EXPECT_TRUE(set_is_consistent(*got[4].set, 4));  // the first frame stays
-  const CameraStats& c = ring->stats().cameras[1];
+  const RingStats stats = ring->stats();
+  const CameraStats& c = stats.cameras[1];
   EXPECT_EQ(c.duplicates, 1u);
   EXPECT_EQ(c.rejected, 0u);
   EXPECT_EQ(c.frames, 11u);
