@@ -427,10 +427,13 @@ TEST_F(OneFake, ConsumersHoldingEveryBufferAreCountedAsNoBufferLossesNotCorrupti
     if (l.reason == LossReason::no_buffer) no_buffer += l.count;
   }
   // Every missing id is a failed buffer (one caught filling when the pool ran dry) or a frame
-  // counted lost for want of a buffer.
+  // counted lost for want of a buffer. One failed buffer more may belong to no gap: the fake's
+  // first block, sent as acquisition starts, or the one in flight when stop() ends it (seen once
+  // in CI on a loaded machine: 39 against a gap of 38).
   EXPECT_EQ(no_buffer, st.no_buffer_frames);
   EXPECT_EQ(st.id_gaps, gap);
-  EXPECT_EQ(st.no_buffer_frames + st.failed, gap);
+  EXPECT_GE(st.no_buffer_frames + st.failed, gap);
+  EXPECT_LE(st.no_buffer_frames + st.failed, gap + 1);
   EXPECT_EQ((*pool)->in_use(), 0u);
 }
 

@@ -309,7 +309,10 @@ TEST(Capture, SoftwareTriggersFromTheSessionReachEveryCamera) {
   c.trigger.mode = drivers::TriggerMode::software;
   Capture cap({}, c);
   cap.run(800ms);
-  expect_sound(cap, 2'000'000);
+  // Software triggers go out one camera after another from a user-space thread: on a loaded
+  // 2-core machine the cameras' exposures of one trigger were seen 5.8 ms apart. The sets are
+  // grouped by trigger number, checked below; the skew bound here is a sanity bound.
+  expect_sound(cap, 10'000'000);
   EXPECT_GE(cap.sets.size(), 30u);
   EXPECT_EQ(cap.stats.sets_incomplete, 0u);
   EXPECT_EQ(cap.sets.size(), cap.session().triggers_sent());
