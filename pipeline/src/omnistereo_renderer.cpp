@@ -13,7 +13,6 @@
 #include <utility>
 
 #include <fmt/format.h>
-#include <Eigen/LU>
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/core/coverage.h"

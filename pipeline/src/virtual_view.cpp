@@ -86,8 +86,10 @@ Result<VirtualViewRenderer> VirtualViewRenderer::create(RayDatabase database,
       continue;
     }
     for (const ColumnSource& s : plan->sources) {
-      r.taps_.push_back({s.camera, static_cast<float>(s.weight),
-                         static_cast<float>(db.principal.x + s.column),
+      // A column outside the frame (the half pixel the plan allows past its edge) gives nothing.
+      const double x = db.principal.x + s.column;
+      if (!(x >= 0 && x <= db.frame_size.width - 1)) continue;
+      r.taps_.push_back({s.camera, static_cast<float>(s.weight), static_cast<float>(x),
                          static_cast<float>(s.scale)});
     }
   }
@@ -118,10 +120,7 @@ VirtualViewStats VirtualViewRenderer::render_typed(std::span<const cv::Mat> fram
       for (const Tap* tap = begin; tap != end; ++tap) {
         // The frame's row that holds view row v at this scale; bilinear between its neighbours.
         const float y = cy + (static_cast<float>(v) - view_cy) / tap->scale;
-        if (!(y >= 0 && y <= static_cast<float>(height - 1)) ||
-            !(tap->x >= 0 && tap->x <= static_cast<float>(width - 1))) {
-          continue;
-        }
+        if (!(y >= 0 && y <= static_cast<float>(height - 1))) continue;
         const int ix = std::min(static_cast<int>(tap->x), width - 2);
         const int iy = std::min(static_cast<int>(y), height - 2);
         const float fx = tap->x - static_cast<float>(ix);

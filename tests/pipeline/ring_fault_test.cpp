@@ -488,6 +488,12 @@ TEST(FrameRing, AFirstFrameThatArrivedLateDoesNotShiftTheGridForTheWholeTake) {
   constexpr std::uint64_t kFrames = 40;
   std::size_t sets = 0;
   std::size_t complete = 0;
+  auto count_published = [&] {
+    for (const auto& d : take_all(*ring)) {
+      ++sets;
+      complete += d.set->complete() ? 1 : 0;
+    }
+  };
   for (std::uint64_t k = 0; k < kFrames; ++k) {
     const std::int64_t exposure = start + static_cast<std::int64_t>(k) * kPeriod;
     for (std::size_t c = 0; c < 2; ++c) {
@@ -496,16 +502,10 @@ TEST(FrameRing, AFirstFrameThatArrivedLateDoesNotShiftTheGridForTheWholeTake) {
       ASSERT_TRUE(emit(*ring, c, k + 1, std::nullopt, device, exposure + kLatency + late, k));
     }
     ring->step(exposure + 2 * kLatency);
-    for (const auto& d : take_all(*ring)) {
-      ++sets;
-      complete += d.set->complete() ? 1 : 0;
-    }
+    count_published();
   }
   ring->finish(start + static_cast<std::int64_t>(kFrames + 10) * kPeriod);
-  for (const auto& d : take_all(*ring)) {
-    ++sets;
-    complete += d.set->complete() ? 1 : 0;
-  }
+  count_published();
   EXPECT_GE(complete, kFrames - 2) << sets << " sets";
   const RingStats stats = ring->stats();  // a range-for over a temporary's member dangles
   for (const CameraStats& c : stats.cameras) {

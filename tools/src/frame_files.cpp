@@ -51,6 +51,10 @@ void ProgressLine::note(const std::string& text) {
   fmt::print(stderr, "{}: note: {}\n", command_, text);
 }
 
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
 std::string type_name(int type) {
   const int bits = CV_MAT_DEPTH(type) == CV_16U ? 16 : 8;
   return fmt::format("{}-bit {}", bits, CV_MAT_CN(type) == 1 ? "grey" : "RGB");

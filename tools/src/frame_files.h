@@ -38,6 +38,9 @@ class ProgressLine {
   std::size_t shown_ = 0;
 };
 
+/// Milliseconds since t0 on the steady clock: the commands' stage timings.
+[[nodiscard]] double ms_since(std::chrono::steady_clock::time_point t0);
+
 /// "8-bit RGB", "16-bit grey", ...
 [[nodiscard]] std::string type_name(int type);
 

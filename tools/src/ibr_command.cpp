@@ -48,10 +48,6 @@ struct IbrArgs {
   bool json = false;
 };
 
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 /// The database and its frames, from --db/--path or --rig/--frames.
 struct Database {
   pipeline::RayDatabase db;

@@ -63,10 +63,6 @@ struct RenderArgs {
   bool json = false;
 };
 
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 /// Refuses an omega whose column u = cx + fx tan(omega) lies outside the working-scale ideal
 /// camera (the renderer would refuse it too, naming its setting rather than the option).
 void check_omega(const Intrinsics& k, double omega_rad, const std::string& what) {
