@@ -15,6 +15,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -60,6 +61,7 @@ struct Row {
   std::string preset;
   double scale = 0;
   pipeline::StageTimings time;
+  double cpu_ms = 0;  // CPU time of the whole process per render: less sensitive to load
   double psnr_all = 0, psnr_near = 0, ssim_all = 0, ssim_near = 0;
   double vdisp_median = 0, vdisp_p90 = 0;
   double unsupported = 0;
@@ -87,6 +89,13 @@ Masks truth_masks(const drivers::sim::SceneSnapshot& scene, const config::Rig& r
 double mean_of(std::optional<double> a, std::optional<double> b) {
   if (a && b) return 0.5 * (*a + *b);
   return a ? *a : (b ? *b : std::nan(""));
+}
+
+// CPU time used by all of this process's threads (the renderer's workers included).
+double process_cpu_ms() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
 double median(std::vector<double> v) {
@@ -245,11 +254,17 @@ int main(int argc, char** argv) {
       pipeline::RenderResult out;
       const int runs = c.method == RenderMethod::reference ? 1 : repeat;
       std::vector<pipeline::StageTimings> times;
+      std::vector<double> cpu;
       for (int r = 0; r < runs + (c.method == RenderMethod::reference ? 0 : 1); ++r) {
+        const double cpu_before = process_cpu_ms();
         must(renderer->render(frames, out), "render");
+        cpu.push_back(process_cpu_ms() - cpu_before);
         times.push_back(out.timings);
       }
-      if (times.size() > 1) times.erase(times.begin());  // the warm-up
+      if (times.size() > 1) {  // the warm-up
+        times.erase(times.begin());
+        cpu.erase(cpu.begin());
+      }
       Row row;
       row.method = std::string(pipeline::to_string(c.method));
       const bool has_preset =
@@ -263,6 +278,7 @@ int main(int argc, char** argv) {
       };
       row.time = {med(&pipeline::StageTimings::rectify_ms), med(&pipeline::StageTimings::flow_ms),
                   med(&pipeline::StageTimings::slice_ms), med(&pipeline::StageTimings::total_ms)};
+      row.cpu_ms = median(cpu);
       const cv::Mat& l = out.slices[0];
       const cv::Mat& r = out.slices[1];
       const Masks& ml = truth.left_masks;
@@ -283,13 +299,13 @@ int main(int argc, char** argv) {
       row.flow = out.flow_usage;
       rows.push_back(row);
       std::printf(
-          "  %-15s %-8s total %9.1f ms (rectify %6.1f, flow %8.1f, slice %8.1f)  PSNR "
+          "  %-15s %-8s total %9.1f ms (rectify %6.1f, flow %8.1f, slice %8.1f; cpu %8.1f)  PSNR "
           "%5.2f / near %5.2f dB  SSIM %.4f / near %.4f  vdisp %.3f px  unsupported "
           "%.2f %%  flowed %.1f %% (skipped %.1f %% of strips)\n",
           row.method.c_str(), row.preset.c_str(), row.time.total_ms, row.time.rectify_ms,
-          row.time.flow_ms, row.time.slice_ms, row.psnr_all, row.psnr_near, row.ssim_all,
-          row.ssim_near, row.vdisp_median, 100 * row.unsupported, 100 * row.flow.flowed_fraction,
-          100 * row.flow.skipped_fraction);
+          row.time.flow_ms, row.time.slice_ms, row.cpu_ms, row.psnr_all, row.psnr_near,
+          row.ssim_all, row.ssim_near, row.vdisp_median, 100 * row.unsupported,
+          100 * row.flow.flowed_fraction, 100 * row.flow.skipped_fraction);
       std::fflush(stdout);
       if (!save_dir.empty()) {
         const std::string base =
@@ -345,15 +361,16 @@ int main(int argc, char** argv) {
   }
 
   std::ofstream csv(csv_path);
-  csv << "method,preset,scale,rectify_ms,flow_ms,slice_ms,total_ms,psnr_db,psnr_near_db,ssim,"
+  csv << "method,preset,scale,rectify_ms,flow_ms,slice_ms,total_ms,cpu_ms,psnr_db,psnr_near_db,"
+         "ssim,"
          "ssim_near,vdisp_median_px,vdisp_p90_px,unsupported_fraction,strip_fraction,"
          "flowed_fraction,skipped_fraction\n";
   for (const Row& r : rows) {
     csv << fmt::format(
-        "{},{},{},{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},{:.3f},{:.5f},{:.5f},{:.4f},"
+        "{},{},{},{:.2f},{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},{:.3f},{:.5f},{:.5f},{:.4f},"
         "{:.4f},{:.5f},{:.4f},{:.4f},{:.4f}\n",
         r.method, r.preset, r.scale, r.time.rectify_ms, r.time.flow_ms, r.time.slice_ms,
-        r.time.total_ms, r.psnr_all, r.psnr_near, r.ssim_all, r.ssim_near, r.vdisp_median,
+        r.time.total_ms, r.cpu_ms, r.psnr_all, r.psnr_near, r.ssim_all, r.ssim_near, r.vdisp_median,
         r.vdisp_p90, r.unsupported, r.flow.strip_fraction, r.flow.flowed_fraction,
         r.flow.skipped_fraction);
   }
