@@ -924,6 +924,11 @@ struct AravisCamera::Impl {
       if (last_id) {
         const std::uint32_t gap = frame_id_gap(*last_id, id16);
         if (gap < 65534) id_gap = gap;
+        if (failed_since_frame > id_gap) {
+          // More failed buffers than missing ids: the extra ones carried no frame of this gap.
+          std::lock_guard lock(stats_mutex);
+          stats.failed_outside_gaps += failed_since_frame - id_gap;
+        }
         if (gap > 0 && gap < 65534) {
           // Ids the failed buffers do not explain, lost while Aravis had no buffer to fill.
           const std::uint64_t unexplained = gap - std::min<std::uint64_t>(gap, failed_since_frame);
@@ -939,6 +944,10 @@ struct AravisCamera::Impl {
                 {static_cast<std::uint32_t>(unexplained), LossReason::no_buffer, first});
           }
         }
+      } else if (failed_since_frame > 0) {
+        // Before the first frame of this start: no id gap to belong to.
+        std::lock_guard lock(stats_mutex);
+        stats.failed_outside_gaps += failed_since_frame;
       }
       last_id = id16;
       underruns_at_frame = underruns;
@@ -1136,6 +1145,12 @@ struct AravisCamera::Impl {
       g_clear_error(&err);
     }
     close_stream();
+    if (failed_since_frame > 0) {
+      // Failed after the last frame (the one in flight when acquisition stopped): no gap follows.
+      std::lock_guard lock(stats_mutex);
+      stats.failed_outside_gaps += failed_since_frame;
+      failed_since_frame = 0;
+    }
     streaming = false;
     disconnected = false;
     triggers.clear();

@@ -427,13 +427,14 @@ TEST_F(OneFake, ConsumersHoldingEveryBufferAreCountedAsNoBufferLossesNotCorrupti
     if (l.reason == LossReason::no_buffer) no_buffer += l.count;
   }
   // Every missing id is a failed buffer (one caught filling when the pool ran dry) or a frame
-  // counted lost for want of a buffer. One failed buffer more may belong to no gap: the fake's
-  // first block, sent as acquisition starts, or the one in flight when stop() ends it (seen once
-  // in CI on a loaded machine: 39 against a gap of 38).
+  // counted lost for want of a buffer. A failed buffer may also belong to no gap (the fake's
+  // first block, sent as acquisition starts, or the one in flight when stop() ends it): those
+  // are counted apart. On a loaded machine other, shorter gaps come on top of the one the held
+  // buffers made (seen with two busy loops beside the test): the sums hold for all of them.
   EXPECT_EQ(no_buffer, st.no_buffer_frames);
-  EXPECT_EQ(st.id_gaps, gap);
-  EXPECT_GE(st.no_buffer_frames + st.failed, gap);
-  EXPECT_LE(st.no_buffer_frames + st.failed, gap + 1);
+  EXPECT_GE(st.id_gaps, gap);
+  EXPECT_LE(st.failed_outside_gaps, st.failed);
+  EXPECT_EQ(st.no_buffer_frames + (st.failed - st.failed_outside_gaps), st.id_gaps);
   EXPECT_EQ((*pool)->in_use(), 0u);
 }
 

@@ -168,6 +168,10 @@ struct AravisCameraStats {
   std::array<std::uint64_t, 8> failed_by_status{};
   std::uint64_t failed = 0;   ///< sum of failed_by_status
   std::uint64_t id_gaps = 0;  ///< block ids missing between SUCCESS frames
+  /// Failed buffers that no id gap explains: before a start's first frame, after its last one
+  /// (in flight at stop), or more than a gap's missing ids. failed - failed_outside_gaps of them
+  /// stand for ids inside gaps.
+  std::uint64_t failed_outside_gaps = 0;
   /// Frames lost because no buffer was queued (consumers held the pool): the part of an id gap
   /// that failed buffers do not explain, when Aravis counted underruns meanwhile.
   std::uint64_t no_buffer_frames = 0;
