@@ -2,11 +2,14 @@
 
 #include "omnicap/config/rig.h"
 
+#include <algorithm>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
 #include <fmt/format.h>
 
+#include "omnicap/core/coverage.h"
 #include "omnicap/core/ring_camera.h"
 #include "rig_internal.h"
 
@@ -55,6 +58,24 @@ Result<Rig> default_rig() {
       ;
   static const Result<Rig> rig = parse_rig(kText, OMNICAP_DEFAULT_RIG_PATH);
   return rig;
+}
+
+double widest_ring_gap_rad(const Rig& rig) {
+  const auto& cams = rig.cameras;
+  if (cams.size() < 2) return kTwoPi;
+  // Ring order is enforced by the loader: alpha strictly increasing in [0, 360).
+  double widest = deg_to_rad(cams.front().alpha_deg + 360.0 - cams.back().alpha_deg);
+  for (std::size_t i = 1; i < cams.size(); ++i) {
+    widest = std::max(widest, deg_to_rad(cams[i].alpha_deg - cams[i - 1].alpha_deg));
+  }
+  return widest;
+}
+
+double narrowest_hfov_rad(const Rig& rig) {
+  double narrowest = std::numeric_limits<double>::infinity();
+  for (const auto& cam : rig.cameras)
+    narrowest = std::min(narrowest, horizontal_fov(cam.intrinsics));
+  return narrowest;
 }
 
 Result<void> validate_rig(const Rig& rig, std::string_view source_name) {

@@ -51,6 +51,7 @@ void add_ibr_command(CLI::App& app);           // ibr (ibr_command.cpp)
 void add_record_command(CLI::App& app);        // record (record_command.cpp)
 void add_take_commands(CLI::App& app);         // take info|verify|recover|export (take_command.cpp)
 void add_cameras_command(CLI::App& app);       // cameras (cameras_command.cpp)
+void add_preview_command(CLI::App& app);       // preview (preview_command.cpp)
 void add_analyze_sampling(CLI::App& analyze);  // Huang Sec. 3 (analyze_huang.cpp)
 void add_analyze_epipolar(CLI::App& analyze);  // Huang Theorem 2.1 (analyze_huang.cpp)
 void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project

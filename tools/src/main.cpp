@@ -1,5 +1,7 @@
 // omnicap: the command-line tool. Results go to stdout, logs to stderr.
 
+#include <malloc.h>
+
 #include <cstdio>
 #include <exception>
 #include <iostream>
@@ -24,6 +26,11 @@ void set_up_logging(const std::string& level) {
 
 int main(int argc, char** argv) {
   using namespace omnicap::cli;
+  // Keep freed blocks (frames, flow pyramids) in the process: glibc returns large ones to the
+  // OS by default, and the page faults of taking them back made DIS 2x slower and stopped two
+  // threads from scaling (DESIGN.md, measured on these machines).
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{
       "omnicap: plan, check and drive an omnistereo camera rig.\n"
       "Run `omnicap COMMAND --help` for the options of each command. Results are printed on "
@@ -48,6 +55,7 @@ int main(int argc, char** argv) {
   add_record_command(app);
   add_take_commands(app);
   add_cameras_command(app);
+  add_preview_command(app);
 
   try {
     app.parse(argc, argv);

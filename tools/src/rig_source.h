@@ -15,10 +15,7 @@ struct LoadedRig {
 /// Loads path, or the built-in default rig when path is empty. Throws BadInput on a bad file.
 LoadedRig load_rig_or_default(const std::string& path);
 
-/// The widest angle between two cameras adjacent on the ring, wrapping past 360 degrees.
-double widest_ring_gap_rad(const config::Rig& rig);
-
-/// The smallest horizontal field of view among the rig's cameras.
-double narrowest_hfov_rad(const config::Rig& rig);
+using config::narrowest_hfov_rad;
+using config::widest_ring_gap_rad;
 
 }  // namespace omnicap::cli

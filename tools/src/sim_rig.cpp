@@ -105,7 +105,8 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
                   "Aravis GigE cameras: inter-packet delay (GevSCPD)");
 }
 
-SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless) {
+SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless,
+                    std::vector<pipeline::LatestOptions> latest) {
   SimRig out;
   out.rig = load_rig_or_default(a.rig_path);
   LoadedRig& rig = out.rig;
@@ -181,6 +182,7 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   out.settings.tolerance_ns = static_cast<std::int64_t>(a.tolerance_ms * 1e6);
   out.settings.deadline_ns = static_cast<std::int64_t>(a.deadline_ms * 1e6);
   out.settings.lossless = std::move(lossless);
+  out.settings.latest = std::move(latest);
   out.session =
       value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), out.settings));
   // The sim's trigger generator drives the sim cameras; Aravis cameras wait for a real one.

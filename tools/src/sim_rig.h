@@ -46,7 +46,7 @@ struct SimRigArgs {
 /// cameras' --feature, --packet-size, --packet-delay-ns to cmd.
 void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
 
-/// The rig's cameras, configured, in a session with these lossless consumers (not started):
+/// The rig's cameras, configured, in a session with these consumers (not started):
 /// sim cameras on the sim driver (`driver`, null when the rig has none), Aravis cameras on
 /// `aravis` (null when none), V4L2 cameras on `v4l2` (null when none; they run free, so a
 /// triggered mode is refused for them when the session configures them). Throws BadInput naming
@@ -62,7 +62,9 @@ struct SimRig {
   /// for a real one).
   drivers::sim::SimTriggerLine* line = nullptr;
 };
-SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless);
+/// `latest`: latest-only consumers (the preview), ring().latest(i) in this order.
+SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless,
+                    std::vector<pipeline::LatestOptions> latest = {});
 
 struct RunTime {
   double seconds = 0;

@@ -123,4 +123,11 @@ struct Rig {
 /// source_name is empty. Pure; any thread.
 [[nodiscard]] Result<void> validate_rig(const Rig& rig, std::string_view source_name);
 
+/// The widest angle between two cameras adjacent on the ring, wrapping past 360 degrees (2 pi
+/// with fewer than two cameras): the gap that decides the stereo coverage (Schroers Eq. 17).
+[[nodiscard]] double widest_ring_gap_rad(const Rig& rig);
+
+/// The smallest horizontal field of view among the rig's cameras.
+[[nodiscard]] double narrowest_hfov_rad(const Rig& rig);
+
 }  // namespace omnicap::config

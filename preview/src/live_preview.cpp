@@ -1,0 +1,207 @@
+// The live panorama behind the preview window (live_preview.h).
+
+#include "omnicap/preview/live_preview.h"
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+#include <utility>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/core/coverage.h"
+
+namespace omnicap::preview {
+namespace {
+
+std::int64_t steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+constexpr std::size_t kMeanOver = 32;
+
+void push_window(std::vector<double>& v, double x) {
+  if (v.size() == kMeanOver) v.erase(v.begin());
+  v.push_back(x);
+}
+
+double mean(const std::vector<double>& v) {
+  return v.empty() ? 0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+}
+
+// 8-bit BGR for the window (the renderer keeps the input's depth and channels).
+void to_display(const cv::Mat& in, cv::Mat& out) {
+  cv::Mat eight;
+  if (in.depth() == CV_16U) {
+    in.convertTo(eight, CV_8U, 1.0 / 257);
+  } else {
+    eight = in;
+  }
+  if (eight.channels() == 1) {
+    cv::cvtColor(eight, out, cv::COLOR_GRAY2BGR);
+  } else {
+    eight.copyTo(out);
+  }
+}
+
+}  // namespace
+
+cv::Mat LivePreview::frame_image(const pipeline::FrameRef& frame, cv::Mat& scratch) {
+  const drivers::FrameInfo& info = frame.info();
+  int type = CV_8UC1;
+  if (info.pixel_format == drivers::PixelFormat::mono16) type = CV_16UC1;
+  if (info.pixel_format == drivers::PixelFormat::rgb8) type = CV_8UC3;
+  // The ring's frames are immutable: the view is read-only in practice (const_cast for cv::Mat).
+  const cv::Mat view(info.height, info.width, type,
+                     const_cast<std::byte*>(frame.data().data()),  // NOLINT
+                     static_cast<std::size_t>(info.stride));
+  switch (info.pixel_format) {
+    case drivers::PixelFormat::rgb8:
+      cv::cvtColor(view, scratch, cv::COLOR_RGB2BGR);
+      return scratch;
+    case drivers::PixelFormat::bayer_rg8:
+      // OpenCV names Bayer patterns by the second row's first two sites: RGGB is its BG.
+      cv::cvtColor(view, scratch, cv::COLOR_BayerBG2BGR);
+      return scratch;
+    case drivers::PixelFormat::mono8:
+    case drivers::PixelFormat::mono16:
+      break;
+  }
+  return view;
+}
+
+Result<std::unique_ptr<LivePreview>> LivePreview::create(const config::Rig& rig,
+                                                         pipeline::LatestConsumer& consumer,
+                                                         const LivePreviewOptions& options) {
+  std::unique_ptr<LivePreview> p(new LivePreview(rig, consumer, options));
+  pipeline::RenderSettings s;
+  s.quality = options.quality;
+  s.scale = options.scale;
+  s.ipd_m = options.ipd_m;
+  s.threads = options.threads;
+  auto renderer = pipeline::OmnistereoRenderer::create(rig, s);
+  if (!renderer) return tl::unexpected(renderer.error());
+  p->renderer_ = std::move(*renderer);
+  const auto coverage = minimum_visible_depth_for_spacing(config::widest_ring_gap_rad(rig),
+                                                          rig.radius_m, horizontal_fov(rig.ideal));
+  if (coverage && coverage->min_depth_from_center_m) {
+    p->min_depth_m_ = *coverage->min_depth_from_center_m;
+  }
+  return p;
+}
+
+LivePreview::LivePreview(const config::Rig& rig, pipeline::LatestConsumer& consumer,
+                         const LivePreviewOptions& options)
+    : rig_(rig), consumer_(consumer), options_(options) {
+  frames_.resize(rig.cameras.size());
+  scratch_.resize(rig.cameras.size());
+}
+
+LivePreview::~LivePreview() {
+  stop();
+}
+
+void LivePreview::start() {
+  if (thread_.joinable()) return;
+  stop_.store(false);
+  thread_ = std::thread([this] { run(); });
+}
+
+void LivePreview::stop() {
+  stop_.store(true);
+  if (thread_.joinable()) thread_.join();
+}
+
+void LivePreview::run() {
+  while (!stop_.load()) {
+    auto set = consumer_.take();
+    if (!set) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      continue;
+    }
+    render_one(*set);
+  }
+}
+
+void LivePreview::render_one(const pipeline::SetRef& set) {
+  const std::size_t n = rig_.cameras.size();
+  if (set->camera_count() != n || !set->complete()) return;  // the consumer offers complete ones
+  for (std::size_t i = 0; i < n; ++i)
+    frames_[i] = frame_image(set->members()[i].frame, scratch_[i]);
+  auto ok = renderer_->render(frames_, result_);
+  const std::int64_t ready = steady_ns();
+  if (!ok) {
+    std::lock_guard lock(mutex_);
+    ++stats_.render_errors;
+    stats_.last_error = ok.error().message();
+    return;
+  }
+  PreviewFrame& f = building_;
+  f.sequence = set->sequence();
+  f.present = set->present_count();
+  f.skew_ns = set->skew_ns();
+  f.skew_exceeded = set->skew_exceeded();
+  f.capture_ns = set->time_ns();
+  f.ready_ns = ready;
+  to_display(result_.slices[0], f.left);
+  to_display(result_.slices[1], f.right);
+  result_.support[0].copyTo(f.left_support);
+  result_.support[1].copyTo(f.right_support);
+  f.coverage = result_.coverage;
+  f.timings = result_.timings;
+  f.thumbnails.resize(n);
+  f.inputs.resize(options_.keep_inputs ? n : 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const cv::Mat& in = frames_[i];
+    const int w = std::max(1, options_.thumbnail_width);
+    const int h = std::max(
+        1, static_cast<int>(std::lround(static_cast<double>(in.rows) * w / std::max(1, in.cols))));
+    cv::Mat small;
+    cv::resize(in, small, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    to_display(small, f.thumbnails[i]);
+    if (options_.keep_inputs) in.copyTo(f.inputs[i]);
+  }
+  const double latency_ms = 1e-6 * static_cast<double>(ready - f.capture_ns);
+  std::lock_guard lock(mutex_);
+  f.version = published_.version + 1;
+  std::swap(published_, building_);
+  ++stats_.rendered;
+  push_window(render_ms_, result_.timings.total_ms);
+  push_window(latency_ms_, latency_ms);
+  stats_.render_ms_mean = mean(render_ms_);
+  stats_.latency_ms_mean = mean(latency_ms_);
+}
+
+bool LivePreview::latest(PreviewFrame& out) const {
+  std::lock_guard lock(mutex_);
+  if (published_.version == 0 || published_.version == out.version) return false;
+  const PreviewFrame& p = published_;
+  out.version = p.version;
+  out.sequence = p.sequence;
+  out.present = p.present;
+  out.skew_ns = p.skew_ns;
+  out.skew_exceeded = p.skew_exceeded;
+  out.capture_ns = p.capture_ns;
+  out.ready_ns = p.ready_ns;
+  p.left.copyTo(out.left);
+  p.right.copyTo(out.right);
+  p.left_support.copyTo(out.left_support);
+  p.right_support.copyTo(out.right_support);
+  out.coverage = p.coverage;
+  out.timings = p.timings;
+  out.thumbnails.resize(p.thumbnails.size());
+  for (std::size_t i = 0; i < p.thumbnails.size(); ++i) p.thumbnails[i].copyTo(out.thumbnails[i]);
+  out.inputs.resize(p.inputs.size());
+  for (std::size_t i = 0; i < p.inputs.size(); ++i) p.inputs[i].copyTo(out.inputs[i]);
+  return true;
+}
+
+LivePreviewStats LivePreview::stats() const {
+  std::lock_guard lock(mutex_);
+  return stats_;
+}
+
+}  // namespace omnicap::preview
