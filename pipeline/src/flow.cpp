@@ -15,6 +15,9 @@
 namespace omnicap::pipeline {
 namespace {
 
+// The fewest rows OpenCV 4.6's DIS is given (flow_by_bands).
+constexpr int kMinDisRows = 32;
+
 Eigen::Matrix3d k_matrix(const Intrinsics& k) {
   Eigen::Matrix3d m;
   m << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1;
@@ -161,8 +164,14 @@ void NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int widt
     while (e < band_count && needs[e]) ++e;
     const int r0 = band_begin(b);
     const int r1 = band_begin(e);
-    const int c0 = std::max(0, r0 - context_rows);
-    const int c1 = std::min(rows, r1 + context_rows);
+    int c0 = std::max(0, r0 - context_rows);
+    int c1 = std::min(rows, r1 + context_rows);
+    // OpenCV 4.6's DIS crashes (ultrafast, fast) or throws (medium) on images under 32 rows
+    // that are more than about 2.7 times as wide (measured for widths 16-2100): grow the run.
+    while (c1 - c0 < kMinDisRows && (c0 > 0 || c1 < rows)) {
+      c0 = std::max(0, c0 - 1);
+      c1 = std::min(rows, c1 + 1);
+    }
     // DIS wants continuous images; the strip of a wider image is not.
     from_strip.rowRange(c0, c1).copyTo(band_from_);
     warped_.rowRange(c0, c1).copyTo(band_to_);
@@ -218,6 +227,14 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
     return fail("flow", fmt::format("needs two 8-bit grey images of {}x{}, got {}x{} and {}x{}",
                                     alignment.image.width, alignment.image.height, from_gray.cols,
                                     from_gray.rows, to_gray.cols, to_gray.rows));
+  }
+  if (from_gray.rows < kMinDisRows &&
+      alignment.window_x1 - alignment.window_x0 > 2 * from_gray.rows && initial == nullptr) {
+    return fail("flow", fmt::format("a strip of {} rows and {} columns is too small for the flow: "
+                                    "OpenCV 4.6's DIS fails on fewer than {} rows when they are "
+                                    "more than twice as wide (use a larger --scale)",
+                                    from_gray.rows, alignment.window_x1 - alignment.window_x0,
+                                    kMinDisRows));
   }
   const int x0 = alignment.x0;
   const int x1 = alignment.x1;

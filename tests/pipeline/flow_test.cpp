@@ -13,6 +13,8 @@
 
 #include <Eigen/LU>
 
+#include <opencv2/imgproc.hpp>
+
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
@@ -133,6 +135,43 @@ TEST(NeighbourFlow, AStripAlignmentIsCheckedAndMapsTheWindowThroughTheInverseHom
   ASSERT_FALSE(wrong);
   EXPECT_NE(wrong.error().reason.find("of 40x20, got 39x20 and 40x20"), std::string::npos)
       << wrong.error().reason;
+}
+
+// Regression: a strip where only the top band disagrees is flowed as a run of 16 rows plus 8
+// of context, 24 rows by 120 columns; OpenCV 4.6's DIS segfaults on that (found by the preview
+// window's test on a 12-camera rig at 128 px). The run is now grown to 32 rows.
+TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
+  cv::Mat from(128, 120, CV_8U);
+  cv::RNG rng(7);
+  rng.fill(from, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(from, from, cv::Size(0, 0), 2);
+  cv::Mat to = from.clone();
+  // The top band's content moved 2 px right in `to`: only band 0 disagrees.
+  from.rowRange(0, 16).colRange(0, 118).copyTo(to.rowRange(0, 16).colRange(2, 120));
+  const auto a = make_strip_alignment(from.size(), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
+  ASSERT_TRUE(a) << a.error().message();
+  FlowSkip skip;
+  skip.enabled = true;
+  skip.tile_px = 8;
+  NeighbourFlow flow(FlowPreset::preview);
+  cv::Mat out;
+  const auto stats = flow.compute_strip(from, to, *a, skip, out);
+  ASSERT_TRUE(stats) << stats.error().message();
+  EXPECT_EQ(stats->flowed_px, 16u * 88);
+  EXPECT_EQ(stats->skipped_px, 112u * 88);
+  // Where it flowed, it found the motion: from's (x, y) is to's (x + 2, y).
+  EXPECT_NEAR(out.at<cv::Vec2f>(8, 44)[0], 16 + 44 + 2, 1.0);
+  EXPECT_NEAR(out.at<cv::Vec2f>(64, 44)[0], 16 + 44, 1e-4);  // skipped: the homography
+
+  // Images too short for DIS at that width are refused, not handed to it.
+  const auto short_a =
+      make_strip_alignment(cv::Size(120, 24), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
+  ASSERT_TRUE(short_a);
+  const auto refused = flow.compute_strip(from.rowRange(0, 24).clone(), to.rowRange(0, 24).clone(),
+                                          *short_a, FlowSkip{}, out);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().reason.find("too small for the flow"), std::string::npos)
+      << refused.error().reason;
 }
 
 }  // namespace
