@@ -5,6 +5,7 @@
 // reports); --save-set DIR writes the set behind that screenshot as <id>.png (omnicap render's
 // input), so the panorama can be checked against a render of the very same frames.
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +17,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "cli.h"
@@ -45,7 +47,22 @@ struct PreviewArgs {
   double after_seconds = 3;
   std::string save_set;
   double seconds = 0;
+  bool json = false;
 };
+
+/// What the window showed: its frame rate and each new panorama's latency from the set's
+/// exposure (its mean rig time, on the host's steady clock) to the swap that put it on screen.
+struct ShownStats {
+  std::uint64_t draws = 0;
+  std::vector<double> latency_ms;  // one per panorama shown
+  double seconds = 0;
+};
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+}
 
 std::pair<int, int> parse_window_size(const std::string& text) {
   int w = 0;
@@ -192,9 +209,17 @@ void run_preview(const PreviewArgs& a) {
   // A screenshot waits for a panorama at most this long after --after-seconds.
   constexpr double kPanoramaWaitS = 60;
   bool shot = false;
+  ShownStats shown;
+  const auto steady_ns = [] {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+        .count();
+  };
   while (!(*window)->should_close()) {
     const bool fresh = live->latest(frame);
     (*window)->draw(frame, hud.update());
+    ++shown.draws;
+    if (fresh)
+      shown.latency_ms.push_back(1e-6 * static_cast<double>(steady_ns() - frame.capture_ns));
     const double t = seconds_since_start();
     if (capture_screen && t >= a.after_seconds && frame.version != 0) {
       // Draw once more, keeping what is drawn: the frame just taken, whole.
@@ -209,8 +234,37 @@ void run_preview(const PreviewArgs& a) {
     if (a.seconds > 0 && t >= a.seconds) break;
     if (!fresh) std::this_thread::sleep_for(std::chrono::milliseconds(4));
   }
+  shown.seconds = seconds_since_start();
   live->stop();
   rig.session->stop();
+  const pipeline::RingStats ring = rig.session->ring().stats();
+  std::uint64_t skipped = 0;
+  for (const pipeline::ConsumerStats& c : ring.consumers)
+    skipped += c.skipped + c.incomplete_skipped;
+  const double fps = shown.seconds > 0 ? static_cast<double>(shown.draws) / shown.seconds : 0;
+  const double panoramas =
+      shown.seconds > 0 ? static_cast<double>(shown.latency_ms.size()) / shown.seconds : 0;
+  if (a.json) {
+    nlohmann::json j = {{"seconds", shown.seconds},
+                        {"frames_drawn", shown.draws},
+                        {"fps_shown", fps},
+                        {"panoramas_shown", shown.latency_ms.size()},
+                        {"panoramas_per_second", panoramas},
+                        {"sets_skipped", skipped},
+                        {"latency_ms",
+                         {{"p50", percentile(shown.latency_ms, 0.5)},
+                          {"p95", percentile(shown.latency_ms, 0.95)},
+                          {"max", percentile(shown.latency_ms, 1.0)}}},
+                        {"render_ms_mean", live->stats().render_ms_mean}};
+    if (shot) j["screenshot"] = a.screenshot;
+    std::printf("%s\n", j.dump(2).c_str());
+  } else {
+    std::fprintf(stderr,
+                 "preview: %.1f s, %.1f frames/s drawn, %.1f panoramas/s (%llu sets skipped), "
+                 "latency capture to screen p50 %.0f ms, p95 %.0f ms\n",
+                 shown.seconds, fps, panoramas, static_cast<unsigned long long>(skipped),
+                 percentile(shown.latency_ms, 0.5), percentile(shown.latency_ms, 0.95));
+  }
   if (capture_screen && !shot) {
     const preview::LivePreviewStats ps = live->stats();
     std::fprintf(stderr,
@@ -220,11 +274,13 @@ void run_preview(const PreviewArgs& a) {
                  ps.last_error.empty() ? "" : ": ", ps.last_error.c_str());
     throw Failed();
   }
-  if (shot) {
+  if (shot && !a.json) {
     std::printf("wrote %s (set %llu, %s) and %s.json\n", a.screenshot.c_str(),
                 static_cast<unsigned long long>(frame.sequence), a.mode.c_str(),
                 a.screenshot.c_str());
-    if (!a.save_set.empty()) std::printf("wrote the set's frames to %s\n", a.save_set.c_str());
+    if (!a.save_set.empty()) {
+      std::printf("wrote the set's frames to %s\n", a.save_set.c_str());
+    }
   }
 }
 
@@ -264,6 +320,9 @@ void add_preview_command(CLI::App& app) {
                   "With --screenshot: write the shown set's frames as DIR/<id>.png");
   cmd->add_option("--seconds", args->seconds, "Close after this long (default: when closed)")
       ->check(CLI::Range(0.0, 1e6));
+  cmd->add_flag("--json", args->json,
+                "At the end print the figures (frame rate drawn, panoramas shown, latency from "
+                "capture to screen) as JSON on stdout");
   cmd->callback([args] { run_preview(*args); });
 }
 
