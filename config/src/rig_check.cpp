@@ -1,5 +1,6 @@
 // The value checks shared by parse_rig and validate_rig.
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <unordered_map>
@@ -68,6 +69,28 @@ class Checker : public LocatedChecker {
       return error(p + ".source.driver",
                    fmt::format("unknown driver (value {}); expected one of sim, aravis, v4l2",
                                static_cast<int>(c.source.driver)));
+    }
+    if (!c.source.features.empty() && c.source.driver != Driver::aravis) {
+      return error(p + ".source.features",
+                   fmt::format("only aravis cameras take GenICam features; this one's driver is "
+                               "{}",
+                               to_string(c.source.driver)));
+    }
+    for (const auto& [name, value] : c.source.features) {
+      // GenICam names (SFNC): a letter, then letters, digits and underscores.
+      const bool ok = !name.empty() && std::isalpha(static_cast<unsigned char>(name[0])) &&
+                      std::all_of(name.begin(), name.end(), [](char ch) {
+                        const auto u = static_cast<unsigned char>(ch);
+                        return u < 0x80 && (std::isalnum(u) || ch == '_');
+                      });
+      if (!ok) {
+        return error(
+            p + ".source.features." + name,
+            fmt::format("'{}' is not a GenICam feature name ([A-Za-z][A-Za-z0-9_]*)", name));
+      }
+      if (value.empty()) {
+        return error(p + ".source.features." + name, "needs a value");
+      }
     }
     if (auto r = intrinsics(c.intrinsics, p + ".intrinsics"); !r) return r;
     const auto coefficients = c.distortion.as_array();

@@ -92,9 +92,14 @@ std::string rig_to_yaml(const Rig& rig) {
   for (const CameraSpec& c : rig.cameras) {
     out += fmt::format("  - id: {}\n", text(c.id));
     out += fmt::format("    alpha_deg: {}\n", number(c.alpha_deg));
-    out +=
-        fmt::format("    source: {{ driver: {}, device: {} }}\n", text(to_string(c.source.driver)),
-                    c.source.device.empty() ? std::string("\"\"") : text(c.source.device));
+    std::string features;
+    for (const auto& [name, value] : c.source.features) {
+      features += fmt::format("{}{}: {}", features.empty() ? "" : ", ", text(name), text(value));
+    }
+    out += fmt::format("    source: {{ driver: {}, device: {}{} }}\n",
+                       text(to_string(c.source.driver)),
+                       c.source.device.empty() ? std::string("\"\"") : text(c.source.device),
+                       features.empty() ? "" : ", features: { " + features + " }");
     out += fmt::format("    intrinsics: {}\n", intrinsics(c.intrinsics));
     if (c.distortion_given || !c.distortion.is_zero()) {
       const Distortion& d = c.distortion;

@@ -25,7 +25,7 @@ using detail::Names;
 const Names kTopFields = {"rig", "cameras"};
 const Names kRigFields = {"name", "radius_m", "ideal"};
 const Names kCameraFields = {"id", "alpha_deg", "source", "intrinsics", "distortion", "pose"};
-const Names kSourceFields = {"driver", "device"};
+const Names kSourceFields = {"driver", "device", "features"};
 const Names kIntrinsicsFields = {"width", "height", "fx", "fy", "cx", "cy"};
 const Names kPoseFields = {"R", "t"};
 
@@ -118,6 +118,15 @@ class RigReader : public detail::Reader {
     c.source.driver = *driver_value;
     if (const Field* device = source_fields.find("device")) {
       OMNICAP_TRY(c.source.device, string(*device));
+    }
+    if (const Field* features = source_fields.find("features")) {
+      std::vector<std::pair<std::string, Field>> entries;
+      OMNICAP_TRY(entries, named_values(*features, "GenICam features (NAME: VALUE)"));
+      for (const auto& [name, value] : entries) {
+        std::string text;
+        OMNICAP_TRY(text, scalar_text(value));
+        c.source.features.emplace_back(name, std::move(text));
+      }
     }
 
     const Field* intrinsics_field = nullptr;

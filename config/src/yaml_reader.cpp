@@ -225,6 +225,39 @@ Result<Field> Reader::document(std::string_view yaml_text, std::string_view what
   return Field{{}, root, pos, ""};
 }
 
+Result<std::vector<std::pair<std::string, Field>>> Reader::named_values(const Field& f,
+                                                                        std::string_view what) {
+  if (!f.value.IsMap()) {
+    return error(f.pos, f.path,
+                 fmt::format("expected a map of {}, got {}", what, describe(f.value)));
+  }
+  locations.set(f.path, f.pos);
+  std::vector<std::pair<std::string, Field>> out;
+  std::vector<TextPos> key_positions;
+  for (const auto& entry : f.value) {
+    const YAML::Node key = entry.first;
+    const TextPos key_pos = text_pos(key.Mark(), f.pos);
+    if (!key.IsScalar()) {
+      return error(key_pos, f.path, fmt::format("a name must be a string, got {}", describe(key)));
+    }
+    const std::string name = key.Scalar();
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      if (out[i].first == name) {
+        return error(key_pos, out[i].second.path,
+                     fmt::format("duplicate name '{}' (first given at line {})", name,
+                                 key_positions[i].line));
+      }
+    }
+    const YAML::Node value = entry.second;
+    const TextPos value_pos = value.IsNull() ? key_pos : text_pos(value.Mark(), key_pos);
+    std::string field_path = join(f.path, name);
+    locations.set(field_path, value_pos);
+    out.emplace_back(name, Field{{}, value, value_pos, std::move(field_path)});
+    key_positions.push_back(key_pos);
+  }
+  return out;
+}
+
 Result<Fields> Reader::map(const Field& f, const Names& allowed, std::string_view what) {
   if (!f.value.IsMap()) {
     return error(

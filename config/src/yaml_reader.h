@@ -164,6 +164,12 @@ class Reader {
   [[nodiscard]] Result<std::size_t> choice(const Field& f, const Names& names,
                                            std::string_view what) const;
 
+  /// The entries of a map in `f` whose names are free (GenICam feature names, say), in the
+  /// text's order, each value a Field (with an empty `name`) at path "<f.path>.<name>". Refuses a
+  /// value that is not a map ("expected a map of <what>"), a non-string or duplicate name.
+  [[nodiscard]] Result<std::vector<std::pair<std::string, Field>>> named_values(
+      const Field& f, std::string_view what);
+
   /// The elements of the sequence in `f`; not a sequence: "expected a sequence of <what>, got X".
   [[nodiscard]] Result<std::vector<Field>> sequence(const Field& f, std::string_view what);
 

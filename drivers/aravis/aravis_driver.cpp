@@ -1384,7 +1384,8 @@ Result<std::unique_ptr<Camera>> AravisDriver::create(const CameraInfo& info) {
   return std::unique_ptr<Camera>(std::move(*camera));
 }
 
-Result<std::unique_ptr<AravisCamera>> AravisDriver::create_camera(const CameraInfo& info) {
+Result<std::unique_ptr<AravisCamera>> AravisDriver::create_camera(
+    const CameraInfo& info, std::vector<Feature> extra_features) {
   if (info.driver != "aravis") {
     return fail(fmt::format("{}:{}", info.driver, info.device), "not an Aravis camera");
   }
@@ -1396,7 +1397,10 @@ Result<std::unique_ptr<AravisCamera>> AravisDriver::create_camera(const CameraIn
     if (!read) return tl::unexpected(read.error());
     full = std::move(*read);
   }
-  auto impl = std::make_unique<AravisCamera::Impl>(options_, std::move(*found), std::move(full));
+  AravisOptions options = options_;
+  for (Feature& f : extra_features) options.features.push_back(std::move(f));
+  auto impl =
+      std::make_unique<AravisCamera::Impl>(std::move(options), std::move(*found), std::move(full));
   return std::unique_ptr<AravisCamera>(new AravisCamera(std::move(impl)));
 }
 

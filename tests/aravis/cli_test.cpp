@@ -117,6 +117,42 @@ TEST_F(CliWithFakes, CaptureRefusesABadFeatureNamingTheCameraAndTheFeature) {
   EXPECT_NE(r.err.find("aravis:Aravis-Fake-GV01: feature 'GainRaw'"), std::string::npos) << r.err;
 }
 
+// The rig file's own GenICam features (source.features) reach that camera only: a value out of
+// range on cam01 is refused naming cam01's device and the feature, while the same rig with a
+// good value captures.
+TEST_F(CliWithFakes, RigFileFeaturesAreSetOnTheirCamera) {
+  auto write_rig = [&](const std::string& gain) {
+    std::ofstream(rig_) << "rig: {name: two-fakes, radius_m: 0.2}\n"
+                           "cameras:\n"
+                           "  - id: cam00\n"
+                           "    alpha_deg: 0\n"
+                           "    source: {driver: aravis, device: GV01}\n"
+                           "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, "
+                           "cy: 127.5}\n"
+                           "  - id: cam01\n"
+                           "    alpha_deg: 180\n"
+                           "    source: {driver: aravis, device: GV02, features: {TestRegister: 7, "
+                           "GainRaw: "
+                        << gain
+                        << "}}\n"
+                           "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, "
+                           "cy: 127.5}\n";
+  };
+  write_rig("99");
+  const ProcessResult bad = run_process(
+      OMNICAP_CLI_PATH,
+      {"capture", "--rig", rig_, "--seconds", "1", "--width", "256", "--height", "256"});
+  EXPECT_EQ(bad.exit_code, 2) << bad.out << bad.err;
+  EXPECT_NE(bad.err.find("aravis:Aravis-Fake-GV02: feature 'GainRaw'"), std::string::npos)
+      << bad.err;
+  write_rig("2");
+  const ProcessResult good = run_process(
+      OMNICAP_CLI_PATH, {"capture", "--rig", rig_, "--seconds", "1", "--fps", "20", "--json",
+                         "--width", "256", "--height", "256", "--tolerance-ms", "12"});
+  ASSERT_EQ(good.exit_code, 0) << good.err;
+  EXPECT_GE(json::parse(good.out).at("sets_complete").get<int>(), 10) << good.out;
+}
+
 TEST_F(CliWithFakes, CaptureNamesARigCameraWhoseDeviceIsNotConnected) {
   std::ofstream(rig_) << "rig: {name: missing, radius_m: 0.2}\n"
                          "cameras:\n"

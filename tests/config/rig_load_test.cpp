@@ -47,7 +47,7 @@ TEST(DefaultRig, IsSim16) {
     const CameraSpec& c = rig.cameras[i];
     EXPECT_EQ(c.id, (i < 10 ? "cam0" : "cam1") + std::to_string(i % 10));
     EXPECT_EQ(c.alpha_deg, 22.5 * static_cast<double>(i));
-    EXPECT_EQ(c.source, (Source{Driver::sim, ""}));
+    EXPECT_EQ(c.source, (Source{Driver::sim, "", {}}));
     EXPECT_EQ(c.intrinsics.width, 1024);
     EXPECT_EQ(c.intrinsics.height, 1024);
     EXPECT_NEAR(c.intrinsics.fx, fx, 1e-9);
@@ -113,7 +113,9 @@ Rig rich_rig() {
     CameraSpec c;
     c.id = "c" + std::to_string(i) + (i % 2 ? "_L" : "-r");
     c.alpha_deg = 90.0 * i + 1.0 / 7.0;
-    c.source = Source{drivers[i], devices[i]};
+    c.source = Source{drivers[i], devices[i], {}};
+    // GenICam features, in order, with values YAML would read as booleans or numbers.
+    if (i == 1) c.source.features = {{"ExposureAuto", "Off"}, {"GevSCPD", "2000"}, {"X", "a b"}};
     c.intrinsics = Intrinsics{1920, 1080, 1400.123456789 + i, 1401.987654321, 959.25 - i, 540.125};
     c.distortion = Distortion{-0.123456789012345, 0.0456 * i, 1e-7, -3.3e-5, 1.0 / 3.0};
     c.distortion_given = true;
@@ -151,6 +153,10 @@ TEST(RoundTrip, PosesDistortionAndStringsAreExact) {
   EXPECT_EQ(again.radius_m, 0.1 + 0.2);
   EXPECT_EQ(again.name, "lab rig: #2 \"north\"");
   EXPECT_EQ(again.cameras[3].source.device, "12345");
+  ASSERT_EQ(again.cameras[1].source.features.size(), 3u);
+  EXPECT_EQ(again.cameras[1].source.features[0].first, "ExposureAuto");
+  EXPECT_EQ(again.cameras[1].source.features[0].second, "Off");
+  EXPECT_EQ(again.cameras[1].source.features[2].second, "a b");
   EXPECT_TRUE(again.cameras[0].pose.has_value());
   EXPECT_FALSE(again.cameras[2].pose.has_value());
   EXPECT_EQ(again.cameras[1].distortion.p1, 1e-7);
@@ -221,11 +227,11 @@ TEST(JsonStyle, JsonDocumentLoads) {
   EXPECT_TRUE(rig.ideal_given);
   EXPECT_EQ(rig.ideal, (Intrinsics{640, 480, 500.5, 501, 319.5, 239.5}));
   ASSERT_EQ(rig.cameras.size(), 2u);
-  EXPECT_EQ(rig.cameras[0].source, (Source{Driver::aravis, "Fake_1"}));
+  EXPECT_EQ(rig.cameras[0].source, (Source{Driver::aravis, "Fake_1", {}}));
   EXPECT_EQ(rig.cameras[0].distortion, (Distortion{-0.1, 0.01, 0, 0, 0.001}));
   EXPECT_TRUE(rig.cameras[0].distortion_given);
   EXPECT_FALSE(rig.cameras[0].pose);
-  EXPECT_EQ(rig.cameras[1].source, (Source{Driver::v4l2, "/dev/video0"}));
+  EXPECT_EQ(rig.cameras[1].source, (Source{Driver::v4l2, "/dev/video0", {}}));
   ASSERT_TRUE(rig.cameras[1].pose);
   EXPECT_EQ(rig.cameras[1].pose->rotation(0, 2), 1.0);
   EXPECT_EQ(rig.cameras[1].pose->rotation(2, 0), -1.0);

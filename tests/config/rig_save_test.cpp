@@ -84,7 +84,7 @@ TEST_F(SaveRig, RoundTripOfEditedRigThroughTheFile) {
   CamFromWorld pose = rig.cam_from_world(3);
   pose.translation.x() += 0.003;
   rig.cameras[3].pose = pose;
-  rig.cameras[3].source = Source{Driver::aravis, "Fake-0003"};
+  rig.cameras[3].source = Source{Driver::aravis, "Fake-0003", {}};
   const fs::path path = dir_ / "edited.yaml";
   ASSERT_TRUE(save_rig_file(rig, path));
   const auto loaded = load_rig_file(path);

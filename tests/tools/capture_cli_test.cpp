@@ -124,7 +124,7 @@ TEST(CaptureCli, BadInputIsRefusedWithTheFileFieldOrCamera) {
       << r.err;
 
   config::Rig mixed = small_rig(4, 32);
-  mixed.cameras[2].source = {config::Driver::aravis, "GV-1234"};
+  mixed.cameras[2].source = {config::Driver::aravis, "GV-1234", {}};
   // An Aravis camera is looked for (tests/aravis streams from real fake ones); none is here.
   r = omnicap({"capture", "--rig", small_rig_file(dir, mixed), "--seconds", "1"});
   EXPECT_EQ(r.exit_code, 2);
@@ -135,7 +135,7 @@ TEST(CaptureCli, BadInputIsRefusedWithTheFileFieldOrCamera) {
   config::Rig uvc = small_rig(4, 32);
   // A V4L2 camera is opened by its node (tests/drivers streams from a scripted fake device);
   // no /dev/video* exists here.
-  uvc.cameras[1].source = {config::Driver::v4l2, "/dev/video97"};
+  uvc.cameras[1].source = {config::Driver::v4l2, "/dev/video97", {}};
   r = omnicap({"capture", "--rig", small_rig_file(dir, uvc), "--seconds", "1"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("cameras[1] (cam01): /dev/video97: cannot open: No such file or directory"),

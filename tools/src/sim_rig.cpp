@@ -114,7 +114,7 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   bool any_aravis = false;
   for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
     config::CameraSpec& c = rig.rig.cameras[i];
-    if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
+    if (a.simulate) c.source = {config::Driver::sim, "", {}};  // a rehearsal of the real rig
     if (c.source.driver == config::Driver::v4l2 && !out.v4l2) {
       out.v4l2 = std::make_unique<drivers::v4l2::V4l2Driver>();
     }
@@ -168,7 +168,10 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
     if (c.source.driver == config::Driver::aravis) {
       auto info = out.aravis->find(c.source.device);
       if (!info) throw BadInput(where + ": " + info.error().message());
-      auto camera = out.aravis->create(*info);
+      // The rig file's own features of this camera come after --feature's.
+      std::vector<drivers::aravis::Feature> features;
+      for (const auto& [name, value] : c.source.features) features.push_back({name, value});
+      auto camera = out.aravis->create_camera(*info, std::move(features));
       if (!camera) throw BadInput(where + ": " + camera.error().message());
       cameras.push_back(std::move(*camera));
       continue;

@@ -11,6 +11,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "omnicap/core/camera_types.h"
@@ -38,6 +39,11 @@ struct Source {
   Driver driver = Driver::sim;
   /// Aravis device id or serial, /dev/videoN for V4L2; may be empty (sim, or "the first found").
   std::string device;
+  /// Aravis cameras: GenICam features set on this camera at configure, in the file's order,
+  /// after the standard ones and those of the command line or daemon config (`source: {driver:
+  /// aravis, device: X, features: {ExposureAuto: "Off", GevSCPD: 2000}}`). Names are GenICam
+  /// names ([A-Za-z][A-Za-z0-9_]*); values are the text the feature takes.
+  std::vector<std::pair<std::string, std::string>> features = {};
 
   bool operator==(const Source&) const = default;
 };

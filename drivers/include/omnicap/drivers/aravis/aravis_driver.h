@@ -259,7 +259,10 @@ class AravisDriver final : public CameraDriver {
   /// one call at a time (camera.h).
   [[nodiscard]] Result<std::unique_ptr<Camera>> create(const CameraInfo& info) override;
   /// The same, typed (for stats, features and PTP).
-  [[nodiscard]] Result<std::unique_ptr<AravisCamera>> create_camera(const CameraInfo& info);
+  /// `extra_features` (the rig file's `source.features` of this camera) are set after the
+  /// driver-wide AravisOptions::features, in order.
+  [[nodiscard]] Result<std::unique_ptr<AravisCamera>> create_camera(
+      const CameraInfo& info, std::vector<Feature> extra_features = {});
 
   [[nodiscard]] const AravisOptions& options() const noexcept { return options_; }
 
