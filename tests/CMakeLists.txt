@@ -33,7 +33,7 @@ add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
-omnicap_test_area(drivers DEPS omnicap::drivers opencv_imgcodecs)
+omnicap_test_area(drivers DEPS omnicap::drivers omnicap::pipeline opencv_imgcodecs)
 omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone
 # (RUN_SERIAL): a render test on both cores beside them would hold their threads back.

@@ -10,7 +10,6 @@
 #include <array>
 #include <chrono>
 #include <memory>
-#include <mutex>
 #include <set>
 #include <string>
 #include <thread>
@@ -19,6 +18,7 @@
 #include "fake_camera.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
+#include "support/camera_events.h"
 
 namespace omnicap::drivers::aravis {
 namespace {
@@ -51,68 +51,15 @@ TEST(StreamBufferCount, FollowsTheFrameRateWithinBounds) {
   EXPECT_EQ(stream_buffer_count(100, 0.5), 50u);
 }
 
-/// Collects what the driver reports; the leases become FrameRefs of the pool (as the ring does)
-/// and are dropped at once unless `keep` asks to hold them.
-class Collector final : public CameraListener {
- public:
-  explicit Collector(pipeline::BufferPool& pool) : pool_(pool) {}
+using Collector = test::CameraEvents;
 
-  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
-    const bool in_pool = buffer.owner() == &pool_;
-    pipeline::FrameRef ref = pool_.share(std::move(buffer), info);
-    std::lock_guard lock(mutex_);
-    frames.push_back(info);
-    from_pool = from_pool && in_pool;
-    const auto data = ref.data();
-    if (data.size() >= static_cast<std::size_t>(8 * info.stride)) {
-      // Mono8 samples of the fake's diagonal ramp: (0,0), (1,0), (0,1), (5,7).
-      const auto at = [&](int x, int y) {
-        return static_cast<int>(data[static_cast<std::size_t>(y * info.stride + x)]);
-      };
-      samples.push_back({at(0, 0), at(1, 0), at(0, 1), at(5, 7)});
-    }
-    if (keep) {
-      held.push_back(std::move(ref));
-    } else {
-      held.clear();
-    }
-  }
-  void on_lost(const FrameLoss& loss) noexcept override {
-    std::lock_guard lock(mutex_);
-    losses.push_back(loss);
-  }
-  void on_error(const CameraError& error) noexcept override {
-    std::lock_guard lock(mutex_);
-    errors.push_back(error);
-  }
-  void on_back() noexcept override {
-    std::lock_guard lock(mutex_);
-    ++backs;
-  }
-
-  void set_keep(bool k) {
-    std::lock_guard lock(mutex_);
-    keep = k;
-    if (!keep) held.clear();
-  }
-  std::size_t frame_count() {
-    std::lock_guard lock(mutex_);
-    return frames.size();
-  }
-
-  std::vector<FrameInfo> frames;
-  std::vector<FrameLoss> losses;
-  std::vector<CameraError> errors;
-  std::vector<std::array<int, 4>> samples;
-  std::vector<pipeline::FrameRef> held;
-  bool keep = false;
-  bool from_pool = true;
-  int backs = 0;
-
- private:
-  pipeline::BufferPool& pool_;
-  std::mutex mutex_;
-};
+/// Mono8 samples of the fake's diagonal ramp in `f`: (0,0), (1,0), (0,1), (5,7).
+std::array<int, 4> ramp_samples(const Collector::Frame& f) {
+  const auto at = [&](int x, int y) {
+    return static_cast<int>(f.bytes.at(static_cast<std::size_t>(y * f.info.stride + x)));
+  };
+  return {at(0, 0), at(1, 0), at(0, 1), at(5, 7)};
+}
 
 /// The fake scales its pattern by 1 + gain + log10(exposure / 10 ms): at 10 ms and no gain the
 /// ramp is as drawn; at 1 ms it is all black.
@@ -349,49 +296,50 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   // 100 fps for 2.2 s: past the fake's first id 65400, through 65535, on to 1 and beyond.
   std::this_thread::sleep_for(2200ms);
   ASSERT_TRUE(camera->stop());
+  const std::vector<FrameInfo> frames = collector.infos();
   EXPECT_EQ((*pool)->in_use(), 0u);  // every buffer back in the pool after stop()
   const AravisCameraStats st = camera->stats();
-  ASSERT_GE(collector.frames.size(), 180u);
+  ASSERT_GE(frames.size(), 180u);
   // The fake counts from 65400; Aravis never delivers that very first block (measured: the
   // stream starts at 65401), and the driver skips the next, sent off the frame grid at once.
-  EXPECT_GE(collector.frames.front().frame_id, 65402u);
-  EXPECT_LE(collector.frames.front().frame_id, 65405u);  // one may be lost on a loaded machine
+  EXPECT_GE(frames.front().frame_id, 65402u);
+  EXPECT_LE(frames.front().frame_id, 65405u);  // one may be lost on a loaded machine
   EXPECT_EQ(camera->stats().skipped_at_start, 1u);
   // Every block id is a delivered frame or a counted gap (none on a quiet machine; a frame may
   // be lost on a loaded one, when the receiving thread is not scheduled in time).
   std::uint64_t gaps = 0;
   bool wrapped = false;
-  for (std::size_t i = 1; i < collector.frames.size(); ++i) {
-    gaps += frame_id_gap(static_cast<std::uint16_t>(collector.frames[i - 1].frame_id),
-                         static_cast<std::uint16_t>(collector.frames[i].frame_id));
-    wrapped = wrapped || collector.frames[i].frame_id < collector.frames[i - 1].frame_id;
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    gaps += frame_id_gap(static_cast<std::uint16_t>(frames[i - 1].frame_id),
+                         static_cast<std::uint16_t>(frames[i].frame_id));
+    wrapped = wrapped || frames[i].frame_id < frames[i - 1].frame_id;
   }
   EXPECT_TRUE(wrapped);  // ... 65535, 1, ...
   EXPECT_EQ(st.id_gaps, gaps);
-  EXPECT_LE(st.id_gaps + st.failed, collector.frames.size() / 50);
+  EXPECT_LE(st.id_gaps + st.failed, frames.size() / 50);
   std::uint64_t reported = 0;
   for (const FrameLoss& l : collector.losses) reported += l.count;
   EXPECT_EQ(reported, st.failed + st.no_buffer_frames);
-  EXPECT_EQ(st.frames, collector.frames.size());
+  EXPECT_EQ(st.frames, frames.size());
   EXPECT_EQ(st.stream_buffers, stream_buffer_count(100));
   EXPECT_TRUE(collector.from_pool);  // the leases the listener got are the pool's own buffers
   std::size_t off_grid = 0;
-  for (std::size_t i = 1; i < collector.frames.size(); ++i) {
-    const FrameInfo& f = collector.frames[i];
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    const FrameInfo& f = frames[i];
     EXPECT_EQ(f.width, 256);
     EXPECT_EQ(f.bytes_used, 65536u);
-    EXPECT_GE(f.host_timestamp_ns, collector.frames[i - 1].host_timestamp_ns);
-    EXPECT_GT(f.device_timestamp_ns, collector.frames[i - 1].device_timestamp_ns);
+    EXPECT_GE(f.host_timestamp_ns, frames[i - 1].host_timestamp_ns);
+    EXPECT_GT(f.device_timestamp_ns, frames[i - 1].device_timestamp_ns);
     // The fake stamps frames with the host's wall clock, on the clock's 10 ms grid at 100 fps
     // (when its process wakes in time: on a loaded machine some come late).
     if (f.device_timestamp_ns % 10'000'000 > 3'000'000) ++off_grid;
   }
-  EXPECT_LE(off_grid, collector.frames.size() / 4);
+  EXPECT_LE(off_grid, frames.size() / 4);
   // The pixels in the pool are the fake's diagonal ramp (x + y + frame) % 255, whole: the
   // packets landed where the listener reads them.
-  ASSERT_EQ(collector.samples.size(), collector.frames.size());
   std::set<int> origins;
-  for (const auto& s : collector.samples) {
+  for (const auto& f : collector.frames) {
+    const std::array<int, 4> s = ramp_samples(f);
     EXPECT_EQ(s[1], (s[0] + 1) % 255);
     EXPECT_EQ(s[2], (s[0] + 1) % 255);
     EXPECT_EQ(s[3], (s[0] + 12) % 255);
@@ -407,17 +355,18 @@ TEST_F(OneFake, ConsumersHoldingEveryBufferAreCountedAsNoBufferLossesNotCorrupti
   ASSERT_TRUE(camera->configure(c));
   auto pool = pipeline::BufferPool::create("GV01", 16, frame_bytes(c));
   Collector collector(**pool);
-  collector.set_keep(true);  // a consumer that holds every frame for a while
+  collector.hold(true);  // a consumer that holds every frame for a while
   ASSERT_TRUE(camera->start(**pool, collector));
   std::this_thread::sleep_for(600ms);
   EXPECT_EQ(collector.frame_count(), 16u);  // every buffer once, none overwritten
-  collector.set_keep(false);                // it lets go: the buffers go back to the stream
+  collector.hold(false);                    // it lets go: the buffers go back to the stream
   std::this_thread::sleep_for(600ms);
   ASSERT_TRUE(camera->stop());
+  const std::vector<FrameInfo> frames = collector.infos();
   const AravisCameraStats st = camera->stats();
-  ASSERT_GT(collector.frames.size(), 40u);
-  const FrameInfo& last_held = collector.frames[15];
-  const FrameInfo& first_after = collector.frames[16];
+  ASSERT_GT(frames.size(), 40u);
+  const FrameInfo& last_held = frames[15];
+  const FrameInfo& first_after = frames[16];
   const std::uint32_t gap = frame_id_gap(static_cast<std::uint16_t>(last_held.frame_id),
                                          static_cast<std::uint16_t>(first_after.frame_id));
   EXPECT_GT(gap, 30u);                  // ~0.5 s at 100 fps had nowhere to go
@@ -449,7 +398,7 @@ TEST_F(OneFake, SoftwareTriggerGivesOneFrameWithItsSequencePerTrigger) {
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
   std::this_thread::sleep_for(300ms);
-  EXPECT_TRUE(collector.frames.empty());  // nothing without a trigger
+  EXPECT_EQ(collector.frame_count(), 0u);  // nothing without a trigger
   // The fake polls its trigger at 25 Hz: 8 Hz leaves every trigger its own poll.
   for (std::uint64_t s = 100; s < 108; ++s) {
     ASSERT_TRUE(camera->trigger(s));
@@ -457,11 +406,12 @@ TEST_F(OneFake, SoftwareTriggerGivesOneFrameWithItsSequencePerTrigger) {
   }
   std::this_thread::sleep_for(200ms);
   ASSERT_TRUE(camera->stop());
-  ASSERT_EQ(collector.frames.size(), 8u);
+  const std::vector<FrameInfo> frames = collector.infos();
+  ASSERT_EQ(frames.size(), 8u);
   for (std::size_t i = 0; i < 8; ++i) {
-    EXPECT_EQ(collector.frames[i].trigger_sequence, 100 + i);
+    EXPECT_EQ(frames[i].trigger_sequence, 100 + i);
   }
-  expect_consecutive(collector.frames);
+  expect_consecutive(frames);
   EXPECT_EQ(camera->stats().triggers, 8u);
   EXPECT_EQ(camera->stats().triggers_without_frame, 0u);
 }
@@ -506,6 +456,7 @@ TEST_F(OneLossyFake, LostPacketsFailBuffersThatAreCountedByStatusAndIdsStillAddU
   ASSERT_TRUE(camera->start(**pool, collector));
   std::this_thread::sleep_for(2500ms);
   ASSERT_TRUE(camera->stop());
+  const std::vector<FrameInfo> frames = collector.infos();
   const AravisCameraStats st = camera->stats();
   EXPECT_GT(st.frames, 50u);
   EXPECT_GT(st.failed, 0u);
@@ -518,11 +469,11 @@ TEST_F(OneLossyFake, LostPacketsFailBuffersThatAreCountedByStatusAndIdsStillAddU
   EXPECT_EQ(reported, st.failed);
   // Every id between the first and the last good frame is a good frame or a failed buffer.
   std::uint64_t span = 1;
-  for (std::size_t i = 1; i < collector.frames.size(); ++i) {
-    span += 1 + frame_id_gap(static_cast<std::uint16_t>(collector.frames[i - 1].frame_id),
-                             static_cast<std::uint16_t>(collector.frames[i].frame_id));
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    span += 1 + frame_id_gap(static_cast<std::uint16_t>(frames[i - 1].frame_id),
+                             static_cast<std::uint16_t>(frames[i].frame_id));
   }
-  EXPECT_EQ(st.id_gaps, span - collector.frames.size());
+  EXPECT_EQ(st.id_gaps, span - frames.size());
   // Each missing id is a failed buffer, or (rarely) a frame that vanished whole, its leader
   // lost with the rest; failed buffers after the last good frame are outside the span.
   EXPECT_GE(st.id_gaps + 3, st.failed);

@@ -17,6 +17,7 @@
 #include "omnicap/drivers/aravis/sim_gv_camera.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
+#include "support/camera_events.h"
 #include "support/small_rig.h"
 
 namespace omnicap::drivers::aravis {
@@ -24,41 +25,18 @@ namespace {
 
 using namespace std::chrono_literals;
 
-/// Keeps a copy of every frame's bytes.
-class Copier final : public CameraListener {
- public:
-  explicit Copier(pipeline::BufferPool& pool) : pool_(pool) {}
-  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
-    pipeline::FrameRef ref = pool_.share(std::move(buffer), info);
-    std::lock_guard lock(mutex_);
-    frames.emplace_back(ref.data().begin(), ref.data().end());
-  }
-  void on_lost(const FrameLoss&) noexcept override {}
-  void on_error(const CameraError&) noexcept override {}
-  void on_back() noexcept override {}
-  std::size_t count() {
-    std::lock_guard lock(mutex_);
-    return frames.size();
-  }
-  std::vector<std::vector<std::byte>> frames;
-
- private:
-  pipeline::BufferPool& pool_;
-  std::mutex mutex_;
-};
-
 /// Streams `camera` configured with `c` until it delivered `n` frames (or 5 s passed).
-std::vector<std::vector<std::byte>> stream(Camera& camera, const CameraConfig& c, std::size_t n) {
+std::vector<std::vector<std::uint8_t>> stream(Camera& camera, const CameraConfig& c,
+                                              std::size_t n) {
   auto pool = pipeline::BufferPool::create(camera.info().device, 16, frame_bytes(c));
-  Copier copier(**pool);
+  test::CameraEvents events(**pool);
   EXPECT_TRUE(camera.configure(c));
-  EXPECT_TRUE(camera.start(**pool, copier));
-  const auto until = std::chrono::steady_clock::now() + 5s;
-  while (copier.count() < n && std::chrono::steady_clock::now() < until) {
-    std::this_thread::sleep_for(20ms);
-  }
+  EXPECT_TRUE(camera.start(**pool, events));
+  (void)events.wait([&] { return events.frames.size() >= n; });
   EXPECT_TRUE(camera.stop());
-  return std::move(copier.frames);
+  std::vector<std::vector<std::uint8_t>> out;
+  for (auto& f : events.frames) out.push_back(std::move(f.bytes));
+  return out;
 }
 
 TEST(SimGvCamera, ASimCameraOverGigEVisionDeliversWhatTheSimDriverDelivers) {

@@ -7,10 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstring>
-#include <functional>
-#include <mutex>
 #include <thread>
 #include <vector>
 
@@ -19,67 +16,14 @@
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
 #include "sim/sim_test_support.h"
+#include "support/camera_events.h"
 
 namespace omnicap::drivers::sim {
 namespace {
 
 using namespace std::chrono_literals;
 
-/// Everything a camera reported, in order, with the frames' bytes copied out.
-class Recorder final : public CameraListener {
- public:
-  struct Frame {
-    FrameInfo info;
-    std::vector<std::byte> bytes;
-  };
-
-  /// Keep every lease instead of giving buffers back (to exhaust the pool).
-  bool hold = false;
-
-  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
-    std::lock_guard lock(mutex_);
-    const auto data = buffer.data().first(info.bytes_used);
-    frames.push_back({info, {data.begin(), data.end()}});
-    if (hold) held_.push_back(std::move(buffer));
-    changed_.notify_all();
-  }
-  void on_lost(const FrameLoss& loss) noexcept override {
-    std::lock_guard lock(mutex_);
-    losses.push_back(loss);
-    changed_.notify_all();
-  }
-  void on_error(const CameraError& error) noexcept override {
-    std::lock_guard lock(mutex_);
-    errors.push_back(error);
-    changed_.notify_all();
-  }
-  void on_back() noexcept override {
-    std::lock_guard lock(mutex_);
-    ++backs;
-    changed_.notify_all();
-  }
-
-  /// Waits (up to `timeout`) until pred() holds, pred called under the lock.
-  bool wait(const std::function<bool()>& pred, std::chrono::milliseconds timeout = 5s) {
-    std::unique_lock lock(mutex_);
-    return changed_.wait_for(lock, timeout, pred);
-  }
-  void release_held() {
-    std::lock_guard lock(mutex_);
-    held_.clear();
-  }
-
-  // Read after the camera stopped (or under wait()'s predicate).
-  std::vector<Frame> frames;
-  std::vector<FrameLoss> losses;
-  std::vector<CameraError> errors;
-  int backs = 0;
-
- private:
-  std::mutex mutex_;
-  std::condition_variable changed_;
-  std::vector<FrameBuffer> held_;
-};
+using Recorder = test::CameraEvents;
 
 /// A small rig (n cameras of size x size) and a driver for it.
 std::unique_ptr<SimDriver> make_driver(config::SimSetup setup = {}, int n = 4, int size = 32,
@@ -482,7 +426,7 @@ TEST(SimDriver, AFullPoolIsReportedAsFramesLostForWantOfABuffer) {
   auto camera = ready_camera(*driver, 0, config);
   auto pool = pool_for(config, 3);
   Recorder r;
-  r.hold = true;
+  r.hold(true);
   ASSERT_TRUE(camera->start(*pool, r));
   ASSERT_TRUE(r.wait([&] { return r.losses.size() >= 2; }));
   ASSERT_TRUE(camera->stop());
@@ -490,7 +434,7 @@ TEST(SimDriver, AFullPoolIsReportedAsFramesLostForWantOfABuffer) {
   EXPECT_EQ(r.losses[0].reason, LossReason::no_buffer);
   EXPECT_EQ(r.losses[0].frame_id, 4u);
   EXPECT_EQ(pool->exhausted(), r.losses.size());
-  r.release_held();
+  r.hold(false);
   EXPECT_EQ(pool->in_use(), 0u);
 }
 

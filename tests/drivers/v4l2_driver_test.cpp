@@ -10,10 +10,8 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdlib>
 #include <cstring>
-#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -21,6 +19,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "omnicap/pipeline/buffer_pool.h"
+#include "support/camera_events.h"
 #include "support/fake_v4l2.h"
 
 namespace omnicap::drivers::v4l2 {
@@ -32,79 +32,11 @@ using test::FakeFormat;
 using test::FakeFrame;
 using test::FakeV4l2;
 
-/// A fixed pool of buffers, as pipeline::BufferPool gives a driver.
-class TestBuffers final : public BufferSource, public BufferOwner {
- public:
-  TestBuffers(std::size_t count, std::size_t bytes)
-      : storage_(count, std::vector<std::byte>(bytes)), free_(count, true) {}
-  FrameBuffer acquire(std::size_t bytes) noexcept override {
-    std::lock_guard lock(mutex_);
-    if (bytes > buffer_bytes()) return {};
-    for (std::size_t i = 0; i < free_.size(); ++i) {
-      if (!free_[i]) continue;
-      free_[i] = false;
-      return FrameBuffer(this, static_cast<std::uint32_t>(i), storage_[i]);
-    }
-    return {};
-  }
-  [[nodiscard]] std::size_t buffer_bytes() const noexcept override {
-    return storage_.front().size();
-  }
-  void give_back(std::uint32_t index) noexcept override {
-    std::lock_guard lock(mutex_);
-    free_[index] = true;
-  }
+using Recorder = test::CameraEvents;
 
- private:
-  std::vector<std::vector<std::byte>> storage_;
-  std::vector<bool> free_;
-  std::mutex mutex_;
-};
-
-/// Everything a streaming camera reported, for the test thread to wait on.
-class Recorder final : public CameraListener {
- public:
-  struct Frame {
-    FrameInfo info;
-    std::vector<std::uint8_t> bytes;
-  };
-  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
-    std::lock_guard lock(mutex_);
-    const auto* p = reinterpret_cast<const std::uint8_t*>(buffer.data().data());
-    frames.push_back({info, std::vector<std::uint8_t>(p, p + info.bytes_used)});
-    changed_.notify_all();
-  }
-  void on_lost(const FrameLoss& loss) noexcept override {
-    std::lock_guard lock(mutex_);
-    losses.push_back(loss);
-    changed_.notify_all();
-  }
-  void on_error(const CameraError& error) noexcept override {
-    std::lock_guard lock(mutex_);
-    errors.push_back(error);
-    changed_.notify_all();
-  }
-  void on_back() noexcept override {
-    std::lock_guard lock(mutex_);
-    ++backs;
-    changed_.notify_all();
-  }
-  /// Waits until `done()` holds (under the lock), up to 3 s.
-  template <typename Done>
-  bool wait(Done done) {
-    std::unique_lock lock(mutex_);
-    return changed_.wait_for(lock, 3s, [&] { return done(*this); });
-  }
-
-  std::vector<Frame> frames;
-  std::vector<FrameLoss> losses;
-  std::vector<CameraError> errors;
-  int backs = 0;
-
- private:
-  std::mutex mutex_;
-  std::condition_variable changed_;
-};
+std::unique_ptr<pipeline::BufferPool> pool_of(std::uint32_t count, std::size_t bytes) {
+  return std::move(*pipeline::BufferPool::create("v4l2-test", count, bytes));
+}
 
 /// A UVC webcam offering YUYV up to 640x480 at 30 fps and MJPEG up to 1280x720, and a metadata
 /// node beside it (which discovery leaves out).
@@ -148,11 +80,11 @@ std::vector<std::uint8_t> yuyv(int width, int height, int y0, int u, int v) {
 // The camera is declared last: destroyed first, it stops streaming before its buffers and
 // listener go.
 struct Streaming {
-  TestBuffers buffers;
+  std::unique_ptr<pipeline::BufferPool> buffers;
   Recorder recorder;
   std::unique_ptr<Camera> camera;
   Streaming(const std::shared_ptr<FakeV4l2>& fake, const CameraConfig& config)
-      : buffers(8, frame_bytes(config)) {
+      : buffers(pool_of(8, frame_bytes(config))) {
     V4l2Driver driver(fake);
     auto info = driver.probe("/dev/video0");
     EXPECT_TRUE(info) << info.error().message();
@@ -160,7 +92,7 @@ struct Streaming {
     EXPECT_TRUE(camera->open());
     auto configured = camera->configure(config);
     EXPECT_TRUE(configured) << configured.error().message();
-    auto started = camera->start(buffers, recorder);
+    auto started = camera->start(*buffers, recorder);
     EXPECT_TRUE(started) << started.error().message();
     EXPECT_TRUE(fake->wait_for_queued("/dev/video0", 1s));
   }
@@ -299,9 +231,9 @@ TEST(V4l2Driver, ConvertsYuyvAndMjpegToRgbAndGreyAsTheyAre) {
     (void)s.camera->stop();
     // Reconfigured for MJPEG's 1280x720 in grey: a JPEG of a ramp comes back as the ramp.
     ASSERT_TRUE(s.camera->configure(config_of(1280, 720, PixelFormat::mono8)));
-    TestBuffers big(4, 1280 * 720);
+    auto big = pool_of(4, 1280 * 720);
     Recorder recorder;
-    ASSERT_TRUE(s.camera->start(big, recorder));
+    ASSERT_TRUE(s.camera->start(*big, recorder));
     ASSERT_TRUE(fake->wait_for_queued("/dev/video0", 1s));
     cv::Mat ramp(720, 1280, CV_8UC3);
     for (int y = 0; y < 720; ++y) {
@@ -397,9 +329,9 @@ TEST(V4l2Driver, StreamsFromARealDeviceWhenOneIsNamed) {
   config.exposure_us = std::min(c.max_exposure_us, 1e6 / config.frame_rate_hz / 2);
   auto configured = camera->configure(config);
   ASSERT_TRUE(configured) << configured.error().message();
-  TestBuffers buffers(8, frame_bytes(config));
+  auto buffers = pool_of(8, frame_bytes(config));
   Recorder recorder;
-  ASSERT_TRUE(camera->start(buffers, recorder));
+  ASSERT_TRUE(camera->start(*buffers, recorder));
   EXPECT_TRUE(recorder.wait([](const Recorder& r) { return r.frames.size() >= 10; }));
   ASSERT_TRUE(camera->stop());
 }
