@@ -132,6 +132,22 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
     std::lock_guard lock(mutex_);
     return devices_.at(path).rate_hz;
   }
+  /// Whether the device streams now, and how many times it started to (VIDIOC_STREAMON): a
+  /// script numbers its frames from 0 at each start, as the kernel does.
+  [[nodiscard]] bool streaming(const std::string& path) {
+    std::lock_guard lock(mutex_);
+    const Device& d = devices_.at(path);
+    return d.streaming && d.present;
+  }
+  [[nodiscard]] int streamons(const std::string& path) {
+    std::lock_guard lock(mutex_);
+    return devices_.at(path).streamons;
+  }
+  /// Frames emit() dropped for want of a queued buffer.
+  [[nodiscard]] int dropped(const std::string& path) {
+    std::lock_guard lock(mutex_);
+    return devices_.at(path).dropped;
+  }
   [[nodiscard]] int open_files() {
     std::lock_guard lock(mutex_);
     return static_cast<int>(fds_.size());
@@ -282,6 +298,7 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
         return buffer_call(*d, request, *static_cast<v4l2_buffer*>(arg));
       case VIDIOC_STREAMON:
         d->streaming = true;
+        ++d->streamons;
         queued_.notify_all();
         return 0;
       case VIDIOC_STREAMOFF:
@@ -335,6 +352,7 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
     bool present = true;
     bool streaming = false;
     bool eagain = false;
+    int streamons = 0;
     unsigned fourcc = 0;
     int width = 0;
     int height = 0;
