@@ -1,8 +1,10 @@
 // The V4L2 driver (v4l2_driver.h). Calls follow the V4L2 API of the kernel's documentation
 // (Documentation/userspace-api/media/v4l: "Streaming I/O (Memory Mapping)", VIDIOC_QUERYCAP,
 // VIDIOC_ENUM_FMT, VIDIOC_ENUM_FRAMESIZES, VIDIOC_ENUM_FRAMEINTERVALS, VIDIOC_S_FMT,
-// VIDIOC_S_PARM, VIDIOC_REQBUFS, VIDIOC_QUERYBUF, VIDIOC_QBUF/DQBUF, VIDIOC_STREAMON/OFF,
-// "Buffers": the timestamp and sequence fields and flags).
+// VIDIOC_S_PARM, VIDIOC_QUERYCTRL, VIDIOC_S_CTRL, VIDIOC_REQBUFS, VIDIOC_QUERYBUF,
+// VIDIOC_QBUF/DQBUF, VIDIOC_STREAMON/OFF, "Buffers": the timestamp and sequence fields and flags;
+// "User Controls": V4L2_CID_GAIN, V4L2_CID_AUTOGAIN, V4L2_CID_AUTO_WHITE_BALANCE,
+// V4L2_CID_WHITE_BALANCE_TEMPERATURE; "Camera Control Reference": V4L2_CID_EXPOSURE_*).
 
 #include "omnicap/drivers/v4l2/v4l2_driver.h"
 
@@ -15,6 +17,7 @@
 #include <cmath>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <utility>
 
@@ -56,7 +59,22 @@ struct Probe {
   std::vector<OfferedFormat> formats;
   bool timeperframe = false;
   bool exposure_control = false;
+  bool autogain = false;  // V4L2_CID_AUTOGAIN: turned off to set the gain by hand
 };
+
+// An enabled integer or boolean control of the device, or none.
+std::optional<v4l2_queryctrl> query_control(V4l2System& sys, int fd, __u32 id) {
+  v4l2_queryctrl q{};
+  q.id = id;
+  if (sys.xioctl(fd, VIDIOC_QUERYCTRL, &q) != 0 || (q.flags & V4L2_CTRL_FLAG_DISABLED) != 0) {
+    return std::nullopt;
+  }
+  return q;
+}
+
+ControlRange range_of(const v4l2_queryctrl& q) {
+  return {q.minimum, q.maximum, q.step > 0 ? q.step : 1};
+}
 
 double rate_of(const v4l2_fract& interval) {
   return interval.numerator > 0 ? static_cast<double>(interval.denominator) / interval.numerator
@@ -100,6 +118,25 @@ std::string offered_text(const std::vector<OfferedFormat>& formats) {
   return out.empty() ? "nothing" : out;
 }
 
+// The USB serial number of a UVC device, from sysfs: /sys/class/video4linux/videoN/device is
+// the USB interface the node belongs to, and its parent the USB device, whose `serial` attribute
+// holds the iSerialNumber string descriptor (Documentation/ABI/stable/sysfs-bus-usb). Empty when
+// the node is not named videoN, is not on USB, or the device has no serial.
+std::string usb_serial(V4l2System& sys, const std::string& path) {
+  const std::string node = path.substr(path.find_last_of('/') + 1);
+  if (node.size() <= 5 || node.compare(0, 5, "video") != 0 ||
+      node.find_first_not_of("0123456789", 5) != std::string::npos) {
+    return {};
+  }
+  std::string s = sys.read_text("/sys/class/video4linux/" + node + "/device/../serial", 256);
+  while (!s.empty() && (s.back() == '\n' || s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  // A descriptor is printable text; anything else is not a serial to name a camera by.
+  for (const char ch : s) {
+    if (static_cast<unsigned char>(ch) < 0x20 || static_cast<unsigned char>(ch) > 0x7e) return {};
+  }
+  return s;
+}
+
 Result<Probe> probe_fd(V4l2System& sys, int fd, const std::string& path) {
   v4l2_capability cap{};
   if (sys.xioctl(fd, VIDIOC_QUERYCAP, &cap) != 0) {
@@ -119,7 +156,9 @@ Result<Probe> probe_fd(V4l2System& sys, int fd, const std::string& path) {
   p.info.device = path;
   p.info.vendor = c_string(cap.driver, sizeof cap.driver);
   p.info.model = c_string(cap.card, sizeof cap.card);
-  p.info.serial = c_string(cap.bus_info, sizeof cap.bus_info);  // the bus address: stable per port
+  p.info.serial = usb_serial(sys, path);
+  // No serial (not USB, or a device without one): the bus address, stable per port.
+  if (p.info.serial.empty()) p.info.serial = c_string(cap.bus_info, sizeof cap.bus_info);
   CameraCapabilities& c = p.info.capabilities;
   for (__u32 i = 0;; ++i) {
     v4l2_fmtdesc desc{};
@@ -183,19 +222,24 @@ Result<Probe> probe_fd(V4l2System& sys, int fd, const std::string& path) {
   parm.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   p.timeperframe = sys.xioctl(fd, VIDIOC_G_PARM, &parm) == 0 &&
                    (parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME) != 0;
-  v4l2_queryctrl exposure{};
-  exposure.id = V4L2_CID_EXPOSURE_ABSOLUTE;  // in units of 100 us
-  if (sys.xioctl(fd, VIDIOC_QUERYCTRL, &exposure) == 0 &&
-      (exposure.flags & V4L2_CTRL_FLAG_DISABLED) == 0) {
+  if (auto exposure = query_control(sys, fd, V4L2_CID_EXPOSURE_ABSOLUTE)) {  // 100 us units
     p.exposure_control = true;
-    c.min_exposure_us = 100.0 * exposure.minimum;
-    c.max_exposure_us = 100.0 * exposure.maximum;
+    c.min_exposure_us = 100.0 * exposure->minimum;
+    c.max_exposure_us = 100.0 * exposure->maximum;
   } else {
     c.min_exposure_us = 0;  // the device exposes by itself
     c.max_exposure_us = 1e6;
   }
-  // V4L2 gains are in device units, not dB: only 0 dB (the device's own setting) is offered.
+  // V4L2_CID_GAIN has no unit (UVC leaves it to the vendor: a device's 0..255 may be linear,
+  // logarithmic or anything), so it cannot be offered in dB: gain_db is 0 (the device's own
+  // setting) and the gain is set in the control's units, CameraConfig::gain_device_units.
   c.min_gain_db = c.max_gain_db = 0;
+  if (auto gain = query_control(sys, fd, V4L2_CID_GAIN)) c.gain_device_units = range_of(*gain);
+  p.autogain = query_control(sys, fd, V4L2_CID_AUTOGAIN).has_value();
+  c.auto_white_balance = query_control(sys, fd, V4L2_CID_AUTO_WHITE_BALANCE).has_value();
+  if (auto wb = query_control(sys, fd, V4L2_CID_WHITE_BALANCE_TEMPERATURE)) {
+    c.white_balance_k = range_of(*wb);
+  }
   c.software_trigger = false;
   c.trigger_lines = 0;
   c.frame_id_cycle = std::uint64_t{1} << 32;  // v4l2_buffer.sequence is 32 bits
@@ -226,8 +270,12 @@ class V4l2Camera final : public Camera {
   Result<void> configure(const CameraConfig& config) override {
     if (auto ok = state_.check(CameraAction::configure); !ok) return tl::unexpected(ok.error());
     if (auto ok = check_config(config, info_.capabilities); !ok) {
-      return fail(name() + ": " + ok.error().where,
-                  ok.error().reason + "; the device offers " + offered_text(probe_.formats));
+      const std::string& field = ok.error().where;
+      const bool format = field == "width" || field == "height" || field == "pixel_format" ||
+                          field == "frame_rate_hz";
+      return fail(name() + ": " + field,
+                  format ? ok.error().reason + "; the device offers " + offered_text(probe_.formats)
+                         : ok.error().reason);
     }
     if (config.trigger.mode != TriggerMode::free_running) {
       return fail(name() + ": trigger.mode", "V4L2 cameras run free: no trigger input");
@@ -384,6 +432,59 @@ class V4l2Camera final : public Camera {
           sys_->xioctl(fd_, VIDIOC_S_CTRL, &value) != 0) {
         return fail(name() + ": exposure_us", fmt::format("{} us: VIDIOC_S_CTRL: {}",
                                                           config_.exposure_us, errno_text(errno)));
+      }
+    }
+    return apply_controls();
+  }
+
+  // Sets control `id` (named `control`) for config field `field`; an error names the device,
+  // the control, the value and the range the device gave.
+  Result<void> set_control(__u32 id, std::string_view control, __s32 value,
+                           std::string_view field) {
+    v4l2_control c{id, value};
+    if (sys_->xioctl(fd_, VIDIOC_S_CTRL, &c) == 0) return {};
+    const int e = errno;
+    std::string range;
+    if (auto q = query_control(*sys_, fd_, id)) {
+      range = fmt::format(" (the control takes {}..{})", q->minimum, q->maximum);
+    }
+    return fail(name() + ": " + std::string(field),
+                fmt::format("VIDIOC_S_CTRL {} {}: {}{}", control, value, errno_text(e), range));
+  }
+
+  // Gain in device units and white balance, as configured (unset: left as the device has them).
+  Result<void> apply_controls() {
+    if (config_.gain_device_units) {
+      if (probe_.autogain) {
+        if (auto ok = set_control(V4L2_CID_AUTOGAIN, "V4L2_CID_AUTOGAIN", 0, "gain_device_units");
+            !ok) {
+          return ok;
+        }
+      }
+      if (auto ok = set_control(V4L2_CID_GAIN, "V4L2_CID_GAIN", *config_.gain_device_units,
+                                "gain_device_units");
+          !ok) {
+        return ok;
+      }
+    }
+    if (config_.white_balance) {
+      const WhiteBalance& wb = *config_.white_balance;
+      const bool has_auto = info_.capabilities.auto_white_balance;
+      if (has_auto || wb.automatic) {
+        if (auto ok = set_control(V4L2_CID_AUTO_WHITE_BALANCE, "V4L2_CID_AUTO_WHITE_BALANCE",
+                                  wb.automatic ? 1 : 0, "white_balance");
+            !ok) {
+          return ok;
+        }
+      }
+      // The temperature after auto is off: while it is on the control is inactive.
+      if (!wb.automatic) {
+        if (auto ok = set_control(V4L2_CID_WHITE_BALANCE_TEMPERATURE,
+                                  "V4L2_CID_WHITE_BALANCE_TEMPERATURE", wb.temperature_k,
+                                  "white_balance");
+            !ok) {
+          return ok;
+        }
       }
     }
     return {};

@@ -71,6 +71,19 @@ class RealV4l2System final : public V4l2System {
     }
     return r;
   }
+
+  std::string read_text(const std::string& path, std::size_t max_bytes) override {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return {};
+    std::string text(max_bytes, '\0');
+    ssize_t n = 0;
+    do {
+      n = ::read(fd, text.data(), text.size());
+    } while (n == -1 && errno == EINTR);
+    ::close(fd);
+    text.resize(n > 0 ? static_cast<std::size_t>(n) : 0);
+    return text;
+  }
 };
 
 }  // namespace

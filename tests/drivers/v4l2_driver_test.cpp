@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -131,6 +132,30 @@ TEST(V4l2Driver, DiscoversCaptureDevicesWithWhatTheyOffer) {
   EXPECT_EQ(fake->open_files(), 0);
 }
 
+TEST(V4l2Driver, NamesAUsbCameraByItsSerialFromSysfsAndOthersByTheirBus) {
+  auto fake = webcam();
+  FakeDeviceSpec with_serial;
+  with_serial.path = "/dev/video2";
+  with_serial.bus = "usb-0000:00:14.0-3";
+  with_serial.serial = "5C3A91F0\n";  // as sysfs gives it
+  fake->add(with_serial);
+  V4l2Driver driver(fake);
+  auto found = driver.discover();
+  ASSERT_TRUE(found) << found.error().message();
+  ASSERT_EQ(found->size(), 2u);
+  EXPECT_EQ((*found)[0].serial, "usb-0000:00:14.0-1");  // no serial: the bus address
+  EXPECT_EQ((*found)[1].device, "/dev/video2");
+  EXPECT_EQ((*found)[1].serial, "5C3A91F0");
+  const auto asked = fake->read_paths();
+  EXPECT_NE(std::find(asked.begin(), asked.end(), "/sys/class/video4linux/video2/device/../serial"),
+            asked.end());
+  // A serial that is no printable text is not used to name the camera.
+  FakeDeviceSpec garbled = with_serial;
+  garbled.serial = std::string("\x01\xff", 2);
+  fake->add(garbled);
+  EXPECT_EQ(driver.probe("/dev/video2")->serial, "usb-0000:00:14.0-3");
+}
+
 TEST(V4l2Driver, NegotiatesTheFormatAndRefusesWhatTheDeviceDoesNotOffer) {
   auto fake = webcam();
   V4l2Driver driver(fake);
@@ -171,6 +196,96 @@ TEST(V4l2Driver, NegotiatesTheFormatAndRefusesWhatTheDeviceDoesNotOffer) {
   EXPECT_EQ(none.error().message(),
             "/dev/video2: offers no format the driver converts (GREY, "
             "Y16, SRGGB8, RGB3, YUYV, MJPG)");
+}
+
+/// The webcam with a gain in its own units (0..255), auto gain, and white balance (auto, or
+/// 2800..6500 K in steps of 10), as UVC devices report them.
+std::shared_ptr<FakeV4l2> webcam_with_controls() {
+  auto fake = webcam();
+  FakeDeviceSpec cam;
+  cam.formats = {FakeFormat{V4L2_PIX_FMT_YUYV, {{640, 480}}, {30}}};
+  cam.controls = {{V4L2_CID_GAIN, 0, 255, 1, 64},
+                  {V4L2_CID_AUTOGAIN, 0, 1, 1, 1},
+                  {V4L2_CID_AUTO_WHITE_BALANCE, 0, 1, 1, 1},
+                  {V4L2_CID_WHITE_BALANCE_TEMPERATURE, 2800, 6500, 10, 4600}};
+  fake->add(cam);  // replaces /dev/video0
+  return fake;
+}
+
+TEST(V4l2Driver, SetsGainInDeviceUnitsAndWhiteBalanceWithinTheDevicesRanges) {
+  auto fake = webcam_with_controls();
+  V4l2Driver driver(fake);
+  const auto info = driver.probe("/dev/video0");
+  ASSERT_TRUE(info) << info.error().message();
+  const CameraCapabilities& c = info->capabilities;
+  EXPECT_EQ(c.gain_device_units, (ControlRange{0, 255, 1}));
+  EXPECT_EQ(c.min_gain_db, 0);  // no unit: not offered in dB
+  EXPECT_EQ(c.max_gain_db, 0);
+  EXPECT_TRUE(c.auto_white_balance);
+  EXPECT_EQ(c.white_balance_k, (ControlRange{2800, 6500, 10}));
+
+  auto camera = std::move(*driver.create(*info));
+  ASSERT_TRUE(camera->open());
+  // Unset: the device keeps its own settings; nothing is written.
+  ASSERT_TRUE(camera->configure(config_of(640, 480, PixelFormat::mono8)));
+  EXPECT_EQ(fake->controls_of("/dev/video0").count(V4L2_CID_GAIN), 0u);
+  EXPECT_EQ(fake->controls_of("/dev/video0").count(V4L2_CID_AUTO_WHITE_BALANCE), 0u);
+
+  CameraConfig set = config_of(640, 480, PixelFormat::mono8);
+  set.gain_device_units = 100;
+  set.white_balance = WhiteBalance{false, 4000};
+  auto configured = camera->configure(set);
+  ASSERT_TRUE(configured) << configured.error().message();
+  auto controls = fake->controls_of("/dev/video0");
+  EXPECT_EQ(controls.at(V4L2_CID_AUTOGAIN), 0);
+  EXPECT_EQ(controls.at(V4L2_CID_GAIN), 100);
+  EXPECT_EQ(controls.at(V4L2_CID_AUTO_WHITE_BALANCE), 0);
+  EXPECT_EQ(controls.at(V4L2_CID_WHITE_BALANCE_TEMPERATURE), 4000);
+  set.white_balance = WhiteBalance{};  // automatic
+  ASSERT_TRUE(camera->configure(set));
+  EXPECT_EQ(fake->controls_of("/dev/video0").at(V4L2_CID_AUTO_WHITE_BALANCE), 1);
+
+  // Outside the device's ranges: refused before anything is written, naming the range.
+  CameraConfig bad = set;
+  bad.gain_device_units = 300;
+  auto refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: gain_device_units: 300 is outside the control's range [0, 255] "
+            "(device units)");
+  bad = set;
+  bad.white_balance = WhiteBalance{false, 9000};
+  refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: white_balance: 9000 K is outside the control's range [2800, "
+            "6500] in steps of 10 K");
+  bad.white_balance = WhiteBalance{false, 4005};  // between two steps
+  EXPECT_FALSE(camera->configure(bad));
+  bad = set;
+  bad.gain_db = 6;
+  refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(), "v4l2:/dev/video0: gain_db: 6 is outside [0, 0]");
+  EXPECT_EQ(fake->controls_of("/dev/video0").at(V4L2_CID_GAIN), 100);  // as last set
+
+  // A device without these controls says so.
+  auto plain = webcam();
+  V4l2Driver plain_driver(plain);
+  auto other = std::move(*plain_driver.create(*plain_driver.probe("/dev/video0")));
+  ASSERT_TRUE(other->open());
+  refused = other->configure(set);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: gain_device_units: the camera has no gain control in device "
+            "units (set gain_db instead)");
+  CameraConfig wb_only = config_of(640, 480, PixelFormat::mono8);
+  wb_only.white_balance = WhiteBalance{false, 5000};
+  refused = other->configure(wb_only);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: white_balance: the camera has no white balance temperature "
+            "control");
 }
 
 TEST(V4l2Driver, StreamsYuyvAsLumaWithItsSequenceAndTimestamps) {

@@ -2,12 +2,13 @@
 // A scripted V4L2 device for the V4L2 driver's tests: no /dev/video* exists on these machines
 // (no kernel modules, no USB), so this plays the kernel's side of the V4L2 API behind
 // V4l2System. It answers QUERYCAP, ENUM_FMT / FRAMESIZES / FRAMEINTERVALS, S_FMT, G/S_PARM,
-// QUERYCTRL, S_CTRL, REQBUFS, QUERYBUF, mmap, QBUF, DQBUF, STREAMON/OFF and poll the way the
-// kernel's documentation says, and the test scripts the rest: emit() is a frame the device
-// captured (written into the first queued buffer, as the kernel does; with none queued it is
-// dropped and its sequence number skipped), and unplug() / replug() take the device away
-// (every call on its open files then fails with ENODEV) and bring it back. Every call is
-// recorded, so a test can check what the driver asked for.
+// QUERYCTRL, S_CTRL (exposure and the spec's controls, refusing values out of range), REQBUFS,
+// QUERYBUF, mmap, QBUF, DQBUF, STREAMON/OFF and poll the way the kernel's documentation says, and
+// the test scripts the rest: emit() is a frame the device captured (written into the first queued
+// buffer, as the kernel does; with none queued it is dropped and its sequence number skipped), and
+// unplug() / replug() take the device away (every call on its open files then fails with ENODEV)
+// and bring it back. read_text() plays sysfs: the USB serial attribute of a device whose spec has
+// one. Every call is recorded, so a test can check what the driver asked for.
 //
 // Threading: a mutex guards everything: the driver's thread and the test's thread call in
 // concurrently, as with the kernel.
@@ -39,15 +40,27 @@ struct FakeFormat {
   std::vector<double> rates_hz{30};
 };
 
+/// An integer (or boolean, 0..1) control beyond exposure: V4L2_CID_GAIN, ...
+struct FakeControl {
+  unsigned id = 0;
+  int minimum = 0;
+  int maximum = 0;
+  int step = 1;
+  int default_value = 0;
+};
+
 struct FakeDeviceSpec {
   std::string path = "/dev/video0";
   std::string driver = "uvcvideo";
   std::string card = "Fake Webcam";
   std::string bus = "usb-0000:00:14.0-1";
+  /// The USB device's serial attribute in sysfs (with its newline), if it has one.
+  std::optional<std::string> serial;
   unsigned caps = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_STREAMING;
   std::vector<FakeFormat> formats{FakeFormat{}};
   bool timeperframe = true;
   std::optional<std::pair<int, int>> exposure_100us = std::pair{1, 5000};
+  std::vector<FakeControl> controls;
 };
 
 /// One captured frame, as the test scripts it.
@@ -270,16 +283,28 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
       }
       case VIDIOC_QUERYCTRL: {
         auto* q = static_cast<v4l2_queryctrl*>(arg);
-        if (q->id != V4L2_CID_EXPOSURE_ABSOLUTE || !d->spec.exposure_100us)
-          return fail_with(EINVAL);
-        q->minimum = d->spec.exposure_100us->first;
-        q->maximum = d->spec.exposure_100us->second;
+        const std::optional<FakeControl> c = control(*d, q->id);
+        if (!c) return fail_with(EINVAL);
+        q->type =
+            c->minimum == 0 && c->maximum == 1 ? V4L2_CTRL_TYPE_BOOLEAN : V4L2_CTRL_TYPE_INTEGER;
+        q->minimum = c->minimum;
+        q->maximum = c->maximum;
+        q->step = static_cast<__u32>(c->step);
+        q->default_value = c->default_value;
         q->flags = 0;
         return 0;
       }
       case VIDIOC_S_CTRL: {
-        auto* c = static_cast<v4l2_control*>(arg);
-        d->controls[c->id] = c->value;
+        // "EINVAL: the control id is invalid"; "ERANGE: the value is out of bounds" (the
+        // kernel's VIDIOC_G_CTRL page; drivers may clamp instead, this one refuses).
+        auto* v = static_cast<v4l2_control*>(arg);
+        const std::optional<FakeControl> c = control(*d, v->id);
+        if (!c) return fail_with(EINVAL);
+        if (v->value < c->minimum || v->value > c->maximum ||
+            (c->step > 1 && (v->value - c->minimum) % c->step != 0)) {
+          return fail_with(ERANGE);
+        }
+        d->controls[v->id] = v->value;
         return 0;
       }
       case VIDIOC_REQBUFS: {
@@ -324,6 +349,28 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
   }
 
   int unmap(void*, std::size_t) override { return 0; }
+
+  /// sysfs: /sys/class/video4linux/videoN/device/../serial of a device with a serial.
+  std::string read_text(const std::string& path, std::size_t max_bytes) override {
+    std::lock_guard lock(mutex_);
+    read_paths_.push_back(path);
+    const std::string prefix = "/sys/class/video4linux/";
+    const std::string suffix = "/device/../serial";
+    if (path.rfind(prefix, 0) != 0 || path.size() < prefix.size() + suffix.size() ||
+        path.compare(path.size() - suffix.size(), suffix.size(), suffix) != 0) {
+      return {};
+    }
+    const std::string node =
+        "/dev/" + path.substr(prefix.size(), path.size() - prefix.size() - suffix.size());
+    auto it = devices_.find(node);
+    if (it == devices_.end() || !it->second.present || !it->second.spec.serial) return {};
+    return it->second.spec.serial->substr(0, max_bytes);
+  }
+  /// Every path read_text() was asked for.
+  [[nodiscard]] std::vector<std::string> read_paths() {
+    std::lock_guard lock(mutex_);
+    return read_paths_;
+  }
 
   int wait_readable(int fd, int timeout_ms) override {
     std::unique_lock lock(mutex_);
@@ -390,6 +437,20 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
     }
     return nullptr;
   }
+  static std::optional<FakeControl> control(const Device& d, unsigned id) {
+    if (d.spec.exposure_100us && id == V4L2_CID_EXPOSURE_ABSOLUTE) {
+      return FakeControl{id, d.spec.exposure_100us->first, d.spec.exposure_100us->second, 1,
+                         d.spec.exposure_100us->first};
+    }
+    if (d.spec.exposure_100us && id == V4L2_CID_EXPOSURE_AUTO) {
+      return FakeControl{id, V4L2_EXPOSURE_AUTO, V4L2_EXPOSURE_APERTURE_PRIORITY, 1,
+                         V4L2_EXPOSURE_APERTURE_PRIORITY};
+    }
+    for (const FakeControl& c : d.spec.controls) {
+      if (c.id == id) return c;
+    }
+    return std::nullopt;
+  }
   Device* device_of_quiet(int fd) {
     auto it = fds_.find(fd);
     return it == fds_.end() ? nullptr : &devices_.at(it->second);
@@ -443,6 +504,7 @@ class FakeV4l2 final : public drivers::v4l2::V4l2System {
   std::condition_variable queued_;
   std::map<std::string, Device> devices_;
   std::map<int, std::string> fds_;
+  std::vector<std::string> read_paths_;
   int next_fd_ = 100;
 };
 

@@ -56,6 +56,10 @@ json config_json(const RecordArgs& a, const pipeline::CaptureSettings& settings)
           {"pixel_format", std::string(drivers::to_string(c.pixel_format))},
           {"exposure_us", c.exposure_us},
           {"gain_db", c.gain_db},
+          {"gain_device_units", c.gain_device_units ? json(*c.gain_device_units) : json()},
+          {"white_balance", !c.white_balance             ? json()
+                            : c.white_balance->automatic ? json("auto")
+                                                         : json(c.white_balance->temperature_k)},
           {"trigger", std::string(drivers::to_string(c.trigger.mode))},
           {"width", c.width},
           {"height", c.height},

@@ -8,8 +8,11 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <climits>
 #include <csignal>
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <thread>
 
 #include <fmt/core.h>
@@ -36,6 +39,25 @@ drivers::CameraConfig camera_config(const SimRigArgs& a) {
   c.frame_rate_hz = a.fps;
   c.exposure_us = a.exposure_us > 0 ? a.exposure_us : std::min(10000.0, 0.5e6 / a.fps);
   c.gain_db = a.gain_db;
+  if (!a.gain_units.empty()) {
+    char* end = nullptr;
+    const long v = std::strtol(a.gain_units.c_str(), &end, 10);
+    if (*end != '\0' || v < INT32_MIN || v > INT32_MAX) {
+      throw BadInput(fmt::format("--gain-units '{}': expected a whole number", a.gain_units));
+    }
+    c.gain_device_units = static_cast<std::int32_t>(v);
+  }
+  if (a.white_balance == "auto") {
+    c.white_balance = drivers::WhiteBalance{};
+  } else if (!a.white_balance.empty()) {
+    char* end = nullptr;
+    const long k = std::strtol(a.white_balance.c_str(), &end, 10);
+    if (*end != '\0' || k <= 0 || k > 100000) {
+      throw BadInput(fmt::format("--white-balance '{}': expected auto or a temperature in kelvin",
+                                 a.white_balance));
+    }
+    c.white_balance = drivers::WhiteBalance{false, static_cast<int>(k)};
+  }
   c.trigger.mode = a.trigger == "software"   ? drivers::TriggerMode::software
                    : a.trigger == "hardware" ? drivers::TriggerMode::hardware
                                              : drivers::TriggerMode::free_running;
@@ -79,6 +101,11 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
   cmd->add_option("--exposure-us", a.exposure_us,
                   "Exposure (default: half a frame, at most 10000 us)");
   cmd->add_option("--gain-db", a.gain_db, "Gain")->capture_default_str();
+  cmd->add_option("--gain-units", a.gain_units,
+                  "Gain in the device's own units, for cameras whose gain has no unit (V4L2's "
+                  "V4L2_CID_GAIN; default: the device's setting)");
+  cmd->add_option("--white-balance", a.white_balance,
+                  "auto, or a colour temperature in kelvin (default: the device's setting)");
   cmd->add_option("--trigger", a.trigger, "free-running, software or hardware")
       ->check(CLI::IsMember({"free-running", "software", "hardware"}))
       ->capture_default_str();

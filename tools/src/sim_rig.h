@@ -28,6 +28,8 @@ struct SimRigArgs {
   std::string pixel_format = "Mono8";
   double exposure_us = 0;  // 0: half a frame, at most 10 ms
   double gain_db = 0;
+  std::string gain_units;     // empty: the device's own gain (V4L2: device units)
+  std::string white_balance;  // empty: the device's own; "auto" or a temperature in kelvin
   std::string trigger = "free-running";
   int trigger_line = 0;
   std::string trigger_edge = "rising";
@@ -42,8 +44,8 @@ struct SimRigArgs {
 };
 
 /// Adds --rig, --sim, --scene, --simulate, --fps, --pixel-format, --exposure-us, --gain-db,
-/// --trigger*, --width, --height, --buffers, --tolerance-ms, --deadline-ms, and the Aravis
-/// cameras' --feature, --packet-size, --packet-delay-ns to cmd.
+/// --gain-units, --white-balance, --trigger*, --width, --height, --buffers, --tolerance-ms,
+/// --deadline-ms, and the Aravis cameras' --feature, --packet-size, --packet-delay-ns to cmd.
 void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
 
 /// The rig's cameras, configured, in a session with these lossless consumers (not started):

@@ -109,6 +109,14 @@ struct TriggerConfig {
   bool operator==(const TriggerConfig&) const = default;
 };
 
+/// White balance set by configure().
+struct WhiteBalance {
+  bool automatic = true;  ///< the camera balances by itself
+  int temperature_k = 0;  ///< when not automatic: a fixed colour temperature, kelvin
+
+  bool operator==(const WhiteBalance&) const = default;
+};
+
 /// Everything configure() sets. Validated against the camera's capabilities (check_config).
 struct CameraConfig {
   int width = 0;   ///< pixels
@@ -118,6 +126,12 @@ struct CameraConfig {
   double frame_rate_hz = 30;
   double exposure_us = 10000;
   double gain_db = 0;
+  /// Gain in the device's own units, for cameras whose gain control has no defined unit (V4L2's
+  /// V4L2_CID_GAIN: the UVC standard leaves it to the vendor), so it cannot be given in dB:
+  /// unset leaves the device's setting. Cameras with a gain in dB take gain_db instead.
+  std::optional<std::int32_t> gain_device_units;
+  /// Unset leaves the device's white balance as it is.
+  std::optional<WhiteBalance> white_balance;
   TriggerConfig trigger;
 
   bool operator==(const CameraConfig&) const = default;
@@ -132,6 +146,15 @@ struct CameraConfig {
 
 // ---- Discovery ----------------------------------------------------------------------------------
 
+/// The values an integer control takes: minimum..maximum in steps of `step` from the minimum.
+struct ControlRange {
+  std::int32_t minimum = 0;
+  std::int32_t maximum = 0;
+  std::int32_t step = 1;
+
+  bool operator==(const ControlRange&) const = default;
+};
+
 /// What a camera can do, reported by discovery.
 struct CameraCapabilities {
   int max_width = 0;
@@ -142,6 +165,12 @@ struct CameraCapabilities {
   double max_exposure_us = 0;
   double min_gain_db = 0;
   double max_gain_db = 0;
+  /// A gain control in device units (CameraConfig::gain_device_units); none = the camera has
+  /// none (its gain, if any, is in dB).
+  std::optional<ControlRange> gain_device_units;
+  bool auto_white_balance = false;
+  /// A white balance temperature control, kelvin; none = the camera has none.
+  std::optional<ControlRange> white_balance_k;
   bool software_trigger = false;
   int trigger_lines = 0;  ///< hardware trigger inputs Line0..Line{n-1}; 0 = none
   /// How many values the device's frame id takes before it wraps (pipeline's FrameIdSpace):
@@ -208,6 +237,38 @@ struct CameraInfo {
   if (!(config.gain_db >= caps.min_gain_db && config.gain_db <= caps.max_gain_db)) {
     return fail("gain_db", num(config.gain_db) + " is outside [" + num(caps.min_gain_db) + ", " +
                                num(caps.max_gain_db) + "]");
+  }
+  auto in_range = [](std::int32_t v, const ControlRange& r) {
+    return v >= r.minimum && v <= r.maximum && (r.step <= 1 || (v - r.minimum) % r.step == 0);
+  };
+  auto range_text = [](const ControlRange& r, std::string_view unit) {
+    std::string s = "[" + std::to_string(r.minimum) + ", " + std::to_string(r.maximum) + "]";
+    if (r.step > 1) s += " in steps of " + std::to_string(r.step);
+    return s + std::string(unit);
+  };
+  if (config.gain_device_units) {
+    if (!caps.gain_device_units) {
+      return fail("gain_device_units",
+                  "the camera has no gain control in device units (set gain_db instead)");
+    }
+    if (!in_range(*config.gain_device_units, *caps.gain_device_units)) {
+      return fail("gain_device_units", std::to_string(*config.gain_device_units) +
+                                           " is outside the control's range " +
+                                           range_text(*caps.gain_device_units, " (device units)"));
+    }
+  }
+  if (config.white_balance && config.white_balance->automatic && !caps.auto_white_balance) {
+    return fail("white_balance", "the camera has no automatic white balance");
+  }
+  if (config.white_balance && !config.white_balance->automatic) {
+    if (!caps.white_balance_k) {
+      return fail("white_balance", "the camera has no white balance temperature control");
+    }
+    if (!in_range(config.white_balance->temperature_k, *caps.white_balance_k)) {
+      return fail("white_balance", std::to_string(config.white_balance->temperature_k) +
+                                       " K is outside the control's range " +
+                                       range_text(*caps.white_balance_k, " K"));
+    }
   }
   if (config.trigger.mode == TriggerMode::software && !caps.software_trigger) {
     return fail("trigger.mode", "the camera has no software trigger");

@@ -2,7 +2,8 @@
 // The V4L2 driver: UVC webcams and other Video4Linux capture devices behind the Camera interface
 // (camera.h). Discovery probes every /dev/video* node that captures video with streaming I/O:
 // its driver, card and bus (QUERYCAP), the formats it offers (ENUM_FMT, ENUM_FRAMESIZES,
-// ENUM_FRAMEINTERVALS) and its exposure control. A camera is opened by its node's path
+// ENUM_FRAMEINTERVALS) and its controls (exposure, gain, white balance). A camera is opened by its
+// node's path
 // (`source: {driver: v4l2, device: /dev/video0}`), configured by choosing the device format that
 // gives the asked pixel format at the asked size (GREY, Y16 and SRGGB8 as they are; YUYV's luma
 // or its RGB; MJPEG decoded with libjpeg-turbo), and streams through a fixed number of mmap
@@ -11,6 +12,15 @@
 // frames, a buffer with the error flag as an incomplete transfer, and ENODEV (the device was
 // unplugged) as a lost connection; the driver thread then reopens the node every 200 ms and
 // resumes when it answers again.
+//
+// Controls: exposure through V4L2_CID_EXPOSURE_ABSOLUTE (100 us units) with auto exposure off.
+// Gain: V4L2_CID_GAIN has no defined unit (UVC leaves it to the vendor), so gain_db is 0 only
+// and the gain is set in the device's own units, CameraConfig::gain_device_units, within the
+// range the device reports (CameraCapabilities::gain_device_units; V4L2_CID_AUTOGAIN is turned
+// off first). White balance: automatic (V4L2_CID_AUTO_WHITE_BALANCE) or a temperature in kelvin
+// (V4L2_CID_WHITE_BALANCE_TEMPERATURE, with auto off). Unset controls are left as the device has
+// them. A value outside the device's range, or a control it lacks, is refused by configure()
+// with an error naming the device, the field and the range.
 //
 // Timestamps: V4L2 stamps buffers with CLOCK_MONOTONIC (V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC), the
 // host's steady clock, so every camera of the driver shares one clock. A stamp taken at the end of
