@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -26,6 +27,8 @@ void ChunkBuilder::begin(ChunkBlock& block) {
   block.counts.clear();
   block.messages = block.sets = block.frames = 0;
   block.first_set = block.last_set = 0;
+  block.first_set_time = block.last_set_time = 0;
+  std::fill(block.member_status.begin(), block.member_status.end(), 0);
   block.start_time = block.end_time = 0;
   for (std::uint16_t c : used_) index_[c].clear();
   used_.clear();

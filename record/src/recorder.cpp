@@ -106,9 +106,11 @@ Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& i
   for (const auto& s : r->shards_) manifest.shards.push_back(s.dir);
   auto m = write_manifest(dir, manifest);
   if (!m) return tl::unexpected(m.error());
+  r->stats_.cameras.resize(o.camera_ids.size());
   for (std::size_t i = 0; i < kBlocks; ++i) {
     r->blocks_.push_back(std::make_unique<ChunkBlock>());
     r->blocks_.back()->bytes.reserve(o.chunk_bytes + (1u << 20));
+    r->blocks_.back()->member_status.assign(o.camera_ids.size() * kMemberStatuses, 0);
     r->free_.push_back(r->blocks_.back().get());
   }
   r->scratch_.reserve(4096);
@@ -117,6 +119,7 @@ Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& i
 
 void Recorder::start() {
   started_ = true;
+  started_ns_ = steady_ns();
   encoder_ = std::thread([this] { encode_loop(); });
   writer_ = std::thread([this] { write_loop(); });
 }
@@ -202,6 +205,7 @@ void Recorder::encode_set(const pipeline::RigFrameSet& set) {
   std::uint64_t frames = 0;
   for (std::size_t i = 0; i < set.camera_count(); ++i) {
     const pipeline::SetMember& m = set[i];
+    ++open_->member_status[i * kMemberStatuses + static_cast<std::size_t>(m.status)];
     if (m.status != pipeline::MemberStatus::present) continue;
     const drivers::FrameInfo& info = m.frame.info();
     const auto data = m.frame.data();
@@ -218,8 +222,12 @@ void Recorder::encode_set(const pipeline::RigFrameSet& set) {
                  scratch_.span(), data);
     ++frames;
   }
-  if (open_->sets == 0) open_->first_set = set.sequence();
+  if (open_->sets == 0) {
+    open_->first_set = set.sequence();
+    open_->first_set_time = log_time;
+  }
   open_->last_set = set.sequence();
+  open_->last_set_time = log_time;
   ++open_->sets;
   open_->frames += frames;
 }
@@ -306,7 +314,58 @@ void Recorder::write_loop() {
       spdlog::error("recorder: the loss of {} sets could not be written into the take", lost);
     }
   }
+  write_summary();
   close_segment();
+}
+
+void Recorder::write_summary() {
+  if (!segment_) return;  // nothing was written, or no disk is left for it
+  (void)write_events_block();
+  RecorderStats s = stats();
+  json cameras = json::array();
+  std::uint64_t frames_lost = 0;
+  for (std::size_t c = 0; c < s.cameras.size(); ++c) {
+    const CameraTally& t = s.cameras[c];
+    json by_status = json::object();
+    std::uint64_t missing = 0;
+    for (std::size_t k = 0; k < kMemberStatuses; ++k) {
+      const auto status = static_cast<pipeline::MemberStatus>(k);
+      if (status == pipeline::MemberStatus::present || t.by_status[k] == 0) continue;
+      const std::string name(pipeline::to_string(status));
+      by_status[name] = t.by_status[k];
+      if (is_loss(name)) missing += t.by_status[k];
+    }
+    frames_lost += missing;
+    cameras.push_back({{"camera", options_.camera_ids[c]},
+                       {"frames", t.frames},
+                       {"missing", missing},
+                       {"by_status", by_status}});
+  }
+  const std::uint64_t sets_lost = s.sets_lost_overflow + s.sets_lost_write;
+  // Sets the recorder lost took every camera's frame with them.
+  frames_lost += sets_lost * s.cameras.size();
+  const double duration_s =
+      s.sets_written > 0 ? static_cast<double>(s.last_set_time_ns - s.first_set_time_ns) / 1e9
+                         : 0.0;
+  mcap::Metadata summary{
+      std::string(kSummaryMetadata),
+      {{"sets", std::to_string(s.sets_written)},
+       {"frames", std::to_string(s.frames_written)},
+       {"cameras", std::to_string(s.cameras.size())},
+       {"frames_lost", std::to_string(frames_lost)},
+       {"sets_lost", std::to_string(sets_lost)},
+       {"sets_lost_overflow", std::to_string(s.sets_lost_overflow)},
+       {"sets_lost_write", std::to_string(s.sets_lost_write)},
+       {"first_sequence", std::to_string(s.first_sequence)},
+       {"last_sequence", std::to_string(s.last_sequence)},
+       {"duration_s", fmt::format("{:.6f}", duration_s)},
+       {"recording_s", fmt::format("{:.3f}", static_cast<double>(steady_ns() - started_ns_) / 1e9)},
+       {"segments", std::to_string(s.segments)},
+       {"bytes", std::to_string(s.bytes_written)},
+       {"per_camera", cameras.dump()}}};
+  if (auto ok = segment_->append(summary); !ok) {
+    spdlog::error("recorder: the summary could not be written: {}", ok.error().message());
+  }
 }
 
 void Recorder::release_reserve(const fs::path& dir) {
@@ -483,9 +542,24 @@ void Recorder::write_block(ChunkBlock& block) {
       segment_last_set_ = block.last_set;
       segment_sets_ += block.sets;
       std::lock_guard<std::mutex> lock(stats_mutex_);
+      if (block.sets > 0) {
+        if (stats_.sets_written == 0) {
+          stats_.first_sequence = block.first_set;
+          stats_.first_set_time_ns = block.first_set_time;
+        }
+        stats_.last_sequence = block.last_set;
+        stats_.last_set_time_ns = block.last_set_time;
+      }
       stats_.sets_written += block.sets;
       stats_.frames_written += block.frames;
       stats_.bytes_written += block.bytes.size();
+      for (std::size_t c = 0; c < stats_.cameras.size(); ++c) {
+        CameraTally& t = stats_.cameras[c];
+        for (std::size_t k = 0; k < kMemberStatuses; ++k) {
+          t.by_status[k] += block.member_status[c * kMemberStatuses + k];
+        }
+        t.frames = t.by_status[static_cast<std::size_t>(pipeline::MemberStatus::present)];
+      }
       return;
     }
     const std::string why = r.error().message();

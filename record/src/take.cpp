@@ -3,6 +3,7 @@
 #include "omnicap/record/take.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 
@@ -91,6 +92,72 @@ Result<std::vector<fs::path>> segment_files(const fs::path& take_dir) {
   std::vector<fs::path> out;
   for (auto& f : found) out.push_back(std::move(f.second));
   return out;
+}
+
+Result<TakeSummary> parse_summary(const std::map<std::string, std::string>& record) {
+  const std::string where(kSummaryMetadata);
+  auto text = [&](const char* key) -> Result<std::string> {
+    auto it = record.find(key);
+    if (it == record.end()) return fail(where, fmt::format("no key '{}'", key));
+    return it->second;
+  };
+  auto count = [&](const char* key, std::uint64_t& out) -> Result<void> {
+    auto t = text(key);
+    if (!t) return tl::unexpected(t.error());
+    if (t->empty() || t->find_first_not_of("0123456789") != std::string::npos || t->size() > 19) {
+      return fail(where, fmt::format("{}: '{}' is not a count", key, *t));
+    }
+    out = std::stoull(*t);
+    return {};
+  };
+  auto seconds = [&](const char* key, double& out) -> Result<void> {
+    auto t = text(key);
+    if (!t) return tl::unexpected(t.error());
+    char* end = nullptr;
+    out = std::strtod(t->c_str(), &end);
+    if (t->empty() || *end != '\0' || !(out >= 0)) {
+      return fail(where, fmt::format("{}: '{}' is not a duration", key, *t));
+    }
+    return {};
+  };
+  TakeSummary s;
+  for (auto [key, out] : {std::pair{"sets", &s.sets},
+                          {"frames", &s.frames},
+                          {"cameras", &s.cameras},
+                          {"frames_lost", &s.frames_lost},
+                          {"sets_lost", &s.sets_lost},
+                          {"sets_lost_overflow", &s.sets_lost_overflow},
+                          {"sets_lost_write", &s.sets_lost_write},
+                          {"first_sequence", &s.first_sequence},
+                          {"last_sequence", &s.last_sequence},
+                          {"segments", &s.segments},
+                          {"bytes", &s.bytes}}) {
+    if (auto ok = count(key, *out); !ok) return tl::unexpected(ok.error());
+  }
+  if (auto ok = seconds("duration_s", s.duration_s); !ok) return tl::unexpected(ok.error());
+  if (auto ok = seconds("recording_s", s.recording_s); !ok) return tl::unexpected(ok.error());
+  auto per_camera = text("per_camera");
+  if (!per_camera) return tl::unexpected(per_camera.error());
+  const json j = json::parse(*per_camera, nullptr, false);
+  if (!j.is_array()) return fail(where, "per_camera: not a JSON array");
+  for (const auto& c : j) {
+    if (!c.is_object() || !c.contains("camera") || !c["camera"].is_string() ||
+        !c.contains("frames") || !c["frames"].is_number_unsigned() || !c.contains("missing") ||
+        !c["missing"].is_number_unsigned() || !c.contains("by_status") ||
+        !c["by_status"].is_object()) {
+      return fail(where, "per_camera: an entry without camera, frames, missing and by_status");
+    }
+    CameraSummary cs{c["camera"].get<std::string>(),
+                     c["frames"].get<std::uint64_t>(),
+                     c["missing"].get<std::uint64_t>(),
+                     {}};
+    for (const auto& [status, n] : c["by_status"].items()) {
+      if (!n.is_number_unsigned()) return fail(where, "per_camera: by_status holds a non-count");
+      cs.by_status[status] = n.get<std::uint64_t>();
+    }
+    s.per_camera.push_back(std::move(cs));
+  }
+  return s;
 }
 
 bool is_loss(std::string_view s) {
@@ -248,7 +315,26 @@ Result<TakeReport> inspect_take(const fs::path& take_dir) {
   }
   t.sets_lost_by_recorder = sets_lost_events;
   t.lost = t.lost_in_sets + sets_lost_events * t.cameras.size() + t.lost_in_damage;
-  t.ok = !t.segments.empty();
+  if (auto it = t.metadata.find(std::string(kSummaryMetadata)); it != t.metadata.end()) {
+    auto summary = parse_summary(it->second);
+    if (summary) {
+      t.summary = std::move(*summary);
+      // What the recorder says it wrote must be what is there (a whole take only: damage and
+      // recovery change the count, and say so themselves).
+      const bool whole = t.crc_errors == 0 && t.lost_in_damage == 0 &&
+                         std::all_of(t.segments.begin(), t.segments.end(), [](const auto& s) {
+                           return s.complete && s.problems.empty();
+                         });
+      if (whole && (t.summary->sets != t.sets || t.summary->frames != t.frames)) {
+        t.problems.push_back(fmt::format(
+            "the summary says {} sets and {} frames were written; the take holds {} and {}",
+            t.summary->sets, t.summary->frames, t.sets, t.frames));
+      }
+    } else {
+      t.problems.push_back(summary.error().message());
+    }
+  }
+  t.ok = !t.segments.empty() && t.problems.empty();
   for (const auto& s : t.segments) {
     t.ok = t.ok && s.complete && s.problems.empty();
     for (const auto& p : s.problems) t.problems.push_back(s.file.filename().string() + ": " + p);

@@ -86,6 +86,71 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   EXPECT_NE(again.err.find(take.string() + ": already exists"), std::string::npos) << again.err;
 }
 
+TEST(RecordCli, TheSummaryOfACleanCloseSaysWhatTheTakeHoldsAndWhatWasLost) {
+  TempDir dir;
+  // cam01 drops 3 frames and cam02 loses its connection for a while: missing members.
+  const auto sim =
+      dir.write("sim.yaml",
+                "cameras:\n"
+                "  cam01:\n"
+                "    faults: [{ at_frame: 10, kind: drop, frames: 3 }]\n"
+                "  cam02:\n"
+                "    faults: [{ at_frame: 20, kind: disconnect, duration_ms: 200 }]\n");
+  const fs::path take = dir.path() / "take";
+  const auto r =
+      omnicap({"record", "--rig", rig_file(dir), "--seconds", "1.5", "--fps", "50", "--sim",
+               sim.string(), "--out", take.string(), "--split-seconds", "0.6", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto rec = json::parse(r.out);
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  ASSERT_TRUE(info["summary"].is_object()) << info;
+  const auto& s = info["summary"];
+  // The recorder's own counts, read back from the take...
+  EXPECT_EQ(s["sets"], rec["sets_written"]);
+  EXPECT_EQ(s["frames"], rec["frames_written"]);
+  EXPECT_EQ(s["segments"], rec["segments"]);
+  EXPECT_GE(s["segments"].get<int>(), 2);
+  EXPECT_EQ(s["cameras"], 4);
+  // ...agree with what reading every set message and image of the take finds.
+  EXPECT_EQ(s["sets"], info["sets"]);
+  EXPECT_EQ(s["frames"], info["frames"]);
+  EXPECT_EQ(s["frames_lost"], info["lost"]);
+  EXPECT_EQ(s["sets_lost"], 0);
+  EXPECT_EQ(s["first_sequence"], info["segments"][0]["first_set"]);
+  EXPECT_EQ(s["last_sequence"], info["segments"].back()["last_set"]);
+  ASSERT_EQ(s["per_camera"].size(), 4u);
+  std::uint64_t frames = 0, missing = 0;
+  for (const auto& c : s["per_camera"]) {
+    frames += c["frames"].get<std::uint64_t>();
+    missing += c["missing"].get<std::uint64_t>();
+    std::uint64_t sets = c["frames"].get<std::uint64_t>();
+    for (const auto& [status, n] : c["by_status"].items()) sets += n.get<std::uint64_t>();
+    EXPECT_EQ(sets, s["sets"].get<std::uint64_t>()) << c;  // every set counts each camera once
+  }
+  EXPECT_EQ(frames, s["frames"].get<std::uint64_t>());
+  EXPECT_EQ(missing, s["frames_lost"].get<std::uint64_t>());
+  const auto& cam1 = s["per_camera"][1];
+  EXPECT_EQ(cam1["camera"], "cam01");
+  EXPECT_EQ(cam1["by_status"]["lost"], 3);  // the three dropped frames
+  EXPECT_EQ(cam1["missing"], 3);
+  const auto& cam2 = s["per_camera"][2];
+  EXPECT_GE(cam2["by_status"]["disconnected"].get<int>(), 5) << cam2;  // 200 ms at 50 fps
+  EXPECT_EQ(s["per_camera"][0]["missing"], 0);
+  // The sets run 20 ms apart in rig time.
+  const double span = (s["last_sequence"].get<double>() - s["first_sequence"].get<double>()) / 50;
+  EXPECT_NEAR(s["duration_s"].get<double>(), span, 0.005);
+  EXPECT_GE(s["recording_s"].get<double>(), s["duration_s"].get<double>());
+  EXPECT_EQ(info["ok"], true) << info["problems"];
+
+  const auto text = omnicap({"take", "info", take.string()});
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("summary: " + std::to_string(s["sets"].get<int>()) + " sets"),
+            std::string::npos)
+      << text.out;
+  EXPECT_NE(text.out.find("  cam01: "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find(", 3 lost"), std::string::npos) << text.out;
+}
+
 TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
   if (!have("node") || !have("npm"))
     GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot run";
@@ -199,6 +264,9 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_EQ(after["ok"], true) << after;
   EXPECT_EQ(after["sets"], kept);
   EXPECT_EQ(after["crc_errors"], 0);
+  // Killed, it never closed cleanly: no summary, and info says so.
+  EXPECT_TRUE(json_of({"take", "info", take.string(), "--json"})["summary"].is_null());
+  EXPECT_NE(omnicap({"take", "info", take.string()}).out.find("summary: none"), std::string::npos);
   // A second recover finds it whole.
   EXPECT_EQ(json_of({"take", "recover", take.string(), "--json"})["segments"][0]["action"],
             "intact");

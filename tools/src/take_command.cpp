@@ -40,6 +40,50 @@ json optional_json(const std::optional<std::uint64_t>& v) {
   return v ? json(*v) : json(nullptr);
 }
 
+json summary_json(const std::optional<record::TakeSummary>& s) {
+  if (!s) return nullptr;
+  json cameras = json::array();
+  for (const auto& c : s->per_camera) {
+    json by_status = json::object();
+    for (const auto& [status, n] : c.by_status) by_status[status] = n;
+    cameras.push_back({{"camera", c.camera},
+                       {"frames", c.frames},
+                       {"missing", c.missing},
+                       {"by_status", by_status}});
+  }
+  return {{"sets", s->sets},
+          {"frames", s->frames},
+          {"cameras", s->cameras},
+          {"frames_lost", s->frames_lost},
+          {"sets_lost", s->sets_lost},
+          {"sets_lost_overflow", s->sets_lost_overflow},
+          {"sets_lost_write", s->sets_lost_write},
+          {"first_sequence", s->first_sequence},
+          {"last_sequence", s->last_sequence},
+          {"duration_s", s->duration_s},
+          {"recording_s", s->recording_s},
+          {"segments", s->segments},
+          {"bytes", s->bytes},
+          {"per_camera", cameras}};
+}
+
+void print_summary(const std::optional<record::TakeSummary>& s) {
+  if (!s) {
+    fmt::print("summary: none (the take was not closed cleanly: `omnicap take recover`)\n");
+    return;
+  }
+  fmt::print(
+      "summary: {} sets ({}..{}), {} frames, {:.2f} s of take in {:.2f} s of recording; lost {} "
+      "sets ({} the ring dropped, {} not written), {} camera frames\n",
+      s->sets, s->first_sequence, s->last_sequence, s->frames, s->duration_s, s->recording_s,
+      s->sets_lost, s->sets_lost_overflow, s->sets_lost_write, s->frames_lost);
+  for (const auto& c : s->per_camera) {
+    std::string statuses;
+    for (const auto& [status, n] : c.by_status) statuses += fmt::format(", {} {}", n, status);
+    fmt::print("  {}: {} frames, {} missing{}\n", c.camera, c.frames, c.missing, statuses);
+  }
+}
+
 void run_info(const TakeArgs& a) {
   const record::TakeReport t = inspect(a);
   const double seconds =
@@ -82,6 +126,7 @@ void run_info(const TakeArgs& a) {
                     {"lost_in_damage", t.lost_in_damage},
                     {"segments", segs},
                     {"events", events},
+                    {"summary", summary_json(t.summary)},
                     {"metadata", meta},
                     {"problems", t.problems}};
     std::cout << j.dump(2) << "\n";
@@ -101,6 +146,7 @@ void run_info(const TakeArgs& a) {
                s.last_set ? std::to_string(*s.last_set) : "-", s.frames, s.chunks, s.bytes / 1e6,
                s.complete ? "" : (s.partial ? "  (open: .partial)" : "  (damaged)"));
   }
+  print_summary(t.summary);
   for (const auto& [name, kv] : t.metadata) fmt::print("metadata {}: {} keys\n", name, kv.size());
   for (const auto& e : t.events) fmt::print("event: {}\n", e);
   for (const auto& p : t.problems) fmt::print("problem: {}\n", p);

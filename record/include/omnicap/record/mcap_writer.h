@@ -45,6 +45,10 @@ struct ChunkBlock {
   std::uint64_t frames = 0;
   std::uint64_t first_set = 0;
   std::uint64_t last_set = 0;
+  std::uint64_t first_set_time = 0;  ///< log times of the first and last set
+  std::uint64_t last_set_time = 0;
+  /// Per camera, the sets by the camera's member status (the recorder's layout; sized once).
+  std::vector<std::uint64_t> member_status;
 
   [[nodiscard]] bool empty() const noexcept { return messages == 0; }
 };

@@ -19,14 +19,20 @@
 // still alive. A segment whose file vanished (its directory removed) is given up, its sets
 // counted lost. With no shard left the recorder stops writing, keeps taking sets from the ring
 // (so the cameras do not stall) and counts them, and at finish() writes the loss into the take
-// (an events message and the summary metadata) in the reserve's room. Sets the ring dropped for
-// the recorder (backlog overflow: a slow disk) are written as an events message in the chunk
-// that follows them. Every loss is in the take and in stats().
+// (an events message and the summary metadata) in the reserve's room.
+//
+// Summary. At a clean close (finish()) the last segment gets an `omnicap.summary` Metadata record
+// (take_format.h has its keys): the sets and frames written, per camera its frames and its
+// members by status, the sets lost and why, the camera frames lost, the sequence range, and the
+// take's duration. It counts what reached the disk: a block whose write failed is counted lost.
+// Sets the ring dropped for the recorder (backlog overflow: a slow disk) are written as an events
+// message in the chunk that follows them. Every loss is in the take and in stats().
 //
 // Threading: create(), start() and finish() from the control thread (start() after the ring
 // started, finish() after the ring stopped: the consumer is closed then); stats() from any
 // thread.
 
+#include <array>
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
@@ -43,6 +49,9 @@
 #include "omnicap/record/mcap_writer.h"
 
 namespace omnicap::record {
+
+inline constexpr std::size_t kMemberStatuses =
+    static_cast<std::size_t>(pipeline::MemberStatus::not_started) + 1;
 
 struct RecorderOptions {
   std::filesystem::path take_dir;  ///< created; must not exist or be empty
@@ -65,9 +74,21 @@ struct RecorderOptions {
   std::string library = "omnicap";
 };
 
+/// Per camera, what the written sets hold of it.
+struct CameraTally {
+  std::uint64_t frames = 0;  ///< present in written sets
+  /// Written sets by this camera's member status (pipeline::MemberStatus order).
+  std::array<std::uint64_t, kMemberStatuses> by_status{};
+};
+
 struct RecorderStats {
   std::uint64_t sets_written = 0;
   std::uint64_t frames_written = 0;
+  std::vector<CameraTally> cameras;  ///< in ring order
+  std::uint64_t first_sequence = 0;  ///< of the written sets
+  std::uint64_t last_sequence = 0;
+  std::uint64_t first_set_time_ns = 0;  ///< log times (Unix ns) of the first and last written set
+  std::uint64_t last_set_time_ns = 0;
   std::uint64_t bytes_written = 0;
   std::uint64_t segments = 0;
   std::uint64_t sets_lost_overflow = 0;  ///< dropped by the ring for the recorder
@@ -120,6 +141,7 @@ class Recorder {
   void give_up_segment(const std::string& why);
   bool write_events_block();
   void release_reserve(const std::filesystem::path& dir);
+  void write_summary();
   [[nodiscard]] std::uint64_t unix_ns(std::int64_t steady_ns) const noexcept {
     return static_cast<std::uint64_t>(steady_ns + clock_offset_ns_);
   }
@@ -163,6 +185,7 @@ class Recorder {
   std::int64_t throttle_start_ns_ = 0;
   std::uint64_t throttle_bytes_ = 0;
 
+  std::int64_t started_ns_ = 0;
   std::thread encoder_;
   std::thread writer_;
   bool started_ = false;

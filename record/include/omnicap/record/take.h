@@ -64,6 +64,35 @@ struct SegmentReport {
   std::vector<std::string> problems;
 };
 
+/// One camera in a take's omnicap.summary record.
+struct CameraSummary {
+  std::string camera;
+  std::uint64_t frames = 0;                        ///< present in written sets
+  std::uint64_t missing = 0;                       ///< members missing for a loss
+  std::map<std::string, std::uint64_t> by_status;  ///< sets by its member status, but present
+};
+
+/// The omnicap.summary record a clean close writes (take_format.h has the keys).
+struct TakeSummary {
+  std::uint64_t sets = 0;
+  std::uint64_t frames = 0;
+  std::uint64_t cameras = 0;
+  std::uint64_t frames_lost = 0;
+  std::uint64_t sets_lost = 0;
+  std::uint64_t sets_lost_overflow = 0;
+  std::uint64_t sets_lost_write = 0;
+  std::uint64_t first_sequence = 0;
+  std::uint64_t last_sequence = 0;
+  double duration_s = 0;
+  double recording_s = 0;
+  std::uint64_t segments = 0;
+  std::uint64_t bytes = 0;
+  std::vector<CameraSummary> per_camera;
+};
+
+/// A summary record's keys parsed; an error names the key that is missing or malformed.
+[[nodiscard]] Result<TakeSummary> parse_summary(const std::map<std::string, std::string>& record);
+
 struct TakeReport {
   std::filesystem::path dir;
   std::vector<SegmentReport> segments;
@@ -83,6 +112,8 @@ struct TakeReport {
   std::uint64_t last_time_ns = 0;
   std::map<std::string, std::map<std::string, std::string>> metadata;  ///< by record name
   std::vector<std::string> events;  ///< the drop and fault log (JSON objects)
+  /// omnicap.summary, when the take was closed cleanly (and it parses).
+  std::optional<TakeSummary> summary;
   std::vector<std::string> problems;
   /// Every segment closed and intact, every CRC holds, every message decodes.
   bool ok = false;

@@ -8,8 +8,17 @@
 //  - `/omnicap/events` (JSON, schema omnicap.Event): the drop and fault log, written inside the
 //    chunks so that it survives a crash;
 //  - Metadata records: omnicap.take (software version, clocks, take id, segment index),
-//    omnicap.rig (the rig file), omnicap.config (the capture settings), and at a clean close
-//    omnicap.summary (totals, the loss counts).
+//    omnicap.rig (the rig file), omnicap.config (the capture settings), and at a clean close, in
+//    the last segment, omnicap.summary: what reached the disk, as the recorder counted it. Its
+//    keys (MCAP metadata values are strings): sets, frames, cameras, frames_lost (camera frames
+//    missing from written sets for a loss, plus every camera's frame of each lost set),
+//    sets_lost = sets_lost_overflow (dropped by the ring: the recorder fell behind) +
+//    sets_lost_write (no disk, a lost segment), first_sequence, last_sequence, duration_s (from
+//    the first written set to the last, rig time), recording_s (the recorder's run, wall time),
+//    segments, bytes, and per_camera: a JSON array of {"camera", "frames", "missing",
+//    "by_status": {status: sets}} (statuses as pipeline::to_string names them; missing counts
+//    the losses, not the take's edges). A shard removed during the take is subtracted from sets
+//    and frames_lost's sets, not from per_camera.
 // A message's log_time is the set's rig time on the Unix clock (every camera of a set shares
 // it); publish_time is the frame's host arrival time on the Unix clock. Message.sequence is the
 // low 32 bits of the set sequence.
@@ -31,6 +40,8 @@ namespace omnicap::record {
 inline constexpr std::string_view kProfile = "";  // no well-known profile fits ros2msg + json
 inline constexpr std::string_view kSetsTopic = "/omnicap/sets";
 inline constexpr std::string_view kEventsTopic = "/omnicap/events";
+inline constexpr std::string_view kTakeMetadata = "omnicap.take";
+inline constexpr std::string_view kSummaryMetadata = "omnicap.summary";
 inline constexpr std::uint16_t kRawImageSchemaId = 1;
 inline constexpr std::uint16_t kSetSchemaId = 2;
 inline constexpr std::uint16_t kEventSchemaId = 3;
