@@ -63,13 +63,27 @@ endforeach()
 # Recording takes (issue 8): the MCAP format in process, and `omnicap record` / `omnicap take`
 # run as a user runs them (real-time capture: alone, like capture/).
 omnicap_test_area(record SERIAL DEPS omnicap::record omnicap::config fmt::fmt
-                                     nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
+                                     nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs
+                                     opencv_imgproc opencv_videoio)
 add_dependencies(test_record omnicap)
 target_compile_definitions(test_record PRIVATE OMNICAP_NPM_DIR="${CMAKE_BINARY_DIR}/npm-mcap")
 if(OMNICAP_FUZZ)
-  add_executable(fuzz_mcap record/fuzz/mcap_fuzz.cpp)
-  target_include_directories(fuzz_mcap PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/record")
-  target_link_libraries(fuzz_mcap PRIVATE omnicap::record nlohmann_json::nlohmann_json)
-  target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
+  # The reader's sources are compiled into the target itself, so that libFuzzer's coverage
+  # instrumentation (which applies to what this target compiles) sees the code it fuzzes; linking
+  # omnicap::record would leave the reader uninstrumented. scripts/fuzz-mcap builds and runs it.
+  add_executable(fuzz_mcap record/fuzz/mcap_fuzz.cpp
+                 "${PROJECT_SOURCE_DIR}/record/src/mcap.cpp"
+                 "${PROJECT_SOURCE_DIR}/record/src/mcap_reader.cpp"
+                 "${PROJECT_SOURCE_DIR}/record/src/take_format.cpp"
+                 "${PROJECT_SOURCE_DIR}/record/src/take.cpp"
+                 "${PROJECT_SOURCE_DIR}/record/src/mcap_writer.cpp")
+  target_include_directories(fuzz_mcap PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/record"
+                             "${PROJECT_SOURCE_DIR}/record/include" "${PROJECT_SOURCE_DIR}/drivers/include"
+                             "${PROJECT_SOURCE_DIR}/core/include")
+  find_package(ZLIB REQUIRED)
+  target_link_libraries(fuzz_mcap PRIVATE ZLIB::ZLIB fmt::fmt tl::expected
+                                          nlohmann_json::nlohmann_json)
+  target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined -g -O1
+                                           -fno-sanitize-recover=undefined)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
 endif()

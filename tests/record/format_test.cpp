@@ -278,14 +278,24 @@ TEST(TakeFormat, RandomCorruptionNeverInventsDataAndKeepsEveryChunkBeforeIt) {
 }
 
 TEST(TakeFormat, FuzzCorpusReplays) {
-  const fs::path corpus = fs::path(OMNICAP_SOURCE_DIR) / "tests/record/fuzz/corpus";
+  // Every input the fuzzer kept (corpus/: the seeds and a coverage-minimized set) and every one
+  // that once crashed the reader (crashes/, if any), through the same code as the fuzz target.
+  const fs::path fuzz = fs::path(OMNICAP_SOURCE_DIR) / "tests/record/fuzz";
   std::size_t files = 0;
-  for (const auto& e : fs::directory_iterator(corpus)) {
-    const auto bytes = read_file(e.path());
-    (void)fuzz_one(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
-    ++files;
+  for (const char* dir : {"corpus", "crashes"}) {
+    if (!fs::is_directory(fuzz / dir)) continue;
+    for (const auto& e : fs::directory_iterator(fuzz / dir)) {
+      const auto bytes = read_file(e.path());
+      const std::size_t messages =
+          fuzz_one(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
+      // The whole takes among the seeds read back in full.
+      if (e.path().filename().string().starts_with("whole")) {
+        EXPECT_GT(messages, 0u) << e.path();
+      }
+      ++files;
+    }
   }
-  EXPECT_GE(files, 3u);
+  EXPECT_GE(files, 4u);
 }
 
 }  // namespace

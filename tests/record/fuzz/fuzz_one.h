@@ -1,8 +1,8 @@
 #pragma once
 // One fuzz input through everything that reads untrusted take bytes: the scanning MCAP reader
 // (every record parser, the chunk CRC, the resync search, the summary) and the decoders of our
-// messages (RawImage CDR, the sets JSON). Shared by the libFuzzer target (mcap_fuzz.cpp) and the
-// corpus replay in tests/record/format_test.cpp.
+// messages (RawImage CDR, the sets JSON) and of the omnicap.summary record. Shared by the libFuzzer
+// target (mcap_fuzz.cpp) and the corpus replay in tests/record/format_test.cpp.
 
 #include <cstddef>
 #include <cstdint>
@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "omnicap/record/mcap_reader.h"
+#include "omnicap/record/take.h"
 #include "omnicap/record/take_format.h"
 
 namespace omnicap::test {
@@ -38,6 +39,11 @@ inline std::size_t fuzz_one(const std::uint8_t* data, std::size_t size) {
       });
   (void)s.complete();
   (void)s.crc_errors();
+  for (const auto& m : s.metadata) {
+    if (m.name != record::kSummaryMetadata) continue;
+    std::map<std::string, std::string> keys(m.metadata.begin(), m.metadata.end());
+    (void)record::parse_summary(keys);
+  }
   return messages;
 }
 
