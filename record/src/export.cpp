@@ -28,8 +28,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-/// The image as a cv::Mat over the message bytes (no copy), BGR order for colour.
-Result<cv::Mat> image_of(const TakeFrame& f, cv::Mat& scratch) {
+/// The image as a cv::Mat over the message bytes (no copy), BGR order for colour; a Bayer mosaic
+/// demosaiced into `scratch` when asked.
+Result<cv::Mat> image_of(const TakeFrame& f, cv::Mat& scratch, const ExportOptions& options) {
   const auto format = pixel_format_of_encoding(f.image.encoding);
   if (!format) {
     return fail(f.camera_id, "set " + std::to_string(f.set_sequence) + ": unknown encoding '" +
@@ -42,6 +43,13 @@ Result<cv::Mat> image_of(const TakeFrame& f, cv::Mat& scratch) {
                const_cast<std::byte*>(f.image.data.data()), f.image.step);
   if (*format == drivers::PixelFormat::rgb8) {
     cv::cvtColor(view, scratch, cv::COLOR_RGB2BGR);
+    return scratch;
+  }
+  if (*format == drivers::PixelFormat::bayer_rg8 && options.demosaic) {
+    // OpenCV names its Bayer codes by another pair of cells: COLOR_BayerRGGB2BGR (an alias of
+    // COLOR_BayerBG2BGR) is the one for R at (0, 0), as foxglove's bayer_rggb8 and PFNC's
+    // BayerRG8 have it. _EA: edge-aware (less zipper at edges than bilinear).
+    cv::cvtColor(view, scratch, cv::COLOR_BayerRGGB2BGR_EA);
     return scratch;
   }
   return view;
@@ -87,8 +95,9 @@ class Ffv1File {
     width_ = static_cast<int>(first.width);
     height_ = static_cast<int>(first.height);
     format_kind_ = format;
+    // FFV1 takes 8-bit RGB only packed as BGR0 (libavcodec's ffv1enc lists no 8-bit GBRP).
     pix_ = format == drivers::PixelFormat::mono16 ? AV_PIX_FMT_GRAY16LE
-           : format == drivers::PixelFormat::rgb8 ? AV_PIX_FMT_GBRP
+           : format == drivers::PixelFormat::rgb8 ? AV_PIX_FMT_BGR0
                                                   : AV_PIX_FMT_GRAY8;
     int err = avformat_alloc_output_context2(&format_, nullptr, "matroska", path.c_str());
     if (err < 0 || format_ == nullptr) return fail(path.string(), "matroska: " + av_error(err));
@@ -127,13 +136,15 @@ class Ffv1File {
     int err = av_frame_make_writable(frame_);
     if (err < 0) return fail(path_.string(), av_error(err));
     const auto* src = reinterpret_cast<const std::uint8_t*>(img.data.data());
-    if (pix_ == AV_PIX_FMT_GBRP) {
+    if (pix_ == AV_PIX_FMT_BGR0) {
       for (int y = 0; y < height_; ++y) {
         const std::uint8_t* row = src + static_cast<std::size_t>(y) * img.step;
+        std::uint8_t* out = frame_->data[0] + static_cast<std::ptrdiff_t>(y) * frame_->linesize[0];
         for (int x = 0; x < width_; ++x) {
-          frame_->data[2][y * frame_->linesize[2] + x] = row[3 * x];      // R
-          frame_->data[0][y * frame_->linesize[0] + x] = row[3 * x + 1];  // G
-          frame_->data[1][y * frame_->linesize[1] + x] = row[3 * x + 2];  // B
+          out[4 * x] = row[3 * x + 2];      // B
+          out[4 * x + 1] = row[3 * x + 1];  // G
+          out[4 * x + 2] = row[3 * x];      // R
+          out[4 * x + 3] = 0;
         }
       }
     } else {
@@ -189,7 +200,7 @@ class Ffv1File {
 }  // namespace
 
 Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequence,
-                                    const fs::path& out_dir) {
+                                    const fs::path& out_dir, const ExportOptions& options) {
   auto made = make_dir(out_dir);
   if (!made) return tl::unexpected(made.error());
   ExportResult r;
@@ -200,7 +211,7 @@ Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequ
     lowest = std::min(lowest, f.set_sequence);
     highest = std::max(highest, f.set_sequence);
     if (f.set_sequence != sequence) return true;
-    auto image = image_of(f, scratch);
+    auto image = image_of(f, scratch, options);
     if (!image) {
       error = image.error();
       return false;
@@ -227,7 +238,8 @@ Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequ
 }
 
 Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t first,
-                                      std::uint64_t last, const fs::path& out_dir) {
+                                      std::uint64_t last, const fs::path& out_dir,
+                                      const ExportOptions& options) {
   ExportResult r;
   std::optional<Error> error;
   std::set<std::string> dirs;
@@ -243,7 +255,7 @@ Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t fi
         return false;
       }
     }
-    auto image = image_of(f, scratch);
+    auto image = image_of(f, scratch, options);
     if (!image) {
       error = image.error();
       return false;
@@ -268,7 +280,7 @@ Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t fi
 }
 
 Result<ExportResult> export_ffv1(const fs::path& take_dir, std::uint64_t first, std::uint64_t last,
-                                 const fs::path& out_dir) {
+                                 const fs::path& out_dir, const ExportOptions& options) {
   auto made = make_dir(out_dir);
   if (!made) return tl::unexpected(made.error());
   ExportResult r;
@@ -276,13 +288,28 @@ Result<ExportResult> export_ffv1(const fs::path& take_dir, std::uint64_t first, 
   std::map<std::string, std::unique_ptr<Ffv1File>> files;
   std::set<std::uint64_t> sets;
   std::optional<std::uint64_t> t0;
-  auto walked = for_each_frame(take_dir, [&](const TakeFrame& f) {
-    if (f.set_sequence < first || f.set_sequence > last) return true;
-    const auto format = pixel_format_of_encoding(f.image.encoding);
+  cv::Mat rgb;
+  auto walked = for_each_frame(take_dir, [&](const TakeFrame& frame) {
+    if (frame.set_sequence < first || frame.set_sequence > last) return true;
+    auto format = pixel_format_of_encoding(frame.image.encoding);
     if (!format) {
-      error = Error{f.camera_id, "unknown encoding '" + f.image.encoding + "'"};
+      error = Error{frame.camera_id, "unknown encoding '" + frame.image.encoding + "'"};
       return false;
     }
+    TakeFrame demosaiced;
+    if (*format == drivers::PixelFormat::bayer_rg8 && options.demosaic) {
+      // Demosaiced (see image_of) into RGB and encoded as an RGB8 frame.
+      const cv::Mat mosaic(static_cast<int>(frame.image.height),
+                           static_cast<int>(frame.image.width), CV_8UC1,
+                           const_cast<std::byte*>(frame.image.data.data()), frame.image.step);
+      cv::cvtColor(mosaic, rgb, cv::COLOR_BayerRGGB2RGB_EA);
+      demosaiced = frame;
+      demosaiced.image.encoding = raw_image_encoding(drivers::PixelFormat::rgb8);
+      demosaiced.image.step = static_cast<std::uint32_t>(rgb.step);
+      demosaiced.image.data = {reinterpret_cast<const std::byte*>(rgb.data), rgb.total() * 3};
+      format = drivers::PixelFormat::rgb8;
+    }
+    const TakeFrame& f = demosaiced.image.encoding.empty() ? frame : demosaiced;
     if (!t0) t0 = f.header.log_time;
     auto& file = files[f.camera_id];
     if (!file) {

@@ -14,7 +14,10 @@
 #include <thread>
 #include <vector>
 
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "omnicap/config/rig.h"
 #include "support/cli.h"
@@ -235,6 +238,71 @@ TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {
   EXPECT_EQ(missing.exit_code, 2);
   EXPECT_NE(missing.err.find("no set 99999 (its sets run from 0 to "), std::string::npos)
       << missing.err;
+}
+
+TEST(RecordCli, BayerFramesExportDemosaicedToTheColoursTheSimFilmed) {
+  // The same sim rig filmed twice: as an RGGB mosaic (the sim samples its RGB render at R, G, G,
+  // B sites) and as RGB. Demosaiced, the mosaic must come back as that RGB.
+  TempDir dir;
+  const std::string rig = rig_file(dir, 2, 64);
+  const fs::path bayer = dir.path() / "bayer";
+  const fs::path rgb = dir.path() / "rgb";
+  for (const auto& [take, format] : {std::pair{bayer, "BayerRG8"}, std::pair{rgb, "RGB8"}}) {
+    ASSERT_EQ(omnicap({"record", "--rig", rig, "--seconds", "0.3", "--fps", "20", "--out",
+                       take.string(), "--pixel-format", format})
+                  .exit_code,
+              0)
+        << format;
+  }
+  const fs::path raw_dir = dir.path() / "raw";
+  const fs::path colour_dir = dir.path() / "colour";
+  const fs::path truth_dir = dir.path() / "truth";
+  ASSERT_EQ(omnicap({"take", "export", bayer.string(), "--set", "1", "--out", raw_dir.string()})
+                .exit_code,
+            0);
+  const auto r = omnicap(
+      {"take", "export", bayer.string(), "--set", "1", "--demosaic", "--out", colour_dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(omnicap({"take", "export", rgb.string(), "--set", "1", "--out", truth_dir.string()})
+                .exit_code,
+            0);
+  for (const std::string cam : {"cam00", "cam01"}) {
+    const cv::Mat raw = cv::imread((raw_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    const cv::Mat colour = cv::imread((colour_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    const cv::Mat truth = cv::imread((truth_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(raw.type(), CV_8UC1) << cam;  // without --demosaic: the mosaic as it was recorded
+    ASSERT_EQ(colour.type(), CV_8UC3) << cam;
+    ASSERT_EQ(truth.type(), CV_8UC3) << cam;
+    ASSERT_EQ(colour.size(), truth.size());
+    // The recorded mosaic is the RGB render sampled RGGB (PNGs in BGR order).
+    EXPECT_EQ(raw.at<std::uint8_t>(10, 10), truth.at<cv::Vec3b>(10, 10)[2]);  // R
+    EXPECT_EQ(raw.at<std::uint8_t>(10, 11), truth.at<cv::Vec3b>(10, 11)[1]);  // G
+    EXPECT_EQ(raw.at<std::uint8_t>(11, 11), truth.at<cv::Vec3b>(11, 11)[0]);  // B
+    // Demosaiced: close to the RGB render away from the border, and much closer than with red
+    // and blue the other way round (the mistake a wrong OpenCV Bayer code makes).
+    const cv::Rect inner(4, 4, truth.cols - 8, truth.rows - 8);
+    cv::Mat swapped;
+    cv::cvtColor(colour, swapped, cv::COLOR_BGR2RGB);
+    const double error = cv::norm(colour(inner), truth(inner), cv::NORM_L1) / inner.area() / 3;
+    const double error_swapped =
+        cv::norm(swapped(inner), truth(inner), cv::NORM_L1) / inner.area() / 3;
+    EXPECT_LT(error, 8.0) << cam;
+    EXPECT_LT(error, error_swapped / 2) << cam << ": " << error << " vs " << error_swapped;
+  }
+  // FFV1 of the demosaiced set: a lossless colour stream, read back by OpenCV's FFmpeg reader
+  // equal to the demosaiced PNG.
+  const fs::path video = dir.path() / "video";
+  const auto v = omnicap({"take", "export", bayer.string(), "--ffv1", "--set", "1", "--demosaic",
+                          "--out", video.string(), "--json"});
+  ASSERT_EQ(v.exit_code, 0) << v.err;
+  EXPECT_EQ(json::parse(v.out)["files"], 2);
+  cv::VideoCapture in((video / "cam01.mkv").string(), cv::CAP_FFMPEG);
+  ASSERT_TRUE(in.isOpened());
+  cv::Mat decoded;
+  ASSERT_TRUE(in.read(decoded));
+  const cv::Mat colour = cv::imread((colour_dir / "cam01.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(decoded.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(decoded, colour, cv::NORM_INF), 0.0);
 }
 
 TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {

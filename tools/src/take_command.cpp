@@ -30,6 +30,7 @@ struct TakeArgs {
   std::int64_t from = -1;
   std::int64_t to = -1;
   bool ffv1 = false;
+  bool demosaic = false;
 };
 
 record::TakeReport inspect(const TakeArgs& a) {
@@ -229,19 +230,20 @@ void run_export(const TakeArgs& a) {
   if (first > last) throw BadInput(fmt::format("--from {} is after --to {}", first, last));
   record::ExportResult r;
   std::string what;
+  const record::ExportOptions options{a.demosaic};
   if (a.ffv1) {
     if (a.set >= 0) {
-      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out));
+      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out, options));
     } else {
-      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out));
+      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out, options));
     }
     what = "ffv1";
   } else if (a.set >= 0) {
     r = value_or_bad_input(
-        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out));
+        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out, options));
     what = "set";
   } else {
-    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out));
+    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out, options));
     what = "range";
   }
   if (a.json) {
@@ -292,6 +294,9 @@ void add_take_commands(CLI::App& app) {
   ex->add_option("--from", a->from, "First set of a range");
   ex->add_option("--to", a->to, "Last set of a range (inclusive)");
   ex->add_flag("--ffv1", a->ffv1, "Per-camera FFV1 video in Matroska");
+  ex->add_flag("--demosaic", a->demosaic,
+               "Bayer frames as colour (OpenCV's edge-aware demosaicing) instead of the raw "
+               "mosaic");
   ex->callback([a] { run_export(*a); });
 }
 

@@ -2,7 +2,9 @@
 // Exporting a take's frames: one set as DIR/<camera id>.png (the input `omnicap render --frames`
 // reads), a range of sets as DIR/<camera id>/<set sequence>.png, and each camera as lossless FFV1
 // in Matroska (DIR/<camera id>.mkv, through libavformat/libavcodec). Pixels are written as they
-// were recorded: Mono8/Mono16 as 8/16-bit grey, RGB8 as colour, Bayer as its raw 8-bit mosaic.
+// were recorded: Mono8/Mono16 as 8/16-bit grey, RGB8 as colour, Bayer as its raw 8-bit mosaic,
+// or, with ExportOptions::demosaic, as colour demosaiced by OpenCV (cv::cvtColor with
+// COLOR_BayerRGGB2BGR_EA, edge-aware; the RawImage encoding bayer_rggb8 says the pattern).
 //
 // Threading: each function runs on its caller's thread.
 
@@ -20,18 +22,26 @@ struct ExportResult {
   std::uint64_t files = 0;
 };
 
+struct ExportOptions {
+  /// Bayer frames as demosaiced colour instead of the raw mosaic.
+  bool demosaic = false;
+};
+
 /// Set `sequence` as out_dir/<id>.png per camera present in it. Fails when the take has no such
 /// set (the error says which sets it has).
 [[nodiscard]] Result<ExportResult> export_set_png(const std::filesystem::path& take_dir,
                                                   std::uint64_t sequence,
-                                                  const std::filesystem::path& out_dir);
+                                                  const std::filesystem::path& out_dir,
+                                                  const ExportOptions& options = {});
 /// Sets first..last (inclusive) as out_dir/<id>/<sequence, 8 digits>.png.
 [[nodiscard]] Result<ExportResult> export_range_png(const std::filesystem::path& take_dir,
                                                     std::uint64_t first, std::uint64_t last,
-                                                    const std::filesystem::path& out_dir);
+                                                    const std::filesystem::path& out_dir,
+                                                    const ExportOptions& options = {});
 /// Sets first..last of every camera as out_dir/<id>.mkv (FFV1, timestamps from the log times).
 [[nodiscard]] Result<ExportResult> export_ffv1(const std::filesystem::path& take_dir,
                                                std::uint64_t first, std::uint64_t last,
-                                               const std::filesystem::path& out_dir);
+                                               const std::filesystem::path& out_dir,
+                                               const ExportOptions& options = {});
 
 }  // namespace omnicap::record
