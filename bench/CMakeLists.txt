@@ -30,3 +30,5 @@ target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::driv
 target_sources(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests/aravis/fake_camera.cpp")
 target_include_directories(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests")
 target_link_libraries(bench_aravis PRIVATE omnicap::pipeline omnicap::drivers fmt::fmt)
+# The recorder's sustained write rate beside the disk's own (issue 8).
+target_link_libraries(bench_record PRIVATE omnicap::record omnicap::pipeline CLI11::CLI11 fmt::fmt)

@@ -1,0 +1,261 @@
+// The recorder's sustained write rate (issue 8): 16 cameras of 1024 x 1024 Mono8 (16 MiB a set)
+// through the frame ring into record::Recorder, beside the disk's own sequential write rate
+// measured in the same run on the same directory.
+//
+//  - disk: our own sequential writes of --disk-gib GiB in 16 MiB blocks, buffered then one
+//    fdatasync (what `dd bs=16M conv=fdatasync` measures, and how the recorder writes: pwrite, and
+//    fdatasync every second), and again with O_DIRECT; before and after the recorder runs, since
+//    a VM's disk varies.
+//  - 30 fps: a producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one
+//    buffer from each camera's pool and hands it to the camera's port, as a driver thread does;
+//    a camera with no free buffer loses that frame (counted, as a driver's no_buffer loss).
+//  - maximum: the same producer without a clock: it waits for free buffers, so it runs exactly
+//    as fast as the ring and the recorder take sets (the recorder's back-pressure).
+// The producer writes no pixels (a camera's DMA does: the buffers are filled once), so the CPU
+// share is the ring's, the recorder's encoder and writer threads' and the kernel's writes, as a
+// share of one core (getrusage of the process over wall time).
+//
+// Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4]
+//   (DIR: on the disk to measure, default /tmp; it needs about (rate x seconds) free, twice.)
+
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/core.h>
+#include <CLI/CLI.hpp>
+
+#include "omnicap/pipeline/frame_ring.h"
+#include "omnicap/record/recorder.h"
+
+namespace {
+
+using namespace omnicap;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kCameras = 16;
+constexpr int kSide = 1024;
+constexpr std::size_t kFrameBytes = std::size_t{kSide} * kSide;
+constexpr double kMiB = 1024.0 * 1024.0;
+
+double process_cpu_s() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec) / 1e6;
+}
+
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+/// Sequential writes of `bytes` to DIR/file in 16 MiB blocks, ending with fdatasync: MiB/s.
+double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct) {
+  const fs::path file = dir / (direct ? "disk-direct.bin" : "disk-buffered.bin");
+  const int fd = ::open(file.c_str(),
+                        O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | (direct ? O_DIRECT : 0), 0644);
+  if (fd < 0) {
+    fmt::print(stderr, "{}: cannot create: {}\n", file.string(), std::strerror(errno));
+    return 0;
+  }
+  constexpr std::size_t kBlock = 16u << 20;
+  void* p = nullptr;
+  if (::posix_memalign(&p, 4096, kBlock) != 0) std::abort();
+  std::memset(p, 0x5a, kBlock);  // not zeros: nothing on the way may skip them
+  const auto t0 = Clock::now();
+  std::uint64_t done = 0;
+  bool ok = true;
+  while (ok && done < bytes) {
+    const ssize_t n = ::write(fd, p, kBlock);
+    ok = n == static_cast<ssize_t>(kBlock);
+    done += ok ? kBlock : 0;
+  }
+  ok = ok && ::fdatasync(fd) == 0;
+  const double s = seconds_since(t0);
+  ::close(fd);
+  std::free(p);
+  fs::remove(file);
+  if (!ok) fmt::print(stderr, "{}: write failed: {}\n", file.string(), std::strerror(errno));
+  return ok ? static_cast<double>(done) / kMiB / s : 0;
+}
+
+struct Run {
+  double wall_s = 0;
+  double cpu_share = 0;  // of one core
+  double rate_mib_s = 0;
+  double set_rate = 0;
+  record::RecorderStats recorder;
+  std::uint64_t producer_losses = 0;    // frames a camera had no buffer for (30 fps only)
+  std::uint64_t ring_losses = 0;        // frames the ring dropped: queue overflow, late, rejected
+  std::uint64_t consumer_overflow = 0;  // sets the ring dropped for the recorder
+  std::uint64_t incomplete_sets = 0;    // written sets missing a camera (for the losses above)
+};
+
+/// 16 cameras into the ring and the recorder for `seconds`; fps 0 = as fast as it takes them.
+Run record_for(const fs::path& dir, double seconds, double fps) {
+  pipeline::FrameRingConfig rc;
+  rc.group_by = pipeline::GroupBy::trigger_sequence;  // the sets of a triggered rig
+  rc.frame_period_ns = static_cast<std::int64_t>(1e9 / (fps > 0 ? fps : 30));
+  rc.tolerance_ns = 2'000'000;
+  rc.deadline_ns = 1'000'000'000;
+  for (int i = 0; i < kCameras; ++i) {
+    rc.cameras.push_back(
+        {fmt::format("cam{:02d}", i), 16, kFrameBytes, pipeline::FrameIdSpace::unbounded()});
+  }
+  rc.lossless.push_back({});
+  auto ring = std::move(*pipeline::FrameRing::create(std::move(rc)));
+  // Fill every buffer once: the recorder writes what a camera would have delivered.
+  for (int c = 0; c < kCameras; ++c) {
+    std::vector<drivers::FrameBuffer> all;
+    while (auto b = ring->pool(c).acquire(kFrameBytes)) {
+      for (std::size_t k = 0; k < kFrameBytes; ++k) {
+        b.data()[k] = static_cast<std::byte>((k * 31 + static_cast<std::size_t>(c)) & 0xff);
+      }
+      all.push_back(std::move(b));
+    }
+  }
+  record::RecorderOptions ro;
+  ro.take_dir = dir / (fps > 0 ? "take-30fps" : "take-max");
+  for (int i = 0; i < kCameras; ++i) ro.camera_ids.push_back(fmt::format("cam{:02d}", i));
+  auto recorder = record::Recorder::create(ring->lossless(0), ro);
+  if (!recorder) {
+    fmt::print(stderr, "{}\n", recorder.error().message());
+    std::exit(1);
+  }
+  if (!ring->start()) std::exit(1);
+
+  Run r;
+  std::atomic<bool> stop{false};
+  std::thread producer([&] {
+    const auto t0 = Clock::now();
+    for (std::uint64_t k = 0; !stop.load(std::memory_order_relaxed); ++k) {
+      if (fps > 0)
+        std::this_thread::sleep_until(
+            t0 + std::chrono::nanoseconds(static_cast<std::int64_t>(k * 1e9 / fps)));
+      const std::int64_t now = pipeline::FrameRing::now_ns();
+      for (int c = 0; c < kCameras; ++c) {
+        drivers::FrameBuffer b = ring->pool(c).acquire(kFrameBytes);
+        while (!b && fps == 0 && !stop.load(std::memory_order_relaxed)) {
+          std::this_thread::sleep_for(std::chrono::microseconds(200));  // back-pressure
+          b = ring->pool(c).acquire(kFrameBytes);
+        }
+        if (!b) {
+          if (fps > 0) {
+            ring->port(c).on_lost({1, drivers::LossReason::no_buffer, k + 1});
+            ++r.producer_losses;
+          }
+          continue;
+        }
+        drivers::FrameInfo info;
+        info.frame_id = k + 1;
+        info.trigger_sequence = k;
+        info.device_timestamp_ns = info.host_timestamp_ns = now;
+        info.width = info.height = kSide;
+        info.stride = kSide;
+        info.pixel_format = drivers::PixelFormat::mono8;
+        info.bytes_used = kFrameBytes;
+        ring->port(c).on_frame(std::move(b), info);
+      }
+    }
+  });
+  const double cpu0 = process_cpu_s();
+  const auto t0 = Clock::now();
+  (*recorder)->start();
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  stop.store(true);
+  producer.join();
+  ring->stop();
+  auto finished = (*recorder)->finish();
+  r.wall_s = seconds_since(t0);
+  r.cpu_share = (process_cpu_s() - cpu0) / r.wall_s;
+  if (!finished) {
+    fmt::print(stderr, "{}\n", finished.error().message());
+    std::exit(1);
+  }
+  r.recorder = *finished;
+  r.rate_mib_s = static_cast<double>(r.recorder.bytes_written) / kMiB / r.wall_s;
+  r.set_rate = static_cast<double>(r.recorder.sets_written) / r.wall_s;
+  const pipeline::RingStats st = ring->stats();
+  // A frame a camera had no buffer for also shows as an id gap and a missing member: counted
+  // once, as the camera's loss.
+  for (const auto& c : st.cameras) r.ring_losses += c.overflow + c.late + c.rejected;
+  r.incomplete_sets = st.sets_incomplete;
+  for (const auto& c : st.consumers) r.consumer_overflow += c.overflow_sets;
+  recorder->reset();
+  fs::remove_all(ro.take_dir);
+  return r;
+}
+
+void print_run(const char* name, const Run& r, double disk) {
+  const std::uint64_t sets_lost =
+      r.consumer_overflow + r.recorder.sets_lost_overflow + r.recorder.sets_lost_write;
+  fmt::print(
+      "{:<8} {:5.0f} MiB/s {:5.1f}% of the disk {:5.1f} sets/s {:5} sets written; drops: {} "
+      "frames no buffer (the recorder behind), {} in the ring, {} sets lost, {} sets "
+      "incomplete; CPU {:.0f}% of one core; {:.1f} s\n",
+      name, r.rate_mib_s, disk > 0 ? 100.0 * r.rate_mib_s / disk : 0.0, r.set_rate,
+      r.recorder.sets_written, r.producer_losses, r.ring_losses, sets_lost, r.incomplete_sets,
+      100.0 * r.cpu_share, r.wall_s);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"The recorder's sustained write rate beside the disk's (issue 8)"};
+  std::string dir = "/tmp";
+  double seconds = 8;
+  double disk_gib = 4;
+  app.add_option("--dir", dir, "Directory on the disk to measure")->capture_default_str();
+  app.add_option("--seconds", seconds, "Seconds of each recording run")
+      ->check(CLI::Range(1.0, 600.0))
+      ->capture_default_str();
+  app.add_option("--disk-gib", disk_gib, "GiB of each disk write test")
+      ->check(CLI::Range(0.25, 64.0))
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  const fs::path work = fs::path(dir) / fmt::format("omnicap-bench-record-{}", ::getpid());
+  fs::create_directories(work);
+  struct statvfs v {};
+  ::statvfs(work.c_str(), &v);
+  fmt::print(
+      "bench_record: {} cameras x {}x{} Mono8 ({:.0f} MiB a set) in {}; {} cores; {:.1f} GB free\n",
+      kCameras, kSide, kSide, kCameras * kFrameBytes / kMiB, work.string(),
+      std::thread::hardware_concurrency(),
+      static_cast<double>(v.f_bavail) * static_cast<double>(v.f_frsize) / 1e9);
+  const auto gib = static_cast<std::uint64_t>(disk_gib * 1024 * kMiB);
+  const double buffered_before = disk_rate(work, gib, false);
+  const double direct_before = disk_rate(work, gib, true);
+  fmt::print(
+      "disk before: {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT ({} GiB each)\n",
+      buffered_before, direct_before, disk_gib);
+  const Run at30 = record_for(work, seconds, 30);
+  const Run max = record_for(work, seconds, 0);
+  const double buffered_after = disk_rate(work, gib, false);
+  const double direct_after = disk_rate(work, gib, true);
+  fmt::print("disk after:  {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT\n",
+             buffered_after, direct_after);
+  const double disk = (buffered_before + buffered_after) / 2;
+  fmt::print(
+      "recorder, against the disk's buffered rate {:.0f} MiB/s (mean of before and after):\n",
+      disk);
+  print_run("30 fps", at30, disk);
+  print_run("maximum", max, disk);
+  fmt::print("30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {}\n",
+             30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib);
+  fs::remove_all(work);
+  return 0;
+}
