@@ -419,7 +419,7 @@ bool Recorder::open_segment() {
     auto w = SegmentWriter::create(path, start);
     std::error_code gone;
     if (!w && !fs::is_directory(shards_[i].dir, gone) && shards_[i].closed_sets > 0) {
-      shard_gone(shards_[i], 0,
+      shard_gone(shards_[i], 0, 0,
                  fmt::format("{}: the directory is gone, and {} sets in the segments closed there",
                              shards_[i].dir.string(), shards_[i].closed_sets));
       continue;
@@ -438,6 +438,7 @@ bool Recorder::open_segment() {
     shard_cursor_ = i + 1;
     segment_opened_ns_ = last_sync_ns_ = steady_ns();
     segment_sets_ = 0;
+    segment_frames_ = 0;
     (void)write_events_block();
     std::lock_guard<std::mutex> lock(stats_mutex_);
     ++stats_.segments;
@@ -459,7 +460,10 @@ void Recorder::close_segment() {
   }
   if (r) {
     for (auto& s : shards_) {
-      if (s.dir == segment_->path().parent_path()) s.closed_sets += segment_sets_;
+      if (s.dir == segment_->path().parent_path()) {
+        s.closed_sets += segment_sets_;
+        s.closed_frames += segment_frames_;
+      }
     }
   } else {
     spdlog::error("recorder: {} (left as .partial: `omnicap take recover` rebuilds its index)",
@@ -470,17 +474,21 @@ void Recorder::close_segment() {
   segment_.reset();
 }
 
-void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, const std::string& why) {
+void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t open_frames,
+                          const std::string& why) {
   // Everything written to that directory went with it: the open segment and the closed ones.
   const std::uint64_t lost = open_sets + shard.closed_sets;
+  const std::uint64_t lost_frames = open_frames + shard.closed_frames;
   shard.alive = false;
   shard.closed_sets = 0;
+  shard.closed_frames = 0;
   spdlog::error("recorder: {}", why);
   writer_events_.push_back(
       json{{"kind", "segment_lost"}, {"message", why}, {"sets_lost", lost}}.dump());
   std::lock_guard<std::mutex> lock(stats_mutex_);
   stats_.sets_lost_write += lost;
   stats_.sets_written -= lost;
+  stats_.frames_written -= lost_frames;
   stats_.error = why;
 }
 
@@ -488,7 +496,7 @@ void Recorder::give_up_segment(const std::string& why) {
   for (auto& s : shards_) {
     if (s.dir == segment_->path().parent_path()) {
       shard_gone(
-          s, segment_sets_,
+          s, segment_sets_, segment_frames_,
           fmt::format("{}; with {} sets in segments closed there before", why, s.closed_sets));
     }
   }
@@ -541,6 +549,7 @@ void Recorder::write_block(ChunkBlock& block) {
       if (segment_sets_ == 0) segment_first_set_ = block.first_set;
       segment_last_set_ = block.last_set;
       segment_sets_ += block.sets;
+      segment_frames_ += block.frames;
       std::lock_guard<std::mutex> lock(stats_mutex_);
       if (block.sets > 0) {
         if (stats_.sets_written == 0) {

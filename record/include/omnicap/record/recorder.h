@@ -125,8 +125,10 @@ class Recorder {
     std::filesystem::path dir;
     bool alive = true;
     std::uint64_t closed_sets = 0;  // in segments closed there (lost too if the directory goes)
+    std::uint64_t closed_frames = 0;
   };
-  void shard_gone(Shard& shard, std::uint64_t open_sets, const std::string& why);
+  void shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t open_frames,
+                  const std::string& why);
 
   Recorder(pipeline::LosslessConsumer& input, RecorderOptions options);
   void encode_loop();
@@ -175,6 +177,7 @@ class Recorder {
   std::int64_t segment_opened_ns_ = 0;
   std::int64_t last_sync_ns_ = 0;
   std::uint64_t segment_sets_ = 0;
+  std::uint64_t segment_frames_ = 0;
   std::uint64_t segment_first_set_ = 0;
   std::uint64_t segment_last_set_ = 0;
   std::vector<std::string> writer_events_;  // to write into the next segment

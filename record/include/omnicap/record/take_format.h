@@ -18,7 +18,7 @@
 //    segments, bytes, and per_camera: a JSON array of {"camera", "frames", "missing",
 //    "by_status": {status: sets}} (statuses as pipeline::to_string names them; missing counts
 //    the losses, not the take's edges). A shard removed during the take is subtracted from sets
-//    and frames_lost's sets, not from per_camera.
+//    and frames (its sets count as lost), not from per_camera.
 // A message's log_time is the set's rig time on the Unix clock (every camera of a set shares
 // it); publish_time is the frame's host arrival time on the Unix clock. Message.sequence is the
 // low 32 bits of the set sequence.
