@@ -9,11 +9,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
-#include <condition_variable>
 #include <cstdlib>
 #include <cstring>
-#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -21,6 +20,8 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "omnicap/pipeline/buffer_pool.h"
+#include "support/camera_events.h"
 #include "support/fake_v4l2.h"
 
 namespace omnicap::drivers::v4l2 {
@@ -32,79 +33,11 @@ using test::FakeFormat;
 using test::FakeFrame;
 using test::FakeV4l2;
 
-/// A fixed pool of buffers, as pipeline::BufferPool gives a driver.
-class TestBuffers final : public BufferSource, public BufferOwner {
- public:
-  TestBuffers(std::size_t count, std::size_t bytes)
-      : storage_(count, std::vector<std::byte>(bytes)), free_(count, true) {}
-  FrameBuffer acquire(std::size_t bytes) noexcept override {
-    std::lock_guard lock(mutex_);
-    if (bytes > buffer_bytes()) return {};
-    for (std::size_t i = 0; i < free_.size(); ++i) {
-      if (!free_[i]) continue;
-      free_[i] = false;
-      return FrameBuffer(this, static_cast<std::uint32_t>(i), storage_[i]);
-    }
-    return {};
-  }
-  [[nodiscard]] std::size_t buffer_bytes() const noexcept override {
-    return storage_.front().size();
-  }
-  void give_back(std::uint32_t index) noexcept override {
-    std::lock_guard lock(mutex_);
-    free_[index] = true;
-  }
+using Recorder = test::CameraEvents;
 
- private:
-  std::vector<std::vector<std::byte>> storage_;
-  std::vector<bool> free_;
-  std::mutex mutex_;
-};
-
-/// Everything a streaming camera reported, for the test thread to wait on.
-class Recorder final : public CameraListener {
- public:
-  struct Frame {
-    FrameInfo info;
-    std::vector<std::uint8_t> bytes;
-  };
-  void on_frame(FrameBuffer buffer, const FrameInfo& info) noexcept override {
-    std::lock_guard lock(mutex_);
-    const auto* p = reinterpret_cast<const std::uint8_t*>(buffer.data().data());
-    frames.push_back({info, std::vector<std::uint8_t>(p, p + info.bytes_used)});
-    changed_.notify_all();
-  }
-  void on_lost(const FrameLoss& loss) noexcept override {
-    std::lock_guard lock(mutex_);
-    losses.push_back(loss);
-    changed_.notify_all();
-  }
-  void on_error(const CameraError& error) noexcept override {
-    std::lock_guard lock(mutex_);
-    errors.push_back(error);
-    changed_.notify_all();
-  }
-  void on_back() noexcept override {
-    std::lock_guard lock(mutex_);
-    ++backs;
-    changed_.notify_all();
-  }
-  /// Waits until `done()` holds (under the lock), up to 3 s.
-  template <typename Done>
-  bool wait(Done done) {
-    std::unique_lock lock(mutex_);
-    return changed_.wait_for(lock, 3s, [&] { return done(*this); });
-  }
-
-  std::vector<Frame> frames;
-  std::vector<FrameLoss> losses;
-  std::vector<CameraError> errors;
-  int backs = 0;
-
- private:
-  std::mutex mutex_;
-  std::condition_variable changed_;
-};
+std::unique_ptr<pipeline::BufferPool> pool_of(std::uint32_t count, std::size_t bytes) {
+  return std::move(*pipeline::BufferPool::create("v4l2-test", count, bytes));
+}
 
 /// A UVC webcam offering YUYV up to 640x480 at 30 fps and MJPEG up to 1280x720, and a metadata
 /// node beside it (which discovery leaves out).
@@ -148,11 +81,11 @@ std::vector<std::uint8_t> yuyv(int width, int height, int y0, int u, int v) {
 // The camera is declared last: destroyed first, it stops streaming before its buffers and
 // listener go.
 struct Streaming {
-  TestBuffers buffers;
+  std::unique_ptr<pipeline::BufferPool> buffers;
   Recorder recorder;
   std::unique_ptr<Camera> camera;
   Streaming(const std::shared_ptr<FakeV4l2>& fake, const CameraConfig& config)
-      : buffers(8, frame_bytes(config)) {
+      : buffers(pool_of(8, frame_bytes(config))) {
     V4l2Driver driver(fake);
     auto info = driver.probe("/dev/video0");
     EXPECT_TRUE(info) << info.error().message();
@@ -160,7 +93,7 @@ struct Streaming {
     EXPECT_TRUE(camera->open());
     auto configured = camera->configure(config);
     EXPECT_TRUE(configured) << configured.error().message();
-    auto started = camera->start(buffers, recorder);
+    auto started = camera->start(*buffers, recorder);
     EXPECT_TRUE(started) << started.error().message();
     EXPECT_TRUE(fake->wait_for_queued("/dev/video0", 1s));
   }
@@ -197,6 +130,30 @@ TEST(V4l2Driver, DiscoversCaptureDevicesWithWhatTheyOffer) {
   ASSERT_FALSE(gone);
   EXPECT_EQ(gone.error().message(), "/dev/video7: cannot open: No such file or directory");
   EXPECT_EQ(fake->open_files(), 0);
+}
+
+TEST(V4l2Driver, NamesAUsbCameraByItsSerialFromSysfsAndOthersByTheirBus) {
+  auto fake = webcam();
+  FakeDeviceSpec with_serial;
+  with_serial.path = "/dev/video2";
+  with_serial.bus = "usb-0000:00:14.0-3";
+  with_serial.serial = "5C3A91F0\n";  // as sysfs gives it
+  fake->add(with_serial);
+  V4l2Driver driver(fake);
+  auto found = driver.discover();
+  ASSERT_TRUE(found) << found.error().message();
+  ASSERT_EQ(found->size(), 2u);
+  EXPECT_EQ((*found)[0].serial, "usb-0000:00:14.0-1");  // no serial: the bus address
+  EXPECT_EQ((*found)[1].device, "/dev/video2");
+  EXPECT_EQ((*found)[1].serial, "5C3A91F0");
+  const auto asked = fake->read_paths();
+  EXPECT_NE(std::find(asked.begin(), asked.end(), "/sys/class/video4linux/video2/device/../serial"),
+            asked.end());
+  // A serial that is no printable text is not used to name the camera.
+  FakeDeviceSpec garbled = with_serial;
+  garbled.serial = std::string("\x01\xff", 2);
+  fake->add(garbled);
+  EXPECT_EQ(driver.probe("/dev/video2")->serial, "usb-0000:00:14.0-3");
 }
 
 TEST(V4l2Driver, NegotiatesTheFormatAndRefusesWhatTheDeviceDoesNotOffer) {
@@ -239,6 +196,96 @@ TEST(V4l2Driver, NegotiatesTheFormatAndRefusesWhatTheDeviceDoesNotOffer) {
   EXPECT_EQ(none.error().message(),
             "/dev/video2: offers no format the driver converts (GREY, "
             "Y16, SRGGB8, RGB3, YUYV, MJPG)");
+}
+
+/// The webcam with a gain in its own units (0..255), auto gain, and white balance (auto, or
+/// 2800..6500 K in steps of 10), as UVC devices report them.
+std::shared_ptr<FakeV4l2> webcam_with_controls() {
+  auto fake = webcam();
+  FakeDeviceSpec cam;
+  cam.formats = {FakeFormat{V4L2_PIX_FMT_YUYV, {{640, 480}}, {30}}};
+  cam.controls = {{V4L2_CID_GAIN, 0, 255, 1, 64},
+                  {V4L2_CID_AUTOGAIN, 0, 1, 1, 1},
+                  {V4L2_CID_AUTO_WHITE_BALANCE, 0, 1, 1, 1},
+                  {V4L2_CID_WHITE_BALANCE_TEMPERATURE, 2800, 6500, 10, 4600}};
+  fake->add(cam);  // replaces /dev/video0
+  return fake;
+}
+
+TEST(V4l2Driver, SetsGainInDeviceUnitsAndWhiteBalanceWithinTheDevicesRanges) {
+  auto fake = webcam_with_controls();
+  V4l2Driver driver(fake);
+  const auto info = driver.probe("/dev/video0");
+  ASSERT_TRUE(info) << info.error().message();
+  const CameraCapabilities& c = info->capabilities;
+  EXPECT_EQ(c.gain_device_units, (ControlRange{0, 255, 1}));
+  EXPECT_EQ(c.min_gain_db, 0);  // no unit: not offered in dB
+  EXPECT_EQ(c.max_gain_db, 0);
+  EXPECT_TRUE(c.auto_white_balance);
+  EXPECT_EQ(c.white_balance_k, (ControlRange{2800, 6500, 10}));
+
+  auto camera = std::move(*driver.create(*info));
+  ASSERT_TRUE(camera->open());
+  // Unset: the device keeps its own settings; nothing is written.
+  ASSERT_TRUE(camera->configure(config_of(640, 480, PixelFormat::mono8)));
+  EXPECT_EQ(fake->controls_of("/dev/video0").count(V4L2_CID_GAIN), 0u);
+  EXPECT_EQ(fake->controls_of("/dev/video0").count(V4L2_CID_AUTO_WHITE_BALANCE), 0u);
+
+  CameraConfig set = config_of(640, 480, PixelFormat::mono8);
+  set.gain_device_units = 100;
+  set.white_balance = WhiteBalance{false, 4000};
+  auto configured = camera->configure(set);
+  ASSERT_TRUE(configured) << configured.error().message();
+  auto controls = fake->controls_of("/dev/video0");
+  EXPECT_EQ(controls.at(V4L2_CID_AUTOGAIN), 0);
+  EXPECT_EQ(controls.at(V4L2_CID_GAIN), 100);
+  EXPECT_EQ(controls.at(V4L2_CID_AUTO_WHITE_BALANCE), 0);
+  EXPECT_EQ(controls.at(V4L2_CID_WHITE_BALANCE_TEMPERATURE), 4000);
+  set.white_balance = WhiteBalance{};  // automatic
+  ASSERT_TRUE(camera->configure(set));
+  EXPECT_EQ(fake->controls_of("/dev/video0").at(V4L2_CID_AUTO_WHITE_BALANCE), 1);
+
+  // Outside the device's ranges: refused before anything is written, naming the range.
+  CameraConfig bad = set;
+  bad.gain_device_units = 300;
+  auto refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: gain_device_units: 300 is outside the control's range [0, 255] "
+            "(device units)");
+  bad = set;
+  bad.white_balance = WhiteBalance{false, 9000};
+  refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: white_balance: 9000 K is outside the control's range [2800, "
+            "6500] in steps of 10 K");
+  bad.white_balance = WhiteBalance{false, 4005};  // between two steps
+  EXPECT_FALSE(camera->configure(bad));
+  bad = set;
+  bad.gain_db = 6;
+  refused = camera->configure(bad);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(), "v4l2:/dev/video0: gain_db: 6 is outside [0, 0]");
+  EXPECT_EQ(fake->controls_of("/dev/video0").at(V4L2_CID_GAIN), 100);  // as last set
+
+  // A device without these controls says so.
+  auto plain = webcam();
+  V4l2Driver plain_driver(plain);
+  auto other = std::move(*plain_driver.create(*plain_driver.probe("/dev/video0")));
+  ASSERT_TRUE(other->open());
+  refused = other->configure(set);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: gain_device_units: the camera has no gain control in device "
+            "units (set gain_db instead)");
+  CameraConfig wb_only = config_of(640, 480, PixelFormat::mono8);
+  wb_only.white_balance = WhiteBalance{false, 5000};
+  refused = other->configure(wb_only);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "v4l2:/dev/video0: white_balance: the camera has no white balance temperature "
+            "control");
 }
 
 TEST(V4l2Driver, StreamsYuyvAsLumaWithItsSequenceAndTimestamps) {
@@ -299,9 +346,9 @@ TEST(V4l2Driver, ConvertsYuyvAndMjpegToRgbAndGreyAsTheyAre) {
     (void)s.camera->stop();
     // Reconfigured for MJPEG's 1280x720 in grey: a JPEG of a ramp comes back as the ramp.
     ASSERT_TRUE(s.camera->configure(config_of(1280, 720, PixelFormat::mono8)));
-    TestBuffers big(4, 1280 * 720);
+    auto big = pool_of(4, 1280 * 720);
     Recorder recorder;
-    ASSERT_TRUE(s.camera->start(big, recorder));
+    ASSERT_TRUE(s.camera->start(*big, recorder));
     ASSERT_TRUE(fake->wait_for_queued("/dev/video0", 1s));
     cv::Mat ramp(720, 1280, CV_8UC3);
     for (int y = 0; y < 720; ++y) {
@@ -397,9 +444,9 @@ TEST(V4l2Driver, StreamsFromARealDeviceWhenOneIsNamed) {
   config.exposure_us = std::min(c.max_exposure_us, 1e6 / config.frame_rate_hz / 2);
   auto configured = camera->configure(config);
   ASSERT_TRUE(configured) << configured.error().message();
-  TestBuffers buffers(8, frame_bytes(config));
+  auto buffers = pool_of(8, frame_bytes(config));
   Recorder recorder;
-  ASSERT_TRUE(camera->start(buffers, recorder));
+  ASSERT_TRUE(camera->start(*buffers, recorder));
   EXPECT_TRUE(recorder.wait([](const Recorder& r) { return r.frames.size() >= 10; }));
   ASSERT_TRUE(camera->stop());
 }

@@ -14,7 +14,10 @@
 #include <thread>
 #include <vector>
 
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "omnicap/config/rig.h"
 #include "support/cli.h"
@@ -84,6 +87,71 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
       omnicap({"record", "--rig", rig_file(dir), "--seconds", "0.2", "--out", take.string()});
   EXPECT_EQ(again.exit_code, 2);
   EXPECT_NE(again.err.find(take.string() + ": already exists"), std::string::npos) << again.err;
+}
+
+TEST(RecordCli, TheSummaryOfACleanCloseSaysWhatTheTakeHoldsAndWhatWasLost) {
+  TempDir dir;
+  // cam01 drops 3 frames and cam02 loses its connection for a while: missing members.
+  const auto sim =
+      dir.write("sim.yaml",
+                "cameras:\n"
+                "  cam01:\n"
+                "    faults: [{ at_frame: 10, kind: drop, frames: 3 }]\n"
+                "  cam02:\n"
+                "    faults: [{ at_frame: 20, kind: disconnect, duration_ms: 200 }]\n");
+  const fs::path take = dir.path() / "take";
+  const auto r =
+      omnicap({"record", "--rig", rig_file(dir), "--seconds", "1.5", "--fps", "50", "--sim",
+               sim.string(), "--out", take.string(), "--split-seconds", "0.6", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto rec = json::parse(r.out);
+  const auto info = json_of({"take", "info", take.string(), "--json"});
+  ASSERT_TRUE(info["summary"].is_object()) << info;
+  const auto& s = info["summary"];
+  // The recorder's own counts, read back from the take...
+  EXPECT_EQ(s["sets"], rec["sets_written"]);
+  EXPECT_EQ(s["frames"], rec["frames_written"]);
+  EXPECT_EQ(s["segments"], rec["segments"]);
+  EXPECT_GE(s["segments"].get<int>(), 2);
+  EXPECT_EQ(s["cameras"], 4);
+  // ...agree with what reading every set message and image of the take finds.
+  EXPECT_EQ(s["sets"], info["sets"]);
+  EXPECT_EQ(s["frames"], info["frames"]);
+  EXPECT_EQ(s["frames_lost"], info["lost"]);
+  EXPECT_EQ(s["sets_lost"], 0);
+  EXPECT_EQ(s["first_sequence"], info["segments"][0]["first_set"]);
+  EXPECT_EQ(s["last_sequence"], info["segments"].back()["last_set"]);
+  ASSERT_EQ(s["per_camera"].size(), 4u);
+  std::uint64_t frames = 0, missing = 0;
+  for (const auto& c : s["per_camera"]) {
+    frames += c["frames"].get<std::uint64_t>();
+    missing += c["missing"].get<std::uint64_t>();
+    std::uint64_t sets = c["frames"].get<std::uint64_t>();
+    for (const auto& [status, n] : c["by_status"].items()) sets += n.get<std::uint64_t>();
+    EXPECT_EQ(sets, s["sets"].get<std::uint64_t>()) << c;  // every set counts each camera once
+  }
+  EXPECT_EQ(frames, s["frames"].get<std::uint64_t>());
+  EXPECT_EQ(missing, s["frames_lost"].get<std::uint64_t>());
+  const auto& cam1 = s["per_camera"][1];
+  EXPECT_EQ(cam1["camera"], "cam01");
+  EXPECT_EQ(cam1["by_status"]["lost"], 3);  // the three dropped frames
+  EXPECT_EQ(cam1["missing"], 3);
+  const auto& cam2 = s["per_camera"][2];
+  EXPECT_GE(cam2["by_status"]["disconnected"].get<int>(), 5) << cam2;  // 200 ms at 50 fps
+  EXPECT_EQ(s["per_camera"][0]["missing"], 0);
+  // The sets run 20 ms apart in rig time.
+  const double span = (s["last_sequence"].get<double>() - s["first_sequence"].get<double>()) / 50;
+  EXPECT_NEAR(s["duration_s"].get<double>(), span, 0.005);
+  EXPECT_GE(s["recording_s"].get<double>(), s["duration_s"].get<double>());
+  EXPECT_EQ(info["ok"], true) << info["problems"];
+
+  const auto text = omnicap({"take", "info", take.string()});
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("summary: " + std::to_string(s["sets"].get<int>()) + " sets"),
+            std::string::npos)
+      << text.out;
+  EXPECT_NE(text.out.find("  cam01: "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find(", 3 lost"), std::string::npos) << text.out;
 }
 
 TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
@@ -172,6 +240,71 @@ TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {
       << missing.err;
 }
 
+TEST(RecordCli, BayerFramesExportDemosaicedToTheColoursTheSimFilmed) {
+  // The same sim rig filmed twice: as an RGGB mosaic (the sim samples its RGB render at R, G, G,
+  // B sites) and as RGB. Demosaiced, the mosaic must come back as that RGB.
+  TempDir dir;
+  const std::string rig = rig_file(dir, 2, 64);
+  const fs::path bayer = dir.path() / "bayer";
+  const fs::path rgb = dir.path() / "rgb";
+  for (const auto& [take, format] : {std::pair{bayer, "BayerRG8"}, std::pair{rgb, "RGB8"}}) {
+    ASSERT_EQ(omnicap({"record", "--rig", rig, "--seconds", "0.3", "--fps", "20", "--out",
+                       take.string(), "--pixel-format", format})
+                  .exit_code,
+              0)
+        << format;
+  }
+  const fs::path raw_dir = dir.path() / "raw";
+  const fs::path colour_dir = dir.path() / "colour";
+  const fs::path truth_dir = dir.path() / "truth";
+  ASSERT_EQ(omnicap({"take", "export", bayer.string(), "--set", "1", "--out", raw_dir.string()})
+                .exit_code,
+            0);
+  const auto r = omnicap(
+      {"take", "export", bayer.string(), "--set", "1", "--demosaic", "--out", colour_dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(omnicap({"take", "export", rgb.string(), "--set", "1", "--out", truth_dir.string()})
+                .exit_code,
+            0);
+  for (const std::string cam : {"cam00", "cam01"}) {
+    const cv::Mat raw = cv::imread((raw_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    const cv::Mat colour = cv::imread((colour_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    const cv::Mat truth = cv::imread((truth_dir / (cam + ".png")).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(raw.type(), CV_8UC1) << cam;  // without --demosaic: the mosaic as it was recorded
+    ASSERT_EQ(colour.type(), CV_8UC3) << cam;
+    ASSERT_EQ(truth.type(), CV_8UC3) << cam;
+    ASSERT_EQ(colour.size(), truth.size());
+    // The recorded mosaic is the RGB render sampled RGGB (PNGs in BGR order).
+    EXPECT_EQ(raw.at<std::uint8_t>(10, 10), truth.at<cv::Vec3b>(10, 10)[2]);  // R
+    EXPECT_EQ(raw.at<std::uint8_t>(10, 11), truth.at<cv::Vec3b>(10, 11)[1]);  // G
+    EXPECT_EQ(raw.at<std::uint8_t>(11, 11), truth.at<cv::Vec3b>(11, 11)[0]);  // B
+    // Demosaiced: close to the RGB render away from the border, and much closer than with red
+    // and blue the other way round (the mistake a wrong OpenCV Bayer code makes).
+    const cv::Rect inner(4, 4, truth.cols - 8, truth.rows - 8);
+    cv::Mat swapped;
+    cv::cvtColor(colour, swapped, cv::COLOR_BGR2RGB);
+    const double error = cv::norm(colour(inner), truth(inner), cv::NORM_L1) / inner.area() / 3;
+    const double error_swapped =
+        cv::norm(swapped(inner), truth(inner), cv::NORM_L1) / inner.area() / 3;
+    EXPECT_LT(error, 8.0) << cam;
+    EXPECT_LT(error, error_swapped / 2) << cam << ": " << error << " vs " << error_swapped;
+  }
+  // FFV1 of the demosaiced set: a lossless colour stream, read back by OpenCV's FFmpeg reader
+  // equal to the demosaiced PNG.
+  const fs::path video = dir.path() / "video";
+  const auto v = omnicap({"take", "export", bayer.string(), "--ffv1", "--set", "1", "--demosaic",
+                          "--out", video.string(), "--json"});
+  ASSERT_EQ(v.exit_code, 0) << v.err;
+  EXPECT_EQ(json::parse(v.out)["files"], 2);
+  cv::VideoCapture in((video / "cam01.mkv").string(), cv::CAP_FFMPEG);
+  ASSERT_TRUE(in.isOpened());
+  cv::Mat decoded;
+  ASSERT_TRUE(in.read(decoded));
+  const cv::Mat colour = cv::imread((colour_dir / "cam01.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(decoded.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(decoded, colour, cv::NORM_INF), 0.0);
+}
+
 TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   TempDir dir;
   const fs::path take = dir.path() / "take";
@@ -199,6 +332,9 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_EQ(after["ok"], true) << after;
   EXPECT_EQ(after["sets"], kept);
   EXPECT_EQ(after["crc_errors"], 0);
+  // Killed, it never closed cleanly: no summary, and info says so.
+  EXPECT_TRUE(json_of({"take", "info", take.string(), "--json"})["summary"].is_null());
+  EXPECT_NE(omnicap({"take", "info", take.string()}).out.find("summary: none"), std::string::npos);
   // A second recover finds it whole.
   EXPECT_EQ(json_of({"take", "recover", take.string(), "--json"})["segments"][0]["action"],
             "intact");

@@ -30,6 +30,7 @@ struct TakeArgs {
   std::int64_t from = -1;
   std::int64_t to = -1;
   bool ffv1 = false;
+  bool demosaic = false;
 };
 
 record::TakeReport inspect(const TakeArgs& a) {
@@ -38,6 +39,50 @@ record::TakeReport inspect(const TakeArgs& a) {
 
 json optional_json(const std::optional<std::uint64_t>& v) {
   return v ? json(*v) : json(nullptr);
+}
+
+json summary_json(const std::optional<record::TakeSummary>& s) {
+  if (!s) return nullptr;
+  json cameras = json::array();
+  for (const auto& c : s->per_camera) {
+    json by_status = json::object();
+    for (const auto& [status, n] : c.by_status) by_status[status] = n;
+    cameras.push_back({{"camera", c.camera},
+                       {"frames", c.frames},
+                       {"missing", c.missing},
+                       {"by_status", by_status}});
+  }
+  return {{"sets", s->sets},
+          {"frames", s->frames},
+          {"cameras", s->cameras},
+          {"frames_lost", s->frames_lost},
+          {"sets_lost", s->sets_lost},
+          {"sets_lost_overflow", s->sets_lost_overflow},
+          {"sets_lost_write", s->sets_lost_write},
+          {"first_sequence", s->first_sequence},
+          {"last_sequence", s->last_sequence},
+          {"duration_s", s->duration_s},
+          {"recording_s", s->recording_s},
+          {"segments", s->segments},
+          {"bytes", s->bytes},
+          {"per_camera", cameras}};
+}
+
+void print_summary(const std::optional<record::TakeSummary>& s) {
+  if (!s) {
+    fmt::print("summary: none (the take was not closed cleanly: `omnicap take recover`)\n");
+    return;
+  }
+  fmt::print(
+      "summary: {} sets ({}..{}), {} frames, {:.2f} s of take in {:.2f} s of recording; lost {} "
+      "sets ({} the ring dropped, {} not written), {} camera frames\n",
+      s->sets, s->first_sequence, s->last_sequence, s->frames, s->duration_s, s->recording_s,
+      s->sets_lost, s->sets_lost_overflow, s->sets_lost_write, s->frames_lost);
+  for (const auto& c : s->per_camera) {
+    std::string statuses;
+    for (const auto& [status, n] : c.by_status) statuses += fmt::format(", {} {}", n, status);
+    fmt::print("  {}: {} frames, {} missing{}\n", c.camera, c.frames, c.missing, statuses);
+  }
 }
 
 void run_info(const TakeArgs& a) {
@@ -82,6 +127,7 @@ void run_info(const TakeArgs& a) {
                     {"lost_in_damage", t.lost_in_damage},
                     {"segments", segs},
                     {"events", events},
+                    {"summary", summary_json(t.summary)},
                     {"metadata", meta},
                     {"problems", t.problems}};
     std::cout << j.dump(2) << "\n";
@@ -101,6 +147,7 @@ void run_info(const TakeArgs& a) {
                s.last_set ? std::to_string(*s.last_set) : "-", s.frames, s.chunks, s.bytes / 1e6,
                s.complete ? "" : (s.partial ? "  (open: .partial)" : "  (damaged)"));
   }
+  print_summary(t.summary);
   for (const auto& [name, kv] : t.metadata) fmt::print("metadata {}: {} keys\n", name, kv.size());
   for (const auto& e : t.events) fmt::print("event: {}\n", e);
   for (const auto& p : t.problems) fmt::print("problem: {}\n", p);
@@ -183,19 +230,20 @@ void run_export(const TakeArgs& a) {
   if (first > last) throw BadInput(fmt::format("--from {} is after --to {}", first, last));
   record::ExportResult r;
   std::string what;
+  const record::ExportOptions options{a.demosaic};
   if (a.ffv1) {
     if (a.set >= 0) {
-      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out));
+      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out, options));
     } else {
-      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out));
+      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out, options));
     }
     what = "ffv1";
   } else if (a.set >= 0) {
     r = value_or_bad_input(
-        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out));
+        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out, options));
     what = "set";
   } else {
-    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out));
+    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out, options));
     what = "range";
   }
   if (a.json) {
@@ -246,6 +294,9 @@ void add_take_commands(CLI::App& app) {
   ex->add_option("--from", a->from, "First set of a range");
   ex->add_option("--to", a->to, "Last set of a range (inclusive)");
   ex->add_flag("--ffv1", a->ffv1, "Per-camera FFV1 video in Matroska");
+  ex->add_flag("--demosaic", a->demosaic,
+               "Bayer frames as colour (OpenCV's edge-aware demosaicing) instead of the raw "
+               "mosaic");
   ex->callback([a] { run_export(*a); });
 }
 
