@@ -225,7 +225,8 @@ void Recorder::encode_set(const pipeline::RigFrameSet& set) {
 }
 
 void Recorder::encode_loop() {
-  while (true) {
+  // Checked before every pop: at 30 sets/s the queue is never empty long enough for a timeout.
+  while (!stop_requested_.load(std::memory_order_acquire)) {
     auto delivery = input_.pop_wait(std::chrono::milliseconds(20));
     if (delivery) {
       if (delivery->lost_before > 0) {

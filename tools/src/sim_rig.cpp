@@ -15,7 +15,7 @@
 #include <fmt/core.h>
 
 #include "cli.h"
-#include "omnicap/config/sim_setup.h"
+#include "omnicap/pipeline/rig_cameras.h"
 
 namespace omnicap::cli {
 namespace {
@@ -108,74 +108,27 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless) {
   SimRig out;
   out.rig = load_rig_or_default(a.rig_path);
-  LoadedRig& rig = out.rig;
-  bool any_sim = false;
-  bool any_aravis = false;
-  for (std::size_t i = 0; i < rig.rig.cameras.size(); ++i) {
-    config::CameraSpec& c = rig.rig.cameras[i];
-    if (a.simulate) c.source = {config::Driver::sim, ""};  // a rehearsal of the real rig
-    if (c.source.driver == config::Driver::v4l2 && !out.v4l2) {
-      out.v4l2 = std::make_unique<drivers::v4l2::V4l2Driver>();
-    }
-    any_sim = any_sim || c.source.driver == config::Driver::sim;
-    any_aravis = any_aravis || c.source.driver == config::Driver::aravis;
+  pipeline::RigCameraOptions options;
+  options.simulate = a.simulate;
+  options.sim_path = a.sim_path;
+  options.scene_path = a.scene_path;
+  options.aravis = aravis_options(a);
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  if (tty) {
+    options.rendering = [](std::size_t done, std::size_t total) {
+      std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu%s", done, total,
+                   done == total ? "\n" : "");
+    };
   }
-  if (!a.features.empty() && !any_aravis) {
+  auto opened = pipeline::open_rig_cameras(out.rig.rig, out.rig.label, options);
+  if (!opened && opened.error().where == "features") {
     throw BadInput("--feature: the rig has no aravis camera to set it on");
   }
-  if (any_sim) {
-    config::SimSetup setup;
-    if (!a.sim_path.empty()) {
-      setup = value_or_bad_input(config::load_sim_setup_file(a.sim_path));
-      value_or_bad_input(config::check_sim_setup(setup, rig.rig, a.sim_path));
-    }
-    const std::string scene_path = !a.scene_path.empty() ? a.scene_path : setup.scene.string();
-    config::Scene scene = scene_path.empty()
-                              ? value_or_bad_input(config::default_scene())
-                              : value_or_bad_input(config::load_scene_file(scene_path));
-    out.driver = value_or_bad_input(drivers::sim::SimDriver::create(rig.rig, scene, setup));
-  }
-  if (any_aravis) {
-    out.aravis = value_or_bad_input(drivers::aravis::AravisDriver::create(aravis_options(a)));
-  }
-
-  // Render what the sim cameras film before the clock starts (seconds for a 16-camera rig).
-  const bool tty = ::isatty(STDERR_FILENO) != 0;
-  const std::size_t n = rig.rig.cameras.size();
-  if (out.driver) {
-    for (std::size_t i = 0; i < n; ++i) {
-      if (rig.rig.cameras[i].source.driver != config::Driver::sim) continue;
-      if (tty) std::fprintf(stderr, "\rrendering the sim cameras' images: %zu/%zu", i + 1, n);
-      value_or_bad_input(out.driver->images(i));
-    }
-    if (tty) std::fprintf(stderr, "\n");
-  }
-
-  // The cameras in ring order, each from its own driver.
-  std::vector<drivers::CameraInfo> sim_infos;
-  if (out.driver) sim_infos = value_or_bad_input(out.driver->discover());
-  std::vector<std::unique_ptr<drivers::Camera>> cameras;
-  for (std::size_t i = 0; i < n; ++i) {
-    const config::CameraSpec& c = rig.rig.cameras[i];
-    const std::string where = fmt::format("{}: cameras[{}] ({})", rig.label, i, c.id);
-    if (c.source.driver == config::Driver::v4l2) {
-      auto info = out.v4l2->probe(c.source.device);
-      if (!info) throw BadInput(where + ": " + info.error().message());
-      cameras.push_back(value_or_bad_input(out.v4l2->create(*info)));
-      continue;
-    }
-    if (c.source.driver == config::Driver::aravis) {
-      auto info = out.aravis->find(c.source.device);
-      if (!info) throw BadInput(where + ": " + info.error().message());
-      auto camera = out.aravis->create(*info);
-      if (!camera) throw BadInput(where + ": " + camera.error().message());
-      cameras.push_back(std::move(*camera));
-      continue;
-    }
-    for (const drivers::CameraInfo& info : sim_infos) {
-      if (info.device == c.id) cameras.push_back(value_or_bad_input(out.driver->create(info)));
-    }
-  }
+  pipeline::RigCameras rc = value_or_bad_input(std::move(opened));
+  out.driver = std::move(rc.sim);
+  out.aravis = std::move(rc.aravis);
+  out.v4l2 = std::move(rc.v4l2);
+  std::vector<std::unique_ptr<drivers::Camera>> cameras = std::move(rc.cameras);
   out.settings.camera = camera_config(a);
   out.settings.buffers = a.buffers;
   out.settings.tolerance_ns = static_cast<std::int64_t>(a.tolerance_ms * 1e6);

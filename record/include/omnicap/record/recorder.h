@@ -24,8 +24,9 @@
 // that follows them. Every loss is in the take and in stats().
 //
 // Threading: create(), start() and finish() from the control thread (start() after the ring
-// started, finish() after the ring stopped: the consumer is closed then); stats() from any
-// thread.
+// started, finish() after the ring stopped: the consumer is closed then, or after
+// request_stop(): a take that ends while the ring goes on, as omnicapd's do); request_stop() and
+// stats() from any thread.
 
 #include <atomic>
 #include <condition_variable>
@@ -96,6 +97,11 @@ class Recorder {
   /// the last segment (renamed from .partial) and joins the threads. Returns the final stats;
   /// an error only when the take could not be closed at all. Control thread.
   [[nodiscard]] Result<RecorderStats> finish();
+  /// Ends the take at the next set boundary while the ring goes on streaming: the encoder takes
+  /// no more sets, so finish() returns without waiting for the ring to stop, and the consumer is
+  /// the caller's again once finish() has returned (the next set it pops is the first not in the
+  /// take). Any thread.
+  void request_stop() noexcept { stop_requested_.store(true, std::memory_order_release); }
   /// Any thread.
   [[nodiscard]] RecorderStats stats() const;
 
@@ -167,6 +173,7 @@ class Recorder {
   std::thread writer_;
   bool started_ = false;
   bool finished_ = false;
+  std::atomic<bool> stop_requested_{false};
 
   // Counters (stats()).
   mutable std::mutex stats_mutex_;
