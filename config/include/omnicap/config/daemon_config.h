@@ -1,0 +1,116 @@
+#pragma once
+// The daemon config file (omnicapd --config FILE; docs/daemon.md documents every field): which
+// rig to run and how (sim setup, scene, camera settings, GenICam features), where takes go, the
+// live preview, and the control API's address and access. Every field but `rig` is optional;
+// `omnicapd --rig RIG` runs on DaemonConfig{} with only the rig (and what the command line gives)
+// set. A bad file is refused as a rig file is: "omnicapd.yaml:7:12: preview.scale: must be in
+// (0, 1], got 2".
+//
+// Threading: every function here is pure or reads only the file it is given; any thread. A
+// DaemonConfig is a plain value.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "omnicap/core/error.h"
+
+namespace omnicap::config {
+
+/// Where the control API listens (or where a client finds it): an IPv4 address or "localhost",
+/// and a port (0: any free one, for tests).
+struct ApiAddress {
+  std::string host = "127.0.0.1";
+  int port = 8741;
+
+  /// "127.0.0.1:8741".
+  [[nodiscard]] std::string text() const { return host + ":" + std::to_string(port); }
+  /// Whether host is a loopback address (127.0.0.0/8 or "localhost").
+  [[nodiscard]] bool loopback() const;
+  bool operator==(const ApiAddress&) const = default;
+};
+
+/// The default address of the API: 127.0.0.1:8741.
+inline constexpr int kDefaultApiPort = 8741;
+
+/// Parses "HOST:PORT" or "http://HOST:PORT" (a trailing "/" allowed). `where` names the option
+/// or field in the error.
+[[nodiscard]] Result<ApiAddress> parse_api_address(std::string_view text, std::string_view where);
+
+/// A GenICam feature to set on the rig's Aravis cameras at start and on every reload: on one
+/// camera (`camera` = its id) or on all of them (`camera` empty).
+struct FeatureSetting {
+  std::string camera;
+  std::string name;
+  std::string value;
+  bool operator==(const FeatureSetting&) const = default;
+};
+
+/// How every camera streams (drivers::CameraConfig and the capture session's settings).
+struct DaemonCameraSettings {
+  double fps = 30;
+  std::string pixel_format = "Mono8";  ///< Mono8, Mono16, RGB8, BayerRG8
+  double exposure_us = 0;              ///< 0: half a frame, at most 10 ms
+  double gain_db = 0;
+  std::string trigger = "free-running";  ///< free-running, software, hardware
+  int trigger_line = 0;
+  int width = 0;  ///< 0: the sensor's
+  int height = 0;
+  std::uint32_t buffers = 32;
+  std::vector<FeatureSetting> features;
+  bool operator==(const DaemonCameraSettings&) const = default;
+};
+
+struct DaemonRecording {
+  std::filesystem::path dir = "takes";  ///< takes go to dir/<name>
+  std::vector<std::filesystem::path> shards;
+  double chunk_ms = 100;
+  std::uint32_t backlog = 64;  ///< sets the ring holds for a recorder that falls behind
+  bool operator==(const DaemonRecording&) const = default;
+};
+
+struct DaemonPreview {
+  bool enabled = true;
+  double scale = 0.25;  ///< the renderer's working scale, (0, 1]
+  double rate_hz = 2;   ///< panoramas rendered per second at most
+  double ipd_mm = 64;
+  bool operator==(const DaemonPreview&) const = default;
+};
+
+struct DaemonApi {
+  ApiAddress address;
+  /// Clients from other hosts are refused unless this is set; then they need the token.
+  bool allow_remote = false;
+  std::string token;  ///< the bearer token remote clients send (Authorization: Bearer ...)
+  std::size_t max_body_bytes = 64 * 1024;
+  bool operator==(const DaemonApi&) const = default;
+};
+
+struct DaemonConfig {
+  std::filesystem::path rig;  ///< the rig file (required in a config file)
+  std::filesystem::path sim;  ///< sim setup file (optional)
+  std::filesystem::path scene;
+  bool simulate = false;  ///< run every camera on the sim (a rehearsal)
+  DaemonCameraSettings cameras;
+  DaemonRecording recording;
+  DaemonPreview preview;
+  DaemonApi api;
+  std::string source;  ///< the file it came from, for messages; empty when built in code
+  bool operator==(const DaemonConfig&) const = default;
+};
+
+/// Parses and validates a daemon config's text. Relative paths are kept as written. Pure.
+[[nodiscard]] Result<DaemonConfig> parse_daemon_config(std::string_view yaml_text,
+                                                       std::string_view source_name);
+
+/// Reads and parses the file at `path` (at most 16 MiB); relative paths in it (rig, sim, scene,
+/// recording dir and shards) are made relative to the file's folder. Reads only.
+[[nodiscard]] Result<DaemonConfig> load_daemon_config_file(const std::filesystem::path& path);
+
+/// The values checks of a config built in code (omnicapd --rig): the same as the file's, named
+/// by field path. Pure.
+[[nodiscard]] Result<void> check_daemon_config(const DaemonConfig& config);
+
+}  // namespace omnicap::config

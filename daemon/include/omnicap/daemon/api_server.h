@@ -1,0 +1,68 @@
+#pragma once
+// The control API: HTTP/1.1 + JSON on cpp-httplib (0.11, Debian's), bound to 127.0.0.1 by
+// default. docs/daemon.md lists the endpoints with examples:
+//   GET  /status                    the daemon, every camera, the sets, the recorder, the preview
+//   POST /record/start {"name": N}  POST /record/stop
+//   POST /cameras/{id}/features {"name": F, "value": V}
+//   GET  /snapshot.png | /snapshot.jpg   the latest preview panorama (left eye on top)
+//   GET  /metrics                   Prometheus text format
+// Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body, 401 a remote
+// client without the token, 403 a remote client when remote access is off, 404 an unknown
+// path or camera, 409 a request the daemon's state refuses, 413 a body over max_body_bytes,
+// 422 a camera that refuses a feature, 503 no panorama yet.
+// Clients from other hosts are refused unless api.allow_remote, and then need
+// "Authorization: Bearer <api.token>"; loopback clients need nothing.
+//
+// Threading: create(), start() and stop() from the main thread; requests are served by a fixed
+// pool of worker threads (connections beyond it wait in the accept queue: a flood cannot make
+// threads), each calling the Daemon (whose functions are thread-safe); set_token() from any
+// thread.
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "omnicap/config/daemon_config.h"
+#include "omnicap/core/error.h"
+#include "omnicap/daemon/daemon.h"
+
+namespace httplib {
+class Server;
+}
+
+namespace omnicap::daemon {
+
+class ApiServer {
+ public:
+  /// Binds api.address (port 0: any free port, see port()); an error names the address.
+  [[nodiscard]] static Result<std::unique_ptr<ApiServer>> create(Daemon& daemon,
+                                                                 const config::DaemonApi& api);
+  ~ApiServer();
+  ApiServer(const ApiServer&) = delete;
+  ApiServer& operator=(const ApiServer&) = delete;
+
+  /// Starts serving on a thread of its own.
+  void start();
+  /// Stops accepting, finishes the requests in progress, joins. Idempotent.
+  void stop();
+  /// The port bound.
+  [[nodiscard]] int port() const noexcept { return port_; }
+  /// The token remote clients must send (a reload may change it).
+  void set_token(std::string token);
+
+ private:
+  ApiServer(Daemon& daemon, config::DaemonApi api);
+  void routes();
+  [[nodiscard]] bool authorized(const std::string& remote, const std::string& authorization) const;
+
+  Daemon& daemon_;
+  const config::DaemonApi api_;
+  std::unique_ptr<httplib::Server> server_;
+  std::thread thread_;
+  int port_ = 0;
+  mutable std::mutex token_mutex_;
+  std::string token_;
+};
+
+}  // namespace omnicap::daemon

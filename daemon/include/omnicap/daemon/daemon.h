@@ -1,0 +1,170 @@
+#pragma once
+// The capture daemon's core: a rig's cameras streaming into the frame ring, the recorder that
+// writes takes on request, and the live preview (a low-res stereo panorama of the newest set),
+// driven through the lifecycle state machine (state.h). The control API (api_server.h) and
+// omnicapd's main loop call it; it knows nothing of HTTP or signals.
+//
+//   cameras -> ring --lossless "recorder"--> Recorder (recording) | the sink thread (otherwise:
+//                  |                          the sets are let go at once, so nothing backs up)
+//                  +--latest "preview"-----> the preview thread, at most preview.rate_hz
+//                                            -> OmnistereoRenderer (preview preset) -> snapshot
+//
+// The ring is made once per start with its recorder consumer: a take starts and ends while the
+// cameras stream on (Recorder::request_stop), and between takes the sink thread holds the
+// consumer. A take is `recording.dir/<name>`; the name is [A-Za-z0-9_-]+ (no path tricks).
+//
+// Threading: every public function may be called from any thread; the control requests (start,
+// stop, start_recording, stop_recording, set_feature, reload, poll) are serialized by one mutex
+// (camera control calls thereby come from one thread at a time, as camera.h requires), and
+// status(), metrics() and snapshot() take it briefly too. The daemon runs two threads of its own
+// while streaming (sink, preview) besides the ring's and the cameras'.
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <tl/expected.hpp>
+
+#include "omnicap/config/daemon_config.h"
+#include "omnicap/config/rig.h"
+#include "omnicap/core/error.h"
+#include "omnicap/daemon/state.h"
+
+namespace omnicap::pipeline {
+class CaptureSession;
+struct RigCameras;
+}  // namespace omnicap::pipeline
+namespace omnicap::record {
+class Recorder;
+}
+
+namespace omnicap::daemon {
+
+/// A refused or failed request, with the HTTP status the API answers it with.
+struct ApiError {
+  int status = 500;     ///< 400 bad request, 404 unknown, 409 state conflict, 422, 503, 500
+  std::string message;  ///< says what was refused and why
+};
+template <typename T>
+using ApiResult = tl::expected<T, ApiError>;
+
+/// Whether `name` is a valid take name: 1..128 of [A-Za-z0-9_-]. Pure; any thread.
+[[nodiscard]] bool valid_take_name(std::string_view name);
+
+class Daemon {
+ public:
+  /// Loads and checks the rig (and the features' camera ids against it); opens nothing yet.
+  /// Errors name the file and field.
+  [[nodiscard]] static Result<std::unique_ptr<Daemon>> create(config::DaemonConfig config);
+  /// stop().
+  ~Daemon();
+  Daemon(const Daemon&) = delete;
+  Daemon& operator=(const Daemon&) = delete;
+
+  /// idle/fault -> starting -> streaming: opens the cameras (renders the sim's images first),
+  /// applies the configured features, starts the ring, the cameras, the sink and the preview.
+  /// On failure the state is fault, the error is returned and kept for status().
+  [[nodiscard]] Result<void> start();
+  /// -> stopping -> idle: finalizes the open take (no .partial left), stops the cameras and the
+  /// threads. Returns the final stats of a take it closed, if any. Idempotent.
+  std::optional<nlohmann::json> stop();
+
+  /// streaming -> recording: a take `recording.dir/<name>`. 400 for a bad name, 409 when the
+  /// state does not allow it or the take exists, 500 when the take cannot be created.
+  [[nodiscard]] ApiResult<nlohmann::json> start_recording(const std::string& name);
+  /// recording -> streaming: closes the take; its summary. 409 when not recording.
+  [[nodiscard]] ApiResult<nlohmann::json> stop_recording();
+  /// Sets a GenICam feature on camera `id` now (Aravis cameras). 404 unknown camera, 409 not
+  /// streaming, 422 the camera has no such feature or refused the value.
+  [[nodiscard]] ApiResult<nlohmann::json> set_feature(const std::string& id,
+                                                      const std::string& name,
+                                                      const std::string& value);
+
+  /// What changed between the running config and `next`: what was applied (features re-set,
+  /// preview settings, recording dir, API token) and what needs a restart (rig, sim, scene,
+  /// camera stream settings, API address). Applies the reloadable parts.
+  struct Reload {
+    std::vector<std::string> applied;
+    std::vector<std::string> needs_restart;
+    std::vector<std::string> errors;
+  };
+  Reload reload(const config::DaemonConfig& next);
+
+  /// Called by the main loop about once a second: refreshes the rates (fps, MB/s) and notices a
+  /// recorder that stopped writing (-> fault, its take closed). Returns whether the daemon is
+  /// healthy (the ring publishes sets while streaming): the watchdog is fed only then.
+  bool poll();
+
+  [[nodiscard]] DaemonState state() const noexcept { return state_.load(); }
+  [[nodiscard]] nlohmann::json status() const;
+  /// The Prometheus text exposition format, version 0.0.4.
+  [[nodiscard]] std::string metrics() const;
+  /// The latest preview panorama (left eye on top, right below) encoded as "png" or "jpg".
+  /// 409 when the preview is off, 503 before the first panorama.
+  [[nodiscard]] ApiResult<std::vector<unsigned char>> snapshot(const std::string& format) const;
+  /// The running config (API token included).
+  [[nodiscard]] config::DaemonConfig config() const;
+
+ private:
+  struct Preview;
+  explicit Daemon(config::DaemonConfig config, config::Rig rig);
+  Result<void> transition(DaemonEvent event);  // control mutex held
+  Result<void> open_and_start();               // control mutex held
+  Result<void> apply_features(const std::vector<config::FeatureSetting>& features);
+  void start_sink();
+  void stop_sink();
+  std::optional<nlohmann::json> finish_take(bool ring_stopped);  // control mutex held
+  void enter_fault(const std::string& why);                      // control mutex held
+  void stop_streaming();                                         // control mutex held
+  void preview_loop();
+  nlohmann::json take_json(bool final) const;
+
+  mutable std::mutex control_;
+  config::DaemonConfig config_;
+  const config::Rig rig_;
+  std::atomic<DaemonState> state_{DaemonState::idle};
+  std::string fault_;
+  const std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
+
+  // Declaration order: the session goes before the drivers its cameras came from.
+  std::unique_ptr<pipeline::RigCameras> drivers_;
+  std::unique_ptr<pipeline::CaptureSession> session_;
+  std::unique_ptr<record::Recorder> recorder_;
+  std::string take_name_;
+  std::string take_path_;
+  std::chrono::steady_clock::time_point take_started_;
+  nlohmann::json last_take_;  // the summary of the last take closed
+
+  std::thread sink_;
+  std::atomic<bool> sink_stop_{false};
+
+  std::unique_ptr<Preview> preview_;
+  std::thread preview_thread_;
+
+  using Clock = std::chrono::steady_clock;
+  // Rates, refreshed by poll() (control mutex).
+  struct Rates {
+    std::chrono::steady_clock::time_point at;
+    std::vector<std::uint64_t> frames;
+    std::uint64_t sets = 0;
+    std::uint64_t bytes = 0;
+  };
+  Rates last_;
+  std::vector<double> fps_;
+  double sets_per_s_ = 0;
+  double write_mb_per_s_ = 0;
+  std::uint64_t sets_seen_ = 0;
+  Clock::time_point last_set_at_;
+  std::vector<std::optional<double>> temperature_c_;
+  std::chrono::steady_clock::time_point last_temperature_;
+};
+
+}  // namespace omnicap::daemon

@@ -1,0 +1,224 @@
+// omnicapd: the capture daemon. Runs a rig's cameras, records takes on request and serves the
+// control API (docs/daemon.md); a systemd Type=notify service (systemd/omnicapd.service).
+//
+// The main thread owns the lifecycle: signals are blocked in every thread and taken here with
+// sigtimedwait (no async handlers), so SIGTERM finalizes the take on this thread and SIGHUP
+// reloads between two polls. Exit 0 after SIGTERM/SIGINT, 2 for a bad command line or config, 1
+// when the cameras or the API cannot start.
+
+#include <pthread.h>
+#include <signal.h>
+
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include <fmt/core.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
+
+#include "omnicap/config/daemon_config.h"
+#include "omnicap/daemon/api_server.h"
+#include "omnicap/daemon/daemon.h"
+#include "omnicap/daemon/notify.h"
+
+namespace {
+
+using namespace omnicap;
+using namespace std::chrono_literals;
+
+constexpr int kExitOk = 0;
+constexpr int kExitFailure = 1;
+constexpr int kExitBadInput = 2;
+
+struct Args {
+  std::string config;
+  std::string rig;
+  std::string record_dir;
+  std::string api;
+  bool simulate = false;
+  double fps = 0;
+  std::string log_level = "info";
+};
+
+void notify(const daemon::Notifier& n, const std::string& state) {
+  if (auto ok = n.send(state); !ok) spdlog::warn("sd_notify: {}", ok.error().message());
+}
+
+/// The config from the file or from --rig, with the command line's overrides.
+Result<config::DaemonConfig> load_config(const Args& a) {
+  config::DaemonConfig c;
+  if (!a.config.empty()) {
+    auto loaded = config::load_daemon_config_file(a.config);
+    if (!loaded) return loaded;
+    c = std::move(*loaded);
+  }
+  if (!a.rig.empty()) c.rig = a.rig;
+  if (!a.record_dir.empty()) c.recording.dir = a.record_dir;
+  if (a.simulate) c.simulate = true;
+  if (a.fps > 0) c.cameras.fps = a.fps;
+  if (!a.api.empty()) {
+    auto address = config::parse_api_address(a.api, "--api");
+    if (!address) return tl::unexpected(address.error());
+    c.api.address = *address;
+  }
+  if (auto ok = config::check_daemon_config(c); !ok) {
+    // A config file's checks ran located; these are the command line's.
+    return fail(a.config.empty() ? "--rig" : a.config + ": " + ok.error().where, ok.error().reason);
+  }
+  return c;
+}
+
+std::string monotonic_usec() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  return std::to_string(static_cast<long long>(ts.tv_sec) * 1000000 + ts.tv_nsec / 1000);
+}
+
+int run(const Args& a) {
+  auto cfg = load_config(a);
+  if (!cfg) {
+    std::cerr << "omnicapd: " << cfg.error().message() << "\n";
+    return kExitBadInput;
+  }
+  auto made = daemon::Daemon::create(*cfg);
+  if (!made) {
+    std::cerr << "omnicapd: " << made.error().message() << "\n";
+    return kExitBadInput;
+  }
+  daemon::Daemon& d = **made;
+  daemon::Notifier notifier;
+  if (auto n = daemon::Notifier::from_environment()) {
+    notifier = std::move(*n);
+  } else {
+    spdlog::warn("{}: not notifying systemd", n.error().message());
+  }
+  auto api = daemon::ApiServer::create(d, cfg->api);
+  if (!api) {
+    std::cerr << "omnicapd: " << api.error().message() << "\n";
+    return kExitFailure;
+  }
+  (*api)->start();
+  const std::string url = fmt::format("http://{}:{}", cfg->api.address.host, (*api)->port());
+  spdlog::info("api: listening on {}", url);
+  notify(notifier, "STATUS=starting the cameras");
+  if (auto ok = d.start(); !ok) {
+    std::cerr << "omnicapd: cannot start the cameras: " << ok.error().message() << "\n";
+    (*api)->stop();
+    return kExitFailure;
+  }
+  const std::string ready_status =
+      fmt::format("STATUS=streaming {} cameras; API on {}", d.status()["cameras"].size(), url);
+  notify(notifier, "READY=1\n" + ready_status);
+
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (int s : {SIGTERM, SIGINT, SIGHUP}) sigaddset(&signals, s);
+  // Feed the watchdog at least three times per interval; poll about once a second.
+  auto tick = std::chrono::microseconds(500ms);
+  if (notifier.watchdog()) tick = std::min(tick, *notifier.watchdog() / 3);
+  auto last_poll = std::chrono::steady_clock::now();
+  bool healthy = true;
+  while (true) {
+    timespec timeout{};
+    timeout.tv_sec = static_cast<time_t>(tick.count() / 1000000);
+    timeout.tv_nsec = static_cast<long>(tick.count() % 1000000) * 1000;
+    const int sig = ::sigtimedwait(&signals, nullptr, &timeout);
+    if (sig == SIGTERM || sig == SIGINT) {
+      spdlog::info("{}: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      break;
+    }
+    if (sig == SIGHUP) {
+      notify(notifier, "RELOADING=1\nMONOTONIC_USEC=" + monotonic_usec() + "\nSTATUS=reloading");
+      if (a.config.empty()) {
+        spdlog::info("SIGHUP: no config file (started with --rig): nothing to reload");
+      } else if (auto next = load_config(a); !next) {
+        spdlog::error("SIGHUP: {}: keeping the running config", next.error().message());
+      } else {
+        const daemon::Daemon::Reload r = d.reload(*next);
+        (*api)->set_token(next->api.token);
+        for (const auto& s : r.applied) spdlog::info("SIGHUP: reloaded {}", s);
+        for (const auto& s : r.errors) spdlog::error("SIGHUP: {}", s);
+        for (const auto& s : r.needs_restart)
+          spdlog::warn("SIGHUP: {} changed: needs a restart", s);
+        if (r.applied.empty() && r.needs_restart.empty() && r.errors.empty()) {
+          spdlog::info("SIGHUP: the config is unchanged");
+        }
+      }
+      notify(notifier, "READY=1\n" + ready_status);
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_poll >= 1s) {
+      last_poll = now;
+      const bool was_healthy = healthy;
+      healthy = d.poll();
+      if (!healthy && was_healthy) {
+        spdlog::error("unhealthy ({}): the watchdog is no longer fed",
+                      daemon::to_string(d.state()));
+      }
+    }
+    if (notifier.watchdog() && healthy) notify(notifier, "WATCHDOG=1");
+  }
+  notify(notifier, "STOPPING=1\nSTATUS=finalizing the take and stopping the cameras");
+  if (auto take = d.stop()) spdlog::info("take closed: {}", take->dump());
+  (*api)->stop();
+  spdlog::info("stopped");
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Block the signals the main loop takes before any thread starts, so every thread inherits
+  // the mask and they all arrive at sigtimedwait.
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (int s : {SIGTERM, SIGINT, SIGHUP}) sigaddset(&signals, s);
+  ::pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);  // a client that goes away mid-response is not our death
+
+  CLI::App app{
+      "omnicapd: the omnicap capture daemon. Runs the rig's cameras into the frame ring, records "
+      "takes on request and serves the control API (docs/daemon.md). SIGTERM finalizes the take "
+      "and exits 0; SIGHUP reloads the config file.",
+      "omnicapd"};
+  Args a;
+  auto* config = app.add_option("--config", a.config, "Daemon config file (YAML, docs/daemon.md)");
+  app.add_option("--rig", a.rig, "Rig file (instead of, or overriding, the config's)");
+  app.add_option("--record-dir", a.record_dir, "Where takes go (default: ./takes)");
+  app.add_option("--api", a.api, "API address HOST:PORT (default: 127.0.0.1:8741; port 0: any)");
+  app.add_flag("--simulate", a.simulate, "Run every camera of the rig on the sim (a rehearsal)");
+  app.add_option("--fps", a.fps, "Frame rate (overrides cameras.fps)")
+      ->check(CLI::Range(0.01, 1000.0));
+  app.add_option("--log-level", a.log_level, "How much to log on stderr")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
+      ->capture_default_str();
+  app.set_version_flag("--version", std::string("omnicapd ") + OMNICAP_VERSION);
+  try {
+    app.parse(argc, argv);
+    if (config->count() == 0 && a.rig.empty()) {
+      throw CLI::RequiredError("--config or --rig");
+    }
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "omnicapd: " << e.what() << "\nRun `omnicapd --help` for usage.\n";
+    return kExitBadInput;
+  }
+  auto logger = spdlog::stderr_color_mt("omnicapd");
+  logger->set_pattern("%^[%l]%$ %v");  // journald adds the time
+  logger->set_level(spdlog::level::from_str(a.log_level));
+  spdlog::set_default_logger(logger);
+  try {
+    return run(a);
+  } catch (const std::exception& e) {
+    std::cerr << "omnicapd: internal error: " << e.what() << "\n";
+    return kExitFailure;
+  }
+}

@@ -1,0 +1,809 @@
+// The capture daemon's core (daemon.h): the session, the recorder and its sink, the preview.
+
+#include "omnicap/daemon/daemon.h"
+
+#include <sys/statvfs.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <utility>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/drivers/aravis/aravis_driver.h"
+#include "omnicap/pipeline/capture_session.h"
+#include "omnicap/pipeline/omnistereo_renderer.h"
+#include "omnicap/pipeline/rig_cameras.h"
+#include "omnicap/record/recorder.h"
+
+namespace omnicap::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+double seconds_between(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+drivers::CameraConfig camera_config(const config::DaemonCameraSettings& s) {
+  drivers::CameraConfig c;
+  c.width = s.width;
+  c.height = s.height;
+  c.pixel_format =
+      drivers::parse_pixel_format(s.pixel_format).value_or(drivers::PixelFormat::mono8);
+  c.frame_rate_hz = s.fps;
+  c.exposure_us = s.exposure_us > 0 ? s.exposure_us : std::min(10000.0, 0.5e6 / s.fps);
+  c.gain_db = s.gain_db;
+  c.trigger.mode = s.trigger == "software"   ? drivers::TriggerMode::software
+                   : s.trigger == "hardware" ? drivers::TriggerMode::hardware
+                                             : drivers::TriggerMode::free_running;
+  c.trigger.line = s.trigger_line;
+  return c;
+}
+
+std::uint64_t free_bytes(const fs::path& dir) {
+  struct statvfs v {};
+  if (::statvfs(dir.c_str(), &v) != 0) return 0;
+  return static_cast<std::uint64_t>(v.f_bavail) * v.f_frsize;
+}
+
+/// A frame as an 8- or 16-bit image over its bytes (no copy); Bayer and RGB converted (a copy
+/// into `scratch`) to what the renderer and the encoders take: grey or BGR.
+bool image_of(const pipeline::FrameRef& f, cv::Mat& out, cv::Mat& scratch) {
+  const drivers::FrameInfo& info = f.info();
+  const auto data = f.data();
+  int type = CV_8UC1;
+  switch (info.pixel_format) {
+    case drivers::PixelFormat::mono8:
+    case drivers::PixelFormat::bayer_rg8:
+      type = CV_8UC1;
+      break;
+    case drivers::PixelFormat::mono16:
+      type = CV_16UC1;
+      break;
+    case drivers::PixelFormat::rgb8:
+      type = CV_8UC3;
+      break;
+  }
+  const std::size_t step = info.stride > 0 ? static_cast<std::size_t>(info.stride)
+                                           : static_cast<std::size_t>(info.width) *
+                                                 drivers::bytes_per_pixel(info.pixel_format);
+  if (data.size() < step * static_cast<std::size_t>(info.height)) return false;
+  cv::Mat view(info.height, info.width, type, const_cast<std::byte*>(data.data()), step);
+  if (info.pixel_format == drivers::PixelFormat::rgb8) {
+    cv::cvtColor(view, scratch, cv::COLOR_RGB2BGR);
+    out = scratch;
+  } else if (info.pixel_format == drivers::PixelFormat::bayer_rg8) {
+    // OpenCV names Bayer patterns by the second row's first two pixels: RGGB is its "BG".
+    cv::cvtColor(view, scratch, cv::COLOR_BayerBG2GRAY);
+    out = scratch;
+  } else {
+    out = view;
+  }
+  return true;
+}
+
+std::string metric_line(const std::string& name, const std::string& labels, double value) {
+  return fmt::format("{}{}{} {}\n", name, labels.empty() ? "" : "{",
+                     labels.empty() ? "" : labels + "}",
+                     std::isfinite(value) ? fmt::format("{}", value) : std::string("NaN"));
+}
+
+}  // namespace
+
+bool valid_take_name(std::string_view name) {
+  if (name.empty() || name.size() > 128) return false;
+  return std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' ||
+           c == '-';
+  });
+}
+
+// ---- Preview ------------------------------------------------------------------------------------
+
+struct Daemon::Preview {
+  std::mutex mutex;
+  std::condition_variable cv;
+  bool stop = false;
+  config::DaemonPreview settings;
+  std::uint64_t generation = 0;
+  pipeline::LatestConsumer* input = nullptr;
+  // Results (mutex).
+  cv::Mat panorama;  // left on top, right below; 8-bit grey or BGR
+  std::uint64_t renders = 0;
+  std::uint64_t sequence = 0;
+  double latency_ms = 0;  // from the set's exposure (rig time) to its panorama
+  double render_ms = 0;
+  std::string error;
+};
+
+void Daemon::preview_loop() {
+  Preview& p = *preview_;
+  std::unique_ptr<pipeline::OmnistereoRenderer> renderer;
+  std::uint64_t generation = ~0ull;
+  pipeline::RenderResult result;
+  std::vector<cv::Mat> frames(rig_.cameras.size());
+  std::vector<cv::Mat> scratch(rig_.cameras.size());
+  while (true) {
+    config::DaemonPreview settings;
+    {
+      std::unique_lock<std::mutex> lock(p.mutex);
+      const auto period = std::chrono::duration<double>(1.0 / std::max(0.01, p.settings.rate_hz));
+      p.cv.wait_for(lock, period, [&] { return p.stop; });
+      if (p.stop) break;
+      settings = p.settings;
+      if (p.generation != generation) {
+        generation = p.generation;
+        renderer.reset();
+        if (settings.enabled) {
+          pipeline::RenderSettings rs;
+          rs.quality = pipeline::FlowPreset::preview;
+          rs.scale = settings.scale;
+          rs.ipd_m = settings.ipd_mm / 1000;
+          rs.threads = 1;  // the preview is best-effort: leave the cores to capture and recording
+          auto made = pipeline::OmnistereoRenderer::create(rig_, rs);
+          if (made) {
+            renderer = std::move(*made);
+            p.error.clear();
+          } else {
+            p.error = made.error().message();
+            spdlog::warn("preview off: {}", p.error);
+          }
+        }
+        p.panorama = cv::Mat();
+      }
+    }
+    if (!renderer) continue;
+    std::optional<pipeline::SetRef> set = p.input->take();
+    if (!set) continue;
+    bool ok = (*set)->complete();
+    for (std::size_t i = 0; ok && i < frames.size(); ++i) {
+      ok = image_of((**set)[i].frame, frames[i], scratch[i]);
+    }
+    if (!ok) continue;
+    const auto t0 = Clock::now();
+    auto rendered = renderer->render(frames, result);
+    const std::int64_t set_time = (*set)->time_ns();
+    const std::uint64_t sequence = (*set)->sequence();
+    for (cv::Mat& m : frames) m = cv::Mat();
+    set.reset();  // the frames go back to the cameras' pools
+    if (!rendered) {
+      std::lock_guard<std::mutex> lock(p.mutex);
+      p.error = rendered.error().message();
+      continue;
+    }
+    cv::Mat tb;
+    cv::vconcat(result.slices[0], result.slices[1], tb);
+    if (tb.depth() == CV_16U) tb.convertTo(tb, CV_8U, 1.0 / 256);
+    const auto t1 = Clock::now();
+    std::lock_guard<std::mutex> lock(p.mutex);
+    p.panorama = std::move(tb);
+    ++p.renders;
+    p.sequence = sequence;
+    p.render_ms = seconds_between(t0, t1) * 1e3;
+    p.latency_ms = static_cast<double>(pipeline::FrameRing::now_ns() - set_time) / 1e6;
+    p.error.clear();
+  }
+}
+
+// ---- Lifecycle ----------------------------------------------------------------------------------
+
+Daemon::Daemon(config::DaemonConfig config, config::Rig rig)
+    : config_(std::move(config)), rig_(std::move(rig)), preview_(std::make_unique<Preview>()) {
+  preview_->settings = config_.preview;
+}
+
+Daemon::~Daemon() {
+  stop();
+}
+
+Result<std::unique_ptr<Daemon>> Daemon::create(config::DaemonConfig config) {
+  if (auto ok = config::check_daemon_config(config); !ok) return tl::unexpected(ok.error());
+  auto rig = config::load_rig_file(config.rig);
+  if (!rig) return tl::unexpected(rig.error());
+  const std::string where = config.source.empty() ? "" : config.source + ": ";
+  for (std::size_t i = 0; i < config.cameras.features.size(); ++i) {
+    const config::FeatureSetting& f = config.cameras.features[i];
+    if (f.camera.empty()) continue;
+    const bool known = std::any_of(rig->cameras.begin(), rig->cameras.end(),
+                                   [&](const config::CameraSpec& c) { return c.id == f.camera; });
+    if (!known) {
+      return fail(fmt::format("{}cameras.features[{}].camera", where, i),
+                  fmt::format("no camera '{}' in the rig {}", f.camera, config.rig.string()));
+    }
+  }
+  return std::unique_ptr<Daemon>(new Daemon(std::move(config), std::move(*rig)));
+}
+
+Result<void> Daemon::transition(DaemonEvent event) {
+  auto next = next_daemon_state(state_.load(), event);
+  if (!next) return tl::unexpected(next.error());
+  spdlog::info("state: {} -> {} ({})", to_string(state_.load()), to_string(*next),
+               to_string(event));
+  state_.store(*next);
+  return {};
+}
+
+Result<void> Daemon::start() {
+  std::lock_guard<std::mutex> lock(control_);
+  if (auto ok = transition(DaemonEvent::start); !ok) return ok;
+  fault_.clear();
+  auto started = open_and_start();
+  if (!started) {
+    stop_streaming();
+    enter_fault(started.error().message());
+    return started;
+  }
+  return transition(DaemonEvent::started);
+}
+
+Result<void> Daemon::open_and_start() {
+  config::Rig rig = rig_;
+  pipeline::RigCameraOptions o;
+  o.simulate = config_.simulate;
+  o.sim_path = config_.sim.string();
+  o.scene_path = config_.scene.string();
+  o.rendering = [](std::size_t done, std::size_t total) {
+    if (done == 1 || done == total)
+      spdlog::info("rendering the sim cameras' images: {}/{}", done, total);
+  };
+  auto opened = pipeline::open_rig_cameras(rig, config_.rig.string(), o);
+  if (!opened) return tl::unexpected(opened.error());
+  drivers_ = std::make_unique<pipeline::RigCameras>(std::move(*opened));
+
+  pipeline::CaptureSettings s;
+  s.camera = camera_config(config_.cameras);
+  s.buffers = config_.cameras.buffers;
+  pipeline::LosslessOptions lossless;
+  lossless.name = "recorder";
+  lossless.backlog = config_.recording.backlog;
+  s.lossless = {lossless};
+  s.latest = {pipeline::LatestOptions{}};
+  auto session = pipeline::CaptureSession::create(std::move(drivers_->cameras), s);
+  if (!session) return tl::unexpected(session.error());
+  session_ = std::move(*session);
+  if (auto ok = apply_features(config_.cameras.features); !ok) return ok;
+  if (auto ok = session_->start(); !ok) return ok;
+  if (s.camera.trigger.mode == drivers::TriggerMode::hardware && drivers_->sim) {
+    auto line = drivers_->sim->trigger_line(s.camera.trigger.line);
+    if (!line) return tl::unexpected(line.error());
+    if (auto ok = (*line)->start(s.camera.frame_rate_hz); !ok) return ok;
+  }
+  const std::size_t n = rig_.cameras.size();
+  last_ = Rates{Clock::now(), std::vector<std::uint64_t>(n, 0), 0, 0};
+  sets_seen_ = 0;
+  last_set_at_ = Clock::now();
+  fps_.assign(n, 0);
+  temperature_c_.assign(n, std::nullopt);
+  start_sink();
+  {
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    preview_->stop = false;
+    preview_->input = &session_->ring().latest(0);
+    ++preview_->generation;
+  }
+  preview_thread_ = std::thread([this] { preview_loop(); });
+  spdlog::info("streaming: {} cameras at {} fps", n, config_.cameras.fps);
+  return {};
+}
+
+Result<void> Daemon::apply_features(const std::vector<config::FeatureSetting>& features) {
+  for (std::size_t i = 0; i < features.size(); ++i) {
+    const config::FeatureSetting& f = features[i];
+    bool any = false;
+    for (std::size_t c = 0; c < rig_.cameras.size(); ++c) {
+      if (!f.camera.empty() && rig_.cameras[c].id != f.camera) continue;
+      auto* cam = dynamic_cast<drivers::aravis::AravisCamera*>(session_->cameras()[c].get());
+      if (cam == nullptr) {
+        if (f.camera.empty()) continue;  // "every camera": every Aravis camera
+        return fail(fmt::format("cameras.features[{}]", i),
+                    fmt::format("camera '{}' is not an aravis camera: it has no GenICam features",
+                                f.camera));
+      }
+      any = true;
+      if (auto ok = cam->set_feature({f.name, f.value}); !ok) {
+        return fail(fmt::format("cameras.features[{}]", i), ok.error().message());
+      }
+    }
+    if (!any) {
+      return fail(fmt::format("cameras.features[{}]", i),
+                  "the rig has no aravis camera to set it on");
+    }
+  }
+  return {};
+}
+
+void Daemon::start_sink() {
+  sink_stop_.store(false);
+  pipeline::LosslessConsumer& input = session_->ring().lossless(0);
+  // Between takes the recorder's sets are let go at once, so they never back up to the cameras.
+  sink_ = std::thread([this, &input] {
+    while (!sink_stop_.load()) {
+      auto d = input.pop_wait(std::chrono::milliseconds(20));
+      if (!d && input.closed()) break;
+    }
+  });
+}
+
+void Daemon::stop_sink() {
+  sink_stop_.store(true);
+  if (sink_.joinable()) sink_.join();
+}
+
+void Daemon::stop_streaming() {
+  {
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    preview_->stop = true;
+  }
+  preview_->cv.notify_all();
+  if (preview_thread_.joinable()) preview_thread_.join();
+  if (session_ && drivers_ && drivers_->sim && config_.cameras.trigger == "hardware") {
+    if (auto line = drivers_->sim->trigger_line(config_.cameras.trigger_line)) (*line)->stop();
+  }
+  // The ring drains to its lossless consumer when it stops: keep the sink taking until then.
+  if (session_) session_->stop();
+  stop_sink();
+  {
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    preview_->input = nullptr;
+  }
+  session_.reset();
+  drivers_.reset();
+}
+
+std::optional<json> Daemon::finish_take(bool ring_stopped) {
+  if (!recorder_) return std::nullopt;
+  if (!ring_stopped) recorder_->request_stop();
+  auto finished = recorder_->finish();
+  const double seconds = seconds_between(take_started_, Clock::now());
+  json j = {{"take", take_name_}, {"path", take_path_}, {"seconds", seconds}};
+  if (finished) {
+    const record::RecorderStats& s = *finished;
+    j.update({{"sets_written", s.sets_written},
+              {"frames_written", s.frames_written},
+              {"bytes_written", s.bytes_written},
+              {"segments", s.segments},
+              {"mb_per_s", seconds > 0 ? static_cast<double>(s.bytes_written) / 1e6 / seconds : 0},
+              {"sets_lost", s.sets_lost_overflow + s.sets_lost_write},
+              {"failed", s.failed},
+              {"error", s.error}});
+  } else {
+    j.update({{"failed", true}, {"error", finished.error().message()}});
+  }
+  spdlog::info("take '{}' closed: {}", take_name_, j.dump());
+  recorder_.reset();
+  take_name_.clear();
+  take_path_.clear();
+  last_take_ = j;
+  if (!ring_stopped && session_) start_sink();
+  return j;
+}
+
+void Daemon::enter_fault(const std::string& why) {
+  spdlog::error("fault: {}", why);
+  fault_ = why;
+  finish_take(false);
+  stop_streaming();
+  (void)transition(DaemonEvent::fault);
+}
+
+std::optional<json> Daemon::stop() {
+  std::lock_guard<std::mutex> lock(control_);
+  const DaemonState s = state_.load();
+  if (s == DaemonState::idle) return std::nullopt;
+  if (auto ok = transition(DaemonEvent::stop); !ok) return std::nullopt;
+  std::optional<json> take = finish_take(false);
+  stop_streaming();
+  (void)transition(DaemonEvent::stopped);
+  return take;
+}
+
+// ---- Requests -----------------------------------------------------------------------------------
+
+ApiResult<json> Daemon::start_recording(const std::string& name) {
+  if (!valid_take_name(name)) {
+    return tl::unexpected(ApiError{
+        400, fmt::format("take name '{}': use 1 to 128 letters, digits, '_' or '-' (it names a "
+                         "folder in the recording directory)",
+                         name.substr(0, 200))});
+  }
+  std::lock_guard<std::mutex> lock(control_);
+  if (auto next = next_daemon_state(state_.load(), DaemonEvent::record); !next) {
+    std::string why = next.error().reason;
+    if (recorder_) why += fmt::format(" (take '{}')", take_name_);
+    return tl::unexpected(ApiError{409, why});
+  }
+  const fs::path dir = config_.recording.dir / name;
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    return tl::unexpected(
+        ApiError{409, fmt::format("take '{}' exists already ({}): a take is never overwritten",
+                                  name, dir.string())});
+  }
+  fs::create_directories(config_.recording.dir, ec);
+  if (ec) {
+    return tl::unexpected(ApiError{500, fmt::format("recording directory {}: {}",
+                                                    config_.recording.dir.string(), ec.message())});
+  }
+  record::RecorderOptions o;
+  o.take_dir = dir;
+  o.shards = config_.recording.shards;
+  for (const auto& c : rig_.cameras) o.camera_ids.push_back(c.id);
+  o.chunk_ns = static_cast<std::int64_t>(config_.recording.chunk_ms * 1e6);
+  o.library = "omnicapd";
+  o.metadata.push_back(
+      {"omnicap.rig", {{"file", config_.rig.string()}, {"yaml", config::rig_to_yaml(rig_)}}});
+  const auto& k = config_.cameras;
+  o.metadata.push_back({"omnicap.config",
+                        {{"json", json{{"fps", k.fps},
+                                       {"pixel_format", k.pixel_format},
+                                       {"exposure_us", k.exposure_us},
+                                       {"gain_db", k.gain_db},
+                                       {"trigger", k.trigger},
+                                       {"width", k.width},
+                                       {"height", k.height},
+                                       {"buffers", k.buffers},
+                                       {"chunk_ms", config_.recording.chunk_ms},
+                                       {"config", config_.source}}
+                                      .dump()}}});
+  o.metadata.push_back({"omnicap.software", {{"tool", "omnicapd"}}});
+  stop_sink();
+  auto recorder = record::Recorder::create(session_->ring().lossless(0), o);
+  if (!recorder) {
+    start_sink();
+    return tl::unexpected(ApiError{500, recorder.error().message()});
+  }
+  recorder_ = std::move(*recorder);
+  recorder_->start();
+  take_name_ = name;
+  take_path_ = fs::absolute(dir).string();
+  take_started_ = Clock::now();
+  (void)transition(DaemonEvent::record);
+  spdlog::info("recording take '{}' into {}", name, take_path_);
+  return json{{"take", name}, {"path", take_path_}, {"state", "recording"}};
+}
+
+ApiResult<json> Daemon::stop_recording() {
+  std::lock_guard<std::mutex> lock(control_);
+  if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
+    return tl::unexpected(ApiError{409, next.error().reason});
+  }
+  std::optional<json> take = finish_take(false);
+  (void)transition(DaemonEvent::record_stop);
+  return take.value_or(json::object());
+}
+
+ApiResult<json> Daemon::set_feature(const std::string& id, const std::string& name,
+                                    const std::string& value) {
+  std::lock_guard<std::mutex> lock(control_);
+  std::size_t index = rig_.cameras.size();
+  for (std::size_t i = 0; i < rig_.cameras.size(); ++i) {
+    if (rig_.cameras[i].id == id) index = i;
+  }
+  if (index == rig_.cameras.size()) {
+    return tl::unexpected(
+        ApiError{404, fmt::format("no camera '{}' in the rig", id.substr(0, 200))});
+  }
+  const DaemonState s = state_.load();
+  if ((s != DaemonState::streaming && s != DaemonState::recording) || !session_) {
+    return tl::unexpected(
+        ApiError{409, fmt::format("cannot set a feature: the daemon is {}; the cameras must stream",
+                                  to_string(s))});
+  }
+  auto* cam = dynamic_cast<drivers::aravis::AravisCamera*>(session_->cameras()[index].get());
+  if (cam == nullptr) {
+    return tl::unexpected(ApiError{
+        422, fmt::format("camera '{}' is a {} camera: it has no GenICam features (only aravis "
+                         "cameras do)",
+                         id, session_->cameras()[index]->info().driver)});
+  }
+  if (auto ok = cam->set_feature({name, value}); !ok) {
+    return tl::unexpected(ApiError{422, ok.error().message()});
+  }
+  auto now = cam->feature(name);
+  spdlog::info("camera {}: feature {} set to '{}'", id, name, value);
+  return json{{"camera", id}, {"name", name}, {"value", now ? *now : value}};
+}
+
+Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
+  std::lock_guard<std::mutex> lock(control_);
+  Reload r;
+  auto restart = [&](bool changed, const std::string& what) {
+    if (changed) r.needs_restart.push_back(what);
+  };
+  restart(next.rig != config_.rig,
+          "rig (" + config_.rig.string() + " -> " + next.rig.string() + ")");
+  restart(next.sim != config_.sim, "sim");
+  restart(next.scene != config_.scene, "scene");
+  restart(next.simulate != config_.simulate, "simulate");
+  config::DaemonCameraSettings a = next.cameras;
+  config::DaemonCameraSettings b = config_.cameras;
+  a.features.clear();
+  b.features.clear();
+  restart(a != b, "cameras (frame rate, format, exposure, gain, trigger, size, buffers)");
+  restart(next.recording.backlog != config_.recording.backlog, "recording.backlog");
+  restart(next.api.address != config_.api.address,
+          "api.address (" + config_.api.address.text() + " -> " + next.api.address.text() + ")");
+  restart(next.api.allow_remote != config_.api.allow_remote, "api.allow_remote");
+  restart(next.api.max_body_bytes != config_.api.max_body_bytes, "api.max_body_bytes");
+
+  const DaemonState s = state_.load();
+  if (!next.cameras.features.empty() && session_ &&
+      (s == DaemonState::streaming || s == DaemonState::recording)) {
+    if (auto ok = apply_features(next.cameras.features); ok) {
+      r.applied.push_back(fmt::format("cameras.features ({} set)", next.cameras.features.size()));
+    } else {
+      r.errors.push_back(ok.error().message());
+    }
+  }
+  config_.cameras.features = next.cameras.features;
+  if (next.preview != config_.preview) {
+    config_.preview = next.preview;
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    preview_->settings = next.preview;
+    ++preview_->generation;
+    r.applied.push_back(fmt::format("preview (enabled {}, scale {}, rate {} Hz)",
+                                    next.preview.enabled, next.preview.scale,
+                                    next.preview.rate_hz));
+  }
+  if (next.recording.dir != config_.recording.dir ||
+      next.recording.shards != config_.recording.shards ||
+      next.recording.chunk_ms != config_.recording.chunk_ms) {
+    config_.recording.dir = next.recording.dir;
+    config_.recording.shards = next.recording.shards;
+    config_.recording.chunk_ms = next.recording.chunk_ms;
+    r.applied.push_back("recording (dir " + next.recording.dir.string() + ", for the next take)");
+  }
+  if (next.api.token != config_.api.token) {
+    config_.api.token = next.api.token;
+    r.applied.push_back("api.token");
+  }
+  return r;
+}
+
+config::DaemonConfig Daemon::config() const {
+  std::lock_guard<std::mutex> lock(control_);
+  return config_;
+}
+
+bool Daemon::poll() {
+  std::lock_guard<std::mutex> lock(control_);
+  const DaemonState s = state_.load();
+  if (s != DaemonState::streaming && s != DaemonState::recording) return s != DaemonState::fault;
+  if (!session_) return false;
+  const auto now = Clock::now();
+  const pipeline::RingStats st = session_->ring().stats();
+  const double dt = seconds_between(last_.at, now);
+  const std::uint64_t sets = st.sets_complete + st.sets_incomplete;
+  if (dt >= 0.5) {
+    for (std::size_t i = 0; i < st.cameras.size() && i < fps_.size(); ++i) {
+      fps_[i] = static_cast<double>(st.cameras[i].frames - last_.frames[i]) / dt;
+      last_.frames[i] = st.cameras[i].frames;
+    }
+    sets_per_s_ = static_cast<double>(sets - last_.sets) / dt;
+    const std::uint64_t bytes = recorder_ ? recorder_->stats().bytes_written : 0;
+    write_mb_per_s_ =
+        recorder_ && bytes >= last_.bytes ? static_cast<double>(bytes - last_.bytes) / 1e6 / dt : 0;
+    last_ = Rates{now, last_.frames, sets, bytes};
+  }
+  if (sets > sets_seen_) {
+    sets_seen_ = sets;
+    last_set_at_ = now;
+  }
+  // No set for 5 s while streaming: the ring is stuck; the watchdog is starved.
+  const bool progressing = seconds_between(last_set_at_, now) < 5;
+  // Temperatures: Aravis cameras that have DeviceTemperature, every 5 s (a GenICam read each).
+  if (seconds_between(last_temperature_, now) >= 5) {
+    last_temperature_ = now;
+    for (std::size_t i = 0; i < session_->cameras().size(); ++i) {
+      auto* cam = dynamic_cast<drivers::aravis::AravisCamera*>(session_->cameras()[i].get());
+      if (cam == nullptr) continue;
+      auto t = cam->feature("DeviceTemperature");
+      if (t) {
+        try {
+          temperature_c_[i] = std::stod(*t);
+        } catch (const std::exception&) {
+          temperature_c_[i] = std::nullopt;
+        }
+      }
+    }
+  }
+  if (recorder_) {
+    const record::RecorderStats rs = recorder_->stats();
+    if (rs.failed) {
+      enter_fault("recorder: writing stopped: " + rs.error);
+      return false;
+    }
+  }
+  return progressing;
+}
+
+// ---- Reports ------------------------------------------------------------------------------------
+
+json Daemon::take_json(bool /*final*/) const {
+  if (!recorder_) return nullptr;
+  const record::RecorderStats s = recorder_->stats();
+  const double seconds = seconds_between(take_started_, Clock::now());
+  return {{"name", take_name_},
+          {"path", take_path_},
+          {"seconds", seconds},
+          {"sets_written", s.sets_written},
+          {"frames_written", s.frames_written},
+          {"bytes_written", s.bytes_written},
+          {"segments", s.segments},
+          {"sets_lost", s.sets_lost_overflow + s.sets_lost_write},
+          {"failed", s.failed},
+          {"error", s.error}};
+}
+
+json Daemon::status() const {
+  std::lock_guard<std::mutex> lock(control_);
+  const DaemonState s = state_.load();
+  json j;
+  j["state"] = std::string(to_string(s));
+  j["fault"] = fault_.empty() ? json(nullptr) : json(fault_);
+  j["uptime_s"] = seconds_between(created_, Clock::now());
+  j["rig"] = {
+      {"name", rig_.name}, {"file", config_.rig.string()}, {"cameras", rig_.cameras.size()}};
+  j["config"] = config_.source.empty() ? json(nullptr) : json(config_.source);
+  json cams = json::array();
+  pipeline::RingStats st;
+  if (session_) st = session_->ring().stats();
+  for (std::size_t i = 0; i < rig_.cameras.size(); ++i) {
+    json c = {{"id", rig_.cameras[i].id}};
+    if (session_ && i < st.cameras.size()) {
+      const auto& cam = *session_->cameras()[i];
+      const pipeline::CameraStats& cs = st.cameras[i];
+      c["driver"] = cam.info().driver;
+      c["state"] = std::string(drivers::to_string(cam.state()));
+      c["fps"] = i < fps_.size() ? fps_[i] : 0.0;
+      c["frames"] = cs.frames;
+      c["drops"] = cs.id_gaps + cs.overflow + cs.driver_lost;
+      c["missing_in_sets"] = cs.missing_in_sets;
+      c["connected"] = cs.connected;
+      c["temperature_c"] =
+          i < temperature_c_.size() && temperature_c_[i] ? json(*temperature_c_[i]) : json(nullptr);
+    } else {
+      c["driver"] = std::string(config::to_string(rig_.cameras[i].source.driver));
+      c["state"] = "closed";
+      c["fps"] = 0.0;
+      c["frames"] = 0;
+      c["drops"] = 0;
+      c["temperature_c"] = nullptr;
+    }
+    cams.push_back(std::move(c));
+  }
+  j["cameras"] = std::move(cams);
+  j["sets"] = {{"count", st.sets_complete + st.sets_incomplete},
+               {"complete", st.sets_complete},
+               {"incomplete", st.sets_incomplete},
+               {"per_s", session_ ? sets_per_s_ : 0.0},
+               {"skew_p50_ms", static_cast<double>(st.skew_p50_ns) / 1e6},
+               {"skew_p99_ms", static_cast<double>(st.skew_p99_ns) / 1e6},
+               {"skew_max_ms", static_cast<double>(st.skew_max_ns) / 1e6}};
+  std::uint64_t lost_for_recorder = 0;
+  for (const auto& c : st.consumers) {
+    if (c.lossless) lost_for_recorder += c.overflow_sets;
+  }
+  j["recorder"] = {{"take", take_json(false)},
+                   {"dir", config_.recording.dir.string()},
+                   {"mb_per_s", recorder_ ? write_mb_per_s_ : 0.0},
+                   {"free_bytes", free_bytes(config_.recording.dir)},
+                   {"sets_dropped_by_ring", lost_for_recorder},
+                   {"last_take", last_take_.is_null() ? json(nullptr) : last_take_}};
+  {
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    const Preview& p = *preview_;
+    j["preview"] = {{"enabled", p.settings.enabled},
+                    {"scale", p.settings.scale},
+                    {"rate_hz", p.settings.rate_hz},
+                    {"renders", p.renders},
+                    {"sequence", p.sequence},
+                    {"width", p.panorama.cols},
+                    {"height", p.panorama.rows},
+                    {"render_ms", p.render_ms},
+                    {"error", p.error.empty() ? json(nullptr) : json(p.error)}};
+    j["pipeline"] = {{"latency_ms", p.renders > 0 ? json(p.latency_ms) : json(nullptr)}};
+  }
+  return j;
+}
+
+std::string Daemon::metrics() const {
+  // Prometheus text exposition format 0.0.4:
+  // https://prometheus.io/docs/instrumenting/exposition_formats/#text-based-format
+  const json s = status();
+  std::string out;
+  auto family = [&](const std::string& name, const std::string& type, const std::string& help) {
+    out += "# HELP " + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
+  };
+  family("omnicap_daemon_state", "gauge", "1 for the daemon's current lifecycle state.");
+  for (DaemonState st : kAllDaemonStates) {
+    out += metric_line("omnicap_daemon_state", fmt::format("state=\"{}\"", to_string(st)),
+                       s["state"] == to_string(st) ? 1 : 0);
+  }
+  family("omnicap_camera_frames_total", "counter", "Frames that reached the frame ring.");
+  for (const auto& c : s["cameras"]) {
+    out += metric_line("omnicap_camera_frames_total",
+                       fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
+                       c["frames"].get<double>());
+  }
+  family("omnicap_camera_drops_total", "counter",
+         "Frames lost: frame-id gaps, hand-off overflow, driver losses.");
+  for (const auto& c : s["cameras"]) {
+    out += metric_line("omnicap_camera_drops_total",
+                       fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
+                       c["drops"].get<double>());
+  }
+  family("omnicap_camera_fps", "gauge", "Frames per second over the last second.");
+  for (const auto& c : s["cameras"]) {
+    out +=
+        metric_line("omnicap_camera_fps", fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
+                    c["fps"].get<double>());
+  }
+  family("omnicap_sets_total", "counter", "Synchronized sets published by the ring.");
+  out +=
+      metric_line("omnicap_sets_total", "status=\"complete\"", s["sets"]["complete"].get<double>());
+  out += metric_line("omnicap_sets_total", "status=\"incomplete\"",
+                     s["sets"]["incomplete"].get<double>());
+  family("omnicap_set_skew_seconds", "gauge",
+         "Skew of the sets (largest minus smallest frame time).");
+  out += metric_line("omnicap_set_skew_seconds", "quantile=\"0.5\"",
+                     s["sets"]["skew_p50_ms"].get<double>() / 1e3);
+  out += metric_line("omnicap_set_skew_seconds", "quantile=\"0.99\"",
+                     s["sets"]["skew_p99_ms"].get<double>() / 1e3);
+  const json& take = s["recorder"]["take"];
+  family("omnicap_recorder_recording", "gauge", "1 while a take is being recorded.");
+  out += metric_line("omnicap_recorder_recording", "", take.is_null() ? 0 : 1);
+  family("omnicap_recorder_bytes_written", "gauge", "Bytes written into the current take.");
+  out += metric_line("omnicap_recorder_bytes_written", "",
+                     take.is_null() ? 0 : take["bytes_written"].get<double>());
+  family("omnicap_recorder_sets_lost", "gauge", "Sets of the current take that were not written.");
+  out += metric_line("omnicap_recorder_sets_lost", "",
+                     take.is_null() ? 0 : take["sets_lost"].get<double>());
+  family("omnicap_recorder_write_rate_bytes_per_second", "gauge",
+         "Write rate of the current take.");
+  out += metric_line("omnicap_recorder_write_rate_bytes_per_second", "",
+                     s["recorder"]["mb_per_s"].get<double>() * 1e6);
+  family("omnicap_recorder_free_bytes", "gauge", "Free space in the recording directory.");
+  out += metric_line("omnicap_recorder_free_bytes", "", s["recorder"]["free_bytes"].get<double>());
+  family("omnicap_preview_renders_total", "counter", "Preview panoramas rendered.");
+  out += metric_line("omnicap_preview_renders_total", "", s["preview"]["renders"].get<double>());
+  family("omnicap_pipeline_latency_seconds", "gauge",
+         "From a set's exposure to its preview panorama.");
+  const json& latency = s["pipeline"]["latency_ms"];
+  out += metric_line("omnicap_pipeline_latency_seconds", "",
+                     latency.is_null() ? std::nan("") : latency.get<double>() / 1e3);
+  return out;
+}
+
+ApiResult<std::vector<unsigned char>> Daemon::snapshot(const std::string& format) const {
+  cv::Mat pano;
+  {
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    if (!preview_->settings.enabled) {
+      return tl::unexpected(ApiError{409, "the preview is off (preview.enabled: false)"});
+    }
+    if (preview_->panorama.empty()) {
+      return tl::unexpected(ApiError{
+          503, preview_->error.empty()
+                   ? "no preview panorama yet (the cameras must stream; try again in a second)"
+                   : "no preview panorama: " + preview_->error});
+    }
+    pano = preview_->panorama.clone();
+  }
+  std::vector<unsigned char> bytes;
+  std::vector<int> params;
+  if (format == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, 90};
+  if (!cv::imencode("." + format, pano, bytes, params)) {
+    return tl::unexpected(ApiError{500, "cannot encode the panorama as " + format});
+  }
+  return bytes;
+}
+
+}  // namespace omnicap::daemon
