@@ -2,7 +2,8 @@
 # omnicapd executable. cpp-httplib is Debian's compiled library (libcpp-httplib-dev); the notify
 # protocol is our own (notify.h), so libsystemd is not needed.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# GLOBAL: tools/ (the omnicap CLI's client) and tests/ use it too.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
               nlohmann_json::nlohmann_json
               PRIVATE_DEPS PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt opencv_imgcodecs
@@ -15,3 +16,22 @@ omnicap_settings(omnicapd)
 
 include(GNUInstallDirs)
 install(TARGETS omnicapd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# systemd: the unit (paths filled in), its config and the user. A second copy of the unit runs
+# the binary in the build tree, for the test that checks it with systemd-analyze verify.
+set(OMNICAP_SYSTEMD_UNIT_DIR "${CMAKE_INSTALL_PREFIX}/lib/systemd/system"
+    CACHE PATH "Where the install puts omnicapd.service")
+set(OMNICAPD_EXEC "${CMAKE_INSTALL_FULL_BINDIR}/omnicapd")
+set(OMNICAPD_CONFIG "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap/omnicapd.yaml")
+configure_file("${PROJECT_SOURCE_DIR}/systemd/omnicapd.service.in"
+               "${CMAKE_CURRENT_BINARY_DIR}/omnicapd.service" @ONLY)
+set(OMNICAPD_EXEC "${CMAKE_CURRENT_BINARY_DIR}/omnicapd")
+configure_file("${PROJECT_SOURCE_DIR}/systemd/omnicapd.service.in"
+               "${CMAKE_CURRENT_BINARY_DIR}/test/omnicapd.service" @ONLY)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/omnicapd.service" DESTINATION "${OMNICAP_SYSTEMD_UNIT_DIR}")
+install(FILES "${PROJECT_SOURCE_DIR}/systemd/omnicap.sysusers.conf"
+        DESTINATION "${CMAKE_INSTALL_PREFIX}/lib/sysusers.d" RENAME omnicap.conf)
+install(FILES "${PROJECT_SOURCE_DIR}/systemd/omnicapd.yaml"
+        DESTINATION "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap")
+install(FILES "${PROJECT_SOURCE_DIR}/config/rigs/sim16.yaml"
+        DESTINATION "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap" RENAME rig.yaml)

@@ -73,3 +73,12 @@ if(OMNICAP_FUZZ)
   target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
 endif()
+# omnicapd (issue 9): its state machine and config in process; the real daemon process driven
+# through the omnicap CLI and raw HTTP, its notify protocol and its systemd unit. Real time and
+# real processes: alone, like capture/ and record/.
+omnicap_test_area(daemon SERIAL DEPS omnicap::daemon omnicap::config omnicap::core fmt::fmt
+                                     nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
+add_dependencies(test_daemon omnicap omnicapd)
+target_compile_definitions(test_daemon PRIVATE
+  OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>"
+  OMNICAP_TEST_UNIT="${CMAKE_BINARY_DIR}/daemon/test/omnicapd.service")

@@ -5,6 +5,6 @@ add_executable(omnicap ${sources})
 target_link_libraries(omnicap PRIVATE omnicap::record omnicap::pipeline omnicap::drivers omnicap::config omnicap::core CLI11::CLI11
                                       nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt
                                       opencv_core opencv_imgproc opencv_imgcodecs
-                                      yaml-cpp)
+                                      yaml-cpp PkgConfig::HTTPLIB)
 target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)

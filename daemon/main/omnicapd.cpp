@@ -46,7 +46,11 @@ struct Args {
 };
 
 void notify(const daemon::Notifier& n, const std::string& state) {
-  if (auto ok = n.send(state); !ok) spdlog::warn("sd_notify: {}", ok.error().message());
+  if (auto ok = n.send(state); !ok) {
+    // A missed watchdog ping is retried within a third of the interval: no need to shout.
+    spdlog::log(state == "WATCHDOG=1" ? spdlog::level::debug : spdlog::level::warn,
+                "sd_notify {}: {}", state.substr(0, state.find('\n')), ok.error().message());
+  }
 }
 
 /// The config from the file or from --rig, with the command line's overrides.

@@ -47,7 +47,15 @@ drivers::CameraConfig camera_config(const config::DaemonCameraSettings& s) {
   return c;
 }
 
-std::uint64_t free_bytes(const fs::path& dir) {
+/// Free bytes for an unprivileged writer where `dir` is (or would be: its nearest existing
+/// parent, before the first take creates it).
+std::uint64_t free_bytes(fs::path dir) {
+  std::error_code ec;
+  dir = fs::absolute(dir, ec);
+  while (!dir.empty() && !fs::exists(dir, ec) && dir.has_parent_path() &&
+         dir != dir.parent_path()) {
+    dir = dir.parent_path();
+  }
   struct statvfs v {};
   if (::statvfs(dir.c_str(), &v) != 0) return 0;
   return static_cast<std::uint64_t>(v.f_bavail) * v.f_frsize;

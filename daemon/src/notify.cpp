@@ -65,8 +65,11 @@ Result<void> Notifier::send(std::string_view state) const {
   std::memcpy(addr.sun_path, path_.data(), path_.size());
   const auto len = static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + path_.size() +
                                           (path_[0] == '\0' ? 0 : 1));
-  if (::sendto(fd_, state.data(), state.size(), MSG_NOSIGNAL,
+  // Never wait: a notification that cannot go now (the receiver's queue full) must not stall
+  // the main loop, which is what the watchdog watches.
+  if (::sendto(fd_, state.data(), state.size(), MSG_NOSIGNAL | MSG_DONTWAIT,
                reinterpret_cast<const sockaddr*>(&addr), len) < 0) {
+    if (errno == EAGAIN) return fail("NOTIFY_SOCKET", "the receiver's queue is full: dropped");
     return fail("NOTIFY_SOCKET", std::string("sendto: ") + std::strerror(errno));
   }
   return {};

@@ -44,15 +44,18 @@ T value_or_bad_input(Result<T> result) {
 // Each adds its subcommands to the app; their callbacks run after parsing.
 void add_rig_commands(CLI::App& app);
 void add_analyze_commands(CLI::App& app);
-void add_sim_commands(CLI::App& app);          // sim render | perturb (sim_commands.cpp)
-void add_capture_command(CLI::App& app);       // capture (capture_command.cpp)
-void add_render_command(CLI::App& app);        // render (render_command.cpp)
-void add_ibr_command(CLI::App& app);           // ibr (ibr_command.cpp)
-void add_record_command(CLI::App& app);        // record (record_command.cpp)
-void add_take_commands(CLI::App& app);         // take info|verify|recover|export (take_command.cpp)
-void add_cameras_command(CLI::App& app);       // cameras (cameras_command.cpp)
-void add_analyze_sampling(CLI::App& analyze);  // Huang Sec. 3 (analyze_huang.cpp)
-void add_analyze_epipolar(CLI::App& analyze);  // Huang Theorem 2.1 (analyze_huang.cpp)
+void add_sim_commands(CLI::App& app);     // sim render | perturb (sim_commands.cpp)
+void add_capture_command(CLI::App& app);  // capture (capture_command.cpp)
+void add_render_command(CLI::App& app);   // render (render_command.cpp)
+void add_ibr_command(CLI::App& app);      // ibr (ibr_command.cpp)
+void add_record_command(CLI::App& app);   // record (record_command.cpp)
+void add_take_commands(CLI::App& app);    // take info|verify|recover|export (take_command.cpp)
+void add_cameras_command(CLI::App& app);  // cameras (cameras_command.cpp)
+void add_daemon_commands(
+    CLI::App& app);  // status | set | snapshot, to omnicapd (daemon_commands.cpp)
+void add_record_control_commands(CLI::App& record);  // record start | stop, to omnicapd
+void add_analyze_sampling(CLI::App& analyze);        // Huang Sec. 3 (analyze_huang.cpp)
+void add_analyze_epipolar(CLI::App& analyze);        // Huang Theorem 2.1 (analyze_huang.cpp)
 void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project
 
 /// The minimum-depth plot of analyze coverage (Schroers Fig. 6): depth vs number of cameras for

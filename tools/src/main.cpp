@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   add_record_command(app);
   add_take_commands(app);
   add_cameras_command(app);
+  add_daemon_commands(app);
 
   try {
     app.parse(argc, argv);

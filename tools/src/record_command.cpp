@@ -172,10 +172,11 @@ void add_record_command(CLI::App& app) {
       "record",
       "Record the rig's cameras into a take: TAKE_DIR/seg-NNNNN.mcap (MCAP, every frame as "
       "delivered, CRC-checked), with a progress line and a summary. Ctrl-C stops early and "
-      "closes the take.");
+      "closes the take. `record start NAME` and `record stop` drive a running omnicapd instead.");
   add_sim_rig_options(cmd, a->rig);
   cmd->add_option("--seconds", a->seconds, "How long to record")->capture_default_str();
-  cmd->add_option("--out", a->out, "The take directory (created; never overwritten)")->required();
+  // Required unless a subcommand (start, stop: the daemon's) is given; checked in the callback.
+  cmd->add_option("--out", a->out, "The take directory (created; never overwritten; required)");
   cmd->add_option("--shard", a->shards,
                   "Another directory (disk) for segments: SHARD/<take name>/ (repeatable)");
   cmd->add_flag("--json", a->json, "Print the summary as one JSON object");
@@ -198,7 +199,13 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--backlog", a->backlog, "Sets the ring holds for a recorder that falls behind")
       ->check(CLI::Range(1u, 100000u))
       ->capture_default_str();
-  cmd->callback([a] { run_record(*a); });
+  add_record_control_commands(*cmd);
+  cmd->require_subcommand(0, 1);
+  cmd->callback([a, cmd] {
+    if (!cmd->get_subcommands().empty()) return;  // record start | stop ran already
+    if (a->out.empty()) throw BadInput("record: --out TAKE_DIR is required");
+    run_record(*a);
+  });
 }
 
 }  // namespace omnicap::cli

@@ -36,7 +36,8 @@ class Notifier {
   [[nodiscard]] std::optional<std::chrono::microseconds> watchdog() const noexcept {
     return watchdog_;
   }
-  /// Sends `state` ("READY=1", "STATUS=...\nREADY=1"); a no-op when not enabled.
+  /// Sends `state` ("READY=1", "STATUS=...\nREADY=1") without waiting (a full receiver queue is
+  /// an error, the message dropped); a no-op when not enabled.
   [[nodiscard]] Result<void> send(std::string_view state) const;
 
  private:

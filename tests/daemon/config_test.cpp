@@ -1,0 +1,128 @@
+// The daemon config file (config/daemon_config.h): every field read, and a bad file refused
+// with its location, field and reason, in process and by the real omnicapd (exit 2).
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "daemon_support.h"
+#include "omnicap/config/daemon_config.h"
+
+namespace omnicap::test {
+namespace {
+
+using config::parse_daemon_config;
+
+TEST(DaemonConfig, ReadsEveryField) {
+  const auto c = parse_daemon_config(R"(rig: rigs/r.yaml
+sim: sim.yaml
+scene: s.yaml
+simulate: true
+cameras:
+  fps: 12.5
+  pixel_format: RGB8
+  exposure_us: 5000
+  gain_db: 2
+  trigger: software
+  trigger_line: 1
+  width: 320
+  height: 240
+  buffers: 8
+  features:
+    - { name: ExposureAuto, value: "Off" }
+    - { camera: cam01, name: Gain, value: 3 }
+recording:
+  dir: /data/takes
+  shards: [/data2, /data3]
+  chunk_ms: 50
+  backlog: 128
+preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60 }
+api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", max_body_bytes: 4096 }
+)",
+                                     "d.yaml");
+  ASSERT_TRUE(c) << c.error().message();
+  EXPECT_EQ(c->rig, "rigs/r.yaml");
+  EXPECT_TRUE(c->simulate);
+  EXPECT_EQ(c->cameras.fps, 12.5);
+  EXPECT_EQ(c->cameras.pixel_format, "RGB8");
+  EXPECT_EQ(c->cameras.trigger, "software");
+  EXPECT_EQ(c->cameras.buffers, 8u);
+  ASSERT_EQ(c->cameras.features.size(), 2u);
+  EXPECT_EQ(c->cameras.features[1], (config::FeatureSetting{"cam01", "Gain", "3"}));
+  EXPECT_EQ(c->recording.dir, "/data/takes");
+  EXPECT_EQ(c->recording.shards.size(), 2u);
+  EXPECT_EQ(c->recording.backlog, 128u);
+  EXPECT_FALSE(c->preview.enabled);
+  EXPECT_EQ(c->preview.scale, 0.5);
+  EXPECT_EQ(c->api.address, (config::ApiAddress{"0.0.0.0", 9000}));
+  EXPECT_TRUE(c->api.allow_remote);
+  EXPECT_EQ(c->api.max_body_bytes, 4096u);
+}
+
+TEST(DaemonConfig, DefaultsForWhatIsNotGiven) {
+  const auto c = parse_daemon_config("rig: r.yaml\n", "d.yaml");
+  ASSERT_TRUE(c) << c.error().message();
+  EXPECT_EQ(c->api.address.text(), "127.0.0.1:8741");
+  EXPECT_FALSE(c->api.allow_remote);
+  EXPECT_TRUE(c->preview.enabled);
+  EXPECT_EQ(c->recording.dir, "takes");
+  EXPECT_EQ(c->cameras.fps, 30);
+}
+
+TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"cameras: {}\n", "d.yaml:1:1: rig: missing required field 'rig'"},
+      {"rig: r.yaml\npreview:\n  scale: 2\n",
+       "d.yaml:3:10: preview.scale: must be in (0, 1], got 2"},
+      {"rig: r.yaml\ncameras:\n  fps: 0\n", "d.yaml:3:8: cameras.fps: must be in (0, 1000], got 0"},
+      {"rig: r.yaml\ncameras:\n  pixel_format: Mono9\n",
+       "d.yaml:3:17: cameras.pixel_format: unknown pixel format 'Mono9'"},
+      {"rig: r.yaml\napi:\n  address: 127.0.0.1:99999\n",
+       "d.yaml:3:12: api.address: '127.0.0.1:99999': the port must be a number in 0..65535"},
+      {"rig: r.yaml\napi:\n  address: 0.0.0.0:8741\n",
+       "d.yaml:3:12: api.address: 0.0.0.0:8741 is not a loopback address"},
+      {"rig: r.yaml\napi:\n  address: 0.0.0.0:8741\n  allow_remote: true\n",
+       "d.yaml:4:17: api.allow_remote: remote clients need a bearer token of at least 16"},
+      {"rig: r.yaml\nrecordin:\n  dir: x\n",
+       "d.yaml:2:1: recordin: unknown field 'recordin'; expected one of rig, sim, scene, simulate, "
+       "cameras, recording, preview, api (did you mean 'recording'?)"},
+      {"rig: r.yaml\ncameras:\n  buffers: 1\n",
+       "d.yaml:3:12: cameras.buffers: must be an integer in [2, 4096], got 1"},
+  };
+  for (const auto& [text, expected] : cases) {
+    const auto c = parse_daemon_config(text, "d.yaml");
+    ASSERT_FALSE(c) << text;
+    EXPECT_EQ(c.error().message().rfind(expected, 0), 0u)
+        << "got: " << c.error().message() << "\nexpected: " << expected;
+  }
+}
+
+TEST(DaemonConfig, ApiAddresses) {
+  EXPECT_EQ(config::parse_api_address("http://127.0.0.1:8741/", "--api")->port, 8741);
+  EXPECT_EQ(config::parse_api_address("localhost:0", "--api")->host, "localhost");
+  EXPECT_FALSE(config::parse_api_address("127.0.0.1", "--api"));
+  EXPECT_FALSE(config::parse_api_address("example.com:80", "--api"));
+  EXPECT_FALSE(config::parse_api_address("1.2.3.256:80", "--api"));
+  EXPECT_TRUE(config::ApiAddress({"127.0.0.2", 1}).loopback());
+  EXPECT_FALSE(config::ApiAddress({"192.0.2.1", 1}).loopback());
+}
+
+TEST(DaemonConfig, OmnicapdRefusesABadConfigWithItsLocationAndExit2) {
+  TempDir dir;
+  const auto path = dir.write("omnicapd.yaml", "rig: rig.yaml\npreview:\n  rate_hz: -1\n");
+  const auto r = run_process(OMNICAP_DAEMON_PATH, {"--config", path.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(path.string() + ":3:12: preview.rate_hz: must be in (0, 60], got -1"),
+            std::string::npos)
+      << r.err;
+  // A rig file that does not exist: named, exit 2, before anything starts.
+  const auto missing = dir.write("m.yaml", "rig: nowhere.yaml\n");
+  const auto m = run_process(OMNICAP_DAEMON_PATH, {"--config", missing.string()});
+  EXPECT_EQ(m.exit_code, 2);
+  EXPECT_NE(m.err.find("nowhere.yaml"), std::string::npos) << m.err;
+  // Neither --config nor --rig.
+  EXPECT_EQ(run_process(OMNICAP_DAEMON_PATH, {}).exit_code, 2);
+}
+
+}  // namespace
+}  // namespace omnicap::test

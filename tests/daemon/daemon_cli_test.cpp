@@ -1,0 +1,213 @@
+// The real omnicapd on a small sim rig, driven through the omnicap CLI as an operator drives
+// it: status, record start/stop, the take verified, a snapshot of the preview panorama, SIGHUP
+// (reload) and SIGTERM (the open take finalized, exit 0), with the notify protocol checked on a
+// unixgram socket playing systemd.
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <filesystem>
+#include <string>
+#include <thread>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "daemon_support.h"
+#include "omnicap/pipeline/omnistereo_renderer.h"
+
+namespace omnicap::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace std::chrono_literals;
+
+/// The preview panorama's size for the rig at `scale`, from the renderer itself: (width, left
+/// height + right height).
+cv::Size expected_snapshot(const std::string& rig_path, double scale) {
+  const auto rig = config::load_rig_file(rig_path);
+  pipeline::RenderSettings s;
+  s.quality = pipeline::FlowPreset::preview;
+  s.scale = scale;
+  const auto r = pipeline::OmnistereoRenderer::create(*rig, s);
+  EXPECT_TRUE(r) << r.error().message();
+  return {(*r)->slice_size().width, 2 * (*r)->slice_size().height};
+}
+
+json verify(const fs::path& take) {
+  const auto r = omnicap({"take", "verify", take.string(), "--json"});
+  return json::parse(r.out, nullptr, false);
+}
+
+bool has_partial(const fs::path& dir) {
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.path().string().find(".partial") != std::string::npos) return true;
+  }
+  return false;
+}
+
+std::uint64_t sets_written(const std::string& api) {
+  const json s = status_of(api);
+  if (!s.is_object() || s["recorder"]["take"].is_null()) return 0;
+  return s["recorder"]["take"]["sets_written"].get<std::uint64_t>();
+}
+
+TEST(DaemonCli, StreamsRecordsSnapshotsAndFinalizesTheTakeOnSigterm) {
+  TempDir dir;
+  const std::string rig = small_rig_file(dir);
+  const fs::path takes = dir.path() / "takes";
+  NotifySocket notify(dir.path() / "notify.sock");
+  DaemonProcess d(
+      {"--rig", rig, "--record-dir", takes.string(), "--api", "127.0.0.1:0", "--fps", "15"},
+      {"NOTIFY_SOCKET=" + notify.path()});
+  ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
+  const std::string api = d.api();
+
+  // Streaming: every camera at about its frame rate, nothing dropped.
+  json s;
+  ASSERT_TRUE(eventually(
+      [&] {
+        s = status_of(api);
+        return s.is_object() && s["cameras"][7]["fps"].get<double>() > 10;
+      },
+      5s))
+      << s.dump() << d.log();
+  EXPECT_EQ(s["state"], "streaming");
+  ASSERT_EQ(s["cameras"].size(), 8u);
+  for (const json& c : s["cameras"]) {
+    EXPECT_EQ(c["state"], "streaming") << c.dump();
+    EXPECT_NEAR(c["fps"].get<double>(), 15, 3) << c.dump();
+    EXPECT_EQ(c["drops"], 0) << c.dump();
+  }
+  EXPECT_GT(s["sets"]["count"].get<int>(), 0);
+  EXPECT_TRUE(s["recorder"]["take"].is_null());
+  EXPECT_GT(s["recorder"]["free_bytes"].get<double>(), 0);
+  const auto human = omnicap({"status", "--api", api});
+  EXPECT_EQ(human.exit_code, 0) << human.err;
+  EXPECT_NE(human.out.find(": streaming"), std::string::npos) << human.out;
+  EXPECT_NE(human.out.find("cam07"), std::string::npos) << human.out;
+
+  // A take, started and stopped through the CLI, that verifies.
+  const auto started = omnicap({"record", "start", "t1", "--api", api});
+  ASSERT_EQ(started.exit_code, 0) << started.err;
+  EXPECT_NE(started.out.find("recording take t1 into " + (takes / "t1").string()),
+            std::string::npos)
+      << started.out;
+  EXPECT_EQ(status_of(api)["state"], "recording");
+  ASSERT_TRUE(eventually([&] { return sets_written(api) >= 15; }, 10s)) << d.log();
+  const auto stopped = omnicap({"record", "stop", "--json", "--api", api});
+  ASSERT_EQ(stopped.exit_code, 0) << stopped.err;
+  const json take = json::parse(stopped.out);
+  EXPECT_GE(take["sets_written"].get<int>(), 15);
+  EXPECT_EQ(take["sets_lost"], 0);
+  EXPECT_EQ(take["failed"], false);
+  const json v = verify(takes / "t1");
+  EXPECT_EQ(v["ok"], true) << v.dump();
+  EXPECT_EQ(v["cameras"], 8);
+  EXPECT_EQ(v["lost"], 0);
+  EXPECT_EQ(v["sets"], take["sets_written"]);
+  EXPECT_FALSE(has_partial(takes / "t1"));
+  EXPECT_EQ(status_of(api)["state"], "streaming");
+
+  // The preview panorama: a PNG of the renderer's size at the default scale, not blank; a JPEG.
+  const fs::path png = dir.path() / "snap.png";
+  const auto snap = omnicap({"snapshot", png.string(), "--api", api});
+  ASSERT_EQ(snap.exit_code, 0) << snap.err;
+  const cv::Mat image = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(image.empty());
+  EXPECT_EQ(image.size(), expected_snapshot(rig, 0.25));
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image, mean, stddev);
+  EXPECT_GT(stddev[0], 1.0) << "a blank panorama";
+  const json ps = status_of(api)["preview"];
+  EXPECT_EQ(ps["width"], image.cols);
+  EXPECT_EQ(ps["height"], image.rows);
+  EXPECT_FALSE(status_of(api)["pipeline"]["latency_ms"].is_null());
+  const fs::path jpg = dir.path() / "snap.jpg";
+  ASSERT_EQ(omnicap({"snapshot", jpg.string(), "--api", api}).exit_code, 0);
+  EXPECT_EQ(cv::imread(jpg.string()).cols, image.cols);
+  EXPECT_EQ(omnicap({"snapshot", (dir.path() / "snap.gif").string(), "--api", api}).exit_code, 2);
+
+  // SIGTERM while recording: the take is finalized, exit 0, STOPPING=1 after READY=1.
+  ASSERT_EQ(omnicap({"record", "start", "t2", "--api", api}).exit_code, 0);
+  ASSERT_TRUE(eventually([&] { return sets_written(api) >= 5; }, 10s));
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
+  ASSERT_TRUE(notify.wait_for("STOPPING=1", 1s));
+  EXPECT_LT(*notify.index_of("READY=1"), *notify.index_of("STOPPING=1"));
+  const json v2 = verify(takes / "t2");
+  EXPECT_EQ(v2["ok"], true) << v2.dump();
+  EXPECT_GE(v2["sets"].get<int>(), 5);
+  EXPECT_EQ(v2["lost"], 0);
+  EXPECT_FALSE(has_partial(takes / "t2"));
+  EXPECT_NE(d.log().find("take 't2' closed"), std::string::npos) << d.log();
+}
+
+TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
+  TempDir dir;
+  const std::string rig = small_rig_file(dir);
+  auto write_config = [&](const std::string& extra) {
+    return dir.write("omnicapd.yaml",
+                     "rig: rig.yaml\ncameras:\n  fps: 10\nrecording:\n  dir: takes\n" + extra);
+  };
+  const fs::path cfg = write_config("preview:\n  scale: 0.25\napi:\n  address: 127.0.0.1:0\n");
+  NotifySocket notify(dir.path() / "notify.sock");
+  // A watchdog of 0.6 s: WATCHDOG=1 must come at least every 0.3 s.
+  DaemonProcess d({"--config", cfg.string()},
+                  {"NOTIFY_SOCKET=" + notify.path(), "WATCHDOG_USEC=600000"});
+  ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
+  const std::string api = d.api();
+  const std::size_t ready = *notify.index_of("READY=1");
+  std::this_thread::sleep_for(1200ms);
+  notify.wait_for("never", 10ms);  // take what came meanwhile
+  int watchdogs = 0;
+  for (std::size_t i = ready; i < notify.messages.size(); ++i) {
+    watchdogs += notify.messages[i] == "WATCHDOG=1" ? 1 : 0;
+  }
+  EXPECT_GE(watchdogs, 4) << "over 1.2 s with WatchdogSec=0.6";
+
+  ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"].get<int>() > 0; }, 10s));
+  EXPECT_EQ(status_of(api)["preview"]["width"], expected_snapshot(rig, 0.25).width);
+
+  // The preview scale reloads; a new API address needs a restart (the old one goes on).
+  write_config("preview:\n  scale: 0.5\napi:\n  address: 127.0.0.1:1\n");
+  d.signal(SIGHUP);
+  ASSERT_TRUE(notify.wait_for("RELOADING=1", 5s)) << d.log();
+  const std::size_t reloading = *notify.index_of("RELOADING=1");
+  ASSERT_TRUE(eventually(
+      [&] {
+        return notify.index_of("READY=1", reloading + 1).has_value() ||
+               (notify.wait_for("never", 10ms), false);
+      },
+      5s));
+  const cv::Size bigger = expected_snapshot(rig, 0.5);
+  ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"] == bigger.width; }, 10s))
+      << d.log();
+  EXPECT_EQ(status_of(api)["preview"]["scale"], 0.5);
+  const std::string log = d.log();
+  EXPECT_NE(log.find("SIGHUP: reloaded preview"), std::string::npos) << log;
+  EXPECT_NE(log.find("SIGHUP: api.address (127.0.0.1:0 -> 127.0.0.1:1) changed: needs a restart"),
+            std::string::npos)
+      << log;
+  const fs::path png = dir.path() / "snap.png";
+  ASSERT_EQ(omnicap({"snapshot", png.string(), "--api", api}).exit_code, 0);
+  EXPECT_EQ(cv::imread(png.string(), cv::IMREAD_UNCHANGED).size(), bigger);
+
+  // A broken config on reload: said, and the running one kept.
+  dir.write("omnicapd.yaml", "rig: rig.yaml\npreview:\n  scale: 7\n");
+  d.signal(SIGHUP);
+  ASSERT_TRUE(eventually(
+      [&] { return d.log().find("keeping the running config") != std::string::npos; }, 5s));
+  EXPECT_NE(d.log().find("preview.scale: must be in (0, 1], got 7"), std::string::npos);
+  EXPECT_EQ(status_of(api)["state"], "streaming");
+  EXPECT_EQ(status_of(api)["preview"]["scale"], 0.5);
+
+  notify.wait_for("never", 10ms);  // empty the queue, so STOPPING=1 finds room
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
+  EXPECT_TRUE(notify.wait_for("STOPPING=1", 1s));
+}
+
+}  // namespace
+}  // namespace omnicap::test

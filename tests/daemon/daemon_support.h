@@ -1,0 +1,264 @@
+#pragma once
+// Running the real omnicapd in tests: the process in the background (its log in a file), a
+// unixgram socket playing systemd's NOTIFY_SOCKET, and raw HTTP/1.1 over a TCP socket (our own
+// few lines, so the server is checked by something other than its own library).
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "omnicap/config/rig.h"
+#include "support/cli.h"
+#include "support/small_rig.h"
+
+namespace omnicap::test {
+
+using Clock = std::chrono::steady_clock;
+
+/// Polls `done` every 20 ms until it holds or `timeout` passes; whether it held.
+inline bool eventually(const std::function<bool()>& done, std::chrono::milliseconds timeout) {
+  const auto until = Clock::now() + timeout;
+  while (Clock::now() < until) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return done();
+}
+
+/// systemd's end of the notify protocol: a bound unixgram socket; every datagram kept in order.
+class NotifySocket {
+ public:
+  explicit NotifySocket(const std::filesystem::path& path) : path_(path.string()) {
+    fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::strncpy(addr.sun_path, path_.c_str(), sizeof(addr.sun_path) - 1);
+    if (::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+      throw std::runtime_error("bind " + path_ + ": " + std::strerror(errno));
+    }
+  }
+  ~NotifySocket() {
+    ::close(fd_);
+    ::unlink(path_.c_str());
+  }
+  NotifySocket(const NotifySocket&) = delete;
+  NotifySocket& operator=(const NotifySocket&) = delete;
+
+  [[nodiscard]] const std::string& path() const { return path_; }
+
+  /// Waits up to `timeout` for a datagram with the line `line` (taking all that come); whether
+  /// one came (now or before).
+  bool wait_for(const std::string& line, std::chrono::milliseconds timeout) {
+    const auto until = Clock::now() + timeout;
+    while (true) {
+      if (index_of(line)) return true;
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now()).count();
+      if (left <= 0) return false;
+      pollfd p{fd_, POLLIN, 0};
+      if (::poll(&p, 1, static_cast<int>(left)) > 0) {
+        char buf[4096];
+        const ssize_t n = ::recv(fd_, buf, sizeof(buf), 0);
+        if (n > 0) messages.emplace_back(buf, static_cast<std::size_t>(n));
+      }
+    }
+  }
+  /// The index of the first datagram holding `line`, if any.
+  [[nodiscard]] std::optional<std::size_t> index_of(const std::string& line,
+                                                    std::size_t from = 0) const {
+    for (std::size_t i = from; i < messages.size(); ++i) {
+      std::istringstream lines(messages[i]);
+      for (std::string l; std::getline(lines, l);) {
+        if (l == line) return i;
+      }
+    }
+    return std::nullopt;
+  }
+
+  std::vector<std::string> messages;
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+};
+
+/// omnicapd running in the background; killed (SIGKILL) if the test did not end it.
+class DaemonProcess {
+ public:
+  DaemonProcess(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
+    int fd = -1;
+    log_path_ = detail::temp_file(fd);
+    std::vector<std::string> all_env;
+    for (char** e = environ; *e != nullptr; ++e) {
+      const std::string s = *e;
+      if (s.rfind("NOTIFY_SOCKET=", 0) != 0 && s.rfind("WATCHDOG_", 0) != 0) all_env.push_back(s);
+    }
+    for (const auto& e : env) all_env.push_back(e);
+    std::vector<char*> argv{const_cast<char*>(OMNICAP_DAEMON_PATH)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    std::vector<char*> envp;
+    for (auto& e : all_env) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const int null_fd = ::open("/dev/null", O_RDONLY);
+      ::dup2(null_fd, 0);
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+      ::execve(OMNICAP_DAEMON_PATH, argv.data(), envp.data());
+      ::_exit(127);
+    }
+    ::close(fd);
+  }
+  ~DaemonProcess() {
+    if (pid_ > 0 && !exit_code_) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+    ::unlink(log_path_.c_str());
+  }
+  DaemonProcess(const DaemonProcess&) = delete;
+  DaemonProcess& operator=(const DaemonProcess&) = delete;
+
+  [[nodiscard]] std::string log() const {
+    std::ifstream in(log_path_);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+  }
+  /// The API's port, from the log line "api: listening on http://HOST:PORT" (0 if it did not
+  /// come within the timeout).
+  int port(std::chrono::milliseconds timeout = std::chrono::seconds(20)) {
+    static const std::regex listening(R"(api: listening on http://[0-9.]+:([0-9]+))");
+    std::smatch m;
+    std::string text;
+    eventually(
+        [&] {
+          text = log();
+          return std::regex_search(text, m, listening) || exited();
+        },
+        timeout);
+    return std::regex_search(text, m, listening) ? std::stoi(m[1]) : 0;
+  }
+  [[nodiscard]] std::string api() { return "http://127.0.0.1:" + std::to_string(port()); }
+  void signal(int s) const { ::kill(pid_, s); }
+  /// Whether it has exited (reaps it).
+  bool exited() {
+    if (exit_code_) return true;
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+      exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    return exit_code_.has_value();
+  }
+  /// The exit code, waiting up to `timeout` (-1: still running).
+  int wait(std::chrono::milliseconds timeout) {
+    eventually([&] { return exited(); }, timeout);
+    return exit_code_.value_or(-1);
+  }
+  [[nodiscard]] pid_t pid() const { return pid_; }
+
+ private:
+  pid_t pid_ = -1;
+  std::string log_path_;
+  std::optional<int> exit_code_;
+};
+
+struct HttpReply {
+  int status = 0;  // 0: no reply
+  std::string headers;
+  std::string body;
+  [[nodiscard]] nlohmann::json json() const { return nlohmann::json::parse(body, nullptr, false); }
+};
+
+/// A connected TCP socket to host:port, or -1.
+inline int connect_to(const std::string& host, int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  ::inet_pton(AF_INET, host.c_str(), &addr.sin_addr);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  timeval tv{10, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  return fd;
+}
+
+/// Reads the whole reply of a Connection: close request from fd and closes it.
+inline HttpReply read_reply(int fd) {
+  std::string raw;
+  char buf[65536];
+  for (ssize_t n; (n = ::recv(fd, buf, sizeof(buf), 0)) > 0;)
+    raw.append(buf, static_cast<std::size_t>(n));
+  ::close(fd);
+  HttpReply r;
+  const auto end = raw.find("\r\n\r\n");
+  if (raw.rfind("HTTP/1.1 ", 0) != 0 || end == std::string::npos) return r;
+  r.status = std::stoi(raw.substr(9, 3));
+  r.headers = raw.substr(0, end);
+  r.body = raw.substr(end + 4);
+  return r;
+}
+
+/// One request (Connection: close) and its reply.
+inline HttpReply http(int port, const std::string& method, const std::string& path,
+                      const std::string& body = "", const std::string& extra_headers = "",
+                      const std::string& host = "127.0.0.1") {
+  const int fd = connect_to(host, port);
+  if (fd < 0) return {};
+  std::string req = method + " " + path + " HTTP/1.1\r\nHost: " + host +
+                    "\r\nConnection: close\r\n" + extra_headers;
+  if (method == "POST") {
+    req +=
+        "Content-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) + "\r\n";
+  }
+  req += "\r\n" + body;
+  std::size_t sent = 0;
+  while (sent < req.size()) {
+    const ssize_t n = ::send(fd, req.data() + sent, req.size() - sent, MSG_NOSIGNAL);
+    if (n <= 0) break;  // the server may refuse a huge body before reading it all
+    sent += static_cast<std::size_t>(n);
+  }
+  return read_reply(fd);
+}
+
+/// A small sim rig (n cameras of size px, 80 degrees each) written to dir/rig.yaml.
+inline std::string small_rig_file(const TempDir& dir, int n = 8, int size = 64) {
+  const auto path = dir.path() / "rig.yaml";
+  if (!config::save_rig_file(small_rig(n, size), path)) throw std::runtime_error("rig file");
+  return path.string();
+}
+
+/// `omnicap status --json` against the daemon's API, parsed (null when it failed).
+inline nlohmann::json status_of(const std::string& api) {
+  const auto r = omnicap({"status", "--json", "--api", api});
+  if (r.exit_code != 0) return nullptr;
+  return nlohmann::json::parse(r.out, nullptr, false);
+}
+
+}  // namespace omnicap::test

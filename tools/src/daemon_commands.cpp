@@ -1,0 +1,237 @@
+// The commands that drive a running omnicapd over its control API (daemon/api_server.h):
+// omnicap status, omnicap record start|stop, omnicap set, omnicap snapshot. Each takes --api URL
+// (default $OMNICAP_API, else http://127.0.0.1:8741) and --token (default $OMNICAP_API_TOKEN,
+// needed only from another host). A request the daemon refuses (4xx) exits 2 with its reason;
+// a daemon that cannot be reached, or fails (5xx), exits 1.
+
+#include <httplib.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "cli.h"
+#include "omnicap/config/daemon_config.h"
+
+namespace omnicap::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+struct ApiArgs {
+  std::string url;
+  std::string token;
+  bool json = false;
+};
+
+void add_api_options(CLI::App* cmd, ApiArgs& a, bool with_json) {
+  const char* env = std::getenv("OMNICAP_API");
+  a.url = env != nullptr && *env != '\0'
+              ? env
+              : fmt::format("http://127.0.0.1:{}", config::kDefaultApiPort);
+  if (const char* t = std::getenv("OMNICAP_API_TOKEN")) a.token = t;
+  cmd->add_option("--api", a.url, "The daemon's API (default: $OMNICAP_API, else this)")
+      ->capture_default_str();
+  cmd->add_option("--token", a.token,
+                  "Bearer token, for a daemon on another host (default: $OMNICAP_API_TOKEN)");
+  if (with_json) cmd->add_flag("--json", a.json, "Print the daemon's answer as one JSON object");
+}
+
+/// One request to the daemon; its body on 2xx. Throws BadInput (4xx: the daemon's reason) or
+/// runtime_error (unreachable, 5xx).
+std::string request(const ApiArgs& a, const std::string& method, const std::string& path,
+                    const json& body = nullptr) {
+  const config::ApiAddress address = value_or_bad_input(config::parse_api_address(a.url, "--api"));
+  httplib::Client client(address.host, address.port);
+  client.set_connection_timeout(3, 0);
+  client.set_read_timeout(60, 0);  // closing a take waits for its last chunks
+  httplib::Headers headers;
+  if (!a.token.empty()) headers.emplace("Authorization", "Bearer " + a.token);
+  httplib::Result r =
+      method == "GET"
+          ? client.Get(path, headers)
+          : client.Post(path, headers, body.is_null() ? "{}" : body.dump(), "application/json");
+  if (!r) {
+    const std::string why =
+        r.error() == httplib::Error::Connection ? "cannot connect" : httplib::to_string(r.error());
+    std::cerr << fmt::format("omnicap: cannot reach omnicapd at {}: {} (is it running?)\n", a.url,
+                             why);
+    throw Failed();
+  }
+  if (r->status >= 200 && r->status < 300) return r->body;
+  std::string message = r->body;
+  const json e = json::parse(r->body, nullptr, false);
+  if (e.is_object() && e.contains("error") && e["error"].is_string()) message = e["error"];
+  if (r->status >= 400 && r->status < 500) {
+    throw BadInput(fmt::format("omnicapd refused ({}): {}", r->status, message));
+  }
+  std::cerr << fmt::format("omnicap: omnicapd failed ({}): {}\n", r->status, message);
+  throw Failed();
+}
+
+std::string or_dash(const json& v, const char* format = "{:.1f}") {
+  if (v.is_null()) return "-";
+  if (v.is_number()) return fmt::format(fmt::runtime(format), v.get<double>());
+  return v.is_string() ? v.get<std::string>() : v.dump();
+}
+
+void print_status(const ApiArgs& a, const json& s) {
+  std::string head = fmt::format("omnicapd at {}: {}", a.url, s["state"].get<std::string>());
+  if (!s["fault"].is_null()) head += " (" + s["fault"].get<std::string>() + ")";
+  fmt::print("{}\n", head);
+  const json& rec = s["recorder"];
+  if (!rec["take"].is_null()) {
+    const json& t = rec["take"];
+    fmt::print("take {}: {:.1f} s, {} sets, {:.1f} MB, {:.1f} MB/s, {} sets lost -> {}\n",
+               t["name"].get<std::string>(), t["seconds"].get<double>(),
+               t["sets_written"].get<std::uint64_t>(), t["bytes_written"].get<double>() / 1e6,
+               rec["mb_per_s"].get<double>(), t["sets_lost"].get<std::uint64_t>(),
+               t["path"].get<std::string>());
+  }
+  fmt::print("recording dir {} ({:.2f} GB free)\n", rec["dir"].get<std::string>(),
+             rec["free_bytes"].get<double>() / 1e9);
+  const json& sets = s["sets"];
+  fmt::print("rig {} ({} cameras): {} sets ({} incomplete), skew p50 {:.3f} ms, p99 {:.3f} ms\n",
+             s["rig"]["name"].get<std::string>(), s["rig"]["cameras"].get<int>(),
+             sets["count"].get<std::uint64_t>(), sets["incomplete"].get<std::uint64_t>(),
+             sets["skew_p50_ms"].get<double>(), sets["skew_p99_ms"].get<double>());
+  fmt::print("{:<12} {:<7} {:<13} {:>6} {:>9} {:>6} {:>7}\n", "camera", "driver", "state", "fps",
+             "frames", "drops", "temp_C");
+  for (const json& c : s["cameras"]) {
+    fmt::print("{:<12} {:<7} {:<13} {:>6.1f} {:>9} {:>6} {:>7}\n", c["id"].get<std::string>(),
+               c["driver"].get<std::string>(), c["state"].get<std::string>(),
+               c["fps"].get<double>(), c["frames"].get<std::uint64_t>(),
+               c["drops"].get<std::uint64_t>(), or_dash(c["temperature_c"]));
+  }
+  const json& p = s["preview"];
+  if (p["enabled"].get<bool>()) {
+    fmt::print("preview {}x{}, {} panoramas, latency {} ms{}\n", p["width"].get<int>(),
+               p["height"].get<int>(), p["renders"].get<std::uint64_t>(),
+               or_dash(s["pipeline"]["latency_ms"]),
+               p["error"].is_null() ? "" : " (" + p["error"].get<std::string>() + ")");
+  } else {
+    fmt::print("preview off\n");
+  }
+}
+
+}  // namespace
+
+void add_daemon_commands(CLI::App& app) {
+  {
+    auto a = std::make_shared<ApiArgs>();
+    CLI::App* cmd = app.add_subcommand(
+        "status", "The running daemon (omnicapd): its state, each camera, the sets, the take");
+    add_api_options(cmd, *a, true);
+    cmd->callback([a] {
+      const std::string body = request(*a, "GET", "/status");
+      if (a->json) {
+        std::cout << body;
+        return;
+      }
+      print_status(*a, json::parse(body));
+    });
+  }
+  {
+    auto a = std::make_shared<ApiArgs>();
+    auto camera = std::make_shared<std::string>();
+    auto feature = std::make_shared<std::string>();
+    auto value = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "set", "Set a GenICam feature of one of the daemon's cameras now (Aravis cameras)");
+    cmd->add_option("CAMERA", *camera, "Camera id (the rig's)")->required();
+    cmd->add_option("FEATURE", *feature, "Feature name (e.g. ExposureTime)")->required();
+    cmd->add_option("VALUE", *value, "Its value, as text")->required();
+    add_api_options(cmd, *a, true);
+    cmd->callback([a, camera, feature, value] {
+      const std::string body = request(*a, "POST", "/cameras/" + *camera + "/features",
+                                       json{{"name", *feature}, {"value", *value}});
+      if (a->json) {
+        std::cout << body;
+        return;
+      }
+      const json j = json::parse(body);
+      fmt::print("{}: {} = {}\n", j["camera"].get<std::string>(), j["name"].get<std::string>(),
+                 j["value"].get<std::string>());
+    });
+  }
+  {
+    auto a = std::make_shared<ApiArgs>();
+    auto file = std::make_shared<std::string>();
+    CLI::App* cmd = app.add_subcommand(
+        "snapshot",
+        "Save the daemon's latest preview panorama (left eye on top, right below) as PNG or "
+        "JPEG, by FILE's extension");
+    cmd->add_option("FILE", *file, "Where to write it: .png, .jpg or .jpeg")->required();
+    add_api_options(cmd, *a, false);
+    cmd->callback([a, file] {
+      const std::string ext = fs::path(*file).extension().string();
+      if (ext != ".png" && ext != ".jpg" && ext != ".jpeg") {
+        throw BadInput(fmt::format("{}: the file must end in .png, .jpg or .jpeg", *file));
+      }
+      const std::string body =
+          request(*a, "GET", ext == ".png" ? "/snapshot.png" : "/snapshot.jpg");
+      // Written beside and renamed: no half image under the name.
+      const fs::path tmp = fs::path(*file).concat(".partial");
+      {
+        std::ofstream out(tmp, std::ios::binary);
+        out.write(body.data(), static_cast<std::streamsize>(body.size()));
+        if (!out) throw std::runtime_error(fmt::format("{}: cannot write", tmp.string()));
+      }
+      std::error_code ec;
+      fs::rename(tmp, *file, ec);
+      if (ec) throw std::runtime_error(fmt::format("{}: cannot write: {}", *file, ec.message()));
+      fmt::print("{}: {} bytes\n", *file, body.size());
+    });
+  }
+}
+
+void add_record_control_commands(CLI::App& record) {
+  {
+    auto a = std::make_shared<ApiArgs>();
+    auto name = std::make_shared<std::string>();
+    CLI::App* cmd = record.add_subcommand(
+        "start", "Tell the running daemon to record a take NAME (into its recording directory)");
+    cmd->add_option("NAME", *name, "Take name: letters, digits, '_' and '-'")->required();
+    add_api_options(cmd, *a, true);
+    cmd->callback([a, name] {
+      const std::string body = request(*a, "POST", "/record/start", json{{"name", *name}});
+      if (a->json) {
+        std::cout << body;
+        return;
+      }
+      const json j = json::parse(body);
+      fmt::print("recording take {} into {}\n", j["take"].get<std::string>(),
+                 j["path"].get<std::string>());
+    });
+  }
+  {
+    auto a = std::make_shared<ApiArgs>();
+    CLI::App* cmd = record.add_subcommand("stop", "Tell the running daemon to close its take");
+    add_api_options(cmd, *a, true);
+    cmd->callback([a] {
+      const std::string body = request(*a, "POST", "/record/stop");
+      if (a->json) {
+        std::cout << body;
+        return;
+      }
+      const json j = json::parse(body);
+      fmt::print("take {} closed: {:.1f} s, {} sets, {:.1f} MB, {} sets lost -> {}\n",
+                 j["take"].get<std::string>(), j["seconds"].get<double>(),
+                 j.value("sets_written", std::uint64_t{0}), j.value("bytes_written", 0.0) / 1e6,
+                 j.value("sets_lost", std::uint64_t{0}), j["path"].get<std::string>());
+      if (j.value("failed", false)) {
+        throw std::runtime_error("the take was not written whole: " +
+                                 j.value("error", std::string()));
+      }
+    });
+  }
+}
+
+}  // namespace omnicap::cli
