@@ -82,3 +82,18 @@ add_dependencies(test_daemon omnicap omnicapd)
 target_compile_definitions(test_daemon PRIVATE
   OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>"
   OMNICAP_TEST_UNIT="${CMAKE_BINARY_DIR}/daemon/test/omnicapd.service")
+# ...and on fake GigE cameras: a binary of its own, since the fakes' private network namespace
+# (tests/aravis/fake_camera.cpp, entered at load) would hide the host's addresses from the test
+# of remote clients above. Its tests are named daemon/... too.
+add_executable(test_daemon_aravis daemon/aravis/daemon_aravis_test.cpp aravis/fake_camera.cpp)
+target_link_libraries(test_daemon_aravis PRIVATE omnicap::drivers omnicap::config fmt::fmt
+                      nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+target_include_directories(test_daemon_aravis PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_compile_definitions(test_daemon_aravis PRIVATE
+  OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>"
+  OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>")
+omnicap_settings(test_daemon_aravis)
+add_dependencies(test_daemon_aravis omnicap omnicapd)
+gtest_discover_tests(test_daemon_aravis TEST_PREFIX "daemon/" DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS daemon RUN_SERIAL TRUE)

@@ -4,6 +4,8 @@
 // unixgram socket playing systemd.
 
 #include <gtest/gtest.h>
+#include <sys/mount.h>
+#include <unistd.h>
 
 #include <csignal>
 #include <filesystem>
@@ -207,6 +209,61 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(30s), 0) << d.log();
   EXPECT_TRUE(notify.wait_for("STOPPING=1", 1s));
+}
+
+/// A small tmpfs mounted on a fresh directory (root only), unmounted at the end.
+class SmallDisk {
+ public:
+  SmallDisk(const fs::path& at, const std::string& size) : at_(at) {
+    fs::create_directories(at);
+    ok_ = ::mount("tmpfs", at.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
+  }
+  ~SmallDisk() {
+    if (ok_) ::umount2(at_.c_str(), MNT_DETACH);
+  }
+  [[nodiscard]] bool ok() const { return ok_; }
+
+ private:
+  fs::path at_;
+  bool ok_ = false;
+};
+
+TEST(DaemonCli, AFullDiskIsAFaultThatSaysWhyAndTheTakeIsStillClosed) {
+  if (::geteuid() != 0) GTEST_SKIP() << "mounting a small tmpfs needs root";
+  TempDir dir;
+  SmallDisk disk(dir.path() / "disk", "3m");
+  ASSERT_TRUE(disk.ok());
+  small_rig_file(dir, 4, 64);
+  // 4 x 64x64 RGB8 at 50 fps: 2.5 MB/s, the 3 MB disk is full in about a second.
+  const fs::path cfg = dir.write("omnicapd.yaml",
+                                 "rig: rig.yaml\ncameras: {fps: 50, pixel_format: RGB8}\n"
+                                 "recording: {dir: disk/takes}\napi: {address: \"127.0.0.1:0\"}\n");
+  DaemonProcess d({"--config", cfg.string()});
+  const std::string api = d.api();
+  ASSERT_TRUE(eventually([&] { return status_of(api)["state"] == "streaming"; }, 20s)) << d.log();
+  ASSERT_EQ(omnicap({"record", "start", "full", "--api", api}).exit_code, 0);
+  json s;
+  ASSERT_TRUE(eventually(
+      [&] {
+        s = status_of(api);
+        return s.is_object() && s["state"] == "fault";
+      },
+      15s))
+      << s.dump() << d.log();
+  EXPECT_NE(s["fault"].get<std::string>().find("No space left on device"), std::string::npos)
+      << s.dump();
+  EXPECT_TRUE(s["recorder"]["take"].is_null());  // closed on the way into the fault
+  EXPECT_EQ(s["recorder"]["last_take"]["failed"], true);
+  const auto again = omnicap({"record", "start", "again", "--api", api});
+  EXPECT_EQ(again.exit_code, 2);
+  EXPECT_NE(again.err.find("the daemon is fault"), std::string::npos) << again.err;
+  const auto human = omnicap({"status", "--api", api});
+  EXPECT_NE(human.out.find(": fault (recorder: writing stopped"), std::string::npos) << human.out;
+  const json v = verify(dir.path() / "disk" / "takes" / "full");
+  EXPECT_EQ(v["ok"], true) << v.dump();  // every segment closed and whole, the loss counted
+  EXPECT_GT(v["lost"].get<int>(), 0) << v.dump();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
 }
 
 }  // namespace

@@ -1,0 +1,93 @@
+// The real omnicapd on a rig of fake GigE Vision cameras (arv-fake-gv-camera-0.8 over UDP, in
+// this test process's private network namespace: tests/aravis/fake_camera.h), driven through
+// the CLI: it streams them, sets a GenICam feature live, records a take that verifies, and
+// finalizes it on SIGTERM. A binary of its own (test_daemon_aravis, CTest names daemon/...):
+// the namespace would hide the host's addresses from the remote-client test of test_daemon.
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <filesystem>
+#include <string>
+
+#include "aravis/fake_camera.h"
+#include "daemon/daemon_support.h"
+
+namespace omnicap::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace std::chrono_literals;
+
+TEST(DaemonAravis, StreamsSetsAFeatureAndRecordsFakeGigECameras) {
+  if (!private_network_ready()) GTEST_SKIP() << private_network_problem();
+  FakeCamera a(test_address(1), "GV01");
+  FakeCamera b(test_address(2), "GV02");
+  TempDir dir;
+  dir.write("rig.yaml",
+            "rig: {name: two-fakes, radius_m: 0.2}\n"
+            "cameras:\n"
+            "  - id: cam00\n"
+            "    alpha_deg: 0\n"
+            "    source: {driver: aravis, device: GV01}\n"
+            "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, cy: 127.5}\n"
+            "  - id: cam01\n"
+            "    alpha_deg: 180\n"
+            "    source: {driver: aravis, device: GV02}\n"
+            "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, cy: 127.5}\n");
+  const fs::path cfg = dir.write("omnicapd.yaml",
+                                 "rig: rig.yaml\n"
+                                 "cameras:\n"
+                                 "  fps: 20\n"
+                                 "  width: 256\n"
+                                 "  height: 256\n"
+                                 "  features: [{name: TestRegister, value: 7}]\n"
+                                 "recording: {dir: takes}\n"
+                                 "api: {address: \"127.0.0.1:0\"}\n");
+  NotifySocket notify(dir.path() / "notify.sock");
+  DaemonProcess d({"--config", cfg.string()}, {"NOTIFY_SOCKET=" + notify.path()});
+  ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
+  const std::string api = d.api();
+
+  json s;
+  ASSERT_TRUE(eventually(
+      [&] {
+        s = status_of(api);
+        return s.is_object() && s["cameras"][1]["fps"].get<double>() > 15;
+      },
+      10s))
+      << s.dump() << d.log();
+  for (const json& c : s["cameras"]) {
+    EXPECT_EQ(c["driver"], "aravis") << c.dump();
+    EXPECT_EQ(c["state"], "streaming") << c.dump();
+  }
+
+  // The feature of the config is set; the API sets another value live and reads it back.
+  const auto set = omnicap({"set", "cam01", "TestRegister", "9", "--api", api});
+  EXPECT_EQ(set.exit_code, 0) << set.err;
+  EXPECT_EQ(set.out, "cam01: TestRegister = 9\n");
+  const auto bad = omnicap({"set", "cam01", "NoSuchFeature", "1", "--api", api});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("(422)"), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("NoSuchFeature"), std::string::npos) << bad.err;
+
+  ASSERT_EQ(omnicap({"record", "start", "gige", "--api", api}).exit_code, 0);
+  ASSERT_TRUE(eventually(
+      [&] {
+        const json t = status_of(api)["recorder"]["take"];
+        return t.is_object() && t["sets_written"].get<int>() >= 20;
+      },
+      10s));
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
+  EXPECT_TRUE(notify.wait_for("STOPPING=1", 1s));
+  const auto v = omnicap({"take", "verify", (dir.path() / "takes" / "gige").string(), "--json"});
+  const json j = json::parse(v.out, nullptr, false);
+  EXPECT_EQ(j["ok"], true) << v.out << v.err;
+  EXPECT_EQ(j["cameras"], 2);
+  EXPECT_GE(j["sets"].get<int>(), 20);
+}
+
+}  // namespace
+}  // namespace omnicap::test
