@@ -26,7 +26,8 @@ const Names kTopFields = {"rig",     "sim",       "scene",   "simulate",
 const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db", "trigger",
                              "trigger_line", "width",        "height",      "buffers", "features"};
 const Names kFeatureFields = {"camera", "name", "value"};
-const Names kRecordingFields = {"dir", "shards", "chunk_ms", "backlog"};
+const Names kRecordingFields = {"dir",      "shards",        "chunk_ms",
+                                "split_mb", "split_seconds", "backlog"};
 const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm"};
 const Names kApiFields = {"address", "allow_remote", "token", "max_body_bytes"};
 const Names kPixelFormats = {"Mono8", "Mono16", "RGB8", "BayerRG8"};
@@ -161,6 +162,8 @@ class DaemonReader {
     OMNICAP_TRY(fields, reader_.map(f, kRecordingFields));
     if (auto ok = path(fields, "dir", r.dir); !ok) return ok;
     if (auto ok = number(fields, "chunk_ms", r.chunk_ms); !ok) return ok;
+    if (auto ok = number(fields, "split_mb", r.split_mb); !ok) return ok;
+    if (auto ok = number(fields, "split_seconds", r.split_seconds); !ok) return ok;
     if (auto ok = whole(fields, "backlog", r.backlog, 1, 100000); !ok) return ok;
     if (const Field* shards = fields.find("shards")) {
       std::vector<Field> items;
@@ -270,6 +273,14 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
   if (!(r.chunk_ms >= 1 && r.chunk_ms <= 10000)) {
     return fail("recording.chunk_ms",
                 fmt::format("must be in [1, 10000], got {}", num(r.chunk_ms)));
+  }
+  if (!(r.split_mb >= 0 && std::isfinite(r.split_mb))) {
+    return fail("recording.split_mb",
+                fmt::format("must be >= 0 (0: never), got {}", num(r.split_mb)));
+  }
+  if (!(r.split_seconds >= 0 && std::isfinite(r.split_seconds))) {
+    return fail("recording.split_seconds",
+                fmt::format("must be >= 0 (0: never), got {}", num(r.split_seconds)));
   }
   const DaemonPreview& p = c.preview;
   if (!(p.scale > 0 && p.scale <= 1)) {

@@ -444,6 +444,8 @@ ApiResult<json> Daemon::start_recording(const std::string& name) {
   o.shards = config_.recording.shards;
   for (const auto& c : rig_.cameras) o.camera_ids.push_back(c.id);
   o.chunk_ns = static_cast<std::int64_t>(config_.recording.chunk_ms * 1e6);
+  o.split_bytes = static_cast<std::uint64_t>(config_.recording.split_mb * 1e6);
+  o.split_ns = static_cast<std::int64_t>(config_.recording.split_seconds * 1e9);
   o.library = "omnicapd";
   o.metadata.push_back(
       {"omnicap.rig", {{"file", config_.rig.string()}, {"yaml", config::rig_to_yaml(rig_)}}});
@@ -560,12 +562,11 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
                                     next.preview.enabled, next.preview.scale,
                                     next.preview.rate_hz));
   }
-  if (next.recording.dir != config_.recording.dir ||
-      next.recording.shards != config_.recording.shards ||
-      next.recording.chunk_ms != config_.recording.chunk_ms) {
-    config_.recording.dir = next.recording.dir;
-    config_.recording.shards = next.recording.shards;
-    config_.recording.chunk_ms = next.recording.chunk_ms;
+  // Everything of recording but the backlog (the ring's, made at start) applies to the next take.
+  config::DaemonRecording recording = next.recording;
+  recording.backlog = config_.recording.backlog;
+  if (recording != config_.recording) {
+    config_.recording = recording;
     r.applied.push_back("recording (dir " + next.recording.dir.string() + ", for the next take)");
   }
   if (next.api.token != config_.api.token) {

@@ -35,6 +35,8 @@ recording:
   dir: /data/takes
   shards: [/data2, /data3]
   chunk_ms: 50
+  split_mb: 1000
+  split_seconds: 60
   backlog: 128
 preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60 }
 api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", max_body_bytes: 4096 }
@@ -52,6 +54,8 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->recording.dir, "/data/takes");
   EXPECT_EQ(c->recording.shards.size(), 2u);
   EXPECT_EQ(c->recording.backlog, 128u);
+  EXPECT_EQ(c->recording.split_mb, 1000);
+  EXPECT_EQ(c->recording.split_seconds, 60);
   EXPECT_FALSE(c->preview.enabled);
   EXPECT_EQ(c->preview.scale, 0.5);
   EXPECT_EQ(c->api.address, (config::ApiAddress{"0.0.0.0", 9000}));
