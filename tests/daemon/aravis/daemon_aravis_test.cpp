@@ -36,15 +36,20 @@ TEST(DaemonAravis, StreamsSetsAFeatureAndRecordsFakeGigECameras) {
             "    alpha_deg: 180\n"
             "    source: {driver: aravis, device: GV02}\n"
             "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, cy: 127.5}\n");
-  const fs::path cfg = dir.write("omnicapd.yaml",
-                                 "rig: rig.yaml\n"
-                                 "cameras:\n"
-                                 "  fps: 20\n"
-                                 "  width: 256\n"
-                                 "  height: 256\n"
-                                 "  features: [{name: TestRegister, value: 7}]\n"
-                                 "recording: {dir: takes}\n"
-                                 "api: {address: \"127.0.0.1:0\"}\n");
+  auto config = [&](const std::string& features) {
+    return dir.write("omnicapd.yaml",
+                     "rig: rig.yaml\n"
+                     "cameras:\n"
+                     "  fps: 20\n"
+                     "  width: 256\n"
+                     "  height: 256\n"
+                     "  features: " +
+                         features +
+                         "\n"
+                         "recording: {dir: takes}\n"
+                         "api: {address: \"127.0.0.1:0\"}\n");
+  };
+  const fs::path cfg = config("[{name: TestRegister, value: 7}]");
   NotifySocket notify(dir.path() / "notify.sock");
   DaemonProcess d({"--config", cfg.string()}, {"NOTIFY_SOCKET=" + notify.path()});
   ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
@@ -71,6 +76,22 @@ TEST(DaemonAravis, StreamsSetsAFeatureAndRecordsFakeGigECameras) {
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("(422)"), std::string::npos) << bad.err;
   EXPECT_NE(bad.err.find("NoSuchFeature"), std::string::npos) << bad.err;
+
+  // SIGHUP sets the config's features again; one the camera refuses is said, and it streams on.
+  config("[{camera: cam00, name: TestRegister, value: 5}]");
+  d.signal(SIGHUP);
+  EXPECT_TRUE(eventually(
+      [&] {
+        return d.log().find("SIGHUP: reloaded cameras.features (1 set)") != std::string::npos;
+      },
+      5s))
+      << d.log();
+  config("[{camera: cam00, name: NoSuchFeature, value: 5}]");
+  d.signal(SIGHUP);
+  EXPECT_TRUE(eventually(
+      [&] { return d.log().find("SIGHUP: cameras.features[0]: ") != std::string::npos; }, 5s))
+      << d.log();
+  EXPECT_EQ(status_of(api)["state"], "streaming");
 
   ASSERT_EQ(omnicap({"record", "start", "gige", "--api", api}).exit_code, 0);
   ASSERT_TRUE(eventually(
