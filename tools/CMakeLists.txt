@@ -8,3 +8,5 @@ target_link_libraries(omnicap PRIVATE omnicap::record omnicap::pipeline omnicap:
                                       yaml-cpp PkgConfig::HTTPLIB)
 target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)
+include(GNUInstallDirs)
+install(TARGETS omnicap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
