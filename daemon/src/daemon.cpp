@@ -365,9 +365,9 @@ void Daemon::stop_streaming() {
   drivers_.reset();
 }
 
-std::optional<json> Daemon::finish_take(bool ring_stopped) {
+std::optional<json> Daemon::finish_take() {
   if (!recorder_) return std::nullopt;
-  if (!ring_stopped) recorder_->request_stop();
+  recorder_->request_stop();  // the take ends here; the ring streams on
   auto finished = recorder_->finish();
   const double seconds = seconds_between(take_started_, Clock::now());
   json j = {{"take", take_name_}, {"path", take_path_}, {"seconds", seconds}};
@@ -389,14 +389,14 @@ std::optional<json> Daemon::finish_take(bool ring_stopped) {
   take_name_.clear();
   take_path_.clear();
   last_take_ = j;
-  if (!ring_stopped && session_) start_sink();
+  if (session_) start_sink();
   return j;
 }
 
 void Daemon::enter_fault(const std::string& why) {
   spdlog::error("fault: {}", why);
   fault_ = why;
-  finish_take(false);
+  finish_take();
   stop_streaming();
   (void)transition(DaemonEvent::fault);
 }
@@ -406,7 +406,7 @@ std::optional<json> Daemon::stop() {
   const DaemonState s = state_.load();
   if (s == DaemonState::idle) return std::nullopt;
   if (auto ok = transition(DaemonEvent::stop); !ok) return std::nullopt;
-  std::optional<json> take = finish_take(false);
+  std::optional<json> take = finish_take();
   stop_streaming();
   (void)transition(DaemonEvent::stopped);
   return take;
@@ -484,7 +484,7 @@ ApiResult<json> Daemon::stop_recording() {
   if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
     return tl::unexpected(ApiError{409, next.error().reason});
   }
-  std::optional<json> take = finish_take(false);
+  std::optional<json> take = finish_take();
   (void)transition(DaemonEvent::record_stop);
   return take.value_or(json::object());
 }
@@ -635,7 +635,7 @@ bool Daemon::poll() {
 
 // ---- Reports ------------------------------------------------------------------------------------
 
-json Daemon::take_json(bool /*final*/) const {
+json Daemon::take_json() const {
   if (!recorder_) return nullptr;
   const record::RecorderStats s = recorder_->stats();
   const double seconds = seconds_between(take_started_, Clock::now());
@@ -700,7 +700,7 @@ json Daemon::status() const {
   for (const auto& c : st.consumers) {
     if (c.lossless) lost_for_recorder += c.overflow_sets;
   }
-  j["recorder"] = {{"take", take_json(false)},
+  j["recorder"] = {{"take", take_json()},
                    {"dir", config_.recording.dir.string()},
                    {"mb_per_s", recorder_ ? write_mb_per_s_ : 0.0},
                    {"free_bytes", free_bytes(config_.recording.dir)},

@@ -121,11 +121,11 @@ class Daemon {
   Result<void> apply_features(const std::vector<config::FeatureSetting>& features);
   void start_sink();
   void stop_sink();
-  std::optional<nlohmann::json> finish_take(bool ring_stopped);  // control mutex held
-  void enter_fault(const std::string& why);                      // control mutex held
-  void stop_streaming();                                         // control mutex held
+  std::optional<nlohmann::json> finish_take();  // control mutex held
+  void enter_fault(const std::string& why);     // control mutex held
+  void stop_streaming();                        // control mutex held
   void preview_loop();
-  nlohmann::json take_json(bool final) const;
+  nlohmann::json take_json() const;  // the open take now (control mutex held)
 
   mutable std::mutex control_;
   config::DaemonConfig config_;
