@@ -56,6 +56,7 @@ int main(int argc, char** argv) {
   add_take_commands(app);
   add_cameras_command(app);
   add_preview_command(app);
+  add_daemon_commands(app);
 
   try {
     app.parse(argc, argv);
