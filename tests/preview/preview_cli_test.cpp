@@ -50,6 +50,10 @@ class PreviewCli : public ::testing::Test {
       ::setenv("DISPLAY", display.c_str(), 1);
     }
     ::unsetenv("WAYLAND_DISPLAY");
+    // Under the ASan build: X, GLX and Mesa keep allocations until exit (lsan.supp).
+    const std::string suppressions =
+        "suppressions=" + std::string(OMNICAP_SOURCE_DIR) + "/tests/preview/lsan.supp";
+    ::setenv("LSAN_OPTIONS", suppressions.c_str(), 1);
     std::vector<std::string> args = {"preview",
                                      "--rig",
                                      rig_path_.string(),
