@@ -7,9 +7,10 @@
 #include <ifaddrs.h>
 
 #include <atomic>
+#include <cctype>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
-#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -77,6 +78,45 @@ class DaemonApi : public ::testing::Test {
   int port_ = 0;
 };
 
+// `name{label="value",...} number` of the Prometheus text format (simplified: no escapes).
+bool is_prometheus_sample(const std::string& line) {
+  auto name_char = [](char c, bool first) {
+    return std::isalpha(static_cast<unsigned char>(c)) != 0 || c == '_' || c == ':' ||
+           (!first && std::isdigit(static_cast<unsigned char>(c)) != 0);
+  };
+  std::size_t i = 0;
+  if (i >= line.size() || !name_char(line[i], true)) return false;
+  while (i < line.size() && name_char(line[i], false)) ++i;
+  if (i < line.size() && line[i] == '{') {
+    ++i;
+    while (true) {
+      const std::size_t label = i;
+      while (i < line.size() && name_char(line[i], i == label) && line[i] != ':') ++i;
+      if (i == label || line.compare(i, 2, "=\"") != 0) return false;
+      i += 2;
+      while (i < line.size() && line[i] != '"') ++i;
+      if (i >= line.size()) return false;
+      ++i;
+      if (i < line.size() && line[i] == ',') {
+        ++i;
+        continue;
+      }
+      if (i < line.size() && line[i] == '}') {
+        ++i;
+        break;
+      }
+      return false;
+    }
+  }
+  if (i >= line.size() || line[i] != ' ') return false;
+  const std::string value = line.substr(i + 1);
+  if (value == "NaN") return true;
+  if (value.empty() || value.find_first_not_of("0123456789.e+-") != std::string::npos) return false;
+  char* end = nullptr;
+  std::strtod(value.c_str(), &end);
+  return end == value.c_str() + value.size();
+}
+
 TEST_F(DaemonApi, BadRequestsGetCleanErrorsAndTheDaemonGoesOn) {
   start();
   expect_error(http(port_, "POST", "/record/start", "{\"name\": "), 400, "not valid JSON");
@@ -139,23 +179,22 @@ TEST_F(DaemonApi, MetricsArePrometheusText) {
   EXPECT_NE(m.headers.find("Content-Type: text/plain; version=0.0.4"), std::string::npos)
       << m.headers;
   // Every line is a comment or `name{labels} value` (the text format's grammar, simplified).
-  const std::regex sample(
-      R"(^[a-zA-Z_:][a-zA-Z0-9_:]*(\{[a-zA-Z_][a-zA-Z0-9_]*="[^"]*"(,[a-zA-Z_][a-zA-Z0-9_]*="[^"]*")*\})? (-?[0-9.e+-]+|NaN)$)");
+  // Checked by hand, not with std::regex: GCC 12 warns inside <regex> at -O1 (the ASan build).
   std::istringstream lines(m.body);
   int samples = 0;
   for (std::string l; std::getline(lines, l);) {
     if (l.rfind("# HELP ", 0) == 0 || l.rfind("# TYPE ", 0) == 0) continue;
-    EXPECT_TRUE(std::regex_match(l, sample)) << l;
+    EXPECT_TRUE(is_prometheus_sample(l)) << l;
     ++samples;
   }
   EXPECT_GT(samples, 20);
   EXPECT_NE(m.body.find("omnicap_daemon_state{state=\"streaming\"} 1\n"), std::string::npos);
   EXPECT_NE(m.body.find("omnicap_camera_drops_total{camera=\"cam03\"} 0\n"), std::string::npos);
   EXPECT_NE(m.body.find("# TYPE omnicap_camera_frames_total counter\n"), std::string::npos);
-  const std::regex frames(R"(omnicap_camera_frames_total\{camera="cam00"\} ([0-9]+))");
-  std::smatch f;
-  ASSERT_TRUE(std::regex_search(m.body, f, frames));
-  EXPECT_GT(std::stoi(f[1]), 5);
+  const std::string frames = "omnicap_camera_frames_total{camera=\"cam00\"} ";
+  const std::size_t at = m.body.find(frames);
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_GT(std::stoi(m.body.substr(at + frames.size())), 5);
 }
 
 TEST_F(DaemonApi, RemoteClientsNeedTheToken) {

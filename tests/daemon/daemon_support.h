@@ -13,13 +13,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <optional>
-#include <regex>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -151,16 +151,28 @@ class DaemonProcess {
   /// The API's port, from the log line "api: listening on http://HOST:PORT" (0 if it did not
   /// come within the timeout).
   int port(std::chrono::milliseconds timeout = std::chrono::seconds(20)) {
-    static const std::regex listening(R"(api: listening on http://[0-9.]+:([0-9]+))");
-    std::smatch m;
+    // Parsed by hand, not with std::regex: GCC 12 warns inside <regex> at -O1 (the ASan build).
+    auto parse = [](const std::string& text) {
+      const std::string mark = "api: listening on http://";
+      const std::size_t at = text.find(mark);
+      if (at == std::string::npos) return 0;
+      const std::size_t colon = text.find(':', at + mark.size());
+      if (colon == std::string::npos) return 0;
+      int port = 0;
+      for (std::size_t i = colon + 1;
+           i < text.size() && std::isdigit(static_cast<unsigned char>(text[i])); ++i) {
+        port = port * 10 + (text[i] - '0');
+      }
+      return port;
+    };
     std::string text;
     eventually(
         [&] {
           text = log();
-          return std::regex_search(text, m, listening) || exited();
+          return parse(text) != 0 || exited();
         },
         timeout);
-    return std::regex_search(text, m, listening) ? std::stoi(m[1]) : 0;
+    return parse(text);
   }
   [[nodiscard]] std::string api() { return "http://127.0.0.1:" + std::to_string(port()); }
   void signal(int s) const { ::kill(pid_, s); }
