@@ -4,7 +4,6 @@
 // unixgram socket playing systemd.
 
 #include <gtest/gtest.h>
-#include <sys/mount.h>
 #include <unistd.h>
 
 #include <csignal>
@@ -17,6 +16,7 @@
 
 #include "daemon_support.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
+#include "support/small_disk.h"
 
 namespace omnicap::test {
 namespace {
@@ -210,23 +210,6 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   EXPECT_EQ(d.wait(30s), 0) << d.log();
   EXPECT_TRUE(notify.wait_for("STOPPING=1", 1s));
 }
-
-/// A small tmpfs mounted on a fresh directory (root only), unmounted at the end.
-class SmallDisk {
- public:
-  SmallDisk(const fs::path& at, const std::string& size) : at_(at) {
-    fs::create_directories(at);
-    ok_ = ::mount("tmpfs", at.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
-  }
-  ~SmallDisk() {
-    if (ok_) ::umount2(at_.c_str(), MNT_DETACH);
-  }
-  [[nodiscard]] bool ok() const { return ok_; }
-
- private:
-  fs::path at_;
-  bool ok_ = false;
-};
 
 TEST(DaemonCli, AFullDiskIsAFaultThatSaysWhyAndTheTakeIsStillClosed) {
   if (::geteuid() != 0) GTEST_SKIP() << "mounting a small tmpfs needs root";

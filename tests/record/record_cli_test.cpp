@@ -4,7 +4,6 @@
 // a slow disk, each counted in the take itself.
 
 #include <gtest/gtest.h>
-#include <sys/mount.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -21,6 +20,7 @@
 
 #include "omnicap/config/rig.h"
 #include "support/cli.h"
+#include "support/small_disk.h"
 #include "support/small_rig.h"
 
 namespace omnicap::test {
@@ -339,23 +339,6 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_EQ(json_of({"take", "recover", take.string(), "--json"})["segments"][0]["action"],
             "intact");
 }
-
-/// A small tmpfs mounted on a fresh directory (root only), unmounted at the end.
-class SmallDisk {
- public:
-  SmallDisk(const fs::path& at, const std::string& size) : at_(at) {
-    fs::create_directories(at);
-    ok_ = ::mount("tmpfs", at.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
-  }
-  ~SmallDisk() {
-    if (ok_) ::umount2(at_.c_str(), MNT_DETACH);
-  }
-  [[nodiscard]] bool ok() const { return ok_; }
-
- private:
-  fs::path at_;
-  bool ok_ = false;
-};
 
 TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
   if (::geteuid() != 0) GTEST_SKIP() << "mounting a small tmpfs needs root";
