@@ -873,7 +873,11 @@ struct AravisCamera::Impl {
     const std::int64_t host_now = steady_ns();
     last_buffer_ns = host_now;
     const ArvBufferStatus status = arv_buffer_get_status(buffer);
-    const std::optional<std::uint64_t> sequence = take_trigger(host_now);
+    // A frame answers a trigger by when it came, not by when this thread got to it: a trigger
+    // sent while the buffer waited in the queue is not the one it answers.
+    const std::int64_t arrived =
+        status == ARV_BUFFER_STATUS_SUCCESS ? arrival_ns(buffer, host_now) : host_now;
+    const std::optional<std::uint64_t> sequence = take_trigger(arrived);
     if (status != ARV_BUFFER_STATUS_SUCCESS) {
       // Its id and timestamp are those of the buffer's previous use: report the loss only.
       {
@@ -962,11 +966,7 @@ struct AravisCamera::Impl {
       frame.trigger_sequence = hw_sequence;
     }
     frame.device_timestamp_ns = device_ns;
-    // The system timestamp is the wall clock when the first packet came: as steady-clock time.
-    const auto system_ns = static_cast<std::int64_t>(arv_buffer_get_system_timestamp(buffer));
-    const std::int64_t wall_now = g_get_real_time() * 1000;
-    frame.host_timestamp_ns =
-        system_ns > 0 && system_ns <= wall_now ? host_now - (wall_now - system_ns) : host_now;
+    frame.host_timestamp_ns = arrived;
     frame.width = arv_buffer_get_image_width(buffer);
     frame.height = arv_buffer_get_image_height(buffer);
     const auto format = pixel_format_of(arv_buffer_get_image_pixel_format(buffer));
@@ -993,6 +993,14 @@ struct AravisCamera::Impl {
     }
     --queued;
     listener->on_frame(std::move(slot.lease), frame);  // the pixels are already in the pool
+  }
+
+  /// When the buffer's first packet came, on the steady clock: its system timestamp is that
+  /// moment on the wall clock (`host_now` where it has none, or one in the future).
+  static std::int64_t arrival_ns(ArvBuffer* buffer, std::int64_t host_now) {
+    const auto system_ns = static_cast<std::int64_t>(arv_buffer_get_system_timestamp(buffer));
+    const std::int64_t wall_now = g_get_real_time() * 1000;
+    return system_ns > 0 && system_ns <= wall_now ? host_now - (wall_now - system_ns) : host_now;
   }
 
   /// Software trigger mode: the trigger a frame that came at `host_ns` answers. Frames answer

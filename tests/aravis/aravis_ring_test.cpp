@@ -151,16 +151,19 @@ TEST(AravisRing, SixteenFakesStreamIntoCompleteSetsWithEveryFrameAccountedFor) {
 
 TEST(AravisRing, SoftwareTriggeredFakesAreGroupedByTriggerSequence) {
   if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
-  CameraConfig c = rig_config(8);  // the fake polls its trigger at 25 Hz
+  // The fake polls its trigger at 25 Hz. A frame answers the newest trigger sent before it came,
+  // so a frame more than a trigger period late is taken for the next trigger's (at 8 Hz a busy
+  // CI run had two such): 5 Hz leaves 200 ms.
+  CameraConfig c = rig_config(5);
   c.trigger.mode = TriggerMode::software;
   FakeRig rig(4, c, 60'000'000);  // a 25 Hz poll spreads a set over up to 40 ms
   ASSERT_TRUE(rig.discovered);
   ASSERT_TRUE(rig.session);
   rig.start();
-  std::this_thread::sleep_for(3s);
+  std::this_thread::sleep_for(4s);
   rig.stop();
   const std::uint64_t triggers = rig.session->triggers_sent();
-  EXPECT_GE(triggers, 20u);
+  EXPECT_GE(triggers, 16u);
   EXPECT_GE(rig.stats.sets_complete + 2, triggers);
   EXPECT_EQ(rig.stats.sets_incomplete, 0u);
   for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
