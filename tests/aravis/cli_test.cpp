@@ -98,13 +98,18 @@ TEST_F(CliWithFakes, CaptureRunsARigOfAravisCamerasIntoSets) {
                                      "--tolerance-ms", "12", "--feature", "TestRegister=7"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json j = json::parse(r.out);
+  // A fake begins to send when its process next polls the acquisition register: on a busy
+  // machine one began 200 ms (4 sets) after the other, a late start the sets count as missing.
   EXPECT_GE(j.at("sets_complete").get<int>(), 30) << r.out;
-  EXPECT_LE(j.at("sets_incomplete").get<int>(), 3) << r.out;
+  EXPECT_LE(j.at("sets_incomplete").get<int>(), 6) << r.out;
+  int missing = 0;
   ASSERT_EQ(j.at("cameras").size(), 2u);
   for (const json& c : j["cameras"]) {
-    EXPECT_GE(c.at("frames").get<int>(), 35) << c.dump();
+    missing += c.at("missing_in_sets").get<int>();
+    EXPECT_GE(c.at("frames").get<int>(), 33) << c.dump();
     EXPECT_EQ(c.at("dropped").get<int>(), 0) << c.dump();
   }
+  EXPECT_GE(missing, j.at("sets_incomplete").get<int>()) << "an incomplete set lacks a camera";
   EXPECT_EQ(j["cameras"][0].at("id"), "Aravis-Fake-GV01");
   EXPECT_EQ(j["cameras"][1].at("id"), "Aravis-Fake-GV02");
 }
