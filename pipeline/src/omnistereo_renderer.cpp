@@ -58,6 +58,14 @@ inline int ceil_int(float v) {
 inline int round_int(float v) {
   return floor_int(v + 0.5F);
 }
+// The same for v >= 0, where the conversion's truncation is already the floor.
+inline int floor_nonnegative(float v) {
+  return static_cast<int>(v);
+}
+inline int ceil_nonnegative(float v) {
+  const auto i = static_cast<int>(v);
+  return i + static_cast<int>(v > static_cast<float>(i));
+}
 
 bool uses_correspondences(RenderMethod m) {
   return m != RenderMethod::nearest_camera;
@@ -565,17 +573,18 @@ void OmnistereoRenderer::Impl::check_consistency(Direction& d) {
       if (ok[x] == 0) continue;
       const float rx = q[2 * x] - r_x0;
       const float ry = q[2 * x + 1];
-      const int ix = floor_int(rx);
-      const int iy = floor_int(ry);
-      if (ix < 0 || iy < 0 || ix + 1 >= r_width || iy + 1 >= rows) continue;
+      if (!(rx >= 0 && ry >= 0)) continue;
+      const int ix = floor_nonnegative(rx);
+      const int iy = floor_nonnegative(ry);
+      if (ix + 1 >= r_width || iy + 1 >= rows) continue;
       const float fx = rx - static_cast<float>(ix);
       const float fy = ry - static_cast<float>(iy);
       const float* r0 = r.corr.ptr<float>(iy) + 2 * ix;
       const float* r1 = r0 + r_step;
-      const float bx =
-          (r0[0] + fx * (r0[2] - r0[0])) * (1 - fy) + (r1[0] + fx * (r1[2] - r1[0])) * fy;
-      const float by =
-          (r0[1] + fx * (r0[3] - r0[1])) * (1 - fy) + (r1[1] + fx * (r1[3] - r1[1])) * fy;
+      const float top_x = r0[0] + fx * (r0[2] - r0[0]);
+      const float top_y = r0[1] + fx * (r0[3] - r0[1]);
+      const float bx = top_x + fy * (r1[0] + fx * (r1[2] - r1[0]) - top_x);
+      const float by = top_y + fy * (r1[1] + fx * (r1[3] - r1[1]) - top_y);
       const float ex = bx - static_cast<float>(d.x0 + x);
       const float ey = by - fy_row;
       if (ex * ex + ey * ey > limit2) ok[x] = 0;
@@ -627,9 +636,11 @@ inline void store(const std::array<float, CN>& colour, T* out) {
 // is computed once per cell. A triangle's barycentric coordinates are divided out only for a
 // cell it holds.
 template <int CN>
-void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const Vertex& v11,
-                 const float* c00, const float* c10, const float* c01, const float* c11,
-                 const RasterLimits& lim, Cell<CN>* cells) {
+[[gnu::always_inline]] inline void raster_quad(const Vertex& v00, const Vertex& v10,
+                                               const Vertex& v01, const Vertex& v11,
+                                               const float* c00, const float* c10, const float* c01,
+                                               const float* c11, const RasterLimits& lim,
+                                               Cell<CN>* cells) {
   if (!v00.ok || !v11.ok || (!v10.ok && !v01.ok)) return;
   // A missing corner stands in as v00: the bounding box is then that of the other triangle.
   const Vertex& u10 = v10.ok ? v10 : v00;
@@ -643,12 +654,14 @@ void raster_quad(const Vertex& v00, const Vertex& v10, const Vertex& v01, const 
         ymin < static_cast<float>(lim.height))) {
     return;
   }
-  const int x0 = ceil_int(std::max(xmin, 0.0F));
-  const int x1 = std::min(lim.width - 1, floor_int(std::min(xmax, static_cast<float>(lim.width))));
+  // Clamped to the cells, both ends are non-negative.
+  const int x0 = ceil_nonnegative(std::max(xmin, 0.0F));
+  const int x1 =
+      std::min(lim.width - 1, floor_nonnegative(std::min(xmax, static_cast<float>(lim.width))));
   if (x0 > x1) return;
-  const int y0 = ceil_int(std::max(ymin, 0.0F));
+  const int y0 = ceil_nonnegative(std::max(ymin, 0.0F));
   const int y1 =
-      std::min(lim.height - 1, floor_int(std::min(ymax, static_cast<float>(lim.height))));
+      std::min(lim.height - 1, floor_nonnegative(std::min(ymax, static_cast<float>(lim.height))));
   if (y0 > y1) return;
   // Torn: the corners are at different depths (an occlusion edge), or stretched far apart.
   const float dmin = std::min(std::min(v00.d, v11.d), std::min(u10.d, u01.d));
