@@ -7,10 +7,16 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <string>
 #include <tuple>
 #include <utility>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
@@ -45,20 +51,9 @@ constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
 // 34.9 dB without, 35.9 dB with 16, the same as flow on whole images).
 constexpr int kFlowContextPx = 16;
 
-// floor and ceil of a float that fits an int, without a libm call: the baseline x86-64 build
-// has no SSE4.1 rounding instruction, and these run once per pixel of every strip.
-inline int floor_int(float v) {
-  const auto i = static_cast<int>(v);
-  return i - static_cast<int>(v < static_cast<float>(i));
-}
-inline int ceil_int(float v) {
-  const auto i = static_cast<int>(v);
-  return i + static_cast<int>(v > static_cast<float>(i));
-}
-inline int round_int(float v) {
-  return floor_int(v + 0.5F);
-}
-// The same for v >= 0, where the conversion's truncation is already the floor.
+// floor and ceil of a float v >= 0 that fits an int, without a libm call (the baseline x86-64
+// build has no SSE4.1 rounding instruction, and these run once per pixel of every strip): the
+// conversion's truncation is the floor there. Callers rule out negative values first.
 inline int floor_nonnegative(float v) {
   return static_cast<int>(v);
 }
@@ -124,6 +119,21 @@ struct Vertex {
   bool ok = false;
 };
 
+// A row of vertices, field by field, so that four neighbouring quads load as vectors
+// (raster_row). ok is a lane mask: -1 (all bits set) or 0.
+struct VertexRow {
+  std::vector<float> x, y, t, d, w;
+  std::vector<std::int32_t> ok;
+  void resize(std::size_t n) {
+    for (std::vector<float>* v : {&x, &y, &t, &d, &w}) v->resize(n);
+    ok.resize(n);
+  }
+  [[nodiscard]] Vertex at(int i) const {
+    const auto k = static_cast<std::size_t>(i);
+    return {x[k], y[k], t[k], d[k], w[k], ok[k] != 0};
+  }
+};
+
 // Accumulator of one output pixel: weighted colour, weight, and the parallax of what it holds.
 template <int CN>
 struct Cell {
@@ -163,7 +173,7 @@ struct Worker {
   cv::Mat scratch;
   cv::Mat full_corr;
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
-  std::vector<Vertex> rows[2];
+  VertexRow rows[2];
   std::vector<float> colours[2];  // the source colour of each vertex of rows[k], CN floats each
   std::vector<InfinityColumn> infinity;           // per slice column of the pair being filled
   cv::Mat labels, stats, centroids, unsupported;  // coverage regions
@@ -536,10 +546,15 @@ void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
         ok[x] = 0;
         continue;
       }
-      const int qx = round_int(q[x][0]);
-      const int qy = round_int(q[x][1]);
-      ok[x] = seen[x] != 0 && qx >= 0 && qy >= 0 && qx <= last && qy < rows &&
-              to_mask.at<std::uint8_t>(qy, qx) != 0;
+      // Rounded to the nearest pixel; below -0.5 it is off the image (and truncation is the
+      // floor above it).
+      if (seen[x] == 0 || !(q[x][0] >= -0.5F && q[x][1] >= -0.5F)) {
+        ok[x] = 0;
+        continue;
+      }
+      const int qx = floor_nonnegative(q[x][0] + 0.5F);
+      const int qy = floor_nonnegative(q[x][1] + 0.5F);
+      ok[x] = qx <= last && qy < rows && to_mask.at<std::uint8_t>(qy, qx) != 0;
       if (ok[x] == 0) continue;
       // omega and cos(omega) of the match's column, interpolated between the columns' exact
       // values (atan is smooth: the error is below 1e-5 px).
@@ -728,6 +743,173 @@ template <int CN>
   }
 }
 
+// Four lanes of floats or of int masks (GCC's vector extensions: SSE2 on the x86-64 baseline,
+// whatever the target has elsewhere). Lane-wise comparisons give -1 / 0 masks.
+using F4 = float __attribute__((vector_size(16)));
+using I4 = std::int32_t __attribute__((vector_size(16)));
+
+inline F4 load4(const float* p) {
+  F4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline I4 load4(const std::int32_t* p) {
+  I4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline F4 select4(I4 mask, F4 a, F4 b) {
+  return reinterpret_cast<F4>((reinterpret_cast<I4>(a) & mask) | (reinterpret_cast<I4>(b) & ~mask));
+}
+// std::min(a, b) is b < a ? b : a, which is exactly SSE's minps(b, a) (and std::max(a, b),
+// a < b ? b : a, maxps(b, a)): one instruction instead of a compare and a select.
+inline F4 min4(F4 a, F4 b) {
+#if defined(__SSE2__)
+  return _mm_min_ps(b, a);
+#else
+  return select4(b < a, b, a);
+#endif
+}
+inline F4 max4(F4 a, F4 b) {
+#if defined(__SSE2__)
+  return _mm_max_ps(b, a);
+#else
+  return select4(a < b, b, a);
+#endif
+}
+inline F4 splat4(float v) {
+  return F4{v, v, v, v};
+}
+inline bool any4(I4 m) {
+  return (m[0] | m[1] | m[2] | m[3]) != 0;
+}
+
+// The quads between two rows of vertices (quad x has corners top x, x + 1 and bottom x, x + 1),
+// as raster_quad does them one by one, with the same arithmetic in the same order (so the same
+// bits), four at a time: the tests that reject a quad, and for the quads whose bounding box
+// holds one cell centre (nearly all that reach a cell: 1.05 cells each on sim16 at 0.25) the
+// edge functions of that cell. A lane's deposit, and quads over more cells, stay scalar.
+template <int CN>
+void raster_row(const VertexRow& top, const VertexRow& bottom, const float* top_colour,
+                const float* bottom_colour, int quads, const RasterLimits& lim, Cell<CN>* cells) {
+  auto scalar = [&](int x) {
+    const Vertex v00 = top.at(x), v10 = top.at(x + 1), v01 = bottom.at(x), v11 = bottom.at(x + 1);
+    // Quads wholly before t = 0 or after t = 1 belong to other pairs.
+    if (v00.ok && v10.ok && v01.ok && v11.ok &&
+        ((v00.t < 0 && v10.t < 0 && v01.t < 0 && v11.t < 0) ||
+         (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
+      return;
+    }
+    raster_quad<CN>(v00, v10, v01, v11, top_colour + x * CN, top_colour + (x + 1) * CN,
+                    bottom_colour + x * CN, bottom_colour + (x + 1) * CN, lim, cells);
+  };
+  const F4 zero = splat4(0), one = splat4(1);
+  const F4 width = splat4(static_cast<float>(lim.width));
+  const F4 height = splat4(static_cast<float>(lim.height));
+  int x = 0;
+  for (; x + 4 < quads + 1; x += 4) {  // lanes x .. x + 3 read vertices up to x + 4
+    const I4 ok00 = load4(&top.ok[x]), ok10 = load4(&top.ok[x + 1]);
+    const I4 ok01 = load4(&bottom.ok[x]), ok11 = load4(&bottom.ok[x + 1]);
+    I4 live = ok00 & ok11 & (ok10 | ok01);
+    if (!any4(live)) continue;
+    const F4 t00 = load4(&top.t[x]), t10 = load4(&top.t[x + 1]);
+    const F4 t01 = load4(&bottom.t[x]), t11 = load4(&bottom.t[x + 1]);
+    const I4 outside_t = ((t00 < zero) & (t10 < zero) & (t01 < zero) & (t11 < zero)) |
+                         ((t00 > one) & (t10 > one) & (t01 > one) & (t11 > one));
+    live &= ~(ok00 & ok10 & ok01 & ok11 & outside_t);
+    if (!any4(live)) continue;
+    const F4 x00 = load4(&top.x[x]), x10 = load4(&top.x[x + 1]);
+    const F4 x01 = load4(&bottom.x[x]), x11 = load4(&bottom.x[x + 1]);
+    const F4 y00 = load4(&top.y[x]), y10 = load4(&top.y[x + 1]);
+    const F4 y01 = load4(&bottom.y[x]), y11 = load4(&bottom.y[x + 1]);
+    const F4 d00 = load4(&top.d[x]), d10 = load4(&top.d[x + 1]);
+    const F4 d01 = load4(&bottom.d[x]), d11 = load4(&bottom.d[x + 1]);
+    // A missing corner stands in as v00 (raster_quad's u10, u01).
+    const F4 ux10 = select4(ok10, x10, x00), uy10 = select4(ok10, y10, y00);
+    const F4 ux01 = select4(ok01, x01, x00), uy01 = select4(ok01, y01, y00);
+    const F4 ud10 = select4(ok10, d10, d00), ud01 = select4(ok01, d01, d00);
+    const F4 xmin = min4(min4(x00, x11), min4(ux10, ux01));
+    const F4 xmax = max4(max4(x00, x11), max4(ux10, ux01));
+    const F4 ymin = min4(min4(y00, y11), min4(uy10, uy01));
+    const F4 ymax = max4(max4(y00, y11), max4(uy10, uy01));
+    live &= (xmax >= zero) & (xmin < width) & (ymax >= zero) & (ymin < height);
+    // Clamped into [0, size] before the conversion, as the scalar code is by its early exit.
+    const F4 cx0 = min4(max4(xmin, zero), width), cy0 = min4(max4(ymin, zero), height);
+    const I4 ix0 = __builtin_convertvector(cx0, I4), iy0 = __builtin_convertvector(cy0, I4);
+    const I4 x0 = ix0 - (cx0 > __builtin_convertvector(ix0, F4));  // ceil: -1 is true
+    const I4 y0 = iy0 - (cy0 > __builtin_convertvector(iy0, F4));
+    const I4 x1 = __builtin_convertvector(min4(max4(xmax, zero), width), I4);
+    const I4 y1 = __builtin_convertvector(min4(max4(ymax, zero), height), I4);
+    const I4 last_x = I4{} + (lim.width - 1), last_y = I4{} + (lim.height - 1);
+    const I4 x1m = (x1 > last_x) ? last_x : x1;
+    const I4 y1m = (y1 > last_y) ? last_y : y1;
+    live &= (x0 <= x1m) & (y0 <= y1m);
+    const F4 dmin = min4(min4(d00, d11), min4(ud10, ud01));
+    const F4 dmax = max4(max4(d00, d11), max4(ud10, ud01));
+    live &= ~((dmax - dmin) > splat4(lim.tear));
+    live &= ~(((xmax - xmin) > splat4(lim.max_extent)) | ((ymax - ymin) > splat4(lim.max_extent)));
+    if (!any4(live)) continue;
+    const I4 single = live & (x0 == x1m) & (y0 == y1m);
+    // The one cell's edge functions, as raster_quad computes them.
+    const F4 bx = x10 - x00, by = y10 - y00;
+    const F4 dx = x11 - x00, dy = y11 - y00;
+    const F4 ex = x01 - x00, ey = y01 - y00;
+    const F4 upper_raw = select4(ok10, bx * dy - by * dx, zero);
+    const F4 lower_raw = select4(ok01, dx * ey - dy * ex, zero);
+    const F4 minus_one = splat4(-1);
+    const F4 upper_sign = select4(upper_raw < zero, minus_one, one);
+    const F4 lower_sign = select4(lower_raw < zero, minus_one, one);
+    const F4 upper_area = upper_raw * upper_sign;  // |upper_raw|
+    const F4 lower_area = lower_raw * lower_sign;
+    const I4 upper = upper_area >= splat4(1e-12F);
+    const I4 lower = lower_area >= splat4(1e-12F);
+    const F4 edge = splat4(-1e-5F);
+    const F4 upper_edge = edge * upper_area, lower_edge = edge * lower_area;
+    const F4 px = __builtin_convertvector(x0, F4) - x00;
+    const F4 py = __builtin_convertvector(y0, F4) - y00;
+    const F4 diagonal = px * dy - py * dx;
+    const F4 u1 = diagonal * upper_sign;
+    const F4 u2 = (bx * py - by * px) * upper_sign;
+    const F4 u0 = upper_area - u1 - u2;
+    const I4 in_upper =
+        single & upper & (u0 >= upper_edge) & (u1 >= upper_edge) & (u2 >= upper_edge);
+    const F4 l1 = (px * ey - py * ex) * lower_sign;
+    const F4 l2 = -diagonal * lower_sign;
+    const F4 l0 = lower_area - l1 - l2;
+    const I4 in_lower =
+        single & ~in_upper & lower & (l0 >= lower_edge) & (l1 >= lower_edge) & (l2 >= lower_edge);
+    const I4 multi = live & ~single;
+    for (int lane = 0; lane < 4; ++lane) {
+      const int q = x + lane;
+      if (multi[lane] != 0) {
+        scalar(q);
+        continue;
+      }
+      if ((in_upper[lane] | in_lower[lane]) == 0) continue;
+      const bool up = in_upper[lane] != 0;
+      const float inv = 1 / (up ? upper_area[lane] : lower_area[lane]);
+      const float b0 = (up ? u0[lane] : l0[lane]) * inv;
+      const float b1 = (up ? u1[lane] : l1[lane]) * inv;
+      const float b2 = (up ? u2[lane] : l2[lane]) * inv;
+      // Corners: upper (v00, v10, v11), lower (v00, v11, v01).
+      const auto k00 = static_cast<std::size_t>(q), k11 = static_cast<std::size_t>(q + 1);
+      const float wa = top.w[k00], da = top.d[k00];
+      const float wb = up ? top.w[k11] : bottom.w[k11], db = up ? top.d[k11] : bottom.d[k11];
+      const float wc = up ? bottom.w[k11] : bottom.w[k00], dc = up ? bottom.d[k11] : bottom.d[k00];
+      const float weight = b0 * wa + b1 * wb + b2 * wc;
+      if (weight < lim.min_weight) continue;
+      const float* ca = top_colour + q * CN;
+      const float* cb = up ? top_colour + (q + 1) * CN : bottom_colour + (q + 1) * CN;
+      const float* cc = up ? bottom_colour + (q + 1) * CN : bottom_colour + q * CN;
+      std::array<float, CN> blend;
+      for (int k = 0; k < CN; ++k) blend[k] = b0 * ca[k] + b1 * cb[k] + b2 * cc[k];
+      Cell<CN>& cell = cells[static_cast<std::size_t>(y0[lane]) * lim.width + x0[lane]];
+      deposit<CN>(cell, blend, weight, b0 * da + b1 * db + b2 * dc, lim.depth_tolerance);
+    }
+  }
+  for (; x < quads; ++x) scalar(x);
+}
+
 }  // namespace
 
 RasterLimits OmnistereoRenderer::Impl::raster_limits(int width, int height) const {
@@ -751,7 +933,7 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const int sw = x1 - x0;
   const int skip = x0 - d.x0;
   const auto cy = static_cast<float>(ideal.cy);
-  auto make_row = [&](int y, std::vector<Vertex>& out, std::vector<float>& colours) {
+  auto make_row = [&](int y, VertexRow& out, std::vector<float>& colours) {
     const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
     const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
     const T* pixel = src.ptr<T>(y) + static_cast<std::ptrdiff_t>(x0) * CN;
@@ -763,33 +945,26 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
       const float s = dy * cos_of_column[x0 + x];
       const PhiEnds e =
           d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
-      Vertex& v = out[x];
-      v.d = e.omega_a - e.omega_b;
-      v.ok = ok[x] != 0 && v.d > dmin;
-      if (v.ok) place(e, v);
+      const auto k = static_cast<std::size_t>(x);
+      const float parallax = e.omega_a - e.omega_b;
+      const bool usable = ok[x] != 0 && parallax > dmin;
+      out.d[k] = parallax;
+      out.ok[k] = usable ? -1 : 0;
+      if (!usable) continue;  // the other fields are not read
+      Vertex v;
+      v.d = parallax;
+      place(e, v);
+      out.x[k] = v.x;
+      out.y[k] = v.y;
+      out.t[k] = v.t;
+      out.w[k] = v.w;
     }
   };
   make_row(0, w.rows[0], w.colours[0]);
   for (int y = 0; y + 1 < ideal.height; ++y) {
-    std::vector<Vertex>& top = w.rows[y % 2];
-    std::vector<Vertex>& bottom = w.rows[(y + 1) % 2];
-    const float* top_colour = w.colours[y % 2].data();
-    const float* bottom_colour = w.colours[(y + 1) % 2].data();
-    make_row(y + 1, bottom, w.colours[(y + 1) % 2]);
-    for (int x = 0; x + 1 < sw; ++x) {
-      const Vertex& v00 = top[x];
-      const Vertex& v10 = top[x + 1];
-      const Vertex& v01 = bottom[x];
-      const Vertex& v11 = bottom[x + 1];
-      // Quads wholly before t = 0 or after t = 1 belong to other pairs.
-      if (v00.ok && v10.ok && v01.ok && v11.ok &&
-          ((v00.t < 0 && v10.t < 0 && v01.t < 0 && v11.t < 0) ||
-           (v00.t > 1 && v10.t > 1 && v01.t > 1 && v11.t > 1))) {
-        continue;
-      }
-      raster_quad<CN>(v00, v10, v01, v11, top_colour + x * CN, top_colour + (x + 1) * CN,
-                      bottom_colour + x * CN, bottom_colour + (x + 1) * CN, lim, cells);
-    }
+    make_row(y + 1, w.rows[(y + 1) % 2], w.colours[(y + 1) % 2]);
+    raster_row<CN>(w.rows[y % 2], w.rows[(y + 1) % 2], w.colours[y % 2].data(),
+                   w.colours[(y + 1) % 2].data(), sw - 1, lim, cells);
   }
 }
 
