@@ -879,32 +879,36 @@ void raster_row(const VertexRow& top, const VertexRow& bottom, const float* top_
     const I4 in_lower =
         single & ~in_upper & lower & (l0 >= lower_edge) & (l1 >= lower_edge) & (l2 >= lower_edge);
     const I4 multi = live & ~single;
+    const I4 hit = in_upper | in_lower;
+    if (!any4(hit | multi)) continue;
+    // The hit triangle's barycentric coordinates, weight and parallax, lane by lane as
+    // blend_into computes them. Corners: upper (v00, v10, v11), lower (v00, v11, v01).
+    const F4 inv = one / select4(in_upper, upper_area, select4(in_lower, lower_area, one));
+    const F4 b0 = select4(in_upper, u0, l0) * inv;
+    const F4 b1 = select4(in_upper, u1, l1) * inv;
+    const F4 b2 = select4(in_upper, u2, l2) * inv;
+    const F4 w00 = load4(&top.w[x]), w10 = load4(&top.w[x + 1]);
+    const F4 w01 = load4(&bottom.w[x]), w11 = load4(&bottom.w[x + 1]);
+    const F4 weight =
+        b0 * w00 + b1 * select4(in_upper, w10, w11) + b2 * select4(in_upper, w11, w01);
+    const F4 depth = b0 * d00 + b1 * select4(in_upper, d10, d11) + b2 * select4(in_upper, d11, d01);
+    const I4 deposits = hit & (weight >= splat4(lim.min_weight));
     for (int lane = 0; lane < 4; ++lane) {
       const int q = x + lane;
       if (multi[lane] != 0) {
         scalar(q);
         continue;
       }
-      if ((in_upper[lane] | in_lower[lane]) == 0) continue;
+      if (deposits[lane] == 0) continue;
       const bool up = in_upper[lane] != 0;
-      const float inv = 1 / (up ? upper_area[lane] : lower_area[lane]);
-      const float b0 = (up ? u0[lane] : l0[lane]) * inv;
-      const float b1 = (up ? u1[lane] : l1[lane]) * inv;
-      const float b2 = (up ? u2[lane] : l2[lane]) * inv;
-      // Corners: upper (v00, v10, v11), lower (v00, v11, v01).
-      const auto k00 = static_cast<std::size_t>(q), k11 = static_cast<std::size_t>(q + 1);
-      const float wa = top.w[k00], da = top.d[k00];
-      const float wb = up ? top.w[k11] : bottom.w[k11], db = up ? top.d[k11] : bottom.d[k11];
-      const float wc = up ? bottom.w[k11] : bottom.w[k00], dc = up ? bottom.d[k11] : bottom.d[k00];
-      const float weight = b0 * wa + b1 * wb + b2 * wc;
-      if (weight < lim.min_weight) continue;
       const float* ca = top_colour + q * CN;
       const float* cb = up ? top_colour + (q + 1) * CN : bottom_colour + (q + 1) * CN;
       const float* cc = up ? bottom_colour + (q + 1) * CN : bottom_colour + q * CN;
       std::array<float, CN> blend;
-      for (int k = 0; k < CN; ++k) blend[k] = b0 * ca[k] + b1 * cb[k] + b2 * cc[k];
+      for (int k = 0; k < CN; ++k)
+        blend[k] = b0[lane] * ca[k] + b1[lane] * cb[k] + b2[lane] * cc[k];
       Cell<CN>& cell = cells[static_cast<std::size_t>(y0[lane]) * lim.width + x0[lane]];
-      deposit<CN>(cell, blend, weight, b0 * da + b1 * db + b2 * dc, lim.depth_tolerance);
+      deposit<CN>(cell, blend, weight[lane], depth[lane], lim.depth_tolerance);
     }
   }
   for (; x < quads; ++x) scalar(x);
