@@ -1,5 +1,5 @@
-# The preview layer: the live panorama (LivePreview) and the operator's window (PreviewWindow):
-# GLFW, OpenGL 2.1 and Dear ImGui.
+# The preview layer: the operator's window (PreviewWindow): GLFW, OpenGL 2.1 and Dear ImGui. The
+# live panorama it shows (LivePreview) is pipeline/'s, which omnicapd uses too.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GLFW REQUIRED IMPORTED_TARGET glfw3)
 find_package(OpenGL REQUIRED)

@@ -46,11 +46,12 @@ omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap:
 add_dependencies(test_aravis omnicap)
 
 # The preview window (issue 10): the real omnicap preview under a real X server (Xvfb + Mesa),
-# capturing in real time: alone, like capture/.
+# capturing in real time, in-process and against the real omnicapd: alone, like capture/.
 omnicap_test_area(preview SERIAL DEPS omnicap::pipeline omnicap::config fmt::fmt
                                       nlohmann_json::nlohmann_json opencv_core opencv_imgproc
                                       opencv_imgcodecs)
-add_dependencies(test_preview omnicap)
+add_dependencies(test_preview omnicap omnicapd)
+target_compile_definitions(test_preview PRIVATE OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>")
 
 # The layering of DESIGN.md, checked on the sources: a folder includes only the layers below it.
 add_test(NAME layout/layering

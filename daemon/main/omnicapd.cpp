@@ -25,6 +25,7 @@
 #include "omnicap/daemon/api_server.h"
 #include "omnicap/daemon/daemon.h"
 #include "omnicap/daemon/notify.h"
+#include "omnicap/pipeline/preview_channel.h"
 
 namespace {
 
@@ -109,6 +110,13 @@ int run(const Args& a) {
   (*api)->start();
   const std::string url = fmt::format("http://{}:{}", cfg->api.address.host, (*api)->port());
   spdlog::info("api: listening on {}", url);
+  // The preview's shared-memory channel is named by the API's port, so that daemons on other
+  // ports (tests, two rigs) do not share one; /status says the name (preview.shm).
+  if (auto ok = d.set_preview_channel(pipeline::preview_channel_name((*api)->port())); !ok) {
+    std::cerr << "omnicapd: " << ok.error().message() << "\n";
+    (*api)->stop();
+    return kExitFailure;
+  }
   notify(notifier, "STATUS=starting the cameras");
   if (auto ok = d.start(); !ok) {
     std::cerr << "omnicapd: cannot start the cameras: " << ok.error().message() << "\n";

@@ -16,7 +16,9 @@
 
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/capture_session.h"
+#include "omnicap/pipeline/live_preview.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
+#include "omnicap/pipeline/preview_channel.h"
 #include "omnicap/pipeline/rig_cameras.h"
 #include "omnicap/record/recorder.h"
 
@@ -61,42 +63,6 @@ std::uint64_t free_bytes(fs::path dir) {
   return static_cast<std::uint64_t>(v.f_bavail) * v.f_frsize;
 }
 
-/// A frame as an 8- or 16-bit image over its bytes (no copy); Bayer and RGB converted (a copy
-/// into `scratch`) to what the renderer and the encoders take: grey or BGR.
-bool image_of(const pipeline::FrameRef& f, cv::Mat& out, cv::Mat& scratch) {
-  const drivers::FrameInfo& info = f.info();
-  const auto data = f.data();
-  int type = CV_8UC1;
-  switch (info.pixel_format) {
-    case drivers::PixelFormat::mono8:
-    case drivers::PixelFormat::bayer_rg8:
-      type = CV_8UC1;
-      break;
-    case drivers::PixelFormat::mono16:
-      type = CV_16UC1;
-      break;
-    case drivers::PixelFormat::rgb8:
-      type = CV_8UC3;
-      break;
-  }
-  const std::size_t step = info.stride > 0 ? static_cast<std::size_t>(info.stride)
-                                           : static_cast<std::size_t>(info.width) *
-                                                 drivers::bytes_per_pixel(info.pixel_format);
-  if (data.size() < step * static_cast<std::size_t>(info.height)) return false;
-  cv::Mat view(info.height, info.width, type, const_cast<std::byte*>(data.data()), step);
-  if (info.pixel_format == drivers::PixelFormat::rgb8) {
-    cv::cvtColor(view, scratch, cv::COLOR_RGB2BGR);
-    out = scratch;
-  } else if (info.pixel_format == drivers::PixelFormat::bayer_rg8) {
-    // OpenCV names Bayer patterns by the second row's first two pixels: RGGB is its "BG".
-    cv::cvtColor(view, scratch, cv::COLOR_BayerBG2GRAY);
-    out = scratch;
-  } else {
-    out = view;
-  }
-  return true;
-}
-
 std::string metric_line(const std::string& name, const std::string& labels, double value) {
   return fmt::format("{}{}{} {}\n", name, labels.empty() ? "" : "{",
                      labels.empty() ? "" : labels + "}",
@@ -115,89 +81,90 @@ bool valid_take_name(std::string_view name) {
 
 // ---- Preview ------------------------------------------------------------------------------------
 
+// The LivePreview runs only while streaming, remade when the preview settings reload. `mutex`
+// guards the pointers and the figures; the render thread's sink takes only `channel_mutex`, so
+// that stop_preview() may hold `mutex` while it joins the render thread.
 struct Daemon::Preview {
   std::mutex mutex;
-  std::condition_variable cv;
-  bool stop = false;
   config::DaemonPreview settings;
-  std::uint64_t generation = 0;
-  pipeline::LatestConsumer* input = nullptr;
-  // Results (mutex).
-  cv::Mat panorama;  // left on top, right below; 8-bit grey or BGR
-  std::uint64_t renders = 0;
-  std::uint64_t sequence = 0;
-  double latency_ms = 0;  // from the set's exposure (rig time) to its panorama
-  double render_ms = 0;
-  std::string error;
+  std::string channel_name;  // empty: no channel
+  std::unique_ptr<pipeline::LivePreview> live;
+  std::uint64_t renders_before = 0;  // by the LivePreviews of earlier starts and settings
+  std::string error;                 // the renderer could not be set up
+  double eye_angle_deg = 0;
+  double min_visible_depth_m = 0;
+
+  std::mutex channel_mutex;  // guards channel and channel_error
+  std::unique_ptr<pipeline::PreviewChannelWriter> channel;
+  std::string channel_error;  // the last publish that failed
 };
 
-void Daemon::preview_loop() {
+void Daemon::start_preview() {
   Preview& p = *preview_;
-  std::unique_ptr<pipeline::OmnistereoRenderer> renderer;
-  std::uint64_t generation = ~0ull;
-  pipeline::RenderResult result;
-  std::vector<cv::Mat> frames(rig_.cameras.size());
-  std::vector<cv::Mat> scratch(rig_.cameras.size());
-  while (true) {
-    config::DaemonPreview settings;
-    {
-      std::unique_lock<std::mutex> lock(p.mutex);
-      const auto period = std::chrono::duration<double>(1.0 / std::max(0.01, p.settings.rate_hz));
-      p.cv.wait_for(lock, period, [&] { return p.stop; });
-      if (p.stop) break;
-      settings = p.settings;
-      if (p.generation != generation) {
-        generation = p.generation;
-        renderer.reset();
-        if (settings.enabled) {
-          pipeline::RenderSettings rs;
-          rs.quality = pipeline::FlowPreset::preview;
-          rs.scale = settings.scale;
-          rs.ipd_m = settings.ipd_mm / 1000;
-          rs.threads = 1;  // the preview is best-effort: leave the cores to capture and recording
-          auto made = pipeline::OmnistereoRenderer::create(rig_, rs);
-          if (made) {
-            renderer = std::move(*made);
-            p.error.clear();
-          } else {
-            p.error = made.error().message();
-            spdlog::warn("preview off: {}", p.error);
-          }
-        }
-        p.panorama = cv::Mat();
+  std::lock_guard<std::mutex> lock(p.mutex);
+  if (!p.settings.enabled || !session_) return;
+  {
+    std::lock_guard<std::mutex> clock(p.channel_mutex);
+    p.channel.reset();
+    p.channel_error.clear();
+    if (!p.channel_name.empty()) {
+      auto made = pipeline::PreviewChannelWriter::create(p.channel_name);
+      if (made) {
+        p.channel = std::move(*made);
+      } else {
+        p.channel_error = made.error().message();
       }
     }
-    if (!renderer) continue;
-    std::optional<pipeline::SetRef> set = p.input->take();
-    if (!set) continue;
-    bool ok = (*set)->complete();
-    for (std::size_t i = 0; ok && i < frames.size(); ++i) {
-      ok = image_of((**set)[i].frame, frames[i], scratch[i]);
-    }
-    if (!ok) continue;
-    const auto t0 = Clock::now();
-    auto rendered = renderer->render(frames, result);
-    const std::int64_t set_time = (*set)->time_ns();
-    const std::uint64_t sequence = (*set)->sequence();
-    for (cv::Mat& m : frames) m = cv::Mat();
-    set.reset();  // the frames go back to the cameras' pools
-    if (!rendered) {
-      std::lock_guard<std::mutex> lock(p.mutex);
-      p.error = rendered.error().message();
-      continue;
-    }
-    cv::Mat tb;
-    cv::vconcat(result.slices[0], result.slices[1], tb);
-    if (tb.depth() == CV_16U) tb.convertTo(tb, CV_8U, 1.0 / 256);
-    const auto t1 = Clock::now();
-    std::lock_guard<std::mutex> lock(p.mutex);
-    p.panorama = std::move(tb);
-    ++p.renders;
-    p.sequence = sequence;
-    p.render_ms = seconds_between(t0, t1) * 1e3;
-    p.latency_ms = static_cast<double>(pipeline::FrameRing::now_ns() - set_time) / 1e6;
-    p.error.clear();
   }
+  pipeline::LivePreviewOptions o;
+  o.quality = pipeline::FlowPreset::preview;
+  o.scale = p.settings.scale;
+  o.ipd_m = p.settings.ipd_mm / 1000;
+  o.threads = 1;  // the preview is best-effort: leave the cores to capture and recording
+  o.rate_hz = p.settings.rate_hz;
+  auto sink = [&p](const pipeline::PreviewFrame& frame) {
+    std::lock_guard<std::mutex> clock(p.channel_mutex);
+    if (!p.channel) return;
+    if (auto ok = p.channel->publish(frame); !ok) {
+      if (p.channel_error.empty()) spdlog::warn("preview: {}", ok.error().message());
+      p.channel_error = ok.error().message();
+    } else {
+      p.channel_error.clear();
+    }
+  };
+  auto made = pipeline::LivePreview::create(rig_, session_->ring().latest(0), o, sink);
+  if (!made) {
+    p.error = made.error().message();
+    spdlog::warn("preview off: {}", p.error);
+    return;
+  }
+  p.error.clear();
+  p.live = std::move(*made);
+  p.eye_angle_deg = p.live->renderer().eye_angle_rad() * 180 / M_PI;
+  p.min_visible_depth_m = p.live->minimum_visible_depth_m();
+  p.live->start();
+}
+
+void Daemon::stop_preview() {
+  Preview& p = *preview_;
+  std::lock_guard<std::mutex> lock(p.mutex);
+  if (p.live) {
+    p.live->stop();
+    p.renders_before += p.live->stats().rendered;
+    p.live.reset();
+  }
+  // Readers see the segment closed and unlinked: no stale panorama outlives the preview.
+  std::lock_guard<std::mutex> clock(p.channel_mutex);
+  p.channel.reset();
+}
+
+Result<void> Daemon::set_preview_channel(std::string name) {
+  // Checked now (the writer is made at start): a bad name is a start-up error, not a warning.
+  auto probe = pipeline::PreviewChannelWriter::create(name);
+  if (!probe) return tl::unexpected(probe.error());
+  std::lock_guard<std::mutex> lock(preview_->mutex);
+  preview_->channel_name = (*probe)->name();
+  return {};
 }
 
 // ---- Lifecycle ----------------------------------------------------------------------------------
@@ -290,13 +257,7 @@ Result<void> Daemon::open_and_start() {
   fps_.assign(n, 0);
   temperature_c_.assign(n, std::nullopt);
   start_sink();
-  {
-    std::lock_guard<std::mutex> plock(preview_->mutex);
-    preview_->stop = false;
-    preview_->input = &session_->ring().latest(0);
-    ++preview_->generation;
-  }
-  preview_thread_ = std::thread([this] { preview_loop(); });
+  start_preview();
   spdlog::info("streaming: {} cameras at {} fps", n, config_.cameras.fps);
   return {};
 }
@@ -345,22 +306,13 @@ void Daemon::stop_sink() {
 }
 
 void Daemon::stop_streaming() {
-  {
-    std::lock_guard<std::mutex> plock(preview_->mutex);
-    preview_->stop = true;
-  }
-  preview_->cv.notify_all();
-  if (preview_thread_.joinable()) preview_thread_.join();
+  stop_preview();  // before the session: it holds the session's preview consumer
   if (session_ && drivers_ && drivers_->sim && config_.cameras.trigger == "hardware") {
     if (auto line = drivers_->sim->trigger_line(config_.cameras.trigger_line)) (*line)->stop();
   }
   // The ring drains to its lossless consumer when it stops: keep the sink taking until then.
   if (session_) session_->stop();
   stop_sink();
-  {
-    std::lock_guard<std::mutex> plock(preview_->mutex);
-    preview_->input = nullptr;
-  }
   session_.reset();
   drivers_.reset();
 }
@@ -555,9 +507,14 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
   config_.cameras.features = next.cameras.features;
   if (next.preview != config_.preview) {
     config_.preview = next.preview;
-    std::lock_guard<std::mutex> plock(preview_->mutex);
-    preview_->settings = next.preview;
-    ++preview_->generation;
+    // A new LivePreview for the new settings (its renderer set up here, under the control
+    // mutex: /status waits for it; for the sim16 rig at 0.25 that is well under a second).
+    stop_preview();
+    {
+      std::lock_guard<std::mutex> plock(preview_->mutex);
+      preview_->settings = next.preview;
+    }
+    if (s == DaemonState::streaming || s == DaemonState::recording) start_preview();
     r.applied.push_back(fmt::format("preview (enabled {}, scale {}, rate {} Hz)",
                                     next.preview.enabled, next.preview.scale,
                                     next.preview.rate_hz));
@@ -676,6 +633,8 @@ json Daemon::status() const {
       c["drops"] = cs.id_gaps + cs.overflow + cs.driver_lost;
       c["missing_in_sets"] = cs.missing_in_sets;
       c["connected"] = cs.connected;
+      c["exposure_us"] =
+          i < session_->configs().size() ? json(session_->configs()[i].exposure_us) : json(nullptr);
       c["temperature_c"] =
           i < temperature_c_.size() && temperature_c_[i] ? json(*temperature_c_[i]) : json(nullptr);
     } else {
@@ -695,7 +654,10 @@ json Daemon::status() const {
                {"per_s", session_ ? sets_per_s_ : 0.0},
                {"skew_p50_ms", static_cast<double>(st.skew_p50_ns) / 1e6},
                {"skew_p99_ms", static_cast<double>(st.skew_p99_ns) / 1e6},
-               {"skew_max_ms", static_cast<double>(st.skew_max_ns) / 1e6}};
+               {"skew_max_ms", static_cast<double>(st.skew_max_ns) / 1e6},
+               {"tolerance_ms",
+                session_ ? json(static_cast<double>(session_->ring().config().tolerance_ns) / 1e6)
+                         : json(nullptr)}};
   std::uint64_t lost_for_recorder = 0;
   for (const auto& c : st.consumers) {
     if (c.lossless) lost_for_recorder += c.overflow_sets;
@@ -706,19 +668,41 @@ json Daemon::status() const {
                    {"free_bytes", free_bytes(config_.recording.dir)},
                    {"sets_dropped_by_ring", lost_for_recorder},
                    {"last_take", last_take_.is_null() ? json(nullptr) : last_take_}};
+  std::uint64_t preview_skipped = 0;
+  for (const auto& c : st.consumers) {
+    if (!c.lossless) preview_skipped += c.skipped + c.incomplete_skipped;
+  }
   {
     std::lock_guard<std::mutex> plock(preview_->mutex);
-    const Preview& p = *preview_;
+    Preview& p = *preview_;
+    const pipeline::LivePreviewStats ls = p.live ? p.live->stats() : pipeline::LivePreviewStats{};
+    std::string error = p.error.empty() ? ls.last_error : p.error;
+    json shm = nullptr;
+    std::uint64_t published = 0;
+    {
+      std::lock_guard<std::mutex> clock(p.channel_mutex);
+      if (p.channel) {
+        shm = p.channel->name();
+        published = p.channel->published();
+      }
+      if (error.empty()) error = p.channel_error;
+    }
     j["preview"] = {{"enabled", p.settings.enabled},
                     {"scale", p.settings.scale},
                     {"rate_hz", p.settings.rate_hz},
-                    {"renders", p.renders},
-                    {"sequence", p.sequence},
-                    {"width", p.panorama.cols},
-                    {"height", p.panorama.rows},
-                    {"render_ms", p.render_ms},
-                    {"error", p.error.empty() ? json(nullptr) : json(p.error)}};
-    j["pipeline"] = {{"latency_ms", p.renders > 0 ? json(p.latency_ms) : json(nullptr)}};
+                    {"ipd_mm", p.settings.ipd_mm},
+                    {"renders", p.renders_before + ls.rendered},
+                    {"sequence", ls.sequence},
+                    {"width", ls.eye.width},
+                    {"height", 2 * ls.eye.height},
+                    {"render_ms", ls.render_ms_mean},
+                    {"sets_skipped", preview_skipped},
+                    {"eye_angle_deg", p.live ? json(p.eye_angle_deg) : json(nullptr)},
+                    {"min_visible_depth_m", p.live ? json(p.min_visible_depth_m) : json(nullptr)},
+                    {"shm", shm},
+                    {"frames_published", published},
+                    {"error", error.empty() ? json(nullptr) : json(error)}};
+    j["pipeline"] = {{"latency_ms", ls.rendered > 0 ? json(ls.latency_ms_mean) : json(nullptr)}};
   }
   return j;
 }
@@ -792,20 +776,23 @@ std::string Daemon::metrics() const {
 }
 
 ApiResult<std::vector<unsigned char>> Daemon::snapshot(const std::string& format) const {
-  cv::Mat pano;
+  pipeline::PreviewFrame frame;
   {
     std::lock_guard<std::mutex> plock(preview_->mutex);
     if (!preview_->settings.enabled) {
       return tl::unexpected(ApiError{409, "the preview is off (preview.enabled: false)"});
     }
-    if (preview_->panorama.empty()) {
+    if (!preview_->live || !preview_->live->latest(frame)) {
       return tl::unexpected(ApiError{
           503, preview_->error.empty()
                    ? "no preview panorama yet (the cameras must stream; try again in a second)"
                    : "no preview panorama: " + preview_->error});
     }
-    pano = preview_->panorama.clone();
   }
+  cv::Mat pano;
+  cv::vconcat(frame.left, frame.right, pano);
+  // Grey cameras give a grey panorama, as before LivePreview made the eyes BGR for the window.
+  if (frame.mono) cv::cvtColor(pano, pano, cv::COLOR_BGR2GRAY);
   std::vector<unsigned char> bytes;
   std::vector<int> params;
   if (format == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, 90};

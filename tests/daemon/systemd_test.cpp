@@ -46,6 +46,11 @@ TEST(Systemd, UnitVerifiesWithoutAWord) {
   }
   EXPECT_NE(unit.find(std::string("ExecStart=") + OMNICAP_DAEMON_PATH + " --config "),
             std::string::npos);
+  // The preview's shared-memory channel lives in the host's /dev/shm, read by other users'
+  // omnicap preview: nothing may give the service a /dev of its own or hide /dev/shm.
+  for (const char* setting : {"PrivateDevices=yes", "InaccessiblePaths=", "TemporaryFileSystem="}) {
+    EXPECT_EQ(unit.find(std::string("\n") + setting), std::string::npos) << setting;
+  }
 }
 
 TEST(Systemd, TheCheckCatchesABrokenUnit) {

@@ -1,16 +1,23 @@
-// omnicap preview: the live low-resolution stereo panorama of a rig in a window (issue 10),
-// in-process: the rig's cameras run here through the frame ring, whose latest-only consumer
-// feeds the renderer's preview preset (preview/live_preview.h), shown by preview/preview_window.h.
+// omnicap preview: the live low-resolution stereo panorama of a rig in a window (issue 10), shown
+// by preview/preview_window.h, from one of two sources:
+//   - in-process (--rig, the default): the rig's cameras run here through the frame ring, whose
+//     latest-only consumer feeds the renderer's preview preset (pipeline/live_preview.h);
+//   - a running omnicapd (--api URL): its frames from the shared-memory channel its /status names
+//     (pipeline/preview_channel.h), the HUD's figures from /status, polled on a thread of its own
+//     so that the window never waits for HTTP.
 // With --screenshot FILE --after-seconds S it writes what the window shows and exits (CI, bug
 // reports); --save-set DIR writes the set behind that screenshot as <id>.png (omnicap render's
 // input), so the panorama can be checked against a render of the very same frames.
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
@@ -22,10 +29,15 @@
 
 #include "cli.h"
 #include "frame_files.h"
+#include "omnicap/config/daemon_config.h"
 #include "omnicap/core/ring_camera.h"
-#include "omnicap/preview/live_preview.h"
+#include "omnicap/pipeline/live_preview.h"
+#include "omnicap/pipeline/preview_channel.h"
 #include "omnicap/preview/preview_window.h"
 #include "sim_rig.h"
+
+// Last: <httplib.h> brings <resolv.h>, whose `_res` macro breaks Eigen's headers (via rig.h).
+#include <httplib.h>
 
 namespace omnicap::cli {
 namespace {
@@ -48,6 +60,8 @@ struct PreviewArgs {
   std::string save_set;
   double seconds = 0;
   bool json = false;
+  std::string api;  // set: against omnicapd at this URL
+  std::string token;
 };
 
 /// What the window showed: its frame rate and each new panorama's latency from the set's
@@ -79,7 +93,7 @@ std::pair<int, int> parse_window_size(const std::string& text) {
 /// The HUD's figures from the ring's counters, with rates over the time since the last call.
 class HudBuilder {
  public:
-  HudBuilder(const SimRig& rig, const preview::LivePreview& live, double ipd_mm)
+  HudBuilder(const SimRig& rig, const pipeline::LivePreview& live, double ipd_mm)
       : rig_(rig), live_(live), ipd_mm_(ipd_mm) {}
 
   const preview::Hud& update() {
@@ -115,7 +129,7 @@ class HudBuilder {
     for (const pipeline::ConsumerStats& c : st.consumers) {
       if (!c.lossless) hud_.sets_skipped = c.skipped + c.incomplete_skipped;
     }
-    const preview::LivePreviewStats ps = live_.stats();
+    const pipeline::LivePreviewStats ps = live_.stats();
     hud_.latency_ms = ps.latency_ms_mean;
     hud_.render_ms = ps.render_ms_mean;
     if (ps.render_errors > 0) hud_.warnings.push_back("render failed: " + ps.last_error);
@@ -139,14 +153,14 @@ class HudBuilder {
   }
 
   const SimRig& rig_;
-  const preview::LivePreview& live_;
+  const pipeline::LivePreview& live_;
   double ipd_mm_;
   preview::Hud hud_;
   std::vector<std::uint64_t> frames_;
   Clock::time_point last_ = Clock::now();
 };
 
-void save_set(const fs::path& dir, const config::Rig& rig, const preview::PreviewFrame& frame) {
+void save_set(const fs::path& dir, const config::Rig& rig, const pipeline::PreviewFrame& frame) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec)
@@ -163,7 +177,327 @@ void save_set(const fs::path& dir, const config::Rig& rig, const preview::Previe
   }
 }
 
-void run_preview(const PreviewArgs& a) {
+/// Where the window's frames and HUD come from. Called on the window's thread only.
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  /// Copies a frame newer than out.version into `out`; whether it did.
+  virtual bool latest(pipeline::PreviewFrame& out) = 0;
+  virtual const preview::Hud& hud() = 0;
+  virtual void stop() = 0;
+  virtual std::uint64_t sets_skipped() = 0;
+  virtual double render_ms_mean() = 0;
+  /// Why no panorama came (for the error when a screenshot found none).
+  virtual std::string why_none() = 0;
+  /// After the screenshot: what else to write (--save-set).
+  virtual void shot(const pipeline::PreviewFrame& /*frame*/) {}
+};
+
+class InProcessSource final : public FrameSource {
+ public:
+  InProcessSource(const PreviewArgs& a, const pipeline::LivePreviewOptions& lo) : args_(a) {
+    ProgressLine progress("preview");
+    progress.show("setting up", "opening the rig's cameras");
+    rig_ = open_sim_rig(a.rig, {}, {pipeline::LatestOptions{"preview", true}});
+    progress.show("setting up", "preparing the renderer");
+    live_ = value_or_bad_input(
+        pipeline::LivePreview::create(rig_.rig.rig, rig_.session->ring().latest(0), lo));
+    progress.end();
+    if (auto ok = rig_.session->start(); !ok) {
+      std::fprintf(stderr, "omnicap preview: %s\n", ok.error().message().c_str());
+      throw Failed();
+    }
+    live_->start();
+    hud_ = std::make_unique<HudBuilder>(rig_, *live_, a.ipd_mm);
+  }
+  bool latest(pipeline::PreviewFrame& out) override { return live_->latest(out); }
+  const preview::Hud& hud() override { return hud_->update(); }
+  void stop() override {
+    live_->stop();
+    rig_.session->stop();
+  }
+  std::uint64_t sets_skipped() override {
+    std::uint64_t skipped = 0;
+    for (const pipeline::ConsumerStats& c : rig_.session->ring().stats().consumers)
+      skipped += c.skipped + c.incomplete_skipped;
+    return skipped;
+  }
+  double render_ms_mean() override { return live_->stats().render_ms_mean; }
+  std::string why_none() override {
+    const pipeline::LivePreviewStats ps = live_->stats();
+    return fmt::format("{} render errors{}{}", ps.render_errors, ps.last_error.empty() ? "" : ": ",
+                       ps.last_error);
+  }
+  void shot(const pipeline::PreviewFrame& frame) override {
+    if (!args_.save_set.empty()) save_set(args_.save_set, rig_.rig.rig, frame);
+  }
+
+ private:
+  const PreviewArgs& args_;
+  SimRig rig_;
+  std::unique_ptr<pipeline::LivePreview> live_;
+  std::unique_ptr<HudBuilder> hud_;
+};
+
+// ---- Against omnicapd
+// -----------------------------------------------------------------------------
+
+double number_or(const nlohmann::json& j, const char* key, double otherwise = 0) {
+  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : otherwise;
+}
+
+/// GET /status about twice a second on a thread of its own; the newest answer (or why there is
+/// none) for the window's thread. The first answer is waited for in create().
+class StatusPoller {
+ public:
+  StatusPoller(config::ApiAddress address, std::string url, std::string token)
+      : address_(std::move(address)), url_(std::move(url)), token_(std::move(token)) {}
+  ~StatusPoller() { stop(); }
+  StatusPoller(const StatusPoller&) = delete;
+  StatusPoller& operator=(const StatusPoller&) = delete;
+
+  /// One request now (the caller's thread): the status, or why there is none.
+  Result<nlohmann::json> fetch() const {
+    httplib::Client client(address_.host, address_.port);
+    client.set_connection_timeout(2, 0);
+    client.set_read_timeout(5, 0);
+    httplib::Headers headers;
+    if (!token_.empty()) headers.emplace("Authorization", "Bearer " + token_);
+    httplib::Result r = client.Get("/status", headers);
+    if (!r) {
+      const std::string why = r.error() == httplib::Error::Connection
+                                  ? "cannot connect"
+                                  : httplib::to_string(r.error());
+      return fail("omnicap preview",
+                  fmt::format("cannot reach omnicapd at {}: {} (is it running?)", url_, why));
+    }
+    nlohmann::json j = nlohmann::json::parse(r->body, nullptr, false);
+    if (r->status != 200 || !j.is_object()) {
+      std::string why = r->body.substr(0, 300);
+      if (j.is_object() && j.contains("error") && j["error"].is_string()) why = j["error"];
+      return fail("omnicap preview",
+                  fmt::format("omnicapd at {} answered /status with {}: {}", url_, r->status, why));
+    }
+    return j;
+  }
+  void start(nlohmann::json first) {
+    {
+      std::lock_guard lock(mutex_);
+      status_ = std::move(first);
+      ++version_;
+    }
+    thread_ = std::thread([this] { run(); });
+  }
+  void stop() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+  }
+  /// The newest status if newer than `version` (updated); `error` is why the last poll failed.
+  bool newest(std::uint64_t& version, nlohmann::json& status, std::string& error) const {
+    std::lock_guard lock(mutex_);
+    error = error_;
+    if (version == version_) return false;
+    version = version_;
+    status = status_;
+    return true;
+  }
+  [[nodiscard]] const std::string& url() const { return url_; }
+
+ private:
+  void run() {
+    while (!stop_.load()) {
+      for (int i = 0; i < 10 && !stop_.load(); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      if (stop_.load()) break;
+      auto s = fetch();
+      std::lock_guard lock(mutex_);
+      if (s) {
+        status_ = std::move(*s);
+        error_.clear();
+      } else {
+        error_ = s.error().reason;
+      }
+      ++version_;
+    }
+  }
+
+  config::ApiAddress address_;
+  std::string url_;
+  std::string token_;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  mutable std::mutex mutex_;  // guards the three below
+  nlohmann::json status_;
+  std::string error_;
+  std::uint64_t version_ = 0;
+};
+
+/// The HUD from omnicapd's /status (docs/daemon.md).
+preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
+                             const std::string& unreachable) {
+  preview::Hud h;
+  const std::string state = s.value("state", std::string("?"));
+  h.source = "omnicapd at " + url + " (" + state + ")";
+  if (!unreachable.empty()) h.warnings.push_back(unreachable);
+  if (s.contains("fault") && s["fault"].is_string())
+    h.warnings.push_back("fault: " + s["fault"].get<std::string>());
+  if (state != "streaming" && state != "recording")
+    h.warnings.push_back("the daemon is " + state + ": no new sets");
+  if (s.contains("cameras") && s["cameras"].is_array()) {
+    for (const nlohmann::json& c : s["cameras"]) {
+      preview::HudCamera cam;
+      cam.id = c.value("id", std::string("?"));
+      cam.fps = number_or(c, "fps");
+      cam.drops =
+          static_cast<std::uint64_t>(number_or(c, "drops") + number_or(c, "missing_in_sets"));
+      cam.exposure_us = number_or(c, "exposure_us");
+      cam.connected =
+          !c.contains("connected") || !c["connected"].is_boolean() || c["connected"].get<bool>();
+      if (!cam.connected) h.warnings.push_back(cam.id + " is not connected");
+      if (cam.drops > 0)
+        h.warnings.push_back(fmt::format("{} dropped {} frames", cam.id, cam.drops));
+      h.cameras.push_back(std::move(cam));
+    }
+  }
+  const nlohmann::json sets = s.value("sets", nlohmann::json::object());
+  h.skew_p99_ms = number_or(sets, "skew_p99_ms");
+  h.skew_tolerance_ms = number_or(sets, "tolerance_ms");
+  if (h.skew_tolerance_ms > 0 && h.skew_p99_ms > h.skew_tolerance_ms) {
+    h.warnings.push_back(
+        fmt::format("sync skew p99 {:.2f} ms exceeds the tolerance", h.skew_p99_ms));
+  }
+  const nlohmann::json rec = s.value("recorder", nlohmann::json::object());
+  if (rec.contains("take") && rec["take"].is_object()) {
+    const nlohmann::json& t = rec["take"];
+    h.recording = fmt::format("recording '{}': {:.0f} s, {:.0f} MB/s, {} sets lost",
+                              t.value("name", std::string("?")), number_or(t, "seconds"),
+                              number_or(rec, "mb_per_s"), number_or(t, "sets_lost"));
+    if (number_or(t, "sets_lost") > 0) h.warnings.push_back("the take lost sets");
+  } else {
+    h.recording = "not recording";
+  }
+  if (rec.contains("free_bytes") && rec["free_bytes"].is_number())
+    h.free_disk_gb = rec["free_bytes"].get<double>() / 1e9;
+  const nlohmann::json p = s.value("preview", nlohmann::json::object());
+  h.latency_ms = number_or(s.value("pipeline", nlohmann::json::object()), "latency_ms");
+  h.render_ms = number_or(p, "render_ms");
+  h.sets_skipped = static_cast<std::uint64_t>(number_or(p, "sets_skipped"));
+  h.ipd_mm = number_or(p, "ipd_mm");
+  h.eye_angle_deg = number_or(p, "eye_angle_deg");
+  h.min_visible_depth_m = number_or(p, "min_visible_depth_m");
+  if (p.contains("error") && p["error"].is_string())
+    h.warnings.push_back("preview: " + p["error"].get<std::string>());
+  if (h.latency_ms > 100)
+    h.warnings.push_back(fmt::format("latency {:.0f} ms (over 100)", h.latency_ms));
+  return h;
+}
+
+class DaemonSource final : public FrameSource {
+ public:
+  explicit DaemonSource(const PreviewArgs& a)
+      : poller_(value_or_bad_input(config::parse_api_address(a.api, "--api")), a.api, a.token) {
+    auto first = poller_.fetch();
+    if (!first) {
+      std::fprintf(stderr, "%s\n", first.error().message().c_str());
+      throw Failed();
+    }
+    const nlohmann::json& p = (*first)["preview"];
+    if (!p.is_object() || !p.value("enabled", false)) {
+      std::fprintf(stderr,
+                   "omnicap preview: omnicapd at %s has its preview off (preview.enabled: false "
+                   "in its config; turn it on and reload it with SIGHUP)\n",
+                   a.api.c_str());
+      throw Failed();
+    }
+    status_ = *first;
+    poller_.start(*first);
+  }
+  bool latest(pipeline::PreviewFrame& out) override {
+    poll_status();
+    if (reader_) {
+      const pipeline::ChannelRead r = reader_->read(frame_);
+      if (r == pipeline::ChannelRead::replaced) {
+        reader_.reset();  // reopened below, from the name /status gives
+      } else if (r == pipeline::ChannelRead::fresh) {
+        // The window re-uploads on a new version: one per frame over every segment this
+        // process reads (a new segment's counter starts again at 1).
+        copy_frame(frame_, out);
+        out.version = ++versions_;
+        return true;
+      }
+    }
+    if (!reader_) open_reader();
+    return false;
+  }
+  const preview::Hud& hud() override { return hud_; }
+  void stop() override { poller_.stop(); }
+  std::uint64_t sets_skipped() override {
+    return static_cast<std::uint64_t>(number_or(status_["preview"], "sets_skipped"));
+  }
+  double render_ms_mean() override { return number_or(status_["preview"], "render_ms"); }
+  std::string why_none() override {
+    std::string why = "omnicapd is " + status_.value("state", std::string("?"));
+    if (!channel_error_.empty()) why += "; " + channel_error_;
+    const nlohmann::json& p = status_["preview"];
+    if (p.is_object() && p.contains("error") && p["error"].is_string())
+      why += "; its preview: " + p["error"].get<std::string>();
+    return why;
+  }
+
+ private:
+  static void copy_frame(const pipeline::PreviewFrame& in, pipeline::PreviewFrame& out) {
+    out = in;  // cv::Mat copies share data: `in` is refilled only by the next fresh read, below
+    out.left = in.left.clone();
+    out.right = in.right.clone();
+    out.left_support = in.left_support.clone();
+    out.right_support = in.right_support.clone();
+    for (cv::Mat& t : out.thumbnails) t = t.clone();
+  }
+  void poll_status() {
+    if (poller_.newest(status_version_, status_, unreachable_)) {
+      hud_ = hud_from_status(poller_.url(), status_, unreachable_);
+    }
+  }
+  void open_reader() {
+    const auto now = Clock::now();
+    if (now - last_open_ < std::chrono::milliseconds(250)) return;
+    last_open_ = now;
+    const nlohmann::json& p = status_["preview"];
+    if (!p.is_object() || !p.contains("shm") || !p["shm"].is_string()) {
+      channel_error_ = "its /status names no preview channel yet (preview.shm)";
+      return;
+    }
+    auto r = pipeline::PreviewChannelReader::open(p["shm"].get<std::string>());
+    if (!r) {
+      channel_error_ = r.error().message();
+      return;
+    }
+    channel_error_.clear();
+    reader_ = std::move(*r);
+  }
+
+  StatusPoller poller_;
+  nlohmann::json status_;
+  std::uint64_t status_version_ = 0;
+  std::string unreachable_;
+  preview::Hud hud_;
+  std::unique_ptr<pipeline::PreviewChannelReader> reader_;
+  pipeline::PreviewFrame frame_;
+  std::uint64_t versions_ = 0;
+  std::string channel_error_;
+  Clock::time_point last_open_{};
+};
+
+void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_process_options) {
+  const bool from_daemon = !a.api.empty();
+  if (from_daemon && !in_process_options.empty()) {
+    std::string names;
+    for (const std::string& n : in_process_options) names += (names.empty() ? "" : ", ") + n;
+    throw BadInput(fmt::format(
+        "{}: only for the in-process preview (--rig); with --api the daemon's rig, cameras and "
+        "preview settings (its config's preview.*) are used",
+        names));
+  }
   const auto [width, height] = parse_window_size(a.window_size);
   preview::WindowOptions wo;
   wo.width = width;
@@ -175,33 +509,25 @@ void run_preview(const PreviewArgs& a) {
   if (!a.save_set.empty() && !capture_screen) {
     throw BadInput("--save-set: needs --screenshot (it saves the set the screenshot shows)");
   }
-  preview::LivePreviewOptions lo;
+  pipeline::LivePreviewOptions lo;
   lo.scale = a.scale;
   lo.quality = value_or_bad_input(pipeline::parse_flow_preset(a.quality));
   lo.ipd_m = a.ipd_mm / 1000;
   lo.threads = a.threads;
   lo.keep_inputs = !a.save_set.empty();
 
-  // The window first: without a display, say so before seconds of setting up the rig.
+  // Against a daemon, ask it first (a quick request): no daemon, or its preview off, is said
+  // before a window opens.
+  std::unique_ptr<FrameSource> source;
+  if (from_daemon) source = std::make_unique<DaemonSource>(a);
+  // The window before the rig: without a display, say so before seconds of setting it up.
   auto window = preview::PreviewWindow::open(wo);
   if (!window) {
     std::fprintf(stderr, "omnicap preview: %s\n", window.error().message().c_str());
     throw Failed();
   }
-  ProgressLine progress("preview");
-  progress.show("setting up", "opening the rig's cameras");
-  SimRig rig = open_sim_rig(a.rig, {}, {pipeline::LatestOptions{"preview", true}});
-  progress.show("setting up", "preparing the renderer");
-  auto live = value_or_bad_input(
-      preview::LivePreview::create(rig.rig.rig, rig.session->ring().latest(0), lo));
-  progress.end();
-  if (auto ok = rig.session->start(); !ok) {
-    std::fprintf(stderr, "omnicap preview: %s\n", ok.error().message().c_str());
-    throw Failed();
-  }
-  live->start();
-  HudBuilder hud(rig, *live, a.ipd_mm);
-  preview::PreviewFrame frame;
+  if (!from_daemon) source = std::make_unique<InProcessSource>(a, lo);
+  pipeline::PreviewFrame frame;
   const auto started = Clock::now();
   auto seconds_since_start = [&] {
     return std::chrono::duration<double>(Clock::now() - started).count();
@@ -210,13 +536,14 @@ void run_preview(const PreviewArgs& a) {
   constexpr double kPanoramaWaitS = 60;
   bool shot = false;
   ShownStats shown;
+  // CLOCK_MONOTONIC (steady_clock): the same clock as the daemon's capture times.
   const auto steady_ns = [] {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
         .count();
   };
   while (!(*window)->should_close()) {
-    const bool fresh = live->latest(frame);
-    (*window)->draw(frame, hud.update());
+    const bool fresh = source->latest(frame);
+    (*window)->draw(frame, source->hud());
     ++shown.draws;
     if (fresh)
       shown.latency_ms.push_back(1e-6 * static_cast<double>(steady_ns() - frame.capture_ns));
@@ -224,9 +551,9 @@ void run_preview(const PreviewArgs& a) {
     if (capture_screen && t >= a.after_seconds && frame.version != 0) {
       // Draw once more, keeping what is drawn: the frame just taken, whole.
       (*window)->keep_next_frame();
-      (*window)->draw(frame, hud.update());
+      (*window)->draw(frame, source->hud());
       if (auto ok = (*window)->screenshot(a.screenshot); !ok) throw BadInput(ok.error());
-      if (!a.save_set.empty()) save_set(a.save_set, rig.rig.rig, frame);
+      source->shot(frame);
       shot = true;
       break;
     }
@@ -235,17 +562,14 @@ void run_preview(const PreviewArgs& a) {
     if (!fresh) std::this_thread::sleep_for(std::chrono::milliseconds(4));
   }
   shown.seconds = seconds_since_start();
-  live->stop();
-  rig.session->stop();
-  const pipeline::RingStats ring = rig.session->ring().stats();
-  std::uint64_t skipped = 0;
-  for (const pipeline::ConsumerStats& c : ring.consumers)
-    skipped += c.skipped + c.incomplete_skipped;
+  source->stop();
+  const std::uint64_t skipped = source->sets_skipped();
   const double fps = shown.seconds > 0 ? static_cast<double>(shown.draws) / shown.seconds : 0;
   const double panoramas =
       shown.seconds > 0 ? static_cast<double>(shown.latency_ms.size()) / shown.seconds : 0;
   if (a.json) {
-    nlohmann::json j = {{"seconds", shown.seconds},
+    nlohmann::json j = {{"source", from_daemon ? "omnicapd" : "in-process"},
+                        {"seconds", shown.seconds},
                         {"frames_drawn", shown.draws},
                         {"fps_shown", fps},
                         {"panoramas_shown", shown.latency_ms.size()},
@@ -255,8 +579,12 @@ void run_preview(const PreviewArgs& a) {
                          {{"p50", percentile(shown.latency_ms, 0.5)},
                           {"p95", percentile(shown.latency_ms, 0.95)},
                           {"max", percentile(shown.latency_ms, 1.0)}}},
-                        {"render_ms_mean", live->stats().render_ms_mean}};
-    if (shot) j["screenshot"] = a.screenshot;
+                        {"render_ms_mean", source->render_ms_mean()}};
+    if (from_daemon) j["api"] = a.api;
+    if (shot) {
+      j["screenshot"] = a.screenshot;
+      j["set"] = frame.sequence;
+    }
     std::printf("%s\n", j.dump(2).c_str());
   } else {
     std::fprintf(stderr,
@@ -266,12 +594,9 @@ void run_preview(const PreviewArgs& a) {
                  percentile(shown.latency_ms, 0.5), percentile(shown.latency_ms, 0.95));
   }
   if (capture_screen && !shot) {
-    const preview::LivePreviewStats ps = live->stats();
-    std::fprintf(stderr,
-                 "omnicap preview: no panorama was rendered within %.0f s of --after-seconds "
-                 "(%llu render errors%s%s)\n",
-                 kPanoramaWaitS, static_cast<unsigned long long>(ps.render_errors),
-                 ps.last_error.empty() ? "" : ": ", ps.last_error.c_str());
+    std::fprintf(stderr, "omnicap preview: no panorama %s within %.0f s of --after-seconds (%s)\n",
+                 from_daemon ? "came from omnicapd" : "was rendered", kPanoramaWaitS,
+                 source->why_none().c_str());
     throw Failed();
   }
   if (shot && !a.json) {
@@ -292,8 +617,13 @@ void add_preview_command(CLI::App& app) {
       "preview",
       "Live low-resolution stereo panorama of a rig in a window, with camera thumbnails, a HUD "
       "and the stereo coverage. Keys: 1 anaglyph, 2 stacked, 3 left, 4 right, O coverage "
-      "overlay, F fit, 0 zoom 1:1, arrows or drag to pan, scroll to zoom, Esc to quit.");
+      "overlay, F fit, 0 zoom 1:1, arrows or drag to pan, scroll to zoom, Esc to quit. "
+      "In-process (the rig's cameras run here; --rig, default the built-in sim16) or against a "
+      "running omnicapd (--api).");
   add_sim_rig_options(cmd, args->rig);
+  // Everything added before --api (the rig and camera options) and the renderer's options
+  // below are the in-process preview's; with --api they are refused by name.
+  std::vector<CLI::Option*> in_process(cmd->get_options().begin(), cmd->get_options().end());
   cmd->add_option("--mode", args->mode, "anaglyph, stacked (left over right), left or right")
       ->check(CLI::IsMember({"anaglyph", "stacked", "left", "right"}))
       ->capture_default_str();
@@ -311,6 +641,17 @@ void add_preview_command(CLI::App& app) {
       ->check(CLI::Range(1.0, 200.0))
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "Renderer threads (default: one per core)");
+  for (const char* name : {"--scale", "--quality", "--ipd-mm", "--threads"})
+    in_process.push_back(cmd->get_option(name));
+  const std::string default_api = fmt::format("http://127.0.0.1:{}", config::kDefaultApiPort);
+  cmd->add_option("--api", args->api,
+                  "Show a running omnicapd's preview: its API (given without a URL: "
+                  "$OMNICAP_API, else " +
+                      default_api + ")")
+      ->expected(0, 1);
+  cmd->add_option("--token", args->token,
+                  "With --api: bearer token, for a daemon on another host (default: "
+                  "$OMNICAP_API_TOKEN)");
   cmd->add_option("--screenshot", args->screenshot,
                   "Write what the window shows to this PNG (and FILE.json) and exit");
   cmd->add_option("--after-seconds", args->after_seconds, "When to take the screenshot")
@@ -318,12 +659,26 @@ void add_preview_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--save-set", args->save_set,
                   "With --screenshot: write the shown set's frames as DIR/<id>.png");
+  in_process.push_back(cmd->get_option("--save-set"));
   cmd->add_option("--seconds", args->seconds, "Close after this long (default: when closed)")
       ->check(CLI::Range(0.0, 1e6));
   cmd->add_flag("--json", args->json,
                 "At the end print the figures (frame rate drawn, panoramas shown, latency from "
                 "capture to screen) as JSON on stdout");
-  cmd->callback([args] { run_preview(*args); });
+  cmd->callback([args, cmd, in_process, default_api] {
+    if (cmd->count("--api") > 0 && args->api.empty()) {
+      const char* env = std::getenv("OMNICAP_API");
+      args->api = env != nullptr && *env != '\0' ? env : default_api;
+    }
+    if (args->token.empty()) {
+      if (const char* t = std::getenv("OMNICAP_API_TOKEN")) args->token = t;
+    }
+    std::vector<std::string> given;
+    for (const CLI::Option* o : in_process) {
+      if (o->count() > 0) given.push_back(o->get_name());
+    }
+    run_preview(*args, given);
+  });
 }
 
 }  // namespace omnicap::cli

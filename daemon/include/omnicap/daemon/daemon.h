@@ -6,8 +6,10 @@
 //
 //   cameras -> ring --lossless "recorder"--> Recorder (recording) | the sink thread (otherwise:
 //                  |                          the sets are let go at once, so nothing backs up)
-//                  +--latest "preview"-----> the preview thread, at most preview.rate_hz
-//                                            -> OmnistereoRenderer (preview preset) -> snapshot
+//                  +--latest "preview"-----> pipeline::LivePreview, at most preview.rate_hz
+//                                            -> /snapshot.png and the shared-memory channel
+//                                               (pipeline/preview_channel.h) that
+//                                               `omnicap preview --api` reads
 //
 // The ring is made once per start with its recorder consumer: a take starts and ends while the
 // cameras stream on (Recorder::request_stop), and between takes the sink thread holds the
@@ -110,6 +112,10 @@ class Daemon {
   /// The latest preview panorama (left eye on top, right below) encoded as "png" or "jpg".
   /// 409 when the preview is off, 503 before the first panorama.
   [[nodiscard]] ApiResult<std::vector<unsigned char>> snapshot(const std::string& format) const;
+  /// Names the shared-memory channel the preview publishes every frame into (omnicapd: from
+  /// the API's port, preview_channel_name()); takes effect at the next start(). Without it the
+  /// preview is served as /snapshot.png only. Fails for a name that is not a shm name.
+  [[nodiscard]] Result<void> set_preview_channel(std::string name);
   /// The running config (API token included).
   [[nodiscard]] config::DaemonConfig config() const;
 
@@ -124,8 +130,9 @@ class Daemon {
   std::optional<nlohmann::json> finish_take();  // control mutex held
   void enter_fault(const std::string& why);     // control mutex held
   void stop_streaming();                        // control mutex held
-  void preview_loop();
-  nlohmann::json take_json() const;  // the open take now (control mutex held)
+  void start_preview();                         // control mutex held; the session streams
+  void stop_preview();                          // control mutex held
+  nlohmann::json take_json() const;             // the open take now (control mutex held)
 
   mutable std::mutex control_;
   config::DaemonConfig config_;
@@ -147,7 +154,6 @@ class Daemon {
   std::atomic<bool> sink_stop_{false};
 
   std::unique_ptr<Preview> preview_;
-  std::thread preview_thread_;
 
   using Clock = std::chrono::steady_clock;
   // Rates, refreshed by poll() (control mutex).

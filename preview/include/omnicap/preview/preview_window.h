@@ -21,11 +21,15 @@
 #include <vector>
 
 #include "omnicap/core/error.h"
-#include "omnicap/preview/live_preview.h"
+#include "omnicap/pipeline/live_preview.h"
 
 struct GLFWwindow;
 
 namespace omnicap::preview {
+
+/// What the window shows: a frame of the live panorama (pipeline/live_preview.h), made in this
+/// process or copied from omnicapd's shared-memory channel (pipeline/preview_channel.h).
+using PreviewFrame = pipeline::PreviewFrame;
 
 enum class ViewMode : std::uint8_t { anaglyph, stacked, left, right };
 

@@ -1,12 +1,16 @@
 #pragma once
-// The live panorama behind the preview window (issue 10): a thread that takes the newest
-// complete set from a latest-only consumer of the frame ring, renders it with the omnistereo
-// renderer's preview preset at a low working scale, and publishes the stereo pair, its coverage,
-// camera thumbnails and timings for the window to show. Sets that arrive while one renders are
-// skipped by the ring (counted there), never queued: the preview shows the newest, not every set.
+// The live panorama (issue 10): a thread that takes the newest complete set from a latest-only
+// consumer of the frame ring, renders it with the omnistereo renderer's preview preset at a low
+// working scale, and publishes the stereo pair, its coverage, camera thumbnails and timings.
+// Sets that arrive while one renders are skipped by the ring (counted there), never queued: the
+// preview shows the newest, not every set. No window here: `omnicap preview` (in-process) shows
+// it in preview/'s PreviewWindow, omnicapd serves it as /snapshot.png and publishes every frame
+// into a shared-memory channel (preview_channel.h) for `omnicap preview --api`.
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -20,33 +24,43 @@
 #include "omnicap/pipeline/frame_ring.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 
-namespace omnicap::preview {
+namespace omnicap::pipeline {
 
 struct LivePreviewOptions {
   double scale = 0.25;  ///< the renderer's working scale
-  pipeline::FlowPreset quality = pipeline::FlowPreset::preview;
+  FlowPreset quality = FlowPreset::preview;
   double ipd_m = 0.064;
   unsigned threads = 0;      ///< the renderer's workers; 0 = one per core
   int thumbnail_width = 96;  ///< pixels; the height keeps the camera's aspect
   /// Keep the input frames of the newest rendered set (as the renderer got them) in
   /// PreviewFrame::inputs: for --save-set and the tests that re-render them.
   bool keep_inputs = false;
+  /// Panoramas rendered per second at most; 0 = as fast as the renderer goes. omnicapd limits
+  /// it (preview.rate_hz) to leave the cores to capture and recording.
+  double rate_hz = 0;
 };
+
+struct PreviewFrame;
+/// Called on the render thread with each frame just before it is published (omnicapd: into
+/// the shared-memory channel). It must not call back into the LivePreview.
+using PreviewFrameSink = std::function<void(const PreviewFrame&)>;
 
 /// One rendered set, as the window shows it.
 struct PreviewFrame {
   std::uint64_t version = 0;   ///< 1, 2, ... per published frame; 0 = none yet
   std::uint64_t sequence = 0;  ///< the set's number
-  std::size_t present = 0;     ///< cameras present in the set
+  /// The cameras' images were grey (Mono8/16): left and right hold grey in all three channels.
+  bool mono = false;
+  std::size_t present = 0;  ///< cameras present in the set
   std::int64_t skew_ns = 0;
   bool skew_exceeded = false;
   /// Steady-clock time the set was exposed (its mean rig time) and the panorama was ready.
   std::int64_t capture_ns = 0;
   std::int64_t ready_ns = 0;
   cv::Mat left, right;                  ///< CV_8UC3 (BGR), slice_size() each
-  cv::Mat left_support, right_support;  ///< CV_8UC1, pipeline::kSupported / ...
-  std::vector<pipeline::SliceCoverage> coverage;
-  pipeline::StageTimings timings;
+  cv::Mat left_support, right_support;  ///< CV_8UC1, kSupported / ...
+  std::vector<SliceCoverage> coverage;
+  StageTimings timings;
   std::vector<cv::Mat> thumbnails;  ///< per camera, CV_8UC3; empty Mat if it missed the set
   std::vector<cv::Mat> inputs;      ///< per camera, with keep_inputs: the renderer's input
 };
@@ -57,6 +71,8 @@ struct LivePreviewStats {
   std::string last_error;
   double render_ms_mean = 0;   ///< over the last 32 sets
   double latency_ms_mean = 0;  ///< capture to panorama ready, last 32 sets
+  std::uint64_t sequence = 0;  ///< the set of the newest published frame
+  cv::Size eye;                ///< its size, each eye
 };
 
 class LivePreview {
@@ -64,8 +80,8 @@ class LivePreview {
   /// The renderer is set up here (tables, strips: seconds for a big rig); fails naming the
   /// setting. `consumer` must outlive the LivePreview. Control thread.
   [[nodiscard]] static Result<std::unique_ptr<LivePreview>> create(
-      const config::Rig& rig, pipeline::LatestConsumer& consumer,
-      const LivePreviewOptions& options);
+      const config::Rig& rig, LatestConsumer& consumer, const LivePreviewOptions& options,
+      PreviewFrameSink sink = {});
   ~LivePreview();  ///< stops
   LivePreview(const LivePreview&) = delete;
   LivePreview& operator=(const LivePreview&) = delete;
@@ -79,32 +95,35 @@ class LivePreview {
   bool latest(PreviewFrame& out) const;
   [[nodiscard]] LivePreviewStats stats() const;  ///< any thread
 
-  [[nodiscard]] const pipeline::OmnistereoRenderer& renderer() const noexcept { return *renderer_; }
+  [[nodiscard]] const OmnistereoRenderer& renderer() const noexcept { return *renderer_; }
   /// Eq. 17: objects nearer than this have no stereo (the coverage overlay shows where), metres.
   [[nodiscard]] double minimum_visible_depth_m() const noexcept { return min_depth_m_; }
 
   /// Turns one frame of the ring into what the renderer takes: Mono8/16 as they are, RGB8 as
   /// BGR, BayerRG8 demosaiced to BGR. `scratch` is reused. Any thread.
-  static cv::Mat frame_image(const pipeline::FrameRef& frame, cv::Mat& scratch);
+  static cv::Mat frame_image(const FrameRef& frame, cv::Mat& scratch);
 
  private:
-  LivePreview(const config::Rig& rig, pipeline::LatestConsumer& consumer,
-              const LivePreviewOptions& options);
+  LivePreview(const config::Rig& rig, LatestConsumer& consumer, const LivePreviewOptions& options,
+              PreviewFrameSink sink);
   void run();
-  void render_one(const pipeline::SetRef& set);
+  void render_one(const SetRef& set);
 
   config::Rig rig_;
-  pipeline::LatestConsumer& consumer_;
+  LatestConsumer& consumer_;
   LivePreviewOptions options_;
-  std::unique_ptr<pipeline::OmnistereoRenderer> renderer_;
+  std::unique_ptr<OmnistereoRenderer> renderer_;
   double min_depth_m_ = 0;
+  PreviewFrameSink sink_;
   std::thread thread_;
-  std::atomic<bool> stop_{false};
+  std::mutex stop_mutex_;  // with stop_cv_: wakes the rate limit's wait at once on stop()
+  std::condition_variable stop_cv_;
+  bool stop_ = false;
 
   // Render thread only.
   std::vector<cv::Mat> frames_;
   std::vector<cv::Mat> scratch_;
-  pipeline::RenderResult result_;
+  RenderResult result_;
   PreviewFrame building_;
 
   mutable std::mutex mutex_;  // guards published_ and stats_
@@ -113,4 +132,4 @@ class LivePreview {
   std::vector<double> render_ms_, latency_ms_;  // the last 32
 };
 
-}  // namespace omnicap::preview
+}  // namespace omnicap::pipeline

@@ -1,9 +1,10 @@
 // The live panorama behind the preview window (live_preview.h).
 
-#include "omnicap/preview/live_preview.h"
+#include "omnicap/pipeline/live_preview.h"
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <numeric>
 #include <utility>
 
@@ -12,7 +13,7 @@
 
 #include "omnicap/core/coverage.h"
 
-namespace omnicap::preview {
+namespace omnicap::pipeline {
 namespace {
 
 std::int64_t steady_ns() {
@@ -49,7 +50,7 @@ void to_display(const cv::Mat& in, cv::Mat& out) {
 
 }  // namespace
 
-cv::Mat LivePreview::frame_image(const pipeline::FrameRef& frame, cv::Mat& scratch) {
+cv::Mat LivePreview::frame_image(const FrameRef& frame, cv::Mat& scratch) {
   const drivers::FrameInfo& info = frame.info();
   int type = CV_8UC1;
   if (info.pixel_format == drivers::PixelFormat::mono16) type = CV_16UC1;
@@ -74,15 +75,19 @@ cv::Mat LivePreview::frame_image(const pipeline::FrameRef& frame, cv::Mat& scrat
 }
 
 Result<std::unique_ptr<LivePreview>> LivePreview::create(const config::Rig& rig,
-                                                         pipeline::LatestConsumer& consumer,
-                                                         const LivePreviewOptions& options) {
-  std::unique_ptr<LivePreview> p(new LivePreview(rig, consumer, options));
-  pipeline::RenderSettings s;
+                                                         LatestConsumer& consumer,
+                                                         const LivePreviewOptions& options,
+                                                         PreviewFrameSink sink) {
+  if (!(options.rate_hz >= 0 && std::isfinite(options.rate_hz))) {
+    return fail("preview rate", fmt::format("must be >= 0 per second, got {}", options.rate_hz));
+  }
+  std::unique_ptr<LivePreview> p(new LivePreview(rig, consumer, options, std::move(sink)));
+  RenderSettings s;
   s.quality = options.quality;
   s.scale = options.scale;
   s.ipd_m = options.ipd_m;
   s.threads = options.threads;
-  auto renderer = pipeline::OmnistereoRenderer::create(rig, s);
+  auto renderer = OmnistereoRenderer::create(rig, s);
   if (!renderer) return tl::unexpected(renderer.error());
   p->renderer_ = std::move(*renderer);
   const auto coverage = minimum_visible_depth_for_spacing(config::widest_ring_gap_rad(rig),
@@ -93,9 +98,9 @@ Result<std::unique_ptr<LivePreview>> LivePreview::create(const config::Rig& rig,
   return p;
 }
 
-LivePreview::LivePreview(const config::Rig& rig, pipeline::LatestConsumer& consumer,
-                         const LivePreviewOptions& options)
-    : rig_(rig), consumer_(consumer), options_(options) {
+LivePreview::LivePreview(const config::Rig& rig, LatestConsumer& consumer,
+                         const LivePreviewOptions& options, PreviewFrameSink sink)
+    : rig_(rig), consumer_(consumer), options_(options), sink_(std::move(sink)) {
   frames_.resize(rig.cameras.size());
   scratch_.resize(rig.cameras.size());
 }
@@ -106,27 +111,49 @@ LivePreview::~LivePreview() {
 
 void LivePreview::start() {
   if (thread_.joinable()) return;
-  stop_.store(false);
+  {
+    std::lock_guard lock(stop_mutex_);
+    stop_ = false;
+  }
   thread_ = std::thread([this] { run(); });
 }
 
 void LivePreview::stop() {
-  stop_.store(true);
+  {
+    std::lock_guard lock(stop_mutex_);
+    stop_ = true;
+  }
+  stop_cv_.notify_all();
   if (thread_.joinable()) thread_.join();
 }
 
 void LivePreview::run() {
-  while (!stop_.load()) {
+  using Clock = std::chrono::steady_clock;
+  const auto period = options_.rate_hz > 0
+                          ? std::chrono::duration_cast<Clock::duration>(
+                                std::chrono::duration<double>(1.0 / options_.rate_hz))
+                          : Clock::duration::zero();
+  auto next = Clock::now();
+  std::unique_lock lock(stop_mutex_);
+  while (!stop_) {
+    // The rate limit: wait for the next slot (woken at once by stop()), then take the newest set.
+    if (period > Clock::duration::zero() && stop_cv_.wait_until(lock, next, [&] { return stop_; }))
+      break;
+    lock.unlock();
     auto set = consumer_.take();
-    if (!set) {
+    if (set) {
+      const auto began = Clock::now();
+      render_one(*set);
+      set.reset();  // the frames go back to the cameras' pools before the wait
+      next = began + period;
+    } else {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      continue;
     }
-    render_one(*set);
+    lock.lock();
   }
 }
 
-void LivePreview::render_one(const pipeline::SetRef& set) {
+void LivePreview::render_one(const SetRef& set) {
   const std::size_t n = rig_.cameras.size();
   if (set->camera_count() != n || !set->complete()) return;  // the consumer offers complete ones
   for (std::size_t i = 0; i < n; ++i)
@@ -141,6 +168,7 @@ void LivePreview::render_one(const pipeline::SetRef& set) {
   }
   PreviewFrame& f = building_;
   f.sequence = set->sequence();
+  f.mono = !frames_.empty() && frames_[0].channels() == 1;
   f.present = set->present_count();
   f.skew_ns = set->skew_ns();
   f.skew_exceeded = set->skew_exceeded();
@@ -165,10 +193,16 @@ void LivePreview::render_one(const pipeline::SetRef& set) {
     if (options_.keep_inputs) in.copyTo(f.inputs[i]);
   }
   const double latency_ms = 1e-6 * static_cast<double>(ready - f.capture_ns);
+  {
+    std::lock_guard lock(mutex_);
+    f.version = published_.version + 1;
+  }
+  if (sink_) sink_(f);  // outside the lock: the window's latest() does not wait for it
   std::lock_guard lock(mutex_);
-  f.version = published_.version + 1;
   std::swap(published_, building_);
   ++stats_.rendered;
+  stats_.sequence = published_.sequence;
+  stats_.eye = published_.left.size();
   push_window(render_ms_, result_.timings.total_ms);
   push_window(latency_ms_, latency_ms);
   stats_.render_ms_mean = mean(render_ms_);
@@ -181,6 +215,7 @@ bool LivePreview::latest(PreviewFrame& out) const {
   const PreviewFrame& p = published_;
   out.version = p.version;
   out.sequence = p.sequence;
+  out.mono = p.mono;
   out.present = p.present;
   out.skew_ns = p.skew_ns;
   out.skew_exceeded = p.skew_exceeded;
@@ -204,4 +239,4 @@ LivePreviewStats LivePreview::stats() const {
   return stats_;
 }
 
-}  // namespace omnicap::preview
+}  // namespace omnicap::pipeline
