@@ -6,6 +6,7 @@
 // checked against the sets the daemon reported before and after.
 
 #include <stdlib.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 
 #include <csignal>
@@ -60,6 +61,11 @@ TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIs
       30s))
       << s.dump() << d.log();
   const std::string shm = s["preview"]["shm"];
+  // A failed assertion ends the test with the daemon SIGKILLed, which leaves its segment behind.
+  struct UnlinkAtEnd {
+    std::string name;
+    ~UnlinkAtEnd() { ::shm_unlink(name.c_str()); }
+  } unlink_at_end{shm};
   EXPECT_EQ(shm, "/omnicap-preview-" + std::to_string(port));
   EXPECT_GE(s["preview"]["frames_published"].get<int>(), 2);
   struct stat st {};

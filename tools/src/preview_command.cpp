@@ -623,7 +623,7 @@ void add_preview_command(CLI::App& app) {
   add_sim_rig_options(cmd, args->rig);
   // Everything added before --api (the rig and camera options) and the renderer's options
   // below are the in-process preview's; with --api they are refused by name.
-  std::vector<CLI::Option*> in_process(cmd->get_options().begin(), cmd->get_options().end());
+  std::vector<CLI::Option*> in_process = cmd->get_options();
   cmd->add_option("--mode", args->mode, "anaglyph, stacked (left over right), left or right")
       ->check(CLI::IsMember({"anaglyph", "stacked", "left", "right"}))
       ->capture_default_str();
