@@ -3,13 +3,15 @@
 // (Xvfb + Mesa). The screenshot's panorama is checked pixel for pixel against the daemon's own
 // /snapshot.png (another path out of the daemon: HTTP and PNG); the sim's scene is static and
 // noise-free, so every set's panorama is the same image, and the set the screenshot names is
-// checked against the sets the daemon reported before and after.
+// checked against the sets the daemon reported before and after. The channel, read by the test
+// as well, holds the same panorama, and the overlay's tint follows its support masks.
 
 #include <stdlib.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -21,6 +23,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon/daemon_support.h"
+#include "omnicap/pipeline/omnistereo_renderer.h"
+#include "omnicap/pipeline/preview_channel.h"
 #include "support/xvfb.h"
 
 namespace omnicap::test {
@@ -125,12 +129,54 @@ TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIs
   cv::absdiff(shown, want, diff);
   EXPECT_EQ(cv::countNonZero(diff.reshape(1)), 0) << "of " << w * h * 3 << " samples";
 
+  // The channel, read here too, holds that very panorama; with the coverage overlay on, the
+  // window tints it where the channel's support masks say (as in preview_cli_test.cpp).
+  auto reader = pipeline::PreviewChannelReader::open(shm);
+  ASSERT_TRUE(reader) << reader.error().message();
+  pipeline::PreviewFrame frame;
+  ASSERT_TRUE(
+      eventually([&] { return (*reader)->read(frame) == pipeline::ChannelRead::fresh; }, 5s));
+  cv::Mat channel_pano, support;
+  cv::vconcat(frame.left, frame.right, channel_pano);
+  cv::vconcat(frame.left_support, frame.right_support, support);
+  ASSERT_EQ(channel_pano.size(), expected.size());
+  cv::absdiff(channel_pano, expected, diff);
+  EXPECT_EQ(cv::countNonZero(diff.reshape(1)), 0);
+  const auto tinted = omnicap({"preview", "--api", api, "--mode", "stacked", "--zoom", "1",
+                               "--screenshot", shot.string(), "--after-seconds", "0.2"});
+  ASSERT_EQ(tinted.exit_code, 0) << tinted.err;
+  const cv::Mat screen2 = cv::imread(shot.string(), cv::IMREAD_COLOR);
+  const cv::Mat shown2 = screen2(cv::Rect(pano["x"].get<int>(), pano["y"].get<int>(), w, h));
+  std::size_t unsupported = 0, out_of_view = 0, wrong = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x0 = 0; x0 < w; ++x0) {
+      const cv::Vec3b v = expected.at<cv::Vec3b>(y, x0);
+      cv::Vec3b px = v;
+      const std::uint8_t sup = support.at<std::uint8_t>(y, x0);
+      if (sup == pipeline::kUnsupported) {
+        ++unsupported;
+        px = cv::Vec3b(static_cast<std::uint8_t>((v[0] + 255) / 2),
+                       static_cast<std::uint8_t>(v[1] / 2),
+                       static_cast<std::uint8_t>((v[2] + 255) / 2));
+      } else if (sup == pipeline::kOutOfView) {
+        ++out_of_view;
+        px = v / 2;
+      }
+      wrong += shown2.at<cv::Vec3b>(y, x0) == px ? 0 : 1;
+    }
+  }
+  EXPECT_EQ(wrong, 0u) << "of " << w * h << " pixels";
+  EXPECT_GT(unsupported + out_of_view, 100u);  // the overlay has something to show
+  std::printf("overlay: %zu unsupported, %zu out of view of %d pixels\n", unsupported, out_of_view,
+              w * h);
+
   // The preview turned off (SIGHUP): the segment goes, and omnicap preview says why.
   write_config("  enabled: false\n");
   d.signal(SIGHUP);
   ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["enabled"] == false; }, 10s))
       << d.log();
   EXPECT_NE(::stat(("/dev/shm" + shm).c_str(), &st), 0);
+  EXPECT_EQ((*reader)->read(frame), pipeline::ChannelRead::replaced);  // closed for its readers
   const auto off = omnicap({"preview", "--api", api, "--seconds", "1"});
   EXPECT_EQ(off.exit_code, 1) << off.err;
   EXPECT_NE(off.err.find("has its preview off (preview.enabled: false"), std::string::npos)
