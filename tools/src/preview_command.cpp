@@ -239,8 +239,7 @@ class InProcessSource final : public FrameSource {
   std::unique_ptr<HudBuilder> hud_;
 };
 
-// ---- Against omnicapd
-// -----------------------------------------------------------------------------
+// ---- Against omnicapd ---------------------------------------------------------------------------
 
 double number_or(const nlohmann::json& j, const char* key, double otherwise = 0) {
   return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : otherwise;
