@@ -293,13 +293,14 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
   EXPECT_EQ(camera->state(), CameraState::streaming);
-  // 100 fps for 2.2 s: past the fake's first id 65400, through 65535, on to 1 and beyond.
-  std::this_thread::sleep_for(2200ms);
+  // 100 fps for 2.6 s: past the fake's first id 65400, through 65535, on to 1 and beyond, even
+  // when the fake sends at 60 % of its rate (seen in a full-suite run: 137 frames in 2.2 s).
+  std::this_thread::sleep_for(2600ms);
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
   EXPECT_EQ((*pool)->in_use(), 0u);  // every buffer back in the pool after stop()
   const AravisCameraStats st = camera->stats();
-  ASSERT_GE(frames.size(), 180u);
+  ASSERT_GE(frames.size(), 140u);  // 65402 .. 65535 is 134
   // The fake counts from 65400; Aravis never delivers that very first block (measured: the
   // stream starts at 65401), and the driver skips the next, sent off the frame grid at once.
   EXPECT_GE(frames.front().frame_id, 65402u);

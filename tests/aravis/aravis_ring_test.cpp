@@ -208,9 +208,11 @@ TEST(AravisRing, AKilledFakeIsCountedReconnectsWhenBackAndTheOthersStreamOn) {
     EXPECT_EQ(c.id_gaps, st.id_gaps) << c.id;
     EXPECT_EQ(c.frames, c.in_sets + c.late + c.rejected + c.duplicates + c.overflow) << c.id;
     EXPECT_LE(c.late + c.rejected, c.frames / 20) << c.id;
-    // They streamed through it all (about 20 fps for the whole take): more than the camera
-    // that was gone for seconds.
-    EXPECT_GE(st.frames, killed.frames + 10) << c.id;
+    // They streamed through it all: in (nearly) every set, those the killed camera missed
+    // included. (Their frame counts are not compared with its: in two CI runs the fakes sent at
+    // 55-60 % of their rate, and once the three old ones sent fewer than the restarted one.)
+    EXPECT_LE(c.missing_in_sets, c.frames / 10) << c.id;
+    EXPECT_GE(st.frames, 40u) << c.id;
   }
 }
 
