@@ -68,8 +68,8 @@ struct DaemonRecording {
   std::vector<std::filesystem::path> shards;
   double chunk_ms = 100;
   /// Start a new segment past this size or age (0: never). A segment's MCAP summary (its chunk
-  /// index) is held in memory until the segment closes: about 1 KB per chunk, so a long take
-  /// wants segments.
+  /// index) is held in memory until the segment closes: about 0.5 KB per chunk (measured), so a
+  /// long take wants segments.
   double split_mb = 0;
   double split_seconds = 0;
   std::uint32_t backlog = 64;  ///< sets the ring holds for a recorder that falls behind
