@@ -18,6 +18,7 @@
 
 #include "omnicap/config/rig.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
+#include "preview/overlay_tint.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
 #include "support/xvfb.h"
@@ -159,18 +160,10 @@ TEST_F(PreviewCli, StackedScreenshotIsTheRenderersPanoramaOfTheSetShownWithTheCo
   std::size_t unsupported = 0, out_of_view = 0, wrong = 0;
   for (int y = 0; y < h; ++y) {
     for (int x0 = 0; x0 < w; ++x0) {
-      const cv::Vec3b v = expected.at<cv::Vec3b>(y, x0);
-      cv::Vec3b want = v;
       const std::uint8_t s = support.at<std::uint8_t>(y, x0);
-      if (s == pipeline::kUnsupported) {
-        ++unsupported;
-        want = cv::Vec3b(static_cast<std::uint8_t>((v[0] + 255) / 2),
-                         static_cast<std::uint8_t>(v[1] / 2),
-                         static_cast<std::uint8_t>((v[2] + 255) / 2));
-      } else if (s == pipeline::kOutOfView) {
-        ++out_of_view;
-        want = v / 2;
-      }
+      unsupported += s == pipeline::kUnsupported ? 1 : 0;
+      out_of_view += s == pipeline::kOutOfView ? 1 : 0;
+      const cv::Vec3b want = test::with_overlay(expected.at<cv::Vec3b>(y, x0), s);
       const cv::Vec3b got = shown.at<cv::Vec3b>(y, x0);
       if (got != want) {
         if (wrong < 5) {

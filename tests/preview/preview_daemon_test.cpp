@@ -25,6 +25,7 @@
 #include "daemon/daemon_support.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "omnicap/pipeline/preview_channel.h"
+#include "preview/overlay_tint.h"
 #include "support/xvfb.h"
 
 namespace omnicap::test {
@@ -150,18 +151,10 @@ TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIs
   std::size_t unsupported = 0, out_of_view = 0, wrong = 0;
   for (int y = 0; y < h; ++y) {
     for (int x0 = 0; x0 < w; ++x0) {
-      const cv::Vec3b v = expected.at<cv::Vec3b>(y, x0);
-      cv::Vec3b px = v;
       const std::uint8_t sup = support.at<std::uint8_t>(y, x0);
-      if (sup == pipeline::kUnsupported) {
-        ++unsupported;
-        px = cv::Vec3b(static_cast<std::uint8_t>((v[0] + 255) / 2),
-                       static_cast<std::uint8_t>(v[1] / 2),
-                       static_cast<std::uint8_t>((v[2] + 255) / 2));
-      } else if (sup == pipeline::kOutOfView) {
-        ++out_of_view;
-        px = v / 2;
-      }
+      unsupported += sup == pipeline::kUnsupported ? 1 : 0;
+      out_of_view += sup == pipeline::kOutOfView ? 1 : 0;
+      const cv::Vec3b px = test::with_overlay(expected.at<cv::Vec3b>(y, x0), sup);
       wrong += shown2.at<cv::Vec3b>(y, x0) == px ? 0 : 1;
     }
   }
