@@ -224,6 +224,13 @@ int main(int argc, char** argv) {
     if (!save_dir.empty()) {
       cv::imwrite(fmt::format("{}/truth_{:.2f}_left.png", save_dir, scale), truth.left);
       cv::imwrite(fmt::format("{}/truth_{:.2f}_right.png", save_dir, scale), truth.right);
+      // The scored pixels (grey) and the near objects among them (white), for reading the pairs.
+      for (const auto& [eye_name, masks] :
+           {std::pair{"left", &truth.left_masks}, std::pair{"right", &truth.right_masks}}) {
+        const cv::Mat scored = (masks->seen / 2) | masks->near;
+        cv::imwrite(fmt::format("{}/truth_{:.2f}_{}_scored.png", save_dir, scale, eye_name),
+                    scored);
+      }
     }
 
     struct Config {

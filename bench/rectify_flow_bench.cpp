@@ -14,6 +14,7 @@
 
 #include <benchmark/benchmark.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "omnicap/config/rig.h"
 #include "omnicap/config/sim_setup.h"
@@ -77,6 +78,26 @@ void BM_Rectify16(benchmark::State& state) {
   state.counters["scale"] = scale;
 }
 BENCHMARK(BM_Rectify16)->Arg(25)->Arg(50)->Arg(100)->Unit(benchmark::kMillisecond);
+
+// The live preview's 16 camera thumbnails (96 px wide) per set: pipeline::shrink_area (Arg 1)
+// against one cv::resize INTER_AREA of the whole frame (Arg 0).
+void BM_Thumbnails16(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const bool blocks_first = state.range(0) == 1;
+  cv::Mat out;
+  cv::Mat scratch;
+  (void)frames();
+  for (auto _ : state) {
+    for (const cv::Mat& f : frames()) {
+      if (blocks_first) {
+        pipeline::shrink_area(f, cv::Size(96, 96), out, scratch);
+      } else {
+        cv::resize(f, out, cv::Size(96, 96), 0, 0, cv::INTER_AREA);
+      }
+    }
+  }
+}
+BENCHMARK(BM_Thumbnails16)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_NeighbourFlow32(benchmark::State& state) {
   cv::setNumThreads(1);

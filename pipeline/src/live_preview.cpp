@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/core/coverage.h"
+#include "omnicap/pipeline/rectify.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -187,9 +188,8 @@ void LivePreview::render_one(const SetRef& set) {
     const int w = std::max(1, options_.thumbnail_width);
     const int h = std::max(
         1, static_cast<int>(std::lround(static_cast<double>(in.rows) * w / std::max(1, in.cols))));
-    cv::Mat small;
-    cv::resize(in, small, cv::Size(w, h), 0, 0, cv::INTER_AREA);
-    to_display(small, f.thumbnails[i]);
+    shrink_area(in, cv::Size(w, h), thumbnail_, thumbnail_scratch_);
+    to_display(thumbnail_, f.thumbnails[i]);
     if (options_.keep_inputs) in.copyTo(f.inputs[i]);
   }
   const double latency_ms = 1e-6 * static_cast<double>(ready - f.capture_ns);

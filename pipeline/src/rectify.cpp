@@ -78,27 +78,54 @@ bool shrink_typed(const cv::Mat& in, int factor, cv::Mat& out) {
     case 34:
       shrink_by_blocks<T, S, 3, 4>(in, out, sums);
       return true;
+    case 18:
+      shrink_by_blocks<T, S, 1, 8>(in, out, sums);
+      return true;
+    case 38:
+      shrink_by_blocks<T, S, 3, 8>(in, out, sums);
+      return true;
     default:
       return false;
   }
 }
 
-// `input` shrunk to `size` by area averaging: by blocks for the common exact factors 2 and 4,
-// cv::resize otherwise.
+// By blocks of `factor` when it has a fast path for the image's type.
+bool shrink_by(const cv::Mat& input, int factor, cv::Mat& out) {
+  if (input.depth() == CV_8U) return shrink_typed<std::uint8_t, std::uint16_t>(input, factor, out);
+  if (input.depth() == CV_16U)
+    return shrink_typed<std::uint16_t, std::uint32_t>(input, factor, out);
+  return false;
+}
+
+// `input` shrunk to `size` by area averaging: by blocks for the common exact factors 2, 4 and 8
+// (the working scales 0.5, 0.25 and 0.125), cv::resize otherwise.
 void shrink(const cv::Mat& input, cv::Size size, cv::Mat& out) {
   const int factor = input.cols / std::max(1, size.width);
-  if (size.width * factor == input.cols && size.height * factor == input.rows) {
-    if (input.depth() == CV_8U && shrink_typed<std::uint8_t, std::uint16_t>(input, factor, out)) {
-      return;
-    }
-    if (input.depth() == CV_16U && shrink_typed<std::uint16_t, std::uint32_t>(input, factor, out)) {
-      return;
-    }
+  if (size.width * factor == input.cols && size.height * factor == input.rows &&
+      shrink_by(input, factor, out)) {
+    return;
   }
   cv::resize(input, out, size, 0, 0, cv::INTER_AREA);
 }
 
 }  // namespace
+
+void shrink_area(const cv::Mat& input, cv::Size size, cv::Mat& out, cv::Mat& scratch) {
+  // The largest block factor that keeps at least `size`, then cv::resize for the rest: an area
+  // resize of a 1024x1024 frame to 96 px is 16 times the work of one from 128 px.
+  for (const int factor : {8, 4, 2}) {
+    if (input.cols % factor != 0 || input.rows % factor != 0) continue;
+    if (input.cols / factor < size.width || input.rows / factor < size.height) continue;
+    if (!shrink_by(input, factor, scratch)) break;
+    if (scratch.size() == size) {
+      scratch.copyTo(out);
+    } else {
+      cv::resize(scratch, out, size, 0, 0, cv::INTER_AREA);
+    }
+    return;
+  }
+  cv::resize(input, out, size, 0, 0, cv::INTER_AREA);
+}
 
 Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, double scale) {
   if (camera >= rig.cameras.size()) {

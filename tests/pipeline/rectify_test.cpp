@@ -152,12 +152,12 @@ TEST(Rectify, AWorkingScaleShrinksTheInputThenRemaps) {
   EXPECT_GT(psnr(out, truth(scene, rig, 1, 0.5), inner(*map, 2)), 34);
 }
 
-// The shrink before the remap is our own block mean for the factors 2 and 4 (faster than
+// The shrink before the remap is our own block mean for the factors 2, 4 and 8 (faster than
 // OpenCV's): it must give what cv::resize's area averaging gives, for every type rectify takes,
 // to within one level of rounding; other factors go through cv::resize itself.
 TEST(Rectify, TheShrinkAveragesLikeOpenCvsAreaResizeForEveryType) {
   const config::Rig rig = test::small_rig(4, 96);
-  for (const double scale : {0.5, 0.25, 1.0 / 3.0, 0.4}) {
+  for (const double scale : {0.5, 0.25, 0.125, 1.0 / 3.0, 0.4}) {
     const auto map = make_rectify_map(rig, 1, scale);
     ASSERT_TRUE(map) << map.error().message();
     for (const int type : {CV_8UC1, CV_8UC3, CV_16UC1, CV_16UC3}) {
@@ -183,6 +183,38 @@ TEST(Rectify, TheShrinkAveragesLikeOpenCvsAreaResizeForEveryType) {
           << "scale " << scale << ", type " << cv::typeToString(type);
     }
   }
+}
+
+// Thumbnails: blocks first, then cv::resize for the rest. An exact factor gives the block mean
+// itself; any other size stays within a few levels of OpenCV's area resize of the whole image
+// (the blocks weigh a partly covered block as a whole), and sizes the blocks cannot reach go
+// through cv::resize alone.
+TEST(Rectify, ShrinkAreaMatchesOpenCvsAreaResize) {
+  cv::Mat input(1024, 768, CV_8UC3);
+  cv::randu(input, 0, 256);
+  cv::GaussianBlur(input, input, cv::Size(0, 0), 6);  // image-like: neighbours are alike
+  for (const cv::Size size : {cv::Size(96, 128), cv::Size(192, 256), cv::Size(70, 93),
+                              cv::Size(700, 900), cv::Size(768, 1024)}) {
+    cv::Mat out;
+    cv::Mat scratch;
+    shrink_area(input, size, out, scratch);
+    cv::Mat expected;
+    cv::resize(input, expected, size, 0, 0, cv::INTER_AREA);
+    ASSERT_EQ(out.size(), size);
+    ASSERT_EQ(out.type(), input.type());
+    const bool exact = size == cv::Size(96, 128) || size == cv::Size(192, 256) ||
+                       size == cv::Size(768, 1024) || size == cv::Size(700, 900);
+    EXPECT_LE(cv::norm(out, expected, cv::NORM_INF), exact ? 1.0 : 3.0)
+        << size.width << "x" << size.height;
+  }
+  cv::Mat mono(1024, 1024, CV_16UC1);
+  cv::randu(mono, 0, 65536);
+  cv::Mat out;
+  cv::Mat scratch;
+  shrink_area(mono, cv::Size(128, 128), out, scratch);
+  cv::Mat expected;
+  cv::resize(mono, expected, cv::Size(128, 128), 0, 0, cv::INTER_AREA);
+  EXPECT_LE(cv::norm(out, expected, cv::NORM_INF), 1.0);
 }
 
 TEST(Rectify, PixelsPastTheLensFoldOrOutsideTheImageAreNotSampled) {

@@ -123,6 +123,7 @@ class LivePreview {
   // Render thread only.
   std::vector<cv::Mat> frames_;
   std::vector<cv::Mat> scratch_;
+  cv::Mat thumbnail_, thumbnail_scratch_;
   RenderResult result_;
   PreviewFrame building_;
 

@@ -47,4 +47,11 @@ struct RectifyMap {
 [[nodiscard]] Result<void> rectify(const RectifyMap& map, const cv::Mat& input, cv::Mat& out,
                                    cv::Mat& scratch);
 
+/// `input` (8- or 16-bit, 1 or 3 channels; other types through cv::resize alone) shrunk to
+/// `size` by area averaging, as cv::resize's INTER_AREA but first by blocks of 8, 4 or 2 as far
+/// as they go: sim16's 16 BGR 1024x1024 frames to 96x96 thumbnails take 4.1 ms instead of 35.7
+/// (build/bench/bench_rectify_flow --benchmark_filter=Thumbnails, one core). Reuses `out` and
+/// `scratch`.
+void shrink_area(const cv::Mat& input, cv::Size size, cv::Mat& out, cv::Mat& scratch);
+
 }  // namespace omnicap::pipeline
