@@ -146,6 +146,7 @@ struct PreviewWindow::Impl {
   bool dragging = false;
   double drag_x = 0, drag_y = 0;
   bool dirty = true;  // the composed image must be made again (mode, overlay, new frame)
+  bool input = true;  // an event since the last draw(): the window must be drawn again
 
   std::uint64_t shown_version = 0;
   std::uint64_t shown_sequence = 0;
@@ -154,7 +155,7 @@ struct PreviewWindow::Impl {
   std::unique_ptr<GlTexture> panorama = std::make_unique<GlTexture>();
   std::vector<std::unique_ptr<GlTexture>> thumbnails;
   PanoramaPlacement placed;
-  std::deque<Clock::time_point> draws;
+  std::deque<Clock::time_point> shown;  // when each new panorama was drawn, the last second
   bool keep_next = false;
   cv::Mat kept;  // BGR, top row first: what the kept draw() showed
   std::uint64_t kept_sequence = 0;
@@ -281,7 +282,8 @@ struct PreviewWindow::Impl {
     ImGui::TextColored(dim, "%s", info.source.c_str());
     ImGui::Text("view %s%s  (1-4, O, F, 0)", std::string(to_string(mode)).c_str(),
                 overlay ? " + coverage" : "");
-    ImGui::Text("set %llu  shown %.1f fps", static_cast<unsigned long long>(frame.sequence), fps());
+    ImGui::Text("set %llu  shown %.1f panoramas/s", static_cast<unsigned long long>(frame.sequence),
+                fps());
     ImGui::Text("latency %.0f ms  render %.0f ms", info.latency_ms, info.render_ms);
     ImGui::Text("sets skipped by the preview: %llu",
                 static_cast<unsigned long long>(info.sets_skipped));
@@ -350,10 +352,11 @@ struct PreviewWindow::Impl {
     }
   }
 
+  // New panoramas shown per second, over the last second.
   [[nodiscard]] double fps() const {
-    if (draws.size() < 2) return 0;
-    const double span = std::chrono::duration<double>(draws.back() - draws.front()).count();
-    return span > 0 ? static_cast<double>(draws.size() - 1) / span : 0;
+    if (shown.size() < 2) return 0;
+    const double span = std::chrono::duration<double>(shown.back() - shown.front()).count();
+    return span > 0 ? static_cast<double>(shown.size() - 1) / span : 0;
   }
 
   void key(int k) {
@@ -410,6 +413,7 @@ PreviewWindow::Impl* impl_of(GLFWwindow* w) {
 }
 
 void on_key(GLFWwindow* w, int key, int /*scancode*/, int action, int /*mods*/) {
+  impl_of(w)->input = true;
   if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
   if (ImGui::GetCurrentContext() != nullptr && ImGui::GetIO().WantCaptureKeyboard) return;
   impl_of(w)->key(key);
@@ -417,6 +421,7 @@ void on_key(GLFWwindow* w, int key, int /*scancode*/, int action, int /*mods*/) 
 
 void on_button(GLFWwindow* w, int button, int action, int /*mods*/) {
   PreviewWindow::Impl* p = impl_of(w);
+  p->input = true;
   if (button != GLFW_MOUSE_BUTTON_LEFT) return;
   double x = 0;
   double y = 0;
@@ -429,6 +434,7 @@ void on_button(GLFWwindow* w, int button, int action, int /*mods*/) {
 
 void on_cursor(GLFWwindow* w, double x, double y) {
   PreviewWindow::Impl* p = impl_of(w);
+  p->input = true;  // ImGui's hover too
   if (!p->dragging || p->placed.zoom <= 0) return;
   p->pan_x -= (x - p->drag_x) / p->placed.zoom;
   p->pan_y -= (y - p->drag_y) / p->placed.zoom;
@@ -438,6 +444,7 @@ void on_cursor(GLFWwindow* w, double x, double y) {
 
 void on_scroll(GLFWwindow* w, double /*dx*/, double dy) {
   PreviewWindow::Impl* p = impl_of(w);
+  p->input = true;
   double x = 0;
   double y = 0;
   glfwGetCursorPos(w, &x, &y);
@@ -448,6 +455,14 @@ void on_scroll(GLFWwindow* w, double /*dx*/, double dy) {
   p->pan_x += (x - p->placed.x) / old_zoom - (x - p->placed.x) / new_zoom;
   p->pan_y += (y - p->placed.y) / old_zoom - (y - p->placed.y) / new_zoom;
   p->zoom = new_zoom;
+}
+
+// Resized, uncovered or asked to redraw by the window system.
+void on_window_change(GLFWwindow* w) {
+  impl_of(w)->input = true;
+}
+void on_framebuffer_size(GLFWwindow* w, int /*width*/, int /*height*/) {
+  impl_of(w)->input = true;
 }
 
 }  // namespace
@@ -492,6 +507,8 @@ Result<std::unique_ptr<PreviewWindow>> PreviewWindow::open(const WindowOptions& 
   glfwSetMouseButtonCallback(impl->window, on_button);
   glfwSetCursorPosCallback(impl->window, on_cursor);
   glfwSetScrollCallback(impl->window, on_scroll);
+  glfwSetWindowRefreshCallback(impl->window, on_window_change);
+  glfwSetFramebufferSizeCallback(impl->window, on_framebuffer_size);
   IMGUI_CHECKVERSION();
   ImGui::CreateContext();
   ImGui::GetIO().IniFilename = nullptr;  // no imgui.ini in the working directory
@@ -511,9 +528,19 @@ bool PreviewWindow::should_close() const {
   return glfwWindowShouldClose(impl_->window) != 0;
 }
 
+bool PreviewWindow::needs_draw() const {
+  return impl_->input;
+}
+
+void PreviewWindow::wait_events(double timeout_s) {
+  glfwWaitEventsTimeout(timeout_s);
+}
+
 void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
   Impl& p = *impl_;
   glfwPollEvents();
+  p.input = false;
+  bool new_panorama = false;
   if (frame.version != 0 && frame.version != p.shown_version) {
     // Copy what is shown: the caller's frame may change before the next draw.
     p.frame.version = frame.version;
@@ -537,6 +564,7 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
     p.shown_version = frame.version;
     p.shown_sequence = frame.sequence;
     p.dirty = true;
+    new_panorama = true;
   }
   int w = 0;
   int h = 0;
@@ -576,9 +604,9 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
   }
   glfwSwapBuffers(p.window);
 
-  p.draws.push_back(Clock::now());
-  while (p.draws.size() > 2 && p.draws.back() - p.draws.front() > std::chrono::seconds(1)) {
-    p.draws.pop_front();
+  if (new_panorama) p.shown.push_back(Clock::now());
+  while (p.shown.size() > 2 && p.shown.back() - p.shown.front() > std::chrono::seconds(1)) {
+    p.shown.pop_front();
   }
 }
 

@@ -540,12 +540,22 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
     return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
         .count();
   };
+  // Drawn on demand: a new panorama, input, or the HUD's figures every kHudPeriod. Between, the
+  // window sleeps on its events with a timeout of kPollS, the longest a new panorama waits.
+  constexpr auto kHudPeriod = std::chrono::milliseconds(250);
+  constexpr double kPollS = 0.002;
+  auto last_draw = Clock::time_point{};
   while (!(*window)->should_close()) {
     const bool fresh = source->latest(frame);
-    (*window)->draw(frame, source->hud());
-    ++shown.draws;
-    if (fresh)
-      shown.latency_ms.push_back(1e-6 * static_cast<double>(steady_ns() - frame.capture_ns));
+    if (fresh || (*window)->needs_draw() || Clock::now() - last_draw >= kHudPeriod) {
+      (*window)->draw(frame, source->hud());
+      last_draw = Clock::now();
+      ++shown.draws;
+      if (fresh)
+        shown.latency_ms.push_back(1e-6 * static_cast<double>(steady_ns() - frame.capture_ns));
+    } else {
+      (*window)->wait_events(kPollS);
+    }
     const double t = seconds_since_start();
     if (capture_screen && t >= a.after_seconds && frame.version != 0) {
       // Draw once more, keeping what is drawn: the frame just taken, whole.
@@ -558,7 +568,6 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
     }
     if (capture_screen && t >= a.after_seconds + kPanoramaWaitS) break;
     if (a.seconds > 0 && t >= a.seconds) break;
-    if (!fresh) std::this_thread::sleep_for(std::chrono::milliseconds(4));
   }
   shown.seconds = seconds_since_start();
   source->stop();

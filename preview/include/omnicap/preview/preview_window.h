@@ -95,6 +95,12 @@ class PreviewWindow {
   /// Draws one frame: `frame` (uploaded again only when its version changed) and the HUD, then
   /// handles input. Keeps the last frame if `frame` has none yet.
   void draw(const PreviewFrame& frame, const Hud& hud);
+  /// Input or a window change (resize, expose) came since the last draw(): draw again.
+  [[nodiscard]] bool needs_draw() const;
+  /// Sleeps until an event comes or `timeout_s` passes. The window is drawn on demand (a new
+  /// panorama, input, the HUD's refresh), not in a loop: redrawing the same panorama as fast as
+  /// the CPU goes took a core under Mesa's software renderer from the capture beside it.
+  void wait_events(double timeout_s);
   /// Makes the next draw() keep what it draws (read back before the buffers swap: after it, the
   /// front buffer's contents are undefined, and Mesa under Xvfb gives black).
   void keep_next_frame();
@@ -105,7 +111,7 @@ class PreviewWindow {
 
   [[nodiscard]] PanoramaPlacement placement() const;
   [[nodiscard]] ViewMode mode() const;
-  [[nodiscard]] double shown_fps() const;  ///< frames drawn per second, last second
+  [[nodiscard]] double shown_fps() const;  ///< new panoramas drawn per second, last second
 
   struct Impl;  // defined in the .cpp; named here for GLFW's callbacks
 
