@@ -37,6 +37,7 @@
 #include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
 #include "omnicap/pipeline/image_quality.h"
+#include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "plot.h"
 
@@ -106,6 +107,8 @@ double median(std::vector<double> v) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // As omnicap and omnicapd run it: OpenCV's images from the Mat pool (mat_pool.h).
+  pipeline::install_mat_pool();
   CLI::App app{"Speed against error of the omnistereo renderer on sim16 (issue 6)"};
   std::string scene_name = "indoor";
   std::vector<double> scales{0.25, 0.5, 1};

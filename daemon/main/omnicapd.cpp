@@ -25,6 +25,7 @@
 #include "omnicap/daemon/api_server.h"
 #include "omnicap/daemon/daemon.h"
 #include "omnicap/daemon/notify.h"
+#include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/preview_channel.h"
 
 namespace {
@@ -192,6 +193,9 @@ int main(int argc, char** argv) {
   for (int s : {SIGTERM, SIGINT, SIGHUP}) sigaddset(&signals, s);
   ::pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   ::signal(SIGPIPE, SIG_IGN);  // a client that goes away mid-response is not our death
+  // The preview renderer's images come from the Mat pool (pipeline/mat_pool.h): set after set,
+  // the same sizes, taken from the heap once.
+  omnicap::pipeline::install_mat_pool();
 
   CLI::App app{
       "omnicapd: the omnicap capture daemon. Runs the rig's cameras into the frame ring, records "

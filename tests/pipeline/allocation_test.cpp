@@ -18,6 +18,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/pipeline/frame_ring.h"
+#include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "pipeline/ring_support.h"
 #include "support/small_rig.h"
@@ -203,7 +204,9 @@ TEST(Allocation, NonePerFrameInSteadyState) {
 // The renderer's steady state (issue 6, item 7): its own buffers are made once, but OpenCV still
 // allocates inside a render (DIS's output, which must start empty, see flow.cpp; its pyramids;
 // connected components). This measures how many operator-new allocations one set costs once
-// warm, prints it, and requires that it does not grow from set to set: nothing accumulates.
+// warm, without and then with the Mat pool (mat_pool.h), prints both, and requires that:
+// nothing grows from set to set; with the pool a warm set's Mat buffers come from it; what is
+// left is fewer operator-new calls (OpenCV's scratch outside cv::Mat).
 TEST(Allocation, RendererAllocationsPerSetAreSteady) {
   const omnicap::config::Rig rig = omnicap::test::small_rig(8, 96, 90, 0.2);
   std::vector<cv::Mat> frames;
@@ -217,19 +220,70 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
   auto renderer = omnicap::pipeline::OmnistereoRenderer::create(rig, {});
   ASSERT_TRUE(renderer) << renderer.error().message();
   omnicap::pipeline::RenderResult out;
-  for (int warm = 0; warm < 2; ++warm) ASSERT_TRUE((*renderer)->render(frames, out));
-  std::vector<std::uint64_t> per_set;
-  for (int set = 0; set < 4; ++set) {
-    const std::uint64_t before = g_allocations.load();
-    ASSERT_TRUE((*renderer)->render(frames, out));
-    per_set.push_back(g_allocations.load() - before);
+  // Four warm sets; operator-new calls in each, and the pool's figures over all four.
+  auto measure = [&](const char* what) {
+    for (int warm = 0; warm < 2; ++warm) EXPECT_TRUE((*renderer)->render(frames, out));
+    const omnicap::pipeline::MatPoolStats pool_before = omnicap::pipeline::mat_pool_stats();
+    std::vector<std::uint64_t> per_set;
+    for (int set = 0; set < 4; ++set) {
+      const std::uint64_t before = g_allocations.load();
+      EXPECT_TRUE((*renderer)->render(frames, out));
+      per_set.push_back(g_allocations.load() - before);
+    }
+    const omnicap::pipeline::MatPoolStats pool_after = omnicap::pipeline::mat_pool_stats();
+    std::printf("[ figures  ] operator-new allocations per rendered set, warm, %s:", what);
+    for (const std::uint64_t n : per_set) std::printf(" %llu", static_cast<unsigned long long>(n));
+    std::printf("; Mat buffers %llu, from the pool %llu\n",
+                static_cast<unsigned long long>(pool_after.allocations - pool_before.allocations),
+                static_cast<unsigned long long>(pool_after.from_pool - pool_before.from_pool));
+    // OpenCV's thread pool makes the odd one-off allocation at its own time (seen: one more in
+    // one set under ASan); growth would show in every set.
+    const auto [low, high] = std::minmax_element(per_set.begin(), per_set.end());
+    EXPECT_LE(*high - *low, *low / 100 + 2) << what;
+    EXPECT_LE(per_set.back(), per_set.front() + *low / 100 + 2) << what;
+    return std::pair{
+        *low, omnicap::pipeline::MatPoolStats{pool_after.allocations - pool_before.allocations,
+                                              pool_after.from_pool - pool_before.from_pool, 0, 0}};
+  };
+  ASSERT_FALSE(omnicap::pipeline::mat_pool_installed()) << "this process installed it already";
+  const std::uint64_t without_pool = measure("without the Mat pool").first;
+  omnicap::pipeline::install_mat_pool();
+  const auto [with_pool, pool] = measure("with the Mat pool");
+  EXPECT_GT(pool.allocations, 0u);
+  // A Mat of a size not seen before (the coverage report's connected components vary with the
+  // content) is the pool's only miss.
+  EXPECT_GE(pool.from_pool * 100, pool.allocations * 99)
+      << "warm sets took Mat memory from the heap";
+  EXPECT_LT(with_pool, without_pool);
+}
+
+// The pool itself: a freed buffer goes to the next Mat of exactly its size, as a fresh Mat (its
+// own size, type and steps; no reference to the last one), and a Mat of another size gets new
+// memory; what a Mat still holds is never handed out.
+TEST(MatPool, ReusesAFreedBufferOfTheSameSizeOnly) {
+  omnicap::pipeline::install_mat_pool();
+  ASSERT_TRUE(omnicap::pipeline::mat_pool_installed());
+  const uchar* first_data = nullptr;
+  {
+    cv::Mat a(64, 48, CV_8UC3, cv::Scalar(1, 2, 3));
+    first_data = a.data;
   }
-  std::printf("[ figures  ] operator-new allocations per rendered set, warm:");
-  for (const std::uint64_t n : per_set) std::printf(" %llu", static_cast<unsigned long long>(n));
-  std::printf("\n");
-  // OpenCV's thread pool makes the odd one-off allocation at its own time (seen: one more in
-  // one set under ASan); growth would show in every set.
-  const auto [low, high] = std::minmax_element(per_set.begin(), per_set.end());
-  EXPECT_LE(*high - *low, *low / 100 + 2);
-  EXPECT_LE(per_set.back(), per_set.front() + *low / 100 + 2);
+  const omnicap::pipeline::MatPoolStats before = omnicap::pipeline::mat_pool_stats();
+  EXPECT_GE(before.cached_blocks, 1u);
+  cv::Mat same_bytes(48, 64, CV_8UC3);  // 9216 bytes again, another shape
+  EXPECT_EQ(same_bytes.data, first_data);
+  EXPECT_EQ(same_bytes.step[0], 64u * 3);
+  EXPECT_EQ(same_bytes.u->refcount, 1);
+  cv::Mat held(64, 48, CV_8UC3);  // the only block of that size is in use: new memory
+  EXPECT_NE(held.data, first_data);
+  cv::Mat other(10, 10, CV_32FC1);
+  EXPECT_NE(other.data, first_data);
+  const omnicap::pipeline::MatPoolStats after = omnicap::pipeline::mat_pool_stats();
+  EXPECT_EQ(after.allocations - before.allocations, 3u);
+  EXPECT_EQ(after.from_pool - before.from_pool, 1u);
+  // A copy shares the buffer; it goes back only when the last holder lets go.
+  cv::Mat copy = same_bytes;
+  same_bytes.release();
+  cv::Mat next(48, 64, CV_8UC3);
+  EXPECT_NE(next.data, copy.data);
 }

@@ -12,6 +12,7 @@
 #include <CLI/CLI.hpp>
 
 #include "cli.h"
+#include "omnicap/pipeline/mat_pool.h"
 
 namespace {
 
@@ -31,6 +32,8 @@ int main(int argc, char** argv) {
   // threads from scaling (DESIGN.md, measured on these machines).
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  // The renderers' images from the Mat pool (pipeline/mat_pool.h): taken from the heap once.
+  omnicap::pipeline::install_mat_pool();
   CLI::App app{
       "omnicap: plan, check and drive an omnistereo camera rig.\n"
       "Run `omnicap COMMAND --help` for the options of each command. Results are printed on "

@@ -39,8 +39,12 @@
 //
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
 // thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
-// made once; what still allocates per set is inside OpenCV (DIS's output, which must start
-// empty, see flow.cpp; SGBM; connected components for the coverage report).
+// made once; the cv::Mat images OpenCV makes inside a render come from the Mat pool where the
+// program installed it (mat_pool.h: omnicap and omnicapd do), so a warm set takes no image
+// memory from the heap. What still allocates per set is OpenCV's bookkeeping outside cv::Mat
+// (a filter engine and its vectors per Sobel or resize call, DIS's internal containers): about
+// 3,940 operator-new calls a set for an 8-camera 96 px rig, against 5,080 without the pool
+// (tests/pipeline/allocation_test.cpp prints both).
 
 #include <cstdint>
 #include <functional>
