@@ -61,7 +61,7 @@ std::uint64_t FileScan::crc_errors() const {
 
 bool FileScan::complete() const {
   return magic_ok && header_ok && data_end && data_crc_ok && summary_ok && damage.empty() &&
-         crc_errors() == 0;
+         zero_padding == 0 && crc_errors() == 0;
 }
 
 const mcap::Channel* FileScan::channel(std::uint16_t id) const {
@@ -93,6 +93,7 @@ class Scanner {
       return std::move(r_);
     }
     r_.magic_ok = true;
+    zeros_ = trailing_zeros();
     crc_ = mcap::crc32(magic);
     std::uint64_t pos = 8;
     r_.valid_end = pos;
@@ -100,6 +101,11 @@ class Scanner {
     while (pos < r_.file_size) {
       std::string why;
       const std::uint64_t next = record_at(pos, lead, why);
+      if (next == 0 && pos >= r_.file_size - zeros_) {
+        // Only zeros from here to the end: an O_DIRECT writer's padded last block, not data.
+        r_.zero_padding = r_.file_size - pos;
+        break;
+      }
       if (next == 0) {
         // Damage: skip to the next chunk that checks out, or to the end.
         const std::uint64_t found = resync(pos + 1);
@@ -355,10 +361,34 @@ class Scanner {
     return r_.file_size;
   }
 
+  // Zero bytes at the end of the file, when fewer than kMaxZeroPadding (else 0: damage).
+  std::uint64_t trailing_zeros() const {
+    const std::uint64_t n = std::min<std::uint64_t>(kMaxZeroPadding, r_.file_size - 8);
+    std::vector<std::byte> last(static_cast<std::size_t>(n));
+    if (n == 0 || !src_.read(r_.file_size - n, last)) return 0;
+    std::uint64_t zeros = 0;
+    while (zeros < n && last[static_cast<std::size_t>(n - 1 - zeros)] == std::byte{0}) ++zeros;
+    return zeros == kMaxZeroPadding ? 0 : zeros;
+  }
+
   void read_summary(std::uint64_t data_end) {
+    // The Footer and the magic end the file, or its padding (a close killed before it truncated
+    // the padded last block; the magic ends in '\n', so the zeros after it are all padding).
+    if (try_summary(data_end, r_.file_size)) return;
+    if (zeros_ > 0 && try_summary(data_end, r_.file_size - zeros_)) r_.zero_padding = zeros_;
+  }
+
+  bool try_summary(std::uint64_t data_end, std::uint64_t file_end) {
+    r_.summary_ok = false;
+    r_.statistics.reset();
+    read_summary_at(data_end, file_end);
+    return r_.summary_ok;
+  }
+
+  void read_summary_at(std::uint64_t data_end, std::uint64_t file_end) {
     constexpr std::uint64_t kFooter = mcap::kRecordPrefix + 20;
-    if (r_.file_size < data_end + kFooter + 8) return;
-    const std::uint64_t footer_at = r_.file_size - 8 - kFooter;
+    if (file_end < data_end + kFooter + 8) return;
+    const std::uint64_t footer_at = file_end - 8 - kFooter;
     std::array<std::byte, kFooter + 8> tail{};
     if (!src_.read(footer_at, tail)) return;
     if (std::memcmp(tail.data() + kFooter, mcap::kMagic.data(), 8) != 0) return;
@@ -407,6 +437,7 @@ class Scanner {
   const ByteSource& src_;
   const MessageCallback& cb_;
   FileScan r_;
+  std::uint64_t zeros_ = 0;  // trailing_zeros()
   std::uint32_t crc_ = 0;
   bool damaged_ = false;
   std::vector<std::byte> buf_;

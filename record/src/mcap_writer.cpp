@@ -3,6 +3,7 @@
 #include "omnicap/record/mcap_writer.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -97,12 +98,45 @@ std::string sys_error(int err) {
   return std::strerror(err);
 }
 
+constexpr std::size_t kMinAlignment = 4096;
+constexpr std::size_t kPage = 4096;
+
+std::size_t round_up(std::size_t n, std::size_t to) {
+  return (n + to - 1) / to * to;
+}
+
 }  // namespace
 
 SegmentWriter::SegmentWriter(fs::path path, int fd) : path_(std::move(path)), fd_(fd) {}
 
 SegmentWriter::~SegmentWriter() {
   if (fd_ >= 0) ::close(fd_);
+  if (stage_ != nullptr) ::munmap(stage_, stage_capacity_);
+}
+
+void SegmentWriter::enable_direct() {
+  // open(2), NOTES, "O_DIRECT": since Linux 6.1 statx(2) with STATX_DIOALIGN says whether the
+  // file takes direct I/O and how it must be aligned; where it does not say, try it.
+  struct statx sx {};
+  if (::statx(fd_, "", AT_EMPTY_PATH, STATX_DIOALIGN, &sx) == 0 &&
+      (sx.stx_mask & STATX_DIOALIGN) != 0) {
+    if (sx.stx_dio_offset_align == 0) {
+      direct_refused_ = "statx: the filesystem has no direct I/O for this file";
+      return;
+    }
+    if (sx.stx_dio_mem_align > kPage) {
+      direct_refused_ =
+          "statx: direct I/O needs buffers aligned to " + std::to_string(sx.stx_dio_mem_align);
+      return;
+    }
+    align_ = std::max<std::size_t>(kMinAlignment, sx.stx_dio_offset_align);
+  }
+  const int flags = ::fcntl(fd_, F_GETFL);
+  if (flags < 0 || ::fcntl(fd_, F_SETFL, flags | O_DIRECT) != 0) {
+    direct_refused_ = "fcntl(F_SETFL, O_DIRECT): " + sys_error(errno);
+    return;
+  }
+  direct_ = was_direct_ = true;
 }
 
 fs::path SegmentWriter::partial_path() const {
@@ -110,13 +144,15 @@ fs::path SegmentWriter::partial_path() const {
 }
 
 Result<std::unique_ptr<SegmentWriter>> SegmentWriter::create(fs::path path,
-                                                             const SegmentStart& start) {
+                                                             const SegmentStart& start,
+                                                             WriteOptions options) {
   std::error_code ec;
   if (fs::exists(path, ec)) return fail(path.string(), "already exists");
   const fs::path partial(path.string() + ".partial");
   const int fd = ::open(partial.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
   if (fd < 0) return fail(partial.string(), "cannot create: " + sys_error(errno));
   std::unique_ptr<SegmentWriter> w(new SegmentWriter(std::move(path), fd));
+  if (options.direct) w->enable_direct();
   w->schemas_ = start.schemas;
   w->channels_ = start.channels;
   std::uint16_t top = 0;
@@ -138,7 +174,11 @@ Result<std::unique_ptr<SegmentWriter>> SegmentWriter::create(fs::path path,
   return w;
 }
 
-Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
+Result<void> SegmentWriter::put(std::span<const std::byte> bytes) {
+  return direct_ ? put_direct(bytes) : put_buffered(bytes);
+}
+
+Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
   std::size_t done = 0;
   while (done < bytes.size()) {
     const ssize_t n =
@@ -153,8 +193,75 @@ Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
     }
     done += static_cast<std::size_t>(n);
   }
-  data_crc_ = mcap::crc32(bytes, data_crc_);
   size_ += bytes.size();
+  return {};
+}
+
+Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
+  // The tail (the file's last partial block, already on disk padded with zeros) is at the start
+  // of the stage; the append goes behind it, and the whole goes out from the tail's aligned
+  // offset, padded to whole blocks (open(2), NOTES, "O_DIRECT": address, length and offset
+  // aligned).
+  const std::uint64_t base = size_ - tail_;
+  const std::size_t total = tail_ + bytes.size();
+  const std::size_t padded = round_up(total, align_);
+  if (padded > stage_capacity_) {
+    const std::size_t capacity = round_up(padded + padded / 4, align_);
+    void* p = ::mmap(nullptr, capacity, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) return fail(partial_path().string(), "mmap: " + sys_error(errno));
+    // open(2): O_DIRECT I/O on a private mapping must not race fork(2) unless MADV_DONTFORK.
+    (void)::madvise(p, capacity, MADV_DONTFORK);
+    auto* stage = static_cast<std::byte*>(p);
+    if (tail_ > 0) std::memcpy(stage, stage_, tail_);
+    if (stage_ != nullptr) ::munmap(stage_, stage_capacity_);
+    stage_ = stage;
+    stage_capacity_ = capacity;
+  }
+  if (!bytes.empty()) std::memcpy(stage_ + tail_, bytes.data(), bytes.size());
+  std::memset(stage_ + total, 0, padded - total);
+  std::size_t done = 0;
+  while (done < padded) {
+    const ssize_t n = ::pwrite(fd_, stage_ + done, padded - done, static_cast<off_t>(base + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && errno == EINVAL && done == 0) {
+      // The filesystem refuses this direct write (open(2): misaligned O_DIRECT I/Os "can fail
+      // with EINVAL"): write buffered from here on, the same bytes, without the padding.
+      direct_refused_ = "pwrite with O_DIRECT (" + std::to_string(align_) +
+                        "-byte aligned): " + sys_error(EINVAL);
+      direct_ = false;
+      const int flags = ::fcntl(fd_, F_GETFL);
+      if (flags < 0 || ::fcntl(fd_, F_SETFL, flags & ~O_DIRECT) != 0) {
+        return fail(partial_path().string(),
+                    "fcntl: cannot turn O_DIRECT off: " + sys_error(errno));
+      }
+      if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) {
+        return fail(partial_path().string(), "ftruncate: " + sys_error(errno));
+      }
+      tail_ = 0;
+      return put_buffered(bytes);
+    }
+    if (n <= 0) {
+      const int err = n < 0 ? errno : ENOSPC;
+      // Cut back to the last whole record (the padding goes too); the tail stays staged.
+      if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
+      }
+      return fail(partial_path().string(), "write failed: " + sys_error(err));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  const std::size_t next_tail = total % align_;
+  if (next_tail > 0 && total > next_tail) {
+    std::memmove(stage_, stage_ + (total - next_tail), next_tail);
+  }
+  tail_ = next_tail;
+  size_ += bytes.size();
+  return {};
+}
+
+Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
+  auto r = put(bytes);
+  if (!r) return r;
+  data_crc_ = mcap::crc32(bytes, data_crc_);
   return {};
 }
 
@@ -165,23 +272,11 @@ Result<void> SegmentWriter::append(const ChunkBlock& block) {
   // prefix, then combines the records' CRC, then the message indexes.
   const auto bytes = block.bytes.span();
   const std::size_t records_at = block.chunk_length - block.records_size;
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n =
-        ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(at + done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int err = n < 0 ? errno : ENOSPC;
-      if (::ftruncate(fd_, static_cast<off_t>(at)) != 0) { /* reported below */
-      }
-      return fail(partial_path().string(), "write failed: " + sys_error(err));
-    }
-    done += static_cast<std::size_t>(n);
-  }
+  auto written = put(bytes);
+  if (!written) return written;
   std::uint32_t crc = mcap::crc32(bytes.first(records_at), data_crc_);
   crc = mcap::crc32_combine(crc, block.records_crc, block.records_size);
   data_crc_ = mcap::crc32(bytes.subspan(block.chunk_length), crc);
-  size_ += bytes.size();
 
   mcap::ChunkIndex ci;
   ci.message_start_time = block.start_time;
@@ -279,16 +374,28 @@ Result<void> SegmentWriter::close() {
   out.patch_u32(footer_at + mcap::kRecordPrefix + 16, summary_crc);
   mcap::write_magic(out);
 
+  // What a failed close undoes, so that it can be tried again (the recorder does, after freeing
+  // its reserve): the file's length, the data CRC and the staged tail.
   const std::uint64_t before = size_;
-  auto r = write_all(out.span());
-  if (!r) return r;
-  if (::fdatasync(fd_) != 0) {
-    const int err = errno;
+  const std::uint32_t crc_before = data_crc_;
+  const std::vector<std::byte> tail_before(stage_, stage_ + tail_);
+  auto undo = [&](const std::string& what, int err) -> Result<void> {
     if (::ftruncate(fd_, static_cast<off_t>(before)) != 0) { /* reported below */
     }
     size_ = before;
-    return fail(partial_path().string(), "fdatasync: " + sys_error(err));
-  }
+    data_crc_ = crc_before;
+    tail_ = tail_before.size();
+    if (tail_ > 0) std::memcpy(stage_, tail_before.data(), tail_);
+    return fail(partial_path().string(), what + ": " + sys_error(err));
+  };
+  auto r = write_all(out.span());
+  if (!r) return r;  // cut back already; the CRC and the tail are as they were
+  // Direct writes left the last block padded with zeros: cut the file to its true length before
+  // the sync and the rename (killed in between, it is a .partial whose Footer is followed by
+  // zeros: recover rebuilds it).
+  if (was_direct_ && ::ftruncate(fd_, static_cast<off_t>(size_)) != 0)
+    return undo("ftruncate", errno);
+  if (::fdatasync(fd_) != 0) return undo("fdatasync", errno);
   std::error_code ec;
   fs::rename(partial_path(), path_, ec);
   if (ec)

@@ -417,7 +417,7 @@ bool Recorder::open_segment() {
                                {"unix_minus_steady_ns", std::to_string(clock_offset_ns_)}}});
     for (const auto& m : options_.metadata) start.metadata.push_back(m);
     const fs::path path = segment_path(shards_[i].dir, next_segment_);
-    auto w = SegmentWriter::create(path, start);
+    auto w = SegmentWriter::create(path, start, WriteOptions{options_.direct_io});
     std::error_code gone;
     if (!w && !fs::is_directory(shards_[i].dir, gone) && shards_[i].closed_sets > 0) {
       shard_gone(shards_[i], 0, 0,
@@ -435,6 +435,7 @@ bool Recorder::open_segment() {
       continue;
     }
     segment_ = std::move(*w);
+    note_write_mode();
     ++next_segment_;
     shard_cursor_ = i + 1;
     segment_opened_ns_ = last_sync_ns_ = steady_ns();
@@ -473,6 +474,18 @@ void Recorder::close_segment() {
     stats_.error = r.error().message();
   }
   segment_.reset();
+}
+
+void Recorder::note_write_mode() {
+  const std::string& why = segment_->direct_refused();
+  if (!why.empty() && why != direct_refused_logged_) {
+    spdlog::warn("recorder: {}: O_DIRECT refused, writing buffered: {}",
+                 segment_->partial_path().string(), why);
+    direct_refused_logged_ = why;
+  }
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.direct_io = segment_->direct();
+  if (!why.empty()) stats_.direct_io_refused = why;
 }
 
 void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t open_frames,
@@ -546,6 +559,7 @@ void Recorder::write_block(ChunkBlock& block) {
       if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
     }
     auto r = segment_->append(block);
+    if (options_.direct_io && !segment_->direct()) note_write_mode();  // refused mid-segment?
     if (r) {
       if (segment_sets_ == 0) segment_first_set_ = block.first_set;
       segment_last_set_ = block.last_set;

@@ -295,6 +295,12 @@ Result<TakeReport> inspect_take(const fs::path& take_dir) {
       }
     }
     for (const auto& d : scanned.damage) s.problems.push_back(d.reason);
+    if (scanned.zero_padding > 0) {
+      s.problems.push_back(fmt::format(
+          "{} bytes of zero padding after the last record (a direct write's padded last block: "
+          "not data)",
+          scanned.zero_padding));
+    }
     if (bad_messages > 0) {
       s.problems.push_back(fmt::format("{} messages do not decode", bad_messages));
     }
@@ -418,6 +424,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
   flush();
   if (!written) return tl::unexpected(written.error());
   r.damage = again.damage;
+  r.zero_padding = again.zero_padding;
   for (const auto& d : again.damage) r.lost_bytes += d.length;
   json damaged_chunks = json::array();
   for (const auto& c : again.chunks) {
@@ -438,6 +445,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
                        {"kept_sets", std::to_string(r.kept_sets)},
                        {"kept_frames", std::to_string(r.kept_frames)},
                        {"lost_bytes", std::to_string(r.lost_bytes)},
+                       {"zero_padding_bytes", std::to_string(r.zero_padding)},
                        {"lost_frames_in_damaged_chunks", std::to_string(r.lost_frames)},
                        {"damaged_chunks", damaged_chunks.dump()},
                        {"damage", damage.dump()}}};

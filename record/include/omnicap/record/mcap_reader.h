@@ -6,6 +6,13 @@
 // one bad byte costs one chunk, not the rest of the file. It never yields a message from a chunk
 // whose CRC failed: what it reports is what was written.
 //
+// Zero padding. A file written with O_DIRECT (mcap_writer.h) ends, until its close truncates it,
+// in its last block padded with zeros. No record starts with opcode 0x00 and the trailing magic
+// ends in '\n', so zero bytes from the end of the last record to the end of the file, fewer than
+// kMaxZeroPadding, are that padding: counted in FileScan::zero_padding, never data and never
+// damage (a longer zero run is damage, as any other unreadable bytes). A file with padding is not
+// complete(): other readers look for the Footer at the very end.
+//
 // Spec sections: "File Structure", "Records", "Chunk", "Message Index", "Data End", "Footer".
 //
 // Threading: scan() is reentrant; a ByteSource is read from one thread at a time.
@@ -81,8 +88,13 @@ struct Damage {
   std::string reason;
 };
 
+/// Longer zero runs at the end are damage, not an O_DIRECT writer's padded last block.
+inline constexpr std::uint64_t kMaxZeroPadding = 64 * 1024;
+
 struct FileScan {
   std::uint64_t file_size = 0;
+  /// Zero bytes after the last record to the end of the file (padding; see the top).
+  std::uint64_t zero_padding = 0;
   bool magic_ok = false;
   bool header_ok = false;
   mcap::Header header;

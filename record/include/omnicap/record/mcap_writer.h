@@ -8,6 +8,30 @@
 // Statistics, Chunk Indexes, Metadata Indexes, grouped by opcode), Summary Offsets and the Footer
 // (with the summary CRC), fdatasync, and the rename to NAME.
 //
+// Direct writes (WriteOptions::direct). The kernel's page-cache copy of a buffered write() was
+// the recorder's largest CPU cost (about 43 % of it in copy_folio_from_iter_atomic at 16 x 1 MiB
+// a set), so a segment can be written with O_DIRECT instead. We follow open(2), NOTES, "O_DIRECT"
+// (man-pages 6.03): it "may impose alignment restrictions on the length and address of
+// user-space buffers and the file offset of I/Os", misaligned I/Os "can either fail with EINVAL
+// or fall back to buffered I/O", "since Linux 6.1, O_DIRECT support and alignment restrictions for
+// a file can be queried using statx(2), using the STATX_DIOALIGN flag" (else the logical block
+// size, typically 512, suffices since Linux 2.6), and O_DIRECT I/O on a private mapping must not
+// run concurrently with fork(2) unless the buffer is advised MADV_DONTFORK. So we align address,
+// length and offset to 4096 (or more where statx asks for it), and the writer keeps the file's
+// last partial block (the tail, fewer than alignment() bytes) at the start of a staging buffer
+// (a mapping of its own, advised MADV_DONTFORK), copies each append behind it, and writes
+// from the tail's aligned offset through the end of the append, padded with zeros to a whole
+// block: every append ends with the padded tail on disk, so a kill -9 loses exactly what it
+// loses with buffered writes (nothing appended), and the next append rewrites that block with
+// the same leading bytes. The file between appends is the true data and then fewer than
+// alignment() zero bytes; the reader takes a zero tail as padding, never as data or damage
+// (mcap_reader.h). close() writes the summary the same way, then ftruncate()s the file to its
+// true length before its fdatasync and rename: a segment killed in between is a .partial whose
+// Footer is followed by zeros, which recovery rebuilds. Where the filesystem refuses O_DIRECT
+// (statx says it has no direct I/O for the file, fcntl(F_SETFL, O_DIRECT) fails, or the first
+// aligned write returns EINVAL) the writer writes buffered, and direct_refused() says why. The
+// bytes written are the same either way.
+//
 // Spec sections: "File Structure", "Chunk", "Message Index", "Chunk Index", "Data End",
 // "Statistics", "Summary Offset", "Footer".
 //
@@ -83,12 +107,20 @@ struct SegmentStart {
   std::vector<mcap::Metadata> metadata;
 };
 
+/// How a segment is written.
+struct WriteOptions {
+  /// O_DIRECT through an aligned staging buffer (see the top of this file); buffered where the
+  /// filesystem refuses it.
+  bool direct = false;
+};
+
 class SegmentWriter {
  public:
   /// Creates `path`.partial (refused if it or `path` exists) and writes the start. Errors name
   /// the file and the system's reason.
   [[nodiscard]] static Result<std::unique_ptr<SegmentWriter>> create(std::filesystem::path path,
-                                                                     const SegmentStart& start);
+                                                                     const SegmentStart& start,
+                                                                     WriteOptions options = {});
   /// Closes the descriptor; a segment not closed with close() stays NAME.partial.
   ~SegmentWriter();
   SegmentWriter(const SegmentWriter&) = delete;
@@ -112,9 +144,23 @@ class SegmentWriter {
   [[nodiscard]] const std::filesystem::path& path() const noexcept { return path_; }
   [[nodiscard]] std::filesystem::path partial_path() const;
   [[nodiscard]] bool closed() const noexcept { return closed_; }
+  /// Writes go out with O_DIRECT (asked for, and not refused so far).
+  [[nodiscard]] bool direct() const noexcept { return direct_; }
+  /// Why O_DIRECT was asked for and is not used (empty otherwise): the call and the system's
+  /// reason.
+  [[nodiscard]] const std::string& direct_refused() const noexcept { return direct_refused_; }
+  /// The block size direct writes are aligned to (4096, or more where statx asks for more).
+  [[nodiscard]] std::size_t alignment() const noexcept { return align_; }
 
  private:
   SegmentWriter(std::filesystem::path path, int fd);
+  /// Tries to turn O_DIRECT on; on refusal leaves the descriptor buffered and says why.
+  void enable_direct();
+  /// Writes `bytes` at size() (direct or buffered) and advances size(); on failure the file is
+  /// cut back to size() and the error says why. The data CRC is the callers'.
+  [[nodiscard]] Result<void> put(std::span<const std::byte> bytes);
+  [[nodiscard]] Result<void> put_buffered(std::span<const std::byte> bytes);
+  [[nodiscard]] Result<void> put_direct(std::span<const std::byte> bytes);
   [[nodiscard]] Result<void> write_all(std::span<const std::byte> bytes);
 
   std::filesystem::path path_;
@@ -122,6 +168,15 @@ class SegmentWriter {
   bool closed_ = false;
   std::uint64_t size_ = 0;
   std::uint32_t data_crc_ = 0;
+  bool direct_ = false;
+  bool was_direct_ = false;  // padded tails may lie past size_: close() truncates
+  std::string direct_refused_;
+  std::size_t align_ = 4096;
+  // Direct writes: the staging buffer; its first tail_ bytes are the file's last partial block
+  // (size_ - tail_ is aligned).
+  std::byte* stage_ = nullptr;  // mmap'd, stage_capacity_ bytes
+  std::size_t stage_capacity_ = 0;
+  std::size_t tail_ = 0;
   std::vector<mcap::Schema> schemas_;
   std::vector<mcap::Channel> channels_;
   std::vector<mcap::ChunkIndex> chunk_indexes_;

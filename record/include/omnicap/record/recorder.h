@@ -67,6 +67,9 @@ struct RecorderOptions {
   std::int64_t sync_ns = 1'000'000'000;
   /// Bytes kept free in each shard for closing a segment on a full disk.
   std::uint64_t reserve_bytes = 1ull << 20;
+  /// Write segments with O_DIRECT (mcap_writer.h: the same bytes, without the kernel's page-cache
+  /// copy); where a filesystem refuses it the segment is written buffered and the log says why.
+  bool direct_io = true;
   /// A slow disk, for rehearsals and tests: the writer writes at most this many bytes a second
   /// (0: as fast as the disk goes).
   double max_write_rate = 0;
@@ -99,6 +102,8 @@ struct RecorderStats {
   std::string error;             ///< the last write error, if any
   std::uint64_t free_bytes = 0;  ///< on the current shard
   std::filesystem::path current_segment;
+  bool direct_io = false;         ///< the current (or last) segment is written with O_DIRECT
+  std::string direct_io_refused;  ///< why not, when it was asked for (the last refusal)
 };
 
 class Recorder {
@@ -150,6 +155,7 @@ class Recorder {
   bool write_events_block();
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
+  void note_write_mode();
   [[nodiscard]] std::uint64_t unix_ns(std::int64_t steady_ns) const noexcept {
     return static_cast<std::uint64_t>(steady_ns + clock_offset_ns_);
   }
@@ -191,6 +197,7 @@ class Recorder {
   ChunkBlock events_block_;
   std::uint64_t lost_first_ = 0;  // sets not written since writing stopped
   std::uint64_t lost_last_ = 0;
+  std::string direct_refused_logged_;  // the refusal last logged (once per reason)
   std::int64_t throttle_start_ns_ = 0;
   std::uint64_t throttle_bytes_ = 0;
 

@@ -133,6 +133,8 @@ struct SegmentRecovery {
   std::optional<std::uint64_t> first_set;
   std::optional<std::uint64_t> last_set;
   std::uint64_t lost_bytes = 0;  ///< bytes that were not whole records (a cut tail, damage)
+  /// Zero bytes after the last record (a direct write's padded last block): dropped, not data.
+  std::uint64_t zero_padding = 0;
   std::uint64_t damaged_chunks = 0;
   std::uint64_t lost_frames = 0;  ///< in damaged chunks, from their Message Indexes
   std::uint64_t lost_sets = 0;

@@ -1,0 +1,403 @@
+// The MCAP writer's O_DIRECT path (mcap_writer.h, "Direct writes"): the same bytes as buffered
+// writes for the same input (odd record sizes, Metadata between chunks, a sync in the middle),
+// the padded last block on disk between appends, the fallback where a filesystem refuses
+// O_DIRECT (ramfs; /dev/shm where its kernel refuses it), and a segment cut while its last block
+// is padded (killed between appends, or between close's write and its ftruncate) recovering
+// every chunk and never reading the zeros as data.
+
+#include <fcntl.h>
+#include <sched.h>
+#include <sys/mount.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "omnicap/config/rig.h"
+#include "omnicap/record/mcap_reader.h"
+#include "omnicap/record/mcap_writer.h"
+#include "omnicap/record/take.h"
+#include "omnicap/record/take_format.h"
+#include "support/cli.h"
+#include "support/small_rig.h"
+
+namespace omnicap::test {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace omnicap::record;
+
+using Key = std::tuple<std::uint16_t, std::uint32_t, std::uint64_t>;  // channel, sequence, time
+using Messages = std::map<Key, std::vector<std::byte>>;
+
+std::vector<std::byte> read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::vector<char> c((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::vector<std::byte> b(c.size());
+  if (!c.empty()) std::memcpy(b.data(), c.data(), c.size());
+  return b;
+}
+
+void write_file(const fs::path& p, std::span<const std::byte> bytes) {
+  std::ofstream out(p, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
+}
+
+SegmentStart segment_start() {
+  SegmentStart start;
+  start.header = {"", "omnicap test"};
+  start.schemas = {raw_image_schema(), set_schema(), event_schema()};
+  start.channels = {
+      {kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}},
+      {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}},
+      {camera_channel_id(0), kRawImageSchemaId, camera_topic("c0"), "cdr", {{"camera", "c0"}}}};
+  start.metadata = {{"omnicap.rig", {{"yaml", "rig: {}"}}}};
+  return start;
+}
+
+/// Payload sizes that put the chunk ends at every kind of offset within a 4096-byte block.
+constexpr std::size_t kSizes[] = {1, 4095, 4096, 4097, 12345, (1u << 20) + 3, 7, 65536 - 9, 333};
+
+/// A RawImage message (n x 1 Mono8) of n pixel bytes, as a camera channel carries.
+std::vector<std::byte> image(std::size_t n, std::uint32_t seed, std::uint64_t t) {
+  mcap::ByteBuffer prefix;
+  write_raw_image_prefix(prefix, t, "c0", static_cast<std::uint32_t>(n), 1, "mono8",
+                         static_cast<std::uint32_t>(n), static_cast<std::uint32_t>(n));
+  std::vector<std::byte> m(prefix.span().begin(), prefix.span().end());
+  for (std::size_t i = 0; i < n; ++i) m.push_back(std::byte((i * 131 + seed * 17 + 1) & 0xff));
+  return m;
+}
+
+/// What the test writes: per chunk, its messages.
+struct Script {
+  std::vector<std::vector<std::pair<Key, std::vector<std::byte>>>> chunks;
+};
+
+Script script() {
+  Script s;
+  std::uint32_t seq = 0;
+  for (std::size_t c = 0; c < std::size(kSizes); ++c) {
+    s.chunks.emplace_back();
+    for (std::size_t m = 0; m < 1 + c % 3; ++m, ++seq) {
+      const std::uint64_t t = 1'700'000'000'000'000'000ull + seq * 1'000'000;
+      s.chunks.back().push_back(
+          {{camera_channel_id(0), seq, t}, image(kSizes[(c + m) % std::size(kSizes)], seq, t)});
+    }
+  }
+  return s;
+}
+
+Messages all_messages(const Script& s, std::size_t chunks = SIZE_MAX) {
+  Messages out;
+  for (std::size_t c = 0; c < s.chunks.size() && c < chunks; ++c) {
+    for (const auto& [k, v] : s.chunks[c]) out[k] = v;
+  }
+  return out;
+}
+
+Messages messages_of(const ByteSource& src, FileScan* scan_out = nullptr) {
+  Messages got;
+  FileScan s = scan(src, [&](const ScannedChunk&, const mcap::MessageView& m) {
+    got[{m.header.channel_id, m.header.sequence, m.header.log_time}].assign(m.data.begin(),
+                                                                            m.data.end());
+  });
+  if (scan_out != nullptr) *scan_out = std::move(s);
+  return got;
+}
+
+Messages messages_of_file(const fs::path& p, FileScan* s = nullptr) {
+  auto src = FileSource::open(p);
+  EXPECT_TRUE(src) << p;
+  if (!src) return {};
+  return messages_of(**src, s);
+}
+
+/// Called after each append with the writer and the bytes of its file so far.
+using AfterAppend = std::function<void(const SegmentWriter&, std::size_t appended)>;
+
+/// Writes `s` into `path` (chunk by chunk, a Metadata record after the third, a sync after the
+/// fifth); closes it unless `close` is false (then it stays .partial, as after a kill -9).
+std::unique_ptr<SegmentWriter> write_segment(const fs::path& path, const Script& s,
+                                             WriteOptions options, bool close = true,
+                                             std::size_t chunks = SIZE_MAX,
+                                             const AfterAppend& after = {}) {
+  auto w = SegmentWriter::create(path, segment_start(), options);
+  EXPECT_TRUE(w) << w.error().message();
+  if (!w) return nullptr;
+  ChunkBuilder builder(camera_channel_id(1));
+  ChunkBlock block;
+  std::size_t appended = 0;
+  for (std::size_t c = 0; c < s.chunks.size() && c < chunks; ++c) {
+    builder.begin(block);
+    for (const auto& [k, v] : s.chunks[c]) {
+      builder.add({std::get<0>(k), std::get<1>(k), std::get<2>(k), std::get<2>(k) + 1}, {}, v);
+    }
+    builder.finish();
+    EXPECT_TRUE((*w)->append(block));
+    if (after) after(**w, ++appended);
+    if (c == 2) {
+      EXPECT_TRUE((*w)->append(mcap::Metadata{"omnicap.note", {{"odd", std::string(77, 'x')}}}));
+      if (after) after(**w, ++appended);
+    }
+    if (c == 4) {
+      EXPECT_TRUE((*w)->sync());
+    }
+  }
+  if (close) {
+    EXPECT_TRUE((*w)->close());
+  }
+  return std::move(*w);
+}
+
+/// Whether a file in `dir` can be opened with O_DIRECT.
+bool takes_o_direct(const fs::path& dir) {
+  const fs::path probe = dir / ".o_direct_probe";
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_DIRECT | O_CLOEXEC, 0644);
+  if (fd >= 0) ::close(fd);
+  std::error_code ec;
+  fs::remove(probe, ec);
+  return fd >= 0;
+}
+
+TEST(DirectWrite, WritesTheSameBytesAsBufferedWritesWithThePaddedTailOnDiskBetweenAppends) {
+  TempDir dir;
+  if (!takes_o_direct(dir.path())) GTEST_SKIP() << dir.path() << " refuses O_DIRECT";
+  const Script s = script();
+  const fs::path buffered = dir.path() / "buffered.mcap";
+  const fs::path direct = dir.path() / "direct.mcap";
+  // The buffered file after every append, to compare the direct one against as it grows.
+  std::vector<std::vector<std::byte>> buffered_states;
+  (void)write_segment(buffered, s, {false}, true, SIZE_MAX, [&](const SegmentWriter& w, auto) {
+    buffered_states.push_back(read_file(w.partial_path()));
+  });
+  std::size_t checked = 0;
+  auto dw = write_segment(
+      direct, s, {true}, true, SIZE_MAX, [&](const SegmentWriter& w, std::size_t appended) {
+        ASSERT_TRUE(w.direct()) << w.direct_refused();
+        const auto& expect = buffered_states.at(appended - 1);
+        const auto got = read_file(w.partial_path());
+        ASSERT_EQ(w.size(), expect.size());
+        // The true bytes, then zeros to a whole block: nothing held back.
+        ASSERT_EQ(got.size() % w.alignment(), 0u);
+        ASSERT_GE(got.size(), expect.size());
+        ASSERT_LT(got.size() - expect.size(), w.alignment());
+        EXPECT_TRUE(std::equal(expect.begin(), expect.end(), got.begin()));
+        EXPECT_TRUE(std::all_of(got.begin() + std::ptrdiff_t(expect.size()), got.end(),
+                                [](std::byte b) { return b == std::byte{0}; }));
+        ++checked;
+      });
+  ASSERT_TRUE(dw);
+  EXPECT_TRUE(dw->direct());
+  EXPECT_TRUE(dw->direct_refused().empty());
+  EXPECT_EQ(checked, buffered_states.size());
+  const auto a = read_file(buffered);
+  const auto b = read_file(direct);
+  EXPECT_NE(a.size() % 4096, 0u);  // the test means something: the true length is not aligned
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_TRUE(a == b) << "the direct file differs from the buffered one";
+  FileScan scanned;
+  EXPECT_EQ(messages_of_file(direct, &scanned), all_messages(s));
+  EXPECT_TRUE(scanned.complete());
+  EXPECT_EQ(scanned.zero_padding, 0u);
+}
+
+/// Runs `body` in a child process with a ramfs (which has no O_DIRECT) mounted on `mount_at`
+/// in a mount namespace of its own; its exit status, or -1 when the namespace or the mount
+/// cannot be had here.
+int in_ramfs(const fs::path& mount_at, const std::function<int()>& body) {
+  fs::create_directories(mount_at);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (::unshare(CLONE_NEWNS) != 0 && ::unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0) ::_exit(200);
+    if (::mount(nullptr, "/", nullptr, MS_REC | MS_PRIVATE, nullptr) != 0) ::_exit(201);
+    if (::mount("omnicap-test", mount_at.c_str(), "ramfs", 0, nullptr) != 0) ::_exit(202);
+    ::_exit(body());
+  }
+  int status = 0;
+  if (pid < 0 || ::waitpid(pid, &status, 0) != pid || !WIFEXITED(status)) return -2;
+  const int code = WEXITSTATUS(status);
+  return code >= 200 ? -1 : code;
+}
+
+TEST(DirectWrite, FallsBackToBufferedWritesWhereTheFilesystemRefusesODirectAndSaysWhy) {
+  TempDir dir;
+  const Script s = script();
+  const fs::path reference = dir.path() / "reference.mcap";
+  (void)write_segment(reference, s, {false});
+  const fs::path why_file = dir.path() / "why.txt";
+  // The writing, wherever the refusing filesystem is: 0 when the writer fell back and wrote.
+  auto write_on = [&](const fs::path& where) {
+    auto w = write_segment(where / "seg.mcap", s, {true});
+    if (!w || w->direct() || w->direct_refused().empty()) return 1;
+    std::ofstream(why_file) << w->direct_refused();
+    std::error_code ec;
+    fs::copy_file(where / "seg.mcap", dir.path() / "fallback.mcap", ec);
+    return ec ? 2 : 0;
+  };
+  // /dev/shm (tmpfs) refuses O_DIRECT on kernels before 6.6; ramfs refuses it everywhere.
+  const fs::path shm = "/dev/shm";
+  int code = -1;
+  if (fs::is_directory(shm) && !takes_o_direct(shm)) {
+    const fs::path where = shm / fs::path(dir.path()).filename();
+    fs::create_directories(where);
+    code = write_on(where);
+    fs::remove_all(where);
+  } else {
+    code = in_ramfs(dir.path() / "ramfs", [&] { return write_on(dir.path() / "ramfs"); });
+  }
+  if (code == -1) GTEST_SKIP() << "no filesystem refusing O_DIRECT here (no ramfs mount)";
+  ASSERT_EQ(code, 0);
+  std::string why;
+  std::getline(std::ifstream(why_file), why);
+  EXPECT_NE(why.find("O_DIRECT"), std::string::npos) << why;
+  EXPECT_NE(why.find("Invalid argument"), std::string::npos) << why;
+  EXPECT_TRUE(read_file(reference) == read_file(dir.path() / "fallback.mcap"));
+}
+
+TEST(DirectWrite, TheRecorderOnAFilesystemWithoutODirectRecordsBufferedAndLogsWhy) {
+  TempDir dir;
+  const fs::path rig = dir.path() / "rig.yaml";
+  ASSERT_TRUE(config::save_rig_file(small_rig(4, 32), rig));
+  const fs::path log = dir.path() / "record.log";
+  const fs::path take = dir.path() / "ramfs" / "take";
+  const int code = in_ramfs(dir.path() / "ramfs", [&] {
+    const auto r = omnicap({"record", "--rig", rig.string(), "--seconds", "1", "--fps", "30",
+                            "--out", take.string(), "--json"});
+    const auto v = omnicap({"take", "verify", take.string(), "--json"});
+    std::ofstream(log) << r.err;
+    if (r.exit_code != 0) return 1;
+    return nlohmann::json::parse(v.out)["ok"] == true ? 0 : 2;
+  });
+  if (code == -1) GTEST_SKIP() << "no ramfs mount here";
+  std::string err;
+  std::getline(std::ifstream(log), err, '\0');
+  ASSERT_EQ(code, 0) << err;
+  EXPECT_NE(err.find("O_DIRECT refused, writing buffered: fcntl(F_SETFL, O_DIRECT): Invalid"),
+            std::string::npos)
+      << err;
+}
+
+TEST(DirectWrite, ASegmentCutWithItsLastBlockPaddedRecoversEveryChunkAndNoZeros) {
+  TempDir dir;
+  if (!takes_o_direct(dir.path())) GTEST_SKIP() << dir.path() << " refuses O_DIRECT";
+  const Script s = script();
+  // Killed between two appends: the file is the true bytes, then the padded last block.
+  const fs::path take = dir.path() / "take";
+  fs::create_directories(take);
+  constexpr std::size_t kChunks = 6;
+  std::uint64_t true_size = 0;
+  {
+    auto w = write_segment(take / "seg-00000.mcap", s, {true}, false, kChunks);
+    ASSERT_TRUE(w);
+    ASSERT_TRUE(w->direct()) << w->direct_refused();
+    true_size = w->size();
+  }  // destroyed without close(): it stays .partial, as after a kill -9
+  const fs::path partial = take / "seg-00000.mcap.partial";
+  const std::uint64_t file_size = fs::file_size(partial);
+  ASSERT_EQ(file_size % 4096, 0u);
+  ASSERT_GT(file_size, true_size);
+  FileScan before;
+  EXPECT_EQ(messages_of_file(partial, &before), all_messages(s, kChunks));
+  EXPECT_EQ(before.zero_padding, file_size - true_size);
+  EXPECT_TRUE(before.damage.empty()) << before.damage.front().reason;
+  EXPECT_EQ(before.valid_end, true_size);
+  EXPECT_EQ(before.chunks.size(), kChunks);
+  EXPECT_FALSE(before.complete());
+  auto t = inspect_take(take);
+  ASSERT_TRUE(t);
+  EXPECT_FALSE(t->ok);
+
+  auto r = recover_take(take);
+  ASSERT_TRUE(r) << r.error().message();
+  ASSERT_EQ(r->segments.size(), 1u);
+  const auto& seg = r->segments[0];
+  EXPECT_EQ(seg.action, "recovered");
+  EXPECT_EQ(seg.kept_frames, all_messages(s, kChunks).size());
+  EXPECT_EQ(seg.lost_bytes, 0u);
+  EXPECT_EQ(seg.zero_padding, file_size - true_size);
+  EXPECT_EQ(seg.damaged_chunks, 0u);
+  EXPECT_TRUE(seg.kept_original.empty());  // only cut short: nothing else to keep
+  FileScan after;
+  EXPECT_EQ(messages_of_file(seg.recovered, &after), all_messages(s, kChunks));
+  EXPECT_TRUE(after.complete());
+  t = inspect_take(take);
+  ASSERT_TRUE(t);
+  EXPECT_TRUE(t->ok) << (t->problems.empty() ? "" : t->problems[0]);
+  EXPECT_FALSE(fs::exists(partial));
+}
+
+TEST(DirectWrite, ASegmentKilledBetweenClosesWriteAndItsTruncateRecoversWhole) {
+  TempDir dir;
+  const Script s = script();
+  const fs::path take = dir.path() / "take";
+  fs::create_directories(take);
+  const fs::path closed = dir.path() / "closed.mcap";
+  (void)write_segment(closed, s, {true});
+  // The state close() leaves for an instant: Footer and magic, then zeros to a whole block,
+  // still .partial.
+  std::vector<std::byte> bytes = read_file(closed);
+  const std::size_t true_size = bytes.size();
+  bytes.resize((bytes.size() + 4095) / 4096 * 4096);
+  ASSERT_GT(bytes.size(), true_size);
+  write_file(take / "seg-00000.mcap.partial", bytes);
+  FileScan before;
+  EXPECT_EQ(messages_of_file(take / "seg-00000.mcap.partial", &before), all_messages(s));
+  EXPECT_TRUE(before.data_end);
+  EXPECT_TRUE(before.summary_ok);  // found before the padding
+  EXPECT_EQ(before.zero_padding, bytes.size() - true_size);
+  EXPECT_FALSE(before.complete());
+  auto r = recover_take(take);
+  ASSERT_TRUE(r) << r.error().message();
+  ASSERT_EQ(r->segments.size(), 1u);
+  EXPECT_EQ(r->segments[0].action, "recovered");
+  EXPECT_EQ(r->segments[0].lost_bytes, 0u);
+  FileScan after;
+  EXPECT_EQ(messages_of_file(r->segments[0].recovered, &after), all_messages(s));
+  EXPECT_TRUE(after.complete());
+  auto t = inspect_take(take);
+  ASSERT_TRUE(t);
+  EXPECT_TRUE(t->ok) << (t->problems.empty() ? "" : t->problems[0]);
+}
+
+TEST(DirectWrite, TheReaderTakesAShortZeroTailAsPaddingAndALongOneAsDamage) {
+  TempDir dir;
+  const Script s = script();
+  const fs::path path = dir.path() / "seg.mcap";
+  (void)write_segment(path, s, {false}, false, 4);  // .partial: data section only
+  const std::vector<std::byte> file = read_file(dir.path() / "seg.mcap.partial");
+  for (const std::size_t zeros :
+       {std::size_t{1}, std::size_t{8}, std::size_t{4095}, std::size_t{60000}}) {
+    std::vector<std::byte> padded = file;
+    padded.resize(file.size() + zeros);
+    MemorySource src(padded);
+    FileScan scanned;
+    EXPECT_EQ(messages_of(src, &scanned), all_messages(s, 4)) << zeros;
+    EXPECT_EQ(scanned.zero_padding, zeros);
+    EXPECT_TRUE(scanned.damage.empty()) << zeros;
+    EXPECT_EQ(scanned.valid_end, file.size());
+  }
+  std::vector<std::byte> long_run = file;
+  long_run.resize(file.size() + kMaxZeroPadding);
+  MemorySource src(long_run);
+  FileScan scanned;
+  EXPECT_EQ(messages_of(src, &scanned), all_messages(s, 4));
+  EXPECT_EQ(scanned.zero_padding, 0u);
+  ASSERT_EQ(scanned.damage.size(), 1u);
+  EXPECT_EQ(scanned.damage[0].offset, file.size());
+  EXPECT_EQ(scanned.damage[0].length, kMaxZeroPadding);
+}
+
+}  // namespace
+}  // namespace omnicap::test
