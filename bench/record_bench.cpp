@@ -6,6 +6,9 @@
 //    fdatasync (what `dd bs=16M conv=fdatasync` measures, and how the recorder writes: pwrite, and
 //    fdatasync every second), and again with O_DIRECT; before and after the recorder runs, since
 //    a VM's disk varies.
+//  - the recorder twice over, back to back: its segments written buffered (pwrite into the page
+//    cache) and with O_DIRECT (RecorderOptions::direct_io, the default; mcap_writer.h), in the
+//    order 30 fps buffered, 30 fps direct, maximum buffered, maximum direct.
 //  - 30 fps: a producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one
 //    buffer from each camera's pool and hands it to the camera's port, as a driver thread does;
 //    a camera with no free buffer loses that frame (counted, as a driver's no_buffer loss).
@@ -15,7 +18,7 @@
 // share is the ring's, the recorder's encoder and writer threads' and the kernel's writes, as a
 // share of one core (getrusage of the process over wall time).
 //
-// Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4]
+// Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4] [--write both]
 //   (DIR: on the disk to measure, default /tmp; it needs about (rate x seconds) free, twice.)
 
 #include <fcntl.h>
@@ -106,7 +109,7 @@ struct Run {
 };
 
 /// 16 cameras into the ring and the recorder for `seconds`; fps 0 = as fast as it takes them.
-Run record_for(const fs::path& dir, double seconds, double fps) {
+Run record_for(const fs::path& dir, double seconds, double fps, bool direct) {
   pipeline::FrameRingConfig rc;
   rc.group_by = pipeline::GroupBy::trigger_sequence;  // the sets of a triggered rig
   rc.frame_period_ns = static_cast<std::int64_t>(1e9 / (fps > 0 ? fps : 30));
@@ -130,6 +133,7 @@ Run record_for(const fs::path& dir, double seconds, double fps) {
   }
   record::RecorderOptions ro;
   ro.take_dir = dir / (fps > 0 ? "take-30fps" : "take-max");
+  ro.direct_io = direct;
   for (int i = 0; i < kCameras; ++i) ro.camera_ids.push_back(fmt::format("cam{:02d}", i));
   auto recorder = record::Recorder::create(ring->lossless(0), ro);
   if (!recorder) {
@@ -200,16 +204,19 @@ Run record_for(const fs::path& dir, double seconds, double fps) {
   return r;
 }
 
-void print_run(const char* name, const Run& r, double disk) {
+void print_run(const std::string& name, const Run& r, double buffered, double direct) {
   const std::uint64_t sets_lost =
       r.consumer_overflow + r.recorder.sets_lost_overflow + r.recorder.sets_lost_write;
+  auto pct = [&](double disk) { return disk > 0 ? 100.0 * r.rate_mib_s / disk : 0.0; };
   fmt::print(
-      "{:<8} {:5.0f} MiB/s {:5.1f}% of the disk {:5.1f} sets/s {:5} sets written; drops: {} "
-      "frames no buffer (the recorder behind), {} in the ring, {} sets lost, {} sets "
-      "incomplete; CPU {:.0f}% of one core; {:.1f} s\n",
-      name, r.rate_mib_s, disk > 0 ? 100.0 * r.rate_mib_s / disk : 0.0, r.set_rate,
-      r.recorder.sets_written, r.producer_losses, r.ring_losses, sets_lost, r.incomplete_sets,
-      100.0 * r.cpu_share, r.wall_s);
+      "{:<17} {:5.0f} MiB/s {:5.1f}% of buffered {:5.1f}% of O_DIRECT {:5.1f} sets/s {:5} sets "
+      "written; drops: {} frames no buffer (the recorder behind), {} in the ring, {} sets lost, "
+      "{} sets incomplete; CPU {:.0f}% of one core; {:.1f} s{}\n",
+      name, r.rate_mib_s, pct(buffered), pct(direct), r.set_rate, r.recorder.sets_written,
+      r.producer_losses, r.ring_losses, sets_lost, r.incomplete_sets, 100.0 * r.cpu_share, r.wall_s,
+      r.recorder.direct_io_refused.empty()
+          ? ""
+          : " (O_DIRECT refused: " + r.recorder.direct_io_refused + ")");
 }
 
 }  // namespace
@@ -219,12 +226,16 @@ int main(int argc, char** argv) {
   std::string dir = "/tmp";
   double seconds = 8;
   double disk_gib = 4;
+  std::string write = "both";
   app.add_option("--dir", dir, "Directory on the disk to measure")->capture_default_str();
   app.add_option("--seconds", seconds, "Seconds of each recording run")
       ->check(CLI::Range(1.0, 600.0))
       ->capture_default_str();
   app.add_option("--disk-gib", disk_gib, "GiB of each disk write test")
       ->check(CLI::Range(0.25, 64.0))
+      ->capture_default_str();
+  app.add_option("--write", write, "The recorder's write path: buffered, direct or both")
+      ->check(CLI::IsMember({"both", "buffered", "direct"}))
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   const fs::path work = fs::path(dir) / fmt::format("omnicap-bench-record-{}", ::getpid());
@@ -242,20 +253,31 @@ int main(int argc, char** argv) {
   fmt::print(
       "disk before: {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT ({} GiB each)\n",
       buffered_before, direct_before, disk_gib);
-  const Run at30 = record_for(work, seconds, 30);
-  const Run max = record_for(work, seconds, 0);
+  std::vector<bool> modes;
+  if (write != "direct") modes.push_back(false);
+  if (write != "buffered") modes.push_back(true);
+  std::vector<std::pair<std::string, Run>> runs;
+  for (const double fps : {30.0, 0.0}) {
+    for (const bool direct : modes) {
+      runs.emplace_back(
+          fmt::format("{} {}", fps > 0 ? "30 fps" : "maximum", direct ? "direct" : "buffered"),
+          record_for(work, seconds, fps, direct));
+    }
+  }
   const double buffered_after = disk_rate(work, gib, false);
   const double direct_after = disk_rate(work, gib, true);
   fmt::print("disk after:  {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT\n",
              buffered_after, direct_after);
-  const double disk = (buffered_before + buffered_after) / 2;
+  const double buffered = (buffered_before + buffered_after) / 2;
+  const double direct = (direct_before + direct_after) / 2;
   fmt::print(
-      "recorder, against the disk's buffered rate {:.0f} MiB/s (mean of before and after):\n",
-      disk);
-  print_run("30 fps", at30, disk);
-  print_run("maximum", max, disk);
-  fmt::print("30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {}\n",
-             30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib);
+      "recorder, against the disk's rates (means of before and after): {:.0f} MiB/s buffered, "
+      "{:.0f} MiB/s O_DIRECT:\n",
+      buffered, direct);
+  for (const auto& [name, run] : runs) print_run(name, run, buffered, direct);
+  fmt::print(
+      "30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {} --write {}\n",
+      30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib, write);
   fs::remove_all(work);
   return 0;
 }
