@@ -13,6 +13,13 @@
 // seconds of take and because at 16 x 1 MiB a set already makes a chunk of 16 MiB (one set per
 // chunk), while a small rig's sets would otherwise wait minutes for a size bound.
 //
+// Writes. Segments are written with O_DIRECT by default (RecorderOptions::direct_io;
+// mcap_writer.h): the same bytes without the kernel's page-cache copy, which was the recorder's
+// largest CPU cost; each block still reaches the file (its last partial 4 KiB block padded with
+// zeros until the next one) as soon as it is written, so a kill -9 loses no more than with
+// buffered writes. Where a filesystem refuses O_DIRECT the segment is written buffered, the log
+// says why once, and stats() carries the reason.
+//
 // Faults. A write that fails (a full disk, an I/O error) is cut back so the segment still ends on
 // a whole record; the segment is closed if it can be (a reserve file in each shard is deleted
 // first to make room for the summary), and the block goes to a new segment on the next shard
