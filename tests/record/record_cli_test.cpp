@@ -321,6 +321,8 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_EQ(seg["action"], "recovered");
   EXPECT_EQ(seg["first_set"], 0);
   EXPECT_EQ(seg["damaged_chunks"], 0);
+  // O_DIRECT writes the last block padded with zeros: at most one block of them, said apart.
+  EXPECT_LT(seg["zero_padding"].get<std::uint64_t>(), 4096u);
   // Up to ~2.5 s of 50 sets a second, less the render before the clock started and the one chunk
   // (100 ms) being filled: the sets kept are many and run without a gap from 0.
   const auto kept = seg["kept_sets"].get<int>();

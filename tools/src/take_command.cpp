@@ -194,6 +194,7 @@ void run_recover(const TakeArgs& a) {
                     {"first_set", optional_json(s.first_set)},
                     {"last_set", optional_json(s.last_set)},
                     {"lost_bytes", s.lost_bytes},
+                    {"zero_padding", s.zero_padding},
                     {"damaged_chunks", s.damaged_chunks},
                     {"lost_frames", s.lost_frames},
                     {"lost_sets", s.lost_sets},
@@ -212,6 +213,10 @@ void run_recover(const TakeArgs& a) {
           s.kept_sets, s.first_set ? std::to_string(*s.first_set) : "-",
           s.last_set ? std::to_string(*s.last_set) : "-", s.kept_frames, s.lost_bytes,
           s.damaged_chunks, s.lost_frames, s.lost_sets);
+      if (s.zero_padding > 0) {
+        fmt::print("; dropped {} zero bytes of padding after the last record (not data)",
+                   s.zero_padding);
+      }
       if (!s.kept_original.empty()) fmt::print("; original kept as {}", s.kept_original.string());
     }
     fmt::print("\n");
