@@ -245,8 +245,11 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
         *low, omnicap::pipeline::MatPoolStats{pool_after.allocations - pool_before.allocations,
                                               pool_after.from_pool - pool_before.from_pool, 0, 0}};
   };
-  ASSERT_FALSE(omnicap::pipeline::mat_pool_installed()) << "this process installed it already";
-  const std::uint64_t without_pool = measure("without the Mat pool").first;
+  // ctest runs every test in a process of its own; run together in one, MatPool's test may
+  // have installed the pool already (it cannot be taken out again), and then only the figures
+  // with it are measured.
+  const bool installed_before = omnicap::pipeline::mat_pool_installed();
+  const std::uint64_t without_pool = installed_before ? 0 : measure("without the Mat pool").first;
   omnicap::pipeline::install_mat_pool();
   const auto [with_pool, pool] = measure("with the Mat pool");
   EXPECT_GT(pool.allocations, 0u);
@@ -254,7 +257,9 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
   // content) is the pool's only miss.
   EXPECT_GE(pool.from_pool * 100, pool.allocations * 99)
       << "warm sets took Mat memory from the heap";
-  EXPECT_LT(with_pool, without_pool);
+  if (!installed_before) {
+    EXPECT_LT(with_pool, without_pool);
+  }
 }
 
 // The pool itself: a freed buffer goes to the next Mat of exactly its size, as a fresh Mat (its

@@ -13,7 +13,7 @@
 // their own allocator. What OpenCV allocates outside cv::Mat (its AutoBuffer scratch, std
 // containers) is not pooled.
 //
-// Threading: any thread (one mutex around two lists).
+// Threading: any thread (one mutex around the free lists).
 
 #include <cstddef>
 #include <cstdint>
