@@ -155,7 +155,7 @@ struct PreviewWindow::Impl {
   std::unique_ptr<GlTexture> panorama = std::make_unique<GlTexture>();
   std::vector<std::unique_ptr<GlTexture>> thumbnails;
   PanoramaPlacement placed;
-  std::deque<Clock::time_point> shown;  // when each new panorama was drawn, the last second
+  std::deque<Clock::time_point> shown;  // when each new panorama came, within the last second
   bool keep_next = false;
   cv::Mat kept;  // BGR, top row first: what the kept draw() showed
   std::uint64_t kept_sequence = 0;
@@ -352,12 +352,9 @@ struct PreviewWindow::Impl {
     }
   }
 
-  // New panoramas shown per second, over the last second.
-  [[nodiscard]] double fps() const {
-    if (shown.size() < 2) return 0;
-    const double span = std::chrono::duration<double>(shown.back() - shown.front()).count();
-    return span > 0 ? static_cast<double>(shown.size() - 1) / span : 0;
-  }
+  // New panoramas shown in the last second.
+  // A feed that stopped reads 0 within a second (the HUD is redrawn four times a second).
+  [[nodiscard]] double fps() const { return static_cast<double>(shown.size()); }
 
   void key(int k) {
     switch (k) {
@@ -540,7 +537,6 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
   Impl& p = *impl_;
   glfwPollEvents();
   p.input = false;
-  bool new_panorama = false;
   if (frame.version != 0 && frame.version != p.shown_version) {
     // Copy what is shown: the caller's frame may change before the next draw.
     p.frame.version = frame.version;
@@ -564,7 +560,10 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
     p.shown_version = frame.version;
     p.shown_sequence = frame.sequence;
     p.dirty = true;
-    new_panorama = true;
+    p.shown.push_back(Clock::now());
+  }
+  while (!p.shown.empty() && Clock::now() - p.shown.front() > std::chrono::seconds(1)) {
+    p.shown.pop_front();
   }
   int w = 0;
   int h = 0;
@@ -603,11 +602,6 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
     p.keep_next = false;
   }
   glfwSwapBuffers(p.window);
-
-  if (new_panorama) p.shown.push_back(Clock::now());
-  while (p.shown.size() > 2 && p.shown.back() - p.shown.front() > std::chrono::seconds(1)) {
-    p.shown.pop_front();
-  }
 }
 
 void PreviewWindow::keep_next_frame() {

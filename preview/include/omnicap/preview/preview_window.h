@@ -111,7 +111,7 @@ class PreviewWindow {
 
   [[nodiscard]] PanoramaPlacement placement() const;
   [[nodiscard]] ViewMode mode() const;
-  [[nodiscard]] double shown_fps() const;  ///< new panoramas drawn per second, last second
+  [[nodiscard]] double shown_fps() const;  ///< new panoramas drawn in the last second
 
   struct Impl;  // defined in the .cpp; named here for GLFW's callbacks
 
