@@ -184,8 +184,16 @@ TEST_F(PreviewCli, StackedScreenshotIsTheRenderersPanoramaOfTheSetShownWithTheCo
 TEST_F(PreviewCli, AnaglyphTakesRedFromTheLeftEyeAndGreenAndBlueFromTheRight) {
   XvfbServer x;
   ASSERT_FALSE(x.display().empty()) << x.error();
-  const auto r = run(x.display(), {"--mode", "anaglyph", "--no-overlay"});
+  const auto r = run(x.display(), {"--mode", "anaglyph", "--no-overlay", "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  // Drawn on demand: each new panorama, the HUD four times a second and the screenshot's
+  // extra draw; a window redrawing in a loop would draw hundreds of frames a second here.
+  const nlohmann::json figures = nlohmann::json::parse(r.out);
+  const double seconds = figures["seconds"].get<double>();
+  EXPECT_GT(figures["panoramas_shown"].get<int>(), 0);
+  EXPECT_LE(figures["frames_drawn"].get<double>(),
+            figures["panoramas_shown"].get<double>() + 4 * seconds + 3)
+      << figures;
   const cv::Mat screen = cv::imread(shot().string(), cv::IMREAD_COLOR);
   const nlohmann::json p = placement();
   EXPECT_EQ(p["mode"], "anaglyph");
