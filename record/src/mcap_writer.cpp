@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 
 namespace omnicap::record {
@@ -105,6 +106,12 @@ std::size_t round_up(std::size_t n, std::size_t to) {
   return (n + to - 1) / to * to;
 }
 
+std::uint64_t now_ns() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        std::chrono::steady_clock::now().time_since_epoch())
+                                        .count());
+}
+
 }  // namespace
 
 SegmentWriter::SegmentWriter(fs::path path, int fd) : path_(std::move(path)), fd_(fd) {}
@@ -153,6 +160,7 @@ Result<std::unique_ptr<SegmentWriter>> SegmentWriter::create(fs::path path,
   if (fd < 0) return fail(partial.string(), "cannot create: " + sys_error(errno));
   std::unique_ptr<SegmentWriter> w(new SegmentWriter(std::move(path), fd));
   if (options.direct) w->enable_direct();
+  w->preallocate_ = options.preallocate;
   w->schemas_ = start.schemas;
   w->channels_ = start.channels;
   std::uint16_t top = 0;
@@ -178,7 +186,34 @@ Result<void> SegmentWriter::put(std::span<const std::byte> bytes) {
   return direct_ ? put_direct(bytes) : put_buffered(bytes);
 }
 
+void SegmentWriter::allocate_to(std::uint64_t end) {
+  if (preallocate_ == 0 || end <= allocated_end_) return;
+  // fallocate(2): with FALLOC_FL_KEEP_SIZE "the file size (as reported by stat(2)) will not be
+  // changed even if offset+len is greater than the file size. Preallocating zeroed blocks beyond
+  // the end of the file in this manner is useful for optimizing append workloads." Filesystems
+  // without it fail with EOPNOTSUPP. Blocks past the end are released by ftruncate(2) (close()).
+  const std::uint64_t to = (end + preallocate_ - 1) / preallocate_ * preallocate_;
+  const std::uint64_t t0 = now_ns();
+  int rc = 0;
+  do {
+    rc = ::fallocate(fd_, FALLOC_FL_KEEP_SIZE, static_cast<off_t>(allocated_end_),
+                     static_cast<off_t>(to - allocated_end_));
+  } while (rc != 0 && errno == EINTR);
+  times_.allocate_ns += now_ns() - t0;
+  if (rc == 0) {
+    allocated_end_ = to;
+    ++times_.allocations;
+    return;
+  }
+  // No fallocate here (EOPNOTSUPP), or not now (ENOSPC: a nearly full disk, where the blocks it
+  // did get stay this file's, released at close): write on without it in this segment.
+  preallocation_refused_ = "fallocate(FALLOC_FL_KEEP_SIZE): " + sys_error(errno);
+  preallocate_ = 0;
+}
+
 Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
+  allocate_to(size_ + bytes.size());
+  const std::uint64_t t0 = now_ns();
   std::size_t done = 0;
   while (done < bytes.size()) {
     const ssize_t n =
@@ -186,13 +221,17 @@ Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       const int err = n < 0 ? errno : ENOSPC;
-      // Cut back to the last whole record so the file stays readable.
+      times_.write_ns += now_ns() - t0;
+      // Cut back to the last whole record so the file stays readable (which also releases the
+      // blocks allocated ahead: no more preallocation in this segment).
       if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
       }
+      preallocate_ = 0;
       return fail(partial_path().string(), "write failed: " + sys_error(err));
     }
     done += static_cast<std::size_t>(n);
   }
+  times_.write_ns += now_ns() - t0;
   size_ += bytes.size();
   return {};
 }
@@ -217,8 +256,13 @@ Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
     stage_ = stage;
     stage_capacity_ = capacity;
   }
+  const std::uint64_t t0 = now_ns();
   if (!bytes.empty()) std::memcpy(stage_ + tail_, bytes.data(), bytes.size());
   std::memset(stage_ + total, 0, padded - total);
+  const std::uint64_t t1 = now_ns();
+  times_.copy_ns += t1 - t0;
+  allocate_to(base + padded);
+  const std::uint64_t t2 = now_ns();
   std::size_t done = 0;
   while (done < padded) {
     const ssize_t n = ::pwrite(fd_, stage_ + done, padded - done, static_cast<off_t>(base + done));
@@ -237,18 +281,23 @@ Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
       if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) {
         return fail(partial_path().string(), "ftruncate: " + sys_error(errno));
       }
+      times_.write_ns += now_ns() - t2;
       tail_ = 0;
       return put_buffered(bytes);
     }
     if (n <= 0) {
       const int err = n < 0 ? errno : ENOSPC;
-      // Cut back to the last whole record (the padding goes too); the tail stays staged.
+      times_.write_ns += now_ns() - t2;
+      // Cut back to the last whole record (the padding and the blocks allocated ahead go too:
+      // no more preallocation in this segment); the tail stays staged.
       if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
       }
+      preallocate_ = 0;
       return fail(partial_path().string(), "write failed: " + sys_error(err));
     }
     done += static_cast<std::size_t>(n);
   }
+  times_.write_ns += now_ns() - t2;
   const std::size_t next_tail = total % align_;
   if (next_tail > 0 && total > next_tail) {
     std::memmove(stage_, stage_ + (total - next_tail), next_tail);
@@ -312,7 +361,7 @@ Result<void> SegmentWriter::append(const mcap::Metadata& metadata) {
   return {};
 }
 
-Result<void> SegmentWriter::sync() {
+Result<void> SegmentWriter::sync() const {
   if (::fdatasync(fd_) != 0) return fail(partial_path().string(), "fdatasync: " + sys_error(errno));
   return {};
 }
@@ -390,10 +439,11 @@ Result<void> SegmentWriter::close() {
   };
   auto r = write_all(out.span());
   if (!r) return r;  // cut back already; the CRC and the tail are as they were
-  // Direct writes left the last block padded with zeros: cut the file to its true length before
-  // the sync and the rename (killed in between, it is a .partial whose Footer is followed by
-  // zeros: recover rebuilds it).
-  if (was_direct_ && ::ftruncate(fd_, static_cast<off_t>(size_)) != 0)
+  // Direct writes left the last block padded with zeros, and preallocation left blocks allocated
+  // past the end: cut the file to its true length before the sync and the rename, which releases
+  // both (killed in between, it is a .partial whose Footer is followed by zeros: recover rebuilds
+  // it).
+  if ((was_direct_ || allocated_end_ > 0) && ::ftruncate(fd_, static_cast<off_t>(size_)) != 0)
     return undo("ftruncate", errno);
   if (::fdatasync(fd_) != 0) return undo("fdatasync", errno);
   std::error_code ec;

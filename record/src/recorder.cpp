@@ -6,6 +6,7 @@
 #include <sys/statvfs.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 
@@ -147,7 +148,13 @@ RecorderStats Recorder::stats() const {
 ChunkBlock* Recorder::take_free_block() {
   std::unique_lock<std::mutex> lock(mutex_);
   // Waiting here is back-pressure: the ring holds the sets meanwhile (and counts what it drops).
-  cv_.wait(lock, [&] { return !free_.empty(); });
+  if (free_.empty()) {
+    const std::int64_t t0 = steady_ns();
+    cv_.wait(lock, [&] { return !free_.empty(); });
+    const double waited = static_cast<double>(steady_ns() - t0) / 1e9;
+    std::lock_guard<std::mutex> stats_lock(stats_mutex_);
+    stats_.times.encoder_wait_s += waited;
+  }
   ChunkBlock* b = free_.back();
   free_.pop_back();
   return b;
@@ -278,7 +285,13 @@ void Recorder::write_loop() {
     ChunkBlock* b = nullptr;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait(lock, [&] { return !queue_.empty() || encoder_done_; });
+      if (queue_.empty() && !encoder_done_) {
+        const std::int64_t t0 = steady_ns();
+        cv_.wait(lock, [&] { return !queue_.empty() || encoder_done_; });
+        const double waited = static_cast<double>(steady_ns() - t0) / 1e9;
+        std::lock_guard<std::mutex> stats_lock(stats_mutex_);
+        stats_.times.writer_idle_s += waited;
+      }
       if (queue_.empty()) break;
       b = queue_.front();
       queue_.pop_front();
@@ -417,7 +430,8 @@ bool Recorder::open_segment() {
                                {"unix_minus_steady_ns", std::to_string(clock_offset_ns_)}}});
     for (const auto& m : options_.metadata) start.metadata.push_back(m);
     const fs::path path = segment_path(shards_[i].dir, next_segment_);
-    auto w = SegmentWriter::create(path, start, WriteOptions{options_.direct_io});
+    auto w = SegmentWriter::create(path, start,
+                                   WriteOptions{options_.direct_io, options_.preallocate_bytes});
     std::error_code gone;
     if (!w && !fs::is_directory(shards_[i].dir, gone) && shards_[i].closed_sets > 0) {
       shard_gone(shards_[i], 0, 0,
@@ -435,6 +449,7 @@ bool Recorder::open_segment() {
       continue;
     }
     segment_ = std::move(*w);
+    counted_times_ = {};
     note_write_mode();
     ++next_segment_;
     shard_cursor_ = i + 1;
@@ -451,7 +466,37 @@ bool Recorder::open_segment() {
   return false;
 }
 
+void Recorder::start_sync() {
+  auto run = [this](SegmentWriter* w) {
+    const std::int64_t t0 = steady_ns();
+    auto synced = w->sync();
+    const double took = static_cast<double>(steady_ns() - t0) / 1e9;
+    if (!synced) spdlog::warn("recorder: {}", synced.error().message());
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.times.sync_s += took;
+    stats_.times.sync_max_s = std::max(stats_.times.sync_max_s, took);
+    ++stats_.times.syncs;
+  };
+  if (!options_.sync_in_background) {
+    run(segment_.get());
+    return;
+  }
+  wait_sync();  // finished already (sync_running_ is false): only joins
+  sync_running_.store(true, std::memory_order_release);
+  // SegmentWriter::sync() may run beside append() (mcap_writer.h); the segment stays open until
+  // wait_sync() has joined this thread.
+  syncer_ = std::thread([this, run, w = segment_.get()] {
+    run(w);
+    sync_running_.store(false, std::memory_order_release);
+  });
+}
+
+void Recorder::wait_sync() {
+  if (syncer_.joinable()) syncer_.join();
+}
+
 void Recorder::close_segment() {
+  wait_sync();
   if (!segment_) return;
   (void)write_events_block();
   auto r = segment_->close();
@@ -460,6 +505,7 @@ void Recorder::close_segment() {
     release_reserve(segment_->path().parent_path());
     r = segment_->close();
   }
+  count_write_times();
   if (r) {
     for (auto& s : shards_) {
       if (s.dir == segment_->path().parent_path()) {
@@ -483,9 +529,27 @@ void Recorder::note_write_mode() {
                  segment_->partial_path().string(), why);
     direct_refused_logged_ = why;
   }
+  const std::string& no_prealloc = segment_->preallocation_refused();
+  if (!no_prealloc.empty() && no_prealloc != preallocation_refused_logged_) {
+    spdlog::warn("recorder: {}: writing without preallocation: {}",
+                 segment_->partial_path().string(), no_prealloc);
+    preallocation_refused_logged_ = no_prealloc;
+  }
   std::lock_guard<std::mutex> lock(stats_mutex_);
   stats_.direct_io = segment_->direct();
   if (!why.empty()) stats_.direct_io_refused = why;
+  if (!no_prealloc.empty()) stats_.preallocation_refused = no_prealloc;
+}
+
+void Recorder::count_write_times() {
+  if (!segment_) return;
+  const WriteTimes& now = segment_->times();
+  auto s = [](std::uint64_t ns) { return static_cast<double>(ns) / 1e9; };
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.times.copy_s += s(now.copy_ns - counted_times_.copy_ns);
+  stats_.times.pwrite_s += s(now.write_ns - counted_times_.write_ns);
+  stats_.times.allocate_s += s(now.allocate_ns - counted_times_.allocate_ns);
+  counted_times_ = now;
 }
 
 void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t open_frames,
@@ -507,6 +571,7 @@ void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t o
 }
 
 void Recorder::give_up_segment(const std::string& why) {
+  wait_sync();
   for (auto& s : shards_) {
     if (s.dir == segment_->path().parent_path()) {
       shard_gone(
@@ -519,7 +584,9 @@ void Recorder::give_up_segment(const std::string& why) {
 
 void Recorder::write_block(ChunkBlock& block) {
   const std::int64_t now = steady_ns();
-  if (segment_ && now - last_sync_ns_ >= options_.sync_ns) {
+  // A sync due while the last one still runs waits for the next block (not a whole period).
+  if (segment_ && now - last_sync_ns_ >= options_.sync_ns &&
+      !sync_running_.load(std::memory_order_acquire)) {
     last_sync_ns_ = now;
     if (segment_->removed()) {
       give_up_segment(
@@ -527,8 +594,7 @@ void Recorder::write_block(ChunkBlock& block) {
                       "lost",
                       segment_->partial_path().string(), segment_sets_));
     } else {
-      auto synced = segment_->sync();
-      if (!synced) spdlog::warn("recorder: {}", synced.error().message());
+      start_sync();
       std::lock_guard<std::mutex> lock(stats_mutex_);
       stats_.free_bytes = free_bytes(segment_->path().parent_path());
     }
@@ -558,8 +624,19 @@ void Recorder::write_block(ChunkBlock& block) {
       const std::int64_t wait = due - steady_ns();
       if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
     }
+    const std::int64_t t0 = steady_ns();
     auto r = segment_->append(block);
-    if (options_.direct_io && !segment_->direct()) note_write_mode();  // refused mid-segment?
+    const double took = static_cast<double>(steady_ns() - t0) / 1e9;
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      stats_.times.append_s += took;
+    }
+    count_write_times();
+    // Refused mid-segment (O_DIRECT, or fallocate)?
+    if ((options_.direct_io && !segment_->direct()) ||
+        (options_.preallocate_bytes > 0 && !segment_->preallocation_refused().empty())) {
+      note_write_mode();
+    }
     if (r) {
       if (segment_sets_ == 0) segment_first_set_ = block.first_set;
       segment_last_set_ = block.last_set;

@@ -2,6 +2,8 @@
 
 #include "omnicap/record/take.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
@@ -458,6 +460,11 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
   if (only_cut_short(again)) {
     fs::remove(damaged, ec);  // every whole record is in the new file
   } else {
+    // A kept original may hold blocks allocated ahead past its end (mcap_writer.h,
+    // preallocation): truncating it to its own length releases them and changes none of its bytes.
+    const std::uintmax_t length = fs::file_size(damaged, ec);
+    if (!ec && ::truncate(damaged.c_str(), static_cast<off_t>(length)) != 0) { /* kept anyway */
+    }
     r.kept_original = damaged;
   }
   return r;

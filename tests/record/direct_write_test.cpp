@@ -3,11 +3,14 @@
 // the padded last block on disk between appends, the fallback where a filesystem refuses
 // O_DIRECT (ramfs; /dev/shm where its kernel refuses it), and a segment cut while its last block
 // is padded (killed between appends, or between close's write and its ftruncate) recovering
-// every chunk and never reading the zeros as data.
+// every chunk and never reading the zeros as data. Preallocation (WriteOptions::preallocate):
+// the same file lengths and bytes, blocks allocated ahead that close() and recovery release, and
+// filesystems without fallocate (ramfs) writing the same bytes without it, saying why.
 
 #include <fcntl.h>
 #include <sched.h>
 #include <sys/mount.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -266,7 +269,7 @@ TEST(DirectWrite, FallsBackToBufferedWritesWhereTheFilesystemRefusesODirectAndSa
   EXPECT_TRUE(read_file(reference) == read_file(dir.path() / "fallback.mcap"));
 }
 
-TEST(DirectWrite, TheRecorderOnAFilesystemWithoutODirectRecordsBufferedAndLogsWhy) {
+TEST(DirectWrite, TheRecorderOnAFilesystemWithoutODirectOrFallocateRecordsBufferedAndLogsWhy) {
   TempDir dir;
   const fs::path rig = dir.path() / "rig.yaml";
   ASSERT_TRUE(config::save_rig_file(small_rig(4, 32), rig));
@@ -287,6 +290,12 @@ TEST(DirectWrite, TheRecorderOnAFilesystemWithoutODirectRecordsBufferedAndLogsWh
   EXPECT_NE(err.find("O_DIRECT refused, writing buffered: fcntl(F_SETFL, O_DIRECT): Invalid"),
             std::string::npos)
       << err;
+  // ramfs has no fallocate either: said once, and the take above verified.
+  const std::string no_fallocate =
+      "writing without preallocation: fallocate(FALLOC_FL_KEEP_SIZE): " +
+      std::string(std::strerror(EOPNOTSUPP));
+  EXPECT_NE(err.find(no_fallocate), std::string::npos) << err;
+  EXPECT_EQ(err.find(no_fallocate), err.rfind(no_fallocate)) << err;
 }
 
 TEST(DirectWrite, ASegmentCutWithItsLastBlockPaddedRecoversEveryChunkAndNoZeros) {
@@ -369,6 +378,113 @@ TEST(DirectWrite, ASegmentKilledBetweenClosesWriteAndItsTruncateRecoversWhole) {
   auto t = inspect_take(take);
   ASSERT_TRUE(t);
   EXPECT_TRUE(t->ok) << (t->problems.empty() ? "" : t->problems[0]);
+}
+
+/// Bytes the file holds on disk (st_blocks).
+std::uint64_t allocated_bytes(const fs::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_blocks) * 512 : 0;
+}
+
+/// At most the file's length in 4 KiB blocks, and some slack for the filesystem's own.
+bool holds_only_its_data(const fs::path& p) {
+  const std::uintmax_t length = fs::file_size(p);
+  return allocated_bytes(p) <= (length + 4095) / 4096 * 4096 + (64u << 10);
+}
+
+// The script's segment is about 3.5 MiB: 1 MiB steps are allocated several times over.
+constexpr std::uint64_t kStep = 1u << 20;
+
+TEST(Preallocation, AllocatesAheadWithoutChangingTheFilesLengthOrBytesAndCloseReleasesTheRest) {
+  TempDir dir;
+  const bool direct = takes_o_direct(dir.path());
+  const Script s = script();
+  for (const bool with_direct : {false, direct}) {
+    SCOPED_TRACE(with_direct ? "direct" : "buffered");
+    const fs::path reference = dir.path() / (with_direct ? "ref-direct.mcap" : "ref.mcap");
+    const fs::path preallocated = dir.path() / (with_direct ? "pre-direct.mcap" : "pre.mcap");
+    std::vector<std::uintmax_t> lengths;  // of the reference after every append
+    (void)write_segment(
+        reference, s, {with_direct, 0}, true, SIZE_MAX,
+        [&](const SegmentWriter& w, auto) { lengths.push_back(fs::file_size(w.partial_path())); });
+    std::uint64_t most_allocated = 0;
+    auto w = write_segment(
+        preallocated, s, {with_direct, kStep}, true, SIZE_MAX,
+        [&](const SegmentWriter& sw, std::size_t appended) {
+          ASSERT_TRUE(sw.preallocation_refused().empty()) << sw.preallocation_refused();
+          // What a reader sees is what it sees without preallocation.
+          EXPECT_EQ(fs::file_size(sw.partial_path()), lengths.at(appended - 1));
+          EXPECT_EQ(sw.allocated_end() % kStep, 0u);
+          EXPECT_GE(sw.allocated_end(), sw.size());
+          EXPECT_GE(allocated_bytes(sw.partial_path()), sw.allocated_end());
+          most_allocated = std::max(most_allocated, allocated_bytes(sw.partial_path()));
+        });
+    ASSERT_TRUE(w);
+    EXPECT_GE(w->times().allocations, 3u);
+    EXPECT_GT(most_allocated, fs::file_size(reference) + 64 * 1024);  // it did allocate ahead
+    EXPECT_EQ(fs::file_size(preallocated), w->size());
+    EXPECT_TRUE(read_file(reference) == read_file(preallocated));
+    EXPECT_TRUE(holds_only_its_data(preallocated)) << allocated_bytes(preallocated);
+  }
+}
+
+TEST(Preallocation, AKilledWritersSegmentIsTheSameAndRecoversToExactlyItsData) {
+  TempDir dir;
+  const bool direct = takes_o_direct(dir.path());
+  const Script s = script();
+  constexpr std::size_t kChunks = 7;
+  // The same segment killed after kChunks chunks (destroyed without close(), as by a kill -9),
+  // written without and with preallocation, each in a take of its own, then recovered.
+  std::vector<std::vector<std::byte>> partials;
+  std::vector<std::vector<std::byte>> recovered;
+  for (const std::uint64_t step : {std::uint64_t{0}, kStep}) {
+    const fs::path take = dir.path() / (step > 0 ? "pre" : "ref");
+    fs::create_directories(take);
+    (void)write_segment(take / "seg-00000.mcap", s, {direct, step}, false, kChunks);
+    const fs::path partial = take / "seg-00000.mcap.partial";
+    if (step > 0) {
+      EXPECT_GT(allocated_bytes(partial), fs::file_size(partial) + 64 * 1024);  // kept until...
+    }
+    partials.push_back(read_file(partial));
+    auto r = recover_take(take);
+    ASSERT_TRUE(r) << r.error().message();
+    ASSERT_EQ(r->segments.size(), 1u);
+    EXPECT_EQ(r->segments[0].action, "recovered");
+    EXPECT_EQ(r->segments[0].kept_frames, all_messages(s, kChunks).size());
+    EXPECT_EQ(r->segments[0].lost_bytes, 0u);
+    EXPECT_FALSE(fs::exists(partial));
+    const fs::path seg = r->segments[0].recovered;
+    recovered.push_back(read_file(seg));
+    EXPECT_TRUE(holds_only_its_data(seg)) << allocated_bytes(seg);  // ...recovery
+    FileScan after;
+    EXPECT_EQ(messages_of_file(seg, &after), all_messages(s, kChunks));
+    EXPECT_TRUE(after.complete());
+  }
+  EXPECT_TRUE(partials[0] == partials[1]) << "the killed segments differ";
+  EXPECT_TRUE(recovered[0] == recovered[1]) << "the recovered segments differ";
+}
+
+TEST(Preallocation, AFilesystemWithoutFallocateWritesTheSameBytesWithoutItAndSaysWhy) {
+  TempDir dir;
+  const Script s = script();
+  const fs::path reference = dir.path() / "reference.mcap";
+  (void)write_segment(reference, s, {false});
+  const fs::path why_file = dir.path() / "why.txt";
+  const fs::path where = dir.path() / "ramfs";
+  const int code = in_ramfs(where, [&] {
+    auto w = write_segment(where / "seg.mcap", s, {true, kStep});
+    if (!w || w->preallocation_refused().empty() || w->allocated_end() != 0) return 1;
+    std::ofstream(why_file) << w->preallocation_refused();
+    std::error_code ec;
+    fs::copy_file(where / "seg.mcap", dir.path() / "copy.mcap", ec);
+    return ec ? 2 : 0;
+  });
+  if (code == -1) GTEST_SKIP() << "no ramfs mount here";
+  ASSERT_EQ(code, 0);
+  std::string why;
+  std::getline(std::ifstream(why_file), why);
+  EXPECT_EQ(why, "fallocate(FALLOC_FL_KEEP_SIZE): " + std::string(std::strerror(EOPNOTSUPP)));
+  EXPECT_TRUE(read_file(reference) == read_file(dir.path() / "copy.mcap"));
 }
 
 TEST(DirectWrite, TheReaderTakesAShortZeroTailAsPaddingAndALongOneAsDamage) {

@@ -4,6 +4,7 @@
 // a slow disk, each counted in the take itself.
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -28,6 +29,19 @@ namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
+
+/// Bytes the file holds on disk (st_blocks).
+std::uint64_t allocated_bytes(const fs::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_blocks) * 512 : 0;
+}
+
+/// The file holds the blocks of its data and none of the 256 MiB the recorder allocates ahead
+/// (recorder.h): at most its length in 4 KiB blocks, and some slack for the filesystem's own.
+void expect_no_preallocation_left(const fs::path& p) {
+  const std::uintmax_t length = fs::file_size(p);
+  EXPECT_LE(allocated_bytes(p), (length + 4095) / 4096 * 4096 + (64u << 10)) << p;
+}
 
 std::string rig_file(const TempDir& dir, int cameras = 4, int size = 32) {
   const auto path = dir.path() / "rig.yaml";
@@ -59,6 +73,7 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   EXPECT_NE(r.err.find(" MB/s  free "), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(take / "seg-00000.mcap"));
   EXPECT_FALSE(fs::exists(take / "seg-00000.mcap.partial"));
+  expect_no_preallocation_left(take / "seg-00000.mcap");  // close() released it
 
   const auto vr = omnicap({"take", "verify", take.string(), "--json"});
   // Exactly the keys of the interface, in its order.
@@ -313,6 +328,11 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
       SignalAfter{SIGKILL, 2500});
   EXPECT_EQ(r.exit_code, 128 + SIGKILL);
   ASSERT_TRUE(fs::exists(take / "seg-00000.mcap.partial"));
+  // Killed, it still holds the blocks allocated ahead, past its length (which is its data and the
+  // padded last block, as without preallocation): recovery writes a new file without them.
+  const std::uintmax_t partial_length = fs::file_size(take / "seg-00000.mcap.partial");
+  EXPECT_EQ(partial_length % 4096, 0u);
+  EXPECT_GT(allocated_bytes(take / "seg-00000.mcap.partial"), partial_length);
   const auto before = verify(take);
   EXPECT_EQ(before["ok"], false);
   const auto rec = json_of({"take", "recover", take.string(), "--json"});
@@ -328,6 +348,7 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_EQ(seg["last_set"].get<int>(), kept - 1);
   EXPECT_TRUE(fs::exists(take / "seg-00000.mcap"));
   EXPECT_FALSE(fs::exists(take / "seg-00000.mcap.partial"));
+  expect_no_preallocation_left(take / "seg-00000.mcap");
   const auto after = verify(take);
   EXPECT_EQ(after["ok"], true) << after;
   EXPECT_EQ(after["sets"], kept);

@@ -32,10 +32,20 @@
 // aligned write returns EINVAL) the writer writes buffered, and direct_refused() says why. The
 // bytes written are the same either way.
 //
+// Preallocation (WriteOptions::preallocate). An extending write makes the filesystem allocate
+// the blocks it lands in, in the write's own path; the writer can instead allocate them ahead,
+// a large step at a time, with fallocate(2) and FALLOC_FL_KEEP_SIZE, which leaves the file's
+// length (st_size) at the end of its data: what a reader, recovery or a kill -9 sees is exactly
+// what it sees without preallocation; only the blocks past the end (st_blocks) differ until
+// close(), whose ftruncate(2) to the true length releases them. A segment left .partial keeps
+// them until recovery, which writes a new file (take.h) and releases those of a damaged original
+// it keeps. fallocate is skipped where the filesystem lacks it (EOPNOTSUPP: ramfs, some FUSE and
+// network filesystems) or fails (ENOSPC), and preallocation_refused() says why.
+//
 // Spec sections: "File Structure", "Chunk", "Message Index", "Chunk Index", "Data End",
 // "Statistics", "Summary Offset", "Footer".
 //
-// Threading: a ChunkBuilder or a SegmentWriter is used by one thread at a time.
+// Threading: a ChunkBuilder or a SegmentWriter is used by one thread at a time, except sync().
 
 #include <sys/types.h>
 
@@ -112,6 +122,21 @@ struct WriteOptions {
   /// O_DIRECT through an aligned staging buffer (see the top of this file); buffered where the
   /// filesystem refuses it.
   bool direct = false;
+  /// Allocate the file's blocks ahead of the writes in steps of this many bytes (0: never):
+  /// fallocate(2) with FALLOC_FL_KEEP_SIZE, so the file's length stays that of its data (readers,
+  /// recovery and a kill -9 see exactly what they see without it) and close() releases what was
+  /// not used. Where the filesystem has no fallocate (EOPNOTSUPP) it is skipped and
+  /// preallocation_refused() says so; where it fails otherwise (a full disk) the write goes on
+  /// without it.
+  std::uint64_t preallocate = 0;
+};
+
+/// Where a segment writer's time went (steady clock, ns), for benchmarks and stats.
+struct WriteTimes {
+  std::uint64_t copy_ns = 0;      ///< copying appends into the direct-write staging buffer
+  std::uint64_t write_ns = 0;     ///< in pwrite
+  std::uint64_t allocate_ns = 0;  ///< in fallocate
+  std::uint64_t allocations = 0;  ///< fallocate calls that succeeded
 };
 
 class SegmentWriter {
@@ -131,8 +156,9 @@ class SegmentWriter {
   [[nodiscard]] Result<void> append(const ChunkBlock& block);
   /// Appends a Metadata record to the data section.
   [[nodiscard]] Result<void> append(const mcap::Metadata& metadata);
-  /// fdatasync: what was appended survives a power loss.
-  [[nodiscard]] Result<void> sync();
+  /// fdatasync: what was appended survives a power loss. It touches only the descriptor, so it
+  /// may run on another thread beside append() (not beside close() or the destructor).
+  [[nodiscard]] Result<void> sync() const;
   /// Writes Data End, the summary and the Footer, syncs and renames NAME.partial to NAME.
   [[nodiscard]] Result<void> close();
   /// The file is gone from its directory (deleted, or its directory removed).
@@ -151,6 +177,13 @@ class SegmentWriter {
   [[nodiscard]] const std::string& direct_refused() const noexcept { return direct_refused_; }
   /// The block size direct writes are aligned to (4096, or more where statx asks for more).
   [[nodiscard]] std::size_t alignment() const noexcept { return align_; }
+  /// Why preallocation was asked for and is not used (empty otherwise): fallocate's reason.
+  [[nodiscard]] const std::string& preallocation_refused() const noexcept {
+    return preallocation_refused_;
+  }
+  /// Where the blocks allocated ahead end (0 without preallocation); size() or more.
+  [[nodiscard]] std::uint64_t allocated_end() const noexcept { return allocated_end_; }
+  [[nodiscard]] const WriteTimes& times() const noexcept { return times_; }
 
  private:
   SegmentWriter(std::filesystem::path path, int fd);
@@ -162,6 +195,8 @@ class SegmentWriter {
   [[nodiscard]] Result<void> put_buffered(std::span<const std::byte> bytes);
   [[nodiscard]] Result<void> put_direct(std::span<const std::byte> bytes);
   [[nodiscard]] Result<void> write_all(std::span<const std::byte> bytes);
+  /// Preallocates (WriteOptions::preallocate) so that `end` lies in allocated blocks.
+  void allocate_to(std::uint64_t end);
 
   std::filesystem::path path_;
   int fd_ = -1;
@@ -172,6 +207,10 @@ class SegmentWriter {
   bool was_direct_ = false;  // padded tails may lie past size_: close() truncates
   std::string direct_refused_;
   std::size_t align_ = 4096;
+  std::uint64_t preallocate_ = 0;    // the step; 0 when off or refused
+  std::uint64_t allocated_end_ = 0;  // blocks allocated ahead up to here (past size_)
+  std::string preallocation_refused_;
+  WriteTimes times_;
   // Direct writes: the staging buffer; its first tail_ bytes are the file's last partial block
   // (size_ - tail_ is aligned).
   std::byte* stage_ = nullptr;  // mmap'd, stage_capacity_ bytes

@@ -18,7 +18,12 @@
 // largest CPU cost; each block still reaches the file (its last partial 4 KiB block padded with
 // zeros until the next one) as soon as it is written, so a kill -9 loses no more than with
 // buffered writes. Where a filesystem refuses O_DIRECT the segment is written buffered, the log
-// says why once, and stats() carries the reason.
+// says why once, and stats() carries the reason. Each segment's blocks are allocated ahead of its
+// writes, 256 MiB at a time (RecorderOptions::preallocate_bytes; fallocate(2) with
+// FALLOC_FL_KEEP_SIZE), so that a write lands in blocks the filesystem already has; the file's
+// length stays that of its data, so readers, recovery and a kill -9 see what they saw without
+// it, and close() releases what a segment did not use. Where a filesystem has no fallocate it is
+// skipped and the log says so once.
 //
 // Faults. A write that fails (a full disk, an I/O error) is cut back so the segment still ends on
 // a whole record; the segment is closed if it can be (a reserve file in each shard is deleted
@@ -72,11 +77,20 @@ struct RecorderOptions {
   std::uint64_t split_bytes = 0;
   std::int64_t split_ns = 0;
   std::int64_t sync_ns = 1'000'000'000;
+  /// Run each fdatasync on a thread of its own so that the writer goes on writing while the disk
+  /// flushes (one in flight at a time; a sync due while one runs starts when it has finished);
+  /// false: the writer thread syncs and waits.
+  bool sync_in_background = true;
   /// Bytes kept free in each shard for closing a segment on a full disk.
   std::uint64_t reserve_bytes = 1ull << 20;
   /// Write segments with O_DIRECT (mcap_writer.h: the same bytes, without the kernel's page-cache
   /// copy); where a filesystem refuses it the segment is written buffered and the log says why.
   bool direct_io = true;
+  /// Allocate each segment's blocks ahead of its writes in steps of this many bytes (0: never;
+  /// mcap_writer.h, WriteOptions::preallocate): fallocate(2) with FALLOC_FL_KEEP_SIZE, the file's
+  /// length still that of its data; a closed segment keeps only the blocks of its data. Skipped,
+  /// with the reason logged once, where the filesystem has no fallocate.
+  std::uint64_t preallocate_bytes = 256ull << 20;
   /// A slow disk, for rehearsals and tests: the writer writes at most this many bytes a second
   /// (0: as fast as the disk goes).
   double max_write_rate = 0;
@@ -109,8 +123,23 @@ struct RecorderStats {
   std::string error;             ///< the last write error, if any
   std::uint64_t free_bytes = 0;  ///< on the current shard
   std::filesystem::path current_segment;
-  bool direct_io = false;         ///< the current (or last) segment is written with O_DIRECT
-  std::string direct_io_refused;  ///< why not, when it was asked for (the last refusal)
+  bool direct_io = false;             ///< the current (or last) segment is written with O_DIRECT
+  std::string direct_io_refused;      ///< why not, when it was asked for (the last refusal)
+  std::string preallocation_refused;  ///< why segments are not preallocated (the last reason)
+  /// Where the threads' time went, in seconds: the writer waiting for a block, in append()
+  /// (copying into the direct-write staging buffer, pwrite, fallocate are parts of it) and in
+  /// fdatasync; the encoder waiting for a free block (the writer behind: back-pressure).
+  struct Times {
+    double writer_idle_s = 0;
+    double append_s = 0;
+    double copy_s = 0;
+    double pwrite_s = 0;
+    double allocate_s = 0;
+    double sync_s = 0;
+    double sync_max_s = 0;  ///< the longest single fdatasync
+    std::uint64_t syncs = 0;
+    double encoder_wait_s = 0;
+  } times;
 };
 
 class Recorder {
@@ -163,6 +192,10 @@ class Recorder {
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
   void note_write_mode();
+  void count_write_times();
+  void start_sync();  // the open segment's fdatasync, inline or on syncer_
+  void wait_sync();   // for the one in flight, before the segment goes  // the open segment's
+                      // WriteTimes since last counted, into stats_
   [[nodiscard]] std::uint64_t unix_ns(std::int64_t steady_ns) const noexcept {
     return static_cast<std::uint64_t>(steady_ns + clock_offset_ns_);
   }
@@ -195,6 +228,8 @@ class Recorder {
   std::size_t shard_cursor_ = 0;
   std::int64_t segment_opened_ns_ = 0;
   std::int64_t last_sync_ns_ = 0;
+  std::thread syncer_;  // the background fdatasync, if one was started
+  std::atomic<bool> sync_running_{false};
   std::uint64_t segment_sets_ = 0;
   std::uint64_t segment_frames_ = 0;
   std::uint64_t segment_first_set_ = 0;
@@ -205,6 +240,8 @@ class Recorder {
   std::uint64_t lost_first_ = 0;  // sets not written since writing stopped
   std::uint64_t lost_last_ = 0;
   std::string direct_refused_logged_;  // the refusal last logged (once per reason)
+  std::string preallocation_refused_logged_;
+  WriteTimes counted_times_;  // of the open segment, already in stats_
   std::int64_t throttle_start_ns_ = 0;
   std::uint64_t throttle_bytes_ = 0;
 
