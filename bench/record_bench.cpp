@@ -2,23 +2,31 @@
 // through the frame ring into record::Recorder, beside the disk's own sequential write rate
 // measured in the same run on the same directory.
 //
-//  - disk: our own sequential writes of --disk-gib GiB in 16 MiB blocks, buffered then one
-//    fdatasync (what `dd bs=16M conv=fdatasync` measures, and how the recorder writes: pwrite, and
-//    fdatasync every second), and again with O_DIRECT; before and after the recorder runs, since
-//    a VM's disk varies.
-//  - the recorder twice over, back to back: its segments written buffered (pwrite into the page
-//    cache) and with O_DIRECT (RecorderOptions::direct_io, the default; mcap_writer.h), in the
-//    order 30 fps buffered, 30 fps direct, maximum buffered, maximum direct.
-//  - 30 fps: a producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one
-//    buffer from each camera's pool and hands it to the camera's port, as a driver thread does;
-//    a camera with no free buffer loses that frame (counted, as a driver's no_buffer loss).
+//  - disk: our own sequential writes in 16 MiB blocks, then one fdatasync: buffered (what `dd
+//    bs=16M conv=fdatasync` measures) and with O_DIRECT.
+//  - the recorder's write paths (--write): segments written buffered (pwrite into the page cache)
+//    and with O_DIRECT (RecorderOptions::direct_io, the default; mcap_writer.h), each preallocated
+//    --preallocate MiB at a time (RecorderOptions::preallocate_bytes) with fdatasync on a thread
+//    of its own (RecorderOptions::sync_in_background); --compare-preallocate and --compare-sync
+//    add the same path without preallocation and with the writer thread syncing.
+//  - 30 fps, for --seconds each, between disk tests of --disk-gib GiB before and after: a
+//    producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one buffer from
+//    each camera's pool and hands it to the camera's port, as a driver thread does; a camera with
+//    no free buffer loses that frame (counted, as a driver's no_buffer loss).
 //  - maximum: the same producer without a clock: it waits for free buffers, so it runs exactly
-//    as fast as the ring and the recorder take sets (the recorder's back-pressure).
+//    as fast as the ring and the recorder take sets (the recorder's back-pressure). Since a VM's
+//    disk swings by 2x within minutes, it runs in --rounds rounds: disk, recorder, disk,
+//    recorder, ..., disk (O_DIRECT disk tests and recorder runs of --round-seconds each), each
+//    recorder run given as a share of the mean of the disk tests either side of it, and the
+//    median over the rounds. --rounds 0: one run of --seconds between the --disk-gib tests.
 // The producer writes no pixels (a camera's DMA does: the buffers are filled once), so the CPU
 // share is the ring's, the recorder's encoder and writer threads' and the kernel's writes, as a
-// share of one core (getrusage of the process over wall time).
+// share of one core (getrusage of the process over wall time). Each run also prints where the
+// writer's time went (RecorderStats::times).
 //
 // Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4] [--write both]
+//          [--rounds 4] [--round-seconds 4] [--preallocate 256] [--compare-preallocate]
+//          [--compare-sync]
 //   (DIR: on the disk to measure, default /tmp; it needs about (rate x seconds) free, twice.)
 
 #include <fcntl.h>
@@ -66,8 +74,9 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-/// Sequential writes of `bytes` to DIR/file in 16 MiB blocks, ending with fdatasync: MiB/s.
-double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct) {
+/// Sequential writes of `bytes` to DIR/file in 16 MiB blocks (or for `seconds`, when more than
+/// 0), ending with fdatasync: MiB/s.
+double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct, double seconds = 0) {
   const fs::path file = dir / (direct ? "disk-direct.bin" : "disk-buffered.bin");
   const int fd = ::open(file.c_str(),
                         O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | (direct ? O_DIRECT : 0), 0644);
@@ -82,7 +91,7 @@ double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct) {
   const auto t0 = Clock::now();
   std::uint64_t done = 0;
   bool ok = true;
-  while (ok && done < bytes) {
+  while (ok && (seconds > 0 ? seconds_since(t0) < seconds : done < bytes)) {
     const ssize_t n = ::write(fd, p, kBlock);
     ok = n == static_cast<ssize_t>(kBlock);
     done += ok ? kBlock : 0;
@@ -95,6 +104,19 @@ double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct) {
   if (!ok) fmt::print(stderr, "{}: write failed: {}\n", file.string(), std::strerror(errno));
   return ok ? static_cast<double>(done) / kMiB / s : 0;
 }
+
+/// How the recorder writes in a run.
+struct Variant {
+  bool direct = true;
+  std::uint64_t preallocate = 0;  // RecorderOptions::preallocate_bytes
+  bool background_sync = true;    // RecorderOptions::sync_in_background
+  [[nodiscard]] std::string name() const {
+    return fmt::format("{}{}{}", direct ? "direct" : "buffered",
+                       preallocate > 0 ? fmt::format(" prealloc {} MiB", preallocate >> 20)
+                                       : std::string(" no prealloc"),
+                       background_sync ? " bg sync" : " inline sync");
+  }
+};
 
 struct Run {
   double wall_s = 0;
@@ -109,7 +131,7 @@ struct Run {
 };
 
 /// 16 cameras into the ring and the recorder for `seconds`; fps 0 = as fast as it takes them.
-Run record_for(const fs::path& dir, double seconds, double fps, bool direct) {
+Run record_for(const fs::path& dir, double seconds, double fps, const Variant& variant) {
   pipeline::FrameRingConfig rc;
   rc.group_by = pipeline::GroupBy::trigger_sequence;  // the sets of a triggered rig
   rc.frame_period_ns = static_cast<std::int64_t>(1e9 / (fps > 0 ? fps : 30));
@@ -133,7 +155,9 @@ Run record_for(const fs::path& dir, double seconds, double fps, bool direct) {
   }
   record::RecorderOptions ro;
   ro.take_dir = dir / (fps > 0 ? "take-30fps" : "take-max");
-  ro.direct_io = direct;
+  ro.direct_io = variant.direct;
+  ro.preallocate_bytes = variant.preallocate;
+  ro.sync_in_background = variant.background_sync;
   for (int i = 0; i < kCameras; ++i) ro.camera_ids.push_back(fmt::format("cam{:02d}", i));
   auto recorder = record::Recorder::create(ring->lossless(0), ro);
   if (!recorder) {
@@ -204,19 +228,33 @@ Run record_for(const fs::path& dir, double seconds, double fps, bool direct) {
   return r;
 }
 
-void print_run(const std::string& name, const Run& r, double buffered, double direct) {
+void print_run(const std::string& name, const Run& r, const std::string& against) {
   const std::uint64_t sets_lost =
       r.consumer_overflow + r.recorder.sets_lost_overflow + r.recorder.sets_lost_write;
-  auto pct = [&](double disk) { return disk > 0 ? 100.0 * r.rate_mib_s / disk : 0.0; };
+  const auto& t = r.recorder.times;
   fmt::print(
-      "{:<17} {:5.0f} MiB/s {:5.1f}% of buffered {:5.1f}% of O_DIRECT {:5.1f} sets/s {:5} sets "
-      "written; drops: {} frames no buffer (the recorder behind), {} in the ring, {} sets lost, "
-      "{} sets incomplete; CPU {:.0f}% of one core; {:.1f} s{}\n",
-      name, r.rate_mib_s, pct(buffered), pct(direct), r.set_rate, r.recorder.sets_written,
-      r.producer_losses, r.ring_losses, sets_lost, r.incomplete_sets, 100.0 * r.cpu_share, r.wall_s,
+      "{:<34} {:5.0f} MiB/s{} {:5.1f} sets/s {:5} sets written; drops: {} frames no buffer (the "
+      "recorder behind), {} in the ring, {} sets lost, {} sets incomplete; CPU {:.0f}% of one "
+      "core; {:.1f} s; writer: idle {:.2f} s, append {:.2f} s (copy {:.2f}, pwrite {:.2f}, "
+      "fallocate {:.3f}); fdatasync {:.3f} s in {} (longest {:.0f} ms); encoder waited {:.2f} s "
+      "for a free block{}{}\n",
+      name, r.rate_mib_s, against, r.set_rate, r.recorder.sets_written, r.producer_losses,
+      r.ring_losses, sets_lost, r.incomplete_sets, 100.0 * r.cpu_share, r.wall_s, t.writer_idle_s,
+      t.append_s, t.copy_s, t.pwrite_s, t.allocate_s, t.sync_s, t.syncs, 1e3 * t.sync_max_s,
+      t.encoder_wait_s,
       r.recorder.direct_io_refused.empty()
           ? ""
-          : " (O_DIRECT refused: " + r.recorder.direct_io_refused + ")");
+          : " (O_DIRECT refused: " + r.recorder.direct_io_refused + ")",
+      r.recorder.preallocation_refused.empty()
+          ? ""
+          : " (no preallocation: " + r.recorder.preallocation_refused + ")");
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
 }
 
 }  // namespace
@@ -227,16 +265,41 @@ int main(int argc, char** argv) {
   double seconds = 8;
   double disk_gib = 4;
   std::string write = "both";
+  int rounds = 4;
+  double round_seconds = 4;
+  double preallocate_mib = 256;
+  bool compare_preallocate = false;
+  bool compare_sync = false;
   app.add_option("--dir", dir, "Directory on the disk to measure")->capture_default_str();
-  app.add_option("--seconds", seconds, "Seconds of each recording run")
+  app.add_option("--seconds", seconds,
+                 "Seconds of each 30 fps run (and of the maximum with --rounds 0)")
       ->check(CLI::Range(1.0, 600.0))
       ->capture_default_str();
-  app.add_option("--disk-gib", disk_gib, "GiB of each disk write test")
-      ->check(CLI::Range(0.25, 64.0))
+  app.add_option("--disk-gib", disk_gib,
+                 "GiB of each disk write test before and after the 30 fps runs (0: none)")
+      ->check(CLI::Range(0.0, 64.0))
       ->capture_default_str();
   app.add_option("--write", write, "The recorder's write path: buffered, direct or both")
       ->check(CLI::IsMember({"both", "buffered", "direct"}))
       ->capture_default_str();
+  app.add_option("--rounds", rounds,
+                 "Rounds of the maximum rate, each between two O_DIRECT disk tests (0: one run "
+                 "of --seconds between the --disk-gib tests, as before)")
+      ->check(CLI::Range(0, 100))
+      ->capture_default_str();
+  app.add_option("--round-seconds", round_seconds,
+                 "Seconds of each round's recorder run and of each disk test between them")
+      ->check(CLI::Range(1.0, 600.0))
+      ->capture_default_str();
+  app.add_option("--preallocate", preallocate_mib,
+                 "MiB a step the recorder allocates its segments ahead (0: none)")
+      ->check(CLI::Range(0.0, 65536.0))
+      ->capture_default_str();
+  app.add_flag("--compare-preallocate", compare_preallocate,
+               "Also run each write path without preallocation, in the same rounds");
+  app.add_flag("--compare-sync", compare_sync,
+               "Also run each write path with its fdatasync on the writer thread, in the same "
+               "rounds");
   CLI11_PARSE(app, argc, argv);
   const fs::path work = fs::path(dir) / fmt::format("omnicap-bench-record-{}", ::getpid());
   fs::create_directories(work);
@@ -247,37 +310,96 @@ int main(int argc, char** argv) {
       kCameras, kSide, kSide, kCameras * kFrameBytes / kMiB, work.string(),
       std::thread::hardware_concurrency(),
       static_cast<double>(v.f_bavail) * static_cast<double>(v.f_frsize) / 1e9);
+  const auto prealloc = static_cast<std::uint64_t>(preallocate_mib * kMiB);
+  std::vector<Variant> variants;
+  for (const bool direct : {false, true}) {
+    if ((direct && write == "buffered") || (!direct && write == "direct")) continue;
+    if (compare_preallocate && prealloc > 0) variants.push_back({direct, 0, !compare_sync});
+    if (compare_sync) variants.push_back({direct, prealloc, false});
+    variants.push_back({direct, prealloc, true});
+  }
+
+  // 30 fps (and the maximum, with --rounds 0) between the --disk-gib disk tests.
   const auto gib = static_cast<std::uint64_t>(disk_gib * 1024 * kMiB);
-  const double buffered_before = disk_rate(work, gib, false);
-  const double direct_before = disk_rate(work, gib, true);
-  fmt::print(
-      "disk before: {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT ({} GiB each)\n",
-      buffered_before, direct_before, disk_gib);
-  std::vector<bool> modes;
-  if (write != "direct") modes.push_back(false);
-  if (write != "buffered") modes.push_back(true);
+  double buffered_before = 0;
+  double direct_before = 0;
+  if (gib > 0) {
+    buffered_before = disk_rate(work, gib, false);
+    direct_before = disk_rate(work, gib, true);
+    fmt::print(
+        "disk before: {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT ({} GiB each)\n",
+        buffered_before, direct_before, disk_gib);
+  }
   std::vector<std::pair<std::string, Run>> runs;
-  for (const double fps : {30.0, 0.0}) {
-    for (const bool direct : modes) {
-      runs.emplace_back(
-          fmt::format("{} {}", fps > 0 ? "30 fps" : "maximum", direct ? "direct" : "buffered"),
-          record_for(work, seconds, fps, direct));
+  for (const double fps : rounds > 0 ? std::vector<double>{30.0} : std::vector<double>{30.0, 0.0}) {
+    for (const Variant& va : variants) {
+      runs.emplace_back(fmt::format("{} {}", fps > 0 ? "30 fps" : "maximum", va.name()),
+                        record_for(work, seconds, fps, va));
     }
   }
-  const double buffered_after = disk_rate(work, gib, false);
-  const double direct_after = disk_rate(work, gib, true);
-  fmt::print("disk after:  {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT\n",
-             buffered_after, direct_after);
-  const double buffered = (buffered_before + buffered_after) / 2;
-  const double direct = (direct_before + direct_after) / 2;
+  if (gib > 0) {
+    const double buffered_after = disk_rate(work, gib, false);
+    const double direct_after = disk_rate(work, gib, true);
+    fmt::print("disk after:  {:.0f} MiB/s buffered + fdatasync, {:.0f} MiB/s O_DIRECT\n",
+               buffered_after, direct_after);
+    const double buffered = (buffered_before + buffered_after) / 2;
+    const double direct = (direct_before + direct_after) / 2;
+    fmt::print(
+        "recorder, against the disk's rates (means of before and after): {:.0f} MiB/s buffered, "
+        "{:.0f} MiB/s O_DIRECT:\n",
+        buffered, direct);
+    for (const auto& [name, run] : runs) {
+      print_run(name, run,
+                fmt::format(" {:5.1f}% of buffered {:5.1f}% of O_DIRECT",
+                            100.0 * run.rate_mib_s / buffered, 100.0 * run.rate_mib_s / direct));
+    }
+  } else {
+    for (const auto& [name, run] : runs) print_run(name, run, "");
+  }
+
+  // The maximum in rounds: disk, recorder, disk, recorder, ..., disk (O_DIRECT disk tests of
+  // --round-seconds each): each recorder run against the mean of the disk tests either side.
+  if (rounds > 0) {
+    fmt::print(
+        "maximum rate, {} rounds of {} s: each recorder run between two {} s O_DIRECT disk "
+        "tests, as a share of their mean\n",
+        rounds, round_seconds, round_seconds);
+    std::vector<std::vector<double>> shares(variants.size());
+    std::vector<std::vector<double>> rates(variants.size());
+    std::vector<double> disks;
+    double disk = disk_rate(work, 0, true, round_seconds);
+    disks.push_back(disk);
+    for (int k = 0; k < rounds; ++k) {
+      for (std::size_t i = 0; i < variants.size(); ++i) {
+        const Run run = record_for(work, round_seconds, 0, variants[i]);
+        const double after = disk_rate(work, 0, true, round_seconds);
+        disks.push_back(after);
+        const double mean = (disk + after) / 2;
+        const double share = mean > 0 ? 100.0 * run.rate_mib_s / mean : 0;
+        shares[i].push_back(share);
+        rates[i].push_back(run.rate_mib_s);
+        print_run(
+            fmt::format("round {} maximum {}", k + 1, variants[i].name()), run,
+            fmt::format(" {:5.1f}% of the disk's {:.0f} -> {:.0f} MiB/s", share, disk, after));
+        disk = after;
+      }
+    }
+    const auto [lo, hi] = std::minmax_element(disks.begin(), disks.end());
+    fmt::print("disk O_DIRECT over the rounds: {:.0f}-{:.0f} MiB/s, median {:.0f}\n", *lo, *hi,
+               median(disks));
+    for (std::size_t i = 0; i < variants.size(); ++i) {
+      std::string each;
+      for (const double x : shares[i]) each += fmt::format("{}{:.0f}%", each.empty() ? "" : " ", x);
+      fmt::print("maximum {}: median {:.0f} MiB/s, {:.1f}% of the disk (rounds: {})\n",
+                 variants[i].name(), median(rates[i]), median(shares[i]), each);
+    }
+  }
   fmt::print(
-      "recorder, against the disk's rates (means of before and after): {:.0f} MiB/s buffered, "
-      "{:.0f} MiB/s O_DIRECT:\n",
-      buffered, direct);
-  for (const auto& [name, run] : runs) print_run(name, run, buffered, direct);
-  fmt::print(
-      "30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {} --write {}\n",
-      30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib, write);
+      "30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {} --write {} "
+      "--rounds {} --round-seconds {} --preallocate {}{}{}\n",
+      30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib, write, rounds,
+      round_seconds, preallocate_mib, compare_preallocate ? " --compare-preallocate" : "",
+      compare_sync ? " --compare-sync" : "");
   fs::remove_all(work);
   return 0;
 }
