@@ -8,10 +8,12 @@
 // Chunks close on a set boundary once they hold chunk_bytes or their first set is chunk_ns old,
 // so a chunk is whole sets and a crash (kill -9) loses at most the chunk being filled (at most
 // chunk_ns of sets, 100 ms by default) plus what waits in the ring and the block queue; each
-// block is written as soon as it is closed, and fdatasync runs every sync_ns (1 s) so a power
-// loss costs at most that much more. The bound is time, not bytes, because the operator thinks in
-// seconds of take and because at 16 x 1 MiB a set already makes a chunk of 16 MiB (one set per
-// chunk), while a small rig's sets would otherwise wait minutes for a size bound.
+// block is written as soon as it is closed, and an fdatasync starts every sync_ns (1 s; on a
+// thread of its own, so the writer goes on writing meanwhile) so a power loss costs at most that
+// much more and the time the last sync took (up to about 1 s on a busy VM disk). The bound is
+// time, not bytes, because the operator thinks in seconds of take and because at 16 x 1 MiB a set
+// already makes a chunk of 16 MiB (one set per chunk), while a small rig's sets would otherwise
+// wait minutes for a size bound.
 //
 // Writes. Segments are written with O_DIRECT by default (RecorderOptions::direct_io;
 // mcap_writer.h): the same bytes without the kernel's page-cache copy, which was the recorder's
