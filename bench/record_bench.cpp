@@ -8,7 +8,8 @@
 //    and with O_DIRECT (RecorderOptions::direct_io, the default; mcap_writer.h), each preallocated
 //    --preallocate MiB at a time (RecorderOptions::preallocate_bytes) with fdatasync on a thread
 //    of its own (RecorderOptions::sync_in_background); --compare-preallocate and --compare-sync
-//    add the same path without preallocation and with the writer thread syncing.
+//    add the same path without preallocation and with the writer thread syncing;
+//    --compare-sync-ms MS with fdatasync every MS ms instead of every second.
 //  - 30 fps, for --seconds each, between disk tests of --disk-gib GiB before and after: a
 //    producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one buffer from
 //    each camera's pool and hands it to the camera's port, as a driver thread does; a camera with
@@ -19,6 +20,8 @@
 //    recorder, ..., disk (O_DIRECT disk tests and recorder runs of --round-seconds each), each
 //    recorder run given as a share of the mean of the disk tests either side of it, and the
 //    median over the rounds. --rounds 0: one run of --seconds between the --disk-gib tests.
+//    --disk-sync-ms: the rounds' disk tests fdatasync as often as the recorder does, for its
+//    rate under the same power-loss bound.
 // The producer writes no pixels (a camera's DMA does: the buffers are filled once), so the CPU
 // share is the ring's, the recorder's encoder and writer threads' and the kernel's writes, as a
 // share of one core (getrusage of the process over wall time). Each run also prints where the
@@ -26,7 +29,7 @@
 //
 // Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4] [--write both]
 //          [--rounds 4] [--round-seconds 4] [--preallocate 256] [--compare-preallocate]
-//          [--compare-sync]
+//          [--compare-sync] [--compare-sync-ms 5000] [--disk-sync-ms 1000]
 //   (DIR: on the disk to measure, default /tmp; it needs about (rate x seconds) free, twice.)
 
 #include <fcntl.h>
@@ -76,7 +79,8 @@ double seconds_since(Clock::time_point t) {
 
 /// Sequential writes of `bytes` to DIR/file in 16 MiB blocks (or for `seconds`, when more than
 /// 0), ending with fdatasync: MiB/s.
-double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct, double seconds = 0) {
+double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct, double seconds = 0,
+                 std::int64_t sync_ms = 0) {
   const fs::path file = dir / (direct ? "disk-direct.bin" : "disk-buffered.bin");
   const int fd = ::open(file.c_str(),
                         O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | (direct ? O_DIRECT : 0), 0644);
@@ -91,10 +95,16 @@ double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct, double s
   const auto t0 = Clock::now();
   std::uint64_t done = 0;
   bool ok = true;
+  auto last_sync = t0;
   while (ok && (seconds > 0 ? seconds_since(t0) < seconds : done < bytes)) {
     const ssize_t n = ::write(fd, p, kBlock);
     ok = n == static_cast<ssize_t>(kBlock);
     done += ok ? kBlock : 0;
+    // The recorder's durability, for a like-for-like figure: an fdatasync every sync_ms.
+    if (ok && sync_ms > 0 && seconds_since(last_sync) * 1000 >= static_cast<double>(sync_ms)) {
+      ok = ::fdatasync(fd) == 0;
+      last_sync = Clock::now();
+    }
   }
   ok = ok && ::fdatasync(fd) == 0;
   const double s = seconds_since(t0);
@@ -110,11 +120,13 @@ struct Variant {
   bool direct = true;
   std::uint64_t preallocate = 0;  // RecorderOptions::preallocate_bytes
   bool background_sync = true;    // RecorderOptions::sync_in_background
+  std::int64_t sync_ms = 1000;    // RecorderOptions::sync_ns: the power-loss bound
   [[nodiscard]] std::string name() const {
-    return fmt::format("{}{}{}", direct ? "direct" : "buffered",
+    return fmt::format("{}{}{}{}", direct ? "direct" : "buffered",
                        preallocate > 0 ? fmt::format(" prealloc {} MiB", preallocate >> 20)
                                        : std::string(" no prealloc"),
-                       background_sync ? " bg sync" : " inline sync");
+                       background_sync ? " bg sync" : " inline sync",
+                       sync_ms != 1000 ? fmt::format(" every {} ms", sync_ms) : std::string());
   }
 };
 
@@ -158,6 +170,7 @@ Run record_for(const fs::path& dir, double seconds, double fps, const Variant& v
   ro.direct_io = variant.direct;
   ro.preallocate_bytes = variant.preallocate;
   ro.sync_in_background = variant.background_sync;
+  ro.sync_ns = variant.sync_ms * 1'000'000;
   for (int i = 0; i < kCameras; ++i) ro.camera_ids.push_back(fmt::format("cam{:02d}", i));
   auto recorder = record::Recorder::create(ring->lossless(0), ro);
   if (!recorder) {
@@ -270,6 +283,8 @@ int main(int argc, char** argv) {
   double preallocate_mib = 256;
   bool compare_preallocate = false;
   bool compare_sync = false;
+  std::int64_t compare_sync_ms = 0;
+  std::int64_t disk_sync_ms = 0;
   app.add_option("--dir", dir, "Directory on the disk to measure")->capture_default_str();
   app.add_option("--seconds", seconds,
                  "Seconds of each 30 fps run (and of the maximum with --rounds 0)")
@@ -300,6 +315,15 @@ int main(int argc, char** argv) {
   app.add_flag("--compare-sync", compare_sync,
                "Also run each write path with its fdatasync on the writer thread, in the same "
                "rounds");
+  app.add_option("--compare-sync-ms", compare_sync_ms,
+                 "Also run each write path with fdatasync every MS ms instead of every second "
+                 "(a longer power-loss bound), in the same rounds")
+      ->check(CLI::Range(1, 600000));
+  app.add_option("--disk-sync-ms", disk_sync_ms,
+                 "The rounds' disk tests fdatasync every MS ms while they write, as the recorder "
+                 "does (0: once at the end, as dd conv=fdatasync)")
+      ->check(CLI::Range(0, 600000))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   const fs::path work = fs::path(dir) / fmt::format("omnicap-bench-record-{}", ::getpid());
   fs::create_directories(work);
@@ -317,6 +341,7 @@ int main(int argc, char** argv) {
     if (compare_preallocate && prealloc > 0) variants.push_back({direct, 0, !compare_sync});
     if (compare_sync) variants.push_back({direct, prealloc, false});
     variants.push_back({direct, prealloc, true});
+    if (compare_sync_ms > 0) variants.push_back({direct, prealloc, true, compare_sync_ms});
   }
 
   // 30 fps (and the maximum, with --rounds 0) between the --disk-gib disk tests.
@@ -362,17 +387,19 @@ int main(int argc, char** argv) {
   if (rounds > 0) {
     fmt::print(
         "maximum rate, {} rounds of {} s: each recorder run between two {} s O_DIRECT disk "
-        "tests, as a share of their mean\n",
-        rounds, round_seconds, round_seconds);
+        "tests ({}), as a share of their mean\n",
+        rounds, round_seconds, round_seconds,
+        disk_sync_ms > 0 ? fmt::format("fdatasync every {} ms", disk_sync_ms)
+                         : std::string("one fdatasync at the end"));
     std::vector<std::vector<double>> shares(variants.size());
     std::vector<std::vector<double>> rates(variants.size());
     std::vector<double> disks;
-    double disk = disk_rate(work, 0, true, round_seconds);
+    double disk = disk_rate(work, 0, true, round_seconds, disk_sync_ms);
     disks.push_back(disk);
     for (int k = 0; k < rounds; ++k) {
       for (std::size_t i = 0; i < variants.size(); ++i) {
         const Run run = record_for(work, round_seconds, 0, variants[i]);
-        const double after = disk_rate(work, 0, true, round_seconds);
+        const double after = disk_rate(work, 0, true, round_seconds, disk_sync_ms);
         disks.push_back(after);
         const double mean = (disk + after) / 2;
         const double share = mean > 0 ? 100.0 * run.rate_mib_s / mean : 0;
@@ -396,10 +423,12 @@ int main(int argc, char** argv) {
   }
   fmt::print(
       "30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {} --write {} "
-      "--rounds {} --round-seconds {} --preallocate {}{}{}\n",
+      "--rounds {} --round-seconds {} --preallocate {}{}{}{}{}\n",
       30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib, write, rounds,
       round_seconds, preallocate_mib, compare_preallocate ? " --compare-preallocate" : "",
-      compare_sync ? " --compare-sync" : "");
+      compare_sync ? " --compare-sync" : "",
+      compare_sync_ms > 0 ? fmt::format(" --compare-sync-ms {}", compare_sync_ms) : "",
+      disk_sync_ms > 0 ? fmt::format(" --disk-sync-ms {}", disk_sync_ms) : "");
   fs::remove_all(work);
   return 0;
 }
