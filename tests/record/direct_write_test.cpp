@@ -32,6 +32,7 @@
 #include "omnicap/record/mcap_writer.h"
 #include "omnicap/record/take.h"
 #include "omnicap/record/take_format.h"
+#include "record/segment_start.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
 
@@ -59,15 +60,7 @@ void write_file(const fs::path& p, std::span<const std::byte> bytes) {
 }
 
 SegmentStart segment_start() {
-  SegmentStart start;
-  start.header = {"", "omnicap test"};
-  start.schemas = {raw_image_schema(), set_schema(), event_schema()};
-  start.channels = {
-      {kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}},
-      {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}},
-      {camera_channel_id(0), kRawImageSchemaId, camera_topic("c0"), "cdr", {{"camera", "c0"}}}};
-  start.metadata = {{"omnicap.rig", {{"yaml", "rig: {}"}}}};
-  return start;
+  return test_segment_start(1);
 }
 
 /// Payload sizes that put the chunk ends at every kind of offset within a 4096-byte block.

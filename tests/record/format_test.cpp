@@ -19,6 +19,7 @@
 #include "omnicap/record/mcap_writer.h"
 #include "omnicap/record/take.h"
 #include "omnicap/record/take_format.h"
+#include "record/segment_start.h"
 #include "support/cli.h"
 
 namespace omnicap::test {
@@ -56,15 +57,7 @@ std::span<const std::byte> bytes_of(const std::string& s) {
 
 /// A segment of 2 cameras (8x4 Mono8), 6 chunks of 2 sets each, written by SegmentWriter.
 Written small_segment(const fs::path& dir) {
-  SegmentStart start;
-  start.header = {"", "omnicap test"};
-  start.schemas = {raw_image_schema(), set_schema(), event_schema()};
-  start.channels = {
-      {kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}},
-      {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}},
-      {camera_channel_id(0), kRawImageSchemaId, camera_topic("c0"), "cdr", {{"camera", "c0"}}},
-      {camera_channel_id(1), kRawImageSchemaId, camera_topic("c1"), "cdr", {{"camera", "c1"}}}};
-  start.metadata = {{"omnicap.rig", {{"yaml", "rig: {}"}}}};
+  const SegmentStart start = test_segment_start(2);
   const fs::path path = dir / "seg-00000.mcap";
   auto w = SegmentWriter::create(path, start);
   EXPECT_TRUE(w) << w.error().message();
