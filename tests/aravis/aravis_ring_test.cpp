@@ -28,7 +28,8 @@ using pipeline::MemberStatus;
 /// and a lossless consumer that checks every set it takes.
 class FakeRig {
  public:
-  FakeRig(int n, const CameraConfig& config, std::int64_t tolerance_ns = 0) {
+  FakeRig(int n, const CameraConfig& config, std::int64_t tolerance_ns = 0,
+          std::int64_t deadline_ns = 0) {
     for (int i = 1; i <= n; ++i) {
       fakes.push_back(
           std::make_unique<test::FakeCamera>(test::test_address(i), fmt::format("GV{:02}", i)));
@@ -54,6 +55,7 @@ class FakeRig {
     settings.camera = config;
     settings.buffers = 32;
     settings.tolerance_ns = tolerance_ns;
+    settings.deadline_ns = deadline_ns;
     settings.lossless.push_back({});
     auto made = pipeline::CaptureSession::create(std::move(list), settings);
     EXPECT_TRUE(made) << made.error().message();
@@ -63,9 +65,20 @@ class FakeRig {
   void start() {
     ASSERT_TRUE(session);
     ASSERT_TRUE(session->start());
+    // Until the ring closes the consumer, not until a pause: a set waits its deadline for a
+    // camera that went (150 ms at 20 fps, so about 200 ms go by without a set, more on a busy
+    // machine). A consumer that quit there left its sets holding every pool buffer, and about 32
+    // sets later the other cameras had none: Aravis dropped their frames for want of a buffer
+    // (underruns), with no id gap counted since no frame came after, and stop() waited 2 s for
+    // the sets nobody took.
     consumer = std::thread([this] {
       pipeline::LosslessConsumer& c = session->ring().lossless(0);
-      while (auto d = c.pop_wait(200ms)) {
+      while (true) {
+        auto d = c.pop_wait(20ms);
+        if (!d) {
+          if (c.closed()) break;
+          continue;
+        }
         lost_sets += d->lost_before;
         ++sets;
         std::size_t present = 0;
@@ -81,6 +94,10 @@ class FakeRig {
     session->stop();
     if (consumer.joinable()) consumer.join();
     stats = session->ring().stats();
+    // The consumer took every set: none left held for it at stop, none dropped for it.
+    for (const pipeline::ConsumerStats& c : stats.consumers) {
+      EXPECT_EQ(c.overflow_sets, 0u) << c.name;
+    }
   }
 
   ~FakeRig() {
@@ -177,7 +194,10 @@ TEST(AravisRing, SoftwareTriggeredFakesAreGroupedByTriggerSequence) {
 
 TEST(AravisRing, AKilledFakeIsCountedReconnectsWhenBackAndTheOthersStreamOn) {
   if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
-  FakeRig rig(4, rig_config(20), 12'500'000);  // the fakes' wake-up jitter, as above
+  // The fakes' wake-up jitter as above; and a set waits 300 ms for a camera that went (instead
+  // of 150 ms), so that the pause in the sets after the kill is always longer than the 200 ms a
+  // consumer that quit at the first pause waited (see FakeRig::start).
+  FakeRig rig(4, rig_config(20), 12'500'000, 300'000'000);
   ASSERT_TRUE(rig.discovered);
   ASSERT_TRUE(rig.session);
   rig.start();
@@ -212,11 +232,14 @@ TEST(AravisRing, AKilledFakeIsCountedReconnectsWhenBackAndTheOthersStreamOn) {
     EXPECT_EQ(c.frames, c.in_sets + c.late + c.rejected + c.duplicates + c.overflow) << c.id;
     EXPECT_LE(c.late + c.rejected, c.frames / 20) << c.id;
     // They streamed on while it was gone: frames up to its reconnect (about 70 at 20 fps; at
-    // least 20, as full-suite runs here have had the fakes sending at 55-60 % of their rate).
-    // What they did after it is printed, not asserted: in two of four full-suite runs they sent
-    // nothing for about 2 s right after the reconnect (35 sets without them), which six runs
-    // alone never showed (an open question, in the session note of 2026-12-20).
+    // least 20, as full-suite runs here have had the fakes sending at 55-60 % of their rate),
+    // and after it (about 30 in its 1.5 s). Their frames are in (nearly) every set, those it
+    // missed included. (These failed in runs where the test's consumer quit at the pause after
+    // the kill, see FakeRig::start: 35 sets without them, no frame after the reconnect.)
     EXPECT_GE(frames_at_back[i], 20u) << c.id;
+    EXPECT_GE(st.frames, frames_at_back[i] + 10) << c.id;
+    EXPECT_LE(c.missing_in_sets, c.frames / 10) << c.id;
+    EXPECT_EQ(st.no_pool_buffer, 0u) << c.id;
     std::printf("%s: %llu frames by the reconnect, %llu in all, %llu missing in sets\n",
                 c.id.c_str(), static_cast<unsigned long long>(frames_at_back[i]),
                 static_cast<unsigned long long>(st.frames),
