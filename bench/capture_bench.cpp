@@ -61,7 +61,13 @@ void BM_Sim16Capture30fps(benchmark::State& state) {
     std::uint64_t lost = 0;
     std::thread consumer([&] {
       pipeline::LosslessConsumer& c = session->ring().lossless(0);
-      while (auto d = c.pop_wait(std::chrono::milliseconds(200))) {
+      // Until the ring closes it: quitting at a pause would leave its sets holding the buffers.
+      while (true) {
+        auto d = c.pop_wait(std::chrono::milliseconds(20));
+        if (!d) {
+          if (c.closed()) break;
+          continue;
+        }
         ++sets;
         incomplete += d->set->complete() ? 0 : 1;
         lost += d->lost_before;

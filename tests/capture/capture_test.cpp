@@ -267,7 +267,16 @@ class CaptureRun {
   void run(std::chrono::milliseconds how_long, bool hardware_line = false) {
     std::thread consumer([this] {
       LosslessConsumer& c = session_->ring().lossless(0);
-      while (auto d = c.pop_wait(200ms)) record(*d->set, d->lost_before);
+      // Until the ring closes it, not until a pause: a consumer that quit at a gap (a camera
+      // missing past the set deadline) would leave its sets holding the pools' buffers.
+      while (true) {
+        auto d = c.pop_wait(20ms);
+        if (!d) {
+          if (c.closed()) break;
+          continue;
+        }
+        record(*d->set, d->lost_before);
+      }
     });
     rig_->begin(session_->configs()[0].frame_rate_hz);
     ASSERT_TRUE(session_->start());
