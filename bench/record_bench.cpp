@@ -118,15 +118,17 @@ double disk_rate(const fs::path& dir, std::uint64_t bytes, bool direct, double s
 /// How the recorder writes in a run.
 struct Variant {
   bool direct = true;
-  std::uint64_t preallocate = 0;  // RecorderOptions::preallocate_bytes
-  bool background_sync = true;    // RecorderOptions::sync_in_background
-  std::int64_t sync_ms = 1000;    // RecorderOptions::sync_ns: the power-loss bound
+  std::uint64_t preallocate = 0;             // RecorderOptions::preallocate_bytes
+  bool background_sync = true;               // RecorderOptions::sync_in_background
+  std::int64_t sync_ms = default_sync_ms();  // RecorderOptions::sync_ns: the power-loss bound
+  static std::int64_t default_sync_ms() { return record::RecorderOptions{}.sync_ns / 1'000'000; }
   [[nodiscard]] std::string name() const {
-    return fmt::format("{}{}{}{}", direct ? "direct" : "buffered",
-                       preallocate > 0 ? fmt::format(" prealloc {} MiB", preallocate >> 20)
-                                       : std::string(" no prealloc"),
-                       background_sync ? " bg sync" : " inline sync",
-                       sync_ms != 1000 ? fmt::format(" every {} ms", sync_ms) : std::string());
+    return fmt::format(
+        "{}{}{}{}", direct ? "direct" : "buffered",
+        preallocate > 0 ? fmt::format(" prealloc {} MiB", preallocate >> 20)
+                        : std::string(" no prealloc"),
+        background_sync ? " bg sync" : " inline sync",
+        sync_ms != default_sync_ms() ? fmt::format(" every {} ms", sync_ms) : std::string());
   }
 };
 

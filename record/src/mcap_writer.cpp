@@ -211,6 +211,15 @@ void SegmentWriter::allocate_to(std::uint64_t end) {
   preallocate_ = 0;
 }
 
+Result<void> SegmentWriter::cut_back(int err) {
+  // Back to the last whole record so the file stays readable; that also drops a direct write's
+  // padding and releases the blocks allocated ahead: no more preallocation in this segment.
+  if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
+  }
+  preallocate_ = 0;
+  return fail(partial_path().string(), "write failed: " + sys_error(err));
+}
+
 Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
   allocate_to(size_ + bytes.size());
   const std::uint64_t t0 = now_ns();
@@ -220,14 +229,8 @@ Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
         ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(size_ + done));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
-      const int err = n < 0 ? errno : ENOSPC;
       times_.write_ns += now_ns() - t0;
-      // Cut back to the last whole record so the file stays readable (which also releases the
-      // blocks allocated ahead: no more preallocation in this segment).
-      if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
-      }
-      preallocate_ = 0;
-      return fail(partial_path().string(), "write failed: " + sys_error(err));
+      return cut_back(n < 0 ? errno : ENOSPC);
     }
     done += static_cast<std::size_t>(n);
   }
@@ -286,14 +289,8 @@ Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
       return put_buffered(bytes);
     }
     if (n <= 0) {
-      const int err = n < 0 ? errno : ENOSPC;
       times_.write_ns += now_ns() - t2;
-      // Cut back to the last whole record (the padding and the blocks allocated ahead go too:
-      // no more preallocation in this segment); the tail stays staged.
-      if (::ftruncate(fd_, static_cast<off_t>(size_)) != 0) { /* the error below says enough */
-      }
-      preallocate_ = 0;
-      return fail(partial_path().string(), "write failed: " + sys_error(err));
+      return cut_back(n < 0 ? errno : ENOSPC);  // the tail stays staged
     }
     done += static_cast<std::size_t>(n);
   }

@@ -151,9 +151,7 @@ ChunkBlock* Recorder::take_free_block() {
   if (free_.empty()) {
     const std::int64_t t0 = steady_ns();
     cv_.wait(lock, [&] { return !free_.empty(); });
-    const double waited = static_cast<double>(steady_ns() - t0) / 1e9;
-    std::lock_guard<std::mutex> stats_lock(stats_mutex_);
-    stats_.times.encoder_wait_s += waited;
+    add_time(&RecorderStats::Times::encoder_wait_s, t0);
   }
   ChunkBlock* b = free_.back();
   free_.pop_back();
@@ -288,9 +286,7 @@ void Recorder::write_loop() {
       if (queue_.empty() && !encoder_done_) {
         const std::int64_t t0 = steady_ns();
         cv_.wait(lock, [&] { return !queue_.empty() || encoder_done_; });
-        const double waited = static_cast<double>(steady_ns() - t0) / 1e9;
-        std::lock_guard<std::mutex> stats_lock(stats_mutex_);
-        stats_.times.writer_idle_s += waited;
+        add_time(&RecorderStats::Times::writer_idle_s, t0);
       }
       if (queue_.empty()) break;
       b = queue_.front();
@@ -541,6 +537,12 @@ void Recorder::note_write_mode() {
   if (!no_prealloc.empty()) stats_.preallocation_refused = no_prealloc;
 }
 
+void Recorder::add_time(double RecorderStats::Times::*figure, std::int64_t since_ns) {
+  const double seconds = static_cast<double>(steady_ns() - since_ns) / 1e9;
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.times.*figure += seconds;
+}
+
 void Recorder::count_write_times() {
   if (!segment_) return;
   const WriteTimes& now = segment_->times();
@@ -626,11 +628,7 @@ void Recorder::write_block(ChunkBlock& block) {
     }
     const std::int64_t t0 = steady_ns();
     auto r = segment_->append(block);
-    const double took = static_cast<double>(steady_ns() - t0) / 1e9;
-    {
-      std::lock_guard<std::mutex> lock(stats_mutex_);
-      stats_.times.append_s += took;
-    }
+    add_time(&RecorderStats::Times::append_s, t0);
     count_write_times();
     // Refused mid-segment (O_DIRECT, or fallocate)?
     if ((options_.direct_io && !segment_->direct()) ||

@@ -195,6 +195,8 @@ class SegmentWriter {
   [[nodiscard]] Result<void> put_buffered(std::span<const std::byte> bytes);
   [[nodiscard]] Result<void> put_direct(std::span<const std::byte> bytes);
   [[nodiscard]] Result<void> write_all(std::span<const std::byte> bytes);
+  /// A write failed with `err`: the file cut back to size(), and the error naming it.
+  [[nodiscard]] Result<void> cut_back(int err);
   /// Preallocates (WriteOptions::preallocate) so that `end` lies in allocated blocks.
   void allocate_to(std::uint64_t end);
 

@@ -194,10 +194,11 @@ class Recorder {
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
   void note_write_mode();
-  void count_write_times();
+  void count_write_times();  // the open segment's WriteTimes since last counted, into stats_
+  /// Adds the seconds since `since_ns` (steady_ns) to one of stats_.times' figures.
+  void add_time(double RecorderStats::Times::*figure, std::int64_t since_ns);
   void start_sync();  // the open segment's fdatasync, inline or on syncer_
-  void wait_sync();   // for the one in flight, before the segment goes  // the open segment's
-                      // WriteTimes since last counted, into stats_
+  void wait_sync();   // for the one in flight, before the segment goes
   [[nodiscard]] std::uint64_t unix_ns(std::int64_t steady_ns) const noexcept {
     return static_cast<std::uint64_t>(steady_ns + clock_offset_ns_);
   }
