@@ -24,7 +24,6 @@
 #include <map>
 #include <memory>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "omnicap/config/rig.h"
@@ -32,7 +31,7 @@
 #include "omnicap/record/mcap_writer.h"
 #include "omnicap/record/take.h"
 #include "omnicap/record/take_format.h"
-#include "record/segment_start.h"
+#include "record/record_support.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
 
@@ -41,23 +40,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace omnicap::record;
-
-using Key = std::tuple<std::uint16_t, std::uint32_t, std::uint64_t>;  // channel, sequence, time
-using Messages = std::map<Key, std::vector<std::byte>>;
-
-std::vector<std::byte> read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::vector<char> c((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::vector<std::byte> b(c.size());
-  if (!c.empty()) std::memcpy(b.data(), c.data(), c.size());
-  return b;
-}
-
-void write_file(const fs::path& p, std::span<const std::byte> bytes) {
-  std::ofstream out(p, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(bytes.data()),
-            static_cast<std::streamsize>(bytes.size()));
-}
 
 SegmentStart segment_start() {
   return test_segment_start(1);
@@ -101,23 +83,6 @@ Messages all_messages(const Script& s, std::size_t chunks = SIZE_MAX) {
     for (const auto& [k, v] : s.chunks[c]) out[k] = v;
   }
   return out;
-}
-
-Messages messages_of(const ByteSource& src, FileScan* scan_out = nullptr) {
-  Messages got;
-  FileScan s = scan(src, [&](const ScannedChunk&, const mcap::MessageView& m) {
-    got[{m.header.channel_id, m.header.sequence, m.header.log_time}].assign(m.data.begin(),
-                                                                            m.data.end());
-  });
-  if (scan_out != nullptr) *scan_out = std::move(s);
-  return got;
-}
-
-Messages messages_of_file(const fs::path& p, FileScan* s = nullptr) {
-  auto src = FileSource::open(p);
-  EXPECT_TRUE(src) << p;
-  if (!src) return {};
-  return messages_of(**src, s);
 }
 
 /// Called after each append with the writer and the bytes of its file so far.
@@ -373,16 +338,8 @@ TEST(DirectWrite, ASegmentKilledBetweenClosesWriteAndItsTruncateRecoversWhole) {
   EXPECT_TRUE(t->ok) << (t->problems.empty() ? "" : t->problems[0]);
 }
 
-/// Bytes the file holds on disk (st_blocks).
-std::uint64_t allocated_bytes(const fs::path& p) {
-  struct stat st {};
-  return ::stat(p.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_blocks) * 512 : 0;
-}
-
-/// At most the file's length in 4 KiB blocks, and some slack for the filesystem's own.
 bool holds_only_its_data(const fs::path& p) {
-  const std::uintmax_t length = fs::file_size(p);
-  return allocated_bytes(p) <= (length + 4095) / 4096 * 4096 + (64u << 10);
+  return allocated_bytes(p) <= data_blocks_bound(p);
 }
 
 // The script's segment is about 3.5 MiB: 1 MiB steps are allocated several times over.

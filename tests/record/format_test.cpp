@@ -7,11 +7,9 @@
 
 #include <algorithm>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <random>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "fuzz/fuzz_one.h"
@@ -19,7 +17,7 @@
 #include "omnicap/record/mcap_writer.h"
 #include "omnicap/record/take.h"
 #include "omnicap/record/take_format.h"
-#include "record/segment_start.h"
+#include "record/record_support.h"
 #include "support/cli.h"
 
 namespace omnicap::test {
@@ -28,28 +26,12 @@ namespace {
 namespace fs = std::filesystem;
 using namespace omnicap::record;
 
-using Key = std::tuple<std::uint16_t, std::uint32_t, std::uint64_t>;  // channel, sequence, time
-
 struct Written {
   std::vector<std::byte> file;
   std::map<Key, std::vector<std::byte>> messages;
   std::vector<std::pair<std::uint64_t, std::uint64_t>> chunks;  // [offset, end of its indexes)
   std::vector<std::vector<Key>> chunk_messages;
 };
-
-std::vector<std::byte> read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::vector<char> c((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::vector<std::byte> b(c.size());
-  std::memcpy(b.data(), c.data(), c.size());
-  return b;
-}
-
-void write_file(const fs::path& p, std::span<const std::byte> bytes) {
-  std::ofstream out(p, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(bytes.data()),
-            static_cast<std::streamsize>(bytes.size()));
-}
 
 std::span<const std::byte> bytes_of(const std::string& s) {
   return {reinterpret_cast<const std::byte*>(s.data()), s.size()};
@@ -100,23 +82,6 @@ Written small_segment(const fs::path& dir) {
   EXPECT_TRUE((*w)->close());
   out.file = read_file(path);
   return out;
-}
-
-std::map<Key, std::vector<std::byte>> messages_of(const ByteSource& src,
-                                                  FileScan* scan_out = nullptr) {
-  std::map<Key, std::vector<std::byte>> got;
-  FileScan s = scan(src, [&](const ScannedChunk&, const mcap::MessageView& m) {
-    got[{m.header.channel_id, m.header.sequence, m.header.log_time}].assign(m.data.begin(),
-                                                                            m.data.end());
-  });
-  if (scan_out != nullptr) *scan_out = std::move(s);
-  return got;
-}
-
-std::map<Key, std::vector<std::byte>> messages_of_file(const fs::path& p, FileScan* s = nullptr) {
-  auto src = FileSource::open(p);
-  EXPECT_TRUE(src) << p;
-  return messages_of(**src, s);
 }
 
 TEST(TakeFormat, RoundTripsEveryMessageAndRecord) {

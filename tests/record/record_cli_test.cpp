@@ -20,6 +20,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "omnicap/config/rig.h"
+#include "record/record_support.h"
 #include "support/cli.h"
 #include "support/small_disk.h"
 #include "support/small_rig.h"
@@ -30,17 +31,10 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-/// Bytes the file holds on disk (st_blocks).
-std::uint64_t allocated_bytes(const fs::path& p) {
-  struct stat st {};
-  return ::stat(p.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_blocks) * 512 : 0;
-}
-
 /// The file holds the blocks of its data and none of the 256 MiB the recorder allocates ahead
 /// (recorder.h): at most its length in 4 KiB blocks, and some slack for the filesystem's own.
 void expect_no_preallocation_left(const fs::path& p) {
-  const std::uintmax_t length = fs::file_size(p);
-  EXPECT_LE(allocated_bytes(p), (length + 4095) / 4096 * 4096 + (64u << 10)) << p;
+  EXPECT_LE(allocated_bytes(p), data_blocks_bound(p)) << p;
 }
 
 std::string rig_file(const TempDir& dir, int cameras = 4, int size = 32) {

@@ -1,0 +1,96 @@
+#pragma once
+// What the record tests share: files as bytes, the messages a segment holds (by channel,
+// sequence and log time), the start of a test segment as the recorder writes one, and the blocks
+// a file holds on disk (preallocation's tests).
+
+#include <gtest/gtest.h>
+#include <sys/stat.h>
+
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <span>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "omnicap/record/mcap_reader.h"
+#include "omnicap/record/mcap_writer.h"
+#include "omnicap/record/take_format.h"
+
+namespace omnicap::test {
+
+inline std::vector<std::byte> read_file(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::vector<char> c((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::vector<std::byte> b(c.size());
+  if (!c.empty()) std::memcpy(b.data(), c.data(), c.size());
+  return b;
+}
+
+inline void write_file(const std::filesystem::path& p, std::span<const std::byte> bytes) {
+  std::ofstream out(p, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
+}
+
+using Key = std::tuple<std::uint16_t, std::uint32_t, std::uint64_t>;  // channel, sequence, time
+using Messages = std::map<Key, std::vector<std::byte>>;
+
+/// Every message the reader yields from `src`; its scan into `scan_out` when given.
+inline Messages messages_of(const record::ByteSource& src, record::FileScan* scan_out = nullptr) {
+  Messages got;
+  record::FileScan s =
+      record::scan(src, [&](const record::ScannedChunk&, const record::mcap::MessageView& m) {
+        got[{m.header.channel_id, m.header.sequence, m.header.log_time}].assign(m.data.begin(),
+                                                                                m.data.end());
+      });
+  if (scan_out != nullptr) *scan_out = std::move(s);
+  return got;
+}
+
+inline Messages messages_of_file(const std::filesystem::path& p, record::FileScan* s = nullptr) {
+  auto src = record::FileSource::open(p);
+  EXPECT_TRUE(src) << p;
+  if (!src) return {};
+  return messages_of(**src, s);
+}
+
+/// The start of a test segment: our schemas, the sets and events channels, and one camera
+/// channel per id ("c0", "c1", ...), with a rig metadata record.
+inline record::SegmentStart test_segment_start(int cameras) {
+  using namespace omnicap::record;
+  SegmentStart start;
+  start.header = {"", "omnicap test"};
+  start.schemas = {raw_image_schema(), set_schema(), event_schema()};
+  start.channels = {{kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}},
+                    {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}}};
+  for (int c = 0; c < cameras; ++c) {
+    const std::string id = "c" + std::to_string(c);
+    start.channels.push_back({camera_channel_id(static_cast<std::size_t>(c)),
+                              kRawImageSchemaId,
+                              camera_topic(id),
+                              "cdr",
+                              {{"camera", id}}});
+  }
+  start.metadata = {{"omnicap.rig", {{"yaml", "rig: {}"}}}};
+  return start;
+}
+
+/// Bytes the file holds on disk (st_blocks).
+inline std::uint64_t allocated_bytes(const std::filesystem::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 ? static_cast<std::uint64_t>(st.st_blocks) * 512 : 0;
+}
+
+/// The most a file that holds only the blocks of its data takes on disk: its length in 4 KiB
+/// blocks, and some slack for the filesystem's own.
+inline std::uint64_t data_blocks_bound(const std::filesystem::path& p) {
+  const std::uintmax_t length = std::filesystem::file_size(p);
+  return (length + 4095) / 4096 * 4096 + (64u << 10);
+}
+
+}  // namespace omnicap::test
