@@ -60,18 +60,11 @@ void BM_Sim16Capture30fps(benchmark::State& state) {
     std::uint64_t incomplete = 0;
     std::uint64_t lost = 0;
     std::thread consumer([&] {
-      pipeline::LosslessConsumer& c = session->ring().lossless(0);
-      // Until the ring closes it: quitting at a pause would leave its sets holding the buffers.
-      while (true) {
-        auto d = c.pop_wait(std::chrono::milliseconds(20));
-        if (!d) {
-          if (c.closed()) break;
-          continue;
-        }
+      session->ring().lossless(0).take_until_closed([&](pipeline::LosslessConsumer::Delivery& d) {
         ++sets;
-        incomplete += d->set->complete() ? 0 : 1;
-        lost += d->lost_before;
-      }
+        incomplete += d.set->complete() ? 0 : 1;
+        lost += d.lost_before;
+      });
     });
     const double cpu0 = process_cpu_s();
     const auto t0 = Clock::now();

@@ -73,25 +73,19 @@ struct Consumer {
   std::uint64_t lost = 0;
 
   void run(FrameRing& ring) {
-    LosslessConsumer& l = ring.lossless(0);
-    for (;;) {
-      std::optional<LosslessConsumer::Delivery> d = l.pop_wait(std::chrono::milliseconds(100));
-      if (!d) {
-        if (l.closed()) return;
-        continue;
-      }
+    ring.lossless(0).take_until_closed([this](LosslessConsumer::Delivery& d) {
       const std::int64_t now = FrameRing::now_ns();
       ++sets;
-      lost += d->lost_before;
-      if (!d->set->complete()) ++incomplete;
+      lost += d.lost_before;
+      if (!d.set->complete()) ++incomplete;
       std::int64_t last = 0;
-      for (const SetMember& m : d->set->members()) {
+      for (const SetMember& m : d.set->members()) {
         if (!m.frame) continue;
         latency.record(now - m.frame.info().host_timestamp_ns);
         last = std::max(last, m.frame.info().host_timestamp_ns);
       }
       from_last.record(now - last);
-    }
+    });
   }
 };
 

@@ -72,21 +72,16 @@ class FakeRig {
     // (underruns), with no id gap counted since no frame came after, and stop() waited 2 s for
     // the sets nobody took.
     consumer = std::thread([this] {
-      pipeline::LosslessConsumer& c = session->ring().lossless(0);
-      while (true) {
-        auto d = c.pop_wait(20ms);
-        if (!d) {
-          if (c.closed()) break;
-          continue;
-        }
-        lost_sets += d->lost_before;
-        ++sets;
-        std::size_t present = 0;
-        for (const pipeline::SetMember& m : d->set->members()) {
-          present += m.status == MemberStatus::present ? 1 : 0;
-        }
-        if (present == d->set->members().size()) ++complete;
-      }
+      session->ring().lossless(0).take_until_closed(
+          [this](pipeline::LosslessConsumer::Delivery& d) {
+            lost_sets += d.lost_before;
+            ++sets;
+            std::size_t present = 0;
+            for (const pipeline::SetMember& m : d.set->members()) {
+              present += m.status == MemberStatus::present ? 1 : 0;
+            }
+            if (present == d.set->members().size()) ++complete;
+          });
     });
   }
 

@@ -266,17 +266,8 @@ class CaptureRun {
 
   void run(std::chrono::milliseconds how_long, bool hardware_line = false) {
     std::thread consumer([this] {
-      LosslessConsumer& c = session_->ring().lossless(0);
-      // Until the ring closes it, not until a pause: a consumer that quit at a gap (a camera
-      // missing past the set deadline) would leave its sets holding the pools' buffers.
-      while (true) {
-        auto d = c.pop_wait(20ms);
-        if (!d) {
-          if (c.closed()) break;
-          continue;
-        }
-        record(*d->set, d->lost_before);
-      }
+      session_->ring().lossless(0).take_until_closed(
+          [this](LosslessConsumer::Delivery& d) { record(*d.set, d.lost_before); });
     });
     rig_->begin(session_->configs()[0].frame_rate_hz);
     ASSERT_TRUE(session_->start());

@@ -87,17 +87,12 @@ struct Received {
 void consume_lossless(LosslessConsumer& consumer, unsigned seed, Received& out,
                       const std::function<void(const RigFrameSet&, Received&)>& check) {
   std::mt19937 rng(seed);
-  for (;;) {
-    std::optional<LosslessConsumer::Delivery> d = consumer.pop_wait(std::chrono::milliseconds(50));
-    if (!d) {
-      if (consumer.closed()) return;
-      continue;
-    }
-    out.sequences.push_back(d->set->sequence());
-    out.lost_before += d->lost_before;
-    check(*d->set, out);
+  consumer.take_until_closed([&](LosslessConsumer::Delivery& d) {
+    out.sequences.push_back(d.set->sequence());
+    out.lost_before += d.lost_before;
+    check(*d.set, out);
     random_pause(rng);  // a recorder that is sometimes slow: back-pressure
-  }
+  });
 }
 
 TEST(FrameRingStress, SixteenProducersEveryFrameExactlyOnceInOrder) {

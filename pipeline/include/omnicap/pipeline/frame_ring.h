@@ -219,6 +219,23 @@ class LosslessConsumer {
   [[nodiscard]] std::optional<Delivery> pop_wait(std::chrono::nanoseconds timeout);
   /// Any thread: the ring stopped and will publish nothing more to this consumer.
   [[nodiscard]] bool closed() const noexcept { return closed_.load(std::memory_order_acquire); }
+  /// Consumer thread: hands every set to `on_set(Delivery&)`, in order, until the ring has
+  /// stopped and all were taken. A pause (a camera missing past the set deadline) does not end
+  /// it: a consumer that quit there would leave its sets holding the cameras' pool buffers, and
+  /// the cameras would lose frames for want of one.
+  template <typename OnSet>
+  void take_until_closed(OnSet&& on_set) {
+    for (;;) {
+      if (std::optional<Delivery> d = pop_wait(std::chrono::milliseconds(20))) {
+        on_set(*d);
+      } else if (closed()) {
+        // Closed after the wait timed out: what was queued before is still to be taken.
+        std::optional<Delivery> last = try_pop();
+        if (!last) return;
+        on_set(*last);
+      }
+    }
+  }
   /// Any thread.
   [[nodiscard]] const std::string& name() const noexcept { return options_.name; }
 
