@@ -42,6 +42,11 @@ struct Tuning {
   double depth_tolerance_px = 1.5;  // z-test: parallax this much larger hides what is behind
   double max_triangle_px = 12.0;    // a triangle wider or taller than this in the slice is torn
   double min_weight = 1e-3;         // contributions lighter than this are left out
+  // An unsupported pixel looks this far (viewing angle) for supported ones beside it: about the
+  // widest disocclusion of sim16's near objects (measured at scales 0.25 and 0.5; wider takes
+  // in content the flow lost rather than disoccluded background, narrower leaves halos).
+  double fill_reach_deg = 2.25;
+  double fill_agree_level = 12;  // two cameras' samples that differ less (mean level) agree
 };
 
 constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
@@ -142,6 +147,54 @@ struct Cell {
   float depth = -1;
 };
 
+// The supported pixels nearest to pixel x on its left and on its right in a slice row of
+// `width` pixels (which wraps around at 360 degrees), looking at most `reach` pixels away: the
+// nearer (larger parallax) and the farther one, with their colours; both the same where only
+// one side has one (count 1).
+template <int CN>
+struct Neighbour {
+  float depth = 0;
+  std::array<float, CN> colour{};
+};
+template <int CN>
+struct Beside {
+  int count = 0;
+  Neighbour<CN> nearer, farther;
+};
+template <typename T, int CN>
+Beside<CN> supported_beside(const std::uint8_t* support, const float* depth, const T* image,
+                            int width, int x, int reach) {
+  std::array<int, 2> found{-1, -1};  // left, right
+  for (int side = 0; side < 2; ++side) {
+    for (int k = 1; k <= reach; ++k) {
+      int c = side == 0 ? x - k : x + k;
+      c = c < 0 ? c + width : (c >= width ? c - width : c);
+      if (support[c] == kSupported) {
+        found[side] = c;
+        break;
+      }
+    }
+  }
+  auto neighbour = [&](int c) {
+    Neighbour<CN> n;
+    n.depth = depth[c];
+    for (int k = 0; k < CN; ++k) n.colour[k] = static_cast<float>(image[c * CN + k]);
+    return n;
+  };
+  Beside<CN> b;
+  if (found[0] < 0 || found[1] < 0) {
+    if (found[0] < 0 && found[1] < 0) return b;
+    b.count = 1;
+    b.nearer = b.farther = neighbour(found[0] < 0 ? found[1] : found[0]);
+    return b;
+  }
+  b.count = 2;
+  b.nearer = neighbour(found[0]);
+  b.farther = neighbour(found[1]);
+  if (b.nearer.depth < b.farther.depth) std::swap(b.nearer, b.farther);
+  return b;
+}
+
 struct RasterLimits {
   int width = 0;  // cells per row
   int height = 0;
@@ -151,9 +204,10 @@ struct RasterLimits {
   float min_weight = 0;
 };
 
-// Where a point at infinity, seen at a slice column's angle omega_u and time t, falls in the
-// pair's cameras i (side 0) and j (side 1): the same camera column for every row of the slice
-// column, and rows scaled by 1 / cos(omega) about cy, so it is found once per column.
+// Where a point of parallax d (pair.dalpha: at infinity), seen at a slice column's angle omega_u
+// and time t, falls in the pair's cameras i (side 0) and j (side 1): the same camera column for
+// every row of the slice column, and rows scaled by 1 / cos(omega) about cy, so it is found once
+// per column.
 struct InfinityColumn {
   std::array<bool, 2> in_view{};  // the column lies inside that camera's image
   std::array<double, 2> x{};
@@ -175,7 +229,6 @@ struct Worker {
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
   VertexRow rows[2];
   std::vector<float> colours[2];  // the source colour of each vertex of rows[k], CN floats each
-  std::vector<InfinityColumn> infinity;           // per slice column of the pair being filled
   cv::Mat labels, stats, centroids, unsupported;  // coverage regions
 };
 
@@ -220,6 +273,13 @@ struct OmnistereoRenderer::Impl {
   std::vector<Pair> pairs;
   std::vector<Direction> directions;
   std::vector<std::vector<PairColumns>> columns;  // [slice][pair]
+  // [slice][column]: the pair that supplies the column, and where infinity falls in its cameras
+  struct SliceColumn {
+    int pair = 0;
+    InfinityColumn at_infinity;
+  };
+  std::vector<std::vector<SliceColumn>> slice_columns;
+  std::vector<cv::Mat> slice_depth;  // [slice], CV_32F: the parallax of each supported pixel
   // [slice][direction]: the part of the direction's strip that crosses that slice
   std::vector<std::vector<std::pair<int, int>>> slice_strips;
   std::vector<float> omega_of_column;  // omega(x) of the ideal camera's columns
@@ -257,13 +317,29 @@ struct OmnistereoRenderer::Impl {
                  Cell<CN>* cells, Worker& w, Place&& place);
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
-  [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const;
+  [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const {
+    return parallax_column(omega_u, t, pair.dalpha);
+  }
+  [[nodiscard]] InfinityColumn parallax_column(double omega_u, double t, double parallax) const;
+  template <typename T, int CN>
+  int sample_sides(const Pair& pair, const InfinityColumn& column, double row,
+                   std::array<std::array<float, CN>, 2>& sample, std::array<bool, 2>& seen) const;
   template <typename T, int CN>
   int sample_infinity(const Pair& pair, const InfinityColumn& column, double row, bool nearest,
                       std::array<float, CN>& colour) const;
+  template <typename T, int CN>
+  bool fill_unsupported(const Pair& pair, double omega_u, double t, int row,
+                        const Beside<CN>& beside, std::array<float, CN>& colour) const;
+  template <typename T, int CN>
+  void fill_row(std::size_t slice, int row, cv::Mat& image, const cv::Mat& support) const;
   void report_coverage(const cv::Mat& support, Worker& w, SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
+  // Tuning::fill_reach_deg in cells of which there are `per_radian` a radian of viewing angle.
+  [[nodiscard]] int fill_reach(double per_radian) const {
+    return std::max(1,
+                    static_cast<int>(std::lround(deg_to_rad(tuning.fill_reach_deg) * per_radian)));
+  }
 };
 
 // ---- set-up -------------------------------------------------------------------------------
@@ -378,6 +454,20 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
       max_pair_columns = std::max(max_pair_columns, c.end - c.begin);
     }
   }
+  slice_columns.assign(slices.size(), std::vector<SliceColumn>(size.width));
+  slice_depth.resize(slices.size());
+  for (std::size_t s = 0; s < slices.size(); ++s) {
+    slice_depth[s].create(size.height, size.width, CV_32F);
+    for (std::size_t p = 0; p < pairs.size(); ++p) {
+      const PairColumns& c = columns[s][p];
+      for (int u = c.begin; u < c.end; ++u) {
+        const int column = ((u % size.width) + size.width) % size.width;
+        slice_columns[s][column] = {
+            static_cast<int>(p),
+            infinity_column(pairs[p], slices[s].omega_rad, (u - c.c_at_t0) / c.columns_per_t)};
+      }
+    }
+  }
   if (auto ok = set_up_strips(); !ok) return ok;
 
   const unsigned worker_count = pool.size();
@@ -392,7 +482,6 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     w.cells.resize(cells * cell_floats);
     for (auto& r : w.rows) r.resize(ideal.width);
     for (auto& c : w.colours) c.resize(static_cast<std::size_t>(ideal.width) * kMaxChannels);
-    w.infinity.resize(static_cast<std::size_t>(max_pair_columns));
   }
   return {};
 }
@@ -1002,18 +1091,16 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
     });
   }
 
-  // Row by row (the cells' and the image's order); the infinity fallback is per column.
-  InfinityColumn* at = w.infinity.data();
-  for (int x = 0; x < width; ++x) {
-    at[x] = infinity_column(pair, slices[slice].omega_rad,
-                            (pc.begin + x - pc.c_at_t0) / pc.columns_per_t);
-  }
+  // Row by row (the cells' and the image's order). Pixels without support take the point at
+  // infinity here; fill_row goes over them once the slice is whole.
   int first = pc.begin % size.width;
   if (first < 0) first += size.width;
+  const SliceColumn* at = slice_columns[slice].data();
   for (int y = 0; y < rows; ++y) {
     const Cell<CN>* row_cells = cells + static_cast<std::size_t>(y) * width;
     T* out_row = image.ptr<T>(y);
     auto* support_row = support.ptr<std::uint8_t>(y);
+    auto* depth_row = slice_depth[slice].ptr<float>(y);
     int column = first;
     for (int x = 0; x < width; ++x, column = column + 1 == size.width ? 0 : column + 1) {
       const Cell<CN>& cell = row_cells[x];
@@ -1021,8 +1108,9 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
       if (cell.weight > 0) {
         for (int k = 0; k < CN; ++k) colour[k] = cell.sum[k] / cell.weight;
         support_row[column] = kSupported;
+        depth_row[column] = cell.depth;
       } else {
-        const int seen = sample_infinity<T, CN>(pair, at[x], y, false, colour);
+        const int seen = sample_infinity<T, CN>(pair, at[column].at_infinity, y, false, colour);
         support_row[column] = seen == 2 ? kUnsupported : kOutOfView;
       }
       store<T, CN>(colour, out_row + static_cast<std::ptrdiff_t>(column) * CN);
@@ -1068,7 +1156,7 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;
   if (wrapped < 0) wrapped += size.width;
-  const InfinityColumn at = infinity_column(pair, omega_u, t);
+  const InfinityColumn& at = slice_columns[slice][static_cast<std::size_t>(wrapped)].at_infinity;
   for (int k = 0; k < size.height; ++k) {
     const Cell<CN>& cell = cells[static_cast<std::size_t>(k) * vw + view_u];
     std::array<float, CN> colour{};
@@ -1081,6 +1169,7 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
     if (total > 1e-6F) {
       for (int c = 0; c < CN; ++c) colour[c] /= total;
       support.at<std::uint8_t>(k, wrapped) = kSupported;
+      slice_depth[slice].at<float>(k, wrapped) = cell.depth;
     } else {
       const int seen = sample_infinity<T, CN>(pair, at, k, false, colour);
       support.at<std::uint8_t>(k, wrapped) = seen == 2 ? kUnsupported : kOutOfView;
@@ -1089,32 +1178,34 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   }
 }
 
-InfinityColumn OmnistereoRenderer::Impl::infinity_column(const Pair& pair, double omega_u,
-                                                         double t) const {
+InfinityColumn OmnistereoRenderer::Impl::parallax_column(double omega_u, double t,
+                                                         double parallax) const {
   InfinityColumn c;
   c.t = t;
   for (int side = 0; side < 2; ++side) {
-    const double omega = side == 0 ? omega_u + t * pair.dalpha : omega_u - (1 - t) * pair.dalpha;
+    // Eq. 11: omega(t) = omega_a - t d, with omega_b = omega_a - d.
+    const double omega = side == 0 ? omega_u + t * parallax : omega_u - (1 - t) * parallax;
     if (std::abs(omega) >= kHalfPiLimit) continue;
-    const double x = column_of_angle(ideal, omega);
+    // column_of_angle's cx + fx tan(omega), and 1 / cos from the same tangent: this runs for
+    // every unsupported pixel (fill_unsupported), where a second libm call showed.
+    const double tan_omega = std::tan(omega);
+    const double x = ideal.cx + ideal.fx * tan_omega;
     // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
     if (x < -0.5 || x > ideal.width - 0.5) continue;
     c.in_view[side] = true;
     c.x[side] = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
-    c.inv_cos[side] = 1 / std::cos(omega);
+    c.inv_cos[side] = std::sqrt(1 + tan_omega * tan_omega);
   }
   return c;
 }
 
-// The point at infinity of `column` at `row`, sampled bilinearly in cameras i and j: blended by
-// (1 - t, t), or from the nearer camera alone (the other one when the nearer does not see it).
-// Returns how many of the two see it (0, 1 or 2).
+// The point of `column` at `row`, sampled bilinearly in cameras i (side 0) and j (side 1) where
+// they see it. Returns how many of the two do (0, 1 or 2).
 template <typename T, int CN>
-int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityColumn& column,
-                                              double row, bool nearest,
-                                              std::array<float, CN>& colour) const {
-  std::array<std::array<float, CN>, 2> sample{};
-  std::array<bool, 2> seen{false, false};
+int OmnistereoRenderer::Impl::sample_sides(const Pair& pair, const InfinityColumn& column,
+                                           double row, std::array<std::array<float, CN>, 2>& sample,
+                                           std::array<bool, 2>& seen) const {
+  seen = {false, false};
   for (int side = 0; side < 2; ++side) {
     if (!column.in_view[side]) continue;
     const CameraState& cam = cameras[side == 0 ? pair.i : pair.j];
@@ -1137,8 +1228,20 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityCo
     }
     seen[side] = true;
   }
+  return static_cast<int>(seen[0]) + static_cast<int>(seen[1]);
+}
+
+// The point at infinity of `column` at `row` in cameras i and j: blended by (1 - t, t), or from
+// the nearer camera alone (the other one when the nearer does not see it). Returns how many of
+// the two see it (0, 1 or 2).
+template <typename T, int CN>
+int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityColumn& column,
+                                              double row, bool nearest,
+                                              std::array<float, CN>& colour) const {
+  std::array<std::array<float, CN>, 2> sample{};
+  std::array<bool, 2> seen{};
+  const int count = sample_sides<T, CN>(pair, column, row, sample, seen);
   colour.fill(0);
-  const int count = static_cast<int>(seen[0]) + static_cast<int>(seen[1]);
   if (count == 0) return 0;
   const double t = column.t;
   std::array<double, 2> weight{1 - t, t};
@@ -1149,6 +1252,83 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityCo
     colour[k] = static_cast<float>((weight[0] * sample[0][k] + weight[1] * sample[1][k]) / total);
   }
   return count;
+}
+
+// An unsupported pixel (no correspondence reached it) beside supported ones is most often
+// disoccluded: background that one camera sees and the other hides behind nearer content, so the
+// forward-backward check failed there, and the blend at infinity it holds ghosts the nearer
+// content into it. Two hypotheses are tried, each with the parallax of a supported pixel beside
+// it: the nearer one's, taken where both cameras agree on the colour there (a gap in the nearer
+// surface, at a torn edge); else the farther one's, where the camera that sees that background
+// matches its colour: both samples are blended by (1 - t, t) where they agree, otherwise the one
+// nearer the background's colour is taken, unless neither is near it. Returns whether `colour`
+// was set; otherwise the pixel keeps the point at infinity.
+template <typename T, int CN>
+bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u, double t, int row,
+                                                const Beside<CN>& beside,
+                                                std::array<float, CN>& colour) const {
+  if (beside.count == 0) return false;
+  const auto agree = static_cast<float>(tuning.fill_agree_level) * CN;
+  const auto tf = static_cast<float>(t);
+  std::array<std::array<float, CN>, 2> sample{};
+  std::array<bool, 2> seen{};
+  auto apart = [&] {
+    float sum = 0;
+    for (int k = 0; k < CN; ++k) sum += std::abs(sample[0][k] - sample[1][k]);
+    return sum;
+  };
+  auto blend = [&] {
+    for (int k = 0; k < CN; ++k) colour[k] = (1 - tf) * sample[0][k] + tf * sample[1][k];
+    return true;
+  };
+  if (beside.count == 2 &&
+      sample_sides<T, CN>(pair, parallax_column(omega_u, t, beside.nearer.depth), row, sample,
+                          seen) == 2 &&
+      apart() <= agree) {
+    return blend();
+  }
+  const Neighbour<CN>& background = beside.farther;
+  const int count =
+      sample_sides<T, CN>(pair, parallax_column(omega_u, t, background.depth), row, sample, seen);
+  if (count == 0) return false;
+  if (count == 1) {
+    colour = sample[seen[0] ? 0 : 1];
+    return true;
+  }
+  if (apart() <= agree) return blend();
+  std::array<float, 2> off_background{};
+  for (int k = 0; k < CN; ++k) {
+    off_background[0] += std::abs(sample[0][k] - background.colour[k]);
+    off_background[1] += std::abs(sample[1][k] - background.colour[k]);
+  }
+  const int pick = off_background[0] <= off_background[1] ? 0 : 1;
+  if (off_background[pick] > 2 * agree) return false;
+  colour = sample[pick];
+  return true;
+}
+
+// The second pass over a slice row, once every pair has filled its columns (by slice mapping or
+// the reference alike, so that both fill the same way): each pixel without support from the
+// supported pixels beside it in the row (fill_unsupported). Its label stays.
+template <typename T, int CN>
+void OmnistereoRenderer::Impl::fill_row(std::size_t slice, int row, cv::Mat& image,
+                                        const cv::Mat& support) const {
+  const int width = size.width;
+  const int reach = fill_reach(width / kTwoPi);
+  const auto* support_row = support.ptr<std::uint8_t>(row);
+  const auto* depth_row = slice_depth[slice].ptr<float>(row);
+  T* out = image.ptr<T>(row);
+  for (int x = 0; x < width; ++x) {
+    if (support_row[x] == kSupported) continue;
+    const Beside<CN> beside = supported_beside<T, CN>(support_row, depth_row, out, width, x, reach);
+    const SliceColumn& column = slice_columns[slice][static_cast<std::size_t>(x)];
+    std::array<float, CN> colour{};
+    if (fill_unsupported<T, CN>(pairs[static_cast<std::size_t>(column.pair)],
+                                slices[slice].omega_rad, column.at_infinity.t, row, beside,
+                                colour)) {
+      store<T, CN>(colour, out + static_cast<std::ptrdiff_t>(x) * CN);
+    }
+  }
 }
 
 // The nearest-camera baseline: each slice column from the nearer camera, aligned for infinity.
@@ -1250,6 +1430,17 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
       }
     });
     if (progress) progress("slice", 0.95);
+  }
+  if (settings.method != RenderMethod::nearest_camera) {
+    constexpr int kRowsPerTask = 16;
+    const int blocks = (size.height + kRowsPerTask - 1) / kRowsPerTask;
+    pool.run(static_cast<int>(slices.size()) * blocks, [&](int task, unsigned) {
+      const auto s = static_cast<std::size_t>(task / blocks);
+      const int y0 = (task % blocks) * kRowsPerTask;
+      for (int y = y0; y < std::min(size.height, y0 + kRowsPerTask); ++y) {
+        fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
+      }
+    });
   }
   pool.run(static_cast<int>(slices.size()), [&](int s, unsigned worker) {
     report_coverage(out.support[s], workers[worker], out.coverage[s]);

@@ -137,6 +137,33 @@ TEST(OmnistereoRenderer, SliceMappingMatchesTheTruthAndBeatsEveryBaselineOnNearO
   EXPECT_GT(ours.psnr, nearest.psnr);
 }
 
+// The halo beside a near object: background that one camera sees and the other hides, where
+// no correspondence passes the forward-backward check. Filled from the camera that sees the
+// background beside it, it must be clearly nearer the truth than the blend at infinity (the
+// homography-only value, which ghosts the near object into it).
+TEST(OmnistereoRenderer, FillsDisoccludedBackgroundFromTheCameraThatSeesIt) {
+  const Set& set = indoor();
+  RenderSettings s;
+  s.quality = FlowPreset::best;
+  const RenderResult ours = render(set.rig, set.frames, s);
+  s.method = RenderMethod::homography_only;
+  const RenderResult infinity = render(set.rig, set.frames, s);
+  for (int e = 0; e < 2; ++e) {
+    cv::Mat background = (ours.support[e] == kUnsupported) & set.seen[e] & ~set.near[e];
+    // Only the pixels homography-only supports, where it holds the blend at infinity.
+    background &= infinity.support[e] == kSupported;
+    const int count = cv::countNonZero(background);
+    const double filled = *psnr(ours.slices[e], set.truth[e], background);
+    const double at_infinity = *psnr(infinity.slices[e], set.truth[e], background);
+    std::printf(
+        "[ figures  ] eye %d: %d unsupported background pixels, %.2f dB filled, %.2f dB "
+        "at infinity\n",
+        e, count, filled, at_infinity);
+    EXPECT_GT(count, 50) << "eye " << e;
+    EXPECT_GT(filled, at_infinity + 2.0) << "eye " << e;  // measured: +6.9 and +3.7 dB
+  }
+}
+
 TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {
   const Set& set = indoor();
   RenderSettings s;

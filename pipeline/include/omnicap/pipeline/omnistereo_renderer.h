@@ -17,9 +17,16 @@
 // backwards with weight t*; the sum is normalized by the weights. A triangle that spans a depth
 // edge (its corners move by different amounts) is torn rather than stretched, a z-test keeps the
 // nearer surface where the warp folds over, and correspondences that fail the forward-backward
-// check are not used. Slice pixels that nothing reaches have no support: they take the
-// homography-only value and are reported (SliceCoverage). Correspondences are computed only in
-// the strips the slices need.
+// check are not used. Slice pixels that nothing reaches have no support and are reported
+// (SliceCoverage). Most of them are disoccluded background beside a near object, which one camera
+// sees and the other hides (so the forward-backward check failed): a second pass over each
+// slice row fills them from the supported pixels beside them, sampling the cameras at the
+// parallax of the farther one (the background) and taking the camera whose sample matches it,
+// or at the nearer one's where both cameras agree there (a gap in the nearer surface); where
+// neither holds, or nothing supported is within Tuning::fill_reach_deg, they keep the
+// homography-only value. The blend at infinity they held before ghosted the near object into its
+// own halo: on sim16 at scale 1 this pass gives best +2.2 dB overall and +2.75 dB on near objects
+// (bench/README.md). Correspondences are computed only in the strips the slices need.
 //
 // The other methods, for comparison (the speed-against-error benchmark):
 //  - reference: the straightforward method: the full intermediate view at every slice column's
@@ -110,10 +117,11 @@ struct StageTimings {
 
 /// Where a slice had no support: no correspondence from either neighbour reached the pixel
 /// although both cameras see its direction (objects closer than the minimum visible depth,
-/// content one camera sees alone, failed forward-backward checks). Those pixels hold the
-/// homography-only value. Apart from them: pixels out of view, whose direction (at infinity) one
-/// of the two cameras does not see at all (the corners above and below the cameras' vertical
-/// field of view at large omega); they hold what the other camera sees there, or black.
+/// content one camera sees alone, failed forward-backward checks). Those pixels are filled from
+/// the supported ones beside them where one camera's sample fits (see the header's comment), or
+/// hold the homography-only value. Apart from them: pixels out of view, whose direction (at
+/// infinity) one of the two cameras does not see at all (the corners above and below the cameras'
+/// vertical field of view at large omega); they hold what the other camera sees there, or black.
 struct SliceCoverage {
   double unsupported_fraction = 0;  ///< of the slice's pixels
   double out_of_view_fraction = 0;  ///< of the slice's pixels
