@@ -283,6 +283,11 @@ struct OmnistereoRenderer::Impl {
   // [slice][direction]: the part of the direction's strip that crosses that slice
   std::vector<std::vector<std::pair<int, int>>> slice_strips;
   std::vector<float> omega_of_column;  // omega(x) of the ideal camera's columns
+  // tan(tan_omega0 + k tan_step), over the ideal camera's view: parallax_column runs for every
+  // unsupported pixel (fill_row), where libm's tan showed (interpolated: under 1e-3 px).
+  std::vector<double> tan_table;
+  double tan_omega0 = 0;
+  double tan_step = 1;
   std::vector<float> cos_of_column;
   std::vector<Worker> workers;
   detail::TaskPool pool;
@@ -335,6 +340,9 @@ struct OmnistereoRenderer::Impl {
   void report_coverage(const cv::Mat& support, Worker& w, SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
+  [[nodiscard]] float depth_tolerance_rad() const {
+    return static_cast<float>(tuning.depth_tolerance_px * pixel_angle());
+  }
   // Tuning::fill_reach_deg in cells of which there are `per_radian` a radian of viewing angle.
   [[nodiscard]] int fill_reach(double per_radian) const {
     return std::max(1,
@@ -425,6 +433,15 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     pairs.push_back(p);
   }
 
+  // tan over the camera's view and a little beyond, a quarter pixel apart (parallax_column).
+  const double view_lo = std::atan((-1.0 - ideal.cx) / ideal.fx);
+  const double view_hi = std::atan((ideal.width - ideal.cx) / ideal.fx);
+  tan_step = 1 / (4 * ideal.fx);
+  tan_omega0 = view_lo;
+  tan_table.resize(static_cast<std::size_t>(std::ceil((view_hi - view_lo) / tan_step)) + 2);
+  for (std::size_t entry = 0; entry < tan_table.size(); ++entry) {
+    tan_table[entry] = std::tan(view_lo + static_cast<double>(entry) * tan_step);
+  }
   omega_of_column.resize(ideal.width);
   cos_of_column.resize(ideal.width);
   for (int x = 0; x < ideal.width; ++x) {
@@ -1010,7 +1027,7 @@ RasterLimits OmnistereoRenderer::Impl::raster_limits(int width, int height) cons
           height,
           static_cast<float>(tuning.tear_px * pixel_angle()),
           static_cast<float>(tuning.max_triangle_px),
-          static_cast<float>(tuning.depth_tolerance_px * pixel_angle()),
+          depth_tolerance_rad(),
           static_cast<float>(tuning.min_weight)};
 }
 
@@ -1185,10 +1202,12 @@ InfinityColumn OmnistereoRenderer::Impl::parallax_column(double omega_u, double 
   for (int side = 0; side < 2; ++side) {
     // Eq. 11: omega(t) = omega_a - t d, with omega_b = omega_a - d.
     const double omega = side == 0 ? omega_u + t * parallax : omega_u - (1 - t) * parallax;
-    if (std::abs(omega) >= kHalfPiLimit) continue;
-    // column_of_angle's cx + fx tan(omega), and 1 / cos from the same tangent: this runs for
-    // every unsupported pixel (fill_unsupported), where a second libm call showed.
-    const double tan_omega = std::tan(omega);
+    // column_of_angle's cx + fx tan(omega) from the table, and 1 / cos from the same tangent.
+    const double at = (omega - tan_omega0) / tan_step;
+    if (!(at >= 0 && at < static_cast<double>(tan_table.size() - 1))) continue;  // out of view
+    const auto k = static_cast<std::size_t>(at);
+    const double tan_omega =
+        tan_table[k] + (at - static_cast<double>(k)) * (tan_table[k + 1] - tan_table[k]);
     const double x = ideal.cx + ideal.fx * tan_omega;
     // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
     if (x < -0.5 || x > ideal.width - 0.5) continue;
@@ -1281,7 +1300,10 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     for (int k = 0; k < CN; ++k) colour[k] = (1 - tf) * sample[0][k] + tf * sample[1][k];
     return true;
   };
-  if (beside.count == 2 &&
+  // Two surfaces only where the parallaxes beside it differ: otherwise both hypotheses are one.
+  const bool two_surfaces =
+      beside.count == 2 && beside.nearer.depth - beside.farther.depth > depth_tolerance_rad();
+  if (two_surfaces &&
       sample_sides<T, CN>(pair, parallax_column(omega_u, t, beside.nearer.depth), row, sample,
                           seen) == 2 &&
       apart() <= agree) {
