@@ -121,8 +121,7 @@ struct StageTimings {
 /// the supported ones beside them where one camera's sample fits (see the header's comment), or
 /// hold the homography-only value. Apart from them: pixels out of view, whose direction (at
 /// infinity) one of the two cameras does not see at all (the corners above and below the cameras'
-/// vertical field of view at large omega); they hold what the other camera sees there (at the
-/// parallax of the supported pixels beside them, by the same second pass), or black.
+/// vertical field of view at large omega); they hold what the other camera sees there, or black.
 struct SliceCoverage {
   double unsupported_fraction = 0;  ///< of the slice's pixels
   double out_of_view_fraction = 0;  ///< of the slice's pixels
