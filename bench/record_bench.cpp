@@ -121,14 +121,20 @@ struct Variant {
   std::uint64_t preallocate = 0;             // RecorderOptions::preallocate_bytes
   bool background_sync = true;               // RecorderOptions::sync_in_background
   std::int64_t sync_ms = default_sync_ms();  // RecorderOptions::sync_ns: the power-loss bound
+  std::uint64_t sync_bytes = record::RecorderOptions{}.sync_bytes;
+  std::uint64_t queue_bytes = default_queue();  // RecorderOptions::write_queue_bytes
   static std::int64_t default_sync_ms() { return record::RecorderOptions{}.sync_ns / 1'000'000; }
+  static std::uint64_t default_queue() { return record::RecorderOptions{}.write_queue_bytes; }
   [[nodiscard]] std::string name() const {
     return fmt::format(
-        "{}{}{}{}", direct ? "direct" : "buffered",
+        "{}{}{}{}{}{}", direct ? "direct" : "buffered",
         preallocate > 0 ? fmt::format(" prealloc {} MiB", preallocate >> 20)
                         : std::string(" no prealloc"),
         background_sync ? " bg sync" : " inline sync",
-        sync_ms != default_sync_ms() ? fmt::format(" every {} ms", sync_ms) : std::string());
+        sync_ms != default_sync_ms() ? fmt::format(" every {} ms", sync_ms) : std::string(),
+        sync_bytes > 0 ? fmt::format(" or {} MiB", sync_bytes >> 20) : std::string(),
+        queue_bytes != default_queue() ? fmt::format(" queue {} MiB", queue_bytes >> 20)
+                                       : std::string());
   }
 };
 
@@ -173,6 +179,8 @@ Run record_for(const fs::path& dir, double seconds, double fps, const Variant& v
   ro.preallocate_bytes = variant.preallocate;
   ro.sync_in_background = variant.background_sync;
   ro.sync_ns = variant.sync_ms * 1'000'000;
+  ro.sync_bytes = variant.sync_bytes;
+  ro.write_queue_bytes = variant.queue_bytes;
   for (int i = 0; i < kCameras; ++i) ro.camera_ids.push_back(fmt::format("cam{:02d}", i));
   auto recorder = record::Recorder::create(ring->lossless(0), ro);
   if (!recorder) {
@@ -251,12 +259,14 @@ void print_run(const std::string& name, const Run& r, const std::string& against
       "{:<34} {:5.0f} MiB/s{} {:5.1f} sets/s {:5} sets written; drops: {} frames no buffer (the "
       "recorder behind), {} in the ring, {} sets lost, {} sets incomplete; CPU {:.0f}% of one "
       "core; {:.1f} s; writer: idle {:.2f} s, append {:.2f} s (copy {:.2f}, pwrite {:.2f}, "
-      "fallocate {:.3f}); fdatasync {:.3f} s in {} (longest {:.0f} ms); encoder waited {:.2f} s "
-      "for a free block{}{}\n",
+      "fallocate {:.3f}; {} of {} in place); fdatasync {:.3f} s in {} (longest {:.0f} ms); close "
+      "{:.2f} s; encoder "
+      "waited {:.2f} s for a free block; queue peak {:.0f} MiB in {} blocks{}{}\n",
       name, r.rate_mib_s, against, r.set_rate, r.recorder.sets_written, r.producer_losses,
       r.ring_losses, sets_lost, r.incomplete_sets, 100.0 * r.cpu_share, r.wall_s, t.writer_idle_s,
-      t.append_s, t.copy_s, t.pwrite_s, t.allocate_s, t.sync_s, t.syncs, 1e3 * t.sync_max_s,
-      t.encoder_wait_s,
+      t.append_s, t.copy_s, t.pwrite_s, t.allocate_s, t.in_place, t.appends, t.sync_s, t.syncs,
+      1e3 * t.sync_max_s, t.close_s, t.encoder_wait_s,
+      static_cast<double>(r.recorder.queue_peak_bytes) / kMiB, r.recorder.blocks,
       r.recorder.direct_io_refused.empty()
           ? ""
           : " (O_DIRECT refused: " + r.recorder.direct_io_refused + ")",
@@ -285,8 +295,12 @@ int main(int argc, char** argv) {
   double preallocate_mib = 256;
   bool compare_preallocate = false;
   bool compare_sync = false;
-  std::int64_t compare_sync_ms = 0;
+  std::vector<std::int64_t> compare_sync_ms;
+  std::vector<double> compare_queue_mib;
   std::int64_t disk_sync_ms = 0;
+  std::int64_t sync_ms = Variant::default_sync_ms();
+  double sync_mib = 0;
+  double queue_mib = static_cast<double>(Variant::default_queue()) / kMiB;
   app.add_option("--dir", dir, "Directory on the disk to measure")->capture_default_str();
   app.add_option("--seconds", seconds,
                  "Seconds of each 30 fps run (and of the maximum with --rounds 0)")
@@ -317,10 +331,27 @@ int main(int argc, char** argv) {
   app.add_flag("--compare-sync", compare_sync,
                "Also run each write path with its fdatasync on the writer thread, in the same "
                "rounds");
+  app.add_option("--sync-ms", sync_ms,
+                 "The recorder's fdatasync interval (RecorderOptions::sync_ns), every variant")
+      ->check(CLI::Range(1, 600000))
+      ->capture_default_str();
+  app.add_option("--sync-mib", sync_mib,
+                 "...and an fdatasync once this many MiB were written since the last "
+                 "(RecorderOptions::sync_bytes; 0: by time only)")
+      ->check(CLI::Range(0.0, 1e6))
+      ->capture_default_str();
+  app.add_option("--queue-mib", queue_mib,
+                 "The recorder's write queue (RecorderOptions::write_queue_bytes), every variant")
+      ->check(CLI::Range(0.0, 1e6))
+      ->capture_default_str();
   app.add_option("--compare-sync-ms", compare_sync_ms,
-                 "Also run each write path with fdatasync every MS ms instead of every second "
-                 "(a longer power-loss bound), in the same rounds")
+                 "Also run each write path with fdatasync every MS ms instead (one variant "
+                 "each; a different power-loss bound), in the same rounds")
       ->check(CLI::Range(1, 600000));
+  app.add_option("--compare-queue-mib", compare_queue_mib,
+                 "Also run each write path with a write queue of MIB instead (one variant each), "
+                 "in the same rounds")
+      ->check(CLI::Range(0.0, 1e6));
   app.add_option("--disk-sync-ms", disk_sync_ms,
                  "The rounds' disk tests fdatasync every MS ms while they write, as the recorder "
                  "does (0: once at the end, as dd conv=fdatasync)")
@@ -338,12 +369,32 @@ int main(int argc, char** argv) {
       static_cast<double>(v.f_bavail) * static_cast<double>(v.f_frsize) / 1e9);
   const auto prealloc = static_cast<std::uint64_t>(preallocate_mib * kMiB);
   std::vector<Variant> variants;
+  const auto mib = [](double m) { return static_cast<std::uint64_t>(m * kMiB); };
   for (const bool direct : {false, true}) {
     if ((direct && write == "buffered") || (!direct && write == "direct")) continue;
-    if (compare_preallocate && prealloc > 0) variants.push_back({direct, 0, !compare_sync});
-    if (compare_sync) variants.push_back({direct, prealloc, false});
-    variants.push_back({direct, prealloc, true});
-    if (compare_sync_ms > 0) variants.push_back({direct, prealloc, true, compare_sync_ms});
+    const Variant base{direct, prealloc, true, sync_ms, mib(sync_mib), mib(queue_mib)};
+    if (compare_preallocate && prealloc > 0) {
+      Variant va = base;
+      va.preallocate = 0;
+      va.background_sync = !compare_sync;
+      variants.push_back(va);
+    }
+    if (compare_sync) {
+      Variant va = base;
+      va.background_sync = false;
+      variants.push_back(va);
+    }
+    variants.push_back(base);
+    for (const std::int64_t ms : compare_sync_ms) {
+      Variant va = base;
+      va.sync_ms = ms;
+      variants.push_back(va);
+    }
+    for (const double q : compare_queue_mib) {
+      Variant va = base;
+      va.queue_bytes = mib(q);
+      variants.push_back(va);
+    }
   }
 
   // 30 fps (and the maximum, with --rounds 0) between the --disk-gib disk tests.
@@ -423,14 +474,17 @@ int main(int argc, char** argv) {
                  variants[i].name(), median(rates[i]), median(shares[i]), each);
     }
   }
+  std::string more;
+  for (const std::int64_t ms : compare_sync_ms) more += fmt::format(" --compare-sync-ms {}", ms);
+  for (const double q : compare_queue_mib) more += fmt::format(" --compare-queue-mib {}", q);
   fmt::print(
       "30 fps needs {:.0f} MiB/s; rerun: {} --dir {} --seconds {} --disk-gib {} --write {} "
-      "--rounds {} --round-seconds {} --preallocate {}{}{}{}{}\n",
+      "--rounds {} --round-seconds {} --preallocate {} --sync-ms {} --sync-mib {} --queue-mib "
+      "{}{}{}{}{}\n",
       30 * kCameras * kFrameBytes / kMiB, argv[0], dir, seconds, disk_gib, write, rounds,
-      round_seconds, preallocate_mib, compare_preallocate ? " --compare-preallocate" : "",
-      compare_sync ? " --compare-sync" : "",
-      compare_sync_ms > 0 ? fmt::format(" --compare-sync-ms {}", compare_sync_ms) : "",
-      disk_sync_ms > 0 ? fmt::format(" --disk-sync-ms {}", disk_sync_ms) : "");
+      round_seconds, preallocate_mib, sync_ms, sync_mib, queue_mib,
+      compare_preallocate ? " --compare-preallocate" : "", compare_sync ? " --compare-sync" : "",
+      more, disk_sync_ms > 0 ? fmt::format(" --disk-sync-ms {}", disk_sync_ms) : "");
   fs::remove_all(work);
   return 0;
 }

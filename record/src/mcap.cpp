@@ -34,14 +34,23 @@ void ByteBuffer::Free::operator()(std::byte* p) const noexcept {
 }
 
 void ByteBuffer::reserve(std::size_t capacity) {
-  if (capacity <= capacity_) return;
+  if (front_ + capacity <= capacity_) return;
   constexpr std::size_t kAlign = 4096;
-  const std::size_t rounded = (capacity + kAlign - 1) / kAlign * kAlign;
+  const std::size_t rounded = (front_ + capacity + kAlign - 1) / kAlign * kAlign;
   auto* p = static_cast<std::byte*>(std::aligned_alloc(kAlign, rounded));
   if (p == nullptr) throw std::bad_alloc();
-  if (size_ > 0) std::memcpy(p, data_.get(), size_);
+  if (size_ > 0) std::memcpy(p + front_, data(), size_);
   data_.reset(p);
   capacity_ = rounded;
+}
+
+void ByteBuffer::clear_at(std::size_t front) {
+  size_ = 0;
+  if (front > capacity_) {
+    front_ = 0;
+    reserve(front);
+  }
+  front_ = front;
 }
 
 // ---- Encoding ----------------------------------------------------------------------------------

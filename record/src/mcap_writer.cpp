@@ -22,9 +22,9 @@ ChunkBuilder::ChunkBuilder(std::uint16_t channel_limit) : index_(channel_limit) 
   used_.reserve(channel_limit);
 }
 
-void ChunkBuilder::begin(ChunkBlock& block) {
+void ChunkBuilder::begin(ChunkBlock& block, std::size_t front) {
   block_ = &block;
-  block.bytes.clear();
+  block.bytes.clear_at(front);
   block.index_offsets.clear();
   block.counts.clear();
   block.messages = block.sets = block.frames = 0;
@@ -182,8 +182,8 @@ Result<std::unique_ptr<SegmentWriter>> SegmentWriter::create(fs::path path,
   return w;
 }
 
-Result<void> SegmentWriter::put(std::span<const std::byte> bytes) {
-  return direct_ ? put_direct(bytes) : put_buffered(bytes);
+Result<void> SegmentWriter::put(std::span<const std::byte> bytes, mcap::ByteBuffer* own) {
+  return direct_ ? put_direct(bytes, own) : put_buffered(bytes);
 }
 
 void SegmentWriter::allocate_to(std::uint64_t end) {
@@ -239,36 +239,56 @@ Result<void> SegmentWriter::put_buffered(std::span<const std::byte> bytes) {
   return {};
 }
 
-Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
-  // The tail (the file's last partial block, already on disk padded with zeros) is at the start
-  // of the stage; the append goes behind it, and the whole goes out from the tail's aligned
-  // offset, padded to whole blocks (open(2), NOTES, "O_DIRECT": address, length and offset
-  // aligned).
+bool SegmentWriter::grow_stage(std::size_t bytes) {
+  if (bytes <= stage_capacity_) return true;
+  const std::size_t capacity = round_up(bytes + bytes / 4, align_);
+  void* p = ::mmap(nullptr, capacity, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) return false;
+  // open(2): O_DIRECT I/O on a private mapping must not race fork(2) unless MADV_DONTFORK.
+  (void)::madvise(p, capacity, MADV_DONTFORK);
+  auto* stage = static_cast<std::byte*>(p);
+  if (tail_ > 0) std::memcpy(stage, stage_, tail_);
+  if (stage_ != nullptr) ::munmap(stage_, stage_capacity_);
+  stage_ = stage;
+  stage_capacity_ = capacity;
+  return true;
+}
+
+Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes, mcap::ByteBuffer* own) {
+  // The tail (the file's last partial block, already on disk padded with zeros) goes in front
+  // of the append, and the whole goes out from the tail's aligned offset, padded to whole blocks
+  // (open(2), NOTES, "O_DIRECT": address, length and offset aligned): out of `own`, the append's
+  // own buffer, where the tail fits in the room before its bytes and that room starts on a page
+  // (the recorder places its blocks so: ChunkBlock::bytes' front), else out of the stage, the
+  // append copied in behind the tail.
   const std::uint64_t base = size_ - tail_;
   const std::size_t total = tail_ + bytes.size();
   const std::size_t padded = round_up(total, align_);
-  if (padded > stage_capacity_) {
-    const std::size_t capacity = round_up(padded + padded / 4, align_);
-    void* p = ::mmap(nullptr, capacity, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-    if (p == MAP_FAILED) return fail(partial_path().string(), "mmap: " + sys_error(errno));
-    // open(2): O_DIRECT I/O on a private mapping must not race fork(2) unless MADV_DONTFORK.
-    (void)::madvise(p, capacity, MADV_DONTFORK);
-    auto* stage = static_cast<std::byte*>(p);
-    if (tail_ > 0) std::memcpy(stage, stage_, tail_);
-    if (stage_ != nullptr) ::munmap(stage_, stage_capacity_);
-    stage_ = stage;
-    stage_capacity_ = capacity;
+  // The stage keeps the next tail in either case.
+  if (!grow_stage(own != nullptr ? align_ : padded)) {
+    return fail(partial_path().string(), "mmap: " + sys_error(errno));
   }
   const std::uint64_t t0 = now_ns();
-  if (!bytes.empty()) std::memcpy(stage_ + tail_, bytes.data(), bytes.size());
-  std::memset(stage_ + total, 0, padded - total);
+  std::byte* out = stage_;
+  if (own != nullptr && own->data() == bytes.data() && own->front() >= tail_ &&
+      reinterpret_cast<std::uintptr_t>(own->data() - tail_) % kPage == 0 &&
+      own->capacity() >= padded - tail_) {
+    out = own->data() - tail_;
+    if (tail_ > 0) std::memcpy(out, stage_, tail_);
+    ++times_.in_place;
+  } else {
+    if (!grow_stage(padded)) return fail(partial_path().string(), "mmap: " + sys_error(errno));
+    out = stage_;
+    if (!bytes.empty()) std::memcpy(stage_ + tail_, bytes.data(), bytes.size());
+  }
+  std::memset(out + total, 0, padded - total);
   const std::uint64_t t1 = now_ns();
   times_.copy_ns += t1 - t0;
   allocate_to(base + padded);
   const std::uint64_t t2 = now_ns();
   std::size_t done = 0;
   while (done < padded) {
-    const ssize_t n = ::pwrite(fd_, stage_ + done, padded - done, static_cast<off_t>(base + done));
+    const ssize_t n = ::pwrite(fd_, out + done, padded - done, static_cast<off_t>(base + done));
     if (n < 0 && errno == EINTR) continue;
     if (n < 0 && errno == EINVAL && done == 0) {
       // The filesystem refuses this direct write (open(2): misaligned O_DIRECT I/Os "can fail
@@ -296,8 +316,8 @@ Result<void> SegmentWriter::put_direct(std::span<const std::byte> bytes) {
   }
   times_.write_ns += now_ns() - t2;
   const std::size_t next_tail = total % align_;
-  if (next_tail > 0 && total > next_tail) {
-    std::memmove(stage_, stage_ + (total - next_tail), next_tail);
+  if (next_tail > 0 && (out != stage_ || total > next_tail)) {
+    std::memmove(stage_, out + (total - next_tail), next_tail);
   }
   tail_ = next_tail;
   size_ += bytes.size();
@@ -311,14 +331,14 @@ Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
   return {};
 }
 
-Result<void> SegmentWriter::append(const ChunkBlock& block) {
+Result<void> SegmentWriter::append(ChunkBlock& block) {
   if (closed_) return fail(path_.string(), "already closed");
   const std::uint64_t at = size_;
   // The block's records were CRC'd once when built: the data section CRC takes the chunk's
   // prefix, then combines the records' CRC, then the message indexes.
   const auto bytes = block.bytes.span();
   const std::size_t records_at = block.chunk_length - block.records_size;
-  auto written = put(bytes);
+  auto written = put(bytes, &block.bytes);
   if (!written) return written;
   std::uint32_t crc = mcap::crc32(bytes.first(records_at), data_crc_);
   crc = mcap::crc32_combine(crc, block.records_crc, block.records_size);

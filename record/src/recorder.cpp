@@ -25,7 +25,7 @@ using json = nlohmann::json;
 namespace {
 
 constexpr const char* kReserveFile = ".omnicap-reserve";
-constexpr std::size_t kBlocks = 4;
+constexpr std::size_t kBlocks = 4;  // allocated at create(); more as write_queue_bytes allows
 
 std::int64_t steady_ns() {
   return pipeline::FrameRing::now_ns();
@@ -71,6 +71,13 @@ Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& i
                                                    RecorderOptions options) {
   if (options.camera_ids.empty()) return fail("recorder", "no cameras");
   if (options.camera_ids.size() > 60000) return fail("recorder", "too many cameras");
+  const auto memory = static_cast<std::uint64_t>(::sysconf(_SC_PHYS_PAGES)) *
+                      static_cast<std::uint64_t>(::sysconf(_SC_PAGESIZE));
+  if (options.write_queue_bytes > memory / 2) {
+    return fail("recorder", fmt::format("write_queue_bytes: {} MiB is more than half this host's "
+                                        "memory ({} MiB)",
+                                        options.write_queue_bytes >> 20, memory >> 20));
+  }
   std::error_code ec;
   const fs::path dir = options.take_dir;
   if (fs::exists(dir, ec) && !(fs::is_directory(dir, ec) && fs::is_empty(dir, ec))) {
@@ -108,12 +115,10 @@ Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& i
   auto m = write_manifest(dir, manifest);
   if (!m) return tl::unexpected(m.error());
   r->stats_.cameras.resize(o.camera_ids.size());
-  for (std::size_t i = 0; i < kBlocks; ++i) {
-    r->blocks_.push_back(std::make_unique<ChunkBlock>());
-    r->blocks_.back()->bytes.reserve(o.chunk_bytes + (1u << 20));
-    r->blocks_.back()->member_status.assign(o.camera_ids.size() * kMemberStatuses, 0);
-    r->free_.push_back(r->blocks_.back().get());
-  }
+  // A block holds about chunk_bytes or more (less only when closed by chunk_ns).
+  r->max_blocks_ = std::max<std::size_t>(
+      kBlocks, o.write_queue_bytes / std::max<std::uint64_t>(o.chunk_bytes, 1u << 20));
+  for (std::size_t i = 0; i < kBlocks; ++i) r->free_.push_back(r->new_block());
   r->scratch_.reserve(4096);
   return r;
 }
@@ -145,8 +150,25 @@ RecorderStats Recorder::stats() const {
 
 // ---- Encoder thread ----------------------------------------------------------------------------
 
+ChunkBlock* Recorder::new_block() {
+  blocks_.push_back(std::make_unique<ChunkBlock>());
+  ChunkBlock* b = blocks_.back().get();
+  b->bytes.reserve(options_.chunk_bytes + (1u << 20));  // touched only as it fills
+  b->member_status.assign(options_.camera_ids.size() * kMemberStatuses, 0);
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.blocks = blocks_.size();
+  return b;
+}
+
 ChunkBlock* Recorder::take_free_block() {
   std::unique_lock<std::mutex> lock(mutex_);
+  // The queue may deepen while it holds less than write_queue_bytes (with room for one more
+  // chunk): a new block, allocated once and kept. Only this thread adds to blocks_.
+  if (free_.empty() && blocks_.size() < max_blocks_ &&
+      queued_bytes_ + options_.chunk_bytes <= options_.write_queue_bytes) {
+    lock.unlock();
+    return new_block();
+  }
   // Waiting here is back-pressure: the ring holds the sets meanwhile (and counts what it drops).
   if (free_.empty()) {
     const std::int64_t t0 = steady_ns();
@@ -158,34 +180,43 @@ ChunkBlock* Recorder::take_free_block() {
   return b;
 }
 
+void Recorder::begin_block(std::int64_t since_ns) {
+  open_ = take_free_block();
+  const std::uint64_t hint = front_hint_.load(std::memory_order_relaxed);
+  const std::uint64_t align = hint >> 32;
+  open_->stream_offset = stream_offset_;
+  builder_.begin(*open_, static_cast<std::size_t>((stream_offset_ + (hint & 0xffffffffu)) % align));
+  open_since_ns_ = since_ns;
+}
+
 void Recorder::close_block() {
   if (open_ == nullptr) return;
   builder_.finish();
+  stream_offset_ += open_->bytes.size();
+  std::uint64_t queued = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     queue_.push_back(open_);
+    queued = queued_bytes_ += open_->bytes.size();
+  }
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.queue_peak_bytes = std::max(stats_.queue_peak_bytes, queued);
   }
   cv_.notify_all();
   open_ = nullptr;
 }
 
 void Recorder::add_event(const std::string& text) {
-  if (open_ == nullptr) {
-    open_ = take_free_block();
-    builder_.begin(*open_);
-    open_since_ns_ = steady_ns();
-  }
+  if (open_ == nullptr) begin_block(steady_ns());
   const std::uint64_t t = unix_ns(steady_ns());
   builder_.add({kEventsChannelId, 0, t, t}, {}, bytes_of(text));
 }
 
 void Recorder::encode_set(const pipeline::RigFrameSet& set) {
   const std::int64_t now = steady_ns();
-  if (open_ == nullptr) {
-    open_ = take_free_block();
-    builder_.begin(*open_);
-    open_since_ns_ = now;
-  }
+  // The chunk's age counts from the set's arrival, a wait for a free block included.
+  if (open_ == nullptr) begin_block(now);
   const std::uint64_t log_time = unix_ns(set.time_ns() != 0 ? set.time_ns() : now);
   const auto seq32 = static_cast<std::uint32_t>(set.sequence());
   // The set's message first: a reader meets it before the set's images.
@@ -295,6 +326,7 @@ void Recorder::write_loop() {
     write_block(*b);
     {
       std::lock_guard<std::mutex> lock(mutex_);
+      queued_bytes_ -= b->bytes.size();
       free_.push_back(b);
     }
     cv_.notify_all();
@@ -450,6 +482,7 @@ bool Recorder::open_segment() {
     ++next_segment_;
     shard_cursor_ = i + 1;
     segment_opened_ns_ = last_sync_ns_ = steady_ns();
+    bytes_since_sync_ = 0;
     segment_sets_ = 0;
     segment_frames_ = 0;
     (void)write_events_block();
@@ -492,6 +525,7 @@ void Recorder::wait_sync() {
 }
 
 void Recorder::close_segment() {
+  const std::int64_t t0 = steady_ns();
   wait_sync();
   if (!segment_) return;
   (void)write_events_block();
@@ -516,6 +550,7 @@ void Recorder::close_segment() {
     stats_.error = r.error().message();
   }
   segment_.reset();
+  add_time(&RecorderStats::Times::close_s, t0);
 }
 
 void Recorder::note_write_mode() {
@@ -551,6 +586,7 @@ void Recorder::count_write_times() {
   stats_.times.copy_s += s(now.copy_ns - counted_times_.copy_ns);
   stats_.times.pwrite_s += s(now.write_ns - counted_times_.write_ns);
   stats_.times.allocate_s += s(now.allocate_ns - counted_times_.allocate_ns);
+  stats_.times.in_place += now.in_place - counted_times_.in_place;
   counted_times_ = now;
 }
 
@@ -587,9 +623,12 @@ void Recorder::give_up_segment(const std::string& why) {
 void Recorder::write_block(ChunkBlock& block) {
   const std::int64_t now = steady_ns();
   // A sync due while the last one still runs waits for the next block (not a whole period).
-  if (segment_ && now - last_sync_ns_ >= options_.sync_ns &&
+  if (segment_ &&
+      (now - last_sync_ns_ >= options_.sync_ns ||
+       (options_.sync_bytes > 0 && bytes_since_sync_ >= options_.sync_bytes)) &&
       !sync_running_.load(std::memory_order_acquire)) {
     last_sync_ns_ = now;
+    bytes_since_sync_ = 0;
     if (segment_->removed()) {
       give_up_segment(
           fmt::format("{}: the file is gone (its directory removed?): its {} sets are "
@@ -626,6 +665,11 @@ void Recorder::write_block(ChunkBlock& block) {
       const std::int64_t wait = due - steady_ns();
       if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
     }
+    if (segment_->direct()) {
+      const std::uint64_t align = segment_->alignment();
+      const std::uint64_t bias = (segment_->tail() + align - block.stream_offset % align) % align;
+      front_hint_.store(align << 32 | bias, std::memory_order_relaxed);
+    }
     const std::int64_t t0 = steady_ns();
     auto r = segment_->append(block);
     add_time(&RecorderStats::Times::append_s, t0);
@@ -636,6 +680,7 @@ void Recorder::write_block(ChunkBlock& block) {
       note_write_mode();
     }
     if (r) {
+      bytes_since_sync_ += block.bytes.size();
       if (segment_sets_ == 0) segment_first_set_ = block.first_set;
       segment_last_set_ = block.last_set;
       segment_sets_ += block.sets;
@@ -651,6 +696,7 @@ void Recorder::write_block(ChunkBlock& block) {
       }
       stats_.sets_written += block.sets;
       stats_.frames_written += block.frames;
+      ++stats_.times.appends;
       stats_.bytes_written += block.bytes.size();
       for (std::size_t c = 0; c < stats_.cameras.size(); ++c) {
         CameraTally& t = stats_.cameras[c];

@@ -87,13 +87,16 @@ Messages all_messages(const Script& s, std::size_t chunks = SIZE_MAX) {
 
 /// Called after each append with the writer and the bytes of its file so far.
 using AfterAppend = std::function<void(const SegmentWriter&, std::size_t appended)>;
+/// Where each block begins in its buffer (ChunkBlock::bytes' front()), from the writer.
+using FrontOf = std::function<std::size_t(const SegmentWriter&)>;
 
 /// Writes `s` into `path` (chunk by chunk, a Metadata record after the third, a sync after the
 /// fifth); closes it unless `close` is false (then it stays .partial, as after a kill -9).
 std::unique_ptr<SegmentWriter> write_segment(const fs::path& path, const Script& s,
                                              WriteOptions options, bool close = true,
                                              std::size_t chunks = SIZE_MAX,
-                                             const AfterAppend& after = {}) {
+                                             const AfterAppend& after = {},
+                                             const FrontOf& front_of = {}) {
   auto w = SegmentWriter::create(path, segment_start(), options);
   EXPECT_TRUE(w) << w.error().message();
   if (!w) return nullptr;
@@ -101,12 +104,16 @@ std::unique_ptr<SegmentWriter> write_segment(const fs::path& path, const Script&
   ChunkBlock block;
   std::size_t appended = 0;
   for (std::size_t c = 0; c < s.chunks.size() && c < chunks; ++c) {
-    builder.begin(block);
+    builder.begin(block, front_of ? front_of(**w) : 0);
     for (const auto& [k, v] : s.chunks[c]) {
       builder.add({std::get<0>(k), std::get<1>(k), std::get<2>(k), std::get<2>(k) + 1}, {}, v);
     }
     builder.finish();
+    // A write out of the block's own buffer uses the room around its bytes, never the bytes.
+    const std::vector<std::byte> before(block.bytes.span().begin(), block.bytes.span().end());
     EXPECT_TRUE((*w)->append(block));
+    EXPECT_TRUE(std::equal(before.begin(), before.end(), block.bytes.span().begin(),
+                           block.bytes.span().end()));
     if (after) after(**w, ++appended);
     if (c == 2) {
       EXPECT_TRUE((*w)->append(mcap::Metadata{"omnicap.note", {{"odd", std::string(77, 'x')}}}));
@@ -172,6 +179,34 @@ TEST(DirectWrite, WritesTheSameBytesAsBufferedWritesWithThePaddedTailOnDiskBetwe
   EXPECT_EQ(messages_of_file(direct, &scanned), all_messages(s));
   EXPECT_TRUE(scanned.complete());
   EXPECT_EQ(scanned.zero_padding, 0u);
+}
+
+TEST(DirectWrite, ABlockBegunAtTheWritersTailIsWrittenOutOfItsOwnBufferWithTheSameBytes) {
+  TempDir dir;
+  if (!takes_o_direct(dir.path())) GTEST_SKIP() << dir.path() << " refuses O_DIRECT";
+  const Script s = script();
+  const fs::path buffered = dir.path() / "buffered.mcap";
+  (void)write_segment(buffered, s, {false});
+  const auto reference = read_file(buffered);
+  // Begun where the file's partial last block will sit in front of it: written in place (the
+  // recorder's blocks); begun anywhere else: copied into the stage. The same bytes either way.
+  const std::vector<std::pair<std::string, FrontOf>> fronts = {
+      {"at the tail", [](const SegmentWriter& w) { return w.tail(); }},
+      {"one past it", [](const SegmentWriter& w) { return w.tail() + 1; }},
+      {"at 0", [](const SegmentWriter&) { return std::size_t{0}; }}};
+  for (const auto& [name, front_of] : fronts) {
+    const fs::path direct = dir.path() / ("direct " + name + ".mcap");
+    auto w = write_segment(direct, s, {true}, true, SIZE_MAX, {}, front_of);
+    ASSERT_TRUE(w);
+    ASSERT_TRUE(w->direct()) << w->direct_refused();
+    if (name == "at the tail") {
+      EXPECT_EQ(w->times().in_place, s.chunks.size());
+    } else if (name == "one past it") {
+      EXPECT_EQ(w->times().in_place, 0u);
+    }
+    EXPECT_TRUE(read_file(direct) == reference) << name;
+    EXPECT_EQ(messages_of_file(direct), all_messages(s)) << name;
+  }
 }
 
 /// Runs `body` in a child process with a ramfs (which has no O_DIRECT) mounted on `mount_at`

@@ -439,10 +439,11 @@ TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
 TEST(RecordCli, ASlowDiskLosesWholeSetsCountedInTheTake) {
   TempDir dir;
   const fs::path take = dir.path() / "take";
-  // 4 x 64x64 Mono8 at 50 fps is 0.8 MB/s; the disk takes 0.2 MB/s.
+  // 4 x 64x64 Mono8 at 50 fps is 0.8 MB/s; the disk takes 0.2 MB/s. The write queue is the
+  // minimum (4 chunks), or its default would hold the whole take.
   const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps",
                           "50", "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
-                          "--buffers", "256", "--json"});
+                          "--write-queue-mib", "0", "--buffers", "256", "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   const auto overflow = j["sets_lost_overflow"].get<std::uint64_t>();
@@ -451,6 +452,50 @@ TEST(RecordCli, ASlowDiskLosesWholeSetsCountedInTheTake) {
   EXPECT_EQ(info["ok"], true);
   EXPECT_EQ(info["sets_lost_by_recorder"].get<std::uint64_t>(), overflow);
   EXPECT_GE(info["lost"].get<std::uint64_t>(), overflow * 4);
+}
+
+TEST(RecordCli, ADeepWriteQueueRidesOutTheSameSlowDiskWithNothingLost) {
+  TempDir dir;
+  const fs::path take = dir.path() / "take";
+  // As above, with 256 MiB of write queue: the backlog (about 1.5 MB) waits in memory.
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps",
+                          "50", "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
+                          "--write-queue-mib", "256", "--buffers", "256", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  EXPECT_EQ(j["sets_lost_overflow"].get<std::uint64_t>(), 0u) << j;
+  EXPECT_GT(j["sets_written"].get<std::uint64_t>(), 100u) << j;
+  EXPECT_GT(j["write_queue_peak_bytes"].get<std::uint64_t>(), 1'000'000u) << j;
+  const auto v = json_of({"take", "verify", take.string(), "--json"});
+  EXPECT_EQ(v["ok"], true) << v;
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), 0u) << v;
+  EXPECT_EQ(v["sets"], j["sets_written"]) << v;
+}
+
+TEST(RecordCli, SyncsByBytesWrittenAsWellAsByTime) {
+  TempDir dir;
+  // 4 x 64x64 Mono8 at 50 fps: about 80 kB a 100 ms chunk. An hour's interval never comes due.
+  auto syncs = [&](const std::string& name, const std::string& sync_mb) {
+    const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "1.5", "--fps",
+                            "50", "--out", (dir.path() / name).string(), "--sync-ms", "3600000",
+                            "--sync-mb", sync_mb, "--json"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return r.exit_code == 0 ? json::parse(r.out)["syncs"].get<std::uint64_t>() : 0;
+  };
+  EXPECT_EQ(syncs("by-time", "0"), 0u);
+  // Every chunk passes 50 kB: a sync before each (skipped while one still runs).
+  EXPECT_GE(syncs("by-bytes", "0.05"), 2u);
+}
+
+TEST(RecordCli, RefusesAWriteQueueOfMoreThanHalfTheMemory) {
+  TempDir dir;
+  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "1", "--out",
+                          (dir.path() / "take").string(), "--write-queue-mib", "9000000"});
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("write_queue_bytes: 9000000 MiB is more than half this host's memory"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "take" / "seg-00000.mcap.partial"));
 }
 
 }  // namespace

@@ -33,7 +33,10 @@ struct RecordArgs {
   double chunk_mb = 8;
   double split_mb = 0;
   double split_seconds = 0;
-  double sync_ms = 1000;
+  double sync_ms = static_cast<double>(record::RecorderOptions{}.sync_ns) / 1e6;
+  double sync_mb = static_cast<double>(record::RecorderOptions{}.sync_bytes) / 1e6;
+  double write_queue_mib =
+      static_cast<double>(record::RecorderOptions{}.write_queue_bytes) / (1 << 20);
   double max_write_mbps = 0;
   std::uint32_t backlog = 64;
 };
@@ -71,6 +74,8 @@ json config_json(const RecordArgs& a, const pipeline::CaptureSettings& settings)
           {"split_mb", a.split_mb},
           {"split_seconds", a.split_seconds},
           {"sync_ms", a.sync_ms},
+          {"sync_mb", a.sync_mb},
+          {"write_queue_mib", a.write_queue_mib},
           {"shards", a.shards},
           {"sim", a.rig.sim_path},
           {"scene", a.rig.scene_path}};
@@ -93,6 +98,8 @@ void run_record(const RecordArgs& a) {
   o.split_bytes = static_cast<std::uint64_t>(a.split_mb * 1e6);
   o.split_ns = static_cast<std::int64_t>(a.split_seconds * 1e9);
   o.sync_ns = static_cast<std::int64_t>(a.sync_ms * 1e6);
+  o.sync_bytes = static_cast<std::uint64_t>(a.sync_mb * 1e6);
+  o.write_queue_bytes = static_cast<std::uint64_t>(a.write_queue_mib * (1 << 20));
   o.max_write_rate = a.max_write_mbps * 1e6;
   o.library = std::string("omnicap ") + OMNICAP_VERSION;
   o.metadata.push_back(
@@ -141,6 +148,8 @@ void run_record(const RecordArgs& a) {
                     {"sets_lost_overflow", s.sets_lost_overflow},
                     {"sets_lost_write", s.sets_lost_write},
                     {"shard_moves", s.shard_moves},
+                    {"syncs", s.times.syncs},
+                    {"write_queue_peak_bytes", s.queue_peak_bytes},
                     {"failed", s.failed},
                     {"error", s.error},
                     {"free_gb", free_gb},
@@ -196,7 +205,17 @@ void add_record_command(CLI::App& app) {
   cmd->add_option("--split-seconds", a->split_seconds,
                   "Start a new segment after this long (0: never)")
       ->capture_default_str();
-  cmd->add_option("--sync-ms", a->sync_ms, "fdatasync this often")->capture_default_str();
+  cmd->add_option("--sync-ms", a->sync_ms, "fdatasync this often (the power-loss bound)")
+      ->check(CLI::Range(1.0, 3.6e6))
+      ->capture_default_str();
+  cmd->add_option("--sync-mb", a->sync_mb,
+                  "...or once this many MB were written since the last (0: by time only)")
+      ->check(CLI::Range(0.0, 1e7))
+      ->capture_default_str();
+  cmd->add_option("--write-queue-mib", a->write_queue_mib,
+                  "Memory for chunks waiting for the disk, to ride out a stall (0: 4 chunks)")
+      ->check(CLI::Range(0.0, 1e7))
+      ->capture_default_str();
   cmd->add_option("--max-write-mbps", a->max_write_mbps,
                   "Write at most this many MB/s (a slow disk, for rehearsals; 0: no limit)")
       ->capture_default_str();

@@ -59,28 +59,36 @@ enum class Op : std::uint8_t {
 [[nodiscard]] std::uint32_t crc32_combine(std::uint32_t crc_a, std::uint32_t crc_b,
                                           std::uint64_t length_b);
 
-/// A growable byte buffer with 4 KiB-aligned storage (for large aligned writes).
+/// A growable byte buffer with 4 KiB-aligned storage (for large aligned writes). Its bytes may
+/// start `front()` bytes into the storage (clear_at()): room a direct write can use in front of
+/// them (SegmentWriter puts a file's partial last block there, mcap_writer.h).
 class ByteBuffer {
  public:
   ByteBuffer() = default;
   ByteBuffer(ByteBuffer&&) noexcept = default;
   ByteBuffer& operator=(ByteBuffer&&) noexcept = default;
 
+  /// Room for `capacity` bytes from data() on.
   void reserve(std::size_t capacity);
   void clear() noexcept { size_ = 0; }
+  /// Empties the buffer and starts its bytes `front` bytes into the storage.
+  void clear_at(std::size_t front);
   void resize(std::size_t size) {
     reserve(size);
     size_ = size;
   }
   [[nodiscard]] std::size_t size() const noexcept { return size_; }
-  [[nodiscard]] std::size_t capacity() const noexcept { return capacity_; }
-  [[nodiscard]] std::byte* data() noexcept { return data_.get(); }
-  [[nodiscard]] const std::byte* data() const noexcept { return data_.get(); }
-  [[nodiscard]] std::span<const std::byte> span() const noexcept { return {data_.get(), size_}; }
+  /// From data() on.
+  [[nodiscard]] std::size_t capacity() const noexcept { return capacity_ - front_; }
+  /// Bytes of storage before data() (its start is 4 KiB-aligned).
+  [[nodiscard]] std::size_t front() const noexcept { return front_; }
+  [[nodiscard]] std::byte* data() noexcept { return data_.get() + front_; }
+  [[nodiscard]] const std::byte* data() const noexcept { return data_.get() + front_; }
+  [[nodiscard]] std::span<const std::byte> span() const noexcept { return {data(), size_}; }
 
   void append(const void* bytes, std::size_t n) {
-    if (size_ + n > capacity_) reserve(std::max(size_ + n, capacity_ * 2));
-    if (n > 0) std::memcpy(data_.get() + size_, bytes, n);
+    if (size_ + n > capacity()) reserve(std::max(size_ + n, capacity() * 2));
+    if (n > 0) std::memcpy(data() + size_, bytes, n);
     size_ += n;
   }
   void u8(std::uint8_t v) { append(&v, 1); }
@@ -119,13 +127,14 @@ class ByteBuffer {
   template <typename T>
   void patch(std::size_t at, T v) noexcept {
     for (std::size_t i = 0; i < sizeof(T); ++i) {
-      data_[at + i] = static_cast<std::byte>(v >> (8 * i));
+      data()[at + i] = static_cast<std::byte>(v >> (8 * i));
     }
   }
 
   std::unique_ptr<std::byte[], Free> data_;
+  std::size_t front_ = 0;
   std::size_t size_ = 0;
-  std::size_t capacity_ = 0;
+  std::size_t capacity_ = 0;  // of the storage, front_ included
 };
 
 /// A bounds-checked reader over a span: each read fails (false) rather than run past the end,

@@ -25,12 +25,16 @@
 // loses with buffered writes (nothing appended), and the next append rewrites that block with
 // the same leading bytes. The file between appends is the true data and then fewer than
 // alignment() zero bytes; the reader takes a zero tail as padding, never as data or damage
-// (mcap_reader.h). close() writes the summary the same way, then ftruncate()s the file to its
-// true length before its fdatasync and rename: a segment killed in between is a .partial whose
-// Footer is followed by zeros, which recovery rebuilds. Where the filesystem refuses O_DIRECT
-// (statx says it has no direct I/O for the file, fcntl(F_SETFL, O_DIRECT) fails, or the first
-// aligned write returns EINVAL) the writer writes buffered, and direct_refused() says why. The
-// bytes written are the same either way.
+// (mcap_reader.h). An appended block need not be copied: where its own buffer has room for the
+// tail in front of its bytes and that room starts on a page (ChunkBlock::bytes' front(), which
+// the recorder chooses so: recorder.h), the tail is copied there and the write goes out of the
+// block's buffer (the stage's copy was about a tenth of the writer's time at the maximum rate);
+// the bytes on disk are the same. close() writes the summary the same way, then ftruncate()s the
+// file to its true length before its fdatasync and rename: a segment killed in between is a
+// .partial whose Footer is followed by zeros, which recovery rebuilds. Where the filesystem refuses
+// O_DIRECT (statx says it has no direct I/O for the file, fcntl(F_SETFL, O_DIRECT) fails, or the
+// first aligned write returns EINVAL) the writer writes buffered, and direct_refused() says why.
+// The bytes written are the same either way.
 //
 // Preallocation (WriteOptions::preallocate). An extending write makes the filesystem allocate
 // the blocks it lands in, in the write's own path; the writer can instead allocate them ahead,
@@ -74,7 +78,9 @@ struct ChunkBlock {
   /// Channel -> messages in the chunk.
   std::vector<std::pair<std::uint16_t, std::uint64_t>> counts;
   std::uint64_t messages = 0;
-  // The recorder's bookkeeping (not written): the sets and frames inside.
+  // The recorder's bookkeeping (not written): where the block starts in the encoder's stream of
+  // blocks (how it chose bytes' front()), the sets and frames inside.
+  std::uint64_t stream_offset = 0;
   std::uint64_t sets = 0;
   std::uint64_t frames = 0;
   std::uint64_t first_set = 0;
@@ -92,8 +98,9 @@ class ChunkBuilder {
   /// Channels with ids below `channel_limit` may be used. Any thread (then one at a time).
   explicit ChunkBuilder(std::uint16_t channel_limit);
 
-  /// Starts a chunk in `block` (its buffer is reused).
-  void begin(ChunkBlock& block);
+  /// Starts a chunk in `block` (its buffer is reused), its bytes `front` bytes into the buffer's
+  /// storage (room a direct write can use: SegmentWriter::append).
+  void begin(ChunkBlock& block, std::size_t front = 0);
   /// Appends a Message record whose data is `prefix` then `payload`.
   void add(const mcap::MessageHeader& header, std::span<const std::byte> prefix,
            std::span<const std::byte> payload);
@@ -137,6 +144,7 @@ struct WriteTimes {
   std::uint64_t write_ns = 0;     ///< in pwrite
   std::uint64_t allocate_ns = 0;  ///< in fallocate
   std::uint64_t allocations = 0;  ///< fallocate calls that succeeded
+  std::uint64_t in_place = 0;     ///< direct appends written out of the block's own buffer
 };
 
 class SegmentWriter {
@@ -153,7 +161,9 @@ class SegmentWriter {
 
   /// Appends a finished block with one write. On failure (a full disk, an I/O error) the file is
   /// cut back to where it was, so it still ends on a whole record, and the error says why.
-  [[nodiscard]] Result<void> append(const ChunkBlock& block);
+  /// A direct write may go out of the block's own buffer (see the top of this file): it then
+  /// writes into the buffer's room before and behind the block's bytes, never into them.
+  [[nodiscard]] Result<void> append(ChunkBlock& block);
   /// Appends a Metadata record to the data section.
   [[nodiscard]] Result<void> append(const mcap::Metadata& metadata);
   /// fdatasync: what was appended survives a power loss. It touches only the descriptor, so it
@@ -177,6 +187,9 @@ class SegmentWriter {
   [[nodiscard]] const std::string& direct_refused() const noexcept { return direct_refused_; }
   /// The block size direct writes are aligned to (4096, or more where statx asks for more).
   [[nodiscard]] std::size_t alignment() const noexcept { return align_; }
+  /// The bytes of the file's last partial block (size() - tail() is aligned; 0 when buffered):
+  /// the room a block's buffer needs in front of its bytes for a direct write out of it.
+  [[nodiscard]] std::size_t tail() const noexcept { return tail_; }
   /// Why preallocation was asked for and is not used (empty otherwise): fallocate's reason.
   [[nodiscard]] const std::string& preallocation_refused() const noexcept {
     return preallocation_refused_;
@@ -191,9 +204,12 @@ class SegmentWriter {
   void enable_direct();
   /// Writes `bytes` at size() (direct or buffered) and advances size(); on failure the file is
   /// cut back to size() and the error says why. The data CRC is the callers'.
-  [[nodiscard]] Result<void> put(std::span<const std::byte> bytes);
+  /// `own`: the buffer holding `bytes`, if a direct write may use its room (put_direct()).
+  [[nodiscard]] Result<void> put(std::span<const std::byte> bytes, mcap::ByteBuffer* own = nullptr);
   [[nodiscard]] Result<void> put_buffered(std::span<const std::byte> bytes);
-  [[nodiscard]] Result<void> put_direct(std::span<const std::byte> bytes);
+  [[nodiscard]] Result<void> put_direct(std::span<const std::byte> bytes, mcap::ByteBuffer* own);
+  /// The stage holds at least `bytes` (false: mmap failed, errno says why).
+  [[nodiscard]] bool grow_stage(std::size_t bytes);
   [[nodiscard]] Result<void> write_all(std::span<const std::byte> bytes);
   /// A write failed with `err`: the file cut back to size(), and the error naming it.
   [[nodiscard]] Result<void> cut_back(int err);

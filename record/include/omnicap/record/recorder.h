@@ -79,6 +79,10 @@ struct RecorderOptions {
   std::uint64_t split_bytes = 0;
   std::int64_t split_ns = 0;
   std::int64_t sync_ns = 1'000'000'000;
+  /// Also start an fdatasync once this many bytes were written since the last one started (0:
+  /// by time only): a flush costs about what the disk holds since the last one, so this bounds
+  /// how long one takes (and so how long it may hold the writer back) at any rate.
+  std::uint64_t sync_bytes = 0;
   /// Run each fdatasync on a thread of its own so that the writer goes on writing while the disk
   /// flushes (one in flight at a time; a sync due while one runs starts when it has finished);
   /// false: the writer thread syncs and waits.
@@ -93,6 +97,15 @@ struct RecorderOptions {
   /// length still that of its data; a closed segment keeps only the blocks of its data. Skipped,
   /// with the reason logged once, where the filesystem has no fallocate.
   std::uint64_t preallocate_bytes = 256ull << 20;
+  /// The blocks handed from the encoder to the writer and not yet written hold at most about
+  /// this many bytes, so that the recorder rides out a disk that stalls for a while (an
+  /// fdatasync of a second or more on a VM's disk) without the ring dropping sets: the ring
+  /// holds a camera's few buffers, this holds seconds. Beyond the 4 blocks allocated at create(),
+  /// blocks are allocated when the queue first needs them (at most write_queue_bytes /
+  /// chunk_bytes of them) and kept for the take, so the memory used is what the deepest backlog
+  /// needed, about write_queue_bytes at most. 0: the 4 blocks only. create() refuses more than
+  /// half the host's memory.
+  std::uint64_t write_queue_bytes = 1ull << 30;
   /// A slow disk, for rehearsals and tests: the writer writes at most this many bytes a second
   /// (0: as fast as the disk goes).
   double max_write_rate = 0;
@@ -121,9 +134,11 @@ struct RecorderStats {
   std::uint64_t sets_lost_overflow = 0;  ///< dropped by the ring for the recorder
   std::uint64_t sets_lost_write = 0;     ///< taken but not written (no disk left, a lost segment)
   std::uint64_t shard_moves = 0;
-  bool failed = false;           ///< no shard left: writing stopped
-  std::string error;             ///< the last write error, if any
-  std::uint64_t free_bytes = 0;  ///< on the current shard
+  std::uint64_t blocks = 0;            ///< allocated between the encoder and the writer
+  std::uint64_t queue_peak_bytes = 0;  ///< the most bytes handed to the writer and not yet written
+  bool failed = false;                 ///< no shard left: writing stopped
+  std::string error;                   ///< the last write error, if any
+  std::uint64_t free_bytes = 0;        ///< on the current shard
   std::filesystem::path current_segment;
   bool direct_io = false;             ///< the current (or last) segment is written with O_DIRECT
   std::string direct_io_refused;      ///< why not, when it was asked for (the last refusal)
@@ -140,6 +155,9 @@ struct RecorderStats {
     double sync_s = 0;
     double sync_max_s = 0;  ///< the longest single fdatasync
     std::uint64_t syncs = 0;
+    double close_s = 0;         ///< closing segments (the last one's summary, fdatasync and rename)
+    std::uint64_t appends = 0;  ///< blocks written
+    std::uint64_t in_place = 0;  ///< of them, written out of their own buffer (no copy)
     double encoder_wait_s = 0;
   } times;
 };
@@ -186,6 +204,9 @@ class Recorder {
   void add_event(const std::string& json);
   void close_block();
   ChunkBlock* take_free_block();
+  ChunkBlock* new_block();
+  /// open_: a free block, begun where the writer can write it in place, aged from `since_ns`.
+  void begin_block(std::int64_t since_ns);
   void write_block(ChunkBlock& block);
   bool open_segment();
   void close_segment();
@@ -209,15 +230,28 @@ class Recorder {
   std::string take_id_;
   std::vector<Shard> shards_;
 
-  // Blocks: a fixed set, moving free -> encoder -> queue -> writer -> free.
+  // Blocks, moving free -> encoder -> queue -> writer -> free; more are allocated (by the encoder)
+  // while the queue holds less than write_queue_bytes.
   std::vector<std::unique_ptr<ChunkBlock>> blocks_;
+  std::size_t max_blocks_ = 0;
   std::mutex mutex_;
   std::condition_variable cv_;
   std::vector<ChunkBlock*> free_;
   std::deque<ChunkBlock*> queue_;
+  std::uint64_t queued_bytes_ = 0;  // in queue_ and the block being written
   bool encoder_done_ = false;
 
+  // Where the encoder begins a block in its buffer (ChunkBlock::bytes' front()) so that a direct
+  // write can go out of it in place (mcap_writer.h): the segment's tail when the block is written.
+  // The writer publishes, from the block it writes, the segment's alignment A (high 32 bits)
+  // and (tail - stream_offset) mod A (low 32 bits); the encoder begins a block at stream offset
+  // S at (S + that) mod A. Exact while the blocks follow each other in one segment; after
+  // anything else (a new segment, an events block, a shard move) the blocks already queued are
+  // copied once and the next ones fit again.
+  std::atomic<std::uint64_t> front_hint_{std::uint64_t{4096} << 32};
+
   // Encoder thread.
+  std::uint64_t stream_offset_ = 0;  // bytes of the blocks closed so far
   ChunkBuilder builder_;
   ChunkBlock* open_ = nullptr;
   std::int64_t open_since_ns_ = 0;
@@ -231,6 +265,7 @@ class Recorder {
   std::size_t shard_cursor_ = 0;
   std::int64_t segment_opened_ns_ = 0;
   std::int64_t last_sync_ns_ = 0;
+  std::uint64_t bytes_since_sync_ = 0;
   std::thread syncer_;  // the background fdatasync, if one was started
   std::atomic<bool> sync_running_{false};
   std::uint64_t segment_sets_ = 0;
