@@ -1,19 +1,36 @@
 #pragma once
 // The recorder: a lossless consumer of the frame ring that writes a take (take.h's layout).
 //
-//   ring --LosslessConsumer--> encoder thread --blocks (bounded, 4)--> writer thread --> segments
-//                              a set -> its messages                   one pwrite a chunk,
-//                              into a ChunkBlock                       split, sync, shard, faults
+//   ring --LosslessConsumer--> encoder thread --blocks (write_queue_bytes)--> writer thread
+//                              a set -> its messages                          --> segments
+//                              into a ChunkBlock             one pwrite a chunk, split, sync,
+//                                                            shard, faults
 //
 // Chunks close on a set boundary once they hold chunk_bytes or their first set is chunk_ns old,
-// so a chunk is whole sets and a crash (kill -9) loses at most the chunk being filled (at most
-// chunk_ns of sets, 100 ms by default) plus what waits in the ring and the block queue; each
-// block is written as soon as it is closed, and an fdatasync starts every sync_ns (1 s; on a
-// thread of its own, so the writer goes on writing meanwhile) so a power loss costs at most that
-// much more and the time the last sync took (up to about 1 s on a busy VM disk). The bound is
-// time, not bytes, because the operator thinks in seconds of take and because at 16 x 1 MiB a set
-// already makes a chunk of 16 MiB (one set per chunk), while a small rig's sets would otherwise
-// wait minutes for a size bound.
+// so a chunk is whole sets. Each block is written as soon as the writer reaches it, with
+// O_DIRECT, so what is written is in the disk's hands at once: a crash of the process (kill -9)
+// loses the chunk being filled (at most chunk_ns of sets, 100 ms by default) plus what waits in
+// the ring and in the write queue, which is empty while the disk keeps up (at 30 fps of 16 MiB
+// sets here: 1-2 blocks) and holds up to write_queue_bytes (1 GiB, about 2 s at 16 x 1 MiB and 30
+// fps) while the disk stalls or, at the maximum rate, always. An fdatasync starts every sync_ns
+// (5 s; on a thread of its own, so the writer goes on meanwhile), or once sync_bytes were written
+// since the last (off by default), so a power loss or a kernel crash costs at most that much
+// more plus the time the last sync took (up to 2 s on this VM's disk) plus the queue. Why 5 s
+// and not 1 s: on this VM's disk (a virtio disk whose host flushes its cache on each fdatasync) a
+// flush costs 0.3-2 s almost whatever it follows, and writes wait meanwhile, so at the maximum
+// rate a sync a second cost 15-30 % of the rate of the same writes flushed once at the end (dd
+// conv=fdatasync), a sync every 5 s about half that (bench/README.md, bench_record); the 1 GiB
+// queue rides out such a flush at 30 fps. The bound is time, not bytes, because the operator
+// thinks in seconds of take and because a flush here cost about the same after 1 s or 5 s of
+// writes; sync_bytes is there for a disk whose flush grows with what it holds.
+//
+// The write queue. The ring holds a camera's few buffers (about half a second at 30 fps); the
+// blocks between the encoder and the writer hold seconds, allocated as the backlog first needs
+// them and kept for the take (memory: about write_queue_bytes at most, what the deepest backlog
+// needed in practice). The encoder begins each block in its buffer where the segment's partial
+// last block will sit in front of it, so that the writer writes the block out of its own buffer
+// without copying it (mcap_writer.h); after a new segment or an events block the blocks already
+// queued are copied once.
 //
 // Writes. Segments are written with O_DIRECT by default (RecorderOptions::direct_io;
 // mcap_writer.h): the same bytes without the kernel's page-cache copy, which was the recorder's
@@ -78,7 +95,7 @@ struct RecorderOptions {
   /// Start a new segment past this size or age (0: never).
   std::uint64_t split_bytes = 0;
   std::int64_t split_ns = 0;
-  std::int64_t sync_ns = 1'000'000'000;
+  std::int64_t sync_ns = 5'000'000'000;
   /// Also start an fdatasync once this many bytes were written since the last one started (0:
   /// by time only): a flush costs about what the disk holds since the last one, so this bounds
   /// how long one takes (and so how long it may hold the writer back) at any rate.
@@ -252,6 +269,7 @@ class Recorder {
 
   // Encoder thread.
   std::uint64_t stream_offset_ = 0;  // bytes of the blocks closed so far
+  std::uint64_t largest_block_ = 0;  // of the blocks closed so far (front room included)
   ChunkBuilder builder_;
   ChunkBlock* open_ = nullptr;
   std::int64_t open_since_ns_ = 0;
