@@ -3,6 +3,8 @@
 
 #include "omnicap/record/mcap.h"
 
+#include <sys/mman.h>
+
 #include <zlib.h>
 
 #include <cstdlib>
@@ -42,6 +44,10 @@ void ByteBuffer::reserve(std::size_t capacity) {
   if (size_ > 0) std::memcpy(p + front_, data(), size_);
   data_.reset(p);
   capacity_ = rounded;
+}
+
+void ByteBuffer::populate() noexcept {
+  if (capacity_ > 0) (void)::madvise(data_.get(), capacity_, MADV_POPULATE_WRITE);
 }
 
 void ByteBuffer::clear_at(std::size_t front) {

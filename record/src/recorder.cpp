@@ -153,7 +153,11 @@ RecorderStats Recorder::stats() const {
 ChunkBlock* Recorder::new_block() {
   blocks_.push_back(std::make_unique<ChunkBlock>());
   ChunkBlock* b = blocks_.back().get();
-  b->bytes.reserve(options_.chunk_bytes + (1u << 20));  // touched only as it fills
+  // As large as the largest block so far (so that it need not grow and copy itself while
+  // filling) and faulted in now: a block is new when the writer is behind, while the encoder
+  // must keep up with the cameras, and on this VM touching fresh memory is slow.
+  b->bytes.reserve(std::max<std::uint64_t>(options_.chunk_bytes, largest_block_) + (1u << 20));
+  b->bytes.populate();
   b->member_status.assign(options_.camera_ids.size() * kMemberStatuses, 0);
   std::lock_guard<std::mutex> lock(stats_mutex_);
   stats_.blocks = blocks_.size();
@@ -193,6 +197,8 @@ void Recorder::close_block() {
   if (open_ == nullptr) return;
   builder_.finish();
   stream_offset_ += open_->bytes.size();
+  largest_block_ =
+      std::max<std::uint64_t>(largest_block_, open_->bytes.front() + open_->bytes.size());
   std::uint64_t queued = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -73,6 +73,9 @@ class ByteBuffer {
   void clear() noexcept { size_ = 0; }
   /// Empties the buffer and starts its bytes `front` bytes into the storage.
   void clear_at(std::size_t front);
+  /// Faults the storage in now (madvise MADV_POPULATE_WRITE), so that filling it later does not
+  /// (where the kernel cannot, filling it faults it in as usual).
+  void populate() noexcept;
   void resize(std::size_t size) {
     reserve(size);
     size_ = size;
