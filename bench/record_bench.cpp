@@ -9,7 +9,9 @@
 //    --preallocate MiB at a time (RecorderOptions::preallocate_bytes) with fdatasync on a thread
 //    of its own (RecorderOptions::sync_in_background); --compare-preallocate and --compare-sync
 //    add the same path without preallocation and with the writer thread syncing;
-//    --compare-sync-ms MS with fdatasync every MS ms instead of every second.
+//    --compare-sync-ms MS (repeatable) with fdatasync every MS ms instead of every --sync-ms
+//    (RecorderOptions::sync_ns, 5 s by default), --compare-queue-mib MIB (repeatable) with a
+//    write queue of MIB instead of --queue-mib (RecorderOptions::write_queue_bytes, 1 GiB).
 //  - 30 fps, for --seconds each, between disk tests of --disk-gib GiB before and after: a
 //    producer stands in for 16 hardware-triggered cameras: every 1/30 s it takes one buffer from
 //    each camera's pool and hands it to the camera's port, as a driver thread does; a camera with
@@ -20,6 +22,11 @@
 //    recorder, ..., disk (O_DIRECT disk tests and recorder runs of --round-seconds each), each
 //    recorder run given as a share of the mean of the disk tests either side of it, and the
 //    median over the rounds. --rounds 0: one run of --seconds between the --disk-gib tests.
+//    The disk tests are what `dd if=/dev/zero of=F bs=16M oflag=direct conv=fdatasync` does
+//    (strace of dd: open with O_WRONLY|O_CREAT|O_TRUNC|O_DIRECT, 16 MiB writes, one fdatasync):
+//    no preallocation, one flush at the end. A recorder run's rate includes its start and its
+//    finish (the write queue drained, the last segment closed and synced), so rounds longer than
+//    the sync interval are what measure it sustained; shorter ones never see a sync.
 //    --disk-sync-ms: the rounds' disk tests fdatasync as often as the recorder does, for its
 //    rate under the same power-loss bound.
 // The producer writes no pixels (a camera's DMA does: the buffers are filled once), so the CPU
@@ -29,7 +36,8 @@
 //
 // Rerun: build/bench/bench_record [--dir DIR] [--seconds 8] [--disk-gib 4] [--write both]
 //          [--rounds 4] [--round-seconds 4] [--preallocate 256] [--compare-preallocate]
-//          [--compare-sync] [--compare-sync-ms 5000] [--disk-sync-ms 1000]
+//          [--compare-sync] [--sync-ms 5000] [--sync-mib 0] [--queue-mib 1024]
+//          [--compare-sync-ms 1000] [--compare-queue-mib 0] [--disk-sync-ms 1000]
 //   (DIR: on the disk to measure, default /tmp; it needs about (rate x seconds) free, twice.)
 
 #include <fcntl.h>
