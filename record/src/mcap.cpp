@@ -3,6 +3,8 @@
 
 #include "omnicap/record/mcap.h"
 
+#include <sys/mman.h>
+
 #include <zlib.h>
 
 #include <cstdlib>
@@ -34,14 +36,27 @@ void ByteBuffer::Free::operator()(std::byte* p) const noexcept {
 }
 
 void ByteBuffer::reserve(std::size_t capacity) {
-  if (capacity <= capacity_) return;
+  if (front_ + capacity <= capacity_) return;
   constexpr std::size_t kAlign = 4096;
-  const std::size_t rounded = (capacity + kAlign - 1) / kAlign * kAlign;
+  const std::size_t rounded = (front_ + capacity + kAlign - 1) / kAlign * kAlign;
   auto* p = static_cast<std::byte*>(std::aligned_alloc(kAlign, rounded));
   if (p == nullptr) throw std::bad_alloc();
-  if (size_ > 0) std::memcpy(p, data_.get(), size_);
+  if (size_ > 0) std::memcpy(p + front_, data(), size_);
   data_.reset(p);
   capacity_ = rounded;
+}
+
+void ByteBuffer::populate() noexcept {
+  if (capacity_ > 0) (void)::madvise(data_.get(), capacity_, MADV_POPULATE_WRITE);
+}
+
+void ByteBuffer::clear_at(std::size_t front) {
+  size_ = 0;
+  if (front > capacity_) {
+    front_ = 0;
+    reserve(front);
+  }
+  front_ = front;
 }
 
 // ---- Encoding ----------------------------------------------------------------------------------
