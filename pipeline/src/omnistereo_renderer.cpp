@@ -1456,18 +1456,13 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
     });
     if (progress) progress("slice", 0.95);
   }
-  if (settings.method != RenderMethod::nearest_camera) {
-    constexpr int kRowsPerTask = 16;
-    const int blocks = (size.height + kRowsPerTask - 1) / kRowsPerTask;
-    pool.run(static_cast<int>(slices.size()) * blocks, [&](int task, unsigned) {
-      const auto s = static_cast<std::size_t>(task / blocks);
-      const int y0 = (task % blocks) * kRowsPerTask;
-      for (int y = y0; y < std::min(size.height, y0 + kRowsPerTask); ++y) {
-        fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
-      }
-    });
-  }
-  pool.run(static_cast<int>(slices.size()), [&](int s, unsigned worker) {
+  // A slice a task: its second pass, then its coverage (one round of the pool: a round costs
+  // about 0.4 ms of wake-ups here, a tenth of preview's slice stage at 0.25).
+  const bool fill = settings.method != RenderMethod::nearest_camera;
+  pool.run(static_cast<int>(slices.size()), [&](int task, unsigned worker) {
+    const auto s = static_cast<std::size_t>(task);
+    for (int y = 0; fill && y < size.height; ++y)
+      fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
     report_coverage(out.support[s], workers[worker], out.coverage[s]);
   });
 }
