@@ -436,14 +436,20 @@ TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
   EXPECT_TRUE(told) << info["events"];
 }
 
+// 4 x 64x64 Mono8 at 50 fps for 2.5 s (0.8 MB/s) onto a disk that takes 0.2 MB/s, with a
+// write queue of `queue_mib`.
+ProcessResult record_onto_a_slow_disk(const TempDir& dir, const fs::path& take,
+                                      const std::string& queue_mib) {
+  return omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps", "50",
+                  "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
+                  "--write-queue-mib", queue_mib, "--buffers", "256", "--json"});
+}
+
 TEST(RecordCli, ASlowDiskLosesWholeSetsCountedInTheTake) {
   TempDir dir;
   const fs::path take = dir.path() / "take";
-  // 4 x 64x64 Mono8 at 50 fps is 0.8 MB/s; the disk takes 0.2 MB/s. The write queue is the
-  // minimum (4 chunks), or its default would hold the whole take.
-  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps",
-                          "50", "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
-                          "--write-queue-mib", "0", "--buffers", "256", "--json"});
+  // The write queue is the minimum (4 chunks), or its default would hold the whole take.
+  const auto r = record_onto_a_slow_disk(dir, take, "0");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   const auto overflow = j["sets_lost_overflow"].get<std::uint64_t>();
@@ -458,9 +464,7 @@ TEST(RecordCli, ADeepWriteQueueRidesOutTheSameSlowDiskWithNothingLost) {
   TempDir dir;
   const fs::path take = dir.path() / "take";
   // As above, with 256 MiB of write queue: the backlog (about 1.5 MB) waits in memory.
-  const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 64), "--seconds", "2.5", "--fps",
-                          "50", "--out", take.string(), "--max-write-mbps", "0.2", "--backlog", "4",
-                          "--write-queue-mib", "256", "--buffers", "256", "--json"});
+  const auto r = record_onto_a_slow_disk(dir, take, "256");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   EXPECT_EQ(j["sets_lost_overflow"].get<std::uint64_t>(), 0u) << j;
