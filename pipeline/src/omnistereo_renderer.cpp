@@ -46,7 +46,7 @@ struct Tuning {
   // widest disocclusion of sim16's near objects (measured at scales 0.25 and 0.5; wider takes
   // in content the flow lost rather than disoccluded background, narrower leaves halos).
   double fill_reach_deg = 2.25;
-  double fill_agree_level = 12;  // two cameras' samples that differ less (mean level) agree
+  double fill_agree_level = 12;  // two cameras' samples that differ less (mean 8-bit level) agree
 };
 
 constexpr double kHalfPiLimit = kPi / 2 - 1e-3;
@@ -1287,7 +1287,9 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
                                                 const Beside<CN>& beside,
                                                 std::array<float, CN>& colour) const {
   if (beside.count == 0) return false;
-  const auto agree = static_cast<float>(tuning.fill_agree_level) * CN;
+  // Tuning's levels are 8-bit ones: 257 times as many for 16-bit frames.
+  constexpr float kLevel = static_cast<float>(std::numeric_limits<T>::max()) / 255.0F;
+  const auto agree = static_cast<float>(tuning.fill_agree_level) * kLevel * CN;
   const auto tf = static_cast<float>(t);
   std::array<std::array<float, CN>, 2> sample{};
   std::array<bool, 2> seen{};

@@ -394,19 +394,28 @@ objects:
 
 TEST(OmnistereoRenderer, RendersGreyAndSixteenBitFramesInTheirOwnType) {
   const Set& set = indoor();
-  std::vector<cv::Mat> grey16;
+  std::vector<cv::Mat> grey8, grey16;
   for (const cv::Mat& f : set.frames) {
-    cv::Mat g;
-    cv::cvtColor(f, g, cv::COLOR_BGR2GRAY);
-    g.convertTo(grey16.emplace_back(), CV_16U, 257);
+    cv::cvtColor(f, grey8.emplace_back(), cv::COLOR_BGR2GRAY);
+    grey8.back().convertTo(grey16.emplace_back(), CV_16U, 257);
   }
-  const RenderResult out = render(set.rig, grey16, {});
+  RenderSettings s;
+  s.quality = FlowPreset::best;  // the fill of disoccluded pixels matters most here
+  const RenderResult out = render(set.rig, grey16, s);
   ASSERT_EQ(out.slices.size(), 2U);
   EXPECT_EQ(out.slices[0].type(), CV_16UC1);
   cv::Mat truth;
   cv::cvtColor(set.truth[0], truth, cv::COLOR_BGR2GRAY);
   truth.convertTo(truth, CV_16U, 257);
   EXPECT_GT(*psnr(out.slices[0], truth, set.seen[0]), 30.0);
+  // The same frames in 8 bits give the same picture: every threshold counts in levels of the
+  // frames' own depth (the flow sees 8-bit grey either way).
+  const RenderResult out8 = render(set.rig, grey8, s);
+  cv::Mat as8;
+  out.slices[0].convertTo(as8, CV_8U, 1.0 / 257);
+  const double same = *psnr(as8, out8.slices[0], set.seen[0]);
+  std::printf("[ figures  ] 16-bit against 8-bit frames: %.2f dB\n", same);
+  EXPECT_GT(same, 60.0);  // measured 96.2 dB; 44.9 with 8-bit thresholds on 16-bit frames
 }
 
 TEST(OmnistereoRenderer, IsDeterministicForAnyNumberOfThreads) {
