@@ -1326,7 +1326,9 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     off_background[1] += std::abs(sample[1][k] - background.colour[k]);
   }
   const int pick = off_background[0] <= off_background[1] ? 0 : 1;
-  if (off_background[pick] > 2 * agree) return false;
+  // Nearer the background's colour than two samples may differ and still agree (twice that
+  // kept more of DIS's wrong parallaxes: 0.1-0.4 dB lower for preview and balanced).
+  if (off_background[pick] > agree) return false;
   colour = sample[pick];
   return true;
 }

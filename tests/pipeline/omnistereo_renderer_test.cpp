@@ -161,7 +161,7 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundFromTheCameraThatSeesIt) {
         "at infinity\n",
         e, count, filled, at_infinity);
     EXPECT_GT(count, 50) << "eye " << e;
-    EXPECT_GT(filled, at_infinity + 2.0) << "eye " << e;  // measured: +6.9 and +3.7 dB
+    EXPECT_GT(filled, at_infinity + 2.0) << "eye " << e;  // measured: +6.2 and +4.3 dB
   }
 }
 
@@ -415,7 +415,7 @@ TEST(OmnistereoRenderer, RendersGreyAndSixteenBitFramesInTheirOwnType) {
   out.slices[0].convertTo(as8, CV_8U, 1.0 / 257);
   const double same = *psnr(as8, out8.slices[0], set.seen[0]);
   std::printf("[ figures  ] 16-bit against 8-bit frames: %.2f dB\n", same);
-  EXPECT_GT(same, 60.0);  // measured 96.2 dB; 44.9 with 8-bit thresholds on 16-bit frames
+  EXPECT_GT(same, 60.0);  // measured 72.0 dB; 44.9 with 8-bit thresholds on 16-bit frames
 }
 
 TEST(OmnistereoRenderer, IsDeterministicForAnyNumberOfThreads) {

@@ -25,7 +25,7 @@
 // or at the nearer one's where both cameras agree there (a gap in the nearer surface); where
 // neither holds, or nothing supported is within Tuning::fill_reach_deg, they keep the
 // homography-only value. The blend at infinity they held before ghosted the near object into its
-// own halo: on sim16 at scale 1 this pass gives best +2.2 dB overall and +2.75 dB on near objects
+// own halo: on sim16 at scale 1 this pass gives best +2.5 dB overall and +2.7 dB on near objects
 // (bench/README.md). Correspondences are computed only in the strips the slices need.
 //
 // The other methods, for comparison (the speed-against-error benchmark):
