@@ -343,10 +343,10 @@ struct OmnistereoRenderer::Impl {
   [[nodiscard]] float depth_tolerance_rad() const {
     return static_cast<float>(tuning.depth_tolerance_px * pixel_angle());
   }
-  // Tuning::fill_reach_deg in cells of which there are `per_radian` a radian of viewing angle.
-  [[nodiscard]] int fill_reach(double per_radian) const {
-    return std::max(1,
-                    static_cast<int>(std::lround(deg_to_rad(tuning.fill_reach_deg) * per_radian)));
+  // Tuning::fill_reach_deg in slice columns (size.width of them span 2 pi).
+  [[nodiscard]] int fill_reach_columns() const {
+    return std::max(
+        1, static_cast<int>(std::lround(deg_to_rad(tuning.fill_reach_deg) * size.width / kTwoPi)));
   }
 };
 
@@ -1341,7 +1341,7 @@ template <typename T, int CN>
 void OmnistereoRenderer::Impl::fill_row(std::size_t slice, int row, cv::Mat& image,
                                         const cv::Mat& support) const {
   const int width = size.width;
-  const int reach = fill_reach(width / kTwoPi);
+  const int reach = fill_reach_columns();
   const auto* support_row = support.ptr<std::uint8_t>(row);
   const auto* depth_row = slice_depth[slice].ptr<float>(row);
   T* out = image.ptr<T>(row);
