@@ -360,12 +360,15 @@ int main(int argc, char** argv) {
       if (r.scale != s || r.preset != "-") continue;
       if (!best_baseline || r.psnr_near > best_baseline->psnr_near) best_baseline = &r;
     }
-    const Row* ours = find("slice-mapping", "balanced", s);
-    if (ours && best_baseline) {
+    if (best_baseline == nullptr) continue;
+    // Every preset that ran, against the baseline best on near objects at this scale.
+    for (const char* preset : {"preview", "balanced", "best"}) {
+      const Row* ours = find("slice-mapping", preset, s);
+      if (ours == nullptr) continue;
       std::printf(
-          "  near objects at %.2f: slice mapping (balanced) %.2f dB vs best baseline %s "
-          "%.2f dB (%+.2f dB)\n",
-          s, ours->psnr_near, best_baseline->method.c_str(), best_baseline->psnr_near,
+          "  near objects at %.2f: slice mapping (%s) %.2f dB vs best baseline %s %.2f dB "
+          "(%+.2f dB)\n",
+          s, preset, ours->psnr_near, best_baseline->method.c_str(), best_baseline->psnr_near,
           ours->psnr_near - best_baseline->psnr_near);
     }
   }

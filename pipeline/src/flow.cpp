@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <limits>
 #include <string>
 
 #include <fmt/format.h>
@@ -40,7 +41,107 @@ void to_gray(const cv::Mat& in, cv::Mat& out) {
   }
 }
 
+// Bilinear sample of a CV_32F image, clamped to its pixel centres.
+inline float sample_clamped(const cv::Mat& image, float x, float y) {
+  x = std::clamp(x, 0.0F, static_cast<float>(image.cols - 1));
+  y = std::clamp(y, 0.0F, static_cast<float>(image.rows - 1));
+  const int ix = std::min(static_cast<int>(x), image.cols - 2);
+  const int iy = std::min(static_cast<int>(y), image.rows - 2);
+  const float fx = x - static_cast<float>(ix);
+  const float fy = y - static_cast<float>(iy);
+  const float* r0 = image.ptr<float>(iy) + ix;
+  const float* r1 = image.ptr<float>(iy + 1) + ix;
+  return (1 - fy) * (r0[0] + fx * (r0[1] - r0[0])) + fy * (r1[0] + fx * (r1[1] - r1[0]));
+}
+
+constexpr int kMaxEdgeWindowRadius = 3;
+
+// The lowest mean absolute difference between `from` and `to` displaced by g over the windows
+// of (2r + 1)^2 pixels that hold (x, y) (centred up to r pixels away): shiftable windows, so
+// that beside an edge one lying on p's side of it can be chosen.
+float shiftable_window_cost(const cv::Mat& from, const cv::Mat& to, int x, int y, cv::Vec2f g,
+                            int r) {
+  constexpr int kMaxSide = 4 * kMaxEdgeWindowRadius + 1;
+  std::array<float, kMaxSide * kMaxSide> diff{};
+  const int side = 4 * r + 1;
+  for (int dy = 0; dy < side; ++dy) {
+    const int py = std::clamp(y + dy - 2 * r, 0, from.rows - 1);
+    const float* row = from.ptr<float>(py);
+    for (int dx = 0; dx < side; ++dx) {
+      const int px = std::clamp(x + dx - 2 * r, 0, from.cols - 1);
+      diff[dy * side + dx] = std::abs(row[px] - sample_clamped(to, static_cast<float>(px) + g[0],
+                                                               static_cast<float>(py) + g[1]));
+    }
+  }
+  float best = std::numeric_limits<float>::max();
+  for (int cy = r; cy <= 3 * r; ++cy) {
+    for (int cx = r; cx <= 3 * r; ++cx) {
+      float sum = 0;
+      for (int wy = cy - r; wy <= cy + r; ++wy) {
+        for (int wx = cx - r; wx <= cx + r; ++wx) sum += diff[wy * side + wx];
+      }
+      best = std::min(best, sum);
+    }
+  }
+  return best / static_cast<float>((2 * r + 1) * (2 * r + 1));
+}
+
 }  // namespace
+
+std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& flow,
+                              const FlowEdgeRepair& settings, FlowEdgeBuffers& buffers) {
+  CV_Assert(from.type() == CV_8UC1 && to.type() == CV_8UC1 && flow.type() == CV_32FC2);
+  CV_Assert(from.size() == flow.size() && to.size() == flow.size());
+  if (flow.rows < 2 || flow.cols < 2) return 0;
+  const int reach = std::max(1, settings.reach_px);
+  const int r = std::clamp(settings.window_radius_px, 0, kMaxEdgeWindowRadius);
+  const float edge = settings.edge_px;
+  from.convertTo(buffers.from, CV_32F);
+  to.convertTo(buffers.to, CV_32F);
+  flow.copyTo(buffers.flow);
+  const cv::Mat& before = buffers.flow;
+  const auto differs = [edge](cv::Vec2f a, cv::Vec2f b) {
+    return std::abs(a[0] - b[0]) > edge || std::abs(a[1] - b[1]) > edge;
+  };
+  // The neighbours' flows that differ from p's and from each other: each is tried once.
+  constexpr int kMaxCandidates = 64;
+  std::array<cv::Vec2f, kMaxCandidates> tried;
+  std::size_t changed = 0;
+  for (int y = 0; y < flow.rows; ++y) {
+    const auto* f_row = before.ptr<cv::Vec2f>(y);
+    auto* out = flow.ptr<cv::Vec2f>(y);
+    for (int x = 0; x < flow.cols; ++x) {
+      const cv::Vec2f own = f_row[x];
+      int count = 0;
+      auto consider = [&](cv::Vec2f g) {
+        if (count == kMaxCandidates || !differs(g, own)) return;
+        for (int i = 0; i < count; ++i) {
+          if (!differs(g, tried[static_cast<std::size_t>(i)])) return;
+        }
+        tried[static_cast<std::size_t>(count++)] = g;
+      };
+      for (int k = 1; k <= reach; ++k) {
+        if (x - k >= 0) consider(f_row[x - k]);
+        if (x + k < flow.cols) consider(f_row[x + k]);
+        if (y - k >= 0) consider(before.ptr<cv::Vec2f>(y - k)[x]);
+        if (y + k < flow.rows) consider(before.ptr<cv::Vec2f>(y + k)[x]);
+      }
+      if (count == 0) continue;  // inside a surface: nothing to choose between
+      const float own_cost = shiftable_window_cost(buffers.from, buffers.to, x, y, own, r);
+      float best_cost = std::min(settings.better * own_cost, own_cost - settings.min_gain);
+      for (int i = 0; i < count; ++i) {
+        const cv::Vec2f g = tried[static_cast<std::size_t>(i)];
+        const float c = shiftable_window_cost(buffers.from, buffers.to, x, y, g, r);
+        if (c < best_cost) {
+          best_cost = c;
+          out[x] = g;
+        }
+      }
+      if (differs(out[x], own)) ++changed;
+    }
+  }
+  return changed;
+}
 
 std::string_view to_string(FlowPreset preset) {
   switch (preset) {
@@ -111,6 +212,10 @@ void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& ini
   }
   if (refine_) {
     from_strip.copyTo(band_from_);
+    // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
+    // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
+    // scale 0.25 against 35.04).
+    repair_flow_edges(band_from_, warped_, flow_, FlowEdgeRepair{}, edge_buffers_);
     refine_->calc(band_from_, warped_, flow_);
   }
 }

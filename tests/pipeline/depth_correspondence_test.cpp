@@ -134,6 +134,85 @@ TEST(SgbmCorrespondence, MapsDistantContentLikeThePlaneAtInfinity) {
   EXPECT_LT(quantile(from_truth, 0.5), 0.4);
 }
 
+// repair_flow_edges (flow.h) on SGBM's matches, as the `best` preset runs it before the
+// variational refinement: at the depth edges of the indoor scene (truth pixels with a neighbour
+// 2 or 4 px away on another surface or not seen by both) the matches come nearer the truth, and
+// elsewhere they stay as good. Its minimum gain keeps it to the few edges with contrast enough
+// to say which flow is right (a smaller one corrects more matches here but renders worse:
+// omnistereo_renderer_test and bench_omnistereo measure what it is for).
+TEST(SgbmCorrespondence, EdgeRepairBringsItsMatchesAtDepthEdgesNearerTheTruth) {
+  const Sim16Pair& p = indoor();
+  SgbmCorrespondence sgbm;
+  FlowEdgeBuffers buffers;
+  // Sums of squared end-point errors, each clamped at 10 px (a lost match counts, but not more
+  // than its neighbourhood), [edge, elsewhere][before, after].
+  double sum[2][2] = {};
+  std::size_t count[2] = {};
+  for (const bool forward : {true, false}) {
+    const test::NeighbourTruth& t = forward ? p.forward : p.backward;
+    const double from = forward ? p.a0 : p.a1;
+    const double to = forward ? p.a1 : p.a0;
+    cv::Mat field;
+    ASSERT_TRUE(sgbm.compute(t.from, t.to, p.ideal, p.rig.radius_m, from, to, field));
+    // Into the pre-aligned frame the flow works in: `to` seen from `from` at infinity.
+    const Eigen::Matrix3d to_from = ring_homography(p.ideal, from, to);
+    const auto alignment = make_strip_alignment(t.from.size(), to_from, 0, t.from.cols, 0, 0);
+    ASSERT_TRUE(alignment);
+    cv::Mat from_gray, to_gray, warped;
+    cv::cvtColor(t.from, from_gray, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(t.to, to_gray, cv::COLOR_BGR2GRAY);
+    cv::remap(to_gray, warped, alignment->map_xy, alignment->map_frac, cv::INTER_LINEAR,
+              cv::BORDER_REPLICATE);
+    cv::Mat flow(field.size(), CV_32FC2);
+    for (int y = 0; y < flow.rows; ++y) {
+      for (int x = 0; x < flow.cols; ++x) {
+        const cv::Vec2f q = field.at<cv::Vec2f>(y, x);
+        flow.at<cv::Vec2f>(y, x) = apply_homography(alignment->to_from, q[0], q[1]) -
+                                   cv::Vec2f(static_cast<float>(x), static_cast<float>(y));
+      }
+    }
+    ASSERT_GT(repair_flow_edges(from_gray, warped, flow, FlowEdgeRepair{}, buffers), 100u);
+    cv::Mat repaired(field.size(), CV_32FC2);
+    for (int y = 0; y < flow.rows; ++y) {
+      for (int x = 0; x < flow.cols; ++x) {
+        const cv::Vec2f f = flow.at<cv::Vec2f>(y, x);
+        repaired.at<cv::Vec2f>(y, x) = apply_homography(
+            alignment->to_from_inverse, static_cast<float>(x) + f[0], static_cast<float>(y) + f[1]);
+      }
+    }
+    cv::Mat distance(field.size(), CV_32F, cv::Scalar(-1));
+    for (std::size_t i = 0; i < t.pixels.size(); ++i) {
+      distance.at<float>(t.pixels[i]) = static_cast<float>(t.distances[i]);
+    }
+    const auto before = t.errors(field);
+    const auto after = t.errors(repaired);
+    for (std::size_t i = 0; i < t.pixels.size(); ++i) {
+      const cv::Point px = t.pixels[i];
+      bool edge = false;
+      for (const int k : {-4, -2, 2, 4}) {
+        for (const cv::Point n : {px + cv::Point(k, 0), px + cv::Point(0, k)}) {
+          const bool inside = n.x >= 0 && n.y >= 0 && n.x < distance.cols && n.y < distance.rows;
+          const float d = inside ? distance.at<float>(n) : -1.0F;
+          edge = edge || d < 0 || std::abs(d - t.distances[i]) > 0.15;
+        }
+      }
+      const int c = edge ? 0 : 1;
+      sum[c][0] += std::min(before[i] * before[i], 100.0);
+      sum[c][1] += std::min(after[i] * after[i], 100.0);
+      ++count[c];
+    }
+  }
+  ASSERT_GT(count[0], 1000u);
+  const auto rms = [&](int c, int k) { return std::sqrt(sum[c][k] / count[c]); };
+  std::printf(
+      "indoor, both directions: at depth edges (%zu px) RMS EPE %.3f px before the edge "
+      "repair, %.3f after; elsewhere (%zu px) %.3f and %.3f\n",
+      count[0], rms(0, 0), rms(0, 1), count[1], rms(1, 0), rms(1, 1));
+  // Measured: 1.959 -> 1.889 px at the edges, 0.321 -> 0.321 elsewhere.
+  EXPECT_LT(rms(0, 1), 0.98 * rms(0, 0));
+  EXPECT_LT(rms(1, 1), 1.005 * rms(1, 0));
+}
+
 TEST(SgbmCorrespondence, GivesTheSameMatchesWhateverItComputedBefore) {
   const Sim16Pair& p = indoor();
   const test::NeighbourTruth& t = p.forward;

@@ -174,5 +174,80 @@ TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
       << refused.error().reason;
 }
 
+// Block matching fattens a nearer surface: its flow spills a few pixels onto the background
+// beside it. A textured square that moves 6 px over a still textured background, with the
+// square's flow spilled 2 px beyond its left, top and bottom edges and the background's 2 px into
+// its right edge: repair_flow_edges gives those bands back their own flow, leaves the rest as it
+// was, and changes nothing on textureless content.
+TEST(RepairFlowEdges, GivesFattenedEdgesBackTheFlowOfTheirOwnSurface) {
+  // Random 2 px blocks of any grey: content whose wrong matches cost far more than the repair's
+  // minimum gain.
+  cv::RNG rng(7);
+  auto blocks = [&] {
+    cv::Mat coarse(48, 48, CV_8U);
+    rng.fill(coarse, cv::RNG::UNIFORM, 0, 256);
+    cv::Mat fine;
+    cv::resize(coarse, fine, cv::Size(96, 96), 0, 0, cv::INTER_NEAREST);
+    return fine;
+  };
+  const cv::Mat background = blocks();
+  const cv::Mat texture = blocks();
+  const cv::Rect square(32, 30, 30, 34);
+  constexpr int kMotion = 6;
+  cv::Mat from = background.clone();
+  cv::Mat to = background.clone();
+  texture(square).copyTo(from(square));
+  texture(square).copyTo(to(square + cv::Point(kMotion, 0)));
+
+  cv::Mat truth(from.size(), CV_32FC2, cv::Scalar(0, 0));
+  truth(square).setTo(cv::Scalar(kMotion, 0));
+  cv::Mat flow = truth.clone();
+  const cv::Rect spill_left(square.x - 2, square.y, 2, square.height);
+  const cv::Rect spill_top(square.x, square.y - 2, square.width, 2);
+  const cv::Rect spill_bottom(square.x, square.y + square.height, square.width, 2);
+  const cv::Rect shrunk_right(square.x + square.width - 2, square.y, 2, square.height);
+  for (const cv::Rect& r : {spill_left, spill_top, spill_bottom}) {
+    flow(r).setTo(cv::Scalar(kMotion, 0));
+  }
+  flow(shrunk_right).setTo(cv::Scalar(0, 0));
+
+  auto wrong_in = [&](const cv::Mat& f, const cv::Rect& r) {
+    int wrong = 0;
+    for (int y = r.y; y < r.y + r.height; ++y) {
+      for (int x = r.x; x < r.x + r.width; ++x) {
+        wrong +=
+            static_cast<int>(cv::norm(f.at<cv::Vec2f>(y, x) - truth.at<cv::Vec2f>(y, x)) > 0.5);
+      }
+    }
+    return wrong;
+  };
+  const cv::Mat before = flow.clone();
+  FlowEdgeBuffers buffers;
+  const std::size_t changed = repair_flow_edges(from, to, flow, FlowEdgeRepair{}, buffers);
+  int spilled = 0;
+  int still_wrong = 0;
+  for (const cv::Rect& r : {spill_left, spill_top, spill_bottom, shrunk_right}) {
+    spilled += wrong_in(before, r);
+    still_wrong += wrong_in(flow, r);
+  }
+  EXPECT_EQ(spilled, 2 * (2 * square.height + 2 * square.width));
+  // Measured: 14 of 256, where a block beside the edge happens to be as grey as the one the
+  // wrong flow points at.
+  EXPECT_LE(still_wrong, spilled / 10) << "of " << spilled << " spilled pixels";
+
+  EXPECT_GE(changed, static_cast<std::size_t>(spilled - still_wrong));
+  // Away from the edges nothing moved: the square's inside and the background beyond reach.
+  const cv::Rect inside(square.x + 4, square.y + 4, square.width - 8, square.height - 8);
+  EXPECT_EQ(wrong_in(flow, inside), 0);
+  EXPECT_EQ(cv::norm(flow(cv::Rect(0, 0, 20, 96)), before(cv::Rect(0, 0, 20, 96)), cv::NORM_INF),
+            0.0);
+
+  // Without texture every flow matches as well as any other: nothing is taken.
+  const cv::Mat flat(from.size(), CV_8U, cv::Scalar(128));
+  cv::Mat flat_flow = before.clone();
+  EXPECT_EQ(repair_flow_edges(flat, flat, flat_flow, FlowEdgeRepair{}, buffers), 0u);
+  EXPECT_EQ(cv::norm(flat_flow, before, cv::NORM_INF), 0.0);
+}
+
 }  // namespace
 }  // namespace omnicap::pipeline

@@ -116,7 +116,8 @@ Score render_and_score(const Set& set, RenderMethod method,
   return sc;
 }
 
-TEST(OmnistereoRenderer, SliceMappingMatchesTheTruthAndBeatsTheFlowFreeBaselinesOnNearObjects) {
+TEST(OmnistereoRenderer,
+     SliceMappingBeatsTheFlowFreeBaselinesAndBestTheDepthBaselineOnNearObjects) {
   const Set& set = indoor();
   const Score ours = render_and_score(set, RenderMethod::slice_mapping);
   const Score homography = render_and_score(set, RenderMethod::homography_only);
@@ -129,10 +130,11 @@ TEST(OmnistereoRenderer, SliceMappingMatchesTheTruthAndBeatsTheFlowFreeBaselines
   // which is where stereo matching shines (Schroers Sec. 6 argues from real calibration
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
-  // `best` starts the variational refinement from that depth: within 0.5 dB of it (not
-  // clearly better, which issue 6 asks and bench/README.md reports as not met).
+  // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
+  // refines them variationally: better than it on near objects (measured: +0.33 dB, +0.25
+  // without the edge repair). bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
-  EXPECT_GT(best.psnr_near, depth.psnr_near - 0.5);
+  EXPECT_GT(best.psnr_near, depth.psnr_near + 0.1);
   EXPECT_GT(best.psnr_near, ours.psnr_near + 1.5);
   EXPECT_GT(ours.psnr, homography.psnr);
   EXPECT_GT(ours.psnr, nearest.psnr);

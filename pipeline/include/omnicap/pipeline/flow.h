@@ -87,6 +87,35 @@ inline cv::Vec2f apply_homography(const std::array<float, 9>& h, float x, float 
                                                           int x1, int context_left,
                                                           int context_right);
 
+/// Settings of repair_flow_edges. Pixels, of the images the flow is between.
+struct FlowEdgeRepair {
+  int reach_px = 3;          ///< neighbours looked at, along the row and the column, each side
+  float edge_px = 0.5F;      ///< a neighbour whose flow differs by more (either component)
+  float better = 0.8F;       ///< a neighbour's flow is taken where its cost is below this share
+  float min_gain = 12.0F;    ///< of p's own, and lower by this many grey levels: a smaller gain
+                             ///< is noise, and smooth content matches every flow about as well
+                             ///< (2 levels: 34.03 dB on sim16's near objects at scale 0.25,
+                             ///< 12: 35.04, 24: 34.92)
+  int window_radius_px = 1;  ///< the matching window: (2r + 1) squared pixels, shiftable by r
+};
+
+/// Buffers of repair_flow_edges, kept between calls (no allocation once sized).
+struct FlowEdgeBuffers {
+  cv::Mat from, to, flow;  // CV_32F copies of the images, the flow as it was
+};
+
+/// Foreground fattening and its opposite at the flow's edges: a correspondence from block
+/// matching or from a smoothness-regularized flow carries the flow of the nearer surface a few
+/// pixels onto the farther one (or the reverse), because a window over the edge is matched as
+/// one. At each pixel `flow` (CV_32FC2: the match of `from`'s pixel p is p + flow(p) in `to`,
+/// both CV_8UC1 of flow's size) where a neighbour within reach has a different flow, each such
+/// neighbour's flow is tried at p with the lowest mean absolute difference over the windows that
+/// hold p (shiftable windows: one that does not straddle the edge can be chosen), and the best is
+/// taken where it clearly beats p's own. One pass, from the flow as it was (the result does not
+/// depend on the order of the pixels). Returns how many pixels changed.
+std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& flow,
+                              const FlowEdgeRepair& settings, FlowEdgeBuffers& buffers);
+
 class NeighbourFlow {
  public:
   explicit NeighbourFlow(FlowPreset preset);
@@ -123,6 +152,7 @@ class NeighbourFlow {
   FlowPreset preset_;
   cv::Ptr<cv::DISOpticalFlow> dis_;
   cv::Ptr<cv::VariationalRefinement> refine_;
+  FlowEdgeBuffers edge_buffers_;
   cv::Mat from_gray_, to_gray_, warped_, flow_, band_from_, band_to_, band_flow_, diff_, tiles_;
 };
 
