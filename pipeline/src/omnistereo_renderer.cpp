@@ -1305,11 +1305,30 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
   // Two surfaces only where the parallaxes beside it differ: otherwise both hypotheses are one.
   const bool two_surfaces =
       beside.count == 2 && beside.nearer.depth - beside.farther.depth > depth_tolerance_rad();
-  if (two_surfaces &&
-      sample_sides<T, CN>(pair, parallax_column(omega_u, t, beside.nearer.depth), row, sample,
-                          seen) == 2 &&
-      apart() <= agree) {
-    return blend();
+  // The seen sample nearest `target`'s colour, where it is within the agreement level of it.
+  auto nearest_to = [&](const std::array<float, CN>& target) {
+    int pick = -1;
+    float best = agree;
+    for (int side = 0; side < 2; ++side) {
+      if (!seen[static_cast<std::size_t>(side)]) continue;
+      float off = 0;
+      for (int k = 0; k < CN; ++k) off += std::abs(sample[side][k] - target[k]);
+      if (pick < 0 ? off <= best : off < best) {  // a tie goes to camera i
+        best = off;
+        pick = side;
+      }
+    }
+    if (pick >= 0) colour = sample[static_cast<std::size_t>(pick)];
+    return pick >= 0;
+  };
+  if (two_surfaces) {
+    const int count = sample_sides<T, CN>(pair, parallax_column(omega_u, t, beside.nearer.depth),
+                                          row, sample, seen);
+    if (count == 2 && apart() <= agree) return blend();
+    // At the nearer surface's edge only one camera may still see it (the other sees what is
+    // beside it): its sample, where it has the nearer surface's colour (+0.3-0.5 dB on sim16's
+    // near objects at 0.125-1 for best and depth-sgbm, and nothing lost elsewhere).
+    if (count >= 1 && nearest_to(beside.nearer.colour)) return true;
   }
   const Neighbour<CN>& background = beside.farther;
   const int count =
@@ -1320,17 +1339,9 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     return true;
   }
   if (apart() <= agree) return blend();
-  std::array<float, 2> off_background{};
-  for (int k = 0; k < CN; ++k) {
-    off_background[0] += std::abs(sample[0][k] - background.colour[k]);
-    off_background[1] += std::abs(sample[1][k] - background.colour[k]);
-  }
-  const int pick = off_background[0] <= off_background[1] ? 0 : 1;
   // Nearer the background's colour than two samples may differ and still agree (twice that
   // kept more of DIS's wrong parallaxes: 0.1-0.4 dB lower for preview and balanced).
-  if (off_background[pick] > agree) return false;
-  colour = sample[pick];
-  return true;
+  return nearest_to(background.colour);
 }
 
 // The second pass over a slice row, once every pair has filled its columns (by slice mapping or

@@ -131,8 +131,8 @@ TEST(OmnistereoRenderer,
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
   // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
-  // refines them variationally: better than it on near objects (measured: +0.33 dB, +0.25
-  // without the edge repair). bench/README.md has how much at each scale.
+  // refines them variationally: better than it on near objects (measured: +0.35 dB).
+  // bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
   EXPECT_GT(best.psnr_near, depth.psnr_near + 0.1);
   EXPECT_GT(best.psnr_near, ours.psnr_near + 1.5);
@@ -143,8 +143,9 @@ TEST(OmnistereoRenderer,
 // The halo beside a near object: background that one camera sees and the other hides, where
 // no correspondence passes the forward-backward check. Filled from the camera that sees the
 // background beside it, it must be clearly nearer the truth than the blend at infinity (the
-// homography-only value, which ghosts the near object into it).
-TEST(OmnistereoRenderer, FillsDisoccludedBackgroundFromTheCameraThatSeesIt) {
+// homography-only value, which ghosts the near object into it). So must the near object's own
+// edge, filled from the camera that still sees it there.
+TEST(OmnistereoRenderer, FillsDisoccludedBackgroundAndNearEdgesFromTheCameraThatSeesThem) {
   const Set& set = indoor();
   RenderSettings s;
   s.quality = FlowPreset::best;
@@ -164,6 +165,22 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundFromTheCameraThatSeesIt) {
         e, count, filled, at_infinity);
     EXPECT_GT(count, 50) << "eye " << e;
     EXPECT_GT(filled, at_infinity + 2.0) << "eye " << e;  // measured: +6.2 and +4.3 dB
+
+    // The near objects' own unsupported pixels, at their edges: taken from the camera that
+    // still sees the nearer surface there.
+    cv::Mat edge = (ours.support[e] == kUnsupported) & set.near[e];
+    edge &= infinity.support[e] == kSupported;
+    const int edge_count = cv::countNonZero(edge);
+    const double edge_filled = *psnr(ours.slices[e], set.truth[e], edge);
+    const double edge_at_infinity = *psnr(infinity.slices[e], set.truth[e], edge);
+    std::printf(
+        "[ figures  ] eye %d: %d unsupported pixels on near objects, %.2f dB filled, %.2f dB "
+        "at infinity\n",
+        e, edge_count, edge_filled, edge_at_infinity);
+    EXPECT_GT(edge_count, 50) << "eye " << e;
+    // Measured: +5.4 and +7.8 dB; +4.4 and +6.4 when only two cameras that agree may say the
+    // nearer surface goes on there.
+    EXPECT_GT(edge_filled, edge_at_infinity + 5.0) << "eye " << e;
   }
 }
 

@@ -27,7 +27,8 @@ enum class FlowPreset : std::uint8_t {
   preview,   ///< DIS ultrafast
   balanced,  ///< DIS medium
   best,      ///< DIS medium, then variational refinement; in the renderer the refinement
-             ///< starts from SGBM depth instead (omnistereo_renderer.h)
+             ///< starts from SGBM depth instead, repaired at its depth edges first
+             ///< (repair_flow_edges; omnistereo_renderer.h)
 };
 
 [[nodiscard]] std::string_view to_string(FlowPreset preset);

@@ -21,12 +21,14 @@
 // (SliceCoverage). Most of them are disoccluded background beside a near object, which one camera
 // sees and the other hides (so the forward-backward check failed): a second pass over each
 // slice row fills them from the supported pixels beside them, sampling the cameras at the
-// parallax of the farther one (the background) and taking the camera whose sample matches it,
-// or at the nearer one's where both cameras agree there (a gap in the nearer surface); where
-// neither holds, or nothing supported is within Tuning::fill_reach_deg, they keep the
-// homography-only value. The blend at infinity they held before ghosted the near object into its
-// own halo: on sim16 at scale 1 this pass gives best +2.5 dB overall and +2.7 dB on near objects
-// (bench/README.md). Correspondences are computed only in the strips the slices need.
+// parallax of the nearer one where both cameras agree there (a gap in the nearer surface) or
+// where one camera's sample has the nearer one's colour (the nearer surface's edge, which the
+// torn triangles leave short), else at the farther one's (the background), taking the camera
+// whose sample matches it; where none holds, or nothing supported is within
+// Tuning::fill_reach_deg, they keep the homography-only value. The blend at infinity they held
+// before ghosted the near object into its own halo: on sim16 at scale 1 this pass gives best +2.5
+// dB overall and +2.7 dB on near objects (bench/README.md). Correspondences are computed only in
+// the strips the slices need.
 //
 // The other methods, for comparison (the speed-against-error benchmark):
 //  - reference: the straightforward method: the full intermediate view at every slice column's
@@ -43,6 +45,9 @@
 // depth between the neighbours (depth_correspondence.h) rather than from DIS: coarse-to-fine
 // flow loses small near objects that move far (on sim16's indoor scene, near objects: 24.6 dB
 // with DIS + refinement, 32.5 dB so), and Eq. 10 is not convex, so it needs a good start.
+// Before refining, it gives the matches at depth edges that block matching carried across the
+// edge the flow of their own surface where that clearly matches better (repair_flow_edges in
+// flow.h): what makes best more accurate than the depth baseline it starts from.
 //
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
 // thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
