@@ -152,35 +152,35 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundAndNearEdgesFromTheCameraThat
   const RenderResult ours = render(set.rig, set.frames, s);
   s.method = RenderMethod::homography_only;
   const RenderResult infinity = render(set.rig, set.frames, s);
+  // How much nearer the truth than the blend at infinity the fill is on `pixels` of eye e,
+  // those of them homography-only supports (where it holds that blend), and how many they are.
+  struct Gain {
+    int count = 0;
+    double db = 0;
+  };
+  auto gain = [&](int e, const cv::Mat& pixels, const char* what) {
+    const cv::Mat scored = pixels & (infinity.support[e] == kSupported);
+    Gain g;
+    g.count = cv::countNonZero(scored);
+    const double filled = *psnr(ours.slices[e], set.truth[e], scored);
+    const double at_infinity = *psnr(infinity.slices[e], set.truth[e], scored);
+    g.db = filled - at_infinity;
+    std::printf("[ figures  ] eye %d: %d unsupported %s, %.2f dB filled, %.2f dB at infinity\n", e,
+                g.count, what, filled, at_infinity);
+    return g;
+  };
   for (int e = 0; e < 2; ++e) {
-    cv::Mat background = (ours.support[e] == kUnsupported) & set.seen[e] & ~set.near[e];
-    // Only the pixels homography-only supports, where it holds the blend at infinity.
-    background &= infinity.support[e] == kSupported;
-    const int count = cv::countNonZero(background);
-    const double filled = *psnr(ours.slices[e], set.truth[e], background);
-    const double at_infinity = *psnr(infinity.slices[e], set.truth[e], background);
-    std::printf(
-        "[ figures  ] eye %d: %d unsupported background pixels, %.2f dB filled, %.2f dB "
-        "at infinity\n",
-        e, count, filled, at_infinity);
-    EXPECT_GT(count, 50) << "eye " << e;
-    EXPECT_GT(filled, at_infinity + 2.0) << "eye " << e;  // measured: +6.2 and +4.3 dB
-
+    const cv::Mat unsupported = ours.support[e] == kUnsupported;
+    const Gain background = gain(e, unsupported & set.seen[e] & ~set.near[e], "background pixels");
+    EXPECT_GT(background.count, 50) << "eye " << e;
+    EXPECT_GT(background.db, 2.0) << "eye " << e;  // measured: +5.9 and +4.4 dB
     // The near objects' own unsupported pixels, at their edges: taken from the camera that
     // still sees the nearer surface there.
-    cv::Mat edge = (ours.support[e] == kUnsupported) & set.near[e];
-    edge &= infinity.support[e] == kSupported;
-    const int edge_count = cv::countNonZero(edge);
-    const double edge_filled = *psnr(ours.slices[e], set.truth[e], edge);
-    const double edge_at_infinity = *psnr(infinity.slices[e], set.truth[e], edge);
-    std::printf(
-        "[ figures  ] eye %d: %d unsupported pixels on near objects, %.2f dB filled, %.2f dB "
-        "at infinity\n",
-        e, edge_count, edge_filled, edge_at_infinity);
-    EXPECT_GT(edge_count, 50) << "eye " << e;
+    const Gain edge = gain(e, unsupported & set.near[e], "pixels on near objects");
+    EXPECT_GT(edge.count, 50) << "eye " << e;
     // Measured: +5.4 and +7.8 dB; +4.4 and +6.4 when only two cameras that agree may say the
     // nearer surface goes on there.
-    EXPECT_GT(edge_filled, edge_at_infinity + 5.0) << "eye " << e;
+    EXPECT_GT(edge.db, 5.0) << "eye " << e;
   }
 }
 
