@@ -214,7 +214,7 @@ void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& ini
     from_strip.copyTo(band_from_);
     // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
     // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
-    // scale 0.25 against 35.04).
+    // scale 0.25 against 35.04, with the fill of that time).
     repair_flow_edges(band_from_, warped_, flow_, FlowEdgeRepair{}, edge_buffers_);
     refine_->calc(band_from_, warped_, flow_);
   }

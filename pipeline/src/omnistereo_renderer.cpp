@@ -1326,8 +1326,8 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
                                           row, sample, seen);
     if (count == 2 && apart() <= agree) return blend();
     // At the nearer surface's edge only one camera may still see it (the other sees what is
-    // beside it): its sample, where it has the nearer surface's colour (+0.3-0.5 dB on sim16's
-    // near objects at 0.125-1 for best and depth-sgbm, and nothing lost elsewhere).
+    // beside it): its sample, where it has the nearer surface's colour (on sim16's near objects
+    // at 0.125-1: best +0.24 to +0.47 dB, depth-sgbm -0.19 to +0.47, DIS within 0.03).
     if (count >= 1 && nearest_to(beside.nearer.colour)) return true;
   }
   const Neighbour<CN>& background = beside.farther;

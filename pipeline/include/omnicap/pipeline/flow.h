@@ -95,8 +95,8 @@ struct FlowEdgeRepair {
   float better = 0.8F;       ///< a neighbour's flow is taken where its cost is below this share
   float min_gain = 12.0F;    ///< of p's own, and lower by this many grey levels: a smaller gain
                              ///< is noise, and smooth content matches every flow about as well
-                             ///< (2 levels: 34.03 dB on sim16's near objects at scale 0.25,
-                             ///< 12: 35.04, 24: 34.92)
+                             ///< (best on sim16's near objects at scale 0.25, with the fill
+                             ///< as it was then: 2 levels 34.03 dB, 12: 35.04, 24: 34.92)
   int window_radius_px = 1;  ///< the matching window: (2r + 1) squared pixels, shiftable by r
 };
 
