@@ -1278,7 +1278,8 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityCo
 // forward-backward check failed there, and the blend at infinity it holds ghosts the nearer
 // content into it. Two hypotheses are tried, each with the parallax of a supported pixel beside
 // it: the nearer one's, taken where both cameras agree on the colour there (a gap in the nearer
-// surface, at a torn edge); else the farther one's, where the camera that sees that background
+// surface, at a torn edge) or where one camera's sample has the nearer pixel's colour (the
+// nearer surface's edge); else the farther one's, where the camera that sees that background
 // matches its colour: both samples are blended by (1 - t, t) where they agree, otherwise the one
 // nearer the background's colour is taken, unless neither is near it. Returns whether `colour`
 // was set; otherwise the pixel keeps the point at infinity.
@@ -1476,8 +1477,9 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
   const bool fill = settings.method != RenderMethod::nearest_camera;
   pool.run(static_cast<int>(slices.size()), [&](int task, unsigned worker) {
     const auto s = static_cast<std::size_t>(task);
-    for (int y = 0; fill && y < size.height; ++y)
-      fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
+    if (fill) {
+      for (int y = 0; y < size.height; ++y) fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
+    }
     report_coverage(out.support[s], workers[worker], out.coverage[s]);
   });
 }
