@@ -323,6 +323,7 @@ int main(int argc, char** argv) {
         cv::imwrite(base + "_left.png", l);
         cv::imwrite(base + "_right.png", r);
         cv::imwrite(base + "_left_support.png", out.support[0]);
+        cv::imwrite(base + "_right_support.png", out.support[1]);
       }
     }
   }

@@ -113,8 +113,10 @@ std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& f
     for (int x = 0; x < flow.cols; ++x) {
       const cv::Vec2f own = f_row[x];
       int count = 0;
+      const float own_length2 = own.dot(own);
       auto consider = [&](cv::Vec2f g) {
         if (count == kMaxCandidates || !differs(g, own)) return;
+        if (settings.longer_only && !(g.dot(g) > own_length2)) return;
         for (int i = 0; i < count; ++i) {
           if (!differs(g, tried[static_cast<std::size_t>(i)])) return;
         }

@@ -175,11 +175,13 @@ TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
 }
 
 // Block matching fattens a nearer surface: its flow spills a few pixels onto the background
-// beside it. A textured square that moves 6 px over a still textured background, with the
-// square's flow spilled 2 px beyond its left, top and bottom edges and the background's 2 px into
-// its right edge: repair_flow_edges gives those bands back their own flow, leaves the rest as it
-// was, and changes nothing on textureless content.
-TEST(RepairFlowEdges, GivesFattenedEdgesBackTheFlowOfTheirOwnSurface) {
+// beside it, and a smooth flow can do the reverse. A textured square that moves 6 px over a
+// still textured background, with the square's flow spilled 2 px beyond its left, top and bottom
+// edges and the background's 2 px into its right edge: repair_flow_edges gives all four bands
+// back their own flow when it may take any neighbour's, and only the shrunk right edge (the
+// square's own, longer flow) by default; it leaves the rest as it was, and changes nothing on
+// textureless content.
+TEST(RepairFlowEdges, GivesEdgesBackTheFlowOfTheirOwnSurfaceTheNearerOneByDefault) {
   // Random 2 px blocks of any grey: content whose wrong matches cost far more than the repair's
   // minimum gain.
   cv::RNG rng(7);
@@ -201,15 +203,14 @@ TEST(RepairFlowEdges, GivesFattenedEdgesBackTheFlowOfTheirOwnSurface) {
 
   cv::Mat truth(from.size(), CV_32FC2, cv::Scalar(0, 0));
   truth(square).setTo(cv::Scalar(kMotion, 0));
-  cv::Mat flow = truth.clone();
-  const cv::Rect spill_left(square.x - 2, square.y, 2, square.height);
-  const cv::Rect spill_top(square.x, square.y - 2, square.width, 2);
-  const cv::Rect spill_bottom(square.x, square.y + square.height, square.width, 2);
-  const cv::Rect shrunk_right(square.x + square.width - 2, square.y, 2, square.height);
-  for (const cv::Rect& r : {spill_left, spill_top, spill_bottom}) {
-    flow(r).setTo(cv::Scalar(kMotion, 0));
-  }
-  flow(shrunk_right).setTo(cv::Scalar(0, 0));
+  cv::Mat before = truth.clone();
+  const std::array<cv::Rect, 3> spilled{
+      cv::Rect(square.x - 2, square.y, 2, square.height),
+      cv::Rect(square.x, square.y - 2, square.width, 2),
+      cv::Rect(square.x, square.y + square.height, square.width, 2)};
+  const cv::Rect shrunk(square.x + square.width - 2, square.y, 2, square.height);
+  for (const cv::Rect& r : spilled) before(r).setTo(cv::Scalar(kMotion, 0));
+  before(shrunk).setTo(cv::Scalar(0, 0));
 
   auto wrong_in = [&](const cv::Mat& f, const cv::Rect& r) {
     int wrong = 0;
@@ -221,26 +222,50 @@ TEST(RepairFlowEdges, GivesFattenedEdgesBackTheFlowOfTheirOwnSurface) {
     }
     return wrong;
   };
-  const cv::Mat before = flow.clone();
-  FlowEdgeBuffers buffers;
-  const std::size_t changed = repair_flow_edges(from, to, flow, FlowEdgeRepair{}, buffers);
-  int spilled = 0;
-  int still_wrong = 0;
-  for (const cv::Rect& r : {spill_left, spill_top, spill_bottom, shrunk_right}) {
-    spilled += wrong_in(before, r);
-    still_wrong += wrong_in(flow, r);
-  }
-  EXPECT_EQ(spilled, 2 * (2 * square.height + 2 * square.width));
-  // Measured: 14 of 256, where a block beside the edge happens to be as grey as the one the
-  // wrong flow points at.
-  EXPECT_LE(still_wrong, spilled / 10) << "of " << spilled << " spilled pixels";
+  const int spilled_px = 2 * (square.height + 2 * square.width);
+  const int shrunk_px = 2 * square.height;
+  int wrong_spilled = 0;
+  for (const cv::Rect& r : spilled) wrong_spilled += wrong_in(before, r);
+  ASSERT_EQ(wrong_spilled, spilled_px);
+  ASSERT_EQ(wrong_in(before, shrunk), shrunk_px);
 
-  EXPECT_GE(changed, static_cast<std::size_t>(spilled - still_wrong));
-  // Away from the edges nothing moved: the square's inside and the background beyond reach.
-  const cv::Rect inside(square.x + 4, square.y + 4, square.width - 8, square.height - 8);
-  EXPECT_EQ(wrong_in(flow, inside), 0);
-  EXPECT_EQ(cv::norm(flow(cv::Rect(0, 0, 20, 96)), before(cv::Rect(0, 0, 20, 96)), cv::NORM_INF),
-            0.0);
+  FlowEdgeBuffers buffers;
+  auto check_untouched_away_from_edges = [&](const cv::Mat& flow) {
+    // The square's inside and the background beyond reach.
+    const cv::Rect inside(square.x + 4, square.y + 4, square.width - 8, square.height - 8);
+    EXPECT_EQ(wrong_in(flow, inside), 0);
+    EXPECT_EQ(cv::norm(flow(cv::Rect(0, 0, 20, 96)), before(cv::Rect(0, 0, 20, 96)), cv::NORM_INF),
+              0.0);
+  };
+  cv::Mat any_flow = before.clone();
+  {
+    FlowEdgeRepair any;
+    any.longer_only = false;
+    cv::Mat& flow = any_flow;
+    const std::size_t changed = repair_flow_edges(from, to, flow, any, buffers);
+    int still_wrong = wrong_in(flow, shrunk);
+    for (const cv::Rect& r : spilled) still_wrong += wrong_in(flow, r);
+    const int all = spilled_px + shrunk_px;
+    // Measured: 14 of 256 (10 of them in the shrunk band), where a block beside the edge
+    // happens to be as grey as the one the wrong flow points at.
+    EXPECT_LE(still_wrong, all / 10) << "of " << all << " wrong pixels";
+    EXPECT_GE(changed, static_cast<std::size_t>(all - still_wrong));
+    check_untouched_away_from_edges(flow);
+  }
+  {
+    cv::Mat flow = before.clone();
+    const std::size_t changed = repair_flow_edges(from, to, flow, FlowEdgeRepair{}, buffers);
+    const int still_wrong = wrong_in(flow, shrunk);
+    // Measured: 10 of 68, the same pixels as with any flow allowed.
+    EXPECT_LE(still_wrong, shrunk_px / 5) << "of " << shrunk_px << " shrunk pixels";
+    EXPECT_EQ(cv::norm(flow(shrunk), any_flow(shrunk), cv::NORM_INF), 0.0);
+    EXPECT_GE(changed, static_cast<std::size_t>(shrunk_px - still_wrong));
+    // The fattened edges keep the square's flow: a shorter one is never taken.
+    for (const cv::Rect& r : spilled) {
+      EXPECT_EQ(cv::norm(flow(r), before(r), cv::NORM_INF), 0.0) << r;
+    }
+    check_untouched_away_from_edges(flow);
+  }
 
   // Without texture every flow matches as well as any other: nothing is taken.
   const cv::Mat flat(from.size(), CV_8U, cv::Scalar(128));

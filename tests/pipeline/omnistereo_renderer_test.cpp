@@ -131,10 +131,10 @@ TEST(OmnistereoRenderer,
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
   // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
-  // refines them variationally: better than it on near objects (measured: +0.35 dB).
+  // refines them variationally: better than it on near objects (measured: +0.51 dB).
   // bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
-  EXPECT_GT(best.psnr_near, depth.psnr_near + 0.1);
+  EXPECT_GT(best.psnr_near, depth.psnr_near + 0.25);
   EXPECT_GT(best.psnr_near, ours.psnr_near + 1.5);
   EXPECT_GT(ours.psnr, homography.psnr);
   EXPECT_GT(ours.psnr, nearest.psnr);

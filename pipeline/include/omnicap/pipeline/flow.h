@@ -98,6 +98,14 @@ struct FlowEdgeRepair {
                              ///< (best on sim16's near objects at scale 0.25, with the fill
                              ///< as it was then: 2 levels 34.03 dB, 12: 35.04, 24: 34.92)
   int window_radius_px = 1;  ///< the matching window: (2r + 1) squared pixels, shiftable by r
+  /// Only a neighbour's flow longer than p's own is tried. Between pre-aligned images the flow
+  /// is the parallax, so that gives the nearer surface back the pixels the farther one took and
+  /// leaves a fattened nearer edge as it is: for rendering, a pixel at a silhouette (its colour
+  /// mixes both surfaces) is better carried by the nearer surface, which the z-test then keeps
+  /// in front, than by the background, which thins the rim (best on sim16's near objects, both
+  /// ways against this: 35.44 -> 35.54 dB at scale 0.25, 34.88 -> 35.09 at 0.5, 34.16 -> 34.15
+  /// at 1; only shorter flows: 34.69 at 0.5).
+  bool longer_only = true;
 };
 
 /// Buffers of repair_flow_edges, kept between calls (no allocation once sized).
@@ -108,12 +116,13 @@ struct FlowEdgeBuffers {
 /// Foreground fattening and its opposite at the flow's edges: a correspondence from block
 /// matching or from a smoothness-regularized flow carries the flow of the nearer surface a few
 /// pixels onto the farther one (or the reverse), because a window over the edge is matched as
-/// one. At each pixel `flow` (CV_32FC2: the match of `from`'s pixel p is p + flow(p) in `to`,
-/// both CV_8UC1 of flow's size) where a neighbour within reach has a different flow, each such
-/// neighbour's flow is tried at p with the lowest mean absolute difference over the windows that
-/// hold p (shiftable windows: one that does not straddle the edge can be chosen), and the best is
-/// taken where it clearly beats p's own. One pass, from the flow as it was (the result does not
-/// depend on the order of the pixels). Returns how many pixels changed.
+/// one (FlowEdgeRepair::longer_only repairs the reverse alone). At each pixel `flow` (CV_32FC2: the
+/// match of `from`'s pixel p is p + flow(p) in `to`, both CV_8UC1 of flow's size) where a neighbour
+/// within reach has a different flow, each such neighbour's flow is tried at p with the lowest mean
+/// absolute difference over the windows that hold p (shiftable windows: one that does not straddle
+/// the edge can be chosen), and the best is taken where it clearly beats p's own. One pass, from
+/// the flow as it was (the result does not depend on the order of the pixels). Returns how many
+/// pixels changed.
 std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& flow,
                               const FlowEdgeRepair& settings, FlowEdgeBuffers& buffers);
 

@@ -45,9 +45,11 @@
 // depth between the neighbours (depth_correspondence.h) rather than from DIS: coarse-to-fine
 // flow loses small near objects that move far (on sim16's indoor scene, near objects: 24.6 dB
 // with DIS + refinement, 32.5 dB so), and Eq. 10 is not convex, so it needs a good start.
-// Before refining, it gives the matches at depth edges that block matching carried across the
-// edge the flow of their own surface where that clearly matches better (repair_flow_edges in
-// flow.h): what makes best more accurate than the depth baseline it starts from.
+// Before refining, it gives the nearer surface back the matches at depth edges where block
+// matching carried the farther one's flow across the edge, where the nearer flow clearly matches
+// better (repair_flow_edges in flow.h; the fattened nearer edges it leaves are what the z-test
+// keeps a silhouette's rim with): what makes best more accurate than the depth baseline it
+// starts from.
 //
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
 // thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
