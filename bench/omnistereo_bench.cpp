@@ -140,6 +140,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--save", save_dir, "write every rendered pair and the truth as PNGs here");
   std::string cache_dir;
+  std::string trajectories_name = "at-depth";
+  app.add_option("--trajectories", trajectories_name,
+                 "at-depth (Eq. 6 at each match's depth) or at-infinity (Eq. 8-9, the paper's "
+                 "approximation)")
+      ->capture_default_str();
   std::vector<double> perturb;
   app.add_option("--perturb", perturb,
                  "DEG,MM,SEED: film with every camera turned by up to DEG degrees and moved by up "
@@ -152,6 +157,8 @@ int main(int argc, char** argv) {
                  "scene only)");
   CLI11_PARSE(app, argc, argv);
 
+  const pipeline::Trajectories trajectories =
+      must(pipeline::parse_trajectories(trajectories_name), "--trajectories");
   const config::Rig rig = must(config::default_rig(), "sim16");
   config::Scene scene_file;
   if (scene_name == "indoor") {
@@ -177,9 +184,10 @@ int main(int argc, char** argv) {
       threads > 0 ? threads : std::max(1U, std::thread::hardware_concurrency());
   std::printf(
       "bench_omnistereo: sim16 (%zu cameras, %dx%d, r = %.2f m), scene '%s', %u worker "
-      "threads on %u cores, %d timed renders each (median)\n",
+      "threads on %u cores, %d timed renders each (median), trajectories %s\n",
       rig.cameras.size(), rig.ideal.width, rig.ideal.height, rig.radius_m, scene_file.name.c_str(),
-      workers, std::thread::hardware_concurrency(), repeat);
+      workers, std::thread::hardware_concurrency(), repeat,
+      std::string(pipeline::to_string(trajectories)).c_str());
 
   drivers::sim::RenderOptions ro;
   ro.supersample = 2;
@@ -258,6 +266,7 @@ int main(int argc, char** argv) {
       pipeline::RenderSettings s;
       s.method = c.method;
       s.quality = c.preset;
+      s.trajectories = trajectories;
       s.scale = scale;
       s.threads = threads;
       auto renderer = must(pipeline::OmnistereoRenderer::create(rig, s), "renderer");

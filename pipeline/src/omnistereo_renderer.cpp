@@ -83,7 +83,7 @@ struct Direction {
   Eigen::Matrix3d to_from;   // ring_homography(ideal, alpha_from, alpha_to)
   StripAlignment alignment;  // of the strip, for the flow
   cv::Mat corr;              // CV_32FC2, rows x (x1 - x0): match in `to`, absolute pixels
-  cv::Mat phi_to;            // CV_32FC2: (omega, s) of the match
+  cv::Mat phi_to;            // CV_32FC4: (omega, s, sin omega, cos omega) of the match
   cv::Mat valid;             // CV_8U: 1 where the match may be used
   FlowStripStats stats;
 };
@@ -220,6 +220,102 @@ struct PhiEnds {
   float omega_a, s_a, omega_b, s_b;
 };
 
+// A match's point triangulated from its two rays (Schroers Eq. 6: phi_d at the point's own
+// depth d, where the interpolation is exact, rather than d -> infinity). Angles in the ring
+// plane, from the pair's alpha_i; ru = r / D (D the point's horizontal distance from the centre,
+// 0 at infinity); h_i and h_j its height over its distance from camera i and j times that
+// distance's ratio to D, in units of s: the cylindrical height s any ring camera at distance
+// rho sees it at is h / (rho / D).
+struct RingPoint {
+  float theta = 0;
+  float cos_theta = 1, sin_theta = 0;
+  float ru = 0;
+  float h_i = 0, h_j = 0;
+};
+
+// atan(z) to float precision (about 1e-7 rad), several times faster than libm's: the polynomial
+// and range reduction of Cephes' atanf.c (S. L. Moshier, netlib.org/cephes). The point placement
+// calls it once per vertex.
+inline float fast_atan(float z) {
+  constexpr float kTan3PiOver8 = 2.414213562373095F;
+  constexpr float kTanPiOver8 = 0.4142135623730950F;
+  const float a = std::abs(z);
+  float offset = 0;
+  float x = a;
+  if (a > kTan3PiOver8) {
+    offset = 1.570796326794897F;
+    x = -1 / a;
+  } else if (a > kTanPiOver8) {
+    offset = 0.7853981633974483F;
+    x = (a - 1) / (a + 1);
+  }
+  const float x2 = x * x;
+  const float poly = (((8.05374449538e-2F * x2 - 1.38776856032e-1F) * x2 + 1.99777106478e-1F) * x2 -
+                      3.33329491539e-1F) *
+                         x2 * x +
+                     x;
+  const float r = offset + poly;
+  return z < 0 ? -r : r;
+}
+
+// What triangulating a direction's matches needs: the ring radius, and the ring angle of the
+// match's camera m from the vertex's own camera o and of o from camera i.
+struct RingPair {
+  float r = 0;
+  float own_from_i = 0;  // alpha_o - alpha_i: 0 forward, dalpha backward
+  float cos_own = 1, sin_own = 0;
+  float cos_m = 1, sin_m = 0;  // of alpha_m - alpha_o: +dalpha forward, -dalpha backward
+  bool forward = true;
+};
+
+// No ring camera can see a point this near the ring (r / D above this) in front of it: such a
+// match is wrong, and the vertex is dropped rather than placed.
+constexpr float kMaxRingOverDistance = 0.9F;
+
+// The point where the rays of the own camera o (ring plane angle omega_o from its axis, given by
+// cos and sin) and of its match in m cross (Schroers Sec. 4.2: back-project, rotate, project is
+// exact, which Eq. 6 writes as interpolation on the cylinder through the point). In the ring
+// plane with camera o at C_o = r e(alpha_o) looking along e(alpha_o), a ray of angle omega has
+// direction e(alpha_o + omega); the crossing is P = C_o + e_o / mu with
+// mu = sin(theta_m - theta_o) / ((C_m - C_o) x e_m): computed as mu, not as the distance, it
+// goes smoothly to 0 at infinity. Parallaxes beyond infinity (mu < 0, wrong matches) are taken
+// as infinity. Returns false for a point at the ring or inside it.
+inline bool ring_point(const RingPair& rp, float cos_o, float sin_o, float omega_o, float s_o,
+                       float cos_m, float sin_m, float s_m, RingPoint& out) {
+  // sin and cos of omega_m + (alpha_m - alpha_o): the match's ray from camera o's axis.
+  const float sin_md = sin_m * rp.cos_m + cos_m * rp.sin_m;
+  const float cos_md = cos_m * rp.cos_m - sin_m * rp.sin_m;
+  const float cross = sin_md * cos_o - cos_md * sin_o;  // sin(theta_m - theta_o)
+  const float base = sin_m - sin_md;                    // (C_m - C_o) x e_m / r
+  float mu_r = cross / base;                            // r / (distance along o's ray)
+  if (!(mu_r > 0)) mu_r = 0;
+  // w = mu C_o + e_o in the frame of e_o: (e_o . w, e_o x w), with |w| = D mu.
+  const float wx = 1 + mu_r * cos_o;
+  const float wy = -mu_r * sin_o;
+  const float inv_w = 1 / std::sqrt(wx * wx + wy * wy);
+  const float ru = mu_r * inv_w;
+  if (!(ru < kMaxRingOverDistance)) return false;
+  const float cos_delta = wx * inv_w, sin_delta = wy * inv_w;  // P's azimuth from o's ray
+  // theta = alpha_o - alpha_i + omega_o + delta.
+  const float cos_oi = cos_o * rp.cos_own - sin_o * rp.sin_own;
+  const float sin_oi = sin_o * rp.cos_own + cos_o * rp.sin_own;
+  out.theta = rp.own_from_i + omega_o + fast_atan(sin_delta / cos_delta);  // cos_delta > 0
+  out.cos_theta = cos_oi * cos_delta - sin_oi * sin_delta;
+  out.sin_theta = sin_oi * cos_delta + cos_oi * sin_delta;
+  out.ru = ru;
+  // Distances over D: from o, 1 / |w|; from m, |e_P - (r / D) e(alpha_m)| with the angle
+  // theta_P - alpha_m = omega_o + delta - (alpha_m - alpha_o).
+  const float cos_od = cos_o * rp.cos_m + sin_o * rp.sin_m;
+  const float sin_od = sin_o * rp.cos_m - cos_o * rp.sin_m;
+  const float cos_pm = cos_od * cos_delta - sin_od * sin_delta;
+  const float rho_m = std::sqrt(std::max(0.0F, 1 - 2 * ru * cos_pm + ru * ru));
+  const float h_o = s_o * inv_w;
+  const float h_m = s_m * rho_m;
+  out.h_i = rp.forward ? h_o : h_m;
+  out.h_j = rp.forward ? h_m : h_o;
+  return true;
+}
+
 struct Worker {
   explicit Worker(FlowPreset preset) : flow(preset) {}
   NeighbourFlow flow;
@@ -261,6 +357,18 @@ Result<RenderMethod> parse_render_method(std::string_view name) {
                                     name));
 }
 
+std::string_view to_string(Trajectories trajectories) {
+  return trajectories == Trajectories::at_depth ? "at-depth" : "at-infinity";
+}
+
+Result<Trajectories> parse_trajectories(std::string_view name) {
+  for (Trajectories t : {Trajectories::at_depth, Trajectories::at_infinity}) {
+    if (to_string(t) == name) return t;
+  }
+  return fail("trajectories",
+              fmt::format("unknown trajectories '{}'; expected at-depth or at-infinity", name));
+}
+
 struct OmnistereoRenderer::Impl {
   config::Rig rig;
   RenderSettings settings;
@@ -289,6 +397,7 @@ struct OmnistereoRenderer::Impl {
   double tan_omega0 = 0;
   double tan_step = 1;
   std::vector<float> cos_of_column;
+  std::vector<float> sin_of_column;
   std::vector<Worker> workers;
   detail::TaskPool pool;
   int max_pair_columns = 0;
@@ -444,10 +553,12 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
   }
   omega_of_column.resize(ideal.width);
   cos_of_column.resize(ideal.width);
+  sin_of_column.resize(ideal.width);
   for (int x = 0; x < ideal.width; ++x) {
     const double omega = column_angle(ideal, x);
     omega_of_column[x] = static_cast<float>(omega);
     cos_of_column[x] = static_cast<float>(std::cos(omega));
+    sin_of_column[x] = static_cast<float>(std::sin(omega));
   }
 
   const double per_radian = size.width / kTwoPi;
@@ -637,13 +748,13 @@ void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
   const int width = d.x1 - d.x0;
   const cv::Mat& from_mask = cameras[d.from].mask;
   const cv::Mat& to_mask = cameras[d.to].mask;
-  d.phi_to.create(rows, width, CV_32FC2);
+  d.phi_to.create(rows, width, CV_32FC4);
   d.valid.create(rows, width, CV_8U);
   const auto cy = static_cast<float>(ideal.cy);
   const int last = ideal.width - 1;
   for (int y = 0; y < rows; ++y) {
     const auto* q = d.corr.ptr<cv::Vec2f>(y);
-    auto* phi = d.phi_to.ptr<cv::Vec2f>(y);
+    auto* phi = d.phi_to.ptr<cv::Vec4f>(y);
     auto* ok = d.valid.ptr<std::uint8_t>(y);
     const auto* seen = from_mask.ptr<std::uint8_t>(y) + d.x0;
     for (int x = 0; x < width; ++x) {
@@ -662,14 +773,15 @@ void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
       const int qy = floor_nonnegative(q[x][1] + 0.5F);
       ok[x] = qx <= last && qy < rows && to_mask.at<std::uint8_t>(qy, qx) != 0;
       if (ok[x] == 0) continue;
-      // omega and cos(omega) of the match's column, interpolated between the columns' exact
-      // values (atan is smooth: the error is below 1e-5 px).
+      // omega, cos(omega) and sin(omega) of the match's column, interpolated between the
+      // columns' exact values (atan is smooth: the error is below 1e-5 px).
       const float fq = std::clamp(q[x][0], 0.0F, static_cast<float>(last));
       const int i = std::min(static_cast<int>(fq), last - 1);
       const float f = fq - static_cast<float>(i);
       const float omega = omega_of_column[i] + f * (omega_of_column[i + 1] - omega_of_column[i]);
       const float c = cos_of_column[i] + f * (cos_of_column[i + 1] - cos_of_column[i]);
-      phi[x] = cv::Vec2f(omega, (q[x][1] - cy) * c);
+      const float sn = sin_of_column[i] + f * (sin_of_column[i + 1] - sin_of_column[i]);
+      phi[x] = cv::Vec4f(omega, (q[x][1] - cy) * c, sn, c);
     }
   }
 }
@@ -1043,8 +1155,19 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const int sw = x1 - x0;
   const int skip = x0 - d.x0;
   const auto cy = static_cast<float>(ideal.cy);
+  const bool at_depth = settings.trajectories == Trajectories::at_depth;
+  const Pair& pair = pairs[static_cast<std::size_t>(d.pair)];
+  RingPair rp;
+  rp.r = static_cast<float>(rig.radius_m);
+  rp.forward = d.forward;
+  rp.own_from_i = d.forward ? 0.0F : static_cast<float>(pair.dalpha);
+  rp.cos_own = static_cast<float>(std::cos(rp.own_from_i));
+  rp.sin_own = static_cast<float>(std::sin(rp.own_from_i));
+  const double m_from_o = d.forward ? pair.dalpha : -pair.dalpha;
+  rp.cos_m = static_cast<float>(std::cos(m_from_o));
+  rp.sin_m = static_cast<float>(std::sin(m_from_o));
   auto make_row = [&](int y, VertexRow& out, std::vector<float>& colours) {
-    const auto* phi = d.phi_to.ptr<cv::Vec2f>(y) + skip;
+    const auto* phi = d.phi_to.ptr<cv::Vec4f>(y) + skip;
     const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
     const T* pixel = src.ptr<T>(y) + static_cast<std::ptrdiff_t>(x0) * CN;
     float* colour = colours.data();
@@ -1057,13 +1180,18 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
           d.forward ? PhiEnds{om, s, phi[x][0], phi[x][1]} : PhiEnds{phi[x][0], phi[x][1], om, s};
       const auto k = static_cast<std::size_t>(x);
       const float parallax = e.omega_a - e.omega_b;
-      const bool usable = ok[x] != 0 && parallax > dmin;
+      bool usable = ok[x] != 0 && parallax > dmin;
+      RingPoint point;
+      if (usable && at_depth) {
+        usable = ring_point(rp, cos_of_column[x0 + x], sin_of_column[x0 + x], om, s, phi[x][3],
+                            phi[x][2], phi[x][1], point);
+      }
       out.d[k] = parallax;
       out.ok[k] = usable ? -1 : 0;
       if (!usable) continue;  // the other fields are not read
       Vertex v;
       v.d = parallax;
-      place(e, v);
+      place(e, point, v);
       out.x[k] = v.x;
       out.y[k] = v.y;
       out.t[k] = v.t;
@@ -1095,17 +1223,35 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
   const float c0 = static_cast<float>(pc.c_at_t0 - pc.begin);
   const auto cpt = static_cast<float>(pc.columns_per_t);
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
+  const bool at_depth = settings.trajectories == Trajectories::at_depth;
+  const auto sin_u = static_cast<float>(std::sin(slices[slice].omega_rad));
+  const auto cos_u = static_cast<float>(std::cos(slices[slice].omega_rad));
+  const auto inv_dalpha = static_cast<float>(1 / pair.dalpha);
 
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
     // Only the part of the strip that crosses this slice.
     const auto [sx0, sx1] = slice_strips[slice][static_cast<std::size_t>(di)];
-    rasterize<T, CN>(d, sx0, sx1, dmin, lim, cells, w, [&](const PhiEnds& e, Vertex& v) {
-      v.t = (e.omega_a - omega_u) / v.d;
-      v.x = c0 + v.t * cpt;
-      v.y = cy + (1 - v.t) * e.s_a + v.t * e.s_b;
-      v.w = std::clamp(d.forward ? 1 - v.t : v.t, 0.0F, 1.0F);
-    });
+    rasterize<T, CN>(d, sx0, sx1, dmin, lim, cells, w,
+                     [&](const PhiEnds& e, const RingPoint& p, Vertex& v) {
+                       if (at_depth) {
+                         // The ring camera whose ray at omega_u passes P: from the centre, P
+                         // is asin((r / D) sin omega_u) beyond that ray's azimuth (geometry.md).
+                         const float sin_beta = p.ru * sin_u;
+                         const float cos_beta = std::sqrt(1 - sin_beta * sin_beta);
+                         const float beta = fast_atan(sin_beta / cos_beta);
+                         v.t = (p.theta - omega_u + beta) * inv_dalpha;
+                         const float cos_pu = cos_u * cos_beta + sin_u * sin_beta;
+                         const float rho = std::sqrt(1 - 2 * p.ru * cos_pu + p.ru * p.ru);
+                         v.y = cy + ((1 - v.t) * p.h_i + v.t * p.h_j) / rho;
+                       } else {
+                         // Eq. 8-9 (d -> infinity): linear in phi space.
+                         v.t = (e.omega_a - omega_u) / v.d;
+                         v.y = cy + (1 - v.t) * e.s_a + v.t * e.s_b;
+                       }
+                       v.x = c0 + v.t * cpt;
+                       v.w = std::clamp(d.forward ? 1 - v.t : v.t, 0.0F, 1.0F);
+                     });
   }
 
   // Row by row (the cells' and the image's order). Pixels without support take the point at
@@ -1153,22 +1299,40 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   const auto omega_u = static_cast<float>(slices[slice].omega_rad);
   const int view_u = std::clamp(static_cast<int>(std::lround(slices[slice].column_u)), 0, vw - 1);
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
+  const bool at_depth = settings.trajectories == Trajectories::at_depth;
+  const auto dalpha = static_cast<float>(pair.dalpha);
+  const auto cos_t = static_cast<float>(std::cos(t * pair.dalpha));
+  const auto sin_t = static_cast<float>(std::sin(t * pair.dalpha));
   for (const int di : {pair.forward, pair.backward}) {
     const Direction& d = directions[di];
     const float weight = d.forward ? 1 - t : t;
     if (weight < lim.min_weight) continue;
-    rasterize<T, CN>(d, d.x0, d.x1, dmin, lim, cells, w, [&](const PhiEnds& e, Vertex& v) {
-      // Eq. 11: linear in phi space. The view is kept in phi space too, fx pixels per radian
-      // of omega and one per unit of s, placed so that omega_u falls on column view_u and
-      // s = k - cy on row k: cutting the slice's column out of it then needs no second
-      // resampling (phi^-1 to the image and back would blur the reference).
-      const float omega_t = (1 - t) * e.omega_a + t * e.omega_b;
-      const float s_t = (1 - t) * e.s_a + t * e.s_b;
-      v.x = view_u + fx * (omega_t - omega_u);
-      v.y = cy + s_t;
-      v.t = t;
-      v.w = weight;
-    });
+    rasterize<T, CN>(d, d.x0, d.x1, dmin, lim, cells, w,
+                     [&](const PhiEnds& e, const RingPoint& p, Vertex& v) {
+                       // The view is kept in phi space, fx pixels per radian of omega and one
+                       // per unit of s, placed so that omega_u falls on column view_u and
+                       // s = k - cy on row k: cutting the slice's column out of it then needs no
+                       // second resampling (phi^-1 to the image and back would blur it).
+                       float omega_t = 0, s_t = 0;
+                       if (at_depth) {
+                         // P seen from the ring camera at alpha_t: gamma = theta_P - alpha_t.
+                         const float cos_g = p.cos_theta * cos_t + p.sin_theta * sin_t;
+                         const float sin_g = p.sin_theta * cos_t - p.cos_theta * sin_t;
+                         const float gamma = p.theta - t * dalpha;
+                         // 1 - ru cos > 0: ru < kMaxRingOverDistance.
+                         omega_t = gamma + fast_atan(p.ru * sin_g / (1 - p.ru * cos_g));
+                         const float rho = std::sqrt(1 - 2 * p.ru * cos_g + p.ru * p.ru);
+                         s_t = ((1 - t) * p.h_i + t * p.h_j) / rho;
+                       } else {
+                         // Eq. 11: linear in phi space (Eq. 8-9, d -> infinity).
+                         omega_t = (1 - t) * e.omega_a + t * e.omega_b;
+                         s_t = (1 - t) * e.s_a + t * e.s_b;
+                       }
+                       v.x = view_u + fx * (omega_t - omega_u);
+                       v.y = cy + s_t;
+                       v.t = t;
+                       v.w = weight;
+                     });
   }
   // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;

@@ -90,8 +90,23 @@ enum class RenderMethod : std::uint8_t {
 [[nodiscard]] std::string_view to_string(RenderMethod method);
 [[nodiscard]] Result<RenderMethod> parse_render_method(std::string_view name);
 
+/// How a correspondence's point moves between the two cameras of a pair (Schroers Sec. 4.2).
+enum class Trajectories {
+  /// Eq. 6 with phi_d at the point's own depth, triangulated from the match: exact for every
+  /// depth (on sim16's near objects at scale 0.5, +4 dB against at_infinity for best).
+  at_depth,
+  /// Eq. 8-9, d -> infinity: linear in the cylindrical phi space, whatever the depth. The
+  /// paper's approximation, whose error grows as points come nearer (Sec. 5.4, Fig. 7;
+  /// `omnicap analyze interp-error`); kept to compare.
+  at_infinity,
+};
+/// "at-depth", "at-infinity".
+[[nodiscard]] std::string_view to_string(Trajectories trajectories);
+[[nodiscard]] Result<Trajectories> parse_trajectories(std::string_view name);
+
 struct RenderSettings {
   FlowPreset quality = FlowPreset::balanced;
+  Trajectories trajectories = Trajectories::at_depth;
   RenderMethod method = RenderMethod::slice_mapping;
   double ipd_m = 0.064;
   /// Working scale S, 0 < S <= 1 (shared/spec/interfaces.md `--scale`).
