@@ -67,6 +67,7 @@ struct Row {
   double vdisp_median = 0, vdisp_p90 = 0;
   double unsupported = 0;
   pipeline::FlowUsage flow;
+  std::string trajectories;  // as resolved for the row's preset
 };
 
 template <typename T>
@@ -140,10 +141,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--save", save_dir, "write every rendered pair and the truth as PNGs here");
   std::string cache_dir;
-  std::string trajectories_name = "at-depth";
+  std::string trajectories_name = "by-preset";
   app.add_option("--trajectories", trajectories_name,
-                 "at-depth (Eq. 6 at each match's depth) or at-infinity (Eq. 8-9, the paper's "
-                 "approximation)")
+                 "at-depth (Eq. 6 at each match's depth), at-infinity (Eq. 8-9, the paper's "
+                 "approximation) or by-preset (at-infinity for preview only)")
       ->capture_default_str();
   std::vector<double> perturb;
   app.add_option("--perturb", perturb,
@@ -286,6 +287,8 @@ int main(int argc, char** argv) {
       }
       Row row;
       row.method = std::string(pipeline::to_string(c.method));
+      row.trajectories =
+          std::string(pipeline::to_string(pipeline::resolve(trajectories, s.quality)));
       const bool has_preset =
           c.method == RenderMethod::slice_mapping || c.method == RenderMethod::reference;
       row.preset = has_preset ? std::string(pipeline::to_string(c.preset)) : "-";
@@ -387,15 +390,15 @@ int main(int argc, char** argv) {
   csv << "method,preset,scale,rectify_ms,flow_ms,slice_ms,total_ms,cpu_ms,psnr_db,psnr_near_db,"
          "ssim,"
          "ssim_near,vdisp_median_px,vdisp_p90_px,unsupported_fraction,strip_fraction,"
-         "flowed_fraction,skipped_fraction\n";
+         "flowed_fraction,skipped_fraction,trajectories\n";
   for (const Row& r : rows) {
     csv << fmt::format(
         "{},{},{},{:.2f},{:.2f},{:.2f},{:.2f},{:.2f},{:.3f},{:.3f},{:.5f},{:.5f},{:.4f},"
-        "{:.4f},{:.5f},{:.4f},{:.4f},{:.4f}\n",
+        "{:.4f},{:.5f},{:.4f},{:.4f},{:.4f},{}\n",
         r.method, r.preset, r.scale, r.time.rectify_ms, r.time.flow_ms, r.time.slice_ms,
         r.time.total_ms, r.cpu_ms, r.psnr_all, r.psnr_near, r.ssim_all, r.ssim_near, r.vdisp_median,
         r.vdisp_p90, r.unsupported, r.flow.strip_fraction, r.flow.flowed_fraction,
-        r.flow.skipped_fraction);
+        r.flow.skipped_fraction, r.trajectories);
   }
   cli::PlotSpec plot;
   plot.title =

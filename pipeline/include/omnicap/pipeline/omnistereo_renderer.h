@@ -92,21 +92,27 @@ enum class RenderMethod : std::uint8_t {
 
 /// How a correspondence's point moves between the two cameras of a pair (Schroers Sec. 4.2).
 enum class Trajectories {
+  /// at_infinity for preview, at_depth for balanced and best: with preview's flow the exact
+  /// trajectory gains little (sim16 at scale 0.25: +0.29 dB overall, -0.07 on near objects) and
+  /// costs a quarter more slice time (16 -> 21 ms) in the live preview's 33 ms.
+  by_preset,
   /// Eq. 6 with phi_d at the point's own depth, triangulated from the match: exact for every
-  /// depth (on sim16's near objects at scale 0.5, +4 dB against at_infinity for best).
+  /// depth (sim16's near objects at scale 0.5: best 35.09 -> 39.19 dB against at_infinity).
   at_depth,
   /// Eq. 8-9, d -> infinity: linear in the cylindrical phi space, whatever the depth. The
   /// paper's approximation, whose error grows as points come nearer (Sec. 5.4, Fig. 7;
-  /// `omnicap analyze interp-error`); kept to compare.
+  /// `omnicap analyze interp-error`).
   at_infinity,
 };
-/// "at-depth", "at-infinity".
+/// "by-preset", "at-depth", "at-infinity".
 [[nodiscard]] std::string_view to_string(Trajectories trajectories);
 [[nodiscard]] Result<Trajectories> parse_trajectories(std::string_view name);
+/// What by_preset means for `quality`; the others are themselves.
+[[nodiscard]] Trajectories resolve(Trajectories trajectories, FlowPreset quality);
 
 struct RenderSettings {
   FlowPreset quality = FlowPreset::balanced;
-  Trajectories trajectories = Trajectories::at_depth;
+  Trajectories trajectories = Trajectories::by_preset;
   RenderMethod method = RenderMethod::slice_mapping;
   double ipd_m = 0.064;
   /// Working scale S, 0 < S <= 1 (shared/spec/interfaces.md `--scale`).
