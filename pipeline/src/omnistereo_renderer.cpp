@@ -15,20 +15,21 @@
 #include <type_traits>
 #include <utility>
 
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
-
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/core/coverage.h"
 #include "omnicap/pipeline/depth_correspondence.h"
+#include "omnicap/pipeline/lanes.h"
 #include "omnicap/pipeline/rectify.h"
+#include "omnicap/pipeline/ring_trajectory.h"
 #include "task_pool.h"
 
 namespace omnicap::pipeline {
 namespace {
+
+// The per-vertex arithmetic's float / F4 helpers.
+using namespace lanes;
 
 using Clock = std::chrono::steady_clock;
 
@@ -227,234 +228,6 @@ template <typename V>
 struct PlacedOf {
   V x, y, t, w;
 };
-
-// A match's point triangulated from its two rays (Schroers Eq. 6: phi_d at the point's own
-// depth d, where the interpolation is exact, rather than d -> infinity). Angles in the ring
-// plane, from the pair's alpha_i; ru = r / D (D the point's horizontal distance from the centre,
-// 0 at infinity); h_i and h_j its height over its distance from camera i and j times that
-// distance's ratio to D, in units of s: the cylindrical height s any ring camera at distance
-// rho sees it at is h / (rho / D).
-template <typename V>
-struct RingPointOf {
-  V theta, cos_theta, sin_theta;
-  V ru;
-  V h_i, h_j;
-};
-
-// Four lanes of floats or of int masks (GCC's vector extensions: SSE2 on the x86-64 baseline,
-// whatever the target has elsewhere). Lane-wise comparisons give -1 / 0 masks.
-using F4 = float __attribute__((vector_size(16)));
-using I4 = std::int32_t __attribute__((vector_size(16)));
-
-inline F4 load4(const float* p) {
-  F4 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-inline I4 load4(const std::int32_t* p) {
-  I4 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-inline F4 select4(I4 mask, F4 a, F4 b) {
-  return reinterpret_cast<F4>((reinterpret_cast<I4>(a) & mask) | (reinterpret_cast<I4>(b) & ~mask));
-}
-// std::min(a, b) is b < a ? b : a, which is exactly SSE's minps(b, a) (and std::max(a, b),
-// a < b ? b : a, maxps(b, a)): one instruction instead of a compare and a select.
-inline F4 min4(F4 a, F4 b) {
-#if defined(__SSE2__)
-  return _mm_min_ps(b, a);
-#else
-  return select4(b < a, b, a);
-#endif
-}
-inline F4 max4(F4 a, F4 b) {
-#if defined(__SSE2__)
-  return _mm_max_ps(b, a);
-#else
-  return select4(a < b, b, a);
-#endif
-}
-inline F4 splat4(float v) {
-  return F4{v, v, v, v};
-}
-inline bool any4(I4 m) {
-  return (m[0] | m[1] | m[2] | m[3]) != 0;
-}
-
-// The same code for one float or four (F4): selects, square roots, minima and maxima.
-inline float pick(bool m, float a, float b) {
-  return m ? a : b;
-}
-inline F4 pick(I4 m, F4 a, F4 b) {
-  return select4(m, a, b);
-}
-inline float square_root(float v) {
-  return std::sqrt(v);
-}
-inline F4 square_root(F4 v) {
-#if defined(__SSE2__)
-  return _mm_sqrt_ps(v);
-#else
-  return F4{std::sqrt(v[0]), std::sqrt(v[1]), std::sqrt(v[2]), std::sqrt(v[3])};
-#endif
-}
-// 1 / sqrt(v), v > 0: for four lanes SSE's estimate and one Newton step (relative error about
-// 5e-7, against 2.4e-4 for the estimate alone), four times cheaper than sqrtps and divps.
-inline float inverse_root(float v) {
-  return 1 / std::sqrt(v);
-}
-inline F4 inverse_root(F4 v) {
-#if defined(__SSE2__)
-  const F4 e = _mm_rsqrt_ps(v);
-  return e * (1.5F - 0.5F * v * e * e);
-#else
-  return 1 / square_root(v);
-#endif
-}
-inline float lower(float a, float b) {
-  return std::min(a, b);
-}
-inline F4 lower(F4 a, F4 b) {
-  return min4(a, b);
-}
-inline float higher(float a, float b) {
-  return std::max(a, b);
-}
-inline F4 higher(F4 a, F4 b) {
-  return max4(a, b);
-}
-inline bool both(bool a, bool b) {
-  return a && b;
-}
-inline I4 both(I4 a, I4 b) {
-  return a & b;
-}
-inline bool any_of(bool m) {
-  return m;
-}
-inline bool any_of(I4 m) {
-  return any4(m);
-}
-template <typename V>
-inline V load_lanes(const float* p) {
-  if constexpr (std::is_same_v<V, float>) {
-    return *p;
-  } else {
-    return load4(p);
-  }
-}
-template <typename V>
-inline void store_lanes(float* p, V v) {
-  if constexpr (std::is_same_v<V, float>) {
-    *p = v;
-  } else {
-    std::memcpy(p, &v, sizeof v);
-  }
-}
-// Four values of four interleaved fields (p[4 k + f], lane k) as one vector per field.
-inline void deinterleave4(const float* p, F4& f0, F4& f1, F4& f2, F4& f3) {
-  f0 = load4(p);
-  f1 = load4(p + 4);
-  f2 = load4(p + 8);
-  f3 = load4(p + 12);
-#if defined(__SSE2__)
-  _MM_TRANSPOSE4_PS(f0, f1, f2, f3);
-#else
-  const F4 a = f0, b = f1, c = f2, e = f3;
-  f0 = F4{a[0], b[0], c[0], e[0]};
-  f1 = F4{a[1], b[1], c[1], e[1]};
-  f2 = F4{a[2], b[2], c[2], e[2]};
-  f3 = F4{a[3], b[3], c[3], e[3]};
-#endif
-}
-
-// atan(z) to float precision (about 1e-7 rad), several times faster than libm's and without
-// branches: the polynomial and range reduction of Cephes' atanf.c (S. L. Moshier,
-// netlib.org/cephes). The point placement calls it once or twice per vertex.
-template <typename V>
-inline V fast_atan(V z) {
-  const V zero = z - z;
-  const V a = pick(z < zero, -z, z);
-  const auto mid = a > 0.4142135623730950F;  // tan(pi / 8)
-  V x = a;
-  V offset = zero;
-  // The placement's angles are nearly all below pi / 8: no reduction, and no division, then.
-  if (any_of(mid)) [[unlikely]] {
-    const auto big = a > 2.414213562373095F;  // tan(3 pi / 8)
-    // The other branches' quotients (a = 0 included) are discarded.
-    x = pick(big, -1 / a, pick(mid, (a - 1) / (a + 1), a));
-    offset = pick(big, zero + 1.570796326794897F, pick(mid, zero + 0.7853981633974483F, zero));
-  }
-  const V x2 = x * x;
-  const V poly = (((8.05374449538e-2F * x2 - 1.38776856032e-1F) * x2 + 1.99777106478e-1F) * x2 -
-                  3.33329491539e-1F) *
-                     x2 * x +
-                 x;
-  const V r = offset + poly;
-  return pick(z < zero, -r, r);
-}
-
-// What triangulating a direction's matches needs: the ring radius, and the ring angle of the
-// match's camera m from the vertex's own camera o and of o from camera i.
-struct RingPair {
-  float r = 0;
-  float own_from_i = 0;  // alpha_o - alpha_i: 0 forward, dalpha backward
-  float cos_own = 1, sin_own = 0;
-  float cos_m = 1, sin_m = 0;  // of alpha_m - alpha_o: +dalpha forward, -dalpha backward
-  bool forward = true;
-};
-
-// No ring camera can see a point this near the ring (r / D above this) in front of it: such a
-// match is wrong, and the vertex is dropped rather than placed.
-constexpr float kMaxRingOverDistance = 0.9F;
-
-// The point where the rays of the own camera o (ring plane angle omega_o from its axis, given by
-// cos and sin) and of its match in m cross (Schroers Sec. 4.2: back-project, rotate, project is
-// exact, which Eq. 6 writes as interpolation on the cylinder through the point). In the ring
-// plane with camera o at C_o = r e(alpha_o) looking along e(alpha_o), a ray of angle omega has
-// direction e(alpha_o + omega); the crossing is P = C_o + e_o / mu with
-// mu = sin(theta_m - theta_o) / ((C_m - C_o) x e_m): computed as mu, not as the distance, it
-// goes smoothly to 0 at infinity. Parallaxes beyond infinity (mu < 0, wrong matches) are taken
-// as infinity. Returns where the point is not at the ring or inside it (a bool or a lane mask).
-template <typename V>
-inline auto ring_point(const RingPair& rp, V cos_o, V sin_o, V omega_o, V s_o, V cos_m, V sin_m,
-                       V s_m, RingPointOf<V>& out) {
-  const V zero = s_o - s_o;
-  // sin and cos of omega_m + (alpha_m - alpha_o): the match's ray from camera o's axis.
-  const V sin_md = sin_m * rp.cos_m + cos_m * rp.sin_m;
-  const V cos_md = cos_m * rp.cos_m - sin_m * rp.sin_m;
-  const V cross = sin_md * cos_o - cos_md * sin_o;  // sin(theta_m - theta_o)
-  const V base = sin_m - sin_md;                    // (C_m - C_o) x e_m / r
-  V mu_r = cross / base;                            // r / (distance along o's ray)
-  mu_r = pick(mu_r > zero, mu_r, zero);             // and NaN to 0
-  // w = mu C_o + e_o in the frame of e_o: (e_o . w, e_o x w), with |w| = D mu; e_o . w > 0.
-  const V wx = 1 + mu_r * cos_o;
-  const V wy = -mu_r * sin_o;
-  const V inv_w = inverse_root(wx * wx + wy * wy);
-  const V ru = mu_r * inv_w;
-  const V cos_delta = wx * inv_w, sin_delta = wy * inv_w;  // P's azimuth from o's ray
-  // theta = alpha_o - alpha_i + omega_o + delta.
-  const V cos_oi = cos_o * rp.cos_own - sin_o * rp.sin_own;
-  const V sin_oi = sin_o * rp.cos_own + cos_o * rp.sin_own;
-  out.theta = rp.own_from_i + omega_o + fast_atan(wy / wx);
-  out.cos_theta = cos_oi * cos_delta - sin_oi * sin_delta;
-  out.sin_theta = sin_oi * cos_delta + cos_oi * sin_delta;
-  out.ru = ru;
-  // Distances over D: from o, 1 / |w|; from m, |e_P - (r / D) e(alpha_m)| with the angle
-  // theta_P - alpha_m = omega_o + delta - (alpha_m - alpha_o).
-  const V cos_od = cos_o * rp.cos_m + sin_o * rp.sin_m;
-  const V sin_od = sin_o * rp.cos_m - cos_o * rp.sin_m;
-  const V cos_pm = cos_od * cos_delta - sin_od * sin_delta;
-  // |e_P - ru e(alpha_m)| >= 1 - ru > 0.
-  const V rho2_m = 1 - 2 * ru * cos_pm + ru * ru;
-  const V rho_m = rho2_m * inverse_root(rho2_m);
-  const V h_o = s_o * inv_w;
-  const V h_m = s_m * rho_m;
-  out.h_i = rp.forward ? h_o : h_m;
-  out.h_j = rp.forward ? h_m : h_o;
-  return ru < kMaxRingOverDistance;
-}
 
 struct Worker {
   explicit Worker(FlowPreset preset) : flow(preset) {}
@@ -1271,15 +1044,7 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const auto cy = static_cast<float>(ideal.cy);
   const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
   const Pair& pair = pairs[static_cast<std::size_t>(d.pair)];
-  RingPair rp;
-  rp.r = static_cast<float>(rig.radius_m);
-  rp.forward = d.forward;
-  rp.own_from_i = d.forward ? 0.0F : static_cast<float>(pair.dalpha);
-  rp.cos_own = static_cast<float>(std::cos(rp.own_from_i));
-  rp.sin_own = static_cast<float>(std::sin(rp.own_from_i));
-  const double m_from_o = d.forward ? pair.dalpha : -pair.dalpha;
-  rp.cos_m = static_cast<float>(std::cos(m_from_o));
-  rp.sin_m = static_cast<float>(std::sin(m_from_o));
+  const RingPair rp = ring_pair(pair.dalpha, d.forward);
   auto make_row = [&](int y, VertexRow& out, std::vector<float>& colours) {
     const float* phi = d.phi_to.ptr<float>(y) + 4 * static_cast<std::ptrdiff_t>(skip);
     const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;
@@ -1372,16 +1137,9 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
       using V = std::remove_cvref_t<decltype(e.omega_a)>;
       const V zero{};
       if (at_depth) {
-        // The ring camera whose ray at omega_u passes P: from the centre, P is
-        // asin((r / D) sin omega_u) beyond that ray's azimuth (geometry.md).
-        const V sin_beta = p.ru * sin_u;
-        const V cos2_beta = 1 - sin_beta * sin_beta;  // > 0: ru < 1
-        const V inv_cos_beta = inverse_root(cos2_beta);
-        v.t = (p.theta - omega_u + fast_atan(sin_beta * inv_cos_beta)) * inv_dalpha;
-        const V cos_pu = cos_u * cos2_beta * inv_cos_beta + sin_u * sin_beta;
-        // rho / D = |e_P - ru e(alpha)| >= 1 - ru > 0.
-        const V inv_rho = inverse_root(1 - 2 * p.ru * cos_pu + p.ru * p.ru);
-        v.y = cy + ((1 - v.t) * p.h_i + v.t * p.h_j) * inv_rho;
+        const SliceTime<V> at = place_in_slice(p, omega_u, sin_u, cos_u, inv_dalpha);
+        v.t = at.t;
+        v.y = cy + at.s;
       } else {
         // Eq. 8-9 (d -> infinity): linear in phi space.
         v.t = (e.omega_a - omega_u) / (e.omega_a - e.omega_b);
@@ -1445,33 +1203,29 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
     const Direction& d = directions[di];
     const float weight = d.forward ? 1 - t : t;
     if (weight < lim.min_weight) continue;
-    rasterize<T, CN>(
-        d, d.x0, d.x1, dmin, lim, cells, w, [&](const auto& e, const auto& p, auto& v) {
-          using V = std::remove_cvref_t<decltype(e.omega_a)>;
-          const V zero{};
-          // The view is kept in phi space, fx pixels per radian of omega and one per unit of s,
-          // placed so that omega_u falls on column view_u and s = k - cy on row k: cutting the
-          // slice's column out of it then needs no second resampling (phi^-1 to the image and back
-          // would blur the reference).
-          V omega_t, s_t;
-          if (at_depth) {
-            // P seen from the ring camera at alpha_t: gamma = theta_P - alpha_t.
-            const V cos_g = p.cos_theta * cos_t + p.sin_theta * sin_t;
-            const V sin_g = p.sin_theta * cos_t - p.cos_theta * sin_t;
-            // 1 - ru cos(gamma) > 0: ru < kMaxRingOverDistance.
-            omega_t = p.theta - t * dalpha + fast_atan(p.ru * sin_g / (1 - p.ru * cos_g));
-            const V rho = square_root(1 - 2 * p.ru * cos_g + p.ru * p.ru);
-            s_t = ((1 - t) * p.h_i + t * p.h_j) / rho;
-          } else {
-            // Eq. 11: linear in phi space (Eq. 8-9, d -> infinity).
-            omega_t = (1 - t) * e.omega_a + t * e.omega_b;
-            s_t = (1 - t) * e.s_a + t * e.s_b;
-          }
-          v.x = static_cast<float>(view_u) + fx * (omega_t - omega_u);
-          v.y = cy + s_t;
-          v.t = zero + t;
-          v.w = zero + weight;
-        });
+    rasterize<T, CN>(d, d.x0, d.x1, dmin, lim, cells, w,
+                     [&](const auto& e, const auto& p, auto& v) {
+                       using V = std::remove_cvref_t<decltype(e.omega_a)>;
+                       const V zero{};
+                       // The view is kept in phi space, fx pixels per radian of omega and one per
+                       // unit of s, placed so that omega_u falls on column view_u and s = k - cy on
+                       // row k: cutting the slice's column out of it then needs no second
+                       // resampling (phi^-1 to the image and back would blur the reference).
+                       V omega_t, s_t;
+                       if (at_depth) {
+                         const ViewPoint<V> at = place_in_view(p, t, dalpha, cos_t, sin_t);
+                         omega_t = at.omega;
+                         s_t = at.s;
+                       } else {
+                         // Eq. 11: linear in phi space (Eq. 8-9, d -> infinity).
+                         omega_t = (1 - t) * e.omega_a + t * e.omega_b;
+                         s_t = (1 - t) * e.s_a + t * e.s_b;
+                       }
+                       v.x = static_cast<float>(view_u) + fx * (omega_t - omega_u);
+                       v.y = cy + s_t;
+                       v.t = zero + t;
+                       v.w = zero + weight;
+                     });
   }
   // The slice's column of the view: column view_u, row k.
   int wrapped = column % size.width;

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -204,6 +205,41 @@ TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {
     EXPECT_GT(agreement, 50.0) << "eye " << e;  // measured: 80 and 76 dB
   }
   EXPECT_LT(fast.timings.slice_ms * 10, slow.timings.slice_ms);
+}
+
+// Each match's point moves along its true trajectory (Schroers Eq. 6 at its own depth:
+// Trajectories::at_depth, ring_trajectory.h) rather than linearly in phi space as if it were at
+// infinity (Eq. 8-9): near objects land where the truth has them, in both eyes, and the eyes'
+// vertical disparity, which the approximation gives near content (Sec. 5.4), goes.
+TEST(OmnistereoRenderer, InterpolatesAlongEachPointsTrueTrajectoryNotAsIfItWereAtInfinity) {
+  const Set& set = indoor();
+  std::array<Score, 2> sc;
+  std::array<double, 2> vdisp{};
+  for (const Trajectories t : {Trajectories::at_depth, Trajectories::at_infinity}) {
+    RenderSettings s;
+    s.method = RenderMethod::depth_sgbm;
+    s.trajectories = t;
+    const RenderResult out = render(set.rig, set.frames, s);
+    const int k = t == Trajectories::at_depth ? 0 : 1;
+    sc[k] = score(set, out);
+    const auto v = vertical_disparity(out.slices[0], out.slices[1]);
+    ASSERT_TRUE(v);
+    vdisp[k] = v->p90_px;
+    std::printf(
+        "[ figures  ] depth-sgbm, trajectories %-11s PSNR %.2f dB, near objects %.2f dB, "
+        "vertical disparity p90 %.3f px\n",
+        std::string(to_string(t)).c_str(), sc[k].psnr, sc[k].psnr_near, vdisp[k]);
+  }
+  // Measured on this 192-pixel rig: near objects 35.49 -> 38.16 dB, overall 39.33 -> 40.13, p90
+  // vertical disparity 0.152 -> 0.081 px.
+  EXPECT_GT(sc[0].psnr_near, sc[1].psnr_near + 1.0);
+  EXPECT_GT(sc[0].psnr, sc[1].psnr);
+  EXPECT_LT(vdisp[0], 0.8 * vdisp[1]);
+  // by_preset: preview keeps the approximation (its flow gains little from the exact one).
+  EXPECT_EQ(resolve(Trajectories::by_preset, FlowPreset::preview), Trajectories::at_infinity);
+  EXPECT_EQ(resolve(Trajectories::by_preset, FlowPreset::balanced), Trajectories::at_depth);
+  EXPECT_EQ(resolve(Trajectories::by_preset, FlowPreset::best), Trajectories::at_depth);
+  EXPECT_EQ(resolve(Trajectories::at_depth, FlowPreset::preview), Trajectories::at_depth);
 }
 
 TEST(OmnistereoRenderer, PointsAtInfinityKeepTheirAzimuthAndTheEyesHaveNoVerticalDisparity) {

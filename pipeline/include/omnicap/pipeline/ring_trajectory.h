@@ -1,0 +1,146 @@
+#pragma once
+// Where a correspondence's point is seen from any camera of the ring (Schroers Sec. 4.2: the
+// point's trajectory, back-projected, rotated and projected again, which Eq. 6 writes as linear
+// interpolation on the cylinder phi_d through the point): the point triangulated from the two
+// rays of a match, then placed in a panorama slice (geometry.md "Panorama slices") or in the
+// view of the ring camera at any angle. Conventions: shared/spec/geometry.md, angles in the
+// ring plane as azimuths. Templates on V = float or lanes::F4 (four vertices at once); pure
+// functions, any thread.
+
+#include "omnicap/pipeline/lanes.h"
+
+namespace omnicap::pipeline {
+
+/// A match's point triangulated from its two rays (Schroers Eq. 6: phi_d at the point's own
+/// depth d, where the interpolation is exact, rather than d -> infinity). theta: its azimuth
+/// from the pair's alpha_i; ru = r / D (D its horizontal distance from the centre, 0 at
+/// infinity); h_i and h_j: the cylindrical height s at which camera i and j see it times their
+/// distance from it over D, so that any ring camera at distance rho sees it at s = h / (rho / D)
+/// (both the same for a consistent match; blended by t).
+template <typename V>
+struct RingPointOf {
+  V theta, cos_theta, sin_theta;
+  V ru;
+  V h_i, h_j;
+};
+
+/// What triangulating one direction of a pair needs: the ring angle of the match's camera m
+/// from the vertex's own camera o, and of o from camera i. The radius cancels out: the point
+/// comes out in units of it.
+struct RingPair {
+  float own_from_i = 0;  ///< alpha_o - alpha_i: 0 forward (o = i), dalpha backward
+  float cos_own = 1, sin_own = 0;
+  float cos_m = 1, sin_m = 0;  ///< of alpha_m - alpha_o: +dalpha forward, -dalpha backward
+  bool forward = true;
+};
+[[nodiscard]] inline RingPair ring_pair(double dalpha, bool forward) {
+  RingPair rp;
+  rp.forward = forward;
+  rp.own_from_i = forward ? 0.0F : static_cast<float>(dalpha);
+  rp.cos_own = static_cast<float>(std::cos(forward ? 0.0 : dalpha));
+  rp.sin_own = static_cast<float>(std::sin(forward ? 0.0 : dalpha));
+  rp.cos_m = static_cast<float>(std::cos(forward ? dalpha : -dalpha));
+  rp.sin_m = static_cast<float>(std::sin(forward ? dalpha : -dalpha));
+  return rp;
+}
+
+/// A point this near the ring (r / D above this: within a ninth of its radius, 2.2 cm on sim16)
+/// is right in front of a lens, where no two cameras see anything sharp: such a match is wrong,
+/// and the vertex is dropped rather than placed.
+inline constexpr float kMaxRingOverDistance = 0.9F;
+
+/// The point where the ray of the own camera o (angle omega_o from its axis, with its cos and
+/// sin, and cylindrical height s_o) and the ray of its match in m (the same of it) cross. In
+/// the ring plane with camera o at C_o = r e(alpha_o) looking along e(alpha_o), a ray of angle
+/// omega has direction e(alpha_o + omega); the crossing is P = C_o + e_o / mu with
+/// mu = sin(theta_m - theta_o) / ((C_m - C_o) x e_m): computed as mu, not as the distance, it
+/// goes smoothly to 0 at infinity. Parallaxes beyond infinity (mu < 0: wrong matches) are taken
+/// as infinity. Returns where the point is not at the ring or inside it (kMaxRingOverDistance;
+/// a bool, or a lane mask for F4).
+template <typename V>
+[[nodiscard]] inline auto ring_point(const RingPair& rp, V cos_o, V sin_o, V omega_o, V s_o,
+                                     V cos_m, V sin_m, V s_m, RingPointOf<V>& out) {
+  using namespace lanes;
+  const V zero = s_o - s_o;
+  // sin and cos of omega_m + (alpha_m - alpha_o): the match's ray from camera o's axis.
+  const V sin_md = sin_m * rp.cos_m + cos_m * rp.sin_m;
+  const V cos_md = cos_m * rp.cos_m - sin_m * rp.sin_m;
+  const V cross = sin_md * cos_o - cos_md * sin_o;  // sin(theta_m - theta_o)
+  const V base = sin_m - sin_md;                    // (C_m - C_o) x e_m / r
+  V mu_r = cross / base;                            // r / (distance along o's ray)
+  mu_r = pick(mu_r > zero, mu_r, zero);             // and NaN to 0
+  // w = mu C_o + e_o in the frame of e_o: (e_o . w, e_o x w), with |w| = D mu; e_o . w > 0.
+  const V wx = 1 + mu_r * cos_o;
+  const V wy = -mu_r * sin_o;
+  const V inv_w = inverse_root(wx * wx + wy * wy);
+  const V ru = mu_r * inv_w;
+  const V cos_delta = wx * inv_w, sin_delta = wy * inv_w;  // P's azimuth from o's ray
+  // theta = alpha_o - alpha_i + omega_o + delta.
+  const V cos_oi = cos_o * rp.cos_own - sin_o * rp.sin_own;
+  const V sin_oi = sin_o * rp.cos_own + cos_o * rp.sin_own;
+  out.theta = rp.own_from_i + omega_o + fast_atan(wy / wx);
+  out.cos_theta = cos_oi * cos_delta - sin_oi * sin_delta;
+  out.sin_theta = sin_oi * cos_delta + cos_oi * sin_delta;
+  out.ru = ru;
+  // Distances over D: from o, 1 / |w|; from m, |e_P - (r / D) e(alpha_m)| with the angle
+  // theta_P - alpha_m = omega_o + delta - (alpha_m - alpha_o).
+  const V cos_od = cos_o * rp.cos_m + sin_o * rp.sin_m;
+  const V sin_od = sin_o * rp.cos_m - cos_o * rp.sin_m;
+  const V cos_pm = cos_od * cos_delta - sin_od * sin_delta;
+  // |e_P - ru e(alpha_m)| >= 1 - ru > 0.
+  const V rho2_m = 1 - 2 * ru * cos_pm + ru * ru;
+  const V rho_m = rho2_m * inverse_root(rho2_m);
+  const V h_o = s_o * inv_w;
+  const V h_m = s_m * rho_m;
+  out.h_i = rp.forward ? h_o : h_m;
+  out.h_j = rp.forward ? h_m : h_o;
+  return ru < kMaxRingOverDistance;
+}
+
+/// Where the ring camera whose column at angle omega_u sees point p is, as the time t of the
+/// pair (its ring angle alpha_i + t dalpha: the slice column follows from it), and the
+/// cylindrical height s at which it sees p (the slice row is cy + s). sin_u, cos_u are
+/// omega_u's; from the centre, p is asin((r / D) sin omega_u) beyond that camera ray's azimuth
+/// (geometry.md).
+template <typename V>
+struct SliceTime {
+  V t, s;
+};
+template <typename V>
+[[nodiscard]] inline SliceTime<V> place_in_slice(const RingPointOf<V>& p, float omega_u,
+                                                 float sin_u, float cos_u, float inv_dalpha) {
+  using namespace lanes;
+  const V sin_beta = p.ru * sin_u;
+  const V cos2_beta = 1 - sin_beta * sin_beta;  // > 0: ru < 1
+  const V inv_cos_beta = inverse_root(cos2_beta);
+  SliceTime<V> out;
+  out.t = (p.theta - omega_u + fast_atan(sin_beta * inv_cos_beta)) * inv_dalpha;
+  const V cos_pu = cos_u * cos2_beta * inv_cos_beta + sin_u * sin_beta;
+  // rho / D = |e_P - ru e(alpha)| >= 1 - ru > 0.
+  const V inv_rho = inverse_root(1 - 2 * p.ru * cos_pu + p.ru * p.ru);
+  out.s = ((1 - out.t) * p.h_i + out.t * p.h_j) * inv_rho;
+  return out;
+}
+
+/// The angle omega from the optical axis and the cylindrical height s at which the ring camera
+/// at alpha_i + t dalpha sees p (cos_t, sin_t: of t dalpha).
+template <typename V>
+struct ViewPoint {
+  V omega, s;
+};
+template <typename V>
+[[nodiscard]] inline ViewPoint<V> place_in_view(const RingPointOf<V>& p, float t, float dalpha,
+                                                float cos_t, float sin_t) {
+  using namespace lanes;
+  // gamma = theta_P - alpha_t.
+  const V cos_g = p.cos_theta * cos_t + p.sin_theta * sin_t;
+  const V sin_g = p.sin_theta * cos_t - p.cos_theta * sin_t;
+  ViewPoint<V> out;
+  // 1 - ru cos(gamma) > 0: ru < kMaxRingOverDistance.
+  out.omega = p.theta - t * dalpha + fast_atan(p.ru * sin_g / (1 - p.ru * cos_g));
+  const V inv_rho = inverse_root(1 - 2 * p.ru * cos_g + p.ru * p.ru);
+  out.s = ((1 - t) * p.h_i + t * p.h_j) * inv_rho;
+  return out;
+}
+
+}  // namespace omnicap::pipeline
