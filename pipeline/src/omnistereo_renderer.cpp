@@ -360,9 +360,10 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const {
-    return parallax_column(omega_u, t, pair.dalpha);
+    return parallax_column(pair, omega_u, t, pair.dalpha);
   }
-  [[nodiscard]] InfinityColumn parallax_column(double omega_u, double t, double parallax) const;
+  [[nodiscard]] InfinityColumn parallax_column(const Pair& pair, double omega_u, double t,
+                                               double parallax) const;
   template <typename T, int CN>
   int sample_sides(const Pair& pair, const InfinityColumn& column, double row,
                    std::array<std::array<float, CN>, 2>& sample, std::array<bool, 2>& seen) const;
@@ -1252,13 +1253,24 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   }
 }
 
-InfinityColumn OmnistereoRenderer::Impl::parallax_column(double omega_u, double t,
+InfinityColumn OmnistereoRenderer::Impl::parallax_column(const Pair& pair, double omega_u, double t,
                                                          double parallax) const {
   InfinityColumn c;
   c.t = t;
+  // Eq. 11: omega(t) = omega_a - t d, with omega_b = omega_a - d; or, with the trajectories at
+  // depth, where cameras i and j see the point of this slice column's ray with that parallax
+  // (the same at infinity).
+  std::array<double, 2> omegas{omega_u + t * parallax, omega_u - (1 - t) * parallax};
+  std::array<double, 2> scales{1, 1};
+  if (parallax > pair.dalpha &&
+      resolve(settings.trajectories, settings.quality) == Trajectories::at_depth) {
+    const SliceRayPoint p = point_on_slice_ray(rig.radius_m, pair.dalpha, omega_u, t, parallax);
+    if (!p.ok) return c;  // seen by neither
+    omegas = {p.omega_i, p.omega_j};
+    scales = {p.scale_i, p.scale_j};
+  }
   for (int side = 0; side < 2; ++side) {
-    // Eq. 11: omega(t) = omega_a - t d, with omega_b = omega_a - d.
-    const double omega = side == 0 ? omega_u + t * parallax : omega_u - (1 - t) * parallax;
+    const double omega = omegas[static_cast<std::size_t>(side)];
     // column_of_angle's cx + fx tan(omega) from the table, and 1 / cos from the same tangent.
     const double at = (omega - tan_omega0) / tan_step;
     if (!(at >= 0 && at < static_cast<double>(tan_table.size() - 1))) continue;  // out of view
@@ -1270,7 +1282,7 @@ InfinityColumn OmnistereoRenderer::Impl::parallax_column(double omega_u, double 
     if (x < -0.5 || x > ideal.width - 0.5) continue;
     c.in_view[side] = true;
     c.x[side] = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
-    c.inv_cos[side] = std::sqrt(1 + tan_omega * tan_omega);
+    c.inv_cos[side] = scales[static_cast<std::size_t>(side)] * std::sqrt(1 + tan_omega * tan_omega);
   }
   return c;
 }
@@ -1380,8 +1392,8 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     return pick >= 0;
   };
   if (two_surfaces) {
-    const int count = sample_sides<T, CN>(pair, parallax_column(omega_u, t, beside.nearer.depth),
-                                          row, sample, seen);
+    const int count = sample_sides<T, CN>(
+        pair, parallax_column(pair, omega_u, t, beside.nearer.depth), row, sample, seen);
     if (count == 2 && apart() <= agree) return blend();
     // At the nearer surface's edge only one camera may still see it (the other sees what is
     // beside it): its sample, where it has the nearer surface's colour (on sim16's near objects
@@ -1389,8 +1401,8 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     if (count >= 1 && nearest_to(beside.nearer.colour)) return true;
   }
   const Neighbour<CN>& background = beside.farther;
-  const int count =
-      sample_sides<T, CN>(pair, parallax_column(omega_u, t, background.depth), row, sample, seen);
+  const int count = sample_sides<T, CN>(pair, parallax_column(pair, omega_u, t, background.depth),
+                                        row, sample, seen);
   if (count == 0) return false;
   if (count == 1) {
     colour = sample[seen[0] ? 0 : 1];

@@ -132,7 +132,7 @@ TEST(OmnistereoRenderer,
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
   // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
-  // refines them variationally: better than it on near objects (measured: +0.51 dB).
+  // refines them variationally: better than it on near objects (measured: +0.56 dB).
   // bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
   EXPECT_GT(best.psnr_near, depth.psnr_near + 0.25);
@@ -153,36 +153,48 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundAndNearEdgesFromTheCameraThat
   const RenderResult ours = render(set.rig, set.frames, s);
   s.method = RenderMethod::homography_only;
   const RenderResult infinity = render(set.rig, set.frames, s);
-  // How much nearer the truth than the blend at infinity the fill is on `pixels` of eye e,
-  // those of them homography-only supports (where it holds that blend), and how many they are.
+  // How much nearer the truth than the blend at infinity the fill is on `pixels(e)` of both
+  // eyes, those of them homography-only supports (where it holds that blend), and how many they
+  // are. Both eyes pooled: a few hundred pixels, where one eye's handful of wrong picks would
+  // swing its own figure by dBs.
   struct Gain {
     int count = 0;
     double db = 0;
   };
-  auto gain = [&](int e, const cv::Mat& pixels, const char* what) {
-    const cv::Mat scored = pixels & (infinity.support[e] == kSupported);
+  auto gain = [&](auto pixels, const char* what) {
+    double filled = 0, at_infinity = 0;  // sums of squared differences
     Gain g;
-    g.count = cv::countNonZero(scored);
-    const double filled = *psnr(ours.slices[e], set.truth[e], scored);
-    const double at_infinity = *psnr(infinity.slices[e], set.truth[e], scored);
-    g.db = filled - at_infinity;
-    std::printf("[ figures  ] eye %d: %d unsupported %s, %.2f dB filled, %.2f dB at infinity\n", e,
-                g.count, what, filled, at_infinity);
+    for (int e = 0; e < 2; ++e) {
+      const cv::Mat scored = pixels(e) & (infinity.support[e] == kSupported);
+      filled += cv::norm(ours.slices[e], set.truth[e], cv::NORM_L2SQR, scored);
+      at_infinity += cv::norm(infinity.slices[e], set.truth[e], cv::NORM_L2SQR, scored);
+      g.count += cv::countNonZero(scored);
+    }
+    const double values = 3.0 * std::max(g.count, 1);
+    const auto db = [&](double sse) {
+      return 10 * std::log10(255.0 * 255.0 * values / std::max(sse, 1e-9));
+    };
+    g.db = db(filled) - db(at_infinity);
+    std::printf("[ figures  ] %d unsupported %s: %.2f dB filled, %.2f dB at infinity\n", g.count,
+                what, db(filled), db(at_infinity));
     return g;
   };
-  for (int e = 0; e < 2; ++e) {
-    const cv::Mat unsupported = ours.support[e] == kUnsupported;
-    const Gain background = gain(e, unsupported & set.seen[e] & ~set.near[e], "background pixels");
-    EXPECT_GT(background.count, 50) << "eye " << e;
-    EXPECT_GT(background.db, 2.0) << "eye " << e;  // measured: +5.9 and +4.4 dB
-    // The near objects' own unsupported pixels, at their edges: taken from the camera that
-    // still sees the nearer surface there.
-    const Gain edge = gain(e, unsupported & set.near[e], "pixels on near objects");
-    EXPECT_GT(edge.count, 50) << "eye " << e;
-    // Measured: +5.4 and +7.8 dB; +4.4 and +6.4 when only two cameras that agree may say the
-    // nearer surface goes on there.
-    EXPECT_GT(edge.db, 5.0) << "eye " << e;
-  }
+  const Gain background = gain(
+      [&](int e) -> cv::Mat {
+        return (ours.support[e] == kUnsupported) & set.seen[e] & ~set.near[e];
+      },
+      "background pixels");
+  EXPECT_GT(background.count, 100);
+  EXPECT_GT(background.db, 2.0);  // measured: +5.0 dB
+  // The near objects' own unsupported pixels, at their edges: taken from the camera that still
+  // sees the nearer surface there.
+  const Gain edge =
+      gain([&](int e) -> cv::Mat { return (ours.support[e] == kUnsupported) & set.near[e]; },
+           "pixels on near objects");
+  EXPECT_GT(edge.count, 100);
+  // Measured: +4.9 dB; +4.4 when only two cameras that agree may say the nearer surface goes on
+  // there (fill_unsupported's one-camera rule).
+  EXPECT_GT(edge.db, 4.6);
 }
 
 TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {

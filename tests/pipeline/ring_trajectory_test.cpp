@@ -142,6 +142,52 @@ TEST(RingTrajectory, PlacesTriangulatedPointsWhereTheSliceAndEveryRingCameraSeeT
   EXPECT_GT(linear[1], 1.0);
 }
 
+// point_on_slice_ray, which the fill uses to sample both cameras at a neighbour's parallax:
+// from a point's slice column and its parallax, where cameras i and j see it.
+TEST(RingTrajectory, FindsThePointOfASliceRayWithAGivenParallaxWhereBothCamerasSeeIt) {
+  const double dalpha = kTwoPi / kCameras;
+  const double alpha_i = deg_to_rad(100);
+  double worst_omega = 0, worst_s = 0;
+  int found = 0;
+  for (const double d : {0.45, 0.7, 1.0, 2.0, 8.0, 60.0}) {
+    for (const double elevation : {-0.4, 0.0, 0.25}) {
+      for (int a = 0; a <= 16; ++a) {
+        const double theta = alpha_i + a * dalpha / 16;
+        const Eigen::Vector3d x = world_point(theta, d, elevation * d);
+        const auto in_i = seen_from(alpha_i, x);
+        const auto in_j = seen_from(alpha_i + dalpha, x);
+        if (!in_i || !in_j) continue;
+        for (const double omega_u : {0.16, -0.16, -0.5}) {
+          const SliceProjection sp = project_to_slice(ideal(), kRadius, omega_u, x);
+          ASSERT_TRUE(sp.point);
+          const double t = wrap_pi(sp.point->ring_angle - alpha_i) / dalpha;
+          const double s = sp.point->row - ideal().cy;
+          const SliceRayPoint got =
+              point_on_slice_ray(kRadius, dalpha, omega_u, t, in_i->omega - in_j->omega);
+          ASSERT_TRUE(got.ok) << "d " << d << " t " << t;
+          worst_omega = std::max({worst_omega, std::abs(got.omega_i - in_i->omega) * ideal().fx,
+                                  std::abs(got.omega_j - in_j->omega) * ideal().fx});
+          worst_s = std::max(
+              {worst_s, std::abs(got.scale_i * s - in_i->s), std::abs(got.scale_j * s - in_j->s)});
+          ++found;
+        }
+      }
+    }
+  }
+  std::printf(
+      "[ figures  ] %d points found on their slice rays: worst %.2g px in column, %.2g px in s\n",
+      found, worst_omega, worst_s);
+  ASSERT_GT(found, 300);
+  EXPECT_LT(worst_omega, 1e-6);
+  EXPECT_LT(worst_s, 1e-6);
+  // At infinity it is the phi-space column; less parallax than that has no point.
+  const SliceRayPoint far = point_on_slice_ray(kRadius, dalpha, 0.16, 0.4, dalpha);
+  ASSERT_TRUE(far.ok);
+  EXPECT_NEAR(far.omega_i, 0.16 + 0.4 * dalpha, 1e-12);
+  EXPECT_NEAR(far.omega_j, 0.16 - 0.6 * dalpha, 1e-12);
+  EXPECT_FALSE(point_on_slice_ray(kRadius, dalpha, 0.16, 0.4, 0.9 * dalpha).ok);
+}
+
 TEST(RingTrajectory, FourLanesGiveWhatOneAtATimeGives) {
   const double dalpha = kTwoPi / kCameras;
   const double alpha_i = 0.3;

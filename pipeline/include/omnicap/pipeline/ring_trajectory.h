@@ -143,4 +143,60 @@ template <typename V>
   return out;
 }
 
+/// The other way round: the point on the ray of a slice column (ring angle alpha_i + t dalpha,
+/// angle omega_u) that cameras i and j see with parallax omega_i - omega_j = `parallax`, and
+/// where they see it: angles omega from their axes, and the factor that takes the slice's
+/// cylindrical height to theirs (s_i = scale_i s). With the point at inverse distance nu along
+/// the ray, P - C_i = (C_t - C_i) + e_u / nu, so seen from C_i it lies
+/// atan2(nu A_perp, 1 + nu A_par) from the ray's azimuth, A = C_t - C_i in the frame of e_u (and
+/// B = C_t - C_j for camera j); the parallax dalpha + that difference is solved for nu by
+/// Newton's method from its first-order root. `ok` is false where no point in front of both
+/// cameras has that parallax. Double precision: the fill calls it for unsupported pixels only.
+struct SliceRayPoint {
+  double omega_i = 0, omega_j = 0;
+  double scale_i = 1, scale_j = 1;
+  bool ok = false;
+};
+[[nodiscard]] inline SliceRayPoint point_on_slice_ray(double radius, double dalpha, double omega_u,
+                                                      double t, double parallax) {
+  // Angles of C_i, C_j and C_t from the ray's azimuth theta_u = alpha_t + omega_u.
+  const double phi_i = -(omega_u + t * dalpha);
+  const double phi_j = (1 - t) * dalpha - omega_u;
+  const double ct = std::cos(omega_u), st = -std::sin(omega_u);
+  const double a_par = radius * (ct - std::cos(phi_i)), a_perp = radius * (st - std::sin(phi_i));
+  const double b_par = radius * (ct - std::cos(phi_j)), b_perp = radius * (st - std::sin(phi_j));
+  SliceRayPoint out;
+  const double slope = a_perp - b_perp;  // d parallax / d nu at nu = 0
+  if (!(std::abs(slope) > 1e-12)) return out;
+  double nu = (parallax - dalpha) / slope;
+  auto angles = [&](double n, double& psi_a, double& psi_b, double& q_a, double& q_b) {
+    const double xa = 1 + n * a_par, ya = n * a_perp;
+    const double xb = 1 + n * b_par, yb = n * b_perp;
+    psi_a = std::atan2(ya, xa);
+    psi_b = std::atan2(yb, xb);
+    q_a = xa * xa + ya * ya;
+    q_b = xb * xb + yb * yb;
+  };
+  double psi_a = 0, psi_b = 0, q_a = 1, q_b = 1;
+  for (int iteration = 0; iteration < 4; ++iteration) {
+    angles(nu, psi_a, psi_b, q_a, q_b);
+    const double residual = dalpha + psi_a - psi_b - parallax;
+    const double derivative = a_perp / q_a - b_perp / q_b;
+    if (!(std::abs(derivative) > 1e-12)) return out;
+    nu -= residual / derivative;
+  }
+  angles(nu, psi_a, psi_b, q_a, q_b);
+  // In front of the slice's camera and of both others (nu >= 0: not beyond infinity).
+  if (!(nu >= 0 && 1 + nu * a_par > 0 && 1 + nu * b_par > 0) ||
+      !(std::abs(dalpha + psi_a - psi_b - parallax) < 1e-6)) {
+    return out;
+  }
+  out.omega_i = -phi_i + psi_a;
+  out.omega_j = -phi_j + psi_b;
+  out.scale_i = 1 / std::sqrt(q_a);
+  out.scale_j = 1 / std::sqrt(q_b);
+  out.ok = true;
+  return out;
+}
+
 }  // namespace omnicap::pipeline
