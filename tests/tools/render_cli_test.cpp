@@ -118,6 +118,7 @@ TEST_F(RenderCli, WritesThePairTheSlicesAndARenderJsonThatDescribesThem) {
   EXPECT_EQ(info["height"], kSize);
   EXPECT_EQ(info["quality"], "preview");
   EXPECT_EQ(info["method"], "slice-mapping");
+  EXPECT_EQ(info["trajectories"], "at-infinity") << "preview's";
   EXPECT_EQ(info["skip_agreeing_flow"], true);
   EXPECT_EQ(info["ipd_mm"], 64.0);
   EXPECT_EQ(info["scale"], 1.0);

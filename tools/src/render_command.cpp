@@ -295,6 +295,8 @@ void run_render(const RenderArgs& a) {
       {"threads", settings.threads},
       {"ipd_mm", a.ipd_mm},
       {"scale", settings.scale},
+      {"trajectories",
+       pipeline::to_string(pipeline::resolve(settings.trajectories, settings.quality))},
       {"width", size.width},
       {"height", size.height},
       {"ideal", intrinsics_json(renderer.ideal())},
