@@ -313,6 +313,7 @@ struct OmnistereoRenderer::Impl {
   struct SliceColumn {
     int pair = 0;
     InfinityColumn at_infinity;
+    SliceRayGeometry ray;  // for the fill, with the trajectories at depth
   };
   std::vector<std::vector<SliceColumn>> slice_columns;
   std::vector<cv::Mat> slice_depth;  // [slice], CV_32F: the parallax of each supported pixel
@@ -360,10 +361,11 @@ struct OmnistereoRenderer::Impl {
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
   [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const {
-    return parallax_column(pair, omega_u, t, pair.dalpha);
+    return parallax_column(pair, omega_u, t, pair.dalpha, nullptr);
   }
+  // `ray`: the slice column's geometry where the trajectories are at depth, else null.
   [[nodiscard]] InfinityColumn parallax_column(const Pair& pair, double omega_u, double t,
-                                               double parallax) const;
+                                               double parallax, const SliceRayGeometry* ray) const;
   template <typename T, int CN>
   int sample_sides(const Pair& pair, const InfinityColumn& column, double row,
                    std::array<std::array<float, CN>, 2>& sample, std::array<bool, 2>& seen) const;
@@ -371,8 +373,8 @@ struct OmnistereoRenderer::Impl {
   int sample_infinity(const Pair& pair, const InfinityColumn& column, double row, bool nearest,
                       std::array<float, CN>& colour) const;
   template <typename T, int CN>
-  bool fill_unsupported(const Pair& pair, double omega_u, double t, int row,
-                        const Beside<CN>& beside, std::array<float, CN>& colour) const;
+  bool fill_unsupported(const Pair& pair, double omega_u, double t, const SliceRayGeometry* ray,
+                        int row, const Beside<CN>& beside, std::array<float, CN>& colour) const;
   template <typename T, int CN>
   void fill_row(std::size_t slice, int row, cv::Mat& image, const cv::Mat& support) const;
   void report_coverage(const cv::Mat& support, Worker& w, SliceCoverage& coverage);
@@ -519,9 +521,10 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
       const PairColumns& c = columns[s][p];
       for (int u = c.begin; u < c.end; ++u) {
         const int column = ((u % size.width) + size.width) % size.width;
-        slice_columns[s][column] = {
-            static_cast<int>(p),
-            infinity_column(pairs[p], slices[s].omega_rad, (u - c.c_at_t0) / c.columns_per_t)};
+        const double t = (u - c.c_at_t0) / c.columns_per_t;
+        slice_columns[s][column] = {static_cast<int>(p),
+                                    infinity_column(pairs[p], slices[s].omega_rad, t),
+                                    slice_ray_geometry(pairs[p].dalpha, slices[s].omega_rad, t)};
       }
     }
   }
@@ -1254,35 +1257,40 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
 }
 
 InfinityColumn OmnistereoRenderer::Impl::parallax_column(const Pair& pair, double omega_u, double t,
-                                                         double parallax) const {
+                                                         double parallax,
+                                                         const SliceRayGeometry* ray) const {
   InfinityColumn c;
   c.t = t;
-  // Eq. 11: omega(t) = omega_a - t d, with omega_b = omega_a - d; or, with the trajectories at
-  // depth, where cameras i and j see the point of this slice column's ray with that parallax
-  // (the same at infinity).
-  std::array<double, 2> omegas{omega_u + t * parallax, omega_u - (1 - t) * parallax};
+  // tan of the angles at which cameras i and j see the point: Eq. 11, omega(t) = omega_a - t d
+  // with omega_b = omega_a - d, tan from the table; or, with the trajectories at depth, where
+  // they see the point of this slice column's ray with that parallax (the same at infinity).
+  std::array<double, 2> tans{};
   std::array<double, 2> scales{1, 1};
-  if (parallax > pair.dalpha &&
-      resolve(settings.trajectories, settings.quality) == Trajectories::at_depth) {
-    const SliceRayPoint p = point_on_slice_ray(rig.radius_m, pair.dalpha, omega_u, t, parallax);
+  std::array<bool, 2> in_table{true, true};
+  if (ray != nullptr && parallax > pair.dalpha) {
+    const SliceRayPoint p = point_on_slice_ray(*ray, parallax);
     if (!p.ok) return c;  // seen by neither
-    omegas = {p.omega_i, p.omega_j};
+    tans = {p.tan_i, p.tan_j};
     scales = {p.scale_i, p.scale_j};
+  } else {
+    const std::array<double, 2> omegas{omega_u + t * parallax, omega_u - (1 - t) * parallax};
+    for (std::size_t side = 0; side < 2; ++side) {
+      const double at = (omegas[side] - tan_omega0) / tan_step;
+      in_table[side] = at >= 0 && at < static_cast<double>(tan_table.size() - 1);
+      if (!in_table[side]) continue;  // out of view
+      const auto k = static_cast<std::size_t>(at);
+      tans[side] = tan_table[k] + (at - static_cast<double>(k)) * (tan_table[k + 1] - tan_table[k]);
+    }
   }
-  for (int side = 0; side < 2; ++side) {
-    const double omega = omegas[static_cast<std::size_t>(side)];
-    // column_of_angle's cx + fx tan(omega) from the table, and 1 / cos from the same tangent.
-    const double at = (omega - tan_omega0) / tan_step;
-    if (!(at >= 0 && at < static_cast<double>(tan_table.size() - 1))) continue;  // out of view
-    const auto k = static_cast<std::size_t>(at);
-    const double tan_omega =
-        tan_table[k] + (at - static_cast<double>(k)) * (tan_table[k + 1] - tan_table[k]);
-    const double x = ideal.cx + ideal.fx * tan_omega;
+  for (std::size_t side = 0; side < 2; ++side) {
+    if (!in_table[side]) continue;
+    // column_of_angle's cx + fx tan(omega), and 1 / cos from the same tangent.
+    const double x = ideal.cx + ideal.fx * tans[side];
     // A pixel covers half a pixel beyond its centre: the image's edge is at -0.5 and W - 0.5.
     if (x < -0.5 || x > ideal.width - 0.5) continue;
     c.in_view[side] = true;
     c.x[side] = std::clamp(x, 0.0, ideal.width - 1.0 - 1e-9);
-    c.inv_cos[side] = scales[static_cast<std::size_t>(side)] * std::sqrt(1 + tan_omega * tan_omega);
+    c.inv_cos[side] = scales[side] * std::sqrt(1 + tans[side] * tans[side]);
   }
   return c;
 }
@@ -1353,7 +1361,8 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityCo
 // nearer the background's colour is taken, unless neither is near it. Returns whether `colour`
 // was set; otherwise the pixel keeps the point at infinity.
 template <typename T, int CN>
-bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u, double t, int row,
+bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u, double t,
+                                                const SliceRayGeometry* ray, int row,
                                                 const Beside<CN>& beside,
                                                 std::array<float, CN>& colour) const {
   if (beside.count == 0) return false;
@@ -1393,7 +1402,7 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
   };
   if (two_surfaces) {
     const int count = sample_sides<T, CN>(
-        pair, parallax_column(pair, omega_u, t, beside.nearer.depth), row, sample, seen);
+        pair, parallax_column(pair, omega_u, t, beside.nearer.depth, ray), row, sample, seen);
     if (count == 2 && apart() <= agree) return blend();
     // At the nearer surface's edge only one camera may still see it (the other sees what is
     // beside it): its sample, where it has the nearer surface's colour (on sim16's near objects
@@ -1401,8 +1410,8 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
     if (count >= 1 && nearest_to(beside.nearer.colour)) return true;
   }
   const Neighbour<CN>& background = beside.farther;
-  const int count = sample_sides<T, CN>(pair, parallax_column(pair, omega_u, t, background.depth),
-                                        row, sample, seen);
+  const int count = sample_sides<T, CN>(
+      pair, parallax_column(pair, omega_u, t, background.depth, ray), row, sample, seen);
   if (count == 0) return false;
   if (count == 1) {
     colour = sample[seen[0] ? 0 : 1];
@@ -1423,6 +1432,7 @@ void OmnistereoRenderer::Impl::fill_row(std::size_t slice, int row, cv::Mat& ima
                                         const cv::Mat& support) const {
   const int width = size.width;
   const int reach = fill_reach_columns();
+  const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
   const auto* support_row = support.ptr<std::uint8_t>(row);
   const auto* depth_row = slice_depth[slice].ptr<float>(row);
   T* out = image.ptr<T>(row);
@@ -1434,8 +1444,8 @@ void OmnistereoRenderer::Impl::fill_row(std::size_t slice, int row, cv::Mat& ima
     const SliceColumn& column = slice_columns[slice][static_cast<std::size_t>(x)];
     std::array<float, CN> colour{};
     if (fill_unsupported<T, CN>(pairs[static_cast<std::size_t>(column.pair)],
-                                slices[slice].omega_rad, column.at_infinity.t, row, beside,
-                                colour)) {
+                                slices[slice].omega_rad, column.at_infinity.t,
+                                at_depth ? &column.ray : nullptr, row, beside, colour)) {
       store<T, CN>(colour, out + static_cast<std::ptrdiff_t>(x) * CN);
     }
   }

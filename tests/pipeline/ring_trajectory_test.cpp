@@ -162,11 +162,13 @@ TEST(RingTrajectory, FindsThePointOfASliceRayWithAGivenParallaxWhereBothCamerasS
           ASSERT_TRUE(sp.point);
           const double t = wrap_pi(sp.point->ring_angle - alpha_i) / dalpha;
           const double s = sp.point->row - ideal().cy;
-          const SliceRayPoint got =
-              point_on_slice_ray(kRadius, dalpha, omega_u, t, in_i->omega - in_j->omega);
+          const SliceRayPoint got = point_on_slice_ray(
+              slice_ray_geometry(dalpha, omega_u, t), in_i->omega - in_j->omega);
           ASSERT_TRUE(got.ok) << "d " << d << " t " << t;
-          worst_omega = std::max({worst_omega, std::abs(got.omega_i - in_i->omega) * ideal().fx,
-                                  std::abs(got.omega_j - in_j->omega) * ideal().fx});
+          // Columns cx + fx tan(omega).
+          worst_omega = std::max({worst_omega,
+                                  std::abs(got.tan_i - std::tan(in_i->omega)) * ideal().fx,
+                                  std::abs(got.tan_j - std::tan(in_j->omega)) * ideal().fx});
           worst_s = std::max(
               {worst_s, std::abs(got.scale_i * s - in_i->s), std::abs(got.scale_j * s - in_j->s)});
           ++found;
@@ -181,11 +183,13 @@ TEST(RingTrajectory, FindsThePointOfASliceRayWithAGivenParallaxWhereBothCamerasS
   EXPECT_LT(worst_omega, 1e-6);
   EXPECT_LT(worst_s, 1e-6);
   // At infinity it is the phi-space column; less parallax than that has no point.
-  const SliceRayPoint far = point_on_slice_ray(kRadius, dalpha, 0.16, 0.4, dalpha);
+  const SliceRayGeometry g = slice_ray_geometry(dalpha, 0.16, 0.4);
+  const SliceRayPoint far = point_on_slice_ray(g, dalpha);
   ASSERT_TRUE(far.ok);
-  EXPECT_NEAR(far.omega_i, 0.16 + 0.4 * dalpha, 1e-12);
-  EXPECT_NEAR(far.omega_j, 0.16 - 0.6 * dalpha, 1e-12);
-  EXPECT_FALSE(point_on_slice_ray(kRadius, dalpha, 0.16, 0.4, 0.9 * dalpha).ok);
+  EXPECT_NEAR(far.tan_i, std::tan(0.16 + 0.4 * dalpha), 1e-12);
+  EXPECT_NEAR(far.tan_j, std::tan(0.16 - 0.6 * dalpha), 1e-12);
+  EXPECT_EQ(far.scale_i, 1.0);
+  EXPECT_FALSE(point_on_slice_ray(g, 0.9 * dalpha).ok);
 }
 
 TEST(RingTrajectory, FourLanesGiveWhatOneAtATimeGives) {

@@ -145,56 +145,71 @@ template <typename V>
 
 /// The other way round: the point on the ray of a slice column (ring angle alpha_i + t dalpha,
 /// angle omega_u) that cameras i and j see with parallax omega_i - omega_j = `parallax`, and
-/// where they see it: angles omega from their axes, and the factor that takes the slice's
-/// cylindrical height to theirs (s_i = scale_i s). With the point at inverse distance nu along
-/// the ray, P - C_i = (C_t - C_i) + e_u / nu, so seen from C_i it lies
-/// atan2(nu A_perp, 1 + nu A_par) from the ray's azimuth, A = C_t - C_i in the frame of e_u (and
-/// B = C_t - C_j for camera j); the parallax dalpha + that difference is solved for nu by
-/// Newton's method from its first-order root. `ok` is false where no point in front of both
-/// cameras has that parallax. Double precision: the fill calls it for unsupported pixels only.
-struct SliceRayPoint {
-  double omega_i = 0, omega_j = 0;
-  double scale_i = 1, scale_j = 1;
-  bool ok = false;
+/// where they see it. With the point at inverse distance nu along the ray,
+/// P - C_i = (C_t - C_i) + e_u / nu, so seen from C_i it lies psi_i = atan2(nu A_perp,
+/// 1 + nu A_par) from the ray's azimuth, A = C_t - C_i in the frame of e_u (B = C_t - C_j for
+/// camera j); the parallax is dalpha + psi_i - psi_j. Its tangent rule makes that a quadratic in
+/// nu, solved in closed form (the root that is 0 at infinity), and the tangent rule again gives
+/// tan(omega_i) = tan(omega_u + t dalpha + psi_i) without an arc tangent: what the fill needs to
+/// find the cameras' columns (cx + fx tan omega). The geometry of a column is computed once.
+struct SliceRayGeometry {
+  double a_par = 0, a_perp = 0, b_par = 0, b_perp = 0;  ///< A, B in units of the ring radius
+  double tan_i = 0, tan_j = 0;  ///< tan of the ray's angle in camera i and j at infinity
+  double dalpha = 0;
 };
-[[nodiscard]] inline SliceRayPoint point_on_slice_ray(double radius, double dalpha, double omega_u,
-                                                      double t, double parallax) {
-  // Angles of C_i, C_j and C_t from the ray's azimuth theta_u = alpha_t + omega_u.
+[[nodiscard]] inline SliceRayGeometry slice_ray_geometry(double dalpha, double omega_u, double t) {
+  // Angles of C_i and C_j from the ray's azimuth theta_u = alpha_t + omega_u (C_t is at
+  // -omega_u).
   const double phi_i = -(omega_u + t * dalpha);
   const double phi_j = (1 - t) * dalpha - omega_u;
   const double ct = std::cos(omega_u), st = -std::sin(omega_u);
-  const double a_par = radius * (ct - std::cos(phi_i)), a_perp = radius * (st - std::sin(phi_i));
-  const double b_par = radius * (ct - std::cos(phi_j)), b_perp = radius * (st - std::sin(phi_j));
+  SliceRayGeometry g;
+  g.a_par = ct - std::cos(phi_i);
+  g.a_perp = st - std::sin(phi_i);
+  g.b_par = ct - std::cos(phi_j);
+  g.b_perp = st - std::sin(phi_j);
+  g.tan_i = std::tan(-phi_i);
+  g.tan_j = std::tan(-phi_j);
+  g.dalpha = dalpha;
+  return g;
+}
+
+/// Where cameras i and j see the point: tan of the angle from their axes, and the factor that
+/// takes the slice's cylindrical height to theirs (s_i = scale_i s). `ok` is false where no
+/// point in front of the cameras has that parallax (less than at infinity, or more than any).
+struct SliceRayPoint {
+  double tan_i = 0, tan_j = 0;
+  double scale_i = 1, scale_j = 1;
+  bool ok = false;
+};
+[[nodiscard]] inline SliceRayPoint point_on_slice_ray(const SliceRayGeometry& g, double parallax) {
   SliceRayPoint out;
-  const double slope = a_perp - b_perp;  // d parallax / d nu at nu = 0
-  if (!(std::abs(slope) > 1e-12)) return out;
-  double nu = (parallax - dalpha) / slope;
-  auto angles = [&](double n, double& psi_a, double& psi_b, double& q_a, double& q_b) {
-    const double xa = 1 + n * a_par, ya = n * a_perp;
-    const double xb = 1 + n * b_par, yb = n * b_perp;
-    psi_a = std::atan2(ya, xa);
-    psi_b = std::atan2(yb, xb);
-    q_a = xa * xa + ya * ya;
-    q_b = xb * xb + yb * yb;
-  };
-  double psi_a = 0, psi_b = 0, q_a = 1, q_b = 1;
-  for (int iteration = 0; iteration < 4; ++iteration) {
-    angles(nu, psi_a, psi_b, q_a, q_b);
-    const double residual = dalpha + psi_a - psi_b - parallax;
-    const double derivative = a_perp / q_a - b_perp / q_b;
-    if (!(std::abs(derivative) > 1e-12)) return out;
-    nu -= residual / derivative;
-  }
-  angles(nu, psi_a, psi_b, q_a, q_b);
-  // In front of the slice's camera and of both others (nu >= 0: not beyond infinity).
-  if (!(nu >= 0 && 1 + nu * a_par > 0 && 1 + nu * b_par > 0) ||
-      !(std::abs(dalpha + psi_a - psi_b - parallax) < 1e-6)) {
-    return out;
-  }
-  out.omega_i = -phi_i + psi_a;
-  out.omega_j = -phi_j + psi_b;
-  out.scale_i = 1 / std::sqrt(q_a);
-  out.scale_j = 1 / std::sqrt(q_b);
+  const double excess = parallax - g.dalpha;  // psi_i - psi_j
+  if (!(excess >= 0 && excess < 1.5)) return out;
+  // tan(psi_i - psi_j) = T with tan psi = nu perp / (1 + nu par), times both denominators:
+  // q2 nu^2 + q1 nu + q0 = 0.
+  const double big_t = std::tan(excess);
+  const double q2 =
+      (g.a_perp * g.b_par - g.b_perp * g.a_par) - big_t * (g.a_par * g.b_par + g.a_perp * g.b_perp);
+  const double q1 = (g.a_perp - g.b_perp) - big_t * (g.a_par + g.b_par);
+  const double q0 = -big_t;
+  const double disc = q1 * q1 - 4 * q2 * q0;
+  if (!(disc >= 0)) return out;
+  // The root that goes to 0 with T, without cancellation: 2 q0 / (-q1 - sign(q1) sqrt(disc)).
+  const double denominator = -q1 - std::copysign(std::sqrt(disc), q1);
+  if (!(std::abs(denominator) > 1e-300)) return out;
+  const double nu = 2 * q0 / denominator;  // in units of 1 / radius
+  const double xa = 1 + nu * g.a_par, ya = nu * g.a_perp;
+  const double xb = 1 + nu * g.b_par, yb = nu * g.b_perp;
+  // In front of the slice's camera and of both others.
+  if (!(nu >= 0 && xa > 0 && xb > 0)) return out;
+  const double tan_psi_i = ya / xa, tan_psi_j = yb / xb;
+  const double den_i = 1 - g.tan_i * tan_psi_i, den_j = 1 - g.tan_j * tan_psi_j;
+  if (!(den_i > 0 && den_j > 0)) return out;  // past 90 degrees from the axis
+  out.tan_i = (g.tan_i + tan_psi_i) / den_i;
+  out.tan_j = (g.tan_j + tan_psi_j) / den_j;
+  out.scale_i = 1 / std::sqrt(xa * xa + ya * ya);
+  out.scale_j = 1 / std::sqrt(xb * xb + yb * yb);
   out.ok = true;
   return out;
 }
