@@ -162,13 +162,13 @@ TEST(RingTrajectory, FindsThePointOfASliceRayWithAGivenParallaxWhereBothCamerasS
           ASSERT_TRUE(sp.point);
           const double t = wrap_pi(sp.point->ring_angle - alpha_i) / dalpha;
           const double s = sp.point->row - ideal().cy;
-          const SliceRayPoint got = point_on_slice_ray(
-              slice_ray_geometry(dalpha, omega_u, t), in_i->omega - in_j->omega);
+          const SliceRayPoint got =
+              point_on_slice_ray(slice_ray_geometry(dalpha, omega_u, t), in_i->omega - in_j->omega);
           ASSERT_TRUE(got.ok) << "d " << d << " t " << t;
           // Columns cx + fx tan(omega).
-          worst_omega = std::max({worst_omega,
-                                  std::abs(got.tan_i - std::tan(in_i->omega)) * ideal().fx,
-                                  std::abs(got.tan_j - std::tan(in_j->omega)) * ideal().fx});
+          worst_omega =
+              std::max({worst_omega, std::abs(got.tan_i - std::tan(in_i->omega)) * ideal().fx,
+                        std::abs(got.tan_j - std::tan(in_j->omega)) * ideal().fx});
           worst_s = std::max(
               {worst_s, std::abs(got.scale_i * s - in_i->s), std::abs(got.scale_j * s - in_j->s)});
           ++found;
