@@ -7,6 +7,8 @@
 // ring plane as azimuths. Templates on V = float or lanes::F4 (four vertices at once); pure
 // functions, any thread.
 
+#include <cmath>
+
 #include "omnicap/pipeline/lanes.h"
 
 namespace omnicap::pipeline {
