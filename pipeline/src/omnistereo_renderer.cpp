@@ -1358,8 +1358,9 @@ int OmnistereoRenderer::Impl::sample_infinity(const Pair& pair, const InfinityCo
 // surface, at a torn edge) or where one camera's sample has the nearer pixel's colour (the
 // nearer surface's edge); else the farther one's, where the camera that sees that background
 // matches its colour: both samples are blended by (1 - t, t) where they agree, otherwise the one
-// nearer the background's colour is taken, unless neither is near it. Returns whether `colour`
-// was set; otherwise the pixel keeps the point at infinity.
+// nearer the background's colour is taken, or where neither is near it their blend. Returns
+// whether `colour` was set; otherwise (nothing beside it, or no camera sees the hypothesis) the
+// pixel keeps the point at infinity.
 template <typename T, int CN>
 bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u, double t,
                                                 const SliceRayGeometry* ray, int row,
@@ -1420,7 +1421,11 @@ bool OmnistereoRenderer::Impl::fill_unsupported(const Pair& pair, double omega_u
   if (apart() <= agree) return blend();
   // Nearer the background's colour than two samples may differ and still agree (twice that
   // kept more of DIS's wrong parallaxes: 0.1-0.4 dB lower for preview and balanced).
-  return nearest_to(background.colour);
+  if (nearest_to(background.colour)) return true;
+  // Neither: the blend at the background's parallax is still nearer the truth than the blend at
+  // infinity (on sim16's near objects, best +0.3 to +0.8 dB at 0.125-1, balanced -0.05 at 0.5
+  // and +0.06 to +0.2 elsewhere).
+  return blend();
 }
 
 // The second pass over a slice row, once every pair has filled its columns (by slice mapping or

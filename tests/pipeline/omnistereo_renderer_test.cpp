@@ -132,7 +132,7 @@ TEST(OmnistereoRenderer,
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
   // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
-  // refines them variationally: better than it on near objects (measured: +0.56 dB).
+  // refines them variationally: better than it on near objects (measured: +0.60 dB).
   // bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
   EXPECT_GT(best.psnr_near, depth.psnr_near + 0.25);
@@ -185,16 +185,16 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundAndNearEdgesFromTheCameraThat
       },
       "background pixels");
   EXPECT_GT(background.count, 100);
-  EXPECT_GT(background.db, 2.0);  // measured: +5.0 dB
+  EXPECT_GT(background.db, 2.0);  // measured: +4.8 dB
   // The near objects' own unsupported pixels, at their edges: taken from the camera that still
   // sees the nearer surface there.
   const Gain edge =
       gain([&](int e) -> cv::Mat { return (ours.support[e] == kUnsupported) & set.near[e]; },
            "pixels on near objects");
   EXPECT_GT(edge.count, 100);
-  // Measured: +4.9 dB; +4.4 when only two cameras that agree may say the nearer surface goes on
+  // Measured: +5.9 dB; +5.3 when only two cameras that agree may say the nearer surface goes on
   // there (fill_unsupported's one-camera rule).
-  EXPECT_GT(edge.db, 4.6);
+  EXPECT_GT(edge.db, 5.6);
 }
 
 TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {
@@ -242,8 +242,8 @@ TEST(OmnistereoRenderer, InterpolatesAlongEachPointsTrueTrajectoryNotAsIfItWereA
         "vertical disparity p90 %.3f px\n",
         std::string(to_string(t)).c_str(), sc[k].psnr, sc[k].psnr_near, vdisp[k]);
   }
-  // Measured on this 192-pixel rig: near objects 35.49 -> 38.16 dB, overall 39.33 -> 40.13, p90
-  // vertical disparity 0.152 -> 0.081 px.
+  // Measured on this 192-pixel rig: near objects 35.70 -> 38.06 dB, overall 39.44 -> 40.21, p90
+  // vertical disparity 0.145 -> 0.079 px.
   EXPECT_GT(sc[0].psnr_near, sc[1].psnr_near + 1.0);
   EXPECT_GT(sc[0].psnr, sc[1].psnr);
   EXPECT_LT(vdisp[0], 0.8 * vdisp[1]);
