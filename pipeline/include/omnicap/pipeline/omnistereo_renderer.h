@@ -30,8 +30,9 @@
 // see the pixel's ray at the parallax of the nearer one (point_on_slice_ray) where both cameras
 // agree there (a gap in the nearer surface) or where one camera's sample has the nearer one's
 // colour (the nearer surface's edge, which the torn triangles leave short), else at the farther
-// one's (the background), taking the camera whose sample matches it; where none holds, or nothing
-// supported is within Tuning::fill_reach_deg, they keep the homography-only value. The blend at
+// one's (the background), taking the camera whose sample matches it, or both samples' blend
+// there where neither does; where nothing supported is within Tuning::fill_reach_deg, or no
+// camera sees the hypothesis, they keep the homography-only value. The blend at
 // infinity they held before ghosted the near object into its own halo: on sim16 at scale 1 this
 // pass gives best +2.5 dB overall and +2.7 dB on near objects (bench/README.md). Correspondences
 // are computed only in the strips the slices need.
