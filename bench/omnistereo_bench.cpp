@@ -374,6 +374,10 @@ int main(int argc, char** argv) {
       if (!best_baseline || r.psnr_near > best_baseline->psnr_near) best_baseline = &r;
     }
     if (best_baseline == nullptr) continue;
+    if (!std::isfinite(best_baseline->psnr_near)) {
+      std::printf("  near objects at %.2f: none in this scene (closer than %.2f m)\n", s, near_m);
+      continue;
+    }
     // Every preset that ran, against the baseline best on near objects at this scale.
     for (const char* preset : {"preview", "balanced", "best"}) {
       const Row* ours = find("slice-mapping", preset, s);
