@@ -360,6 +360,9 @@ struct OmnistereoRenderer::Impl {
                  Cell<CN>* cells, Worker& w, Place&& place);
   template <typename T, int CN>
   void nearest_pair(std::size_t slice, const Pair& pair, cv::Mat& image, cv::Mat& support);
+  [[nodiscard]] bool trajectories_at_depth() const {
+    return resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
+  }
   [[nodiscard]] InfinityColumn infinity_column(const Pair& pair, double omega_u, double t) const {
     return parallax_column(pair, omega_u, t, pair.dalpha, nullptr);
   }
@@ -1046,7 +1049,7 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const int sw = x1 - x0;
   const int skip = x0 - d.x0;
   const auto cy = static_cast<float>(ideal.cy);
-  const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
+  const bool at_depth = trajectories_at_depth();
   const Pair& pair = pairs[static_cast<std::size_t>(d.pair)];
   const RingPair rp = ring_pair(pair.dalpha, d.forward);
   auto make_row = [&](int y, VertexRow& out, std::vector<float>& colours) {
@@ -1128,7 +1131,7 @@ void OmnistereoRenderer::Impl::slice_pair(std::size_t slice, const Pair& pair, W
   const float c0 = static_cast<float>(pc.c_at_t0 - pc.begin);
   const auto cpt = static_cast<float>(pc.columns_per_t);
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
-  const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
+  const bool at_depth = trajectories_at_depth();
   const auto sin_u = static_cast<float>(std::sin(slices[slice].omega_rad));
   const auto cos_u = static_cast<float>(std::cos(slices[slice].omega_rad));
   const auto inv_dalpha = static_cast<float>(1 / pair.dalpha);
@@ -1199,7 +1202,7 @@ void OmnistereoRenderer::Impl::reference_column(std::size_t slice, std::size_t p
   const auto omega_u = static_cast<float>(slices[slice].omega_rad);
   const int view_u = std::clamp(static_cast<int>(std::lround(slices[slice].column_u)), 0, vw - 1);
   const auto dmin = static_cast<float>(0.25 * pair.dalpha);
-  const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
+  const bool at_depth = trajectories_at_depth();
   const auto dalpha = static_cast<float>(pair.dalpha);
   const auto cos_t = static_cast<float>(std::cos(t * pair.dalpha));
   const auto sin_t = static_cast<float>(std::sin(t * pair.dalpha));
@@ -1437,7 +1440,7 @@ void OmnistereoRenderer::Impl::fill_row(std::size_t slice, int row, cv::Mat& ima
                                         const cv::Mat& support) const {
   const int width = size.width;
   const int reach = fill_reach_columns();
-  const bool at_depth = resolve(settings.trajectories, settings.quality) == Trajectories::at_depth;
+  const bool at_depth = trajectories_at_depth();
   const auto* support_row = support.ptr<std::uint8_t>(row);
   const auto* depth_row = slice_depth[slice].ptr<float>(row);
   T* out = image.ptr<T>(row);
