@@ -63,16 +63,6 @@ inline float pick(bool m, float a, float b) {
 inline F4 pick(I4 m, F4 a, F4 b) {
   return select4(m, a, b);
 }
-inline float square_root(float v) {
-  return std::sqrt(v);
-}
-inline F4 square_root(F4 v) {
-#if defined(__SSE2__)
-  return _mm_sqrt_ps(v);
-#else
-  return F4{std::sqrt(v[0]), std::sqrt(v[1]), std::sqrt(v[2]), std::sqrt(v[3])};
-#endif
-}
 // 1 / sqrt(v), v > 0: for four lanes SSE's estimate and one Newton step (relative error about
 // 5e-7, against 2.4e-4 for the estimate alone), four times cheaper than sqrtps and divps.
 inline float inverse_root(float v) {
@@ -83,7 +73,7 @@ inline F4 inverse_root(F4 v) {
   const F4 e = _mm_rsqrt_ps(v);
   return e * (1.5F - 0.5F * v * e * e);
 #else
-  return 1 / square_root(v);
+  return 1 / F4{std::sqrt(v[0]), std::sqrt(v[1]), std::sqrt(v[2]), std::sqrt(v[3])};
 #endif
 }
 inline float lower(float a, float b) {
