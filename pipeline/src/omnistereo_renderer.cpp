@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -327,6 +328,7 @@ struct OmnistereoRenderer::Impl {
   double tan_step = 1;
   std::vector<float> cos_of_column;
   std::vector<float> sin_of_column;
+  std::vector<float> column_angles;  // (omega, cos, sin, 0) of each column, for finish_direction
   std::vector<Worker> workers;
   detail::TaskPool pool;
   int max_pair_columns = 0;
@@ -345,8 +347,7 @@ struct OmnistereoRenderer::Impl {
   Result<void> render(std::span<const cv::Mat> frames, RenderResult& out,
                       const RenderProgress& progress);
   Result<void> correspond(Direction& d, Worker& w);
-  void finish_direction(Direction& d);
-  void check_consistency(Direction& d);
+  void finish_direction(Direction& d, const Direction* reverse);
   template <typename T, int CN>
   void render_typed(RenderResult& out, const RenderProgress& progress);
   template <typename T, int CN>
@@ -493,6 +494,12 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     omega_of_column[x] = static_cast<float>(omega);
     cos_of_column[x] = static_cast<float>(std::cos(omega));
     sin_of_column[x] = static_cast<float>(std::sin(omega));
+  }
+  column_angles.assign(4 * static_cast<std::size_t>(ideal.width), 0.0F);
+  for (int x = 0; x < ideal.width; ++x) {
+    column_angles[4 * x] = omega_of_column[x];
+    column_angles[4 * x + 1] = cos_of_column[x];
+    column_angles[4 * x + 2] = sin_of_column[x];
   }
 
   const double per_radian = size.width / kTwoPi;
@@ -673,89 +680,91 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
     case RenderMethod::nearest_camera:
       break;
   }
-  finish_direction(d);
   return {};
 }
 
-// The match's phi-space coordinates, and validity from the two cameras' views.
-void OmnistereoRenderer::Impl::finish_direction(Direction& d) {
+// The match's phi-space coordinates, and validity: both cameras see it and, with `reverse`
+// (the pair's other direction, whose correspondences are done too), the forward-backward check
+// p -> q (this direction) -> p' (the other) comes back to p. Matches whose q falls outside the
+// other direction's strip are left unchecked. One pass over the strip, the check and phi only
+// where the match is still valid: the check and this were two passes, 0.3-0.8 ms more for
+// preview at scale 0.25 on 2 cores. (Four pixels at a time, with their gathers from the masks,
+// the other direction and the column table, took 1.2-1.9 ms more than this, on AMD EPYC.)
+void OmnistereoRenderer::Impl::finish_direction(Direction& d, const Direction* reverse) {
   const int rows = ideal.height;
   const int width = d.x1 - d.x0;
   const cv::Mat& from_mask = cameras[d.from].mask;
   const cv::Mat& to_mask = cameras[d.to].mask;
   d.phi_to.create(rows, width, CV_32FC4);
   d.valid.create(rows, width, CV_8U);
+  // In locals: the stores through `ok` could alias the members for the compiler.
   const auto cy = static_cast<float>(ideal.cy);
   const int last = ideal.width - 1;
+  const auto last_f = static_cast<float>(last);
+  const auto columns_f = static_cast<float>(last + 1);
+  const auto rows_f = static_cast<float>(rows);
+  const std::uint8_t* to_seen = to_mask.data;
+  const auto to_step = static_cast<int>(to_mask.step[0]);
+  const float* angles = column_angles.data();  // (omega, cos, sin, 0) per column
+  const float limit2 = static_cast<float>(tuning.consistency_px * tuning.consistency_px);
+  const bool check = reverse != nullptr;
+  const float* r_corr = check ? reverse->corr.ptr<float>() : nullptr;
+  const int r_step = check ? static_cast<int>(reverse->corr.step1()) : 0;
+  const float r_x0 = check ? static_cast<float>(reverse->x0) : 0;
+  const int r_width = check ? reverse->x1 - reverse->x0 : 0;
+
   for (int y = 0; y < rows; ++y) {
-    const auto* q = d.corr.ptr<cv::Vec2f>(y);
-    auto* phi = d.phi_to.ptr<cv::Vec4f>(y);
+    const auto* q = d.corr.ptr<float>(y);  // x, y interleaved
+    auto* phi = d.phi_to.ptr<float>(y);
     auto* ok = d.valid.ptr<std::uint8_t>(y);
     const auto* seen = from_mask.ptr<std::uint8_t>(y) + d.x0;
-    for (int x = 0; x < width; ++x) {
-      // Matches far outside (a failed flow) would overflow the int conversion.
-      if (!(std::abs(q[x][0]) < 1e6F && std::abs(q[x][1]) < 1e6F)) {
-        ok[x] = 0;
-        continue;
-      }
-      // Rounded to the nearest pixel; below -0.5 it is off the image (and truncation is the
-      // floor above it).
-      if (seen[x] == 0 || !(q[x][0] >= -0.5F && q[x][1] >= -0.5F)) {
-        ok[x] = 0;
-        continue;
-      }
-      const int qx = floor_nonnegative(q[x][0] + 0.5F);
-      const int qy = floor_nonnegative(q[x][1] + 0.5F);
-      ok[x] = qx <= last && qy < rows && to_mask.at<std::uint8_t>(qy, qx) != 0;
-      if (ok[x] == 0) continue;
-      // omega, cos(omega) and sin(omega) of the match's column, interpolated between the
-      // columns' exact values (atan is smooth: the error is below 1e-5 px).
-      const float fq = std::clamp(q[x][0], 0.0F, static_cast<float>(last));
-      const int i = std::min(static_cast<int>(fq), last - 1);
-      const float f = fq - static_cast<float>(i);
-      const float omega = omega_of_column[i] + f * (omega_of_column[i + 1] - omega_of_column[i]);
-      const float c = cos_of_column[i] + f * (cos_of_column[i + 1] - cos_of_column[i]);
-      const float sn = sin_of_column[i] + f * (sin_of_column[i + 1] - sin_of_column[i]);
-      phi[x] = cv::Vec4f(omega, (q[x][1] - cy) * c, sn, c);
-    }
-  }
-}
-
-// Forward-backward check: p -> q (this direction) -> p' (the other) must come back to p.
-// Matches whose q falls outside the other direction's strip are left unchecked.
-void OmnistereoRenderer::Impl::check_consistency(Direction& d) {
-  const Pair& p = pairs[d.pair];
-  const Direction& r = directions[d.forward ? p.backward : p.forward];
-  const int rows = ideal.height;
-  const int width = d.x1 - d.x0;
-  const int r_width = r.x1 - r.x0;
-  const float limit2 = static_cast<float>(tuning.consistency_px * tuning.consistency_px);
-  // Plain floats (x, y interleaved): cv::Vec2f's operators cost twice as many instructions.
-  const auto r_step = static_cast<std::ptrdiff_t>(r.corr.step1());
-  const auto r_x0 = static_cast<float>(r.x0);
-  for (int y = 0; y < rows; ++y) {
-    const auto* q = d.corr.ptr<float>(y);
-    auto* ok = d.valid.ptr<std::uint8_t>(y);
     const auto fy_row = static_cast<float>(y);
+
     for (int x = 0; x < width; ++x) {
-      if (ok[x] == 0) continue;
-      const float rx = q[2 * x] - r_x0;
-      const float ry = q[2 * x + 1];
-      if (!(rx >= 0 && ry >= 0)) continue;
-      const int ix = floor_nonnegative(rx);
-      const int iy = floor_nonnegative(ry);
-      if (ix + 1 >= r_width || iy + 1 >= rows) continue;
-      const float fx = rx - static_cast<float>(ix);
-      const float fy = ry - static_cast<float>(iy);
-      const float* r0 = r.corr.ptr<float>(iy) + 2 * ix;
-      const float* r1 = r0 + r_step;
-      const float top_x = r0[0] + fx * (r0[2] - r0[0]);
-      const float top_y = r0[1] + fx * (r0[3] - r0[1]);
-      const float bx = top_x + fy * (r1[0] + fx * (r1[2] - r1[0]) - top_x);
-      const float by = top_y + fy * (r1[1] + fx * (r1[3] - r1[1]) - top_y);
-      const float ex = bx - static_cast<float>(d.x0 + x);
-      const float ey = by - fy_row;
-      if (ex * ex + ey * ey > limit2) ok[x] = 0;
+      ok[x] = 0;
+      const float mx = q[2 * x];
+      const float my = q[2 * x + 1];
+      // Rounded to the nearest pixel: mx + 0.5 >= 0 is mx >= -0.5 (off the image below it), and
+      // truncation is the floor above it. A failed flow's NaN fails every comparison.
+      const float rx_half = mx + 0.5F;
+      const float ry_half = my + 0.5F;
+      if (seen[x] == 0 ||
+          !(rx_half >= 0 && ry_half >= 0 && rx_half < columns_f && ry_half < rows_f)) {
+        continue;
+      }
+      const int qx = floor_nonnegative(rx_half);
+      const int qy = floor_nonnegative(ry_half);
+      if (to_seen[qy * to_step + qx] == 0) continue;
+      if (check) {
+        const float rx = mx - r_x0;
+        if (rx >= 0 && my >= 0) {
+          const int ix = floor_nonnegative(rx);
+          const int iy = floor_nonnegative(my);
+          if (ix + 1 < r_width && iy + 1 < rows) {
+            const float fx = rx - static_cast<float>(ix);
+            const float fy = my - static_cast<float>(iy);
+            const float* r0 = r_corr + iy * r_step + 2 * ix;
+            const float* r1 = r0 + r_step;
+            const float top_x = r0[0] + fx * (r0[2] - r0[0]);
+            const float top_y = r0[1] + fx * (r0[3] - r0[1]);
+            const float bx = top_x + fy * (r1[0] + fx * (r1[2] - r1[0]) - top_x);
+            const float by = top_y + fy * (r1[1] + fx * (r1[3] - r1[1]) - top_y);
+            const float ex = bx - static_cast<float>(d.x0 + x);
+            const float ey = by - fy_row;
+            if (ex * ex + ey * ey > limit2) continue;
+          }
+        }
+      }
+      ok[x] = 1;
+      // omega, cos(omega) and sin(omega) of the match's column, interpolated between the
+      // columns' exact values (atan is smooth: the error is below 1e-5 px), all three at once.
+      const float fq = std::clamp(mx, 0.0F, last_f);
+      const int i = std::min(static_cast<int>(fq), last - 1);
+      const F4 f = splat4(fq - static_cast<float>(i));
+      const F4 a = load4(angles + 4 * i);
+      const F4 v = a + f * (load4(angles + 4 * i + 4) - a);  // omega, cos, sin, 0
+      const F4 out = {v[0], (my - cy) * v[1], v[2], v[1]};
+      std::memcpy(phi + 4 * x, &out, sizeof out);
     }
   }
 }
@@ -896,6 +905,15 @@ template <int CN>
   }
 }
 
+// A quad's deposit into one cell (cell >= 0: barycentric coordinates, weight and parallax in
+// the triangle `upper` says), or a quad over more cells (cell < 0), waiting in raster_row.
+struct PendingDeposit {
+  int quad;
+  int cell;
+  int upper;
+  float b0, b1, b2, weight, depth;
+};
+
 // The quads between two rows of vertices (quad x has corners top x, x + 1 and bottom x, x + 1),
 // as raster_quad does them one by one, with the same arithmetic in the same order (so the same
 // bits), four at a time: the tests that reject a quad, and for the quads whose bounding box
@@ -914,6 +932,31 @@ void raster_row(const VertexRow& top, const VertexRow& bottom, const float* top_
     }
     raster_quad<CN>(v00, v10, v01, v11, top_colour + x * CN, top_colour + (x + 1) * CN,
                     bottom_colour + x * CN, bottom_colour + (x + 1) * CN, lim, cells);
+  };
+  // The lanes with work, queued and then done in order (a deposit's cell may be the next
+  // one's): a loop over the lanes of each group of four mispredicted its end and which
+  // triangle a lane hit, 0.5 million times per preview set at scale 0.25.
+  constexpr int kQueue = 64;
+  std::array<PendingDeposit, kQueue> queue;
+  int queued = 0;
+  auto flush = [&] {
+    for (int i = 0; i < queued; ++i) {
+      const PendingDeposit& p = queue[static_cast<std::size_t>(i)];
+      if (p.cell < 0) {  // over more than one cell: raster_quad's loop
+        scalar(p.quad);
+        continue;
+      }
+      // Upper triangle (v00, v10, v11), lower (v00, v11, v01), picked without a branch.
+      const float* ca = top_colour + p.quad * CN;
+      const std::array<const float*, 2> second = {bottom_colour + (p.quad + 1) * CN,
+                                                  top_colour + (p.quad + 1) * CN};
+      const float* cb = second[static_cast<std::size_t>(p.upper)];
+      const float* cc = bottom_colour + (p.quad + p.upper) * CN;
+      std::array<float, CN> blend;
+      for (int k = 0; k < CN; ++k) blend[k] = p.b0 * ca[k] + p.b1 * cb[k] + p.b2 * cc[k];
+      deposit<CN>(cells[p.cell], blend, p.weight, p.depth, lim.depth_tolerance);
+    }
+    queued = 0;
   };
   const F4 zero = splat4(0), one = splat4(1);
   const F4 width = splat4(static_cast<float>(lim.width));
@@ -1005,24 +1048,26 @@ void raster_row(const VertexRow& top, const VertexRow& bottom, const float* top_
         b0 * w00 + b1 * select4(in_upper, w10, w11) + b2 * select4(in_upper, w11, w01);
     const F4 depth = b0 * d00 + b1 * select4(in_upper, d10, d11) + b2 * select4(in_upper, d11, d01);
     const I4 deposits = hit & (weight >= splat4(lim.min_weight));
+    // Queued in lane order, without a branch per lane: every lane is written, the count moves
+    // on only for those with work.
+    const int work_bits = lane_bits(deposits | multi);
+    const int multi_bits = lane_bits(multi);
+    const I4 cell_index = y0 * lim.width + x0;
     for (int lane = 0; lane < 4; ++lane) {
-      const int q = x + lane;
-      if (multi[lane] != 0) {
-        scalar(q);
-        continue;
-      }
-      if (deposits[lane] == 0) continue;
-      const bool up = in_upper[lane] != 0;
-      const float* ca = top_colour + q * CN;
-      const float* cb = up ? top_colour + (q + 1) * CN : bottom_colour + (q + 1) * CN;
-      const float* cc = up ? bottom_colour + (q + 1) * CN : bottom_colour + q * CN;
-      std::array<float, CN> blend;
-      for (int k = 0; k < CN; ++k)
-        blend[k] = b0[lane] * ca[k] + b1[lane] * cb[k] + b2[lane] * cc[k];
-      Cell<CN>& cell = cells[static_cast<std::size_t>(y0[lane]) * lim.width + x0[lane]];
-      deposit<CN>(cell, blend, weight[lane], depth[lane], lim.depth_tolerance);
+      PendingDeposit& p = queue[queued];
+      p.quad = x + lane;
+      p.cell = (multi_bits >> lane & 1) != 0 ? -1 : cell_index[lane];
+      p.upper = in_upper[lane] != 0 ? 1 : 0;
+      p.b0 = b0[lane];
+      p.b1 = b1[lane];
+      p.b2 = b2[lane];
+      p.weight = weight[lane];
+      p.depth = depth[lane];
+      queued += work_bits >> lane & 1;
     }
+    if (queued > kQueue - 4) flush();
   }
+  flush();
   for (; x < quads; ++x) scalar(x);
 }
 
@@ -1631,7 +1676,8 @@ Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, R
   const auto flow_start = Clock::now();
   out.flow_usage = {};
   if (uses_correspondences(settings.method)) {
-    // A pair's two directions one after the other, then their check while both are in cache.
+    // A pair's two directions one after the other, then their check and phi while both are in
+    // cache.
     const bool check = settings.method != RenderMethod::homography_only;
     pool.run(static_cast<int>(pairs.size()), [&](int p, unsigned worker) {
       Direction& forward = directions[pairs[p].forward];
@@ -1643,10 +1689,8 @@ Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, R
           return;
         }
       }
-      if (check) {
-        check_consistency(forward);
-        check_consistency(backward);
-      }
+      finish_direction(forward, check ? &backward : nullptr);
+      finish_direction(backward, check ? &forward : nullptr);
     });
     if (failed) return tl::unexpected(first_error[0]);
     std::size_t strip = 0;

@@ -52,8 +52,17 @@ inline F4 max4(F4 a, F4 b) {
 inline F4 splat4(float v) {
   return F4{v, v, v, v};
 }
+// Bit k set where lane k's mask is set (its sign bit: masks are -1 or 0). One instruction
+// with SSE, where the OR of the lanes took four extractions.
+inline int lane_bits(I4 m) {
+#if defined(__SSE2__)
+  return _mm_movemask_ps(reinterpret_cast<__m128>(m));
+#else
+  return (m[0] < 0 ? 1 : 0) | (m[1] < 0 ? 2 : 0) | (m[2] < 0 ? 4 : 0) | (m[3] < 0 ? 8 : 0);
+#endif
+}
 inline bool any4(I4 m) {
-  return (m[0] | m[1] | m[2] | m[3]) != 0;
+  return lane_bits(m) != 0;
 }
 
 // The same code for one float or four (F4): selects, square roots, minima and maxima.
