@@ -179,6 +179,11 @@ NeighbourFlow::NeighbourFlow(FlowPreset preset)
                                           ? cv::DISOpticalFlow::PRESET_ULTRAFAST
                                           : cv::DISOpticalFlow::PRESET_MEDIUM)) {
   if (preset == FlowPreset::best) refine_ = cv::VariationalRefinement::create();
+  // Patches 6 px apart instead of ultrafast's 4 (they still overlap by 2 of their 8): DIS takes
+  // 0.30 ms instead of 0.43 for a 186 x 256 strip, the size preview's are at scale 0.25, and
+  // preview's error stays within DIS's own noise at scales 0.125 to 0.5 (bench/README.md,
+  // "Eighth session"; at scale 1, where preview is not the preset to use, it loses 0.7 dB).
+  if (preset == FlowPreset::preview) dis_->setPatchStride(kPreviewPatchStride);
 }
 
 Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,

@@ -24,12 +24,15 @@ namespace omnicap::pipeline {
 
 /// Speed against accuracy (shared/spec/interfaces.md, `omnicap render --quality`).
 enum class FlowPreset : std::uint8_t {
-  preview,   ///< DIS ultrafast
+  preview,   ///< DIS ultrafast, its patches kPreviewPatchStride apart
   balanced,  ///< DIS medium
   best,      ///< DIS medium, then variational refinement; in the renderer the refinement
              ///< starts from SGBM depth instead, repaired at its depth edges first
              ///< (repair_flow_edges; omnistereo_renderer.h)
 };
+
+/// The preview preset's DIS patch stride (OpenCV's ultrafast has 4; its patches are 8 px).
+inline constexpr int kPreviewPatchStride = 6;
 
 [[nodiscard]] std::string_view to_string(FlowPreset preset);
 /// "preview", "balanced" or "best"; otherwise an error naming the choices.
