@@ -10,6 +10,7 @@
 // Prints a table and the targets, writes --csv and --plot (PSNR on near objects against
 // time per set). Rerun: build/bench/bench_omnistereo [--scene indoor|distant|too_close|FILE]
 //                        [--scales 0.25,0.5,1] [--reference-scales 0.25,0.5] [--repeat 3]
+//                        [--perturb DEG,MM,SEED [--calibrated]]
 
 #include <algorithm>
 #include <chrono>
@@ -153,10 +154,19 @@ int main(int argc, char** argv) {
                  "calibration error a real rig has")
       ->delimiter(',')
       ->expected(3);
+  bool calibrated = false;
+  app.add_flag("--calibrated", calibrated,
+               "with --perturb: render with the rig as it was filmed (its poses known, as after "
+               "calibration), which tells the calibration's share of the error from the "
+               "interpolation's");
   app.add_option("--cache", cache_dir,
                  "keep the rendered input frames here and reuse them on the next run (the same "
                  "scene only)");
   CLI11_PARSE(app, argc, argv);
+  if (calibrated && perturb.empty()) {
+    std::fprintf(stderr, "bench_omnistereo: --calibrated needs --perturb (the rig to know)\n");
+    return 2;
+  }
 
   const pipeline::Trajectories trajectories =
       must(pipeline::parse_trajectories(trajectories_name), "--trajectories");
@@ -178,8 +188,9 @@ int main(int argc, char** argv) {
                                          static_cast<std::uint64_t>(perturb[2]));
     std::printf(
         "filming with a perturbed rig: rotations up to %.2f deg, translations up to %.1f "
-        "mm (seed %.0f); rendering with the nominal one\n",
-        perturb[0], perturb[1], perturb[2]);
+        "mm (seed %.0f); rendering with the %s\n",
+        perturb[0], perturb[1], perturb[2],
+        calibrated ? "filmed one (its poses known)" : "nominal one");
   }
   const unsigned workers =
       threads > 0 ? threads : std::max(1U, std::thread::hardware_concurrency());
@@ -270,7 +281,8 @@ int main(int argc, char** argv) {
       s.trajectories = trajectories;
       s.scale = scale;
       s.threads = threads;
-      auto renderer = must(pipeline::OmnistereoRenderer::create(rig, s), "renderer");
+      auto renderer =
+          must(pipeline::OmnistereoRenderer::create(calibrated ? filmed : rig, s), "renderer");
       pipeline::RenderResult out;
       const int runs = c.method == RenderMethod::reference ? 1 : repeat;
       std::vector<pipeline::StageTimings> times;
