@@ -103,10 +103,25 @@ struct Pair {
 struct CameraState {
   double alpha = 0;
   RectifyMap map;
-  cv::Mat rectified;  // the input's type
-  cv::Mat gray;       // CV_8U, for the flow
-  cv::Mat mask;       // CV_8U: 255 where the camera sees
+  cv::Mat rectified;    // the input's type
+  cv::Mat gray;         // CV_8U, for the flow
+  cv::Mat mask;         // CV_8U: 255 where the camera sees
+  RingOffset off_ring;  // where its centre is off the ideal ring (a measured pose)
 };
+
+// Camera i's centre (its measured pose) against its ideal place r e(alpha) (geometry.md), in
+// units of r. Below a nanometre it is taken as on the ring, which keeps a nominal rig whose file
+// spells out its poses on the ideal rig's code path.
+RingOffset ring_offset(const config::Rig& rig, std::size_t i) {
+  const double alpha = deg_to_rad(rig.cameras[i].alpha_deg);
+  const Eigen::Vector3d off =
+      (rig.cam_from_world(i).centre() - ideal_cam_from_world(alpha, rig.radius_m).centre()) /
+      rig.radius_m;
+  const Eigen::Vector3d along(std::cos(alpha), 0, -std::sin(alpha));
+  const Eigen::Vector3d across(std::cos(alpha + kPi / 2), 0, -std::sin(alpha + kPi / 2));
+  if (off.norm() * rig.radius_m < 1e-9) return {};
+  return {off.dot(along), off.dot(across), off.y()};
+}
 
 // Per slice and pair: the integer slice columns [begin, end) (unwrapped: wrap mod N to write)
 // whose ring angle falls in [alpha_i, alpha_j), and the fractional column of t = 0.
@@ -442,6 +457,7 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     if (!map) return tl::unexpected(map.error());
     CameraState& c = cameras[i];
     c.alpha = deg_to_rad(rig.cameras[i].alpha_deg);
+    c.off_ring = ring_offset(rig, static_cast<std::size_t>(i));
     c.map = std::move(*map);
     // Where the camera sees: its rectified image of an all-white frame.
     const cv::Mat white(c.map.input.height, c.map.input.width, CV_8U, cv::Scalar(255));
@@ -1096,7 +1112,8 @@ void OmnistereoRenderer::Impl::rasterize(const Direction& d, int x0, int x1, flo
   const auto cy = static_cast<float>(ideal.cy);
   const bool at_depth = trajectories_at_depth();
   const Pair& pair = pairs[static_cast<std::size_t>(d.pair)];
-  const RingPair rp = ring_pair(pair.dalpha, d.forward);
+  const RingPair rp =
+      ring_pair(pair.dalpha, d.forward, cameras[d.from].off_ring, cameras[d.to].off_ring, ideal.fy);
   auto make_row = [&](int y, VertexRow& out, std::vector<float>& colours) {
     const float* phi = d.phi_to.ptr<float>(y) + 4 * static_cast<std::ptrdiff_t>(skip);
     const auto* ok = d.valid.ptr<std::uint8_t>(y) + skip;

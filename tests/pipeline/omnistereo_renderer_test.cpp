@@ -21,6 +21,7 @@
 #include "omnicap/config/scene.h"
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
 #include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
@@ -357,6 +358,29 @@ TEST(OmnistereoRenderer, UsesTheRigsRealPosesACameraTurnedByTwoDegreesIsCorrecte
     // and 30.4 from the unturned rig, 29.1 and 26.8 with the ideal pose).
     EXPECT_GT(good, unturned - 6.0) << "eye " << e;
   }
+}
+
+TEST(OmnistereoRenderer, UsesTheRigsRealPosesCamerasMovedOffTheRingAreCrossedFromWhereTheyAre) {
+  // Every camera moved by up to 8 mm, not turned. The rectification cannot undo a move (it
+  // turns images, the plane at infinity's homography); the trajectories at depth cross each
+  // match's rays from where the cameras are, which near objects need.
+  const config::Rig moved =
+      drivers::sim::perturbed_rig(test::small_rig(16, 192, 80, 0.2), 0, 0.008, 7);
+  const Set set(moved, "indoor");
+  config::Rig unaware = moved;
+  for (auto& c : unaware.cameras) c.pose.reset();
+  RenderSettings s;
+  s.quality = FlowPreset::best;  // at depth, and right on near objects (balanced is not)
+  const Score right = score(set, render(moved, set.frames, s));
+  const Score wrong = score(set, render(unaware, set.frames, s));
+  std::printf(
+      "[ figures  ] cameras moved by up to 8 mm: near objects %.2f dB from where they are, %.2f "
+      "dB as if on the ring (overall %.2f and %.2f)\n",
+      right.psnr_near, wrong.psnr_near, right.psnr, wrong.psnr);
+  // Measured: 32.55 against 29.69 dB on near objects, 39.12 against 37.58 overall (a renderer
+  // that ignores where the cameras are gives the second pair for both).
+  EXPECT_GT(right.psnr_near, wrong.psnr_near + 1.5);
+  EXPECT_GT(right.psnr, wrong.psnr + 0.5);
 }
 
 TEST(OmnistereoRenderer, ReportsAnObjectInsideTheMinimumVisibleDepthAsUnsupported) {

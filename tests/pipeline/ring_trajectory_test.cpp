@@ -142,6 +142,90 @@ TEST(RingTrajectory, PlacesTriangulatedPointsWhereTheSliceAndEveryRingCameraSeeT
   EXPECT_GT(linear[1], 1.0);
 }
 
+// A measured rig's cameras sit a few millimetres off the ring: turned to their ideal
+// orientation by the rectification, but not moved. Their matches, crossed from where they
+// are, must still land where the slice sees the point; crossed as if they were on the ring,
+// near points land off by pixels.
+TEST(RingTrajectory, CrossesTheRaysOfCamerasOffTheRingFromWhereTheyAre) {
+  const double dalpha = kTwoPi / kCameras;
+  const double alpha_i = deg_to_rad(200);
+  const double alpha_j = alpha_i + dalpha;
+  const double columns_per_radian = std::round(kTwoPi * ideal().fy) / kTwoPi;
+  // 3 mm out and 2 mm along for i, 2 mm in, 3 mm back and 2 mm up for j (units of r = 0.2 m).
+  const RingOffset off_i{0.015, 0.010, 0.0};
+  const RingOffset off_j{-0.010, -0.015, -0.010};
+  // The camera at ring angle alpha with its ideal orientation, its centre moved by `off`.
+  auto seen_off = [&](double alpha, const RingOffset& off,
+                      const Eigen::Vector3d& x) -> std::optional<Phi> {
+    CamFromWorld pose = ideal_cam_from_world(alpha, kRadius);
+    const Eigen::Vector3d along(std::cos(alpha), 0, -std::sin(alpha));
+    const Eigen::Vector3d across(std::cos(alpha + kPi / 2), 0, -std::sin(alpha + kPi / 2));
+    const Eigen::Vector3d centre =
+        pose.centre() +
+        kRadius * (off.along * along + off.across * across + off.down * Eigen::Vector3d::UnitY());
+    pose.translation = -pose.rotation * centre;
+    const auto px = project_world_point(ideal(), Distortion{}, pose, x);
+    if (!px || (*px)[0] < 0 || (*px)[0] > ideal().width - 1 || (*px)[1] < 0 ||
+        (*px)[1] > ideal().height - 1) {
+      return std::nullopt;
+    }
+    const double omega = column_angle(ideal(), (*px)[0]);
+    return Phi{omega, ((*px)[1] - ideal().cy) * std::cos(omega)};
+  };
+  double worst_measured = 0, worst_on_ring = 0;
+  int placed = 0;
+  for (const double d : {0.6, 1.0, 2.0, 10.0}) {
+    for (const double elevation : {-0.3, 0.0, 0.2}) {
+      for (int a = 0; a <= 10; ++a) {
+        const double theta = alpha_i + a * dalpha / 10;
+        const Eigen::Vector3d x = world_point(theta, d, elevation * d);
+        const auto in_i = seen_off(alpha_i, off_i, x);
+        const auto in_j = seen_off(alpha_j, off_j, x);
+        if (!in_i || !in_j) continue;
+        for (const bool forward : {true, false}) {
+          const Phi& own = forward ? *in_i : *in_j;
+          const Phi& other = forward ? *in_j : *in_i;
+          const double fy = ideal().fy;
+          for (const bool measured : {true, false}) {
+            const RingPair rp = measured ? ring_pair(dalpha, forward, forward ? off_i : off_j,
+                                                     forward ? off_j : off_i, fy)
+                                         : ring_pair(dalpha, forward);
+            RingPointOf<float> p{};
+            const bool ok = ring_point(
+                rp, static_cast<float>(std::cos(own.omega)),
+                static_cast<float>(std::sin(own.omega)), static_cast<float>(own.omega),
+                static_cast<float>(own.s), static_cast<float>(std::cos(other.omega)),
+                static_cast<float>(std::sin(other.omega)), static_cast<float>(other.s), p);
+            ASSERT_TRUE(ok) << "d " << d;
+            for (const double omega_u : {0.16, -0.16}) {
+              const SliceProjection truth = project_to_slice(ideal(), kRadius, omega_u, x);
+              ASSERT_TRUE(truth.point);
+              const double at = wrap_pi(truth.point->ring_angle - alpha_i) / dalpha;
+              const SliceTime<float> got = place_in_slice(
+                  p, static_cast<float>(omega_u), static_cast<float>(std::sin(omega_u)),
+                  static_cast<float>(std::cos(omega_u)), static_cast<float>(1 / dalpha));
+              const double err = std::max(std::abs(got.t - at) * dalpha * columns_per_radian,
+                                          std::abs(ideal().cy + got.s - truth.point->row));
+              (measured ? worst_measured : worst_on_ring) =
+                  std::max(measured ? worst_measured : worst_on_ring, err);
+              placed += measured ? 1 : 0;
+            }
+          }
+        }
+      }
+    }
+  }
+  std::printf(
+      "[ figures  ] %d slice placements from cameras 2-4 mm off the ring, 0.6-10 m: worst error "
+      "%.4f px crossed from where they are, %.2f px as if on the ring\n",
+      placed, worst_measured, worst_on_ring);
+  ASSERT_GT(placed, 100);
+  EXPECT_LT(worst_measured, 0.01);
+  EXPECT_GT(worst_on_ring, 1.0);
+  // Cameras on the ring: the offsets' terms change nothing.
+  EXPECT_FALSE(ring_pair(dalpha, true, RingOffset{}, RingOffset{}, ideal().fy).off_ring);
+}
+
 // point_on_slice_ray, which the fill uses to sample both cameras at a neighbour's parallax:
 // from a point's slice column and its parallax, where cameras i and j see it.
 TEST(RingTrajectory, FindsThePointOfASliceRayWithAGivenParallaxWhereBothCamerasSeeIt) {

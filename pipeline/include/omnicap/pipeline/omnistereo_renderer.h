@@ -12,30 +12,32 @@
 // slice column) at which it crosses omega_u, and the row of its cylindrical height then.
 // Trajectories::at_depth (balanced and best): Eq. 6 with phi_d at the point's own depth, where
 // linear interpolation is exact: the point where the rays of p and q cross is placed where the
-// slice's ring camera sees it (ring_trajectory.h). Trajectories::at_infinity (preview): Eq. 8-9,
-// d -> infinity, the paper's approximation: in phi space it moves linearly, omega(t) =
-// (1 - t) omega(p) + t omega(q), s(t) likewise (Eq. 11 with t of Eq. 7), so it crosses omega_u
-// at t* = (omega(p) - omega_u) / (omega(p) - omega(q)) at row cy + s(t*); its error grows as
-// points come nearer (Sec. 5.4: 1.1 px at 1 m on a 512-pixel camera, `omnicap analyze
-// interp-error`), which on sim16's near objects cost 3-4 dB. The pixel grid
-// of the strip of I_i that crosses omega_u is rasterized as triangles into the slice (each
-// pixel's footprint is covered: no holes), weighted by 1 - t* (Eq. 12), and the same from I_j
-// backwards with weight t*; the sum is normalized by the weights. A triangle that spans a depth
-// edge (its corners move by different amounts) is torn rather than stretched, a z-test keeps the
-// nearer surface where the warp folds over, and correspondences that fail the forward-backward
-// check are not used. Slice pixels that nothing reaches have no support and are reported
-// (SliceCoverage). Most of them are disoccluded background beside a near object, which one camera
-// sees and the other hides (so the forward-backward check failed): a second pass over each
-// slice row fills them from the supported pixels beside them, sampling the cameras where they
-// see the pixel's ray at the parallax of the nearer one (point_on_slice_ray) where both cameras
-// agree there (a gap in the nearer surface) or where one camera's sample has the nearer one's
-// colour (the nearer surface's edge, which the torn triangles leave short), else at the farther
-// one's (the background), taking the camera whose sample matches it, or both samples' blend
-// there where neither does; where nothing supported is within Tuning::fill_reach_deg, or no
-// camera sees the hypothesis, they keep the homography-only value. The blend at
-// infinity they held before ghosted the near object into its own halo: on sim16 at scale 1 this
-// pass gives best +2.5 dB overall and +2.7 dB on near objects (bench/README.md). Correspondences
-// are computed only in the strips the slices need.
+// slice's ring camera sees it (ring_trajectory.h). The rays start where the rig's poses put the
+// cameras: the rectification turns each camera to its ideal orientation but cannot move it, so
+// a measured rig's cameras a few millimetres off the ring are crossed from where they are
+// (on sim16 with cameras moved by up to 2 mm: best +2.4 to +3.5 dB on near objects).
+// Trajectories::at_infinity (preview): Eq. 8-9, d -> infinity, the paper's approximation: in phi
+// space it moves linearly, omega(t) = (1 - t) omega(p) + t omega(q), s(t) likewise (Eq. 11 with t
+// of Eq. 7), so it crosses omega_u at t* = (omega(p) - omega_u) / (omega(p) - omega(q)) at row cy +
+// s(t*); its error grows as points come nearer (Sec. 5.4: 1.1 px at 1 m on a 512-pixel camera,
+// `omnicap analyze interp-error`), which on sim16's near objects cost 3-4 dB. The pixel grid of the
+// strip of I_i that crosses omega_u is rasterized as triangles into the slice (each pixel's
+// footprint is covered: no holes), weighted by 1 - t* (Eq. 12), and the same from I_j backwards
+// with weight t*; the sum is normalized by the weights. A triangle that spans a depth edge (its
+// corners move by different amounts) is torn rather than stretched, a z-test keeps the nearer
+// surface where the warp folds over, and correspondences that fail the forward-backward check are
+// not used. Slice pixels that nothing reaches have no support and are reported (SliceCoverage).
+// Most of them are disoccluded background beside a near object, which one camera sees and the other
+// hides (so the forward-backward check failed): a second pass over each slice row fills them from
+// the supported pixels beside them, sampling the cameras where they see the pixel's ray at the
+// parallax of the nearer one (point_on_slice_ray) where both cameras agree there (a gap in the
+// nearer surface) or where one camera's sample has the nearer one's colour (the nearer surface's
+// edge, which the torn triangles leave short), else at the farther one's (the background), taking
+// the camera whose sample matches it, or both samples' blend there where neither does; where
+// nothing supported is within Tuning::fill_reach_deg, or no camera sees the hypothesis, they keep
+// the homography-only value. The blend at infinity they held before ghosted the near object into
+// its own halo: on sim16 at scale 1 this pass gives best +2.5 dB overall and +2.7 dB on near
+// objects (bench/README.md). Correspondences are computed only in the strips the slices need.
 //
 // The other methods, for comparison (the speed-against-error benchmark):
 //  - reference: the straightforward method: the full intermediate view at every slice column's

@@ -26,23 +26,55 @@ struct RingPointOf {
   V h_i, h_j;
 };
 
+/// Where a camera's centre is off its ideal place on the ring, as a measured rig has it
+/// (geometry.md: the ideal centre is r e(alpha)), in units of the ring radius r: `along` and
+/// `across` in the ring plane, along e(alpha) (outward) and e(alpha + 90 degrees) (the way
+/// azimuth grows), and `down` the height (world Y, down). The rectification turns each camera
+/// to its ideal orientation, not to its ideal place: this is what is left.
+struct RingOffset {
+  double along = 0, across = 0, down = 0;
+};
+
 /// What triangulating one direction of a pair needs: the ring angle of the match's camera m
-/// from the vertex's own camera o, and of o from camera i. The radius cancels out: the point
-/// comes out in units of it.
+/// from the vertex's own camera o, and of o from camera i; and where o and m are off the ring
+/// (in o's frame). The radius cancels out: the point comes out in units of it.
 struct RingPair {
   float own_from_i = 0;  ///< alpha_o - alpha_i: 0 forward (o = i), dalpha backward
   float cos_own = 1, sin_own = 0;
   float cos_m = 1, sin_m = 0;  ///< of alpha_m - alpha_o: +dalpha forward, -dalpha backward
   bool forward = true;
+  // The cameras' offsets (RingOffset) in o's frame, e(alpha_o) and e(alpha_o + 90 degrees).
+  bool off_ring = false;  ///< any of the below is not 0
+  float own_x = 0, own_y = 0, match_x = 0, match_y = 0;
+  float match_norm2 = 1;                   ///< |C_m / r|^2
+  float own_height = 0, match_height = 0;  ///< fy times `down`: what adds r / D times it to h
 };
-[[nodiscard]] inline RingPair ring_pair(double dalpha, bool forward) {
+/// `own` and `match`: cameras o (the vertex's) and m (its match's); `fy` is the focal length
+/// of the heights s (the ideal camera's at the working scale).
+[[nodiscard]] inline RingPair ring_pair(double dalpha, bool forward, const RingOffset& own = {},
+                                        const RingOffset& match = {}, double fy = 0) {
   RingPair rp;
   rp.forward = forward;
   rp.own_from_i = forward ? 0.0F : static_cast<float>(dalpha);
   rp.cos_own = static_cast<float>(std::cos(forward ? 0.0 : dalpha));
   rp.sin_own = static_cast<float>(std::sin(forward ? 0.0 : dalpha));
-  rp.cos_m = static_cast<float>(std::cos(forward ? dalpha : -dalpha));
-  rp.sin_m = static_cast<float>(std::sin(forward ? dalpha : -dalpha));
+  const double a = forward ? dalpha : -dalpha;  // alpha_m - alpha_o
+  rp.cos_m = static_cast<float>(std::cos(a));
+  rp.sin_m = static_cast<float>(std::sin(a));
+  rp.off_ring = own.along != 0 || own.across != 0 || own.down != 0 || match.along != 0 ||
+                match.across != 0 || match.down != 0;
+  if (!rp.off_ring) return rp;
+  // m's own frame is turned by a from o's.
+  const double mx = match.along * std::cos(a) - match.across * std::sin(a);
+  const double my = match.along * std::sin(a) + match.across * std::cos(a);
+  rp.own_x = static_cast<float>(own.along);
+  rp.own_y = static_cast<float>(own.across);
+  rp.match_x = static_cast<float>(mx);
+  rp.match_y = static_cast<float>(my);
+  const double cx = std::cos(a) + mx, cy = std::sin(a) + my;
+  rp.match_norm2 = static_cast<float>(cx * cx + cy * cy);
+  rp.own_height = static_cast<float>(fy * own.down);
+  rp.match_height = static_cast<float>(fy * match.down);
   return rp;
 }
 
@@ -57,8 +89,9 @@ inline constexpr float kMaxRingOverDistance = 0.9F;
 /// omega has direction e(alpha_o + omega); the crossing is P = C_o + e_o / mu with
 /// mu = sin(theta_m - theta_o) / ((C_m - C_o) x e_m): computed as mu, not as the distance, it
 /// goes smoothly to 0 at infinity. Parallaxes beyond infinity (mu < 0: wrong matches) are taken
-/// as infinity. Returns where the point is not at the ring or inside it (kMaxRingOverDistance;
-/// a bool, or a lane mask for F4).
+/// as infinity. Cameras off the ring (rp.off_ring) are crossed from where they are; h is then
+/// the height over the ring plane. Returns where the point is not at the ring or inside it
+/// (kMaxRingOverDistance; a bool, or a lane mask for F4).
 template <typename V>
 [[nodiscard]] inline auto ring_point(const RingPair& rp, V cos_o, V sin_o, V omega_o, V s_o,
                                      V cos_m, V sin_m, V s_m, RingPointOf<V>& out) {
@@ -68,12 +101,19 @@ template <typename V>
   const V sin_md = sin_m * rp.cos_m + cos_m * rp.sin_m;
   const V cos_md = cos_m * rp.cos_m - sin_m * rp.sin_m;
   const V cross = sin_md * cos_o - cos_md * sin_o;  // sin(theta_m - theta_o)
-  const V base = sin_m - sin_md;                    // (C_m - C_o) x e_m / r
-  V mu_r = cross / base;                            // r / (distance along o's ray)
-  mu_r = pick(mu_r > zero, mu_r, zero);             // and NaN to 0
+  V base = sin_m - sin_md;                          // (C_m - C_o) x e_m / r
+  if (rp.off_ring) {
+    base = base + ((rp.match_x - rp.own_x) * sin_md - (rp.match_y - rp.own_y) * cos_md);
+  }
+  V mu_r = cross / base;                 // r / (distance along o's ray)
+  mu_r = pick(mu_r > zero, mu_r, zero);  // and NaN to 0
   // w = mu C_o + e_o in the frame of e_o: (e_o . w, e_o x w), with |w| = D mu; e_o . w > 0.
-  const V wx = 1 + mu_r * cos_o;
-  const V wy = -mu_r * sin_o;
+  V wx = 1 + mu_r * cos_o;
+  V wy = -mu_r * sin_o;
+  if (rp.off_ring) {
+    wx = 1 + mu_r * (cos_o * (1 + rp.own_x) + sin_o * rp.own_y);
+    wy = mu_r * (cos_o * rp.own_y - sin_o * (1 + rp.own_x));
+  }
   const V inv_w = inverse_root(wx * wx + wy * wy);
   const V ru = mu_r * inv_w;
   const V cos_delta = wx * inv_w, sin_delta = wy * inv_w;  // P's azimuth from o's ray
@@ -90,10 +130,23 @@ template <typename V>
   const V sin_od = sin_o * rp.cos_m - cos_o * rp.sin_m;
   const V cos_pm = cos_od * cos_delta - sin_od * sin_delta;
   // |e_P - ru e(alpha_m)| >= 1 - ru > 0.
-  const V rho2_m = 1 - 2 * ru * cos_pm + ru * ru;
+  V rho2_m = 1 - 2 * ru * cos_pm + ru * ru;
+  if (rp.off_ring) {
+    // |e_P - ru C_m / r|, C_m / r = e(alpha_m) + the offset: e_P . offset from P's azimuth
+    // from alpha_o, omega_o + delta.
+    const V cos_p = cos_o * cos_delta - sin_o * sin_delta;
+    const V sin_p = sin_o * cos_delta + cos_o * sin_delta;
+    const V along_m = cos_pm + (cos_p * rp.match_x + sin_p * rp.match_y);
+    rho2_m = 1 - 2 * ru * along_m + ru * ru * rp.match_norm2;
+    rho2_m = higher(rho2_m, zero + 1e-12F);
+  }
   const V rho_m = rho2_m * inverse_root(rho2_m);
-  const V h_o = s_o * inv_w;
-  const V h_m = s_m * rho_m;
+  V h_o = s_o * inv_w;
+  V h_m = s_m * rho_m;
+  if (rp.off_ring) {  // heights over the camera, to heights over the ring plane
+    h_o = h_o + rp.own_height * ru;
+    h_m = h_m + rp.match_height * ru;
+  }
   out.h_i = rp.forward ? h_o : h_m;
   out.h_j = rp.forward ? h_m : h_o;
   return ru < kMaxRingOverDistance;
