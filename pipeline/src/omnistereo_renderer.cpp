@@ -705,7 +705,7 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
 // other direction's strip are left unchecked. One pass over the strip, the check and phi only
 // where the match is still valid: the check and this were two passes, 0.3-0.8 ms more for
 // preview at scale 0.25 on 2 cores. (Four pixels at a time, with their gathers from the masks,
-// the other direction and the column table, took 1.2-1.9 ms more than this, on AMD EPYC.)
+// the other direction and the column table, took 1.3-1.8 ms more than this, on AMD EPYC.)
 void OmnistereoRenderer::Impl::finish_direction(Direction& d, const Direction* reverse) {
   const int rows = ideal.height;
   const int width = d.x1 - d.x0;

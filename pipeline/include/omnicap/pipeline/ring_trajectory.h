@@ -108,11 +108,13 @@ template <typename V>
   V mu_r = cross / base;                 // r / (distance along o's ray)
   mu_r = pick(mu_r > zero, mu_r, zero);  // and NaN to 0
   // w = mu C_o + e_o in the frame of e_o: (e_o . w, e_o x w), with |w| = D mu; e_o . w > 0.
-  V wx = 1 + mu_r * cos_o;
-  V wy = -mu_r * sin_o;
-  if (rp.off_ring) {
+  V wx, wy;
+  if (rp.off_ring) {  // C_o / r = (1 + own_x, own_y) in o's frame
     wx = 1 + mu_r * (cos_o * (1 + rp.own_x) + sin_o * rp.own_y);
     wy = mu_r * (cos_o * rp.own_y - sin_o * (1 + rp.own_x));
+  } else {
+    wx = 1 + mu_r * cos_o;
+    wy = -mu_r * sin_o;
   }
   const V inv_w = inverse_root(wx * wx + wy * wy);
   const V ru = mu_r * inv_w;
