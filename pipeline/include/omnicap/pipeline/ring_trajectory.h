@@ -47,7 +47,7 @@ struct RingPair {
   bool off_ring = false;  ///< any of the below is not 0
   float own_x = 0, own_y = 0, match_x = 0, match_y = 0;
   float match_norm2 = 1;                   ///< |C_m / r|^2
-  float own_height = 0, match_height = 0;  ///< fy times `down`: what adds r / D times it to h
+  float own_height = 0, match_height = 0;  ///< fy `down`: h over the ring adds it times r / D
 };
 /// `own` and `match`: cameras o (the vertex's) and m (its match's); `fy` is the focal length
 /// of the heights s (the ideal camera's at the working scale).
