@@ -74,6 +74,7 @@ CaptureSession::~CaptureSession() {
 
 Result<void> CaptureSession::start() {
   if (started_) return fail("capture", "already started");
+  ring_->mark_take_starting();
   if (auto ok = ring_->start(); !ok) return ok;
   for (std::size_t i = 0; i < cameras_.size(); ++i) {
     if (auto ok = cameras_[i]->start(ring_->pool(i), ring_->port(i)); !ok) {

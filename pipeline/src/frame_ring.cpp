@@ -575,13 +575,15 @@ void FrameRing::publish_head(bool forced) {
   }
   // A camera that had sent nothing yet is not_started in a set from the take's start: before
   // every camera was streaming (mark_take_start), give or take a deadline for the first frames
-  // to come (rig times carry the transfer latency until the clock estimates settle). Later, or
+  // to come (rig times carry the transfer latency until the clock estimates settle); and in every
+  // set published while the cameras are still being started (mark_take_starting). Later, or
   // without a take start, it is a loss like any other.
   const std::int64_t take_start = take_start_ns_.load(std::memory_order_relaxed);
   const bool at_take_start =
-      take_start != std::numeric_limits<std::int64_t>::min() && set.present_ > 0 &&
-      sum / static_cast<double>(set.present_) <
-          static_cast<double>(take_start) + static_cast<double>(config_.deadline_ns);
+      take_start == kTakeStarting ||
+      (take_start != kNoTakeStart && set.present_ > 0 &&
+       sum / static_cast<double>(set.present_) <
+           static_cast<double>(take_start) + static_cast<double>(config_.deadline_ns));
   MemberStatus edge = MemberStatus::present;  // what every missing camera is, if all the same
   for (std::size_t c = 0; c < set.members_.size(); ++c) {
     SetMember& m = set.members_[c];

@@ -658,6 +658,47 @@ TEST(FrameRing, ACameraThatNeverStartsIsMissingOnceTheTakeStartIsADeadlinePast) 
   EXPECT_EQ(st.cameras[2].missing_in_sets, 5u);
 }
 
+/// Cameras 0 and 1 stream from trigger 0 and camera 2 from trigger 2, and the sets before it are
+/// published (camera 2's first frame accounts for them) before the starting thread marks the take
+/// start, as on a loaded host (CI, TSan: the capture test saw it). Returns camera 2's statuses.
+std::vector<MemberStatus> sets_published_before_the_start_is_marked(bool marked_starting,
+                                                                    RingStats& st) {
+  auto ring = make(triggered(3));
+  if (marked_starting) ring->mark_take_starting();
+  for (std::uint64_t t = 0; t < 4; ++t) {
+    const auto now = static_cast<std::int64_t>(t) * kPeriod;
+    trigger_all(*ring, t, now,
+                t >= 2 ? std::vector<std::size_t>{0, 1, 2} : std::vector<std::size_t>{0, 1});
+    ring->step(now);
+  }
+  std::vector<MemberStatus> out;
+  for (const auto& d : take_all(*ring)) out.push_back((*d.set)[2].status);
+  ring->mark_take_start(4 * kPeriod);  // the starting thread gets to it only now
+  ring->finish(4 * kPeriod);
+  st = ring->stats();
+  return out;
+}
+
+TEST(FrameRing, SetsPublishedWhileTheCamerasAreStillStartingAreTheTakesStart) {
+  RingStats st;
+  const auto status = sets_published_before_the_start_is_marked(true, st);
+  ASSERT_EQ(status.size(), 4u);  // all four were decided before the mark
+  EXPECT_EQ(status[0], MemberStatus::not_started);
+  EXPECT_EQ(status[1], MemberStatus::not_started);
+  EXPECT_EQ(status[2], MemberStatus::present);
+  EXPECT_EQ(st.sets_cut_at_start, 2u);
+  EXPECT_EQ(st.sets_incomplete, 0u);
+  EXPECT_EQ(st.cameras[2].edge_sets, 2u);
+  EXPECT_EQ(st.cameras[2].missing_in_sets, 0u);
+
+  // Without the starting mark the ring cannot tell those sets from losses: the race the mark
+  // closes (CaptureSession::start sets it before it starts the first camera).
+  const auto unmarked = sets_published_before_the_start_is_marked(false, st);
+  ASSERT_EQ(unmarked.size(), 4u);
+  EXPECT_EQ(unmarked[0], MemberStatus::skipped);
+  EXPECT_EQ(st.sets_incomplete, 2u);
+}
+
 TEST(FrameRing, SetsStillOpenAtTheEndAreCutByTheStopNotIncomplete) {
   auto ring = make(triggered(2));
   trigger_all(*ring, 0, 0, {0, 1});

@@ -406,6 +406,13 @@ class FrameRing {
   void mark_take_start(std::int64_t host_ns) noexcept {
     take_start_ns_.store(host_ns, std::memory_order_relaxed);
   }
+  /// Any thread, before the first camera starts: the cameras are being started, and until
+  /// mark_take_start every set is from the take's start. The first cameras' frames can fill and
+  /// publish sets before the starting thread gets to mark the start (a loaded host): their
+  /// cameras not yet streaming are not_started, not skipped.
+  void mark_take_starting() noexcept {
+    take_start_ns_.store(kTakeStarting, std::memory_order_relaxed);
+  }
 
   /// Any thread. Allocates (names, vectors): not for the per-frame path.
   [[nodiscard]] RingStats stats() const;
@@ -478,7 +485,9 @@ class FrameRing {
   std::atomic<std::uint64_t> sets_incomplete_{0};
   std::atomic<std::uint64_t> sets_cut_at_stop_{0};
   std::atomic<std::uint64_t> sets_cut_at_start_{0};
-  std::atomic<std::int64_t> take_start_ns_{std::numeric_limits<std::int64_t>::min()};
+  static constexpr std::int64_t kNoTakeStart = std::numeric_limits<std::int64_t>::min();
+  static constexpr std::int64_t kTakeStarting = std::numeric_limits<std::int64_t>::max();
+  std::atomic<std::int64_t> take_start_ns_{kNoTakeStart};
   std::atomic<std::uint64_t> sets_skew_exceeded_{0};
   std::atomic<std::uint64_t> sets_forced_{0};
   std::atomic<std::uint64_t> keys_skipped_{0};
