@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
@@ -22,6 +23,8 @@ constexpr const char* kWhere = "sgbm";
 // Disparities below 0 (beyond infinity) are searched too, so that SGBM can interpolate the
 // sub-pixel disparity of distant content instead of stopping at the edge of its range.
 constexpr int kMinDisparity = -2;
+// Rectified rows matched beyond those a part of the image needs, besides the block's size.
+constexpr int kRowMargin = 16;
 
 cv::Matx33d to_matx(const Eigen::Matrix3d& m) {
   cv::Matx33d out;
@@ -119,7 +122,81 @@ bool sample_disparity(const cv::Mat& disparity, float x, float y, int min_valid,
 }  // namespace
 
 SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options)
-    : options_(options), sgbm_(cv::StereoSGBM::create()) {}
+    : options_(options), sgbm_(cv::StereoSGBM::create()) {
+  options_.downscale = std::clamp(options_.downscale, 1, 4);
+  if (options_.downscale > 1) {
+    SgbmOptions at_its_size = options_;
+    at_its_size.downscale = 1;
+    coarse_ = std::make_unique<SgbmCorrespondence>(at_its_size);
+  }
+}
+
+// The coarse correspondence as a flow (q - p, in coarse pixels), interpolated bilinearly where
+// its four neighbours agree within half a coarse pixel and taken from the nearest one where they
+// do not (a depth edge: a blend would be neither surface's), then scaled back up. Only the
+// columns asked for: the renderer uses the strips around its slice columns, 60 % of the image.
+void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range rows,
+                                  cv::Mat& out) {
+  const cv::Mat& coarse = small_out_;
+  const cv::Mat& coarse_valid = coarse_->valid();
+  const float sx = static_cast<float>(coarse.cols) / static_cast<float>(size.width);
+  const float sy = static_cast<float>(coarse.rows) / static_cast<float>(size.height);
+  out.create(size, CV_32FC2);
+  valid_.create(size, CV_8U);
+  // Where each full-size column and row falls between coarse ones: [lower, upper, fraction].
+  const auto taps = [](int n, int coarse_n, float scale, std::vector<Tap>& table) {
+    table.resize(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+      const float at =
+          std::clamp((static_cast<float>(i) + 0.5F) * scale - 0.5F, 0.0F, coarse_n - 1.0F);
+      Tap& t = table[static_cast<std::size_t>(i)];
+      t.lower = std::min(static_cast<int>(at), std::max(coarse_n - 2, 0));
+      t.upper = std::min(t.lower + 1, coarse_n - 1);
+      t.fraction = at - static_cast<float>(t.lower);
+      t.at = at;
+    }
+  };
+  taps(size.width, coarse.cols, sx, column_taps_);
+  taps(size.height, coarse.rows, sy, row_taps_);
+  for (int y = rows.start; y < rows.end; ++y) {
+    const Tap& ty = row_taps_[static_cast<std::size_t>(y)];
+    const auto* top = coarse.ptr<cv::Vec2f>(ty.lower);
+    const auto* bottom = coarse.ptr<cv::Vec2f>(ty.upper);
+    const auto* valid_near = coarse_valid.ptr<std::uint8_t>(ty.fraction < 0.5F ? ty.lower : ty.upper);
+    const float top_y = static_cast<float>(ty.lower);
+    const float bottom_y = static_cast<float>(ty.upper);
+    auto* o = out.ptr<cv::Vec2f>(y);
+    auto* ok = valid_.ptr<std::uint8_t>(y);
+    for (int x = columns.start; x < columns.end; ++x) {
+      const Tap& tx = column_taps_[static_cast<std::size_t>(x)];
+      const auto left_x = static_cast<float>(tx.lower);
+      const auto right_x = static_cast<float>(tx.upper);
+      // The four neighbours' flows.
+      const float f00x = top[tx.lower][0] - left_x, f00y = top[tx.lower][1] - top_y;
+      const float f10x = top[tx.upper][0] - right_x, f10y = top[tx.upper][1] - top_y;
+      const float f01x = bottom[tx.lower][0] - left_x, f01y = bottom[tx.lower][1] - bottom_y;
+      const float f11x = bottom[tx.upper][0] - right_x, f11y = bottom[tx.upper][1] - bottom_y;
+      const bool right = tx.fraction >= 0.5F;
+      const bool below = ty.fraction >= 0.5F;
+      float fx = below ? (right ? f11x : f01x) : (right ? f10x : f00x);
+      float fy = below ? (right ? f11y : f01y) : (right ? f10y : f00y);
+      const float spread_x =
+          std::max(std::max(f00x, f10x), std::max(f01x, f11x)) -
+          std::min(std::min(f00x, f10x), std::min(f01x, f11x));
+      const float spread_y =
+          std::max(std::max(f00y, f10y), std::max(f01y, f11y)) -
+          std::min(std::min(f00y, f10y), std::min(f01y, f11y));
+      if (spread_x <= 0.5F && spread_y <= 0.5F) {
+        const float ax = tx.fraction;
+        const float ay = ty.fraction;
+        fx = (f00x * (1 - ax) + f10x * ax) * (1 - ay) + (f01x * (1 - ax) + f11x * ax) * ay;
+        fy = (f00y * (1 - ax) + f10y * ax) * (1 - ay) + (f01y * (1 - ax) + f11y * ax) * ay;
+      }
+      o[x] = cv::Vec2f((tx.at + fx + 0.5F) / sx - 0.5F, (ty.at + fy + 0.5F) / sy - 0.5F);
+      ok[x] = valid_near[right ? tx.upper : tx.lower];
+    }
+  }
+}
 
 Result<void> SgbmCorrespondence::prepare(const Intrinsics& ideal, double radius_m, double apart) {
   // The relative pose of two ideal ring cameras depends on their angle apart only, so every
@@ -239,7 +316,8 @@ Result<void> SgbmCorrespondence::prepare(const Intrinsics& ideal, double radius_
 
 Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
                                          const Intrinsics& ideal, double radius_m,
-                                         double alpha_from_rad, double alpha_to_rad, cv::Mat& out) {
+                                         double alpha_from_rad, double alpha_to_rad, cv::Mat& out,
+                                         cv::Range columns, cv::Range rows) {
   if (from.size() != to.size()) {
     return fail(kWhere, fmt::format("needs two images of one size, got {}x{} and {}x{}", from.cols,
                                     from.rows, to.cols, to.rows));
@@ -256,6 +334,17 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
     return fail(kWhere, fmt::format("the images are {}x{} but the ideal camera is {}x{}", from.cols,
                                     from.rows, ideal.width, ideal.height));
   }
+  const bool every_row = rows == cv::Range::all();
+  if (columns == cv::Range::all()) columns = cv::Range(0, from.cols);
+  if (every_row) rows = cv::Range(0, from.rows);
+  if (columns.start < 0 || columns.end > from.cols || columns.start >= columns.end) {
+    return fail(kWhere, fmt::format("columns [{}, {}) are not inside the image's {}", columns.start,
+                                    columns.end, from.cols));
+  }
+  if (rows.start < 0 || rows.end > from.rows || rows.start >= rows.end) {
+    return fail(kWhere, fmt::format("rows [{}, {}) are not inside the image's {}", rows.start,
+                                    rows.end, from.rows));
+  }
   if (!(radius_m > 0)) {
     return fail(kWhere, fmt::format("the ring radius must be positive, got {} m", radius_m));
   }
@@ -268,12 +357,71 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
     return fail(kWhere, fmt::format("the cameras look {} deg apart; stereo needs less than 90",
                                     rad_to_deg(std::abs(apart))));
   }
+  if (coarse_) {
+    const int factor = options_.downscale;
+    const cv::Size small((from.cols + factor / 2) / factor, (from.rows + factor / 2) / factor);
+    cv::resize(from, small_from_, small, 0, 0, cv::INTER_AREA);
+    cv::resize(to, small_to_, small, 0, 0, cv::INTER_AREA);
+    // The same cameras at the smaller size: pixel centres scale about the image's corner.
+    const double sx = static_cast<double>(small.width) / from.cols;
+    const double sy = static_cast<double>(small.height) / from.rows;
+    Intrinsics k = ideal;
+    k.width = small.width;
+    k.height = small.height;
+    k.fx *= sx;
+    k.fy *= sy;
+    k.cx = (ideal.cx + 0.5) * sx - 0.5;
+    k.cy = (ideal.cy + 0.5) * sy - 0.5;
+    // The coarse columns and rows the asked-for ones fall between.
+    const auto around = [](cv::Range r, double scale, int n) {
+      const auto at = [&](int i) { return static_cast<int>(std::floor((i + 0.5) * scale - 0.5)); };
+      return cv::Range(std::clamp(at(r.start), 0, n - 1), std::clamp(at(r.end - 1) + 2, 1, n));
+    };
+    if (auto ok = coarse_->compute(small_from_, small_to_, k, radius_m, alpha_from_rad,
+                                   alpha_to_rad, small_out_, around(columns, sx, small.width),
+                                   every_row ? cv::Range::all() : around(rows, sy, small.height));
+        !ok) {
+      return ok;
+    }
+    upsample(from.size(), columns, rows, out);
+    return {};
+  }
   if (auto ready = prepare(ideal, radius_m, apart); !ready) return ready;
   const Geometry& g = geometries_[current_];
 
-  cv::remap(from, rect_from_, g.map_from_xy, g.map_from_frac, cv::INTER_LINEAR,
-            cv::BORDER_CONSTANT);
-  cv::remap(to, rect_to_, g.map_to_xy, g.map_to_frac, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  // The rectified rows the asked-for part of `from` lies in (a homography maps the part's
+  // outline to the outline of its image), with a margin for the matching block and SGBM's
+  // vertical paths. Matching those rows only is what skipping the flow where the neighbours
+  // agree saves here.
+  cv::Range rect_rows(0, g.rect_size.height);
+  if (!every_row) {
+    float lo = std::numeric_limits<float>::max();
+    float hi = std::numeric_limits<float>::lowest();
+    const auto take = [&](int x, int y) {
+      const float v = g.rectified_of.at<cv::Vec2f>(y, x)[1];
+      lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    };
+    for (int x = columns.start; x < columns.end; ++x) {
+      take(x, rows.start);
+      take(x, rows.end - 1);
+    }
+    for (int y = rows.start; y < rows.end; ++y) {
+      take(columns.start, y);
+      take(columns.end - 1, y);
+    }
+    const int margin =
+        (options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width)) +
+        kRowMargin;
+    rect_rows = cv::Range(std::clamp(static_cast<int>(std::floor(lo)) - margin, 0,
+                                     g.rect_size.height - 1),
+                          std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1,
+                                     g.rect_size.height));
+  }
+  cv::remap(from, rect_from_, g.map_from_xy.rowRange(rect_rows), g.map_from_frac.rowRange(rect_rows),
+            cv::INTER_LINEAR, cv::BORDER_CONSTANT);
+  cv::remap(to, rect_to_, g.map_to_xy.rowRange(rect_rows), g.map_to_frac.rowRange(rect_rows),
+            cv::INTER_LINEAR, cv::BORDER_CONSTANT);
   // SGBM finds x_left - x_right >= minDisparity for pixels of the left image. When `to` is on
   // the left, mirroring both images puts `from` on the left with the same disparities.
   if (g.flip) {
@@ -309,19 +457,22 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
   const int min_valid = g.min_disparity * 16;
   const auto max_x = static_cast<float>(ideal.width - 0.5);
   const auto max_y = static_cast<float>(ideal.height - 0.5);
+  const auto first_rect_row = static_cast<float>(rect_rows.start);
   out.create(from.size(), CV_32FC2);
   valid_.create(from.size(), CV_8U);
-  for (int y = 0; y < from.rows; ++y) {
+  for (int y = rows.start; y < rows.end; ++y) {
     const auto* rect = g.rectified_of.ptr<cv::Vec2f>(y);
     const auto* in_to = g.in_to.ptr<cv::Vec4f>(y);
     auto* o = out.ptr<cv::Vec2f>(y);
     auto* ok = valid_.ptr<std::uint8_t>(y);
-    for (int x = 0; x < from.cols; ++x) {
+    for (int x = columns.start; x < columns.end; ++x) {
       const cv::Vec4f& h = in_to[x];
       o[x] = cv::Vec2f(h[0] / h[2], h[1] / h[2]);
       ok[x] = 0;
       double d = 0;
-      if (!sample_disparity(disparity_, rect[x][0], rect[x][1], min_valid, d)) continue;
+      if (!sample_disparity(disparity_, rect[x][0], rect[x][1] - first_rect_row, min_valid, d)) {
+        continue;
+      }
       // Beyond infinity is noise about a distant point: clamp it to infinity.
       const auto scale = static_cast<float>(std::max(d, 0.0)) * h[3];
       const cv::Vec3f q(h[0] + scale * g.kt[0], h[1] + scale * g.kt[1], h[2] + scale * g.kt[2]);

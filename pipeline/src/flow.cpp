@@ -201,37 +201,31 @@ Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
   return {};
 }
 
-// flow_ over the window from_strip (its columns start at fx0 of the image): the initial
-// matches as a flow in the pre-aligned window, H q - p, refined by the variational refinement
-// where the preset has it.
-void NeighbourFlow::refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
-                                   const StripAlignment& alignment) {
+// band_flow_ over rows [c0, c1) of the window: the initial matches as a flow in the pre-aligned
+// window, H q - p.
+void NeighbourFlow::from_initial(const cv::Mat& initial, const StripAlignment& alignment, int c0,
+                                 int c1) {
   const int fx0 = alignment.window_x0;
+  const int cols = alignment.window_x1 - fx0;
   const std::array<float, 9>& h = alignment.to_from;
-  flow_.create(from_strip.rows, from_strip.cols, CV_32FC2);
-  for (int y = 0; y < from_strip.rows; ++y) {
+  band_flow_.create(c1 - c0, cols, CV_32FC2);
+  for (int y = c0; y < c1; ++y) {
     const auto* q = initial.ptr<cv::Vec2f>(y) + fx0;
-    auto* f = flow_.ptr<cv::Vec2f>(y);
-    for (int x = 0; x < from_strip.cols; ++x) {
+    auto* f = band_flow_.ptr<cv::Vec2f>(y - c0);
+    for (int x = 0; x < cols; ++x) {
       const cv::Vec2f m = apply_homography(h, q[x][0], q[x][1]);
       f[x] = cv::Vec2f(m[0] - static_cast<float>(fx0 + x), m[1] - static_cast<float>(y));
     }
   }
-  if (refine_) {
-    from_strip.copyTo(band_from_);
-    // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
-    // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
-    // scale 0.25 against 35.04, with the fill of that time).
-    repair_flow_edges(band_from_, warped_, flow_, FlowEdgeRepair{}, edge_buffers_);
-    refine_->calc(band_from_, warped_, flow_);
-  }
 }
 
-// flow_ over the window from_strip by DIS against warped_, band by band: with skip.enabled, a
-// band whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
-// homography (zero flow); runs of bands that need flow are computed together.
-void NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int width,
-                                  const FlowSkip& skip, FlowStripStats& stats) {
+// flow_ over the window from_strip against warped_, band by band: with skip.enabled, a band
+// whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
+// homography (zero flow); runs of bands that need flow are computed together, by DIS or, with
+// `initial`, from its matches (asked for once, for the rows of every run).
+Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int width,
+                                          const FlowSkip& skip, const StripAlignment& alignment,
+                                          InitialCorrespondence* initial, FlowStripStats& stats) {
   const int rows = from_strip.rows;
   // needs[b]: whether band b has a tile where the pre-aligned images disagree.
   std::array<bool, 64> needs{};
@@ -262,42 +256,75 @@ void NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int widt
     needs[0] = true;
   }
 
-  flow_.create(rows, from_strip.cols, CV_32FC2);
-  // Context rows above and below a run keep the flow at its edge as good as inside it.
+  // The runs of bands that need flow: rows [r0, r1), computed over [c0, c1). Context rows above
+  // and below a run keep the flow at its edge as good as inside it.
+  struct Run {
+    int r0, r1, c0, c1;
+  };
+  std::array<Run, 64> runs{};
+  int run_count = 0;
   const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
   for (int b = 0; b < band_count;) {
     if (!needs[b]) {
-      flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar(0, 0));
-      stats.skipped_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * width;
       ++b;
       continue;
     }
     int e = b;
     while (e < band_count && needs[e]) ++e;
-    const int r0 = band_begin(b);
-    const int r1 = band_begin(e);
-    int c0 = std::max(0, r0 - context_rows);
-    int c1 = std::min(rows, r1 + context_rows);
+    Run& run = runs[static_cast<std::size_t>(run_count++)];
+    run.r0 = band_begin(b);
+    run.r1 = band_begin(e);
+    run.c0 = std::max(0, run.r0 - context_rows);
+    run.c1 = std::min(rows, run.r1 + context_rows);
     // OpenCV 4.6's DIS crashes (ultrafast, fast) or throws (medium) on images under 32 rows
     // that are more than about 2.7 times as wide (measured for widths 16-2100): grow the run.
-    while (c1 - c0 < kMinDisRows && (c0 > 0 || c1 < rows)) {
-      c0 = std::max(0, c0 - 1);
-      c1 = std::min(rows, c1 + 1);
+    while (initial == nullptr && run.c1 - run.c0 < kMinDisRows && (run.c0 > 0 || run.c1 < rows)) {
+      run.c0 = std::max(0, run.c0 - 1);
+      run.c1 = std::min(rows, run.c1 + 1);
     }
-    // DIS wants continuous images; the strip of a wider image is not.
-    from_strip.rowRange(c0, c1).copyTo(band_from_);
-    warped_.rowRange(c0, c1).copyTo(band_to_);
-    // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
-    // would make the result depend on what this solver computed before. A zeroed one would do,
-    // but OpenCV 4.6's DIS then crashes on a later call of another size (reproduced outside
-    // omnicap with the bands of a 192-pixel strip), so it gets none.
-    band_flow_.release();
-    dis_->calc(band_from_, band_to_, band_flow_);
-    if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
-    band_flow_.rowRange(r0 - c0, r1 - c0).copyTo(flow_.rowRange(r0, r1));
-    stats.flowed_px += static_cast<std::size_t>(r1 - r0) * width;
     b = e;
   }
+
+  const cv::Mat* matches = nullptr;
+  if (initial != nullptr && run_count > 0) {
+    auto got = initial->for_rows(cv::Range(runs[0].c0, runs[run_count - 1].c1));
+    if (!got) return tl::unexpected(got.error());
+    matches = *got;
+    if (matches == nullptr || matches->size() != alignment.image || matches->type() != CV_32FC2) {
+      return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
+    }
+  }
+
+  flow_.create(rows, from_strip.cols, CV_32FC2);
+  int next_row = 0;  // rows before it are done
+  for (int i = 0; i < run_count; ++i) {
+    const Run& run = runs[static_cast<std::size_t>(i)];
+    flow_.rowRange(next_row, run.r0).setTo(cv::Scalar(0, 0));
+    // DIS wants continuous images; the strip of a wider image is not.
+    from_strip.rowRange(run.c0, run.c1).copyTo(band_from_);
+    warped_.rowRange(run.c0, run.c1).copyTo(band_to_);
+    if (matches != nullptr) {
+      from_initial(*matches, alignment, run.c0, run.c1);
+      // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
+      // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
+      // scale 0.25 against 35.04, with the fill of that time).
+      repair_flow_edges(band_from_, band_to_, band_flow_, FlowEdgeRepair{}, edge_buffers_);
+    } else {
+      // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
+      // would make the result depend on what this solver computed before. A zeroed one would
+      // do, but OpenCV 4.6's DIS then crashes on a later call of another size (reproduced
+      // outside omnicap with the bands of a 192-pixel strip), so it gets none.
+      band_flow_.release();
+      dis_->calc(band_from_, band_to_, band_flow_);
+    }
+    if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
+    band_flow_.rowRange(run.r0 - run.c0, run.r1 - run.c0).copyTo(flow_.rowRange(run.r0, run.r1));
+    stats.flowed_px += static_cast<std::size_t>(run.r1 - run.r0) * width;
+    next_row = run.r1;
+  }
+  flow_.rowRange(next_row, rows).setTo(cv::Scalar(0, 0));
+  stats.skipped_px = stats.strip_px - stats.flowed_px;
+  return {};
 }
 
 Result<StripAlignment> make_strip_alignment(cv::Size image, const Eigen::Matrix3d& to_from, int x0,
@@ -333,7 +360,7 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
                                                     const cv::Mat& to_gray,
                                                     const StripAlignment& alignment,
                                                     const FlowSkip& skip, cv::Mat& out,
-                                                    const cv::Mat* initial) {
+                                                    InitialCorrespondence* initial) {
   if (from_gray.size() != alignment.image || to_gray.size() != alignment.image ||
       from_gray.type() != CV_8UC1 || to_gray.type() != CV_8UC1) {
     return fail("flow", fmt::format("needs two 8-bit grey images of {}x{}, got {}x{} and {}x{}",
@@ -360,14 +387,8 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
 
   FlowStripStats stats;
   stats.strip_px = static_cast<std::size_t>(x1 - x0) * rows;
-  if (initial != nullptr) {
-    if (initial->size() != from_gray.size() || initial->type() != CV_32FC2) {
-      return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
-    }
-    refine_initial(from_strip, *initial, alignment);
-    stats.flowed_px = stats.strip_px;
-  } else {
-    flow_by_bands(from_strip, inner, x1 - x0, skip, stats);
+  if (auto ok = flow_by_bands(from_strip, inner, x1 - x0, skip, alignment, initial, stats); !ok) {
+    return tl::unexpected(ok.error());
   }
 
   // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.

@@ -245,8 +245,21 @@ struct PlacedOf {
   V x, y, t, w;
 };
 
+// How many times smaller `balanced` and `best` match their stereo (SgbmOptions::downscale). On
+// sim16 SGBM at 1024 px lost near objects it found at 512 px (best at scale 1: 40.1 dB on near
+// objects against 44.7), and at 512 px and below the full size was the better one (at scale
+// 0.5: 41.0 against 39.7). `balanced` matches at half of `best`'s size: a quarter of the work,
+// as fast as DIS medium was and 12-17 dB better on near objects (bench/README.md, "Ninth
+// session"). Never below 64 px: the disparity search needs room.
+int stereo_downscale(FlowPreset quality, int width) {
+  int factor = std::max(1, (width + 256) / 512);
+  if (quality == FlowPreset::balanced) factor *= 2;
+  while (factor > 1 && width / factor < 64) --factor;
+  return std::min(factor, 8);
+}
+
 struct Worker {
-  explicit Worker(FlowPreset preset) : flow(preset) {}
+  Worker(FlowPreset preset, SgbmOptions stereo) : flow(preset), sgbm(stereo) {}
   NeighbourFlow flow;
   SgbmCorrespondence sgbm;
   cv::Mat scratch;
@@ -558,7 +571,12 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
 
   const unsigned worker_count = pool.size();
   workers.reserve(worker_count);
-  for (unsigned i = 0; i < worker_count; ++i) workers.emplace_back(settings.quality);
+  SgbmOptions stereo;
+  // The depth baseline matches at full size, as depth pipelines do; the presets as measured best.
+  if (settings.method != RenderMethod::depth_sgbm) {
+    stereo.downscale = stereo_downscale(settings.quality, ideal.width);
+  }
+  for (unsigned i = 0; i < worker_count; ++i) workers.emplace_back(settings.quality, stereo);
   constexpr int kMaxChannels = 3;
   const std::size_t cell_floats = kMaxChannels + 2;
   const std::size_t cells = settings.method == RenderMethod::reference
@@ -657,16 +675,32 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       FlowSkip skip;
       skip.enabled = settings.skip_agreeing_flow;
       skip.tile_px = std::max(4, static_cast<int>(std::lround(32 * settings.scale)));
-      // `best`: the depth from stereo matching is the starting point of the variational
-      // refinement (Eq. 10 is not convex: it needs a good initialization, Sec. 4.2), which
-      // keeps the flow free to leave the epipolar lines.
-      const cv::Mat* initial = nullptr;
-      if (settings.quality == FlowPreset::best) {
-        auto ok = w.sgbm.compute(from.gray, to.gray, ideal, rig.radius_m, from.alpha, to.alpha,
-                                 w.full_corr);
-        if (!ok) return tl::unexpected(ok.error());
-        initial = &w.full_corr;
-      }
+      // `balanced` and `best`: the depth from stereo matching, its edges repaired, and for
+      // `best` the starting point of the variational refinement (Eq. 10 is not convex: it needs
+      // a good initialization, Sec. 4.2), which keeps the flow free to leave the epipolar
+      // lines. DIS alone (preview) loses small near objects: 24 dB on sim16's against 36-44.
+      // The stereo is asked only for the strip's window and the rows that need flow.
+      struct StereoMatches final : InitialCorrespondence {
+        StereoMatches(Worker& worker, const CameraState& a, const CameraState& b,
+                      const Intrinsics& k, double radius, cv::Range window)
+            : w(worker), from(a), to(b), ideal(k), radius_m(radius), columns(window) {}
+        Result<const cv::Mat*> for_rows(cv::Range rows) override {
+          auto ok = w.sgbm.compute(from.gray, to.gray, ideal, radius_m, from.alpha, to.alpha,
+                                   w.full_corr, columns, rows);
+          if (!ok) return tl::unexpected(ok.error());
+          return &w.full_corr;
+        }
+        Worker& w;
+        const CameraState& from;
+        const CameraState& to;
+        const Intrinsics& ideal;
+        double radius_m;
+        cv::Range columns;
+      };
+      StereoMatches stereo(w, from, to, ideal, rig.radius_m,
+                           cv::Range(d.alignment.window_x0, d.alignment.window_x1));
+      InitialCorrespondence* initial =
+          settings.quality == FlowPreset::preview ? nullptr : &stereo;
       auto strip = w.flow.compute_strip(from.gray, to.gray, d.alignment, skip, d.corr, initial);
       if (!strip) return tl::unexpected(strip.error());
       d.stats = *strip;
@@ -687,7 +721,7 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       // SGBM needs the whole rectified pair; the strip is cut from its result. Where it found
       // no depth the correspondence is the homography's, as depth-based pipelines fall back.
       auto ok = w.sgbm.compute(from.gray, to.gray, ideal, rig.radius_m, from.alpha, to.alpha,
-                               w.full_corr);
+                               w.full_corr, cv::Range(d.x0, d.x1));
       if (!ok) return tl::unexpected(ok.error());
       w.full_corr.colRange(d.x0, d.x1).copyTo(d.corr);
       d.stats.flowed_px = d.stats.strip_px;

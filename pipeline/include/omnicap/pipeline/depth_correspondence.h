@@ -13,6 +13,8 @@
 
 #include <array>
 #include <cstddef>
+#include <memory>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -32,6 +34,10 @@ struct SgbmOptions {
   /// SGBM's matched block size (odd, 1..11); 0 picks about width / 110 (3 at 256 px wide, 5 at
   /// 512, 9 at 1024).
   int block_size = 0;
+  /// Match images this many times smaller (1 or 2) and take the correspondence back to full
+  /// size: a quarter of the pixels and half the disparities, about an eighth of the work, for a
+  /// starting point that a refinement then makes exact.
+  int downscale = 1;
 };
 
 class SgbmCorrespondence {
@@ -48,17 +54,24 @@ class SgbmCorrespondence {
   /// Fails, naming the reason, for images of different sizes or types, not 8-bit, not of ideal's
   /// size, a ring radius <= 0, the same ring angle twice (no baseline) or cameras whose axes are
   /// 90 degrees or more apart. Reuses its buffers, and keeps the rectification of the last two
-  /// angles apart (a ring's forward and backward pairs: all of them are alike).
+  /// angles apart (a ring's forward and backward pairs: all of them are alike). With `columns`
+  /// and `rows`, only that part of `out` and valid() is computed, the rest holding nothing
+  /// meaningful: the stereo then matches only the rectified rows the part lies in (the columns
+  /// are all matched, as a match can lie anywhere along its row). A range outside the image
+  /// fails.
   [[nodiscard]] Result<void> compute(const cv::Mat& from, const cv::Mat& to,
                                      const Intrinsics& ideal, double radius_m,
-                                     double alpha_from_rad, double alpha_to_rad, cv::Mat& out);
+                                     double alpha_from_rad, double alpha_to_rad, cv::Mat& out,
+                                     cv::Range columns = cv::Range::all(),
+                                     cv::Range rows = cv::Range::all());
 
   /// CV_8U, from's size: 255 where the last compute() found a valid depth, 0 where it used the
   /// homography.
   [[nodiscard]] const cv::Mat& valid() const noexcept { return valid_; }
-  /// The disparity search of the last compute(): SGBM's numDisparities (a multiple of 16).
+  /// The disparity search of the last compute(): SGBM's numDisparities (a multiple of 16), at
+  /// the size it matched.
   [[nodiscard]] int num_disparities() const noexcept {
-    return geometries_[current_].num_disparities;
+    return coarse_ ? coarse_->num_disparities() : geometries_[current_].num_disparities;
   }
   [[nodiscard]] const SgbmOptions& options() const noexcept { return options_; }
 
@@ -81,11 +94,25 @@ class SgbmCorrespondence {
   /// Makes geometries_[current_] the geometry of cameras `apart` radians apart.
   [[nodiscard]] Result<void> prepare(const Intrinsics& ideal, double radius_m, double apart);
 
+  /// Fills `columns` x `rows` of out and valid_ from coarse_'s result at 1 / downscale of
+  /// their size.
+  void upsample(cv::Size size, cv::Range columns, cv::Range rows, cv::Mat& out);
+
+  /// Where a full-size column (or row) falls among the coarse ones.
+  struct Tap {
+    int lower = 0, upper = 0;  ///< the coarse neighbours
+    float fraction = 0;        ///< of the way from lower to upper
+    float at = 0;              ///< the coarse coordinate
+  };
+
   SgbmOptions options_;
   cv::Ptr<cv::StereoSGBM> sgbm_;
   std::array<Geometry, 2> geometries_;  ///< a ring's two directions (see prepare)
   std::size_t current_ = 0;
   cv::Mat rect_from_, rect_to_, left_, right_, mirrored_, disparity_, valid_;
+  std::unique_ptr<SgbmCorrespondence> coarse_;  ///< with downscale > 1: the matcher at that size
+  cv::Mat small_from_, small_to_, small_out_;
+  std::vector<Tap> column_taps_, row_taps_;
 };
 
 }  // namespace omnicap::pipeline

@@ -129,6 +129,22 @@ struct FlowEdgeBuffers {
 std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& flow,
                               const FlowEdgeRepair& settings, FlowEdgeBuffers& buffers);
 
+/// Where compute_strip gets its starting correspondence from (the renderer's `balanced` and
+/// `best`: stereo depth). Asked once per strip, once the bands that need no flow are known, for
+/// the rows that need it.
+class InitialCorrespondence {
+ public:
+  /// A correspondence of compute_strip's `out` form for the whole of `from` (CV_32FC2, from's
+  /// size), meaningful at least in `rows` and the alignment's window columns.
+  [[nodiscard]] virtual Result<const cv::Mat*> for_rows(cv::Range rows) = 0;
+
+ protected:
+  InitialCorrespondence() = default;
+  InitialCorrespondence(const InitialCorrespondence&) = default;
+  InitialCorrespondence& operator=(const InitialCorrespondence&) = default;
+  ~InitialCorrespondence() = default;
+};
+
 class NeighbourFlow {
  public:
   explicit NeighbourFlow(FlowPreset preset);
@@ -145,22 +161,22 @@ class NeighbourFlow {
   /// from.rows x (x1 - x0), pixel (x, y) of it holding the match of from's pixel (x0 + x, y).
   /// `from_gray` and `to_gray` are 8-bit grey, of the size the alignment was made for. With
   /// skip.enabled, bands where the pre-aligned images agree take the homography without
-  /// computing flow. With `initial` (a correspondence of the same form as `out`, for the whole
-  /// of `from`), DIS is not run: the initial matches are the starting point of the variational
-  /// refinement (the `best` preset; other presets return them as they are).
+  /// computing flow. With `initial`, DIS is not run: the initial matches, their depth edges
+  /// repaired (repair_flow_edges), are the flow, and for the `best` preset the starting point of
+  /// the variational refinement.
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
                                                      const StripAlignment& alignment,
                                                      const FlowSkip& skip, cv::Mat& out,
-                                                     const cv::Mat* initial = nullptr);
+                                                     InitialCorrespondence* initial = nullptr);
 
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 
  private:
-  void refine_initial(const cv::Mat& from_strip, const cv::Mat& initial,
-                      const StripAlignment& alignment);
-  void flow_by_bands(const cv::Mat& from_strip, int inner, int width, const FlowSkip& skip,
-                     FlowStripStats& stats);
+  void from_initial(const cv::Mat& initial, const StripAlignment& alignment, int c0, int c1);
+  [[nodiscard]] Result<void> flow_by_bands(const cv::Mat& from_strip, int inner, int width,
+                                           const FlowSkip& skip, const StripAlignment& alignment,
+                                           InitialCorrespondence* initial, FlowStripStats& stats);
 
   FlowPreset preset_;
   cv::Ptr<cv::DISOpticalFlow> dis_;
