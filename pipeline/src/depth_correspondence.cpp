@@ -122,7 +122,7 @@ bool sample_disparity(const cv::Mat& disparity, float x, float y, int min_valid,
 }  // namespace
 
 SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options)
-    : options_(options), sgbm_(cv::StereoSGBM::create()) {
+    : options_(options) {
   options_.downscale = std::clamp(options_.downscale, 1, 4);
   if (options_.downscale > 1) {
     SgbmOptions at_its_size = options_;
@@ -306,6 +306,7 @@ Result<void> SgbmCorrespondence::prepare(const Intrinsics& ideal, double radius_
                            static_cast<float>(h[2]), static_cast<float>(c));
     }
   }
+  if (!g.matcher) g.matcher = cv::StereoSGBM::create();
   g.ideal = ideal;
   g.radius_m = radius_m;
   g.apart = apart;
@@ -387,7 +388,7 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
     return {};
   }
   if (auto ready = prepare(ideal, radius_m, apart); !ready) return ready;
-  const Geometry& g = geometries_[current_];
+  Geometry& g = geometries_[current_];
 
   // The rectified rows the asked-for part of `from` lies in (a homography maps the part's
   // outline to the outline of its image), with a margin for the matching block and SGBM's
@@ -418,39 +419,51 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
                           std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1,
                                      g.rect_size.height));
   }
-  cv::remap(from, rect_from_, g.map_from_xy.rowRange(rect_rows), g.map_from_frac.rowRange(rect_rows),
+  // Every buffer at the whole rectified size, the rows matched a view of it: sizes that change
+  // from call to call would take new memory each time.
+  const auto rows_of = [&](cv::Mat& buffer, int type) {
+    buffer.create(g.rect_size, type);
+    return buffer.rowRange(0, rect_rows.size());
+  };
+  cv::Mat rect_from = rows_of(g.rect_from, from.type());
+  cv::Mat rect_to = rows_of(g.rect_to, to.type());
+  cv::remap(from, rect_from, g.map_from_xy.rowRange(rect_rows), g.map_from_frac.rowRange(rect_rows),
             cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-  cv::remap(to, rect_to_, g.map_to_xy.rowRange(rect_rows), g.map_to_frac.rowRange(rect_rows),
+  cv::remap(to, rect_to, g.map_to_xy.rowRange(rect_rows), g.map_to_frac.rowRange(rect_rows),
             cv::INTER_LINEAR, cv::BORDER_CONSTANT);
   // SGBM finds x_left - x_right >= minDisparity for pixels of the left image. When `to` is on
   // the left, mirroring both images puts `from` on the left with the same disparities.
+  cv::Mat left = rect_from;
+  cv::Mat right = rect_to;
   if (g.flip) {
-    cv::flip(rect_from_, left_, 1);
-    cv::flip(rect_to_, right_, 1);
+    left = rows_of(g.left, from.type());
+    right = rows_of(g.right, to.type());
+    cv::flip(rect_from, left, 1);
+    cv::flip(rect_to, right, 1);
   }
-  const cv::Mat& left = g.flip ? left_ : rect_from_;
-  const cv::Mat& right = g.flip ? right_ : rect_to_;
   const int block = options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width);
   const int area = block * block * from.channels();
-  sgbm_->setMinDisparity(g.min_disparity);
-  sgbm_->setNumDisparities(g.num_disparities);
-  sgbm_->setBlockSize(block);
-  sgbm_->setP1(8 * area);  // stereo_match.cpp's smoothness penalties
-  sgbm_->setP2(32 * area);
-  sgbm_->setPreFilterCap(63);
-  sgbm_->setUniquenessRatio(10);
-  sgbm_->setDisp12MaxDiff(1);
+  g.matcher->setMinDisparity(g.min_disparity);
+  g.matcher->setNumDisparities(g.num_disparities);
+  g.matcher->setBlockSize(block);
+  g.matcher->setP1(8 * area);  // stereo_match.cpp's smoothness penalties
+  g.matcher->setP2(32 * area);
+  g.matcher->setPreFilterCap(63);
+  g.matcher->setUniquenessRatio(10);
+  g.matcher->setDisp12MaxDiff(1);
   // Speckles: blobs under ~0.04 % of the image whose disparity differs by more than 2 px.
-  sgbm_->setSpeckleWindowSize(std::max(25, ideal.width * ideal.height / 2500));
-  sgbm_->setSpeckleRange(2);
+  g.matcher->setSpeckleWindowSize(std::max(25, ideal.width * ideal.height / 2500));
+  g.matcher->setSpeckleRange(2);
   // The three-way variant (OpenCV's fastest) was also the more accurate one on sim16's indoor
   // scene: median end-point error 0.072 px against 0.080 for MODE_SGBM at scale 0.25.
-  sgbm_->setMode(cv::StereoSGBM::MODE_SGBM_3WAY);
+  g.matcher->setMode(cv::StereoSGBM::MODE_SGBM_3WAY);
+  cv::Mat disparity = rows_of(g.disparity, CV_16S);
   if (g.flip) {
-    sgbm_->compute(left, right, mirrored_);
-    cv::flip(mirrored_, disparity_, 1);
+    cv::Mat mirrored = rows_of(g.mirrored, CV_16S);
+    g.matcher->compute(left, right, mirrored);
+    cv::flip(mirrored, disparity, 1);
   } else {
-    sgbm_->compute(left, right, disparity_);
+    g.matcher->compute(left, right, disparity);
   }
 
   // SGBM marks invalid pixels with (minDisparity - 1) * 16.
@@ -470,7 +483,7 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
       o[x] = cv::Vec2f(h[0] / h[2], h[1] / h[2]);
       ok[x] = 0;
       double d = 0;
-      if (!sample_disparity(disparity_, rect[x][0], rect[x][1] - first_rect_row, min_valid, d)) {
+      if (!sample_disparity(disparity, rect[x][0], rect[x][1] - first_rect_row, min_valid, d)) {
         continue;
       }
       // Beyond infinity is noise about a distant point: clamp it to infinity.

@@ -258,6 +258,12 @@ int stereo_downscale(FlowPreset quality, int width) {
   return std::min(factor, 8);
 }
 
+// A slice's coverage regions (report_coverage). One set per slice, not per worker: the sizes
+// follow the slice's content, and a worker takes the slices in any order.
+struct CoverageBuffers {
+  cv::Mat unsupported, labels, stats, centroids;
+};
+
 struct Worker {
   Worker(FlowPreset preset, SgbmOptions stereo) : flow(preset), sgbm(stereo) {}
   NeighbourFlow flow;
@@ -267,7 +273,6 @@ struct Worker {
   std::vector<float> cells;  // Cell<CN> storage, reinterpreted by the typed loops
   VertexRow rows[2];
   std::vector<float> colours[2];  // the source colour of each vertex of rows[k], CN floats each
-  cv::Mat labels, stats, centroids, unsupported;  // coverage regions
 };
 
 }  // namespace
@@ -358,6 +363,7 @@ struct OmnistereoRenderer::Impl {
   std::vector<float> sin_of_column;
   std::vector<float> column_angles;  // (omega, cos, sin, 0) of each column, for finish_direction
   std::vector<Worker> workers;
+  std::vector<CoverageBuffers> coverage_buffers;  // one per slice
   detail::TaskPool pool;
   int max_pair_columns = 0;
 
@@ -409,7 +415,8 @@ struct OmnistereoRenderer::Impl {
                         int row, const Beside<CN>& beside, std::array<float, CN>& colour) const;
   template <typename T, int CN>
   void fill_row(std::size_t slice, int row, cv::Mat& image, const cv::Mat& support) const;
-  void report_coverage(const cv::Mat& support, Worker& w, SliceCoverage& coverage);
+  void report_coverage(const cv::Mat& support, CoverageBuffers& buffers,
+                       SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
   [[nodiscard]] float depth_tolerance_rad() const {
@@ -553,6 +560,7 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     }
   }
   slice_columns.assign(slices.size(), std::vector<SliceColumn>(size.width));
+  coverage_buffers.resize(slices.size());
   slice_depth.resize(slices.size());
   for (std::size_t s = 0; s < slices.size(); ++s) {
     slice_depth[s].create(size.height, size.width, CV_32F);
@@ -1574,9 +1582,9 @@ void OmnistereoRenderer::Impl::nearest_pair(std::size_t slice, const Pair& pair,
   }
 }
 
-void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, Worker& w,
+void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, CoverageBuffers& buffers,
                                                SliceCoverage& coverage) {
-  cv::Mat& unsupported = w.unsupported;
+  cv::Mat& unsupported = buffers.unsupported;
   const int total = support.rows * support.cols;
   cv::compare(support, kOutOfView, unsupported, cv::CMP_EQ);
   coverage.out_of_view_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
@@ -1585,8 +1593,9 @@ void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, Worker& w
   coverage.unsupported_regions.clear();
   if (coverage.unsupported_fraction == 0) return;
   const int count =
-      cv::connectedComponentsWithStats(unsupported, w.labels, w.stats, w.centroids, 8);
-  const cv::Mat& stats = w.stats;
+      cv::connectedComponentsWithStats(unsupported, buffers.labels, buffers.stats,
+                                       buffers.centroids, 8);
+  const cv::Mat& stats = buffers.stats;
   for (int i = 1; i < count; ++i) {
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);
     if (area < kMinReportedRegionPx) continue;
@@ -1658,12 +1667,12 @@ void OmnistereoRenderer::Impl::render_typed(RenderResult& out, const RenderProgr
   // A slice a task: its second pass, then its coverage (one round of the pool: a round costs
   // about 0.4 ms of wake-ups here, a tenth of preview's slice stage at 0.25).
   const bool fill = settings.method != RenderMethod::nearest_camera;
-  pool.run(static_cast<int>(slices.size()), [&](int task, unsigned worker) {
+  pool.run(static_cast<int>(slices.size()), [&](int task, unsigned /*worker*/) {
     const auto s = static_cast<std::size_t>(task);
     if (fill) {
       for (int y = 0; y < size.height; ++y) fill_row<T, CN>(s, y, out.slices[s], out.support[s]);
     }
-    report_coverage(out.support[s], workers[worker], out.coverage[s]);
+    report_coverage(out.support[s], coverage_buffers[s], out.coverage[s]);
   });
 }
 

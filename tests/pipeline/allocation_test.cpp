@@ -222,7 +222,7 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
   omnicap::pipeline::RenderResult out;
   // Four warm sets; operator-new calls in each, and the pool's figures over all four.
   auto measure = [&](const char* what) {
-    for (int warm = 0; warm < 2; ++warm) EXPECT_TRUE((*renderer)->render(frames, out));
+    for (int warm = 0; warm < 6; ++warm) EXPECT_TRUE((*renderer)->render(frames, out));
     const omnicap::pipeline::MatPoolStats pool_before = omnicap::pipeline::mat_pool_stats();
     std::vector<std::uint64_t> per_set;
     for (int set = 0; set < 4; ++set) {
@@ -237,10 +237,13 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
                 static_cast<unsigned long long>(pool_after.allocations - pool_before.allocations),
                 static_cast<unsigned long long>(pool_after.from_pool - pool_before.from_pool));
     // OpenCV's thread pool makes the odd one-off allocation at its own time (seen: one more in
-    // one set under ASan); growth would show in every set.
+    // one set under ASan), and a parallel OpenCV call that its pool runs, rather than the
+    // calling worker inline, allocates per stripe (seen: 7 more in connectedComponentsWithStats
+    // in some sets, at random, and then often in the sets after). Growth would pass that.
     const auto [low, high] = std::minmax_element(per_set.begin(), per_set.end());
-    EXPECT_LE(*high - *low, *low / 100 + 2) << what;
-    EXPECT_LE(per_set.back(), per_set.front() + *low / 100 + 2) << what;
+    const std::uint64_t allowance = *low / 25 + 2;
+    EXPECT_LE(*high - *low, allowance) << what;
+    EXPECT_LE(per_set.back(), per_set.front() + allowance) << what;
     return std::pair{
         *low, omnicap::pipeline::MatPoolStats{pool_after.allocations - pool_before.allocations,
                                               pool_after.from_pool - pool_before.from_pool, 0, 0}};

@@ -89,6 +89,11 @@ class SgbmCorrespondence {
     cv::Mat rectified_of;  ///< CV_32FC2: each `from` pixel in rectified `from`
     cv::Mat in_to;         ///< CV_32FC4: H_inf p and the rectified ray's z (see the .cpp)
     cv::Vec3f kt;          ///< K T / (fx |Tx|): how a disparity moves the match
+    /// The rectified images, mirrored copies and disparities, at the rectified size (the rows
+    /// matched are a view of them): one set per geometry, as the two directions' sizes differ
+    /// and a worker takes them in any order.
+    cv::Mat rect_from, rect_to, left, right, mirrored, disparity;
+    cv::Ptr<cv::StereoSGBM> matcher;  ///< its own too: SGBM keeps buffers of the last size
   };
 
   /// Makes geometries_[current_] the geometry of cameras `apart` radians apart.
@@ -106,10 +111,9 @@ class SgbmCorrespondence {
   };
 
   SgbmOptions options_;
-  cv::Ptr<cv::StereoSGBM> sgbm_;
   std::array<Geometry, 2> geometries_;  ///< a ring's two directions (see prepare)
   std::size_t current_ = 0;
-  cv::Mat rect_from_, rect_to_, left_, right_, mirrored_, disparity_, valid_;
+  cv::Mat valid_;
   std::unique_ptr<SgbmCorrespondence> coarse_;  ///< with downscale > 1: the matcher at that size
   cv::Mat small_from_, small_to_, small_out_;
   std::vector<Tap> column_taps_, row_taps_;
