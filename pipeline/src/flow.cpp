@@ -222,7 +222,7 @@ void NeighbourFlow::from_initial(const cv::Mat& initial, const StripAlignment& a
 // flow_ over the window from_strip against warped_, band by band: with skip.enabled, a band
 // whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
 // homography (zero flow); runs of bands that need flow are computed together, by DIS or, with
-// `initial`, from its matches (asked for once, for the rows of every run).
+// `initial`, from its matches.
 Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int width,
                                           const FlowSkip& skip, const StripAlignment& alignment,
                                           InitialCorrespondence* initial, FlowStripStats& stats) {
@@ -285,16 +285,6 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
     b = e;
   }
 
-  const cv::Mat* matches = nullptr;
-  if (initial != nullptr && run_count > 0) {
-    auto got = initial->for_rows(cv::Range(runs[0].c0, runs[run_count - 1].c1));
-    if (!got) return tl::unexpected(got.error());
-    matches = *got;
-    if (matches == nullptr || matches->size() != alignment.image || matches->type() != CV_32FC2) {
-      return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
-    }
-  }
-
   flow_.create(rows, from_strip.cols, CV_32FC2);
   int next_row = 0;  // rows before it are done
   for (int i = 0; i < run_count; ++i) {
@@ -303,8 +293,15 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
     // DIS wants continuous images; the strip of a wider image is not.
     from_strip.rowRange(run.c0, run.c1).copyTo(band_from_);
     warped_.rowRange(run.c0, run.c1).copyTo(band_to_);
-    if (matches != nullptr) {
-      from_initial(*matches, alignment, run.c0, run.c1);
+    if (initial != nullptr) {
+      // Asked run by run: the stereo then matches only the rows that need it.
+      auto matches = initial->for_rows(cv::Range(run.c0, run.c1));
+      if (!matches) return tl::unexpected(matches.error());
+      if (*matches == nullptr || (*matches)->size() != alignment.image ||
+          (*matches)->type() != CV_32FC2) {
+        return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
+      }
+      from_initial(**matches, alignment, run.c0, run.c1);
       // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
       // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
       // scale 0.25 against 35.04, with the fill of that time).

@@ -130,8 +130,8 @@ std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& f
                               const FlowEdgeRepair& settings, FlowEdgeBuffers& buffers);
 
 /// Where compute_strip gets its starting correspondence from (the renderer's `balanced` and
-/// `best`: stereo depth). Asked once per strip, once the bands that need no flow are known, for
-/// the rows that need it.
+/// `best`: stereo depth). Asked once the bands that need no flow are known, for each run of
+/// rows that needs it.
 class InitialCorrespondence {
  public:
   /// A correspondence of compute_strip's `out` form for the whole of `from` (CV_32FC2, from's
