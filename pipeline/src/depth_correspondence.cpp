@@ -121,9 +121,8 @@ bool sample_disparity(const cv::Mat& disparity, float x, float y, int min_valid,
 
 }  // namespace
 
-SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options)
-    : options_(options) {
-  options_.downscale = std::clamp(options_.downscale, 1, 4);
+SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options) : options_(options) {
+  options_.downscale = std::clamp(options_.downscale, 1, 8);
   if (options_.downscale > 1) {
     SgbmOptions at_its_size = options_;
     at_its_size.downscale = 1;
@@ -135,8 +134,7 @@ SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options)
 // its four neighbours agree within half a coarse pixel and taken from the nearest one where they
 // do not (a depth edge: a blend would be neither surface's), then scaled back up. Only the
 // columns asked for: the renderer uses the strips around its slice columns, 60 % of the image.
-void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range rows,
-                                  cv::Mat& out) {
+void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range rows, cv::Mat& out) {
   const cv::Mat& coarse = small_out_;
   const cv::Mat& coarse_valid = coarse_->valid();
   const float sx = static_cast<float>(coarse.cols) / static_cast<float>(size.width);
@@ -162,7 +160,8 @@ void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range ro
     const Tap& ty = row_taps_[static_cast<std::size_t>(y)];
     const auto* top = coarse.ptr<cv::Vec2f>(ty.lower);
     const auto* bottom = coarse.ptr<cv::Vec2f>(ty.upper);
-    const auto* valid_near = coarse_valid.ptr<std::uint8_t>(ty.fraction < 0.5F ? ty.lower : ty.upper);
+    const auto* valid_near =
+        coarse_valid.ptr<std::uint8_t>(ty.fraction < 0.5F ? ty.lower : ty.upper);
     const float top_y = static_cast<float>(ty.lower);
     const float bottom_y = static_cast<float>(ty.upper);
     auto* o = out.ptr<cv::Vec2f>(y);
@@ -180,12 +179,10 @@ void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range ro
       const bool below = ty.fraction >= 0.5F;
       float fx = below ? (right ? f11x : f01x) : (right ? f10x : f00x);
       float fy = below ? (right ? f11y : f01y) : (right ? f10y : f00y);
-      const float spread_x =
-          std::max(std::max(f00x, f10x), std::max(f01x, f11x)) -
-          std::min(std::min(f00x, f10x), std::min(f01x, f11x));
-      const float spread_y =
-          std::max(std::max(f00y, f10y), std::max(f01y, f11y)) -
-          std::min(std::min(f00y, f10y), std::min(f01y, f11y));
+      const float spread_x = std::max(std::max(f00x, f10x), std::max(f01x, f11x)) -
+                             std::min(std::min(f00x, f10x), std::min(f01x, f11x));
+      const float spread_y = std::max(std::max(f00y, f10y), std::max(f01y, f11y)) -
+                             std::min(std::min(f00y, f10y), std::min(f01y, f11y));
       if (spread_x <= 0.5F && spread_y <= 0.5F) {
         const float ax = tx.fraction;
         const float ay = ty.fraction;
@@ -412,12 +409,10 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
       take(columns.end - 1, y);
     }
     const int margin =
-        (options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width)) +
-        kRowMargin;
-    rect_rows = cv::Range(std::clamp(static_cast<int>(std::floor(lo)) - margin, 0,
-                                     g.rect_size.height - 1),
-                          std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1,
-                                     g.rect_size.height));
+        (options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width)) + kRowMargin;
+    rect_rows =
+        cv::Range(std::clamp(static_cast<int>(std::floor(lo)) - margin, 0, g.rect_size.height - 1),
+                  std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1, g.rect_size.height));
   }
   // Every buffer at the whole rectified size, the rows matched a view of it: sizes that change
   // from call to call would take new memory each time.

@@ -245,16 +245,18 @@ struct PlacedOf {
   V x, y, t, w;
 };
 
-// How many times smaller `balanced` and `best` match their stereo (SgbmOptions::downscale). On
-// sim16 SGBM at 1024 px lost near objects it found at 512 px (best at scale 1: 40.1 dB on near
-// objects against 44.7), and at 512 px and below the full size was the better one (at scale
-// 0.5: 41.0 against 39.7). `balanced` matches at half of `best`'s size: a quarter of the work,
-// as fast as DIS medium was and 12-17 dB better on near objects (bench/README.md, "Ninth
-// session"). Never below 64 px: the disparity search needs room.
+// How many times smaller `balanced` and `best` match their stereo (SgbmOptions::downscale),
+// measured on sim16 (bench/README.md, "Ninth session"):
+//  - best: at most about 512 px. At 1024 px (scale 1) SGBM lost near objects it found at 512
+//    (best 40.1 dB on near objects against 44.7); at 512 px and below the full size was better.
+//  - balanced: half size, or best's where that is smaller, never below 128 px. As fast as DIS
+//    medium was and 10-17 dB better on near objects. A quarter of the size at scale 1 was no
+//    faster (the flow stage is then mostly the full-size work after the stereo) and 3.6 dB
+//    worse; at scale 0.125, 64 px instead of 128 saved 9 ms of 50 and lost 2.5 dB.
 int stereo_downscale(FlowPreset quality, int width) {
   int factor = std::max(1, (width + 256) / 512);
-  if (quality == FlowPreset::balanced) factor *= 2;
-  while (factor > 1 && width / factor < 64) --factor;
+  if (quality == FlowPreset::balanced) factor = std::max(factor, 2);
+  while (factor > 1 && width / factor < 128) --factor;
   return std::min(factor, 8);
 }
 
@@ -415,8 +417,7 @@ struct OmnistereoRenderer::Impl {
                         int row, const Beside<CN>& beside, std::array<float, CN>& colour) const;
   template <typename T, int CN>
   void fill_row(std::size_t slice, int row, cv::Mat& image, const cv::Mat& support) const;
-  void report_coverage(const cv::Mat& support, CoverageBuffers& buffers,
-                       SliceCoverage& coverage);
+  void report_coverage(const cv::Mat& support, CoverageBuffers& buffers, SliceCoverage& coverage);
 
   [[nodiscard]] double pixel_angle() const { return 1.0 / ideal.fx; }
   [[nodiscard]] float depth_tolerance_rad() const {
@@ -707,8 +708,7 @@ Result<void> OmnistereoRenderer::Impl::correspond(Direction& d, Worker& w) {
       };
       StereoMatches stereo(w, from, to, ideal, rig.radius_m,
                            cv::Range(d.alignment.window_x0, d.alignment.window_x1));
-      InitialCorrespondence* initial =
-          settings.quality == FlowPreset::preview ? nullptr : &stereo;
+      InitialCorrespondence* initial = settings.quality == FlowPreset::preview ? nullptr : &stereo;
       auto strip = w.flow.compute_strip(from.gray, to.gray, d.alignment, skip, d.corr, initial);
       if (!strip) return tl::unexpected(strip.error());
       d.stats = *strip;
@@ -1592,9 +1592,8 @@ void OmnistereoRenderer::Impl::report_coverage(const cv::Mat& support, CoverageB
   coverage.unsupported_fraction = static_cast<double>(cv::countNonZero(unsupported)) / total;
   coverage.unsupported_regions.clear();
   if (coverage.unsupported_fraction == 0) return;
-  const int count =
-      cv::connectedComponentsWithStats(unsupported, buffers.labels, buffers.stats,
-                                       buffers.centroids, 8);
+  const int count = cv::connectedComponentsWithStats(unsupported, buffers.labels, buffers.stats,
+                                                     buffers.centroids, 8);
   const cv::Mat& stats = buffers.stats;
   for (int i = 1; i < count; ++i) {
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);

@@ -242,6 +242,76 @@ TEST(SgbmCorrespondence, GivesTheSameMatchesWhateverItComputedBefore) {
   EXPECT_LT(quantile(t.errors(grey), 0.5), 0.25);
 }
 
+// `balanced` matches at half size (SgbmOptions::downscale) and takes the matches back up: they
+// must be in full-size pixels and about as close to the truth, in both directions.
+TEST(SgbmCorrespondence, MatchedAtHalfSizeItsMatchesAreFullSizeAndCloseToTheTruth) {
+  const Sim16Pair& p = indoor();
+  SgbmOptions half;
+  half.downscale = 2;
+  SgbmCorrespondence coarse(half);
+  SgbmCorrespondence full;
+  for (const bool forward : {true, false}) {
+    const test::NeighbourTruth& t = forward ? p.forward : p.backward;
+    const double from = forward ? p.a0 : p.a1;
+    const double to = forward ? p.a1 : p.a0;
+    cv::Mat field, full_field;
+    ASSERT_TRUE(coarse.compute(t.from, t.to, p.ideal, p.rig.radius_m, from, to, field));
+    ASSERT_TRUE(full.compute(t.from, t.to, p.ideal, p.rig.radius_m, from, to, full_field));
+    ASSERT_EQ(field.size(), t.from.size());
+    ASSERT_EQ(coarse.valid().size(), t.from.size());
+    const auto e = valid_errors(t, field, coarse.valid());
+    const double found = static_cast<double>(e.size()) / static_cast<double>(t.pixels.size());
+    const cv::Mat at_infinity =
+        test::homography_field(ring_homography(p.ideal, to, from), t.from.size());
+    const double baseline = quantile(t.errors(at_infinity), 0.5);
+    std::printf(
+        "indoor %s at half size: depth for %.1f %% of the truth pixels, EPE median %.3f p90 "
+        "%.3f px there (full size: %.3f, %.3f); %d disparities at half size\n",
+        forward ? "0->1" : "1->0", 100 * found, quantile(e, 0.5), quantile(e, 0.9),
+        quantile(valid_errors(t, full_field, full.valid()), 0.5),
+        quantile(valid_errors(t, full_field, full.valid()), 0.9), coarse.num_disparities());
+    EXPECT_GT(found, 0.9);
+    EXPECT_LT(quantile(e, 0.5), 0.4);
+    EXPECT_LT(quantile(e, 0.9), 1.5);
+    EXPECT_LT(quantile(t.errors(field), 0.5), baseline / 5);
+    EXPECT_LT(coarse.num_disparities(), full.num_disparities());
+  }
+}
+
+// The renderer asks for the strip's columns and the rows that need flow only: there the result
+// is the whole image's (the rows matched have a margin for SGBM's paths), at full and at half
+// size.
+TEST(SgbmCorrespondence, APartOfTheImageGetsTheWholeImagesMatchesThere) {
+  const Sim16Pair& p = indoor();
+  const test::NeighbourTruth& t = p.forward;
+  const cv::Range columns(60, 150);
+  const cv::Range rows(96, 160);
+  for (const int downscale : {1, 2}) {
+    SgbmOptions o;
+    o.downscale = downscale;
+    SgbmCorrespondence sgbm(o);
+    cv::Mat whole, part;
+    ASSERT_TRUE(sgbm.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a0, p.a1, whole));
+    const cv::Mat whole_valid = sgbm.valid().clone();
+    ASSERT_TRUE(
+        sgbm.compute(t.from, t.to, p.ideal, p.rig.radius_m, p.a0, p.a1, part, columns, rows));
+    int same = 0, valid_same = 0;
+    for (int y = rows.start; y < rows.end; ++y) {
+      for (int x = columns.start; x < columns.end; ++x) {
+        same += cv::norm(part.at<cv::Vec2f>(y, x) - whole.at<cv::Vec2f>(y, x)) < 0.05 ? 1 : 0;
+        valid_same += sgbm.valid().at<std::uint8_t>(y, x) == whole_valid.at<std::uint8_t>(y, x);
+      }
+    }
+    const double n = static_cast<double>(columns.size() * rows.size());
+    std::printf(
+        "downscale %d: %.2f %% of the part within 0.05 px of the whole's matches, %.2f %% "
+        "of its validity the same\n",
+        downscale, 100 * same / n, 100 * valid_same / n);
+    EXPECT_GT(same / n, 0.99);
+    EXPECT_GT(valid_same / n, 0.99);
+  }
+}
+
 TEST(SgbmCorrespondence, RefusesBadInputsNamingTheReason) {
   const Intrinsics k = scaled_intrinsics(config::default_rig()->ideal, 1.0 / 16);  // 64 x 64
   const cv::Mat bgr(64, 64, CV_8UC3, cv::Scalar::all(128));
@@ -269,6 +339,14 @@ TEST(SgbmCorrespondence, RefusesBadInputsNamingTheReason) {
             "sgbm: no baseline: both cameras are at ring angle 22.5 deg");
   EXPECT_EQ(reason(bgr, bgr, k, 0.2, 0, deg_to_rad(-95)),
             "sgbm: the cameras look 95 deg apart; stereo needs less than 90");
+  // A part outside the image.
+  const auto part = sgbm.compute(bgr, bgr, k, 0.2, 0, a, out, cv::Range(10, 65));
+  ASSERT_FALSE(part);
+  EXPECT_EQ(part.error().message(), "sgbm: columns [10, 65) are not inside the image's 64");
+  const auto no_rows =
+      sgbm.compute(bgr, bgr, k, 0.2, 0, a, out, cv::Range::all(), cv::Range(20, 20));
+  ASSERT_FALSE(no_rows);
+  EXPECT_EQ(no_rows.error().message(), "sgbm: rows [20, 20) are not inside the image's 64");
   // A plain image pair of the right kind is accepted.
   EXPECT_TRUE(sgbm.compute(bgr, bgr, k, 0.2, 0, a, out));
 }

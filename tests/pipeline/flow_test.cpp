@@ -174,6 +174,70 @@ TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
       << refused.error().reason;
 }
 
+// With an initial correspondence (the renderer's stereo), the flow asks it for the rows of each
+// run of bands that needs flow only, and takes its matches there as they are (`balanced`: no
+// refinement; the edge repair finds nothing to mend in a uniform motion).
+TEST(NeighbourFlow, AnInitialCorrespondenceIsAskedOnlyForTheRowsThatNeedFlow) {
+  cv::Mat from(128, 120, CV_8U);
+  cv::RNG rng(7);
+  rng.fill(from, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(from, from, cv::Size(0, 0), 2);
+  cv::Mat to = from.clone();
+  from.rowRange(0, 16).colRange(0, 118).copyTo(to.rowRange(0, 16).colRange(2, 120));
+  const auto a = make_strip_alignment(from.size(), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
+  ASSERT_TRUE(a) << a.error().message();
+  // The true matches: from's (x, y) is to's (x + 2, y) in the top band, (x, y) below.
+  struct Recorder final : InitialCorrespondence {
+    explicit Recorder(cv::Size size) : matches(size, CV_32FC2) {
+      for (int y = 0; y < size.height; ++y) {
+        for (int x = 0; x < size.width; ++x) {
+          matches.at<cv::Vec2f>(y, x) =
+              cv::Vec2f(static_cast<float>(x + (y < 16 ? 2 : 0)), static_cast<float>(y));
+        }
+      }
+    }
+    Result<const cv::Mat*> for_rows(cv::Range rows) override {
+      asked.push_back(rows);
+      return &matches;
+    }
+    cv::Mat matches;
+    std::vector<cv::Range> asked;
+  };
+  FlowSkip skip;
+  skip.enabled = true;
+  skip.tile_px = 8;
+  NeighbourFlow flow(FlowPreset::balanced);
+  cv::Mat out;
+  Recorder initial(from.size());
+  const auto stats = flow.compute_strip(from, to, *a, skip, out, &initial);
+  ASSERT_TRUE(stats) << stats.error().message();
+  ASSERT_EQ(initial.asked.size(), 1u);
+  EXPECT_EQ(initial.asked[0], cv::Range(0, 24));  // band 0 and 8 rows of context
+  EXPECT_EQ(stats->flowed_px, 16u * 88);
+  EXPECT_EQ(stats->skipped_px, 112u * 88);
+  for (const int x : {0, 44, 87}) {
+    EXPECT_NEAR(out.at<cv::Vec2f>(8, x)[0], 16 + x + 2, 1e-4) << x;  // the initial match
+    EXPECT_NEAR(out.at<cv::Vec2f>(64, x)[0], 16 + x, 1e-4) << x;     // skipped: the homography
+  }
+
+  // Without skipping, every row is asked for at once.
+  Recorder every(from.size());
+  ASSERT_TRUE(flow.compute_strip(from, to, *a, FlowSkip{}, out, &every));
+  ASSERT_EQ(every.asked.size(), 1u);
+  EXPECT_EQ(every.asked[0], cv::Range(0, 128));
+  EXPECT_NEAR(out.at<cv::Vec2f>(64, 44)[0], 16 + 44, 1e-4);
+
+  // A correspondence of the wrong size is refused, naming what it must be.
+  struct Wrong final : InitialCorrespondence {
+    Result<const cv::Mat*> for_rows(cv::Range) override { return &matches; }
+    cv::Mat matches = cv::Mat(10, 10, CV_32FC2);
+  } wrong;
+  const auto refused = flow.compute_strip(from, to, *a, FlowSkip{}, out, &wrong);
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().reason,
+            "the initial correspondence must be CV_32FC2 of the image's size");
+}
+
 // Block matching fattens a nearer surface: its flow spills a few pixels onto the background
 // beside it, and a smooth flow can do the reverse. A textured square that moves 6 px over a
 // still textured background, with the square's flow spilled 2 px beyond its left, top and bottom

@@ -34,9 +34,9 @@ struct SgbmOptions {
   /// SGBM's matched block size (odd, 1..11); 0 picks about width / 110 (3 at 256 px wide, 5 at
   /// 512, 9 at 1024).
   int block_size = 0;
-  /// Match images this many times smaller (1 or 2) and take the correspondence back to full
-  /// size: a quarter of the pixels and half the disparities, about an eighth of the work, for a
-  /// starting point that a refinement then makes exact.
+  /// Match images this many times smaller (1 to 8, clamped) and take the correspondence back
+  /// to full size (interpolated where the coarse matches agree, the nearest one across a depth
+  /// edge). Twice smaller: a quarter of the pixels and half the disparities.
   int downscale = 1;
 };
 
