@@ -137,7 +137,11 @@ TEST(OmnistereoRenderer,
   // bench/README.md has how much at each scale.
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
   EXPECT_GT(best.psnr_near, depth.psnr_near + 0.25);
-  EXPECT_GT(best.psnr_near, ours.psnr_near + 1.5);
+  // `balanced` (the default: `ours`) matches that stereo at half size and repairs it, without
+  // the refinement: about the depth baseline's accuracy on near objects (measured: +0.08 dB;
+  // DIS, which balanced was before, lost the near ball there: 24 dB on sim16), and below best.
+  EXPECT_GT(ours.psnr_near, depth.psnr_near - 1.0);
+  EXPECT_GT(best.psnr_near, ours.psnr_near);
   EXPECT_GT(ours.psnr, homography.psnr);
   EXPECT_GT(ours.psnr, nearest.psnr);
 }
