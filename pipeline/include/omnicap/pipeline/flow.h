@@ -25,10 +25,11 @@ namespace omnicap::pipeline {
 /// Speed against accuracy (shared/spec/interfaces.md, `omnicap render --quality`).
 enum class FlowPreset : std::uint8_t {
   preview,   ///< DIS ultrafast, its patches kPreviewPatchStride apart
-  balanced,  ///< DIS medium
+  balanced,  ///< DIS medium; in the renderer SGBM depth at half size instead, repaired at
+             ///< its depth edges (repair_flow_edges; omnistereo_renderer.cpp,
+             ///< stereo_downscale)
   best,      ///< DIS medium, then variational refinement; in the renderer the refinement
-             ///< starts from SGBM depth instead, repaired at its depth edges first
-             ///< (repair_flow_edges; omnistereo_renderer.h)
+             ///< starts from SGBM depth instead (up to 512 px wide), repaired first
 };
 
 /// The preview preset's DIS patch stride (OpenCV's ultrafast has 4; its patches are 8 px).

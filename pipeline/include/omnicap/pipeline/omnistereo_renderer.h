@@ -49,16 +49,18 @@
 //  - nearest_camera: the column of the nearest camera, no interpolation.
 //  - depth_sgbm: correspondences from OpenCV SGBM depth between neighbours (Sec. 6).
 //
-// Quality presets (RenderSettings::quality): preview and balanced are DIS flow (ultrafast,
-// medium). best starts the variational refinement of Eq. 10 from the correspondence of SGBM
-// depth between the neighbours (depth_correspondence.h) rather than from DIS: coarse-to-fine
-// flow loses small near objects that move far (on sim16's indoor scene, near objects: 24.6 dB
-// with DIS + refinement, 32.5 dB so), and Eq. 10 is not convex, so it needs a good start.
-// Before refining, it gives the nearer surface back the matches at depth edges where block
-// matching carried the farther one's flow across the edge, where the nearer flow clearly matches
-// better (repair_flow_edges in flow.h; the fattened nearer edges it leaves are what the z-test
-// keeps a silhouette's rim with): what makes best more accurate than the depth baseline it
-// starts from.
+// Quality presets (RenderSettings::quality): preview is DIS flow (ultrafast). balanced and best
+// start from the correspondence of SGBM depth between the neighbours (depth_correspondence.h)
+// rather than from DIS: coarse-to-fine flow loses small near objects that move far (on sim16's
+// indoor scene, near objects: 24.6 dB with DIS + refinement, 32.5 dB so, when this was
+// measured), and Eq. 10 is not convex, so it needs a good start. balanced matches at half size
+// and takes the repaired matches as they are; best matches at up to 512 px wide and refines them
+// with the variational refinement of Eq. 10. Both first give the nearer surface back the matches
+// at depth edges where block matching carried the farther one's flow across the edge, where the
+// nearer flow clearly matches better (repair_flow_edges in flow.h; the fattened nearer edges it
+// leaves are what the z-test keeps a silhouette's rim with): what makes them more accurate than
+// the depth baseline they start from. The stereo is asked only for the strip around the slice
+// columns and for the rows that need flow (skip_agreeing_flow).
 //
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
 // thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
