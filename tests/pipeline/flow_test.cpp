@@ -140,22 +140,34 @@ TEST(NeighbourFlow, AStripAlignmentIsCheckedAndMapsTheWindowThroughTheInverseHom
 // Regression: a strip where only the top band disagrees is flowed as a run of 16 rows plus 8
 // of context, 24 rows by 120 columns; OpenCV 4.6's DIS segfaults on that (found by the preview
 // window's test on a 12-camera rig at 128 px). The run is now grown to 32 rows.
+/// A 128 x 120 texture whose top band (rows 0-15) moved 2 px right in `to`, the rest still, and
+/// the strip [16, 104) of it with 16 columns of context each side.
+struct TopBandMoved {
+  cv::Mat from = cv::Mat(128, 120, CV_8U);
+  cv::Mat to;
+  StripAlignment alignment;
+
+  TopBandMoved() {
+    cv::RNG rng(7);
+    rng.fill(from, cv::RNG::UNIFORM, 0, 255);
+    cv::GaussianBlur(from, from, cv::Size(0, 0), 2);
+    to = from.clone();
+    from.rowRange(0, 16).colRange(0, 118).copyTo(to.rowRange(0, 16).colRange(2, 120));
+    alignment = *make_strip_alignment(from.size(), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
+  }
+};
+
 TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
-  cv::Mat from(128, 120, CV_8U);
-  cv::RNG rng(7);
-  rng.fill(from, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(from, from, cv::Size(0, 0), 2);
-  cv::Mat to = from.clone();
-  // The top band's content moved 2 px right in `to`: only band 0 disagrees.
-  from.rowRange(0, 16).colRange(0, 118).copyTo(to.rowRange(0, 16).colRange(2, 120));
-  const auto a = make_strip_alignment(from.size(), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
-  ASSERT_TRUE(a) << a.error().message();
+  const TopBandMoved scene;  // only band 0 disagrees
+  const cv::Mat& from = scene.from;
+  const cv::Mat& to = scene.to;
+  const StripAlignment& a = scene.alignment;
   FlowSkip skip;
   skip.enabled = true;
   skip.tile_px = 8;
   NeighbourFlow flow(FlowPreset::preview);
   cv::Mat out;
-  const auto stats = flow.compute_strip(from, to, *a, skip, out);
+  const auto stats = flow.compute_strip(from, to, a, skip, out);
   ASSERT_TRUE(stats) << stats.error().message();
   EXPECT_EQ(stats->flowed_px, 16u * 88);
   EXPECT_EQ(stats->skipped_px, 112u * 88);
@@ -178,14 +190,10 @@ TEST(NeighbourFlow, AShortRunOfBandsIsGrownToWhatDisCanTake) {
 // run of bands that needs flow only, and takes its matches there as they are (`balanced`: no
 // refinement; the edge repair finds nothing to mend in a uniform motion).
 TEST(NeighbourFlow, AnInitialCorrespondenceIsAskedOnlyForTheRowsThatNeedFlow) {
-  cv::Mat from(128, 120, CV_8U);
-  cv::RNG rng(7);
-  rng.fill(from, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(from, from, cv::Size(0, 0), 2);
-  cv::Mat to = from.clone();
-  from.rowRange(0, 16).colRange(0, 118).copyTo(to.rowRange(0, 16).colRange(2, 120));
-  const auto a = make_strip_alignment(from.size(), Eigen::Matrix3d::Identity(), 16, 104, 16, 16);
-  ASSERT_TRUE(a) << a.error().message();
+  const TopBandMoved scene;
+  const cv::Mat& from = scene.from;
+  const cv::Mat& to = scene.to;
+  const StripAlignment& a = scene.alignment;
   // The true matches: from's (x, y) is to's (x + 2, y) in the top band, (x, y) below.
   struct Recorder final : InitialCorrespondence {
     explicit Recorder(cv::Size size) : matches(size, CV_32FC2) {
@@ -209,7 +217,7 @@ TEST(NeighbourFlow, AnInitialCorrespondenceIsAskedOnlyForTheRowsThatNeedFlow) {
   NeighbourFlow flow(FlowPreset::balanced);
   cv::Mat out;
   Recorder initial(from.size());
-  const auto stats = flow.compute_strip(from, to, *a, skip, out, &initial);
+  const auto stats = flow.compute_strip(from, to, a, skip, out, &initial);
   ASSERT_TRUE(stats) << stats.error().message();
   ASSERT_EQ(initial.asked.size(), 1u);
   EXPECT_EQ(initial.asked[0], cv::Range(0, 24));  // band 0 and 8 rows of context
@@ -222,7 +230,7 @@ TEST(NeighbourFlow, AnInitialCorrespondenceIsAskedOnlyForTheRowsThatNeedFlow) {
 
   // Without skipping, every row is asked for at once.
   Recorder every(from.size());
-  ASSERT_TRUE(flow.compute_strip(from, to, *a, FlowSkip{}, out, &every));
+  ASSERT_TRUE(flow.compute_strip(from, to, a, FlowSkip{}, out, &every));
   ASSERT_EQ(every.asked.size(), 1u);
   EXPECT_EQ(every.asked[0], cv::Range(0, 128));
   EXPECT_NEAR(out.at<cv::Vec2f>(64, 44)[0], 16 + 44, 1e-4);
@@ -232,7 +240,7 @@ TEST(NeighbourFlow, AnInitialCorrespondenceIsAskedOnlyForTheRowsThatNeedFlow) {
     Result<const cv::Mat*> for_rows(cv::Range) override { return &matches; }
     cv::Mat matches = cv::Mat(10, 10, CV_32FC2);
   } wrong;
-  const auto refused = flow.compute_strip(from, to, *a, FlowSkip{}, out, &wrong);
+  const auto refused = flow.compute_strip(from, to, a, FlowSkip{}, out, &wrong);
   ASSERT_FALSE(refused);
   EXPECT_EQ(refused.error().reason,
             "the initial correspondence must be CV_32FC2 of the image's size");

@@ -632,10 +632,9 @@ std::vector<MemberStatus> take_with_a_late_camera(std::uint64_t camera2_from, Ri
   return out;
 }
 
-TEST(FrameRing, SetsBeforeACameraFirstStreamedAreTheTakesStartNotALoss) {
-  RingStats st;
-  const auto status = take_with_a_late_camera(2, st);
-  ASSERT_EQ(status.size(), 10u);
+/// Camera 2 missed sets 0 and 1 because it had not started yet: the take's start, not a loss.
+void expect_two_sets_cut_at_start(const std::vector<MemberStatus>& status, const RingStats& st) {
+  ASSERT_GE(status.size(), 3u);
   EXPECT_EQ(status[0], MemberStatus::not_started);
   EXPECT_EQ(status[1], MemberStatus::not_started);
   EXPECT_EQ(status[2], MemberStatus::present);
@@ -643,6 +642,13 @@ TEST(FrameRing, SetsBeforeACameraFirstStreamedAreTheTakesStartNotALoss) {
   EXPECT_EQ(st.sets_incomplete, 0u);
   EXPECT_EQ(st.cameras[2].edge_sets, 2u);
   EXPECT_EQ(st.cameras[2].missing_in_sets, 0u);
+}
+
+TEST(FrameRing, SetsBeforeACameraFirstStreamedAreTheTakesStartNotALoss) {
+  RingStats st;
+  const auto status = take_with_a_late_camera(2, st);
+  ASSERT_EQ(status.size(), 10u);
+  expect_two_sets_cut_at_start(status, st);
 }
 
 TEST(FrameRing, ACameraThatNeverStartsIsMissingOnceTheTakeStartIsADeadlinePast) {
@@ -683,13 +689,7 @@ TEST(FrameRing, SetsPublishedWhileTheCamerasAreStillStartingAreTheTakesStart) {
   RingStats st;
   const auto status = sets_published_before_the_start_is_marked(true, st);
   ASSERT_EQ(status.size(), 4u);  // all four were decided before the mark
-  EXPECT_EQ(status[0], MemberStatus::not_started);
-  EXPECT_EQ(status[1], MemberStatus::not_started);
-  EXPECT_EQ(status[2], MemberStatus::present);
-  EXPECT_EQ(st.sets_cut_at_start, 2u);
-  EXPECT_EQ(st.sets_incomplete, 0u);
-  EXPECT_EQ(st.cameras[2].edge_sets, 2u);
-  EXPECT_EQ(st.cameras[2].missing_in_sets, 0u);
+  expect_two_sets_cut_at_start(status, st);
 
   // Without the starting mark the ring cannot tell those sets from losses: the race the mark
   // closes (CaptureSession::start sets it before it starts the first camera).
