@@ -249,10 +249,10 @@ struct PlacedOf {
 // measured on sim16 (bench/README.md, "Ninth session"):
 //  - best: at most about 512 px. At 1024 px (scale 1) SGBM lost near objects it found at 512
 //    (best 40.1 dB on near objects against 44.7); at 512 px and below the full size was better.
-//  - balanced: half size, or best's where that is smaller, never below 128 px. As fast as DIS
-//    medium was and 10-17 dB better on near objects. A quarter of the size at scale 1 was no
-//    faster (the flow stage is then mostly the full-size work after the stereo) and 3.6 dB
-//    worse; at scale 0.125, 64 px instead of 128 saved 9 ms of 50 and lost 2.5 dB.
+//  - balanced: half size, or best's where that is smaller, never below 128 px. About as fast
+//    as DIS medium was at scales 0.25-1 and 11-17 dB better on near objects. A quarter of the size
+//    at scale 1 was no faster (the flow stage is then mostly the full-size work after the stereo)
+//    and 3.6 dB worse; at scale 0.125, 64 px instead of 128 saved 9 ms of 50 and lost 2.5 dB.
 int stereo_downscale(FlowPreset quality, int width) {
   int factor = std::max(1, (width + 256) / 512);
   if (quality == FlowPreset::balanced) factor = std::max(factor, 2);
