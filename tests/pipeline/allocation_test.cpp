@@ -239,7 +239,8 @@ TEST(Allocation, RendererAllocationsPerSetAreSteady) {
     // OpenCV's thread pool makes the odd one-off allocation at its own time (seen: one more in
     // one set under ASan), and a parallel OpenCV call that its pool runs, rather than the
     // calling worker inline, allocates per stripe (seen: 7 more in connectedComponentsWithStats
-    // in some sets, at random, and then often in the sets after). Growth would pass that.
+    // in some sets, at random, and then often in the sets after). Growth by more than that
+    // over the four sets still fails.
     const auto [low, high] = std::minmax_element(per_set.begin(), per_set.end());
     const std::uint64_t allowance = *low / 25 + 2;
     EXPECT_LE(*high - *low, allowance) << what;
