@@ -199,7 +199,7 @@ class Ffv1File {
 
 }  // namespace
 
-Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequence,
+Result<ExportResult> export_set_png(const TakeLocation& take, std::uint64_t sequence,
                                     const fs::path& out_dir, const ExportOptions& options) {
   auto made = make_dir(out_dir);
   if (!made) return tl::unexpected(made.error());
@@ -207,7 +207,7 @@ Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequ
   std::optional<Error> error;
   std::uint64_t lowest = UINT64_MAX, highest = 0;
   cv::Mat scratch;
-  auto walked = for_each_frame(take_dir, [&](const TakeFrame& f) {
+  auto walked = for_each_frame(take, [&](const TakeFrame& f) {
     lowest = std::min(lowest, f.set_sequence);
     highest = std::max(highest, f.set_sequence);
     if (f.set_sequence != sequence) return true;
@@ -228,7 +228,7 @@ Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequ
   if (!walked) return tl::unexpected(walked.error());
   if (error) return tl::unexpected(*error);
   if (r.frames == 0) {
-    return fail(take_dir.string(), lowest == UINT64_MAX
+    return fail(take.dir.string(), lowest == UINT64_MAX
                                        ? "no frames to export"
                                        : fmt::format("no set {} (its sets run from {} to {})",
                                                      sequence, lowest, highest));
@@ -237,7 +237,7 @@ Result<ExportResult> export_set_png(const fs::path& take_dir, std::uint64_t sequ
   return r;
 }
 
-Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t first,
+Result<ExportResult> export_range_png(const TakeLocation& take, std::uint64_t first,
                                       std::uint64_t last, const fs::path& out_dir,
                                       const ExportOptions& options) {
   ExportResult r;
@@ -245,7 +245,7 @@ Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t fi
   std::set<std::string> dirs;
   std::set<std::uint64_t> sets;
   cv::Mat scratch;
-  auto walked = for_each_frame(take_dir, [&](const TakeFrame& f) {
+  auto walked = for_each_frame(take, [&](const TakeFrame& f) {
     if (f.set_sequence < first || f.set_sequence > last) return true;
     const fs::path dir = out_dir / f.camera_id;
     if (dirs.insert(f.camera_id).second) {
@@ -273,13 +273,13 @@ Result<ExportResult> export_range_png(const fs::path& take_dir, std::uint64_t fi
   if (!walked) return tl::unexpected(walked.error());
   if (error) return tl::unexpected(*error);
   if (r.frames == 0) {
-    return fail(take_dir.string(), fmt::format("no frames in sets {}..{}", first, last));
+    return fail(take.dir.string(), fmt::format("no frames in sets {}..{}", first, last));
   }
   r.sets = sets.size();
   return r;
 }
 
-Result<ExportResult> export_ffv1(const fs::path& take_dir, std::uint64_t first, std::uint64_t last,
+Result<ExportResult> export_ffv1(const TakeLocation& take, std::uint64_t first, std::uint64_t last,
                                  const fs::path& out_dir, const ExportOptions& options) {
   auto made = make_dir(out_dir);
   if (!made) return tl::unexpected(made.error());
@@ -289,7 +289,7 @@ Result<ExportResult> export_ffv1(const fs::path& take_dir, std::uint64_t first, 
   std::set<std::uint64_t> sets;
   std::optional<std::uint64_t> t0;
   cv::Mat rgb;
-  auto walked = for_each_frame(take_dir, [&](const TakeFrame& frame) {
+  auto walked = for_each_frame(take, [&](const TakeFrame& frame) {
     if (frame.set_sequence < first || frame.set_sequence > last) return true;
     auto format = pixel_format_of_encoding(frame.image.encoding);
     if (!format) {
@@ -339,7 +339,7 @@ Result<ExportResult> export_ffv1(const fs::path& take_dir, std::uint64_t first, 
     if (!closed) return tl::unexpected(closed.error());
   }
   if (r.frames == 0) {
-    return fail(take_dir.string(), fmt::format("no frames in sets {}..{}", first, last));
+    return fail(take.dir.string(), fmt::format("no frames in sets {}..{}", first, last));
   }
   r.sets = sets.size();
   return r;

@@ -24,7 +24,6 @@ using json = nlohmann::json;
 
 namespace {
 
-constexpr const char* kReserveFile = ".omnicap-reserve";
 constexpr std::size_t kBlocks = 4;  // allocated at create(); more as write_queue_bytes allows
 
 std::int64_t steady_ns() {
@@ -110,9 +109,18 @@ Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& i
   r->take_id_ =
       fmt::format("{:04d}{:02d}{:02d}T{:02d}{:02d}{:02d}Z-{}", tm.tm_year + 1900, tm.tm_mon + 1,
                   tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, ::getpid());
-  TakeManifest manifest{r->take_id_, {}};
-  for (const auto& s : r->shards_) manifest.shards.push_back(s.dir);
-  auto m = write_manifest(dir, manifest);
+  // The take's folder names its files only relative to itself; a shard on another disk is named
+  // for messages only, and holds a take.json of its own that says whose shard it is.
+  r->manifest_.take_id = r->take_id_;
+  for (std::size_t i = 1; i < r->shards_.size(); ++i) {
+    r->manifest_.external_shards.push_back(r->shards_[i].dir.string());
+    TakeManifest shard;
+    shard.take_id = r->take_id_;
+    shard.role = "shard";
+    auto m = write_manifest(r->shards_[i].dir, shard);
+    if (!m) return tl::unexpected(m.error());
+  }
+  auto m = write_manifest(dir, r->manifest_);
   if (!m) return tl::unexpected(m.error());
   r->stats_.cameras.resize(o.camera_ids.size());
   // A block holds about chunk_bytes or more (less only when closed by chunk_ns).
@@ -364,10 +372,15 @@ void Recorder::write_loop() {
   }
   write_summary();
   close_segment();
+  save_manifest();  // with the summary, also when no segment was left open to carry it
+}
+
+void Recorder::save_manifest() {
+  auto m = write_manifest(shards_.front().dir, manifest_);
+  if (!m) spdlog::error("recorder: the take's index could not be written: {}", m.error().message());
 }
 
 void Recorder::write_summary() {
-  if (!segment_) return;  // nothing was written, or no disk is left for it
   (void)write_events_block();
   RecorderStats s = stats();
   json cameras = json::array();
@@ -411,6 +424,8 @@ void Recorder::write_summary() {
        {"segments", std::to_string(s.segments)},
        {"bytes", std::to_string(s.bytes_written)},
        {"per_camera", cameras.dump()}}};
+  manifest_.summary.emplace(summary.metadata.begin(), summary.metadata.end());
+  if (!segment_) return;  // nothing was written, or no disk is left for it: take.json has it
   if (auto ok = segment_->append(summary); !ok) {
     spdlog::error("recorder: the summary could not be written: {}", ok.error().message());
   }
@@ -483,6 +498,8 @@ bool Recorder::open_segment() {
       continue;
     }
     segment_ = std::move(*w);
+    segment_index_ = next_segment_;
+    segment_shard_ = i;
     counted_times_ = {};
     note_write_mode();
     ++next_segment_;
@@ -535,6 +552,24 @@ void Recorder::close_segment() {
   wait_sync();
   if (!segment_) return;
   (void)write_events_block();
+  // What this segment holds, in itself and in take.json: so that a take knows what it should
+  // hold when any one segment, the last included, is lost or damaged.
+  SegmentEntry entry;
+  entry.index = segment_index_;
+  entry.shard = segment_shard_;
+  entry.sets = segment_sets_;
+  entry.frames = segment_frames_;
+  if (segment_sets_ > 0) {
+    entry.first_set = segment_first_set_;
+    entry.last_set = segment_last_set_;
+  }
+  (void)segment_->append(
+      mcap::Metadata{std::string(kSegmentMetadata),
+                     {{"index", std::to_string(entry.index)},
+                      {"sets", std::to_string(entry.sets)},
+                      {"frames", std::to_string(entry.frames)},
+                      {"first_set", entry.first_set ? std::to_string(*entry.first_set) : ""},
+                      {"last_set", entry.last_set ? std::to_string(*entry.last_set) : ""}}});
   auto r = segment_->close();
   if (!r) {
     // Make room from the reserve and try once more; otherwise it stays .partial (recover).
@@ -555,6 +590,10 @@ void Recorder::close_segment() {
     std::lock_guard<std::mutex> lock(stats_mutex_);
     stats_.error = r.error().message();
   }
+  entry.bytes = segment_->size();
+  entry.closed = static_cast<bool>(r);
+  manifest_.segments.push_back(entry);
+  save_manifest();
   segment_.reset();
   add_time(&RecorderStats::Times::close_s, t0);
 }
@@ -601,6 +640,11 @@ void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t o
   // Everything written to that directory went with it: the open segment and the closed ones.
   const std::uint64_t lost = open_sets + shard.closed_sets;
   const std::uint64_t lost_frames = open_frames + shard.closed_frames;
+  const auto k = static_cast<std::size_t>(&shard - shards_.data());
+  for (auto& e : manifest_.segments) {
+    if (e.shard == k) e.lost_with_shard = true;  // counted by the event below
+  }
+  save_manifest();
   shard.alive = false;
   shard.closed_sets = 0;
   shard.closed_frames = 0;

@@ -7,11 +7,13 @@
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "omnicap/core/text.h"
 #include "omnicap/record/mcap_writer.h"
 
 namespace omnicap::record {
@@ -19,49 +21,303 @@ namespace omnicap::record {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-Result<void> write_manifest(const fs::path& take_dir, const TakeManifest& manifest) {
-  json shards = json::array();
-  for (const auto& s : manifest.shards) shards.push_back(s.string());
-  const json j = {{"format", "omnicap-take"},
-                  {"version", 1},
-                  {"take_id", manifest.take_id},
-                  {"shards", shards}};
-  const fs::path tmp = take_dir / (std::string(kManifestFile) + ".tmp");
+namespace {
+
+json optional_count(const std::optional<std::uint64_t>& v) {
+  return v ? json(*v) : json(nullptr);
+}
+
+json recovery_json(const RecoveryRecord& r) {
+  json segments = json::array();
+  for (const auto& s : r.segments) {
+    segments.push_back({{"file", s.file},
+                        {"action", s.action},
+                        {"kept_sets", s.kept_sets},
+                        {"kept_frames", s.kept_frames},
+                        {"lost_sets", s.lost_sets},
+                        {"lost_frames", s.lost_frames},
+                        {"dropped_bytes", s.dropped_bytes},
+                        {"zero_padding", s.zero_padding},
+                        {"damaged_chunks", s.damaged_chunks},
+                        {"crc_errors", s.crc_errors},
+                        {"expected_sets", optional_count(s.expected_sets)},
+                        {"kept_original", s.kept_original}});
+  }
+  return {{"when", r.when}, {"software", r.software}, {"segments", segments}};
+}
+
+/// Reads a manifest's fields, each checked; errors name the field. `at` is the file.
+class ManifestFields {
+ public:
+  explicit ManifestFields(std::string at) : at_(std::move(at)) {}
+
+  Result<std::uint64_t> count(const json& o, const char* key, const std::string& where) const {
+    if (!o.contains(key) || !o[key].is_number_unsigned()) {
+      return fail(at_, fmt::format("{}.{}: missing or not a count", where, key));
+    }
+    return o[key].get<std::uint64_t>();
+  }
+  Result<std::optional<std::uint64_t>> optional_count(const json& o, const char* key,
+                                                      const std::string& where) const {
+    if (!o.contains(key) || o[key].is_null()) return std::optional<std::uint64_t>{};
+    auto n = count(o, key, where);
+    if (!n) return tl::unexpected(n.error());
+    return std::optional<std::uint64_t>{*n};
+  }
+  Result<std::string> text(const json& o, const char* key, const std::string& where) const {
+    if (!o.contains(key) || !o[key].is_string()) {
+      return fail(at_, fmt::format("{}.{}: missing or not a string", where, key));
+    }
+    return o[key].get<std::string>();
+  }
+  Result<bool> flag(const json& o, const char* key, const std::string& where, bool dflt) const {
+    if (!o.contains(key)) return dflt;
+    if (!o[key].is_boolean()) return fail(at_, fmt::format("{}.{}: not true or false", where, key));
+    return o[key].get<bool>();
+  }
+  /// A file name inside the take's folder: no folder part, no "..".
+  Result<std::string> file_name(const json& o, const char* key, const std::string& where) const {
+    auto t = text(o, key, where);
+    if (!t) return t;
+    if (t->empty() || *t == "." || *t == ".." || t->find('/') != std::string::npos) {
+      return fail(at_, fmt::format("{}.{}: '{}' is not a file name inside the take's folder", where,
+                                   key, *t));
+    }
+    return t;
+  }
+
+ private:
+  std::string at_;
+};
+
+Result<SegmentEntry> parse_segment_entry(const ManifestFields& f, const json& e,
+                                         const std::string& where, std::size_t external_shards) {
+  if (!e.is_object()) return fail(where, "not an object");
+  SegmentEntry s;
+  auto index = f.count(e, "index", where);
+  auto shard = f.count(e, "shard", where);
+  auto sets = f.count(e, "sets", where);
+  auto frames = f.count(e, "frames", where);
+  auto first = f.optional_count(e, "first_set", where);
+  auto last = f.optional_count(e, "last_set", where);
+  auto bytes = f.optional_count(e, "bytes", where);
+  auto closed = f.flag(e, "closed", where, true);
+  auto gone = f.flag(e, "lost_with_shard", where, false);
+  for (const Error* err : {index ? nullptr : &index.error(), shard ? nullptr : &shard.error(),
+                           sets ? nullptr : &sets.error(), frames ? nullptr : &frames.error(),
+                           first ? nullptr : &first.error(), last ? nullptr : &last.error(),
+                           bytes ? nullptr : &bytes.error(), closed ? nullptr : &closed.error(),
+                           gone ? nullptr : &gone.error()}) {
+    if (err != nullptr) return tl::unexpected(*err);
+  }
+  if (*shard > external_shards) {
+    return fail(where, fmt::format("shard: {} names no shard (the take has {} on other disks)",
+                                   *shard, external_shards));
+  }
+  s.index = *index;
+  s.shard = static_cast<std::size_t>(*shard);
+  s.sets = *sets;
+  s.frames = *frames;
+  s.first_set = *first;
+  s.last_set = *last;
+  s.bytes = bytes->value_or(0);
+  s.closed = *closed;
+  s.lost_with_shard = *gone;
+  return s;
+}
+
+Result<RecoveryRecord> parse_recovery(const ManifestFields& f, const json& r,
+                                      const std::string& where) {
+  if (!r.is_object()) return fail(where, "not an object");
+  RecoveryRecord rec;
+  auto when = f.text(r, "when", where);
+  if (!when) return tl::unexpected(when.error());
+  auto software = f.text(r, "software", where);
+  if (!software) return tl::unexpected(software.error());
+  rec.when = *when;
+  rec.software = *software;
+  if (!r.contains("segments") || !r["segments"].is_array()) {
+    return fail(where, "segments: missing or not a list");
+  }
+  for (std::size_t i = 0; i < r["segments"].size(); ++i) {
+    const json& e = r["segments"][i];
+    const std::string at = fmt::format("{}.segments[{}]", where, i);
+    if (!e.is_object()) return fail(at, "not an object");
+    RecoveredSegment s;
+    auto file = f.file_name(e, "file", at);
+    auto action = f.text(e, "action", at);
+    if (!file) return tl::unexpected(file.error());
+    if (!action) return tl::unexpected(action.error());
+    s.file = *file;
+    s.action = *action;
+    for (auto [key, out] : {std::pair{"kept_sets", &s.kept_sets},
+                            {"kept_frames", &s.kept_frames},
+                            {"lost_sets", &s.lost_sets},
+                            {"lost_frames", &s.lost_frames},
+                            {"dropped_bytes", &s.dropped_bytes},
+                            {"zero_padding", &s.zero_padding},
+                            {"damaged_chunks", &s.damaged_chunks},
+                            {"crc_errors", &s.crc_errors}}) {
+      auto n = f.count(e, key, at);
+      if (!n) return tl::unexpected(n.error());
+      *out = *n;
+    }
+    auto expected = f.optional_count(e, "expected_sets", at);
+    if (!expected) return tl::unexpected(expected.error());
+    s.expected_sets = *expected;
+    if (e.contains("kept_original") && e["kept_original"].is_string() &&
+        !e["kept_original"].get<std::string>().empty()) {
+      auto kept = f.file_name(e, "kept_original", at);
+      if (!kept) return tl::unexpected(kept.error());
+      s.kept_original = *kept;
+    }
+    rec.segments.push_back(std::move(s));
+  }
+  return rec;
+}
+
+/// A folder named in a manifest must stay inside the take's folder.
+bool leaves_folder(const fs::path& p) {
+  if (p.is_absolute()) return true;
+  const fs::path n = p.lexically_normal();
+  return !n.empty() && *n.begin() == "..";
+}
+
+}  // namespace
+
+Result<void> write_manifest(const fs::path& dir, const TakeManifest& manifest) {
+  json segments = json::array();
+  for (const auto& s : manifest.segments) {
+    segments.push_back({{"index", s.index},
+                        {"file", segment_path("", s.index).string()},
+                        {"shard", s.shard},
+                        {"sets", s.sets},
+                        {"frames", s.frames},
+                        {"first_set", optional_count(s.first_set)},
+                        {"last_set", optional_count(s.last_set)},
+                        {"bytes", s.bytes},
+                        {"closed", s.closed},
+                        {"lost_with_shard", s.lost_with_shard}});
+  }
+  json recoveries = json::array();
+  for (const auto& r : manifest.recoveries) recoveries.push_back(recovery_json(r));
+  json j = {{"format", "omnicap-take"},
+            {"version", kManifestVersion},
+            {"take_id", manifest.take_id},
+            {"role", manifest.role},
+            {"shards", json::array({"."})},
+            {"external_shards", manifest.external_shards},
+            {"segments", segments},
+            {"summary", manifest.summary ? json(*manifest.summary) : json(nullptr)},
+            {"recoveries", recoveries}};
+  const fs::path tmp = dir / (std::string(kManifestFile) + ".tmp");
   {
     std::ofstream out(tmp);
-    out << j.dump(2) << "\n";
-    if (!out.flush()) return fail(tmp.string(), "cannot write");
+    // Replaced, not failed on: a take.json must always be writable, whatever bytes it records.
+    out << j.dump(2, ' ', false, json::error_handler_t::replace) << "\n";
+    if (!out.flush()) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      return fail(tmp.string(), "cannot write");
+    }
   }
   std::error_code ec;
-  fs::rename(tmp, take_dir / kManifestFile, ec);
-  if (ec) return fail((take_dir / kManifestFile).string(), "cannot write: " + ec.message());
+  fs::rename(tmp, dir / kManifestFile, ec);
+  if (ec) return fail((dir / kManifestFile).string(), "cannot write: " + ec.message());
   return {};
 }
 
-Result<TakeManifest> read_manifest(const fs::path& take_dir) {
+Result<TakeManifest> read_manifest(const fs::path& dir, std::vector<std::string>* warnings) {
   std::error_code ec;
-  if (!fs::is_directory(take_dir, ec)) return fail(take_dir.string(), "not a take directory");
-  const fs::path file = take_dir / kManifestFile;
+  if (!fs::is_directory(dir, ec)) return fail(dir.string(), "not a take directory");
+  const fs::path file = dir / kManifestFile;
   TakeManifest m;
-  if (!fs::exists(file, ec)) {
-    m.shards.push_back(take_dir);
-    return m;
-  }
-  std::ifstream in(file);
+  if (!fs::exists(file, ec)) return m;
+  std::ifstream in(file, std::ios::binary);
   std::stringstream text;
   text << in.rdbuf();
   const json j = json::parse(text.str(), nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return fail(file.string(), "not valid JSON");
-  if (j.value("format", "") != "omnicap-take")
-    return fail(file.string(), "format: not omnicap-take");
-  if (!j.contains("shards") || !j["shards"].is_array() || j["shards"].empty()) {
-    return fail(file.string(), "shards: missing or empty");
+  const std::string at = file.string();
+  if (j.is_discarded() || !j.is_object()) return fail(at, "not valid JSON");
+  if (!j.contains("format") || j["format"] != "omnicap-take") {
+    return fail(at, "format: not omnicap-take");
   }
-  m.take_id = j.value("take_id", "");
-  for (const auto& s : j["shards"]) {
-    if (!s.is_string()) return fail(file.string(), "shards: not a list of directories");
-    fs::path p = s.get<std::string>();
-    m.shards.push_back(p.is_relative() ? take_dir / p : p);
+  const int version =
+      j.contains("version") && j["version"].is_number_integer() ? j["version"].get<int>() : 1;
+  if (version < 1 || version > kManifestVersion) {
+    return fail(at, fmt::format("version: {} is not one this omnicap reads (1 to {})", version,
+                                kManifestVersion));
+  }
+  if (j.contains("take_id") && j["take_id"].is_string()) m.take_id = j["take_id"];
+  if (!j.contains("shards") || !j["shards"].is_array() || j["shards"].empty()) {
+    return fail(at, "shards: missing or empty");
+  }
+  for (std::size_t i = 0; i < j["shards"].size(); ++i) {
+    const json& s = j["shards"][i];
+    if (!s.is_string()) return fail(at, fmt::format("shards[{}]: not a folder name", i));
+    const fs::path p = s.get<std::string>();
+    if (version == 1 && p.is_absolute()) {
+      // Before takes were self-contained: a shard's absolute path, read as its files inside DIR.
+      if (warnings != nullptr) {
+        warnings->push_back(fmt::format(
+            "{}: shards[{}] is the absolute path '{}' (a take recorded before version 2): its "
+            "segments are looked for in {}",
+            at, i, p.string(), dir.string()));
+      }
+      continue;
+    }
+    if (leaves_folder(p)) {
+      return fail(at, fmt::format("shards[{}]: '{}' leaves the take's folder (a take names its "
+                                  "files only inside it)",
+                                  i, p.string()));
+    }
+    if (p.lexically_normal() != ".") {
+      return fail(at, fmt::format("shards[{}]: '{}': a take's segments are in its folder itself", i,
+                                  p.string()));
+    }
+  }
+  if (version == 1) return m;
+  const ManifestFields f(at);
+  if (j.contains("role")) {
+    auto role = f.text(j, "role", "take.json");
+    if (!role) return tl::unexpected(role.error());
+    if (*role != "take" && *role != "shard") {
+      return fail(at, fmt::format("role: '{}' is neither take nor shard", *role));
+    }
+    m.role = *role;
+  }
+  if (j.contains("external_shards")) {
+    if (!j["external_shards"].is_array()) return fail(at, "external_shards: not a list");
+    for (const auto& e : j["external_shards"]) {
+      if (!e.is_string()) return fail(at, "external_shards: not a list of folders");
+      m.external_shards.push_back(e.get<std::string>());
+    }
+  }
+  if (j.contains("segments")) {
+    if (!j["segments"].is_array()) return fail(at, "segments: not a list");
+    for (std::size_t i = 0; i < j["segments"].size(); ++i) {
+      auto e = parse_segment_entry(f, j["segments"][i], fmt::format("segments[{}]", i),
+                                   m.external_shards.size());
+      if (!e) return fail(at, e.error().message());
+      m.segments.push_back(*e);
+    }
+  }
+  if (j.contains("summary") && !j["summary"].is_null()) {
+    if (!j["summary"].is_object()) return fail(at, "summary: not an object");
+    std::map<std::string, std::string> kv;
+    for (const auto& [k, v] : j["summary"].items()) {
+      if (!v.is_string()) return fail(at, fmt::format("summary.{}: not a string", k));
+      kv[k] = v.get<std::string>();
+    }
+    m.summary = std::move(kv);
+  }
+  if (j.contains("recoveries")) {
+    if (!j["recoveries"].is_array()) return fail(at, "recoveries: not a list");
+    for (std::size_t i = 0; i < j["recoveries"].size(); ++i) {
+      auto r = parse_recovery(f, j["recoveries"][i], fmt::format("recoveries[{}]", i));
+      if (!r) return fail(at, r.error().message());
+      m.recoveries.push_back(std::move(*r));
+    }
   }
   return m;
 }
@@ -70,29 +326,60 @@ fs::path segment_path(const fs::path& shard, std::uint64_t index) {
   return shard / fmt::format("seg-{:05d}.mcap", index);
 }
 
-Result<std::vector<fs::path>> segment_files(const fs::path& take_dir) {
-  auto manifest = read_manifest(take_dir);
+std::optional<std::uint64_t> segment_index(const std::string& file) {
+  // seg-NNNNN.mcap or seg-NNNNN.mcap.partial (no std::regex: GCC 12 warns in it under ASan)
+  const bool partial = file.ends_with(".mcap.partial");
+  if (!file.starts_with("seg-") || !(partial || file.ends_with(".mcap"))) return std::nullopt;
+  const std::string digits = file.substr(4, file.size() - 4 - (partial ? 13 : 5));
+  if (digits.empty() || digits.size() > 18 ||
+      digits.find_first_not_of("0123456789") != std::string::npos) {
+    return std::nullopt;
+  }
+  return std::stoull(digits);
+}
+
+namespace {
+
+/// The folders to read: the take's own, then each shard folder given, checked to be of this take.
+Result<std::vector<fs::path>> take_folders(const TakeLocation& take, const TakeManifest& manifest) {
+  std::vector<fs::path> folders{take.dir};
+  for (const auto& shard : take.shards) {
+    auto m = read_manifest(shard);
+    if (!m) return tl::unexpected(m.error());
+    if (!fs::exists(shard / kManifestFile)) {
+      return fail(shard.string(), "not a shard of a take (it has no take.json)");
+    }
+    if (!manifest.take_id.empty() && m->take_id != manifest.take_id) {
+      return fail(shard.string(), fmt::format("a shard of take '{}', not of this take ('{}')",
+                                              m->take_id, manifest.take_id));
+    }
+    folders.push_back(shard);
+  }
+  return folders;
+}
+
+}  // namespace
+
+Result<std::vector<fs::path>> segment_files(const TakeLocation& take) {
+  auto manifest = read_manifest(take.dir);
   if (!manifest) return tl::unexpected(manifest.error());
-  std::vector<std::pair<std::uint64_t, fs::path>> found;
-  for (const auto& shard : manifest->shards) {
+  auto folders = take_folders(take, *manifest);
+  if (!folders) return tl::unexpected(folders.error());
+  std::map<std::uint64_t, fs::path> found;
+  for (const auto& folder : *folders) {
     std::error_code ec;
-    if (!fs::is_directory(shard, ec)) continue;  // a removed shard: its segments are missing
-    for (const auto& e : fs::directory_iterator(shard, ec)) {
-      // seg-NNNNN.mcap or seg-NNNNN.mcap.partial (no std::regex: GCC 12 warns in it under ASan)
+    for (const auto& e : fs::directory_iterator(folder, ec)) {
       const std::string file = e.path().filename().string();
-      const bool partial = file.ends_with(".mcap.partial");
-      if (!file.starts_with("seg-") || !(partial || file.ends_with(".mcap"))) continue;
-      const std::string digits = file.substr(4, file.size() - 4 - (partial ? 13 : 5));
-      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
-      const std::uint64_t index = std::stoull(digits);
+      const auto index = segment_index(file);
+      if (!index) continue;
       // A closed segment and a .partial of the same number: the closed one is the truth.
-      if (partial && fs::exists(shard / file.substr(0, file.size() - 8), ec)) continue;
-      found.emplace_back(index, e.path());
+      const bool partial = file.ends_with(".partial");
+      if (partial && fs::exists(folder / file.substr(0, file.size() - 8), ec)) continue;
+      found.emplace(*index, e.path());  // the first folder's, if two hold the same number
     }
   }
-  std::sort(found.begin(), found.end());
   std::vector<fs::path> out;
-  for (auto& f : found) out.push_back(std::move(f.second));
+  for (auto& [index, path] : found) out.push_back(std::move(path));
   return out;
 }
 
@@ -217,26 +504,122 @@ std::vector<std::string> camera_ids(const FileScan& scan) {
   return ids;
 }
 
+/// A segment's omnicap.segment record (written at its close): what it held then.
+std::optional<SegmentEntry> own_entry(const FileScan& scan) {
+  for (const auto& m : scan.metadata) {
+    if (m.name != kSegmentMetadata) continue;
+    std::map<std::string, std::string> kv(m.metadata.begin(), m.metadata.end());
+    auto count = [&](const char* key) -> std::optional<std::uint64_t> {
+      const auto it = kv.find(key);
+      if (it == kv.end() || it->second.empty() || it->second.size() > 19 ||
+          it->second.find_first_not_of("0123456789") != std::string::npos) {
+        return std::nullopt;
+      }
+      return std::stoull(it->second);
+    };
+    const auto index = count("index"), sets = count("sets"), frames = count("frames");
+    if (!index || !sets || !frames) return std::nullopt;
+    SegmentEntry e;
+    e.index = *index;
+    e.sets = *sets;
+    e.frames = *frames;
+    e.first_set = count("first_set");
+    e.last_set = count("last_set");
+    return e;
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
-Result<TakeReport> inspect_take(const fs::path& take_dir) {
-  auto files = segment_files(take_dir);
-  if (!files) return tl::unexpected(files.error());
+Result<TakeReport> inspect_take(const TakeLocation& take) {
   TakeReport t;
-  t.dir = take_dir;
-  if (files->empty()) {
-    t.problems.push_back(take_dir.string() + ": no segments (seg-*.mcap)");
+  t.dir = take.dir;
+  auto manifest = read_manifest(take.dir, &t.warnings);
+  if (!manifest) return tl::unexpected(manifest.error());
+  auto files = segment_files(take);
+  if (!files) return tl::unexpected(files.error());
+  t.recoveries = manifest->recoveries;
+  if (manifest->summary) {
+    auto s = parse_summary(*manifest->summary);
+    if (s) {
+      t.manifest_summary = std::move(*s);
+    } else {
+      t.problems.push_back(fmt::format("{}: summary: {}", kManifestFile, s.error().message()));
+    }
+  }
+  // What the recording and the recoveries knew of each segment, by its number.
+  std::map<std::uint64_t, const SegmentEntry*> index;
+  for (const auto& e : manifest->segments) index[e.index] = &e;
+  struct Dropped {
+    std::uint64_t sets = 0, frames = 0;
+  };
+  std::map<std::uint64_t, Dropped> dropped;
+  for (const auto& r : manifest->recoveries) {
+    for (const auto& s : r.segments) {
+      t.crc_errors_recovered += s.crc_errors;
+      if (auto i = segment_index(s.file)) {
+        dropped[*i].sets += s.lost_sets;
+        dropped[*i].frames += s.lost_frames;
+      }
+    }
+  }
+  if (files->empty() && manifest->segments.empty()) {
+    t.problems.push_back(take.dir.string() + ": no segments (seg-*.mcap)");
     return t;
   }
   std::uint64_t sets_lost_events = 0;
+  std::set<std::uint64_t> present;
+  // What a segment should hold and does not, once its file was read (or could not be).
+  // `own`: the segment's own omnicap.segment record, read from it, for a take without an index.
+  auto account = [&](SegmentReport& s, std::uint64_t number, const SegmentEntry* own) {
+    const auto d = dropped.find(number);
+    const Dropped by_recovery = d != dropped.end() ? d->second : Dropped{};
+    const auto it = index.find(number);
+    const SegmentEntry* known = it != index.end() ? it->second : own;
+    if (known != nullptr && !known->lost_with_shard) {
+      // The recorder's count at the segment's close is what the file should hold.
+      const SegmentEntry& e = *known;
+      s.expected_sets = e.sets;
+      s.expected_frames = e.frames;
+      s.lost_sets = e.sets > s.sets ? e.sets - s.sets : 0;
+      s.lost_frames = e.frames > s.frames ? e.frames - s.frames : 0;
+      if (s.sets > e.sets || s.frames > e.frames) {
+        s.problems.push_back(
+            fmt::format("holds {} sets and {} frames; {} says {} and {} were written to it", s.sets,
+                        s.frames, kManifestFile, e.sets, e.frames));
+      }
+    } else {
+      // Not in the index (open at a crash): what its damaged chunks held and recoveries dropped.
+      s.lost_sets = s.damaged_sets + by_recovery.sets;
+      s.lost_frames = s.damaged_frames + by_recovery.frames;
+    }
+    if (s.lost_sets > 0 || s.lost_frames > 0) {
+      s.problems.push_back(fmt::format("{} sets and {} frames of what was recorded are not in it{}",
+                                       s.lost_sets, s.lost_frames,
+                                       by_recovery.sets + by_recovery.frames > 0
+                                           ? " (a recovery dropped them: take.json's recoveries)"
+                                           : ""));
+    }
+    t.sets += s.sets;
+    t.frames += s.frames;
+    t.crc_errors += s.crc_errors;
+    t.lost_in_damage += s.lost_frames;
+    t.sets_lost_in_files += s.lost_sets;
+    t.sets_expected += s.expected_sets.value_or(s.sets + s.lost_sets);
+    t.bytes += s.bytes;
+    t.segments.push_back(std::move(s));
+  };
   for (const fs::path& file : *files) {
     SegmentReport s;
     s.file = file;
     s.partial = is_partial(file);
+    const std::uint64_t number = segment_index(file.filename().string()).value_or(0);
+    present.insert(number);
     auto src = FileSource::open(file);
     if (!src) {
       s.problems.push_back(src.error().message());
-      t.segments.push_back(std::move(s));
+      account(s, number, nullptr);
       continue;
     }
     std::uint64_t bad_messages = 0;
@@ -314,15 +697,36 @@ Result<TakeReport> inspect_take(const fs::path& take_dir) {
       auto& into = t.metadata[m.name];
       for (const auto& [k, v] : m.metadata) into[k] = v;
     }
-    t.sets += s.sets;
-    t.frames += s.frames;
-    t.crc_errors += s.crc_errors;
-    t.lost_in_damage += s.damaged_frames;
-    t.bytes += s.bytes;
+    const auto own = own_entry(scanned);
+    account(s, number, own ? &*own : nullptr);
+  }
+  // Segments the index has that none of the take's folders holds.
+  for (const auto& e : manifest->segments) {
+    if (present.count(e.index) > 0 || e.lost_with_shard) continue;
+    SegmentReport s;
+    s.missing = true;
+    s.file = take.dir / segment_path("", e.index);
+    s.expected_sets = e.sets;
+    s.expected_frames = e.frames;
+    s.lost_sets = e.sets;
+    s.lost_frames = e.frames;
+    if (e.shard > 0) {
+      s.problems.push_back(fmt::format(
+          "recorded on another disk ({}), {} sets: not among the folders given (add --shard DIR)",
+          manifest->external_shards[e.shard - 1], e.sets));
+    } else {
+      s.problems.push_back(fmt::format("missing: {} lists it with {} sets and {} frames",
+                                       kManifestFile, e.sets, e.frames));
+    }
+    t.lost_in_damage += s.lost_frames;
+    t.sets_lost_in_files += s.lost_sets;
+    t.sets_expected += e.sets;
     t.segments.push_back(std::move(s));
   }
+  std::sort(t.segments.begin(), t.segments.end(), [](const auto& x, const auto& y) {
+    return segment_index(x.file.filename().string()) < segment_index(y.file.filename().string());
+  });
   t.sets_lost_by_recorder = sets_lost_events;
-  t.lost = t.lost_in_sets + sets_lost_events * t.cameras.size() + t.lost_in_damage;
   if (auto it = t.metadata.find(std::string(kSummaryMetadata)); it != t.metadata.end()) {
     auto summary = parse_summary(it->second);
     if (summary) {
@@ -342,9 +746,31 @@ Result<TakeReport> inspect_take(const fs::path& take_dir) {
       t.problems.push_back(summary.error().message());
     }
   }
+  // The summary of a clean close, where it survived in a segment or in take.json: sets it says
+  // were written that neither the files nor the index account for are lost too (an index that
+  // was removed or cut, say), and so are the sets the recorder lost, whose events may be gone.
+  const std::optional<TakeSummary>& closed = t.summary ? t.summary : t.manifest_summary;
+  if (closed) {
+    const std::uint64_t accounted = t.sets + t.sets_lost_in_files;
+    if (closed->sets > accounted) {
+      const std::uint64_t sets = closed->sets - accounted;
+      const std::uint64_t frames_accounted = t.frames + t.lost_in_damage;
+      const std::uint64_t frames =
+          closed->frames > frames_accounted ? closed->frames - frames_accounted : 0;
+      t.problems.push_back(fmt::format(
+          "the take's summary says {} sets were written; its files and index account for {}: {} "
+          "sets ({} frames) are missing",
+          closed->sets, accounted, sets, frames));
+      t.sets_lost_in_files += sets;
+      t.lost_in_damage += frames;
+    }
+    t.sets_expected = std::max(t.sets_expected, closed->sets);
+    t.sets_lost_by_recorder = std::max(t.sets_lost_by_recorder, closed->sets_lost);
+  }
+  t.lost = t.lost_in_sets + t.sets_lost_by_recorder * t.cameras.size() + t.lost_in_damage;
   t.ok = !t.segments.empty() && t.problems.empty();
   for (const auto& s : t.segments) {
-    t.ok = t.ok && s.complete && s.problems.empty();
+    t.ok = t.ok && s.complete && !s.missing && s.problems.empty();
     for (const auto& p : s.problems) t.problems.push_back(s.file.filename().string() + ": " + p);
   }
   return t;
@@ -361,9 +787,11 @@ bool only_cut_short(const FileScan& s) {
          (s.damage.empty() || s.damage.front().offset + s.damage.front().length == s.file_size);
 }
 
-Result<SegmentRecovery> recover_segment(const fs::path& file) {
+/// `expected`: the index's entry for the segment, when it has one.
+Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry* expected) {
   SegmentRecovery r;
   r.file = file;
+  if (expected != nullptr) r.expected_sets = expected->sets;
   auto src = FileSource::open(file);
   if (!src) return tl::unexpected(src.error());
   const FileScan first = scan(**src);
@@ -375,6 +803,10 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
     r.action = "unreadable";
     r.damage = first.damage;
     for (const auto& d : first.damage) r.lost_bytes += d.length;
+    if (expected != nullptr) {
+      r.lost_sets = expected->sets;
+      r.lost_frames = expected->frames;
+    }
     return r;
   }
   const fs::path final_path = is_partial(file) ? fs::path(file).replace_extension("") : file;
@@ -427,6 +859,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
   if (!written) return tl::unexpected(written.error());
   r.damage = again.damage;
   r.zero_padding = again.zero_padding;
+  r.crc_errors = again.crc_errors();
   for (const auto& d : again.damage) r.lost_bytes += d.length;
   json damaged_chunks = json::array();
   for (const auto& c : again.chunks) {
@@ -438,14 +871,28 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
     }
     damaged_chunks.push_back({{"offset", c.offset}, {"problem", c.problem}});
   }
+  if (expected != nullptr) {
+    // The index counted what was written; damage that hid whole chunks (a zeroed range, a cut)
+    // leaves no Message Index to count, so the index's count is the truth where it is larger.
+    r.lost_sets = std::max(r.lost_sets, expected->sets > r.kept_sets ? expected->sets - r.kept_sets
+                                                                     : std::uint64_t{0});
+    r.lost_frames =
+        std::max(r.lost_frames, expected->frames > r.kept_frames ? expected->frames - r.kept_frames
+                                                                 : std::uint64_t{0});
+  }
   json damage = json::array();
   for (const auto& d : again.damage) {
-    damage.push_back({{"offset", d.offset}, {"length", d.length}, {"reason", d.reason}});
+    damage.push_back(
+        {{"offset", d.offset}, {"length", d.length}, {"reason", printable_utf8(d.reason)}});
   }
   mcap::Metadata note{"omnicap.recovery",
                       {{"source", file.filename().string()},
                        {"kept_sets", std::to_string(r.kept_sets)},
                        {"kept_frames", std::to_string(r.kept_frames)},
+                       {"lost_sets", std::to_string(r.lost_sets)},
+                       {"lost_frames", std::to_string(r.lost_frames)},
+                       {"expected_sets", r.expected_sets ? std::to_string(*r.expected_sets)
+                                                         : std::string("unknown")},
                        {"lost_bytes", std::to_string(r.lost_bytes)},
                        {"zero_padding_bytes", std::to_string(r.zero_padding)},
                        {"lost_frames_in_damaged_chunks", std::to_string(r.lost_frames)},
@@ -470,23 +917,59 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
   return r;
 }
 
+std::string utc_now() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  ::gmtime_r(&t, &tm);
+  return fmt::format("{:04d}-{:02d}-{:02d}T{:02d}:{:02d}:{:02d}Z", tm.tm_year + 1900, tm.tm_mon + 1,
+                     tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec);
+}
+
 }  // namespace
 
-Result<RecoverReport> recover_take(const fs::path& take_dir) {
-  auto files = segment_files(take_dir);
+Result<RecoverReport> recover_take(const TakeLocation& take, const std::string& software) {
+  auto manifest = read_manifest(take.dir);
+  if (!manifest) return tl::unexpected(manifest.error());
+  auto files = segment_files(take);
   if (!files) return tl::unexpected(files.error());
+  std::map<std::uint64_t, const SegmentEntry*> index;
+  for (const auto& e : manifest->segments) index[e.index] = &e;
   RecoverReport report;
+  RecoveryRecord record{utc_now(), software, {}};
   for (const auto& f : *files) {
-    auto r = recover_segment(f);
+    const auto number = segment_index(f.filename().string());
+    const auto it = number ? index.find(*number) : index.end();
+    auto r = recover_segment(f, it != index.end() ? it->second : nullptr);
     if (!r) return tl::unexpected(r.error());
+    if (r->action == "recovered") {
+      record.segments.push_back({r->recovered.filename().string(), r->action, r->kept_sets,
+                                 r->kept_frames, r->lost_sets, r->lost_frames, r->lost_bytes,
+                                 r->zero_padding, r->damaged_chunks, r->crc_errors,
+                                 r->expected_sets, r->kept_original.filename().string()});
+    }
     report.segments.push_back(std::move(*r));
+  }
+  if (!record.segments.empty()) {
+    // The record goes into the take's own take.json (a take recorded without one gets one).
+    manifest->recoveries.push_back(std::move(record));
+    auto written = write_manifest(take.dir, *manifest);
+    if (!written) return tl::unexpected(written.error());
+  }
+  // A crash leaves the recorder's scratch files: its disk reserve and a half-written take.json.
+  std::vector<fs::path> folders{take.dir};
+  folders.insert(folders.end(), take.shards.begin(), take.shards.end());
+  for (const auto& folder : folders) {
+    for (const char* scratch : {kReserveFile, "take.json.tmp"}) {
+      std::error_code ec;
+      if (fs::remove(folder / scratch, ec)) report.removed.push_back(folder / scratch);
+    }
   }
   return report;
 }
 
-Result<void> for_each_frame(const fs::path& take_dir,
+Result<void> for_each_frame(const TakeLocation& take,
                             const std::function<bool(const TakeFrame&)>& visit) {
-  auto files = segment_files(take_dir);
+  auto files = segment_files(take);
   if (!files) return tl::unexpected(files.error());
   bool stop = false;
   for (const auto& f : *files) {

@@ -321,7 +321,7 @@ TEST(DirectWrite, ASegmentCutWithItsLastBlockPaddedRecoversEveryChunkAndNoZeros)
   ASSERT_TRUE(t);
   EXPECT_FALSE(t->ok);
 
-  auto r = recover_take(take);
+  auto r = recover_take(take, "omnicap test");
   ASSERT_TRUE(r) << r.error().message();
   ASSERT_EQ(r->segments.size(), 1u);
   const auto& seg = r->segments[0];
@@ -360,7 +360,7 @@ TEST(DirectWrite, ASegmentKilledBetweenClosesWriteAndItsTruncateRecoversWhole) {
   EXPECT_TRUE(before.summary_ok);  // found before the padding
   EXPECT_EQ(before.zero_padding, bytes.size() - true_size);
   EXPECT_FALSE(before.complete());
-  auto r = recover_take(take);
+  auto r = recover_take(take, "omnicap test");
   ASSERT_TRUE(r) << r.error().message();
   ASSERT_EQ(r->segments.size(), 1u);
   EXPECT_EQ(r->segments[0].action, "recovered");
@@ -431,7 +431,7 @@ TEST(Preallocation, AKilledWritersSegmentIsTheSameAndRecoversToExactlyItsData) {
       EXPECT_GT(allocated_bytes(partial), fs::file_size(partial) + 64 * 1024);  // kept until...
     }
     partials.push_back(read_file(partial));
-    auto r = recover_take(take);
+    auto r = recover_take(take, "omnicap test");
     ASSERT_TRUE(r) << r.error().message();
     ASSERT_EQ(r->segments.size(), 1u);
     EXPECT_EQ(r->segments[0].action, "recovered");

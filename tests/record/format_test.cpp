@@ -154,7 +154,7 @@ TEST(TakeFormat, ACutAtEveryRecordBoundaryRecoversExactlyTheWholeChunksBeforeIt)
     const fs::path take = dir.path() / ("cut-" + std::to_string(cut));
     fs::create_directories(take);
     write_file(take / "seg-00000.mcap.partial", std::span<const std::byte>(w.file).first(cut));
-    auto r = recover_take(take);
+    auto r = recover_take(take, "omnicap test");
     ASSERT_TRUE(r) << cut << ": " << r.error().message();
     ASSERT_EQ(r->segments.size(), 1u);
     const auto& seg = r->segments[0];
@@ -211,7 +211,7 @@ TEST(TakeFormat, RandomCorruptionNeverInventsDataAndKeepsEveryChunkBeforeIt) {
     const fs::path take = dir.path() / ("bad-" + std::to_string(trial));
     fs::create_directories(take);
     write_file(take / "seg-00000.mcap", bad);
-    auto r = recover_take(take);
+    auto r = recover_take(take, "omnicap test");
     ASSERT_TRUE(r) << trial << ": " << r.error().message();
     const auto& seg = r->segments.at(0);
     std::map<Key, std::vector<std::byte>> got;

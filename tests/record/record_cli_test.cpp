@@ -48,10 +48,6 @@ json verify(const fs::path& take) {
   return json::parse(r.out);
 }
 
-bool have(const std::string& tool) {
-  return std::system(("command -v " + tool + " >/dev/null 2>&1").c_str()) == 0;
-}
-
 TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   TempDir dir;
   const fs::path take = dir.path() / "take";
@@ -164,16 +160,8 @@ TEST(RecordCli, TheSummaryOfACleanCloseSaysWhatTheTakeHoldsAndWhatWasLost) {
 }
 
 TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
-  if (!have("node") || !have("npm"))
-    GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot run";
-  const std::string npm_dir = OMNICAP_NPM_DIR;
-  if (!fs::exists(fs::path(npm_dir) / "node_modules/@mcap/core/package.json")) {
-    // The independent reader comes from the npm registry, once per build folder.
-    const int rc = std::system(("npm install --silent --no-audit --no-fund --prefix '" + npm_dir +
-                                "' @mcap/core@2.2.2 >/dev/null 2>&1")
-                                   .c_str());
-    ASSERT_EQ(rc, 0) << "npm install @mcap/core into " << npm_dir << " failed";
-  }
+  const auto npm = mcap_core_node_path();
+  if (!npm) GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot run";
   TempDir dir;
   const fs::path take = dir.path() / "take";
   const auto r = omnicap({"record", "--rig", rig_file(dir, 3, 24), "--seconds", "0.8", "--fps",
@@ -181,18 +169,14 @@ TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   ASSERT_GE(j["segments"].get<int>(), 2);
-  std::vector<std::string> args = {"node",
-                                   fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs"};
-  std::uint64_t images = 0, sets = 0;
+  std::vector<std::string> files;
   for (const auto& e : fs::directory_iterator(take)) {
-    if (e.path().extension() != ".mcap") continue;
-    setenv("NODE_PATH", (npm_dir + "/node_modules").c_str(), 1);
-    const auto c = run_process(
-        "/usr/bin/env",
-        {"node", (fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs").string(),
-         e.path().string()});
-    ASSERT_EQ(c.exit_code, 0) << c.err;
-    const auto m = json::parse(c.out);
+    if (e.path().extension() == ".mcap") files.push_back(e.path().string());
+  }
+  const auto reports = read_with_mcap_core(*npm, files);
+  EXPECT_EQ(reports.size(), files.size());
+  std::uint64_t images = 0, sets = 0;
+  for (const auto& m : reports) {
     EXPECT_TRUE(m["done"].get<bool>()) << m;
     EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
     EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
@@ -397,7 +381,9 @@ TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
   EXPECT_EQ(j["shard_moves"], 1);
   EXPECT_EQ(j["segments"], 2);
   EXPECT_TRUE(fs::exists(other / "take" / "seg-00001.mcap"));
-  const auto v = verify(take);
+  // The take is its folder and the shard folder, given with it.
+  const auto v =
+      json_of({"take", "verify", take.string(), "--shard", (other / "take").string(), "--json"});
   EXPECT_EQ(v["ok"], true) << v;
   EXPECT_EQ(v["sets"], j["sets_written"]);
   EXPECT_EQ(v["lost"], 0);

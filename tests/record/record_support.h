@@ -12,14 +12,19 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <optional>
 #include <span>
+#include <sstream>
 #include <string>
 #include <tuple>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "omnicap/record/mcap_reader.h"
 #include "omnicap/record/mcap_writer.h"
 #include "omnicap/record/take_format.h"
+#include "support/process.h"
 
 namespace omnicap::test {
 
@@ -91,6 +96,41 @@ inline std::uint64_t allocated_bytes(const std::filesystem::path& p) {
 inline std::uint64_t data_blocks_bound(const std::filesystem::path& p) {
   const std::uintmax_t length = std::filesystem::file_size(p);
   return (length + 4095) / 4096 * 4096 + (64u << 10);
+}
+
+/// NODE_PATH for @mcap/core, Foxglove's own MCAP reader (installed from the npm registry into the
+/// build folder, once); nullopt when node or npm is not installed.
+inline std::optional<std::string> mcap_core_node_path() {
+  auto have = [](const char* tool) {
+    return std::system((std::string("command -v ") + tool + " >/dev/null 2>&1").c_str()) == 0;
+  };
+  if (!have("node") || !have("npm")) return std::nullopt;
+  const std::string npm_dir = OMNICAP_NPM_DIR;
+  if (!std::filesystem::exists(std::filesystem::path(npm_dir) /
+                               "node_modules/@mcap/core/package.json")) {
+    const int rc = std::system(("npm install --silent --no-audit --no-fund --prefix '" + npm_dir +
+                                "' @mcap/core@2.2.2 >/dev/null 2>&1")
+                                   .c_str());
+    EXPECT_EQ(rc, 0) << "npm install @mcap/core into " << npm_dir << " failed";
+  }
+  return npm_dir + "/node_modules";
+}
+
+/// tests/record/mcap_check.cjs's report of each file (one node process for them all), in order.
+inline std::vector<nlohmann::json> read_with_mcap_core(const std::string& node_path,
+                                                       const std::vector<std::string>& files) {
+  setenv("NODE_PATH", node_path.c_str(), 1);
+  std::vector<std::string> args = {
+      "node", (std::filesystem::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs").string()};
+  args.insert(args.end(), files.begin(), files.end());
+  const auto c = run_process("/usr/bin/env", args);
+  EXPECT_EQ(c.exit_code, 0) << c.err;
+  std::vector<nlohmann::json> out;
+  std::istringstream lines(c.out);
+  for (std::string line; std::getline(lines, line);) {
+    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  }
+  return out;
 }
 
 }  // namespace omnicap::test

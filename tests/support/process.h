@@ -43,6 +43,8 @@ inline std::string temp_file(int& fd) {
 struct SignalAfter {
   int signal = SIGINT;
   int after_ms = -1;  // < 0: none
+  /// Only if it is still running then (a deadline): a program that ends sooner returns at once.
+  bool only_if_running = false;
 };
 
 /// Runs program with args (no shell), stdin from /dev/null; waits for it to end (sending it
@@ -69,12 +71,28 @@ inline ProcessResult run_process(const std::string& program, const std::vector<s
   }
   ::close(out_fd);
   ::close(err_fd);
-  if (send.after_ms >= 0) {
-    ::usleep(static_cast<useconds_t>(send.after_ms) * 1000);
-    ::kill(pid, send.signal);
-  }
   int status = 0;
-  ::waitpid(pid, &status, 0);
+  if (send.after_ms >= 0 && send.only_if_running) {
+    // Polled, so that a program that ends first is not waited for until the deadline.
+    bool ended = false;
+    for (int waited_ms = 0; waited_ms < send.after_ms; waited_ms += 5) {
+      if (::waitpid(pid, &status, WNOHANG) == pid) {
+        ended = true;
+        break;
+      }
+      ::usleep(5000);
+    }
+    if (!ended) {
+      ::kill(pid, send.signal);
+      ::waitpid(pid, &status, 0);
+    }
+  } else {
+    if (send.after_ms >= 0) {
+      ::usleep(static_cast<useconds_t>(send.after_ms) * 1000);
+      ::kill(pid, send.signal);
+    }
+    ::waitpid(pid, &status, 0);
+  }
   ProcessResult r;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   r.out = detail::read_and_remove(out_path);

@@ -38,11 +38,11 @@ std::string offers(const drivers::CameraCapabilities& c) {
 
 void run_cameras(const CamerasArgs& a) {
   auto listed = arv::list_devices();
-  if (!listed) throw std::runtime_error(listed.error().message());
+  if (!listed) throw CommandFailed(listed.error().message());
   const std::vector<arv::DeviceEntry>& devices = *listed;
   drivers::v4l2::V4l2Driver v4l2;
   auto found = v4l2.discover();
-  if (!found) throw std::runtime_error(found.error().message());
+  if (!found) throw CommandFailed(found.error().message());
   const std::vector<drivers::CameraInfo>& video = *found;
   std::vector<std::vector<arv::FeatureReport>> features(devices.size());
   std::vector<std::string> feature_errors(devices.size());

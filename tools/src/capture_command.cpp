@@ -202,14 +202,14 @@ void run_capture(const CaptureArgs& a) {
     print_report(rig, seconds, interrupted, st, counter);
   }
   if (counter.out_of_order() > 0) {
-    throw std::runtime_error(
+    throw CommandFailed(
         fmt::format("the recorder saw {} sets out of order (a bug)", counter.out_of_order()));
   }
   if (a.strict) {
     std::uint64_t drops = 0;
     for (const auto& c : st.cameras) drops += dropped(c) + c.late + c.rejected;
     if (st.sets_incomplete > 0 || drops > 0 || counter.lost() > 0) {
-      throw std::runtime_error(fmt::format(
+      throw CommandFailed(fmt::format(
           "--strict: {} incomplete sets, {} frames dropped, late or rejected, {} sets lost",
           st.sets_incomplete, drops, counter.lost()));
     }

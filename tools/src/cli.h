@@ -26,6 +26,14 @@ class BadInput : public std::runtime_error {
   explicit BadInput(const Error& error) : std::runtime_error(error.message()) {}
 };
 
+/// Thrown by a subcommand that could not do what was asked, for a reason its message names (a
+/// disk that refused, a take that is not whole, a daemon that is not there): not bad input, and
+/// not a bug. main() prints the message and exits with kExitFailure.
+class CommandFailed : public std::runtime_error {
+ public:
+  explicit CommandFailed(const std::string& message) : std::runtime_error(message) {}
+};
+
 /// Thrown by a subcommand that has already said on stderr what went wrong (a view written with
 /// columns missing, a file that could not be written): main() exits with kExitFailure and prints
 /// nothing more.

@@ -45,7 +45,7 @@ void add_api_options(CLI::App* cmd, ApiArgs& a, bool with_json) {
 }
 
 /// One request to the daemon; its body on 2xx. Throws BadInput (4xx: the daemon's reason) or
-/// runtime_error (unreachable, 5xx).
+/// CommandFailed (unreachable, 5xx).
 std::string request(const ApiArgs& a, const std::string& method, const std::string& path,
                     const json& body = nullptr) {
   const config::ApiAddress address = value_or_bad_input(config::parse_api_address(a.url, "--api"));
@@ -182,11 +182,11 @@ void add_daemon_commands(CLI::App& app) {
       {
         std::ofstream out(tmp, std::ios::binary);
         out.write(body.data(), static_cast<std::streamsize>(body.size()));
-        if (!out) throw std::runtime_error(fmt::format("{}: cannot write", tmp.string()));
+        if (!out) throw CommandFailed(fmt::format("{}: cannot write", tmp.string()));
       }
       std::error_code ec;
       fs::rename(tmp, *file, ec);
-      if (ec) throw std::runtime_error(fmt::format("{}: cannot write: {}", *file, ec.message()));
+      if (ec) throw CommandFailed(fmt::format("{}: cannot write: {}", *file, ec.message()));
       fmt::print("{}: {} bytes\n", *file, body.size());
     });
   }
@@ -227,8 +227,7 @@ void add_record_control_commands(CLI::App& record) {
                  j.value("sets_written", std::uint64_t{0}), j.value("bytes_written", 0.0) / 1e6,
                  j.value("sets_lost", std::uint64_t{0}), j["path"].get<std::string>());
       if (j.value("failed", false)) {
-        throw std::runtime_error("the take was not written whole: " +
-                                 j.value("error", std::string()));
+        throw CommandFailed("the take was not written whole: " + j.value("error", std::string()));
       }
     });
   }

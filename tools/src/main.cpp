@@ -78,6 +78,9 @@ int main(int argc, char** argv) {
     return kExitBadInput;
   } catch (const Failed&) {
     return kExitFailure;
+  } catch (const CommandFailed& e) {
+    std::cerr << "omnicap: " << e.what() << "\n";
+    return kExitFailure;
   } catch (const std::exception& e) {
     std::cerr << "omnicap: internal error: " << e.what() << "\n";
     return kExitFailure;

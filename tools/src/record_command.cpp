@@ -127,7 +127,7 @@ void run_record(const RecordArgs& a) {
   });
   stopper.stop();
   const auto finished = recorder->finish();
-  if (!finished) throw std::runtime_error(finished.error().message());
+  if (!finished) throw CommandFailed(finished.error().message());
   const record::RecorderStats& s = *finished;
   const pipeline::RingStats st = session.ring().stats();
   std::uint64_t dropped = 0;
@@ -171,9 +171,9 @@ void run_record(const RecordArgs& a) {
     if (!s.error.empty()) fmt::print("last error: {}\n", s.error);
   }
   if (s.failed) {
-    throw std::runtime_error("recording stopped early: " + s.error +
-                             " (the take holds what was written before; `omnicap take info " +
-                             a.out + "` says what was lost)");
+    throw CommandFailed("recording stopped early: " + s.error +
+                        " (the take holds what was written before; `omnicap take info " + a.out +
+                        "` says what was lost)");
   }
 }
 

@@ -126,7 +126,7 @@ class OutputFiles {
     temp_ = out_ / fmt::format(".render-{}.partial", ::getpid());
     fs::create_directory(temp_, ec);
     if (ec)
-      throw std::runtime_error(fmt::format("cannot create '{}': {}", temp_.string(), ec.message()));
+      throw CommandFailed(fmt::format("cannot create '{}': {}", temp_.string(), ec.message()));
   }
   OutputFiles(const OutputFiles&) = delete;
   OutputFiles& operator=(const OutputFiles&) = delete;
@@ -141,9 +141,9 @@ class OutputFiles {
     try {
       ok = cv::imwrite(path.string(), image);
     } catch (const cv::Exception& e) {
-      throw std::runtime_error(fmt::format("cannot write '{}': {}", path.string(), e.what()));
+      throw CommandFailed(fmt::format("cannot write '{}': {}", path.string(), e.what()));
     }
-    if (!ok) throw std::runtime_error(fmt::format("cannot write '{}'", path.string()));
+    if (!ok) throw CommandFailed(fmt::format("cannot write '{}'", path.string()));
     names_.push_back(name);
   }
 
@@ -152,7 +152,7 @@ class OutputFiles {
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
     out << text;
     out.close();
-    if (!out) throw std::runtime_error(fmt::format("cannot write '{}'", path.string()));
+    if (!out) throw CommandFailed(fmt::format("cannot write '{}'", path.string()));
     names_.push_back(name);
   }
 
@@ -168,9 +168,8 @@ class OutputFiles {
       if (ec) {
         std::error_code ignored;
         for (std::size_t j = 0; j < i; ++j) fs::remove(out_ / names_[j], ignored);
-        throw std::runtime_error(fmt::format("cannot rename '{}' to '{}': {}",
-                                             (temp_ / name).string(), (out_ / name).string(),
-                                             ec.message()));
+        throw CommandFailed(fmt::format("cannot rename '{}' to '{}': {}", (temp_ / name).string(),
+                                        (out_ / name).string(), ec.message()));
       }
     }
   }
@@ -242,7 +241,7 @@ void run_render(const RenderArgs& a) {
   // File names: left, right, then slice_00.. in the renderer's order (omega from -W to +W).
   const std::vector<pipeline::SliceInfo>& infos = renderer.slices();
   if (infos.size() != result.slices.size() || result.coverage.size() != infos.size())
-    throw std::runtime_error("the renderer returned a different number of slices than it lists");
+    throw CommandFailed("the renderer returned a different number of slices than it lists");
   std::vector<std::string> files;
   for (std::size_t i = 0; i < infos.size(); ++i)
     files.push_back(i == 0   ? std::string("left.png")

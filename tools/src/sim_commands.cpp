@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 /// Writes bytes to path atomically: a temporary file beside it, then rename. Throws
-/// std::runtime_error (exit 1) when the disk refuses.
+/// CommandFailed (exit 1) when the disk refuses.
 void write_atomically(const fs::path& path, const void* data, std::size_t size) {
   const fs::path temp =
       path.parent_path() / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
@@ -44,7 +44,7 @@ void write_atomically(const fs::path& path, const void* data, std::size_t size) 
     if (!out) {
       std::error_code ignored;
       fs::remove(temp, ignored);
-      throw std::runtime_error(fmt::format("cannot write '{}'", temp.string()));
+      throw CommandFailed(fmt::format("cannot write '{}'", temp.string()));
     }
   }
   std::error_code ec;
@@ -52,7 +52,7 @@ void write_atomically(const fs::path& path, const void* data, std::size_t size) 
   if (ec) {
     std::error_code ignored;
     fs::remove(temp, ignored);
-    throw std::runtime_error(
+    throw CommandFailed(
         fmt::format("cannot rename '{}' to '{}': {}", temp.string(), path.string(), ec.message()));
   }
 }
@@ -60,7 +60,7 @@ void write_atomically(const fs::path& path, const void* data, std::size_t size) 
 void write_png(const fs::path& path, const cv::Mat& radiance) {
   std::vector<unsigned char> bytes;
   if (!cv::imencode(".png", drivers::sim::to_bgr8(radiance), bytes)) {
-    throw std::runtime_error(fmt::format("cannot encode '{}' as PNG", path.string()));
+    throw CommandFailed(fmt::format("cannot encode '{}' as PNG", path.string()));
   }
   write_atomically(path, bytes.data(), bytes.size());
 }

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.h"
+#include "json_text.h"
 #include "omnicap/record/export.h"
 #include "omnicap/record/take.h"
 
@@ -23,6 +24,7 @@ namespace fs = std::filesystem;
 
 struct TakeArgs {
   std::string take;
+  std::vector<std::string> shards;  // folders of the take's segments on other disks
   bool json = false;
   // export
   std::string out;
@@ -33,8 +35,18 @@ struct TakeArgs {
   bool demosaic = false;
 };
 
+record::TakeLocation location(const TakeArgs& a) {
+  return {a.take, {a.shards.begin(), a.shards.end()}};
+}
+
+void print_warnings(const std::vector<std::string>& warnings) {
+  for (const auto& w : warnings) std::cerr << "omnicap: warning: " << w << "\n";
+}
+
 record::TakeReport inspect(const TakeArgs& a) {
-  return value_or_bad_input(record::inspect_take(a.take));
+  record::TakeReport t = value_or_bad_input(record::inspect_take(location(a)));
+  print_warnings(t.warnings);
+  return t;
 }
 
 json optional_json(const std::optional<std::uint64_t>& v) {
@@ -68,16 +80,23 @@ json summary_json(const std::optional<record::TakeSummary>& s) {
           {"per_camera", cameras}};
 }
 
-void print_summary(const std::optional<record::TakeSummary>& s) {
+void print_summary(const record::TakeReport& t) {
+  const std::optional<record::TakeSummary>& s = t.summary ? t.summary : t.manifest_summary;
   if (!s) {
-    fmt::print("summary: none (the take was not closed cleanly: `omnicap take recover`)\n");
+    if (t.recoveries.empty()) {
+      fmt::print("summary: none (the take was not closed cleanly: `omnicap take recover`)\n");
+    } else {
+      fmt::print("summary: none (the take was not closed cleanly; recovered {} by {})\n",
+                 t.recoveries.back().when, t.recoveries.back().software);
+    }
     return;
   }
   fmt::print(
-      "summary: {} sets ({}..{}), {} frames, {:.2f} s of take in {:.2f} s of recording; lost {} "
+      "summary{}: {} sets ({}..{}), {} frames, {:.2f} s of take in {:.2f} s of recording; lost {} "
       "sets ({} the ring dropped, {} not written), {} camera frames\n",
-      s->sets, s->first_sequence, s->last_sequence, s->frames, s->duration_s, s->recording_s,
-      s->sets_lost, s->sets_lost_overflow, s->sets_lost_write, s->frames_lost);
+      t.summary ? "" : " (take.json's copy: the segment that held it is damaged or gone)", s->sets,
+      s->first_sequence, s->last_sequence, s->frames, s->duration_s, s->recording_s, s->sets_lost,
+      s->sets_lost_overflow, s->sets_lost_write, s->frames_lost);
   for (const auto& c : s->per_camera) {
     std::string statuses;
     for (const auto& [status, n] : c.by_status) statuses += fmt::format(", {} {}", n, status);
@@ -93,6 +112,7 @@ void run_info(const TakeArgs& a) {
     json segs = json::array();
     for (const auto& s : t.segments) {
       segs.push_back({{"file", s.file.string()},
+                      {"missing", s.missing},
                       {"partial", s.partial},
                       {"complete", s.complete},
                       {"bytes", s.bytes},
@@ -102,6 +122,10 @@ void run_info(const TakeArgs& a) {
                       {"first_set", optional_json(s.first_set)},
                       {"last_set", optional_json(s.last_set)},
                       {"crc_errors", s.crc_errors},
+                      {"expected_sets", optional_json(s.expected_sets)},
+                      {"expected_frames", optional_json(s.expected_frames)},
+                      {"lost_sets", s.lost_sets},
+                      {"lost_frames", s.lost_frames},
                       {"problems", s.problems}});
     }
     json events = json::array();
@@ -112,42 +136,79 @@ void run_info(const TakeArgs& a) {
       for (const auto& [k, v] : kv) m[k] = v;
       meta[name] = m;
     }
+    json recoveries = json::array();
+    for (const auto& r : t.recoveries) {
+      json segments = json::array();
+      for (const auto& s : r.segments) {
+        segments.push_back({{"file", s.file},
+                            {"action", s.action},
+                            {"kept_sets", s.kept_sets},
+                            {"kept_frames", s.kept_frames},
+                            {"lost_sets", s.lost_sets},
+                            {"lost_frames", s.lost_frames},
+                            {"dropped_bytes", s.dropped_bytes},
+                            {"damaged_chunks", s.damaged_chunks},
+                            {"expected_sets", optional_json(s.expected_sets)},
+                            {"kept_original", s.kept_original}});
+      }
+      recoveries.push_back({{"when", r.when}, {"software", r.software}, {"segments", segments}});
+    }
     const json j = {{"take", t.dir.string()},
                     {"ok", t.ok},
                     {"cameras", t.cameras},
                     {"sets", t.sets},
+                    {"sets_expected", t.sets_expected},
+                    {"sets_lost_in_files", t.sets_lost_in_files},
                     {"frames", t.frames},
                     {"incomplete_sets", t.incomplete_sets},
                     {"seconds", seconds},
                     {"bytes", t.bytes},
-                    {"crc_errors", t.crc_errors},
+                    {"crc_errors", t.crc_errors + t.crc_errors_recovered},
+                    {"crc_errors_now", t.crc_errors},
                     {"lost", t.lost},
                     {"lost_in_sets", t.lost_in_sets},
                     {"sets_lost_by_recorder", t.sets_lost_by_recorder},
                     {"lost_in_damage", t.lost_in_damage},
                     {"segments", segs},
                     {"events", events},
-                    {"summary", summary_json(t.summary)},
+                    {"summary", summary_json(t.summary ? t.summary : t.manifest_summary)},
+                    {"summary_from", t.summary            ? json("segment")
+                                     : t.manifest_summary ? json("take.json")
+                                                          : json(nullptr)},
+                    {"recoveries", recoveries},
                     {"metadata", meta},
-                    {"problems", t.problems}};
-    std::cout << j.dump(2) << "\n";
+                    {"problems", t.problems},
+                    {"warnings", t.warnings}};
+    std::cout << json_text(j, 2) << "\n";
     return;
   }
   fmt::print("take {}: {} cameras, {} sets, {} frames, {:.2f} s, {:.1f} MB in {} segment(s)\n",
              t.dir.string(), t.cameras.size(), t.sets, t.frames, seconds, t.bytes / 1e6,
              t.segments.size());
   fmt::print(
-      "lost: {} frames ({} missing from recorded sets, {} sets the recorder lost, {} in "
-      "damaged chunks); {} incomplete sets; {} CRC errors\n",
-      t.lost, t.lost_in_sets, t.sets_lost_by_recorder, t.lost_in_damage, t.incomplete_sets,
-      t.crc_errors);
+      "lost: {} frames ({} missing from recorded sets, {} sets the recorder lost, {} sets and {} "
+      "frames recorded but not in the files); {} incomplete sets; {} CRC errors ({} now)\n",
+      t.lost, t.lost_in_sets, t.sets_lost_by_recorder, t.sets_lost_in_files, t.lost_in_damage,
+      t.incomplete_sets, t.crc_errors + t.crc_errors_recovered, t.crc_errors);
   for (const auto& s : t.segments) {
-    fmt::print("  {}: {} sets ({}..{}), {} frames, {} chunks, {:.1f} MB{}\n",
+    const char* state = s.missing    ? "  (missing)"
+                        : s.partial  ? "  (open: .partial)"
+                        : s.complete ? ""
+                                     : "  (damaged)";
+    fmt::print("  {}: {} sets ({}..{}), {} frames, {} chunks, {:.1f} MB{}{}\n",
                s.file.filename().string(), s.sets, s.first_set ? std::to_string(*s.first_set) : "-",
                s.last_set ? std::to_string(*s.last_set) : "-", s.frames, s.chunks, s.bytes / 1e6,
-               s.complete ? "" : (s.partial ? "  (open: .partial)" : "  (damaged)"));
+               s.lost_sets > 0 ? fmt::format(", {} sets lost", s.lost_sets) : "", state);
   }
-  print_summary(t.summary);
+  print_summary(t);
+  for (const auto& r : t.recoveries) {
+    fmt::print("recovered {} by {}:", r.when, r.software);
+    for (const auto& s : r.segments) {
+      fmt::print(" {} kept {} sets, lost {} sets ({} frames, {} bytes);", s.file, s.kept_sets,
+                 s.lost_sets, s.lost_frames, s.dropped_bytes);
+    }
+    fmt::print("\n");
+  }
   for (const auto& [name, kv] : t.metadata) fmt::print("metadata {}: {} keys\n", name, kv.size());
   for (const auto& e : t.events) fmt::print("event: {}\n", e);
   for (const auto& p : t.problems) fmt::print("problem: {}\n", p);
@@ -160,25 +221,26 @@ void run_verify(const TakeArgs& a) {
                     {"sets", t.sets},
                     {"frames", t.frames},
                     {"cameras", t.cameras.size()},
-                    {"crc_errors", t.crc_errors},
+                    {"crc_errors", t.crc_errors + t.crc_errors_recovered},
                     {"lost", t.lost}};
-    std::cout << j.dump() << "\n";
+    std::cout << json_text(j) << "\n";
   } else {
     fmt::print("{}: {}: {} sets, {} frames, {} cameras, {} CRC errors, {} frames lost\n",
                t.dir.string(), t.ok ? "ok" : "NOT OK", t.sets, t.frames, t.cameras.size(),
-               t.crc_errors, t.lost);
+               t.crc_errors + t.crc_errors_recovered, t.lost);
   }
   for (const auto& p : t.problems) std::cerr << "omnicap: " << p << "\n";
   if (!t.ok) {
     std::cout.flush();
-    throw std::runtime_error(a.take +
-                             ": the take is not whole (see above; `omnicap take recover` "
-                             "rebuilds what can be read)");
+    throw CommandFailed(a.take +
+                        ": the take is not whole (see above; `omnicap take recover` "
+                        "rebuilds what can be read)");
   }
 }
 
 void run_recover(const TakeArgs& a) {
-  const record::RecoverReport r = value_or_bad_input(record::recover_take(a.take));
+  const record::RecoverReport r = value_or_bad_input(
+      record::recover_take(location(a), std::string("omnicap ") + OMNICAP_VERSION));
   json segs = json::array();
   for (const auto& s : r.segments) {
     json damage = json::array();
@@ -198,10 +260,14 @@ void run_recover(const TakeArgs& a) {
                     {"damaged_chunks", s.damaged_chunks},
                     {"lost_frames", s.lost_frames},
                     {"lost_sets", s.lost_sets},
+                    {"expected_sets", optional_json(s.expected_sets)},
                     {"damage", damage}});
   }
+  json removed = json::array();
+  for (const auto& f : r.removed) removed.push_back(f.string());
   if (a.json) {
-    std::cout << json{{"take", a.take}, {"segments", segs}}.dump(2) << "\n";
+    std::cout << json_text(json{{"take", a.take}, {"segments", segs}, {"removed", removed}}, 2)
+              << "\n";
     return;
   }
   for (const auto& s : r.segments) {
@@ -222,6 +288,7 @@ void run_recover(const TakeArgs& a) {
     fmt::print("\n");
     for (const auto& d : s.damage) fmt::print("  damage: {}\n", d.reason);
   }
+  for (const auto& f : r.removed) fmt::print("removed {} (left by the crash)\n", f.string());
 }
 
 void run_export(const TakeArgs& a) {
@@ -238,26 +305,25 @@ void run_export(const TakeArgs& a) {
   const record::ExportOptions options{a.demosaic};
   if (a.ffv1) {
     if (a.set >= 0) {
-      r = value_or_bad_input(record::export_ffv1(a.take, a.set, a.set, a.out, options));
+      r = value_or_bad_input(record::export_ffv1(location(a), a.set, a.set, a.out, options));
     } else {
-      r = value_or_bad_input(record::export_ffv1(a.take, first, last, a.out, options));
+      r = value_or_bad_input(record::export_ffv1(location(a), first, last, a.out, options));
     }
     what = "ffv1";
   } else if (a.set >= 0) {
     r = value_or_bad_input(
-        record::export_set_png(a.take, static_cast<std::uint64_t>(a.set), a.out, options));
+        record::export_set_png(location(a), static_cast<std::uint64_t>(a.set), a.out, options));
     what = "set";
   } else {
-    r = value_or_bad_input(record::export_range_png(a.take, first, last, a.out, options));
+    r = value_or_bad_input(record::export_range_png(location(a), first, last, a.out, options));
     what = "range";
   }
   if (a.json) {
-    std::cout << json{{"out", a.out},
-                      {"kind", what},
-                      {"sets", r.sets},
-                      {"frames", r.frames},
-                      {"files", r.files}}
-                     .dump()
+    std::cout << json_text(json{{"out", a.out},
+                                {"kind", what},
+                                {"sets", r.sets},
+                                {"frames", r.frames},
+                                {"files", r.files}})
               << "\n";
   } else {
     fmt::print("exported {} sets, {} frames into {} file(s) under {}\n", r.sets, r.frames, r.files,
@@ -269,6 +335,10 @@ CLI::App* take_subcommand(CLI::App* take, const std::string& name, const std::st
                           const std::shared_ptr<TakeArgs>& a) {
   CLI::App* cmd = take->add_subcommand(name, help);
   cmd->add_option("TAKE", a->take, "The take directory")->required();
+  cmd->add_option("--shard", a->shards,
+                  "A folder of this take's segments on another disk (record --shard DIR made "
+                  "DIR/<take>); repeat for more")
+      ->check(CLI::ExistingDirectory);
   cmd->add_flag("--json", a->json, "Print the result as JSON");
   return cmd;
 }

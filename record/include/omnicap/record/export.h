@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "omnicap/core/error.h"
+#include "omnicap/record/take.h"
 
 namespace omnicap::record {
 
@@ -29,18 +30,17 @@ struct ExportOptions {
 
 /// Set `sequence` as out_dir/<id>.png per camera present in it. Fails when the take has no such
 /// set (the error says which sets it has).
-[[nodiscard]] Result<ExportResult> export_set_png(const std::filesystem::path& take_dir,
-                                                  std::uint64_t sequence,
+[[nodiscard]] Result<ExportResult> export_set_png(const TakeLocation& take, std::uint64_t sequence,
                                                   const std::filesystem::path& out_dir,
                                                   const ExportOptions& options = {});
 /// Sets first..last (inclusive) as out_dir/<id>/<sequence, 8 digits>.png.
-[[nodiscard]] Result<ExportResult> export_range_png(const std::filesystem::path& take_dir,
-                                                    std::uint64_t first, std::uint64_t last,
+[[nodiscard]] Result<ExportResult> export_range_png(const TakeLocation& take, std::uint64_t first,
+                                                    std::uint64_t last,
                                                     const std::filesystem::path& out_dir,
                                                     const ExportOptions& options = {});
 /// Sets first..last of every camera as out_dir/<id>.mkv (FFV1, timestamps from the log times).
-[[nodiscard]] Result<ExportResult> export_ffv1(const std::filesystem::path& take_dir,
-                                               std::uint64_t first, std::uint64_t last,
+[[nodiscard]] Result<ExportResult> export_ffv1(const TakeLocation& take, std::uint64_t first,
+                                               std::uint64_t last,
                                                const std::filesystem::path& out_dir,
                                                const ExportOptions& options = {});
 

@@ -82,6 +82,7 @@
 #include "omnicap/core/error.h"
 #include "omnicap/pipeline/frame_ring.h"
 #include "omnicap/record/mcap_writer.h"
+#include "omnicap/record/take.h"
 
 namespace omnicap::record {
 
@@ -234,6 +235,7 @@ class Recorder {
   bool write_events_block();
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
+  void save_manifest();  // manifest_ into the take folder's take.json; writer thread
   void note_write_mode();
   void count_write_times();  // the open segment's WriteTimes since last counted, into stats_
   /// Adds the seconds since `since_ns` (steady_ns) to one of stats_.times' figures.
@@ -291,6 +293,9 @@ class Recorder {
   std::atomic<bool> sync_running_{false};
   std::uint64_t segment_sets_ = 0;
   std::uint64_t segment_frames_ = 0;
+  std::uint64_t segment_index_ = 0;  // the open segment's NNNNN
+  std::size_t segment_shard_ = 0;    // and its shard
+  TakeManifest manifest_;            // the take's index (take.h), rewritten at each close
   std::uint64_t segment_first_set_ = 0;
   std::uint64_t segment_last_set_ = 0;
   std::vector<std::string> writer_events_;  // to write into the next segment

@@ -2,9 +2,16 @@
 // A take on disk, read back: its layout, what is in it (info, verify), the repair of a take left
 // open by a crash or damaged later (recover), and every recorded frame in order (export).
 //
-// Layout. TAKE_DIR/take.json names the shard directories (TAKE_DIR first); the segments are
-// SHARD/seg-NNNNN.mcap, numbered across the shards in recording order, `.partial` while open.
-// Without take.json, TAKE_DIR alone is the shard.
+// Layout. A take is its folder: TAKE_DIR/seg-NNNNN.mcap (numbered in recording order, `.partial`
+// while open) and TAKE_DIR/take.json, the manifest (docs/take-format.md has its fields): the take
+// id, the index of the segments closed so far (each one's sets, frames and set range, rewritten at
+// every split, so what a take should hold survives the loss of any segment, the last one
+// included), the summary of a clean close, and the record of every recovery. A take names its
+// own files only by paths relative to its folder, and every tool reads and writes the folder it
+// is given and nothing else: a copy, a move or a backup is a take of its own. Segments that a
+// recording moved to another disk (`record --shard DIR`) are in DIR/<take name>/, a folder with a
+// take.json of its own (role "shard", the same take id) that the tools read only when they are
+// given it (TakeLocation::shards). Without take.json, TAKE_DIR alone holds the take.
 //
 // Threading: every function here runs on its caller's thread and shares nothing.
 
@@ -23,23 +30,87 @@
 namespace omnicap::record {
 
 inline constexpr const char* kManifestFile = "take.json";
+inline constexpr int kManifestVersion = 2;
+/// The disk reserve the recorder keeps in each folder it writes to (recorder.h), so that a
+/// segment can still be closed on a full disk: removed at a clean close, or by recover.
+inline constexpr const char* kReserveFile = ".omnicap-reserve";
+
+/// Where a take's files are: its folder, and the folders of its shards on other disks that the
+/// user named too. Nothing else is read, and recovery writes nowhere else.
+struct TakeLocation {
+  TakeLocation(std::filesystem::path take_dir) : dir(std::move(take_dir)) {}  // NOLINT: implicit
+  TakeLocation(std::filesystem::path take_dir, std::vector<std::filesystem::path> shard_dirs)
+      : dir(std::move(take_dir)), shards(std::move(shard_dirs)) {}
+  std::filesystem::path dir;
+  std::vector<std::filesystem::path> shards;
+};
+
+/// One closed segment in the manifest's index, as the recorder counted it at its close.
+struct SegmentEntry {
+  std::uint64_t index = 0;  ///< the NNNNN of seg-NNNNN.mcap
+  /// 0: the take folder; k > 0: the manifest's external_shards[k - 1].
+  std::size_t shard = 0;
+  std::uint64_t sets = 0;
+  std::uint64_t frames = 0;
+  std::optional<std::uint64_t> first_set;
+  std::optional<std::uint64_t> last_set;
+  std::uint64_t bytes = 0;
+  bool closed = true;  ///< false: its close failed and it was left as .partial
+  /// Its folder was removed while recording: its sets are counted lost by the take's events.
+  bool lost_with_shard = false;
+};
+
+/// What one recovery did to one segment (take.json's recoveries[].segments[]).
+struct RecoveredSegment {
+  std::string file;    ///< the segment's file name as found
+  std::string action;  ///< "recovered" or "unreadable"
+  std::uint64_t kept_sets = 0;
+  std::uint64_t kept_frames = 0;
+  std::uint64_t lost_sets = 0;  ///< sets the recovery could not keep (the index's count when known)
+  std::uint64_t lost_frames = 0;
+  std::uint64_t dropped_bytes = 0;  ///< bytes that were not whole records (damage, a cut tail)
+  std::uint64_t zero_padding = 0;
+  std::uint64_t damaged_chunks = 0;  ///< chunks that failed their CRC
+  std::uint64_t crc_errors = 0;      ///< CRCs that failed (the chunks', the data section's)
+  std::optional<std::uint64_t> expected_sets;  ///< from the index, when it knew the segment
+  std::string kept_original;                   ///< file name of the damaged original, if kept
+};
+
+/// One run of `take recover` that changed something.
+struct RecoveryRecord {
+  std::string when;      ///< UTC, ISO 8601
+  std::string software;  ///< "omnicap 0.1.0"
+  std::vector<RecoveredSegment> segments;
+};
 
 struct TakeManifest {
   std::string take_id;
-  std::vector<std::filesystem::path> shards;  ///< TAKE_DIR first
+  std::string role = "take";  ///< "take", or "shard": a folder of a take's segments on another disk
+  /// The absolute folders of shards on other disks, as recorded: for messages only, never read.
+  std::vector<std::string> external_shards;
+  std::vector<SegmentEntry> segments;  ///< the index, in segment order
+  /// The take's omnicap.summary keys, copied here at a clean close.
+  std::optional<std::map<std::string, std::string>> summary;
+  std::vector<RecoveryRecord> recoveries;
 };
 
-/// Writes TAKE_DIR/take.json atomically. Control thread.
-[[nodiscard]] Result<void> write_manifest(const std::filesystem::path& take_dir,
+/// Writes DIR/take.json atomically (a temporary file renamed over it). Any thread.
+[[nodiscard]] Result<void> write_manifest(const std::filesystem::path& dir,
                                           const TakeManifest& manifest);
-/// Reads take.json; a directory without one is its own single shard. Errors name the file.
-[[nodiscard]] Result<TakeManifest> read_manifest(const std::filesystem::path& take_dir);
+/// Reads DIR/take.json; a folder without one gives an empty manifest. Errors name the file and
+/// the field; a path that leaves the folder is refused. A version 1 manifest (absolute shard
+/// paths, before takes were self-contained) is read with its shards looked for inside DIR, and
+/// a warning in `warnings`.
+[[nodiscard]] Result<TakeManifest> read_manifest(const std::filesystem::path& dir,
+                                                 std::vector<std::string>* warnings = nullptr);
 /// SHARD/seg-NNNNN.mcap.
 [[nodiscard]] std::filesystem::path segment_path(const std::filesystem::path& shard,
                                                  std::uint64_t index);
-/// Every segment file of the take (closed or .partial), in segment order.
-[[nodiscard]] Result<std::vector<std::filesystem::path>> segment_files(
-    const std::filesystem::path& take_dir);
+/// The NNNNN of seg-NNNNN.mcap or seg-NNNNN.mcap.partial; nullopt for any other name.
+[[nodiscard]] std::optional<std::uint64_t> segment_index(const std::string& file_name);
+/// Every segment file of the take (closed or .partial), in segment order. Fails when a given
+/// shard folder belongs to another take.
+[[nodiscard]] Result<std::vector<std::filesystem::path>> segment_files(const TakeLocation& take);
 
 /// Camera frames a set's member status counts as lost (every status but present and the take's
 /// edges, stopped and not-started).
@@ -60,6 +131,14 @@ struct SegmentReport {
   std::uint64_t damaged_frames = 0;
   std::uint64_t damaged_sets = 0;
   std::uint64_t bytes_after_damage = 0;  ///< bytes not read as records
+  /// What the manifest's index says the segment held at its close, when it knows the segment.
+  std::optional<std::uint64_t> expected_sets;
+  std::optional<std::uint64_t> expected_frames;
+  /// Sets and frames the file should hold and does not: against the index where it knows the
+  /// segment, else those in chunks that failed their CRC and those recoveries dropped.
+  std::uint64_t lost_sets = 0;
+  std::uint64_t lost_frames = 0;
+  bool missing = false;  ///< in the index but not in the take's folders
   std::vector<Damage> damage;
   std::vector<std::string> problems;
 };
@@ -105,7 +184,16 @@ struct TakeReport {
   std::uint64_t lost = 0;
   std::uint64_t lost_in_sets = 0;
   std::uint64_t sets_lost_by_recorder = 0;
+  /// Camera frames the files should hold and do not (SegmentReport::lost_frames, summed): damage,
+  /// a recovery's drops, a missing segment.
   std::uint64_t lost_in_damage = 0;
+  /// Sets likewise: those the recording wrote that the take's files no longer hold.
+  std::uint64_t sets_lost_in_files = 0;
+  /// Sets the take should hold: the index's counts, and the files' own where it has none.
+  std::uint64_t sets_expected = 0;
+  /// CRCs that failed in the segments that recoveries rebuilt (take.json's recoveries): with
+  /// crc_errors, the CRC errors the take has had.
+  std::uint64_t crc_errors_recovered = 0;
   std::uint64_t incomplete_sets = 0;
   std::uint64_t bytes = 0;
   std::uint64_t first_time_ns = 0;  ///< log times, Unix clock
@@ -114,14 +202,19 @@ struct TakeReport {
   std::vector<std::string> events;  ///< the drop and fault log (JSON objects)
   /// omnicap.summary, when the take was closed cleanly (and it parses).
   std::optional<TakeSummary> summary;
+  /// take.json's summary of a clean close (it survives the loss of the last segment).
+  std::optional<TakeSummary> manifest_summary;
+  std::vector<RecoveryRecord> recoveries;
   std::vector<std::string> problems;
-  /// Every segment closed and intact, every CRC holds, every message decodes.
+  std::vector<std::string> warnings;  ///< not damage (an older take.json, say)
+  /// Every segment closed and intact, every CRC holds, every message decodes, and every set the
+  /// recording wrote is there.
   bool ok = false;
 };
 
 /// Reads every segment of the take in full and checks every CRC (info and verify). Fails only
 /// when the take cannot be found or listed.
-[[nodiscard]] Result<TakeReport> inspect_take(const std::filesystem::path& take_dir);
+[[nodiscard]] Result<TakeReport> inspect_take(const TakeLocation& take);
 
 struct SegmentRecovery {
   std::filesystem::path file;           ///< as found
@@ -136,21 +229,29 @@ struct SegmentRecovery {
   /// Zero bytes after the last record (a direct write's padded last block): dropped, not data.
   std::uint64_t zero_padding = 0;
   std::uint64_t damaged_chunks = 0;
-  std::uint64_t lost_frames = 0;  ///< in damaged chunks, from their Message Indexes
+  std::uint64_t crc_errors = 0;  ///< CRCs that failed in it (the chunks', the data section's)
+  /// Sets and frames not kept: against the index's counts where it knows the segment, else
+  /// those of the chunks that failed their CRC (from their Message Indexes).
+  std::uint64_t lost_frames = 0;
   std::uint64_t lost_sets = 0;
+  std::optional<std::uint64_t> expected_sets;  ///< the index's count, when it knows the segment
   std::vector<Damage> damage;
 };
 
 struct RecoverReport {
   std::vector<SegmentRecovery> segments;
+  std::vector<std::filesystem::path> removed;  ///< scratch files a crash left (the reserve)
 };
 
 /// Rebuilds every segment that is not whole: keeps every message of every chunk whose CRC holds
 /// (before and after damage), writes a new closed segment with a fresh index and an
 /// omnicap.recovery Metadata record saying what was lost, and never writes a message it did not
 /// read intact. A segment that was only cut short (no mid-file damage) replaces its .partial; a
-/// damaged one keeps its original as NAME.damaged.
-[[nodiscard]] Result<RecoverReport> recover_take(const std::filesystem::path& take_dir);
+/// damaged one keeps its original as NAME.damaged. What it did goes into the take folder's
+/// take.json (recoveries[], with `software` and the time), and the reserve files a crash left
+/// are removed. Writes only inside the location's folders.
+[[nodiscard]] Result<RecoverReport> recover_take(const TakeLocation& take,
+                                                 const std::string& software);
 
 /// One recorded frame, as export sees it.
 struct TakeFrame {
@@ -163,7 +264,7 @@ struct TakeFrame {
 
 /// Calls `visit` for every frame of every intact chunk of every segment, in recording order;
 /// `visit` returns false to stop. Fails when the take cannot be listed or a segment opened.
-[[nodiscard]] Result<void> for_each_frame(const std::filesystem::path& take_dir,
+[[nodiscard]] Result<void> for_each_frame(const TakeLocation& take,
                                           const std::function<bool(const TakeFrame&)>& visit);
 
 }  // namespace omnicap::record

@@ -42,6 +42,8 @@ inline constexpr std::string_view kSetsTopic = "/omnicap/sets";
 inline constexpr std::string_view kEventsTopic = "/omnicap/events";
 inline constexpr std::string_view kTakeMetadata = "omnicap.take";
 inline constexpr std::string_view kSummaryMetadata = "omnicap.summary";
+/// At each segment's close, in it: index, sets, frames, first_set, last_set (empty when none).
+inline constexpr std::string_view kSegmentMetadata = "omnicap.segment";
 inline constexpr std::uint16_t kRawImageSchemaId = 1;
 inline constexpr std::uint16_t kSetSchemaId = 2;
 inline constexpr std::uint16_t kEventSchemaId = 3;
