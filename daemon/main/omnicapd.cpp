@@ -111,6 +111,19 @@ int run(const Args& a) {
   (*api)->start();
   const std::string url = fmt::format("http://{}:{}", cfg->api.address.host, (*api)->port());
   spdlog::info("api: listening on {}", url);
+  // Segments of daemons that were killed (SIGKILL, a crash), on any port: removed now. A live
+  // daemon's is kept (pipeline/preview_channel.h says how they are told apart).
+  for (const pipeline::StaleChannel& s : pipeline::remove_stale_preview_channels()) {
+    if (s.error.empty()) {
+      spdlog::info("preview: removed the stale shared-memory segment {} (writer pid {}): {}",
+                   s.path, s.writer_pid, s.why);
+    } else {
+      spdlog::warn(
+          "preview: cannot remove the stale shared-memory segment {} (writer pid {}, {}): "
+          "{}",
+          s.path, s.writer_pid, s.why, s.error);
+    }
+  }
   // The preview's shared-memory channel is named by the API's port, so that daemons on other
   // ports (tests, two rigs) do not share one; /status says the name (preview.shm).
   if (auto ok = d.set_preview_channel(pipeline::preview_channel_name((*api)->port())); !ok) {

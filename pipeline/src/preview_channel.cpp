@@ -2,7 +2,10 @@
 
 #include "omnicap/pipeline/preview_channel.h"
 
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -12,7 +15,11 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <fstream>
 #include <limits>
+#include <optional>
+#include <sstream>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -32,7 +39,8 @@ enum : std::size_t {
   kWriterPid,
   kCreatedNs,
   kClosed,
-  kLatest,  // counter * 2 + slot of the newest frame; 0 = none yet
+  kLatest,       // counter * 2 + slot of the newest frame; 0 = none yet
+  kWriterStart,  // the writer's start time: /proc/PID/stat's starttime (version 2)
   kThumbnailSizes = 16,
 };
 // Slot words, then the images.
@@ -163,6 +171,43 @@ std::string where(const std::string& name) {
   return "preview channel " + name + " (/dev/shm" + name + ")";
 }
 
+/// A process's start time in clock ticks after boot (field 22 of /proc/PID/stat), if it exists.
+std::optional<std::uint64_t> process_start_ticks(int pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat;
+  if (!std::getline(in, stat)) return std::nullopt;
+  // The command name (field 2) is in parentheses and may hold anything: count after the last ')'.
+  const std::size_t close = stat.rfind(')');
+  if (close == std::string::npos) return std::nullopt;
+  std::istringstream fields(stat.substr(close + 1));
+  std::string field;
+  for (int i = 3; i <= 22; ++i) {
+    if (!(fields >> field)) return std::nullopt;
+  }
+  try {
+    return std::stoull(field);
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+/// Whether process `pid` exists (in this pid namespace): kill(pid, 0) finds it or is refused it.
+bool process_exists(int pid) {
+  return pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM);
+}
+
+/// The writer's shared lock on a new segment. A sweeper tries its exclusive lock for a moment
+/// only (never waiting), so a few tries are enough; a short wait rather than blocking, so that a
+/// sweeper stopped while it holds one cannot hang the render thread.
+bool lock_shared(int fd) {
+  for (int attempt = 0; attempt < 200; ++attempt) {
+    if (::flock(fd, LOCK_SH | LOCK_NB) == 0) return true;
+    if (errno != EWOULDBLOCK && errno != EINTR) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return false;
+}
+
 }  // namespace
 
 std::string preview_channel_name(int port) {
@@ -177,8 +222,10 @@ struct PreviewChannelWriter::Segment {
   std::size_t bytes = 0;
   dev_t dev = 0;  // which segment it is: the name may have been taken over since
   ino_t ino = 0;
+  int fd = -1;  // kept open: it holds the shared lock that says the writer is alive
   ~Segment() {
     if (words != nullptr) ::munmap(words, bytes);
+    if (fd >= 0) ::close(fd);  // lets go of the lock
   }
 };
 
@@ -224,6 +271,13 @@ Result<void> PreviewChannelWriter::replace_segment(const PreviewFrame& frame) {
   ::shm_unlink(name_.c_str());
   const int fd = ::shm_open(name_.c_str(), O_CREAT | O_EXCL | O_RDWR | O_CLOEXEC, 0644);
   if (fd < 0) return fail(where(name_), fmt::format("shm_open: {}", std::strerror(errno)));
+  s->fd = fd;  // closed with the segment, on every path below
+  // Held for the segment's life: a sweeper that gets its exclusive lock knows the writer died.
+  if (!lock_shared(fd)) {
+    const int e = errno;
+    ::shm_unlink(name_.c_str());
+    return fail(where(name_), fmt::format("flock: {}", std::strerror(e)));
+  }
   // Readable by every local user, like /status and /snapshot.png (whatever the umask).
   (void)::fchmod(fd, 0644);
   struct stat st {};
@@ -233,14 +287,12 @@ Result<void> PreviewChannelWriter::replace_segment(const PreviewFrame& frame) {
   }
   if (::ftruncate(fd, static_cast<off_t>(s->bytes)) != 0) {
     const int e = errno;
-    ::close(fd);
     ::shm_unlink(name_.c_str());
     return fail(where(name_), fmt::format("ftruncate to {} bytes: {}", s->bytes, std::strerror(e)));
   }
   void* m = ::mmap(nullptr, s->bytes, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
-  const int e = errno;
-  ::close(fd);
   if (m == MAP_FAILED) {
+    const int e = errno;
     ::shm_unlink(name_.c_str());
     return fail(where(name_), fmt::format("mmap of {} bytes: {}", s->bytes, std::strerror(e)));
   }
@@ -255,6 +307,7 @@ Result<void> PreviewChannelWriter::replace_segment(const PreviewFrame& frame) {
   store(h + kCameras, g.thumbnails.size());
   store(h + kWriterPid, static_cast<std::uint64_t>(::getpid()));
   store(h + kCreatedNs, static_cast<std::uint64_t>(steady_ns()));
+  store(h + kWriterStart, process_start_ticks(::getpid()).value_or(0));
   for (std::size_t i = 0; i < g.thumbnails.size(); ++i) {
     store(h + kThumbnailSizes + 2 * i, static_cast<std::uint64_t>(g.thumbnails[i].width));
     store(h + kThumbnailSizes + 2 * i + 1, static_cast<std::uint64_t>(g.thumbnails[i].height));
@@ -341,6 +394,101 @@ Result<void> PreviewChannelWriter::publish(const PreviewFrame& f) {
   store(h + kLatest, counter * 2 + slot_index);
   published_.store(counter);
   return {};
+}
+
+// ---- Stale segments -----------------------------------------------------------------------------
+
+namespace {
+
+/// Why the segment open as `fd` (a file in /dev/shm) is stale, or nothing when it is not (or is
+/// not a preview channel at all). `pid` gets the writer's pid its header names.
+std::optional<std::string> stale_because(int fd, const struct stat& st, int& pid) {
+  std::uint64_t h[kThumbnailSizes] = {};
+  const std::size_t have = static_cast<std::size_t>(std::max<off_t>(st.st_size, 0));
+  if (have > 0) {
+    const ssize_t n = ::pread(fd, h, std::min(sizeof(h), have), 0);
+    if (n < 0) return std::nullopt;
+  }
+  pid = static_cast<int>(h[kWriterPid]);
+  const std::uint64_t magic = h[kMagic];
+  const std::uint64_t version = h[kVersion];
+  const bool closed = magic == kPreviewChannelMagic && h[kClosed] != 0;
+  // Version 2 and later writers hold a shared lock for the segment's life: taking the
+  // exclusive one means none does. (Held by the caller until it has unlinked the segment.)
+  const bool unlocked = ::flock(fd, LOCK_EX | LOCK_NB) == 0;
+  if (magic == 0) {
+    // Not set up yet: a writer between creating and filling in its header (it takes its lock
+    // first), or one killed in between. Only an old, unlocked one is stale.
+    const auto age = std::chrono::system_clock::now() -
+                     std::chrono::system_clock::from_time_t(st.st_mtim.tv_sec);
+    if (unlocked && age > std::chrono::seconds(10)) return "never set up by its writer";
+    return std::nullopt;
+  }
+  if (magic != kPreviewChannelMagic) return std::nullopt;  // not ours: not touched
+  const std::string writer = fmt::format("its writer, pid {},", pid);
+  if (version == kPreviewChannelVersion) {
+    if (!unlocked) return std::nullopt;  // its writer lives
+    if (closed) return writer + " marked it closed";
+    const std::optional<std::uint64_t> start = process_start_ticks(pid);
+    if (!start) return writer + " is gone";
+    if (*start != h[kWriterStart]) return writer + " is gone (the pid is another process's now)";
+    return writer + " no longer holds its lock";
+  }
+  if (!unlocked) return std::nullopt;  // a later build's writer that locks, alive
+  if (closed) return fmt::format("{} marked it closed (layout version {})", writer, version);
+  if (!process_exists(pid)) return fmt::format("{} is gone (layout version {})", writer, version);
+  if (version > 1) {
+    const std::optional<std::uint64_t> start = process_start_ticks(pid);
+    if (start && h[kWriterStart] != 0 && *start != h[kWriterStart]) {
+      return fmt::format("{} is gone (the pid is another process's now; layout version {})", writer,
+                         version);
+    }
+  }
+  return std::nullopt;  // version 1 of a pid that exists: maybe its writer, which never locks
+}
+
+}  // namespace
+
+std::vector<StaleChannel> remove_stale_preview_channels(std::string_view prefix) {
+  std::vector<StaleChannel> out;
+  const std::string dir = "/dev/shm";
+  DIR* d = ::opendir(dir.c_str());
+  if (d == nullptr) return out;
+  std::vector<std::string> names;
+  while (const dirent* e = ::readdir(d)) {
+    const std::string_view name = e->d_name;
+    if (!prefix.empty() && name.substr(0, prefix.size()) == prefix) names.emplace_back(name);
+  }
+  ::closedir(d);
+  for (const std::string& name : names) {
+    const std::string path = dir + "/" + name;
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) continue;  // gone meanwhile, or not ours to read
+    struct stat st {};
+    int pid = 0;
+    std::optional<std::string> why;
+    if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode)) why = stale_because(fd, st, pid);
+    if (why) {
+      StaleChannel s{path, pid, *why, ""};
+      // Unlinked only if the name still names the file judged (a new writer on that name
+      // unlinks the old one before it creates its own), while this holds its lock.
+      struct stat now {};
+      if (::stat(path.c_str(), &now) != 0 || now.st_ino != st.st_ino || now.st_dev != st.st_dev) {
+        ::close(fd);
+        continue;  // removed or replaced meanwhile
+      }
+      if (::unlink(path.c_str()) != 0) {
+        if (errno == ENOENT) {
+          ::close(fd);
+          continue;  // another sweeper was first
+        }
+        s.error = std::strerror(errno);
+      }
+      out.push_back(std::move(s));
+    }
+    ::close(fd);
+  }
+  return out;
 }
 
 // ---- Reader -------------------------------------------------------------------------------------

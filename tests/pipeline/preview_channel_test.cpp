@@ -5,15 +5,24 @@
 #include "omnicap/pipeline/preview_channel.h"
 
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <sys/mman.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -223,9 +232,10 @@ TEST(PreviewChannel, RefusesAWrongMagicOrLayoutVersionOrNoSegment) {
     HandMadeSegment s(name, kPreviewChannelMagic, kPreviewChannelVersion + 1);
     const auto r = PreviewChannelReader::open(name);
     ASSERT_FALSE(r);
-    EXPECT_NE(r.error().message().find("layout version 2, this omnicap reads version 1"),
-              std::string::npos)
-        << r.error().message();
+    const std::string said = "layout version " + std::to_string(kPreviewChannelVersion + 1) +
+                             ", this omnicap reads version " +
+                             std::to_string(kPreviewChannelVersion);
+    EXPECT_NE(r.error().message().find(said), std::string::npos) << r.error().message();
   }
   {
     // The right magic and version but a header whose sizes do not fit: nothing read past it.
@@ -234,8 +244,141 @@ TEST(PreviewChannel, RefusesAWrongMagicOrLayoutVersionOrNoSegment) {
     ASSERT_FALSE(r);
     EXPECT_NE(r.error().message().find("does not fit"), std::string::npos) << r.error().message();
   }
+  {
+    // A segment of the layout before this one (an older omnicapd): refused, saying so.
+    HandMadeSegment s(name, kPreviewChannelMagic, 1);
+    const auto r = PreviewChannelReader::open(name);
+    ASSERT_FALSE(r);
+    EXPECT_NE(r.error().message().find("layout version 1, this omnicap reads version 2 (omnicap "
+                                       "and omnicapd are of different builds)"),
+              std::string::npos)
+        << r.error().message();
+  }
   EXPECT_FALSE(PreviewChannelWriter::create("/no/slashes"));
   EXPECT_FALSE(PreviewChannelWriter::create(""));
+}
+
+// A segment's header words made by hand (16 words, the rest of 4096 bytes zero), to play the
+// writers of other versions and the ones that died at odd moments. Removed when it goes out of
+// scope if still there.
+class HandMadeHeader {
+ public:
+  HandMadeHeader(const std::string& name, std::map<std::size_t, std::uint64_t> words)
+      : name_(name) {
+    fd_ = ::shm_open(name.c_str(), O_CREAT | O_TRUNC | O_RDWR, 0600);
+    EXPECT_GE(fd_, 0);
+    EXPECT_EQ(::ftruncate(fd_, 4096), 0);
+    for (const auto& [at, value] : words) {
+      EXPECT_EQ(::pwrite(fd_, &value, 8, static_cast<off_t>(8 * at)), 8);
+    }
+  }
+  ~HandMadeHeader() {
+    ::close(fd_);
+    ::shm_unlink(name_.c_str());
+  }
+  HandMadeHeader(const HandMadeHeader&) = delete;
+  HandMadeHeader& operator=(const HandMadeHeader&) = delete;
+  [[nodiscard]] int fd() const { return fd_; }
+  /// Its modification time `seconds` ago.
+  void age(int seconds) const {
+    timespec times[2] = {{::time(nullptr) - seconds, 0}, {::time(nullptr) - seconds, 0}};
+    EXPECT_EQ(::futimens(fd_, times), 0);
+  }
+
+ private:
+  std::string name_;
+  int fd_ = -1;
+};
+
+std::uint64_t start_ticks_of_self() {
+  std::ifstream in("/proc/self/stat");
+  std::string stat;
+  std::getline(in, stat);
+  std::istringstream fields(stat.substr(stat.rfind(')') + 1));
+  std::string field;
+  for (int i = 3; i <= 22; ++i) fields >> field;
+  return std::stoull(field);
+}
+
+bool in_dev_shm(const std::string& name) {
+  return std::filesystem::exists("/dev/shm" + name);
+}
+
+TEST(PreviewChannel, StaleSegmentsAreRemovedAndLiveOnesKept) {
+  // Names of this process's own: the sweep looks at this prefix only, not at real daemons'.
+  const std::string prefix = "omnicap-test-stale-" + std::to_string(::getpid()) + "-";
+  const auto named = [&](const std::string& what) { return "/" + prefix + what; };
+  const PreviewFrame frame = random_frame({40, 20}, 2, 1);
+  // Header words (preview_channel.cpp): 0 magic, 1 version, 8 pid, 10 closed, 12 start time.
+  const std::uint64_t me = static_cast<std::uint64_t>(::getpid());
+  const std::uint64_t my_start = start_ticks_of_self();
+
+  // A live writer (this process) and a writer killed with SIGKILL after its first frame.
+  auto live = PreviewChannelWriter::create(named("live"));
+  ASSERT_TRUE(live);
+  ASSERT_TRUE((*live)->publish(frame));
+  const pid_t child = ::fork();
+  if (child == 0) {
+    auto w = PreviewChannelWriter::create(named("killed"));
+    if (w && (*w)->publish(frame)) ::kill(::getpid(), SIGKILL);
+    ::_exit(1);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL);
+  ASSERT_TRUE(in_dev_shm(named("killed")));
+  const std::uint64_t dead = static_cast<std::uint64_t>(child);
+
+  HandMadeHeader closed(named("closed"), {{0, kPreviewChannelMagic}, {1, 2}, {8, me}, {10, 1}});
+  // Unlocked, naming this process but another start time: its writer's pid was reused.
+  HandMadeHeader reused(named("reused"),
+                        {{0, kPreviewChannelMagic}, {1, 2}, {8, me}, {12, my_start + 1}});
+  HandMadeHeader v1_dead(named("v1-dead"), {{0, kPreviewChannelMagic}, {1, 1}, {8, dead}});
+  HandMadeHeader v1_alive(named("v1-alive"), {{0, kPreviewChannelMagic}, {1, 1}, {8, me}});
+  HandMadeHeader v9_dead(named("v9-dead"), {{0, kPreviewChannelMagic}, {1, 9}, {8, dead}});
+  HandMadeHeader v9_locked(named("v9-locked"), {{0, kPreviewChannelMagic}, {1, 9}, {8, dead}});
+  ASSERT_EQ(::flock(v9_locked.fd(), LOCK_SH), 0);  // a later build's live writer
+  HandMadeHeader blank_new(named("blank-new"), {});
+  HandMadeHeader blank_old(named("blank-old"), {});
+  blank_old.age(60);
+  HandMadeHeader foreign(named("foreign"), {{0, 0x1122334455667788ULL}, {1, 2}, {8, dead}});
+
+  std::map<std::string, StaleChannel> removed;
+  for (StaleChannel& s : remove_stale_preview_channels(prefix)) {
+    EXPECT_EQ(s.error, "") << s.path;
+    removed[s.path.substr(std::string("/dev/shm/").size() + prefix.size())] = s;
+  }
+  const auto why = [&](const std::string& what) {
+    return removed.count(what) != 0 ? removed[what].why : std::string("(kept)");
+  };
+  const std::string dead_pid = std::to_string(child);
+  const std::string my_pid = std::to_string(::getpid());
+  EXPECT_EQ(why("killed"), "its writer, pid " + dead_pid + ", is gone");
+  EXPECT_EQ(removed["killed"].writer_pid, child);
+  EXPECT_EQ(why("closed"), "its writer, pid " + my_pid + ", marked it closed");
+  EXPECT_EQ(why("reused"),
+            "its writer, pid " + my_pid + ", is gone (the pid is another process's now)");
+  EXPECT_EQ(why("v1-dead"), "its writer, pid " + dead_pid + ", is gone (layout version 1)");
+  EXPECT_EQ(why("v9-dead"), "its writer, pid " + dead_pid + ", is gone (layout version 9)");
+  EXPECT_EQ(why("blank-old"), "never set up by its writer");
+  EXPECT_EQ(removed.size(), 6u);
+  for (const char* gone : {"killed", "closed", "reused", "v1-dead", "v9-dead", "blank-old"}) {
+    EXPECT_FALSE(in_dev_shm(named(gone))) << gone;
+  }
+  for (const char* kept : {"live", "v1-alive", "v9-locked", "blank-new", "foreign"}) {
+    EXPECT_TRUE(in_dev_shm(named(kept))) << kept;
+  }
+  // The live writer goes on, unharmed; a reader of it sees its pid.
+  ASSERT_TRUE((*live)->publish(random_frame({40, 20}, 2, 2)));
+  auto reader = PreviewChannelReader::open(named("live"));
+  ASSERT_TRUE(reader) << reader.error().message();
+  PreviewFrame out;
+  ASSERT_EQ((*reader)->read(out), ChannelRead::fresh);
+  EXPECT_EQ(out.sequence, 2u);
+  EXPECT_EQ((*reader)->writer_pid(), ::getpid());
+  EXPECT_TRUE(remove_stale_preview_channels(prefix).empty());  // nothing more to do
+  live->reset();
+  EXPECT_FALSE(in_dev_shm(named("live")));
 }
 
 TEST(PreviewChannel, AReaderNoticesANewGeometryAndAWriterThatWentAway) {

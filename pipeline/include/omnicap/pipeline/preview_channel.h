@@ -6,8 +6,9 @@
 //
 // The segment (on Linux /dev/shm/NAME), all fields 64-bit words in host byte order:
 //   header   magic "OMNIPRV1", layout version, header/slot/segment bytes, eye width and height,
-//            camera count, the writer's pid and start time, `closed`, `latest`, then one
-//            (width, height) pair per camera thumbnail
+//            camera count, the writer's pid, when the segment was made, `closed`, `latest`,
+//            the writer's process start time (/proc/PID/stat's starttime, clock ticks after
+//            boot), then one (width, height) pair per camera thumbnail
 //   slot 0   a seqlock word (odd while the writer fills the slot), the frame's figures, the
 //   slot 1   images: left, right (BGR), left and right support (one byte a pixel), thumbnails
 // Two slots: the writer fills the one `latest` does not name, then points `latest` at it, so a
@@ -18,12 +19,24 @@
 // A frame of another geometry (new preview settings) makes the writer mark its segment closed,
 // unlink it and create a new one under the same name; a reader sees `closed`, or that the name
 // now names another segment (a daemon that was killed), and opens the name again.
+//
+// Stale segments (version 2). The writer holds a shared flock(2) on its segment from the moment
+// it creates it until it unlinks it; the kernel lets go of it when the process dies, however it
+// dies. remove_stale_preview_channels() (omnicapd at start-up) removes every segment of the
+// name prefix that no process holds that lock on: a daemon killed with SIGKILL, whatever its
+// port, leaves nothing behind past the next start of any omnicapd. A live daemon's segment is
+// never touched (its lock is held), whatever its pid namespace. Words 0 (magic), 1 (version),
+// 8 (pid), 10 (closed) and 12 (start time) keep their place in every version, so that a build
+// can judge a segment of a version it does not read: version 1 (no lock, no start time) is
+// stale when closed or its pid is gone; a later version when closed, or when its pid is gone or
+// now a process that started at another time (the pid was reused).
 
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -34,11 +47,33 @@
 namespace omnicap::pipeline {
 
 inline constexpr std::uint64_t kPreviewChannelMagic = 0x3156'5250'494e'4d4fULL;  // "OMNIPRV1"
-/// Bumped whenever the segment's layout changes; a reader refuses any other.
-inline constexpr std::uint64_t kPreviewChannelVersion = 1;
+/// Bumped whenever the segment's layout or protocol changes; a reader refuses any other.
+/// 2: the writer's process start time (word 12) and its lock on the segment.
+inline constexpr std::uint64_t kPreviewChannelVersion = 2;
+
+/// What every omnicapd preview channel's name starts with, after the "/".
+inline constexpr std::string_view kPreviewChannelPrefix = "omnicap-preview-";
 
 /// The name omnicapd uses for the API on `port`: "/omnicap-preview-PORT". Pure; any thread.
 [[nodiscard]] std::string preview_channel_name(int port);
+
+/// A stale segment remove_stale_preview_channels() found.
+struct StaleChannel {
+  std::string path;    ///< /dev/shm/NAME
+  int writer_pid = 0;  ///< the pid its header names (0: none yet)
+  std::string why;     ///< why it is stale ("its writer, pid 123, is gone")
+  std::string error;   ///< empty: removed; else why it could not be (unlink's error)
+};
+
+/// Removes every segment in /dev/shm whose name starts with `prefix` that is stale: a preview
+/// channel (version 2) whose writer no longer holds its lock; one its writer marked closed; one
+/// that was never set up (no magic after 10 s, no lock); one of another version whose writer is
+/// gone (see above). Keeps everything else, a live writer's segment above all, and anything that
+/// is not a preview channel. Returns what it found stale, removed or not. Any thread; it opens,
+/// reads and locks each candidate for a moment (a writer creating its segment meanwhile retries
+/// its lock).
+[[nodiscard]] std::vector<StaleChannel> remove_stale_preview_channels(
+    std::string_view prefix = kPreviewChannelPrefix);
 
 /// The publishing end, in the daemon. Creates its segment at the first frame (its geometry is
 /// that frame's) and again when the geometry changes; unlinks it when destroyed.
