@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <string>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -16,6 +18,7 @@
 
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/capture_session.h"
+#include "omnicap/pipeline/frame_ring.h"
 #include "omnicap/pipeline/live_preview.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "omnicap/pipeline/preview_channel.h"
@@ -67,6 +70,111 @@ std::string metric_line(const std::string& name, const std::string& labels, doub
   return fmt::format("{}{}{} {}\n", name, labels.empty() ? "" : "{",
                      labels.empty() ? "" : labels + "}",
                      std::isfinite(value) ? fmt::format("{}", value) : std::string("NaN"));
+}
+
+/// The JSON of a camera's loss counters: every way the ring and the driver count a frame lost.
+json losses_json(const pipeline::CameraStats& cs) {
+  json missing = json::object();
+  for (std::size_t k = 0; k < pipeline::kMemberStatusCount; ++k) {
+    const auto status = static_cast<pipeline::MemberStatus>(k);
+    if (status == pipeline::MemberStatus::present || status == pipeline::MemberStatus::stopped ||
+        status == pipeline::MemberStatus::not_started) {
+      continue;
+    }
+    missing[std::string(pipeline::to_string(status))] = cs.missing_by_status[k];
+  }
+  json driver = json::object();
+  for (std::size_t k = 0; k < cs.driver_lost_by_reason.size(); ++k) {
+    std::string reason(drivers::to_string(static_cast<drivers::LossReason>(k)));
+    std::replace(reason.begin(), reason.end(), ' ', '_');
+    driver[reason] = cs.driver_lost_by_reason[k];
+  }
+  return {{"missing_in_sets", missing},
+          {"driver_lost", driver},
+          {"id_gaps", cs.id_gaps},
+          {"overflow", cs.overflow},
+          {"late", cs.late},
+          {"rejected", cs.rejected},
+          {"duplicates", cs.duplicates},
+          {"pool_exhausted", cs.pool_exhausted},
+          {"buffers", cs.buffers},
+          {"buffers_high_water", cs.buffers_high_water},
+          {"queue_capacity", cs.queue_capacity},
+          {"queue_high_water", cs.queue_high_water}};
+}
+
+/// What camera `now` lost since `was`, each count with its cause; empty when nothing.
+std::string loss_report(const pipeline::CameraStats& was, const pipeline::CameraStats& now,
+                        double deadline_ms, double tolerance_ms) {
+  std::vector<std::string> parts;
+  const auto grew = [](std::uint64_t a, std::uint64_t b) { return b > a ? b - a : 0; };
+  const auto missing = [&](pipeline::MemberStatus s) {
+    const auto k = static_cast<std::size_t>(s);
+    return grew(was.missing_by_status[k], now.missing_by_status[k]);
+  };
+  using S = pipeline::MemberStatus;
+  if (const auto n = missing(S::timeout)) {
+    parts.push_back(
+        fmt::format("{} set(s) published without it after their {:.0f} ms deadline "
+                    "(timeout: its frame had not come; a driver thread held back?)",
+                    n, deadline_ms));
+  }
+  if (const auto n = missing(S::lost)) {
+    parts.push_back(
+        fmt::format("{} set(s) without it: its frame ids skipped them (lost before "
+                    "the ring had them: in the camera, the link, or the driver)",
+                    n));
+  }
+  if (const auto n = missing(S::overflow)) {
+    parts.push_back(
+        fmt::format("{} set(s) without it: dropped at the hand-off (its queue of {} to "
+                    "the synchronizer was full)",
+                    n, now.queue_capacity));
+  }
+  if (const auto n = missing(S::skipped)) {
+    parts.push_back(fmt::format("{} set(s) without it: it made no frame for them (skipped)", n));
+  }
+  if (const auto n = missing(S::disconnected)) {
+    parts.push_back(fmt::format("{} set(s) without it: disconnected", n));
+  }
+  if (const auto n = missing(S::rejected)) {
+    parts.push_back(
+        fmt::format("{} set(s) without it: its frame was off its slot by more than "
+                    "{:.1f} ms (rejected)",
+                    n, tolerance_ms));
+  }
+  for (std::size_t k = 0; k < now.driver_lost_by_reason.size(); ++k) {
+    const auto n = grew(was.driver_lost_by_reason[k], now.driver_lost_by_reason[k]);
+    if (n == 0) continue;
+    const auto reason = static_cast<drivers::LossReason>(k);
+    if (reason == drivers::LossReason::no_buffer) {
+      parts.push_back(
+          fmt::format("the driver dropped {} frame(s): no free buffer (all {} held by "
+                      "consumers; high water {})",
+                      n, now.buffers, now.buffers_high_water));
+    } else {
+      parts.push_back(
+          fmt::format("the driver lost {} frame(s): {}", n, drivers::to_string(reason)));
+    }
+  }
+  if (const auto n = grew(was.id_gaps, now.id_gaps)) {
+    parts.push_back(fmt::format("{} frame id(s) missing", n));
+  }
+  if (const auto n = grew(was.overflow, now.overflow)) {
+    parts.push_back(fmt::format("{} frame(s) dropped at the hand-off queue", n));
+  }
+  if (const auto n = grew(was.late, now.late)) {
+    parts.push_back(fmt::format("{} frame(s) came after their set was published (late)", n));
+  }
+  if (const auto n = grew(was.rejected, now.rejected)) {
+    parts.push_back(fmt::format("{} frame(s) rejected", n));
+  }
+  if (const auto n = grew(was.duplicates, now.duplicates)) {
+    parts.push_back(fmt::format("{} duplicate frame(s) for one set", n));
+  }
+  std::string out;
+  for (const std::string& p : parts) out += (out.empty() ? "" : "; ") + p;
+  return out;
 }
 
 }  // namespace
@@ -256,6 +364,8 @@ Result<void> Daemon::open_and_start() {
   last_set_at_ = Clock::now();
   fps_.assign(n, 0);
   temperature_c_.assign(n, std::nullopt);
+  losses_seen_ = pipeline::RingStats{};  // a new ring counts from 0
+  losses_seen_at_ = Clock::now();
   start_sink();
   start_preview();
   spdlog::info("streaming: {} cameras at {} fps", n, config_.cameras.fps);
@@ -562,6 +672,7 @@ bool Daemon::poll() {
     sets_seen_ = sets;
     last_set_at_ = now;
   }
+  log_losses(st, now);
   // No set for 5 s while streaming: the ring is stuck; the watchdog is starved.
   const bool progressing = seconds_between(last_set_at_, now) < 5;
   // Temperatures: Aravis cameras that have DeviceTemperature, every 5 s (a GenICam read each).
@@ -588,6 +699,37 @@ bool Daemon::poll() {
     }
   }
   return progressing;
+}
+
+void Daemon::log_losses(const pipeline::RingStats& now, Clock::time_point at) {
+  const pipeline::RingStats& was = losses_seen_;
+  const pipeline::FrameRingConfig& rc = session_->ring().config();
+  const double dt = seconds_between(losses_seen_at_, at);
+  const double uptime = seconds_between(created_, at);
+  for (std::size_t i = 0; i < now.cameras.size(); ++i) {
+    const pipeline::CameraStats none{};
+    const pipeline::CameraStats& before = i < was.cameras.size() ? was.cameras[i] : none;
+    const std::string report =
+        loss_report(before, now.cameras[i], static_cast<double>(rc.deadline_ns) / 1e6,
+                    static_cast<double>(rc.tolerance_ns) / 1e6);
+    if (!report.empty()) {
+      spdlog::warn("{}: frames lost in the {:.1f} s to uptime {:.1f} s: {}", now.cameras[i].id, dt,
+                   uptime, report);
+    }
+  }
+  const auto grew = [](std::uint64_t a, std::uint64_t b) { return b > a ? b - a : 0; };
+  if (const auto n = grew(was.sets_forced, now.sets_forced)) {
+    spdlog::warn(
+        "ring: {} set(s) published early in the {:.1f} s to uptime {:.1f} s: a frame came "
+        "beyond the window of {} open sets",
+        n, dt, uptime, now.window);
+  }
+  if (const auto n = grew(was.set_pool_exhausted, now.set_pool_exhausted)) {
+    spdlog::warn("ring: no free set {} time(s) in the {:.1f} s to uptime {:.1f} s ({} slots)", n,
+                 dt, uptime, now.set_slots);
+  }
+  losses_seen_ = now;
+  losses_seen_at_ = at;
 }
 
 // ---- Reports ------------------------------------------------------------------------------------
@@ -632,6 +774,7 @@ json Daemon::status() const {
       c["frames"] = cs.frames;
       c["drops"] = cs.id_gaps + cs.overflow + cs.driver_lost;
       c["missing_in_sets"] = cs.missing_in_sets;
+      c["losses"] = losses_json(cs);
       c["connected"] = cs.connected;
       c["exposure_us"] =
           i < session_->configs().size() ? json(session_->configs()[i].exposure_us) : json(nullptr);

@@ -52,6 +52,7 @@ struct FrameRing::CameraSync {
   std::atomic<std::uint64_t> duplicates{0};
   std::atomic<std::uint64_t> missing{0};
   std::atomic<std::uint64_t> at_edges{0};  // not in sets at the take's start or stop
+  std::atomic<std::uint64_t> missing_by_status[kMemberStatusCount] = {};
 };
 
 // ---- CameraPort ---------------------------------------------------------------------------------
@@ -606,6 +607,7 @@ void FrameRing::publish_head(bool forced) {
            : at_edge && edge == m.status            ? edge
                                                     : MemberStatus::timeout;
     bump(at_edge ? sync_[c].at_edges : sync_[c].missing);
+    if (!at_edge) bump(sync_[c].missing_by_status[static_cast<std::size_t>(m.status)]);
   }
   if (set.present_ > 0) {
     set.time_ns_ = static_cast<std::int64_t>(sum / static_cast<double>(set.present_));
@@ -735,6 +737,12 @@ RingStats FrameRing::stats() const {
     cs.rejected = y.rejected.load(std::memory_order_relaxed);
     cs.duplicates = y.duplicates.load(std::memory_order_relaxed);
     cs.missing_in_sets = y.missing.load(std::memory_order_relaxed);
+    for (std::size_t k = 0; k < kMemberStatusCount; ++k) {
+      cs.missing_by_status[k] = y.missing_by_status[k].load(std::memory_order_relaxed);
+    }
+    for (std::size_t k = 0; k < cs.driver_lost_by_reason.size(); ++k) {
+      cs.driver_lost_by_reason[k] = p.driver_lost_by_reason_[k].load(std::memory_order_relaxed);
+    }
     cs.edge_sets = y.at_edges.load(std::memory_order_relaxed);
     cs.errors = p.errors_.load(std::memory_order_relaxed);
     cs.disconnects = p.disconnects_.load(std::memory_order_relaxed);

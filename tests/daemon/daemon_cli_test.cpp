@@ -10,7 +10,9 @@
 #include <filesystem>
 #include <string>
 #include <thread>
+#include <vector>
 
+#include <fmt/format.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -209,6 +211,153 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(30s), 0) << d.log();
   EXPECT_TRUE(notify.wait_for("STOPPING=1", 1s));
+}
+
+/// The daemon's preview channel from /status once it has published a frame ("" if not in time).
+std::string published_segment(const std::string& api) {
+  std::string name;
+  eventually(
+      [&] {
+        const json s = status_of(api);
+        if (!s.is_object() || !s["preview"]["shm"].is_string() ||
+            s["preview"]["frames_published"].get<int>() < 1) {
+          return false;
+        }
+        name = s["preview"]["shm"].get<std::string>();
+        return true;
+      },
+      30s);
+  return name;
+}
+
+TEST(DaemonCli, AKilledDaemonsPreviewSegmentIsRemovedAtTheNextStartAndALiveOneIsKept) {
+  TempDir dir;
+  const std::string rig = small_rig_file(dir);
+  const auto args = [&](const std::string& takes) {
+    return std::vector<std::string>{
+        "--rig", rig,           "--record-dir", (dir.path() / takes).string(),
+        "--api", "127.0.0.1:0", "--fps",        "10"};
+  };
+  // One that runs throughout, and one that is killed: both on ports of their own.
+  DaemonProcess live(args("live"));
+  const std::string live_api = live.api();
+  const std::string live_name = published_segment(live_api);
+  ASSERT_FALSE(live_name.empty()) << live.log();
+  const fs::path live_path = "/dev/shm" + live_name;
+  std::string killed_name;
+  int killed_pid = 0;
+  {
+    DaemonProcess killed(args("killed"));
+    killed_name = published_segment(killed.api());
+    ASSERT_FALSE(killed_name.empty()) << killed.log();
+    killed_pid = killed.pid();
+    killed.signal(SIGKILL);
+    EXPECT_EQ(killed.wait(10s), 128 + SIGKILL);
+  }
+  ASSERT_NE(killed_name, live_name);
+  const fs::path killed_path = "/dev/shm" + killed_name;
+  EXPECT_TRUE(fs::exists(killed_path)) << "SIGKILL leaves the segment behind";
+
+  // The next daemon, on yet another port, removes it at its start and says so; the live one's
+  // segment stays, and its daemon goes on publishing into it.
+  DaemonProcess next(args("next"));
+  const std::string next_api = next.api();
+  ASSERT_TRUE(eventually([&] { return !fs::exists(killed_path); }, 20s)) << next.log();
+  const std::string said = fmt::format(
+      "preview: removed the stale shared-memory segment {} (writer pid {}): its writer, pid {}, "
+      "is gone",
+      killed_path.string(), killed_pid, killed_pid);
+  EXPECT_NE(next.log().find(said), std::string::npos) << next.log();
+  EXPECT_EQ(next.log().find(live_path.string()), std::string::npos) << next.log();
+  EXPECT_TRUE(fs::exists(live_path));
+  const int before = status_of(live_api)["preview"]["frames_published"].get<int>();
+  EXPECT_TRUE(eventually(
+      [&] {
+        const json s = status_of(live_api);
+        return s["preview"]["shm"] == live_name &&
+               s["preview"]["frames_published"].get<int>() > before;
+      },
+      10s))
+      << live.log();
+  const std::string next_name = published_segment(next_api);
+  EXPECT_FALSE(next_name.empty()) << next.log();
+  EXPECT_TRUE(fs::exists("/dev/shm" + next_name));
+  // Stopped cleanly, each unlinks its own.
+  for (DaemonProcess* d : {&live, &next}) {
+    d->signal(SIGTERM);
+    EXPECT_EQ(d->wait(30s), 0) << d->log();
+  }
+  EXPECT_FALSE(fs::exists(live_path));
+  EXPECT_FALSE(fs::exists("/dev/shm" + next_name));
+}
+
+TEST(DaemonCli, EveryLostFrameIsLoggedWithItsCameraAndCause) {
+  TempDir dir;
+  small_rig_file(dir, 8, 64);
+  // cam03's driver thread held back 500 ms (its frames come late, in a burst: a starved
+  // thread), cam05 losing 3 frames before the host has them (ids skipped), cam06 reporting one
+  // incomplete transfer.
+  dir.write("sim.yaml",
+            "sim: { onboard_frames: 64 }\n"
+            "cameras:\n"
+            "  cam03: { faults: [{ at_frame: 40, kind: stall, duration_ms: 500 }] }\n"
+            "  cam05: { faults: [{ at_frame: 40, kind: drop, frames: 3 }] }\n"
+            "  cam06: { faults: [{ at_frame: 40, kind: corrupt, frames: 1 }] }\n");
+  const fs::path cfg = dir.write("omnicapd.yaml",
+                                 "rig: rig.yaml\nsim: sim.yaml\ncameras: {fps: 20}\n"
+                                 "recording: {dir: takes}\napi: {address: \"127.0.0.1:0\"}\n");
+  DaemonProcess d({"--config", cfg.string()});
+  const std::string api = d.api();
+  json s;
+  ASSERT_TRUE(eventually(
+      [&] {
+        s = status_of(api);
+        return s.is_object() && s["cameras"][3]["losses"]["late"].get<int>() > 0 &&
+               s["cameras"][5]["missing_in_sets"].get<int>() >= 3 &&
+               s["cameras"][6]["missing_in_sets"].get<int>() >= 1;
+      },
+      30s))
+      << s.dump() << d.log();
+  // The counters say why, camera by camera.
+  const json& stalled = s["cameras"][3]["losses"];
+  EXPECT_GT(stalled["missing_in_sets"]["timeout"].get<int>(), 0) << stalled.dump();
+  const json& dropped = s["cameras"][5]["losses"];
+  // Its next frame comes 4 periods on: the first set without it may be past its deadline by
+  // then (timeout), the rest are known lost from the ids.
+  EXPECT_GE(dropped["missing_in_sets"]["lost"].get<int>(), 2) << dropped.dump();
+  EXPECT_EQ(dropped["missing_in_sets"]["lost"].get<int>() +
+                dropped["missing_in_sets"]["timeout"].get<int>(),
+            3)
+      << dropped.dump();
+  EXPECT_EQ(dropped["id_gaps"], 3) << dropped.dump();
+  const json& corrupt = s["cameras"][6]["losses"];
+  EXPECT_EQ(corrupt["driver_lost"]["incomplete_transfer"], 1) << corrupt.dump();
+  for (int c : {0, 1, 2, 4, 7}) {
+    EXPECT_EQ(s["cameras"][c]["missing_in_sets"], 0) << s["cameras"][c].dump();
+  }
+  // ...and so does the log, with the uptime, within a poll (a second) of the loss.
+  std::string log;
+  ASSERT_TRUE(eventually(
+      [&] {
+        log = d.log();
+        return log.find("cam06: frames lost") != std::string::npos &&
+               log.find("(late)") != std::string::npos;
+      },
+      5s))
+      << log;
+  EXPECT_NE(log.find("cam03: frames lost in the "), std::string::npos) << log;
+  // At 20 fps the deadline is 3 frames (150 ms), at least 100 ms (CaptureSession).
+  EXPECT_NE(log.find("published without it after their 150 ms deadline (timeout"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("came after their set was published (late)"), std::string::npos) << log;
+  EXPECT_NE(log.find("cam05: frames lost in the "), std::string::npos) << log;
+  EXPECT_NE(log.find("set(s) without it: its frame ids skipped them"), std::string::npos) << log;
+  EXPECT_NE(log.find("3 frame id(s) missing"), std::string::npos) << log;
+  EXPECT_NE(log.find("the driver lost 1 frame(s): incomplete"), std::string::npos) << log;
+  EXPECT_EQ(log.find("cam00: frames lost"), std::string::npos) << log;
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
 }
 
 TEST(DaemonCli, AFullDiskIsAFaultThatSaysWhyAndTheTakeIsStillClosed) {

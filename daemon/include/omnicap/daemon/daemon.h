@@ -39,6 +39,7 @@
 #include "omnicap/config/rig.h"
 #include "omnicap/core/error.h"
 #include "omnicap/daemon/state.h"
+#include "omnicap/pipeline/frame_ring.h"
 
 namespace omnicap::pipeline {
 class CaptureSession;
@@ -101,8 +102,10 @@ class Daemon {
   Reload reload(const config::DaemonConfig& next);
 
   /// Called by the main loop about once a second: refreshes the rates (fps, MB/s) and notices a
-  /// recorder that stopped writing (-> fault, its take closed). Returns whether the daemon is
-  /// healthy (the ring publishes sets while streaming): the watchdog is fed only then.
+  /// recorder that stopped writing (-> fault, its take closed), and logs (warn) every frame a
+  /// camera lost since the last poll with its causes (which camera, why, the uptime). Returns
+  /// whether the daemon is healthy (the ring publishes sets while streaming): the watchdog is
+  /// fed only then.
   bool poll();
 
   [[nodiscard]] DaemonState state() const noexcept { return state_.load(); }
@@ -171,6 +174,10 @@ class Daemon {
   Clock::time_point last_set_at_;
   std::vector<std::optional<double>> temperature_c_;
   std::chrono::steady_clock::time_point last_temperature_;
+  // The ring's counters at the last poll: what grew since is logged with its causes.
+  pipeline::RingStats losses_seen_;
+  Clock::time_point losses_seen_at_;
+  void log_losses(const pipeline::RingStats& now, Clock::time_point at);  // control mutex held
 };
 
 }  // namespace omnicap::daemon

@@ -51,6 +51,7 @@
 // step() and finish() (deterministic tests); never both. Consumers are called from their own
 // threads (see each). stats() from any thread.
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstddef>
@@ -297,6 +298,11 @@ struct CameraStats {
   std::uint64_t rejected = 0;  ///< outside the tolerance, no trigger sequence, or no room for a set
   std::uint64_t duplicates = 0;       ///< a second frame for the same set
   std::uint64_t missing_in_sets = 0;  ///< published sets without this camera (a loss)
+  /// missing_in_sets by why (indexed by MemberStatus: timeout, lost, overflow, skipped,
+  /// disconnected, rejected; present, stopped and not_started stay 0).
+  std::array<std::uint64_t, kMemberStatusCount> missing_by_status{};
+  /// driver_lost by reason (indexed by drivers::LossReason).
+  std::array<std::uint64_t, 4> driver_lost_by_reason{};
   /// Published sets without it at the take's edges: not_started or stopped (not a loss).
   std::uint64_t edge_sets = 0;
   std::uint64_t errors = 0;

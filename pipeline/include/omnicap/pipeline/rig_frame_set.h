@@ -49,6 +49,9 @@ enum class MemberStatus : std::uint8_t {
   /// had not begun yet: the start of a take, not a loss.
   not_started,
 };
+/// How many MemberStatus values there are (for tables indexed by one).
+inline constexpr std::size_t kMemberStatusCount = 9;
+static_assert(static_cast<std::size_t>(MemberStatus::not_started) + 1 == kMemberStatusCount);
 
 [[nodiscard]] constexpr std::string_view to_string(MemberStatus status) {
   switch (status) {
