@@ -3,6 +3,12 @@
 find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil)
+# Chunk compression (mcap_compression.h): zstd, and lz4's frame format.
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 omnicap_layer(record DEPS omnicap::pipeline omnicap::config
-              PRIVATE_DEPS ZLIB::ZLIB PkgConfig::LIBAV spdlog::spdlog fmt::fmt opencv_imgproc
-                           nlohmann_json::nlohmann_json opencv_imgcodecs yaml-cpp)
+              PRIVATE_DEPS ZLIB::ZLIB PkgConfig::LIBAV PkgConfig::ZSTD PkgConfig::LZ4
+                           spdlog::spdlog fmt::fmt opencv_imgproc nlohmann_json::nlohmann_json
+                           opencv_imgcodecs yaml-cpp)
+# The MCAP Header's `library` ("omnicap <version>": take_format.h, writer_library()).
+target_compile_definitions(omnicap_record PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")

@@ -82,6 +82,7 @@ if(OMNICAP_FUZZ)
   add_executable(fuzz_mcap record/fuzz/mcap_fuzz.cpp
                  "${PROJECT_SOURCE_DIR}/record/src/mcap.cpp"
                  "${PROJECT_SOURCE_DIR}/record/src/mcap_reader.cpp"
+                 "${PROJECT_SOURCE_DIR}/record/src/mcap_compression.cpp"
                  "${PROJECT_SOURCE_DIR}/record/src/take_format.cpp"
                  "${PROJECT_SOURCE_DIR}/record/src/take.cpp"
                  "${PROJECT_SOURCE_DIR}/record/src/mcap_writer.cpp")
@@ -89,8 +90,11 @@ if(OMNICAP_FUZZ)
                              "${PROJECT_SOURCE_DIR}/record/include" "${PROJECT_SOURCE_DIR}/drivers/include"
                              "${PROJECT_SOURCE_DIR}/core/include")
   find_package(ZLIB REQUIRED)
-  target_link_libraries(fuzz_mcap PRIVATE ZLIB::ZLIB fmt::fmt tl::expected
-                                          nlohmann_json::nlohmann_json)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(FUZZ_ZSTD REQUIRED IMPORTED_TARGET libzstd)
+  pkg_check_modules(FUZZ_LZ4 REQUIRED IMPORTED_TARGET liblz4)
+  target_link_libraries(fuzz_mcap PRIVATE ZLIB::ZLIB PkgConfig::FUZZ_ZSTD PkgConfig::FUZZ_LZ4
+                                          fmt::fmt tl::expected nlohmann_json::nlohmann_json)
   target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined -g -O1
                                            -fno-sanitize-recover=undefined)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)

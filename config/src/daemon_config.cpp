@@ -26,8 +26,10 @@ const Names kTopFields = {"rig",     "sim",       "scene",   "simulate",
 const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db", "trigger",
                              "trigger_line", "width",        "height",      "buffers", "features"};
 const Names kFeatureFields = {"camera", "name", "value"};
-const Names kRecordingFields = {"dir",      "shards",        "chunk_ms",
-                                "split_mb", "split_seconds", "backlog"};
+const Names kRecordingFields = {"dir",           "shards",  "chunk_ms",   "split_mb",
+                                "split_seconds", "backlog", "compression"};
+// The names record/mcap_compression.h parses (config sits below record).
+const Names kCompressions = {"none", "zstd", "lz4"};
 const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm"};
 const Names kApiFields = {"address", "allow_remote", "token", "max_body_bytes"};
 const Names kPixelFormats = {"Mono8", "Mono16", "RGB8", "BayerRG8"};
@@ -165,6 +167,9 @@ class DaemonReader {
     if (auto ok = number(fields, "split_mb", r.split_mb); !ok) return ok;
     if (auto ok = number(fields, "split_seconds", r.split_seconds); !ok) return ok;
     if (auto ok = whole(fields, "backlog", r.backlog, 1, 100000); !ok) return ok;
+    if (auto ok = choice(fields, "compression", kCompressions, "compression", r.compression); !ok) {
+      return ok;
+    }
     if (const Field* shards = fields.find("shards")) {
       std::vector<Field> items;
       OMNICAP_TRY(items, reader_.sequence(*shards, "directories"));

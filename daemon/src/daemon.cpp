@@ -398,6 +398,10 @@ ApiResult<json> Daemon::start_recording(const std::string& name) {
   o.chunk_ns = static_cast<std::int64_t>(config_.recording.chunk_ms * 1e6);
   o.split_bytes = static_cast<std::uint64_t>(config_.recording.split_mb * 1e6);
   o.split_ns = static_cast<std::int64_t>(config_.recording.split_seconds * 1e9);
+  // Checked when the config was read (recording.compression); none if it is not a name.
+  o.compression =
+      record::parse_compression(config_.recording.compression).value_or(record::Compression::none);
+  o.geometry = record::rig_geometry(rig_);
   o.library = "omnicapd";
   o.metadata.push_back(
       {"omnicap.rig", {{"file", config_.rig.string()}, {"yaml", config::rig_to_yaml(rig_)}}});
@@ -412,6 +416,7 @@ ApiResult<json> Daemon::start_recording(const std::string& name) {
                                        {"height", k.height},
                                        {"buffers", k.buffers},
                                        {"chunk_ms", config_.recording.chunk_ms},
+                                       {"compression", config_.recording.compression},
                                        {"config", config_.source}}
                                       .dump()}}});
   o.metadata.push_back({"omnicap.software", {{"tool", "omnicapd"}}});

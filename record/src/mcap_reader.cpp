@@ -12,6 +12,8 @@
 
 #include <fmt/format.h>
 
+#include "omnicap/record/mcap_compression.h"
+
 namespace omnicap::record {
 
 namespace fs = std::filesystem;
@@ -250,6 +252,33 @@ class Scanner {
     return end;
   }
 
+  // A chunk's records, checked: decompressed when they are compressed (into decompressed_),
+  // their size and their CRC (uncompressed_crc covers the uncompressed records) checked. Returns
+  // why not when they cannot be trusted ("" when they can). A chunk that does not decompress is
+  // damaged exactly like one whose CRC fails: not read, its Message Indexes count what was lost.
+  // Leaves the CRC of the records as stored (what the data section CRC takes) in stored_crc_.
+  std::string records_of(const mcap::ChunkView& cv, std::span<const std::byte>& records) {
+    stored_crc_ = mcap::crc32(cv.records);
+    records = cv.records;
+    std::uint32_t crc = stored_crc_;
+    if (!cv.compression.empty()) {
+      std::string failed;
+      if (!decompressor_.decompress(cv.compression, cv.records, cv.uncompressed_size, decompressed_,
+                                    failed)) {
+        return "cannot decompress: " + failed;
+      }
+      records = decompressed_.span();
+      crc = mcap::crc32(records);
+    }
+    if (cv.uncompressed_size != records.size()) {
+      return "uncompressed_size does not match its records";
+    }
+    if (cv.uncompressed_crc != 0 && cv.uncompressed_crc != crc) {
+      return fmt::format("CRC mismatch (stored {:08x}, computed {:08x})", cv.uncompressed_crc, crc);
+    }
+    return {};
+  }
+
   bool chunk(std::uint64_t pos, std::span<const std::byte> content,
              std::span<const std::byte> prefix, bool resyncing, std::string& why) {
     mcap::ChunkView cv;
@@ -264,17 +293,12 @@ class Scanner {
     c.end_time = cv.message_end_time;
     c.index_end = pos + c.length;
     c.found_by_resync = resyncing;
-    const std::uint32_t records_crc = mcap::crc32(cv.records);
-    if (!cv.compression.empty()) {
-      c.problem = "compressed chunk (" + cv.compression + "): not read";
-    } else if (cv.uncompressed_size != cv.records.size()) {
-      c.problem = "uncompressed_size does not match its records";
-    } else if (cv.uncompressed_crc != 0 && cv.uncompressed_crc != records_crc) {
-      c.problem = fmt::format("CRC mismatch (stored {:08x}, computed {:08x})", cv.uncompressed_crc,
-                              records_crc);
-    } else {
+    c.compression = cv.compression;
+    std::span<const std::byte> records;
+    c.problem = records_of(cv, records);
+    if (c.problem.empty()) {
       records_.clear();
-      if (!mcap::split_records(cv.records, records_)) {
+      if (!mcap::split_records(records, records_)) {
         c.problem = "its records run past its end";
       } else {
         c.crc_ok = true;
@@ -303,7 +327,7 @@ class Scanner {
     const std::size_t fields = content.size() - cv.records.size();
     crc_ = mcap::crc32(prefix, crc_);
     crc_ = mcap::crc32(content.first(fields), crc_);
-    crc_ = mcap::crc32_combine(crc_, records_crc, cv.records.size());
+    crc_ = mcap::crc32_combine(crc_, stored_crc_, cv.records.size());
     r_.chunks.push_back(std::move(c));
     if (r_.chunks.back().crc_ok && cb_) {
       for (const auto& rec : records_) {
@@ -316,40 +340,49 @@ class Scanner {
   }
 
   // The next offset >= from where a chunk parses and its CRC (not 0) holds; the end when none.
+  // A compressed chunk ("zstd" or "lz4") must also decompress to its uncompressed_size.
   std::uint64_t resync(std::uint64_t from) {
     constexpr std::size_t kWindow = 1 << 20;
+    // The chunk's prefix and fields up to its records, with a compression name of up to 4 bytes.
     constexpr std::size_t kHead = mcap::kRecordPrefix + mcap::kChunkFieldsBytes;
+    constexpr std::size_t kHeadMax = kHead + 4;
     std::vector<std::byte> window;
     for (std::uint64_t base = from; base + kHead <= r_.file_size; base += kWindow) {
-      const std::size_t n =
-          static_cast<std::size_t>(std::min<std::uint64_t>(kWindow + kHead, r_.file_size - base));
+      const std::size_t n = static_cast<std::size_t>(
+          std::min<std::uint64_t>(kWindow + kHeadMax, r_.file_size - base));
       window.resize(n);
       if (!src_.read(base, window)) break;
       for (std::size_t i = 0; i + kHead <= n && i < kWindow; ++i) {
         if (window[i] != std::byte{0x06}) continue;
-        mcap::Cursor h(std::span<const std::byte>(window).subspan(i, kHead));
+        mcap::Cursor h(std::span<const std::byte>(window).subspan(i, std::min(kHeadMax, n - i)));
         std::uint8_t op = 0;
-        std::uint32_t crc = 0, comp = 0;
+        std::uint32_t crc = 0;
         std::uint64_t len = 0, t0 = 0, t1 = 0, usize = 0, rlen = 0;
+        std::string compression;
         (void)h.u8(op);
         (void)h.u64(len);
         (void)h.u64(t0);
         (void)h.u64(t1);
         (void)h.u64(usize);
         (void)h.u32(crc);
-        (void)h.u32(comp);
-        (void)h.u64(rlen);
+        // A compression name is "", "lz4" or "zstd" (registry.md): anything longer is no chunk.
+        std::uint32_t name_len = 0;
+        if (!h.u32(name_len) || name_len > 4) continue;
+        std::span<const std::byte> name;
+        if (!h.take(name_len, name) || !h.u64(rlen)) continue;
+        compression.assign(reinterpret_cast<const char*>(name.data()), name.size());
+        if (!compression.empty() && compression != "zstd" && compression != "lz4") continue;
         const std::uint64_t at = base + i;
-        if (comp != 0 || crc == 0 || rlen != usize || len != mcap::kChunkFieldsBytes + rlen ||
+        if (crc == 0 || (compression.empty() && rlen != usize) || usize > kMaxChunk ||
+            len != mcap::kChunkFieldsBytes + name_len + rlen ||
             len > r_.file_size - at - mcap::kRecordPrefix || t1 < t0) {
           continue;
         }
         std::vector<std::byte> content(static_cast<std::size_t>(len));
         if (!src_.read(at + mcap::kRecordPrefix, content)) continue;
-        if (mcap::crc32(std::span<const std::byte>(content).subspan(mcap::kChunkFieldsBytes)) !=
-            crc) {
-          continue;
-        }
+        mcap::ChunkView cv;
+        std::span<const std::byte> records;
+        if (!mcap::parse(content, cv) || !records_of(cv, records).empty()) continue;
         std::string why;
         buf_.swap(content);
         std::array<std::byte, mcap::kRecordPrefix> prefix{};
@@ -442,6 +475,9 @@ class Scanner {
   bool damaged_ = false;
   std::vector<std::byte> buf_;
   std::vector<mcap::RecordView> records_;
+  Decompressor decompressor_;
+  mcap::ByteBuffer decompressed_;  // a compressed chunk's records (records_ may point into it)
+  std::uint32_t stored_crc_ = 0;   // records_of(): of the records as stored
 };
 
 }  // namespace

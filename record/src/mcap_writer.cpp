@@ -18,7 +18,8 @@ namespace fs = std::filesystem;
 
 // ---- ChunkBuilder ------------------------------------------------------------------------------
 
-ChunkBuilder::ChunkBuilder(std::uint16_t channel_limit) : index_(channel_limit) {
+ChunkBuilder::ChunkBuilder(std::uint16_t channel_limit, Compression compression)
+    : compressor_(compression), index_(channel_limit) {
   used_.reserve(channel_limit);
 }
 
@@ -32,16 +33,17 @@ void ChunkBuilder::begin(ChunkBlock& block, std::size_t front) {
   block.first_set_time = block.last_set_time = 0;
   std::fill(block.member_status.begin(), block.member_status.end(), 0);
   block.start_time = block.end_time = 0;
+  block.compression = compressor_.compression();
   for (std::uint16_t c : used_) index_[c].clear();
   used_.clear();
   // "Chunk (op=0x06)": the fields are filled in by finish().
   block.bytes.begin_record(mcap::Op::chunk);
-  block.bytes.u64(0);   // message_start_time
-  block.bytes.u64(0);   // message_end_time
-  block.bytes.u64(0);   // uncompressed_size
-  block.bytes.u32(0);   // uncompressed_crc
-  block.bytes.str("");  // compression: none
-  block.bytes.u64(0);   // records length
+  block.bytes.u64(0);                                           // message_start_time
+  block.bytes.u64(0);                                           // message_end_time
+  block.bytes.u64(0);                                           // uncompressed_size
+  block.bytes.u32(0);                                           // uncompressed_crc
+  block.bytes.str(chunk_compression_field(block.compression));  // "", "zstd" or "lz4"
+  block.bytes.u64(0);                                           // records length
   records_at_ = block.bytes.size();
 }
 
@@ -72,12 +74,24 @@ void ChunkBuilder::finish() {
   ChunkBlock& b = *block_;
   b.records_size = b.bytes.size() - records_at_;
   b.records_crc = mcap::crc32(b.bytes.span().subspan(records_at_));
+  b.stored_size = b.records_size;
+  b.stored_crc = b.records_crc;
+  if (b.compression != Compression::none) {
+    // "Chunk": `records` "compressed with the algorithm in the compression field";
+    // uncompressed_size and uncompressed_crc are the uncompressed records'. Compressed aside, then
+    // copied back over the records: the block's front (its place in the file's last block) stays.
+    compressor_.compress(b.bytes.span().subspan(records_at_), compressed_);
+    b.bytes.resize(records_at_);
+    b.bytes.append(compressed_.data(), compressed_.size());
+    b.stored_size = compressed_.size();
+    b.stored_crc = mcap::crc32(compressed_.span());
+  }
   b.bytes.end_record(0);
   b.bytes.patch_u64(mcap::kRecordPrefix + 0, b.start_time);
   b.bytes.patch_u64(mcap::kRecordPrefix + 8, b.end_time);
   b.bytes.patch_u64(mcap::kRecordPrefix + 16, b.records_size);
   b.bytes.patch_u32(mcap::kRecordPrefix + 24, b.records_crc);
-  b.bytes.patch_u64(records_at_ - 8, b.records_size);
+  b.bytes.patch_u64(records_at_ - 8, b.stored_size);
   b.chunk_length = b.bytes.size();
   // "A sequence of Message Index records occurs immediately after each chunk", one per channel.
   mcap::MessageIndex mi;
@@ -334,14 +348,15 @@ Result<void> SegmentWriter::write_all(std::span<const std::byte> bytes) {
 Result<void> SegmentWriter::append(ChunkBlock& block) {
   if (closed_) return fail(path_.string(), "already closed");
   const std::uint64_t at = size_;
-  // The block's records were CRC'd once when built: the data section CRC takes the chunk's
-  // prefix, then combines the records' CRC, then the message indexes.
+  // The block's records were CRC'd once when built (as stored: compressed, when they are): the
+  // data section CRC takes the chunk's prefix, then combines the records' CRC, then the message
+  // indexes.
   const auto bytes = block.bytes.span();
-  const std::size_t records_at = block.chunk_length - block.records_size;
+  const std::size_t records_at = block.chunk_length - block.stored_size;
   auto written = put(bytes, &block.bytes);
   if (!written) return written;
   std::uint32_t crc = mcap::crc32(bytes.first(records_at), data_crc_);
-  crc = mcap::crc32_combine(crc, block.records_crc, block.records_size);
+  crc = mcap::crc32_combine(crc, block.stored_crc, block.stored_size);
   data_crc_ = mcap::crc32(bytes.subspan(block.chunk_length), crc);
 
   mcap::ChunkIndex ci;
@@ -352,7 +367,8 @@ Result<void> SegmentWriter::append(ChunkBlock& block) {
   for (const auto& [c, off] : block.index_offsets)
     ci.message_index_offsets.emplace_back(c, at + off);
   ci.message_index_length = bytes.size() - block.chunk_length;
-  ci.compressed_size = block.records_size;
+  ci.compression = std::string(chunk_compression_field(block.compression));
+  ci.compressed_size = block.stored_size;
   ci.uncompressed_size = block.records_size;
   chunk_indexes_.push_back(std::move(ci));
   if (block.messages > 0) {

@@ -61,7 +61,8 @@ Result<void> make_reserve(const fs::path& dir, std::uint64_t bytes) {
 Recorder::Recorder(pipeline::LosslessConsumer& input, RecorderOptions options)
     : input_(input),
       options_(std::move(options)),
-      builder_(camera_channel_id(options_.camera_ids.size())) {}
+      builder_(camera_channel_id(options_.camera_ids.size()), options_.compression),
+      events_builder_(calibration_channel_id(options_.camera_ids.size()), options_.compression) {}
 
 Recorder::~Recorder() {
   if (started_ && !finished_) (void)finish();
@@ -70,7 +71,19 @@ Recorder::~Recorder() {
 Result<std::unique_ptr<Recorder>> Recorder::create(pipeline::LosslessConsumer& input,
                                                    RecorderOptions options) {
   if (options.camera_ids.empty()) return fail("recorder", "no cameras");
-  if (options.camera_ids.size() > 60000) return fail("recorder", "too many cameras");
+  if (options.camera_ids.size() > kMaxCameras) return fail("recorder", "too many cameras");
+  if (!options.geometry.empty()) {
+    if (options.geometry.size() != options.camera_ids.size()) {
+      return fail("recorder", fmt::format("geometry: {} cameras, the ring has {}",
+                                          options.geometry.size(), options.camera_ids.size()));
+    }
+    for (std::size_t i = 0; i < options.geometry.size(); ++i) {
+      if (options.geometry[i].id != options.camera_ids[i]) {
+        return fail("recorder", fmt::format("geometry: camera {} is '{}', the ring's is '{}'", i,
+                                            options.geometry[i].id, options.camera_ids[i]));
+      }
+    }
+  }
   const auto memory = static_cast<std::uint64_t>(::sysconf(_SC_PHYS_PAGES)) *
                       static_cast<std::uint64_t>(::sysconf(_SC_PAGESIZE));
   if (options.write_queue_bytes > memory / 2) {
@@ -421,10 +434,24 @@ void Recorder::release_reserve(const fs::path& dir) {
   fs::remove(dir / kReserveFile, ec);
 }
 
-bool Recorder::write_events_block() {
-  if (writer_events_.empty() || !segment_) return true;
+bool Recorder::write_events_block(bool segment_start, std::uint64_t log_time) {
+  const bool geometry = segment_start && !options_.geometry.empty();
+  if ((writer_events_.empty() && !geometry) || !segment_) return true;
   events_builder_.begin(events_block_);
   const std::uint64_t t = unix_ns(steady_ns());
+  if (geometry) {
+    // Each segment describes its cameras itself, in its first chunk: their poses on /tf, then
+    // each one's calibration, stamped no later than the segment's first set.
+    const std::uint64_t at = log_time != 0 ? std::min(log_time, t) : t;
+    for (const auto& g : options_.geometry) {
+      events_builder_.add({kTransformsChannelId, 0, at, at}, {},
+                          bytes_of(frame_transform_json(g, at)));
+    }
+    for (std::size_t c = 0; c < options_.geometry.size(); ++c) {
+      events_builder_.add({calibration_channel_id(c), 0, at, at}, {},
+                          bytes_of(camera_calibration_json(options_.geometry[c], at)));
+    }
+  }
   for (const auto& e : writer_events_) {
     events_builder_.add({kEventsChannelId, 0, t, t}, {}, bytes_of(e));
   }
@@ -435,14 +462,18 @@ bool Recorder::write_events_block() {
   return true;
 }
 
-bool Recorder::open_segment() {
+bool Recorder::open_segment(std::uint64_t first_log_time) {
   const std::size_t n = shards_.size();
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = (shard_cursor_ + k) % n;
     if (!shards_[i].alive) continue;
     SegmentStart start;
-    start.header = {std::string(kProfile), options_.library};
+    start.header = {std::string(kProfile), writer_library()};
     start.schemas = {raw_image_schema(), set_schema(), event_schema()};
+    if (!options_.geometry.empty()) {
+      start.schemas.push_back(camera_calibration_schema());
+      start.schemas.push_back(frame_transform_schema());
+    }
     start.channels.push_back({kSetsChannelId, kSetSchemaId, std::string(kSetsTopic), "json", {}});
     start.channels.push_back(
         {kEventsChannelId, kEventSchemaId, std::string(kEventsTopic), "json", {}});
@@ -454,10 +485,25 @@ bool Recorder::open_segment() {
            "cdr",
            {{"camera", options_.camera_ids[c]}, {"index", std::to_string(c)}}});
     }
+    if (!options_.geometry.empty()) {
+      start.channels.push_back({kTransformsChannelId,
+                                kFrameTransformSchemaId,
+                                std::string(kTransformsTopic),
+                                "json",
+                                {}});
+      for (std::size_t c = 0; c < options_.camera_ids.size(); ++c) {
+        start.channels.push_back({calibration_channel_id(c),
+                                  kCalibrationSchemaId,
+                                  calibration_topic(options_.camera_ids[c]),
+                                  "json",
+                                  {{"camera", options_.camera_ids[c]}}});
+      }
+    }
     start.metadata.push_back({"omnicap.take",
                               {{"take_id", take_id_},
                                {"segment", std::to_string(next_segment_)},
                                {"library", options_.library},
+                               {"compression", std::string(to_string(options_.compression))},
                                {"clock",
                                 "log_time: set rig time, Unix ns; publish_time: host "
                                 "arrival, Unix ns"},
@@ -491,7 +537,7 @@ bool Recorder::open_segment() {
     bytes_since_sync_ = 0;
     segment_sets_ = 0;
     segment_frames_ = 0;
-    (void)write_events_block();
+    (void)write_events_block(true, first_log_time);
     std::lock_guard<std::mutex> lock(stats_mutex_);
     ++stats_.segments;
     stats_.current_segment = segment_->partial_path();
@@ -657,7 +703,7 @@ void Recorder::write_block(ChunkBlock& block) {
     close_segment();
   }
   while (!failed) {
-    if (!segment_ && !open_segment()) {
+    if (!segment_ && !open_segment(block.start_time)) {
       failed = true;
       break;
     }
@@ -704,6 +750,7 @@ void Recorder::write_block(ChunkBlock& block) {
       stats_.frames_written += block.frames;
       ++stats_.times.appends;
       stats_.bytes_written += block.bytes.size();
+      stats_.uncompressed_bytes += block.bytes.size() - block.stored_size + block.records_size;
       for (std::size_t c = 0; c < stats_.cameras.size(); ++c) {
         CameraTally& t = stats_.cameras[c];
         for (std::size_t k = 0; k < kMemberStatuses; ++k) {

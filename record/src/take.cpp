@@ -205,7 +205,7 @@ std::optional<SetNote> parse_set(std::span<const std::byte> data) {
 
 std::vector<std::string> camera_ids(const FileScan& scan) {
   std::vector<std::string> ids;
-  for (std::size_t i = 0;; ++i) {
+  for (std::size_t i = 0; i < kMaxCameras; ++i) {  // the calibration and /tf channels lie above
     const mcap::Channel* c = scan.channel(camera_channel_id(i));
     if (c == nullptr) break;
     std::string id = c->topic;
@@ -263,7 +263,7 @@ Result<TakeReport> inspect_take(const fs::path& take_dir) {
         if (j.contains("sets_lost") && j["sets_lost"].is_number_unsigned()) {
           sets_lost_events += j["sets_lost"].get<std::uint64_t>();
         }
-      } else if (m.header.channel_id >= camera_channel_id(0)) {
+      } else if (is_camera_channel(m.header.channel_id)) {
         RawImageView img;
         if (!parse_raw_image(m.data, img)) {
           ++bad_messages;
@@ -419,7 +419,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
         if (!r.first_set) r.first_set = note->sequence;
         r.last_set = note->sequence;
       }
-    } else if (m.header.channel_id >= camera_channel_id(0)) {
+    } else if (is_camera_channel(m.header.channel_id)) {
       ++r.kept_frames;
     }
   });
@@ -434,7 +434,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file) {
     ++r.damaged_chunks;
     for (const auto& [ch, n] : c.counts) {
       if (ch == kSetsChannelId) r.lost_sets += n;
-      if (ch >= camera_channel_id(0)) r.lost_frames += n;
+      if (is_camera_channel(ch)) r.lost_frames += n;
     }
     damaged_chunks.push_back({{"offset", c.offset}, {"problem", c.problem}});
   }
@@ -502,7 +502,7 @@ Result<void> for_each_frame(const fs::path& take_dir,
         if (auto note = parse_set(m.data)) set_sequence = note->sequence;
         return;
       }
-      if (m.header.channel_id < camera_channel_id(0)) return;
+      if (!is_camera_channel(m.header.channel_id)) return;
       if (!parse_raw_image(m.data, frame.image)) return;
       frame.camera = m.header.channel_id - camera_channel_id(0);
       frame.camera_id = frame.image.frame_id;

@@ -8,8 +8,20 @@
 
 namespace omnicap::record {
 
+std::string writer_library() {
+#ifdef OMNICAP_VERSION
+  return std::string("omnicap ") + OMNICAP_VERSION;
+#else
+  return "omnicap";  // compiled outside the project's build (the fuzz target)
+#endif
+}
+
 std::string camera_topic(std::string_view camera_id) {
   return "/camera/" + std::string(camera_id) + "/image";
+}
+
+std::string calibration_topic(std::string_view camera_id) {
+  return "/camera/" + std::string(camera_id) + "/calibration";
 }
 
 mcap::Schema raw_image_schema() {

@@ -38,6 +38,7 @@ recording:
   split_mb: 1000
   split_seconds: 60
   backlog: 128
+  compression: zstd
 preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60 }
 api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", max_body_bytes: 4096 }
 )",
@@ -56,6 +57,7 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->recording.backlog, 128u);
   EXPECT_EQ(c->recording.split_mb, 1000);
   EXPECT_EQ(c->recording.split_seconds, 60);
+  EXPECT_EQ(c->recording.compression, "zstd");
   EXPECT_FALSE(c->preview.enabled);
   EXPECT_EQ(c->preview.scale, 0.5);
   EXPECT_EQ(c->api.address, (config::ApiAddress{"0.0.0.0", 9000}));
@@ -70,6 +72,7 @@ TEST(DaemonConfig, DefaultsForWhatIsNotGiven) {
   EXPECT_FALSE(c->api.allow_remote);
   EXPECT_TRUE(c->preview.enabled);
   EXPECT_EQ(c->recording.dir, "takes");
+  EXPECT_EQ(c->recording.compression, "none");
   EXPECT_EQ(c->cameras.fps, 30);
 }
 
@@ -92,6 +95,8 @@ TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
        "cameras, recording, preview, api (did you mean 'recording'?)"},
       {"rig: r.yaml\ncameras:\n  buffers: 1\n",
        "d.yaml:3:12: cameras.buffers: must be an integer in [2, 4096], got 1"},
+      {"rig: r.yaml\nrecording:\n  compression: gzip\n",
+       "d.yaml:3:16: recording.compression: unknown compression 'gzip'"},
   };
   for (const auto& [text, expected] : cases) {
     const auto c = parse_daemon_config(text, "d.yaml");

@@ -167,45 +167,116 @@ TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
   if (!have("node") || !have("npm"))
     GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot run";
   const std::string npm_dir = OMNICAP_NPM_DIR;
-  if (!fs::exists(fs::path(npm_dir) / "node_modules/@mcap/core/package.json")) {
-    // The independent reader comes from the npm registry, once per build folder.
-    const int rc = std::system(("npm install --silent --no-audit --no-fund --prefix '" + npm_dir +
-                                "' @mcap/core@2.2.2 >/dev/null 2>&1")
-                                   .c_str());
-    ASSERT_EQ(rc, 0) << "npm install @mcap/core into " << npm_dir << " failed";
+  const std::vector<std::string> packages = {"@mcap/core@2.2.2", "@foxglove/wasm-zstd@1.0.1",
+                                             "@foxglove/wasm-lz4@1.0.2"};
+  bool installed = true;
+  for (const auto& p : packages) {
+    const std::string name = p.substr(0, p.rfind('@'));
+    installed = installed && fs::exists(fs::path(npm_dir) / "node_modules" / name / "package.json");
   }
-  TempDir dir;
-  const fs::path take = dir.path() / "take";
-  const auto r = omnicap({"record", "--rig", rig_file(dir, 3, 24), "--seconds", "0.8", "--fps",
-                          "40", "--out", take.string(), "--split-seconds", "0.3", "--json"});
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  const auto j = json::parse(r.out);
-  ASSERT_GE(j["segments"].get<int>(), 2);
-  std::vector<std::string> args = {"node",
-                                   fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs"};
-  std::uint64_t images = 0, sets = 0;
-  for (const auto& e : fs::directory_iterator(take)) {
-    if (e.path().extension() != ".mcap") continue;
-    setenv("NODE_PATH", (npm_dir + "/node_modules").c_str(), 1);
-    const auto c = run_process(
-        "/usr/bin/env",
-        {"node", (fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs").string(),
-         e.path().string()});
-    ASSERT_EQ(c.exit_code, 0) << c.err;
-    const auto m = json::parse(c.out);
-    EXPECT_TRUE(m["done"].get<bool>()) << m;
-    EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
-    EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
-    EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
-    EXPECT_EQ(m["stream_messages"], m["statistics_messages"]) << m;
-    EXPECT_EQ(m["schemas"][0], "foxglove_msgs/msg/RawImage (ros2msg)");
-    for (const auto& [topic, n] : m["by_topic"].items()) {
-      if (topic.rfind("/camera/", 0) == 0) images += n.get<std::uint64_t>();
-      if (topic == "/omnicap/sets") sets += n.get<std::uint64_t>();
+  if (!installed) {
+    // The independent reader (and Foxglove's zstd and lz4 decoders, which @mcap/core takes as
+    // decompress handlers) come from the npm registry, once per build folder.
+    std::string cmd = "npm install --silent --no-audit --no-fund --prefix '" + npm_dir + "'";
+    for (const auto& p : packages) cmd += " " + p;
+    const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+    ASSERT_EQ(rc, 0) << "npm install into " << npm_dir << " failed: " << cmd;
+  }
+  const std::vector<std::string> ids = {"cam00", "cam01", "cam02"};
+  for (const std::string compression : {"none", "zstd", "lz4"}) {
+    SCOPED_TRACE(compression);
+    TempDir dir;
+    const fs::path take = dir.path() / "take";
+    const auto r = omnicap({"record", "--rig", rig_file(dir, 3, 24), "--seconds", "0.8", "--fps",
+                            "40", "--out", take.string(), "--split-seconds", "0.3", "--compression",
+                            compression, "--json"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = json::parse(r.out);
+    ASSERT_GE(j["segments"].get<int>(), 2);
+    std::uint64_t images = 0, sets = 0;
+    for (const auto& e : fs::directory_iterator(take)) {
+      if (e.path().extension() != ".mcap") continue;
+      setenv("NODE_PATH", (npm_dir + "/node_modules").c_str(), 1);
+      const auto c = run_process(
+          "/usr/bin/env",
+          {"node", (fs::path(OMNICAP_SOURCE_DIR) / "tests/record/mcap_check.cjs").string(),
+           e.path().string()});
+      ASSERT_EQ(c.exit_code, 0) << c.err;
+      const auto m = json::parse(c.out);
+      EXPECT_TRUE(m["done"].get<bool>()) << m;
+      EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
+      EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
+      EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
+      EXPECT_EQ(m["stream_messages"], m["statistics_messages"]) << m;
+      EXPECT_EQ(m["compression"], json::array({compression == "none" ? "" : compression})) << m;
+      EXPECT_EQ(m["header"]["profile"], "omnicap");
+      EXPECT_EQ(m["header"]["library"].get<std::string>().rfind("omnicap ", 0), 0u) << m;
+      EXPECT_EQ(m["schemas"][0], "foxglove_msgs/msg/RawImage (ros2msg)");
+      // The calibration and transforms as Foxglove's 3D and Image panels look for them: its
+      // schema names, JSON; the same frame ids as the images'; in the segment's first chunk.
+      EXPECT_EQ(m["channel_schemas"]["/tf"], "foxglove.FrameTransform (jsonschema) json");
+      EXPECT_EQ(m["channel_schemas"]["/camera/cam01/image"],
+                "foxglove_msgs/msg/RawImage (ros2msg) cdr");
+      EXPECT_EQ(m["image_frames"], json(ids)) << m;
+      EXPECT_EQ(m["calibration_frames"], json(ids)) << m;
+      EXPECT_EQ(m["transform_child_frames"], json(ids)) << m;
+      EXPECT_EQ(m["transform_parents"], json::array({"rig"}));
+      EXPECT_EQ(m["by_topic"]["/tf"], 3) << m;
+      EXPECT_EQ(m["first_chunk_topics"]["/tf"], 3) << m;
+      for (const auto& id : ids) {
+        const std::string topic = "/camera/" + id + "/calibration";
+        EXPECT_EQ(m["channel_schemas"][topic], "foxglove.CameraCalibration (jsonschema) json");
+        EXPECT_EQ(m["by_topic"][topic], 1) << m;
+        EXPECT_EQ(m["first_chunk_topics"][topic], 1) << m;
+      }
+      for (const auto& [topic, n] : m["by_topic"].items()) {
+        if (topic.ends_with("/image")) images += n.get<std::uint64_t>();
+        if (topic == "/omnicap/sets") sets += n.get<std::uint64_t>();
+      }
     }
+    EXPECT_EQ(images, j["frames_written"].get<std::uint64_t>());
+    EXPECT_EQ(sets, j["sets_written"].get<std::uint64_t>());
   }
-  EXPECT_EQ(images, j["frames_written"].get<std::uint64_t>());
-  EXPECT_EQ(sets, j["sets_written"].get<std::uint64_t>());
+}
+
+TEST(RecordCli, RecordsACompressedTakeThatVerifiesAndExports) {
+  for (const std::string compression : {"zstd", "lz4"}) {
+    SCOPED_TRACE(compression);
+    TempDir dir;
+    const fs::path take = dir.path() / "take";
+    const auto r = omnicap({"record", "--rig", rig_file(dir, 4, 32), "--seconds", "0.8", "--fps",
+                            "30", "--out", take.string(), "--compression", compression, "--json"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = json::parse(r.out);
+    EXPECT_EQ(j["compression"], compression);
+    EXPECT_EQ(j["sets_lost_overflow"], 0);
+    EXPECT_LT(j["bytes_written"].get<std::uint64_t>(),
+              j["uncompressed_bytes"].get<std::uint64_t>());
+    const auto v = verify(take);
+    EXPECT_EQ(v["ok"], true) << v;
+    EXPECT_EQ(v["sets"], j["sets_written"]);
+    EXPECT_EQ(v["frames"], j["frames_written"]);
+    EXPECT_EQ(v["cameras"], 4);  // the calibration and /tf channels are not cameras
+    EXPECT_EQ(v["crc_errors"], 0);
+    record::FileScan s;
+    (void)messages_of_file(take / "seg-00000.mcap", &s);
+    for (const auto& c : s.chunks) EXPECT_EQ(c.compression, compression);
+    const fs::path out = dir.path() / "set3";
+    const auto x = omnicap({"take", "export", take.string(), "--set", "3", "--out", out.string()});
+    ASSERT_EQ(x.exit_code, 0) << x.err;
+    for (int c = 0; c < 4; ++c)
+      EXPECT_TRUE(fs::exists(out / ("cam0" + std::to_string(c) + ".png")));
+    EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 4);
+  }
+  // A compression that is none of them: refused, naming the option.
+  TempDir dir;
+  const auto bad = omnicap({"record", "--rig", rig_file(dir), "--seconds", "0.2", "--out",
+                            (dir.path() / "t").string(), "--compression", "gzip"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--compression 'gzip': expected one of none, zstd, lz4"),
+            std::string::npos)
+      << bad.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "t"));
 }
 
 TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {

@@ -16,6 +16,7 @@
 #include "cli.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/record/recorder.h"
+#include "omnicap/record/take_geometry.h"
 #include "sim_rig.h"
 
 namespace omnicap::cli {
@@ -39,6 +40,7 @@ struct RecordArgs {
       static_cast<double>(record::RecorderOptions{}.write_queue_bytes) / (1 << 20);
   double max_write_mbps = 0;
   std::uint32_t backlog = 64;
+  std::string compression = "none";
 };
 
 double mb(std::uint64_t bytes) {
@@ -76,6 +78,7 @@ json config_json(const RecordArgs& a, const pipeline::CaptureSettings& settings)
           {"sync_ms", a.sync_ms},
           {"sync_mb", a.sync_mb},
           {"write_queue_mib", a.write_queue_mib},
+          {"compression", a.compression},
           {"shards", a.shards},
           {"sim", a.rig.sim_path},
           {"scene", a.rig.scene_path}};
@@ -83,6 +86,11 @@ json config_json(const RecordArgs& a, const pipeline::CaptureSettings& settings)
 
 void run_record(const RecordArgs& a) {
   if (!(a.seconds > 0)) throw BadInput(fmt::format("--seconds {}: must be positive", a.seconds));
+  const auto compression = record::parse_compression(a.compression);
+  if (!compression) {
+    throw BadInput(fmt::format("--compression '{}': expected one of {}", a.compression,
+                               record::kCompressionNames));
+  }
   pipeline::LosslessOptions lossless;
   lossless.name = "recorder";
   lossless.backlog = a.backlog;
@@ -101,6 +109,8 @@ void run_record(const RecordArgs& a) {
   o.sync_bytes = static_cast<std::uint64_t>(a.sync_mb * 1e6);
   o.write_queue_bytes = static_cast<std::uint64_t>(a.write_queue_mib * (1 << 20));
   o.max_write_rate = a.max_write_mbps * 1e6;
+  o.compression = *compression;
+  o.geometry = record::rig_geometry(sim.rig.rig);
   o.library = std::string("omnicap ") + OMNICAP_VERSION;
   o.metadata.push_back(
       {"omnicap.rig", {{"file", sim.rig.label}, {"yaml", config::rig_to_yaml(sim.rig.rig)}}});
@@ -143,6 +153,8 @@ void run_record(const RecordArgs& a) {
                     {"sets_written", s.sets_written},
                     {"frames_written", s.frames_written},
                     {"bytes_written", s.bytes_written},
+                    {"compression", a.compression},
+                    {"uncompressed_bytes", s.uncompressed_bytes},
                     {"mb_per_s", rate},
                     {"segments", s.segments},
                     {"sets_lost_overflow", s.sets_lost_overflow},
@@ -218,6 +230,9 @@ void add_record_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-write-mbps", a->max_write_mbps,
                   "Write at most this many MB/s (a slow disk, for rehearsals; 0: no limit)")
+      ->capture_default_str();
+  cmd->add_option("--compression", a->compression,
+                  "Compress each chunk: none, zstd (level 1) or lz4 (its frame format)")
       ->capture_default_str();
   cmd->add_option("--backlog", a->backlog, "Sets the ring holds for a recorder that falls behind")
       ->check(CLI::Range(1u, 100000u))

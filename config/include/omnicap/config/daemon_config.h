@@ -73,6 +73,8 @@ struct DaemonRecording {
   double split_mb = 0;
   double split_seconds = 0;
   std::uint32_t backlog = 64;  ///< sets the ring holds for a recorder that falls behind
+  /// Chunk compression of the takes: "none", "zstd" or "lz4" (record/mcap_compression.h).
+  std::string compression = "none";
   bool operator==(const DaemonRecording&) const = default;
 };
 

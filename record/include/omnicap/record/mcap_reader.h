@@ -6,6 +6,13 @@
 // one bad byte costs one chunk, not the rest of the file. It never yields a message from a chunk
 // whose CRC failed: what it reports is what was written.
 //
+// Compressed chunks (`zstd`, `lz4`: mcap_compression.h) are decompressed and their
+// `uncompressed_crc` checked over the uncompressed records. A chunk that does not decompress (a
+// damaged frame, a size other than its `uncompressed_size`, an unknown compression) is damaged
+// exactly as one whose CRC fails: counted in crc_errors(), its messages not yielded, its Message
+// Index records counting what was lost, and the scan goes on. The data section CRC covers the
+// records as stored (compressed).
+//
 // Zero padding. A file written with O_DIRECT (mcap_writer.h) ends, until its close truncates it,
 // in its last block padded with zeros. No record starts with opcode 0x00 and the trailing magic
 // ends in '\n', so zero bytes from the end of the last record to the end of the file, fewer than
@@ -71,8 +78,9 @@ struct ScannedChunk {
   std::uint64_t length = 0;  ///< the whole record
   std::uint64_t start_time = 0;
   std::uint64_t end_time = 0;
-  bool crc_ok = false;  ///< its CRC matched and its records parsed: its messages are trusted
-  std::string problem;  ///< why not, when not
+  bool crc_ok = false;      ///< it decompressed, its CRC matched and its records parsed: trusted
+  std::string problem;      ///< why not, when not
+  std::string compression;  ///< its `compression` field: "", "zstd", "lz4"
   /// Messages per channel: counted from its records when crc_ok, else from the Message Index
   /// records after it (what was lost), when those parse.
   std::vector<std::pair<std::uint16_t, std::uint64_t>> counts;

@@ -1,6 +1,7 @@
 #pragma once
-// Writing MCAP files: ChunkBuilder assembles one Chunk record (uncompressed, CRC of its records)
-// followed by its Message Index records in one aligned buffer, a ChunkBlock. A block holds no
+// Writing MCAP files: ChunkBuilder assembles one Chunk record (its records uncompressed or
+// compressed with zstd or lz4, mcap_compression.h; the CRC of the uncompressed records) followed
+// by its Message Index records in one aligned buffer, a ChunkBlock. A block holds no
 // file offsets, so it can be appended to any file: that is how a recorder moves to the next shard
 // with the block that failed. SegmentWriter is one file: written as NAME.partial (magic, Header,
 // the Schemas, Channels and leading Metadata in the data section, then whole blocks, each with one
@@ -62,6 +63,7 @@
 
 #include "omnicap/core/error.h"
 #include "omnicap/record/mcap.h"
+#include "omnicap/record/mcap_compression.h"
 
 namespace omnicap::record {
 
@@ -69,8 +71,13 @@ namespace omnicap::record {
 struct ChunkBlock {
   mcap::ByteBuffer bytes;
   std::uint64_t chunk_length = 0;  ///< the Chunk record's bytes (prefix included)
-  std::uint64_t records_size = 0;
-  std::uint32_t records_crc = 0;
+  std::uint64_t records_size = 0;  ///< uncompressed (the Chunk's uncompressed_size)
+  std::uint32_t records_crc = 0;   ///< of the uncompressed records (its uncompressed_crc)
+  Compression compression = Compression::none;
+  /// The `records` field as it is in the file (compressed, or the same as records_*): its length
+  /// and CRC (what the data section CRC takes).
+  std::uint64_t stored_size = 0;
+  std::uint32_t stored_crc = 0;
   std::uint64_t start_time = 0;
   std::uint64_t end_time = 0;
   /// Channel -> offset of its Message Index record from the start of the block.
@@ -95,8 +102,9 @@ struct ChunkBlock {
 
 class ChunkBuilder {
  public:
-  /// Channels with ids below `channel_limit` may be used. Any thread (then one at a time).
-  explicit ChunkBuilder(std::uint16_t channel_limit);
+  /// Channels with ids below `channel_limit` may be used; finish() compresses the records with
+  /// `compression`. Any thread (then one at a time).
+  explicit ChunkBuilder(std::uint16_t channel_limit, Compression compression = Compression::none);
 
   /// Starts a chunk in `block` (its buffer is reused), its bytes `front` bytes into the buffer's
   /// storage (room a direct write can use: SegmentWriter::append).
@@ -104,12 +112,17 @@ class ChunkBuilder {
   /// Appends a Message record whose data is `prefix` then `payload`.
   void add(const mcap::MessageHeader& header, std::span<const std::byte> prefix,
            std::span<const std::byte> payload);
-  /// Bytes of records so far.
+  /// Bytes of records so far (uncompressed).
   [[nodiscard]] std::uint64_t records_size() const noexcept;
-  /// Closes the chunk: its sizes, times and CRC, then the Message Index records.
+  /// Closes the chunk: its sizes, times and CRC (of the uncompressed records), the records
+  /// compressed in place (where the block's bytes start: its front() is kept), then the Message
+  /// Index records (offsets into the uncompressed records, as the spec says).
   void finish();
+  [[nodiscard]] Compression compression() const noexcept { return compressor_.compression(); }
 
  private:
+  Compressor compressor_;
+  mcap::ByteBuffer compressed_;  // reused: no allocation per chunk in steady state
   ChunkBlock* block_ = nullptr;
   std::size_t records_at_ = 0;
   std::vector<std::vector<std::pair<std::uint64_t, std::uint64_t>>> index_;  // per channel

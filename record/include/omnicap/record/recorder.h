@@ -82,6 +82,7 @@
 #include "omnicap/core/error.h"
 #include "omnicap/pipeline/frame_ring.h"
 #include "omnicap/record/mcap_writer.h"
+#include "omnicap/record/take_geometry.h"
 
 namespace omnicap::record {
 
@@ -131,7 +132,16 @@ struct RecorderOptions {
   double max_write_rate = 0;
   /// Metadata records written at the start of every segment (rig file, config, version).
   std::vector<mcap::Metadata> metadata;
+  /// The omnicap.take record's `library` (the tool). The MCAP Header's is writer_library().
   std::string library = "omnicap";
+  /// Chunk compression (mcap_compression.h): each chunk's records compressed on the encoder
+  /// thread as the chunk closes (zstd level 1 or lz4's frame format); none by default.
+  Compression compression = Compression::none;
+  /// The cameras' calibration and poses, in ring order (one per camera_ids entry, the same ids;
+  /// empty: none): written at the start of every segment, in its first chunk, as
+  /// foxglove.CameraCalibration on /camera/<id>/calibration and foxglove.FrameTransform on /tf
+  /// (take_geometry.h), so that each segment opens in Foxglove's 3D and Image panels on its own.
+  std::vector<CameraGeometry> geometry;
 };
 
 /// Per camera, what the written sets hold of it.
@@ -150,6 +160,9 @@ struct RecorderStats {
   std::uint64_t first_set_time_ns = 0;  ///< log times (Unix ns) of the first and last written set
   std::uint64_t last_set_time_ns = 0;
   std::uint64_t bytes_written = 0;
+  /// What bytes_written would have been with the chunks' records uncompressed (the same without
+  /// compression): bytes_written / this is the compression ratio.
+  std::uint64_t uncompressed_bytes = 0;
   std::uint64_t segments = 0;
   std::uint64_t sets_lost_overflow = 0;  ///< dropped by the ring for the recorder
   std::uint64_t sets_lost_write = 0;     ///< taken but not written (no disk left, a lost segment)
@@ -228,10 +241,14 @@ class Recorder {
   /// open_: a free block, begun where the writer can write it in place, aged from `since_ns`.
   void begin_block(std::int64_t since_ns);
   void write_block(ChunkBlock& block);
-  bool open_segment();
+  /// `first_log_time`: of the block that needs it (its calibration is logged then; 0: now).
+  bool open_segment(std::uint64_t first_log_time = 0);
   void close_segment();
   void give_up_segment(const std::string& why);
-  bool write_events_block();
+  /// The writer's pending events in a chunk of their own; with `segment_start` (a new
+  /// segment's first chunk) the cameras' calibration and transforms first, logged at
+  /// `log_time` (Unix ns; 0: now).
+  bool write_events_block(bool segment_start = false, std::uint64_t log_time = 0);
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
   void note_write_mode();
@@ -294,7 +311,7 @@ class Recorder {
   std::uint64_t segment_first_set_ = 0;
   std::uint64_t segment_last_set_ = 0;
   std::vector<std::string> writer_events_;  // to write into the next segment
-  ChunkBuilder events_builder_{3};
+  ChunkBuilder events_builder_;  // the writer's events; each segment's calibration, transforms
   ChunkBlock events_block_;
   std::uint64_t lost_first_ = 0;  // sets not written since writing stopped
   std::uint64_t lost_last_ = 0;

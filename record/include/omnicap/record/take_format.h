@@ -1,7 +1,13 @@
 #pragma once
 // What a take holds, beside the MCAP structure (record/README.md has the whole layout):
 //  - one channel per camera, `/camera/<id>/image`, schema foxglove_msgs/msg/RawImage (ros2msg) in
-//    CDR: the frame's pixels exactly as the camera delivered them, so takes open in Foxglove;
+//    CDR: the frame's pixels exactly as the camera delivered them, so takes open in Foxglove; its
+//    frame_id is the camera's id;
+//  - per camera `/camera/<id>/calibration` (JSON, schema foxglove.CameraCalibration) and one
+//    `/tf` channel (JSON, schema foxglove.FrameTransform, parent frame "rig", child frame the
+//    camera's id), one message per camera each in the first chunk of every segment, so that each
+//    segment is self-describing (take_geometry.h: the messages; their channel ids lie above every
+//    image channel's, from kFirstAuxChannelId on);
 //  - `/omnicap/sets` (JSON, schema omnicap.RigFrameSet): one message per recorded set, in the
 //    same chunk as its images: the set sequence, and per camera the status, frame id, device,
 //    host and rig timestamps;
@@ -37,7 +43,14 @@
 
 namespace omnicap::record {
 
-inline constexpr std::string_view kProfile = "";  // no well-known profile fits ros2msg + json
+/// The MCAP Header's profile. Not `ros2`: that profile (the MCAP registry, website/docs/spec/
+/// registry.md, "Profiles") requires every channel's message_encoding to be `cdr` and every
+/// schema `ros2msg` or `ros2idl`, and the sets, events, calibration and transform channels are
+/// JSON. The spec's Header allows a profile "containing a framework that is not one of those
+/// recognized" (index.md, "Header (op=0x01)"): ours names this layout (docs/take-format.md).
+inline constexpr std::string_view kProfile = "omnicap";
+/// The MCAP Header's library: "omnicap <version>" (the project's version, CMake's).
+[[nodiscard]] std::string writer_library();
 inline constexpr std::string_view kSetsTopic = "/omnicap/sets";
 inline constexpr std::string_view kEventsTopic = "/omnicap/events";
 inline constexpr std::string_view kTakeMetadata = "omnicap.take";
@@ -45,13 +58,33 @@ inline constexpr std::string_view kSummaryMetadata = "omnicap.summary";
 inline constexpr std::uint16_t kRawImageSchemaId = 1;
 inline constexpr std::uint16_t kSetSchemaId = 2;
 inline constexpr std::uint16_t kEventSchemaId = 3;
+inline constexpr std::uint16_t kCalibrationSchemaId = 4;
+inline constexpr std::uint16_t kFrameTransformSchemaId = 5;
 inline constexpr std::uint16_t kSetsChannelId = 1;
 inline constexpr std::uint16_t kEventsChannelId = 2;
 /// Camera i's image channel.
 [[nodiscard]] constexpr std::uint16_t camera_channel_id(std::size_t camera) {
   return static_cast<std::uint16_t>(3 + camera);
 }
+/// Channels from this id on are not image channels (the calibration and transform channels), so
+/// the image channels are 3 .. 2 + cameras, and a take holds at most kMaxCameras cameras.
+inline constexpr std::uint16_t kFirstAuxChannelId = 0x1000;
+inline constexpr std::size_t kMaxCameras = kFirstAuxChannelId - 3;
+/// An image channel (what readers count as frames), by id alone.
+[[nodiscard]] constexpr bool is_camera_channel(std::uint16_t id) {
+  return id >= camera_channel_id(0) && id < kFirstAuxChannelId;
+}
+/// `/tf`: every camera's pose, foxglove.FrameTransform.
+inline constexpr std::uint16_t kTransformsChannelId = kFirstAuxChannelId;
+/// Camera i's calibration channel, foxglove.CameraCalibration.
+[[nodiscard]] constexpr std::uint16_t calibration_channel_id(std::size_t camera) {
+  return static_cast<std::uint16_t>(kFirstAuxChannelId + 1 + camera);
+}
+inline constexpr std::string_view kTransformsTopic = "/tf";
+/// The parent frame of the cameras' transforms: the rig's (geometry.md's world: the ring's centre).
+inline constexpr std::string_view kRigFrame = "rig";
 [[nodiscard]] std::string camera_topic(std::string_view camera_id);
+[[nodiscard]] std::string calibration_topic(std::string_view camera_id);
 
 /// The schemas every take carries (ids above).
 [[nodiscard]] mcap::Schema raw_image_schema();
