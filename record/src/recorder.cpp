@@ -210,8 +210,10 @@ void Recorder::close_block() {
   if (open_ == nullptr) return;
   builder_.finish();
   stream_offset_ += open_->bytes.size();
+  // As filled, before compression (a compressed block needed its uncompressed size to fill).
   largest_block_ =
-      std::max<std::uint64_t>(largest_block_, open_->bytes.front() + open_->bytes.size());
+      std::max<std::uint64_t>(largest_block_, open_->bytes.front() + open_->bytes.size() -
+                                                  open_->stored_size + open_->records_size);
   std::uint64_t queued = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
