@@ -492,7 +492,7 @@ std::optional<SetNote> parse_set(std::span<const std::byte> data) {
 
 std::vector<std::string> camera_ids(const FileScan& scan) {
   std::vector<std::string> ids;
-  for (std::size_t i = 0;; ++i) {
+  for (std::size_t i = 0; i < kMaxCameras; ++i) {  // the calibration and /tf channels lie above
     const mcap::Channel* c = scan.channel(camera_channel_id(i));
     if (c == nullptr) break;
     std::string id = c->topic;
@@ -646,7 +646,7 @@ Result<TakeReport> inspect_take(const TakeLocation& take) {
         if (j.contains("sets_lost") && j["sets_lost"].is_number_unsigned()) {
           sets_lost_events += j["sets_lost"].get<std::uint64_t>();
         }
-      } else if (m.header.channel_id >= camera_channel_id(0)) {
+      } else if (is_camera_channel(m.header.channel_id)) {
         RawImageView img;
         if (!parse_raw_image(m.data, img)) {
           ++bad_messages;
@@ -851,7 +851,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry
         if (!r.first_set) r.first_set = note->sequence;
         r.last_set = note->sequence;
       }
-    } else if (m.header.channel_id >= camera_channel_id(0)) {
+    } else if (is_camera_channel(m.header.channel_id)) {
       ++r.kept_frames;
     }
   });
@@ -867,7 +867,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry
     ++r.damaged_chunks;
     for (const auto& [ch, n] : c.counts) {
       if (ch == kSetsChannelId) r.lost_sets += n;
-      if (ch >= camera_channel_id(0)) r.lost_frames += n;
+      if (is_camera_channel(ch)) r.lost_frames += n;
     }
     damaged_chunks.push_back({{"offset", c.offset}, {"problem", c.problem}});
   }
@@ -985,7 +985,7 @@ Result<void> for_each_frame(const TakeLocation& take,
         if (auto note = parse_set(m.data)) set_sequence = note->sequence;
         return;
       }
-      if (m.header.channel_id < camera_channel_id(0)) return;
+      if (!is_camera_channel(m.header.channel_id)) return;
       if (!parse_raw_image(m.data, frame.image)) return;
       frame.camera = m.header.channel_id - camera_channel_id(0);
       frame.camera_id = frame.image.frame_id;

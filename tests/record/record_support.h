@@ -106,12 +106,20 @@ inline std::optional<std::string> mcap_core_node_path() {
   };
   if (!have("node") || !have("npm")) return std::nullopt;
   const std::string npm_dir = OMNICAP_NPM_DIR;
-  if (!std::filesystem::exists(std::filesystem::path(npm_dir) /
-                               "node_modules/@mcap/core/package.json")) {
-    const int rc = std::system(("npm install --silent --no-audit --no-fund --prefix '" + npm_dir +
-                                "' @mcap/core@2.2.2 >/dev/null 2>&1")
-                                   .c_str());
-    EXPECT_EQ(rc, 0) << "npm install @mcap/core into " << npm_dir << " failed";
+  // With Foxglove's zstd and lz4 decoders, which @mcap/core takes as decompress handlers.
+  const std::vector<std::string> packages = {"@mcap/core@2.2.2", "@foxglove/wasm-zstd@1.0.1",
+                                             "@foxglove/wasm-lz4@1.0.2"};
+  bool installed = true;
+  for (const auto& p : packages) {
+    const std::string name = p.substr(0, p.rfind('@'));
+    installed = installed && std::filesystem::exists(std::filesystem::path(npm_dir) /
+                                                     "node_modules" / name / "package.json");
+  }
+  if (!installed) {
+    std::string cmd = "npm install --silent --no-audit --no-fund --prefix '" + npm_dir + "'";
+    for (const auto& p : packages) cmd += " " + p;
+    const int rc = std::system((cmd + " >/dev/null 2>&1").c_str());
+    EXPECT_EQ(rc, 0) << "npm install into " << npm_dir << " failed: " << cmd;
   }
   return npm_dir + "/node_modules";
 }
