@@ -231,12 +231,18 @@ Result<TakeManifest> read_manifest(const fs::path& dir, std::vector<std::string>
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return fail(dir.string(), "not a take directory");
   const fs::path file = dir / kManifestFile;
-  TakeManifest m;
-  if (!fs::exists(file, ec)) return m;
+  if (!fs::exists(file, ec)) return TakeManifest{};
   std::ifstream in(file, std::ios::binary);
   std::stringstream text;
   text << in.rdbuf();
-  const json j = json::parse(text.str(), nullptr, false);
+  return parse_manifest(text.str(), dir, warnings);
+}
+
+Result<TakeManifest> parse_manifest(std::string_view text, const fs::path& dir,
+                                    std::vector<std::string>* warnings) {
+  TakeManifest m;
+  const fs::path file = dir / kManifestFile;
+  const json j = json::parse(text, nullptr, false);
   const std::string at = file.string();
   if (j.is_discarded() || !j.is_object()) return fail(at, "not valid JSON");
   if (!j.contains("format") || j["format"] != "omnicap-take") {
@@ -507,30 +513,34 @@ std::vector<std::string> camera_ids(const FileScan& scan) {
 /// A segment's omnicap.segment record (written at its close): what it held then.
 std::optional<SegmentEntry> own_entry(const FileScan& scan) {
   for (const auto& m : scan.metadata) {
-    if (m.name != kSegmentMetadata) continue;
-    std::map<std::string, std::string> kv(m.metadata.begin(), m.metadata.end());
-    auto count = [&](const char* key) -> std::optional<std::uint64_t> {
-      const auto it = kv.find(key);
-      if (it == kv.end() || it->second.empty() || it->second.size() > 19 ||
-          it->second.find_first_not_of("0123456789") != std::string::npos) {
-        return std::nullopt;
-      }
-      return std::stoull(it->second);
-    };
-    const auto index = count("index"), sets = count("sets"), frames = count("frames");
-    if (!index || !sets || !frames) return std::nullopt;
-    SegmentEntry e;
-    e.index = *index;
-    e.sets = *sets;
-    e.frames = *frames;
-    e.first_set = count("first_set");
-    e.last_set = count("last_set");
-    return e;
+    if (auto e = parse_segment_record(m)) return e;
   }
   return std::nullopt;
 }
 
 }  // namespace
+
+std::optional<SegmentEntry> parse_segment_record(const mcap::Metadata& m) {
+  if (m.name != kSegmentMetadata) return std::nullopt;
+  std::map<std::string, std::string> kv(m.metadata.begin(), m.metadata.end());
+  auto count = [&](const char* key) -> std::optional<std::uint64_t> {
+    const auto it = kv.find(key);
+    if (it == kv.end() || it->second.empty() || it->second.size() > 19 ||
+        it->second.find_first_not_of("0123456789") != std::string::npos) {
+      return std::nullopt;
+    }
+    return std::stoull(it->second);
+  };
+  const auto index = count("index"), sets = count("sets"), frames = count("frames");
+  if (!index || !sets || !frames) return std::nullopt;
+  SegmentEntry e;
+  e.index = *index;
+  e.sets = *sets;
+  e.frames = *frames;
+  e.first_set = count("first_set");
+  e.last_set = count("last_set");
+  return e;
+}
 
 Result<TakeReport> inspect_take(const TakeLocation& take) {
   TakeReport t;

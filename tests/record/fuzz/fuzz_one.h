@@ -1,12 +1,16 @@
 #pragma once
 // One fuzz input through everything that reads untrusted take bytes: the scanning MCAP reader
 // (every record parser, the chunk CRC, the resync search, the summary) and the decoders of our
-// messages (RawImage CDR, the sets JSON) and of the omnicap.summary record. Shared by the libFuzzer
+// messages (RawImage CDR, the sets JSON), of the omnicap.summary and omnicap.segment records, and
+// of take.json. Shared by the libFuzzer
 // target (mcap_fuzz.cpp) and the corpus replay in tests/record/format_test.cpp.
 
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
+#include <string_view>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -40,10 +44,15 @@ inline std::size_t fuzz_one(const std::uint8_t* data, std::size_t size) {
   (void)s.complete();
   (void)s.crc_errors();
   for (const auto& m : s.metadata) {
+    (void)record::parse_segment_record(m);
     if (m.name != record::kSummaryMetadata) continue;
     std::map<std::string, std::string> keys(m.metadata.begin(), m.metadata.end());
     (void)record::parse_summary(keys);
   }
+  // The same bytes as a take.json (a hand-edited or damaged manifest).
+  std::vector<std::string> warnings;
+  (void)record::parse_manifest(std::string_view(reinterpret_cast<const char*>(data), size), "take",
+                               &warnings);
   return messages;
 }
 

@@ -21,6 +21,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "omnicap/core/error.h"
@@ -103,6 +104,13 @@ struct TakeManifest {
 /// a warning in `warnings`.
 [[nodiscard]] Result<TakeManifest> read_manifest(const std::filesystem::path& dir,
                                                  std::vector<std::string>* warnings = nullptr);
+/// take.json's text, as read_manifest reads it from DIR (errors name DIR/take.json). Pure.
+[[nodiscard]] Result<TakeManifest> parse_manifest(std::string_view text,
+                                                  const std::filesystem::path& dir,
+                                                  std::vector<std::string>* warnings = nullptr);
+/// A segment's own omnicap.segment record (take_format.h); nullopt for any other record or one
+/// whose counts do not parse.
+[[nodiscard]] std::optional<SegmentEntry> parse_segment_record(const mcap::Metadata& record);
 /// SHARD/seg-NNNNN.mcap.
 [[nodiscard]] std::filesystem::path segment_path(const std::filesystem::path& shard,
                                                  std::uint64_t index);
