@@ -641,8 +641,9 @@ void Recorder::close_segment() {
   entry.bytes = segment_->size();
   entry.closed = static_cast<bool>(r);
   manifest_.segments.push_back(entry);
-  save_manifest();
   segment_.reset();
+  check_closed_segments();
+  save_manifest();
   add_time(&RecorderStats::Times::close_s, t0);
 }
 
@@ -683,6 +684,31 @@ void Recorder::count_write_times() {
   counted_times_ = now;
 }
 
+void Recorder::check_closed_segments() {
+  // A folder removed while a new file is created in it can lose some segments and keep the rest
+  // (remove_all, then rmdir fails): the shard lives on and only a look at each file tells.
+  for (auto& e : manifest_.segments) {
+    if (e.lost_while_recording) continue;
+    Shard& shard = shards_[e.shard];
+    std::error_code ec;
+    const fs::path file = segment_path(shard.dir, e.index);
+    if (fs::exists(file, ec) || fs::exists(file.string() + ".partial", ec) || ec) continue;
+    e.lost_while_recording = true;
+    const std::string why = fmt::format("{}: the segment is gone (removed?): its {} sets are lost",
+                                        file.string(), e.sets);
+    spdlog::error("recorder: {}", why);
+    writer_events_.push_back(
+        json{{"kind", "segment_lost"}, {"message", why}, {"sets_lost", e.sets}}.dump());
+    shard.closed_sets -= std::min(shard.closed_sets, e.sets);
+    shard.closed_frames -= std::min(shard.closed_frames, e.frames);
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    stats_.sets_lost_write += e.sets;
+    stats_.sets_written -= std::min(stats_.sets_written, e.sets);
+    stats_.frames_written -= std::min(stats_.frames_written, e.frames);
+    stats_.error = why;
+  }
+}
+
 void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t open_frames,
                           const std::string& why) {
   // Everything written to that directory went with it: the open segment and the closed ones.
@@ -690,7 +716,7 @@ void Recorder::shard_gone(Shard& shard, std::uint64_t open_sets, std::uint64_t o
   const std::uint64_t lost_frames = open_frames + shard.closed_frames;
   const auto k = static_cast<std::size_t>(&shard - shards_.data());
   for (auto& e : manifest_.segments) {
-    if (e.shard == k) e.lost_with_shard = true;  // counted by the event below
+    if (e.shard == k) e.lost_while_recording = true;  // counted by the event below
   }
   save_manifest();
   shard.alive = false;

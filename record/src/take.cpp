@@ -102,7 +102,7 @@ Result<SegmentEntry> parse_segment_entry(const ManifestFields& f, const json& e,
   auto last = f.optional_count(e, "last_set", where);
   auto bytes = f.optional_count(e, "bytes", where);
   auto closed = f.flag(e, "closed", where, true);
-  auto gone = f.flag(e, "lost_with_shard", where, false);
+  auto gone = f.flag(e, "lost_while_recording", where, false);
   for (const Error* err : {index ? nullptr : &index.error(), shard ? nullptr : &shard.error(),
                            sets ? nullptr : &sets.error(), frames ? nullptr : &frames.error(),
                            first ? nullptr : &first.error(), last ? nullptr : &last.error(),
@@ -122,7 +122,7 @@ Result<SegmentEntry> parse_segment_entry(const ManifestFields& f, const json& e,
   s.last_set = *last;
   s.bytes = bytes->value_or(0);
   s.closed = *closed;
-  s.lost_with_shard = *gone;
+  s.lost_while_recording = *gone;
   return s;
 }
 
@@ -197,7 +197,7 @@ Result<void> write_manifest(const fs::path& dir, const TakeManifest& manifest) {
                         {"last_set", optional_count(s.last_set)},
                         {"bytes", s.bytes},
                         {"closed", s.closed},
-                        {"lost_with_shard", s.lost_with_shard}});
+                        {"lost_while_recording", s.lost_while_recording}});
   }
   json recoveries = json::array();
   for (const auto& r : manifest.recoveries) recoveries.push_back(recovery_json(r));
@@ -587,7 +587,7 @@ Result<TakeReport> inspect_take(const TakeLocation& take) {
     const Dropped by_recovery = d != dropped.end() ? d->second : Dropped{};
     const auto it = index.find(number);
     const SegmentEntry* known = it != index.end() ? it->second : own;
-    if (known != nullptr && !known->lost_with_shard) {
+    if (known != nullptr && !known->lost_while_recording) {
       // The recorder's count at the segment's close is what the file should hold.
       const SegmentEntry& e = *known;
       s.expected_sets = e.sets;
@@ -712,7 +712,7 @@ Result<TakeReport> inspect_take(const TakeLocation& take) {
   }
   // Segments the index has that none of the take's folders holds.
   for (const auto& e : manifest->segments) {
-    if (present.count(e.index) > 0 || e.lost_with_shard) continue;
+    if (present.count(e.index) > 0 || e.lost_while_recording) continue;
     SegmentReport s;
     s.missing = true;
     s.file = take.dir / segment_path("", e.index);

@@ -475,7 +475,11 @@ TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   const auto lost = j["sets_lost_write"].get<std::uint64_t>();
-  const auto v = verify(take);
+  // remove_all can race the recorder creating its next segment there: the folder then stays,
+  // with the segments written after the removal, which are the take's.
+  std::vector<std::string> args = {"take", "verify", take.string(), "--json"};
+  if (fs::exists(shard / "take")) args.insert(args.end(), {"--shard", (shard / "take").string()});
+  const auto v = json_of(args);
   EXPECT_EQ(v["ok"], true) << v;
   EXPECT_EQ(v["sets"], j["sets_written"]);
   EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4) << v << r.err;

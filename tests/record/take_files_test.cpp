@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -270,6 +271,34 @@ TEST(TakeFiles, ASegmentRemovedFromTheFolderIsCountedLost) {
   EXPECT_NE(r.err.find(segs[1].filename().string() + ": missing: take.json lists it with"),
             std::string::npos)
       << r.err;
+}
+
+TEST(TakeFiles, ASegmentRemovedWhileRecordingIsCountedLostByTheRecorder) {
+  TempDir tmp;
+  const auto rig = tmp.path() / "rig.yaml";
+  ASSERT_TRUE(config::save_rig_file(small_rig(3, 16), rig));
+  const fs::path take = tmp.path() / "take";
+  std::thread remover([&] {
+    // Once the second segment is open the first is closed: it goes, as a careless `rm` would.
+    for (int i = 0; i < 1000 && !fs::exists(take / "seg-00001.mcap.partial"); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    std::error_code ec;
+    fs::remove(take / "seg-00000.mcap", ec);
+  });
+  const auto r = omnicap({"record", "--rig", rig.string(), "--seconds", "2", "--fps", "20", "--out",
+                          take.string(), "--split-seconds", "0.3", "--json"});
+  remover.join();
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  ASSERT_FALSE(fs::exists(take / "seg-00000.mcap"));
+  // The recorder saw it go at its next split: its sets are counted lost, not written.
+  EXPECT_GT(j["sets_lost_write"].get<int>(), 0) << j;
+  EXPECT_NE(r.err.find("seg-00000.mcap: the segment is gone"), std::string::npos) << r.err;
+  const auto v = verify(take);
+  EXPECT_EQ(v["sets"], j["sets_written"]);
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), j["sets_lost_write"].get<std::uint64_t>() * 3) << v;
+  EXPECT_EQ(v["ok"], true) << "the files hold all the recorder says it wrote: " << v;
 }
 
 TEST(TakeFiles, AShardOnAnotherDiskIsReadWhenGivenAndRefusedWhenOfAnotherTake) {

@@ -253,6 +253,8 @@ class Recorder {
   void release_reserve(const std::filesystem::path& dir);
   void write_summary();
   void save_manifest();  // manifest_ into the take folder's take.json; writer thread
+  /// Counts lost the closed segments whose files vanished; writer thread.
+  void check_closed_segments();
   void note_write_mode();
   void count_write_times();  // the open segment's WriteTimes since last counted, into stats_
   /// Adds the seconds since `since_ns` (steady_ns) to one of stats_.times' figures.

@@ -57,8 +57,9 @@ struct SegmentEntry {
   std::optional<std::uint64_t> last_set;
   std::uint64_t bytes = 0;
   bool closed = true;  ///< false: its close failed and it was left as .partial
-  /// Its folder was removed while recording: its sets are counted lost by the take's events.
-  bool lost_with_shard = false;
+  /// Its file vanished while recording (its folder removed, say): the recorder counted its sets
+  /// lost, in the take's events and summary.
+  bool lost_while_recording = false;
 };
 
 /// What one recovery did to one segment (take.json's recoveries[].segments[]).
