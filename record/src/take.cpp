@@ -27,7 +27,7 @@ json optional_count(const std::optional<std::uint64_t>& v) {
   return v ? json(*v) : json(nullptr);
 }
 
-json recovery_json(const RecoveryRecord& r) {
+json recovery_object(const RecoveryRecord& r) {
   json segments = json::array();
   for (const auto& s : r.segments) {
     segments.push_back({{"file", s.file},
@@ -185,6 +185,10 @@ bool leaves_folder(const fs::path& p) {
 
 }  // namespace
 
+std::string recovery_json(const RecoveryRecord& r) {
+  return recovery_object(r).dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
 Result<void> write_manifest(const fs::path& dir, const TakeManifest& manifest) {
   json segments = json::array();
   for (const auto& s : manifest.segments) {
@@ -200,7 +204,7 @@ Result<void> write_manifest(const fs::path& dir, const TakeManifest& manifest) {
                         {"lost_while_recording", s.lost_while_recording}});
   }
   json recoveries = json::array();
-  for (const auto& r : manifest.recoveries) recoveries.push_back(recovery_json(r));
+  for (const auto& r : manifest.recoveries) recoveries.push_back(recovery_object(r));
   json j = {{"format", "omnicap-take"},
             {"version", kManifestVersion},
             {"take_id", manifest.take_id},

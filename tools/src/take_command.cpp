@@ -137,22 +137,7 @@ void run_info(const TakeArgs& a) {
       meta[name] = m;
     }
     json recoveries = json::array();
-    for (const auto& r : t.recoveries) {
-      json segments = json::array();
-      for (const auto& s : r.segments) {
-        segments.push_back({{"file", s.file},
-                            {"action", s.action},
-                            {"kept_sets", s.kept_sets},
-                            {"kept_frames", s.kept_frames},
-                            {"lost_sets", s.lost_sets},
-                            {"lost_frames", s.lost_frames},
-                            {"dropped_bytes", s.dropped_bytes},
-                            {"damaged_chunks", s.damaged_chunks},
-                            {"expected_sets", optional_json(s.expected_sets)},
-                            {"kept_original", s.kept_original}});
-      }
-      recoveries.push_back({{"when", r.when}, {"software", r.software}, {"segments", segments}});
-    }
+    for (const auto& r : t.recoveries) recoveries.push_back(json::parse(record::recovery_json(r)));
     const json j = {{"take", t.dir.string()},
                     {"ok", t.ok},
                     {"cameras", t.cameras},

@@ -96,6 +96,8 @@ struct TakeManifest {
   std::vector<RecoveryRecord> recoveries;
 };
 
+/// One recovery record as take.json holds it (a JSON object's text).
+[[nodiscard]] std::string recovery_json(const RecoveryRecord& record);
 /// Writes DIR/take.json atomically (a temporary file renamed over it). Any thread.
 [[nodiscard]] Result<void> write_manifest(const std::filesystem::path& dir,
                                           const TakeManifest& manifest);
