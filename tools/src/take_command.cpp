@@ -1,6 +1,7 @@
 // omnicap take info|verify|recover|export TAKE: what a recorded take holds, whether every CRC
 // holds, the repair of a take left open or damaged, and its frames as PNG or FFV1 (record/).
 
+#include <algorithm>
 #include <cstdint>
 #include <iostream>
 #include <limits>
@@ -217,9 +218,17 @@ void run_verify(const TakeArgs& a) {
   for (const auto& p : t.problems) std::cerr << "omnicap: " << p << "\n";
   if (!t.ok) {
     std::cout.flush();
-    throw CommandFailed(a.take +
-                        ": the take is not whole (see above; `omnicap take recover` "
-                        "rebuilds what can be read)");
+    // Recover helps while a segment is open or damaged; after it, what is gone stays gone.
+    const bool repairable = std::any_of(t.segments.begin(), t.segments.end(),
+                                        [](const auto& s) { return !s.missing && !s.complete; });
+    std::string why = "the take is not whole (see above)";
+    if (repairable) {
+      why = "the take is not whole (see above; `omnicap take recover` rebuilds what can be read)";
+    } else if (t.sets_lost_in_files > 0) {
+      why = fmt::format("the take is not whole: {} of the {} sets recorded are not in its files",
+                        t.sets_lost_in_files, t.sets_expected);
+    }
+    throw CommandFailed(a.take + ": " + why);
   }
 }
 
