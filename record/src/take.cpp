@@ -368,12 +368,10 @@ Result<std::vector<fs::path>> take_folders(const TakeLocation& take, const TakeM
   return folders;
 }
 
-}  // namespace
-
-Result<std::vector<fs::path>> segment_files(const TakeLocation& take) {
-  auto manifest = read_manifest(take.dir);
-  if (!manifest) return tl::unexpected(manifest.error());
-  auto folders = take_folders(take, *manifest);
+/// segment_files, with the take's manifest already read.
+Result<std::vector<fs::path>> list_segments(const TakeLocation& take,
+                                            const TakeManifest& manifest) {
+  auto folders = take_folders(take, manifest);
   if (!folders) return tl::unexpected(folders.error());
   std::map<std::uint64_t, fs::path> found;
   for (const auto& folder : *folders) {
@@ -391,6 +389,14 @@ Result<std::vector<fs::path>> segment_files(const TakeLocation& take) {
   std::vector<fs::path> out;
   for (auto& [index, path] : found) out.push_back(std::move(path));
   return out;
+}
+
+}  // namespace
+
+Result<std::vector<fs::path>> segment_files(const TakeLocation& take) {
+  auto manifest = read_manifest(take.dir);
+  if (!manifest) return tl::unexpected(manifest.error());
+  return list_segments(take, *manifest);
 }
 
 Result<TakeSummary> parse_summary(const std::map<std::string, std::string>& record) {
@@ -551,7 +557,7 @@ Result<TakeReport> inspect_take(const TakeLocation& take) {
   t.dir = take.dir;
   auto manifest = read_manifest(take.dir, &t.warnings);
   if (!manifest) return tl::unexpected(manifest.error());
-  auto files = segment_files(take);
+  auto files = list_segments(take, *manifest);
   if (!files) return tl::unexpected(files.error());
   t.recoveries = manifest->recoveries;
   if (manifest->summary) {
@@ -944,7 +950,7 @@ std::string utc_now() {
 Result<RecoverReport> recover_take(const TakeLocation& take, const std::string& software) {
   auto manifest = read_manifest(take.dir);
   if (!manifest) return tl::unexpected(manifest.error());
-  auto files = segment_files(take);
+  auto files = list_segments(take, *manifest);
   if (!files) return tl::unexpected(files.error());
   std::map<std::uint64_t, const SegmentEntry*> index;
   for (const auto& e : manifest->segments) index[e.index] = &e;

@@ -378,7 +378,11 @@ TEST(RecordCli, KillNineThenRecoverKeepsEverySetUpToTheLastWrittenChunk) {
   EXPECT_GT(allocated_bytes(take / "seg-00000.mcap.partial"), partial_length);
   const auto before = verify(take);
   EXPECT_EQ(before["ok"], false);
+  // The killed recorder left its disk reserve: recover removes it, and says so.
+  EXPECT_TRUE(fs::exists(take / ".omnicap-reserve"));
   const auto rec = json_of({"take", "recover", take.string(), "--json"});
+  EXPECT_FALSE(fs::exists(take / ".omnicap-reserve"));
+  EXPECT_EQ(rec["removed"], json::array({(take / ".omnicap-reserve").string()}));
   ASSERT_EQ(rec["segments"].size(), 1u);
   const auto& seg = rec["segments"][0];
   EXPECT_EQ(seg["action"], "recovered");
