@@ -390,8 +390,9 @@ TEST(TakeFiles, AHundredDamagedCopiesNeverCrashAndRecoverNeverHidesALoss) {
       }
       if (command[1] == "recover" && r.exit_code == 0 && json::accept(r.out)) {
         // What recovery wrote, or found whole: an independent reader checks each below.
+        const json report = json::parse(r.out);
         std::lock_guard<std::mutex> lock(mutex);
-        for (const auto& s : json::parse(r.out)["segments"]) {
+        for (const auto& s : report["segments"]) {
           if (s["action"] == "recovered") recovered.push_back(s["recovered"]);
           if (s["action"] == "intact") recovered.push_back(s["file"]);
         }
