@@ -181,10 +181,7 @@ TEST(RecordCli, McapCoreReadsOurTakeChecksItsCrcsAndCountsTheSameMessages) {
     const auto reports = read_with_mcap_core(*npm, files);
     EXPECT_EQ(reports.size(), files.size());
     for (const auto& m : reports) {
-      EXPECT_TRUE(m["done"].get<bool>()) << m;
-      EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
-      EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
-      EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
+      expect_read_cleanly(m);
       EXPECT_EQ(m["stream_messages"], m["statistics_messages"]) << m;
       EXPECT_EQ(m["compression"], json::array({compression == "none" ? "" : compression})) << m;
       EXPECT_EQ(m["header"]["profile"], "omnicap");

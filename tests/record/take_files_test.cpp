@@ -422,12 +422,7 @@ TEST(TakeFiles, AHundredDamagedCopiesNeverCrashAndRecoverNeverHidesALoss) {
   if (!npm) GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot check the segments";
   const auto results = read_with_mcap_core(*npm, recovered);
   ASSERT_EQ(results.size(), recovered.size());
-  for (const auto& m : results) {
-    EXPECT_TRUE(m["done"].get<bool>()) << m;
-    EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
-    EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
-    EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
-  }
+  for (const auto& m : results) expect_read_cleanly(m);
 }
 
 }  // namespace
