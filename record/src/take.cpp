@@ -9,6 +9,7 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -94,35 +95,34 @@ Result<SegmentEntry> parse_segment_entry(const ManifestFields& f, const json& e,
                                          const std::string& where, std::size_t external_shards) {
   if (!e.is_object()) return fail(where, "not an object");
   SegmentEntry s;
-  auto index = f.count(e, "index", where);
-  auto shard = f.count(e, "shard", where);
-  auto sets = f.count(e, "sets", where);
-  auto frames = f.count(e, "frames", where);
-  auto first = f.optional_count(e, "first_set", where);
-  auto last = f.optional_count(e, "last_set", where);
-  auto bytes = f.optional_count(e, "bytes", where);
-  auto closed = f.flag(e, "closed", where, true);
-  auto gone = f.flag(e, "lost_while_recording", where, false);
-  for (const Error* err : {index ? nullptr : &index.error(), shard ? nullptr : &shard.error(),
-                           sets ? nullptr : &sets.error(), frames ? nullptr : &frames.error(),
-                           first ? nullptr : &first.error(), last ? nullptr : &last.error(),
-                           bytes ? nullptr : &bytes.error(), closed ? nullptr : &closed.error(),
-                           gone ? nullptr : &gone.error()}) {
-    if (err != nullptr) return tl::unexpected(*err);
+  std::uint64_t shard = 0;
+  for (auto [key, out] : {std::pair{"index", &s.index},
+                          {"shard", &shard},
+                          {"sets", &s.sets},
+                          {"frames", &s.frames}}) {
+    auto n = f.count(e, key, where);
+    if (!n) return tl::unexpected(n.error());
+    *out = *n;
   }
-  if (*shard > external_shards) {
+  std::optional<std::uint64_t> bytes;
+  for (auto [key, out] :
+       {std::pair{"first_set", &s.first_set}, {"last_set", &s.last_set}, {"bytes", &bytes}}) {
+    auto n = f.optional_count(e, key, where);
+    if (!n) return tl::unexpected(n.error());
+    *out = *n;
+  }
+  s.bytes = bytes.value_or(0);
+  for (auto [key, out, dflt] : {std::tuple{"closed", &s.closed, true},
+                                {"lost_while_recording", &s.lost_while_recording, false}}) {
+    auto b = f.flag(e, key, where, dflt);
+    if (!b) return tl::unexpected(b.error());
+    *out = *b;
+  }
+  if (shard > external_shards) {
     return fail(where, fmt::format("shard: {} names no shard (the take has {} on other disks)",
-                                   *shard, external_shards));
+                                   shard, external_shards));
   }
-  s.index = *index;
-  s.shard = static_cast<std::size_t>(*shard);
-  s.sets = *sets;
-  s.frames = *frames;
-  s.first_set = *first;
-  s.last_set = *last;
-  s.bytes = bytes->value_or(0);
-  s.closed = *closed;
-  s.lost_while_recording = *gone;
+  s.shard = static_cast<std::size_t>(shard);
   return s;
 }
 
