@@ -99,6 +99,12 @@ if(OMNICAP_FUZZ)
                                            -fno-sanitize-recover=undefined)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
 endif()
+# Rendering takes (issue 25): `omnicap render --take` and `omnicap video` on takes that `omnicap
+# record` films in real time (alone, like record/), read back through libavformat.
+omnicap_test_area(render SERIAL DEPS omnicap::render omnicap::record omnicap::pipeline omnicap::config
+                                     fmt::fmt nlohmann_json::nlohmann_json opencv_core
+                                     opencv_imgcodecs opencv_imgproc)
+add_dependencies(test_render omnicap)
 # omnicapd (issue 9): its state machine and config in process; the real daemon process driven
 # through the omnicap CLI and raw HTTP, its notify protocol and its systemd unit. Real time and
 # real processes: alone, like capture/ and record/.

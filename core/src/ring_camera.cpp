@@ -191,6 +191,34 @@ double slice_ring_angle(double column, int slice_width, double omega_rad) {
   return wrap_two_pi(slice_column_azimuth(column, slice_width) - omega_rad);
 }
 
+int equirect_default_width(int slice_width) {
+  return slice_width + (slice_width % 2);
+}
+
+double equirect_column_azimuth(double column, int width) {
+  return kTwoPi * (column + 0.5) / width;
+}
+
+double equirect_row_elevation(double row, int width) {
+  return kPi * (row + 0.5) / (width / 2) - kPi / 2;
+}
+
+double slice_row_of_elevation(const Intrinsics& ideal, double elevation_rad) {
+  return ideal.cy + ideal.fy * std::tan(elevation_rad);
+}
+
+RowSpan equirect_content_rows(const Intrinsics& ideal, int slice_height, int width) {
+  RowSpan span;
+  const int rows = width / 2;
+  for (int r = 0; r < rows; ++r) {
+    const double k = slice_row_of_elevation(ideal, equirect_row_elevation(r, width));
+    if (!(k >= -0.5 && k <= slice_height - 0.5)) continue;
+    if (span.count == 0) span.first = r;
+    span.count = r - span.first + 1;
+  }
+  return span;
+}
+
 double slice_source_row(const Intrinsics& ideal, double row, double omega_rad) {
   return ideal.cy + (row - ideal.cy) / std::cos(omega_rad);
 }

@@ -26,11 +26,7 @@ namespace omnicap::record {
 
 namespace fs = std::filesystem;
 
-namespace {
-
-/// The image as a cv::Mat over the message bytes (no copy), BGR order for colour; a Bayer mosaic
-/// demosaiced into `scratch` when asked.
-Result<cv::Mat> image_of(const TakeFrame& f, cv::Mat& scratch, const ExportOptions& options) {
+Result<cv::Mat> frame_image(const TakeFrame& f, cv::Mat& scratch, const ExportOptions& options) {
   const auto format = pixel_format_of_encoding(f.image.encoding);
   if (!format) {
     return fail(f.camera_id, "set " + std::to_string(f.set_sequence) + ": unknown encoding '" +
@@ -54,6 +50,8 @@ Result<cv::Mat> image_of(const TakeFrame& f, cv::Mat& scratch, const ExportOptio
   }
   return view;
 }
+
+namespace {
 
 Result<void> write_png(const fs::path& path, const cv::Mat& image) {
   const fs::path tmp = path.string() + ".tmp.png";
@@ -211,7 +209,7 @@ Result<ExportResult> export_set_png(const TakeLocation& take, std::uint64_t sequ
     lowest = std::min(lowest, f.set_sequence);
     highest = std::max(highest, f.set_sequence);
     if (f.set_sequence != sequence) return true;
-    auto image = image_of(f, scratch, options);
+    auto image = frame_image(f, scratch, options);
     if (!image) {
       error = image.error();
       return false;
@@ -255,7 +253,7 @@ Result<ExportResult> export_range_png(const TakeLocation& take, std::uint64_t fi
         return false;
       }
     }
-    auto image = image_of(f, scratch, options);
+    auto image = frame_image(f, scratch, options);
     if (!image) {
       error = image.error();
       return false;
@@ -298,7 +296,7 @@ Result<ExportResult> export_ffv1(const TakeLocation& take, std::uint64_t first, 
     }
     TakeFrame demosaiced;
     if (*format == drivers::PixelFormat::bayer_rg8 && options.demosaic) {
-      // Demosaiced (see image_of) into RGB and encoded as an RGB8 frame.
+      // Demosaiced (see frame_image) into RGB and encoded as an RGB8 frame.
       const cv::Mat mosaic(static_cast<int>(frame.image.height),
                            static_cast<int>(frame.image.width), CV_8UC1,
                            const_cast<std::byte*>(frame.image.data.data()), frame.image.step);

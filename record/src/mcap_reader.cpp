@@ -85,7 +85,8 @@ bool known_opcode(std::uint8_t op) {
 
 class Scanner {
  public:
-  Scanner(const ByteSource& src, const MessageCallback& cb) : src_(src), cb_(cb) {}
+  Scanner(const ByteSource& src, const MessageCallback& cb, const ScanContinue& keep_going)
+      : src_(src), cb_(cb), keep_going_(keep_going) {}
 
   FileScan run() {
     r_.file_size = src_.size();
@@ -119,6 +120,7 @@ class Scanner {
       if (!damaged_) r_.valid_end = next;
       pos = next;
       if (r_.data_end) break;
+      if (keep_going_ && !keep_going_(r_)) return std::move(r_);
     }
     if (r_.data_end) read_summary(pos);
     return std::move(r_);
@@ -469,6 +471,7 @@ class Scanner {
 
   const ByteSource& src_;
   const MessageCallback& cb_;
+  const ScanContinue& keep_going_;
   FileScan r_;
   std::uint64_t zeros_ = 0;  // trailing_zeros()
   std::uint32_t crc_ = 0;
@@ -482,8 +485,9 @@ class Scanner {
 
 }  // namespace
 
-FileScan scan(const ByteSource& source, const MessageCallback& on_message) {
-  return Scanner(source, on_message).run();
+FileScan scan(const ByteSource& source, const MessageCallback& on_message,
+              const ScanContinue& keep_going) {
+  return Scanner(source, on_message, keep_going).run();
 }
 
 }  // namespace omnicap::record

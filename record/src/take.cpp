@@ -989,32 +989,90 @@ Result<RecoverReport> recover_take(const TakeLocation& take, const std::string& 
 
 Result<void> for_each_frame(const TakeLocation& take,
                             const std::function<bool(const TakeFrame&)>& visit) {
+  SetWalk walk;
+  walk.on_frame = visit;
+  return walk_sets(take, walk);
+}
+
+Result<void> walk_sets(const TakeLocation& take, const SetWalk& walk) {
   auto files = segment_files(take);
   if (!files) return tl::unexpected(files.error());
+  // The index's set range of each closed segment, to skip those outside the walk's range.
+  std::map<std::uint64_t, SegmentEntry> index;
+  if (auto manifest = read_manifest(take.dir)) {
+    for (const SegmentEntry& e : manifest->segments) index[e.index] = e;
+  }
   bool stop = false;
   for (const auto& f : *files) {
     if (stop) break;
+    if (const auto n = segment_index(f.filename().string())) {
+      const auto it = index.find(*n);
+      if (it != index.end() && it->second.closed) {
+        const SegmentEntry& e = it->second;
+        if (e.sets == 0 || (e.last_set && *e.last_set < walk.first_set)) continue;
+        if (e.first_set && *e.first_set > walk.last_set) break;
+      }
+    }
     auto src = FileSource::open(f);
     if (!src) return tl::unexpected(src.error());
     // A set's message precedes its images in the chunk: it gives their full set sequence.
     std::uint64_t set_sequence = 0;
+    bool in_range = false;
     TakeFrame frame;
-    (void)scan(**src, [&](const ScannedChunk&, const mcap::MessageView& m) {
-      if (stop) return;
-      if (m.header.channel_id == kSetsChannelId) {
-        if (auto note = parse_set(m.data)) set_sequence = note->sequence;
-        return;
-      }
-      if (!is_camera_channel(m.header.channel_id)) return;
-      if (!parse_raw_image(m.data, frame.image)) return;
-      frame.camera = m.header.channel_id - camera_channel_id(0);
-      frame.camera_id = frame.image.frame_id;
-      frame.set_sequence = set_sequence;
-      frame.header = m.header;
-      if (!visit(frame)) stop = true;
-    });
+    (void)scan(
+        **src,
+        [&](const ScannedChunk&, const mcap::MessageView& m) {
+          if (stop) return;
+          if (m.header.channel_id == kSetsChannelId) {
+            const auto note = parse_set(m.data);
+            if (!note) return;
+            set_sequence = note->sequence;
+            in_range = set_sequence >= walk.first_set && set_sequence <= walk.last_set;
+            if (set_sequence > walk.last_set) stop = true;
+            if (in_range && walk.on_set &&
+                !walk.on_set({note->sequence, m.header.log_time, note->complete})) {
+              stop = true;
+            }
+            return;
+          }
+          if (!in_range || !walk.on_frame || !is_camera_channel(m.header.channel_id)) return;
+          if (!parse_raw_image(m.data, frame.image)) return;
+          frame.camera = m.header.channel_id - camera_channel_id(0);
+          frame.camera_id = frame.image.frame_id;
+          frame.set_sequence = set_sequence;
+          frame.header = m.header;
+          if (!walk.on_frame(frame)) stop = true;
+        },
+        [&](const FileScan&) { return !stop; });
   }
   return {};
+}
+
+Result<TakeHead> read_take_head(const TakeLocation& take) {
+  auto files = segment_files(take);
+  if (!files) return tl::unexpected(files.error());
+  if (files->empty()) return fail(take.dir.string(), "no segments (seg-NNNNN.mcap): not a take");
+  TakeHead head;
+  head.segment = files->front();
+  auto src = FileSource::open(head.segment);
+  if (!src) return tl::unexpected(src.error());
+  const FileScan s = scan(
+      **src,
+      [&](const ScannedChunk&, const mcap::MessageView& m) {
+        if (head.first_set || m.header.channel_id != kSetsChannelId) return;
+        if (const auto note = parse_set(m.data))
+          head.first_set = TakeSetNote{note->sequence, m.header.log_time, note->complete};
+      },
+      // The leading records, then chunks until the first set's message.
+      [&](const FileScan& so_far) { return !head.first_set && so_far.chunks.size() < 64; });
+  if (!s.magic_ok || !s.header_ok)
+    return fail(head.segment.string(), "not an MCAP file (no header at the start)");
+  for (const auto& m : s.metadata) {
+    auto& into = head.metadata[m.name];
+    for (const auto& [k, v] : m.metadata) into[k] = v;
+  }
+  head.cameras = camera_ids(s);
+  return head;
 }
 
 }  // namespace omnicap::record

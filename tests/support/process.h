@@ -9,6 +9,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -45,6 +46,9 @@ struct SignalAfter {
   int after_ms = -1;  // < 0: none
   /// Only if it is still running then (a deadline): a program that ends sooner returns at once.
   bool only_if_running = false;
+  /// Polled every 5 ms while the program runs: the signal goes as soon as it says true (with
+  /// after_ms as the deadline, after which it goes anyway).
+  std::function<bool()> when = {};
 };
 
 /// Runs program with args (no shell), stdin from /dev/null; waits for it to end (sending it
@@ -72,7 +76,7 @@ inline ProcessResult run_process(const std::string& program, const std::vector<s
   ::close(out_fd);
   ::close(err_fd);
   int status = 0;
-  if (send.after_ms >= 0 && send.only_if_running) {
+  if (send.after_ms >= 0 && (send.only_if_running || send.when)) {
     // Polled, so that a program that ends first is not waited for until the deadline.
     bool ended = false;
     for (int waited_ms = 0; waited_ms < send.after_ms; waited_ms += 5) {
@@ -80,6 +84,7 @@ inline ProcessResult run_process(const std::string& program, const std::vector<s
         ended = true;
         break;
       }
+      if (send.when && send.when()) break;
       ::usleep(5000);
     }
     if (!ended) {

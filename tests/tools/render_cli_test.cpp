@@ -23,6 +23,7 @@
 #include "omnicap/config/rig.h"
 #include "omnicap/core/coverage.h"
 #include "omnicap/core/ring_camera.h"
+#include "omnicap/pipeline/equirect.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
 
@@ -242,6 +243,99 @@ TEST_F(RenderCli, AlphaIsDroppedWithANote) {
   EXPECT_THAT(r.err, HasSubstr((bgra / "cam00.png").string() + ": 4 channels, alpha dropped"));
   EXPECT_EQ(cv::imread((dir.path() / "left.png").string(), cv::IMREAD_UNCHANGED).type(), CV_8UC3);
   EXPECT_EQ(read_json(dir.path() / "render.json")["method"], "nearest-camera");
+}
+
+/// PSNR of row `row` of two 8-bit images of one size, in dB (99 when equal).
+double row_psnr(const cv::Mat& a, const cv::Mat& b, int row) {
+  const double mse = cv::norm(a.row(row), b.row(row), cv::NORM_L2SQR) /
+                     static_cast<double>(a.cols * a.channels());
+  return mse == 0 ? 99 : 10 * std::log10(255.0 * 255.0 / mse);
+}
+
+TEST_F(RenderCli, EquirectRowsScoreAsTheCylindricalRenderAgainstTheTruthAndTheRestIsBlack) {
+  TempDir dir("omnicap-render-equirect");
+  ASSERT_EQ(render(frames(), dir.path() / "cyl", {"--quality", "balanced"}).exit_code, 0);
+  const auto r = render(frames(), dir.path() / "eq", {"--quality", "balanced", "--projection", "equirect"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const config::Rig rig = test_rig();
+  const SliceSize slice = slice_size(rig.ideal);
+  const auto projection = pipeline::EquirectProjection::create(rig.ideal, slice, 0, false);
+  ASSERT_TRUE(projection);
+  const pipeline::EquirectLayout& layout = projection->layout();
+  EXPECT_EQ(layout.width, slice.width + slice.width % 2);
+  const json info = read_json(dir.path() / "eq" / "render.json");
+  EXPECT_EQ(info["projection"], "equirect");
+  EXPECT_EQ(info["width"], layout.width);
+  EXPECT_EQ(info["height"], layout.width / 2);
+  EXPECT_EQ(info["equirect"]["rows_with_content"]["first"], layout.content.first);
+  EXPECT_EQ(info["equirect"]["rows_with_content"]["count"], layout.content.count);
+  EXPECT_EQ(info["equirect"]["cropped"], false);
+  ASSERT_GT(layout.content.count, 0);
+  ASSERT_LT(layout.content.count, layout.full_height) << "the cameras do not see the poles";
+
+  for (const char* eye : {"left.png", "right.png"}) {
+    const cv::Mat truth = cv::imread((frames() / "truth" / eye).string(), cv::IMREAD_COLOR);
+    const cv::Mat cylindrical = cv::imread((dir.path() / "cyl" / eye).string(), cv::IMREAD_COLOR);
+    const cv::Mat equirect = cv::imread((dir.path() / "eq" / eye).string(), cv::IMREAD_COLOR);
+    ASSERT_EQ(equirect.size(), cv::Size(layout.width, layout.full_height)) << eye;
+    cv::Mat truth_equirect;
+    projection->project(truth, truth_equirect);
+    double worst_margin_db = 99;
+    for (int row = 0; row < equirect.rows; ++row) {
+      const bool content =
+          row >= layout.content.first && row < layout.content.first + layout.content.count;
+      if (!content) {
+        EXPECT_EQ(cv::norm(equirect.row(row), cv::NORM_INF), 0) << eye << " row " << row << " is black";
+        continue;
+      }
+      // The slice rows this row interpolates between, and the cylindrical render's score there.
+      const double k = slice_row_of_elevation(rig.ideal, equirect_row_elevation(row, layout.width));
+      const int k0 = std::clamp(static_cast<int>(std::floor(k)), 0, slice.height - 1);
+      const int k1 = std::min(k0 + 1, slice.height - 1);
+      const double own = std::min(row_psnr(cylindrical, truth, k0), row_psnr(cylindrical, truth, k1));
+      const double got = row_psnr(equirect, truth_equirect, row);
+      EXPECT_GE(got, own - 0.5) << eye << " row " << row << " (slice rows " << k0 << ", " << k1 << ")";
+      worst_margin_db = std::min(worst_margin_db, got - own);
+    }
+    RecordProperty(fmt::format("{}_worst_row_margin_db", eye), std::to_string(worst_margin_db));
+  }
+}
+
+TEST_F(RenderCli, CropKeepsTheRowsWithContentGrownToEvenAndSaysWhichInRenderJson) {
+  TempDir dir("omnicap-render-crop");
+  ASSERT_EQ(render(frames(), dir.path() / "full", {"--projection", "equirect"}).exit_code, 0);
+  const auto r = render(frames(), dir.path() / "crop", {"--projection", "equirect", "--crop"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json info = read_json(dir.path() / "crop" / "render.json");
+  const json& e = info["equirect"];
+  EXPECT_EQ(e["cropped"], true);
+  const int first = e["rows"]["first"];
+  const int count = e["rows"]["count"];
+  EXPECT_EQ(count % 2, 0);
+  EXPECT_LE(first, e["rows_with_content"]["first"].get<int>());
+  EXPECT_LE(e["rows_with_content"]["count"].get<int>(), count);
+  EXPECT_LE(count, e["rows_with_content"]["count"].get<int>() + 1);
+  EXPECT_EQ(info["height"], count);
+  const cv::Mat full = cv::imread((dir.path() / "full" / "left.png").string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat crop = cv::imread((dir.path() / "crop" / "left.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(crop.rows, count);
+  EXPECT_EQ(cv::norm(crop, full.rowRange(first, first + count), cv::NORM_INF), 0);
+  const cv::Mat stereo = cv::imread((dir.path() / "crop" / "stereo_tb.png").string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(stereo.rows, 2 * count);
+  // The bounds a video would carry: the rows cropped away, as fractions of the sphere's height.
+  const double h = e["full_height"];
+  EXPECT_NEAR(e["bound_top"].get<double>() / 4294967296.0, first / h, 1e-9);
+  EXPECT_NEAR(e["bound_bottom"].get<double>() / 4294967296.0, (h - first - count) / h, 1e-9);
+
+  for (const auto& [args, says] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"--crop"}, "--crop goes with --projection equirect"},
+           {{"--projection", "equirect", "--width", "301"}, "must be even"},
+           {{"--projection", "sphere"}, "unknown projection 'sphere'"},
+           {{"--video", "x.mp4"}, "--video goes with --take"}}) {
+    const auto bad = render(frames(), dir.path() / "bad", args);
+    EXPECT_EQ(bad.exit_code, 2) << says;
+    EXPECT_THAT(bad.err, HasSubstr(says));
+  }
 }
 
 TEST_F(RenderCli, RefusesBadInputWithExitTwoNamingTheFileOrOptionAndWritesNothing) {

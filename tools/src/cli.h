@@ -42,6 +42,14 @@ class Failed : public std::runtime_error {
   Failed() : std::runtime_error("failed") {}
 };
 
+/// Thrown by a subcommand that stopped early on SIGINT or SIGTERM after finishing cleanly (and
+/// saying so): main() exits with 128 + the signal's number, as a shell reports a killed process.
+class Interrupted : public std::runtime_error {
+ public:
+  explicit Interrupted(int by) : std::runtime_error("interrupted"), signal(by) {}
+  int signal;
+};
+
 /// The value of a Result, or BadInput with its error.
 template <typename T>
 T value_or_bad_input(Result<T> result) {
@@ -58,6 +66,7 @@ void add_render_command(CLI::App& app);   // render (render_command.cpp)
 void add_ibr_command(CLI::App& app);      // ibr (ibr_command.cpp)
 void add_record_command(CLI::App& app);   // record (record_command.cpp)
 void add_take_commands(CLI::App& app);    // take info|verify|recover|export (take_command.cpp)
+void add_video_commands(CLI::App& app);   // video merge|info (video_command.cpp)
 void add_cameras_command(CLI::App& app);  // cameras (cameras_command.cpp)
 void add_preview_command(CLI::App& app);  // preview (preview_command.cpp)
 // status | set | snapshot, to omnicapd (daemon_commands.cpp)

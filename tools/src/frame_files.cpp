@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <system_error>
 #include <utility>
@@ -49,6 +51,47 @@ void ProgressLine::end() {
 void ProgressLine::note(const std::string& text) {
   end();
   fmt::print(stderr, "{}: note: {}\n", command_, text);
+}
+
+ProgressBar::ProgressBar(std::string command, std::string unit)
+    : command_(std::move(command)), unit_(std::move(unit)), tty_(::isatty(STDERR_FILENO) != 0) {}
+
+void ProgressBar::update(std::uint64_t done, std::uint64_t total, double per_second) {
+  if (total == 0) return;
+  const auto now = Clock::now();
+  const std::uint64_t step = done * 20 / total;  // 5 % steps
+  if (tty_ ? (now < next_ && done < total) : step < next_step_) return;
+  next_ = now + std::chrono::milliseconds(100);
+  next_step_ = step + 1;
+  const double left_s = per_second > 0 ? static_cast<double>(total - done) / per_second : 0;
+  const std::string eta = per_second > 0 ? clock_text(left_s) : "?";
+  if (tty_) {
+    constexpr int kWidth = 30;
+    const auto filled = static_cast<int>(kWidth * done / total);
+    std::fprintf(stderr, "\r%s [%s%s] %llu/%llu %s  %.2f %s/s  ETA %s  ", command_.c_str(),
+                 std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                 std::string(static_cast<std::size_t>(kWidth - filled), '.').c_str(),
+                 static_cast<unsigned long long>(done), static_cast<unsigned long long>(total),
+                 unit_.c_str(), per_second, unit_.c_str(), eta.c_str());
+    open_ = true;
+  } else {
+    std::fprintf(stderr, "%s: %llu/%llu %s (%.0f%%), %.2f %s/s, ETA %s\n", command_.c_str(),
+                 static_cast<unsigned long long>(done), static_cast<unsigned long long>(total),
+                 unit_.c_str(), 100.0 * static_cast<double>(done) / static_cast<double>(total),
+                 per_second, unit_.c_str(), eta.c_str());
+  }
+  std::fflush(stderr);
+}
+
+void ProgressBar::end() {
+  if (open_) std::fprintf(stderr, "\n");
+  open_ = false;
+}
+
+std::string clock_text(double seconds) {
+  const auto s = static_cast<long long>(std::llround(std::max(0.0, seconds)));
+  if (s >= 3600) return fmt::format("{}:{:02d}:{:02d}", s / 3600, (s / 60) % 60, s % 60);
+  return fmt::format("{}:{:02d}", s / 60, s % 60);
 }
 
 double ms_since(Clock::time_point t0) {

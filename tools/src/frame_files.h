@@ -3,6 +3,7 @@
 // that take frames (`omnicap render`, `omnicap ibr`).
 
 #include <chrono>
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <string_view>
@@ -37,6 +38,31 @@ class ProgressLine {
   std::chrono::steady_clock::time_point next_{};
   std::size_t shown_ = 0;
 };
+
+/// Progress of long work on stderr, counted in items: on a terminal a bar rewritten in place
+/// ("render [#####.....] 120/400 sets  3.2 sets/s  ETA 1:27", at most 10 times a second);
+/// otherwise a plain line at every 5 % (and at the end), for logs.
+class ProgressBar {
+ public:
+  ProgressBar(std::string command, std::string unit);
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+  ~ProgressBar() { end(); }
+
+  void update(std::uint64_t done, std::uint64_t total, double per_second);
+  void end();
+
+ private:
+  std::string command_;
+  std::string unit_;
+  bool tty_;
+  std::chrono::steady_clock::time_point next_{};
+  std::uint64_t next_step_ = 0;  // the next 5 % step to print, when not a terminal
+  bool open_ = false;
+};
+
+/// "1:27", "1:02:03".
+[[nodiscard]] std::string clock_text(double seconds);
 
 /// Milliseconds since t0 on the steady clock: the commands' stage timings.
 [[nodiscard]] double ms_since(std::chrono::steady_clock::time_point t0);

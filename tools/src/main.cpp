@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
   add_ibr_command(app);
   add_record_command(app);
   add_take_commands(app);
+  add_video_commands(app);
   add_cameras_command(app);
   add_preview_command(app);
   add_daemon_commands(app);
@@ -76,6 +77,8 @@ int main(int argc, char** argv) {
   } catch (const BadInput& e) {
     std::cerr << "omnicap: " << e.what() << "\n";
     return kExitBadInput;
+  } catch (const Interrupted& e) {
+    return 128 + e.signal;
   } catch (const Failed&) {
     return kExitFailure;
   } catch (const CommandFailed& e) {

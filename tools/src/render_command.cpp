@@ -34,7 +34,10 @@
 #include "omnicap/core/coverage.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/pipeline/flow.h"
+#include "omnicap/pipeline/equirect.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
+#include "omnicap/render/take_render.h"
+#include "render_args.h"
 #include "rig_source.h"
 
 namespace omnicap::cli {
@@ -48,21 +51,6 @@ using Clock = std::chrono::steady_clock;
 // Version of render.json's layout; bump when a field changes meaning (interfaces.md).
 constexpr int kRenderJsonSchema = 1;
 
-struct RenderArgs {
-  std::string rig_path;
-  std::string frames_dir;
-  std::string out_dir;
-  std::string quality = "balanced";
-  std::string method = "slice-mapping";
-  double ipd_mm = 64;
-  double scale = 1;
-  std::optional<int> slices;
-  std::optional<double> max_omega_deg;
-  unsigned threads = 0;
-  bool no_skip_flow = false;
-  bool json = false;
-};
-
 /// Refuses an omega whose column u = cx + fx tan(omega) lies outside the working-scale ideal
 /// camera (the renderer would refuse it too, naming its setting rather than the option).
 void check_omega(const Intrinsics& k, double omega_rad, const std::string& what) {
@@ -75,7 +63,8 @@ void check_omega(const Intrinsics& k, double omega_rad, const std::string& what)
   }
 }
 
-/// The renderer's settings from the options, each checked with the option's name.
+}  // namespace
+
 pipeline::RenderSettings settings_of(const RenderArgs& a, const config::Rig& rig) {
   pipeline::RenderSettings s;
   const auto quality = pipeline::parse_flow_preset(a.quality);
@@ -112,6 +101,8 @@ pipeline::RenderSettings settings_of(const RenderArgs& a, const config::Rig& rig
   s.threads = a.threads;
   return s;
 }
+
+namespace {
 
 /// Output files: written into a hidden directory inside OUTDIR, moved to their names by
 /// commit(). Whatever is left in the hidden directory (a failure on the way) is removed with it.
@@ -206,8 +197,40 @@ json coverage_json(const std::string& file, const pipeline::SliceInfo& info,
           {"regions", regions}};
 }
 
+}  // namespace
+
+json equirect_json(const pipeline::EquirectLayout& l) {
+  return {{"width", l.width},
+          {"full_height", l.full_height},
+          {"rows_with_content", {{"first", l.content.first}, {"count", l.content.count}}},
+          {"rows", {{"first", l.output.first}, {"count", l.output.count}}},
+          {"cropped", l.cropped()},
+          {"bound_top", l.bound_top()},
+          {"bound_bottom", l.bound_bottom()}};
+}
+
+void check_projection_options(const RenderArgs& a, render::Projection projection) {
+  if (projection == render::Projection::equirect) return;
+  if (a.crop) throw BadInput("--crop goes with --projection equirect (it crops the sphere's rows)");
+  if (a.width != 0) throw BadInput("--width goes with --projection equirect");
+}
+
+namespace {
+
 void run_render(const RenderArgs& a) {
   const auto started = Clock::now();
+  const std::pair<bool, const char*> take_only[] = {{!a.sets.empty(), "--sets"},
+                                                    {!a.shard.empty(), "--shard"},
+                                                    {!a.video.empty(), "--video"},
+                                                    {!a.codec.empty(), "--codec"},
+                                                    {a.crf.has_value(), "--crf"},
+                                                    {!a.shard_dirs.empty(), "--take-shard"}};
+  for (const auto& [given, name] : take_only) {
+    if (given) throw BadInput(fmt::format("{} goes with --take (a take's sets)", name));
+  }
+  const auto projection =
+      value_or_bad_input(render::parse_projection(a.projection.empty() ? "cylindrical" : a.projection));
+  check_projection_options(a, projection);
   const LoadedRig loaded = load_rig_or_default(a.rig_path);
   const config::Rig& rig = loaded.rig;
   const pipeline::RenderSettings settings = settings_of(a, rig);
@@ -247,6 +270,18 @@ void run_render(const RenderArgs& a) {
     files.push_back(i == 0   ? std::string("left.png")
                     : i == 1 ? std::string("right.png")
                              : fmt::format("slice_{:02d}.png", i - 2));
+  // Equirectangular: every slice projected (the coverage below stays in slice coordinates).
+  std::optional<pipeline::EquirectLayout> layout;
+  if (projection == render::Projection::equirect) {
+    const auto equirect = value_or_bad_input(pipeline::EquirectProjection::create(
+        renderer.ideal(), renderer.slice_size(), a.width, a.crop));
+    layout = equirect.layout();
+    for (cv::Mat& slice : result.slices) {
+      cv::Mat projected;
+      equirect.project(slice, projected);
+      slice = projected;
+    }
+  }
   cv::Mat stereo;
   cv::vconcat(result.slices[0], result.slices[1], stereo);
 
@@ -296,8 +331,12 @@ void run_render(const RenderArgs& a) {
       {"scale", settings.scale},
       {"trajectories",
        pipeline::to_string(pipeline::resolve(settings.trajectories, settings.quality))},
-      {"width", size.width},
-      {"height", size.height},
+      {"projection", render::to_string(projection)},
+      // The images' size per eye: the slice's, or the equirectangular rows they hold.
+      {"width", result.slices[0].cols},
+      {"height", result.slices[0].rows},
+      {"slice", {{"width", size.width}, {"height", size.height}}},
+      {"equirect", layout ? equirect_json(*layout) : json(nullptr)},
       {"ideal", intrinsics_json(renderer.ideal())},
       {"eyes",
        {{"omega_deg", rad_to_deg(renderer.eye_angle_rad())},
@@ -306,8 +345,8 @@ void run_render(const RenderArgs& a) {
       {"stereo",
        {{"file", "stereo_tb.png"},
         {"layout", "top-bottom, left eye on top"},
-        {"width", size.width},
-        {"height", 2 * size.height}}},
+        {"width", stereo.cols},
+        {"height", stereo.rows}}},
       {"slices", slices},
       // render: the renderer's own total; total: the whole command up to render.json.
       {"timings_ms",
@@ -339,10 +378,11 @@ void run_render(const RenderArgs& a) {
   if (a.json) std::cout << text;
   fmt::print(
       stderr,
-      "render: {} frames ({}) -> {}: {}x{} stereo pair{} in {:.2f} s (read {:.2f}, "
+      "render: {} frames ({}) -> {}: {}x{} {} stereo pair{} in {:.2f} s (read {:.2f}, "
       "rectify {:.2f}, flow {:.2f}, slice {:.2f}, write {:.2f} s); no support for "
       "{:.2f}% of left, {:.2f}% of right (out of view: {:.2f}%, {:.2f}%)\n",
-      frames.images.size(), type_name(frames.type), a.out_dir, size.width, size.height,
+      frames.images.size(), type_name(frames.type), a.out_dir, result.slices[0].cols,
+      result.slices[0].rows, render::to_string(projection),
       infos.size() > 2 ? fmt::format(" + {} slices", infos.size() - 2) : "", total_ms / 1e3,
       read_ms / 1e3, tm.rectify_ms / 1e3, tm.flow_ms / 1e3, tm.slice_ms / 1e3, write_ms / 1e3,
       100 * result.coverage[0].unsupported_fraction, 100 * result.coverage[1].unsupported_fraction,
@@ -355,12 +395,20 @@ void add_render_command(CLI::App& app) {
   auto a = std::make_shared<RenderArgs>();
   CLI::App* cmd = app.add_subcommand(
       "render",
-      "Render one set of camera frames (FRAMES/<id>.png per rig camera, 8- or 16-bit, grey or "
-      "RGB, all of one type) to the omnistereo pair: OUT/left.png, right.png, stereo_tb.png (left "
-      "eye on top), slice_NN.png with --slices, and render.json (parameters, timings, coverage). "
-      "Files appear only when complete, render.json last.");
-  cmd->add_option("--rig", a->rig_path, "Rig file (default: the built-in sim16)");
-  cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera")->required();
+      "Render to the omnistereo pair. --frames: one set of camera frames (FRAMES/<id>.png per "
+      "rig camera, 8- or 16-bit, grey or RGB, all of one type) to OUT/left.png, right.png, "
+      "stereo_tb.png (left eye on top), slice_NN.png with --slices, and render.json (parameters, "
+      "timings, coverage). --take: a recorded take's sets to a stereo 360 video (--video) or to "
+      "OUT/stereo_tb_NNNNNN.png, one per set index, and render.json; started again with the same "
+      "command it continues where it stopped. Files appear only when complete, render.json "
+      "last.");
+  cmd->add_option("--rig", a->rig_path,
+                  "Rig file (default: --frames the built-in sim16, --take the take's own)");
+  auto* frames = cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera");
+  auto* take = cmd->add_option("--take", a->take_dir, "A recorded take's folder");
+  frames->excludes(take);
+  cmd->add_option("--take-shard", a->shard_dirs,
+                  "A folder of the take's segments on another disk (record --shard); repeatable");
   cmd->add_option("--out", a->out_dir, "Output directory (created when missing)")->required();
   cmd->add_option("--quality", a->quality, "Flow quality: preview, balanced or best")
       ->capture_default_str();
@@ -372,14 +420,45 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--scale", a->scale, "Working scale S of the ideal camera, 0 < S <= 1")
       ->capture_default_str();
   cmd->add_option("--slices", a->slices,
-                  "Also K head-motion slices at omega evenly spaced over [-W, W] (K >= 2)");
+                  "Also K head-motion slices at omega evenly spaced over [-W, W] (K >= 2; "
+                  "--frames)");
   cmd->add_option("--max-omega-deg", a->max_omega_deg, "W for --slices, in degrees");
   cmd->add_option("--threads", a->threads, "Render threads (0: one per core)")
       ->capture_default_str();
   cmd->add_flag("--no-skip-flow", a->no_skip_flow,
                 "Compute the flow even where the pre-aligned neighbours already agree");
+  cmd->add_option("--projection", a->projection,
+                  "cylindrical (the slices as they are; --frames' default) or equirect (the "
+                  "full sphere, 2:1 per eye; --take's default)");
+  cmd->add_flag("--crop", a->crop,
+                "equirect: only the rows with content (the video's metadata carries the crop)");
+  cmd->add_option("--width", a->width,
+                  "equirect: the width W per eye, even (default: the slice width, made even)");
+  cmd->add_option("--sets", a->sets, "--take: the set indices A:B (half-open; default all)");
+  cmd->add_option("--shard", a->shard,
+                  "--take: part I/N (0 <= I < N) of those sets, cut at whole video parts");
+  cmd->add_option("--video", a->video,
+                  "--take: the video file (.mp4: H.264 or HEVC; .mov: ProRes); without it, an "
+                  "image sequence");
+  cmd->add_option("--codec", a->codec, "h264, hevc or prores (default: prores for .mov, else h264)");
+  cmd->add_option("--crf", a->crf, "H.264/HEVC quality: constant rate factor (default 18 / 20; 0 "
+                                   "with h264: lossless)");
+  cmd->add_option("--preset", a->preset, "x264/x265 speed preset (ultrafast .. veryslow)")
+      ->capture_default_str();
+  cmd->add_option("--segment-sets", a->segment_sets,
+                  "--take --video: sets per resumable part of the video (a restart redoes at "
+                  "most one part)")
+      ->capture_default_str();
   cmd->add_flag("--json", a->json, "Also print render.json on stdout");
-  cmd->callback([a] { run_render(*a); });
+  cmd->callback([a] {
+    if (!a->take_dir.empty()) {
+      run_render_take(*a);
+    } else if (!a->frames_dir.empty()) {
+      run_render(*a);
+    } else {
+      throw BadInput("give --frames DIR (one set of frames) or --take DIR (a recorded take)");
+    }
+  });
 }
 
 }  // namespace omnicap::cli

@@ -139,6 +139,33 @@ struct SliceSize {
 [[nodiscard]] double slice_row_of_source_row(const Intrinsics& ideal, double v, double omega_rad);
 
 // ---------------------------------------------------------------------------------------------
+// Equirectangular output (geometry.md "Equirectangular output"): W x W/2 per eye, full sphere.
+
+/// The default width W for slices of width N: N rounded up to an even number.
+[[nodiscard]] int equirect_default_width(int slice_width);
+
+/// Azimuth of column c of a W-wide equirectangular image: theta_c = 2 pi (c + 0.5) / W.
+[[nodiscard]] double equirect_column_azimuth(double column, int width);
+
+/// Elevation of row r, downward from the horizon like Y: e_r = pi (r + 0.5) / (W/2) - pi/2
+/// (row 0 looks straight up).
+[[nodiscard]] double equirect_row_elevation(double row, int width);
+
+/// The slice row that holds elevation e: k = cy + fy tan(e). |e| must be below pi/2.
+[[nodiscard]] double slice_row_of_elevation(const Intrinsics& ideal, double elevation_rad);
+
+/// Rows first .. first + count - 1.
+struct RowSpan {
+  int first = 0;
+  int count = 0;
+};
+
+/// The rows of a W-wide equirectangular image whose slice row k lies on a slice of
+/// `slice_height` rows (-0.5 <= k <= slice_height - 0.5): one contiguous span, since k grows
+/// with the elevation. Empty (count 0) when none does.
+[[nodiscard]] RowSpan equirect_content_rows(const Intrinsics& ideal, int slice_height, int width);
+
+// ---------------------------------------------------------------------------------------------
 // Eyes
 
 /// The eye angle w with 2 r sin(w) = ipd. Fails (with the reason) when ipd <= 0, r <= 0 or

@@ -12,6 +12,8 @@
 #include <filesystem>
 #include <optional>
 
+#include <opencv2/core.hpp>
+
 #include "omnicap/core/error.h"
 #include "omnicap/record/take.h"
 
@@ -27,6 +29,12 @@ struct ExportOptions {
   /// Bayer frames as demosaiced colour instead of the raw mosaic.
   bool demosaic = false;
 };
+
+/// One recorded frame as a cv::Mat: a view of the message's bytes (no copy, valid while the frame
+/// is) for grey and an undemosaiced mosaic, else `scratch` holding BGR colour (RGB8 reordered,
+/// Bayer demosaiced when options.demosaic). Fails naming the camera for an unknown encoding.
+[[nodiscard]] Result<cv::Mat> frame_image(const TakeFrame& f, cv::Mat& scratch,
+                                          const ExportOptions& options);
 
 /// Set `sequence` as out_dir/<id>.png per camera present in it. Fails when the take has no such
 /// set (the error says which sets it has).

@@ -131,8 +131,13 @@ struct FileScan {
 /// Called for every message of every chunk whose CRC holds, in file order.
 using MessageCallback = std::function<void(const ScannedChunk& chunk, const mcap::MessageView&)>;
 
+/// Asked after every record: false stops the scan there (a reader that has what it wanted).
+using ScanContinue = std::function<bool(const FileScan& so_far)>;
+
 /// Scans `source` (see the top of this file). Fails only when the source cannot be read at all;
-/// a damaged file is a FileScan with damage. `name` names the file in messages.
-[[nodiscard]] FileScan scan(const ByteSource& source, const MessageCallback& on_message = {});
+/// a damaged file is a FileScan with damage. With `keep_going`, the scan stops after the first
+/// record it says false to: what the FileScan says then covers the file up to there.
+[[nodiscard]] FileScan scan(const ByteSource& source, const MessageCallback& on_message = {},
+                            const ScanContinue& keep_going = {});
 
 }  // namespace omnicap::record

@@ -278,4 +278,35 @@ struct TakeFrame {
 [[nodiscard]] Result<void> for_each_frame(const TakeLocation& take,
                                           const std::function<bool(const TakeFrame&)>& visit);
 
+/// A set's own message on /omnicap/sets, as a walk meets it (before the set's images).
+struct TakeSetNote {
+  std::uint64_t sequence = 0;
+  std::uint64_t log_time = 0;  ///< the set's rig time, Unix clock (ns)
+  bool complete = false;       ///< every member present
+};
+
+/// A walk over the sets first_set..last_set (set sequences, inclusive), in recording order.
+/// Segments that take.json's index places wholly outside the range are not read, and the walk
+/// stops at the first set after it (sets are recorded in sequence order). on_set and on_frame
+/// return false to stop the walk.
+struct SetWalk {
+  std::uint64_t first_set = 0;
+  std::uint64_t last_set = UINT64_MAX;
+  std::function<bool(const TakeSetNote&)> on_set;
+  std::function<bool(const TakeFrame&)> on_frame;
+};
+[[nodiscard]] Result<void> walk_sets(const TakeLocation& take, const SetWalk& walk);
+
+/// What a take's first segment says before its first images: its leading Metadata records (by
+/// name: omnicap.take, omnicap.rig, omnicap.config, ...), its cameras (image channels, in
+/// channel order) and its first set. Reads only the start of that file.
+struct TakeHead {
+  std::filesystem::path segment;  ///< the first segment file found
+  std::map<std::string, std::map<std::string, std::string>> metadata;
+  std::vector<std::string> cameras;
+  std::optional<TakeSetNote> first_set;
+};
+/// Fails naming the take when it has no segment, or the first cannot be read as MCAP.
+[[nodiscard]] Result<TakeHead> read_take_head(const TakeLocation& take);
+
 }  // namespace omnicap::record
