@@ -122,7 +122,7 @@ std::string_view to_string(Projection projection) {
 Result<SetRange> parse_set_range(std::string_view text, std::uint64_t sets) {
   const auto colon = text.find(':');
   const auto bad = [&](const std::string& why) {
-    return fail("--sets", fmt::format("{}: {}", text, why));
+    return fail(fmt::format("--sets {}", text), why);
   };
   if (colon == std::string_view::npos) return bad("give A:B, the half-open range of set indices");
   const std::string_view a = text.substr(0, colon);
@@ -141,11 +141,10 @@ Result<ShardSpec> parse_shard(std::string_view text) {
   const auto slash = text.find('/');
   const auto i = slash == std::string_view::npos ? std::nullopt : number(text.substr(0, slash));
   const auto n = slash == std::string_view::npos ? std::nullopt : number(text.substr(slash + 1));
-  if (!i || !n) return fail("--shard", fmt::format("{}: give I/N, part I of N (0 <= I < N)", text));
-  if (*n == 0 || *i >= *n) {
-    return fail("--shard", fmt::format("{}: part {} of {} does not exist (0 <= I < N)", text, *i,
-                                       *n));
-  }
+  const std::string where = fmt::format("--shard {}", text);
+  if (!i || !n) return fail(where, "give I/N, part I of N (0 <= I < N)");
+  if (*n == 0 || *i >= *n)
+    return fail(where, fmt::format("part {} of {} does not exist (0 <= I < N)", *i, *n));
   return ShardSpec{*i, *n};
 }
 
@@ -155,10 +154,10 @@ Result<SetRange> shard_range(SetRange range, ShardSpec shard, std::uint64_t unit
   const std::uint64_t end_unit = (range.end + unit - 1) / unit;
   const std::uint64_t units = end_unit - first_unit;
   if (units < shard.count) {
-    return fail("--shard", fmt::format("{}/{}: sets {}:{} make only {} part{} of {} sets: use at "
-                                       "most {} shards, or a smaller --segment-sets",
-                                       shard.index, shard.count, range.first, range.end, units,
-                                       units == 1 ? "" : "s", unit, units));
+    return fail(fmt::format("--shard {}/{}", shard.index, shard.count),
+                fmt::format("sets {}:{} make only {} part{} of {} sets: use at most {} shards, or "
+                            "a smaller --segment-sets",
+                            range.first, range.end, units, units == 1 ? "" : "s", unit, units));
   }
   const std::uint64_t u0 = first_unit + shard.index * units / shard.count;
   const std::uint64_t u1 = first_unit + (shard.index + 1) * units / shard.count;

@@ -103,11 +103,13 @@ class TakeRender : public ::testing::Test {
     ASSERT_EQ(r.exit_code, 0) << r.err;
   }
 
-  /// omnicap render --take of `take_dir` into `out` (preview quality) with `extra`.
+  /// omnicap render --take of `take_dir` into `out` with `extra` (preview quality unless it
+  /// names another).
   static ProcessResult render(const fs::path& take_dir, const fs::path& out,
                               const std::vector<std::string>& extra = {}, SignalAfter send = {}) {
-    std::vector<std::string> args = {"render",    "--take",  take_dir.string(), "--out",
-                                     out.string(), "--quality", "preview"};
+    std::vector<std::string> args = {"render", "--take", take_dir.string(), "--out", out.string()};
+    if (std::find(extra.begin(), extra.end(), "--quality") == extra.end())
+      args.insert(args.end(), {"--quality", "preview"});
     args.insert(args.end(), extra.begin(), extra.end());
     return omnicap(args, send);
   }
@@ -390,9 +392,10 @@ TEST_F(TakeRender, SigintStopsCleanlyWithAPlayableFileAndTheSameCommandFinishesI
 
 TEST_F(TakeRender, TwoShardsJoinedAreOneRunAndPartsThatDoNotFitAreRefused) {
   TempDir dir("omnicap-take-shards");
-  const std::vector<std::string> opts = {"--segment-sets", "3", "--crf", "0"};
   const auto video_of = [&](const std::string& name, const std::vector<std::string>& extra) {
-    auto args = opts;
+    std::vector<std::string> args = {"--segment-sets", "3"};
+    if (std::find(extra.begin(), extra.end(), "--crf") == extra.end())
+      args.insert(args.end(), {"--crf", "0"});
     const fs::path file = dir.path() / (name + ".mp4");
     args.insert(args.end(), {"--video", file.string()});
     args.insert(args.end(), extra.begin(), extra.end());

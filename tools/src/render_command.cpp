@@ -378,11 +378,11 @@ void run_render(const RenderArgs& a) {
   if (a.json) std::cout << text;
   fmt::print(
       stderr,
-      "render: {} frames ({}) -> {}: {}x{} {} stereo pair{} in {:.2f} s (read {:.2f}, "
+      "render: {} frames ({}) -> {}: {}x{}{} stereo pair{} in {:.2f} s (read {:.2f}, "
       "rectify {:.2f}, flow {:.2f}, slice {:.2f}, write {:.2f} s); no support for "
       "{:.2f}% of left, {:.2f}% of right (out of view: {:.2f}%, {:.2f}%)\n",
       frames.images.size(), type_name(frames.type), a.out_dir, result.slices[0].cols,
-      result.slices[0].rows, render::to_string(projection),
+      result.slices[0].rows, layout ? " equirect" : "",
       infos.size() > 2 ? fmt::format(" + {} slices", infos.size() - 2) : "", total_ms / 1e3,
       read_ms / 1e3, tm.rectify_ms / 1e3, tm.flow_ms / 1e3, tm.slice_ms / 1e3, write_ms / 1e3,
       100 * result.coverage[0].unsupported_fraction, 100 * result.coverage[1].unsupported_fraction,
