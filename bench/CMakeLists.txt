@@ -32,3 +32,5 @@ target_include_directories(bench_aravis PRIVATE "${PROJECT_SOURCE_DIR}/tests")
 target_link_libraries(bench_aravis PRIVATE omnicap::pipeline omnicap::drivers fmt::fmt)
 # The recorder's sustained write rate beside the disk's own (issue 8).
 target_link_libraries(bench_record PRIVATE omnicap::record omnicap::pipeline CLI11::CLI11 fmt::fmt)
+# A take rendered end to end against the renderer alone (issue 25).
+target_link_libraries(bench_render_take PRIVATE omnicap::render omnicap::pipeline CLI11::CLI11 fmt::fmt)

@@ -93,7 +93,9 @@ if(OMNICAP_FUZZ)
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(FUZZ_ZSTD REQUIRED IMPORTED_TARGET libzstd)
   pkg_check_modules(FUZZ_LZ4 REQUIRED IMPORTED_TARGET liblz4)
+  pkg_check_modules(FUZZ_DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
   target_link_libraries(fuzz_mcap PRIVATE ZLIB::ZLIB PkgConfig::FUZZ_ZSTD PkgConfig::FUZZ_LZ4
+                                          PkgConfig::FUZZ_DEFLATE
                                           fmt::fmt tl::expected nlohmann_json::nlohmann_json)
   target_compile_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined -g -O1
                                            -fno-sanitize-recover=undefined)

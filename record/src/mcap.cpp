@@ -5,6 +5,7 @@
 
 #include <sys/mman.h>
 
+#include <libdeflate.h>
 #include <zlib.h>
 
 #include <cstdlib>
@@ -13,17 +14,10 @@
 namespace omnicap::record::mcap {
 
 std::uint32_t crc32(std::span<const std::byte> bytes, std::uint32_t crc) {
-  // zlib takes uInt lengths: feed it at most 1 GiB at a time.
-  const auto* p = reinterpret_cast<const Bytef*>(bytes.data());
-  std::size_t left = bytes.size();
-  uLong c = crc;
-  while (left > 0) {
-    const std::size_t n = std::min<std::size_t>(left, std::size_t{1} << 30);
-    c = ::crc32(c, p, static_cast<uInt>(n));
-    p += n;
-    left -= n;
-  }
-  return static_cast<std::uint32_t>(c);
+  // libdeflate's CRC-32 is zlib's (and MCAP's: the spec's "CRC32" is zlib's), computed with
+  // PCLMULQDQ where the CPU has it: 0.78 GB/s with zlib's table-driven one on these machines,
+  // which made the CRC the reader's main cost (20 of 26 ms per 16 MiB set).
+  return libdeflate_crc32(crc, bytes.data(), bytes.size());
 }
 
 std::uint32_t crc32_combine(std::uint32_t crc_a, std::uint32_t crc_b, std::uint64_t length_b) {

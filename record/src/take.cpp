@@ -16,6 +16,7 @@
 
 #include "omnicap/core/text.h"
 #include "omnicap/record/mcap_writer.h"
+#include "omnicap/record/take_geometry.h"
 
 namespace omnicap::record {
 
@@ -807,6 +808,68 @@ bool only_cut_short(const FileScan& s) {
          (s.damage.empty() || s.damage.front().offset + s.damage.front().length == s.file_size);
 }
 
+/// The schemas and channels of a segment made consistent for its rebuilt file. The records
+/// before the first chunk are covered by no CRC but the data section's, so a flipped bit there
+/// (a schema's id, say) survives the scan; copied as they are, they would make a file other
+/// readers refuse (a channel naming a schema that is not there). A schema that differs from
+/// omnicap's own of its id is replaced by omnicap's; one of an id omnicap does not use and that
+/// no channel names is dropped; a channel whose schema is neither there nor omnicap's is dropped
+/// (and with it its messages). Returns what it changed, for the recovery's damage list.
+std::vector<std::string> make_consistent(std::vector<mcap::Schema>& schemas,
+                                         std::vector<mcap::Channel>& channels) {
+  const std::vector<mcap::Schema> own = {raw_image_schema(), set_schema(), event_schema(),
+                                         camera_calibration_schema(), frame_transform_schema()};
+  const auto own_of = [&](std::uint16_t id) -> const mcap::Schema* {
+    for (const auto& o : own) {
+      if (o.id == id) return &o;
+    }
+    return nullptr;
+  };
+  const auto named = [&](std::uint16_t id) {
+    return std::any_of(channels.begin(), channels.end(),
+                       [&](const mcap::Channel& c) { return c.schema_id == id; });
+  };
+  std::vector<std::string> changes;
+  std::vector<mcap::Schema> kept;
+  for (mcap::Schema& sc : schemas) {
+    if (const mcap::Schema* o = own_of(sc.id)) {
+      if (!(sc == *o)) {
+        changes.push_back(fmt::format("schema {} ('{}') damaged: omnicap's own written", sc.id,
+                                      printable_utf8(sc.name)));
+      }
+      kept.push_back(*o);
+    } else if (named(sc.id)) {
+      kept.push_back(std::move(sc));
+    } else {
+      changes.push_back(fmt::format("schema {} ('{}') is no channel's and not omnicap's: dropped",
+                                    sc.id, printable_utf8(sc.name)));
+    }
+  }
+  const auto have = [&](std::uint16_t id) {
+    return std::any_of(kept.begin(), kept.end(), [&](const mcap::Schema& k) { return k.id == id; });
+  };
+  std::vector<mcap::Channel> channels_kept;
+  for (mcap::Channel& c : channels) {
+    if (c.schema_id != 0 && !have(c.schema_id)) {
+      if (const mcap::Schema* o = own_of(c.schema_id)) {
+        changes.push_back(fmt::format("schema {} missing: omnicap's own written", c.schema_id));
+        kept.push_back(*o);
+      } else {
+        changes.push_back(fmt::format("channel {} ('{}') names schema {}, which is not there: "
+                                      "dropped with its messages",
+                                      c.id, printable_utf8(c.topic), c.schema_id));
+        continue;
+      }
+    }
+    channels_kept.push_back(std::move(c));
+  }
+  std::sort(kept.begin(), kept.end(),
+            [](const mcap::Schema& a, const mcap::Schema& b) { return a.id < b.id; });
+  schemas = std::move(kept);
+  channels = std::move(channels_kept);
+  return changes;
+}
+
 /// `expected`: the index's entry for the segment, when it has one.
 Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry* expected) {
   SegmentRecovery r;
@@ -842,10 +905,15 @@ Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry
   start.schemas = first.schemas;
   start.channels = first.channels;
   start.metadata = first.metadata;
+  const std::vector<std::string> lead_changes = make_consistent(start.schemas, start.channels);
   auto writer = SegmentWriter::create(final_path, start);
   if (!writer) return tl::unexpected(writer.error());
   std::uint16_t top = 0;
-  for (const auto& c : first.channels) top = std::max(top, c.id);
+  std::set<std::uint16_t> channel_ids;
+  for (const auto& c : start.channels) {
+    top = std::max(top, c.id);
+    channel_ids.insert(c.id);
+  }
   ChunkBuilder builder(static_cast<std::uint16_t>(top + 1));
   ChunkBlock block;
   std::optional<std::uint64_t> current;
@@ -858,7 +926,7 @@ Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry
   };
   // Second pass: every message of every intact chunk, chunk by chunk, into the new file.
   const FileScan again = scan(**source, [&](const ScannedChunk& c, const mcap::MessageView& m) {
-    if (m.header.channel_id > top) return;  // on no known channel: not ours to keep
+    if (!channel_ids.contains(m.header.channel_id)) return;  // on no channel kept: not ours
     if (current != c.offset) {
       flush();
       builder.begin(block);
@@ -878,6 +946,8 @@ Result<SegmentRecovery> recover_segment(const fs::path& file, const SegmentEntry
   flush();
   if (!written) return tl::unexpected(written.error());
   r.damage = again.damage;
+  for (const std::string& change : lead_changes)
+    r.damage.push_back({0, 0, "the records before the first chunk: " + change});
   r.zero_padding = again.zero_padding;
   r.crc_errors = again.crc_errors();
   for (const auto& d : again.damage) r.lost_bytes += d.length;

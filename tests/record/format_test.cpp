@@ -84,6 +84,27 @@ Written small_segment(const fs::path& dir) {
   return out;
 }
 
+TEST(TakeFormat, TheCrcIsZlibsCrc32WholeOrInPieces) {
+  // The CRC-32 check value of "123456789" (the catalogue's CRC-32/ISO-HDLC, zlib's and MCAP's).
+  const std::string check = "123456789";
+  const auto bytes = std::as_bytes(std::span(check.data(), check.size()));
+  EXPECT_EQ(record::mcap::crc32(bytes), 0xCBF43926u);
+  // A running CRC over pieces is the CRC of the whole, at any cut; and over a large buffer.
+  std::vector<std::byte> big(3'000'017);
+  std::mt19937 random(7);
+  for (auto& b : big) b = static_cast<std::byte>(random());
+  const std::uint32_t whole = record::mcap::crc32(big);
+  for (const std::size_t cut : {std::size_t{0}, std::size_t{1}, std::size_t{4095}, big.size() / 2}) {
+    const std::span<const std::byte> all(big);
+    EXPECT_EQ(record::mcap::crc32(all.subspan(cut), record::mcap::crc32(all.first(cut))), whole)
+        << cut;
+  }
+  EXPECT_EQ(record::mcap::crc32_combine(record::mcap::crc32(std::span<const std::byte>(big).first(1000)),
+                                        record::mcap::crc32(std::span<const std::byte>(big).subspan(1000)),
+                                        big.size() - 1000),
+            whole);
+}
+
 TEST(TakeFormat, RoundTripsEveryMessageAndRecord) {
   TempDir dir;
   const Written w = small_segment(dir.path());

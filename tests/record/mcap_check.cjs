@@ -96,7 +96,16 @@ async function check(file) {
 (async () => {
   await zstd.isLoaded;
   await lz4.isLoaded;
-  for (const f of process.argv.slice(2)) console.log(JSON.stringify(await check(f)));
+  // One line per file, in order: a file the reader throws on is reported, not the end of all.
+  for (const f of process.argv.slice(2)) {
+    let report;
+    try {
+      report = await check(f);
+    } catch (e) {
+      report = { file: f, error: `${e.stack || e}` };
+    }
+    console.log(JSON.stringify(report));
+  }
 })().catch((e) => {
   console.error(`mcap_check: ${e.stack || e}`);
   process.exit(1);

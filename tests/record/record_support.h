@@ -144,6 +144,10 @@ inline std::vector<nlohmann::json> read_with_mcap_core(const std::string& node_p
 /// A report of read_with_mcap_core for a file that @mcap/core read cleanly: to its end, both
 /// CRCs holding, the same messages as a stream and through the index.
 inline void expect_read_cleanly(const nlohmann::json& m) {
+  if (m.contains("error")) {
+    ADD_FAILURE() << "@mcap/core threw on " << m["file"] << ": " << m["error"];
+    return;
+  }
   EXPECT_TRUE(m["done"].get<bool>()) << m;
   EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
   EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;

@@ -358,6 +358,39 @@ constexpr int kDamagedCopies = 34;
 constexpr int kDamagedCopies = 100;
 #endif
 
+TEST(TakeFiles, ASchemaDamagedBeforeTheFirstChunkIsRebuiltSoThatOtherReadersReadTheFile) {
+  // A bit flipped in the id of the event schema's record (covered by no CRC but the data
+  // section's) once made recover copy a schema of id 16387 and a channel naming schema 3, which
+  // is not there: a file @mcap/core refuses.
+  TempDir tmp;
+  const SmallTake take = record_small_take(tmp, "take");
+  const fs::path seg = segments_of(take.dir).front();
+  auto bytes = read_file(seg);
+  const std::string name = "omnicap.Event";
+  const auto at = std::search(bytes.begin(), bytes.end(), name.begin(), name.end(),
+                              [](std::byte b, char c) { return b == static_cast<std::byte>(c); });
+  ASSERT_NE(at, bytes.end());
+  // Schema record: opcode, u64 length, u16 id, then the name as u32 length and bytes.
+  const auto id_high = static_cast<std::size_t>(at - bytes.begin()) - 5;
+  ASSERT_EQ(bytes[id_high - 1], std::byte{3});
+  bytes[id_high] ^= std::byte{0x40};
+  write_file(seg, bytes);
+  const auto r = omnicap({"take", "recover", take.dir.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json report = json::parse(r.out);
+  ASSERT_EQ(report["segments"][0]["action"], "recovered") << report;
+  const std::string said = report.dump();
+  EXPECT_NE(said.find("schema 16387 ('omnicap.Event') is no channel's"), std::string::npos) << said;
+  EXPECT_NE(said.find("schema 3 missing: omnicap's own written"), std::string::npos) << said;
+  const auto after = verify(take.dir);
+  EXPECT_EQ(after["frames"], take.recorded["frames_written"]) << "no frame lost: " << after;
+  const auto npm = mcap_core_node_path();
+  if (!npm) GTEST_SKIP() << "node or npm is not installed: @mcap/core cannot check the segment";
+  const auto results = read_with_mcap_core(*npm, {seg.string()});
+  ASSERT_EQ(results.size(), 1u);
+  expect_read_cleanly(results[0]);
+}
+
 TEST(TakeFiles, AHundredDamagedCopiesNeverCrashAndRecoverNeverHidesALoss) {
   TempDir tmp;
   const SmallTake orig = record_small_take(tmp, "orig");

@@ -53,7 +53,8 @@ enum class Op : std::uint8_t {
   data_end = 0x0f,
 };
 
-/// zlib crc32 of bytes, continuing from `crc` (0 to start). Any thread.
+/// The CRC-32 of bytes (zlib's, computed by libdeflate), continuing from `crc` (0 to start). Any
+/// thread.
 [[nodiscard]] std::uint32_t crc32(std::span<const std::byte> bytes, std::uint32_t crc = 0);
 /// The crc32 of A followed by B from crc32(A), crc32(B) and B's length (zlib crc32_combine).
 [[nodiscard]] std::uint32_t crc32_combine(std::uint32_t crc_a, std::uint32_t crc_b,
