@@ -6,7 +6,8 @@
 //    x264 preset given), the take decoded, rendered, projected and encoded as the pipeline
 //    overlaps them: frames per second of the pipeline (set-up excluded), each stage's busy time
 //    per set, and the ratio to the renderer's own rate (issue 25's target: at least 0.9; and
-//    preview at 0.25 at least 15 sets/s).
+//    preview at 0.25 at least 15 sets/s). The take is read once before (the renderer's sets),
+//    so the end-to-end runs read it from the page cache.
 // Not a Google Benchmark: a take is needed (scripts/bench-render-take records one of sim16).
 //
 // Rerun: scripts/bench-render-take [SETS] [DIR] [BUILD_DIR], or
@@ -77,14 +78,17 @@ int main(int argc, char** argv) {
     return 2;
   }
   std::vector<render::TakeSet> sets;
+  const auto read_start = Clock::now();
   (void)render::read_sets(*take, 0, take->sets(), [&](render::TakeSet&& s) {
     if (s.complete()) sets.push_back(std::move(s));
     return true;
   });
-  fmt::print("bench_render_take: {} cores, {}; take {}: {} sets of {} cameras ({}x{}), {} complete\n",
+  const double read_alone_ms = ms_since(read_start) / static_cast<double>(std::max<std::size_t>(1, sets.size()));
+  fmt::print("bench_render_take: {} cores, {}; take {}: {} sets of {} cameras ({}x{}), {} complete; "
+             "reading a set alone (CRCs, demosaic, copies; page cache warm): {:.1f} ms\n",
              std::thread::hardware_concurrency(), cpu_model(), take_dir, take->sets(),
              take->rig.cameras.size(), take->rig.cameras[0].intrinsics.width,
-             take->rig.cameras[0].intrinsics.height, sets.size());
+             take->rig.cameras[0].intrinsics.height, sets.size(), read_alone_ms);
   fmt::print("{:<14} {:>5} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n", "config",
              "sets", "own_mean", "own_med", "own_set/s", "e2e_set/s", "ratio", "read_ms",
              "render_ms", "proj_ms", "enc_ms", "frame");
