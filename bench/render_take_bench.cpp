@@ -27,8 +27,8 @@
 #include <thread>
 #include <vector>
 
-#include <CLI/CLI.hpp>
 #include <fmt/core.h>
+#include <CLI/CLI.hpp>
 
 #include "omnicap/pipeline/flow.h"
 #include "omnicap/pipeline/mat_pool.h"
@@ -83,14 +83,17 @@ int main(int argc, char** argv) {
     if (s.complete()) sets.push_back(std::move(s));
     return true;
   });
-  const double read_alone_ms = ms_since(read_start) / static_cast<double>(std::max<std::size_t>(1, sets.size()));
-  fmt::print("bench_render_take: {} cores, {}; take {}: {} sets of {} cameras ({}x{}), {} complete; "
-             "reading a set alone (CRCs, demosaic, copies; page cache warm): {:.1f} ms\n",
-             std::thread::hardware_concurrency(), cpu_model(), take_dir, take->sets(),
-             take->rig.cameras.size(), take->rig.cameras[0].intrinsics.width,
-             take->rig.cameras[0].intrinsics.height, sets.size(), read_alone_ms);
-  fmt::print("{:<14} {:>5} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n", "config",
-             "sets", "own_mean", "own_med", "own_set/s", "e2e_set/s", "ratio", "read_ms",
+  const double read_alone_ms =
+      ms_since(read_start) / static_cast<double>(std::max<std::size_t>(1, sets.size()));
+  fmt::print(
+      "bench_render_take: {} cores, {}; take {}: {} sets of {} cameras ({}x{}), {} complete; "
+      "the take's first read alone (from the disk, which the recorder writes O_DIRECT; CRCs, "
+      "copies): {:.1f} ms a set\n",
+      std::thread::hardware_concurrency(), cpu_model(), take_dir, take->sets(),
+      take->rig.cameras.size(), take->rig.cameras[0].intrinsics.width,
+      take->rig.cameras[0].intrinsics.height, sets.size(), read_alone_ms);
+  fmt::print("{:<14} {:>5} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
+             "config", "sets", "own_mean", "own_med", "own_set/s", "e2e_set/s", "ratio", "read_ms",
              "render_ms", "proj_ms", "enc_ms", "frame");
   std::stringstream list(configs);
   std::string cfg;
@@ -120,7 +123,8 @@ int main(int argc, char** argv) {
     std::sort(ms.begin(), ms.end());
     const double median = ms[ms.size() / 2];
 
-    const fs::path out = fs::path(out_dir) / fmt::format("bench-render-take-{}-{}", ::getpid(), cfg);
+    const fs::path out =
+        fs::path(out_dir) / fmt::format("bench-render-take-{}-{}", ::getpid(), cfg);
     render::TakeRenderOptions o;
     o.settings = settings;
     o.range = {0, take->sets()};
@@ -137,16 +141,18 @@ int main(int argc, char** argv) {
       return 1;
     }
     const double n = static_cast<double>(report->frames);
-    fmt::print("{:<14} {:>5} {:>9.0f} {:>9.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} {:>8.0f} "
-               "{:>8.0f} {:>10}\n",
-               cfg, report->frames, mean, median, 1000 / mean, report->sets_per_s(),
-               report->sets_per_s() / (1000 / mean), report->read_ms / n, report->render_ms / n,
-               report->project_ms / n, report->encode_ms / n,
-               fmt::format("{}x{}", report->frame_width, report->frame_height));
+    fmt::print(
+        "{:<14} {:>5} {:>9.0f} {:>9.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} {:>8.0f} "
+        "{:>8.0f} {:>10}\n",
+        cfg, report->frames, mean, median, 1000 / mean, report->sets_per_s(),
+        report->sets_per_s() / (1000 / mean), report->read_ms / n, report->render_ms / n,
+        report->project_ms / n, report->encode_ms / n,
+        fmt::format("{}x{}", report->frame_width, report->frame_height));
   }
-  fmt::print("own: the renderer alone on the take's sets held in memory (warm; ms per set); e2e: "
-             "render_take into H.264 (preset {}, crf {}), frames/s of the pipeline; read, render, "
-             "project, encode: busy ms per set within it (read and encode beside render).\n",
-             preset, crf);
+  fmt::print(
+      "own: the renderer alone on the take's sets held in memory (warm; ms per set); e2e: "
+      "render_take into H.264 (preset {}, crf {}), frames/s of the pipeline; read, render, "
+      "project, encode: busy ms per set within it (read and encode beside render).\n",
+      preset, crf);
   return 0;
 }

@@ -855,9 +855,10 @@ std::vector<std::string> make_consistent(std::vector<mcap::Schema>& schemas,
         changes.push_back(fmt::format("schema {} missing: omnicap's own written", c.schema_id));
         kept.push_back(*o);
       } else {
-        changes.push_back(fmt::format("channel {} ('{}') names schema {}, which is not there: "
-                                      "dropped with its messages",
-                                      c.id, printable_utf8(c.topic), c.schema_id));
+        changes.push_back(
+            fmt::format("channel {} ('{}') names schema {}, which is not there: "
+                        "dropped with its messages",
+                        c.id, printable_utf8(c.topic), c.schema_id));
         continue;
       }
     }

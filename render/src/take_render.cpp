@@ -104,7 +104,9 @@ class FirstError {
 /// Busy time of a stage that runs on another thread, read after it ended.
 struct StageTime {
   std::atomic<double> ms{0};
-  void add(double v) { ms.store(ms.load(std::memory_order_relaxed) + v, std::memory_order_relaxed); }
+  void add(double v) {
+    ms.store(ms.load(std::memory_order_relaxed) + v, std::memory_order_relaxed);
+  }
 };
 
 }  // namespace
@@ -112,7 +114,8 @@ struct StageTime {
 Result<Projection> parse_projection(std::string_view name) {
   if (name == "cylindrical") return Projection::cylindrical;
   if (name == "equirect") return Projection::equirect;
-  return fail("--projection", fmt::format("unknown projection '{}' (cylindrical or equirect)", name));
+  return fail("--projection",
+              fmt::format("unknown projection '{}' (cylindrical or equirect)", name));
 }
 
 std::string_view to_string(Projection projection) {
@@ -179,8 +182,8 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   TakeRenderReport report;
   report.range = o.range;
   if (o.range.first >= o.range.end || o.range.end > take.sets())
-    return fail("--sets", fmt::format("{}:{} is not a range of the take's sets 0:{}",
-                                      o.range.first, o.range.end, take.sets()));
+    return fail("--sets", fmt::format("{}:{} is not a range of the take's sets 0:{}", o.range.first,
+                                      o.range.end, take.sets()));
   const std::uint64_t unit = std::max<std::uint64_t>(1, o.segment_sets);
 
   auto created = pipeline::OmnistereoRenderer::create(take.rig, o.settings);
@@ -218,7 +221,8 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     std::ifstream in(state_file);
     const json state = json::parse(in, nullptr, false);
     if (state.is_discarded() || !state.is_object() || !state.contains("fingerprint"))
-      return fail(state_file.string(), "damaged: remove it (and the render it describes) to start over");
+      return fail(state_file.string(),
+                  "damaged: remove it (and the render it describes) to start over");
     if (state["fingerprint"] != o.fingerprint) {
       return fail(o.out_dir.string(),
                   "holds a render of other settings (" + state_file.string() +
@@ -234,7 +238,8 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   }
   fs::create_directories(state_dir, ec);
   if (ec) return fail(state_dir.string(), "cannot create: " + ec.message());
-  if (auto w = write_text_atomically(state_file, json{{"fingerprint", o.fingerprint}}.dump(2) + "\n");
+  if (auto w =
+          write_text_atomically(state_file, json{{"fingerprint", o.fingerprint}}.dump(2) + "\n");
       !w) {
     return tl::unexpected(w.error());
   }
@@ -405,9 +410,9 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     report.render_ms += ms_since(t0);
     if (!r) {
       const Error& e = r.error();
-      return fail(fmt::format("{}: set {} (sequence {})", take.location.dir.string(), s.index,
-                              s.sequence),
-                  e.where.empty() ? e.reason : e.where + ": " + e.reason);
+      return fail(
+          fmt::format("{}: set {} (sequence {})", take.location.dir.string(), s.index, s.sequence),
+          e.where.empty() ? e.reason : e.where + ": " + e.reason);
     }
     t0 = Clock::now();
     cv::Mat stereo;

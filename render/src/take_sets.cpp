@@ -59,9 +59,10 @@ Result<TakeSource> open_take_source(const record::TakeLocation& location,
   if (!files) return tl::unexpected(files.error());
   for (const fs::path& f : *files) {
     if (f.extension() == ".partial") {
-      return fail(f.string(), "this segment was never closed (the recording was cut short): run "
-                              "`omnicap take recover " +
-                                  name + "` first");
+      return fail(f.string(),
+                  "this segment was never closed (the recording was cut short): run "
+                  "`omnicap take recover " +
+                      name + "` first");
     }
   }
   auto head = record::read_take_head(location);
@@ -71,8 +72,8 @@ Result<TakeSource> open_take_source(const record::TakeLocation& location,
   if (!manifest) return tl::unexpected(manifest.error());
 
   TakeSource t(location);
-  t.take_id = manifest->take_id.empty() ? value_of(*head, "omnicap.take", "take_id")
-                                        : manifest->take_id;
+  t.take_id =
+      manifest->take_id.empty() ? value_of(*head, "omnicap.take", "take_id") : manifest->take_id;
   t.cameras = head->cameras;
   if (rig) {
     t.rig = *rig;

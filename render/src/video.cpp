@@ -208,9 +208,8 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::create(const fs::path& path,
                                        encoder_name(s.codec)));
   }
   if (s.width <= 0 || s.height <= 0 || s.width % 2 != 0 || s.height % 2 != 0) {
-    return fail(path.string(),
-                fmt::format("frames of {} x {}: a video's frame size must be even", s.width,
-                            s.height));
+    return fail(path.string(), fmt::format("frames of {} x {}: a video's frame size must be even",
+                                           s.width, s.height));
   }
   auto av = std::make_unique<Av>();
   int err = avformat_alloc_output_context2(&av->fmt, nullptr, *muxer, path.c_str());
@@ -242,7 +241,8 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::create(const fs::path& path,
     const int crf = s.crf.value_or(s.codec == VideoCodec::h264 ? 18 : 20);
     av_dict_set(&options, "preset", s.preset.c_str(), 0);
     av_dict_set(&options, "crf", std::to_string(crf).c_str(), 0);
-    if (s.codec == VideoCodec::hevc) av_dict_set(&options, "x265-params", "log-level=error:bframes=0", 0);
+    if (s.codec == VideoCodec::hevc)
+      av_dict_set(&options, "x265-params", "log-level=error:bframes=0", 0);
   }
   err = avcodec_open2(enc, codec, &options);
   av_dict_free(&options);
@@ -400,8 +400,9 @@ Result<VideoFileInfo> probe_video(const fs::path& path) {
   if (const auto* sd = av_stream_get_side_data(st, AV_PKT_DATA_STEREO3D, &size);
       sd && size >= sizeof(AVStereo3D)) {
     const auto* stereo = reinterpret_cast<const AVStereo3D*>(sd);
-    info.stereo = stereo->type == AV_STEREO3D_TOPBOTTOM ? std::string("top-bottom")
-                                                        : std::string(av_stereo3d_type_name(stereo->type));
+    info.stereo = stereo->type == AV_STEREO3D_TOPBOTTOM
+                      ? std::string("top-bottom")
+                      : std::string(av_stereo3d_type_name(stereo->type));
   }
   if (const auto* sd = av_stream_get_side_data(st, AV_PKT_DATA_SPHERICAL, &size);
       sd && size >= sizeof(AVSphericalMapping)) {
@@ -444,14 +445,13 @@ Result<std::vector<cv::Mat>> decode_video_bgr(const fs::path& path) {
   std::optional<Error> error;
   const auto receive = [&] {
     while (avcodec_receive_frame(dec, frame) >= 0) {
-      sws = sws_getCachedContext(sws, frame->width, frame->height,
-                                 static_cast<AVPixelFormat>(frame->format), frame->width,
-                                 frame->height, AV_PIX_FMT_BGR24,
-                                 SWS_BICUBIC | SWS_ACCURATE_RND | SWS_FULL_CHR_H_INT, nullptr,
-                                 nullptr, nullptr);
+      sws = sws_getCachedContext(
+          sws, frame->width, frame->height, static_cast<AVPixelFormat>(frame->format), frame->width,
+          frame->height, AV_PIX_FMT_BGR24, SWS_BICUBIC | SWS_ACCURATE_RND | SWS_FULL_CHR_H_INT,
+          nullptr, nullptr, nullptr);
       const int* bt709 = sws_getCoefficients(SWS_CS_ITU709);
-      sws_setColorspaceDetails(sws, bt709, frame->color_range == AVCOL_RANGE_JPEG ? 1 : 0, bt709,
-                               1, 0, 1 << 16, 1 << 16);
+      sws_setColorspaceDetails(sws, bt709, frame->color_range == AVCOL_RANGE_JPEG ? 1 : 0, bt709, 1,
+                               0, 1 << 16, 1 << 16);
       cv::Mat bgr(frame->height, frame->width, CV_8UC3);
       std::uint8_t* planes[1] = {bgr.data};
       const int strides[1] = {static_cast<int>(bgr.step[0])};
@@ -485,8 +485,9 @@ Result<MergeResult> merge_videos(const std::vector<fs::path>& parts, const fs::p
     auto info = probe_video(p);
     if (!info) return tl::unexpected(info.error());
     if (!info->tags) {
-      return fail(p.string(), "has no omnicap tags (omnicap.take_id, .first_set, ...): not a "
-                              "part of an omnicap render");
+      return fail(p.string(),
+                  "has no omnicap tags (omnicap.take_id, .first_set, ...): not a "
+                  "part of an omnicap render");
     }
     if (info->frames != info->tags->sets) {
       return fail(p.string(), fmt::format("holds {} frames where its tags say {} sets: an "
@@ -507,7 +508,8 @@ Result<MergeResult> merge_videos(const std::vector<fs::path>& parts, const fs::p
         return refuse("frame size", fmt::format("{}x{}", b.width, b.height),
                       fmt::format("{}x{}", a.width, a.height));
       }
-      if (b.pixel_format != a.pixel_format) return refuse("pixel format", b.pixel_format, a.pixel_format);
+      if (b.pixel_format != a.pixel_format)
+        return refuse("pixel format", b.pixel_format, a.pixel_format);
       if (b.time_base_den != a.time_base_den) {
         return refuse("time base", fmt::format("1/{}", b.time_base_den),
                       fmt::format("1/{}", a.time_base_den));
@@ -528,9 +530,10 @@ Result<MergeResult> merge_videos(const std::vector<fs::path>& parts, const fs::p
             b.tags->first_set > next
                 ? fmt::format("sets {}..{} are missing between them", next, b.tags->first_set - 1)
                 : fmt::format("they overlap from set {}", b.tags->first_set);
-        return fail(p.string(),
-                    fmt::format("starts at set {}, but the part before it ({}) ends at set {}: {}",
-                                b.tags->first_set, parts[infos.size() - 1].string(), next - 1, why));
+        return fail(
+            p.string(),
+            fmt::format("starts at set {}, but the part before it ({}) ends at set {}: {}",
+                        b.tags->first_set, parts[infos.size() - 1].string(), next - 1, why));
       }
     }
     infos.push_back(std::move(*info));
@@ -540,7 +543,7 @@ Result<MergeResult> merge_videos(const std::vector<fs::path>& parts, const fs::p
   auto muxer = muxer_for(out, codec);
   if (!muxer) return tl::unexpected(muxer.error());
   const fs::path temp = out.parent_path() / fmt::format(".{}.{}.partial{}", out.filename().string(),
-                                                         ::getpid(), out.extension().string());
+                                                        ::getpid(), out.extension().string());
   MergeResult result;
   result.parts = parts.size();
   result.tags = *first.tags;
@@ -605,8 +608,9 @@ Result<MergeResult> merge_videos(const std::vector<fs::path>& parts, const fs::p
         if (packet->dts != AV_NOPTS_VALUE) packet->dts += offset;
         av_packet_rescale_ts(packet, is->time_base, os->time_base);
         if (last_dts != AV_NOPTS_VALUE && packet->dts <= last_dts) {
-          error = Error{parts[k].string(), "its frames start before the part before it ends (its "
-                                           "start_ticks tag is wrong)"};
+          error = Error{parts[k].string(),
+                        "its frames start before the part before it ends (its "
+                        "start_ticks tag is wrong)"};
         } else {
           last_dts = packet->dts;
           packet->stream_index = 0;

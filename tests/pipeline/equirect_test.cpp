@@ -19,7 +19,8 @@ const Intrinsics kIdeal{64, 64, 40.0, 40.0, 31.5, 31.5};
 cv::Mat column_ramp(SliceSize s) {
   cv::Mat m(s.height, s.width, CV_16UC1);
   for (int y = 0; y < s.height; ++y)
-    for (int x = 0; x < s.width; ++x) m.at<std::uint16_t>(y, x) = static_cast<std::uint16_t>(100 * (x + 1));
+    for (int x = 0; x < s.width; ++x)
+      m.at<std::uint16_t>(y, x) = static_cast<std::uint16_t>(100 * (x + 1));
   return m;
 }
 
@@ -83,14 +84,17 @@ TEST(EquirectProjection, ACropIsEvenHoldsEveryRowWithContentAndSaysItsBounds) {
     EXPECT_LE(l.output.first, l.content.first);
     EXPECT_GE(l.output.first + l.output.count, l.content.first + l.content.count);
     EXPECT_LE(l.output.count, l.content.count + 1);
-    EXPECT_NEAR(std::ldexp(l.bound_top(), -32), static_cast<double>(l.output.first) / l.full_height, 1e-9);
-    EXPECT_NEAR(std::ldexp(l.bound_bottom(), -32),
-                static_cast<double>(l.full_height - l.output.first - l.output.count) / l.full_height, 1e-9);
+    EXPECT_NEAR(std::ldexp(l.bound_top(), -32), static_cast<double>(l.output.first) / l.full_height,
+                1e-9);
+    EXPECT_NEAR(
+        std::ldexp(l.bound_bottom(), -32),
+        static_cast<double>(l.full_height - l.output.first - l.output.count) / l.full_height, 1e-9);
     cv::Mat a, b;
     const cv::Mat slice = column_ramp(s);
     full->project(slice, a);
     crop->project(slice, b);
-    EXPECT_EQ(cv::norm(b, a.rowRange(l.output.first, l.output.first + l.output.count), cv::NORM_INF), 0)
+    EXPECT_EQ(
+        cv::norm(b, a.rowRange(l.output.first, l.output.first + l.output.count), cv::NORM_INF), 0)
         << "the crop is the whole sphere's rows";
   }
 }

@@ -94,15 +94,17 @@ TEST(TakeFormat, TheCrcIsZlibsCrc32WholeOrInPieces) {
   std::mt19937 random(7);
   for (auto& b : big) b = static_cast<std::byte>(random());
   const std::uint32_t whole = record::mcap::crc32(big);
-  for (const std::size_t cut : {std::size_t{0}, std::size_t{1}, std::size_t{4095}, big.size() / 2}) {
+  for (const std::size_t cut :
+       {std::size_t{0}, std::size_t{1}, std::size_t{4095}, big.size() / 2}) {
     const std::span<const std::byte> all(big);
     EXPECT_EQ(record::mcap::crc32(all.subspan(cut), record::mcap::crc32(all.first(cut))), whole)
         << cut;
   }
-  EXPECT_EQ(record::mcap::crc32_combine(record::mcap::crc32(std::span<const std::byte>(big).first(1000)),
-                                        record::mcap::crc32(std::span<const std::byte>(big).subspan(1000)),
-                                        big.size() - 1000),
-            whole);
+  EXPECT_EQ(
+      record::mcap::crc32_combine(
+          record::mcap::crc32(std::span<const std::byte>(big).first(1000)),
+          record::mcap::crc32(std::span<const std::byte>(big).subspan(1000)), big.size() - 1000),
+      whole);
 }
 
 TEST(TakeFormat, RoundTripsEveryMessageAndRecord) {

@@ -96,8 +96,9 @@ class TakeRender : public ::testing::Test {
   /// `omnicap record` of 1.2 s at 10 fps into take(name), once.
   static void record(const std::string& name, const std::vector<std::string>& extra) {
     if (fs::exists(take(name))) return;
-    std::vector<std::string> args = {"record",    "--rig", rig_path().string(), "--fps", "10",
-                                     "--seconds", "1.2",   "--out",             take(name).string()};
+    std::vector<std::string> args = {"record", "--rig", rig_path().string(),
+                                     "--fps",  "10",    "--seconds",
+                                     "1.2",    "--out", take(name).string()};
     args.insert(args.end(), extra.begin(), extra.end());
     const auto r = omnicap(args);
     ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -186,9 +187,9 @@ TEST_F(TakeRender, VideoHoldsEveryFrameAtItsSetTimeWithTheMetadataAndEachSetsOwn
                   .exit_code,
               0);
     const fs::path one = dir.path() / fmt::format("one{}", i);
-    const auto single = omnicap({"render", "--frames", set_dir.string(), "--rig",
-                                 rig_path().string(), "--out", one.string(), "--quality",
-                                 "preview", "--projection", "equirect", "--crop"});
+    const auto single =
+        omnicap({"render", "--frames", set_dir.string(), "--rig", rig_path().string(), "--out",
+                 one.string(), "--quality", "preview", "--projection", "equirect", "--crop"});
     ASSERT_EQ(single.exit_code, 0) << single.err;
     const cv::Mat expected = cv::imread((one / "stereo_tb.png").string(), cv::IMREAD_GRAYSCALE);
     cv::Mat decoded;
@@ -227,7 +228,8 @@ TEST_F(TakeRender, RgbAndBayerTakesRenderToColourVideo) {
   for (const std::string name : {"rgb", "bayer"}) {
     TempDir dir("omnicap-take-colour");
     const fs::path video = dir.path() / "colour.mp4";
-    const auto r = render(take(name), dir.path() / "out", {"--video", video.string(), "--sets", "0:2"});
+    const auto r =
+        render(take(name), dir.path() / "out", {"--video", video.string(), "--sets", "0:2"});
     ASSERT_EQ(r.exit_code, 0) << name << ": " << r.err;
     const auto frames = render::decode_video_bgr(video);
     ASSERT_TRUE(frames) << frames.error().message();
@@ -246,8 +248,9 @@ TEST_F(TakeRender, EveryCodecWritesAFileThatDecodesWithItsPixelFormatAndMetadata
     std::string file, codec, pixel_format;
     bool spherical;  // libavformat writes st3d/sv3d in MP4 only
   };
-  for (const Case& c : {Case{"h.mp4", "h264", "yuv420p", true}, Case{"x.mp4", "hevc", "yuv420p", true},
-                        Case{"p.mov", "prores", "yuv422p10le", false}}) {
+  for (const Case& c :
+       {Case{"h.mp4", "h264", "yuv420p", true}, Case{"x.mp4", "hevc", "yuv420p", true},
+        Case{"p.mov", "prores", "yuv422p10le", false}}) {
     TempDir dir("omnicap-take-codec");
     const fs::path video = dir.path() / c.file;
     std::vector<std::string> args = {"--video", video.string(), "--sets", "0:2", "--scale", "0.5"};
@@ -294,7 +297,8 @@ TEST_F(TakeRender, ASetLostInTheTakeRepeatsTheFrameBeforeItAndKeepsTheTimeLine) 
   const auto left = recorded_sets(damaged);
   ASSERT_LT(left.size(), all.size()) << "the damage took sets away";
   const fs::path video = dir.path() / "lost.mp4";
-  const auto r = render(damaged, dir.path() / "out", {"--video", video.string(), "--json", "--crf", "0"});
+  const auto r =
+      render(damaged, dir.path() / "out", {"--video", video.string(), "--json", "--crf", "0"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json info = json::parse(r.out);
   const std::uint64_t n = all.back().first - all.front().first + 1;
@@ -317,7 +321,8 @@ TEST_F(TakeRender, ASetLostInTheTakeRepeatsTheFrameBeforeItAndKeepsTheTimeLine) 
   ASSERT_TRUE(frames);
   for (const std::uint64_t i : lost) {
     ASSERT_GT(i, 0u);
-    EXPECT_EQ(cv::norm((*frames)[i], (*frames)[i - 1], cv::NORM_INF), 0) << "set " << i << " repeats";
+    EXPECT_EQ(cv::norm((*frames)[i], (*frames)[i - 1], cv::NORM_INF), 0)
+        << "set " << i << " repeats";
     // Its time: the set before it plus the nominal period (10 fps: 9000 ticks).
     EXPECT_EQ(v->pts[i] - v->pts[i - 1], 9000) << "set " << i;
   }
@@ -325,8 +330,8 @@ TEST_F(TakeRender, ASetLostInTheTakeRepeatsTheFrameBeforeItAndKeepsTheTimeLine) 
 
 TEST_F(TakeRender, AKilledRenderStartedAgainEndsWithTheSameVideoAsOneRun) {
   TempDir dir("omnicap-take-resume");
-  const std::vector<std::string> opts = {"--segment-sets", "3", "--quality", "balanced",
-                                         "--scale", "1"};
+  const std::vector<std::string> opts = {"--segment-sets", "3",       "--quality",
+                                         "balanced",       "--scale", "1"};
   const fs::path whole = dir.path() / "whole.mp4";
   auto args = opts;
   args.insert(args.end(), {"--video", whole.string()});
@@ -336,8 +341,9 @@ TEST_F(TakeRender, AKilledRenderStartedAgainEndsWithTheSameVideoAsOneRun) {
   const fs::path resumed = dir.path() / "resumed.mp4";
   args = opts;
   args.insert(args.end(), {"--video", resumed.string()});
-  const auto killed = render(take("grey"), out, args,
-                             SignalAfter{SIGKILL, 120000, false, [&] { return finished_parts(out) >= 1; }});
+  const auto killed =
+      render(take("grey"), out, args,
+             SignalAfter{SIGKILL, 120000, false, [&] { return finished_parts(out) >= 1; }});
   ASSERT_EQ(killed.exit_code, 128 + SIGKILL) << "killed mid-render: " << killed.err;
   EXPECT_FALSE(fs::exists(resumed)) << "nothing under the final name";
   const auto again = render(take("grey"), out, args);
@@ -363,10 +369,11 @@ TEST_F(TakeRender, SigintStopsCleanlyWithAPlayableFileAndTheSameCommandFinishesI
   TempDir dir("omnicap-take-sigint");
   const fs::path out = dir.path() / "out";
   const fs::path video = dir.path() / "take.mp4";
-  const std::vector<std::string> args = {"--segment-sets", "3", "--quality", "balanced",
-                                         "--video", video.string()};
-  const auto stopped = render(take("grey"), out, args,
-                              SignalAfter{SIGINT, 120000, false, [&] { return finished_parts(out) >= 1; }});
+  const std::vector<std::string> args = {"--segment-sets", "3",       "--quality",
+                                         "balanced",       "--video", video.string()};
+  const auto stopped =
+      render(take("grey"), out, args,
+             SignalAfter{SIGINT, 120000, false, [&] { return finished_parts(out) >= 1; }});
   ASSERT_EQ(stopped.exit_code, 128 + SIGINT) << stopped.err;
   EXPECT_THAT(stopped.err, HasSubstr("the same command continues"));
   const json info = read_json(out / "render.json");
@@ -407,7 +414,8 @@ TEST_F(TakeRender, TwoShardsJoinedAreOneRunAndPartsThatDoNotFitAreRefused) {
   const fs::path s0 = video_of("s0", {"--shard", "0/2"});
   const fs::path s1 = video_of("s1", {"--shard", "1/2"});
   const fs::path joined = dir.path() / "joined.mp4";
-  const auto merged = omnicap({"video", "merge", "--out", joined.string(), s0.string(), s1.string()});
+  const auto merged =
+      omnicap({"video", "merge", "--out", joined.string(), s0.string(), s1.string()});
   ASSERT_EQ(merged.exit_code, 0) << merged.err;
   const auto a = render::decode_video_bgr(whole);
   const auto b = render::decode_video_bgr(joined);
@@ -466,8 +474,12 @@ TEST_F(TakeRender, BadInputIsRefusedWithExitTwoAndNothingUnderTheFinalName) {
       {take("grey"), {"--video", (dir.path() / "no" / "v.mp4").string()}, "does not exist"},
       {take("grey"), {"--video", (dir.path() / "v.avi").string()}, ".mp4"},
       {take("grey"), {"--video", video.string(), "--codec", "prores"}, "ProRes goes in a .mov"},
-      {take("grey"), {"--video", video.string(), "--crop", "--projection", "cylindrical"}, "--crop"},
-      {take("grey"), {"--video", video.string(), "--slices", "3", "--max-omega-deg", "10"}, "--slices"},
+      {take("grey"),
+       {"--video", video.string(), "--crop", "--projection", "cylindrical"},
+       "--crop"},
+      {take("grey"),
+       {"--video", video.string(), "--slices", "3", "--max-omega-deg", "10"},
+       "--slices"},
   };
   for (const Case& c : cases) {
     const auto r = render(c.take, dir.path() / "out", c.args);

@@ -247,15 +247,16 @@ TEST_F(RenderCli, AlphaIsDroppedWithANote) {
 
 /// PSNR of row `row` of two 8-bit images of one size, in dB (99 when equal).
 double row_psnr(const cv::Mat& a, const cv::Mat& b, int row) {
-  const double mse = cv::norm(a.row(row), b.row(row), cv::NORM_L2SQR) /
-                     static_cast<double>(a.cols * a.channels());
+  const double mse =
+      cv::norm(a.row(row), b.row(row), cv::NORM_L2SQR) / static_cast<double>(a.cols * a.channels());
   return mse == 0 ? 99 : 10 * std::log10(255.0 * 255.0 / mse);
 }
 
 TEST_F(RenderCli, EquirectRowsScoreAsTheCylindricalRenderAgainstTheTruthAndTheRestIsBlack) {
   TempDir dir("omnicap-render-equirect");
   ASSERT_EQ(render(frames(), dir.path() / "cyl", {"--quality", "balanced"}).exit_code, 0);
-  const auto r = render(frames(), dir.path() / "eq", {"--quality", "balanced", "--projection", "equirect"});
+  const auto r =
+      render(frames(), dir.path() / "eq", {"--quality", "balanced", "--projection", "equirect"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const config::Rig rig = test_rig();
   const SliceSize slice = slice_size(rig.ideal);
@@ -285,16 +286,19 @@ TEST_F(RenderCli, EquirectRowsScoreAsTheCylindricalRenderAgainstTheTruthAndTheRe
       const bool content =
           row >= layout.content.first && row < layout.content.first + layout.content.count;
       if (!content) {
-        EXPECT_EQ(cv::norm(equirect.row(row), cv::NORM_INF), 0) << eye << " row " << row << " is black";
+        EXPECT_EQ(cv::norm(equirect.row(row), cv::NORM_INF), 0)
+            << eye << " row " << row << " is black";
         continue;
       }
       // The slice rows this row interpolates between, and the cylindrical render's score there.
       const double k = slice_row_of_elevation(rig.ideal, equirect_row_elevation(row, layout.width));
       const int k0 = std::clamp(static_cast<int>(std::floor(k)), 0, slice.height - 1);
       const int k1 = std::min(k0 + 1, slice.height - 1);
-      const double own = std::min(row_psnr(cylindrical, truth, k0), row_psnr(cylindrical, truth, k1));
+      const double own =
+          std::min(row_psnr(cylindrical, truth, k0), row_psnr(cylindrical, truth, k1));
       const double got = row_psnr(equirect, truth_equirect, row);
-      EXPECT_GE(got, own - 0.5) << eye << " row " << row << " (slice rows " << k0 << ", " << k1 << ")";
+      EXPECT_GE(got, own - 0.5) << eye << " row " << row << " (slice rows " << k0 << ", " << k1
+                                << ")";
       worst_margin_db = std::min(worst_margin_db, got - own);
     }
     RecordProperty(fmt::format("{}_worst_row_margin_db", eye), std::to_string(worst_margin_db));
@@ -316,11 +320,14 @@ TEST_F(RenderCli, CropKeepsTheRowsWithContentGrownToEvenAndSaysWhichInRenderJson
   EXPECT_LE(e["rows_with_content"]["count"].get<int>(), count);
   EXPECT_LE(count, e["rows_with_content"]["count"].get<int>() + 1);
   EXPECT_EQ(info["height"], count);
-  const cv::Mat full = cv::imread((dir.path() / "full" / "left.png").string(), cv::IMREAD_UNCHANGED);
-  const cv::Mat crop = cv::imread((dir.path() / "crop" / "left.png").string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat full =
+      cv::imread((dir.path() / "full" / "left.png").string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat crop =
+      cv::imread((dir.path() / "crop" / "left.png").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(crop.rows, count);
   EXPECT_EQ(cv::norm(crop, full.rowRange(first, first + count), cv::NORM_INF), 0);
-  const cv::Mat stereo = cv::imread((dir.path() / "crop" / "stereo_tb.png").string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat stereo =
+      cv::imread((dir.path() / "crop" / "stereo_tb.png").string(), cv::IMREAD_UNCHANGED);
   EXPECT_EQ(stereo.rows, 2 * count);
   // The bounds a video would carry: the rows cropped away, as fractions of the sphere's height.
   const double h = e["full_height"];

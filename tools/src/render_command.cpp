@@ -33,8 +33,8 @@
 #include "frame_files.h"
 #include "omnicap/core/coverage.h"
 #include "omnicap/core/ring_camera.h"
-#include "omnicap/pipeline/flow.h"
 #include "omnicap/pipeline/equirect.h"
+#include "omnicap/pipeline/flow.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "omnicap/render/take_render.h"
 #include "render_args.h"
@@ -219,17 +219,15 @@ namespace {
 
 void run_render(const RenderArgs& a) {
   const auto started = Clock::now();
-  const std::pair<bool, const char*> take_only[] = {{!a.sets.empty(), "--sets"},
-                                                    {!a.shard.empty(), "--shard"},
-                                                    {!a.video.empty(), "--video"},
-                                                    {!a.codec.empty(), "--codec"},
-                                                    {a.crf.has_value(), "--crf"},
-                                                    {!a.shard_dirs.empty(), "--take-shard"}};
+  const std::pair<bool, const char*> take_only[] = {
+      {!a.sets.empty(), "--sets"},   {!a.shard.empty(), "--shard"},
+      {!a.video.empty(), "--video"}, {!a.codec.empty(), "--codec"},
+      {a.crf.has_value(), "--crf"},  {!a.shard_dirs.empty(), "--take-shard"}};
   for (const auto& [given, name] : take_only) {
     if (given) throw BadInput(fmt::format("{} goes with --take (a take's sets)", name));
   }
-  const auto projection =
-      value_or_bad_input(render::parse_projection(a.projection.empty() ? "cylindrical" : a.projection));
+  const auto projection = value_or_bad_input(
+      render::parse_projection(a.projection.empty() ? "cylindrical" : a.projection));
   check_projection_options(a, projection);
   const LoadedRig loaded = load_rig_or_default(a.rig_path);
   const config::Rig& rig = loaded.rig;
@@ -404,7 +402,8 @@ void add_render_command(CLI::App& app) {
       "last.");
   cmd->add_option("--rig", a->rig_path,
                   "Rig file (default: --frames the built-in sim16, --take the take's own)");
-  auto* frames = cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera");
+  auto* frames =
+      cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera");
   auto* take = cmd->add_option("--take", a->take_dir, "A recorded take's folder");
   frames->excludes(take);
   cmd->add_option("--take-shard", a->shard_dirs,
@@ -440,9 +439,11 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--video", a->video,
                   "--take: the video file (.mp4: H.264 or HEVC; .mov: ProRes); without it, an "
                   "image sequence");
-  cmd->add_option("--codec", a->codec, "h264, hevc or prores (default: prores for .mov, else h264)");
-  cmd->add_option("--crf", a->crf, "H.264/HEVC quality: constant rate factor (default 18 / 20; 0 "
-                                   "with h264: lossless)");
+  cmd->add_option("--codec", a->codec,
+                  "h264, hevc or prores (default: prores for .mov, else h264)");
+  cmd->add_option("--crf", a->crf,
+                  "H.264/HEVC quality: constant rate factor (default 18 / 20; 0 "
+                  "with h264: lossless)");
   cmd->add_option("--preset", a->preset, "x264/x265 speed preset (ultrafast .. veryslow)")
       ->capture_default_str();
   cmd->add_option("--segment-sets", a->segment_sets,

@@ -72,11 +72,13 @@ std::optional<render::VideoOutput> video_output(const RenderArgs& a) {
   v.file = a.video;
   const std::string ext = v.file.extension().string();
   if (ext != ".mp4" && ext != ".mov")
-    throw BadInput(fmt::format("--video {}: the file name ends in .mp4 (H.264, HEVC) or .mov "
-                               "(ProRes)",
-                               a.video));
-  v.codec = a.codec.empty() ? (ext == ".mov" ? render::VideoCodec::prores : render::VideoCodec::h264)
-                            : value_or_bad_input(render::parse_video_codec(a.codec));
+    throw BadInput(
+        fmt::format("--video {}: the file name ends in .mp4 (H.264, HEVC) or .mov "
+                    "(ProRes)",
+                    a.video));
+  v.codec = a.codec.empty()
+                ? (ext == ".mov" ? render::VideoCodec::prores : render::VideoCodec::h264)
+                : value_or_bad_input(render::parse_video_codec(a.codec));
   if (v.codec == render::VideoCodec::prores && ext != ".mov")
     throw BadInput(fmt::format("--video {}: ProRes goes in a .mov file", a.video));
   if (a.crf) {
@@ -89,16 +91,19 @@ std::optional<render::VideoOutput> video_output(const RenderArgs& a) {
                                                  "faster",    "fast",      "medium",
                                                  "slow",      "slower",    "veryslow"};
   if (!kPresets.contains(a.preset))
-    throw BadInput(fmt::format("--preset {}: one of ultrafast, superfast, veryfast, faster, "
-                               "fast, medium, slow, slower, veryslow",
-                               a.preset));
+    throw BadInput(
+        fmt::format("--preset {}: one of ultrafast, superfast, veryfast, faster, "
+                    "fast, medium, slow, slower, veryslow",
+                    a.preset));
   v.preset = a.preset;
   std::error_code ec;
   const fs::path folder = v.file.parent_path().empty() ? fs::path(".") : v.file.parent_path();
   if (!fs::is_directory(folder, ec))
-    throw BadInput(fmt::format("--video {}: its folder {} does not exist", a.video, folder.string()));
+    throw BadInput(
+        fmt::format("--video {}: its folder {} does not exist", a.video, folder.string()));
   if (::access(folder.c_str(), W_OK) != 0)
-    throw BadInput(fmt::format("--video {}: its folder {} is not writable", a.video, folder.string()));
+    throw BadInput(
+        fmt::format("--video {}: its folder {} is not writable", a.video, folder.string()));
   if (fs::is_directory(v.file, ec))
     throw BadInput(fmt::format("--video {}: a folder is in the way", a.video));
   return v;
@@ -182,10 +187,11 @@ void run_render_take(const RenderArgs& a) {
   o.segment_sets = a.segment_sets;
   o.fingerprint = fingerprint(a, take, o.range, projection, video);
 
-  fmt::print(stderr, "render: {} ({} sets, {}), sets {}:{}{} -> {}\n", a.take_dir, take.sets(),
-             take.rig_label, o.range.first, o.range.end,
-             shard ? fmt::format(" (shard {}/{})", shard->index, shard->count) : "",
-             video ? video->file.string() : (fs::path(a.out_dir) / "stereo_tb_NNNNNN.png").string());
+  fmt::print(
+      stderr, "render: {} ({} sets, {}), sets {}:{}{} -> {}\n", a.take_dir, take.sets(),
+      take.rig_label, o.range.first, o.range.end,
+      shard ? fmt::format(" (shard {}/{})", shard->index, shard->count) : "",
+      video ? video->file.string() : (fs::path(a.out_dir) / "stereo_tb_NNNNNN.png").string());
   ProgressBar bar("render", "sets");
   Result<render::TakeRenderReport> rendered;
   {
@@ -244,16 +250,15 @@ void run_render_take(const RenderArgs& a) {
        {{"layout", "top-bottom, left eye on top"},
         {"width", r.frame_width},
         {"height", r.frame_height}}},
-      {"output",
-       video ? json{{"video", video->file.string()},
-                    {"codec", render::to_string(video->codec)},
-                    {"crf", video->crf ? json(*video->crf) : json(nullptr)},
-                    {"preset", video->preset},
-                    {"segment_sets", a.segment_sets},
-                    {"parts_joined", r.parts},
-                    // libavformat writes st3d/sv3d in MP4 only (video.h).
-                    {"spherical_metadata", video->file.extension() == ".mp4"}}
-             : json{{"images", "stereo_tb_NNNNNN.png"}, {"bits", r.bits}}},
+      {"output", video ? json{{"video", video->file.string()},
+                              {"codec", render::to_string(video->codec)},
+                              {"crf", video->crf ? json(*video->crf) : json(nullptr)},
+                              {"preset", video->preset},
+                              {"segment_sets", a.segment_sets},
+                              {"parts_joined", r.parts},
+                              // libavformat writes st3d/sv3d in MP4 only (video.h).
+                              {"spherical_metadata", video->file.extension() == ".mp4"}}
+                       : json{{"images", "stereo_tb_NNNNNN.png"}, {"bits", r.bits}}},
       {"sets_done_before", r.done_before},
       {"frames", r.frames},
       {"sets_rendered", r.rendered},
@@ -284,14 +289,12 @@ void run_render_take(const RenderArgs& a) {
              done, o.range.size(), r.rendered, r.repeated,
              r.black > 0 ? fmt::format(", {} black", r.black) : "",
              r.done_before > 0 ? fmt::format(", {} done before", r.done_before) : "",
-             r.wall_ms / 1e3, r.sets_per_s(), r.render_ms / 1e3, r.read_ms / 1e3,
-             r.encode_ms / 1e3,
+             r.wall_ms / 1e3, r.sets_per_s(), r.render_ms / 1e3, r.read_ms / 1e3, r.encode_ms / 1e3,
              video ? video->file.string() : a.out_dir);
   if (r.interrupted) {
     std::error_code ec;
     const bool playable = video && fs::exists(video->file, ec);
-    fmt::print(stderr,
-               "render: stopped ({}) after {} of {} sets; {}the same command continues\n",
+    fmt::print(stderr, "render: stopped ({}) after {} of {} sets; {}the same command continues\n",
                g_signal.load() == SIGTERM ? "SIGTERM" : "SIGINT", done, o.range.size(),
                playable ? video->file.string() + " plays what was done; " : "");
     throw Interrupted(g_signal.load() == 0 ? SIGINT : g_signal.load());

@@ -85,8 +85,8 @@ void run_info(const VideoArgs& a) {
   }
   fmt::print("\n");
   if (v.tags) {
-    fmt::print("  omnicap: take {}, sets {}..{}, starts at {:.3f} s of the take\n",
-               v.tags->take_id, v.tags->first_set, v.tags->first_set + v.tags->sets - 1,
+    fmt::print("  omnicap: take {}, sets {}..{}, starts at {:.3f} s of the take\n", v.tags->take_id,
+               v.tags->first_set, v.tags->first_set + v.tags->sets - 1,
                static_cast<double>(v.tags->start_ticks) / render::kVideoTicksPerSecond);
   }
 }
@@ -107,8 +107,9 @@ void add_video_commands(CLI::App& app) {
   merge->add_option("parts", a->parts, "The parts, in order")->required();
   merge->callback([a] { run_merge(*a); });
   CLI::App* info = video->add_subcommand(
-      "info", "What a video file says, as libavformat reads it: codec, size, colour, frames, the "
-              "stereo (st3d) and spherical (sv3d) metadata, omnicap's tags");
+      "info",
+      "What a video file says, as libavformat reads it: codec, size, colour, frames, the "
+      "stereo (st3d) and spherical (sv3d) metadata, omnicap's tags");
   info->add_option("file", a->file, "The video")->required();
   info->add_flag("--json", a->json, "As one JSON object");
   info->add_flag("--pts", a->list_pts, "With --json: every frame's presentation time (ticks)");

@@ -92,16 +92,16 @@ struct TakeRenderOptions {
 /// A set shown as another set's frame.
 struct RepeatedSet {
   std::uint64_t index = 0;
-  std::string reason;                 ///< "lost in the take", "no frame of cam03", ...
+  std::string reason;                  ///< "lost in the take", "no frame of cam03", ...
   std::optional<std::uint64_t> shows;  ///< the set whose frame it shows; none: black
 };
 
 struct TakeRenderReport {
   SliceSize slice;
   std::optional<pipeline::EquirectLayout> layout;  ///< equirect
-  int frame_width = 0;   ///< top-bottom, both eyes
+  int frame_width = 0;                             ///< top-bottom, both eyes
   int frame_height = 0;
-  int bits = 8;          ///< of the rendered frames
+  int bits = 8;  ///< of the rendered frames
   int channels = 1;
   SetRange range;
   std::uint64_t done_before = 0;  ///< sets a previous run had completed (resumed)
@@ -110,8 +110,8 @@ struct TakeRenderReport {
   std::uint64_t repeated = 0;     ///< of them, a repeat of an earlier set's frame (or black)
   std::uint64_t black = 0;
   std::vector<RepeatedSet> repeats;
-  bool complete = false;     ///< every set of the range is in the output
-  bool interrupted = false;  ///< stopped by request
+  bool complete = false;          ///< every set of the range is in the output
+  bool interrupted = false;       ///< stopped by request
   bool already_complete = false;  ///< nothing to do: a run with these settings had finished
   std::uint64_t parts = 0;        ///< video parts joined
   // Busy time of each stage, summed over the sets of this run; the set-up (the renderer's

@@ -30,8 +30,8 @@ struct TakeSource {
   explicit TakeSource(record::TakeLocation take) : location(std::move(take)) {}
   record::TakeLocation location;
   std::string take_id;
-  config::Rig rig;        ///< the take's own (omnicap.rig), or the override
-  std::string rig_label;  ///< "the take's rig (FILE)" or the override's label
+  config::Rig rig;                   ///< the take's own (omnicap.rig), or the override
+  std::string rig_label;             ///< "the take's rig (FILE)" or the override's label
   std::vector<std::string> cameras;  ///< the take's cameras, in channel order
   std::uint64_t first_sequence = 0;  ///< set index 0
   std::uint64_t last_sequence = 0;
@@ -67,8 +67,7 @@ struct TakeSet {
 /// lost are not visited: the caller sees the gap). visit returns false to stop. Each set is
 /// handed over (moved) once all its frames were read. Fails when a segment cannot be opened or
 /// a frame has an encoding that cannot be rendered.
-[[nodiscard]] Result<void> read_sets(const TakeSource& take, std::uint64_t first,
-                                     std::uint64_t end,
+[[nodiscard]] Result<void> read_sets(const TakeSource& take, std::uint64_t first, std::uint64_t end,
                                      const std::function<bool(TakeSet&&)>& visit);
 
 }  // namespace omnicap::render

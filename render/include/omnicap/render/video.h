@@ -12,8 +12,8 @@
 //  - Spherical Video V2 (Google's spatial-media RFC, docs/spherical-video-v2-rfc.md there):
 //    `st3d` (stereo_mode 1, top-bottom, left eye on top; FFmpeg's AV_STEREO3D_TOPBOTTOM) and,
 //    for equirectangular frames, `sv3d` with an `equi` box carrying the crop as projection
-//    bounds, given to libavformat as stream side data. Its mov muxer writes both only in MP4 mode and
-//    only with strict_std_compliance at "unofficial" (libavformat/movenc.c,
+//    bounds, given to libavformat as stream side data. Its mov muxer writes both only in MP4 mode
+//    and only with strict_std_compliance at "unofficial" (libavformat/movenc.c,
 //    mov_write_video_tag); a MOV file (ProRes) gets neither, which VideoFileInfo shows;
 //  - MP4/MOV metadata tags (`movflags use_metadata_tags`): omnicap.take_id,
 //    omnicap.first_set, omnicap.sets, omnicap.start_ticks, omnicap.projection, which
@@ -55,15 +55,15 @@ inline constexpr int kVideoTicksPerSecond = 90000;
 /// The omnicap tags of a video file (MP4/MOV metadata).
 struct VideoTags {
   std::string take_id;
-  std::uint64_t first_set = 0;    ///< set index of the first frame
-  std::uint64_t sets = 0;         ///< frames: set indices first_set .. first_set + sets - 1
-  std::int64_t start_ticks = 0;   ///< the first frame's time on the take's time line
-  std::string projection;         ///< "equirect" or "cylindrical"
+  std::uint64_t first_set = 0;   ///< set index of the first frame
+  std::uint64_t sets = 0;        ///< frames: set indices first_set .. first_set + sets - 1
+  std::int64_t start_ticks = 0;  ///< the first frame's time on the take's time line
+  std::string projection;        ///< "equirect" or "cylindrical"
 };
 
 struct VideoSettings {
   VideoCodec codec = VideoCodec::h264;
-  int width = 0;   ///< of the top-bottom frame (both eyes)
+  int width = 0;  ///< of the top-bottom frame (both eyes)
   int height = 0;
   /// H.264/HEVC constant rate factor; nullopt: the codec's default here (18 / 20). 0 with H.264
   /// is lossless (x264's qp 0). Ignored for ProRes (its HQ profile).
@@ -114,10 +114,10 @@ struct VideoFileInfo {
   std::string pixel_format;
   int width = 0;
   int height = 0;
-  std::string color_range;  ///< "tv", "pc", "unknown"
-  std::string color_space;  ///< "bt709", ...
-  int time_base_den = 0;    ///< of the stream (num 1)
-  std::uint64_t frames = 0;  ///< packets of the video stream
+  std::string color_range;        ///< "tv", "pc", "unknown"
+  std::string color_space;        ///< "bt709", ...
+  int time_base_den = 0;          ///< of the stream (num 1)
+  std::uint64_t frames = 0;       ///< packets of the video stream
   std::vector<std::int64_t> pts;  ///< every packet's, in file order
   double duration_s = 0;
   std::optional<std::string> stereo;      ///< "top-bottom", "side-by-side", ...
