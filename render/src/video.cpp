@@ -337,10 +337,10 @@ Result<void> VideoWriter::write(const cv::Mat& image, std::int64_t pts, std::int
   err = avcodec_send_frame(av.enc, av.frame);
   if (err < 0) return fail(path_.string(), "the encoder refused a frame: " + av_error(err));
   ++frames_;
-  return drain(false);
+  return drain();
 }
 
-Result<void> VideoWriter::drain(bool flush) {
+Result<void> VideoWriter::drain() {
   Av& av = *av_;
   for (;;) {
     const int err = avcodec_receive_packet(av.enc, av.packet);
@@ -355,7 +355,6 @@ Result<void> VideoWriter::drain(bool flush) {
     av_packet_rescale_ts(av.packet, av.enc->time_base, av.stream->time_base);
     const int w = av_interleaved_write_frame(av.fmt, av.packet);
     if (w < 0) return fail(path_.string(), "cannot write: " + av_error(w));
-    (void)flush;
   }
 }
 
@@ -369,7 +368,7 @@ Result<void> VideoWriter::close() {
   av.closed = true;
   int err = avcodec_send_frame(av.enc, nullptr);
   if (err < 0) return fail(path_.string(), "the encoder failed: " + av_error(err));
-  auto drained = drain(true);
+  auto drained = drain();
   if (!drained) return drained;
   err = av_write_trailer(av.fmt);
   if (err < 0) return fail(path_.string(), "cannot write the index: " + av_error(err));

@@ -101,7 +101,8 @@ class VideoWriter {
  private:
   struct Av;
   VideoWriter(std::filesystem::path path, std::unique_ptr<Av> av);
-  Result<void> drain(bool flush);
+  /// Writes every packet the encoder has ready.
+  Result<void> drain();
   std::filesystem::path path_;
   std::unique_ptr<Av> av_;
   std::uint64_t frames_ = 0;
