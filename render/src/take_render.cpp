@@ -402,6 +402,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   std::optional<std::pair<std::uint64_t, std::uint64_t>> last_time;  // (index, time_ns)
   std::optional<TakeSet> ahead;
   bool sets_done = false;
+  bool type_known = false;
   pipeline::RenderResult result;
   cv::Mat left, right;
   const auto render_set = [&](const TakeSet& s) -> Result<cv::Mat> {
@@ -453,6 +454,16 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
       }
       ahead = sets.pop();
       if (!ahead) sets_done = true;
+      if (ahead && !type_known) {
+        // The output's type is the frames' (a black frame before any render has it too).
+        for (const cv::Mat& f : ahead->frames) {
+          if (f.empty()) continue;
+          report.bits = f.depth() == CV_16U ? 16 : 8;
+          report.channels = f.channels();
+          type_known = true;
+          break;
+        }
+      }
     }
     cv::Mat frame;
     std::int64_t ticks = 0;
