@@ -199,6 +199,17 @@ TEST_F(TakeRender, VideoHoldsEveryFrameAtItsSetTimeWithTheMetadataAndEachSetsOwn
   }
 }
 
+TEST_F(TakeRender, TheVideoMayGoIntoTheOutputFolderThatTheRenderCreates) {
+  TempDir dir("omnicap-take-into-out");
+  const fs::path out = dir.path() / "new" / "out";
+  const auto r =
+      render(take("grey"), out, {"--video", (out / "take.mp4").string(), "--sets", "0:2"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto v = render::probe_video(out / "take.mp4");
+  ASSERT_TRUE(v) << v.error().message();
+  EXPECT_EQ(v->frames, 2u);
+}
+
 TEST_F(TakeRender, SixteenBitTakesGiveASixteenBitImageSequenceNamedBySetIndex) {
   record("mono16", {"--pixel-format", "Mono16"});
   TempDir dir("omnicap-take-png");

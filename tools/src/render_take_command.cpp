@@ -98,10 +98,13 @@ std::optional<render::VideoOutput> video_output(const RenderArgs& a) {
   v.preset = a.preset;
   std::error_code ec;
   const fs::path folder = v.file.parent_path().empty() ? fs::path(".") : v.file.parent_path();
-  if (!fs::is_directory(folder, ec))
+  // The video may go into OUTDIR, which the render creates.
+  const bool in_out_dir =
+      fs::absolute(folder).lexically_normal() == fs::absolute(a.out_dir).lexically_normal();
+  if (!in_out_dir && !fs::is_directory(folder, ec))
     throw BadInput(
         fmt::format("--video {}: its folder {} does not exist", a.video, folder.string()));
-  if (::access(folder.c_str(), W_OK) != 0)
+  if (!in_out_dir && ::access(folder.c_str(), W_OK) != 0)
     throw BadInput(
         fmt::format("--video {}: its folder {} is not writable", a.video, folder.string()));
   if (fs::is_directory(v.file, ec))
