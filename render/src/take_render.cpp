@@ -141,14 +141,18 @@ Result<SetRange> parse_set_range(std::string_view text, std::uint64_t sets) {
 }
 
 Result<ShardSpec> parse_shard(std::string_view text) {
-  const auto slash = text.find('/');
-  const auto i = slash == std::string_view::npos ? std::nullopt : number(text.substr(0, slash));
-  const auto n = slash == std::string_view::npos ? std::nullopt : number(text.substr(slash + 1));
   const std::string where = fmt::format("--shard {}", text);
+  const auto slash = text.find('/');
+  if (slash == std::string_view::npos) return fail(where, "give I/N, part I of N (0 <= I < N)");
+  const auto i = number(text.substr(0, slash));
+  const auto n = number(text.substr(slash + 1));
   if (!i || !n) return fail(where, "give I/N, part I of N (0 <= I < N)");
-  if (*n == 0 || *i >= *n)
-    return fail(where, fmt::format("part {} of {} does not exist (0 <= I < N)", *i, *n));
-  return ShardSpec{*i, *n};
+  const ShardSpec shard{*i, *n};
+  if (shard.count == 0 || shard.index >= shard.count) {
+    return fail(where, fmt::format("part {} of {} does not exist (0 <= I < N)", shard.index,
+                                   shard.count));
+  }
+  return shard;
 }
 
 Result<SetRange> shard_range(SetRange range, ShardSpec shard, std::uint64_t unit) {

@@ -10,6 +10,7 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
+#include <opencv2/core.hpp>
 
 #include "cli.h"
 #include "omnicap/pipeline/mat_pool.h"
@@ -34,6 +35,13 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   // The renderers' images from the Mat pool (pipeline/mat_pool.h): taken from the heap once.
   omnicap::pipeline::install_mat_pool();
+#if defined(__SANITIZE_THREAD__)
+  // OpenCV runs its parallel loops on oneTBB, which is not built with ThreadSanitizer: TSan
+  // cannot see TBB's hand-offs and reports them as races (tests/pipeline/opencv_threads.cpp does
+  // the same for the tests). A TSan build of omnicap runs OpenCV on the calling thread alone, so
+  // that what TSan checks is our own threads.
+  cv::setNumThreads(0);
+#endif
   CLI::App app{
       "omnicap: plan, check and drive an omnistereo camera rig.\n"
       "Run `omnicap COMMAND --help` for the options of each command. Results are printed on "
