@@ -149,8 +149,8 @@ Result<ShardSpec> parse_shard(std::string_view text) {
   if (!i || !n) return fail(where, "give I/N, part I of N (0 <= I < N)");
   const ShardSpec shard{*i, *n};
   if (shard.count == 0 || shard.index >= shard.count) {
-    return fail(where, fmt::format("part {} of {} does not exist (0 <= I < N)", shard.index,
-                                   shard.count));
+    return fail(where,
+                fmt::format("part {} of {} does not exist (0 <= I < N)", shard.index, shard.count));
   }
   return shard;
 }
