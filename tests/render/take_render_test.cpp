@@ -40,11 +40,6 @@ using json = nlohmann::json;
 constexpr int kCameras = 8;
 constexpr int kSize = 128;
 
-json read_json(const fs::path& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 std::vector<char> bytes_of(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};

@@ -28,6 +28,12 @@ inline nlohmann::json json_of(const std::vector<std::string>& args) {
   return nlohmann::json::parse(r.out);
 }
 
+/// A JSON file's content (render.json, say); throws when it does not parse.
+inline nlohmann::json read_json(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
 /// A fresh directory under the system temp directory, removed with everything in it.
 class TempDir {
  public:

@@ -48,11 +48,6 @@ std::vector<std::string> file_names(const fs::path& dir) {
   return names;
 }
 
-json read_json(const fs::path& path) {
-  std::ifstream in(path);
-  return json::parse(in);
-}
-
 /// One rig file and one set of frames of the indoor scene, filmed once for the whole suite.
 class RenderCli : public ::testing::Test {
  protected:
