@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 #include <system_error>
 #include <unordered_map>
 #include <utility>
@@ -72,6 +73,24 @@ Result<TakeSource> open_take_source(const record::TakeLocation& location,
   if (!manifest) return tl::unexpected(manifest.error());
 
   TakeSource t(location);
+  t.warnings = warnings;
+  // Segments the index knows that the folders given do not hold: their sets will repeat.
+  std::set<std::uint64_t> present;
+  for (const fs::path& f : *files) {
+    if (auto n = record::segment_index(f.filename().string())) present.insert(*n);
+  }
+  for (const record::SegmentEntry& e : manifest->segments) {
+    if (present.contains(e.index) || e.sets == 0) continue;
+    const std::string where = e.shard > 0 && e.shard <= manifest->external_shards.size()
+                                  ? "recorded on another disk (" +
+                                        manifest->external_shards[e.shard - 1] +
+                                        "): give that folder with --take-shard"
+                                  : "not in the take's folder";
+    t.warnings.push_back(
+        fmt::format("seg-{:05d}.mcap (sets {}..{}) is {}; its {} sets repeat the "
+                    "frame before them",
+                    e.index, e.first_set.value_or(0), e.last_set.value_or(0), where, e.sets));
+  }
   t.take_id =
       manifest->take_id.empty() ? value_of(*head, "omnicap.take", "take_id") : manifest->take_id;
   t.cameras = head->cameras;

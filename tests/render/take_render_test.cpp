@@ -205,6 +205,34 @@ TEST_F(TakeRender, TheVideoMayGoIntoTheOutputFolderThatTheRenderCreates) {
   EXPECT_EQ(v->frames, 2u);
 }
 
+TEST_F(TakeRender, ATakeWithSegmentsOnAnotherDiskRendersWholeOnlyWithItsShardFolder) {
+  TempDir dir("omnicap-take-sharded");
+  const fs::path disk2 = dir.path() / "disk2";
+  fs::create_directories(disk2);
+  const fs::path sharded = dir.path() / "take";
+  const auto recorded =
+      omnicap({"record", "--rig", rig_path().string(), "--fps", "10", "--seconds", "1.2",
+               "--split-seconds", "0.3", "--out", sharded.string(), "--shard", disk2.string()});
+  ASSERT_EQ(recorded.exit_code, 0) << recorded.err;
+  const fs::path shard = disk2 / "take";
+  ASSERT_TRUE(fs::exists(shard / "take.json")) << "the recorder wrote no segment to the shard";
+  // With the shard folder, every recorded set renders from its own frames.
+  const auto whole =
+      render(sharded, dir.path() / "whole", {"--take-shard", shard.string(), "--json"});
+  ASSERT_EQ(whole.exit_code, 0) << whole.err;
+  const json info = json::parse(whole.out);
+  EXPECT_EQ(info["sets_repeated"], 0) << info;
+  // Without it, the sets on the other disk are missing: repeated and counted, never invented.
+  const auto alone = render(sharded, dir.path() / "alone", {"--json"});
+  ASSERT_EQ(alone.exit_code, 0) << alone.err;
+  const json without = json::parse(alone.out);
+  EXPECT_GT(without["sets_repeated"].get<int>(), 0) << without;
+  EXPECT_THAT(alone.err, HasSubstr("recorded on another disk (" + shard.string() +
+                                   "): give that folder with --take-shard"));
+  EXPECT_EQ(without["sets_rendered"].get<int>() + without["sets_repeated"].get<int>(),
+            info["sets_rendered"].get<int>());
+}
+
 TEST_F(TakeRender, SixteenBitTakesGiveASixteenBitImageSequenceNamedBySetIndex) {
   record("mono16", {"--pixel-format", "Mono16"});
   TempDir dir("omnicap-take-png");

@@ -173,6 +173,8 @@ void run_render_take(const RenderArgs& a) {
   const render::TakeSource take = value_or_bad_input(render::open_take_source(
       record::TakeLocation(a.take_dir, shard_dirs), rig_override, rig_label));
 
+  for (const std::string& w : take.warnings) fmt::print(stderr, "render: warning: {}\n", w);
+
   render::TakeRenderOptions o;
   o.settings = settings_of(a, take.rig);
   o.range = a.sets.empty() ? render::SetRange{0, take.sets()}

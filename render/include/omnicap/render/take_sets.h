@@ -39,6 +39,9 @@ struct TakeSource {
   std::uint64_t first_time_ns = 0;
   /// The capture's nominal set period (omnicap.config's fps), for the times of lost sets.
   double period_s = 0;
+  /// What the caller should tell the user: segments the index knows that are not in the folders
+  /// given (recorded on another disk, or gone), an older take.json.
+  std::vector<std::string> warnings;
   [[nodiscard]] std::uint64_t sets() const { return last_sequence - first_sequence + 1; }
 };
 
