@@ -1,6 +1,7 @@
 #pragma once
-// Reading camera frames from image files and the progress line on stderr: shared by the commands
-// that take frames (`omnicap render`, `omnicap ibr`).
+// Reading camera frames from image files, writing result files atomically, and the progress
+// line and bar on stderr: shared by the commands that take frames or write results (`omnicap
+// render`, `omnicap ibr`, `omnicap sim render`).
 
 #include <chrono>
 #include <cstdint>
@@ -63,6 +64,10 @@ class ProgressBar {
 
 /// "1:27", "1:02:03".
 [[nodiscard]] std::string clock_text(double seconds);
+
+/// Writes bytes to path atomically: a temporary file beside it, then rename. Throws
+/// CommandFailed (exit 1) when the disk refuses.
+void write_atomically(const std::filesystem::path& path, const void* data, std::size_t size);
 
 /// Milliseconds since t0 on the steady clock: the commands' stage timings.
 [[nodiscard]] double ms_since(std::chrono::steady_clock::time_point t0);

@@ -15,6 +15,10 @@
 
 namespace omnicap::cli {
 
+/// Version of render.json's layout, for a set and for a take; bump when a field changes meaning
+/// (interfaces.md).
+inline constexpr int kRenderJsonSchema = 1;
+
 struct RenderArgs {
   std::string rig_path;
   std::string frames_dir;

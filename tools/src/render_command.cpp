@@ -48,9 +48,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;
 using Clock = std::chrono::steady_clock;
 
-// Version of render.json's layout; bump when a field changes meaning (interfaces.md).
-constexpr int kRenderJsonSchema = 1;
-
 /// Refuses an omega whose column u = cx + fx tan(omega) lies outside the working-scale ideal
 /// camera (the renderer would refuse it too, naming its setting rather than the option).
 void check_omega(const Intrinsics& k, double omega_rad, const std::string& what) {

@@ -35,7 +35,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::ordered_json;
 using Clock = std::chrono::steady_clock;
 
-constexpr int kRenderJsonSchema = 1;
 /// render.json lists at most this many repeated sets one by one (the counts are always whole).
 constexpr std::size_t kRepeatsListed = 1000;
 
@@ -135,20 +134,6 @@ std::string fingerprint(const RenderArgs& a, const render::TakeSource& take,
                   {"segment_sets", a.segment_sets}};
   }
   return f.dump();
-}
-
-void write_render_json(const fs::path& out_dir, const std::string& text) {
-  const fs::path path = out_dir / "render.json";
-  const fs::path temp = out_dir / fmt::format(".render.json.{}.tmp", ::getpid());
-  std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-  out << text;
-  out.close();
-  std::error_code ec;
-  if (out) fs::rename(temp, path, ec);
-  if (!out || ec) {
-    fs::remove(temp, ec);
-    throw CommandFailed(fmt::format("cannot write '{}'", path.string()));
-  }
 }
 
 }  // namespace
@@ -285,7 +270,7 @@ void run_render_take(const RenderArgs& a) {
       {"interrupted", r.interrupted},
   };
   const std::string text = info.dump(2) + "\n";
-  write_render_json(out_dir, text);
+  write_atomically(out_dir / "render.json", text.data(), text.size());
   if (a.json) std::cout << text;
   const std::uint64_t done = r.done_before + r.frames;
   fmt::print(stderr,

@@ -20,6 +20,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "cli.h"
+#include "frame_files.h"
 #include "omnicap/config/scene.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/perturb.h"
@@ -31,31 +32,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-
-/// Writes bytes to path atomically: a temporary file beside it, then rename. Throws
-/// CommandFailed (exit 1) when the disk refuses.
-void write_atomically(const fs::path& path, const void* data, std::size_t size) {
-  const fs::path temp =
-      path.parent_path() / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      fs::remove(temp, ignored);
-      throw CommandFailed(fmt::format("cannot write '{}'", temp.string()));
-    }
-  }
-  std::error_code ec;
-  fs::rename(temp, path, ec);
-  if (ec) {
-    std::error_code ignored;
-    fs::remove(temp, ignored);
-    throw CommandFailed(
-        fmt::format("cannot rename '{}' to '{}': {}", temp.string(), path.string(), ec.message()));
-  }
-}
 
 void write_png(const fs::path& path, const cv::Mat& radiance) {
   std::vector<unsigned char> bytes;
