@@ -12,8 +12,9 @@
 //
 // Rerun: scripts/bench-render-take [SETS] [DIR] [BUILD_DIR], or
 //   build/bench/bench_render_take --take TAKE [--configs preview:0.25,balanced:0.5,balanced:1]
-//     [--preset medium] [--crf 18] [--out DIR]
+//     [--preset medium] [--crf 18] [--threads N] [--out DIR]
 
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -47,6 +48,13 @@ double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+// The process's CPU time (all threads), ms: what the renderer alone leaves of the cores.
+double cpu_ms() {
+  timespec t{};
+  ::clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) / 1e6;
+}
+
 std::string cpu_model() {
   std::ifstream in("/proc/cpuinfo");
   std::string line;
@@ -65,10 +73,13 @@ int main(int argc, char** argv) {
   std::string take_dir, configs = "preview:0.25,balanced:0.5,balanced:1", preset = "medium";
   std::string out_dir = "/tmp";
   int crf = 18;
+  unsigned threads = 0;
   app.add_option("--take", take_dir, "A recorded take")->required();
   app.add_option("--configs", configs, "QUALITY:SCALE,...")->capture_default_str();
   app.add_option("--preset", preset, "x264 preset")->capture_default_str();
   app.add_option("--crf", crf, "x264 rate factor")->capture_default_str();
+  app.add_option("--threads", threads, "The renderer's worker threads (0: one per core)")
+      ->capture_default_str();
   app.add_option("--out", out_dir, "Where the videos go (removed after)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
@@ -92,8 +103,8 @@ int main(int argc, char** argv) {
       std::thread::hardware_concurrency(), cpu_model(), take_dir, take->sets(),
       take->rig.cameras.size(), take->rig.cameras[0].intrinsics.width,
       take->rig.cameras[0].intrinsics.height, sets.size(), read_alone_ms);
-  fmt::print("{:<14} {:>5} {:>9} {:>9} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
-             "config", "sets", "own_mean", "own_med", "own_set/s", "e2e_set/s", "ratio", "read_ms",
+  fmt::print("{:<14} {:>5} {:>9} {:>9} {:>8} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
+             "config", "sets", "own_mean", "own_med", "own_cpu", "own_set/s", "e2e_set/s", "ratio", "read_ms",
              "render_ms", "proj_ms", "enc_ms", "frame");
   std::stringstream list(configs);
   std::string cfg;
@@ -104,6 +115,7 @@ int main(int argc, char** argv) {
     pipeline::RenderSettings settings;
     settings.quality = *pipeline::parse_flow_preset(quality);
     settings.scale = scale;
+    settings.threads = threads;
     auto renderer = pipeline::OmnistereoRenderer::create(take->rig, settings);
     if (!renderer) {
       fmt::print(stderr, "{}: {}\n", cfg, renderer.error().message());
@@ -112,11 +124,13 @@ int main(int argc, char** argv) {
     pipeline::RenderResult result;
     (void)(*renderer)->render(sets.front().frames, result);  // warm-up
     std::vector<double> ms;
+    const double cpu_start = cpu_ms();
     for (const auto& s : sets) {
       const auto t0 = Clock::now();
       (void)(*renderer)->render(s.frames, result);
       ms.push_back(ms_since(t0));
     }
+    const double own_cpu = (cpu_ms() - cpu_start) / static_cast<double>(sets.size());
     renderer->reset();  // its memory back before the end-to-end run makes its own
     double mean = 0;
     for (const double m : ms) mean += m / static_cast<double>(ms.size());
@@ -142,17 +156,19 @@ int main(int argc, char** argv) {
     }
     const double n = static_cast<double>(report->frames);
     fmt::print(
-        "{:<14} {:>5} {:>9.0f} {:>9.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} {:>8.0f} "
+        "{:<14} {:>5} {:>9.0f} {:>9.0f} {:>8.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} {:>8.0f} "
         "{:>8.0f} {:>10}\n",
-        cfg, report->frames, mean, median, 1000 / mean, report->sets_per_s(),
+        cfg, report->frames, mean, median, own_cpu, 1000 / mean, report->sets_per_s(),
         report->sets_per_s() / (1000 / mean), report->read_ms / n, report->render_ms / n,
         report->project_ms / n, report->encode_ms / n,
         fmt::format("{}x{}", report->frame_width, report->frame_height));
   }
   fmt::print(
-      "own: the renderer alone on the take's sets held in memory (warm; ms per set); e2e: "
+      "own: the renderer alone on the take's sets held in memory (warm; ms per set; own_cpu: "
+      "CPU ms per set, all threads); e2e: "
       "render_take into H.264 (preset {}, crf {}), frames/s of the pipeline; read, render, "
-      "project, encode: busy ms per set within it (read and encode beside render).\n",
-      preset, crf);
+      "project, encode: busy ms per set within it (read and encode beside render). The "
+      "renderer's threads: {}.\n",
+      preset, crf, threads == 0 ? "one per core" : std::to_string(threads));
   return 0;
 }

@@ -3,12 +3,15 @@
 #include "omnicap/record/mcap_reader.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
+#include <mutex>
 
 #include <fmt/format.h>
 
@@ -17,6 +20,84 @@
 namespace omnicap::record {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+// The buffers a scan reads records into. A chunk's buffer may outlive the scan's use of it (a
+// caller keeps views of its messages, ScannedChunk::bytes), so each record gets one from here,
+// and one given back when its last owner lets go is handed out again: steady state reads into
+// memory already touched, with no allocation and no page faults.
+class RecordBuffers : public std::enable_shared_from_this<RecordBuffers> {
+ public:
+  // Not a std::vector: growing one zeroes what the read overwrites anyway.
+  struct Bytes {
+    struct Free {
+      void operator()(std::byte* p) const { std::free(p); }
+    };
+    std::unique_ptr<std::byte[], Free> data;
+    std::size_t size = 0;
+    std::size_t capacity = 0;
+    [[nodiscard]] std::span<std::byte> span() const { return {data.get(), size}; }
+  };
+  using Buffer = std::shared_ptr<Bytes>;
+
+  /// One holding `size` bytes (their values undefined): the smallest free one large enough, so
+  /// that small records do not take the chunks' buffers (and a chunk then a fresh one).
+  Buffer take(std::size_t size) {
+    std::unique_ptr<Bytes> b;
+    {
+      const std::lock_guard lock(mutex_);
+      auto best = free_.end();
+      for (auto it = free_.begin(); it != free_.end(); ++it) {
+        if ((*it)->capacity >= size &&
+            (best == free_.end() || (*it)->capacity < (*best)->capacity)) {
+          best = it;
+        }
+      }
+      if (best != free_.end()) {
+        b = std::move(*best);
+        free_.erase(best);
+      }
+    }
+    if (!b) b = std::make_unique<Bytes>();
+    if (b->capacity < size) {
+      // A chunk's in huge pages where the kernel has them: 8 page faults for a 16 MiB chunk
+      // instead of 4096, and fewer TLB misses for the CRC and the frames read from it.
+      constexpr std::size_t kHuge = std::size_t{2} << 20;
+      if (size >= kHuge) {
+        const std::size_t bytes = (size + kHuge - 1) / kHuge * kHuge;
+        b->data.reset(static_cast<std::byte*>(std::aligned_alloc(kHuge, bytes)));
+        if (b->data) (void)::madvise(b->data.get(), bytes, MADV_HUGEPAGE);
+      } else {
+        b->data.reset(static_cast<std::byte*>(std::malloc(std::max<std::size_t>(size, 1))));
+      }
+      if (!b->data) throw std::bad_alloc();
+      b->capacity = size;
+    }
+    b->size = size;
+    return {b.release(), [self = shared_from_this()](Bytes* p) { self->give(p); }};
+  }
+
+ private:
+  static constexpr std::size_t kKept = 8;  // a few sets in flight past the reader, small ones
+  void give(Bytes* p) {
+    std::unique_ptr<Bytes> b(p);
+    const std::lock_guard lock(mutex_);
+    if (free_.size() < kKept) {
+      free_.push_back(std::move(b));
+      return;
+    }
+    // Full: keep the larger (the chunks' are the ones worth keeping).
+    auto smallest = std::min_element(free_.begin(), free_.end(), [](const auto& x, const auto& y) {
+      return x->capacity < y->capacity;
+    });
+    if ((*smallest)->capacity < b->capacity) *smallest = std::move(b);
+  }
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<Bytes>> free_;
+};
+
+}  // namespace
 
 Result<std::unique_ptr<FileSource>> FileSource::open(const fs::path& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -159,12 +240,12 @@ class Scanner {
       why = "the first record is not a Header";
       return 0;
     }
-    buf_.resize(static_cast<std::size_t>(len));
-    if (!src_.read(pos + prefix.size(), buf_)) {
+    buf_ = buffers_->take(static_cast<std::size_t>(len));
+    if (!src_.read(pos + prefix.size(), buf_->span())) {
       why = fmt::format("offset {}: cannot read {} bytes", pos, len);
       return 0;
     }
-    const std::span<const std::byte> content(buf_);
+    const std::span<const std::byte> content(buf_->span());
     const std::uint64_t end = pos + prefix.size() + len;
     switch (static_cast<mcap::Op>(op)) {
       case mcap::Op::header:
@@ -331,12 +412,16 @@ class Scanner {
     crc_ = mcap::crc32(content.first(fields), crc_);
     crc_ = mcap::crc32_combine(crc_, stored_crc_, cv.records.size());
     r_.chunks.push_back(std::move(c));
-    if (r_.chunks.back().crc_ok && cb_) {
+    ScannedChunk& scanned = r_.chunks.back();
+    if (scanned.crc_ok && cb_) {
+      // content is *buf_ (record_at, resync); a compressed chunk's records are decompressed_.
+      if (scanned.compression.empty()) scanned.bytes = buf_;
       for (const auto& rec : records_) {
         if (rec.opcode != static_cast<std::uint8_t>(mcap::Op::message)) continue;
         mcap::MessageView m;
-        if (mcap::parse(rec.content, m)) cb_(r_.chunks.back(), m);
+        if (mcap::parse(rec.content, m)) cb_(scanned, m);
       }
+      scanned.bytes.reset();
     }
     return true;
   }
@@ -380,16 +465,16 @@ class Scanner {
             len > r_.file_size - at - mcap::kRecordPrefix || t1 < t0) {
           continue;
         }
-        std::vector<std::byte> content(static_cast<std::size_t>(len));
-        if (!src_.read(at + mcap::kRecordPrefix, content)) continue;
+        auto content = buffers_->take(static_cast<std::size_t>(len));
+        if (!src_.read(at + mcap::kRecordPrefix, content->span())) continue;
         mcap::ChunkView cv;
         std::span<const std::byte> records;
-        if (!mcap::parse(content, cv) || !records_of(cv, records).empty()) continue;
+        if (!mcap::parse(content->span(), cv) || !records_of(cv, records).empty()) continue;
         std::string why;
-        buf_.swap(content);
+        buf_ = std::move(content);
         std::array<std::byte, mcap::kRecordPrefix> prefix{};
         std::copy_n(window.begin() + static_cast<std::ptrdiff_t>(i), prefix.size(), prefix.begin());
-        const bool ok = chunk(at, buf_, prefix, true, why);
+        const bool ok = chunk(at, buf_->span(), prefix, true, why);
         if (ok) return at + mcap::kRecordPrefix + len;
       }
     }
@@ -476,7 +561,8 @@ class Scanner {
   std::uint64_t zeros_ = 0;  // trailing_zeros()
   std::uint32_t crc_ = 0;
   bool damaged_ = false;
-  std::vector<std::byte> buf_;
+  std::shared_ptr<RecordBuffers> buffers_ = std::make_shared<RecordBuffers>();
+  RecordBuffers::Buffer buf_;  // the record being read
   std::vector<mcap::RecordView> records_;
   Decompressor decompressor_;
   mcap::ByteBuffer decompressed_;  // a compressed chunk's records (records_ may point into it)

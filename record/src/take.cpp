@@ -1092,7 +1092,7 @@ Result<void> walk_sets(const TakeLocation& take, const SetWalk& walk) {
     TakeFrame frame;
     (void)scan(
         **src,
-        [&](const ScannedChunk&, const mcap::MessageView& m) {
+        [&](const ScannedChunk& chunk, const mcap::MessageView& m) {
           if (stop) return;
           if (m.header.channel_id == kSetsChannelId) {
             const auto note = parse_set(m.data);
@@ -1112,7 +1112,9 @@ Result<void> walk_sets(const TakeLocation& take, const SetWalk& walk) {
           frame.camera_id = frame.image.frame_id;
           frame.set_sequence = set_sequence;
           frame.header = m.header;
+          frame.bytes = chunk.bytes;
           if (!walk.on_frame(frame)) stop = true;
+          frame.bytes.reset();
         },
         [&](const FileScan&) { return !stop; });
   }

@@ -196,10 +196,17 @@ Result<void> read_sets(const TakeSource& take, std::uint64_t first, std::uint64_
       error = image.error();
       return false;
     }
-    // A view of the chunk's bytes lives only as long as the chunk: copy it. A converted image
-    // is the set's own already.
-    pending->frames[at->second] =
-        image->data == scratch.data ? std::exchange(scratch, cv::Mat()) : image->clone();
+    cv::Mat& frame = pending->frames[at->second];
+    if (image->data == scratch.data) {
+      frame = std::exchange(scratch, cv::Mat());  // converted: the set's own already
+    } else if (f.bytes) {
+      // A view of the chunk, which the set keeps: no copy of the 16 MiB a set of sim16 is.
+      frame = *image;
+      if (pending->chunks.empty() || pending->chunks.back() != f.bytes)
+        pending->chunks.push_back(f.bytes);
+    } else {
+      frame = image->clone();  // the reader reuses these bytes
+    }
     return true;
   };
   auto walked = record::walk_sets(take.location, walk);

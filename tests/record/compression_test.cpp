@@ -221,6 +221,43 @@ INSTANTIATE_TEST_SUITE_P(TakeCompression, Compressed,
                          ::testing::Values(Compression::zstd, Compression::lz4),
                          [](const auto& p) { return std::string(to_string(p.param)); });
 
+TEST(TakeCompression, AnUncompressedChunksMessagesCanBeKeptPastTheScanACompressedOnesCannot) {
+  // A reader that hands frames on without copying them (render --take) keeps ScannedChunk::bytes
+  // with its views: the scan must not read later chunks into a buffer still kept.
+  for (const Compression c : {Compression::none, Compression::zstd}) {
+    TempDir dir;
+    const Written w = compressed_segment(dir.path(), c, false);
+    auto src = FileSource::open(w.file);
+    ASSERT_TRUE(src);
+    std::vector<std::pair<Key, std::span<const std::byte>>> views;
+    std::vector<std::shared_ptr<const void>> kept;
+    std::size_t without_owner = 0;
+    const FileScan s = scan(**src, [&](const ScannedChunk& chunk, const mcap::MessageView& m) {
+      if (!chunk.bytes) {
+        ++without_owner;
+        return;
+      }
+      if (kept.empty() || kept.back() != chunk.bytes) kept.push_back(chunk.bytes);
+      views.emplace_back(Key{m.header.channel_id, m.header.sequence, m.header.log_time}, m.data);
+    });
+    EXPECT_TRUE(s.complete());
+    for (const auto& chunk : s.chunks) EXPECT_FALSE(chunk.bytes) << "set only during the callback";
+    if (c != Compression::none) {
+      EXPECT_TRUE(views.empty()) << to_string(c) << ": its buffer is reused";
+      EXPECT_EQ(without_owner, w.messages.size());
+      continue;
+    }
+    EXPECT_EQ(kept.size(), s.chunks.size()) << "one buffer a chunk";
+    ASSERT_EQ(views.size(), w.messages.size());
+    for (const auto& [key, data] : views) {
+      const auto& expect = w.messages.at(key);
+      EXPECT_TRUE(std::equal(data.begin(), data.end(), expect.begin(), expect.end()))
+          << "message " << std::get<1>(key) << " of channel " << std::get<0>(key)
+          << " changed after its chunk was read";
+    }
+  }
+}
+
 TEST(TakeCompression, TheDecompressorRefusesTruncatedDataAndLyingSizes) {
   std::vector<std::byte> records(100'000);
   for (std::size_t i = 0; i < records.size(); ++i) records[i] = std::byte((i / 13) & 0xff);

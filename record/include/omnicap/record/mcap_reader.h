@@ -87,6 +87,11 @@ struct ScannedChunk {
   /// The Message Index records after it, as read (offset and length).
   std::uint64_t index_end = 0;  ///< end of its Message Index records (or of the chunk)
   bool found_by_resync = false;
+  /// Set only while its messages are handed to the callback: the buffer their data point into,
+  /// for a caller that keeps views of them past the callback (a reader handing frames on without
+  /// copying them). Null for a compressed chunk, whose decompressed records are overwritten by
+  /// the next one.
+  std::shared_ptr<const void> bytes;
 };
 
 /// A stretch of the file that could not be read as records.

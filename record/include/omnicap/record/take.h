@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -271,6 +272,9 @@ struct TakeFrame {
   std::uint64_t set_sequence = 0;
   mcap::MessageHeader header;
   RawImageView image;
+  /// Owns image.data's bytes (ScannedChunk::bytes): keep it to keep the view past the visit.
+  /// Null when the bytes are the reader's to reuse (a compressed chunk): copy them then.
+  std::shared_ptr<const void> bytes;
 };
 
 /// Calls `visit` for every frame of every intact chunk of every segment, in recording order;

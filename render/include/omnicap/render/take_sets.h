@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -61,6 +62,8 @@ struct TakeSet {
   /// Per rig camera, in the rig's order: 8- or 16-bit grey or BGR (RGB8 reordered, Bayer
   /// demosaiced); empty where the set has no frame of that camera.
   std::vector<cv::Mat> frames;
+  /// The take's chunk buffers that frames view (frames are not copied out of them).
+  std::vector<std::shared_ptr<const void>> chunks;
   [[nodiscard]] bool complete() const;
   /// The rig cameras it has no frame of, by id.
   [[nodiscard]] std::vector<std::string> missing(const config::Rig& rig) const;
