@@ -104,8 +104,8 @@ int main(int argc, char** argv) {
       take->rig.cameras.size(), take->rig.cameras[0].intrinsics.width,
       take->rig.cameras[0].intrinsics.height, sets.size(), read_alone_ms);
   fmt::print("{:<14} {:>5} {:>9} {:>9} {:>8} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
-             "config", "sets", "own_mean", "own_med", "own_cpu", "own_set/s", "e2e_set/s", "ratio", "read_ms",
-             "render_ms", "proj_ms", "enc_ms", "frame");
+             "config", "sets", "own_mean", "own_med", "own_cpu", "own_set/s", "e2e_set/s", "ratio",
+             "read_ms", "render_ms", "proj_ms", "enc_ms", "frame");
   std::stringstream list(configs);
   std::string cfg;
   while (std::getline(list, cfg, ',')) {
@@ -156,7 +156,8 @@ int main(int argc, char** argv) {
     }
     const double n = static_cast<double>(report->frames);
     fmt::print(
-        "{:<14} {:>5} {:>9.0f} {:>9.0f} {:>8.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} {:>8.0f} "
+        "{:<14} {:>5} {:>9.0f} {:>9.0f} {:>8.0f} {:>9.2f} {:>9.2f} {:>6.2f} {:>8.0f} {:>9.0f} "
+        "{:>8.0f} "
         "{:>8.0f} {:>10}\n",
         cfg, report->frames, mean, median, own_cpu, 1000 / mean, report->sets_per_s(),
         report->sets_per_s() / (1000 / mean), report->read_ms / n, report->render_ms / n,
