@@ -1,0 +1,8 @@
+# The calib layer (issue 26): a real rig's lens intrinsics from board views and its ring poses
+# from scene features (one bundle adjustment with Ceres), and the drift check that compares
+# neighbours under the rig in use. Above pipeline (rectification for the vertical residual),
+# below record/render/preview/daemon and tools.
+find_package(Ceres 2.1 REQUIRED)
+omnicap_layer(calib DEPS omnicap::pipeline omnicap::config omnicap::core opencv_core
+              PRIVATE_DEPS Ceres::ceres fmt::fmt opencv_calib3d opencv_features2d opencv_imgproc
+                           opencv_aruco)
