@@ -25,7 +25,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(tl-expected REQUIRED)
-find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs features2d aruco)
+find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs video aruco)
 
 # Layers, bottom to top: each may use only the ones listed before it (see DESIGN.md).
 add_subdirectory(core)

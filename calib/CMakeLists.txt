@@ -4,5 +4,5 @@
 # below record/render/preview/daemon and tools.
 find_package(Ceres 2.1 REQUIRED)
 omnicap_layer(calib DEPS omnicap::pipeline omnicap::config omnicap::core opencv_core
-              PRIVATE_DEPS Ceres::ceres fmt::fmt opencv_calib3d opencv_features2d opencv_imgproc
+              PRIVATE_DEPS Ceres::ceres fmt::fmt opencv_calib3d opencv_video opencv_imgproc
                            opencv_aruco)

@@ -70,6 +70,8 @@ void add_video_commands(CLI::App& app);   // video merge|info (video_command.cpp
 void add_cameras_command(CLI::App& app);  // cameras (cameras_command.cpp)
 void add_preview_command(CLI::App& app);  // preview (preview_command.cpp)
 // status | set | snapshot, to omnicapd (daemon_commands.cpp)
+void add_calibrate_commands(CLI::App& app);  // calibrate ... (calibrate_command.cpp)
+void add_calibrate_extrinsics(CLI::App& calibrate);  // (calibrate_extrinsics_command.cpp)
 void add_daemon_commands(CLI::App& app);
 void add_record_control_commands(CLI::App& record);  // record start | stop, to omnicapd
 void add_analyze_sampling(CLI::App& analyze);        // Huang Sec. 3 (analyze_huang.cpp)

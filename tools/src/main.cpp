@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
   add_video_commands(app);
   add_cameras_command(app);
   add_preview_command(app);
+  add_calibrate_commands(app);
   add_daemon_commands(app);
 
   try {

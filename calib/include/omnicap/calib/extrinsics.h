@@ -1,0 +1,90 @@
+#pragma once
+// The ring's poses from ordinary scene frames, no target needed (issue 26, point 3): corners
+// tracked between ring neighbours (and next-but-one neighbours where they overlap), outliers
+// rejected geometrically (the epipolar band of the input poses, then the adjustment's own
+// residuals), then one bundle adjustment over every camera with
+// Ceres: each camera's rotation and centre, and each feature track's world point. The world frame
+// is then fixed as shared/spec/geometry.md says: the centres' centroid at the origin, their best
+// plane as Y = 0 (Y pointing the way the cameras' image rows grow), cam00's viewing azimuth as in
+// the input rig, and the scale from the rig's nominal radius (mean distance of the centres from
+// the centroid = radius_m).
+//
+// Threading: calibrate_extrinsics may be called from any thread; it uses up to `threads`
+// threads of its own for features and matching, and Ceres' for the solve.
+
+#include <cstddef>
+#include <functional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "omnicap/config/rig.h"
+#include "omnicap/core/error.h"
+
+namespace omnicap::calib {
+
+struct ExtrinsicsOptions {
+  /// Also refine each camera's fx, fy, cx, cy (distortion is kept as the rig gives it).
+  bool refine_intrinsics = false;
+  /// Features detected per image (SIFT), at most.
+  int max_features = 4000;
+  /// A ring pair (i, i+1) needs at least this many geometric inliers over all sets.
+  std::size_t min_pair_matches = 40;
+  /// Match next-but-one neighbours (i, i+2) too, where their nominal views overlap.
+  bool next_but_one = true;
+  /// How far from its epipolar line under the input rig's poses a match may lie, in pixels:
+  /// wide enough for the poses' errors (40 px: about 4 degrees at f = 600 px).
+  double epipolar_px = 40;
+  /// Threads for features and matching; 0 = one per core.
+  unsigned threads = 0;
+};
+
+/// One synchronized set: per rig camera, in the rig's order, its image (8- or 16-bit, grey or
+/// BGR); an empty Mat where the set has no frame of that camera.
+using FrameSet = std::vector<cv::Mat>;
+
+struct ExtrinsicsCamera {
+  std::string id;
+  double reprojection_rms_px = 0;  ///< of its observations after the adjustment
+  double rotation_change_deg = 0;  ///< from the input rig's rotation
+  double translation_change_mm = 0;
+  std::size_t matches = 0;  ///< observations of it in the adjustment
+  /// One standard deviation of its centre along the ring's tangent (mm), from the adjustment's
+  /// covariance: how well the scene pins where the camera sits along the ring (weakly, from
+  /// distant scenes). Negative when it could not be computed.
+  double along_ring_sigma_mm = -1;
+};
+
+struct ExtrinsicsPair {
+  std::size_t a = 0, b = 0;  ///< camera indices
+  std::size_t matches = 0;   ///< geometric inliers over all sets
+  /// RMS of the row difference of its matches after the pair is rectified (cv::stereoRectify of
+  /// its two poses): 0 for perfect poses at any depth; what breaks fusion in a headset.
+  double vertical_residual_px = 0;
+  double vertical_residual_before_px = 0;  ///< the same under the input rig's poses
+};
+
+struct ExtrinsicsResult {
+  config::Rig rig;  ///< the input rig with every camera's pose (and intrinsics, if refined)
+  std::vector<ExtrinsicsCamera> cameras;
+  std::vector<ExtrinsicsPair> pairs;
+  double rms_px = 0;  ///< of every observation
+  double seconds = 0;
+  std::vector<std::string> warnings;
+};
+
+/// What calibrate_extrinsics is doing, for a progress line.
+using ExtrinsicsProgress = std::function<void(const std::string& stage)>;
+
+/// The rig's poses from `sets` (at least one), starting from `rig`'s poses. Fails naming the
+/// camera when an image has the wrong size or a camera has no image in any set, naming the pair
+/// when a ring pair has too few matches (with the advice to film a board both see), and naming
+/// the camera when its images fit another place on the ring better than its own (swapped).
+[[nodiscard]] Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
+                                                           std::span<const FrameSet> sets,
+                                                           const ExtrinsicsOptions& options = {},
+                                                           const ExtrinsicsProgress& progress = {});
+
+}  // namespace omnicap::calib

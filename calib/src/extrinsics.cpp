@@ -1,0 +1,683 @@
+// The ring's poses from scene features and one bundle adjustment (extrinsics.h).
+//
+// Followed: OpenCV 4.6's documentation of goodFeaturesToTrack, cornerSubPix and
+// calcOpticalFlowPyrLK (video/tracking) and of calib3d (findEssentialMat, recoverPose,
+// stereoRectify, undistortPoints, projectPoints); Ceres 2.1's
+// bundle adjustment example (examples/bundle_adjuster.cc, simple_bundle_adjuster.cc) for the
+// problem's shape (DENSE_SCHUR eliminates the points; a robust loss on each observation) and its
+// Covariance documentation for the centres' uncertainty.
+
+#include "omnicap/calib/extrinsics.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <map>
+#include <tuple>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <fmt/format.h>
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/video/tracking.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace omnicap::calib {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+/// The corners of one image, and its pyramid for the tracker.
+struct Features {
+  cv::Mat grey;
+  std::vector<cv::Point2f> corners;
+  std::vector<cv::Mat> pyramid;
+};
+
+/// Geometric inliers between two cameras of one set: the same scene point's pixel in each.
+struct PairMatches {
+  std::size_t set = 0, a = 0, b = 0;
+  std::vector<cv::Point2f> xa, xb;
+  std::vector<std::size_t> corner;  ///< of each match, its corner of camera a
+};
+
+cv::Mat grey8(const cv::Mat& image) {
+  cv::Mat grey = image;
+  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+  if (image.channels() == 4) cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
+  if (grey.depth() == CV_16U) grey.convertTo(grey, CV_8U, 1.0 / 257);
+  return grey;
+}
+
+cv::Matx33d camera_matrix(const Intrinsics& k) {
+  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
+}
+
+cv::Mat distortion_of(const Distortion& d) {
+  return (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
+}
+
+/// Runs fn(i) for i in [0, n) on `threads` threads; the first exception is rethrown after all
+/// have ended.
+void parallel(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& fn) {
+  std::atomic<std::size_t> next{0};
+  std::mutex mutex;
+  std::exception_ptr thrown;
+  const auto work = [&] {
+    try {
+      for (std::size_t i; (i = next.fetch_add(1)) < n;) fn(i);
+    } catch (...) {
+      const std::lock_guard lock(mutex);
+      if (!thrown) thrown = std::current_exception();
+      next = n;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < threads && t < n; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  if (thrown) std::rethrow_exception(thrown);
+}
+
+double rotation_angle_deg(const Eigen::Matrix3d& r) {
+  return Eigen::AngleAxisd(r).angle() * kRadToDeg;
+}
+
+constexpr int kWindow = 31;
+constexpr int kLevels = 4;
+
+/// Pixels of camera `from` seen by camera `to` if they were at infinity (the rotation alone):
+/// where the tracker starts looking. nullopt where the ray is behind `to`.
+std::vector<std::optional<cv::Point2f>> at_infinity(const config::CameraSpec& from,
+                                                    const CamFromWorld& pose_from,
+                                                    const config::CameraSpec& to,
+                                                    const CamFromWorld& pose_to,
+                                                    const std::vector<cv::Point2f>& pixels) {
+  std::vector<cv::Point2f> normalised;
+  cv::undistortPoints(pixels, normalised, camera_matrix(from.intrinsics),
+                      distortion_of(from.distortion));
+  const Eigen::Matrix3d to_from = pose_to.rotation * pose_from.rotation.transpose();
+  std::vector<cv::Point3d> rays;
+  std::vector<std::size_t> index;
+  for (std::size_t i = 0; i < normalised.size(); ++i) {
+    const Eigen::Vector3d d = to_from * Eigen::Vector3d(normalised[i].x, normalised[i].y, 1);
+    if (d.z() <= 0.05 * d.norm()) continue;
+    rays.emplace_back(d.x() / d.z(), d.y() / d.z(), 1);
+    index.push_back(i);
+  }
+  std::vector<std::optional<cv::Point2f>> out(pixels.size());
+  if (rays.empty()) return out;
+  std::vector<cv::Point2d> projected;  // of the rays' depth
+  cv::projectPoints(rays, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), camera_matrix(to.intrinsics),
+                    distortion_of(to.distortion), projected);
+  for (std::size_t j = 0; j < index.size(); ++j)
+    out[index[j]] = cv::Point2f(static_cast<float>(projected[j].x), static_cast<float>(projected[j].y));
+  return out;
+}
+
+/// The geometric inliers of camera a's corners in camera b: each corner tracked into b (pyramidal
+/// Lucas-Kanade from where it would be at infinity, in b turned to a's view) and back, kept when the way back returns
+/// within 0.5 px and near its epipolar line under the rig's poses.
+PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, const Features& fa,
+                       const config::CameraSpec& cb, const CamFromWorld& pb, const Features& fb,
+                       double epipolar_px) {
+  PairMatches out;
+  if (fa.corners.size() < 8 || fb.grey.empty()) return out;
+  const auto guess = at_infinity(ca, pa, cb, pb, fa.corners);
+  std::vector<cv::Point2f> from, to;
+  std::vector<std::size_t> from_corner;
+  const float margin = kWindow;
+  for (std::size_t i = 0; i < guess.size(); ++i) {
+    if (!guess[i]) continue;
+    const cv::Point2f g = *guess[i];
+    if (g.x < -margin || g.y < -margin || g.x > cb.intrinsics.width + margin ||
+        g.y > cb.intrinsics.height + margin) {
+      continue;
+    }
+    from.push_back(fa.corners[i]);
+    from_corner.push_back(i);
+    to.push_back(g);
+  }
+  if (from.size() < 8) return out;
+  // b seen as if turned to a's view (the homography of points at infinity, lens aside): the
+  // patches the tracker compares then differ by parallax only, not by the 20-odd degrees between
+  // neighbours' views, which bias a translational tracker.
+  const Eigen::Matrix3d turn = pb.rotation * pa.rotation.transpose();
+  cv::Matx33d turn_cv;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) turn_cv(i, j) = turn(i, j);
+  const cv::Matx33d h =
+      camera_matrix(cb.intrinsics) * turn_cv * camera_matrix(ca.intrinsics).inv();
+  const cv::Matx33d h_inv = h.inv();
+  const auto apply = [](const cv::Matx33d& m, const cv::Point2f& x) {
+    const cv::Vec3d y = m * cv::Vec3d(x.x, x.y, 1);
+    return cv::Point2f(static_cast<float>(y[0] / y[2]), static_cast<float>(y[1] / y[2]));
+  };
+  cv::Mat turned;
+  cv::warpPerspective(fb.grey, turned, cv::Mat(h), fa.grey.size(),
+                      cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+  std::vector<cv::Mat> turned_pyramid;
+  cv::buildOpticalFlowPyramid(turned, turned_pyramid, cv::Size(kWindow, kWindow), kLevels);
+  for (auto& t : to) t = apply(h_inv, t);
+  const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.003);
+  std::vector<unsigned char> ok, back_ok;
+  std::vector<float> error;
+  cv::calcOpticalFlowPyrLK(fa.pyramid, turned_pyramid, from, to, ok, error,
+                           cv::Size(kWindow, kWindow), kLevels, stop,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  std::vector<cv::Point2f> back = from;
+  cv::calcOpticalFlowPyrLK(turned_pyramid, fa.pyramid, to, back, back_ok, error,
+                           cv::Size(kWindow, kWindow), kLevels, stop,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  std::vector<cv::Point2f> xa, xb;
+  std::vector<std::size_t> corner;
+  for (std::size_t i = 0; i < from.size(); ++i) {
+    if (!ok[i] || !back_ok[i] || cv::norm(back[i] - from[i]) > 0.5) continue;
+    const cv::Point2f in_b = apply(h, to[i]);
+    if (in_b.x < 0 || in_b.y < 0 || in_b.x > cb.intrinsics.width - 1 ||
+        in_b.y > cb.intrinsics.height - 1) {
+      continue;
+    }
+    xa.push_back(from[i]);
+    xb.push_back(in_b);
+    corner.push_back(from_corner[i]);
+  }
+  if (xa.size() < 8) return out;
+  // Gross errors out: a match must lie near its epipolar line under the rig's poses. The poses
+  // are what is being estimated, so the band is wide (kEpipolarPx covers rotations off by a few
+  // degrees); the adjustment's residuals take out the rest. An essential matrix fitted to the
+  // matches instead is ill-conditioned here: ring neighbours' baselines are a few centimetres, so
+  // the views are close to a pure rotation and any translation fits.
+  std::vector<cv::Point2f> na, nb;
+  cv::undistortPoints(xa, na, camera_matrix(ca.intrinsics), distortion_of(ca.distortion));
+  cv::undistortPoints(xb, nb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion));
+  const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d e = tx * turn;
+  const double f = 0.5 * (cb.intrinsics.fx + cb.intrinsics.fy);
+  for (std::size_t i = 0; i < xa.size(); ++i) {
+    const Eigen::Vector3d line = e * Eigen::Vector3d(na[i].x, na[i].y, 1);
+    const double distance = std::abs(line.dot(Eigen::Vector3d(nb[i].x, nb[i].y, 1))) /
+                            std::max(1e-12, std::hypot(line.x(), line.y()));
+    if (distance * f > epipolar_px) continue;
+    out.xa.push_back(xa[i]);
+    out.xb.push_back(xb[i]);
+    out.corner.push_back(corner[i]);
+  }
+  return out;
+}
+
+struct Observation {
+  std::size_t camera = 0;
+  cv::Point2f pixel;
+  cv::Point2f normalised;
+};
+
+/// Reprojection error in pixels through the rig's lens model (geometry.md: x_cam = R (X - C),
+/// OpenCV's k1 k2 p1 p2 k3 before K).
+struct Reprojection {
+  double u, v;
+  std::array<double, 5> d;
+  template <typename T>
+  bool operator()(const T* rotation, const T* centre, const T* point, const T* k,
+                  T* residual) const {
+    const T rel[3] = {point[0] - centre[0], point[1] - centre[1], point[2] - centre[2]};
+    T x[3];
+    ceres::AngleAxisRotatePoint(rotation, rel, x);
+    // A point behind the camera gives a large residual rather than a mirrored image.
+    const T z = x[2] > T(1e-6) ? x[2] : T(1e-6);
+    const T xn = x[0] / z, yn = x[1] / z;
+    const T r2 = xn * xn + yn * yn;
+    const T radial = T(1) + r2 * (T(d[0]) + r2 * (T(d[1]) + r2 * T(d[4])));
+    const T xd = xn * radial + T(2 * d[2]) * xn * yn + T(d[3]) * (r2 + T(2) * xn * xn);
+    const T yd = yn * radial + T(d[2]) * (r2 + T(2) * yn * yn) + T(2 * d[3]) * xn * yn;
+    residual[0] = k[0] * xd + k[2] - T(u);
+    residual[1] = k[1] * yd + k[3] - T(v);
+    return true;
+  }
+};
+
+/// A camera centre's prior: where the rig says, with a standard deviation of 1 / weight.
+struct CentrePrior {
+  std::array<double, 3> at;
+  double weight;
+  template <typename T>
+  bool operator()(const T* centre, T* residual) const {
+    for (int i = 0; i < 3; ++i) residual[i] = T(weight) * (centre[i] - T(at[static_cast<std::size_t>(i)]));
+    return true;
+  }
+};
+
+double azimuth(const Eigen::Vector3d& d) {
+  double a = std::atan2(-d.z(), d.x());
+  if (a < 0) a += 2 * M_PI;
+  return a;
+}
+
+/// The rectified row difference (RMS) of matched pixels of cameras a and b under their poses.
+double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
+                         const config::CameraSpec& cb, const CamFromWorld& pb,
+                         const std::vector<cv::Point2f>& xa, const std::vector<cv::Point2f>& xb) {
+  if (xa.empty()) return 0;
+  const Eigen::Matrix3d r = pb.rotation * pa.rotation.transpose();
+  const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
+  cv::Mat rm(3, 3, CV_64F), tm(3, 1, CV_64F);
+  for (int i = 0; i < 3; ++i) {
+    tm.at<double>(i) = t(i);
+    for (int j = 0; j < 3; ++j) rm.at<double>(i, j) = r(i, j);
+  }
+  const cv::Size size(ca.intrinsics.width, ca.intrinsics.height);
+  cv::Mat r1, r2, p1, p2, q;
+  cv::stereoRectify(camera_matrix(ca.intrinsics), distortion_of(ca.distortion),
+                    camera_matrix(cb.intrinsics), distortion_of(cb.distortion), size, rm, tm, r1,
+                    r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, -1);
+  std::vector<cv::Point2f> ya, yb;
+  cv::undistortPoints(xa, ya, camera_matrix(ca.intrinsics), distortion_of(ca.distortion), r1, p1);
+  cv::undistortPoints(xb, yb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion), r2, p2);
+  // stereoRectify makes the baseline horizontal or vertical, whichever it is closer to; ring
+  // neighbours are side by side, so rows are what must agree.
+  const bool vertical = std::abs(p2.at<double>(1, 3)) > std::abs(p2.at<double>(0, 3));
+  double sum = 0;
+  for (std::size_t i = 0; i < ya.size(); ++i) {
+    const double d = vertical ? ya[i].x - yb[i].x : ya[i].y - yb[i].y;
+    sum += d * d;
+  }
+  return std::sqrt(sum / static_cast<double>(ya.size()));
+}
+
+}  // namespace
+
+Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
+                                              std::span<const FrameSet> sets,
+                                              const ExtrinsicsOptions& options,
+                                              const ExtrinsicsProgress& progress) {
+  const auto started = Clock::now();
+  const std::size_t n = rig.cameras.size();
+  const auto say = [&](const std::string& s) {
+    if (progress) progress(s);
+  };
+  if (n < 2) return fail("rig " + rig.name, "extrinsics need at least 2 cameras");
+  if (sets.empty()) return fail("frames", "no set of frames given");
+  for (std::size_t s = 0; s < sets.size(); ++s) {
+    if (sets[s].size() != n) {
+      return fail(fmt::format("set {}", s),
+                  fmt::format("{} images for a rig of {} cameras", sets[s].size(), n));
+    }
+    for (std::size_t c = 0; c < n; ++c) {
+      const cv::Mat& m = sets[s][c];
+      const Intrinsics& k = rig.cameras[c].intrinsics;
+      if (!m.empty() && (m.cols != k.width || m.rows != k.height)) {
+        return fail(rig.cameras[c].id,
+                    fmt::format("set {}: the image is {}x{}, the rig's camera {}x{}", s, m.cols,
+                                m.rows, k.width, k.height));
+      }
+    }
+  }
+  for (std::size_t c = 0; c < n; ++c) {
+    if (std::none_of(sets.begin(), sets.end(), [&](const FrameSet& s) { return !s[c].empty(); }))
+      return fail(rig.cameras[c].id, "no image of this camera in any set");
+  }
+  const unsigned threads =
+      options.threads != 0 ? options.threads : std::max(1u, std::thread::hardware_concurrency());
+
+  // 1. Corners to track, and each image's pyramid.
+  say(fmt::format("corners: {} sets of {} cameras", sets.size(), n));
+  std::vector<std::vector<Features>> features(sets.size(), std::vector<Features>(n));
+  parallel(sets.size() * n, threads, [&](std::size_t job) {
+    const std::size_t s = job / n, c = job % n;
+    if (sets[s][c].empty()) return;
+    Features& f = features[s][c];
+    f.grey = grey8(sets[s][c]);
+    const cv::Mat& grey = f.grey;
+    // A low quality level: scene textures are often faint (walls, skies); the tracker's way
+    // back and the RANSAC reject what does not match.
+    cv::goodFeaturesToTrack(grey, f.corners, options.max_features, 0.0002, 6);
+    if (!f.corners.empty()) {
+      cv::cornerSubPix(grey, f.corners, cv::Size(4, 4), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
+    }
+    cv::buildOpticalFlowPyramid(grey, f.pyramid, cv::Size(kWindow, kWindow), kLevels);
+  });
+
+  // 2. The pairs: ring neighbours, and next-but-one where their nominal views overlap.
+  std::vector<CamFromWorld> input(n);
+  for (std::size_t c = 0; c < n; ++c) input[c] = rig.cam_from_world(c);
+  const auto axis = [&](std::size_t c) -> Eigen::Vector3d {
+    return input[c].rotation.transpose() * Eigen::Vector3d::UnitZ();
+  };
+  const auto fov = [&](std::size_t c) {
+    const Intrinsics& k = rig.cameras[c].intrinsics;
+    return 2 * std::atan(0.5 * k.width / k.fx);
+  };
+  std::vector<std::pair<std::size_t, std::size_t>> pairs;
+  for (std::size_t a = 0; a < n; ++a) {
+    const std::size_t b = (a + 1) % n;
+    if (n == 2 && a == 1) break;
+    pairs.emplace_back(a, b);
+  }
+  const std::size_t ring_pairs = pairs.size();
+  if (options.next_but_one && n > 4) {
+    for (std::size_t a = 0; a < n; ++a) {
+      const std::size_t b = (a + 2) % n;
+      const double between = std::acos(std::clamp(axis(a).dot(axis(b)), -1.0, 1.0));
+      // Views overlapping by at least a third of a field of view.
+      if (between < std::min(fov(a), fov(b)) * 2 / 3) pairs.emplace_back(a, b);
+    }
+  }
+  say(fmt::format("matching: {} pairs x {} sets", pairs.size(), sets.size()));
+  std::vector<PairMatches> matches(pairs.size() * sets.size());
+  parallel(matches.size(), threads, [&](std::size_t job) {
+    const std::size_t s = job / pairs.size();
+    const auto [a, b] = pairs[job % pairs.size()];
+    matches[job] = match_pair(rig.cameras[a], input[a], features[s][a], rig.cameras[b], input[b],
+                              features[s][b], options.epipolar_px);
+    matches[job].set = s;
+    matches[job].a = a;
+    matches[job].b = b;
+  });
+
+  // 3. A camera whose images fit neither neighbour: swapped, or its rig entry wrong.
+  std::vector<std::size_t> pair_inliers(pairs.size(), 0);
+  for (std::size_t p = 0; p < pairs.size(); ++p) {
+    for (std::size_t s = 0; s < sets.size(); ++s) pair_inliers[p] += matches[s * pairs.size() + p].xa.size();
+  }
+  const auto misfit = [&](std::size_t p) {
+    return pair_inliers[p] < options.min_pair_matches;
+  };
+  // Only where most of the ring matched: a scene without texture fails every pair alike.
+  const auto matched = static_cast<std::size_t>(
+      std::count_if(pair_inliers.begin(), pair_inliers.begin() + static_cast<long>(ring_pairs),
+                    [&](std::size_t m) { return m >= options.min_pair_matches; }));
+  if (n >= 3 && 2 * matched >= ring_pairs) {
+    for (std::size_t c = 0; c < n; ++c) {
+      const std::size_t before = (c + n - 1) % n;  // pair (c-1, c)
+      if (!misfit(before) || !misfit(c)) continue;
+      return fail(rig.cameras[c].id,
+                  fmt::format("its images fit neither neighbour ({}: {} matches, {}: {}; at least "
+                              "{} needed): is it swapped with another camera, or its entry in "
+                              "the rig file wrong?",
+                              rig.cameras[pairs[before].first].id, pair_inliers[before],
+                              rig.cameras[pairs[c].second].id, pair_inliers[c],
+                              options.min_pair_matches));
+    }
+  }
+  for (std::size_t p = 0; p < ring_pairs; ++p) {
+    if (pair_inliers[p] >= options.min_pair_matches) continue;
+    return fail(
+        fmt::format("{}-{}", rig.cameras[pairs[p].first].id, rig.cameras[pairs[p].second].id),
+        fmt::format("{} matches over {} sets (at least {} needed): the scene has too little "
+                    "texture where these two overlap; film a board both see (--board) or more "
+                    "sets",
+                    pair_inliers[p], sets.size(), options.min_pair_matches));
+  }
+
+  // 4. Tracks: each corner of a camera with where the tracker found it in the cameras after
+  // it (its neighbour, and the next-but-one): points seen by three cameras pin their depth, and
+  // with it the turn about the vertical that two views alone would trade for depth.
+  std::map<std::tuple<std::size_t, std::size_t, std::size_t>, std::vector<Observation>> by_corner;
+  for (const auto& m : matches) {
+    if (m.xa.empty()) continue;
+    std::vector<cv::Point2f> na, nb;
+    cv::undistortPoints(m.xa, na, camera_matrix(rig.cameras[m.a].intrinsics),
+                        distortion_of(rig.cameras[m.a].distortion));
+    cv::undistortPoints(m.xb, nb, camera_matrix(rig.cameras[m.b].intrinsics),
+                        distortion_of(rig.cameras[m.b].distortion));
+    for (std::size_t i = 0; i < m.xa.size(); ++i) {
+      auto& obs = by_corner[{m.set, m.a, m.corner[i]}];
+      if (obs.empty()) obs.push_back({m.a, m.xa[i], na[i]});
+      obs.push_back({m.b, m.xb[i], nb[i]});
+    }
+  }
+  std::vector<std::vector<Observation>> track_list;
+  for (auto& [key, obs] : by_corner) track_list.push_back(std::move(obs));
+  say(fmt::format("adjustment: {} tracks", track_list.size()));
+
+  // 5. The adjustment, from the input rig's poses.
+  std::vector<std::array<double, 3>> rotation(n), centre(n);
+  std::vector<std::array<double, 4>> k(n);
+  for (std::size_t c = 0; c < n; ++c) {
+    const Eigen::Matrix3d r = input[c].rotation;
+    double rm[9];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) rm[j * 3 + i] = r(i, j);  // column major
+    ceres::RotationMatrixToAngleAxis(rm, rotation[c].data());
+    const Eigen::Vector3d cc = input[c].centre();
+    centre[c] = {cc.x(), cc.y(), cc.z()};
+    const Intrinsics& ki = rig.cameras[c].intrinsics;
+    k[c] = {ki.fx, ki.fy, ki.cx, ki.cy};
+  }
+  std::vector<std::array<double, 3>> points(track_list.size());
+  for (std::size_t t = 0; t < track_list.size(); ++t) {
+    // The midpoint of the first two rays' closest approach, kept in front of both.
+    const auto ray = [&](const Observation& o) {
+      const Eigen::Vector3d d =
+          input[o.camera].rotation.transpose() * Eigen::Vector3d(o.normalised.x, o.normalised.y, 1);
+      return std::pair{input[o.camera].centre(), d.normalized()};
+    };
+    const auto [c1, d1] = ray(track_list[t][0]);
+    const auto [c2, d2] = ray(track_list[t][1]);
+    const Eigen::Vector3d w = c1 - c2;
+    const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w);
+    const double denom = 1 - b * b;
+    double s1 = 10;
+    if (denom > 1e-9) s1 = (b * e - d) / denom;
+    s1 = std::clamp(s1, 0.1, 100.0);
+    const Eigen::Vector3d x = c1 + s1 * d1;
+    points[t] = {x.x(), x.y(), x.z()};
+  }
+  ceres::Solver::Options solver;
+  solver.linear_solver_type = ceres::DENSE_SCHUR;
+  solver.max_num_iterations = 100;
+  solver.num_threads = static_cast<int>(threads);
+  solver.function_tolerance = 1e-9;
+  const auto residual_px = [&](std::size_t t, const Observation& o) {
+    const auto& d = rig.cameras[o.camera].distortion;
+    const Reprojection r{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}};
+    std::array<double, 2> e{};
+    r(rotation[o.camera].data(), centre[o.camera].data(), points[t].data(), k[o.camera].data(),
+      e.data());
+    return std::hypot(e[0], e[1]);
+  };
+  // Two passes. First the rotations and points with every centre held where the rig says: from
+  // the small baselines of a ring the centres are weakly observable, and a rotation error is what
+  // breaks the stereo. The observations that then still miss by more than kOutlierPx are dropped
+  // (matches the essential matrix let through). Then the centres too, each tied to the rig's by a
+  // prior of kCentreSigmaM: a built ring is within millimetres of its drawing, and the scene
+  // alone cannot say where along the ring a camera sits when it is far away.
+  constexpr double kOutlierPx = 3;
+  constexpr double kCentreSigmaM = 0.02;
+  std::vector<bool> kept(track_list.size(), true);
+  std::vector<std::vector<ceres::ResidualBlockId>> blocks_of_camera(n);
+  std::unique_ptr<ceres::Problem> problem;
+  for (const bool free_centres : {false, true}) {
+    problem = std::make_unique<ceres::Problem>();
+    for (auto& b : blocks_of_camera) b.clear();
+    for (std::size_t t = 0; t < track_list.size(); ++t) {
+      if (!kept[t]) continue;
+      for (const Observation& o : track_list[t]) {
+        const auto& d = rig.cameras[o.camera].distortion;
+        auto* cost = new ceres::AutoDiffCostFunction<Reprojection, 2, 3, 3, 3, 4>(
+            new Reprojection{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}});
+        blocks_of_camera[o.camera].push_back(problem->AddResidualBlock(
+            cost, new ceres::HuberLoss(1.0), rotation[o.camera].data(), centre[o.camera].data(),
+            points[t].data(), k[o.camera].data()));
+      }
+    }
+    for (std::size_t c = 0; c < n; ++c) {
+      if (!problem->HasParameterBlock(centre[c].data())) continue;
+      if (!free_centres || c == 0) {
+        problem->SetParameterBlockConstant(centre[c].data());
+      } else {
+        const Eigen::Vector3d at = input[c].centre();
+        problem->AddResidualBlock(
+            new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(
+                new CentrePrior{{at.x(), at.y(), at.z()}, 1 / kCentreSigmaM}),
+            nullptr, centre[c].data());
+      }
+    }
+    // The gauge: cam00's pose stays (the world frame is fixed afterwards).
+    if (problem->HasParameterBlock(rotation[0].data()))
+      problem->SetParameterBlockConstant(rotation[0].data());
+    for (std::size_t c = 0; c < n; ++c) {
+      if (!options.refine_intrinsics && problem->HasParameterBlock(k[c].data()))
+        problem->SetParameterBlockConstant(k[c].data());
+    }
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, problem.get(), &summary);
+    if (!summary.IsSolutionUsable()) return fail("bundle adjustment", summary.message);
+    if (free_centres) break;
+    for (std::size_t t = 0; t < track_list.size(); ++t) {
+      for (const Observation& o : track_list[t]) {
+        if (residual_px(t, o) > kOutlierPx) kept[t] = false;
+      }
+    }
+  }
+
+  // 6. The world frame of geometry.md.
+  ExtrinsicsResult result;
+  std::vector<CamFromWorld> estimated(n);
+  for (std::size_t c = 0; c < n; ++c) {
+    double rm[9];
+    ceres::AngleAxisToRotationMatrix(rotation[c].data(), rm);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) estimated[c].rotation(i, j) = rm[j * 3 + i];
+    const Eigen::Vector3d cc(centre[c][0], centre[c][1], centre[c][2]);
+    estimated[c].translation = -estimated[c].rotation * cc;
+  }
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const auto& p : estimated) centroid += p.centre() / static_cast<double>(n);
+  Eigen::Matrix3d spread = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d down = Eigen::Vector3d::Zero();
+  for (const auto& p : estimated) {
+    const Eigen::Vector3d d = p.centre() - centroid;
+    spread += d * d.transpose();
+    down += p.rotation.transpose() * Eigen::Vector3d::UnitY();
+  }
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitY();
+  if (n >= 3) {
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(spread, Eigen::ComputeFullU);
+    normal = svd.matrixU().col(2);
+  }
+  if (normal.dot(down) < 0) normal = -normal;
+  Eigen::Matrix3d level = Eigen::Quaterniond::FromTwoVectors(normal, Eigen::Vector3d::UnitY())
+                              .toRotationMatrix();
+  const auto axis_of = [](const CamFromWorld& p) -> Eigen::Vector3d {
+    return p.rotation.transpose() * Eigen::Vector3d::UnitZ();
+  };
+  // Azimuth grows to the viewer's right, i.e. clockwise seen from above (-Y): a turn by +delta
+  // in azimuth is a rotation by +delta about +Y.
+  const double turn = azimuth(axis_of(input[0])) - azimuth(level * axis_of(estimated[0]));
+  const Eigen::Matrix3d spin = Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const Eigen::Matrix3d world = spin * level;
+  double mean_radius = 0;
+  for (const auto& p : estimated) mean_radius += (p.centre() - centroid).norm() / n;
+  const double s = mean_radius > 0 ? rig.radius_m / mean_radius : 1;
+  result.rig = rig;
+  for (std::size_t c = 0; c < n; ++c) {
+    const Eigen::Vector3d cc = s * world * (estimated[c].centre() - centroid);
+    CamFromWorld p;
+    p.rotation = estimated[c].rotation * world.transpose();
+    p.translation = -p.rotation * cc;
+    estimated[c] = p;
+    result.rig.cameras[c].pose = p;
+    if (options.refine_intrinsics) {
+      Intrinsics& ki = result.rig.cameras[c].intrinsics;
+      ki.fx = k[c][0];
+      ki.fy = k[c][1];
+      ki.cx = k[c][2];
+      ki.cy = k[c][3];
+    }
+  }
+
+  // 7. The report.
+  std::vector<double> sum(n, 0);
+  std::vector<std::size_t> count(n, 0);
+  double total = 0;
+  std::size_t total_count = 0;
+  for (std::size_t c = 0; c < n; ++c) {
+    for (const auto id : blocks_of_camera[c]) {
+      double cost = 0;
+      std::array<double, 2> r{};
+      problem->EvaluateResidualBlock(id, false, &cost, r.data(), nullptr);
+      const double sq = r[0] * r[0] + r[1] * r[1];
+      sum[c] += sq;
+      ++count[c];
+      total += sq;
+      ++total_count;
+    }
+  }
+  // The centres' uncertainty along the ring, from the adjustment's covariance.
+  std::vector<double> along_sigma(n, -1);
+  {
+    ceres::Covariance::Options co;
+    co.num_threads = static_cast<int>(threads);
+    co.algorithm_type = ceres::SPARSE_QR;
+    ceres::Covariance covariance(co);
+    std::vector<std::pair<const double*, const double*>> wanted;
+    for (std::size_t c = 1; c < n; ++c) wanted.emplace_back(centre[c].data(), centre[c].data());
+    if (covariance.Compute(wanted, problem.get())) {
+      for (std::size_t c = 1; c < n; ++c) {
+        Eigen::Matrix3d cov;
+        covariance.GetCovarianceBlock(centre[c].data(), centre[c].data(), cov.data());
+        // In the fixed world frame (scaled); the tangent of the ring at the camera.
+        const Eigen::Matrix3d m = s * s * world * cov * world.transpose();
+        const Eigen::Vector3d at = estimated[c].centre();
+        const Eigen::Vector3d tangent =
+            Eigen::Vector3d(-at.z(), 0, at.x()).normalized();  // perpendicular in Y = 0
+        along_sigma[c] = std::sqrt(std::max(0.0, tangent.dot(m * tangent))) * 1e3;
+      }
+      along_sigma[0] = 0;  // held (the gauge)
+    } else {
+      result.warnings.push_back("the centres' covariance could not be computed");
+    }
+  }
+  for (std::size_t c = 0; c < n; ++c) {
+    ExtrinsicsCamera cam;
+    cam.id = rig.cameras[c].id;
+    cam.matches = count[c];
+    cam.reprojection_rms_px = count[c] ? std::sqrt(sum[c] / static_cast<double>(count[c])) : 0;
+    cam.rotation_change_deg =
+        rotation_angle_deg(estimated[c].rotation * input[c].rotation.transpose());
+    cam.translation_change_mm = (estimated[c].centre() - input[c].centre()).norm() * 1e3;
+    cam.along_ring_sigma_mm = along_sigma[c];
+    result.cameras.push_back(cam);
+  }
+  result.rms_px = total_count ? std::sqrt(total / static_cast<double>(total_count)) : 0;
+  for (std::size_t p = 0; p < pairs.size(); ++p) {
+    const auto [a, b] = pairs[p];
+    std::vector<cv::Point2f> xa, xb;
+    for (std::size_t set = 0; set < sets.size(); ++set) {
+      const PairMatches& m = matches[set * pairs.size() + p];
+      xa.insert(xa.end(), m.xa.begin(), m.xa.end());
+      xb.insert(xb.end(), m.xb.begin(), m.xb.end());
+    }
+    ExtrinsicsPair pr;
+    pr.a = a;
+    pr.b = b;
+    pr.matches = pair_inliers[p];
+    pr.vertical_residual_px =
+        vertical_residual(rig.cameras[a], estimated[a], rig.cameras[b], estimated[b], xa, xb);
+    pr.vertical_residual_before_px =
+        vertical_residual(rig.cameras[a], input[a], rig.cameras[b], input[b], xa, xb);
+    result.pairs.push_back(pr);
+    if (p >= ring_pairs && pr.matches < options.min_pair_matches) {
+      result.warnings.push_back(fmt::format("{}-{}: only {} matches (next-but-one neighbours)",
+                                            rig.cameras[a].id, rig.cameras[b].id, pr.matches));
+    }
+  }
+  result.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return result;
+}
+
+}  // namespace omnicap::calib

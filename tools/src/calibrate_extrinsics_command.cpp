@@ -1,0 +1,174 @@
+// omnicap calibrate extrinsics (issue 26, shared/spec/interfaces.md "Calibration"): the ring's
+// poses from ordinary scene frames, read from set folders or a recorded take, estimated by
+// calib::calibrate_extrinsics, written as the rig with poses.
+
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "cli.h"
+#include "frame_files.h"
+#include "json_text.h"
+#include "omnicap/calib/extrinsics.h"
+#include "omnicap/render/take_render.h"
+#include "omnicap/render/take_sets.h"
+#include "rig_source.h"
+
+namespace omnicap::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ExtrinsicsArgs {
+  std::string rig_path;
+  std::vector<std::string> frames_dirs;
+  std::string take_dir;
+  std::string sets;
+  std::string api;
+  std::string out;
+  bool json = false;
+  bool refine_intrinsics = false;
+  int max_features = 4000;
+  std::size_t min_matches = 40;
+  unsigned threads = 0;
+};
+
+/// The sets of a take in `range` (the take's own frames; the rig's cameras by id).
+std::vector<calib::FrameSet> take_sets(const ExtrinsicsArgs& a, const config::Rig& rig,
+                                       const std::string& rig_label) {
+  const render::TakeSource take = value_or_bad_input(
+      render::open_take_source(record::TakeLocation(a.take_dir), rig, rig_label));
+  const render::SetRange range =
+      a.sets.empty() ? render::SetRange{0, std::min<std::uint64_t>(1, take.sets())}
+                     : value_or_bad_input(render::parse_set_range(a.sets, take.sets()));
+  std::vector<calib::FrameSet> sets;
+  auto read = render::read_sets(take, range.first, range.end, [&](render::TakeSet&& s) {
+    // Views of the take's chunk buffers, which the set keeps: own copies outlive it.
+    calib::FrameSet frames;
+    for (const cv::Mat& f : s.frames) frames.push_back(f.clone());
+    sets.push_back(std::move(frames));
+    return true;
+  });
+  if (!read) throw BadInput(read.error());
+  if (sets.empty()) {
+    throw BadInput(fmt::format("{}: --sets {}: the take recorded none of these sets", a.take_dir,
+                               a.sets.empty() ? std::string("0:1") : a.sets));
+  }
+  return sets;
+}
+
+void run_extrinsics(const ExtrinsicsArgs& a) {
+  const int inputs = (a.frames_dirs.empty() ? 0 : 1) + (a.take_dir.empty() ? 0 : 1) +
+                     (a.api.empty() ? 0 : 1);
+  if (inputs != 1) throw BadInput("calibrate extrinsics: give one of --frames, --take or --api");
+  if (!a.sets.empty() && a.take_dir.empty() && a.api.empty())
+    throw BadInput("calibrate extrinsics: --sets goes with --take or --api");
+  if (!a.api.empty()) {
+    throw CommandFailed(
+        "calibrate extrinsics: --api (sets grabbed from a running omnicapd) is not available in "
+        "this build: omnicapd serves no full-resolution frames yet; record a short take and give "
+        "--take instead");
+  }
+  const LoadedRig loaded = load_rig_or_default(a.rig_path);
+  ProgressLine progress("calibrate");
+  std::vector<calib::FrameSet> sets;
+  if (!a.take_dir.empty()) {
+    sets = take_sets(a, loaded.rig, loaded.label);
+  } else {
+    for (const std::string& dir : a.frames_dirs) {
+      Frames frames = read_rig_frames(loaded, dir, progress);
+      sets.push_back(std::move(frames.images));
+    }
+  }
+  calib::ExtrinsicsOptions o;
+  o.refine_intrinsics = a.refine_intrinsics;
+  o.max_features = a.max_features;
+  o.min_pair_matches = a.min_matches;
+  o.threads = a.threads;
+  const auto result = value_or_bad_input(calib::calibrate_extrinsics(
+      loaded.rig, sets, o, [&](const std::string& stage) { progress.show(stage, ""); }));
+  progress.end();
+  for (const std::string& w : result.warnings) progress.note(w);
+  value_or_bad_input(config::save_rig_file(result.rig, a.out));
+
+  const auto& rig = result.rig;
+  if (a.json) {
+    nlohmann::ordered_json j;
+    j["rig"] = a.out;
+    j["sets"] = sets.size();
+    j["cameras"] = nlohmann::ordered_json::array();
+    for (const auto& c : result.cameras) {
+      j["cameras"].push_back({{"id", c.id},
+                              {"reprojection_rms_px", c.reprojection_rms_px},
+                              {"rotation_change_deg", c.rotation_change_deg},
+                              {"translation_change_mm", c.translation_change_mm},
+                              {"matches", c.matches},
+                              {"along_ring_sigma_mm", c.along_ring_sigma_mm}});
+    }
+    j["pairs"] = nlohmann::ordered_json::array();
+    for (const auto& p : result.pairs) {
+      j["pairs"].push_back({{"a", rig.cameras[p.a].id},
+                            {"b", rig.cameras[p.b].id},
+                            {"matches", p.matches},
+                            {"vertical_residual_px", p.vertical_residual_px},
+                            {"vertical_residual_before_px", p.vertical_residual_before_px}});
+    }
+    j["rms_px"] = result.rms_px;
+    j["seconds"] = result.seconds;
+    j["warnings"] = result.warnings;
+    std::cout << json_text(j, 2) << "\n";
+    return;
+  }
+  fmt::print("{:<10} {:>8} {:>9} {:>9} {:>8} {:>10}\n", "camera", "rms_px", "turned°", "moved_mm",
+             "matches", "±along_mm");
+  for (const auto& c : result.cameras) {
+    fmt::print("{:<10} {:>8.3f} {:>9.3f} {:>9.2f} {:>8} {:>10}\n", c.id, c.reprojection_rms_px,
+               c.rotation_change_deg, c.translation_change_mm, c.matches,
+               c.along_ring_sigma_mm < 0 ? std::string("?")
+                                         : fmt::format("{:.2f}", c.along_ring_sigma_mm));
+  }
+  fmt::print("{:<16} {:>8} {:>22}\n", "pair", "matches", "vertical px (before)");
+  for (const auto& p : result.pairs) {
+    fmt::print("{:<16} {:>8} {:>12.3f} ({:.3f})\n",
+               rig.cameras[p.a].id + "-" + rig.cameras[p.b].id, p.matches, p.vertical_residual_px,
+               p.vertical_residual_before_px);
+  }
+  fmt::print("{} sets, rms {:.3f} px, {:.1f} s -> {}\n", sets.size(), result.rms_px,
+             result.seconds, a.out);
+}
+
+}  // namespace
+
+void add_calibrate_extrinsics(CLI::App& calibrate) {
+  auto a = std::make_shared<ExtrinsicsArgs>();
+  auto* cmd = calibrate.add_subcommand(
+      "extrinsics",
+      "Estimate every camera's pose from ordinary scene frames (no target): features matched "
+      "between ring neighbours, one bundle adjustment (docs/calibration.md). Writes the rig with "
+      "poses; the report gives each camera's change and each pair's vertical residual.");
+  cmd->add_option("--rig", a->rig_path, "The rig to start from (its poses, or the ideal ones)")
+      ->required();
+  cmd->add_option("--frames", a->frames_dirs,
+                  "A folder of one synchronized set (<id>.png per camera); repeat for more sets");
+  cmd->add_option("--take", a->take_dir, "A recorded take to read sets from");
+  cmd->add_option("--sets", a->sets, "With --take: the sets A:B to use (default: the first)");
+  cmd->add_option("--api", a->api, "Grab sets from a running omnicapd at HOST:PORT");
+  cmd->add_option("--out", a->out, "The calibrated rig file to write")->required();
+  cmd->add_flag("--json", a->json, "The report as JSON on stdout");
+  cmd->add_flag("--refine-intrinsics", a->refine_intrinsics,
+                "Refine each camera's fx, fy, cx, cy too (distortion kept)");
+  cmd->add_option("--max-features", a->max_features, "Features per image")
+      ->check(CLI::Range(100, 50000))
+      ->capture_default_str();
+  cmd->add_option("--min-matches", a->min_matches, "Matches a ring pair needs")
+      ->check(CLI::Range(8, 100000))
+      ->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads (0: one per core)")->capture_default_str();
+  cmd->callback([a] { run_extrinsics(*a); });
+}
+
+}  // namespace omnicap::cli
