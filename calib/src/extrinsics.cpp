@@ -182,7 +182,7 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
   std::vector<cv::Point2f> xa, xb;
   std::vector<std::size_t> corner;
   for (std::size_t i = 0; i < from.size(); ++i) {
-    if (!ok[i] || !back_ok[i] || cv::norm(back[i] - from[i]) > 0.5) continue;
+    if (!ok[i] || !back_ok[i] || cv::norm(back[i] - from[i]) > 1.0) continue;
     const cv::Point2f in_b = apply(h, to[i]);
     if (in_b.x < 0 || in_b.y < 0 || in_b.x > cb.intrinsics.width - 1 ||
         in_b.y > cb.intrinsics.height - 1) {
@@ -190,6 +190,7 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
     }
     xa.push_back(from[i]);
     xb.push_back(in_b);
+    if (getenv("DBG2")) fprintf(stderr, "DBG2 %.1f %.1f\n", from[i].x, from[i].y);
     corner.push_back(from_corner[i]);
   }
   if (xa.size() < 8) return out;
@@ -371,8 +372,9 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     for (std::size_t a = 0; a < n; ++a) {
       const std::size_t b = (a + 2) % n;
       const double between = std::acos(std::clamp(axis(a).dot(axis(b)), -1.0, 1.0));
-      // Views overlapping by at least a third of a field of view.
-      if (between < std::min(fov(a), fov(b)) * 2 / 3) pairs.emplace_back(a, b);
+      // Views overlapping by at least a tenth of a field of view: their shared corners make
+      // the three-view tracks (see 4.).
+      if (between < std::min(fov(a), fov(b)) * 0.9) pairs.emplace_back(a, b);
     }
   }
   say(fmt::format("matching: {} pairs x {} sets", pairs.size(), sets.size()));
@@ -391,6 +393,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   std::vector<std::size_t> pair_inliers(pairs.size(), 0);
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     for (std::size_t s = 0; s < sets.size(); ++s) pair_inliers[p] += matches[s * pairs.size() + p].xa.size();
+    if (getenv("DBG")) fprintf(stderr, "DBG pair %zu-%zu %zu\n", pairs[p].first, pairs[p].second, pair_inliers[p]);
   }
   const auto misfit = [&](std::size_t p) {
     return pair_inliers[p] < options.min_pair_matches;
@@ -489,10 +492,10 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       e.data());
     return std::hypot(e[0], e[1]);
   };
-  // Two passes. First the rotations and points with every centre held where the rig says: from
-  // the small baselines of a ring the centres are weakly observable, and a rotation error is what
-  // breaks the stereo. The observations that then still miss by more than kOutlierPx are dropped
-  // (matches the essential matrix let through). Then the centres too, each tied to the rig's by a
+  // First the rotations and points with every centre held where the rig says: from the small
+  // baselines of a ring the centres are weakly observable, and a rotation error is what breaks
+  // the stereo. The tracks that then still miss by more than kOutlierPx are dropped (matches the
+  // epipolar band let through). Then the centres too, and once more after a tighter cut, each tied to the rig's by a
   // prior of kCentreSigmaM: a built ring is within millimetres of its drawing, and the scene
   // alone cannot say where along the ring a camera sits when it is far away.
   constexpr double kOutlierPx = 3;
@@ -500,7 +503,10 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   std::vector<bool> kept(track_list.size(), true);
   std::vector<std::vector<ceres::ResidualBlockId>> blocks_of_camera(n);
   std::unique_ptr<ceres::Problem> problem;
-  for (const bool free_centres : {false, true}) {
+  // Passes: centres held; centres free; centres free again after the tighter outlier cut.
+  constexpr std::array<double, 3> kCutPx = {kOutlierPx, kOutlierPx / 3, 0};
+  for (std::size_t pass = 0; pass < kCutPx.size(); ++pass) {
+    const bool free_centres = pass > 0;
     problem = std::make_unique<ceres::Problem>();
     for (auto& b : blocks_of_camera) b.clear();
     for (std::size_t t = 0; t < track_list.size(); ++t) {
@@ -536,10 +542,10 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     ceres::Solver::Summary summary;
     ceres::Solve(solver, problem.get(), &summary);
     if (!summary.IsSolutionUsable()) return fail("bundle adjustment", summary.message);
-    if (free_centres) break;
+    if (kCutPx[pass] == 0) break;
     for (std::size_t t = 0; t < track_list.size(); ++t) {
       for (const Observation& o : track_list[t]) {
-        if (residual_px(t, o) > kOutlierPx) kept[t] = false;
+        if (residual_px(t, o) > kCutPx[pass]) kept[t] = false;
       }
     }
   }

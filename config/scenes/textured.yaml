@@ -1,4 +1,4 @@
-# textured: the indoor room (indoor.yaml) with walls of fine, high-contrast noise (10 to 40 cycles
+# textured: the indoor room (indoor.yaml) with walls of fine, high-contrast noise (5 to 20 cycles
 # per metre): a scene with the texture calibration from scene features needs, as a
 # real room or set has it (omnicap calibrate extrinsics; docs/calibration.md).
 scene:
@@ -15,7 +15,7 @@ objects:
     texture:
       type: noise
       colors: [[0.55, 0.5, 0.42], [0.92, 0.88, 0.78]]
-      max_frequency_per_m: 40
+      max_frequency_per_m: 20
       octaves: 3
       seed: 11
       contrast: 1.6

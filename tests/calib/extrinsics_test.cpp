@@ -21,6 +21,7 @@
 #include "omnicap/config/scene.h"
 #include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
+#include "support/small_rig.h"
 
 namespace omnicap::test {
 namespace {
@@ -109,6 +110,46 @@ TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
     EXPECT_LT(p.vertical_residual_px, p.vertical_residual_before_px)
         << r->rig.cameras[p.a].id << "-" << r->rig.cameras[p.b].id;
   }
+}
+
+/// A 12-camera ring of 640 x 640 cameras (faster to film than sim16), perturbed like sim16's.
+class TwelveCameras : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    nominal_ = small_rig(12, 640, 80);
+    truth_ = drivers::sim::perturbed_rig(nominal_, 1 * kDeg, 0.004, 3);
+  }
+  static inline config::Rig nominal_, truth_;
+};
+
+TEST_F(TwelveCameras, OneCameraThreeDegreesOffIsFoundFromTheNominalRig) {
+  config::Rig truth = truth_;
+  // cam05 turned 3 degrees about an oblique axis on top of the perturbation.
+  CamFromWorld p = truth.cam_from_world(5);
+  const Eigen::Matrix3d knock =
+      Eigen::AngleAxisd(3 * kDeg, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
+  const Eigen::Vector3d centre = p.centre();
+  p.rotation = knock * p.rotation;
+  p.translation = -p.rotation * centre;
+  truth.cameras[5].pose = p;
+  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  auto r = calib::calibrate_extrinsics(nominal_, sets);
+  ASSERT_TRUE(r) << r.error().message();
+  const auto errors = rotation_errors_deg(r->rig, truth);
+  std::printf("12 cameras, cam05 3 deg off: error median %.4f max %.4f deg (cam05 %.4f)\n",
+              median(errors), *std::max_element(errors.begin(), errors.end()), errors[5]);
+  EXPECT_LE(median(errors), 0.05);
+  EXPECT_LE(*std::max_element(errors.begin(), errors.end()), 0.15);
+  EXPECT_GT(r->cameras[5].rotation_change_deg, 2.5) << "the report shows the knock";
+}
+
+TEST_F(TwelveCameras, ACameraSwappedInTheRigFileIsNamed) {
+  calib::FrameSet set = film(truth_, scene("textured.yaml"));
+  std::swap(set[4], set[9]);  // the rig file names cam04's images cam09 and back
+  auto r = calib::calibrate_extrinsics(nominal_, std::vector<calib::FrameSet>{set});
+  ASSERT_FALSE(r);
+  EXPECT_THAT(r.error().where, ::testing::AnyOf("cam04", "cam09"));
+  EXPECT_THAT(r.error().reason, HasSubstr("swapped"));
 }
 
 TEST(Extrinsics, ImagesOfTheWrongSizeAreRefusedNamingTheCamera) {
