@@ -15,11 +15,11 @@
 #include <cmath>
 #include <exception>
 #include <map>
-#include <tuple>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <tuple>
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
@@ -27,8 +27,8 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
-#include <opencv2/video/tracking.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 namespace omnicap::calib {
 
@@ -94,7 +94,7 @@ double rotation_angle_deg(const Eigen::Matrix3d& r) {
 }
 
 constexpr int kWindow = 31;
-constexpr int kLevels = 4;
+constexpr int kLevels = 3;
 
 /// Pixels of camera `from` seen by camera `to` if they were at infinity (the rotation alone):
 /// where the tracker starts looking. nullopt where the ray is behind `to`.
@@ -121,19 +121,20 @@ std::vector<std::optional<cv::Point2f>> at_infinity(const config::CameraSpec& fr
   cv::projectPoints(rays, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), camera_matrix(to.intrinsics),
                     distortion_of(to.distortion), projected);
   for (std::size_t j = 0; j < index.size(); ++j)
-    out[index[j]] = cv::Point2f(static_cast<float>(projected[j].x), static_cast<float>(projected[j].y));
+    out[index[j]] =
+        cv::Point2f(static_cast<float>(projected[j].x), static_cast<float>(projected[j].y));
   return out;
 }
 
 /// The geometric inliers of camera a's corners in camera b: each corner tracked into b (pyramidal
-/// Lucas-Kanade from where it would be at infinity, in b turned to a's view) and back, kept when the way back returns
-/// within 0.5 px and near its epipolar line under the rig's poses.
+/// Lucas-Kanade from where it would be at infinity, in b turned to a's view) and back, kept when
+/// the way back returns within 0.5 px and near its epipolar line under the rig's poses.
 PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, const Features& fa,
-                       const config::CameraSpec& cb, const CamFromWorld& pb, const Features& fb,
-                       double epipolar_px) {
+                       const std::vector<cv::Point2f>& corners, const config::CameraSpec& cb,
+                       const CamFromWorld& pb, const Features& fb, double epipolar_px) {
   PairMatches out;
-  if (fa.corners.size() < 8 || fb.grey.empty()) return out;
-  const auto guess = at_infinity(ca, pa, cb, pb, fa.corners);
+  if (corners.size() < 8 || fb.grey.empty()) return out;
+  const auto guess = at_infinity(ca, pa, cb, pb, corners);
   std::vector<cv::Point2f> from, to;
   std::vector<std::size_t> from_corner;
   const float margin = kWindow;
@@ -144,7 +145,7 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
         g.y > cb.intrinsics.height + margin) {
       continue;
     }
-    from.push_back(fa.corners[i]);
+    from.push_back(corners[i]);
     from_corner.push_back(i);
     to.push_back(g);
   }
@@ -156,8 +157,7 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
   cv::Matx33d turn_cv;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) turn_cv(i, j) = turn(i, j);
-  const cv::Matx33d h =
-      camera_matrix(cb.intrinsics) * turn_cv * camera_matrix(ca.intrinsics).inv();
+  const cv::Matx33d h = camera_matrix(cb.intrinsics) * turn_cv * camera_matrix(ca.intrinsics).inv();
   const cv::Matx33d h_inv = h.inv();
   const auto apply = [](const cv::Matx33d& m, const cv::Point2f& x) {
     const cv::Vec3d y = m * cv::Vec3d(x.x, x.y, 1);
@@ -173,12 +173,10 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
   std::vector<unsigned char> ok, back_ok;
   std::vector<float> error;
   cv::calcOpticalFlowPyrLK(fa.pyramid, turned_pyramid, from, to, ok, error,
-                           cv::Size(kWindow, kWindow), kLevels, stop,
-                           cv::OPTFLOW_USE_INITIAL_FLOW);
+                           cv::Size(kWindow, kWindow), kLevels, stop, cv::OPTFLOW_USE_INITIAL_FLOW);
   std::vector<cv::Point2f> back = from;
   cv::calcOpticalFlowPyrLK(turned_pyramid, fa.pyramid, to, back, back_ok, error,
-                           cv::Size(kWindow, kWindow), kLevels, stop,
-                           cv::OPTFLOW_USE_INITIAL_FLOW);
+                           cv::Size(kWindow, kWindow), kLevels, stop, cv::OPTFLOW_USE_INITIAL_FLOW);
   std::vector<cv::Point2f> xa, xb;
   std::vector<std::size_t> corner;
   for (std::size_t i = 0; i < from.size(); ++i) {
@@ -190,7 +188,6 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
     }
     xa.push_back(from[i]);
     xb.push_back(in_b);
-    if (getenv("DBG2")) fprintf(stderr, "DBG2 %.1f %.1f\n", from[i].x, from[i].y);
     corner.push_back(from_corner[i]);
   }
   if (xa.size() < 8) return out;
@@ -255,7 +252,8 @@ struct CentrePrior {
   double weight;
   template <typename T>
   bool operator()(const T* centre, T* residual) const {
-    for (int i = 0; i < 3; ++i) residual[i] = T(weight) * (centre[i] - T(at[static_cast<std::size_t>(i)]));
+    for (int i = 0; i < 3; ++i)
+      residual[i] = T(weight) * (centre[i] - T(at[static_cast<std::size_t>(i)]));
     return true;
   }
 };
@@ -382,8 +380,8 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   parallel(matches.size(), threads, [&](std::size_t job) {
     const std::size_t s = job / pairs.size();
     const auto [a, b] = pairs[job % pairs.size()];
-    matches[job] = match_pair(rig.cameras[a], input[a], features[s][a], rig.cameras[b], input[b],
-                              features[s][b], options.epipolar_px);
+    matches[job] = match_pair(rig.cameras[a], input[a], features[s][a], features[s][a].corners,
+                              rig.cameras[b], input[b], features[s][b], options.epipolar_px);
     matches[job].set = s;
     matches[job].a = a;
     matches[job].b = b;
@@ -392,12 +390,10 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   // 3. A camera whose images fit neither neighbour: swapped, or its rig entry wrong.
   std::vector<std::size_t> pair_inliers(pairs.size(), 0);
   for (std::size_t p = 0; p < pairs.size(); ++p) {
-    for (std::size_t s = 0; s < sets.size(); ++s) pair_inliers[p] += matches[s * pairs.size() + p].xa.size();
-    if (getenv("DBG")) fprintf(stderr, "DBG pair %zu-%zu %zu\n", pairs[p].first, pairs[p].second, pair_inliers[p]);
+    for (std::size_t s = 0; s < sets.size(); ++s)
+      pair_inliers[p] += matches[s * pairs.size() + p].xa.size();
   }
-  const auto misfit = [&](std::size_t p) {
-    return pair_inliers[p] < options.min_pair_matches;
-  };
+  const auto misfit = [&](std::size_t p) { return pair_inliers[p] < options.min_pair_matches; };
   // Only where most of the ring matched: a scene without texture fails every pair alike.
   const auto matched = static_cast<std::size_t>(
       std::count_if(pair_inliers.begin(), pair_inliers.begin() + static_cast<long>(ring_pairs),
@@ -406,13 +402,13 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     for (std::size_t c = 0; c < n; ++c) {
       const std::size_t before = (c + n - 1) % n;  // pair (c-1, c)
       if (!misfit(before) || !misfit(c)) continue;
-      return fail(rig.cameras[c].id,
-                  fmt::format("its images fit neither neighbour ({}: {} matches, {}: {}; at least "
-                              "{} needed): is it swapped with another camera, or its entry in "
-                              "the rig file wrong?",
-                              rig.cameras[pairs[before].first].id, pair_inliers[before],
-                              rig.cameras[pairs[c].second].id, pair_inliers[c],
-                              options.min_pair_matches));
+      return fail(
+          rig.cameras[c].id,
+          fmt::format("its images fit neither neighbour ({}: {} matches, {}: {}; at least "
+                      "{} needed): is it swapped with another camera, or its entry in "
+                      "the rig file wrong?",
+                      rig.cameras[pairs[before].first].id, pair_inliers[before],
+                      rig.cameras[pairs[c].second].id, pair_inliers[c], options.min_pair_matches));
     }
   }
   for (std::size_t p = 0; p < ring_pairs; ++p) {
@@ -425,9 +421,28 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
                     pair_inliers[p], sets.size(), options.min_pair_matches));
   }
 
+  // 3b. Chains: where each corner of a camera was found in its neighbour, tracked on into the
+  // neighbour's neighbour (the views of cameras two apart can differ too much to track between
+  // directly).
+  std::vector<PairMatches> chained(ring_pairs * sets.size());
+  if (n >= 3) {
+    parallel(chained.size(), threads, [&](std::size_t job) {
+      const std::size_t s = job / ring_pairs, p = job % ring_pairs;
+      const PairMatches& first = matches[s * pairs.size() + p];
+      const std::size_t b = first.b, c = (b + 1) % n;
+      if (c == first.a || first.xb.empty()) return;
+      chained[job] = match_pair(rig.cameras[b], input[b], features[s][b], first.xb, rig.cameras[c],
+                                input[c], features[s][c], options.epipolar_px);
+      chained[job].set = s;
+      chained[job].a = b;
+      chained[job].b = c;
+    });
+  }
+
   // 4. Tracks: each corner of a camera with where the tracker found it in the cameras after
-  // it (its neighbour, and the next-but-one): points seen by three cameras pin their depth, and
-  // with it the turn about the vertical that two views alone would trade for depth.
+  // it (its neighbour, and the next-but-one, directly or through the neighbour): points seen by
+  // three cameras pin their depth, and with it the turn about the vertical that two views alone
+  // would trade for depth.
   std::map<std::tuple<std::size_t, std::size_t, std::size_t>, std::vector<Observation>> by_corner;
   for (const auto& m : matches) {
     if (m.xa.empty()) continue;
@@ -442,9 +457,24 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       obs.push_back({m.b, m.xb[i], nb[i]});
     }
   }
+  for (std::size_t job = 0; job < chained.size(); ++job) {
+    const PairMatches& m = chained[job];
+    if (m.xb.empty()) continue;
+    const PairMatches& first = matches[m.set * pairs.size() + job % ring_pairs];
+    std::vector<cv::Point2f> nc;
+    cv::undistortPoints(m.xb, nc, camera_matrix(rig.cameras[m.b].intrinsics),
+                        distortion_of(rig.cameras[m.b].distortion));
+    for (std::size_t i = 0; i < m.xb.size(); ++i) {
+      // m.corner[i] indexes first's matches; its corner of camera first.a starts the track.
+      auto& obs = by_corner[{m.set, first.a, first.corner[m.corner[i]]}];
+      if (std::any_of(obs.begin(), obs.end(),
+                      [&](const Observation& o) { return o.camera == m.b; }))
+        continue;  // found directly too
+      obs.push_back({m.b, m.xb[i], nc[i]});
+    }
+  }
   std::vector<std::vector<Observation>> track_list;
   for (auto& [key, obs] : by_corner) track_list.push_back(std::move(obs));
-  say(fmt::format("adjustment: {} tracks", track_list.size()));
 
   // 5. The adjustment, from the input rig's poses.
   std::vector<std::array<double, 3>> rotation(n), centre(n);
@@ -483,7 +513,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   solver.linear_solver_type = ceres::DENSE_SCHUR;
   solver.max_num_iterations = 100;
   solver.num_threads = static_cast<int>(threads);
-  solver.function_tolerance = 1e-9;
+  solver.function_tolerance = 1e-7;
   const auto residual_px = [&](std::size_t t, const Observation& o) {
     const auto& d = rig.cameras[o.camera].distortion;
     const Reprojection r{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}};
@@ -495,9 +525,9 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   // First the rotations and points with every centre held where the rig says: from the small
   // baselines of a ring the centres are weakly observable, and a rotation error is what breaks
   // the stereo. The tracks that then still miss by more than kOutlierPx are dropped (matches the
-  // epipolar band let through). Then the centres too, and once more after a tighter cut, each tied to the rig's by a
-  // prior of kCentreSigmaM: a built ring is within millimetres of its drawing, and the scene
-  // alone cannot say where along the ring a camera sits when it is far away.
+  // epipolar band let through). Then the centres too, and once more after a tighter cut, each tied
+  // to the rig's by a prior of kCentreSigmaM: a built ring is within millimetres of its drawing,
+  // and the scene alone cannot say where along the ring a camera sits when it is far away.
   constexpr double kOutlierPx = 3;
   constexpr double kCentreSigmaM = 0.02;
   std::vector<bool> kept(track_list.size(), true);
@@ -526,10 +556,9 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
         problem->SetParameterBlockConstant(centre[c].data());
       } else {
         const Eigen::Vector3d at = input[c].centre();
-        problem->AddResidualBlock(
-            new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(
-                new CentrePrior{{at.x(), at.y(), at.z()}, 1 / kCentreSigmaM}),
-            nullptr, centre[c].data());
+        problem->AddResidualBlock(new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(
+                                      new CentrePrior{{at.x(), at.y(), at.z()}, 1 / kCentreSigmaM}),
+                                  nullptr, centre[c].data());
       }
     }
     // The gauge: cam00's pose stays (the world frame is fixed afterwards).
@@ -539,6 +568,16 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       if (!options.refine_intrinsics && problem->HasParameterBlock(k[c].data()))
         problem->SetParameterBlockConstant(k[c].data());
     }
+    for (std::size_t c = 0; c < n; ++c) {
+      if (!blocks_of_camera[c].empty()) continue;
+      return fail(rig.cameras[c].id,
+                  "none of its matches fit the others (after the adjustment's outlier cut): its "
+                  "images, its intrinsics or its place in the rig are wrong");
+    }
+    say(fmt::format("adjustment, pass {} of {}: {} tracks", pass + 1, kCutPx.size(),
+                    std::count(kept.begin(), kept.end(), true)));
+    // The first pass only has to come close enough to tell outliers from the rest.
+    solver.max_num_iterations = pass == 0 ? 10 : 50;
     ceres::Solver::Summary summary;
     ceres::Solve(solver, problem.get(), &summary);
     if (!summary.IsSolutionUsable()) return fail("bundle adjustment", summary.message);
@@ -576,8 +615,8 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     normal = svd.matrixU().col(2);
   }
   if (normal.dot(down) < 0) normal = -normal;
-  Eigen::Matrix3d level = Eigen::Quaterniond::FromTwoVectors(normal, Eigen::Vector3d::UnitY())
-                              .toRotationMatrix();
+  Eigen::Matrix3d level =
+      Eigen::Quaterniond::FromTwoVectors(normal, Eigen::Vector3d::UnitY()).toRotationMatrix();
   const auto axis_of = [](const CamFromWorld& p) -> Eigen::Vector3d {
     return p.rotation.transpose() * Eigen::Vector3d::UnitZ();
   };
@@ -625,6 +664,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   }
   // The centres' uncertainty along the ring, from the adjustment's covariance.
   std::vector<double> along_sigma(n, -1);
+  say("the centres' uncertainty");
   {
     ceres::Covariance::Options co;
     co.num_threads = static_cast<int>(threads);

@@ -86,10 +86,11 @@ TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
   ASSERT_TRUE(r) << r.error().message();
   const auto errors = rotation_errors_deg(r->rig, truth);
   const double worst = *std::max_element(errors.begin(), errors.end());
-  std::printf("rotation error: nominal rig median %.4f max %.4f deg; calibrated median %.4f max "
-              "%.4f deg; rms %.3f px; %.1f s\n",
-              median(before), *std::max_element(before.begin(), before.end()), median(errors),
-              worst, r->rms_px, r->seconds);
+  std::printf(
+      "rotation error: nominal rig median %.4f max %.4f deg; calibrated median %.4f max "
+      "%.4f deg; rms %.3f px; %.1f s\n",
+      median(before), *std::max_element(before.begin(), before.end()), median(errors), worst,
+      r->rms_px, r->seconds);
   EXPECT_LE(median(errors), 0.03) << "before: median " << median(before);
   EXPECT_LE(worst, 0.1);
   // The world frame of geometry.md: centroid at the origin, ring plane Y = 0, the radius.
@@ -112,6 +113,29 @@ TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
   }
 }
 
+TEST(Extrinsics, OneCameraThreeDegreesOffIsFoundFromTheNominalRig) {
+  const config::Rig nominal = *config::default_rig();
+  config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 11);
+  // cam05 turned 3 degrees more, about an oblique axis (mostly the vertical: the turn two views
+  // alone would trade for depth).
+  CamFromWorld p = truth.cam_from_world(5);
+  const Eigen::Matrix3d knock =
+      Eigen::AngleAxisd(3 * kDeg, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
+  const Eigen::Vector3d centre = p.centre();
+  p.rotation = knock * p.rotation;
+  p.translation = -p.rotation * centre;
+  truth.cameras[5].pose = p;
+  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  auto r = calib::calibrate_extrinsics(nominal, sets);
+  ASSERT_TRUE(r) << r.error().message();
+  const auto errors = rotation_errors_deg(r->rig, truth);
+  std::printf("sim16, cam05 3 deg off: error median %.4f max %.4f deg (cam05 %.4f)\n",
+              median(errors), *std::max_element(errors.begin(), errors.end()), errors[5]);
+  EXPECT_LE(median(errors), 0.03);
+  EXPECT_LE(*std::max_element(errors.begin(), errors.end()), 0.1);
+  EXPECT_GT(r->cameras[5].rotation_change_deg, 2.5) << "the report shows the knock";
+}
+
 /// A 12-camera ring of 640 x 640 cameras (faster to film than sim16), perturbed like sim16's.
 class TwelveCameras : public ::testing::Test {
  protected:
@@ -121,27 +145,6 @@ class TwelveCameras : public ::testing::Test {
   }
   static inline config::Rig nominal_, truth_;
 };
-
-TEST_F(TwelveCameras, OneCameraThreeDegreesOffIsFoundFromTheNominalRig) {
-  config::Rig truth = truth_;
-  // cam05 turned 3 degrees about an oblique axis on top of the perturbation.
-  CamFromWorld p = truth.cam_from_world(5);
-  const Eigen::Matrix3d knock =
-      Eigen::AngleAxisd(3 * kDeg, Eigen::Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
-  const Eigen::Vector3d centre = p.centre();
-  p.rotation = knock * p.rotation;
-  p.translation = -p.rotation * centre;
-  truth.cameras[5].pose = p;
-  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
-  auto r = calib::calibrate_extrinsics(nominal_, sets);
-  ASSERT_TRUE(r) << r.error().message();
-  const auto errors = rotation_errors_deg(r->rig, truth);
-  std::printf("12 cameras, cam05 3 deg off: error median %.4f max %.4f deg (cam05 %.4f)\n",
-              median(errors), *std::max_element(errors.begin(), errors.end()), errors[5]);
-  EXPECT_LE(median(errors), 0.05);
-  EXPECT_LE(*std::max_element(errors.begin(), errors.end()), 0.15);
-  EXPECT_GT(r->cameras[5].rotation_change_deg, 2.5) << "the report shows the knock";
-}
 
 TEST_F(TwelveCameras, ACameraSwappedInTheRigFileIsNamed) {
   calib::FrameSet set = film(truth_, scene("textured.yaml"));

@@ -62,8 +62,8 @@ std::vector<calib::FrameSet> take_sets(const ExtrinsicsArgs& a, const config::Ri
 }
 
 void run_extrinsics(const ExtrinsicsArgs& a) {
-  const int inputs = (a.frames_dirs.empty() ? 0 : 1) + (a.take_dir.empty() ? 0 : 1) +
-                     (a.api.empty() ? 0 : 1);
+  const int inputs =
+      (a.frames_dirs.empty() ? 0 : 1) + (a.take_dir.empty() ? 0 : 1) + (a.api.empty() ? 0 : 1);
   if (inputs != 1) throw BadInput("calibrate extrinsics: give one of --frames, --take or --api");
   if (!a.sets.empty() && a.take_dir.empty() && a.api.empty())
     throw BadInput("calibrate extrinsics: --sets goes with --take or --api");
@@ -90,7 +90,7 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
   o.min_pair_matches = a.min_matches;
   o.threads = a.threads;
   const auto result = value_or_bad_input(calib::calibrate_extrinsics(
-      loaded.rig, sets, o, [&](const std::string& stage) { progress.show(stage, ""); }));
+      loaded.rig, sets, o, [&](const std::string& stage) { progress.show(stage, stage); }));
   progress.end();
   for (const std::string& w : result.warnings) progress.note(w);
   value_or_bad_input(config::save_rig_file(result.rig, a.out));
@@ -133,12 +133,11 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
   }
   fmt::print("{:<16} {:>8} {:>22}\n", "pair", "matches", "vertical px (before)");
   for (const auto& p : result.pairs) {
-    fmt::print("{:<16} {:>8} {:>12.3f} ({:.3f})\n",
-               rig.cameras[p.a].id + "-" + rig.cameras[p.b].id, p.matches, p.vertical_residual_px,
-               p.vertical_residual_before_px);
+    fmt::print("{:<16} {:>8} {:>12.3f} ({:.3f})\n", rig.cameras[p.a].id + "-" + rig.cameras[p.b].id,
+               p.matches, p.vertical_residual_px, p.vertical_residual_before_px);
   }
-  fmt::print("{} sets, rms {:.3f} px, {:.1f} s -> {}\n", sets.size(), result.rms_px,
-             result.seconds, a.out);
+  fmt::print("{} sets, rms {:.3f} px, {:.1f} s -> {}\n", sets.size(), result.rms_px, result.seconds,
+             a.out);
 }
 
 }  // namespace

@@ -82,9 +82,8 @@ using ExtrinsicsProgress = std::function<void(const std::string& stage)>;
 /// camera when an image has the wrong size or a camera has no image in any set, naming the pair
 /// when a ring pair has too few matches (with the advice to film a board both see), and naming
 /// the camera when its images fit another place on the ring better than its own (swapped).
-[[nodiscard]] Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
-                                                           std::span<const FrameSet> sets,
-                                                           const ExtrinsicsOptions& options = {},
-                                                           const ExtrinsicsProgress& progress = {});
+[[nodiscard]] Result<ExtrinsicsResult> calibrate_extrinsics(
+    const config::Rig& rig, std::span<const FrameSet> sets, const ExtrinsicsOptions& options = {},
+    const ExtrinsicsProgress& progress = {});
 
 }  // namespace omnicap::calib
