@@ -102,7 +102,8 @@ if(OMNICAP_FUZZ)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
 endif()
 # Calibration (issue 26): against the sim's truth, in process and through the CLI.
-omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config opencv_core)
+omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config opencv_core opencv_imgcodecs
+                           nlohmann_json::nlohmann_json fmt::fmt)
 add_dependencies(test_calib omnicap)
 # Rendering takes (issue 25): `omnicap render --take` and `omnicap video` on takes that `omnicap
 # record` films in real time (alone, like record/), read back through libavformat.

@@ -264,6 +264,10 @@ double azimuth(const Eigen::Vector3d& d) {
   return a;
 }
 
+Eigen::Vector3d axis_of(const CamFromWorld& p) {
+  return p.rotation.transpose() * Eigen::Vector3d::UnitZ();
+}
+
 /// The rectified row difference (RMS) of matched pixels of cameras a and b under their poses.
 double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
                          const config::CameraSpec& cb, const CamFromWorld& pb,
@@ -296,6 +300,37 @@ double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
 }
 
 }  // namespace
+
+CamFromWorld RingFrame::apply(const CamFromWorld& pose) const {
+  CamFromWorld p;
+  p.rotation = pose.rotation * rotation.transpose();
+  p.translation = -p.rotation * (scale * rotation * (pose.centre() - centroid));
+  return p;
+}
+
+RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad, double radius_m) {
+  RingFrame f;
+  const auto n = static_cast<double>(poses.size());
+  if (poses.empty()) return f;
+  for (const auto& p : poses) f.centroid += p.centre() / n;
+  // "Ring plane Y = 0" read as: Y along the cameras' mean down axis. Their rotations are known to
+  // hundredths of a degree, the plane of their centres only to tenths (a millimetre of height
+  // over a 0.2 m ring is 0.3 degrees), and a tilted frame tilts the panorama's horizon. The
+  // centres then lie within their own errors of Y = 0 (docs/calibration.md).
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  for (const auto& p : poses) normal += p.rotation.transpose() * Eigen::Vector3d::UnitY();
+  normal.normalize();
+  const Eigen::Matrix3d level =
+      Eigen::Quaterniond::FromTwoVectors(normal, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  // Azimuth grows to the viewer's right, clockwise seen from above (-Y): a turn by +delta in
+  // azimuth is a rotation by +delta about +Y.
+  const double turn = azimuth0_rad - azimuth(level * axis_of(poses[0]));
+  f.rotation = Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitY()).toRotationMatrix() * level;
+  double mean_radius = 0;
+  for (const auto& p : poses) mean_radius += (p.centre() - f.centroid).norm() / n;
+  f.scale = mean_radius > 0 ? radius_m / mean_radius : 1;
+  return f;
+}
 
 Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
                                               std::span<const FrameSet> sets,
@@ -600,42 +635,13 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     const Eigen::Vector3d cc(centre[c][0], centre[c][1], centre[c][2]);
     estimated[c].translation = -estimated[c].rotation * cc;
   }
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const auto& p : estimated) centroid += p.centre() / static_cast<double>(n);
-  Eigen::Matrix3d spread = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d down = Eigen::Vector3d::Zero();
-  for (const auto& p : estimated) {
-    const Eigen::Vector3d d = p.centre() - centroid;
-    spread += d * d.transpose();
-    down += p.rotation.transpose() * Eigen::Vector3d::UnitY();
-  }
-  Eigen::Vector3d normal = Eigen::Vector3d::UnitY();
-  if (n >= 3) {
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(spread, Eigen::ComputeFullU);
-    normal = svd.matrixU().col(2);
-  }
-  if (normal.dot(down) < 0) normal = -normal;
-  Eigen::Matrix3d level =
-      Eigen::Quaterniond::FromTwoVectors(normal, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const auto axis_of = [](const CamFromWorld& p) -> Eigen::Vector3d {
-    return p.rotation.transpose() * Eigen::Vector3d::UnitZ();
-  };
-  // Azimuth grows to the viewer's right, i.e. clockwise seen from above (-Y): a turn by +delta
-  // in azimuth is a rotation by +delta about +Y.
-  const double turn = azimuth(axis_of(input[0])) - azimuth(level * axis_of(estimated[0]));
-  const Eigen::Matrix3d spin = Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const Eigen::Matrix3d world = spin * level;
-  double mean_radius = 0;
-  for (const auto& p : estimated) mean_radius += (p.centre() - centroid).norm() / n;
-  const double s = mean_radius > 0 ? rig.radius_m / mean_radius : 1;
+  const RingFrame frame = ring_frame(estimated, azimuth(axis_of(input[0])), rig.radius_m);
+  const Eigen::Matrix3d& world = frame.rotation;
+  const double s = frame.scale;
   result.rig = rig;
   for (std::size_t c = 0; c < n; ++c) {
-    const Eigen::Vector3d cc = s * world * (estimated[c].centre() - centroid);
-    CamFromWorld p;
-    p.rotation = estimated[c].rotation * world.transpose();
-    p.translation = -p.rotation * cc;
-    estimated[c] = p;
-    result.rig.cameras[c].pose = p;
+    estimated[c] = frame.apply(estimated[c]);
+    result.rig.cameras[c].pose = estimated[c];
     if (options.refine_intrinsics) {
       Intrinsics& ki = result.rig.cameras[c].intrinsics;
       ki.fx = k[c][0];

@@ -4,10 +4,10 @@
 // rejected geometrically (the epipolar band of the input poses, then the adjustment's own
 // residuals), then one bundle adjustment over every camera with
 // Ceres: each camera's rotation and centre, and each feature track's world point. The world frame
-// is then fixed as shared/spec/geometry.md says: the centres' centroid at the origin, their best
-// plane as Y = 0 (Y pointing the way the cameras' image rows grow), cam00's viewing azimuth as in
-// the input rig, and the scale from the rig's nominal radius (mean distance of the centres from
-// the centroid = radius_m).
+// is then fixed as shared/spec/geometry.md says (ring_frame): the centres' centroid at the origin,
+// the ring plane Y = 0 (Y the cameras' mean down axis), cam00's viewing azimuth as in the input
+// rig, and the scale from the rig's nominal radius (mean distance of the centres from the
+// centroid = radius_m).
 //
 // Threading: calibrate_extrinsics may be called from any thread; it uses up to `threads`
 // threads of its own for features and matching, and Ceres' for the solve.
@@ -18,9 +18,11 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <opencv2/core.hpp>
 
 #include "omnicap/config/rig.h"
+#include "omnicap/core/camera_types.h"
 #include "omnicap/core/error.h"
 
 namespace omnicap::calib {
@@ -74,6 +76,23 @@ struct ExtrinsicsResult {
   double seconds = 0;
   std::vector<std::string> warnings;
 };
+
+/// The similarity that moves poses into shared/spec/geometry.md's world frame as calibration
+/// fixes it (see the top): X' = scale * rotation * (X - centroid).
+struct RingFrame {
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  double scale = 1;
+  /// A pose of the old frame in the new one. Pure; any thread.
+  [[nodiscard]] CamFromWorld apply(const CamFromWorld& pose) const;
+};
+
+/// The frame in which `poses`' centres have their centroid at the origin, Y is the cameras' mean
+/// down axis (so the ring plane is Y = 0 for a ring whose cameras stand upright on it; see
+/// docs/calibration.md), pose 0 looks along azimuth `azimuth0_rad`, and the centres' mean
+/// distance from the centroid is `radius_m`. Pure; any thread.
+[[nodiscard]] RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad,
+                                   double radius_m);
 
 /// What calibrate_extrinsics is doing, for a progress line.
 using ExtrinsicsProgress = std::function<void(const std::string& stage)>;
