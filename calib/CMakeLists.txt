@@ -3,6 +3,7 @@
 # neighbours under the rig in use. Above pipeline (rectification for the vertical residual),
 # below record/render/preview/daemon and tools.
 find_package(Ceres 2.1 REQUIRED)
+find_package(ZLIB REQUIRED)  # the CRC of the PNG chunks of a printed board
 omnicap_layer(calib DEPS omnicap::pipeline omnicap::config omnicap::core opencv_core
               PRIVATE_DEPS Ceres::ceres fmt::fmt opencv_calib3d opencv_features2d opencv_imgproc
-                           opencv_aruco)
+                           opencv_imgcodecs opencv_aruco ZLIB::ZLIB)

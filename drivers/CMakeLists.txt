@@ -12,7 +12,8 @@ file(GLOB drivers_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.c
 add_library(omnicap_drivers STATIC ${drivers_sources})
 target_include_directories(omnicap_drivers PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
 target_link_libraries(omnicap_drivers PUBLIC omnicap::config omnicap::core opencv_core
-                                      PRIVATE fmt::fmt Threads::Threads PkgConfig::ARAVIS JPEG::JPEG)
+                                      PRIVATE fmt::fmt Threads::Threads PkgConfig::ARAVIS JPEG::JPEG
+                                              opencv_aruco)
 omnicap_settings(omnicap_drivers)
 if(OMNICAP_SANITIZE)
   target_link_options(omnicap_drivers PUBLIC ${OMNICAP_SANITIZER_FLAGS})

@@ -33,6 +33,12 @@ add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
+# Calibration (issue 26): board files, boards filmed by the sim with a known lens, intrinsics
+# recovered from them in process and by `omnicap calibrate` run as a user runs it.
+omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config omnicap::core fmt::fmt
+                             nlohmann_json::nlohmann_json opencv_core opencv_imgproc
+                             opencv_imgcodecs opencv_calib3d opencv_aruco)
+add_dependencies(test_calib omnicap)
 omnicap_test_area(drivers DEPS omnicap::drivers omnicap::pipeline opencv_imgcodecs)
 omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone

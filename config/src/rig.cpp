@@ -104,4 +104,9 @@ Intrinsics mean_intrinsics(const std::vector<CameraSpec>& cameras) {
 }
 
 }  // namespace detail
+
+Intrinsics mean_intrinsics(const std::vector<CameraSpec>& cameras) {
+  return detail::mean_intrinsics(cameras);
+}
+
 }  // namespace omnicap::config

@@ -40,6 +40,8 @@ std::string_view to_string(ShapeKind kind) {
       return "disc";
     case ShapeKind::cylinder:
       return "cylinder";
+    case ShapeKind::board:
+      return "board";
   }
   return "?";
 }

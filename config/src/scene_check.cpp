@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <Eigen/Dense>
 
+#include "board_internal.h"
 #include "scene_internal.h"
 
 namespace omnicap::config::detail {
@@ -170,6 +171,19 @@ class Checker : public LocatedChecker {
         break;
       case ShapeKind::plane:
         break;
+      case ShapeKind::board: {
+        // The board's own fields are checked by check_scene (they need the text's locations).
+        const std::string margin = p + ".margin_m";
+        if (auto r = finite(margin, o.board_margin_m()); !r) return r;
+        if (!(o.board_margin_m() >= 0 && o.board_margin_m() <= kMaxSceneExtentM)) {
+          return error(margin, fmt::format("must be in [0, {:g}] m, got {}", kMaxSceneExtentM,
+                                           o.board_margin_m()));
+        }
+        for (std::size_t i = 0; i < 2; ++i) {
+          if (auto r = color(fmt::format("{}.colors[{}]", p, i), o.board_colors[i]); !r) return r;
+        }
+        break;
+      }
     }
     if (o.shape == ShapeKind::cylinder) {
       if (auto r = length(p + ".height_m", o.height); !r) return r;
@@ -209,6 +223,9 @@ Result<void> check_scene(const Scene& scene, const Locations& locations, std::st
     const SceneObject& o = scene.objects[i];
     const std::string p = fmt::format("objects[{}]", i);
     if (auto r = check.object(o, p); !r) return r;
+    if (o.shape == ShapeKind::board) {
+      if (auto r = check_board(o.board, locations, source, p + ".board."); !r) return r;
+    }
     if (o.name.empty()) continue;
     if (const auto [it, inserted] = first_with_name.emplace(o.name, i); !inserted) {
       return check.error(p + ".name", fmt::format("duplicate name '{}' (also objects[{}].name)",

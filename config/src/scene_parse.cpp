@@ -4,6 +4,7 @@
 
 #include <climits>
 #include <cmath>
+#include <filesystem>
 #include <string>
 #include <utility>
 #include <vector>
@@ -12,6 +13,7 @@
 #include <yaml-cpp/yaml.h>
 #include <Eigen/Geometry>
 
+#include "board_internal.h"
 #include "omnicap/config/scene.h"
 #include "omnicap/core/ring_camera.h"
 #include "scene_internal.h"
@@ -56,6 +58,9 @@ Names shape_fields(ShapeKind shape) {
     case ShapeKind::cylinder:
       names.insert(names.end(), {"radius_m", "height_m", "caps", "axis"});
       break;
+    case ShapeKind::board:
+      // Its colours are its own (dark and light), not a texture's.
+      return {"type", "name", "position", "rotation", "motion", "board", "margin_m", "colors"};
   }
   return names;
 }
@@ -86,7 +91,7 @@ Eigen::Matrix3d rotation_from_y(const Eigen::Vector3d& direction) {
 /// The generic reader plus the scene's own values.
 class SceneReader : public detail::Reader {
  public:
-  using Reader::Reader;
+  explicit SceneReader(std::string_view source) : Reader(source), source_(source) {}
 
   /// A sequence of 3 numbers, e.g. a position.
   [[nodiscard]] Result<Eigen::Vector3d> vector3(const Field& f,
@@ -119,6 +124,38 @@ class SceneReader : public detail::Reader {
                                                   : describe(f.value)));
   }
 
+  /// Two colors [A, B].
+  [[nodiscard]] Result<std::array<Color, 2>> two_colors(const Field& c) {
+    if (!c.value.IsSequence() || c.value.size() != 2) {
+      return error(c.pos, c.path,
+                   fmt::format("expected a sequence of 2 colors [A, B], got {}",
+                               c.value.IsSequence() ? fmt::format("{} colors", c.value.size())
+                                                    : describe(c.value)));
+    }
+    std::array<Color, 2> out;
+    for (std::size_t i = 0; i < 2; ++i) OMNICAP_TRY(out[i], color(element(c, i)));
+    return out;
+  }
+
+  /// A board object's `board`: the board file's fields inline, or the path of a board file
+  /// (relative to the scene file's directory), whose own errors come back behind this field.
+  [[nodiscard]] Result<Board> board(const Field& f) {
+    if (f.value.IsMap()) return detail::read_board(*this, f);
+    std::string file;
+    if (!f.value.IsScalar()) {
+      return error(f.pos, f.path,
+                   fmt::format("expected a board (a map with fields {}) or a board file's path, "
+                               "got {}",
+                               list(detail::kBoardFields), describe(f.value)));
+    }
+    OMNICAP_TRY(file, string(f));
+    std::filesystem::path path(file);
+    if (path.is_relative()) path = std::filesystem::path(source_).parent_path() / path;
+    auto loaded = load_board_file(path);
+    if (!loaded) return error(f.pos, f.path, loaded.error().message());
+    return loaded;
+  }
+
   [[nodiscard]] Result<Eigen::Matrix3d> rotation(const Field& f) {
     Fields fields;
     OMNICAP_TRY(fields, map(f, kRotationFields));
@@ -149,15 +186,7 @@ class SceneReader : public detail::Reader {
       t.colors[1] = t.colors[0];
       return t;
     }
-    if (const Field* c = fields.find("colors")) {
-      if (!c->value.IsSequence() || c->value.size() != 2) {
-        return error(c->pos, c->path,
-                     fmt::format("expected a sequence of 2 colors [A, B], got {}",
-                                 c->value.IsSequence() ? fmt::format("{} colors", c->value.size())
-                                                       : describe(c->value)));
-      }
-      for (std::size_t i = 0; i < 2; ++i) OMNICAP_TRY(t.colors[i], color(element(*c, i)));
-    }
+    if (const Field* c = fields.find("colors")) OMNICAP_TRY(t.colors, two_colors(*c));
     switch (t.kind) {
       case TextureKind::stripes: {
         const Field* p = nullptr;
@@ -288,6 +317,18 @@ class SceneReader : public detail::Reader {
       }
       case ShapeKind::plane:
         break;
+      case ShapeKind::board: {
+        const Field* b = nullptr;
+        OMNICAP_TRY(b, required(fields, "board"));
+        OMNICAP_TRY(o.board, board(*b));
+        if (const Field* m = fields.find("margin_m")) {
+          double margin = 0;
+          OMNICAP_TRY(margin, number(*m));
+          o.margin_m = margin;
+        }
+        if (const Field* c = fields.find("colors")) OMNICAP_TRY(o.board_colors, two_colors(*c));
+        break;
+      }
     }
     if (o.shape == ShapeKind::cylinder) {
       const Field* h = nullptr;
@@ -339,7 +380,7 @@ class SceneReader : public detail::Reader {
   }
 
  private:
-  static inline const Names kShapeNames = {"sphere", "box", "plane", "disc", "cylinder"};
+  static inline const Names kShapeNames = {"sphere", "box", "plane", "disc", "cylinder", "board"};
   static inline const Names kTextureNames = {"solid", "stripes", "checker", "sinusoids", "noise"};
 
   /// The `type` field of the map in `f`, as an index into `names`; read before the other fields
@@ -364,6 +405,8 @@ class SceneReader : public detail::Reader {
     return error(f.pos, join(f.path, "type"),
                  fmt::format("missing required field 'type' (one of {})", list(names)));
   }
+
+  std::string_view source_;
 };
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 namespace omnicap::drivers::sim {
 namespace {
@@ -108,6 +109,22 @@ std::optional<ShapeHit> cylinder(const config::SceneObject& c, const Eigen::Vect
   return best;
 }
 
+/// A board: the rectangle of its squares and margin in the plane z = 0, its front (outward
+/// normal) towards -z.
+std::optional<ShapeHit> board(const config::SceneObject& b, const Eigen::Vector3d& o,
+                              const Eigen::Vector3d& d, double t_min, double t_max) {
+  if (d.z() == 0) return std::nullopt;
+  const double t = -o.z() / d.z();
+  if (!(t > t_min && t < t_max)) return std::nullopt;
+  const double margin = b.board_margin_m();
+  const double x = o.x() + t * d.x(), y = o.y() + t * d.y();
+  if (!(x >= -margin && x <= b.board.width_m() + margin && y >= -margin &&
+        y <= b.board.height_m() + margin)) {
+    return std::nullopt;
+  }
+  return ShapeHit{t, -Eigen::Vector3d::UnitZ()};
+}
+
 }  // namespace
 
 std::optional<ShapeHit> intersect_shape(const config::SceneObject& object,
@@ -131,6 +148,8 @@ std::optional<ShapeHit> intersect_shape(const config::SceneObject& object,
     }
     case config::ShapeKind::cylinder:
       return cylinder(object, origin, direction, t_min, t_max);
+    case config::ShapeKind::board:
+      return board(object, origin, direction, t_min, t_max);
   }
   return std::nullopt;
 }
@@ -146,6 +165,12 @@ double bounding_radius(const config::SceneObject& object) {
       return kInfinity;
     case config::ShapeKind::cylinder:
       return std::hypot(object.radius, object.height / 2);
+    case config::ShapeKind::board: {
+      // The local origin is the board's top-left corner: the far corner of the margin is the
+      // farthest point.
+      const double margin = object.board_margin_m();
+      return std::hypot(object.board.width_m() + margin, object.board.height_m() + margin);
+    }
   }
   return kInfinity;
 }
@@ -158,7 +183,10 @@ SceneSnapshot::SceneSnapshot(const config::Scene& scene, double time_s)
     const config::WorldFromLocal frame = o.at_time(time_s);
     // Slightly enlarged: the quick rejection must never reject a true hit.
     objects_.push_back(Object{o, frame, frame.rotation.transpose(),
-                              bounding_radius(o) * (1 + 1e-9) + 1e-12, TextureField(o.texture)});
+                              bounding_radius(o) * (1 + 1e-9) + 1e-12, TextureField(o.texture),
+                              o.shape == config::ShapeKind::board
+                                  ? std::make_shared<const BoardPattern>(o.board)
+                                  : nullptr});
   }
 }
 
@@ -188,7 +216,15 @@ config::Color SceneSnapshot::trace(const Ray& ray) const {
   const auto hit = intersect(ray);
   if (!hit) return background_;
   const Object& o = objects_[static_cast<std::size_t>(hit->object)];
-  const config::Color albedo = o.texture.color(hit->point_local);
+  config::Color albedo;
+  if (o.board) {
+    // The pattern on the front only: seen from behind a board is blank paper.
+    const bool front = hit->normal_world.dot(ray.direction) < 0;
+    const double value = front ? o.board->value(hit->point_local.x(), hit->point_local.y()) : 1;
+    albedo = o.shape.board_colors[value > 0.5 ? 1 : 0];
+  } else {
+    albedo = o.texture.color(hit->point_local);
+  }
   if (light_.diffuse == 0) return albedo * light_.ambient;
   Eigen::Vector3d n = hit->normal_world;
   if (n.dot(ray.direction) > 0) n = -n;  // the side the ray sees

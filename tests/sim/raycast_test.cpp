@@ -52,6 +52,11 @@ Implicit implicit(const SceneObject& o, const Eigen::Vector3d& p) {
                   std::hypot(std::max(radial, 0.0), std::max(axial, 0.0)),
               true};
     }
+    case ShapeKind::board: {
+      const double m = o.board_margin_m();
+      return {p.z(), p.x() >= -m && p.x() <= o.board.width_m() + m && p.y() >= -m &&
+                         p.y() <= o.board.height_m() + m};
+    }
   }
   return {0, false};
 }

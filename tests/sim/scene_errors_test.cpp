@@ -47,7 +47,7 @@ std::vector<test::BrokenFile> broken_scenes() {
       {"MissingObjects", kBase.replaced(4, 13, ""), "s.yaml:1:1: objects",
        "missing required field 'objects'"},
       {"MissingType", kBase.replaced(6, ""), "s.yaml:5:5: objects[0].type",
-       "missing required field 'type' (one of sphere, box, plane, disc, cylinder)"},
+       "missing required field 'type' (one of sphere, box, plane, disc, cylinder, board)"},
       {"MissingRadius", kBase.replaced(8, ""), "s.yaml:5:5: objects[0].radius_m",
        "missing required field 'radius_m'"},
       {"MissingCell", kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8] }"),
@@ -56,7 +56,8 @@ std::vector<test::BrokenFile> broken_scenes() {
        "s.yaml:9:14: objects[0].texture.color", "missing required field 'color'"},
       // --- unknown names
       {"UnknownObjectType", kBase.replaced(6, "    type: sphre"), "s.yaml:6:11: objects[0].type",
-       "unknown object type 'sphre'; expected one of sphere, box, plane, disc, cylinder (did you "
+       "unknown object type 'sphre'; expected one of sphere, box, plane, disc, cylinder, board "
+       "(did you "
        "mean 'sphere'?)"},
       {"UnknownTextureType",
        kBase.replaced(9, "    texture: { type: chequer, colors: [0.2, 0.8], cell_m: 0.1 }"),
@@ -88,7 +89,7 @@ std::vector<test::BrokenFile> broken_scenes() {
        "expected a sequence of objects, got a map"},
       {"ObjectScalar", kBase.replaced(10, 13, "  - box"), "s.yaml:10:5: objects[1]",
        "expected a map describing an object (with a field 'type': sphere, box, plane, disc, "
-       "cylinder), got 'box'"},
+       "cylinder, board), got 'box'"},
       {"ColorsThree",
        kBase.replaced(9, "    texture: { type: checker, colors: [0.2, 0.8, 0.5], cell_m: 0.1 }"),
        "s.yaml:9:39: objects[0].texture.colors", "expected a sequence of 2 colors [A, B], got 3"},

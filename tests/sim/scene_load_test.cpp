@@ -74,6 +74,13 @@ std::vector<Eigen::Vector3d> surface_points(const SceneObject& o, double t = 0) 
       break;
     case ShapeKind::plane:
       break;
+    case ShapeKind::board:
+      for (int i = 0; i <= n; ++i) {
+        for (int j = 0; j <= n; ++j) {
+          local.emplace_back(o.board.width_m() * i / n, o.board.height_m() * j / n, 0);
+        }
+      }
+      break;
   }
   const WorldFromLocal frame = o.at_time(t);
   std::vector<Eigen::Vector3d> world;

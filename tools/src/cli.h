@@ -71,6 +71,10 @@ void add_cameras_command(CLI::App& app);  // cameras (cameras_command.cpp)
 void add_preview_command(CLI::App& app);  // preview (preview_command.cpp)
 // status | set | snapshot, to omnicapd (daemon_commands.cpp)
 void add_daemon_commands(CLI::App& app);
+void add_calibrate_commands(CLI::App& app);  // calibrate ... (calibrate_command.cpp)
+// calibrate board | intrinsics (calibrate_intrinsics_command.cpp)
+void add_calibrate_board(CLI::App& calibrate);
+void add_calibrate_intrinsics(CLI::App& calibrate);
 void add_record_control_commands(CLI::App& record);  // record start | stop, to omnicapd
 void add_analyze_sampling(CLI::App& analyze);        // Huang Sec. 3 (analyze_huang.cpp)
 void add_analyze_epipolar(CLI::App& analyze);        // Huang Theorem 2.1 (analyze_huang.cpp)

@@ -69,6 +69,7 @@ int main(int argc, char** argv) {
   add_cameras_command(app);
   add_preview_command(app);
   add_daemon_commands(app);
+  add_calibrate_commands(app);
 
   try {
     app.parse(argc, argv);

@@ -133,6 +133,10 @@ struct Rig {
 /// with fewer than two cameras): the gap that decides the stereo coverage (Schroers Eq. 17).
 [[nodiscard]] double widest_ring_gap_rad(const Rig& rig);
 
+/// The mean of the cameras' intrinsics (width and height of the first camera; zero for none):
+/// the ideal camera of a rig whose file gives none. Pure; any thread.
+[[nodiscard]] Intrinsics mean_intrinsics(const std::vector<CameraSpec>& cameras);
+
 /// The smallest horizontal field of view among the rig's cameras.
 [[nodiscard]] double narrowest_hfov_rad(const Rig& rig);
 

@@ -13,12 +13,14 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "omnicap/config/board.h"
 #include "omnicap/core/error.h"
 
 namespace omnicap::config {
@@ -90,9 +92,11 @@ enum class ShapeKind {
   plane,     // the infinite plane local y = 0
   disc,      // local y = 0, x^2 + z^2 <= radius^2
   cylinder,  // x^2 + z^2 = radius^2, |y| <= height / 2; caps closes both ends with discs
+  board,     // a calibration board in z = 0, its frame OpenCV's object frame (config/board.h)
 };
-inline constexpr std::array<ShapeKind, 5> kAllShapeKinds = {
-    ShapeKind::sphere, ShapeKind::box, ShapeKind::plane, ShapeKind::disc, ShapeKind::cylinder};
+inline constexpr std::array<ShapeKind, 6> kAllShapeKinds = {ShapeKind::sphere,   ShapeKind::box,
+                                                            ShapeKind::plane,    ShapeKind::disc,
+                                                            ShapeKind::cylinder, ShapeKind::board};
 
 /// "sphere", "box", ... ("?" outside the enum). Pure; any thread.
 [[nodiscard]] std::string_view to_string(ShapeKind kind);
@@ -134,6 +138,17 @@ struct SceneObject {
   double height = 1;
   /// cylinder: closed at both ends.
   bool caps = false;
+  /// board: the board it shows. Its squares span 0 <= x <= board.width_m(), 0 <= y <=
+  /// board.height_m() of the local plane z = 0 (OpenCV's object frame), the pattern on the side
+  /// facing local -z (a camera there sees it as printed); the other side is plain light.
+  Board board;
+  /// board: the light border around the squares, in metres (>= 0); nullopt = one square.
+  std::optional<double> margin_m;
+  /// board: its dark and light colours (squares, markers, margin).
+  std::array<Color, 2> board_colors{Color::Zero(), Color::Ones()};
+  /// board: the margin in metres (margin_m, or one square when not given).
+  [[nodiscard]] double board_margin_m() const { return margin_m.value_or(board.square_m); }
+  /// Not used by a board, which has board_colors.
   Texture texture;
   Motion motion;
 

@@ -11,6 +11,7 @@
 // intersect() and trace() may be called from any number of threads at once.
 
 #include <cstddef>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -18,6 +19,7 @@
 
 #include "omnicap/config/scene.h"
 #include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/board_pattern.h"
 #include "omnicap/drivers/sim/texture.h"
 
 namespace omnicap::drivers::sim {
@@ -80,6 +82,7 @@ class SceneSnapshot {
     Eigen::Matrix3d local_from_world;
     double bound = 0;  // bounding radius about frame.position; infinite for a plane
     TextureField texture;
+    std::shared_ptr<const BoardPattern> board;  // boards only
   };
   std::vector<Object> objects_;
   config::Color background_;

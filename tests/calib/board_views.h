@@ -1,0 +1,161 @@
+#pragma once
+// Board views filmed by the sim (drivers/sim, the `board` scene primitive) with a known lens:
+// the camera sits at the world origin with the identity pose, the board's frame is placed in
+// front of it, so a corner's truth pixel is the lens model applied to cam_from_board.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "omnicap/config/board.h"
+#include "omnicap/config/scene.h"
+#include "omnicap/core/camera_types.h"
+#include "omnicap/core/ring_camera.h"
+#include "omnicap/drivers/sim/render.h"
+
+namespace omnicap::test {
+
+/// The lens the views are filmed with: fx = 600, k1 = -0.2, k2 = 0.05 (issue 26's figures) on a
+/// 640 x 480 image, principal point a little off centre.
+inline Intrinsics truth_intrinsics() {
+  return {640, 480, 600.0, 601.5, 322.3, 236.8};
+}
+inline Distortion truth_distortion() {
+  return {-0.2, 0.05, 0.0007, -0.0004, 0.0};
+}
+
+inline config::Board chessboard() {
+  config::Board b;
+  b.type = config::BoardType::chessboard;
+  b.cols = 9;
+  b.rows = 7;
+  b.square_m = 0.03;
+  return b;
+}
+
+inline config::Board charuco_board() {
+  config::Board b;
+  b.type = config::BoardType::charuco;
+  b.cols = 8;
+  b.rows = 6;
+  b.square_m = 0.035;
+  b.marker_m = 0.026;
+  b.dictionary = "DICT_5X5_100";
+  return b;
+}
+
+/// cam_from_board of a board seen in the camera: rotation and translation of its frame.
+using BoardPose = CamFromWorld;
+
+/// The scene of one board at `pose` (the camera at the origin, identity pose), grey behind.
+inline config::Scene board_scene(const config::Board& board, const BoardPose& pose) {
+  config::Scene scene;
+  scene.name = "board";
+  scene.background = config::Color(0.45, 0.45, 0.45);
+  config::SceneObject o;
+  o.shape = config::ShapeKind::board;
+  o.board = board;
+  o.rotation = pose.rotation;
+  o.position = pose.translation;
+  o.board_colors = {config::Color(0.05, 0.05, 0.05), config::Color(0.92, 0.92, 0.92)};
+  scene.objects.push_back(o);
+  return scene;
+}
+
+/// Whether every point of the board and half its margin lands inside the image, `border` px
+/// from its edges.
+inline bool board_inside(const config::Board& board, const BoardPose& pose, const Intrinsics& k,
+                         const Distortion& d, double border) {
+  const double m = board.square_m / 2;
+  for (int i = 0; i <= 8; ++i) {
+    for (int side = 0; side < 4; ++side) {
+      const double a = i / 8.0;
+      const double x =
+          side < 2 ? -m + a * (board.width_m() + 2 * m) : (side == 2 ? -m : board.width_m() + m);
+      const double y =
+          side < 2 ? (side == 0 ? -m : board.height_m() + m) : -m + a * (board.height_m() + 2 * m);
+      const auto p = project_camera_point(k, d, pose.apply(Eigen::Vector3d(x, y, 0)));
+      if (!p || p->x() < border || p->y() < border || p->x() > k.width - 1 - border ||
+          p->y() > k.height - 1 - border) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+/// n poses that spread the board over the whole image: its centre aimed at a sequence of image
+/// positions (the centre, the four corners, the edges, then between), turned by 15 to 40
+/// degrees about varying axes, at a distance where it spans about `span` of the image width,
+/// pulled in towards the centre until all of it is inside the image.
+inline std::vector<BoardPose> spread_poses(const config::Board& board, const Intrinsics& k,
+                                           const Distortion& d, int n, double span = 0.45) {
+  const std::vector<Eigen::Vector2d> aims = {
+      {0.5, 0.5},  {0.0, 0.0},  {1.0, 0.0},  {0.0, 1.0}, {1.0, 1.0}, {0.5, 0.0}, {0.5, 1.0},
+      {0.0, 0.5},  {1.0, 0.5},  {0.3, 0.3},  {0.7, 0.3}, {0.3, 0.7}, {0.7, 0.7}, {0.15, 0.5},
+      {0.85, 0.5}, {0.5, 0.15}, {0.5, 0.85}, {0.2, 0.2}, {0.8, 0.8}, {0.8, 0.2}};
+  std::vector<BoardPose> poses;
+  const double distance = k.fx * board.width_m() / (span * k.width);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d aim = aims[static_cast<std::size_t>(i) % aims.size()];
+    const double angle = deg_to_rad(15 + 25 * std::fmod(i * 0.618034, 1.0));
+    const double axis_angle = i * 2.39996;  // the golden angle: axes spread around
+    const Eigen::Vector3d axis(std::cos(axis_angle), std::sin(axis_angle), 0.15);
+    BoardPose pose;
+    pose.rotation = (Eigen::AngleAxisd(angle, axis.normalized()) *
+                     Eigen::AngleAxisd(deg_to_rad(8.0 * ((i % 5) - 2)), Eigen::Vector3d::UnitZ()))
+                        .toRotationMatrix();
+    const Eigen::Vector3d centre(board.width_m() / 2, board.height_m() / 2, 0);
+    const double z = distance * (0.85 + 0.3 * ((i * 7) % 5) / 4.0);
+    for (double pull = 0; pull <= 1.0; pull += 0.05) {
+      const Eigen::Vector2d target =
+          (1 - pull) * Eigen::Vector2d(aim.x() * (k.width - 1), aim.y() * (k.height - 1)) +
+          pull * Eigen::Vector2d(k.cx, k.cy);
+      const Eigen::Vector3d ray((target.x() - k.cx) / k.fx, (target.y() - k.cy) / k.fy, 1);
+      pose.translation = z * ray - pose.rotation * centre;
+      if (board_inside(board, pose, k, d, 3)) break;
+    }
+    poses.push_back(pose);
+  }
+  return poses;
+}
+
+/// The camera's 8-bit grey view of the board at `pose`, with seeded grey noise of sigma
+/// `noise` levels (a real sensor's).
+inline cv::Mat render_board_view(const config::Board& board, const BoardPose& pose,
+                                 const Intrinsics& k, const Distortion& d, int supersample = 3,
+                                 double noise = 1.0, std::uint64_t seed = 1) {
+  const config::Scene scene = board_scene(board, pose);
+  const drivers::sim::SceneSnapshot snapshot(scene, 0);
+  drivers::sim::RenderOptions options;
+  options.supersample = supersample;
+  const cv::Mat radiance =
+      drivers::sim::render_camera(snapshot, k, d, CamFromWorld{}, options).value();
+  cv::Mat bgr = drivers::sim::to_bgr8(radiance), grey;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  if (noise > 0) {
+    cv::Mat n(grey.size(), CV_32F);
+    cv::RNG rng(seed);
+    rng.fill(n, cv::RNG::NORMAL, 0, noise);
+    cv::Mat f;
+    grey.convertTo(f, CV_32F);
+    f += n;
+    f.convertTo(grey, CV_8U);
+  }
+  return grey;
+}
+
+/// Where the board's inner corner (i, j) (OpenCV's order) lands under the truth lens.
+inline Eigen::Vector2d truth_corner(const config::Board& board, const BoardPose& pose,
+                                    const Intrinsics& k, const Distortion& d, int id) {
+  const int i = id % board.inner_cols() + 1, j = id / board.inner_cols() + 1;
+  return *project_camera_point(
+      k, d, pose.apply(Eigen::Vector3d(i * board.square_m, j * board.square_m, 0)));
+}
+
+}  // namespace omnicap::test
