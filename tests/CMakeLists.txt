@@ -39,6 +39,7 @@ omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config omn
                              nlohmann_json::nlohmann_json opencv_core opencv_imgproc
                              opencv_imgcodecs opencv_calib3d opencv_aruco)
 add_dependencies(test_calib omnicap)
+target_compile_definitions(test_calib PRIVATE OMNICAP_CALIB_VIEWS_DIR="${CMAKE_CURRENT_BINARY_DIR}/calib-views")
 omnicap_test_area(drivers DEPS omnicap::drivers omnicap::pipeline opencv_imgcodecs)
 omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone

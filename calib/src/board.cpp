@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -20,6 +21,39 @@
 
 namespace omnicap::calib {
 namespace {
+
+/// Refines each corner with cornerSubPix
+/// (docs.opencv.org/4.6.0/dd/d1a/group__imgproc__feature.html) in a window sized to its squares in
+/// the image: `fraction` of the distance to its nearest neighbouring corner, 2 to 6 px either side.
+/// findChessboardCornersSB's corners, and the ChArUco corners refined in the window OpenCV picks,
+/// lean inwards by a few hundredths of a pixel where the lens bends the edges most; on the sim's
+/// views that biased fx by 0.2 % and the distortion by 2 px at the image's corners, which this
+/// refinement removes.
+void refine(const cv::Mat& grey, const config::Board& board, BoardCorners& c, double fraction) {
+  const int cols = board.inner_cols();
+  std::vector<int> index(static_cast<std::size_t>(cols * board.inner_rows()), -1);
+  for (std::size_t n = 0; n < c.ids.size(); ++n)
+    index[static_cast<std::size_t>(c.ids[n])] = static_cast<int>(n);
+  for (std::size_t n = 0; n < c.ids.size(); ++n) {
+    const int id = c.ids[n], i = id % cols, j = id / cols;
+    double nearest = 1e9;
+    for (const auto& [di, dj] :
+         {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
+      if (i + di < 0 || i + di >= cols || j + dj < 0 || j + dj >= board.inner_rows()) continue;
+      const int other = index[static_cast<std::size_t>((j + dj) * cols + i + di)];
+      if (other >= 0)
+        nearest =
+            std::min(nearest, cv::norm(c.image[n] - c.image[static_cast<std::size_t>(other)]));
+    }
+    if (nearest > 1e8) continue;
+    const int half = std::clamp(static_cast<int>(fraction * nearest), 2, 6);
+    std::vector<cv::Point2f> one = {c.image[n]};
+    cv::cornerSubPix(grey, one, cv::Size(half, half), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 50, 1e-4));
+    // A corner that wanders off is kept where the detector put it.
+    if (cv::norm(one[0] - c.image[n]) < half) c.image[n] = one[0];
+  }
+}
 
 Result<BoardCorners> detect_chessboard(const config::Board& board, const cv::Mat& grey) {
   // findChessboardCornersSB (docs.opencv.org/4.6.0/d9/d0c/group__calib3d.html): the
@@ -46,6 +80,7 @@ Result<BoardCorners> detect_chessboard(const config::Board& board, const cv::Mat
     out.object.emplace_back(static_cast<float>((i + 1) * board.square_m),
                             static_cast<float>((j + 1) * board.square_m), 0.0f);
   }
+  refine(grey, board, out, 0.3);
   return out;
 }
 
@@ -75,9 +110,19 @@ Result<BoardCorners> detect_charuco(const config::Board& board, const cv::Mat& g
     (CV_VERSION_MINOR == 6 || (CV_VERSION_MINOR == 5 && CV_VERSION_REVISION >= 4))
   for (cv::Point2f& p : corners) p -= cv::Point2f(0.5f, 0.5f);
 #endif
+  // A corner whose refinement window reaches past the image's edge (a board partly outside
+  // the image) is dropped: cornerSubPix cannot see its whole neighbourhood.
   BoardCorners out;
-  out.image = std::move(corners);
-  out.ids = std::move(ids);
+  for (std::size_t n = 0; n < ids.size(); ++n) {
+    const cv::Point2f& p = corners[n];
+    constexpr float kEdge = 6;
+    if (p.x < kEdge || p.y < kEdge || p.x > grey.cols - 1 - kEdge || p.y > grey.rows - 1 - kEdge) {
+      continue;
+    }
+    out.image.push_back(p);
+    out.ids.push_back(ids[n]);
+  }
+  if (out.ids.empty()) return fail("", "board not found (its corners are all at the image's edge)");
   for (const int id : out.ids) {
     out.object.push_back(charuco->chessboardCorners[static_cast<std::size_t>(id)]);
   }

@@ -105,7 +105,11 @@ TEST_P(FilmedBoard, CornersLandWhereTheTruthSays) {
     const cv::Mat view = render_board_view(board, poses[v], k, d, 4, 0.0);
     const auto corners = calib::detect_board(board, view);
     ASSERT_TRUE(corners) << "view " << v << ": " << corners.error().reason;
-    EXPECT_EQ(static_cast<int>(corners->ids.size()), board.inner_cols() * board.inner_rows());
+    if (board.type == config::BoardType::chessboard) {
+      EXPECT_EQ(static_cast<int>(corners->ids.size()), board.inner_cols() * board.inner_rows());
+    } else {
+      EXPECT_GE(corners->ids.size(), 8u);  // a ChArUco board may be partly outside the image
+    }
     double worst = 0, sum = 0;
     for (std::size_t n = 0; n < corners->ids.size(); ++n) {
       const Eigen::Vector2d found(corners->image[n].x, corners->image[n].y);

@@ -3,10 +3,17 @@
 // the camera sits at the world origin with the identity pose, the board's frame is placed in
 // front of it, so a corner's truth pixel is the lens model applied to cam_from_board.
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
+#include <string>
 #include <vector>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
@@ -44,7 +51,7 @@ inline config::Board charuco_board() {
   b.cols = 8;
   b.rows = 6;
   b.square_m = 0.035;
-  b.marker_m = 0.026;
+  b.marker_m = 0.021;
   b.dictionary = "DICT_5X5_100";
   return b;
 }
@@ -67,11 +74,11 @@ inline config::Scene board_scene(const config::Board& board, const BoardPose& po
   return scene;
 }
 
-/// Whether every point of the board and half its margin lands inside the image, `border` px
-/// from its edges.
+/// Whether every point of the board and a quarter square of its margin lands inside the
+/// image, `border` px from its edges.
 inline bool board_inside(const config::Board& board, const BoardPose& pose, const Intrinsics& k,
                          const Distortion& d, double border) {
-  const double m = board.square_m / 2;
+  const double m = board.square_m / 4;
   for (int i = 0; i <= 8; ++i) {
     for (int side = 0; side < 4; ++side) {
       const double a = i / 8.0;
@@ -90,20 +97,28 @@ inline bool board_inside(const config::Board& board, const BoardPose& pose, cons
 }
 
 /// n poses that spread the board over the whole image: its centre aimed at a sequence of image
-/// positions (the centre, the four corners, the edges, then between), turned by 15 to 40
-/// degrees about varying axes, at a distance where it spans about `span` of the image width,
-/// pulled in towards the centre until all of it is inside the image.
+/// positions (the centre, the four corners, the edges, the corners again, then between), turned by
+/// 15 to 40 degrees about varying axes, at a distance where it spans about `span` of the image
+/// width (half as far across, and turned 10 to 25 degrees, at the edges), pulled in towards the
+/// centre until all of it is inside the image.
 inline std::vector<BoardPose> spread_poses(const config::Board& board, const Intrinsics& k,
                                            const Distortion& d, int n, double span = 0.45) {
   const std::vector<Eigen::Vector2d> aims = {
       {0.5, 0.5},  {0.0, 0.0},  {1.0, 0.0},  {0.0, 1.0}, {1.0, 1.0}, {0.5, 0.0}, {0.5, 1.0},
-      {0.0, 0.5},  {1.0, 0.5},  {0.3, 0.3},  {0.7, 0.3}, {0.3, 0.7}, {0.7, 0.7}, {0.15, 0.5},
+      {0.0, 0.5},  {1.0, 0.5},  {0.0, 0.0},  {1.0, 0.0}, {0.0, 1.0}, {1.0, 1.0}, {0.15, 0.5},
       {0.85, 0.5}, {0.5, 0.15}, {0.5, 0.85}, {0.2, 0.2}, {0.8, 0.8}, {0.8, 0.2}};
   std::vector<BoardPose> poses;
-  const double distance = k.fx * board.width_m() / (span * k.width);
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector2d aim = aims[static_cast<std::size_t>(i) % aims.size()];
-    const double angle = deg_to_rad(15 + 25 * std::fmod(i * 0.618034, 1.0));
+    // A chessboard is found whole or not at all: it is made smaller towards the image's edges,
+    // so that its corners reach into the image's corners. A ChArUco board may leave the image:
+    // it keeps its size and its centre is aimed 30 % of the way in from the edge.
+    const bool partial = board.type == config::BoardType::charuco;
+    const bool edge =
+        !partial && (aim.x() <= 0.0 || aim.x() >= 1.0 || aim.y() <= 0.0 || aim.y() >= 1.0);
+    const double distance = k.fx * board.width_m() / ((edge ? 0.5 : 1.0) * span * k.width);
+    const double angle =
+        deg_to_rad((edge ? 10 : 15) + (edge ? 15 : 25) * std::fmod(i * 0.618034, 1.0));
     const double axis_angle = i * 2.39996;  // the golden angle: axes spread around
     const Eigen::Vector3d axis(std::cos(axis_angle), std::sin(axis_angle), 0.15);
     BoardPose pose;
@@ -112,13 +127,13 @@ inline std::vector<BoardPose> spread_poses(const config::Board& board, const Int
                         .toRotationMatrix();
     const Eigen::Vector3d centre(board.width_m() / 2, board.height_m() / 2, 0);
     const double z = distance * (0.85 + 0.3 * ((i * 7) % 5) / 4.0);
-    for (double pull = 0; pull <= 1.0; pull += 0.05) {
+    for (double pull = partial ? 0.3 : 0.0; pull <= 1.0; pull += 0.01) {
       const Eigen::Vector2d target =
           (1 - pull) * Eigen::Vector2d(aim.x() * (k.width - 1), aim.y() * (k.height - 1)) +
           pull * Eigen::Vector2d(k.cx, k.cy);
       const Eigen::Vector3d ray((target.x() - k.cx) / k.fx, (target.y() - k.cy) / k.fy, 1);
       pose.translation = z * ray - pose.rotation * centre;
-      if (board_inside(board, pose, k, d, 3)) break;
+      if (partial || board_inside(board, pose, k, d, 3)) break;
     }
     poses.push_back(pose);
   }
@@ -156,6 +171,39 @@ inline Eigen::Vector2d truth_corner(const config::Board& board, const BoardPose&
   const int i = id % board.inner_cols() + 1, j = id / board.inner_cols() + 1;
   return *project_camera_point(
       k, d, pose.apply(Eigen::Vector3d(i * board.square_m, j * board.square_m, 0)));
+}
+
+/// The views of spread_poses(board, truth lens, n), rendered with supersample 3 and noise 1
+/// (seed = view index + 1), as PNG files view_00.png ... in a folder of the build tree. They
+/// are rendered by the first test that asks and reused by the others (each test is its own
+/// process under CTest); every file is written under a temporary name and renamed, so tests
+/// running at once never read half a file. The folder's name holds every parameter and a
+/// version of the poses (v5; count it up when spread_poses changes): delete
+/// build/tests/calib-views after changing the renderer.
+inline std::vector<std::filesystem::path> cached_views(const config::Board& board, int n) {
+  namespace fs = std::filesystem;
+  const Intrinsics k = truth_intrinsics();
+  const Distortion d = truth_distortion();
+  const fs::path dir =
+      fs::path(OMNICAP_CALIB_VIEWS_DIR) /
+      fmt::format("v5-{}-{}x{}-{}-{}-{}-{}x{}-f{}-k{}_{}-n{}", to_string(board.type), board.cols,
+                  board.rows, board.square_m, board.marker_m, board.dictionary, k.width, k.height,
+                  k.fx, d.k1, d.k2, n);
+  fs::create_directories(dir);
+  const auto poses = spread_poses(board, k, d, n);
+  std::vector<fs::path> files;
+  for (int i = 0; i < n; ++i) {
+    const fs::path file = dir / fmt::format("view_{:02d}.png", i);
+    if (!fs::exists(file)) {
+      const cv::Mat view = render_board_view(board, poses[static_cast<std::size_t>(i)], k, d, 3,
+                                             1.0, static_cast<std::uint64_t>(i + 1));
+      const fs::path temp = dir / fmt::format(".view_{:02d}.{}.png", i, ::getpid());
+      cv::imwrite(temp.string(), view);
+      fs::rename(temp, file);
+    }
+    files.push_back(file);
+  }
+  return files;
 }
 
 }  // namespace omnicap::test
