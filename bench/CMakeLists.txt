@@ -34,3 +34,10 @@ target_link_libraries(bench_aravis PRIVATE omnicap::pipeline omnicap::drivers fm
 target_link_libraries(bench_record PRIVATE omnicap::record omnicap::pipeline CLI11::CLI11 fmt::fmt)
 # A take rendered end to end against the renderer alone (issue 25).
 target_link_libraries(bench_render_take PRIVATE omnicap::render omnicap::pipeline CLI11::CLI11 fmt::fmt)
+# 16 cameras' intrinsics from board views the sim filmed (issue 26); it renders them with the
+# tests' board-view helpers.
+target_include_directories(bench_calib_intrinsics PRIVATE "${PROJECT_SOURCE_DIR}/tests")
+target_link_libraries(bench_calib_intrinsics PRIVATE omnicap::calib omnicap::drivers omnicap::config
+                      CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
+target_compile_definitions(bench_calib_intrinsics PRIVATE
+                           OMNICAP_CALIB_VIEWS_DIR="/tmp/omnicap-calib-bench")

@@ -62,15 +62,19 @@ Result<BoardCorners> detect_chessboard(const config::Board& board, const cv::Mat
   // quick search fails.
   const cv::Size pattern(board.inner_cols(), board.inner_rows());
   std::vector<cv::Point2f> corners;
-  bool found = cv::findChessboardCornersSB(grey, pattern, corners,
-                                           cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_ACCURACY);
-  if (!found) {
-    found = cv::findChessboardCornersSB(
-        grey, pattern, corners,
-        cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_ACCURACY | cv::CALIB_CB_EXHAUSTIVE);
-  }
+  // Large images are searched at half size (the search is what costs: 1 s a view at 1024 x
+  // 1024 on this machine), and the corners refined at full size below.
+  const bool half = std::max(grey.cols, grey.rows) > 800;
+  cv::Mat search = grey;
+  if (half) cv::resize(grey, search, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+  const bool found = cv::findChessboardCornersSB(
+      search, pattern, corners, cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_ACCURACY);
   if (!found || corners.size() != static_cast<std::size_t>(pattern.area())) {
     return fail("", "board not found");
+  }
+  // Pixel centres: x_full + 0.5 = 2 (x_half + 0.5).
+  if (half) {
+    for (cv::Point2f& p : corners) p = p * 2.0f + cv::Point2f(0.5f, 0.5f);
   }
   BoardCorners out;
   out.image = std::move(corners);
