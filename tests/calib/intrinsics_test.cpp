@@ -166,3 +166,25 @@ TEST(LensModel, DifferenceOfALensWithItselfIsZero) {
 
 }  // namespace
 }  // namespace omnicap::test
+
+namespace omnicap::test {
+namespace {
+
+TEST(IntrinsicsViews, FisheyeModelFitsToo) {
+  // OpenCV's fisheye model is not the lens the sim filmed (that is the 5-parameter one), but
+  // over a 56 degree field it fits it closely; the rig file cannot hold it yet (the CLI refuses).
+  const config::Board board = chessboard();
+  std::vector<calib::ViewDetection> views = detect_all(board);
+  calib::IntrinsicsOptions options;
+  options.model = calib::LensModel::fisheye;
+  const auto estimate = calib::calibrate_intrinsics("cam00", board, views, nominal(), options);
+  ASSERT_TRUE(estimate) << estimate.error().message();
+  EXPECT_EQ(estimate->model, calib::LensModel::fisheye);
+  EXPECT_LT(estimate->rms_px, 0.5);
+  EXPECT_TRUE(estimate->distortion.is_zero());
+  EXPECT_NE(estimate->fisheye[0], 0.0);
+  EXPECT_NEAR(estimate->intrinsics.cx, truth_intrinsics().cx, 3);
+}
+
+}  // namespace
+}  // namespace omnicap::test
