@@ -33,6 +33,14 @@ add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
+# Calibration (issue 26): board files, boards filmed by the sim with a known lens, intrinsics
+# recovered from them; the ring's poses from sim16 filmed with perturbed rigs; in process and by
+# `omnicap calibrate` run as a user runs it.
+omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config omnicap::core fmt::fmt
+                             nlohmann_json::nlohmann_json opencv_core opencv_imgproc
+                             opencv_imgcodecs opencv_calib3d opencv_aruco)
+add_dependencies(test_calib omnicap)
+target_compile_definitions(test_calib PRIVATE OMNICAP_CALIB_VIEWS_DIR="${CMAKE_CURRENT_BINARY_DIR}/calib-views")
 omnicap_test_area(drivers DEPS omnicap::drivers omnicap::pipeline opencv_imgcodecs)
 omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone
@@ -101,10 +109,6 @@ if(OMNICAP_FUZZ)
                                            -fno-sanitize-recover=undefined)
   target_link_options(fuzz_mcap PRIVATE -fsanitize=fuzzer,address,undefined)
 endif()
-# Calibration (issue 26): against the sim's truth, in process and through the CLI.
-omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config opencv_core opencv_imgcodecs
-                           nlohmann_json::nlohmann_json fmt::fmt)
-add_dependencies(test_calib omnicap)
 # Rendering takes (issue 25): `omnicap render --take` and `omnicap video` on takes that `omnicap
 # record` films in real time (alone, like record/), read back through libavformat.
 omnicap_test_area(render SERIAL DEPS omnicap::render omnicap::record omnicap::pipeline omnicap::config
