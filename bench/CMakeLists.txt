@@ -41,3 +41,7 @@ target_link_libraries(bench_calib_intrinsics PRIVATE omnicap::calib omnicap::dri
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(bench_calib_intrinsics PRIVATE
                            OMNICAP_CALIB_VIEWS_DIR="/tmp/omnicap-calib-bench")
+# sim16's ring poses from scene frames the sim filmed, timed against the truth (issue 26).
+target_link_libraries(bench_calib_extrinsics PRIVATE omnicap::calib omnicap::drivers omnicap::config
+                      CLI11::CLI11 fmt::fmt)
+target_compile_definitions(bench_calib_extrinsics PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -332,6 +332,23 @@ RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad, d
   return f;
 }
 
+std::vector<double> rotation_differences_deg(const config::Rig& a, const config::Rig& b) {
+  const std::size_t n = std::min(a.cameras.size(), b.cameras.size());
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (std::size_t c = 0; c < n; ++c)
+    sum += a.cam_from_world(c).rotation.transpose() * b.cam_from_world(c).rotation;
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d flip = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) flip(2, 2) = -1;
+  const Eigen::Matrix3d q = svd.matrixU() * flip * svd.matrixV().transpose();
+  std::vector<double> out;
+  for (std::size_t c = 0; c < n; ++c) {
+    out.push_back(rotation_angle_deg((a.cam_from_world(c).rotation * q).transpose() *
+                                     b.cam_from_world(c).rotation));
+  }
+  return out;
+}
+
 Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
                                               std::span<const FrameSet> sets,
                                               const ExtrinsicsOptions& options,

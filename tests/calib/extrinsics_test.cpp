@@ -49,27 +49,8 @@ calib::FrameSet film(const config::Rig& rig, const config::Scene& sc) {
   return set;
 }
 
-/// Each camera's rotation error (degrees) of `estimate` against `truth` after the one global
-/// rotation that fits them best (the chordal mean of R_est^T R_true).
 std::vector<double> rotation_errors_deg(const config::Rig& estimate, const config::Rig& truth) {
-  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
-  const std::size_t n = truth.cameras.size();
-  for (std::size_t c = 0; c < n; ++c)
-    sum += estimate.cam_from_world(c).rotation.transpose() * truth.cam_from_world(c).rotation;
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d q = svd.matrixU() * svd.matrixV().transpose();
-  if (q.determinant() < 0) {
-    Eigen::Matrix3d flip = Eigen::Matrix3d::Identity();
-    flip(2, 2) = -1;
-    q = svd.matrixU() * flip * svd.matrixV().transpose();
-  }
-  std::vector<double> errors;
-  for (std::size_t c = 0; c < n; ++c) {
-    const Eigen::Matrix3d d =
-        (estimate.cam_from_world(c).rotation * q).transpose() * truth.cam_from_world(c).rotation;
-    errors.push_back(Eigen::AngleAxisd(d).angle() / kDeg);
-  }
-  return errors;
+  return calib::rotation_differences_deg(estimate, truth);
 }
 
 double median(std::vector<double> v) {
@@ -153,6 +134,31 @@ TEST_F(TwelveCameras, ACameraSwappedInTheRigFileIsNamed) {
   ASSERT_FALSE(r);
   EXPECT_THAT(r.error().where, ::testing::AnyOf("cam04", "cam09"));
   EXPECT_THAT(r.error().reason, HasSubstr("swapped"));
+}
+
+TEST(Extrinsics, RotationDifferencesIgnoreTheWorldFrameAndShowEachCamerasOwnTurn) {
+  const config::Rig a = *config::default_rig();
+  config::Rig b = a;
+  // b: a's world turned by 20 degrees about an oblique axis and moved, and cam02 turned 0.5
+  // degree more about its own axis.
+  const Eigen::Matrix3d world =
+      Eigen::AngleAxisd(20 * kDeg, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  for (std::size_t c = 0; c < b.cameras.size(); ++c) {
+    CamFromWorld p = a.cam_from_world(c);
+    CamFromWorld q;
+    q.rotation = p.rotation * world.transpose();
+    if (c == 2) q.rotation = Eigen::AngleAxisd(0.5 * kDeg, Eigen::Vector3d::UnitZ()) * q.rotation;
+    q.translation = -q.rotation * (world * p.centre() + Eigen::Vector3d(0.1, 0, 0.2));
+    b.cameras[c].pose = q;
+  }
+  const auto d = calib::rotation_differences_deg(a, b);
+  ASSERT_EQ(d.size(), a.cameras.size());
+  EXPECT_NEAR(d[2], 0.5 * 15 / 16, 0.01) << "the global fit takes 1/16 of it";
+  for (std::size_t c = 0; c < d.size(); ++c) {
+    if (c != 2) {
+      EXPECT_NEAR(d[c], 0.5 / 16, 0.01) << c;
+    }
+  }
 }
 
 TEST(Extrinsics, ImagesOfTheWrongSizeAreRefusedNamingTheCamera) {

@@ -94,6 +94,13 @@ struct RingFrame {
 [[nodiscard]] RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad,
                                    double radius_m);
 
+/// Each camera's rotation difference (degrees) between rigs `a` and `b` of the same cameras,
+/// after the one global rotation that fits them best (the chordal mean of R_a^T R_b): what
+/// differs in the cameras' turns whatever the two world frames are (two calibrations, or an
+/// estimate and the truth). Pure; any thread.
+[[nodiscard]] std::vector<double> rotation_differences_deg(const config::Rig& a,
+                                                           const config::Rig& b);
+
 /// What calibrate_extrinsics is doing, for a progress line.
 using ExtrinsicsProgress = std::function<void(const std::string& stage)>;
 
