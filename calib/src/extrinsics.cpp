@@ -24,6 +24,7 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 #include <fmt/format.h>
+#include <glog/logging.h>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
@@ -65,6 +66,14 @@ cv::Matx33d camera_matrix(const Intrinsics& k) {
 
 cv::Mat distortion_of(const Distortion& d) {
   return (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
+}
+
+/// Ceres reports through glog on stderr what the result already says or what it recovers from
+/// (a rank-deficient covariance, a Cholesky step that Levenberg-Marquardt then retries): only its
+/// errors are shown. Process-wide for glog, once.
+void quiet_ceres() {
+  static std::once_flag once;
+  std::call_once(once, [] { FLAGS_minloglevel = google::GLOG_ERROR; });
 }
 
 /// Runs fn(i) for i in [0, n) on `threads` threads; the first exception is rethrown after all
@@ -354,6 +363,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
                                               const ExtrinsicsOptions& options,
                                               const ExtrinsicsProgress& progress) {
   const auto started = Clock::now();
+  quiet_ceres();
   const std::size_t n = rig.cameras.size();
   const auto say = [&](const std::string& s) {
     if (progress) progress(s);
