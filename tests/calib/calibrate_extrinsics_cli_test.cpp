@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <Eigen/Core>
@@ -63,7 +64,10 @@ class CalibrateExtrinsicsCli : public ::testing::Test {
   static inline ProcessResult calibrated_;
 };
 
-TEST_F(CalibrateExtrinsicsCli, TheReportHasTheSpecsFieldsAndTheRigPassesRigCheck) {
+// One test, not two: the suite's set-up (filming sim16 and calibrating it) is most of its time,
+// and each test runs in a process of its own.
+TEST_F(CalibrateExtrinsicsCli,
+       TheReportHasTheSpecsFieldsTheRigPassesRigCheckAndRendersNearTheTruth) {
   ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.err;
   const json report = json::parse(calibrated_.out);
   ASSERT_EQ(report["cameras"].size(), 16u);
@@ -86,10 +90,7 @@ TEST_F(CalibrateExtrinsicsCli, TheReportHasTheSpecsFieldsAndTheRigPassesRigCheck
   EXPECT_GT(report["seconds"].get<double>(), 0);
   const auto check = omnicap({"rig", "check", calibrated_rig().string()});
   EXPECT_EQ(check.exit_code, 0) << check.err;
-}
 
-TEST_F(CalibrateExtrinsicsCli, RendersWithTheCalibratedRigScoreAsRendersWithTheTruePoses) {
-  ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.err;
   const cv::Mat truth = cv::imread((set() / "truth" / "left.png").string(), cv::IMREAD_COLOR);
   ASSERT_FALSE(truth.empty());
   std::map<std::string, double> score;
@@ -117,15 +118,15 @@ TEST_F(CalibrateExtrinsicsCli, RendersWithTheCalibratedRigScoreAsRendersWithTheT
   EXPECT_GE(score["calibrated"] - score["nominal"], 0.7 * (score["true"] - score["nominal"]));
 }
 
-TEST_F(CalibrateExtrinsicsCli, BadInputIsRefusedNamingTheFileAndNothingIsWritten) {
+TEST(CalibrateExtrinsicsInput, BadInputIsRefusedNamingTheFileAndNothingIsWritten) {
   TempDir dir("omnicap-calibrate-bad");
   const fs::path out = dir.path() / "rig.yaml";
   // A set folder without cam07's frame.
   const fs::path partial = dir.path() / "partial";
   fs::create_directories(partial);
-  for (const auto& e : fs::directory_iterator(set())) {
-    if (e.path().extension() == ".png" && e.path().filename() != "cam07.png")
-      fs::copy_file(e.path(), partial / e.path().filename());
+  const cv::Mat grey(1024, 1024, CV_8UC1, cv::Scalar(100));
+  for (int c = 0; c < 16; ++c) {
+    if (c != 7) cv::imwrite((partial / fmt::format("cam{:02d}.png", c)).string(), grey);
   }
   auto r = omnicap({"calibrate", "extrinsics", "--rig", source("config/rigs/sim16.yaml"),
                     "--frames", partial.string(), "--out", out.string()});
@@ -134,7 +135,7 @@ TEST_F(CalibrateExtrinsicsCli, BadInputIsRefusedNamingTheFileAndNothingIsWritten
   EXPECT_FALSE(fs::exists(out));
   // Two inputs at once.
   r = omnicap({"calibrate", "extrinsics", "--rig", source("config/rigs/sim16.yaml"), "--frames",
-               set().string(), "--take", dir.path().string(), "--out", out.string()});
+               partial.string(), "--take", dir.path().string(), "--out", out.string()});
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_THAT(r.err, HasSubstr("one of --frames, --take or --api"));
   // A take that is not there.

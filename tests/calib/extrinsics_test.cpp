@@ -161,6 +161,25 @@ TEST(Extrinsics, RotationDifferencesIgnoreTheWorldFrameAndShowEachCamerasOwnTurn
   }
 }
 
+TEST(Extrinsics, Sim16AtHalfTheResolutionCalibratesEndToEnd) {
+  // Small enough to run under the sanitizers (the accuracy cases above run in the release build
+  // only; scripts/test): sim16's ring at half the resolution, 16 cameras of 512 x 512. (Coarser
+  // rings, 10 or 12 cameras of 320-640 px, do not calibrate yet: docs/calibration.md.)
+  const config::Rig nominal = small_rig(16, 512, 80);
+  const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
+  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  auto r = calib::calibrate_extrinsics(nominal, sets);
+  ASSERT_TRUE(r) << r.error().message();
+  const auto before = rotation_errors_deg(nominal, truth);
+  const auto errors = rotation_errors_deg(r->rig, truth);
+  std::printf("16 cameras of 512 px: error median %.4f max %.4f deg (nominal %.4f / %.4f)\n",
+              median(errors), *std::max_element(errors.begin(), errors.end()), median(before),
+              *std::max_element(before.begin(), before.end()));
+  EXPECT_LT(median(errors), median(before) / 3);
+  EXPECT_LT(r->rms_px, 0.5);
+  ASSERT_EQ(r->cameras.size(), nominal.cameras.size());
+}
+
 TEST(Extrinsics, ImagesOfTheWrongSizeAreRefusedNamingTheCamera) {
   const config::Rig nominal = *config::default_rig();
   calib::FrameSet set(nominal.cameras.size(), cv::Mat(1024, 1024, CV_8UC3, cv::Scalar(90)));
