@@ -679,6 +679,21 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   }
 
   // 7. The report.
+  // A camera with few points that three cameras see has its turn about the vertical pinned by
+  // little (two views trade it for depth): say so rather than hand over a rig that may be worse.
+  constexpr std::size_t kFewThreeView = 150;
+  std::vector<std::size_t> three_view(n, 0);
+  for (std::size_t t = 0; t < track_list.size(); ++t) {
+    if (!kept[t] || track_list[t].size() < 3) continue;
+    for (const Observation& o : track_list[t]) ++three_view[o.camera];
+  }
+  for (std::size_t c = 0; c < n; ++c) {
+    if (three_view[c] >= kFewThreeView) continue;
+    result.warnings.push_back(fmt::format(
+        "{}: only {} points seen by three cameras: its turn about the vertical is poorly "
+        "determined; check the vertical residuals, film more sets or a more textured scene",
+        rig.cameras[c].id, three_view[c]));
+  }
   std::vector<double> sum(n, 0);
   std::vector<std::size_t> count(n, 0);
   double total = 0;

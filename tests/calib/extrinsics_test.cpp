@@ -73,6 +73,7 @@ TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
       median(before), *std::max_element(before.begin(), before.end()), median(errors), worst,
       r->rms_px, r->seconds);
   EXPECT_LE(median(errors), 0.03) << "before: median " << median(before);
+  EXPECT_THAT(r->warnings, ::testing::IsEmpty());
   EXPECT_LE(worst, 0.1);
   // The world frame of geometry.md: centroid at the origin, ring plane Y = 0, the radius.
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
@@ -178,6 +179,17 @@ TEST(Extrinsics, Sim16AtHalfTheResolutionCalibratesEndToEnd) {
   EXPECT_LT(median(errors), median(before) / 3);
   EXPECT_LT(r->rms_px, 0.5);
   ASSERT_EQ(r->cameras.size(), nominal.cameras.size());
+}
+
+TEST(Extrinsics, ACoarseRingIsWarnedAboutNotHandedOverSilently) {
+  // 12 cameras of 480 x 480, 30 degrees apart: few points are seen by three cameras, and such a
+  // ring does not calibrate yet (docs/calibration.md). The result must say so.
+  const config::Rig nominal = small_rig(12, 480, 100);
+  const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
+  auto r = calib::calibrate_extrinsics(
+      nominal, std::vector<calib::FrameSet>{film(truth, scene("textured.yaml"))});
+  ASSERT_TRUE(r) << r.error().message();
+  EXPECT_THAT(r->warnings, ::testing::Contains(HasSubstr("points seen by three cameras")));
 }
 
 TEST(Extrinsics, ImagesOfTheWrongSizeAreRefusedNamingTheCamera) {
