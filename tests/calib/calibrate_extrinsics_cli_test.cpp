@@ -4,6 +4,7 @@
 // `rig check` and `render` take as is), renders with it against renders with the true poses
 // (scored on the sim's ray-traced truth), and bad input refused with nothing written.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -116,6 +117,34 @@ TEST_F(CalibrateExtrinsicsCli,
   // (docs/calibration.md, bench/history.md). Held here: most of the way from the nominal rig's
   // score to the true poses'.
   EXPECT_GE(score["calibrated"] - score["nominal"], 0.7 * (score["true"] - score["nominal"]));
+}
+
+TEST(CalibrateExtrinsicsTake, ReadsItsSetsStraightFromARecordedTake) {
+  TempDir dir("omnicap-calibrate-take");
+  const fs::path truth = dir.path() / "truth.yaml", take = dir.path() / "take";
+  auto r = omnicap({"sim", "perturb", "--rot-deg", "1", "--trans-mm", "4", "--seed", "9", "--out",
+                    truth.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = omnicap({"record", "--rig", truth.string(), "--scene", source("config/scenes/textured.yaml"),
+               "--fps", "2", "--seconds", "1.2", "--out", take.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const fs::path out = dir.path() / "calibrated.yaml";
+  r = omnicap({"calibrate", "extrinsics", "--rig", source("config/rigs/sim16.yaml"), "--take",
+               take.string(), "--sets", "0:2", "--out", out.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // Two sets, so that a frame the real-time recording lost beside other tests is not missed.
+  EXPECT_GE(json::parse(r.out)["sets"].get<int>(), 1);
+  const auto calibrated = config::load_rig_file(out);
+  const auto true_rig = config::load_rig_file(truth);
+  ASSERT_TRUE(calibrated && true_rig);
+  const auto errors = calib::rotation_differences_deg(*calibrated, *true_rig);
+  EXPECT_LT(*std::max_element(errors.begin(), errors.end()), 0.1);
+  // Sets the take does not have.
+  r = omnicap({"calibrate", "extrinsics", "--rig", source("config/rigs/sim16.yaml"), "--take",
+               take.string(), "--sets", "50:60", "--out", (dir.path() / "no.yaml").string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("--sets"));
+  EXPECT_FALSE(fs::exists(dir.path() / "no.yaml"));
 }
 
 TEST(CalibrateExtrinsicsInput, BadInputIsRefusedNamingTheFileAndNothingIsWritten) {
