@@ -10,10 +10,8 @@
 #include "omnicap/calib/extrinsics.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <exception>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -30,6 +28,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
+
+#include "omnicap/calib/intrinsics.h"  // for_each_index
 
 namespace omnicap::calib {
 
@@ -74,28 +74,6 @@ cv::Mat distortion_of(const Distortion& d) {
 void quiet_ceres() {
   static std::once_flag once;
   std::call_once(once, [] { FLAGS_minloglevel = google::GLOG_ERROR; });
-}
-
-/// Runs fn(i) for i in [0, n) on `threads` threads; the first exception is rethrown after all
-/// have ended.
-void parallel(std::size_t n, unsigned threads, const std::function<void(std::size_t)>& fn) {
-  std::atomic<std::size_t> next{0};
-  std::mutex mutex;
-  std::exception_ptr thrown;
-  const auto work = [&] {
-    try {
-      for (std::size_t i; (i = next.fetch_add(1)) < n;) fn(i);
-    } catch (...) {
-      const std::lock_guard lock(mutex);
-      if (!thrown) thrown = std::current_exception();
-      next = n;
-    }
-  };
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < threads && t < n; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-  if (thrown) std::rethrow_exception(thrown);
 }
 
 double rotation_angle_deg(const Eigen::Matrix3d& r) {
@@ -395,7 +373,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   // 1. Corners to track, and each image's pyramid.
   say(fmt::format("corners: {} sets of {} cameras", sets.size(), n));
   std::vector<std::vector<Features>> features(sets.size(), std::vector<Features>(n));
-  parallel(sets.size() * n, threads, [&](std::size_t job) {
+  for_each_index(sets.size() * n, threads, [&](std::size_t job) {
     const std::size_t s = job / n, c = job % n;
     if (sets[s][c].empty()) return;
     Features& f = features[s][c];
@@ -439,7 +417,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   }
   say(fmt::format("matching: {} pairs x {} sets", pairs.size(), sets.size()));
   std::vector<PairMatches> matches(pairs.size() * sets.size());
-  parallel(matches.size(), threads, [&](std::size_t job) {
+  for_each_index(matches.size(), threads, [&](std::size_t job) {
     const std::size_t s = job / pairs.size();
     const auto [a, b] = pairs[job % pairs.size()];
     matches[job] = match_pair(rig.cameras[a], input[a], features[s][a], features[s][a].corners,
@@ -488,7 +466,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   // directly).
   std::vector<PairMatches> chained(ring_pairs * sets.size());
   if (n >= 3) {
-    parallel(chained.size(), threads, [&](std::size_t job) {
+    for_each_index(chained.size(), threads, [&](std::size_t job) {
       const std::size_t s = job / ring_pairs, p = job % ring_pairs;
       const PairMatches& first = matches[s * pairs.size() + p];
       const std::size_t b = first.b, c = (b + 1) % n;
