@@ -1,11 +1,9 @@
 // The ring's poses from scene features and one bundle adjustment (extrinsics.h).
 //
-// Followed: OpenCV 4.6's documentation of goodFeaturesToTrack, cornerSubPix and
-// calcOpticalFlowPyrLK (video/tracking) and of calib3d (findEssentialMat, recoverPose,
-// stereoRectify, undistortPoints, projectPoints); Ceres 2.1's
-// bundle adjustment example (examples/bundle_adjuster.cc, simple_bundle_adjuster.cc) for the
-// problem's shape (DENSE_SCHUR eliminates the points; a robust loss on each observation) and its
-// Covariance documentation for the centres' uncertainty.
+// Followed: OpenCV 4.6's calib3d documentation (undistortPoints); the matching itself is
+// pair_matching.cpp's. Ceres 2.1's bundle adjustment example (examples/bundle_adjuster.cc,
+// simple_bundle_adjuster.cc) for the problem's shape (DENSE_SCHUR eliminates the points; a robust
+// loss on each observation) and its Covariance documentation for the centres' uncertainty.
 
 #include "omnicap/calib/extrinsics.h"
 
@@ -15,7 +13,6 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <thread>
 #include <tuple>
 
@@ -27,46 +24,23 @@
 #include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 
 #include "omnicap/calib/intrinsics.h"  // for_each_index
+#include "pair_matching.h"
 
 namespace omnicap::calib {
 
 namespace {
 
+using detail::camera_matrix;
+using detail::detect_features;
+using detail::distortion_of;
+using detail::Features;
+using detail::match_pair;
+using detail::PairMatches;
+using detail::vertical_residual;
 using Clock = std::chrono::steady_clock;
 constexpr double kRadToDeg = 180.0 / M_PI;
-
-/// The corners of one image, and its pyramid for the tracker.
-struct Features {
-  cv::Mat grey;
-  std::vector<cv::Point2f> corners;
-  std::vector<cv::Mat> pyramid;
-};
-
-/// Geometric inliers between two cameras of one set: the same scene point's pixel in each.
-struct PairMatches {
-  std::size_t set = 0, a = 0, b = 0;
-  std::vector<cv::Point2f> xa, xb;
-  std::vector<std::size_t> corner;  ///< of each match, its corner of camera a
-};
-
-cv::Mat grey8(const cv::Mat& image) {
-  cv::Mat grey = image;
-  if (image.channels() == 3) cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
-  if (image.channels() == 4) cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
-  if (grey.depth() == CV_16U) grey.convertTo(grey, CV_8U, 1.0 / 257);
-  return grey;
-}
-
-cv::Matx33d camera_matrix(const Intrinsics& k) {
-  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
-}
-
-cv::Mat distortion_of(const Distortion& d) {
-  return (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
-}
 
 /// Ceres reports through glog on stderr what the result already says or what it recovers from
 /// (a rank-deficient covariance, a Cholesky step that Levenberg-Marquardt then retries): only its
@@ -78,129 +52,6 @@ void quiet_ceres() {
 
 double rotation_angle_deg(const Eigen::Matrix3d& r) {
   return Eigen::AngleAxisd(r).angle() * kRadToDeg;
-}
-
-constexpr int kWindow = 31;
-constexpr int kLevels = 3;
-
-/// Pixels of camera `from` seen by camera `to` if they were at infinity (the rotation alone):
-/// where the tracker starts looking. nullopt where the ray is behind `to`.
-std::vector<std::optional<cv::Point2f>> at_infinity(const config::CameraSpec& from,
-                                                    const CamFromWorld& pose_from,
-                                                    const config::CameraSpec& to,
-                                                    const CamFromWorld& pose_to,
-                                                    const std::vector<cv::Point2f>& pixels) {
-  std::vector<cv::Point2f> normalised;
-  cv::undistortPoints(pixels, normalised, camera_matrix(from.intrinsics),
-                      distortion_of(from.distortion));
-  const Eigen::Matrix3d to_from = pose_to.rotation * pose_from.rotation.transpose();
-  std::vector<cv::Point3d> rays;
-  std::vector<std::size_t> index;
-  for (std::size_t i = 0; i < normalised.size(); ++i) {
-    const Eigen::Vector3d d = to_from * Eigen::Vector3d(normalised[i].x, normalised[i].y, 1);
-    if (d.z() <= 0.05 * d.norm()) continue;
-    rays.emplace_back(d.x() / d.z(), d.y() / d.z(), 1);
-    index.push_back(i);
-  }
-  std::vector<std::optional<cv::Point2f>> out(pixels.size());
-  if (rays.empty()) return out;
-  std::vector<cv::Point2d> projected;  // of the rays' depth
-  cv::projectPoints(rays, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), camera_matrix(to.intrinsics),
-                    distortion_of(to.distortion), projected);
-  for (std::size_t j = 0; j < index.size(); ++j)
-    out[index[j]] =
-        cv::Point2f(static_cast<float>(projected[j].x), static_cast<float>(projected[j].y));
-  return out;
-}
-
-/// The geometric inliers of camera a's corners in camera b: each corner tracked into b (pyramidal
-/// Lucas-Kanade from where it would be at infinity, in b turned to a's view) and back, kept when
-/// the way back returns within 0.5 px and near its epipolar line under the rig's poses.
-PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, const Features& fa,
-                       const std::vector<cv::Point2f>& corners, const config::CameraSpec& cb,
-                       const CamFromWorld& pb, const Features& fb, double epipolar_px) {
-  PairMatches out;
-  if (corners.size() < 8 || fb.grey.empty()) return out;
-  const auto guess = at_infinity(ca, pa, cb, pb, corners);
-  std::vector<cv::Point2f> from, to;
-  std::vector<std::size_t> from_corner;
-  const float margin = kWindow;
-  for (std::size_t i = 0; i < guess.size(); ++i) {
-    if (!guess[i]) continue;
-    const cv::Point2f g = *guess[i];
-    if (g.x < -margin || g.y < -margin || g.x > cb.intrinsics.width + margin ||
-        g.y > cb.intrinsics.height + margin) {
-      continue;
-    }
-    from.push_back(corners[i]);
-    from_corner.push_back(i);
-    to.push_back(g);
-  }
-  if (from.size() < 8) return out;
-  // b seen as if turned to a's view (the homography of points at infinity, lens aside): the
-  // patches the tracker compares then differ by parallax only, not by the 20-odd degrees between
-  // neighbours' views, which bias a translational tracker.
-  const Eigen::Matrix3d turn = pb.rotation * pa.rotation.transpose();
-  cv::Matx33d turn_cv;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) turn_cv(i, j) = turn(i, j);
-  const cv::Matx33d h = camera_matrix(cb.intrinsics) * turn_cv * camera_matrix(ca.intrinsics).inv();
-  const cv::Matx33d h_inv = h.inv();
-  const auto apply = [](const cv::Matx33d& m, const cv::Point2f& x) {
-    const cv::Vec3d y = m * cv::Vec3d(x.x, x.y, 1);
-    return cv::Point2f(static_cast<float>(y[0] / y[2]), static_cast<float>(y[1] / y[2]));
-  };
-  cv::Mat turned;
-  cv::warpPerspective(fb.grey, turned, cv::Mat(h), fa.grey.size(),
-                      cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
-  std::vector<cv::Mat> turned_pyramid;
-  cv::buildOpticalFlowPyramid(turned, turned_pyramid, cv::Size(kWindow, kWindow), kLevels);
-  for (auto& t : to) t = apply(h_inv, t);
-  const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.003);
-  std::vector<unsigned char> ok, back_ok;
-  std::vector<float> error;
-  cv::calcOpticalFlowPyrLK(fa.pyramid, turned_pyramid, from, to, ok, error,
-                           cv::Size(kWindow, kWindow), kLevels, stop, cv::OPTFLOW_USE_INITIAL_FLOW);
-  std::vector<cv::Point2f> back = from;
-  cv::calcOpticalFlowPyrLK(turned_pyramid, fa.pyramid, to, back, back_ok, error,
-                           cv::Size(kWindow, kWindow), kLevels, stop, cv::OPTFLOW_USE_INITIAL_FLOW);
-  std::vector<cv::Point2f> xa, xb;
-  std::vector<std::size_t> corner;
-  for (std::size_t i = 0; i < from.size(); ++i) {
-    if (!ok[i] || !back_ok[i] || cv::norm(back[i] - from[i]) > 1.0) continue;
-    const cv::Point2f in_b = apply(h, to[i]);
-    if (in_b.x < 0 || in_b.y < 0 || in_b.x > cb.intrinsics.width - 1 ||
-        in_b.y > cb.intrinsics.height - 1) {
-      continue;
-    }
-    xa.push_back(from[i]);
-    xb.push_back(in_b);
-    corner.push_back(from_corner[i]);
-  }
-  if (xa.size() < 8) return out;
-  // Gross errors out: a match must lie near its epipolar line under the rig's poses. The poses
-  // are what is being estimated, so the band is wide (kEpipolarPx covers rotations off by a few
-  // degrees); the adjustment's residuals take out the rest. An essential matrix fitted to the
-  // matches instead is ill-conditioned here: ring neighbours' baselines are a few centimetres, so
-  // the views are close to a pure rotation and any translation fits.
-  std::vector<cv::Point2f> na, nb;
-  cv::undistortPoints(xa, na, camera_matrix(ca.intrinsics), distortion_of(ca.distortion));
-  cv::undistortPoints(xb, nb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion));
-  const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
-  Eigen::Matrix3d tx;
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  const Eigen::Matrix3d e = tx * turn;
-  const double f = 0.5 * (cb.intrinsics.fx + cb.intrinsics.fy);
-  for (std::size_t i = 0; i < xa.size(); ++i) {
-    const Eigen::Vector3d line = e * Eigen::Vector3d(na[i].x, na[i].y, 1);
-    const double distance = std::abs(line.dot(Eigen::Vector3d(nb[i].x, nb[i].y, 1))) /
-                            std::max(1e-12, std::hypot(line.x(), line.y()));
-    if (distance * f > epipolar_px) continue;
-    out.xa.push_back(xa[i]);
-    out.xb.push_back(xb[i]);
-    out.corner.push_back(corner[i]);
-  }
-  return out;
 }
 
 struct Observation {
@@ -253,37 +104,6 @@ double azimuth(const Eigen::Vector3d& d) {
 
 Eigen::Vector3d axis_of(const CamFromWorld& p) {
   return p.rotation.transpose() * Eigen::Vector3d::UnitZ();
-}
-
-/// The rectified row difference (RMS) of matched pixels of cameras a and b under their poses.
-double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
-                         const config::CameraSpec& cb, const CamFromWorld& pb,
-                         const std::vector<cv::Point2f>& xa, const std::vector<cv::Point2f>& xb) {
-  if (xa.empty()) return 0;
-  const Eigen::Matrix3d r = pb.rotation * pa.rotation.transpose();
-  const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
-  cv::Mat rm(3, 3, CV_64F), tm(3, 1, CV_64F);
-  for (int i = 0; i < 3; ++i) {
-    tm.at<double>(i) = t(i);
-    for (int j = 0; j < 3; ++j) rm.at<double>(i, j) = r(i, j);
-  }
-  const cv::Size size(ca.intrinsics.width, ca.intrinsics.height);
-  cv::Mat r1, r2, p1, p2, q;
-  cv::stereoRectify(camera_matrix(ca.intrinsics), distortion_of(ca.distortion),
-                    camera_matrix(cb.intrinsics), distortion_of(cb.distortion), size, rm, tm, r1,
-                    r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, -1);
-  std::vector<cv::Point2f> ya, yb;
-  cv::undistortPoints(xa, ya, camera_matrix(ca.intrinsics), distortion_of(ca.distortion), r1, p1);
-  cv::undistortPoints(xb, yb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion), r2, p2);
-  // stereoRectify makes the baseline horizontal or vertical, whichever it is closer to; ring
-  // neighbours are side by side, so rows are what must agree.
-  const bool vertical = std::abs(p2.at<double>(1, 3)) > std::abs(p2.at<double>(0, 3));
-  double sum = 0;
-  for (std::size_t i = 0; i < ya.size(); ++i) {
-    const double d = vertical ? ya[i].x - yb[i].x : ya[i].y - yb[i].y;
-    sum += d * d;
-  }
-  return std::sqrt(sum / static_cast<double>(ya.size()));
 }
 
 }  // namespace
@@ -376,17 +196,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   for_each_index(sets.size() * n, threads, [&](std::size_t job) {
     const std::size_t s = job / n, c = job % n;
     if (sets[s][c].empty()) return;
-    Features& f = features[s][c];
-    f.grey = grey8(sets[s][c]);
-    const cv::Mat& grey = f.grey;
-    // A low quality level: scene textures are often faint (walls, skies); the tracker's way
-    // back and the RANSAC reject what does not match.
-    cv::goodFeaturesToTrack(grey, f.corners, options.max_features, 0.0002, 6);
-    if (!f.corners.empty()) {
-      cv::cornerSubPix(grey, f.corners, cv::Size(4, 4), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01));
-    }
-    cv::buildOpticalFlowPyramid(grey, f.pyramid, cv::Size(kWindow, kWindow), kLevels);
+    features[s][c] = detect_features(sets[s][c], options.max_features);
   });
 
   // 2. The pairs: ring neighbours, and next-but-one where their nominal views overlap.
