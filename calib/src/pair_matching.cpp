@@ -176,10 +176,11 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
 }
 
 /// The rectified row difference (RMS) of matched pixels of cameras a and b under their poses.
-double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
-                         const config::CameraSpec& cb, const CamFromWorld& pb,
-                         const std::vector<cv::Point2f>& xa, const std::vector<cv::Point2f>& xb) {
-  if (xa.empty()) return 0;
+std::vector<double> rectified_row_differences(const config::CameraSpec& ca, const CamFromWorld& pa,
+                                              const config::CameraSpec& cb, const CamFromWorld& pb,
+                                              const std::vector<cv::Point2f>& xa,
+                                              const std::vector<cv::Point2f>& xb) {
+  if (xa.empty()) return {};
   const Eigen::Matrix3d r = pb.rotation * pa.rotation.transpose();
   const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
   cv::Mat rm(3, 3, CV_64F), tm(3, 1, CV_64F);
@@ -198,12 +199,20 @@ double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
   // stereoRectify makes the baseline horizontal or vertical, whichever it is closer to; ring
   // neighbours are side by side, so rows are what must agree.
   const bool vertical = std::abs(p2.at<double>(1, 3)) > std::abs(p2.at<double>(0, 3));
+  std::vector<double> out(ya.size());
+  for (std::size_t i = 0; i < ya.size(); ++i)
+    out[i] = vertical ? ya[i].x - yb[i].x : ya[i].y - yb[i].y;
+  return out;
+}
+
+double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,
+                         const config::CameraSpec& cb, const CamFromWorld& pb,
+                         const std::vector<cv::Point2f>& xa, const std::vector<cv::Point2f>& xb) {
+  const std::vector<double> d = rectified_row_differences(ca, pa, cb, pb, xa, xb);
+  if (d.empty()) return 0;
   double sum = 0;
-  for (std::size_t i = 0; i < ya.size(); ++i) {
-    const double d = vertical ? ya[i].x - yb[i].x : ya[i].y - yb[i].y;
-    sum += d * d;
-  }
-  return std::sqrt(sum / static_cast<double>(ya.size()));
+  for (const double v : d) sum += v * v;
+  return std::sqrt(sum / static_cast<double>(d.size()));
 }
 
 }  // namespace omnicap::calib::detail

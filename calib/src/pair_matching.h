@@ -49,6 +49,12 @@ struct PairMatches {
                                      const config::CameraSpec& cb, const CamFromWorld& pb,
                                      const Features& fb, double epipolar_px);
 
+/// Per match, the row of xa minus the row of xb (pixels) after the pair is rectified
+/// (cv::stereoRectify of poses pa, pb): 0 for perfect poses at any depth.
+[[nodiscard]] std::vector<double> rectified_row_differences(
+    const config::CameraSpec& ca, const CamFromWorld& pa, const config::CameraSpec& cb,
+    const CamFromWorld& pb, const std::vector<cv::Point2f>& xa, const std::vector<cv::Point2f>& xb);
+
 /// The rectified row difference (RMS, pixels) of matched pixels xa, xb of cameras a and b under
 /// poses pa, pb; 0 without matches.
 [[nodiscard]] double vertical_residual(const config::CameraSpec& ca, const CamFromWorld& pa,

@@ -1,0 +1,180 @@
+// calib::check_drift against the sim's truth (issue 26, point 5): a rig that fits its cameras
+// raises nothing, a camera knocked on set (turned a fraction of a degree after calibration) is
+// named, a pair that cannot be checked is counted rather than warned about, and bad input is
+// refused naming the camera. Filmed at half sim16's resolution so that it runs under the
+// sanitizers too.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "omnicap/calib/drift.h"
+#include "omnicap/config/rig.h"
+#include "omnicap/config/scene.h"
+#include "omnicap/drivers/sim/perturb.h"
+#include "omnicap/drivers/sim/render.h"
+#include "support/small_rig.h"
+
+namespace omnicap::test {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::IsEmpty;
+constexpr double kDeg = M_PI / 180;
+
+config::Scene scene(const std::string& name) {
+  auto s = config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/" + name);
+  EXPECT_TRUE(s) << s.error().message();
+  return *s;
+}
+
+calib::FrameSet film(const config::Rig& rig, const config::Scene& sc) {
+  const drivers::sim::SceneSnapshot snapshot(sc, 0);
+  calib::FrameSet set;
+  for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
+    auto image = drivers::sim::render_rig_camera(snapshot, rig, c, {});
+    EXPECT_TRUE(image) << image.error().message();
+    set.push_back(drivers::sim::to_bgr8(*image));
+  }
+  return set;
+}
+
+/// `rig` with camera `c` turned by `angle_rad` about its own axis `axis` (x: pitch, y: yaw,
+/// z: roll), its centre kept: the camera knocked on its mount.
+config::Rig knocked(const config::Rig& rig, std::size_t c, const Eigen::Vector3d& axis,
+                    double angle_rad) {
+  config::Rig out = rig;
+  CamFromWorld pose = rig.cam_from_world(c);
+  const Eigen::Vector3d centre = pose.centre();
+  pose.rotation = Eigen::AngleAxisd(angle_rad, axis).toRotationMatrix() * pose.rotation;
+  pose.translation = -pose.rotation * centre;
+  out.cameras[c].pose = pose;
+  return out;
+}
+
+void print(const char* what, const config::Rig& rig, const calib::DriftReport& r) {
+  std::printf("%s: %.2f s;", what, r.seconds);
+  for (const auto& p : r.pairs) {
+    std::printf(" %s-%s %.2f px (%zu)", rig.cameras[p.a].id.c_str(), rig.cameras[p.b].id.c_str(),
+                p.vertical_residual_px, p.matches);
+  }
+  std::printf("\n");
+}
+
+/// The perturbed truth of a 16-camera ring of 512 px, and one set filmed with it.
+struct Filmed {
+  config::Rig truth;
+  calib::FrameSet set;
+};
+
+const Filmed& filmed() {
+  static const Filmed f = [] {
+    Filmed out;
+    out.truth = drivers::sim::perturbed_rig(small_rig(16, 512, 80), 1 * kDeg, 0.004, 3);
+    out.set = film(out.truth, scene("textured.yaml"));
+    return out;
+  }();
+  return f;
+}
+
+TEST(Drift, TheRigTheCamerasWereFilmedWithRaisesNothing) {
+  const Filmed& f = filmed();
+  auto r = calib::check_drift(f.truth, f.set);
+  ASSERT_TRUE(r) << r.error().message();
+  print("true rig", f.truth, *r);
+  ASSERT_EQ(r->pairs.size(), 16u);
+  EXPECT_EQ(r->unchecked, 0u);
+  for (const auto& p : r->pairs) {
+    EXPECT_TRUE(p.checked) << p.a;
+    EXPECT_LT(p.vertical_residual_px, 0.4) << p.a;
+  }
+  EXPECT_THAT(r->suspects, IsEmpty());
+  EXPECT_THAT(r->warnings, IsEmpty());
+}
+
+TEST(Drift, ACameraKnockedAfterCalibrationIsNamed) {
+  // The rig in use is the one the cameras were calibrated to; cam05 was then knocked.
+  const Filmed& f = filmed();
+  struct Knock {
+    const char* name;
+    Eigen::Vector3d axis;
+    double deg;
+  };
+  for (const Knock& k :
+       {Knock{"pitch", Eigen::Vector3d::UnitX(), 0.3}, Knock{"roll", Eigen::Vector3d::UnitZ(), 1.0},
+        Knock{"pitch and yaw", Eigen::Vector3d(1, 2, 0).normalized(), 0.5}}) {
+    calib::FrameSet set = f.set;
+    const config::Rig moved = knocked(f.truth, 5, k.axis, k.deg * kDeg);
+    const drivers::sim::SceneSnapshot snapshot(scene("textured.yaml"), 0);
+    auto image = drivers::sim::render_rig_camera(snapshot, moved, 5, {});
+    ASSERT_TRUE(image) << image.error().message();
+    set[5] = drivers::sim::to_bgr8(*image);
+    auto r = calib::check_drift(f.truth, set);
+    ASSERT_TRUE(r) << r.error().message();
+    print(k.name, f.truth, *r);
+    EXPECT_THAT(r->suspects, ElementsAre(5u)) << k.name;
+    ASSERT_EQ(r->warnings.size(), 1u) << k.name;
+    EXPECT_THAT(r->warnings[0], HasSubstr("cam05 looks moved")) << k.name;
+    EXPECT_THAT(r->warnings[0], HasSubstr("cam04")) << k.name;
+    EXPECT_THAT(r->warnings[0], HasSubstr("cam06")) << k.name;
+    // Matched at three quarters of the size, as a camera wider than working_width is: the same
+    // camera, and residuals still in the camera's own pixels.
+    calib::DriftOptions smaller;
+    smaller.working_width = 384;
+    auto h = calib::check_drift(f.truth, set, smaller);
+    ASSERT_TRUE(h) << h.error().message();
+    print("  at 3/4 of the size", f.truth, *h);
+    EXPECT_THAT(h->suspects, ElementsAre(5u)) << k.name << " at 3/4 of the size";
+    const double full = r->pairs[5].vertical_residual_px;
+    EXPECT_NEAR(h->pairs[5].vertical_residual_px, full, 0.3 * full) << k.name;
+  }
+}
+
+TEST(Drift, AnUncalibratedRigIsSeenForWhatItIs) {
+  // The nominal rig under frames of the perturbed one (up to 1 degree off): most pairs exceed.
+  const Filmed& f = filmed();
+  auto r = calib::check_drift(small_rig(16, 512, 80), f.set);
+  ASSERT_TRUE(r) << r.error().message();
+  print("nominal rig", f.truth, *r);
+  const auto exceeded = std::count_if(r->pairs.begin(), r->pairs.end(),
+                                      [](const calib::PairDrift& p) { return p.exceeded; });
+  EXPECT_GE(exceeded, 8);
+  EXPECT_THAT(r->warnings, ::testing::Not(IsEmpty()));
+}
+
+TEST(Drift, APlainSceneLeavesPairsUncheckedWithoutFalseAlarms) {
+  const config::Rig rig = small_rig(8, 256, 80);
+  const calib::FrameSet set(rig.cameras.size(), cv::Mat(256, 256, CV_8UC3, cv::Scalar(120)));
+  auto r = calib::check_drift(rig, set);
+  ASSERT_TRUE(r) << r.error().message();
+  EXPECT_EQ(r->unchecked, r->pairs.size());
+  EXPECT_THAT(r->warnings, IsEmpty());
+  for (const auto& p : r->pairs) EXPECT_LT(p.vertical_residual_px, 0);
+}
+
+TEST(Drift, BadInputIsRefusedNamingTheCamera) {
+  const config::Rig rig = small_rig(4, 64, 80);
+  calib::FrameSet set(4, cv::Mat(64, 64, CV_8UC3, cv::Scalar::all(90)));
+  set[2] = cv::Mat(32, 64, CV_8UC3);
+  auto r = calib::check_drift(rig, set);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, rig.cameras[2].id);
+  EXPECT_THAT(r.error().reason, HasSubstr("64x32"));
+  set[2] = cv::Mat();
+  r = calib::check_drift(rig, set);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, rig.cameras[2].id);
+  set.pop_back();
+  EXPECT_FALSE(calib::check_drift(rig, set));
+}
+
+}  // namespace
+}  // namespace omnicap::test
