@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <string>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -29,6 +30,8 @@ std::string_view to_string(SimFaultKind kind) {
       return "stall";
     case SimFaultKind::disconnect:
       return "disconnect";
+    case SimFaultKind::knock:
+      return "knock";
   }
   return "?";
 }
@@ -130,6 +133,20 @@ Result<void> check_sim_values(const SimSetup& setup) {
       if (timed && !in(f.duration_ms, 0, 3.6e6)) {
         return fail(fault + ".duration_ms",
                     fmt::format("must be in [0, 3.6e6] ms, got {}", f.duration_ms));
+      }
+      if (f.kind == SimFaultKind::knock) {
+        for (const auto& [name, deg] :
+             {std::pair{"pitch_deg", f.pitch_deg}, std::pair{"yaw_deg", f.yaw_deg},
+              std::pair{"roll_deg", f.roll_deg}}) {
+          if (!in(deg, -45, 45)) {
+            return fail(fault + "." + name,
+                        fmt::format("must be in [-45, 45] degrees, got {}", deg));
+          }
+        }
+        if (f.pitch_deg == 0 && f.yaw_deg == 0 && f.roll_deg == 0) {
+          return fail(fault, "a knock turns the camera: give pitch_deg, yaw_deg or roll_deg");
+        }
+        continue;
       }
       if (!timed && (f.frames < 1 || f.frames > 1'000'000)) {
         return fail(fault + ".frames", fmt::format("must be in [1, 1000000], got {}", f.frames));

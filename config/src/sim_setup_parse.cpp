@@ -29,9 +29,10 @@ const Names kSimFields = {"scene",          "time_s",
 const Names kFrameIdFields = {"first", "cycle"};
 const Names kNoiseFields = {"enabled", "full_well_e", "read_noise_e", "variants", "seed"};
 const Names kCameraFields = {"clock_offset_ms", "drift_ppm", "phase_us", "jitter_us", "faults"};
-const Names kFaultNames = {"drop", "corrupt", "stall", "disconnect"};
+const Names kFaultNames = {"drop", "corrupt", "stall", "disconnect", "knock"};
 const Names kCountedFaultFields = {"at_frame", "kind", "frames"};
 const Names kTimedFaultFields = {"at_frame", "kind", "duration_ms"};
+const Names kKnockFields = {"at_frame", "kind", "pitch_deg", "yaw_deg", "roll_deg"};
 
 class SimReader {
  public:
@@ -165,27 +166,39 @@ class SimReader {
     if (!f.value.IsMap()) {
       return reader_.error(
           f.pos, f.path,
-          fmt::format("expected a fault {{at_frame, kind, frames | duration_ms}}, got {}",
+          fmt::format("expected a fault {{at_frame, kind, frames | duration_ms | pitch_deg, "
+                      "yaw_deg, roll_deg}}, got {}",
                       detail::describe(f.value)));
     }
     // The kind decides the other fields; read it first.
     Fields any;
-    OMNICAP_TRY(any, reader_.map(f, {"at_frame", "kind", "frames", "duration_ms"}));
+    OMNICAP_TRY(any, reader_.map(f, {"at_frame", "kind", "frames", "duration_ms", "pitch_deg",
+                                     "yaw_deg", "roll_deg"}));
     const Field* kind = nullptr;
     OMNICAP_TRY(kind, reader_.required(any, "kind"));
     std::size_t index = 0;
     OMNICAP_TRY(index, reader_.choice(*kind, kFaultNames, "fault"));
     fault.kind = kAllSimFaultKinds[index];
     const bool timed = fault.kind == SimFaultKind::stall || fault.kind == SimFaultKind::disconnect;
+    const bool knock = fault.kind == SimFaultKind::knock;
     Fields fields;
-    OMNICAP_TRY(fields, reader_.map(f, timed ? kTimedFaultFields : kCountedFaultFields,
+    OMNICAP_TRY(fields, reader_.map(f,
+                                    knock   ? kKnockFields
+                                    : timed ? kTimedFaultFields
+                                            : kCountedFaultFields,
                                     fmt::format("a {} fault", kFaultNames[index])));
     const Field* at = nullptr;
     OMNICAP_TRY(at, reader_.required(fields, "at_frame"));
     long long at_frame = 0;
     OMNICAP_TRY(at_frame, reader_.integer(*at, 0, 1LL << 62));
     fault.at_frame = static_cast<std::uint64_t>(at_frame);
-    if (timed) {
+    if (knock) {
+      for (const auto& [name, deg] :
+           {std::pair{"pitch_deg", &fault.pitch_deg}, std::pair{"yaw_deg", &fault.yaw_deg},
+            std::pair{"roll_deg", &fault.roll_deg}}) {
+        if (const Field* field = fields.find(name)) OMNICAP_TRY(*deg, reader_.number(*field));
+      }
+    } else if (timed) {
       const Field* duration = nullptr;
       OMNICAP_TRY(duration, reader_.required(fields, "duration_ms"));
       OMNICAP_TRY(fault.duration_ms, reader_.number(*duration));

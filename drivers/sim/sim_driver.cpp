@@ -17,6 +17,7 @@
 #include <utility>
 
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include "omnicap/drivers/sim/raycast.h"
 #include "omnicap/drivers/sim/render.h"
@@ -136,6 +137,25 @@ std::uint64_t SimTriggerLine::pulses() const noexcept {
 
 // ---- The driver's shared state ----------------------------------------------------------------
 
+namespace {
+
+/// `pose` turned on its mount by a knock fault: R_x(pitch) R_y(yaw) R_z(roll) applied on the
+/// camera side, the centre kept.
+CamFromWorld knocked(const CamFromWorld& pose, const config::SimFault& f) {
+  constexpr double kDeg = M_PI / 180;
+  const Eigen::Matrix3d turn = (Eigen::AngleAxisd(f.pitch_deg * kDeg, Eigen::Vector3d::UnitX()) *
+                                Eigen::AngleAxisd(f.yaw_deg * kDeg, Eigen::Vector3d::UnitY()) *
+                                Eigen::AngleAxisd(f.roll_deg * kDeg, Eigen::Vector3d::UnitZ()))
+                                   .toRotationMatrix();
+  const Eigen::Vector3d centre = pose.centre();
+  CamFromWorld out;
+  out.rotation = turn * pose.rotation;
+  out.translation = -out.rotation * centre;
+  return out;
+}
+
+}  // namespace
+
 struct SimDriver::Impl {
   config::Rig rig;
   config::Scene scene;
@@ -154,13 +174,24 @@ struct SimDriver::Impl {
       std::vector<cv::Mat> rendered;
       RenderOptions options;
       options.supersample = setup.supersample;
-      for (int step = 0; step < setup.cached_frames; ++step) {
-        const SceneSnapshot snapshot(scene, setup.time_s + step * setup.cached_interval_s);
-        auto image = render_rig_camera(snapshot, rig, camera, options);
-        if (!image) {
-          return fail(fmt::format("sim:{}", rig.cameras[camera].id), image.error().message());
+      // The camera as mounted, then as each knock leaves it (knocks add up).
+      config::Rig mounted = rig;
+      const auto film = [&]() -> Result<void> {
+        for (int step = 0; step < setup.cached_frames; ++step) {
+          const SceneSnapshot snapshot(scene, setup.time_s + step * setup.cached_interval_s);
+          auto image = render_rig_camera(snapshot, mounted, camera, options);
+          if (!image) {
+            return fail(fmt::format("sim:{}", rig.cameras[camera].id), image.error().message());
+          }
+          rendered.push_back(std::move(*image));
         }
-        rendered.push_back(std::move(*image));
+        return {};
+      };
+      if (auto ok = film(); !ok) return tl::unexpected(ok.error());
+      for (const config::SimFault& f : setup.camera(rig.cameras[camera].id).faults) {
+        if (f.kind != config::SimFaultKind::knock) continue;
+        mounted.cameras[camera].pose = knocked(mounted.cam_from_world(camera), f);
+        if (auto ok = film(); !ok) return tl::unexpected(ok.error());
       }
       images[camera] = std::move(rendered);
     }
@@ -374,6 +405,7 @@ class SimCamera final : public Camera, public PulseSink {
 
     std::int64_t slot = first_slot_after(now_ns());
     std::uint64_t exposures = 0;  // since start: what faults count
+    stage_ = 0;                   // faults, knocks too, play again from each start
     std::uint64_t frame_id = setup.first_frame_id;
     std::size_t next_fault = 0;
     std::uint32_t drop_left = 0;
@@ -431,6 +463,9 @@ class SimCamera final : public Camera, public PulseSink {
             disconnect = true;
             disconnect_ms = f.duration_ms;
             break;
+          case config::SimFaultKind::knock:
+            ++stage_;  // its images as the knock left it (rendered at open)
+            break;
         }
       }
       if (disconnect) {
@@ -480,7 +515,8 @@ class SimCamera final : public Camera, public PulseSink {
       listener_->on_lost({1, LossReason::no_buffer, id});
       return;
     }
-    const std::size_t step = static_cast<std::size_t>(exposure_index % images_->size());
+    const auto steps = static_cast<std::size_t>(driver_.setup.cached_frames);
+    const std::size_t step = stage_ * steps + static_cast<std::size_t>(exposure_index % steps);
     const std::size_t variant =
         variants_ > 1 ? static_cast<std::size_t>(variant_rng_() % variants_) : 0;
     std::memcpy(buffer.data().data(), frames_[step * variants_ + variant].data(), bytes);
@@ -502,7 +538,8 @@ class SimCamera final : public Camera, public PulseSink {
   const CameraInfo info_;
   CameraStateMachine state_;
   const config::SimCameraSetup setup_;
-  const std::vector<cv::Mat>* images_ = nullptr;
+  const std::vector<cv::Mat>* images_ = nullptr;  // cached_frames per stage (knocks)
+  std::size_t stage_ = 0;                         // knocks so far: driver thread while streaming
   // Set by configure(), read by the driver thread while streaming.
   CameraConfig config_;
   bool frames_built_ = false;

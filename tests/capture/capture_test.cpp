@@ -219,6 +219,8 @@ class V4l2Rig final : public Rig {
             return;
           }
           break;
+        case config::SimFaultKind::knock:
+          break;  // a turn of the camera: these frames carry no picture to turn
       }
     }
     deliver(d, frame);

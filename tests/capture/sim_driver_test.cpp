@@ -3,6 +3,7 @@
 // hardware triggers, and every injected fault, each seen through the events a listener gets.
 
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <chrono>
@@ -474,6 +475,44 @@ TEST(SimDriver, CachedFramesOfADynamicSceneLoop) {
   ASSERT_TRUE(camera->stop());
   EXPECT_NE(r.frames[0].bytes, r.frames[1].bytes);
   EXPECT_EQ(r.frames[0].bytes, r.frames[3].bytes);
+}
+
+TEST(SimDriver, AKnockedCameraFilmsTurnedFromItsKnockOn) {
+  // cam00 pitched by 2 degrees at its 3rd exposure: frames 0-2 as mounted, then as the rig
+  // with that camera turned would film them (its centre kept).
+  config::SimSetup setup;
+  config::SimFault knock;
+  knock.kind = config::SimFaultKind::knock;
+  knock.at_frame = 3;
+  knock.pitch_deg = 2;
+  setup.cameras.push_back({"cam00", 0, 0, 0, 0, {knock}});
+  auto driver = make_driver(setup, 4, 32);
+  const auto* images = *driver->images(0);
+  ASSERT_EQ(images->size(), 2u);
+  config::Rig turned = driver->rig();
+  CamFromWorld pose = turned.cam_from_world(0);
+  const Eigen::Vector3d centre = pose.centre();
+  pose.rotation = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d::UnitX()) * pose.rotation;
+  pose.translation = -pose.rotation * centre;
+  turned.cameras[0].pose = pose;
+  const SceneSnapshot snapshot(*config::default_scene(), 0);
+  RenderOptions as_the_driver;
+  as_the_driver.supersample = setup.supersample;
+  auto expected = render_rig_camera(snapshot, turned, 0, as_the_driver);
+  ASSERT_TRUE(expected) << expected.error().message();
+  EXPECT_EQ(cv::norm((*images)[1], *expected, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm((*images)[0], (*images)[1], cv::NORM_INF), 0.0);
+
+  const CameraConfig config = small_config(32, 100);
+  auto camera = ready_camera(*driver, 0, config);
+  auto pool = pool_for(config);
+  Recorder r;
+  ASSERT_TRUE(camera->start(*pool, r));
+  ASSERT_TRUE(r.wait([&] { return r.frames.size() >= 5; }));
+  ASSERT_TRUE(camera->stop());
+  EXPECT_EQ(r.frames[0].bytes, r.frames[2].bytes);
+  EXPECT_NE(r.frames[2].bytes, r.frames[3].bytes);
+  EXPECT_EQ(r.frames[3].bytes, r.frames[4].bytes);
 }
 
 }  // namespace

@@ -46,11 +46,12 @@ TEST(SimSetup, TheDocumentedExampleLoadsWithEveryValue) {
   EXPECT_EQ(c.id, "cam03");
   EXPECT_DOUBLE_EQ(c.clock_offset_ms, 12.5);
   EXPECT_DOUBLE_EQ(c.drift_ppm, 40);
-  ASSERT_EQ(c.faults.size(), 4u);
+  ASSERT_EQ(c.faults.size(), 5u);
   EXPECT_EQ(c.faults[0], (SimFault{SimFaultKind::drop, 30, 2, 0}));
   EXPECT_EQ(c.faults[1], (SimFault{SimFaultKind::corrupt, 60, 1, 0}));
   EXPECT_EQ(c.faults[2], (SimFault{SimFaultKind::stall, 90, 1, 200}));
   EXPECT_EQ(c.faults[3], (SimFault{SimFaultKind::disconnect, 150, 1, 500}));
+  EXPECT_EQ(c.faults[4], (SimFault{SimFaultKind::knock, 300, 1, 0, 0.5, 0, 0}));
   EXPECT_EQ(setup->camera("cam07"), (SimCameraSetup{"cam07", 0, 0, 0, 0, {}}));
 }
 
@@ -110,12 +111,24 @@ std::vector<test::BrokenFile> broken_setups() {
       {"FaultsNotASequence", kBase.replaced(8, 10, "    faults: drop"),
        "s.yaml:8:13: cameras.cam01.faults", "expected a sequence of faults"},
       {"FaultNotAMap", kBase.replaced(9, "      - drop"), "s.yaml:9:9: cameras.cam01.faults[0]",
-       "expected a fault {at_frame, kind, frames | duration_ms}, got 'drop'"},
+       "expected a fault {at_frame, kind, frames | duration_ms | pitch_deg, yaw_deg, roll_deg}, "
+       "got "
+       "'drop'"},
       {"UnknownFaultKind",
        kBase.replaced(10, "      - { at_frame: 60, kind: stal, duration_ms: 2 }"),
        "s.yaml:10:31: cameras.cam01.faults[1].kind",
-       "unknown fault 'stal'; expected one of drop, corrupt, stall, disconnect (did you mean "
-       "'stall'?)"},
+       "unknown fault 'stal'; expected one of drop, corrupt, stall, disconnect, knock (did you "
+       "mean 'stall'?)"},
+      {"KnockTooFar", kBase.replaced(10, "      - { at_frame: 60, kind: knock, roll_deg: 60 }"),
+       "s.yaml:10:48: cameras.cam01.faults[1].roll_deg", "must be in [-45, 45] degrees, got 60"},
+      {"KnockWithoutATurn", kBase.replaced(10, "      - { at_frame: 60, kind: knock }"),
+       "s.yaml:10:9: cameras.cam01.faults[1]",
+       "a knock turns the camera: give pitch_deg, yaw_deg or roll_deg"},
+      {"FramesOnAKnock",
+       kBase.replaced(10, "      - { at_frame: 60, kind: knock, yaw_deg: 1, frames: 2 }"),
+       "s.yaml:10:50: cameras.cam01.faults[1].frames",
+       "unknown field 'frames' for a knock fault; expected one of at_frame, kind, pitch_deg, "
+       "yaw_deg, roll_deg"},
       {"MissingFaultKind", kBase.replaced(9, "      - { at_frame: 30 }"),
        "s.yaml:9:9: cameras.cam01.faults[0].kind", "missing required field 'kind'"},
       {"MissingAtFrame", kBase.replaced(9, "      - { kind: drop }"),

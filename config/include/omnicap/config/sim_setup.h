@@ -24,12 +24,16 @@ enum class SimFaultKind : std::uint8_t {
   corrupt,     ///< `frames` transfers fail: the driver reports them lost (incomplete transfer)
   stall,       ///< delivery stops for `duration_ms`; the camera holds what it exposes meanwhile
   disconnect,  ///< the camera is gone for `duration_ms` (connection lost), then comes back
+  /// The camera is turned on its mount (pitch, yaw, roll about its own x, y, z axes; its centre
+  /// kept) and films so from then on: a camera knocked on set. Knocks add up.
+  knock,
 };
 
 inline constexpr SimFaultKind kAllSimFaultKinds[] = {SimFaultKind::drop, SimFaultKind::corrupt,
-                                                     SimFaultKind::stall, SimFaultKind::disconnect};
+                                                     SimFaultKind::stall, SimFaultKind::disconnect,
+                                                     SimFaultKind::knock};
 
-/// "drop", "corrupt", "stall", "disconnect". Pure; any thread.
+/// "drop", "corrupt", "stall", "disconnect", "knock". Pure; any thread.
 [[nodiscard]] std::string_view to_string(SimFaultKind kind);
 
 /// One injected fault, at the camera's `at_frame`-th exposure since start (0-based; exposures
@@ -39,6 +43,9 @@ struct SimFault {
   std::uint64_t at_frame = 0;
   std::uint32_t frames = 1;  ///< drop, corrupt: how many frames in a row
   double duration_ms = 0;    ///< stall, disconnect: how long
+  /// knock: the turn, degrees; applied as R_x(pitch) R_y(yaw) R_z(roll) on the camera side of
+  /// its pose (x_cam' = that * x_cam).
+  double pitch_deg = 0, yaw_deg = 0, roll_deg = 0;
 
   bool operator==(const SimFault&) const = default;
 };

@@ -24,7 +24,8 @@
 // (ids skipped, nothing reported), corrupt (on_lost: incomplete transfer), stall (frames held,
 // up to onboard_frames, and delivered late in a burst; the rest lost, ids skipped), disconnect
 // (on_error with connection_lost, state disconnected; after the duration on_back, state
-// streaming, frame ids start over at first_frame_id).
+// streaming, frame ids start over at first_frame_id), knock (from then on the camera films as
+// if turned on its mount: its images for each knock are rendered at open too).
 //
 // Threading as camera.h says: control calls from one thread per camera, one driver thread per
 // streaming camera; on_frame, on_lost, on_error and on_back all come from the driver thread.
@@ -116,7 +117,7 @@ class SimDriver final : public CameraDriver {
   [[nodiscard]] std::int64_t epoch_ns() const noexcept;
 
   /// The cached images of rig camera `camera` (rendered on first use: SimSetup::cached_frames
-  /// radiance images). Any thread.
+  /// radiance images, then as many again for each knock fault of the camera). Any thread.
   [[nodiscard]] Result<const std::vector<cv::Mat>*> images(std::size_t camera);
 
  private:
