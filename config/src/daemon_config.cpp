@@ -21,8 +21,9 @@ using detail::Fields;
 using detail::Names;
 using detail::Reader;
 
-const Names kTopFields = {"rig",     "sim",       "scene",   "simulate",
-                          "cameras", "recording", "preview", "api"};
+const Names kTopFields = {"rig",       "sim",     "scene", "simulate", "cameras",
+                          "recording", "preview", "drift", "api"};
+const Names kDriftFields = {"enabled", "interval_s", "threshold_px"};
 const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db", "trigger",
                              "trigger_line", "width",        "height",      "buffers", "features"};
 const Names kFeatureFields = {"camera", "name", "value"};
@@ -71,6 +72,15 @@ class DaemonReader {
            {std::pair{"scale", &c.preview.scale}, std::pair{"rate_hz", &c.preview.rate_hz},
             std::pair{"ipd_mm", &c.preview.ipd_mm}}) {
         if (auto ok = number(p, name, *out); !ok) return tl::unexpected(ok.error());
+      }
+    }
+    if (const Field* f = top.find("drift")) {
+      Fields d;
+      OMNICAP_TRY(d, reader_.map(*f, kDriftFields));
+      if (auto ok = boolean(d, "enabled", c.drift.enabled); !ok) return tl::unexpected(ok.error());
+      for (auto [name, out] : {std::pair{"interval_s", &c.drift.interval_s},
+                               std::pair{"threshold_px", &c.drift.threshold_px}}) {
+        if (auto ok = number(d, name, *out); !ok) return tl::unexpected(ok.error());
       }
     }
     if (const Field* f = top.find("api")) {
@@ -296,6 +306,15 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
   }
   if (!(p.ipd_mm > 0 && p.ipd_mm <= 1000)) {
     return fail("preview.ipd_mm", fmt::format("must be in (0, 1000], got {}", num(p.ipd_mm)));
+  }
+  const DaemonDrift& d = c.drift;
+  if (!(d.interval_s >= 1 && d.interval_s <= 3600)) {
+    return fail("drift.interval_s",
+                fmt::format("must be in [1, 3600] seconds, got {}", num(d.interval_s)));
+  }
+  if (!(d.threshold_px > 0 && d.threshold_px <= 100)) {
+    return fail("drift.threshold_px",
+                fmt::format("must be in (0, 100] pixels, got {}", num(d.threshold_px)));
   }
   const DaemonApi& a = c.api;
   if (!a.address.loopback() && !a.allow_remote) {

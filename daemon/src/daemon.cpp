@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "omnicap/calib/drift.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/capture_session.h"
 #include "omnicap/pipeline/frame_ring.h"
@@ -266,6 +267,78 @@ void Daemon::stop_preview() {
   p.channel.reset();
 }
 
+// ---- Drift check
+// ---------------------------------------------------------------------------------
+
+void Daemon::start_drift() {
+  if (!config_.drift.enabled || !session_) return;
+  calib::DriftMonitorOptions o;
+  o.interval_s = config_.drift.interval_s;
+  o.check.threshold_px = config_.drift.threshold_px;
+  auto made = calib::DriftMonitor::create(rig_, session_->ring().latest(1), o);
+  if (!made) {
+    spdlog::warn("drift check off: {}", made.error().message());
+    return;
+  }
+  drift_ = std::move(*made);
+  drift_checks_logged_ = 0;
+  drift_->start();
+}
+
+void Daemon::stop_drift() {
+  if (drift_) drift_->stop();
+  drift_.reset();
+  drift_warned_.clear();
+}
+
+json Daemon::drift_json() const {
+  json j = {{"enabled", config_.drift.enabled},
+            {"interval_s", config_.drift.interval_s},
+            {"threshold_px", config_.drift.threshold_px},
+            {"checks", 0},
+            {"last_check_age_s", nullptr},
+            {"sequence", nullptr},
+            {"seconds", nullptr},
+            {"pairs", json::array()},
+            {"suspects", json::array()},
+            {"warnings", json::array()},
+            {"error", nullptr}};
+  if (!drift_) return j;
+  const calib::DriftStatus st = drift_->status();
+  j["checks"] = st.checks;
+  if (st.checks == 0) return j;
+  const auto now_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+  j["last_check_age_s"] = static_cast<double>(now_ns - st.checked_ns) / 1e9;
+  j["sequence"] = st.sequence;
+  j["seconds"] = st.last.seconds;
+  for (const calib::PairDrift& p : st.last.pairs) {
+    j["pairs"].push_back(
+        {{"a", rig_.cameras[p.a].id},
+         {"b", rig_.cameras[p.b].id},
+         {"matches", p.matches},
+         {"vertical_residual_px", p.checked ? json(p.vertical_residual_px) : json(nullptr)},
+         {"exceeded", p.exceeded}});
+  }
+  for (const std::size_t c : st.last.suspects) j["suspects"].push_back(rig_.cameras[c].id);
+  j["warnings"] = st.last.warnings;
+  j["error"] = st.error.empty() ? json(nullptr) : json(st.error);
+  return j;
+}
+
+void Daemon::log_drift() {
+  if (!drift_) return;
+  const calib::DriftStatus st = drift_->status();
+  if (st.checks == drift_checks_logged_) return;
+  drift_checks_logged_ = st.checks;
+  // Logged when they change, not at every check: the journal says when a camera moved.
+  if (st.last.warnings == drift_warned_) return;
+  for (const std::string& w : st.last.warnings) spdlog::warn("drift: {}", w);
+  if (st.last.warnings.empty())
+    spdlog::info("drift: every checked ring pair is within the threshold again");
+  drift_warned_ = st.last.warnings;
+}
+
 Result<void> Daemon::set_preview_channel(std::string name) {
   // Checked now (the writer is made at start): a bad name is a start-up error, not a warning.
   auto probe = pipeline::PreviewChannelWriter::create(name);
@@ -347,7 +420,7 @@ Result<void> Daemon::open_and_start() {
   lossless.name = "recorder";
   lossless.backlog = config_.recording.backlog;
   s.lossless = {lossless};
-  s.latest = {pipeline::LatestOptions{}};
+  s.latest = {pipeline::LatestOptions{}, pipeline::LatestOptions{"drift", true}};
   auto session = pipeline::CaptureSession::create(std::move(drivers_->cameras), s);
   if (!session) return tl::unexpected(session.error());
   session_ = std::move(*session);
@@ -368,6 +441,7 @@ Result<void> Daemon::open_and_start() {
   losses_seen_at_ = Clock::now();
   start_sink();
   start_preview();
+  start_drift();
   spdlog::info("streaming: {} cameras at {} fps", n, config_.cameras.fps);
   return {};
 }
@@ -417,6 +491,7 @@ void Daemon::stop_sink() {
 
 void Daemon::stop_streaming() {
   stop_preview();  // before the session: it holds the session's preview consumer
+  stop_drift();    // likewise its drift consumer
   if (session_ && drivers_ && drivers_->sim && config_.cameras.trigger == "hardware") {
     if (auto line = drivers_->sim->trigger_line(config_.cameras.trigger_line)) (*line)->stop();
   }
@@ -634,6 +709,14 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
                                     next.preview.enabled, next.preview.scale,
                                     next.preview.rate_hz));
   }
+  if (next.drift != config_.drift) {
+    stop_drift();
+    config_.drift = next.drift;
+    if (s == DaemonState::streaming || s == DaemonState::recording) start_drift();
+    r.applied.push_back(fmt::format("drift (enabled {}, every {} s, threshold {} px)",
+                                    next.drift.enabled, next.drift.interval_s,
+                                    next.drift.threshold_px));
+  }
   // Everything of recording but the backlog (the ring's, made at start) applies to the next take.
   config::DaemonRecording recording = next.recording;
   recording.backlog = config_.recording.backlog;
@@ -678,6 +761,7 @@ bool Daemon::poll() {
     last_set_at_ = now;
   }
   log_losses(st, now);
+  log_drift();
   // No set for 5 s while streaming: the ring is stuck; the watchdog is starved.
   const bool progressing = seconds_between(last_set_at_, now) < 5;
   // Temperatures: Aravis cameras that have DeviceTemperature, every 5 s (a GenICam read each).
@@ -818,7 +902,7 @@ json Daemon::status() const {
                    {"last_take", last_take_.is_null() ? json(nullptr) : last_take_}};
   std::uint64_t preview_skipped = 0;
   for (const auto& c : st.consumers) {
-    if (!c.lossless) preview_skipped += c.skipped + c.incomplete_skipped;
+    if (!c.lossless && c.name == "preview") preview_skipped += c.skipped + c.incomplete_skipped;
   }
   {
     std::lock_guard<std::mutex> plock(preview_->mutex);
@@ -852,6 +936,7 @@ json Daemon::status() const {
                     {"error", error.empty() ? json(nullptr) : json(error)}};
     j["pipeline"] = {{"latency_ms", ls.rendered > 0 ? json(ls.latency_ms_mean) : json(nullptr)}};
   }
+  j["drift"] = drift_json();
   return j;
 }
 
@@ -915,6 +1000,28 @@ std::string Daemon::metrics() const {
   out += metric_line("omnicap_recorder_free_bytes", "", s["recorder"]["free_bytes"].get<double>());
   family("omnicap_preview_renders_total", "counter", "Preview panoramas rendered.");
   out += metric_line("omnicap_preview_renders_total", "", s["preview"]["renders"].get<double>());
+  const json& drift = s["drift"];
+  family("omnicap_drift_checks_total", "counter",
+         "Drift checks of the rig in use since the cameras started streaming.");
+  out += metric_line("omnicap_drift_checks_total", "", drift["checks"].get<double>());
+  family("omnicap_drift_vertical_residual_pixels", "gauge",
+         "Vertical residual of a ring pair's matches under the rig in use (last check).");
+  for (const auto& p : drift["pairs"]) {
+    if (p["vertical_residual_px"].is_null()) continue;
+    out += metric_line(
+        "omnicap_drift_vertical_residual_pixels",
+        fmt::format("a=\"{}\",b=\"{}\"", p["a"].get<std::string>(), p["b"].get<std::string>()),
+        p["vertical_residual_px"].get<double>());
+  }
+  family("omnicap_drift_camera_moved", "gauge",
+         "1 for a camera the last drift check found moved against the rig in use.");
+  for (const auto& c : s["cameras"]) {
+    const std::string id = c["id"].get<std::string>();
+    const bool moved = std::find(drift["suspects"].begin(), drift["suspects"].end(), id) !=
+                       drift["suspects"].end();
+    out +=
+        metric_line("omnicap_drift_camera_moved", fmt::format("camera=\"{}\"", id), moved ? 1 : 0);
+  }
   family("omnicap_pipeline_latency_seconds", "gauge",
          "From a set's exposure to its preview panorama.");
   const json& latency = s["pipeline"]["latency_ms"];

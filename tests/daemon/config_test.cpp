@@ -40,6 +40,7 @@ recording:
   backlog: 128
   compression: zstd
 preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60 }
+drift: { enabled: false, interval_s: 10, threshold_px: 0.75 }
 api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", max_body_bytes: 4096 }
 )",
                                      "d.yaml");
@@ -60,6 +61,7 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->recording.compression, "zstd");
   EXPECT_FALSE(c->preview.enabled);
   EXPECT_EQ(c->preview.scale, 0.5);
+  EXPECT_EQ(c->drift, (config::DaemonDrift{false, 10, 0.75}));
   EXPECT_EQ(c->api.address, (config::ApiAddress{"0.0.0.0", 9000}));
   EXPECT_TRUE(c->api.allow_remote);
   EXPECT_EQ(c->api.max_body_bytes, 4096u);
@@ -71,6 +73,7 @@ TEST(DaemonConfig, DefaultsForWhatIsNotGiven) {
   EXPECT_EQ(c->api.address.text(), "127.0.0.1:8741");
   EXPECT_FALSE(c->api.allow_remote);
   EXPECT_TRUE(c->preview.enabled);
+  EXPECT_EQ(c->drift, (config::DaemonDrift{true, 5, 1}));
   EXPECT_EQ(c->recording.dir, "takes");
   EXPECT_EQ(c->recording.compression, "none");
   EXPECT_EQ(c->cameras.fps, 30);
@@ -92,7 +95,11 @@ TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
        "d.yaml:4:17: api.allow_remote: remote clients need a bearer token of at least 16"},
       {"rig: r.yaml\nrecordin:\n  dir: x\n",
        "d.yaml:2:1: recordin: unknown field 'recordin'; expected one of rig, sim, scene, simulate, "
-       "cameras, recording, preview, api (did you mean 'recording'?)"},
+       "cameras, recording, preview, drift, api (did you mean 'recording'?)"},
+      {"rig: r.yaml\ndrift:\n  interval_s: 0.1\n",
+       "d.yaml:3:15: drift.interval_s: must be in [1, 3600] seconds, got 0.1"},
+      {"rig: r.yaml\ndrift: { threshold_px: 0 }\n",
+       "d.yaml:2:24: drift.threshold_px: must be in (0, 100] pixels, got 0"},
       {"rig: r.yaml\ncameras:\n  buffers: 1\n",
        "d.yaml:3:12: cameras.buffers: must be an integer in [2, 4096], got 1"},
       {"rig: r.yaml\nrecording:\n  compression: gzip\n",

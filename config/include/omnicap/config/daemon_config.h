@@ -86,6 +86,15 @@ struct DaemonPreview {
   bool operator==(const DaemonPreview&) const = default;
 };
 
+/// The drift check on set (docs/calibration.md, "Drift on set"): the rig in use against the
+/// cameras' images, every interval_s, on a thread of its own while the cameras stream.
+struct DaemonDrift {
+  bool enabled = true;
+  double interval_s = 5;    ///< between checks, [1, 3600]
+  double threshold_px = 1;  ///< a ring pair's vertical residual that warns, (0, 100]
+  bool operator==(const DaemonDrift&) const = default;
+};
+
 struct DaemonApi {
   ApiAddress address;
   /// Clients from other hosts are refused unless this is set; then they need the token.
@@ -103,6 +112,7 @@ struct DaemonConfig {
   DaemonCameraSettings cameras;
   DaemonRecording recording;
   DaemonPreview preview;
+  DaemonDrift drift;
   DaemonApi api;
   std::string source;  ///< the file it came from, for messages; empty when built in code
   bool operator==(const DaemonConfig&) const = default;

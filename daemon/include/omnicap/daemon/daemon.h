@@ -7,9 +7,11 @@
 //   cameras -> ring --lossless "recorder"--> Recorder (recording) | the sink thread (otherwise:
 //                  |                          the sets are let go at once, so nothing backs up)
 //                  +--latest "preview"-----> pipeline::LivePreview, at most preview.rate_hz
-//                                            -> /snapshot.png and the shared-memory channel
-//                                               (pipeline/preview_channel.h) that
-//                                               `omnicap preview --api` reads
+//                  |                         -> /snapshot.png and the shared-memory channel
+//                  |                            (pipeline/preview_channel.h) that
+//                  |                            `omnicap preview --api` reads
+//                  +--latest "drift"-------> calib::DriftMonitor, every drift.interval_s: the
+//                                            rig in use against the images (/status "drift")
 //
 // The ring is made once per start with its recorder consumer: a take starts and ends while the
 // cameras stream on (Recorder::request_stop), and between takes the sink thread holds the
@@ -18,8 +20,8 @@
 // Threading: every public function may be called from any thread; the control requests (start,
 // stop, start_recording, stop_recording, set_feature, reload, poll) are serialized by one mutex
 // (camera control calls thereby come from one thread at a time, as camera.h requires), and
-// status(), metrics() and snapshot() take it briefly too. The daemon runs two threads of its own
-// while streaming (sink, preview) besides the ring's and the cameras'.
+// status(), metrics() and snapshot() take it briefly too. The daemon runs three threads of its
+// own while streaming (sink, preview, drift check) besides the ring's and the cameras'.
 
 #include <atomic>
 #include <chrono>
@@ -47,6 +49,9 @@ struct RigCameras;
 }  // namespace omnicap::pipeline
 namespace omnicap::record {
 class Recorder;
+}
+namespace omnicap::calib {
+class DriftMonitor;
 }
 
 namespace omnicap::daemon {
@@ -135,6 +140,10 @@ class Daemon {
   void stop_streaming();                        // control mutex held
   void start_preview();                         // control mutex held; the session streams
   void stop_preview();                          // control mutex held
+  void start_drift();                           // control mutex held; the session streams
+  void stop_drift();                            // control mutex held
+  nlohmann::json drift_json() const;            // control mutex held
+  void log_drift();                             // control mutex held
   nlohmann::json take_json() const;             // the open take now (control mutex held)
 
   mutable std::mutex control_;
@@ -157,6 +166,9 @@ class Daemon {
   std::atomic<bool> sink_stop_{false};
 
   std::unique_ptr<Preview> preview_;
+  std::unique_ptr<calib::DriftMonitor> drift_;  // while streaming with drift.enabled
+  std::uint64_t drift_checks_logged_ = 0;
+  std::vector<std::string> drift_warned_;  // the warnings of the last check logged
 
   using Clock = std::chrono::steady_clock;
   // Rates, refreshed by poll() (control mutex).
