@@ -165,6 +165,35 @@ Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
   return report;
 }
 
+std::string drift_summary(const DriftStatus& status, double threshold_px, std::int64_t now_ns) {
+  if (status.checks == 0) return "drift check: waiting for the first set";
+  const double age_s = static_cast<double>(now_ns - status.checked_ns) / 1e9;
+  if (!status.error.empty())
+    return fmt::format("drift check {:.0f} s ago failed: {}", age_s, status.error);
+  std::size_t checked = 0, over = 0;
+  double worst = 0;
+  for (const PairDrift& p : status.last.pairs) {
+    if (!p.checked) continue;
+    ++checked;
+    if (p.exceeded) ++over;
+    worst = std::max(worst, p.vertical_residual_px);
+  }
+  const std::string unchecked =
+      status.last.unchecked > 0
+          ? fmt::format(", {} with too few matches to check", status.last.unchecked)
+          : "";
+  if (checked == 0) {
+    return fmt::format("drift check {:.0f} s ago: no pair had matches enough (a plain scene?)",
+                       age_s);
+  }
+  if (over == 0) {
+    return fmt::format("drift check {:.0f} s ago: {} pairs within {:.1f} px (worst {:.2f} px){}",
+                       age_s, checked, threshold_px, worst, unchecked);
+  }
+  return fmt::format("drift check {:.0f} s ago: {} of {} pairs over {:.1f} px (worst {:.2f} px){}",
+                     age_s, over, checked, threshold_px, worst, unchecked);
+}
+
 Result<std::unique_ptr<DriftMonitor>> DriftMonitor::create(const config::Rig& rig,
                                                            pipeline::LatestConsumer& consumer,
                                                            const DriftMonitorOptions& options) {

@@ -302,13 +302,16 @@ json Daemon::drift_json() const {
             {"pairs", json::array()},
             {"suspects", json::array()},
             {"warnings", json::array()},
-            {"error", nullptr}};
+            {"error", nullptr},
+            {"summary", config_.drift.enabled ? "drift check: off while the cameras do not stream"
+                                              : "drift check: off (drift.enabled: false)"}};
   if (!drift_) return j;
   const calib::DriftStatus st = drift_->status();
-  j["checks"] = st.checks;
-  if (st.checks == 0) return j;
   const auto now_ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+  j["checks"] = st.checks;
+  j["summary"] = calib::drift_summary(st, config_.drift.threshold_px, now_ns);
+  if (st.checks == 0) return j;
   j["last_check_age_s"] = static_cast<double>(now_ns - st.checked_ns) / 1e9;
   j["sequence"] = st.sequence;
   j["seconds"] = st.last.seconds;

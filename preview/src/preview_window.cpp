@@ -162,6 +162,7 @@ struct PreviewWindow::Impl {
   PanoramaPlacement kept_placement;
   ViewMode kept_mode = ViewMode::stacked;
   bool kept_overlay = true;
+  Hud kept_hud;  // what the HUD of the kept draw() said
 
   ~Impl() {
     if (imgui_gl) ImGui_ImplOpenGL2_Shutdown();
@@ -290,6 +291,8 @@ struct PreviewWindow::Impl {
     const bool skew_bad = info.skew_tolerance_ms > 0 && info.skew_p99_ms > info.skew_tolerance_ms;
     ImGui::TextColored(skew_bad ? red : ImVec4(1, 1, 1, 1), "sync skew p99 %.2f ms (tol %.2f)",
                        info.skew_p99_ms, info.skew_tolerance_ms);
+    if (!info.drift.empty())
+      ImGui::TextColored(info.drift_warned ? red : ImVec4(1, 1, 1, 1), "%s", info.drift.c_str());
     ImGui::Text("%s", info.recording.c_str());
     if (info.free_disk_gb) {
       ImGui::Text("free disk %.1f GB", *info.free_disk_gb);
@@ -599,6 +602,7 @@ void PreviewWindow::draw(const PreviewFrame& frame, const Hud& hud) {
     p.kept_placement = p.placed;
     p.kept_mode = p.mode;
     p.kept_overlay = p.overlay;
+    p.kept_hud = hud;
     p.keep_next = false;
   }
   glfwSwapBuffers(p.window);
@@ -628,7 +632,8 @@ Result<void> PreviewWindow::screenshot(const std::filesystem::path& file) const 
                            {"pan_x", pl.pan_x},
                            {"pan_y", pl.pan_y},
                            {"image_width", pl.image_width},
-                           {"image_height", pl.image_height}}}};
+                           {"image_height", pl.image_height}}},
+                         {"hud", {{"warnings", p.kept_hud.warnings}, {"drift", p.kept_hud.drift}}}};
   const std::filesystem::path json_file = file.string() + ".json";
   {
     std::ofstream out(json_file.string() + ".partial");

@@ -50,6 +50,8 @@ TEST(DaemonDrift, ACameraKnockedOnSetIsNamedInStatusMetricsAndTheLog) {
   EXPECT_EQ(drift["pairs"].size(), 16u) << drift.dump();
   EXPECT_TRUE(drift["suspects"].empty()) << drift.dump();
   EXPECT_TRUE(drift["warnings"].empty()) << drift.dump();
+  EXPECT_NE(drift["summary"].get<std::string>().find("16 pairs within 1.0 px"), std::string::npos)
+      << drift.dump();
   for (const auto& p : drift["pairs"]) {
     ASSERT_FALSE(p["vertical_residual_px"].is_null()) << drift.dump();
     EXPECT_LT(p["vertical_residual_px"].get<double>(), 0.5) << p.dump();

@@ -29,6 +29,7 @@
 
 #include "cli.h"
 #include "frame_files.h"
+#include "omnicap/calib/drift.h"
 #include "omnicap/config/daemon_config.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/pipeline/live_preview.h"
@@ -62,6 +63,8 @@ struct PreviewArgs {
   bool json = false;
   std::string api;  // set: against omnicapd at this URL
   std::string token;
+  double drift_interval_s = 5;  // 0: no drift check
+  double drift_threshold_px = 1;
 };
 
 /// What the window showed: its frame rate and each new panorama's latency from the set's
@@ -93,8 +96,9 @@ std::pair<int, int> parse_window_size(const std::string& text) {
 /// The HUD's figures from the ring's counters, with rates over the time since the last call.
 class HudBuilder {
  public:
-  HudBuilder(const SimRig& rig, const pipeline::LivePreview& live, double ipd_mm)
-      : rig_(rig), live_(live), ipd_mm_(ipd_mm) {}
+  HudBuilder(const SimRig& rig, const pipeline::LivePreview& live, double ipd_mm,
+             const calib::DriftMonitor* drift)
+      : rig_(rig), live_(live), ipd_mm_(ipd_mm), drift_(drift) {}
 
   const preview::Hud& update() {
     const auto now = Clock::now();
@@ -127,7 +131,7 @@ class HudBuilder {
           fmt::format("sync skew p99 {:.2f} ms exceeds the tolerance", hud_.skew_p99_ms));
     }
     for (const pipeline::ConsumerStats& c : st.consumers) {
-      if (!c.lossless) hud_.sets_skipped = c.skipped + c.incomplete_skipped;
+      if (c.name == "preview") hud_.sets_skipped = c.skipped + c.incomplete_skipped;
     }
     const pipeline::LivePreviewStats ps = live_.stats();
     hud_.latency_ms = ps.latency_ms_mean;
@@ -135,6 +139,16 @@ class HudBuilder {
     if (ps.render_errors > 0) hud_.warnings.push_back("render failed: " + ps.last_error);
     if (ps.latency_ms_mean > 100) {
       hud_.warnings.push_back(fmt::format("latency {:.0f} ms (over 100)", ps.latency_ms_mean));
+    }
+    if (drift_ != nullptr) {
+      const calib::DriftStatus ds = drift_->status();
+      const auto now_ns =
+          std::chrono::duration_cast<std::chrono::nanoseconds>(now.time_since_epoch()).count();
+      hud_.drift = calib::drift_summary(ds, drift_->options().check.threshold_px, now_ns);
+      hud_.drift_warned = !ds.last.warnings.empty();
+      for (const std::string& w : ds.last.warnings) hud_.warnings.push_back(w);
+    } else {
+      hud_.drift = "drift check: off (--drift-interval 0)";
     }
     hud_.recording = "not recording (in-process preview)";
     hud_.ipd_mm = ipd_mm_;
@@ -155,6 +169,7 @@ class HudBuilder {
   const SimRig& rig_;
   const pipeline::LivePreview& live_;
   double ipd_mm_;
+  const calib::DriftMonitor* drift_;  // null: no drift check
   preview::Hud hud_;
   std::vector<std::uint64_t> frames_;
   Clock::time_point last_ = Clock::now();
@@ -198,28 +213,39 @@ class InProcessSource final : public FrameSource {
   InProcessSource(const PreviewArgs& a, const pipeline::LivePreviewOptions& lo) : args_(a) {
     ProgressLine progress("preview");
     progress.show("setting up", "opening the rig's cameras");
-    rig_ = open_sim_rig(a.rig, {}, {pipeline::LatestOptions{"preview", true}});
+    std::vector<pipeline::LatestOptions> latest = {{"preview", true}};
+    if (a.drift_interval_s > 0) latest.push_back({"drift", true});
+    rig_ = open_sim_rig(a.rig, {}, latest);
     progress.show("setting up", "preparing the renderer");
     live_ = value_or_bad_input(
         pipeline::LivePreview::create(rig_.rig.rig, rig_.session->ring().latest(0), lo));
+    if (a.drift_interval_s > 0) {
+      calib::DriftMonitorOptions d;
+      d.interval_s = a.drift_interval_s;
+      d.check.threshold_px = a.drift_threshold_px;
+      drift_ = value_or_bad_input(
+          calib::DriftMonitor::create(rig_.rig.rig, rig_.session->ring().latest(1), d));
+    }
     progress.end();
     if (auto ok = rig_.session->start(); !ok) {
       std::fprintf(stderr, "omnicap preview: %s\n", ok.error().message().c_str());
       throw Failed();
     }
     live_->start();
-    hud_ = std::make_unique<HudBuilder>(rig_, *live_, a.ipd_mm);
+    if (drift_) drift_->start();
+    hud_ = std::make_unique<HudBuilder>(rig_, *live_, a.ipd_mm, drift_.get());
   }
   bool latest(pipeline::PreviewFrame& out) override { return live_->latest(out); }
   const preview::Hud& hud() override { return hud_->update(); }
   void stop() override {
     live_->stop();
+    if (drift_) drift_->stop();
     rig_.session->stop();
   }
   std::uint64_t sets_skipped() override {
     std::uint64_t skipped = 0;
     for (const pipeline::ConsumerStats& c : rig_.session->ring().stats().consumers)
-      skipped += c.skipped + c.incomplete_skipped;
+      if (c.name == "preview") skipped += c.skipped + c.incomplete_skipped;
     return skipped;
   }
   double render_ms_mean() override { return live_->stats().render_ms_mean; }
@@ -236,6 +262,7 @@ class InProcessSource final : public FrameSource {
   const PreviewArgs& args_;
   SimRig rig_;
   std::unique_ptr<pipeline::LivePreview> live_;
+  std::unique_ptr<calib::DriftMonitor> drift_;  // null with --drift-interval 0
   std::unique_ptr<HudBuilder> hud_;
 };
 
@@ -388,6 +415,15 @@ preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
     h.warnings.push_back("preview: " + p["error"].get<std::string>());
   if (h.latency_ms > 100)
     h.warnings.push_back(fmt::format("latency {:.0f} ms (over 100)", h.latency_ms));
+  const nlohmann::json d = s.value("drift", nlohmann::json::object());
+  if (d.contains("summary") && d["summary"].is_string()) h.drift = d["summary"].get<std::string>();
+  if (d.contains("warnings") && d["warnings"].is_array()) {
+    for (const auto& w : d["warnings"]) {
+      if (!w.is_string()) continue;
+      h.warnings.push_back(w.get<std::string>());
+      h.drift_warned = true;
+    }
+  }
   return h;
 }
 
@@ -649,7 +685,17 @@ void add_preview_command(CLI::App& app) {
       ->check(CLI::Range(1.0, 200.0))
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "Renderer threads (default: one per core)");
-  for (const char* name : {"--scale", "--quality", "--ipd-mm", "--threads"})
+  cmd->add_option("--drift-interval", args->drift_interval_s,
+                  "Seconds between drift checks of the rig in use against the images "
+                  "(docs/calibration.md); 0: none")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  cmd->add_option("--drift-threshold", args->drift_threshold_px,
+                  "A ring pair's vertical residual (pixels) that the HUD warns about")
+      ->check(CLI::Range(0.01, 100.0))
+      ->capture_default_str();
+  for (const char* name :
+       {"--scale", "--quality", "--ipd-mm", "--threads", "--drift-interval", "--drift-threshold"})
     in_process.push_back(cmd->get_option(name));
   const std::string default_api = fmt::format("http://127.0.0.1:{}", config::kDefaultApiPort);
   cmd->add_option("--api", args->api,

@@ -90,6 +90,12 @@ struct DriftStatus {
   std::string error;  ///< the last check's failure, empty when it ran
 };
 
+/// One line for a HUD or a status page: when the last check ran and what it found ("drift
+/// check 2 s ago: 16 pairs within 1.0 px (worst 0.12 px)"), that none has run yet, or why it
+/// failed. `now_ns` on the steady clock, as DriftStatus::checked_ns. Pure; any thread.
+[[nodiscard]] std::string drift_summary(const DriftStatus& status, double threshold_px,
+                                        std::int64_t now_ns);
+
 /// Runs check_drift on the newest complete set of a latest-only consumer every interval_s, on a
 /// thread of its own. Control calls (create, start, stop, destruction) from one thread;
 /// status() from any.

@@ -69,6 +69,9 @@ struct Hud {
   double ipd_mm = 0;
   double eye_angle_deg = 0;
   double min_visible_depth_m = 0;
+  /// The drift check's line (calib::drift_summary); empty when there is none.
+  std::string drift;
+  bool drift_warned = false;  ///< its last check warned (the line is drawn in red)
   std::vector<std::string> warnings;
 };
 
