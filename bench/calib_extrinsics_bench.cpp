@@ -4,6 +4,10 @@
 // config/scenes/textured.yaml at 0.2 s apart (one of its balls moves); the calibration starts from
 // the nominal sim16. Rotation errors are after the best global rotation
 // (calib::rotation_differences_deg). Target: one set in at most 30 s on 2 cores.
+// Then the drift check on set (calib::check_drift, one thread, as omnicapd and the preview run
+// it): its seconds at the default working width and at full size, the worst pair's vertical
+// residual under the true rig, and the two pairs of cam05 once it is pitched by 0.1 and 0.25
+// degree.
 //
 //   build/bench/bench_calib_extrinsics [--seed 7] [--sets 1,5] [--threads 0]
 
@@ -18,6 +22,9 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include <Eigen/Geometry>
+
+#include "omnicap/calib/drift.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/config/scene.h"
@@ -88,6 +95,39 @@ int main(int argc, char** argv) {
     for (const auto& c : r->cameras) observations += c.matches;
     fmt::print("{:>5} {:>9.1f} {:>12.4f} {:>12.4f} {:>8.3f} {:>10}\n", n, seconds, median(errors),
                *std::max_element(errors.begin(), errors.end()), r->rms_px, observations);
+  }
+  fmt::print("drift check (one thread), sim16 1024 px, set 0:\n");
+  fmt::print("{:>14} {:>14} {:>9} {:>12} {:>13} {:>13}\n", "working_width", "knock_pitch",
+             "seconds", "worst_px", "cam04-cam05", "cam05-cam06");
+  for (const double pitch_deg : {0.0, 0.1, 0.25}) {
+    calib::FrameSet set = sets[0];
+    if (pitch_deg > 0) {
+      config::Rig knocked = truth;
+      CamFromWorld pose = truth.cam_from_world(5);
+      const Eigen::Vector3d centre = pose.centre();
+      pose.rotation =
+          Eigen::AngleAxisd(pitch_deg * M_PI / 180, Eigen::Vector3d::UnitX()) * pose.rotation;
+      pose.translation = -pose.rotation * centre;
+      knocked.cameras[5].pose = pose;
+      const drivers::sim::SceneSnapshot snapshot(*scene, 0);
+      set[5] =
+          drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(snapshot, knocked, 5, render));
+    }
+    for (const int width : {640, 0}) {
+      calib::DriftOptions o;
+      o.working_width = width;
+      auto r = calib::check_drift(truth, set, o);
+      if (!r) {
+        fmt::print(stderr, "drift check: {}\n", r.error().message());
+        return 1;
+      }
+      double worst = 0;
+      for (const auto& p : r->pairs) worst = std::max(worst, p.vertical_residual_px);
+      fmt::print("{:>14} {:>14.2f} {:>9.2f} {:>12.2f} {:>13.2f} {:>13.2f}{}\n",
+                 width == 0 ? std::string("full") : std::to_string(width), pitch_deg, r->seconds,
+                 worst, r->pairs[4].vertical_residual_px, r->pairs[5].vertical_residual_px,
+                 r->suspects.empty() ? "" : "  (cam05 named)");
+    }
   }
   fmt::print("rerun: build/bench/bench_calib_extrinsics --seed {} --sets {}\n", seed, counts);
   return 0;

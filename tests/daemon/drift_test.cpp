@@ -7,6 +7,7 @@
 
 #include <csignal>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include "daemon_support.h"
@@ -80,6 +81,20 @@ TEST(DaemonDrift, ACameraKnockedOnSetIsNamedInStatusMetricsAndTheLog) {
   // The check is the daemon's own business: the sets went on, none lost to it.
   const json status = http(port, "GET", "/status").json();
   EXPECT_EQ(status["sets"]["incomplete"], 0) << status.dump();
+
+  // Turned off by a reload (SIGHUP), at once.
+  {
+    std::ifstream in(dir.path() / "omnicapd.yaml");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    text.replace(text.find("drift: {"), 8, "drift: { enabled: false,");
+    std::ofstream(dir.path() / "omnicapd.yaml") << text;
+  }
+  daemon.signal(SIGHUP);
+  ASSERT_TRUE(checked([](const json& d) { return !d["enabled"].get<bool>(); }))
+      << drift.dump() << daemon.log();
+  EXPECT_EQ(drift["checks"], 0);
+  EXPECT_TRUE(drift["suspects"].empty());
+  EXPECT_EQ(drift["summary"], "drift check: off (drift.enabled: false)");
   daemon.signal(SIGTERM);
   EXPECT_EQ(daemon.wait(30s), 0) << daemon.log();
 }
