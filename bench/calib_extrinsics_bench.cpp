@@ -22,8 +22,6 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
-#include <Eigen/Geometry>
-
 #include "omnicap/calib/drift.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/config/rig.h"
@@ -103,12 +101,8 @@ int main(int argc, char** argv) {
     calib::FrameSet set = sets[0];
     if (pitch_deg > 0) {
       config::Rig knocked = truth;
-      CamFromWorld pose = truth.cam_from_world(5);
-      const Eigen::Vector3d centre = pose.centre();
-      pose.rotation =
-          Eigen::AngleAxisd(pitch_deg * M_PI / 180, Eigen::Vector3d::UnitX()) * pose.rotation;
-      pose.translation = -pose.rotation * centre;
-      knocked.cameras[5].pose = pose;
+      knocked.cameras[5].pose =
+          drivers::sim::turned_on_mount(truth.cam_from_world(5), pitch_deg * M_PI / 180, 0, 0);
       const drivers::sim::SceneSnapshot snapshot(*scene, 0);
       set[5] =
           drivers::sim::to_bgr8(*drivers::sim::render_rig_camera(snapshot, knocked, 5, render));

@@ -46,4 +46,17 @@ config::Rig perturbed_rig(const config::Rig& rig, double max_rotation_rad, doubl
   return out;
 }
 
+CamFromWorld turned_on_mount(const CamFromWorld& pose, double pitch_rad, double yaw_rad,
+                             double roll_rad) {
+  const Eigen::Matrix3d turn = (Eigen::AngleAxisd(pitch_rad, Eigen::Vector3d::UnitX()) *
+                                Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY()) *
+                                Eigen::AngleAxisd(roll_rad, Eigen::Vector3d::UnitZ()))
+                                   .toRotationMatrix();
+  const Eigen::Vector3d centre = pose.centre();
+  CamFromWorld out;
+  out.rotation = turn * pose.rotation;
+  out.translation = -out.rotation * centre;
+  return out;
+}
+
 }  // namespace omnicap::drivers::sim

@@ -17,8 +17,8 @@
 #include <utility>
 
 #include <fmt/format.h>
-#include <Eigen/Geometry>
 
+#include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/raycast.h"
 #include "omnicap/drivers/sim/render.h"
 
@@ -137,25 +137,6 @@ std::uint64_t SimTriggerLine::pulses() const noexcept {
 
 // ---- The driver's shared state ----------------------------------------------------------------
 
-namespace {
-
-/// `pose` turned on its mount by a knock fault: R_x(pitch) R_y(yaw) R_z(roll) applied on the
-/// camera side, the centre kept.
-CamFromWorld knocked(const CamFromWorld& pose, const config::SimFault& f) {
-  constexpr double kDeg = M_PI / 180;
-  const Eigen::Matrix3d turn = (Eigen::AngleAxisd(f.pitch_deg * kDeg, Eigen::Vector3d::UnitX()) *
-                                Eigen::AngleAxisd(f.yaw_deg * kDeg, Eigen::Vector3d::UnitY()) *
-                                Eigen::AngleAxisd(f.roll_deg * kDeg, Eigen::Vector3d::UnitZ()))
-                                   .toRotationMatrix();
-  const Eigen::Vector3d centre = pose.centre();
-  CamFromWorld out;
-  out.rotation = turn * pose.rotation;
-  out.translation = -out.rotation * centre;
-  return out;
-}
-
-}  // namespace
-
 struct SimDriver::Impl {
   config::Rig rig;
   config::Scene scene;
@@ -190,7 +171,10 @@ struct SimDriver::Impl {
       if (auto ok = film(); !ok) return tl::unexpected(ok.error());
       for (const config::SimFault& f : setup.camera(rig.cameras[camera].id).faults) {
         if (f.kind != config::SimFaultKind::knock) continue;
-        mounted.cameras[camera].pose = knocked(mounted.cam_from_world(camera), f);
+        constexpr double kDeg = M_PI / 180;
+        mounted.cameras[camera].pose =
+            turned_on_mount(mounted.cam_from_world(camera), f.pitch_deg * kDeg, f.yaw_deg * kDeg,
+                            f.roll_deg * kDeg);
         if (auto ok = film(); !ok) return tl::unexpected(ok.error());
       }
       images[camera] = std::move(rendered);

@@ -12,7 +12,6 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
 #include "omnicap/calib/drift.h"
@@ -45,19 +44,6 @@ calib::FrameSet film(const config::Rig& rig, const config::Scene& sc) {
     set.push_back(drivers::sim::to_bgr8(*image));
   }
   return set;
-}
-
-/// `rig` with camera `c` turned by `angle_rad` about its own axis `axis` (x: pitch, y: yaw,
-/// z: roll), its centre kept: the camera knocked on its mount.
-config::Rig knocked(const config::Rig& rig, std::size_t c, const Eigen::Vector3d& axis,
-                    double angle_rad) {
-  config::Rig out = rig;
-  CamFromWorld pose = rig.cam_from_world(c);
-  const Eigen::Vector3d centre = pose.centre();
-  pose.rotation = Eigen::AngleAxisd(angle_rad, axis).toRotationMatrix() * pose.rotation;
-  pose.translation = -pose.rotation * centre;
-  out.cameras[c].pose = pose;
-  return out;
 }
 
 void print(const char* what, const config::Rig& rig, const calib::DriftReport& r) {
@@ -105,14 +91,14 @@ TEST(Drift, ACameraKnockedAfterCalibrationIsNamed) {
   const Filmed& f = filmed();
   struct Knock {
     const char* name;
-    Eigen::Vector3d axis;
-    double deg;
+    double pitch_deg, yaw_deg, roll_deg;
   };
-  for (const Knock& k :
-       {Knock{"pitch", Eigen::Vector3d::UnitX(), 0.3}, Knock{"roll", Eigen::Vector3d::UnitZ(), 1.0},
-        Knock{"pitch and yaw", Eigen::Vector3d(1, 2, 0).normalized(), 0.5}}) {
+  for (const Knock& k : {Knock{"pitch", 0.3, 0, 0}, Knock{"roll", 0, 0, 1.0},
+                         Knock{"pitch and yaw", 0.25, 0.5, 0}}) {
     calib::FrameSet set = f.set;
-    const config::Rig moved = knocked(f.truth, 5, k.axis, k.deg * kDeg);
+    config::Rig moved = f.truth;
+    moved.cameras[5].pose = drivers::sim::turned_on_mount(
+        f.truth.cam_from_world(5), k.pitch_deg * kDeg, k.yaw_deg * kDeg, k.roll_deg * kDeg);
     const drivers::sim::SceneSnapshot snapshot(scene("textured.yaml"), 0);
     auto image = drivers::sim::render_rig_camera(snapshot, moved, 5, {});
     ASSERT_TRUE(image) << image.error().message();

@@ -3,7 +3,6 @@
 // hardware triggers, and every injected fault, each seen through the events a listener gets.
 
 #include <gtest/gtest.h>
-#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <chrono>
@@ -13,6 +12,7 @@
 #include <vector>
 
 #include "omnicap/config/sim_setup.h"
+#include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
@@ -490,11 +490,7 @@ TEST(SimDriver, AKnockedCameraFilmsTurnedFromItsKnockOn) {
   const auto* images = *driver->images(0);
   ASSERT_EQ(images->size(), 2u);
   config::Rig turned = driver->rig();
-  CamFromWorld pose = turned.cam_from_world(0);
-  const Eigen::Vector3d centre = pose.centre();
-  pose.rotation = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d::UnitX()) * pose.rotation;
-  pose.translation = -pose.rotation * centre;
-  turned.cameras[0].pose = pose;
+  turned.cameras[0].pose = turned_on_mount(turned.cam_from_world(0), 2 * M_PI / 180, 0, 0);
   const SceneSnapshot snapshot(*config::default_scene(), 0);
   RenderOptions as_the_driver;
   as_the_driver.supersample = setup.supersample;
