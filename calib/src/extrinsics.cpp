@@ -139,18 +139,43 @@ RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad, d
   return f;
 }
 
-std::vector<double> rotation_differences_deg(const config::Rig& a, const config::Rig& b) {
+RingFrame best_similarity(const config::Rig& a, const config::Rig& b) {
   const std::size_t n = std::min(a.cameras.size(), b.cameras.size());
+  RingFrame f;
+  if (n == 0) return f;
+  // The rotation: b's camera rotations are a's turned by rotation^T on the world side, so
+  // rotation^T is the chordal mean of R_a^T R_b (the SVD's nearest rotation to their sum).
   Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
   for (std::size_t c = 0; c < n; ++c)
     sum += a.cam_from_world(c).rotation.transpose() * b.cam_from_world(c).rotation;
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d flip = Eigen::Matrix3d::Identity();
   if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) flip(2, 2) = -1;
-  const Eigen::Matrix3d q = svd.matrixU() * flip * svd.matrixV().transpose();
+  f.rotation = (svd.matrixU() * flip * svd.matrixV().transpose()).transpose();
+  // Scale and translation: the least-squares fit of the centres under that rotation.
+  Eigen::Vector3d mean_a = Eigen::Vector3d::Zero(), mean_b = Eigen::Vector3d::Zero();
+  for (std::size_t c = 0; c < n; ++c) {
+    mean_a += a.cam_from_world(c).centre() / static_cast<double>(n);
+    mean_b += b.cam_from_world(c).centre() / static_cast<double>(n);
+  }
+  double dot = 0, norm = 0;
+  for (std::size_t c = 0; c < n; ++c) {
+    const Eigen::Vector3d da = f.rotation * (a.cam_from_world(c).centre() - mean_a);
+    dot += da.dot(b.cam_from_world(c).centre() - mean_b);
+    norm += da.squaredNorm();
+  }
+  f.scale = norm > 0 && dot > 0 ? dot / norm : 1;
+  // X_b = scale R (X_a - centroid) with scale R centroid = scale R mean_a - mean_b.
+  f.centroid = mean_a - f.rotation.transpose() * mean_b / f.scale;
+  return f;
+}
+
+std::vector<double> rotation_differences_deg(const config::Rig& a, const config::Rig& b) {
+  const std::size_t n = std::min(a.cameras.size(), b.cameras.size());
+  const RingFrame f = best_similarity(a, b);
   std::vector<double> out;
   for (std::size_t c = 0; c < n; ++c) {
-    out.push_back(rotation_angle_deg((a.cam_from_world(c).rotation * q).transpose() *
+    out.push_back(rotation_angle_deg(f.apply(a.cam_from_world(c)).rotation.transpose() *
                                      b.cam_from_world(c).rotation));
   }
   return out;

@@ -92,12 +92,25 @@ TEST_F(CalibrateExtrinsicsCli,
   const auto check = omnicap({"rig", "check", calibrated_rig().string()});
   EXPECT_EQ(check.exit_code, 0) << check.err;
 
+  // The calibrated rig carried into the truth's world frame by the best similarity: the poses'
+  // own error, without the difference between the two ways of fixing the world frame (the
+  // truth's centroid, up axis and cam00 azimuth are those of a perturbed ring, not geometry.md's).
+  auto calibrated = config::load_rig_file(calibrated_rig());
+  const auto true_rig = config::load_rig_file(truth_rig());
+  ASSERT_TRUE(calibrated && true_rig);
+  const calib::RingFrame to_truth = calib::best_similarity(*calibrated, *true_rig);
+  for (std::size_t c = 0; c < calibrated->cameras.size(); ++c)
+    calibrated->cameras[c].pose = to_truth.apply(calibrated->cam_from_world(c));
+  const fs::path aligned_rig = dir_->path() / "calibrated-in-the-truths-frame.yaml";
+  ASSERT_TRUE(config::save_rig_file(*calibrated, aligned_rig));
+
   const cv::Mat truth = cv::imread((set() / "truth" / "left.png").string(), cv::IMREAD_COLOR);
   ASSERT_FALSE(truth.empty());
   std::map<std::string, double> score;
   for (const auto& [name, rig] : std::vector<std::pair<std::string, std::string>>{
            {"true", truth_rig().string()},
            {"calibrated", calibrated_rig().string()},
+           {"aligned", aligned_rig.string()},
            {"nominal", source("config/rigs/sim16.yaml")}}) {
     const fs::path out = dir_->path() / ("render-" + name);
     const auto r = omnicap({"render", "--rig", rig, "--frames", set().string(), "--out",
@@ -111,11 +124,14 @@ TEST_F(CalibrateExtrinsicsCli,
   RecordProperty("psnr_calibrated_db", std::to_string(score["calibrated"]));
   RecordProperty("psnr_nominal_db", std::to_string(score["nominal"]));
   std::printf(
-      "left eye against the truth: true poses %.2f dB, calibrated %.2f dB, nominal %.2f dB\n",
-      score["true"], score["calibrated"], score["nominal"]);
-  // Issue 26 asks for within 0.3 dB of the true poses; one set of this scene gives 0.33 dB
-  // (docs/calibration.md, bench/history.md). Held here: most of the way from the nominal rig's
-  // score to the true poses'.
+      "left eye against the truth: true poses %.2f dB, calibrated %.2f dB (in the truth's frame "
+      "%.2f dB), nominal %.2f dB\n",
+      score["true"], score["calibrated"], score["aligned"], score["nominal"]);
+  // Issue 26: within 0.3 dB of the true poses. In the truth's world frame the poses' own error
+  // costs 0.03 dB (25.36 against 25.39 at seed 5); in geometry.md's frame, which the command
+  // writes, the panorama is also turned and shifted by the difference between the two frames
+  // (0.33 dB): held to most of the way from the nominal rig's score (docs/calibration.md).
+  EXPECT_GE(score["aligned"], score["true"] - 0.3);
   EXPECT_GE(score["calibrated"] - score["nominal"], 0.7 * (score["true"] - score["nominal"]));
 }
 

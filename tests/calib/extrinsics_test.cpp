@@ -162,6 +162,29 @@ TEST(Extrinsics, RotationDifferencesIgnoreTheWorldFrameAndShowEachCamerasOwnTurn
   }
 }
 
+TEST(Extrinsics, TheBestSimilarityCarriesOneWorldFrameOntoAnother) {
+  // b: a perturbed rig seen in a world turned by 30 degrees, moved and 1.5 times as large.
+  const config::Rig a = drivers::sim::perturbed_rig(*config::default_rig(), 1 * kDeg, 0.004, 4);
+  config::Rig b = a;
+  const Eigen::Matrix3d world =
+      Eigen::AngleAxisd(30 * kDeg, Eigen::Vector3d(3, -1, 2).normalized()).toRotationMatrix();
+  const Eigen::Vector3d shift(0.3, -0.1, 2);
+  for (std::size_t c = 0; c < b.cameras.size(); ++c) {
+    const CamFromWorld p = a.cam_from_world(c);
+    CamFromWorld q;
+    q.rotation = p.rotation * world.transpose();
+    q.translation = -q.rotation * (1.5 * world * p.centre() + shift);
+    b.cameras[c].pose = q;
+  }
+  const calib::RingFrame f = calib::best_similarity(a, b);
+  EXPECT_NEAR(f.scale, 1.5, 1e-9);
+  for (std::size_t c = 0; c < a.cameras.size(); ++c) {
+    const CamFromWorld moved = f.apply(a.cam_from_world(c));
+    EXPECT_LT((moved.rotation - b.cam_from_world(c).rotation).norm(), 1e-9) << c;
+    EXPECT_LT((moved.centre() - b.cam_from_world(c).centre()).norm(), 1e-9) << c;
+  }
+}
+
 TEST(Extrinsics, Sim16AtHalfTheResolutionCalibratesEndToEnd) {
   // Small enough to run under the sanitizers (the accuracy cases above run in the release build
   // only; scripts/test): sim16's ring at half the resolution, 16 cameras of 512 x 512. (Coarser

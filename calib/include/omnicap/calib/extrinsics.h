@@ -94,10 +94,16 @@ struct RingFrame {
 [[nodiscard]] RingFrame ring_frame(std::span<const CamFromWorld> poses, double azimuth0_rad,
                                    double radius_m);
 
-/// Each camera's rotation difference (degrees) between rigs `a` and `b` of the same cameras,
-/// after the one global rotation that fits them best (the chordal mean of R_a^T R_b): what
-/// differs in the cameras' turns whatever the two world frames are (two calibrations, or an
+/// The similarity that best carries rig `a`'s world frame onto rig `b`'s (the same cameras, in
+/// order): its rotation the chordal mean of the cameras' rotation differences (R_a^T R_b), its
+/// scale and translation the least-squares fit of the centres under that rotation. Applied to
+/// a's poses it sets aside how each rig fixed its own world frame (two calibrations, or an
 /// estimate and the truth). Pure; any thread.
+[[nodiscard]] RingFrame best_similarity(const config::Rig& a, const config::Rig& b);
+
+/// Each camera's rotation difference (degrees) between rigs `a` and `b` of the same cameras,
+/// after best_similarity(a, b): what differs in the cameras' turns whatever the two world
+/// frames are. Pure; any thread.
 [[nodiscard]] std::vector<double> rotation_differences_deg(const config::Rig& a,
                                                            const config::Rig& b);
 
