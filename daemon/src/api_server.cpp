@@ -4,6 +4,11 @@
 
 #include <httplib.h>
 
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -18,6 +23,9 @@ using json = nlohmann::json;
 /// Worker threads serving requests: enough for a few clients polling /status at once and a
 /// snapshot; more connections queue.
 constexpr std::size_t kWorkers = 8;
+/// /sets/latest.tar requests that may wait at once (each holds a worker while it waits): the
+/// rest of the workers stay free for /status and the others.
+constexpr int kSetWaiters = 4;
 
 void send_json(httplib::Response& res, int status, const json& body) {
   res.status = status;
@@ -63,6 +71,32 @@ std::optional<std::string> text_field(const json& body, const std::string& name,
   if (scalars && (it->is_number() || it->is_boolean())) return it->dump();
   send_error(res, 400, fmt::format("\"{}\" must be a string", name));
   return std::nullopt;
+}
+
+/// A query parameter as an unsigned number in [0, max], or a 400 already sent (absent: none).
+std::optional<std::optional<std::uint64_t>> number_param(const httplib::Request& req,
+                                                         const std::string& name, std::uint64_t max,
+                                                         const char* what, httplib::Response& res) {
+  if (!req.has_param(name.c_str())) return std::optional<std::uint64_t>{};
+  const std::string text = req.get_param_value(name.c_str());
+  std::uint64_t value = 0;
+  bool ok = !text.empty() && text.size() <= 20;
+  for (const char c : text) {
+    if (c < '0' || c > '9') ok = false;
+  }
+  if (ok) {
+    try {
+      value = std::stoull(text);
+    } catch (const std::exception&) {
+      ok = false;
+    }
+  }
+  if (!ok || value > max) {
+    send_error(res, 400,
+               fmt::format("{}={}: must be {} (0 to {})", name, text.substr(0, 40), what, max));
+    return std::nullopt;
+  }
+  return std::optional<std::uint64_t>{value};
 }
 
 bool loopback(const std::string& addr) {
@@ -203,6 +237,37 @@ void ApiServer::routes() {
              if (!value) return;
              send_result(res, daemon_.set_feature(req.matches[1], *name, *value));
            });
+  // One complete synchronized set at full resolution: a ustar archive of set.json and a PNG per
+  // camera (record/set_archive.h). ?after=SEQ: a set newer than SEQ; ?wait_ms=MS: how long to
+  // wait for one (default 5000, at most 10000; 0 answers at once).
+  srv.Get("/sets/latest.tar", [this](const httplib::Request& req, httplib::Response& res) {
+    const auto after =
+        number_param(req, "after", std::numeric_limits<std::uint64_t>::max(), "a set number", res);
+    if (!after) return;
+    const auto wait = number_param(req, "wait_ms", 10000, "milliseconds", res);
+    if (!wait) return;
+    struct Waiter {
+      std::atomic<int>& n;
+      ~Waiter() { n.fetch_sub(1); }
+    } waiter{sets_waiting_};
+    if (sets_waiting_.fetch_add(1) >= kSetWaiters) {
+      res.set_header("Retry-After", "1");
+      send_error(res, 503,
+                 fmt::format("{} clients wait for sets already (at most {} at once): try again",
+                             kSetWaiters, kSetWaiters));
+      return;
+    }
+    auto reply = daemon_.latest_set(*after, std::chrono::milliseconds(wait->value_or(5000)));
+    if (!reply) {
+      if (reply.error().status == 503) res.set_header("Retry-After", "1");
+      send_error(res, reply.error().status, reply.error().message);
+      return;
+    }
+    res.set_header("X-Omnicap-Set-Sequence", std::to_string(reply->sequence));
+    res.set_header("Content-Disposition",
+                   fmt::format("attachment; filename=\"set-{}.tar\"", reply->sequence));
+    res.set_content(reply->tar->data(), reply->tar->size(), "application/x-tar");
+  });
   for (const std::string format : {"png", "jpg"}) {
     srv.Get("/snapshot." + format, [this, format](const httplib::Request&, httplib::Response& res) {
       auto bytes = daemon_.snapshot(format);

@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -24,6 +26,7 @@
 #include "omnicap/pipeline/preview_channel.h"
 #include "omnicap/pipeline/rig_cameras.h"
 #include "omnicap/record/recorder.h"
+#include "omnicap/record/set_archive.h"
 
 namespace omnicap::daemon {
 namespace {
@@ -31,6 +34,10 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
+
+// The ring's latest-only consumers (CaptureSettings::latest, in this order).
+constexpr std::size_t kPreviewConsumer = 0;
+constexpr std::size_t kSetsConsumer = 1;
 
 double seconds_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -240,7 +247,8 @@ void Daemon::start_preview() {
       p.channel_error.clear();
     }
   };
-  auto made = pipeline::LivePreview::create(rig_, session_->ring().latest(0), o, sink);
+  auto made =
+      pipeline::LivePreview::create(rig_, session_->ring().latest(kPreviewConsumer), o, sink);
   if (!made) {
     p.error = made.error().message();
     spdlog::warn("preview off: {}", p.error);
@@ -347,7 +355,9 @@ Result<void> Daemon::open_and_start() {
   lossless.name = "recorder";
   lossless.backlog = config_.recording.backlog;
   s.lossless = {lossless};
-  s.latest = {pipeline::LatestOptions{}};
+  // The preview's mailbox, and latest_set()'s: both hold the newest set (the same one, mostly),
+  // so the second costs the cameras' pools no more buffers than the first.
+  s.latest = {pipeline::LatestOptions{"preview", true}, pipeline::LatestOptions{"sets", true}};
   auto session = pipeline::CaptureSession::create(std::move(drivers_->cameras), s);
   if (!session) return tl::unexpected(session.error());
   session_ = std::move(*session);
@@ -423,6 +433,7 @@ void Daemon::stop_streaming() {
   // The ring drains to its lossless consumer when it stops: keep the sink taking until then.
   if (session_) session_->stop();
   stop_sink();
+  grabbed_.reset();
   session_.reset();
   drivers_.reset();
 }
@@ -818,7 +829,7 @@ json Daemon::status() const {
                    {"last_take", last_take_.is_null() ? json(nullptr) : last_take_}};
   std::uint64_t preview_skipped = 0;
   for (const auto& c : st.consumers) {
-    if (!c.lossless) preview_skipped += c.skipped + c.incomplete_skipped;
+    if (!c.lossless && c.name == "preview") preview_skipped += c.skipped + c.incomplete_skipped;
   }
   {
     std::lock_guard<std::mutex> plock(preview_->mutex);
@@ -948,6 +959,156 @@ ApiResult<std::vector<unsigned char>> Daemon::snapshot(const std::string& format
     return tl::unexpected(ApiError{500, "cannot encode the panorama as " + format});
   }
   return bytes;
+}
+
+// ---- Sets at full resolution (GET /sets/latest.tar) ---------------------------------------------
+
+// A complete set copied out of the ring, and its archive once a client asked for it.
+struct Daemon::GrabbedSet {
+  std::uint64_t sequence = 0;
+  record::SetArchive archive;  // its frames are dropped once encoded
+  std::once_flag encoded;
+  std::string tar;
+  std::string error;  // the encoding failed
+};
+
+ApiResult<std::shared_ptr<Daemon::GrabbedSet>> Daemon::grab(
+    const pipeline::RigFrameSet& set) const {
+  auto g = std::make_shared<GrabbedSet>();
+  g->sequence = set.sequence();
+  g->archive.rig = rig_.name;
+  g->archive.sequence = set.sequence();
+  g->archive.time_ns = set.time_ns();
+  g->archive.skew_ns = set.skew_ns();
+  g->archive.unix_time_s = std::chrono::duration_cast<std::chrono::seconds>(
+                               std::chrono::system_clock::now().time_since_epoch())
+                               .count();
+  for (std::size_t i = 0; i < set.camera_count(); ++i) {
+    const pipeline::SetMember& m = set[i];
+    const std::string id = i < rig_.cameras.size() ? rig_.cameras[i].id : std::to_string(i);
+    if (m.status != pipeline::MemberStatus::present || !m.frame) {
+      return tl::unexpected(ApiError{500, fmt::format("set {}: no frame of {}", g->sequence, id)});
+    }
+    const drivers::FrameInfo& info = m.frame.info();
+    const std::size_t row =
+        static_cast<std::size_t>(info.width) * drivers::bytes_per_pixel(info.pixel_format);
+    const std::size_t stride = static_cast<std::size_t>(info.stride);
+    if (info.width <= 0 || info.height <= 0 || stride < row ||
+        m.frame.data().size() < stride * static_cast<std::size_t>(info.height - 1) + row) {
+      return tl::unexpected(ApiError{
+          500, fmt::format("set {}: {}'s frame ({}x{}, stride {}) has {} bytes", g->sequence, id,
+                           info.width, info.height, info.stride, m.frame.data().size())});
+    }
+    int type = CV_8UC1;
+    if (info.pixel_format == drivers::PixelFormat::mono16) type = CV_16UC1;
+    if (info.pixel_format == drivers::PixelFormat::rgb8) type = CV_8UC3;
+    // The ring's frames are immutable: the view is only read (const_cast for cv::Mat).
+    const cv::Mat view(info.height, info.width, type,
+                       const_cast<std::byte*>(m.frame.data().data()),  // NOLINT
+                       stride);
+    record::SetArchiveFrame f;
+    f.camera = id;
+    f.pixel_format = info.pixel_format;
+    if (info.pixel_format == drivers::PixelFormat::rgb8) {
+      cv::cvtColor(view, f.image, cv::COLOR_RGB2BGR);  // OpenCV's order; the PNG holds RGB
+    } else {
+      view.copyTo(f.image);
+    }
+    f.frame_id = info.frame_id;
+    f.trigger_sequence = info.trigger_sequence;
+    f.device_timestamp_ns = info.device_timestamp_ns;
+    f.host_timestamp_ns = info.host_timestamp_ns;
+    f.rig_time_ns = m.rig_time_ns;
+    g->archive.frames.push_back(std::move(f));
+  }
+  return g;
+}
+
+std::string Daemon::why_no_complete_set() const {
+  const pipeline::RingStats st = session_->ring().stats();
+  const std::uint64_t published = st.sets_complete + st.sets_incomplete + st.sets_cut_at_start;
+  if (published == 0) {
+    return "the cameras stream, but the ring has published no set yet (try again in a second)";
+  }
+  std::vector<std::string> missing;
+  for (const pipeline::CameraStats& c : st.cameras) {
+    std::uint64_t most = 0;
+    std::size_t why = 0;
+    for (std::size_t k = 0; k < pipeline::kMemberStatusCount; ++k) {
+      if (c.missing_by_status[k] > most) {
+        most = c.missing_by_status[k];
+        why = k;
+      }
+    }
+    if (c.missing_in_sets + c.edge_sets == 0) continue;
+    missing.push_back(
+        most > 0 ? fmt::format("{} ({} sets, mostly {})", c.id, c.missing_in_sets + c.edge_sets,
+                               pipeline::to_string(static_cast<pipeline::MemberStatus>(why)))
+                 : fmt::format("{} ({} sets, at the start)", c.id, c.edge_sets));
+  }
+  std::string cams;
+  for (std::size_t i = 0; i < missing.size() && i < 8; ++i) {
+    cams += (i == 0 ? "" : ", ") + missing[i];
+  }
+  if (missing.size() > 8) cams += fmt::format(" and {} more", missing.size() - 8);
+  return fmt::format("none of the {} sets published is complete; missing: {}", published,
+                     cams.empty() ? std::string("?") : cams);
+}
+
+ApiResult<Daemon::SetArchiveReply> Daemon::latest_set(std::optional<std::uint64_t> after,
+                                                      std::chrono::milliseconds wait) {
+  const auto until = Clock::now() + wait;
+  for (;;) {
+    const bool last = Clock::now() >= until;  // the last look
+    std::shared_ptr<GrabbedSet> newest;
+    std::string why_none;
+    {
+      std::lock_guard<std::mutex> lock(control_);
+      const DaemonState s = state_.load();
+      if ((s != DaemonState::streaming && s != DaemonState::recording) || !session_) {
+        return tl::unexpected(
+            ApiError{503, fmt::format("no sets: the cameras are not streaming (the daemon is {}{})",
+                                      to_string(s), fault_.empty() ? "" : ": " + fault_)});
+      }
+      // The mailbox holds the newest complete set not taken yet: copied out here and let go at
+      // once, so the ring has its slot and the cameras their buffers back.
+      if (std::optional<pipeline::SetRef> set = session_->ring().latest(kSetsConsumer).take()) {
+        if ((*set)->complete()) {
+          auto g = grab(**set);
+          set->reset();
+          if (!g) return tl::unexpected(g.error());
+          grabbed_ = std::move(*g);
+        }
+      }
+      newest = grabbed_;
+      if (!newest && last) why_none = why_no_complete_set();
+    }
+    if (newest && (!after || newest->sequence > *after)) {
+      std::call_once(newest->encoded, [&] {
+        auto tar = record::write_set_archive(newest->archive);
+        if (tar) {
+          newest->tar = std::move(*tar);
+        } else {
+          newest->error = tar.error().message();
+        }
+        newest->archive.frames.clear();  // the archive holds them now
+      });
+      if (!newest->error.empty()) {
+        return tl::unexpected(ApiError{500, fmt::format("set {}: cannot make its archive: {}",
+                                                        newest->sequence, newest->error)});
+      }
+      return SetArchiveReply{newest->sequence,
+                             std::shared_ptr<const std::string>(newest, &newest->tar)};
+    }
+    if (last) {
+      if (!newest) return tl::unexpected(ApiError{503, "no complete set yet: " + why_none});
+      return tl::unexpected(ApiError{
+          503, fmt::format("no set newer than {} came within {} ms (the newest complete set is {})",
+                           *after, wait.count(), newest->sequence)});
+    }
+    std::this_thread::sleep_for(
+        std::min<Clock::duration>(std::chrono::milliseconds(10), until - Clock::now()));
+  }
 }
 
 }  // namespace omnicap::daemon

@@ -132,7 +132,7 @@ TEST_F(DaemonApi, BadRequestsGetCleanErrorsAndTheDaemonGoesOn) {
   EXPECT_FALSE(fs::exists("/tmp/x/seg-00000.mcap"));
   const auto cli = omnicap({"record", "start", "../x", "--api", daemon_->api()});
   EXPECT_EQ(cli.exit_code, 2);
-  EXPECT_NE(cli.err.find("omnicapd refused (400): take name '../x'"), std::string::npos) << cli.err;
+  EXPECT_NE(cli.err.find("refused (400): take name '../x'"), std::string::npos) << cli.err;
 
   expect_error(http(port_, "POST", "/cameras/nope/features", R"({"name":"Gain","value":"1"})"), 404,
                "no camera 'nope' in the rig");

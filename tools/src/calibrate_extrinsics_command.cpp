@@ -1,9 +1,14 @@
 // omnicap calibrate extrinsics (issue 26, shared/spec/interfaces.md "Calibration"): the ring's
-// poses from ordinary scene frames, read from set folders or a recorded take, estimated by
+// poses from ordinary scene frames, read from set folders, a recorded take or a running
+// omnicapd (GET /sets/latest.tar, record/set_archive.h), estimated by
 // calib::calibrate_extrinsics, written as the rig with poses.
 
+#include <algorithm>
+#include <cstdint>
 #include <filesystem>
 #include <iostream>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -11,9 +16,11 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.h"
+#include "daemon_client.h"
 #include "frame_files.h"
 #include "json_text.h"
 #include "omnicap/calib/extrinsics.h"
+#include "omnicap/record/set_archive.h"
 #include "omnicap/render/take_render.h"
 #include "omnicap/render/take_sets.h"
 #include "rig_source.h"
@@ -29,6 +36,7 @@ struct ExtrinsicsArgs {
   std::string take_dir;
   std::string sets;
   std::string api;
+  std::string token;
   std::string out;
   bool json = false;
   bool refine_intrinsics = false;
@@ -61,23 +69,113 @@ std::vector<calib::FrameSet> take_sets(const ExtrinsicsArgs& a, const config::Ri
   return sets;
 }
 
+/// --sets N with --api: the number of sets to grab, 1 or more.
+std::uint64_t api_set_count(const std::string& text) {
+  if (text.empty()) {
+    throw BadInput(
+        "calibrate extrinsics: --api needs --sets N, the number of sets to grab (1 or "
+        "more)");
+  }
+  std::uint64_t n = 0;
+  bool ok = text.size() <= 6 && text.find_first_not_of("0123456789") == std::string::npos;
+  if (ok) n = std::stoull(text);
+  if (!ok || n < 1 || n > 1000) {
+    throw BadInput(fmt::format(
+        "calibrate extrinsics: --sets {}: with --api, the number of sets to grab (1 to 1000)",
+        text));
+  }
+  return n;
+}
+
+/// Throws BadInput unless the daemon's set has exactly the rig file's cameras, each of its size.
+void check_daemon_cameras(const record::SetArchive& set, const LoadedRig& loaded,
+                          const std::string& daemon) {
+  std::map<std::string, const record::SetArchiveFrame*> by_id;
+  for (const auto& f : set.frames) by_id[f.camera] = &f;
+  for (const config::CameraSpec& c : loaded.rig.cameras) {
+    const auto it = by_id.find(c.id);
+    if (it == by_id.end()) {
+      throw BadInput(fmt::format(
+          "camera {} of {} is not in the rig of {} ('{}': {} cameras): calibrate the rig "
+          "file the daemon runs",
+          c.id, loaded.label, daemon, set.rig, set.frames.size()));
+    }
+    const cv::Mat& image = it->second->image;
+    if (image.cols != c.intrinsics.width || image.rows != c.intrinsics.height) {
+      throw BadInput(fmt::format(
+          "camera {}: {} sends {}x{} frames, {} says {}x{} (the daemon's cameras.width/height, "
+          "or another rig?)",
+          c.id, daemon, image.cols, image.rows, loaded.label, c.intrinsics.width,
+          c.intrinsics.height));
+    }
+  }
+  for (const auto& f : set.frames) {
+    const bool known = std::any_of(loaded.rig.cameras.begin(), loaded.rig.cameras.end(),
+                                   [&](const config::CameraSpec& c) { return c.id == f.camera; });
+    if (!known) {
+      throw BadInput(
+          fmt::format("camera {} of {} is not in {}: calibrate the rig file the daemon "
+                      "runs",
+                      f.camera, daemon, loaded.label));
+    }
+  }
+}
+
+/// N distinct sets grabbed from a running omnicapd, each newer than the one before, in the rig
+/// file's camera order.
+std::vector<calib::FrameSet> api_sets(const ExtrinsicsArgs& a, const LoadedRig& loaded,
+                                      ProgressLine& progress) {
+  const std::uint64_t n = api_set_count(a.sets);
+  const ApiArgs api{a.api, a.token, false};
+  const std::string daemon = "omnicapd at " + a.api;
+  std::vector<calib::FrameSet> sets;
+  std::optional<std::uint64_t> after;
+  for (std::uint64_t k = 1; k <= n; ++k) {
+    progress.show(fmt::format("set {}/{}", k, n),
+                  fmt::format("set {}/{} from {}{} ...", k, n, daemon,
+                              after ? fmt::format(" (one newer than set {})", *after) : ""));
+    // The daemon waits up to 5 s for a set newer than the last (wait_ms's default).
+    const std::string path =
+        after ? fmt::format("/sets/latest.tar?after={}", *after) : "/sets/latest.tar";
+    const std::string body = request(api, "GET", path);
+    auto archive = record::read_set_archive(body, daemon);
+    if (!archive) throw CommandFailed(archive.error().message());
+    if (k == 1) check_daemon_cameras(*archive, loaded, daemon);
+    if (after && archive->sequence <= *after) {
+      throw CommandFailed(fmt::format("{}: answered set {} when asked for one after {}", daemon,
+                                      archive->sequence, *after));
+    }
+    std::map<std::string, cv::Mat> images;
+    for (const auto& f : archive->frames) images[f.camera] = record::set_frame_image(f);
+    calib::FrameSet frames;
+    for (const config::CameraSpec& c : loaded.rig.cameras) {
+      const auto it = images.find(c.id);
+      if (it == images.end()) {
+        throw CommandFailed(
+            fmt::format("{}: set {} has no frame of {}", daemon, archive->sequence, c.id));
+      }
+      frames.push_back(it->second);
+    }
+    after = archive->sequence;
+    sets.push_back(std::move(frames));
+  }
+  return sets;
+}
+
 void run_extrinsics(const ExtrinsicsArgs& a) {
   const int inputs =
       (a.frames_dirs.empty() ? 0 : 1) + (a.take_dir.empty() ? 0 : 1) + (a.api.empty() ? 0 : 1);
   if (inputs != 1) throw BadInput("calibrate extrinsics: give one of --frames, --take or --api");
   if (!a.sets.empty() && a.take_dir.empty() && a.api.empty())
     throw BadInput("calibrate extrinsics: --sets goes with --take or --api");
-  if (!a.api.empty()) {
-    throw CommandFailed(
-        "calibrate extrinsics: --api (sets grabbed from a running omnicapd) is not available in "
-        "this build: omnicapd serves no full-resolution frames yet; record a short take and give "
-        "--take instead");
-  }
+  if (!a.api.empty()) (void)api_set_count(a.sets);  // before the rig, and before any request
   const LoadedRig loaded = load_rig_or_default(a.rig_path);
   ProgressLine progress("calibrate");
   std::vector<calib::FrameSet> sets;
   if (!a.take_dir.empty()) {
     sets = take_sets(a, loaded.rig, loaded.label);
+  } else if (!a.api.empty()) {
+    sets = api_sets(a, loaded, progress);
   } else {
     for (const std::string& dir : a.frames_dirs) {
       Frames frames = read_rig_frames(loaded, dir, progress);
@@ -154,8 +252,13 @@ void add_calibrate_extrinsics(CLI::App& calibrate) {
   cmd->add_option("--frames", a->frames_dirs,
                   "A folder of one synchronized set (<id>.png per camera); repeat for more sets");
   cmd->add_option("--take", a->take_dir, "A recorded take to read sets from");
-  cmd->add_option("--sets", a->sets, "With --take: the sets A:B to use (default: the first)");
-  cmd->add_option("--api", a->api, "Grab sets from a running omnicapd at HOST:PORT");
+  cmd->add_option("--sets", a->sets,
+                  "With --take: the sets A:B to use (default: the first); with --api: how many "
+                  "sets to grab, N >= 1 (each newer than the last)");
+  cmd->add_option("--api", a->api,
+                  "Grab --sets N synchronized full-resolution sets from a running omnicapd at "
+                  "HOST:PORT (or http://HOST:PORT)");
+  add_token_option(cmd, a->token);
   cmd->add_option("--out", a->out, "The calibrated rig file to write")->required();
   cmd->add_flag("--json", a->json, "The report as JSON on stdout");
   cmd->add_flag("--refine-intrinsics", a->refine_intrinsics,

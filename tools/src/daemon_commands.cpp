@@ -4,9 +4,6 @@
 // needed only from another host). A request the daemon refuses (4xx) exits 2 with its reason;
 // a daemon that cannot be reached, or fails (5xx), exits 1.
 
-#include <httplib.h>
-
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -17,64 +14,13 @@
 #include <nlohmann/json.hpp>
 
 #include "cli.h"
-#include "omnicap/config/daemon_config.h"
+#include "daemon_client.h"
 
 namespace omnicap::cli {
 namespace {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-
-struct ApiArgs {
-  std::string url;
-  std::string token;
-  bool json = false;
-};
-
-void add_api_options(CLI::App* cmd, ApiArgs& a, bool with_json) {
-  const char* env = std::getenv("OMNICAP_API");
-  a.url = env != nullptr && *env != '\0'
-              ? env
-              : fmt::format("http://127.0.0.1:{}", config::kDefaultApiPort);
-  if (const char* t = std::getenv("OMNICAP_API_TOKEN")) a.token = t;
-  cmd->add_option("--api", a.url, "The daemon's API (default: $OMNICAP_API, else this)")
-      ->capture_default_str();
-  cmd->add_option("--token", a.token,
-                  "Bearer token, for a daemon on another host (default: $OMNICAP_API_TOKEN)");
-  if (with_json) cmd->add_flag("--json", a.json, "Print the daemon's answer as one JSON object");
-}
-
-/// One request to the daemon; its body on 2xx. Throws BadInput (4xx: the daemon's reason) or
-/// CommandFailed (unreachable, 5xx).
-std::string request(const ApiArgs& a, const std::string& method, const std::string& path,
-                    const json& body = nullptr) {
-  const config::ApiAddress address = value_or_bad_input(config::parse_api_address(a.url, "--api"));
-  httplib::Client client(address.host, address.port);
-  client.set_connection_timeout(3, 0);
-  client.set_read_timeout(60, 0);  // closing a take waits for its last chunks
-  httplib::Headers headers;
-  if (!a.token.empty()) headers.emplace("Authorization", "Bearer " + a.token);
-  httplib::Result r =
-      method == "GET"
-          ? client.Get(path, headers)
-          : client.Post(path, headers, body.is_null() ? "{}" : body.dump(), "application/json");
-  if (!r) {
-    const std::string why =
-        r.error() == httplib::Error::Connection ? "cannot connect" : httplib::to_string(r.error());
-    std::cerr << fmt::format("omnicap: cannot reach omnicapd at {}: {} (is it running?)\n", a.url,
-                             why);
-    throw Failed();
-  }
-  if (r->status >= 200 && r->status < 300) return r->body;
-  std::string message = r->body;
-  const json e = json::parse(r->body, nullptr, false);
-  if (e.is_object() && e.contains("error") && e["error"].is_string()) message = e["error"];
-  if (r->status >= 400 && r->status < 500) {
-    throw BadInput(fmt::format("omnicapd refused ({}): {}", r->status, message));
-  }
-  std::cerr << fmt::format("omnicap: omnicapd failed ({}): {}\n", r->status, message);
-  throw Failed();
-}
 
 std::string or_dash(const json& v, const char* format = "{:.1f}") {
   if (v.is_null()) return "-";

@@ -5,11 +5,15 @@
 //   POST /record/start {"name": N}  POST /record/stop
 //   POST /cameras/{id}/features {"name": F, "value": V}
 //   GET  /snapshot.png | /snapshot.jpg   the latest preview panorama (left eye on top)
+//   GET  /sets/latest.tar[?after=SEQ][&wait_ms=MS]   the newest complete set at full resolution
+//                                   (record/set_archive.h), one newer than SEQ if asked
 //   GET  /metrics                   Prometheus text format
 // Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body, 401 a remote
 // client without the token, 403 a remote client when remote access is off, 404 an unknown
 // path or camera, 409 a request the daemon's state refuses, 413 a body over max_body_bytes,
-// 422 a camera that refuses a feature, 503 no panorama yet.
+// 422 a camera that refuses a feature, 503 no panorama yet, or no (newer) complete set (a
+// /sets request waits up to wait_ms on its worker thread; at most four wait at once, the rest
+// get 503 at once, so that /status always finds a worker).
 // Clients from other hosts are refused unless api.allow_remote, and then need
 // "Authorization: Bearer <api.token>"; loopback clients need nothing.
 //
@@ -18,6 +22,7 @@
 // threads), each calling the Daemon (whose functions are thread-safe); set_token() from any
 // thread.
 
+#include <atomic>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -61,6 +66,7 @@ class ApiServer {
   std::unique_ptr<httplib::Server> server_;
   std::thread thread_;
   int port_ = 0;
+  std::atomic<int> sets_waiting_{0};  // /sets/latest.tar requests being served
   mutable std::mutex token_mutex_;
   std::string token_;
 };

@@ -7,9 +7,12 @@
 //   cameras -> ring --lossless "recorder"--> Recorder (recording) | the sink thread (otherwise:
 //                  |                          the sets are let go at once, so nothing backs up)
 //                  +--latest "preview"-----> pipeline::LivePreview, at most preview.rate_hz
-//                                            -> /snapshot.png and the shared-memory channel
-//                                               (pipeline/preview_channel.h) that
-//                                               `omnicap preview --api` reads
+//                  |                         -> /snapshot.png and the shared-memory channel
+//                  |                            (pipeline/preview_channel.h) that
+//                  |                            `omnicap preview --api` reads
+//                  +--latest "sets"--------> latest_set(): the newest complete set, copied out
+//                                            on the API's thread when a client asks for it
+//                                            (GET /sets/latest.tar, record/set_archive.h)
 //
 // The ring is made once per start with its recorder consumer: a take starts and ends while the
 // cameras stream on (Recorder::request_stop), and between takes the sink thread holds the
@@ -18,8 +21,8 @@
 // Threading: every public function may be called from any thread; the control requests (start,
 // stop, start_recording, stop_recording, set_feature, reload, poll) are serialized by one mutex
 // (camera control calls thereby come from one thread at a time, as camera.h requires), and
-// status(), metrics() and snapshot() take it briefly too. The daemon runs two threads of its own
-// while streaming (sink, preview) besides the ring's and the cameras'.
+// status(), metrics(), snapshot() and latest_set() take it briefly too. The daemon runs two threads
+// of its own while streaming (sink, preview) besides the ring's and the cameras'.
 
 #include <atomic>
 #include <chrono>
@@ -115,6 +118,22 @@ class Daemon {
   /// The latest preview panorama (left eye on top, right below) encoded as "png" or "jpg".
   /// 409 when the preview is off, 503 before the first panorama.
   [[nodiscard]] ApiResult<std::vector<unsigned char>> snapshot(const std::string& format) const;
+  /// The newest complete synchronized set at full resolution, as a set archive
+  /// (record/set_archive.h: a ustar archive of set.json and <camera id>.png): GET
+  /// /sets/latest.tar. With `after`, a set whose sequence is greater; it waits up to `wait` for
+  /// one (and for the first complete set), polling the ring's "sets" mailbox every 10 ms. Every
+  /// camera's frame of the one set, never a mix: the set's frames are copied out of the ring
+  /// under the control mutex (a memcpy per camera; the ring's slots are given back at once),
+  /// encoded afterwards on the caller's thread, once per set however many clients ask. 503 when
+  /// the cameras are not streaming, when no complete set has come (saying which cameras the
+  /// sets miss), or when none newer than `after` came within `wait`; 500 when a frame cannot be
+  /// encoded. Called on the API's worker threads.
+  struct SetArchiveReply {
+    std::uint64_t sequence = 0;
+    std::shared_ptr<const std::string> tar;
+  };
+  [[nodiscard]] ApiResult<SetArchiveReply> latest_set(std::optional<std::uint64_t> after,
+                                                      std::chrono::milliseconds wait);
   /// Names the shared-memory channel the preview publishes every frame into (omnicapd: from
   /// the API's port, preview_channel_name()); takes effect at the next start(). Without it the
   /// preview is served as /snapshot.png only. Fails for a name that is not a shm name.
@@ -124,6 +143,7 @@ class Daemon {
 
  private:
   struct Preview;
+  struct GrabbedSet;
   explicit Daemon(config::DaemonConfig config, config::Rig rig);
   Result<void> transition(DaemonEvent event);  // control mutex held
   Result<void> open_and_start();               // control mutex held
@@ -157,6 +177,12 @@ class Daemon {
   std::atomic<bool> sink_stop_{false};
 
   std::unique_ptr<Preview> preview_;
+  // The newest complete set latest_set() copied out of the ring (control mutex); reset when the
+  // cameras stop (a new ring numbers its sets from 0 again).
+  std::shared_ptr<GrabbedSet> grabbed_;
+  [[nodiscard]] ApiResult<std::shared_ptr<GrabbedSet>> grab(
+      const pipeline::RigFrameSet& set) const;            // control mutex held
+  [[nodiscard]] std::string why_no_complete_set() const;  // control mutex held
 
   using Clock = std::chrono::steady_clock;
   // Rates, refreshed by poll() (control mutex).
