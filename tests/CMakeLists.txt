@@ -118,7 +118,7 @@ add_dependencies(test_render omnicap)
 # omnicapd (issue 9): its state machine and config in process; the real daemon process driven
 # through the omnicap CLI and raw HTTP, its notify protocol and its systemd unit. Real time and
 # real processes: alone, like capture/ and record/.
-omnicap_test_area(daemon SERIAL DEPS omnicap::daemon omnicap::config omnicap::core fmt::fmt
+omnicap_test_area(daemon SERIAL DEPS omnicap::daemon omnicap::calib omnicap::config omnicap::core fmt::fmt
                                      nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
 add_dependencies(test_daemon omnicap omnicapd)
 target_compile_definitions(test_daemon PRIVATE

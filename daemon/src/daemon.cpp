@@ -1032,27 +1032,24 @@ std::string Daemon::why_no_complete_set() const {
   }
   std::vector<std::string> missing;
   for (const pipeline::CameraStats& c : st.cameras) {
-    std::uint64_t most = 0;
-    std::size_t why = 0;
-    for (std::size_t k = 0; k < pipeline::kMemberStatusCount; ++k) {
-      if (c.missing_by_status[k] > most) {
-        most = c.missing_by_status[k];
-        why = k;
-      }
-    }
-    if (c.missing_in_sets + c.edge_sets == 0) continue;
-    missing.push_back(
-        most > 0 ? fmt::format("{} ({} sets, mostly {})", c.id, c.missing_in_sets + c.edge_sets,
-                               pipeline::to_string(static_cast<pipeline::MemberStatus>(why)))
-                 : fmt::format("{} ({} sets, at the start)", c.id, c.edge_sets));
+    if (c.missing_in_sets == 0) continue;  // the take's edges (not started yet) are no loss
+    const auto most = std::max_element(c.missing_by_status.begin(), c.missing_by_status.end()) -
+                      c.missing_by_status.begin();
+    missing.push_back(fmt::format("{} ({} sets, mostly {})", c.id, c.missing_in_sets,
+                                  pipeline::to_string(static_cast<pipeline::MemberStatus>(most))));
+  }
+  if (missing.empty()) {
+    return fmt::format(
+        "none of the {} sets published is complete: the cameras were still "
+        "starting (try again in a second)",
+        published);
   }
   std::string cams;
   for (std::size_t i = 0; i < missing.size() && i < 8; ++i) {
     cams += (i == 0 ? "" : ", ") + missing[i];
   }
   if (missing.size() > 8) cams += fmt::format(" and {} more", missing.size() - 8);
-  return fmt::format("none of the {} sets published is complete; missing: {}", published,
-                     cams.empty() ? std::string("?") : cams);
+  return fmt::format("none of the {} sets published is complete; missing: {}", published, cams);
 }
 
 ApiResult<Daemon::SetArchiveReply> Daemon::latest_set(std::optional<std::uint64_t> after,

@@ -4,7 +4,6 @@
 // on answering; /metrics is Prometheus text; remote clients need the token.
 
 #include <gtest/gtest.h>
-#include <ifaddrs.h>
 
 #include <atomic>
 #include <cctype>
@@ -32,22 +31,6 @@ void expect_error(const HttpReply& r, int status, const std::string& text) {
   EXPECT_EQ(j["status"], status);
   EXPECT_NE(j["error"].get<std::string>().find(text), std::string::npos) << r.body;
   EXPECT_NE(r.headers.find("Content-Type: application/json"), std::string::npos) << r.headers;
-}
-
-/// A non-loopback IPv4 address of this host, or "".
-std::string outside_address() {
-  ifaddrs* list = nullptr;
-  if (::getifaddrs(&list) != 0) return "";
-  std::string found;
-  for (ifaddrs* a = list; a != nullptr && found.empty(); a = a->ifa_next) {
-    if (a->ifa_addr == nullptr || a->ifa_addr->sa_family != AF_INET) continue;
-    char text[INET_ADDRSTRLEN];
-    ::inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(a->ifa_addr)->sin_addr, text,
-                sizeof(text));
-    if (std::string(text).rfind("127.", 0) != 0) found = text;
-  }
-  ::freeifaddrs(list);
-  return found;
 }
 
 class DaemonApi : public ::testing::Test {

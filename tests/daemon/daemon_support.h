@@ -5,6 +5,7 @@
 
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <ifaddrs.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <signal.h>
@@ -264,6 +265,22 @@ inline std::string small_rig_file(const TempDir& dir, int n = 8, int size = 64) 
   const auto path = dir.path() / "rig.yaml";
   if (!config::save_rig_file(small_rig(n, size), path)) throw std::runtime_error("rig file");
   return path.string();
+}
+
+/// A non-loopback IPv4 address of this host, or "" (for the tests of remote clients).
+inline std::string outside_address() {
+  ifaddrs* list = nullptr;
+  if (::getifaddrs(&list) != 0) return "";
+  std::string found;
+  for (ifaddrs* a = list; a != nullptr && found.empty(); a = a->ifa_next) {
+    if (a->ifa_addr == nullptr || a->ifa_addr->sa_family != AF_INET) continue;
+    char text[INET_ADDRSTRLEN];
+    ::inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(a->ifa_addr)->sin_addr, text,
+                sizeof(text));
+    if (std::string(text).rfind("127.", 0) != 0) found = text;
+  }
+  ::freeifaddrs(list);
+  return found;
 }
 
 /// `omnicap status --json` against the daemon's API, parsed (null when it failed).

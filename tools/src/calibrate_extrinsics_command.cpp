@@ -92,21 +92,14 @@ void check_daemon_cameras(const record::SetArchive& set, const LoadedRig& loaded
                           const std::string& daemon) {
   std::map<std::string, const record::SetArchiveFrame*> by_id;
   for (const auto& f : set.frames) by_id[f.camera] = &f;
+  // The cameras first, each way, then their sizes: a rig file of another rig says so before
+  // its sizes differ.
   for (const config::CameraSpec& c : loaded.rig.cameras) {
-    const auto it = by_id.find(c.id);
-    if (it == by_id.end()) {
+    if (by_id.count(c.id) == 0) {
       throw BadInput(fmt::format(
           "camera {} of {} is not in the rig of {} ('{}': {} cameras): calibrate the rig "
           "file the daemon runs",
           c.id, loaded.label, daemon, set.rig, set.frames.size()));
-    }
-    const cv::Mat& image = it->second->image;
-    if (image.cols != c.intrinsics.width || image.rows != c.intrinsics.height) {
-      throw BadInput(fmt::format(
-          "camera {}: {} sends {}x{} frames, {} says {}x{} (the daemon's cameras.width/height, "
-          "or another rig?)",
-          c.id, daemon, image.cols, image.rows, loaded.label, c.intrinsics.width,
-          c.intrinsics.height));
     }
   }
   for (const auto& f : set.frames) {
@@ -117,6 +110,16 @@ void check_daemon_cameras(const record::SetArchive& set, const LoadedRig& loaded
           fmt::format("camera {} of {} is not in {}: calibrate the rig file the daemon "
                       "runs",
                       f.camera, daemon, loaded.label));
+    }
+  }
+  for (const config::CameraSpec& c : loaded.rig.cameras) {
+    const cv::Mat& image = by_id.at(c.id)->image;
+    if (image.cols != c.intrinsics.width || image.rows != c.intrinsics.height) {
+      throw BadInput(fmt::format(
+          "camera {}: {} sends {}x{} frames, {} says {}x{} (the daemon's cameras.width/height, "
+          "or another rig?)",
+          c.id, daemon, image.cols, image.rows, loaded.label, c.intrinsics.width,
+          c.intrinsics.height));
     }
   }
 }
