@@ -29,6 +29,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
+#include "board_tracks.h"
 #include "omnicap/calib/intrinsics.h"  // for_each_index
 
 namespace omnicap::calib {
@@ -415,6 +416,19 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       if (between < std::min(fov(a), fov(b)) * 0.9) pairs.emplace_back(a, b);
     }
   }
+  // 2b. The board (--board): its corners in every image, its views grouped into placements
+  // (board_tracks.h); the scene's corners on it left to it.
+  std::optional<detail::BoardTracks> boards;
+  if (options.board) {
+    say(fmt::format("the board: {} sets of {} cameras", sets.size(), n));
+    std::vector<std::vector<cv::Mat>> grey(sets.size(), std::vector<cv::Mat>(n));
+    for (std::size_t s = 0; s < sets.size(); ++s)
+      for (std::size_t c = 0; c < n; ++c) grey[s][c] = features[s][c].grey;
+    boards = detail::find_board_tracks(*options.board, rig, input, grey, threads);
+    for (std::size_t s = 0; s < sets.size(); ++s)
+      for (std::size_t c = 0; c < n; ++c)
+        detail::drop_inside(features[s][c].corners, boards->outline[s][c]);
+  }
   say(fmt::format("matching: {} pairs x {} sets", pairs.size(), sets.size()));
   std::vector<PairMatches> matches(pairs.size() * sets.size());
   for_each_index(matches.size(), threads, [&](std::size_t job) {
@@ -429,9 +443,16 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
 
   // 3. A camera whose images fit neither neighbour: swapped, or its rig entry wrong.
   std::vector<std::size_t> pair_inliers(pairs.size(), 0);
+  // The board's corners both cameras of a pair saw: exact matches, counted with the scene's.
+  std::vector<std::vector<cv::Point2f>> board_xa(pairs.size()), board_xb(pairs.size());
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     for (std::size_t s = 0; s < sets.size(); ++s)
       pair_inliers[p] += matches[s * pairs.size() + p].xa.size();
+    if (boards) {
+      detail::board_pair_matches(*boards, pairs[p].first, pairs[p].second, board_xa[p],
+                                 board_xb[p]);
+      pair_inliers[p] += board_xa[p].size();
+    }
   }
   const auto misfit = [&](std::size_t p) { return pair_inliers[p] < options.min_pair_matches; };
   // Only where most of the ring matched: a scene without texture fails every pair alike.
@@ -453,8 +474,17 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   }
   for (std::size_t p = 0; p < ring_pairs; ++p) {
     if (pair_inliers[p] >= options.min_pair_matches) continue;
+    const auto [a, b] = pairs[p];
+    if (boards) {
+      return fail(fmt::format("{}-{}", rig.cameras[a].id, rig.cameras[b].id),
+                  fmt::format("{} matches over {} sets, {} of them the board's (at least {} "
+                              "needed): the scene has too little texture where these two "
+                              "overlap, and {}",
+                              pair_inliers[p], sets.size(), board_xa[p].size(),
+                              options.min_pair_matches, detail::board_advice(*boards, rig, a, b)));
+    }
     return fail(
-        fmt::format("{}-{}", rig.cameras[pairs[p].first].id, rig.cameras[pairs[p].second].id),
+        fmt::format("{}-{}", rig.cameras[a].id, rig.cameras[b].id),
         fmt::format("{} matches over {} sets (at least {} needed): the scene has too little "
                     "texture where these two overlap; film a board both see (--board) or more "
                     "sets",
@@ -549,6 +579,27 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     const Eigen::Vector3d x = c1 + s1 * d1;
     points[t] = {x.x(), x.y(), x.z()};
   }
+  // The board's placements: rigid, a pose each (world_from_board) from its first view; their
+  // corners are the board file's.
+  const std::size_t placements = boards ? boards->placements.size() : 0;
+  std::vector<std::array<double, 3>> board_rotation(placements), board_translation(placements);
+  std::vector<std::vector<bool>> board_kept(placements);
+  for (std::size_t i = 0; i < placements; ++i) {
+    const detail::BoardPlacement& b = boards->placements[i];
+    double rm[9];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) rm[c * 3 + r] = b.rotation(r, c);  // column major
+    ceres::RotationMatrixToAngleAxis(rm, board_rotation[i].data());
+    board_translation[i] = {b.translation.x(), b.translation.y(), b.translation.z()};
+    board_kept[i].assign(b.seen.size(), true);
+  }
+  const auto board_cost = [&](const detail::BoardObservation& o) {
+    const auto& d = rig.cameras[o.camera].distortion;
+    const Eigen::Vector3d at = detail::board_corner(*options.board, o.corner);
+    return detail::BoardCornerCost<Reprojection>{
+        Reprojection{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}},
+        {at.x(), at.y(), at.z()}};
+  };
   ceres::Solver::Options solver;
   solver.linear_solver_type = ceres::DENSE_SCHUR;
   solver.max_num_iterations = 100;
@@ -590,6 +641,19 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
             points[t].data(), k[o.camera].data()));
       }
     }
+    for (std::size_t i = 0; i < placements; ++i) {
+      const auto& seen = boards->placements[i].seen;
+      for (std::size_t j = 0; j < seen.size(); ++j) {
+        if (!board_kept[i][j]) continue;
+        const detail::BoardObservation& o = seen[j];
+        using Cost = detail::BoardCornerCost<Reprojection>;
+        auto* cost =
+            new ceres::AutoDiffCostFunction<Cost, 2, 3, 3, 3, 3, 4>(new Cost(board_cost(o)));
+        blocks_of_camera[o.camera].push_back(problem->AddResidualBlock(
+            cost, new ceres::HuberLoss(1.0), rotation[o.camera].data(), centre[o.camera].data(),
+            board_rotation[i].data(), board_translation[i].data(), k[o.camera].data()));
+      }
+    }
     for (std::size_t c = 0; c < n; ++c) {
       if (!problem->HasParameterBlock(centre[c].data())) continue;
       if (!free_centres || c == 0) {
@@ -625,6 +689,16 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     for (std::size_t t = 0; t < track_list.size(); ++t) {
       for (const Observation& o : track_list[t]) {
         if (residual_px(t, o) > kCutPx[pass]) kept[t] = false;
+      }
+    }
+    for (std::size_t i = 0; i < placements; ++i) {
+      const auto& seen = boards->placements[i].seen;
+      for (std::size_t j = 0; j < seen.size(); ++j) {
+        const detail::BoardObservation& o = seen[j];
+        std::array<double, 2> e{};
+        board_cost(o)(rotation[o.camera].data(), centre[o.camera].data(), board_rotation[i].data(),
+                      board_translation[i].data(), k[o.camera].data(), e.data());
+        if (std::hypot(e[0], e[1]) > kCutPx[pass]) board_kept[i][j] = false;
       }
     }
   }
@@ -665,8 +739,17 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     if (!kept[t] || track_list[t].size() < 3) continue;
     for (const Observation& o : track_list[t]) ++three_view[o.camera];
   }
+  // A board both it and a neighbour saw pins it as well: its known size gives its depth.
+  constexpr std::size_t kFewBoardCorners = 20;
+  std::vector<std::size_t> board_corners(n, 0);
+  for (std::size_t i = 0; i < placements; ++i) {
+    const auto& seen = boards->placements[i].seen;
+    for (std::size_t j = 0; j < seen.size(); ++j) {
+      if (board_kept[i][j]) ++board_corners[seen[j].camera];
+    }
+  }
   for (std::size_t c = 0; c < n; ++c) {
-    if (three_view[c] >= kFewThreeView) continue;
+    if (three_view[c] >= kFewThreeView || board_corners[c] >= kFewBoardCorners) continue;
     result.warnings.push_back(fmt::format(
         "{}: only {} points seen by three cameras: its turn about the vertical is poorly "
         "determined; check the vertical residuals, film more sets or a more textured scene",
@@ -726,6 +809,29 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     result.cameras.push_back(cam);
   }
   result.rms_px = total_count ? std::sqrt(total / static_cast<double>(total_count)) : 0;
+  if (boards) {
+    ExtrinsicsBoard& rb = result.board;
+    rb.given = true;
+    rb.views = boards->views;
+    rb.placements = placements;
+    rb.used_views = boards->used_views;
+    rb.relabelled = boards->relabelled;
+    rb.notes = boards->notes;
+    for (const std::size_t m : board_corners) rb.corners += m;
+    // The scale check: the adjustment's ring measured in the board's metres (square_m).
+    if (rb.corners > 0) rb.ring_radius_m = rig.radius_m / s;
+    // A built ring is within a few millimetres of its drawing (0.1 to 0.5 % of its radius on
+    // the sim's perturbed rigs, which the board measures to 0.05 %); a board printed at the wrong
+    // size, or square_m not measured, is out by more.
+    constexpr double kScaleTolerance = 0.01;
+    if (rb.ring_radius_m > 0 && std::abs(rb.ring_radius_m / rig.radius_m - 1) > kScaleTolerance) {
+      result.warnings.push_back(fmt::format(
+          "the board measures the ring's radius as {:.4f} m, the rig says {:.4f} m ({:+.1f} %): "
+          "is the board file's square_m the printed board's, measured? (the output keeps the "
+          "rig's radius)",
+          rb.ring_radius_m, rig.radius_m, (rb.ring_radius_m / rig.radius_m - 1) * 100));
+    }
+  }
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     const auto [a, b] = pairs[p];
     std::vector<cv::Point2f> xa, xb;
@@ -734,10 +840,13 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       xa.insert(xa.end(), m.xa.begin(), m.xa.end());
       xb.insert(xb.end(), m.xb.begin(), m.xb.end());
     }
+    xa.insert(xa.end(), board_xa[p].begin(), board_xa[p].end());
+    xb.insert(xb.end(), board_xb[p].begin(), board_xb[p].end());
     ExtrinsicsPair pr;
     pr.a = a;
     pr.b = b;
     pr.matches = pair_inliers[p];
+    pr.board_matches = board_xa[p].size();
     pr.vertical_residual_px =
         vertical_residual(rig.cameras[a], estimated[a], rig.cameras[b], estimated[b], xa, xb);
     pr.vertical_residual_before_px =

@@ -9,11 +9,17 @@
 // rig, and the scale from the rig's nominal radius (mean distance of the centres from the
 // centroid = radius_m).
 //
+// A board (ExtrinsicsOptions::board, `--board`) seen by neighbouring cameras adds exact
+// correspondences where the scene has too little texture: every image is searched for it, and
+// each board placement seen by two or more cameras of a set joins the adjustment as a rigid
+// board of the file's geometry with a pose of its own (docs/calibration.md says why rigid).
+//
 // Threading: calibrate_extrinsics may be called from any thread; it uses up to `threads`
 // threads of its own for features and matching, and Ceres' for the solve.
 
 #include <cstddef>
 #include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -21,6 +27,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "omnicap/config/board.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/core/camera_types.h"
 #include "omnicap/core/error.h"
@@ -41,6 +48,10 @@ struct ExtrinsicsOptions {
   double epipolar_px = 40;
   /// Threads for features and matching; 0 = one per core.
   unsigned threads = 0;
+  /// A board (the file of `calibrate board` and `intrinsics`) to search every image for: the
+  /// corners that two or more cameras of a set see of one placement of it are exact
+  /// correspondences, counted in their pairs' matches (`--board`).
+  std::optional<config::Board> board;
 };
 
 /// One synchronized set: per rig camera, in the rig's order, its image (8- or 16-bit, grey or
@@ -60,18 +71,38 @@ struct ExtrinsicsCamera {
 };
 
 struct ExtrinsicsPair {
-  std::size_t a = 0, b = 0;  ///< camera indices
-  std::size_t matches = 0;   ///< geometric inliers over all sets
+  std::size_t a = 0, b = 0;       ///< camera indices
+  std::size_t matches = 0;        ///< geometric inliers over all sets
+  std::size_t board_matches = 0;  ///< of `matches`, board corners both cameras saw
   /// RMS of the row difference of its matches after the pair is rectified (cv::stereoRectify of
   /// its two poses): 0 for perfect poses at any depth; what breaks fusion in a headset.
   double vertical_residual_px = 0;
   double vertical_residual_before_px = 0;  ///< the same under the input rig's poses
 };
 
+/// What the board gave (ExtrinsicsOptions::board); `given` false and the rest empty without one.
+struct ExtrinsicsBoard {
+  bool given = false;
+  std::size_t views = 0;       ///< images in which it was found
+  std::size_t placements = 0;  ///< boards (one per set and place) seen by two or more cameras
+  std::size_t used_views = 0;  ///< views of those placements, in the adjustment
+  std::size_t corners = 0;     ///< corner observations in the adjustment (after its outlier cut)
+  /// Chessboard views whose corner order was turned (by 180 degrees, or 90 for a square board)
+  /// to agree with the other cameras' views of the same board.
+  std::size_t relabelled = 0;
+  /// Views found but not used, each with the set, camera and reason.
+  std::vector<std::string> notes;
+  /// The scale check: the ring's radius (the centres' mean distance from their centroid) in the
+  /// board's metres (square_m), before the world frame is scaled to the rig's radius_m; -1
+  /// without a placement.
+  double ring_radius_m = -1;
+};
+
 struct ExtrinsicsResult {
   config::Rig rig;  ///< the input rig with every camera's pose (and intrinsics, if refined)
   std::vector<ExtrinsicsCamera> cameras;
   std::vector<ExtrinsicsPair> pairs;
+  ExtrinsicsBoard board;
   double rms_px = 0;  ///< of every observation
   double seconds = 0;
   std::vector<std::string> warnings;
@@ -106,7 +137,8 @@ using ExtrinsicsProgress = std::function<void(const std::string& stage)>;
 
 /// The rig's poses from `sets` (at least one), starting from `rig`'s poses. Fails naming the
 /// camera when an image has the wrong size or a camera has no image in any set, naming the pair
-/// when a ring pair has too few matches (with the advice to film a board both see), and naming
+/// when a ring pair has too few matches (with the advice to film a board both see; with a
+/// board, which of the two cameras found it in which sets), and naming
 /// the camera when its images fit another place on the ring better than its own (swapped).
 [[nodiscard]] Result<ExtrinsicsResult> calibrate_extrinsics(
     const config::Rig& rig, std::span<const FrameSet> sets, const ExtrinsicsOptions& options = {},
