@@ -327,42 +327,53 @@ void board_pair_matches(const BoardTracks& tracks, std::size_t a, std::size_t b,
 
 std::string board_advice(const BoardTracks& tracks, const config::Rig& rig, std::size_t a,
                          std::size_t b) {
-  std::vector<std::size_t> in_a, in_b, both;
+  std::vector<std::size_t> in_a, in_b, together;
   for (std::size_t s = 0; s < tracks.found.size(); ++s) {
     if (tracks.found[s][a]) in_a.push_back(s);
     if (tracks.found[s][b]) in_b.push_back(s);
-    if (tracks.found[s][a] && tracks.found[s][b]) both.push_back(s);
+  }
+  for (const BoardPlacement& p : tracks.placements) {
+    const auto has = [&](std::size_t c) {
+      return std::find(p.cameras.begin(), p.cameras.end(), c) != p.cameras.end();
+    };
+    if (has(a) && has(b) && std::find(together.begin(), together.end(), p.set) == together.end()) {
+      together.push_back(p.set);
+    }
   }
   const std::string& ida = rig.cameras[a].id;
   const std::string& idb = rig.cameras[b].id;
+  // Why views of these two were not used, where they were found in the same set.
+  std::string notes;
+  for (const std::string& note : tracks.notes) {
+    for (std::size_t s = 0; s < tracks.found.size(); ++s) {
+      if (!tracks.found[s][a] || !tracks.found[s][b]) continue;
+      const std::string prefix = fmt::format("set {}, ", s);
+      if (note.starts_with(prefix + ida + ":") || note.starts_with(prefix + idb + ":"))
+        notes += " (" + note + ")";
+    }
+  }
   constexpr const char* kPlace = "place it where both see it whole, in a set of its own";
-  if (in_a.empty() && in_b.empty())
+  if (in_a.empty() && in_b.empty()) {
     return fmt::format("the board (--board) was found in no image of {} or {}: {}", ida, idb,
                        kPlace);
+  }
   if (in_a.empty() || in_b.empty()) {
     const bool first = !in_a.empty();
     return fmt::format("the board (--board) was found by {} ({}) but in no image of {}: {}",
                        first ? ida : idb, set_list(first ? in_a : in_b), first ? idb : ida, kPlace);
   }
-  if (both.empty()) {
+  if (together.empty()) {
     return fmt::format(
-        "the board (--board) was found by {} ({}) and by {} ({}), but never by both in one set: "
-        "{}",
-        ida, set_list(in_a), idb, set_list(in_b), kPlace);
+        "the board (--board) was found by {} ({}) and by {} ({}), but never seen by both at "
+        "once{}: {}",
+        ida, set_list(in_a), idb, set_list(in_b), notes, kPlace);
   }
   std::vector<cv::Point2f> xa, xb;
   board_pair_matches(tracks, a, b, xa, xb);
-  std::string notes;
-  for (const std::string& note : tracks.notes) {
-    for (const std::size_t s : both) {
-      const std::string prefix = fmt::format("set {}, ", s);
-      if (note.starts_with(prefix + ida + ":") || note.starts_with(prefix + idb + ":"))
-        notes += "; " + note;
-    }
-  }
+  std::sort(together.begin(), together.end());
   return fmt::format(
-      "the board (--board) was found by both in {}, but they share only {} of its corners{}: {}",
-      set_list(both), xa.size(), notes, kPlace);
+      "the board (--board) was seen by both in {}, but they share only {} of its corners{}: {}",
+      set_list(together), xa.size(), notes, kPlace);
 }
 
 }  // namespace omnicap::calib::detail

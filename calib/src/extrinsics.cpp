@@ -678,8 +678,11 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
                   "none of its matches fit the others (after the adjustment's outlier cut): its "
                   "images, its intrinsics or its place in the rig are wrong");
     }
-    say(fmt::format("adjustment, pass {} of {}: {} tracks", pass + 1, kCutPx.size(),
-                    std::count(kept.begin(), kept.end(), true)));
+    std::size_t board_observations = 0;
+    for (const auto& b : board_kept) board_observations += std::count(b.begin(), b.end(), true);
+    say(fmt::format("adjustment, pass {} of {}: {} tracks{}", pass + 1, kCutPx.size(),
+                    std::count(kept.begin(), kept.end(), true),
+                    boards ? fmt::format(", {} board corners", board_observations) : ""));
     // The first pass only has to come close enough to tell outliers from the rest.
     solver.max_num_iterations = pass == 0 ? 10 : 50;
     ceres::Solver::Summary summary;

@@ -1,9 +1,11 @@
 // omnicap calibrate extrinsics (issue 26, shared/spec/interfaces.md "Calibration"): the ring's
 // poses from ordinary scene frames, read from set folders or a recorded take, estimated by
-// calib::calibrate_extrinsics, written as the rig with poses.
+// calib::calibrate_extrinsics, written as the rig with poses; with --board, a board seen by
+// neighbouring cameras adds its corners as exact matches.
 
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -14,6 +16,7 @@
 #include "frame_files.h"
 #include "json_text.h"
 #include "omnicap/calib/extrinsics.h"
+#include "omnicap/config/board.h"
 #include "omnicap/render/take_render.h"
 #include "omnicap/render/take_sets.h"
 #include "rig_source.h"
@@ -30,6 +33,7 @@ struct ExtrinsicsArgs {
   std::string sets;
   std::string api;
   std::string out;
+  std::string board_path;
   bool json = false;
   bool refine_intrinsics = false;
   int max_features = 4000;
@@ -73,6 +77,9 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
         "this build: omnicapd serves no full-resolution frames yet; record a short take and give "
         "--take instead");
   }
+  // The board file first: a bad one is refused before any frame is read.
+  std::optional<config::Board> board;
+  if (!a.board_path.empty()) board = value_or_bad_input(config::load_board_file(a.board_path));
   const LoadedRig loaded = load_rig_or_default(a.rig_path);
   ProgressLine progress("calibrate");
   std::vector<calib::FrameSet> sets;
@@ -89,6 +96,7 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
   o.max_features = a.max_features;
   o.min_pair_matches = a.min_matches;
   o.threads = a.threads;
+  o.board = board;
   const auto result = value_or_bad_input(calib::calibrate_extrinsics(
       loaded.rig, sets, o, [&](const std::string& stage) { progress.show(stage, stage); }));
   progress.end();
@@ -114,8 +122,20 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
       j["pairs"].push_back({{"a", rig.cameras[p.a].id},
                             {"b", rig.cameras[p.b].id},
                             {"matches", p.matches},
+                            {"board_matches", p.board_matches},
                             {"vertical_residual_px", p.vertical_residual_px},
                             {"vertical_residual_before_px", p.vertical_residual_before_px}});
+    }
+    if (result.board.given) {
+      const auto& b = result.board;
+      j["board"] = {{"file", a.board_path},
+                    {"views", b.views},
+                    {"placements", b.placements},
+                    {"used_views", b.used_views},
+                    {"corners", b.corners},
+                    {"relabelled", b.relabelled},
+                    {"ring_radius_m", b.ring_radius_m},
+                    {"notes", b.notes}};
     }
     j["rms_px"] = result.rms_px;
     j["seconds"] = result.seconds;
@@ -131,10 +151,27 @@ void run_extrinsics(const ExtrinsicsArgs& a) {
                c.along_ring_sigma_mm < 0 ? std::string("?")
                                          : fmt::format("{:.2f}", c.along_ring_sigma_mm));
   }
-  fmt::print("{:<16} {:>8} {:>22}\n", "pair", "matches", "vertical px (before)");
+  const bool with_board = result.board.given;
+  fmt::print("{:<16} {:>8}{} {:>22}\n", "pair", "matches", with_board ? "    board" : "",
+             "vertical px (before)");
   for (const auto& p : result.pairs) {
-    fmt::print("{:<16} {:>8} {:>12.3f} ({:.3f})\n", rig.cameras[p.a].id + "-" + rig.cameras[p.b].id,
-               p.matches, p.vertical_residual_px, p.vertical_residual_before_px);
+    fmt::print("{:<16} {:>8}{} {:>12.3f} ({:.3f})\n",
+               rig.cameras[p.a].id + "-" + rig.cameras[p.b].id, p.matches,
+               with_board ? fmt::format(" {:>8}", p.board_matches) : "", p.vertical_residual_px,
+               p.vertical_residual_before_px);
+  }
+  if (with_board) {
+    const auto& b = result.board;
+    fmt::print(
+        "the board ({}): found in {} images, {} placements seen by two or more cameras ({} "
+        "views, {} corners in the adjustment, {} relabelled)",
+        a.board_path, b.views, b.placements, b.used_views, b.corners, b.relabelled);
+    if (b.ring_radius_m > 0) {
+      fmt::print("; the ring's radius by the board {:.4f} m (rig {:.4f} m, {:+.2f} %)",
+                 b.ring_radius_m, rig.radius_m, (b.ring_radius_m / rig.radius_m - 1) * 100);
+    }
+    fmt::print("\n");
+    for (const std::string& note : b.notes) fmt::print("  {}\n", note);
   }
   fmt::print("{} sets, rms {:.3f} px, {:.1f} s -> {}\n", sets.size(), result.rms_px, result.seconds,
              a.out);
@@ -157,6 +194,10 @@ void add_calibrate_extrinsics(CLI::App& calibrate) {
   cmd->add_option("--sets", a->sets, "With --take: the sets A:B to use (default: the first)");
   cmd->add_option("--api", a->api, "Grab sets from a running omnicapd at HOST:PORT");
   cmd->add_option("--out", a->out, "The calibrated rig file to write")->required();
+  cmd->add_option("--board", a->board_path,
+                  "A board file (as for calibrate board|intrinsics): where neighbours both see "
+                  "it, its corners are exact matches (for scenes with too little texture; one "
+                  "set per board position)");
   cmd->add_flag("--json", a->json, "The report as JSON on stdout");
   cmd->add_flag("--refine-intrinsics", a->refine_intrinsics,
                 "Refine each camera's fx, fy, cx, cy too (distortion kept)");
