@@ -90,8 +90,7 @@ struct BoardFit {
                                             unsigned threads, const BoardFit& fit = {});
 
 /// Groups views already found (views[set][camera], nullopt where none) into placements, as
-/// find_board_tracks does after its search. `found` and `outline` are left to the caller. Pure;
-/// any thread.
+/// find_board_tracks does after its search; `outline` is left empty. Pure; any thread.
 [[nodiscard]] BoardTracks group_board_views(
     const config::Board& board, const config::Rig& rig, std::span<const CamFromWorld> input,
     const std::vector<std::vector<std::optional<BoardView>>>& views, const BoardFit& fit = {});

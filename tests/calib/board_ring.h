@@ -8,6 +8,7 @@
 
 #include <unistd.h>
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -42,13 +43,28 @@ inline config::Board ring_chessboard() {
   return b;
 }
 
-/// The rig, its cameras' count and size, and the camera mounted upside down.
+/// A ChArUco board of 7 x 5 squares of 60 mm, markers of 42 mm (6 x 4 inner corners; cells of
+/// 7 mm, decoded from 3 px up): found in part, and its corners' ids are its markers'.
+inline config::Board ring_charuco() {
+  config::Board b;
+  b.type = config::BoardType::charuco;
+  b.cols = 7;
+  b.rows = 5;
+  b.square_m = 0.06;
+  b.marker_m = 0.042;
+  b.dictionary = "DICT_4X4_50";
+  return b;
+}
+
+/// The rig, its cameras' count and size, the camera mounted upside down, the board and its two
+/// distances from the ring's centre.
 struct BoardRing {
   static constexpr int kCameras = 8;
   static constexpr int kSize = 640;
   static constexpr std::size_t kUpsideDown = 2;
   config::Rig nominal, truth;
   config::Board board = ring_chessboard();
+  std::array<double, 2> distances_m = {1.25, 1.8};
 };
 
 /// Camera c rolled half a turn about its optical axis (its image turned upside down).
@@ -128,7 +144,7 @@ inline config::Scene board_ring_scene(const BoardRing& ring, int s) {
   config::Scene scene;
   scene.name = fmt::format("boards{}", s);
   scene.background = config::Color(0.5, 0.5, 0.5);
-  const double distance = s < 2 ? 1.25 : 1.8;
+  const double distance = ring.distances_m[s < 2 ? 0 : 1];
   for (std::size_t a = static_cast<std::size_t>(s % 2); a < ring.nominal.cameras.size(); a += 2)
     scene.objects.push_back(pair_board(ring, a, static_cast<int>(a) + s, distance));
   return scene;
@@ -160,8 +176,9 @@ inline std::vector<std::filesystem::path> cached_board_ring_sets(const BoardRing
   namespace fs = std::filesystem;
   std::vector<fs::path> dirs;
   for (int s = 0; s < count; ++s) {
-    const fs::path dir =
-        fs::path(OMNICAP_CALIB_VIEWS_DIR) / fmt::format("board-ring-v1-s{}-set{}", supersample, s);
+    const fs::path dir = fs::path(OMNICAP_CALIB_VIEWS_DIR) /
+                         fmt::format("board-ring-v1-{}-{}-{}-s{}-set{}", to_string(ring.board.type),
+                                     ring.distances_m[0], ring.distances_m[1], supersample, s);
     fs::create_directories(dir);
     bool complete = true;
     for (const auto& c : ring.truth.cameras)

@@ -1,8 +1,8 @@
 // calib::calibrate_extrinsics with a board (--board, issue 26 point 4) against the sim's truth
-// (board_ring.h): a textureless room (plain grey) with chessboards between ring neighbours, one
-// set per board position, an 8-camera ring filmed with a perturbed rig, one camera upside down
-// so that it numbers the chessboard's corners from the other end; and what the error says when
-// a pair still lacks matches.
+// (board_ring.h): a textureless room (plain grey) with chessboards (or ChArUco boards) between
+// ring neighbours, one set per board position, an 8-camera ring filmed with a perturbed rig, one
+// camera upside down so that it numbers the chessboard's corners from the other end; and what the
+// error says when a pair still lacks matches.
 
 #include <algorithm>
 #include <cmath>
@@ -131,6 +131,33 @@ TEST(ExtrinsicsBoard, ATexturelessRingCalibratesFromBoardsAtTwoDistancesPerPair)
     EXPECT_LT(p.vertical_residual_px, 0.5) << pair;
     EXPECT_LT(p.vertical_residual_px, p.vertical_residual_before_px) << pair;
   }
+}
+
+TEST(ExtrinsicsBoard, AChArUcoBoardSeenInPartCalibratesTheRingToo) {
+  // Release only (scripts/test). The same ring and sets with a ChArUco board of 7 x 5 squares
+  // of 60 mm, 0.9 and 1.3 m from the ring's centre: partly out of some views (its corners at
+  // the image's edge dropped), so the pairs share 32 to 40 of its 24 x 2 corners; its ids are
+  // its markers', so the upside-down camera needs no relabelling. Filmed 2 x 2 supersampled.
+  BoardRing ring = board_ring();
+  ring.board = ring_charuco();
+  ring.distances_m = {0.9, 1.3};
+  const std::vector<calib::FrameSet> sets = read_board_ring_sets(ring, kBoardRingSets, 2);
+  calib::ExtrinsicsOptions options;
+  options.board = ring.board;
+  options.min_pair_matches = 30;
+  auto r = calib::calibrate_extrinsics(ring.nominal, sets, options);
+  ASSERT_TRUE(r) << r.error().message();
+  const auto errors = calib::rotation_differences_deg(r->rig, ring.truth);
+  const double worst = *std::max_element(errors.begin(), errors.end());
+  std::printf("8 cameras, 4 sets of ChArUco boards: error median %.4f max %.4f deg, %zu corners\n",
+              median(errors), worst, r->board.corners);
+  EXPECT_LE(median(errors), 0.05);
+  EXPECT_LE(worst, 0.1);
+  EXPECT_EQ(r->board.used_views, 32u);
+  EXPECT_EQ(r->board.relabelled, 0u);
+  EXPECT_THAT(r->board.notes, IsEmpty());
+  for (const auto& p : r->pairs) EXPECT_GE(p.board_matches, 30u) << p.a << "-" << p.b;
+  EXPECT_NEAR(r->board.ring_radius_m, mean_radius(ring.truth), 0.0005);
 }
 
 TEST(ExtrinsicsBoard, TwoSetsOfBoardsAtOneDistanceCalibrateEndToEnd) {
