@@ -395,22 +395,38 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     const Intrinsics& ki = rig.cameras[c].intrinsics;
     k[c] = {ki.fx, ki.fy, ki.cx, ki.cy};
   }
+  // Each track's point: where the first two rays pass closest, along the first. Rays of
+  // neighbours a few centimetres apart under rotations a degree off may meet behind the camera,
+  // a hand's width in front of it or kilometres away; such a start (a tenth of a percent of the
+  // tracks) can pull the whole adjustment into a wrong minimum (seen on 12-camera rings of 90
+  // degrees, bench/history.md), so those points start at the other tracks' median depth instead.
+  constexpr double kNearestM = 0.3, kFarthestM = 50;
   std::vector<std::array<double, 3>> points(track_list.size());
+  std::vector<double> depth(track_list.size(), -1);
+  const auto ray = [&](const Observation& o) {
+    const Eigen::Vector3d d =
+        input[o.camera].rotation.transpose() * Eigen::Vector3d(o.normalised.x, o.normalised.y, 1);
+    return std::pair{input[o.camera].centre(), d.normalized()};
+  };
+  std::vector<double> plausible;
   for (std::size_t t = 0; t < track_list.size(); ++t) {
-    // The midpoint of the first two rays' closest approach, kept in front of both.
-    const auto ray = [&](const Observation& o) {
-      const Eigen::Vector3d d =
-          input[o.camera].rotation.transpose() * Eigen::Vector3d(o.normalised.x, o.normalised.y, 1);
-      return std::pair{input[o.camera].centre(), d.normalized()};
-    };
     const auto [c1, d1] = ray(track_list[t][0]);
     const auto [c2, d2] = ray(track_list[t][1]);
     const Eigen::Vector3d w = c1 - c2;
     const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w);
     const double denom = 1 - b * b;
-    double s1 = 10;
-    if (denom > 1e-9) s1 = (b * e - d) / denom;
-    s1 = std::clamp(s1, 0.1, 100.0);
+    if (denom > 1e-9) depth[t] = (b * e - d) / denom;
+    if (depth[t] > kNearestM && depth[t] < kFarthestM) plausible.push_back(depth[t]);
+  }
+  double typical_m = 5;
+  if (!plausible.empty()) {
+    const auto mid = plausible.begin() + static_cast<long>(plausible.size() / 2);
+    std::nth_element(plausible.begin(), mid, plausible.end());
+    typical_m = *mid;
+  }
+  for (std::size_t t = 0; t < track_list.size(); ++t) {
+    const auto [c1, d1] = ray(track_list[t][0]);
+    const double s1 = depth[t] > kNearestM && depth[t] < kFarthestM ? depth[t] : typical_m;
     const Eigen::Vector3d x = c1 + s1 * d1;
     points[t] = {x.x(), x.y(), x.z()};
   }

@@ -204,13 +204,43 @@ TEST(Extrinsics, Sim16AtHalfTheResolutionCalibratesEndToEnd) {
   ASSERT_EQ(r->cameras.size(), nominal.cameras.size());
 }
 
-TEST(Extrinsics, ACoarseRingIsWarnedAboutNotHandedOverSilently) {
-  // 12 cameras of 480 x 480, 30 degrees apart: few points are seen by three cameras, and such a
-  // ring does not calibrate yet (docs/calibration.md). The result must say so.
+TEST(Extrinsics, ATwelveCameraRingCalibratesToHundredthsOfADegree) {
+  // 12 cameras of 1024 px and 90 degrees, 30 degrees apart (a common build): the issue's
+  // 12-camera hard case, to the same targets as sim16.
+  const config::Rig nominal = small_rig(12, 1024, 90);
+  const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 3);
+  auto r = calib::calibrate_extrinsics(
+      nominal, std::vector<calib::FrameSet>{film(truth, scene("textured.yaml"))});
+  ASSERT_TRUE(r) << r.error().message();
+  const auto errors = rotation_errors_deg(r->rig, truth);
+  const double worst = *std::max_element(errors.begin(), errors.end());
+  std::printf("12 cameras of 1024 px, 90 deg: error median %.4f max %.4f deg, %.1f s\n",
+              median(errors), worst, r->seconds);
+  EXPECT_LE(median(errors), 0.03);
+  EXPECT_LE(worst, 0.1);
+}
+
+TEST(Extrinsics, ATwelveCameraRingAtLowResolutionCalibratesEndToEnd) {
+  // The same ring coarser, 480 px and 100 degrees: small enough for the sanitizers.
   const config::Rig nominal = small_rig(12, 480, 100);
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
   auto r = calib::calibrate_extrinsics(
       nominal, std::vector<calib::FrameSet>{film(truth, scene("textured.yaml"))});
+  ASSERT_TRUE(r) << r.error().message();
+  const auto before = rotation_errors_deg(nominal, truth);
+  const auto errors = rotation_errors_deg(r->rig, truth);
+  std::printf("12 cameras of 480 px, 100 deg: error median %.4f max %.4f deg (nominal %.4f)\n",
+              median(errors), *std::max_element(errors.begin(), errors.end()), median(before));
+  EXPECT_LT(median(errors), 0.1);
+  EXPECT_LT(*std::max_element(errors.begin(), errors.end()), 0.15);
+}
+
+TEST_F(TwelveCameras, NarrowLensesLeaveFewPointsSeenByThreeCamerasAndAreWarnedAbout) {
+  // 12 cameras of 80 degrees, 30 degrees apart: next-but-one neighbours share a sliver, few
+  // points are seen by three cameras, and the turns about the vertical are poorly pinned
+  // (docs/calibration.md). The result must say so, naming the cameras.
+  auto r = calib::calibrate_extrinsics(
+      nominal_, std::vector<calib::FrameSet>{film(truth_, scene("textured.yaml"))});
   ASSERT_TRUE(r) << r.error().message();
   EXPECT_THAT(r->warnings, ::testing::Contains(HasSubstr("points seen by three cameras")));
 }
