@@ -276,8 +276,7 @@ void Daemon::stop_preview() {
   p.channel.reset();
 }
 
-// ---- Drift check
-// ---------------------------------------------------------------------------------
+// ---- Drift check --------------------------------------------------------------------------------
 
 void Daemon::start_drift() {
   if (!config_.drift.enabled || !session_) return;

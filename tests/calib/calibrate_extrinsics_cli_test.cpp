@@ -161,6 +161,17 @@ TEST(CalibrateExtrinsicsTake, ReadsItsSetsStraightFromARecordedTake) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_THAT(r.err, HasSubstr("--sets"));
   EXPECT_FALSE(fs::exists(dir.path() / "no.yaml"));
+  // A rig with a camera the take does not have.
+  auto other = config::load_rig_file(source("config/rigs/sim16.yaml"));
+  ASSERT_TRUE(other);
+  other->cameras[15].id = "cam99";
+  const fs::path other_rig = dir.path() / "other.yaml";
+  ASSERT_TRUE(config::save_rig_file(*other, other_rig));
+  r = omnicap({"calibrate", "extrinsics", "--rig", other_rig.string(), "--take", take.string(),
+               "--out", (dir.path() / "no.yaml").string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("cam99"));
+  EXPECT_FALSE(fs::exists(dir.path() / "no.yaml"));
 }
 
 TEST(CalibrateExtrinsicsInput, BadInputIsRefusedNamingTheFileAndNothingIsWritten) {

@@ -30,8 +30,8 @@ namespace omnicap::calib {
 
 struct DriftOptions {
   /// A ring pair's vertical residual (pixels of the camera's own image) above which it counts as
-  /// moved. Calibrated sim16 pairs sit at 0.1-0.3 px; a camera turned by 0.25 degree about its
-  /// optical axis or pitched by 0.1 degree gives more than 1 px at f = 610 px.
+  /// moved: sim16's pairs under its true rig stay below 0.4 px, a camera pitched by 0.1 degree
+  /// raises its two to 1.1 px (build/bench/bench_calib_extrinsics).
   double threshold_px = 1.0;
   /// Features per image (the check's cost grows with it).
   int max_features = 1200;
