@@ -248,9 +248,11 @@ TEST(SimDriver, FreeRunningCamerasShareTheGridAndFollowTheirClocks) {
     // The perfect camera: exposures exactly on the 10 ms grid from the driver's epoch.
     EXPECT_EQ((f0[i].info.device_timestamp_ns - driver->epoch_ns()) % 10'000'000, 0);
     EXPECT_NEAR(f0[i].info.device_timestamp_ns - f0[i - 1].info.device_timestamp_ns, 10'000'000, 1);
-    // Its own clock measures 10 ms between its frames...
-    EXPECT_NEAR(f1[i].info.device_timestamp_ns - f1[i - 1].info.device_timestamp_ns, 10'000'000, 2);
   }
+  // Its own clock measures 10 ms between its frames (each camera's own count: under load one
+  // may have delivered more than the other by the time both were stopped)...
+  for (std::size_t i = 1; i < f1.size(); ++i)
+    EXPECT_NEAR(f1[i].info.device_timestamp_ns - f1[i - 1].info.device_timestamp_ns, 10'000'000, 2);
   // ...which the host sees as 10 ms / 1.01 (99 us shorter): the median interval between
   // deliveries, robust to the odd late wake-up of a loaded machine.
   std::vector<double> intervals;
