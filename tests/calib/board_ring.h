@@ -21,6 +21,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "film.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/config/board.h"
 #include "omnicap/config/rig.h"
@@ -150,27 +151,12 @@ inline config::Scene board_ring_scene(const BoardRing& ring, int s) {
   return scene;
 }
 
-/// What each camera of `rig` sees of `scene` (8-bit BGR), supersampled S x S. The board's edges
-/// are not band-limited (docs/scene-format.md): at S = 2 its corners are found 0.22 px from the
-/// truth, at S = 4 0.11 px (a real sensor and OpenCV's detector: about 0.1 px).
-inline calib::FrameSet film_board_ring(const config::Rig& rig, const config::Scene& scene,
-                                       int supersample) {
-  const drivers::sim::SceneSnapshot snapshot(scene, 0);
-  drivers::sim::RenderOptions options;
-  options.supersample = supersample;
-  calib::FrameSet set;
-  for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
-    auto image = drivers::sim::render_rig_camera(snapshot, rig, c, options);
-    EXPECT_TRUE(image) << image.error().message();
-    set.push_back(drivers::sim::to_bgr8(*image));
-  }
-  return set;
-}
-
 /// The first `count` sets as folders of <id>.png in the build tree, filmed by the first test
 /// that asks and reused by the others (each test is its own process under CTest; files are
-/// written under a temporary name and renamed). Count the version up when the scene or rig
-/// changes.
+/// written under a temporary name and renamed), supersampled S x S: the board's edges are not
+/// band-limited (docs/scene-format.md), at S = 2 its corners are found 0.22 px from the truth,
+/// at S = 4 0.11 px (a real sensor and OpenCV's detector: about 0.1 px). Count the version up
+/// when the scene or rig changes.
 inline std::vector<std::filesystem::path> cached_board_ring_sets(const BoardRing& ring, int count,
                                                                  int supersample) {
   namespace fs = std::filesystem;
@@ -184,8 +170,7 @@ inline std::vector<std::filesystem::path> cached_board_ring_sets(const BoardRing
     for (const auto& c : ring.truth.cameras)
       complete = complete && fs::exists(dir / (c.id + ".png"));
     if (!complete) {
-      const calib::FrameSet set =
-          film_board_ring(ring.truth, board_ring_scene(ring, s), supersample);
+      const calib::FrameSet set = film(ring.truth, board_ring_scene(ring, s), supersample);
       for (std::size_t c = 0; c < set.size(); ++c) {
         const fs::path temp = dir / fmt::format(".{}.{}.png", ring.truth.cameras[c].id, ::getpid());
         cv::imwrite(temp.string(), set[c]);

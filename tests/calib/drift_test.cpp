@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include "film.h"
 #include "omnicap/calib/drift.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/config/scene.h"
@@ -28,23 +29,6 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::IsEmpty;
 constexpr double kDeg = M_PI / 180;
-
-config::Scene scene(const std::string& name) {
-  auto s = config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/" + name);
-  EXPECT_TRUE(s) << s.error().message();
-  return *s;
-}
-
-calib::FrameSet film(const config::Rig& rig, const config::Scene& sc) {
-  const drivers::sim::SceneSnapshot snapshot(sc, 0);
-  calib::FrameSet set;
-  for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
-    auto image = drivers::sim::render_rig_camera(snapshot, rig, c, {});
-    EXPECT_TRUE(image) << image.error().message();
-    set.push_back(drivers::sim::to_bgr8(*image));
-  }
-  return set;
-}
 
 void print(const char* what, const config::Rig& rig, const calib::DriftReport& r) {
   std::printf("%s: %.2f s;", what, r.seconds);
@@ -65,7 +49,7 @@ const Filmed& filmed() {
   static const Filmed f = [] {
     Filmed out;
     out.truth = drivers::sim::perturbed_rig(small_rig(16, 512, 80), 1 * kDeg, 0.004, 3);
-    out.set = film(out.truth, scene("textured.yaml"));
+    out.set = film(out.truth, scene_file("textured.yaml"));
     return out;
   }();
   return f;
@@ -99,10 +83,7 @@ TEST(Drift, ACameraKnockedAfterCalibrationIsNamed) {
     config::Rig moved = f.truth;
     moved.cameras[5].pose = drivers::sim::turned_on_mount(
         f.truth.cam_from_world(5), k.pitch_deg * kDeg, k.yaw_deg * kDeg, k.roll_deg * kDeg);
-    const drivers::sim::SceneSnapshot snapshot(scene("textured.yaml"), 0);
-    auto image = drivers::sim::render_rig_camera(snapshot, moved, 5, {});
-    ASSERT_TRUE(image) << image.error().message();
-    set[5] = drivers::sim::to_bgr8(*image);
+    set[5] = film(moved, scene_file("textured.yaml"))[5];
     auto r = calib::check_drift(f.truth, set);
     ASSERT_TRUE(r) << r.error().message();
     print(k.name, f.truth, *r);

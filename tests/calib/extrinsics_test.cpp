@@ -16,6 +16,7 @@
 #include <Eigen/SVD>
 #include <opencv2/core.hpp>
 
+#include "film.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/config/scene.h"
@@ -29,26 +30,6 @@ namespace {
 using ::testing::HasSubstr;
 constexpr double kDeg = M_PI / 180;
 
-config::Scene scene(const std::string& name) {
-  auto s = config::load_scene_file(std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/" + name);
-  EXPECT_TRUE(s) << s.error().message();
-  return *s;
-}
-
-/// What each camera of `rig` sees of `scene` (8-bit BGR, as the sim driver delivers it).
-calib::FrameSet film(const config::Rig& rig, const config::Scene& sc) {
-  const drivers::sim::SceneSnapshot snapshot(sc, 0);
-  drivers::sim::RenderOptions options;
-  options.supersample = 2;
-  calib::FrameSet set;
-  for (std::size_t c = 0; c < rig.cameras.size(); ++c) {
-    auto image = drivers::sim::render_rig_camera(snapshot, rig, c, options);
-    EXPECT_TRUE(image) << image.error().message();
-    set.push_back(drivers::sim::to_bgr8(*image));
-  }
-  return set;
-}
-
 std::vector<double> rotation_errors_deg(const config::Rig& estimate, const config::Rig& truth) {
   return calib::rotation_differences_deg(estimate, truth);
 }
@@ -61,7 +42,7 @@ double median(std::vector<double> v) {
 TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
   const config::Rig nominal = *config::default_rig();
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 7);
-  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  const std::vector<calib::FrameSet> sets = {film(truth, scene_file("textured.yaml"))};
   const auto before = rotation_errors_deg(nominal, truth);
   auto r = calib::calibrate_extrinsics(nominal, sets);
   ASSERT_TRUE(r) << r.error().message();
@@ -107,7 +88,7 @@ TEST(Extrinsics, OneCameraThreeDegreesOffIsFoundFromTheNominalRig) {
   p.rotation = knock * p.rotation;
   p.translation = -p.rotation * centre;
   truth.cameras[5].pose = p;
-  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  const std::vector<calib::FrameSet> sets = {film(truth, scene_file("textured.yaml"))};
   auto r = calib::calibrate_extrinsics(nominal, sets);
   ASSERT_TRUE(r) << r.error().message();
   const auto errors = rotation_errors_deg(r->rig, truth);
@@ -129,7 +110,7 @@ class TwelveCameras : public ::testing::Test {
 };
 
 TEST_F(TwelveCameras, ACameraSwappedInTheRigFileIsNamed) {
-  calib::FrameSet set = film(truth_, scene("textured.yaml"));
+  calib::FrameSet set = film(truth_, scene_file("textured.yaml"));
   std::swap(set[4], set[9]);  // the rig file names cam04's images cam09 and back
   auto r = calib::calibrate_extrinsics(nominal_, std::vector<calib::FrameSet>{set});
   ASSERT_FALSE(r);
@@ -191,7 +172,7 @@ TEST(Extrinsics, Sim16AtHalfTheResolutionCalibratesEndToEnd) {
   // rings, 10 or 12 cameras of 320-640 px, do not calibrate yet: docs/calibration.md.)
   const config::Rig nominal = small_rig(16, 512, 80);
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
-  const std::vector<calib::FrameSet> sets = {film(truth, scene("textured.yaml"))};
+  const std::vector<calib::FrameSet> sets = {film(truth, scene_file("textured.yaml"))};
   auto r = calib::calibrate_extrinsics(nominal, sets);
   ASSERT_TRUE(r) << r.error().message();
   const auto before = rotation_errors_deg(nominal, truth);
@@ -210,7 +191,7 @@ TEST(Extrinsics, ATwelveCameraRingCalibratesToHundredthsOfADegree) {
   const config::Rig nominal = small_rig(12, 1024, 90);
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 3);
   auto r = calib::calibrate_extrinsics(
-      nominal, std::vector<calib::FrameSet>{film(truth, scene("textured.yaml"))});
+      nominal, std::vector<calib::FrameSet>{film(truth, scene_file("textured.yaml"))});
   ASSERT_TRUE(r) << r.error().message();
   const auto errors = rotation_errors_deg(r->rig, truth);
   const double worst = *std::max_element(errors.begin(), errors.end());
@@ -225,7 +206,7 @@ TEST(Extrinsics, ATwelveCameraRingAtLowResolutionCalibratesEndToEnd) {
   const config::Rig nominal = small_rig(12, 480, 100);
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
   auto r = calib::calibrate_extrinsics(
-      nominal, std::vector<calib::FrameSet>{film(truth, scene("textured.yaml"))});
+      nominal, std::vector<calib::FrameSet>{film(truth, scene_file("textured.yaml"))});
   ASSERT_TRUE(r) << r.error().message();
   const auto before = rotation_errors_deg(nominal, truth);
   const auto errors = rotation_errors_deg(r->rig, truth);
@@ -240,7 +221,7 @@ TEST_F(TwelveCameras, NarrowLensesLeaveFewPointsSeenByThreeCamerasAndAreWarnedAb
   // points are seen by three cameras, and the turns about the vertical are poorly pinned
   // (docs/calibration.md). The result must say so, naming the cameras.
   auto r = calib::calibrate_extrinsics(
-      nominal_, std::vector<calib::FrameSet>{film(truth_, scene("textured.yaml"))});
+      nominal_, std::vector<calib::FrameSet>{film(truth_, scene_file("textured.yaml"))});
   ASSERT_TRUE(r) << r.error().message();
   EXPECT_THAT(r->warnings, ::testing::Contains(HasSubstr("points seen by three cameras")));
 }
