@@ -21,6 +21,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "calib/extrinsics_report.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/config/rig.h"
 #include "support/cli.h"
@@ -71,24 +72,9 @@ TEST_F(CalibrateExtrinsicsCli,
        TheReportHasTheSpecsFieldsTheRigPassesRigCheckAndRendersNearTheTruth) {
   ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.err;
   const json report = json::parse(calibrated_.out);
-  ASSERT_EQ(report["cameras"].size(), 16u);
-  for (const auto& c : report["cameras"]) {
-    for (const char* field :
-         {"id", "reprojection_rms_px", "rotation_change_deg", "translation_change_mm", "matches"}) {
-      EXPECT_TRUE(c.contains(field)) << field;
-    }
-    EXPECT_LT(c["reprojection_rms_px"].get<double>(), 0.5) << c["id"];
-    EXPECT_GT(c["matches"].get<int>(), 100) << c["id"];
-  }
+  expect_extrinsics_report(report, 16);
+  for (const auto& c : report["cameras"]) EXPECT_GT(c["matches"].get<int>(), 100) << c["id"];
   EXPECT_EQ(report["cameras"][3]["id"], "cam03");
-  ASSERT_GE(report["pairs"].size(), 16u);
-  for (const auto& p : report["pairs"]) {
-    for (const char* field : {"a", "b", "matches", "vertical_residual_px"}) {
-      EXPECT_TRUE(p.contains(field)) << field;
-    }
-  }
-  EXPECT_LT(report["rms_px"].get<double>(), 0.5);
-  EXPECT_GT(report["seconds"].get<double>(), 0);
   const auto check = omnicap({"rig", "check", calibrated_rig().string()});
   EXPECT_EQ(check.exit_code, 0) << check.err;
 

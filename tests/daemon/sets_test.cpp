@@ -22,6 +22,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "calib/extrinsics_report.h"
 #include "daemon_support.h"
 #include "omnicap/calib/extrinsics.h"
 #include "omnicap/record/set_archive.h"
@@ -390,22 +391,7 @@ TEST(CalibrateExtrinsicsApi, CalibratesFromTwoSetsOfARunningDaemonToWithinATenth
   const json report = json::parse(r.out);
   EXPECT_EQ(report["sets"], 2);
   EXPECT_EQ(report["rig"], out.string());
-  ASSERT_EQ(report["cameras"].size(), 16u);
-  for (const auto& c : report["cameras"]) {
-    for (const char* field :
-         {"id", "reprojection_rms_px", "rotation_change_deg", "translation_change_mm", "matches"}) {
-      EXPECT_TRUE(c.contains(field)) << field;
-    }
-    EXPECT_LT(c["reprojection_rms_px"].get<double>(), 0.5) << c["id"];
-  }
-  ASSERT_GE(report["pairs"].size(), 16u);
-  for (const auto& p : report["pairs"]) {
-    for (const char* field : {"a", "b", "matches", "vertical_residual_px"}) {
-      EXPECT_TRUE(p.contains(field)) << field;
-    }
-  }
-  EXPECT_LT(report["rms_px"].get<double>(), 0.5);
-  EXPECT_GT(report["seconds"].get<double>(), 0);
+  expect_extrinsics_report(report, 16);
 
   const auto calibrated = config::load_rig_file(out);
   const auto true_rig = config::load_rig_file(truth);
