@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
+#include "median.h"
 #include "omnicap/core/ring_camera.h"       // scaled_intrinsics
 #include "omnicap/pipeline/live_preview.h"  // frame_image
 #include "pair_matching.h"
@@ -115,13 +116,7 @@ Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
   std::vector<double> checked_residuals;
   for (const PairDrift& p : report.pairs)
     if (p.checked) checked_residuals.push_back(p.vertical_residual_px);
-  double floor_px = 0;
-  if (!checked_residuals.empty()) {
-    std::nth_element(checked_residuals.begin(),
-                     checked_residuals.begin() + static_cast<long>(checked_residuals.size() / 2),
-                     checked_residuals.end());
-    floor_px = checked_residuals[checked_residuals.size() / 2];
-  }
+  const double floor_px = detail::median_or(checked_residuals, 0);
   const double raised_px = std::max(options.threshold_px / 4, 3 * floor_px);
   const auto other_pair = [&](std::size_t camera, std::size_t pair) -> const PairDrift* {
     if (n < 3) return nullptr;

@@ -26,6 +26,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "board_tracks.h"
+#include "median.h"
 #include "omnicap/calib/intrinsics.h"  // for_each_index
 #include "pair_matching.h"
 
@@ -418,12 +419,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     if (denom > 1e-9) depth[t] = (b * e - d) / denom;
     if (depth[t] > kNearestM && depth[t] < kFarthestM) plausible.push_back(depth[t]);
   }
-  double typical_m = 5;
-  if (!plausible.empty()) {
-    const auto mid = plausible.begin() + static_cast<long>(plausible.size() / 2);
-    std::nth_element(plausible.begin(), mid, plausible.end());
-    typical_m = *mid;
-  }
+  const double typical_m = detail::median_or(std::move(plausible), 5);
   for (std::size_t t = 0; t < track_list.size(); ++t) {
     const auto [c1, d1] = ray(track_list[t][0]);
     const double s1 = depth[t] > kNearestM && depth[t] < kFarthestM ? depth[t] : typical_m;

@@ -14,6 +14,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "median.h"
 #include "omnicap/core/ring_camera.h"
 
 namespace omnicap::calib {
@@ -292,10 +293,7 @@ Result<CameraIntrinsics> calibrate_intrinsics(std::string_view camera, const con
   }
   // A view whose error stands out (a corner mislocated, motion blur along one direction, a
   // board that was bent) pulls the whole estimate: drop such views and estimate again, once.
-  std::vector<double> sorted = e.view_rms;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
-                   sorted.end());
-  const double median = sorted[sorted.size() / 2];
+  const double median = detail::median_or(e.view_rms, 0);
   const double limit = std::max(options.outlier_factor * median, 0.5);
   std::vector<std::pair<std::string, std::string>> dropped;
   std::vector<std::size_t> kept;
