@@ -1,12 +1,13 @@
 // bench_calib_intrinsics: seconds for 16 cameras' intrinsics from 20 board views each (issue
 // 26), as `omnicap calibrate intrinsics` does them: every view read from its PNG, the board
 // found and screened on one thread per core, then each camera calibrated. The views are a
-// 1024 x 1024 lens (fx 900, k1 -0.2, k2 0.05) filming a 9 x 7 chessboard, rendered once into
+// 1024 x 1024 lens (fx 900, k1 -0.2, k2 0.05) filming a 9 x 7 chessboard (or, with --board
+// charuco, the tests' 11 x 8 ChArUco board), rendered once into
 // --cache; the 16 cameras share them (the work per camera is the same as with views of their own).
 // Prints the times and the estimate's error against the truth.
 //
 //   build/bench/bench_calib_intrinsics [--cache /tmp/omnicap-calib-bench] [--threads 0]
-//                                      [--cameras 16] [--views 20]
+//                                      [--cameras 16] [--views 20] [--board chessboard]
 
 #include <chrono>
 #include <cstdio>
@@ -40,17 +41,22 @@ int main(int argc, char** argv) {
   std::string cache = "/tmp/omnicap-calib-bench";
   unsigned threads = 0;
   int cameras = 16, views = 20;
+  std::string board_type = "chessboard";
   app.add_option("--cache", cache, "Folder for the rendered views (reused)")->capture_default_str();
   app.add_option("--threads", threads, "Worker threads (0: one per core)")->capture_default_str();
   app.add_option("--cameras", cameras, "Cameras")->capture_default_str();
   app.add_option("--views", views, "Views per camera")->capture_default_str();
+  app.add_option("--board", board_type, "Board filmed")
+      ->check(CLI::IsMember({"chessboard", "charuco"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   const Intrinsics truth{1024, 1024, 900.0, 901.5, 515.2, 508.9};
   const Distortion truth_d{-0.2, 0.05, 0.0005, -0.0003, 0.0};
-  const config::Board board = test::chessboard();
-  const fs::path dir = fs::path(cache) / fmt::format("views-{}x{}-f{}-n{}", truth.width,
-                                                     truth.height, truth.fx, views);
+  const config::Board board = board_type == "charuco" ? test::charuco_board() : test::chessboard();
+  const fs::path dir =
+      fs::path(cache) / fmt::format("views-{}-{}x{}-{}x{}-f{}-n{}", board_type, board.cols,
+                                    board.rows, truth.width, truth.height, truth.fx, views);
   fs::create_directories(dir);
   const auto poses = test::spread_poses(board, truth, truth_d, views, 0.4);
   std::vector<fs::path> files;
@@ -103,9 +109,11 @@ int main(int argc, char** argv) {
     if (!v.rejected.empty()) fmt::print("  cam00 rejected {}: {}\n", v.name, v.rejected);
   }
   fmt::print(
-      "{} cameras x {} views of {} x {} px on {} threads: {:.2f} s ({:.2f} s reading and finding "
+      "{} cameras x {} views of a {} of {} x {} px on {} threads: {:.2f} s ({:.2f} s reading and "
+      "finding "
       "boards, {:.2f} s calibrating)\n",
-      cameras, views, truth.width, truth.height, used_threads, total, detect_s, calibrate_s);
+      cameras, views, board_type, truth.width, truth.height, used_threads, total, detect_s,
+      calibrate_s);
   fmt::print(
       "estimate (every camera the same): fx {:+.4f} %, fy {:+.4f} %, cx {:+.3f} px, cy {:+.3f} "
       "px, lens model within {:.3f} px of the truth over the image, rms {:.3f} px, {} views used; "

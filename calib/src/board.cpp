@@ -25,10 +25,9 @@ namespace {
 /// Refines each corner with cornerSubPix
 /// (docs.opencv.org/4.6.0/dd/d1a/group__imgproc__feature.html) in a window sized to its squares in
 /// the image: `fraction` of the distance to its nearest neighbouring corner, 2 to 6 px either side.
-/// findChessboardCornersSB's corners, and the ChArUco corners refined in the window OpenCV picks,
-/// lean inwards by a few hundredths of a pixel where the lens bends the edges most; on the sim's
-/// views that biased fx by 0.2 % and the distortion by 2 px at the image's corners, which this
-/// refinement removes.
+/// findChessboardCornersSB's corners lean inwards where the lens bends the edges most, and
+/// OpenCV's ChArUco windows may take in a marker's edge; both bias the fitted lens at the image's
+/// corners, which this refinement removes (bench_calib_intrinsics, tests/calib/intrinsics_test).
 void refine(const cv::Mat& grey, const config::Board& board, BoardCorners& c, double fraction) {
   const int cols = board.inner_cols();
   std::vector<int> index(static_cast<std::size_t>(cols * board.inner_rows()), -1);
@@ -130,6 +129,10 @@ Result<BoardCorners> detect_charuco(const config::Board& board, const cv::Mat& g
   for (const int id : out.ids) {
     out.object.push_back(charuco->chessboardCorners[static_cast<std::size_t>(id)]);
   }
+  // Refined again in a window that stops short of the markers: 80 % of the white margin
+  // around them.
+  refine(grey, board, out,
+         std::min(0.3, 0.8 * (board.square_m - board.marker_m) / (2 * board.square_m)));
   return out;
 }
 

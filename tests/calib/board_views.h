@@ -27,6 +27,9 @@
 
 namespace omnicap::test {
 
+/// Views a camera in the tests: issue 26's benchmark figure.
+inline constexpr int kCalibViews = 20;
+
 /// The lens the views are filmed with: fx = 600, k1 = -0.2, k2 = 0.05 (issue 26's figures) on a
 /// 640 x 480 image, principal point a little off centre.
 inline Intrinsics truth_intrinsics() {
@@ -45,13 +48,15 @@ inline config::Board chessboard() {
   return b;
 }
 
+/// 70 inner corners (the chessboard has 48); markers 0.6 of a square, which leaves the corners'
+/// refinement a white margin of 6 px around them at the views' distances.
 inline config::Board charuco_board() {
   config::Board b;
   b.type = config::BoardType::charuco;
-  b.cols = 8;
-  b.rows = 6;
-  b.square_m = 0.035;
-  b.marker_m = 0.021;
+  b.cols = 11;
+  b.rows = 8;
+  b.square_m = 0.025;
+  b.marker_m = 0.015;
   b.dictionary = "DICT_5X5_100";
   return b;
 }

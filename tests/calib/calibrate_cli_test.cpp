@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -29,8 +30,9 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
-constexpr int kViews = 18;
+constexpr int kViews = kCalibViews;
 
 /// The nominal rig: two cameras of the truth lens's size with round-number intrinsics.
 config::Rig nominal_rig() {
@@ -154,7 +156,7 @@ TEST_F(CalibrateCli, ViewsWithoutABoardAreRejectedAndTooFewFail) {
     cv::imwrite(e.path().string(), cv::Mat(480, 640, CV_8U, cv::Scalar(128)));
   }
   const auto r = intrinsics();
-  expect_refused(r, "cam01: 5 usable views of 18; at least 8 are needed");
+  expect_refused(r, fmt::format("cam01: 5 usable views of {}; at least 8 are needed", kViews));
   EXPECT_THAT(r.out, HasSubstr(": board not found"));
   // With a lower bar the same views do: the empty ones are listed with the reason.
   const auto low = intrinsics({"--min-views", "5", "--json"});
@@ -162,7 +164,7 @@ TEST_F(CalibrateCli, ViewsWithoutABoardAreRejectedAndTooFewFail) {
   const json report = json::parse(low.out);
   const json& cam01 = report["cameras"][1];
   EXPECT_EQ(cam01["views_used"], 5);
-  ASSERT_EQ(cam01["views_rejected"].size(), 13u);
+  ASSERT_EQ(cam01["views_rejected"].size(), static_cast<std::size_t>(kViews - 5));
   EXPECT_THAT(cam01["views_rejected"][0]["reason"].get<std::string>(),
               HasSubstr("board not found"));
 }
@@ -198,6 +200,7 @@ TEST(CalibrateBoardCli, WritesAPrintableBoardWithItsSize) {
                             png.string(), "--dpi", "150"});
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_THAT(r.err, HasSubstr("printed at 150 dpi"));
+    EXPECT_THAT(r.err, Not(HasSubstr("warning")));
     const std::vector<unsigned char> bytes = file_bytes(png);
     const std::string phys = png_chunk(bytes, "pHYs");
     ASSERT_EQ(phys.size(), 9u);
@@ -221,6 +224,15 @@ TEST(CalibrateBoardCli, WritesAPrintableBoardWithItsSize) {
     EXPECT_EQ(static_cast<int>(corners->ids.size()), board.inner_cols() * board.inner_rows());
     EXPECT_NEAR(corners->image.front().x, 2 * square - 0.5, 0.6);
   }
+  // Markers 0.75 of the square: written, with a warning that names the file and the field.
+  config::Board thin = charuco_board();
+  thin.marker_m = 0.75 * thin.square_m;
+  const auto thin_file = dir.write("thin.yaml", config::board_to_yaml(thin));
+  const auto warned = omnicap({"calibrate", "board", "--board", thin_file.string(), "--out",
+                               (dir.path() / "thin.png").string()});
+  EXPECT_EQ(warned.exit_code, 0) << warned.err;
+  EXPECT_THAT(warned.err, HasSubstr("warning: " + thin_file.string() + ": marker_m"));
+  EXPECT_THAT(warned.err, HasSubstr("0.75 of square_m"));
   const auto unwritable =
       omnicap({"calibrate", "board", "--board",
                dir.write("c.yaml", config::board_to_yaml(chessboard())).string(), "--out",

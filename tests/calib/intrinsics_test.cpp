@@ -4,6 +4,7 @@
 // board, and the views that are refused with their reasons.
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -21,7 +22,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
-constexpr int kViews = 18;
+constexpr int kViews = kCalibViews;
 
 /// What the rig file says before calibration: the lens's nominal values, a few % off.
 Intrinsics nominal() {
@@ -56,11 +57,7 @@ TEST_P(Intrinsics_, RecoversTheTruthLens) {
   EXPECT_NEAR(k.cy, truth.cy, 2);
   const double model =
       calib::max_model_difference_px(truth, truth_distortion(), k, estimate->distortion, 8);
-  // Issue 26 asks for 0.5 px. The chessboard meets it; OpenCV 4.6's ChArUco corners
-  // (interpolateCornersCharuco's refinement) lean by a few tenths of a pixel where the board is
-  // small and turned in the image's distorted corners, and the fitted lens strays up to about
-  // 1.8 px there: a known limit, reported, not hidden.
-  EXPECT_LT(model, board.type == config::BoardType::chessboard ? 0.5 : 2.0);
+  EXPECT_LT(model, 0.5);
   EXPECT_LT(estimate->rms_px, 0.3);
   EXPECT_EQ(estimate->views.size() + estimate->dropped.size(), static_cast<std::size_t>(kViews));
   EXPECT_FALSE(estimate->coverage.poor) << estimate->coverage.summary;
@@ -115,12 +112,16 @@ TEST(IntrinsicsViews, RefusesBlurredObliqueAndEmptyViewsWithTheReason) {
 
 TEST(IntrinsicsViews, TooFewCornersOnAPartlySeenChArUcoBoard) {
   const config::Board board = charuco_board();
-  const cv::Mat view =
-      cv::imread(cached_views(board, kViews).front().string(), cv::IMREAD_GRAYSCALE);
+  // View 1 aims the board at the image's top-left corner: part of it is outside.
+  const cv::Mat view = cv::imread(cached_views(board, kViews)[1].string(), cv::IMREAD_GRAYSCALE);
   calib::IntrinsicsOptions options;
   options.min_corners = 100;  // more than the board has
-  EXPECT_THAT(calib::detect_view(board, "v", view, nominal(), options).rejected,
-              StartsWith("too few corners: 35 (at least 100)"));
+  const calib::ViewDetection v = calib::detect_view(board, "v", view, nominal(), options);
+  int seen = 0;
+  ASSERT_EQ(std::sscanf(v.rejected.c_str(), "too few corners: %d (at least 100)", &seen), 1)
+      << v.rejected;
+  EXPECT_GT(seen, 8);
+  EXPECT_LT(seen, board.inner_cols() * board.inner_rows());
 }
 
 TEST(IntrinsicsViews, TooFewViewsFailNamingTheCamera) {

@@ -55,8 +55,19 @@ struct BoardCommand {
   int dpi = 300;
 };
 
+/// A ChArUco board whose markers leave a thin white margin round the corners: allowed, but its
+/// corners are refined in a small window (docs/calibration.md, "Boards").
+void warn_of_thin_marker_margin(const config::Board& board, const std::string& path) {
+  if (board.type != config::BoardType::charuco || board.marker_m <= 0.65 * board.square_m) return;
+  fmt::print(stderr,
+             "calibrate: warning: {}: marker_m {} is {:.2f} of square_m {}; markers of about 0.6 "
+             "of the square leave the corners' refinement more room (docs/calibration.md)\n",
+             path, board.marker_m, board.marker_m / board.square_m, board.square_m);
+}
+
 void run_board(const BoardCommand& o) {
   const config::Board board = value_or_bad_input(config::load_board_file(o.board_path));
+  warn_of_thin_marker_margin(board, o.board_path);
   check_out_dir(o.out, "--out");
   const calib::PrintedBoard printed = value_or_bad_input(calib::draw_board(board, o.dpi));
   const auto png = calib::board_png(board, printed);
@@ -179,6 +190,7 @@ void run_intrinsics(const IntrinsicsCommand& o) {
         "docs/calibration.md, \"Intrinsics\"");
   }
   const config::Board board = value_or_bad_input(config::load_board_file(o.board_path));
+  warn_of_thin_marker_margin(board, o.board_path);
   const LoadedRig loaded = load_rig_or_default(o.rig_path);
   check_out_dir(o.out, "--out");
   if (o.min_views < 1) throw BadInput(fmt::format("--min-views {}: at least 1", o.min_views));
