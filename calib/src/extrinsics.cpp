@@ -470,6 +470,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   constexpr double kCentreSigmaM = 0.02;
   std::vector<bool> kept(track_list.size(), true);
   std::vector<std::vector<ceres::ResidualBlockId>> blocks_of_camera(n);
+  std::vector<std::pair<std::size_t, ceres::ResidualBlockId>> centre_priors;  // camera, block
   std::unique_ptr<ceres::Problem> problem;
   // Passes: centres held; centres free; centres free again after the tighter outlier cut.
   constexpr std::array<double, 3> kCutPx = {kOutlierPx, kOutlierPx / 3, 0};
@@ -477,6 +478,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     const bool free_centres = pass > 0;
     problem = std::make_unique<ceres::Problem>();
     for (auto& b : blocks_of_camera) b.clear();
+    centre_priors.clear();
     for (std::size_t t = 0; t < track_list.size(); ++t) {
       if (!kept[t]) continue;
       for (const Observation& o : track_list[t]) {
@@ -507,9 +509,11 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
         problem->SetParameterBlockConstant(centre[c].data());
       } else {
         const Eigen::Vector3d at = input[c].centre();
-        problem->AddResidualBlock(new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(
-                                      new CentrePrior{{at.x(), at.y(), at.z()}, 1 / kCentreSigmaM}),
-                                  nullptr, centre[c].data());
+        centre_priors.emplace_back(
+            c, problem->AddResidualBlock(
+                   new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(
+                       new CentrePrior{{at.x(), at.y(), at.z()}, 1 / kCentreSigmaM}),
+                   nullptr, centre[c].data()));
       }
     }
     // The gauge: cam00's pose stays (the world frame is fixed afterwards).
@@ -621,9 +625,23 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       ++total_count;
     }
   }
-  // The centres' uncertainty along the ring, from the adjustment's covariance.
+  // The centres' uncertainty along the ring, from the adjustment's covariance. Ceres takes every
+  // residual to have unit variance; a pixel's is the matches' own, sigma^2 = the squared misfits
+  // over their degrees of freedom. The information is J_r'J_r / sigma^2 + J_p'J_p (p: the
+  // centres' priors), so the covariance is sigma^2 (J_r'J_r + sigma^2 J_p'J_p)^-1: the priors
+  // are weighted by sigma for the computation and the result scaled by sigma^2.
   std::vector<double> along_sigma(n, -1);
   say("the centres' uncertainty");
+  const double pixel_sigma =
+      std::sqrt(total / std::max(1.0, 2.0 * static_cast<double>(total_count) -
+                                          static_cast<double>(problem->NumParameters())));
+  for (const auto& [c, block] : centre_priors) {
+    problem->RemoveResidualBlock(block);
+    const Eigen::Vector3d at = input[c].centre();
+    problem->AddResidualBlock(new ceres::AutoDiffCostFunction<CentrePrior, 3, 3>(new CentrePrior{
+                                  {at.x(), at.y(), at.z()}, pixel_sigma / kCentreSigmaM}),
+                              nullptr, centre[c].data());
+  }
   {
     ceres::Covariance::Options co;
     co.num_threads = static_cast<int>(threads);
@@ -636,7 +654,8 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
         Eigen::Matrix3d cov;
         covariance.GetCovarianceBlock(centre[c].data(), centre[c].data(), cov.data());
         // In the fixed world frame (scaled); the tangent of the ring at the camera.
-        const Eigen::Matrix3d m = s * s * world * cov * world.transpose();
+        const Eigen::Matrix3d m =
+            pixel_sigma * pixel_sigma * s * s * world * cov * world.transpose();
         const Eigen::Vector3d at = estimated[c].centre();
         const Eigen::Vector3d tangent =
             Eigen::Vector3d(-at.z(), 0, at.x()).normalized();  // perpendicular in Y = 0

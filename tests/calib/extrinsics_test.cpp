@@ -74,6 +74,24 @@ TEST(Extrinsics, Sim16FromOneSetRecoversEveryRotationToHundredthsOfADegree) {
     EXPECT_LT(p.vertical_residual_px, p.vertical_residual_before_px)
         << r->rig.cameras[p.a].id << "-" << r->rig.cameras[p.b].id;
   }
+  // The reported uncertainty along the ring holds the true error: each centre's error along the
+  // ring (truth's frame, after the best similarity), cam00's taken off as the report's is relative
+  // to it, within 3 sigma.
+  const calib::RingFrame to_truth = calib::best_similarity(r->rig, truth);
+  const auto along_error_mm = [&](std::size_t c) {
+    const Eigen::Vector3d at = truth.cam_from_world(c).centre();
+    const Eigen::Vector3d tangent = Eigen::Vector3d(-at.z(), 0, at.x()).normalized();
+    return 1e3 * tangent.dot(to_truth.apply(r->rig.cam_from_world(c)).centre() - at);
+  };
+  const double cam00_error = along_error_mm(0);
+  for (std::size_t c = 1; c < r->rig.cameras.size(); ++c) {
+    const double sigma = r->cameras[c].along_ring_sigma_mm;
+    const double error = along_error_mm(c) - cam00_error;
+    std::printf("%s: along the ring %+.2f mm, sigma %.2f mm\n", r->rig.cameras[c].id.c_str(), error,
+                sigma);
+    EXPECT_GT(sigma, 0) << r->rig.cameras[c].id;
+    EXPECT_LT(std::abs(error), 3 * sigma) << r->rig.cameras[c].id;
+  }
 }
 
 TEST(Extrinsics, OneCameraThreeDegreesOffIsFoundFromTheNominalRig) {
