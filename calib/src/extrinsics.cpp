@@ -19,6 +19,7 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <glog/logging.h>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
@@ -601,6 +602,24 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     for (std::size_t j = 0; j < seen.size(); ++j) {
       if (board_kept[i][j]) ++board_corners[seen[j].camera];
     }
+  }
+  // With next to no such points its turn is not determined at all (a ring whose next-but-one
+  // neighbours do not overlap, or a scene of repeated squares): refused, not handed over.
+  constexpr std::size_t kTooFewThreeView = 20;
+  std::vector<std::string> undetermined;
+  for (std::size_t c = 0; c < n; ++c) {
+    if (three_view[c] < kTooFewThreeView && board_corners[c] < kFewBoardCorners)
+      undetermined.push_back(rig.cameras[c].id);
+  }
+  if (!undetermined.empty()) {
+    return fail(
+        fmt::format("{}", fmt::join(undetermined, ", ")),
+        fmt::format("fewer than {} points seen by three cameras and no board that pins {}: "
+                    "{} turn about the vertical cannot be told from the depth of what two "
+                    "cameras see; film a board between each pair at two distances (--board), "
+                    "or a scene that next-but-one neighbours both see",
+                    kTooFewThreeView, undetermined.size() == 1 ? "it" : "them",
+                    undetermined.size() == 1 ? "its" : "their"));
   }
   for (std::size_t c = 0; c < n; ++c) {
     if (three_view[c] >= kFewThreeView || board_corners[c] >= kFewBoardCorners) continue;
