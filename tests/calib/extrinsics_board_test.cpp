@@ -221,10 +221,11 @@ TEST(ExtrinsicsBoard, WithoutTheBoardTheSameSetsAreRefusedNamingTheCameras) {
   // The boards' squares as scene texture: every match is between two neighbours (8 x 80 degrees
   // leave next-but-one neighbours no common view), so no camera's turn about the vertical is
   // pinned, and the repeated squares match ambiguously. Calibrated anyway, the ring came out
-  // about 1 degree off; it must be refused with the cameras and the fix named. The two sets of
-  // the sanitizers' case above.
+  // about 1 degree off; it must be refused with the cameras and the fix named. Release only
+  // (scripts/test), as the first case's sets: with the two sets of the sanitizers' case a pair
+  // falls short of matches first.
   const BoardRing ring = board_ring();
-  const std::vector<calib::FrameSet> sets = read_board_ring_sets(ring, 2, 2);
+  const std::vector<calib::FrameSet> sets = read_board_ring_sets(ring, kBoardRingSets, 4);
   const auto r = calib::calibrate_extrinsics(ring.nominal, sets, {});
   ASSERT_FALSE(r) << "calibrated without a board";
   EXPECT_THAT(r.error().where, HasSubstr("cam00, cam01"));
