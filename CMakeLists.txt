@@ -9,7 +9,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 
-option(OMNICAP_WERROR "Treat compiler warnings as errors" ON)
+# Off for a user's build: a newer compiler's new warning must not break it. scripts/build,
+# scripts/test-tsan and so CI turn it on.
+option(OMNICAP_WERROR "Treat compiler warnings as errors" OFF)
 option(OMNICAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(OMNICAP_BUILD_TESTS "Build the test suite" ON)
 option(OMNICAP_BUILD_BENCH "Build the benchmarks" ON)

@@ -242,7 +242,13 @@ struct CameraInfo {
     return v >= r.minimum && v <= r.maximum && (r.step <= 1 || (v - r.minimum) % r.step == 0);
   };
   auto range_text = [](const ControlRange& r, std::string_view unit) {
-    std::string s = "[" + std::to_string(r.minimum) + ", " + std::to_string(r.maximum) + "]";
+    // Appended piece by piece: GCC 12 at -O3 warns (-Wrestrict, a false positive) on
+    // "literal" + std::string&&, which inserts at the front.
+    std::string s = "[";
+    s += std::to_string(r.minimum);
+    s += ", ";
+    s += std::to_string(r.maximum);
+    s += "]";
     if (r.step > 1) s += " in steps of " + std::to_string(r.step);
     return s + std::string(unit);
   };
