@@ -9,6 +9,9 @@ omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
               PRIVATE_DEPS omnicap::calib PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt opencv_imgcodecs
                            opencv_imgproc)
 
+# /metrics' omnicap_build_info{version}.
+target_compile_definitions(omnicap_daemon PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
+
 add_executable(omnicapd main/omnicapd.cpp)
 target_link_libraries(omnicapd PRIVATE omnicap::daemon CLI11::CLI11 spdlog::spdlog fmt::fmt)
 target_compile_definitions(omnicapd PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")

@@ -121,9 +121,13 @@ add_dependencies(test_render omnicap)
 omnicap_test_area(daemon SERIAL DEPS omnicap::daemon omnicap::calib omnicap::config omnicap::core fmt::fmt
                                      nlohmann_json::nlohmann_json opencv_core opencv_imgcodecs)
 add_dependencies(test_daemon omnicap omnicapd)
+# promtool (Debian's prometheus) lints /metrics; a missing one fails that test, naming it.
+find_program(OMNICAP_PROMTOOL promtool)
 target_compile_definitions(test_daemon PRIVATE
   OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>"
-  OMNICAP_TEST_UNIT="${CMAKE_BINARY_DIR}/daemon/test/omnicapd.service")
+  OMNICAP_TEST_UNIT="${CMAKE_BINARY_DIR}/daemon/test/omnicapd.service"
+  OMNICAP_PROMTOOL="${OMNICAP_PROMTOOL}"
+  OMNICAP_VERSION="${PROJECT_VERSION}")
 # ...and on fake GigE cameras: a binary of its own, since the fakes' private network namespace
 # (tests/aravis/fake_camera.cpp, entered at load) would hide the host's addresses from the test
 # of remote clients above. Its tests are named daemon/... too.

@@ -2,12 +2,17 @@
 
 #include "omnicap/daemon/daemon.h"
 
+#include <sys/resource.h>
 #include <sys/statvfs.h>
+#include <time.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <utility>
@@ -79,6 +84,77 @@ std::string metric_line(const std::string& name, const std::string& labels, doub
   return fmt::format("{}{}{} {}\n", name, labels.empty() ? "" : "{",
                      labels.empty() ? "" : labels + "}",
                      std::isfinite(value) ? fmt::format("{}", value) : std::string("NaN"));
+}
+
+/// A Prometheus histogram family's samples: cumulative `le` buckets, `_sum`, `_count`.
+std::string histogram_lines(const std::string& name,
+                            const pipeline::BoundedHistogram::Snapshot& h) {
+  std::string out;
+  for (std::size_t b = 0; b < h.bounds_ns.size(); ++b) {
+    out += metric_line(name + "_bucket",
+                       fmt::format("le=\"{}\"", static_cast<double>(h.bounds_ns[b]) / 1e9),
+                       static_cast<double>(h.cumulative[b]));
+  }
+  out += metric_line(name + "_bucket", "le=\"+Inf\"", static_cast<double>(h.count()));
+  out += metric_line(name + "_sum", "", static_cast<double>(h.sum_ns) / 1e9);
+  out += metric_line(name + "_count", "", static_cast<double>(h.count()));
+  return out;
+}
+
+/// The standard process metrics (the names of Prometheus' client libraries), from /proc/self.
+/// A value that cannot be read is left out.
+std::string process_metrics() {
+  std::string out;
+  auto family = [&](const std::string& name, const std::string& type, const std::string& help,
+                    double value) {
+    out += "# HELP " + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
+    out += metric_line(name, "", value);
+  };
+  const double tick = static_cast<double>(::sysconf(_SC_CLK_TCK));
+  const double page = static_cast<double>(::sysconf(_SC_PAGESIZE));
+  std::ifstream stat_file("/proc/self/stat");
+  std::string stat((std::istreambuf_iterator<char>(stat_file)), std::istreambuf_iterator<char>());
+  // Fields after the command name, which is in parentheses and may hold spaces or ')'.
+  const std::size_t close = stat.rfind(')');
+  std::vector<std::string> f;
+  if (close != std::string::npos) {
+    std::istringstream rest(stat.substr(close + 1));
+    for (std::string w; rest >> w;) f.push_back(w);
+  }
+  // f[0] is field 3 (state): field N of proc(5) is f[N - 3].
+  if (f.size() > 21 && tick > 0) {
+    family("process_cpu_seconds_total", "counter", "User and system CPU time spent in seconds.",
+           (std::stod(f[11]) + std::stod(f[12])) / tick);
+    family("process_virtual_memory_bytes", "gauge", "Virtual memory size in bytes.",
+           std::stod(f[20]));
+    family("process_resident_memory_bytes", "gauge", "Resident memory size in bytes.",
+           std::stod(f[21]) * page);
+    // Field 22 counts from boot on CLOCK_BOOTTIME; /proc/stat's btime is not read because the
+    // unit's ProcSubset=pid hides it.
+    timespec boot{}, real{};
+    if (::clock_gettime(CLOCK_BOOTTIME, &boot) == 0 &&
+        ::clock_gettime(CLOCK_REALTIME, &real) == 0) {
+      const double age = static_cast<double>(boot.tv_sec) +
+                         1e-9 * static_cast<double>(boot.tv_nsec) - std::stod(f[19]) / tick;
+      family("process_start_time_seconds", "gauge",
+             "Start time of the process since unix epoch in seconds.",
+             static_cast<double>(real.tv_sec) + 1e-9 * static_cast<double>(real.tv_nsec) - age);
+    }
+  }
+  std::error_code ec;
+  std::size_t fds = 0;
+  for (auto it = fs::directory_iterator("/proc/self/fd", ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    ++fds;
+  }
+  // The iterator's own descriptor is counted too: it is one of ours while we look.
+  if (!ec) family("process_open_fds", "gauge", "Number of open file descriptors.", fds);
+  struct rlimit lim {};
+  if (::getrlimit(RLIMIT_NOFILE, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY) {
+    family("process_max_fds", "gauge", "Maximum number of open file descriptors.",
+           static_cast<double>(lim.rlim_cur));
+  }
+  return out;
 }
 
 /// The JSON of a camera's loss counters: every way the ring and the driver count a frame lost.
@@ -525,6 +601,8 @@ std::optional<json> Daemon::finish_take() {
   json j = {{"take", take_name_}, {"path", take_path_}, {"seconds", seconds}};
   if (finished) {
     const record::RecorderStats& s = *finished;
+    bytes_written_closed_ += s.bytes_written;
+    sets_lost_closed_ += s.sets_lost_overflow + s.sets_lost_write;
     j.update({{"sets_written", s.sets_written},
               {"frames_written", s.frames_written},
               {"bytes_written", s.bytes_written},
@@ -958,11 +1036,41 @@ json Daemon::status() const {
 std::string Daemon::metrics() const {
   // Prometheus text exposition format 0.0.4:
   // https://prometheus.io/docs/instrumenting/exposition_formats/#text-based-format
+  // Counters for what only grows (a restart of the cameras or the daemon resets them, which
+  // rate() allows for); rates are left to rate(); skew and latency as histograms.
   const json s = status();
+  pipeline::BoundedHistogram::Snapshot skew =
+      pipeline::BoundedHistogram(
+          std::vector<std::int64_t>(pipeline::kSkewBoundsNs.begin(), pipeline::kSkewBoundsNs.end()))
+          .snapshot();
+  pipeline::BoundedHistogram::Snapshot latency =
+      pipeline::BoundedHistogram(std::vector<std::int64_t>(pipeline::kLatencyBoundsNs.begin(),
+                                                           pipeline::kLatencyBoundsNs.end()))
+          .snapshot();
+  std::uint64_t bytes_total = 0;
+  std::uint64_t sets_lost_total = 0;
+  {
+    std::lock_guard<std::mutex> lock(control_);
+    if (session_) skew = session_->ring().stats().skew_histogram;
+    bytes_total = bytes_written_closed_;
+    sets_lost_total = sets_lost_closed_;
+    if (recorder_) {
+      const record::RecorderStats rs = recorder_->stats();
+      bytes_total += rs.bytes_written;
+      sets_lost_total += rs.sets_lost_overflow + rs.sets_lost_write;
+    }
+    std::lock_guard<std::mutex> plock(preview_->mutex);
+    if (preview_->live) latency = preview_->live->stats().latency;
+  }
   std::string out;
   auto family = [&](const std::string& name, const std::string& type, const std::string& help) {
     out += "# HELP " + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
   };
+  auto camera_label = [](const json& c) {
+    return fmt::format("camera=\"{}\"", c["id"].get<std::string>());
+  };
+  family("omnicap_build_info", "gauge", "Always 1; the version of omnicapd in a label.");
+  out += metric_line("omnicap_build_info", fmt::format("version=\"{}\"", OMNICAP_VERSION), 1);
   family("omnicap_daemon_state", "gauge", "1 for the daemon's current lifecycle state.");
   for (DaemonState st : kAllDaemonStates) {
     out += metric_line("omnicap_daemon_state", fmt::format("state=\"{}\"", to_string(st)),
@@ -970,51 +1078,57 @@ std::string Daemon::metrics() const {
   }
   family("omnicap_camera_frames_total", "counter", "Frames that reached the frame ring.");
   for (const auto& c : s["cameras"]) {
-    out += metric_line("omnicap_camera_frames_total",
-                       fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
-                       c["frames"].get<double>());
+    out += metric_line("omnicap_camera_frames_total", camera_label(c), c["frames"].get<double>());
   }
   family("omnicap_camera_drops_total", "counter",
          "Frames lost: frame-id gaps, hand-off overflow, driver losses.");
   for (const auto& c : s["cameras"]) {
-    out += metric_line("omnicap_camera_drops_total",
-                       fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
-                       c["drops"].get<double>());
+    out += metric_line("omnicap_camera_drops_total", camera_label(c), c["drops"].get<double>());
   }
-  family("omnicap_camera_fps", "gauge", "Frames per second over the last second.");
+  family("omnicap_camera_missing_in_sets_total", "counter",
+         "Published synchronized sets without this camera's frame.");
   for (const auto& c : s["cameras"]) {
-    out +=
-        metric_line("omnicap_camera_fps", fmt::format("camera=\"{}\"", c["id"].get<std::string>()),
-                    c["fps"].get<double>());
+    out += metric_line("omnicap_camera_missing_in_sets_total", camera_label(c),
+                       c.value("missing_in_sets", 0.0));  // absent while not streaming
+  }
+  // Only the cameras whose driver reports a temperature (Aravis' DeviceTemperature).
+  family("omnicap_camera_temperature_celsius", "gauge",
+         "Device temperature, where the camera reports one.");
+  for (const auto& c : s["cameras"]) {
+    if (!c["temperature_c"].is_number()) continue;
+    out += metric_line("omnicap_camera_temperature_celsius", camera_label(c),
+                       c["temperature_c"].get<double>());
   }
   family("omnicap_sets_total", "counter", "Synchronized sets published by the ring.");
   out +=
       metric_line("omnicap_sets_total", "status=\"complete\"", s["sets"]["complete"].get<double>());
   out += metric_line("omnicap_sets_total", "status=\"incomplete\"",
                      s["sets"]["incomplete"].get<double>());
-  family("omnicap_set_skew_seconds", "gauge",
-         "Skew of the sets (largest minus smallest frame time).");
-  out += metric_line("omnicap_set_skew_seconds", "quantile=\"0.5\"",
-                     s["sets"]["skew_p50_ms"].get<double>() / 1e3);
-  out += metric_line("omnicap_set_skew_seconds", "quantile=\"0.99\"",
-                     s["sets"]["skew_p99_ms"].get<double>() / 1e3);
+  family("omnicap_set_skew_seconds", "histogram",
+         "Skew of the sets of two or more cameras (largest minus smallest frame time).");
+  out += histogram_lines("omnicap_set_skew_seconds", skew);
   const json& take = s["recorder"]["take"];
   family("omnicap_recorder_recording", "gauge", "1 while a take is being recorded.");
   out += metric_line("omnicap_recorder_recording", "", take.is_null() ? 0 : 1);
   family("omnicap_recorder_bytes_written", "gauge", "Bytes written into the current take.");
   out += metric_line("omnicap_recorder_bytes_written", "",
                      take.is_null() ? 0 : take["bytes_written"].get<double>());
+  family("omnicap_recorder_written_bytes_total", "counter",
+         "Bytes written into takes since omnicapd started.");
+  out += metric_line("omnicap_recorder_written_bytes_total", "", static_cast<double>(bytes_total));
   family("omnicap_recorder_sets_lost", "gauge", "Sets of the current take that were not written.");
   out += metric_line("omnicap_recorder_sets_lost", "",
                      take.is_null() ? 0 : take["sets_lost"].get<double>());
-  family("omnicap_recorder_write_rate_bytes_per_second", "gauge",
-         "Write rate of the current take.");
-  out += metric_line("omnicap_recorder_write_rate_bytes_per_second", "",
-                     s["recorder"]["mb_per_s"].get<double>() * 1e6);
+  family("omnicap_recorder_sets_lost_total", "counter",
+         "Sets of any take that were not written, since omnicapd started.");
+  out += metric_line("omnicap_recorder_sets_lost_total", "", static_cast<double>(sets_lost_total));
   family("omnicap_recorder_free_bytes", "gauge", "Free space in the recording directory.");
   out += metric_line("omnicap_recorder_free_bytes", "", s["recorder"]["free_bytes"].get<double>());
   family("omnicap_preview_renders_total", "counter", "Preview panoramas rendered.");
   out += metric_line("omnicap_preview_renders_total", "", s["preview"]["renders"].get<double>());
+  family("omnicap_pipeline_latency_seconds", "histogram",
+         "From a set's exposure to its preview panorama.");
+  out += histogram_lines("omnicap_pipeline_latency_seconds", latency);
   const json& drift = s["drift"];
   family("omnicap_drift_checks_total", "counter",
          "Drift checks of the rig in use since the cameras started streaming.");
@@ -1037,11 +1151,7 @@ std::string Daemon::metrics() const {
     out +=
         metric_line("omnicap_drift_camera_moved", fmt::format("camera=\"{}\"", id), moved ? 1 : 0);
   }
-  family("omnicap_pipeline_latency_seconds", "gauge",
-         "From a set's exposure to its preview panorama.");
-  const json& latency = s["pipeline"]["latency_ms"];
-  out += metric_line("omnicap_pipeline_latency_seconds", "",
-                     latency.is_null() ? std::nan("") : latency.get<double>() / 1e3);
+  out += process_metrics();
   return out;
 }
 

@@ -612,7 +612,10 @@ void FrameRing::publish_head(bool forced) {
   if (set.present_ > 0) {
     set.time_ns_ = static_cast<std::int64_t>(sum / static_cast<double>(set.present_));
     set.skew_ns_ = hi - lo;
-    if (set.present_ >= 2) skew_.record(set.skew_ns_);
+    if (set.present_ >= 2) {
+      skew_.record(set.skew_ns_);
+      skew_bounded_.record(set.skew_ns_);
+    }
   }
   if (config_.group_by == GroupBy::timestamp) {
     follow_phase(set);
@@ -708,6 +711,7 @@ RingStats FrameRing::stats() const {
   s.skew_p50_ns = skew_.quantile(0.5);
   s.skew_p99_ns = skew_.quantile(0.99);
   s.skew_max_ns = skew_.max();
+  s.skew_histogram = skew_bounded_.snapshot();
   s.open_sets = open_sets_.load(std::memory_order_relaxed);
   s.open_sets_high_water = open_sets_high_water_.load(std::memory_order_relaxed);
   s.window = static_cast<std::uint32_t>(window_.size());

@@ -205,6 +205,7 @@ void LivePreview::render_one(const SetRef& set) {
   stats_.eye = published_.left.size();
   push_window(render_ms_, result_.timings.total_ms);
   push_window(latency_ms_, latency_ms);
+  latency_.record(ready - f.capture_ns);
   stats_.render_ms_mean = mean(render_ms_);
   stats_.latency_ms_mean = mean(latency_ms_);
 }
@@ -236,7 +237,9 @@ bool LivePreview::latest(PreviewFrame& out) const {
 
 LivePreviewStats LivePreview::stats() const {
   std::lock_guard lock(mutex_);
-  return stats_;
+  LivePreviewStats s = stats_;
+  s.latency = latency_.snapshot();
+  return s;
 }
 
 }  // namespace omnicap::pipeline

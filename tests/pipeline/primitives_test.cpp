@@ -241,5 +241,19 @@ TEST(DurationHistogram, QuantilesWithinABucketOfTheTruth) {
   }
 }
 
+TEST(BoundedHistogram, CountsEachSampleAtOrBelowEachBound) {
+  BoundedHistogram h({10, 100, 1000});
+  for (std::int64_t v : {0, 10, 11, 100, 101, 999, 1000, 1001, 5000}) h.record(v);
+  const BoundedHistogram::Snapshot s = h.snapshot();
+  ASSERT_EQ(s.cumulative.size(), 4u);
+  EXPECT_EQ(s.cumulative[0], 2u);  // 0, 10: a bound is inclusive (Prometheus' le)
+  EXPECT_EQ(s.cumulative[1], 4u);
+  EXPECT_EQ(s.cumulative[2], 7u);
+  EXPECT_EQ(s.cumulative[3], 9u);  // +Inf
+  EXPECT_EQ(s.count(), 9u);
+  EXPECT_EQ(s.sum_ns, 0 + 10 + 11 + 100 + 101 + 999 + 1000 + 1001 + 5000);
+  EXPECT_EQ(s.bounds_ns, (std::vector<std::int64_t>{10, 100, 1000}));
+}
+
 }  // namespace
 }  // namespace omnicap::pipeline

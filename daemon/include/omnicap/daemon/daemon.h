@@ -182,6 +182,9 @@ class Daemon {
   std::string take_path_;
   std::chrono::steady_clock::time_point take_started_;
   nlohmann::json last_take_;  // the summary of the last take closed
+  // Of the takes closed since the daemon started, for /metrics' counters (control mutex).
+  std::uint64_t bytes_written_closed_ = 0;
+  std::uint64_t sets_lost_closed_ = 0;
 
   std::thread sink_;
   std::atomic<bool> sink_stop_{false};

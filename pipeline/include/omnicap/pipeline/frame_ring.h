@@ -331,6 +331,11 @@ struct ConsumerStats {
   std::uint64_t incomplete_skipped = 0;  ///< latest: incomplete sets not offered
 };
 
+/// The bounds of RingStats::skew_histogram: 0.1 ms to 100 ms, about 2.5x apart.
+inline constexpr std::array<std::int64_t, 10> kSkewBoundsNs = {
+    100'000,   250'000,    500'000,    1'000'000,  2'500'000,
+    5'000'000, 10'000'000, 25'000'000, 50'000'000, 100'000'000};
+
 struct RingStats {
   std::uint64_t sets_complete = 0;
   std::uint64_t sets_incomplete = 0;
@@ -346,6 +351,8 @@ struct RingStats {
   std::int64_t skew_p50_ns = 0;
   std::int64_t skew_p99_ns = 0;
   std::int64_t skew_max_ns = 0;
+  /// The same skews (sets of two or more cameras) at kSkewBoundsNs, for /metrics.
+  BoundedHistogram::Snapshot skew_histogram;
   std::uint32_t open_sets = 0;
   std::uint32_t open_sets_high_water = 0;
   std::uint32_t window = 0;
@@ -487,6 +494,8 @@ class FrameRing {
   bool started_ = false;
   bool stopped_ = false;
   DurationHistogram skew_;
+  BoundedHistogram skew_bounded_{
+      std::vector<std::int64_t>(kSkewBoundsNs.begin(), kSkewBoundsNs.end())};
   alignas(kCacheLine) std::atomic<std::uint64_t> sets_complete_{0};
   std::atomic<std::uint64_t> sets_incomplete_{0};
   std::atomic<std::uint64_t> sets_cut_at_stop_{0};

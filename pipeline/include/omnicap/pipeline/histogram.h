@@ -11,6 +11,8 @@
 #include <bit>
 #include <cstddef>
 #include <cstdint>
+#include <utility>
+#include <vector>
 
 namespace omnicap::pipeline {
 
@@ -72,6 +74,47 @@ class DurationHistogram {
   std::array<std::atomic<std::uint64_t>, kBuckets> counts_{};
   std::atomic<std::uint64_t> count_{0};
   std::atomic<std::int64_t> max_{0};
+};
+
+/// Samples counted at or below each of a few fixed bounds, and their sum: the shape of a
+/// Prometheus histogram (cumulative `le` buckets, `_sum`, `_count`), exact at its bounds, which
+/// DurationHistogram's buckets are not. Threading as DurationHistogram: one writer at a time,
+/// readers from any thread (a reader may see a sample in its bucket before it is in the sum).
+class BoundedHistogram {
+ public:
+  /// `bounds_ns` increasing; a last, unbounded bucket (+Inf) is added.
+  explicit BoundedHistogram(std::vector<std::int64_t> bounds_ns)
+      : bounds_(std::move(bounds_ns)), counts_(bounds_.size() + 1) {}
+
+  void record(std::int64_t ns) noexcept {
+    std::size_t b = 0;
+    while (b < bounds_.size() && ns > bounds_[b]) ++b;
+    counts_[b].fetch_add(1, std::memory_order_relaxed);
+    sum_.fetch_add(ns, std::memory_order_relaxed);
+  }
+
+  struct Snapshot {
+    std::vector<std::int64_t> bounds_ns;
+    std::vector<std::uint64_t> cumulative;  ///< per bound, then the +Inf bucket (= count)
+    std::int64_t sum_ns = 0;
+    [[nodiscard]] std::uint64_t count() const { return cumulative.empty() ? 0 : cumulative.back(); }
+  };
+  /// Any thread.
+  [[nodiscard]] Snapshot snapshot() const {
+    Snapshot s{bounds_, std::vector<std::uint64_t>(counts_.size()), 0};
+    std::uint64_t total = 0;
+    for (std::size_t b = 0; b < counts_.size(); ++b) {
+      total += counts_[b].load(std::memory_order_relaxed);
+      s.cumulative[b] = total;
+    }
+    s.sum_ns = sum_.load(std::memory_order_relaxed);
+    return s;
+  }
+
+ private:
+  const std::vector<std::int64_t> bounds_;
+  std::vector<std::atomic<std::uint64_t>> counts_;
+  std::atomic<std::int64_t> sum_{0};
 };
 
 }  // namespace omnicap::pipeline

@@ -65,12 +65,19 @@ struct PreviewFrame {
   std::vector<cv::Mat> inputs;      ///< per camera, with keep_inputs: the renderer's input
 };
 
+/// The bounds of LivePreviewStats::latency: 10 ms to 10 s.
+inline constexpr std::array<std::int64_t, 10> kLatencyBoundsNs = {
+    10'000'000,  25'000'000,    50'000'000,    100'000'000,   250'000'000,
+    500'000'000, 1'000'000'000, 2'500'000'000, 5'000'000'000, 10'000'000'000};
+
 struct LivePreviewStats {
   std::uint64_t rendered = 0;  ///< sets rendered and published
   std::uint64_t render_errors = 0;
   std::string last_error;
   double render_ms_mean = 0;   ///< over the last 32 sets
   double latency_ms_mean = 0;  ///< capture to panorama ready, last 32 sets
+  /// Every panorama's capture-to-ready latency at kLatencyBoundsNs, for /metrics.
+  BoundedHistogram::Snapshot latency;
   std::uint64_t sequence = 0;  ///< the set of the newest published frame
   cv::Size eye;                ///< its size, each eye
 };
@@ -131,6 +138,8 @@ class LivePreview {
   PreviewFrame published_;
   LivePreviewStats stats_;
   std::vector<double> render_ms_, latency_ms_;  // the last 32
+  BoundedHistogram latency_{
+      std::vector<std::int64_t>(kLatencyBoundsNs.begin(), kLatencyBoundsNs.end())};
 };
 
 }  // namespace omnicap::pipeline
