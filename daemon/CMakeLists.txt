@@ -25,10 +25,12 @@ install(TARGETS omnicapd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 set(OMNICAP_SYSTEMD_UNIT_DIR "${CMAKE_INSTALL_PREFIX}/lib/systemd/system"
     CACHE PATH "Where the install puts omnicapd.service")
 set(OMNICAPD_EXEC "${CMAKE_INSTALL_FULL_BINDIR}/omnicapd")
+set(OMNICAP_DOC_DIR "${CMAKE_INSTALL_FULL_DOCDIR}")
 set(OMNICAPD_CONFIG "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap/omnicapd.yaml")
 configure_file("${PROJECT_SOURCE_DIR}/systemd/omnicapd.service.in"
                "${CMAKE_CURRENT_BINARY_DIR}/omnicapd.service" @ONLY)
 set(OMNICAPD_EXEC "${CMAKE_CURRENT_BINARY_DIR}/omnicapd")
+set(OMNICAP_DOC_DIR "${PROJECT_SOURCE_DIR}/docs")
 configure_file("${PROJECT_SOURCE_DIR}/systemd/omnicapd.service.in"
                "${CMAKE_CURRENT_BINARY_DIR}/test/omnicapd.service" @ONLY)
 install(FILES "${CMAKE_CURRENT_BINARY_DIR}/omnicapd.service" DESTINATION "${OMNICAP_SYSTEMD_UNIT_DIR}")
@@ -38,3 +40,5 @@ install(FILES "${PROJECT_SOURCE_DIR}/systemd/omnicapd.yaml"
         DESTINATION "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap")
 install(FILES "${PROJECT_SOURCE_DIR}/config/rigs/sim16.yaml"
         DESTINATION "${CMAKE_INSTALL_FULL_SYSCONFDIR}/omnicap" RENAME rig.yaml)
+# The unit's Documentation= names the installed docs/daemon.md.
+install(FILES "${PROJECT_SOURCE_DIR}/docs/daemon.md" DESTINATION "${CMAKE_INSTALL_DOCDIR}")

@@ -24,6 +24,7 @@
 #include "omnicap/config/daemon_config.h"
 #include "omnicap/daemon/api_server.h"
 #include "omnicap/daemon/daemon.h"
+#include "omnicap/daemon/journal.h"
 #include "omnicap/daemon/notify.h"
 #include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/preview_channel.h"
@@ -240,8 +241,7 @@ int main(int argc, char** argv) {
     std::cerr << "omnicapd: " << e.what() << "\nRun `omnicapd --help` for usage.\n";
     return kExitBadInput;
   }
-  auto logger = spdlog::stderr_color_mt("omnicapd");
-  logger->set_pattern("%^[%l]%$ %v");  // journald adds the time
+  auto logger = daemon::make_stderr_logger("omnicapd");  // <N> priorities under journald
   logger->set_level(spdlog::level::from_str(a.log_level));
   spdlog::set_default_logger(logger);
   try {
