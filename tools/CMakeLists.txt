@@ -10,3 +10,21 @@ target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)
 include(GNUInstallDirs)
 install(TARGETS omnicap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# Man pages (man1) and shell completions (bash, zsh), generated after each link by the built
+# omnicap from its own command tree (`omnicap man`, `omnicap completion`), so that they match it.
+# Leak checks off: an ASan build's omnicap must not fail the build over a library's statics.
+set(gen "${CMAKE_BINARY_DIR}/generated")
+add_custom_command(TARGET omnicap POST_BUILD
+  COMMAND "${CMAKE_COMMAND}" -E make_directory "${gen}/completions"
+  COMMAND "${CMAKE_COMMAND}" -E env ASAN_OPTIONS=detect_leaks=0
+          $<TARGET_FILE:omnicap> man --out "${gen}/man" > /dev/null
+  COMMAND "${CMAKE_COMMAND}" -E env ASAN_OPTIONS=detect_leaks=0
+          $<TARGET_FILE:omnicap> completion bash > "${gen}/completions/omnicap"
+  COMMAND "${CMAKE_COMMAND}" -E env ASAN_OPTIONS=detect_leaks=0
+          $<TARGET_FILE:omnicap> completion zsh > "${gen}/completions/_omnicap"
+  COMMENT "omnicap: man pages and shell completions into ${gen}")
+install(DIRECTORY "${gen}/man/" DESTINATION "${CMAKE_INSTALL_MANDIR}/man1")
+install(FILES "${gen}/completions/omnicap"
+        DESTINATION "${CMAKE_INSTALL_DATADIR}/bash-completion/completions")
+install(FILES "${gen}/completions/_omnicap" DESTINATION "${CMAKE_INSTALL_DATADIR}/zsh/vendor-completions")

@@ -347,8 +347,8 @@ TEST(RecordCli, BayerFramesExportDemosaicedToTheColoursTheSimFilmed) {
   // FFV1 of the demosaiced set: a lossless colour stream, read back by OpenCV's FFmpeg reader
   // equal to the demosaiced PNG.
   const fs::path video = dir.path() / "video";
-  const auto v = omnicap({"take", "export", bayer.string(), "--ffv1", "--set", "1", "--demosaic",
-                          "--out", video.string(), "--json"});
+  const auto v = omnicap({"take", "export", bayer.string(), "--ffv1", "--from", "1", "--to", "1",
+                          "--demosaic", "--out", video.string(), "--json"});
   ASSERT_EQ(v.exit_code, 0) << v.err;
   EXPECT_EQ(json::parse(v.out)["files"], 2);
   cv::VideoCapture in((video / "cam01.mkv").string(), cv::CAP_FFMPEG);

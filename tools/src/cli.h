@@ -78,7 +78,13 @@ void add_calibrate_intrinsics(CLI::App& calibrate);
 void add_calibrate_extrinsics(CLI::App& calibrate);  // (calibrate_extrinsics_command.cpp)
 void add_record_control_commands(CLI::App& record);  // record start | stop, to omnicapd
 void add_analyze_sampling(CLI::App& analyze);        // Huang Sec. 3 (analyze_huang.cpp)
-void add_analyze_epipolar(CLI::App& analyze);        // Huang Theorem 2.1 (analyze_huang.cpp)
+// completion bash|zsh and man --out DIR, generated from the app's tree (cli_help.cpp)
+void add_help_commands(CLI::App& app, const std::string& version);
+/// A bad command line, reported: the unknown command or option named with a suggestion, or a
+/// value that is not a number, else CLI11's message; then the subcommand's own --help. Returns
+/// the exit code (kExitBadInput).
+int report_parse_error(const CLI::App& app, int argc, char** argv, const CLI::ParseError& e);
+void add_analyze_epipolar(CLI::App& analyze);  // Huang Theorem 2.1 (analyze_huang.cpp)
 void add_schroers_commands(CLI::App& app, CLI::App& analyze);  // parallax, interp-error, project
 
 /// The minimum-depth plot of analyze coverage (Schroers Fig. 6): depth vs number of cameras for

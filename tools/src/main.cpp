@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
   add_preview_command(app);
   add_daemon_commands(app);
   add_calibrate_commands(app);
+  add_help_commands(app, OMNICAP_VERSION);
 
   try {
     app.parse(argc, argv);
@@ -81,8 +82,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     // CLI11's own exit codes differ per error kind; every bad command line is bad input here.
-    std::cerr << "omnicap: " << e.what() << "\nRun `omnicap --help` for usage.\n";
-    return kExitBadInput;
+    return report_parse_error(app, argc, argv, e);
   } catch (const BadInput& e) {
     std::cerr << "omnicap: " << e.what() << "\n";
     return kExitBadInput;

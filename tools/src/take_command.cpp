@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <memory>
@@ -46,6 +47,14 @@ void print_warnings(const std::vector<std::string>& warnings) {
 
 record::TakeReport inspect(const TakeArgs& a) {
   record::TakeReport t = value_or_bad_input(record::inspect_take(location(a)));
+  // A folder with neither the take's manifest nor a segment is not a take (a typo, the parent
+  // folder): refused, not reported as an empty take.
+  std::error_code ec;
+  if (t.segments.empty() &&
+      !std::filesystem::exists(std::filesystem::path(a.take) / record::kManifestFile, ec)) {
+    throw BadInput(fmt::format("{}: not a take: it has no {} and no segments (seg-*.mcap)", a.take,
+                               record::kManifestFile));
+  }
   print_warnings(t.warnings);
   return t;
 }
@@ -289,6 +298,11 @@ void run_export(const TakeArgs& a) {
   if (a.out.empty()) throw BadInput("--out: required");
   const bool range = a.from >= 0 || a.to >= 0;
   if (a.set >= 0 && range) throw BadInput("--set and --from/--to: give one or the other");
+  if (a.set >= 0 && a.ffv1) {
+    throw BadInput(
+        "--set and --ffv1: --set exports one set as PNG; for video give --ffv1 alone (every set) "
+        "or with --from A --to B");
+  }
   if (a.set < 0 && !range && !a.ffv1) throw BadInput("give --set N, or --from A --to B, or --ffv1");
   const std::uint64_t first = a.from >= 0 ? static_cast<std::uint64_t>(a.from) : 0;
   const std::uint64_t last =
@@ -298,11 +312,7 @@ void run_export(const TakeArgs& a) {
   std::string what;
   const record::ExportOptions options{a.demosaic};
   if (a.ffv1) {
-    if (a.set >= 0) {
-      r = value_or_bad_input(record::export_ffv1(location(a), a.set, a.set, a.out, options));
-    } else {
-      r = value_or_bad_input(record::export_ffv1(location(a), first, last, a.out, options));
-    }
+    r = value_or_bad_input(record::export_ffv1(location(a), first, last, a.out, options));
     what = "ffv1";
   } else if (a.set >= 0) {
     r = value_or_bad_input(
