@@ -81,6 +81,7 @@ class Ffv1File {
   ~Ffv1File() {
     if (frame_ != nullptr) av_frame_free(&frame_);
     if (packet_ != nullptr) av_packet_free(&packet_);
+    if (held_ != nullptr) av_packet_free(&held_);
     if (codec_ != nullptr) avcodec_free_context(&codec_);
     if (format_ != nullptr) {
       if (format_->pb != nullptr) avio_closep(&format_->pb);
@@ -162,6 +163,12 @@ class Ffv1File {
   Result<void> close() {
     auto r = send(nullptr);
     if (!r) return r;
+    // The last frame shows as long as the one before it (nothing says more): with it the
+    // container's duration counts the last frame, as a player's does.
+    if (held_) {
+      auto w = write_held(last_duration_);
+      if (!w) return w;
+    }
     const int err = av_write_trailer(format_);
     if (err < 0) return fail(path_.string(), "matroska trailer: " + av_error(err));
     return {};
@@ -175,11 +182,25 @@ class Ffv1File {
       err = avcodec_receive_packet(codec_, packet_);
       if (err == AVERROR(EAGAIN) || err == AVERROR_EOF) return {};
       if (err < 0) return fail(path_.string(), "FFV1 encode: " + av_error(err));
-      av_packet_rescale_ts(packet_, codec_->time_base, stream_->time_base);
-      packet_->stream_index = stream_->index;
-      err = av_interleaved_write_frame(format_, packet_);
-      if (err < 0) return fail(path_.string(), "matroska write: " + av_error(err));
+      // Each packet waits for the next one: its duration is the time to it.
+      if (held_) {
+        auto w = write_held(packet_->pts - held_->pts);
+        if (!w) return w;
+      }
+      held_ = av_packet_alloc();
+      av_packet_move_ref(held_, packet_);
     }
+  }
+
+  Result<void> write_held(std::int64_t duration) {
+    held_->duration = duration;
+    last_duration_ = duration;
+    av_packet_rescale_ts(held_, codec_->time_base, stream_->time_base);
+    held_->stream_index = stream_->index;
+    const int err = av_interleaved_write_frame(format_, held_);
+    av_packet_free(&held_);
+    if (err < 0) return fail(path_.string(), "matroska write: " + av_error(err));
+    return {};
   }
 
   fs::path path_;
@@ -193,6 +214,8 @@ class Ffv1File {
   AVFrame* frame_ = nullptr;
   AVPacket* packet_ = nullptr;
   std::int64_t last_pts_ = -1;
+  AVPacket* held_ = nullptr;  // the newest packet, written once the next one gives its duration
+  std::int64_t last_duration_ = 0;
 };
 
 }  // namespace

@@ -288,6 +288,22 @@ TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {
   mkv.read(reinterpret_cast<char*>(ebml), 4);
   EXPECT_EQ(ebml[0], 0x1a);  // the EBML magic of Matroska
   EXPECT_EQ(ebml[3], 0xa3);
+  // The container's duration counts the last frame: from the first frame's start to the last
+  // one's end (it shows as long as the one before it), not to the last one's start.
+  const json info = json_of({"video", "info", (video / "cam02.mkv").string(), "--json", "--pts"});
+  const auto pts = info["pts"].get<std::vector<std::int64_t>>();
+  ASSERT_GE(pts.size(), 10u) << info.dump();
+  ASSERT_EQ(info["time_base"], "1/1000");
+  const double last_start_s = static_cast<double>(pts.back() - pts.front()) / 1000;
+  const double last_interval_s = static_cast<double>(pts.back() - pts[pts.size() - 2]) / 1000;
+  EXPECT_NEAR(info["duration_s"].get<double>(), last_start_s + last_interval_s, 0.0015)
+      << info.dump();
+  // And the refusal of a single set's "video": --set is for PNG.
+  const auto both = omnicap({"take", "export", take.string(), "--set", "7", "--ffv1", "--out",
+                             (dir.path() / "both").string()});
+  EXPECT_EQ(both.exit_code, 2);
+  EXPECT_NE(both.err.find("--set and --ffv1"), std::string::npos) << both.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "both"));
   const auto missing =
       omnicap({"take", "export", take.string(), "--set", "99999", "--out", one.string()});
   EXPECT_EQ(missing.exit_code, 2);
