@@ -8,11 +8,14 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "daemon_support.h"
 #include "support/cli.h"
@@ -121,10 +124,22 @@ int free_port() {
   return ntohs(addr.sin_port);
 }
 
-/// systemd booted by boot_systemd.sh in the background; the namespace is killed at the end.
+/// Every cgroup directory of the host's hierarchies now.
+std::set<std::string> cgroups() {
+  std::set<std::string> out;
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator("/sys/fs/cgroup", ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (it->is_directory(ec) && !it->is_symlink(ec)) out.insert(it->path().string());
+  }
+  return out;
+}
+
+/// systemd booted by boot_systemd.sh in the background; the namespace is killed at the end, and
+/// the cgroups its systemd made (system.slice, ...: the cgroup tree is the host's) are removed.
 class BootedSystemd {
  public:
-  BootedSystemd(const fs::path& dir, const fs::path& log) {
+  BootedSystemd(const fs::path& dir, const fs::path& log) : cgroups_before_(cgroups()) {
     const std::string script = std::string(OMNICAP_SOURCE_DIR) + "/tests/daemon/boot_systemd.sh";
     pid_ = ::fork();
     if (pid_ == 0) {
@@ -139,6 +154,20 @@ class BootedSystemd {
     if (const int p = pid1(); p > 0) ::kill(p, SIGKILL);
     ::kill(pid_, SIGKILL);
     ::waitpid(pid_, nullptr, 0);
+    // Deepest first; rmdir removes only an empty cgroup, and the killed processes may take a
+    // moment to leave theirs.
+    eventually(
+        [&] {
+          std::vector<std::string> made;
+          for (const auto& c : cgroups()) {
+            if (!cgroups_before_.count(c)) made.push_back(c);
+          }
+          std::sort(made.begin(), made.end(),
+                    [](const std::string& a, const std::string& b) { return a.size() > b.size(); });
+          for (const auto& c : made) ::rmdir(c.c_str());
+          return made.empty();
+        },
+        std::chrono::seconds(5));
   }
   BootedSystemd(const BootedSystemd&) = delete;
   BootedSystemd& operator=(const BootedSystemd&) = delete;
@@ -159,6 +188,7 @@ class BootedSystemd {
   }
 
  private:
+  std::set<std::string> cgroups_before_;
   pid_t pid_ = -1;
 };
 
@@ -167,6 +197,8 @@ TEST(Systemd, TheHardenedUnitRunsUnderARealSystemd) {
   for (const char* tool : {"/lib/systemd/systemd", "/usr/bin/unshare", "/usr/bin/nsenter"}) {
     if (!fs::exists(tool)) GTEST_SKIP() << "no " << tool;
   }
+  const auto ns = run_process("/usr/bin/unshare", {"--pid", "--fork", "--mount", "true"});
+  if (ns.exit_code != 0) GTEST_SKIP() << "no pid and mount namespaces here: " << ns.err;
   using namespace std::chrono_literals;
   TempDir dir;
   fs::permissions(dir.path(), fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
