@@ -192,7 +192,9 @@ void LivePreview::render_one(const SetRef& set) {
     to_display(thumbnail_, f.thumbnails[i]);
     if (options_.keep_inputs) in.copyTo(f.inputs[i]);
   }
-  const double latency_ms = 1e-6 * static_cast<double>(ready - f.capture_ns);
+  // Taken before the swap below, which leaves `f` (building_) holding the previous frame.
+  const std::int64_t latency_ns = ready - f.capture_ns;
+  const double latency_ms = 1e-6 * static_cast<double>(latency_ns);
   {
     std::lock_guard lock(mutex_);
     f.version = published_.version + 1;
@@ -205,7 +207,7 @@ void LivePreview::render_one(const SetRef& set) {
   stats_.eye = published_.left.size();
   push_window(render_ms_, result_.timings.total_ms);
   push_window(latency_ms_, latency_ms);
-  latency_.record(ready - f.capture_ns);
+  latency_.record(latency_ns);
   stats_.render_ms_mean = mean(render_ms_);
   stats_.latency_ms_mean = mean(latency_ms_);
 }

@@ -96,6 +96,16 @@ TEST(DaemonMetrics, PassPromtoolAndMeanWhatTheySay) {
     EXPECT_GE(at(a, h + "_sum"), 0) << h;  // the sim's cameras can be in perfect sync
   }
   EXPECT_GT(at(a, "omnicap_pipeline_latency_seconds_sum"), 0);
+  // Each panorama of this small rig within 10 s of its exposure, and the mean what /status says
+  // (its mean is of the last 32, here all of them).
+  EXPECT_EQ(at(a, "omnicap_pipeline_latency_seconds_bucket{le=\"10\"}"),
+            at(a, "omnicap_pipeline_latency_seconds_count"));
+  const nlohmann::json st = http(port, "GET", "/status").json();
+  const double mean_s = at(a, "omnicap_pipeline_latency_seconds_sum") /
+                        at(a, "omnicap_pipeline_latency_seconds_count");
+  if (st["preview"]["renders"].get<double>() <= 32) {
+    EXPECT_NEAR(mean_s, st["pipeline"]["latency_ms"].get<double>() / 1e3, 0.25 * mean_s);
+  }
   EXPECT_GT(at(a, "omnicap_set_skew_seconds_count"),
             0.5 * at(a, "omnicap_sets_total{status=\"complete\"}"));
   EXPECT_GT(at(a, "omnicap_pipeline_latency_seconds_count"), 1);
