@@ -3,6 +3,7 @@
 
 #include "omnicap/config/daemon_config.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <string>
@@ -32,7 +33,8 @@ const Names kRecordingFields = {"dir",           "shards",  "chunk_ms",   "split
 // The names record/mcap_compression.h parses (config sits below record).
 const Names kCompressions = {"none", "zstd", "lz4"};
 const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm"};
-const Names kApiFields = {"address", "allow_remote", "token", "max_body_bytes"};
+const Names kApiFields = {"address", "allow_remote", "token", "loopback_without_token",
+                          "max_body_bytes"};
 const Names kPixelFormats = {"Mono8", "Mono16", "RGB8", "BayerRG8"};
 const Names kTriggers = {"free-running", "software", "hardware"};
 
@@ -206,6 +208,9 @@ class DaemonReader {
     }
     if (auto ok = boolean(fields, "allow_remote", a.allow_remote); !ok) return ok;
     if (auto ok = string(fields, "token", a.token); !ok) return ok;
+    if (auto ok = boolean(fields, "loopback_without_token", a.loopback_without_token); !ok) {
+      return ok;
+    }
     if (auto ok = whole(fields, "max_body_bytes", a.max_body_bytes, 1024, 64LL << 20); !ok) {
       return ok;
     }
@@ -323,11 +328,26 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
                             "api.allow_remote: true and an api.token to allow that",
                             a.address.text()));
   }
-  if (a.allow_remote && a.token.size() < 16) {
+  // A header value loses its surrounding whitespace on the way, and a token of spaces guesses
+  // itself: a token is 16 or more visible characters.
+  const auto bad = std::find_if(a.token.begin(), a.token.end(), [](char ch) {
+    const auto u = static_cast<unsigned char>(ch);
+    return u <= 0x20 || u == 0x7f;
+  });
+  if (bad != a.token.end()) {
+    return fail("api.token",
+                fmt::format("has a whitespace or control character (at {} of {}): a token is "
+                            "16 or more visible characters",
+                            bad - a.token.begin(), a.token.size()));
+  }
+  if ((a.allow_remote || !a.token.empty()) && a.token.size() < 16) {
     return fail(a.token.empty() ? "api.allow_remote" : "api.token",
-                fmt::format("remote clients need a bearer token of at least 16 characters "
-                            "(api.token; it has {})",
-                            a.token.size()));
+                fmt::format("{} a bearer token of at least 16 characters (api.token; it has {})",
+                            a.allow_remote ? "remote clients need" : "needs", a.token.size()));
+  }
+  if (a.loopback_without_token && a.token.empty()) {
+    return fail("api.loopback_without_token",
+                "there is no api.token to go without: set one, or drop this field");
   }
   return {};
 }

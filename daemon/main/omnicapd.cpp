@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <future>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -42,6 +43,7 @@ struct Args {
   std::string rig;
   std::string record_dir;
   std::string api;
+  bool api_given = false;  // --api '' is an error, not the default
   bool simulate = false;
   double fps = 0;
   std::string log_level = "info";
@@ -67,14 +69,23 @@ Result<config::DaemonConfig> load_config(const Args& a) {
   if (!a.record_dir.empty()) c.recording.dir = a.record_dir;
   if (a.simulate) c.simulate = true;
   if (a.fps > 0) c.cameras.fps = a.fps;
-  if (!a.api.empty()) {
+  if (a.api_given) {
     auto address = config::parse_api_address(a.api, "--api");
     if (!address) return tl::unexpected(address.error());
     c.api.address = *address;
   }
   if (auto ok = config::check_daemon_config(c); !ok) {
-    // A config file's checks ran located; these are the command line's.
-    return fail(a.config.empty() ? "--rig" : a.config + ": " + ok.error().where, ok.error().reason);
+    // A field the command line set is reported under its option; the rest under the config
+    // file (its own checks ran located) or, started with --rig alone, by field.
+    const std::string& where = ok.error().where;
+    const auto field = [&](const char* name) { return where.rfind(name, 0) == 0; };
+    std::string option;
+    if (a.api_given && field("api.address")) option = "--api";
+    if (!a.rig.empty() && field("rig")) option = "--rig";
+    if (!a.record_dir.empty() && field("recording.dir")) option = "--record-dir";
+    if (a.fps > 0 && field("cameras.fps")) option = "--fps";
+    if (!option.empty()) return fail(option + " (" + where + ")", ok.error().reason);
+    return fail(a.config.empty() ? where : a.config + ": " + where, ok.error().reason);
   }
   return c;
 }
@@ -132,14 +143,30 @@ int run(const Args& a) {
     return kExitFailure;
   }
   notify(notifier, "STATUS=starting the cameras");
-  if (auto ok = d.start(); !ok) {
-    std::cerr << "omnicapd: cannot start the cameras: " << ok.error().message() << "\n";
-    (*api)->stop();
-    return kExitFailure;
-  }
-  const std::string ready_status =
-      fmt::format("STATUS=streaming {} cameras; API on {}", d.status()["cameras"].size(), url);
-  notify(notifier, "READY=1\n" + ready_status);
+  // The cameras start on a thread of their own (seconds for the sim's images): meanwhile the
+  // API answers (/status "starting", requests refused with 409) and SIGTERM is taken here.
+  std::future<Result<void>> starting = std::async(std::launch::async, [&d] { return d.start(); });
+  bool ready = false;
+  bool reload_pending = false;  // a SIGHUP that came while the cameras started
+  std::string ready_status;
+  const auto reload = [&] {
+    notify(notifier, "RELOADING=1\nMONOTONIC_USEC=" + monotonic_usec() + "\nSTATUS=reloading");
+    if (a.config.empty()) {
+      spdlog::info("SIGHUP: no config file (started with --rig): nothing to reload");
+    } else if (auto next = load_config(a); !next) {
+      spdlog::error("SIGHUP: {}: keeping the running config", next.error().message());
+    } else {
+      const daemon::Daemon::Reload r = d.reload(*next);
+      (*api)->set_auth(next->api.token, next->api.loopback_without_token);
+      for (const auto& s : r.applied) spdlog::info("SIGHUP: reloaded {}", s);
+      for (const auto& s : r.errors) spdlog::error("SIGHUP: {}", s);
+      for (const auto& s : r.needs_restart) spdlog::warn("SIGHUP: {} changed: needs a restart", s);
+      if (r.applied.empty() && r.needs_restart.empty() && r.errors.empty()) {
+        spdlog::info("SIGHUP: the config is unchanged");
+      }
+    }
+    notify(notifier, "READY=1\n" + ready_status);
+  };
 
   sigset_t signals;
   sigemptyset(&signals);
@@ -150,33 +177,37 @@ int run(const Args& a) {
   auto last_poll = std::chrono::steady_clock::now();
   bool healthy = true;
   while (true) {
+    // Short waits while starting: READY=1 follows the start closely.
+    const auto wait = ready ? tick : std::min(tick, std::chrono::microseconds(50ms));
     timespec timeout{};
-    timeout.tv_sec = static_cast<time_t>(tick.count() / 1000000);
-    timeout.tv_nsec = static_cast<long>(tick.count() % 1000000) * 1000;
+    timeout.tv_sec = static_cast<time_t>(wait.count() / 1000000);
+    timeout.tv_nsec = static_cast<long>(wait.count() % 1000000) * 1000;
     const int sig = ::sigtimedwait(&signals, nullptr, &timeout);
     if (sig == SIGTERM || sig == SIGINT) {
-      spdlog::info("{}: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      spdlog::info("{}: stopping{}", sig == SIGTERM ? "SIGTERM" : "SIGINT",
+                   ready ? "" : " (while the cameras start)");
       break;
     }
-    if (sig == SIGHUP) {
-      notify(notifier, "RELOADING=1\nMONOTONIC_USEC=" + monotonic_usec() + "\nSTATUS=reloading");
-      if (a.config.empty()) {
-        spdlog::info("SIGHUP: no config file (started with --rig): nothing to reload");
-      } else if (auto next = load_config(a); !next) {
-        spdlog::error("SIGHUP: {}: keeping the running config", next.error().message());
-      } else {
-        const daemon::Daemon::Reload r = d.reload(*next);
-        (*api)->set_token(next->api.token);
-        for (const auto& s : r.applied) spdlog::info("SIGHUP: reloaded {}", s);
-        for (const auto& s : r.errors) spdlog::error("SIGHUP: {}", s);
-        for (const auto& s : r.needs_restart)
-          spdlog::warn("SIGHUP: {} changed: needs a restart", s);
-        if (r.applied.empty() && r.needs_restart.empty() && r.errors.empty()) {
-          spdlog::info("SIGHUP: the config is unchanged");
-        }
+    if (!ready && starting.wait_for(0s) == std::future_status::ready) {
+      if (auto ok = starting.get(); !ok) {
+        std::cerr << "omnicapd: cannot start the cameras: " << ok.error().message() << "\n";
+        (*api)->stop();
+        return kExitFailure;
       }
+      ready = true;
+      ready_status =
+          fmt::format("STATUS=streaming {} cameras; API on {}", d.status()["cameras"].size(), url);
       notify(notifier, "READY=1\n" + ready_status);
     }
+    if (sig == SIGHUP && !ready) {
+      spdlog::info("SIGHUP: reloading once the cameras have started");
+      reload_pending = true;
+    }
+    if (ready && (sig == SIGHUP || reload_pending)) {
+      reload_pending = false;
+      reload();
+    }
+    if (!ready) continue;
     const auto now = std::chrono::steady_clock::now();
     if (now - last_poll >= 1s) {
       last_poll = now;
@@ -190,7 +221,9 @@ int run(const Args& a) {
     if (notifier.watchdog() && healthy) notify(notifier, "WATCHDOG=1");
   }
   notify(notifier, "STOPPING=1\nSTATUS=finalizing the take and stopping the cameras");
+  // stop() also ends a start still opening the cameras; that thread is then joined.
   if (auto take = d.stop()) spdlog::info("take closed: {}", take->dump());
+  if (starting.valid()) (void)starting.get();
   (*api)->stop();
   spdlog::info("stopped");
   return kExitOk;
@@ -219,7 +252,8 @@ int main(int argc, char** argv) {
   auto* config = app.add_option("--config", a.config, "Daemon config file (YAML, docs/daemon.md)");
   app.add_option("--rig", a.rig, "Rig file (instead of, or overriding, the config's)");
   app.add_option("--record-dir", a.record_dir, "Where takes go (default: ./takes)");
-  app.add_option("--api", a.api, "API address HOST:PORT (default: 127.0.0.1:8741; port 0: any)");
+  auto* api = app.add_option("--api", a.api,
+                             "API address HOST:PORT (default: 127.0.0.1:8741; port 0: any)");
   app.add_flag("--simulate", a.simulate, "Run every camera of the rig on the sim (a rehearsal)");
   app.add_option("--fps", a.fps, "Frame rate (overrides cameras.fps)")
       ->check(CLI::Range(0.01, 1000.0));
@@ -229,6 +263,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("omnicapd ") + OMNICAP_VERSION);
   try {
     app.parse(argc, argv);
+    a.api_given = api->count() > 0;
     if (config->count() == 0 && a.rig.empty()) {
       throw CLI::RequiredError("--config or --rig");
     }

@@ -3,14 +3,23 @@
 #include "omnicap/daemon/api_server.h"
 
 #include <httplib.h>
+#include <netdb.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <optional>
+#include <regex>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -20,12 +29,211 @@ namespace {
 
 using json = nlohmann::json;
 
-/// Worker threads serving requests: enough for a few clients polling /status at once and a
-/// snapshot; more connections queue.
-constexpr std::size_t kWorkers = 8;
+using Clock = std::chrono::steady_clock;
+
+/// Worker threads serving requests: more than the slow clients a local user is likely to open,
+/// so that /status finds one while they hold theirs (each for kRequestDeadline at most).
+constexpr std::size_t kWorkers = 64;
 /// /sets/latest.tar requests that may wait at once (each holds a worker while it waits): the
 /// rest of the workers stay free for /status and the others.
 constexpr int kSetWaiters = 4;
+/// httplib listens with a backlog of 5 (CPPHTTPLIB_LISTEN_BACKLOG, compiled into Debian's
+/// library): a burst of connections beyond it waits for SYN retries (1 s, 3 s, 7 s...).
+constexpr int kListenBacklog = 1024;
+/// The whole request (line, headers, body) must arrive within this of its first byte: a
+/// deadline, not a timeout that restarts with every byte that trickles in.
+constexpr auto kRequestDeadline = std::chrono::seconds(5);
+/// The whole response must be taken within this of its first byte.
+constexpr auto kResponseDeadline = std::chrono::seconds(30);
+/// How long a connection may sit without a request (before its first, between kept-alive ones).
+constexpr auto kIdleWait = std::chrono::seconds(2);
+constexpr std::size_t kKeepAliveRequests = 20;
+/// How often a read or write blocked on a client looks whether the server stops.
+constexpr auto kPollSlice = std::chrono::milliseconds(50);
+/// The request line and headers, together: httplib bounds a header line only after reading it
+/// whole, and the number of lines not at all.
+constexpr std::size_t kHeadBytes = 64 * 1024;
+/// After refusing a request whose body was not read, how long the body is read and dropped
+/// before closing, so that the refusal is not lost to a reset.
+constexpr auto kLinger = std::chrono::milliseconds(500);
+
+/// One client connection's socket, read and written with deadlines and a byte budget. It
+/// replaces httplib's SocketStream, whose read timeout restarts with each read.
+class ConnectionStream final : public httplib::Stream {
+ public:
+  ConnectionStream(int fd, const std::atomic<int>& listening) : fd_(fd), listening_(listening) {}
+
+  /// A request begins: its deadline, and at most kHeadBytes until its head has been read.
+  void begin_request(std::size_t budget = kHeadBytes) {
+    read_deadline_ = Clock::now() + kRequestDeadline;
+    write_deadline_.reset();
+    budget_ = budget;
+    timed_out_ = over_budget_ = false;
+  }
+  /// The head was read (pre-routing): the body may take this many bytes, no more.
+  void limit_body(std::size_t bytes) { budget_ = bytes; }
+  /// Waits until a byte can be read, up to `deadline` (false: timed out, closed, or stopping).
+  bool wait_readable(Clock::time_point deadline) { return pos_ < end_ || wait(POLLIN, deadline); }
+  [[nodiscard]] bool timed_out() const { return timed_out_; }
+  [[nodiscard]] bool over_budget() const { return over_budget_; }
+  [[nodiscard]] bool stopping() const { return listening_.load() == INVALID_SOCKET; }
+
+  bool is_readable() const override { return pos_ < end_ || poll_now(POLLIN); }
+  bool is_writable() const override { return poll_now(POLLOUT); }
+
+  ssize_t read(char* ptr, std::size_t size) override {
+    if (budget_ == 0) {
+      over_budget_ = true;
+      return -1;
+    }
+    size = std::min(size, budget_);
+    if (pos_ == end_) {
+      if (!wait(POLLIN, read_deadline_)) return -1;
+      const ssize_t n = ::recv(fd_, buf_, sizeof(buf_), MSG_DONTWAIT);
+      if (n <= 0) return n;
+      pos_ = 0;
+      end_ = static_cast<std::size_t>(n);
+    }
+    const std::size_t n = std::min(size, end_ - pos_);
+    std::memcpy(ptr, buf_ + pos_, n);
+    pos_ += n;
+    budget_ -= n;
+    return static_cast<ssize_t>(n);
+  }
+
+  ssize_t write(const char* ptr, std::size_t size) override {
+    if (!write_deadline_) write_deadline_ = Clock::now() + kResponseDeadline;
+    for (;;) {
+      if (!wait(POLLOUT, *write_deadline_)) return -1;
+      const ssize_t n = ::send(fd_, ptr, size, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n >= 0 || (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) return n;
+    }
+  }
+
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    address(::getpeername, ip, port);
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    address(::getsockname, ip, port);
+  }
+  int socket() const override { return fd_; }
+
+ private:
+  bool poll_now(short events) const {
+    pollfd p{fd_, events, 0};
+    return ::poll(&p, 1, 0) > 0;
+  }
+  /// Polls in slices of kPollSlice until `events`, the deadline, or the server stopping.
+  bool wait(short events, Clock::time_point deadline) {
+    for (;;) {
+      if (stopping()) return false;
+      const auto now = Clock::now();
+      if (now >= deadline) {
+        timed_out_ = true;
+        return false;
+      }
+      const auto slice = std::min<Clock::duration>(kPollSlice, deadline - now);
+      pollfd p{fd_, events, 0};
+      const int r = ::poll(
+          &p, 1, static_cast<int>(std::chrono::ceil<std::chrono::milliseconds>(slice).count()));
+      if (r > 0) return true;  // ready, or an error/hang-up that the recv or send reports
+      if (r < 0 && errno != EINTR) return false;
+    }
+  }
+  template <typename F>
+  void address(F get, std::string& ip, int& port) const {
+    sockaddr_storage addr{};
+    socklen_t len = sizeof(addr);
+    ip.clear();
+    port = -1;
+    if (get(fd_, reinterpret_cast<sockaddr*>(&addr), &len) != 0) return;
+    char host[NI_MAXHOST];
+    char serv[NI_MAXSERV];
+    if (::getnameinfo(reinterpret_cast<sockaddr*>(&addr), len, host, sizeof(host), serv,
+                      sizeof(serv), NI_NUMERICHOST | NI_NUMERICSERV) == 0) {
+      ip = host;
+      port = std::atoi(serv);
+    }
+  }
+
+  int fd_;
+  const std::atomic<int>& listening_;
+  char buf_[4096];
+  std::size_t pos_ = 0;
+  std::size_t end_ = 0;
+  Clock::time_point read_deadline_;
+  std::optional<Clock::time_point> write_deadline_;
+  std::size_t budget_ = 0;
+  bool timed_out_ = false;
+  bool over_budget_ = false;
+};
+
+/// What the handlers of a request on this worker thread tell its connection.
+struct Connection {
+  ConnectionStream* stream = nullptr;
+  bool close = false;  // a refusal left the body unread: close after the response
+};
+thread_local Connection* t_connection = nullptr;
+
+/// httplib's Server with our own connection loop: httplib 0.11 lets a subclass replace
+/// process_and_close_socket (virtual) and call process_request (protected) with any Stream.
+class HttpServer final : public httplib::Server {
+ public:
+  /// Listens again with a longer backlog (Linux updates the backlog of a listening socket).
+  bool widen_backlog() { return ::listen(svr_sock_.load(), kListenBacklog) == 0; }
+
+ private:
+  bool process_and_close_socket(int sock) override {
+    ConnectionStream strm(sock, svr_sock_);
+    Connection conn;
+    conn.stream = &strm;
+    t_connection = &conn;
+    bool ok = true;
+    for (std::size_t left = kKeepAliveRequests; left > 0 && !strm.stopping(); --left) {
+      if (!strm.wait_readable(Clock::now() + kIdleWait)) break;
+      strm.begin_request();
+      bool closed = false;
+      ok = process_request(strm, left == 1, closed, [](httplib::Request& req) {
+        // Several ranges would make httplib send the content once per range (a multipart
+        // answer): they are ignored and the whole content sent once (RFC 9110 14.2 allows it).
+        if (req.ranges.size() > 1) req.ranges.clear();
+      });
+      if (!ok || closed || conn.close || strm.timed_out() || strm.over_budget()) break;
+    }
+    if (conn.close && !strm.stopping()) {
+      // Read and drop what the client still sends for a while, then close: closing with its
+      // body unread would reset the connection and could lose the refusal on the way.
+      ::shutdown(sock, SHUT_WR);
+      const auto until = Clock::now() + kLinger;
+      char sink[4096];
+      strm.begin_request(std::numeric_limits<std::size_t>::max());
+      while (strm.wait_readable(until) && strm.read(sink, sizeof(sink)) > 0) {
+      }
+    }
+    t_connection = nullptr;
+    ::shutdown(sock, SHUT_RDWR);
+    ::close(sock);
+    return ok;
+  }
+};
+
+/// The methods each path takes, for 405 and Allow (the handlers are registered in routes()).
+struct Route {
+  std::regex path;
+  std::string method;
+};
+const std::vector<Route>& known_routes() {
+  static const std::vector<Route> routes = {
+      {std::regex("/status"), "GET"},
+      {std::regex("/metrics"), "GET"},
+      {std::regex("/record/start"), "POST"},
+      {std::regex("/record/stop"), "POST"},
+      {std::regex("/cameras/[^/]+/features"), "POST"},
+      {std::regex("/sets/latest\\.tar"), "GET"},
+      {std::regex("/snapshot\\.(png|jpg)"), "GET"},
+  };
+  return routes;
+}
 
 void send_json(httplib::Response& res, int status, const json& body) {
   res.status = status;
@@ -117,8 +325,9 @@ bool same_secret(const std::string& a, const std::string& b) {
 ApiServer::ApiServer(Daemon& daemon, config::DaemonApi api)
     : daemon_(daemon),
       api_(std::move(api)),
-      server_(std::make_unique<httplib::Server>()),
-      token_(api_.token) {}
+      server_(std::make_unique<HttpServer>()),
+      token_(api_.token),
+      loopback_without_token_(api_.loopback_without_token) {}
 
 ApiServer::~ApiServer() {
   stop();
@@ -126,14 +335,9 @@ ApiServer::~ApiServer() {
 
 Result<std::unique_ptr<ApiServer>> ApiServer::create(Daemon& daemon, const config::DaemonApi& api) {
   std::unique_ptr<ApiServer> s(new ApiServer(daemon, api));
-  httplib::Server& srv = *s->server_;
+  auto& srv = static_cast<HttpServer&>(*s->server_);
   srv.new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
   srv.set_payload_max_length(api.max_body_bytes);
-  // Short timeouts: a client that connects and says nothing holds a worker only briefly.
-  srv.set_read_timeout(5, 0);
-  srv.set_write_timeout(5, 0);
-  srv.set_keep_alive_timeout(2);
-  srv.set_keep_alive_max_count(20);
   s->routes();
   const std::string host = api.address.host == "localhost" ? "127.0.0.1" : api.address.host;
   if (api.address.port == 0) {
@@ -145,6 +349,10 @@ Result<std::unique_ptr<ApiServer>> ApiServer::create(Daemon& daemon, const confi
                   "cannot bind (in use by another program, or not an address of this host)");
     }
     s->port_ = api.address.port;
+  }
+  if (!srv.widen_backlog()) {
+    spdlog::warn("api: cannot widen the listen backlog to {}: {}", kListenBacklog,
+                 std::strerror(errno));
   }
   return s;
 }
@@ -160,42 +368,102 @@ void ApiServer::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-void ApiServer::set_token(std::string token) {
+void ApiServer::set_auth(std::string token, bool loopback_without_token) {
   std::lock_guard<std::mutex> lock(token_mutex_);
   token_ = std::move(token);
+  loopback_without_token_ = loopback_without_token;
 }
 
 bool ApiServer::authorized(const std::string& remote, const std::string& authorization) const {
-  if (loopback(remote)) return true;
   std::lock_guard<std::mutex> lock(token_mutex_);
+  if (token_.empty()) return loopback(remote);  // remote clients always need one (config check)
+  if (loopback_without_token_ && loopback(remote)) return true;
   const std::string prefix = "Bearer ";
-  return !token_.empty() && authorization.rfind(prefix, 0) == 0 &&
+  return authorization.rfind(prefix, 0) == 0 &&
          same_secret(authorization.substr(prefix.size()), token_);
 }
 
 void ApiServer::routes() {
   httplib::Server& srv = *server_;
   srv.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-    if (loopback(req.remote_addr)) return httplib::Server::HandlerResponse::Unhandled;
-    if (!api_.allow_remote) {
-      send_error(res, 403, "remote clients are refused (api.allow_remote is off)");
+    Connection* conn = t_connection;
+    // Whatever is answered here leaves the body unread: the connection closes after it.
+    const auto refuse = [&](int status, const std::string& message) {
+      if (conn != nullptr) conn->close = true;
+      send_error(res, status, message);
       return httplib::Server::HandlerResponse::Handled;
+    };
+    if (!loopback(req.remote_addr) && !api_.allow_remote) {
+      return refuse(403, "remote clients are refused (api.allow_remote is off)");
     }
     if (!authorized(req.remote_addr, req.get_header_value("Authorization"))) {
       res.set_header("WWW-Authenticate", "Bearer");
-      send_error(res, 401, "remote clients need Authorization: Bearer <api.token>");
-      return httplib::Server::HandlerResponse::Handled;
+      return refuse(401, "this daemon needs Authorization: Bearer <api.token>");
     }
+    std::string allow;
+    for (const Route& r : known_routes()) {
+      if (!std::regex_match(req.path, r.path)) continue;
+      if (req.method == r.method || (req.method == "HEAD" && r.method == "GET")) {
+        allow.clear();
+        break;
+      }
+      allow = r.method == "GET" ? "GET, HEAD" : r.method;
+    }
+    if (!allow.empty()) {
+      res.set_header("Allow", allow);
+      return refuse(405, fmt::format("{} takes {}, not {}", req.path, allow, req.method));
+    }
+    // httplib 0.11 reads a chunked body whole, without its payload limit (detail::read_content
+    // applies set_payload_max_length to Content-Length only), and a body without either until
+    // the client closes: only bodies of a stated length are taken, checked before reading.
+    if (req.has_header("Transfer-Encoding")) {
+      return refuse(411, fmt::format("Transfer-Encoding is not accepted: send the body with "
+                                     "Content-Length (at most {} bytes)",
+                                     api_.max_body_bytes));
+    }
+    std::size_t length = 0;
+    if (req.has_header("Content-Length")) {
+      const std::string text = req.get_header_value("Content-Length");
+      const bool digits =
+          !text.empty() && text.size() <= 19 &&
+          std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; });
+      if (!digits) return refuse(400, fmt::format("Content-Length: '{}'", text.substr(0, 40)));
+      length = std::stoull(text);
+      if (length > api_.max_body_bytes) {
+        return refuse(413, fmt::format("the body is too large ({} bytes; at most {}, "
+                                       "api.max_body_bytes)",
+                                       length, api_.max_body_bytes));
+      }
+    } else if (req.method == "POST" || req.method == "PUT" || req.method == "PATCH" ||
+               req.method == "DELETE") {
+      return refuse(411, fmt::format("a {} needs Content-Length (a body such as {{}}, or "
+                                     "Content-Length: 0)",
+                                     req.method));
+    }
+    if (conn != nullptr) conn->stream->limit_body(length);
     return httplib::Server::HandlerResponse::Unhandled;
   });
-  // httplib's own errors (413 for a body over the limit, 404 for an unknown path, 400 for a bad
-  // request line) come without a body: give them ours.
+  // httplib's own errors (404 for an unknown path, 400 for a bad request line or a request cut
+  // off by its deadline or budget) come without a body: give them ours.
   srv.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
+    const Connection* conn = t_connection;
+    if (conn != nullptr && conn->stream->timed_out()) {
+      res.status = 408;
+    } else if (conn != nullptr && conn->stream->over_budget()) {
+      res.status = 431;
+    }
     std::string message = "error";
     if (res.status == 404) message = fmt::format("no such endpoint: {} {}", req.method, req.path);
     if (res.status == 413) message = "the body is too large";
-    if (res.status == 400) message = "bad request (a POST needs a body, or Content-Length: 0)";
+    if (res.status == 400) message = "bad request";
+    if (res.status == 408) {
+      message = fmt::format("the request did not arrive whole within {} s",
+                            std::chrono::seconds(kRequestDeadline).count());
+    }
+    if (res.status == 431) {
+      message = fmt::format("the request line and headers exceed {} bytes", kHeadBytes);
+    }
     send_error(res, res.status, message);
   });
   srv.set_exception_handler(

@@ -398,10 +398,35 @@ Result<void> Daemon::transition(DaemonEvent event) {
 }
 
 Result<void> Daemon::start() {
+  pipeline::RigCameraOptions o;
+  config::Rig rig = rig_;
+  std::string label;
+  {
+    std::lock_guard<std::mutex> lock(control_);
+    if (auto ok = transition(DaemonEvent::start); !ok) return ok;
+    fault_.clear();
+    cancel_start_.store(false);
+    o.simulate = config_.simulate;
+    o.sim_path = config_.sim.string();
+    o.scene_path = config_.scene.string();
+    label = config_.rig.string();
+  }
+  o.rendering = [](std::size_t done, std::size_t total) {
+    if (done == 1 || done == total)
+      spdlog::info("rendering the sim cameras' images: {}/{}", done, total);
+  };
+  o.cancelled = [this] { return cancel_start_.load(); };
+  // Opening the cameras takes seconds (the sim renders its images first): it runs without the
+  // control mutex, so that /status answers meanwhile, requests are refused (409: starting) and
+  // stop() does not wait for it. Nothing here touches the members; the state says "starting".
+  auto opened = pipeline::open_rig_cameras(rig, label, o);
   std::lock_guard<std::mutex> lock(control_);
-  if (auto ok = transition(DaemonEvent::start); !ok) return ok;
-  fault_.clear();
-  auto started = open_and_start();
+  if (state_.load() != DaemonState::starting) {
+    // stop() came meanwhile (the state is idle again): what was opened is closed here.
+    return fail("start", "stopped before the cameras had opened");
+  }
+  Result<void> started =
+      opened ? open_and_start(std::move(*opened)) : Result<void>(tl::unexpected(opened.error()));
   if (!started) {
     stop_streaming();
     enter_fault(started.error().message());
@@ -410,19 +435,8 @@ Result<void> Daemon::start() {
   return transition(DaemonEvent::started);
 }
 
-Result<void> Daemon::open_and_start() {
-  config::Rig rig = rig_;
-  pipeline::RigCameraOptions o;
-  o.simulate = config_.simulate;
-  o.sim_path = config_.sim.string();
-  o.scene_path = config_.scene.string();
-  o.rendering = [](std::size_t done, std::size_t total) {
-    if (done == 1 || done == total)
-      spdlog::info("rendering the sim cameras' images: {}/{}", done, total);
-  };
-  auto opened = pipeline::open_rig_cameras(rig, config_.rig.string(), o);
-  if (!opened) return tl::unexpected(opened.error());
-  drivers_ = std::make_unique<pipeline::RigCameras>(std::move(*opened));
+Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
+  drivers_ = std::make_unique<pipeline::RigCameras>(std::move(opened));
 
   pipeline::CaptureSettings s;
   s.camera = camera_config(config_.cameras);
@@ -554,6 +568,7 @@ void Daemon::enter_fault(const std::string& why) {
 }
 
 std::optional<json> Daemon::stop() {
+  cancel_start_.store(true);  // a start() opening the cameras gives up at the next camera
   std::lock_guard<std::mutex> lock(control_);
   const DaemonState s = state_.load();
   if (s == DaemonState::idle) return std::nullopt;
@@ -637,12 +652,38 @@ ApiResult<json> Daemon::start_recording(const std::string& name) {
 }
 
 ApiResult<json> Daemon::stop_recording() {
+  // A take stopped before its first set reached the recorder would be left with no segment: the
+  // stop waits for that set (a few frame intervals; the control mutex is let go meanwhile).
+  const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+      std::min(5.0, 0.5 + 3.0 / std::max(config_.cameras.fps, 0.01))));
+  const auto until = Clock::now() + wait;
+  for (;;) {
+    {
+      std::lock_guard<std::mutex> lock(control_);
+      if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
+        return tl::unexpected(ApiError{409, next.error().reason});
+      }
+      if (!recorder_ || recorder_->stats().sets_written > 0 || Clock::now() >= until) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   std::lock_guard<std::mutex> lock(control_);
   if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
     return tl::unexpected(ApiError{409, next.error().reason});
   }
+  const std::string path = take_path_;
   std::optional<json> take = finish_take();
   (void)transition(DaemonEvent::record_stop);
+  if (take && take->value("sets_written", std::uint64_t{0}) == 0) {
+    // Nothing was written: the take is not left behind as an empty folder that looks like one.
+    std::error_code ec;
+    const bool removed = fs::is_empty(path, ec) && fs::remove(path, ec);
+    (*take)["failed"] = true;
+    (*take)["error"] = fmt::format(
+        "no set reached the recorder within {:.1f} s of the stop: the take holds nothing{}",
+        std::chrono::duration<double>(wait).count(), removed ? " and its folder was removed" : "");
+    last_take_ = *take;
+  }
   return take.value_or(json::object());
 }
 
@@ -742,6 +783,11 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
   if (next.api.token != config_.api.token) {
     config_.api.token = next.api.token;
     r.applied.push_back("api.token");
+  }
+  if (next.api.loopback_without_token != config_.api.loopback_without_token) {
+    config_.api.loopback_without_token = next.api.loopback_without_token;
+    r.applied.push_back(
+        fmt::format("api.loopback_without_token ({})", next.api.loopback_without_token));
   }
   return r;
 }

@@ -54,6 +54,9 @@ Result<RigCameras> open_rig_cameras(config::Rig& rig, const std::string& label,
   if (out.sim) {
     for (std::size_t i = 0; i < n; ++i) {
       if (rig.cameras[i].source.driver != config::Driver::sim) continue;
+      if (options.cancelled && options.cancelled()) {
+        return fail(label, "opening the cameras was cancelled");
+      }
       if (options.rendering) options.rendering(i + 1, n);
       if (auto images = out.sim->images(i); !images) return tl::unexpected(images.error());
     }

@@ -1,7 +1,8 @@
 // The control API of the real omnicapd over raw HTTP/1.1: bad requests (malformed JSON, wrong
 // fields, an unknown camera, path tricks in a take name, a body over the limit, an unknown
 // endpoint, a state conflict, 50 connections at once) get clean JSON errors and the daemon goes
-// on answering; /metrics is Prometheus text; remote clients need the token.
+// on answering; /metrics is Prometheus text; remote clients need the token (and, once it is set,
+// loopback ones too). The attacks of issue 27 are in abuse_test.cpp.
 
 #include <gtest/gtest.h>
 
@@ -46,7 +47,8 @@ class DaemonApi : public ::testing::Test {
     port_ = daemon_->port();
     ASSERT_GT(port_, 0) << daemon_->log();
     ASSERT_TRUE(eventually(
-        [&] { return http(port_, "GET", "/status").json()["state"] == "streaming"; }, 20s))
+        [&] { return http(port_, "GET", "/status", "", auth_).json()["state"] == "streaming"; },
+        20s))
         << daemon_->log();
   }
   void TearDown() override {
@@ -57,6 +59,7 @@ class DaemonApi : public ::testing::Test {
   }
 
   TempDir dir_;
+  std::string auth_;  // headers for the fixture's own requests (a token)
   std::unique_ptr<DaemonProcess> daemon_;
   int port_ = 0;
 };
@@ -188,6 +191,7 @@ TEST_F(DaemonApi, RemoteClientsNeedTheToken) {
                               "rig: rig.yaml\napi:\n  address: 0.0.0.0:0\n  "
                               "allow_remote: true\n  token: " +
                                   token + "\n");
+  auth_ = "Authorization: Bearer " + token + "\r\n";
   start({"--config", cfg.string()}, "0.0.0.0:0");
   expect_error(http(port_, "GET", "/status", "", "", outside), 401, "Authorization: Bearer");
   expect_error(http(port_, "GET", "/status", "", "Authorization: Bearer wrong\r\n", outside), 401,
@@ -195,7 +199,8 @@ TEST_F(DaemonApi, RemoteClientsNeedTheToken) {
   EXPECT_EQ(
       http(port_, "GET", "/status", "", "Authorization: Bearer " + token + "\r\n", outside).status,
       200);
-  EXPECT_EQ(http(port_, "GET", "/status").status, 200);  // loopback needs none
+  EXPECT_EQ(http(port_, "GET", "/status").status, 401);  // loopback needs it too
+  EXPECT_EQ(http(port_, "GET", "/status", "", auth_).status, 200);
   const std::string api = "http://" + outside + ":" + std::to_string(port_);
   EXPECT_EQ(omnicap({"status", "--api", api}).exit_code, 2);
   EXPECT_EQ(omnicap({"status", "--api", api, "--token", token}).exit_code, 0);

@@ -93,6 +93,15 @@ TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
        "d.yaml:3:12: api.address: 0.0.0.0:8741 is not a loopback address"},
       {"rig: r.yaml\napi:\n  address: 0.0.0.0:8741\n  allow_remote: true\n",
        "d.yaml:4:17: api.allow_remote: remote clients need a bearer token of at least 16"},
+      {"rig: r.yaml\napi:\n  token: \"                \"\n",
+       "d.yaml:3:10: api.token: has a whitespace or control character (at 0 of 16)"},
+      {"rig: r.yaml\napi:\n  token: \"0123456789 abcdef\"\n",
+       "d.yaml:3:10: api.token: has a whitespace or control character (at 10 of 17)"},
+      {"rig: r.yaml\napi:\n  token: short\n",
+       "d.yaml:3:10: api.token: needs a bearer token of at least 16 characters (api.token; it "
+       "has 5)"},
+      {"rig: r.yaml\napi:\n  loopback_without_token: true\n",
+       "d.yaml:3:27: api.loopback_without_token: there is no api.token to go without"},
       {"rig: r.yaml\nrecordin:\n  dir: x\n",
        "d.yaml:2:1: recordin: unknown field 'recordin'; expected one of rig, sim, scene, simulate, "
        "cameras, recording, preview, drift, api (did you mean 'recording'?)"},

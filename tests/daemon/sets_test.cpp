@@ -273,8 +273,10 @@ TEST_F(DaemonSets, RemoteClientsNeedTheTokenForSetsAndTheCliSendsIt) {
   const std::string outside = outside_address();
   if (outside.empty()) GTEST_SKIP() << "this host has no non-loopback IPv4 address";
   const std::string token = "s3cret-token-0123456789";
-  start("api:\n  address: 0.0.0.0:0\n  allow_remote: true\n  token: " + token + "\n", 4, 48,
-        "0.0.0.0:0");
+  // Loopback clients (the fixture's) are let in without it here: this test is about remote ones.
+  start("api:\n  address: 0.0.0.0:0\n  allow_remote: true\n  token: " + token +
+            "\n  loopback_without_token: true\n",
+        4, 48, "0.0.0.0:0");
   const HttpReply refused = http(port_, "GET", "/sets/latest.tar", "", "", outside);
   EXPECT_EQ(refused.status, 401) << refused.body;
   const HttpReply served = http(port_, "GET", "/sets/latest.tar", "",

@@ -4,6 +4,8 @@
 // needed only from another host). A request the daemon refuses (4xx) exits 2 with its reason;
 // a daemon that cannot be reached, or fails (5xx), exits 1.
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -121,16 +123,32 @@ void add_daemon_commands(CLI::App& app) {
       if (ext != ".png" && ext != ".jpg" && ext != ".jpeg") {
         throw BadInput(fmt::format("{}: the file must end in .png, .jpg or .jpeg", *file));
       }
+      // Checked before asking the daemon: a folder that is not there is the user's to fix.
+      const fs::path parent = fs::path(*file).parent_path();
+      std::error_code ec;
+      if (!parent.empty() && !fs::is_directory(parent, ec)) {
+        throw BadInput(fmt::format("{}: cannot write: the folder {} {}", *file, parent.string(),
+                                   fs::exists(parent, ec) ? "is not a folder" : "does not exist"));
+      }
       const std::string body =
           request(*a, "GET", ext == ".png" ? "/snapshot.png" : "/snapshot.jpg");
       // Written beside and renamed: no half image under the name.
       const fs::path tmp = fs::path(*file).concat(".partial");
       {
         std::ofstream out(tmp, std::ios::binary);
+        if (!out) {
+          throw CommandFailed(
+              fmt::format("{}: cannot write: {}", tmp.string(), std::strerror(errno)));
+        }
         out.write(body.data(), static_cast<std::streamsize>(body.size()));
-        if (!out) throw CommandFailed(fmt::format("{}: cannot write", tmp.string()));
+        out.close();
+        if (!out) {
+          const int err = errno;
+          fs::remove(tmp, ec);
+          throw CommandFailed(fmt::format("{}: cannot write: {}", tmp.string(),
+                                          err != 0 ? std::strerror(err) : "write failed"));
+        }
       }
-      std::error_code ec;
       fs::rename(tmp, *file, ec);
       if (ec) throw CommandFailed(fmt::format("{}: cannot write: {}", *file, ec.message()));
       fmt::print("{}: {} bytes\n", *file, body.size());

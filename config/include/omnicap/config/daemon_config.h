@@ -99,7 +99,11 @@ struct DaemonApi {
   ApiAddress address;
   /// Clients from other hosts are refused unless this is set; then they need the token.
   bool allow_remote = false;
-  std::string token;  ///< the bearer token remote clients send (Authorization: Bearer ...)
+  /// The bearer token clients send (Authorization: Bearer ...): once set, every client, loopback
+  /// included; at least 16 characters, none of them whitespace or control characters.
+  std::string token;
+  /// Lets loopback clients in without the token (an explicit opt-out; remote ones still need it).
+  bool loopback_without_token = false;
   std::size_t max_body_bytes = 64 * 1024;
   bool operator==(const DaemonApi&) const = default;
 };

@@ -8,19 +8,28 @@
 //   GET  /sets/latest.tar[?after=SEQ][&wait_ms=MS]   the newest complete set at full resolution
 //                                   (record/set_archive.h), one newer than SEQ if asked
 //   GET  /metrics                   Prometheus text format
-// Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body, 401 a remote
-// client without the token, 403 a remote client when remote access is off, 404 an unknown
-// path or camera, 409 a request the daemon's state refuses, 413 a body over max_body_bytes,
-// 422 a camera that refuses a feature, 503 no panorama yet, or no (newer) complete set (a
-// /sets request waits up to wait_ms on its worker thread; at most four wait at once, the rest
-// get 503 at once, so that /status always finds a worker).
-// Clients from other hosts are refused unless api.allow_remote, and then need
-// "Authorization: Bearer <api.token>"; loopback clients need nothing.
+// Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body, 401 a client
+// without the token, 403 a remote client when remote access is off, 404 an unknown path or
+// camera, 405 a known path with another method (Allow says which), 408 a request not read
+// within its deadline, 409 a request the daemon's state refuses (while starting, too), 411 a
+// body without Content-Length (chunked bodies are refused), 413 a body over max_body_bytes or a
+// request head over 64 KiB, 422 a camera that refuses a feature, 503 no panorama yet, or no
+// (newer) complete set (a /sets request waits up to wait_ms on its worker thread; at most four
+// wait at once, the rest get 503 at once, so that /status always finds a worker).
+// Clients from other hosts are refused unless api.allow_remote. Once api.token is set every
+// client must send "Authorization: Bearer <api.token>", loopback included, unless
+// api.loopback_without_token.
+//
+// Limits (docs/daemon.md, "Limits"): each request must arrive whole within 5 s of its first
+// byte and each response be taken within 30 s, whatever the client's pace; a connection idle
+// for 2 s is closed; 64 worker threads; a listen backlog of 1024; multi-range requests are
+// answered with the whole content once (200), a single range as 206.
 //
 // Threading: create(), start() and stop() from the main thread; requests are served by a fixed
-// pool of worker threads (connections beyond it wait in the accept queue: a flood cannot make
-// threads), each calling the Daemon (whose functions are thread-safe); set_token() from any
-// thread.
+// pool of worker threads (connections beyond it wait in the queue: a flood cannot make
+// threads), each calling the Daemon (whose functions are thread-safe); set_auth() from any
+// thread. stop() returns within about 100 ms of the requests in progress reaching a read or a
+// write (every blocked read and write looks at it every 50 ms).
 
 #include <atomic>
 #include <memory>
@@ -53,8 +62,9 @@ class ApiServer {
   void stop();
   /// The port bound.
   [[nodiscard]] int port() const noexcept { return port_; }
-  /// The token remote clients must send (a reload may change it).
-  void set_token(std::string token);
+  /// The token clients must send, and whether loopback clients are let in without it (a
+  /// reload may change them).
+  void set_auth(std::string token, bool loopback_without_token);
 
  private:
   ApiServer(Daemon& daemon, config::DaemonApi api);
@@ -69,6 +79,7 @@ class ApiServer {
   std::atomic<int> sets_waiting_{0};  // /sets/latest.tar requests being served
   mutable std::mutex token_mutex_;
   std::string token_;
+  bool loopback_without_token_ = false;
 };
 
 }  // namespace omnicap::daemon

@@ -83,7 +83,11 @@ class Daemon {
 
   /// idle/fault -> starting -> streaming: opens the cameras (renders the sim's images first),
   /// applies the configured features, starts the ring, the cameras, the sink and the preview.
-  /// On failure the state is fault, the error is returned and kept for status().
+  /// On failure the state is fault, the error is returned and kept for status(). The cameras
+  /// are opened without the control mutex: meanwhile status() answers "starting", requests are
+  /// refused (409), and stop() ends the start (within one sim camera's rendering) and returns
+  /// the daemon to idle; start() then returns an error. Call it on a thread of its own to keep
+  /// serving signals (omnicapd does).
   [[nodiscard]] Result<void> start();
   /// -> stopping -> idle: finalizes the open take (no .partial left), stops the cameras and the
   /// threads. Returns the final stats of a take it closed, if any. Idempotent.
@@ -151,8 +155,8 @@ class Daemon {
   struct Preview;
   struct GrabbedSet;
   explicit Daemon(config::DaemonConfig config, config::Rig rig);
-  Result<void> transition(DaemonEvent event);  // control mutex held
-  Result<void> open_and_start();               // control mutex held
+  Result<void> transition(DaemonEvent event);                // control mutex held
+  Result<void> open_and_start(pipeline::RigCameras opened);  // control mutex held
   Result<void> apply_features(const std::vector<config::FeatureSetting>& features);
   void start_sink();
   void stop_sink();
@@ -171,6 +175,7 @@ class Daemon {
   config::DaemonConfig config_;
   const config::Rig rig_;
   std::atomic<DaemonState> state_{DaemonState::idle};
+  std::atomic<bool> cancel_start_{false};  // stop() asks a start() opening the cameras to give up
   std::string fault_;
   const std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
 

@@ -34,6 +34,9 @@ struct RigCameraOptions {
   /// Called while the sim cameras' images are rendered (camera i+1 of n), before any clock
   /// starts; may be empty.
   std::function<void(std::size_t done, std::size_t total)> rendering;
+  /// Asked before each sim camera's images are rendered: true gives up (an error that says so),
+  /// so that a daemon told to stop need not wait for the whole rig; may be empty.
+  std::function<bool()> cancelled;
 };
 
 /// The rig's cameras, closed, in ring order, and the drivers they came from (null when the rig
