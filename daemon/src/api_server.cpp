@@ -200,6 +200,8 @@ class HttpServer final : public httplib::Server {
       });
       if (!ok || closed || conn.close || strm.timed_out() || strm.over_budget()) break;
     }
+    // A request cut off by its deadline or budget was answered with its rest unread, too.
+    if (strm.timed_out() || strm.over_budget()) conn.close = true;
     if (conn.close && !strm.stopping()) {
       // Read and drop what the client still sends for a while, then close: closing with its
       // body unread would reset the connection and could lose the refusal on the way.

@@ -403,9 +403,10 @@ Result<void> Daemon::start() {
   std::string label;
   {
     std::lock_guard<std::mutex> lock(control_);
+    // A stop() that came before this start began (omnicapd starts on a thread of its own).
+    if (cancel_start_.exchange(false)) return fail("start", "stopped before the start began");
     if (auto ok = transition(DaemonEvent::start); !ok) return ok;
     fault_.clear();
-    cancel_start_.store(false);
     o.simulate = config_.simulate;
     o.sim_path = config_.sim.string();
     o.scene_path = config_.scene.string();
@@ -423,6 +424,7 @@ Result<void> Daemon::start() {
   std::lock_guard<std::mutex> lock(control_);
   if (state_.load() != DaemonState::starting) {
     // stop() came meanwhile (the state is idle again): what was opened is closed here.
+    cancel_start_.store(false);
     return fail("start", "stopped before the cameras had opened");
   }
   Result<void> started =
@@ -568,10 +570,13 @@ void Daemon::enter_fault(const std::string& why) {
 }
 
 std::optional<json> Daemon::stop() {
-  cancel_start_.store(true);  // a start() opening the cameras gives up at the next camera
+  // A start() opening the cameras gives up at the next camera; one about to begin, at once.
+  const DaemonState before = state_.load();
+  if (before == DaemonState::idle || before == DaemonState::starting) cancel_start_.store(true);
   std::lock_guard<std::mutex> lock(control_);
   const DaemonState s = state_.load();
   if (s == DaemonState::idle) return std::nullopt;
+  if (s != DaemonState::starting) cancel_start_.store(false);  // no start under way to cancel
   if (auto ok = transition(DaemonEvent::stop); !ok) return std::nullopt;
   std::optional<json> take = finish_take();
   stop_streaming();

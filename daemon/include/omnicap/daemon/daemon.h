@@ -86,8 +86,8 @@ class Daemon {
   /// On failure the state is fault, the error is returned and kept for status(). The cameras
   /// are opened without the control mutex: meanwhile status() answers "starting", requests are
   /// refused (409), and stop() ends the start (within one sim camera's rendering) and returns
-  /// the daemon to idle; start() then returns an error. Call it on a thread of its own to keep
-  /// serving signals (omnicapd does).
+  /// the daemon to idle; start() then returns an error, as it does after a stop() that came
+  /// before it began. Call it on a thread of its own to keep serving signals (omnicapd does).
   [[nodiscard]] Result<void> start();
   /// -> stopping -> idle: finalizes the open take (no .partial left), stops the cameras and the
   /// threads. Returns the final stats of a take it closed, if any. Idempotent.
