@@ -176,8 +176,11 @@ class DaemonAbuse : public ::testing::Test {
     const auto t = Clock::now();
     daemon_->signal(SIGTERM);
     const int code = daemon_->wait(within);
+    std::printf("SIGTERM: exit %d after %.0f ms\n", code, seconds_since(t) * 1000);
     EXPECT_EQ(code, 0) << "after " << seconds_since(t) << " s\n" << daemon_->log();
-    if (code == -1) EXPECT_EQ(daemon_->wait(30s), 0) << daemon_->log();
+    if (code == -1) {
+      EXPECT_EQ(daemon_->wait(30s), 0) << daemon_->log();
+    }
     daemon_.reset();
   }
   void TearDown() override {
@@ -251,9 +254,13 @@ TEST_F(DaemonAbuse, ChunkedOversizedAndEndlessRequestsAreRefusedBeforeTheyAreRea
 }
 
 TEST_F(DaemonAbuse, RangesNeverMultiplyTheResponse) {
-  start();
+  // Eight 256-px cameras: a panorama of tens of KB, so that 2500 copies would be gigabytes.
+  start("", 8, 256);
   ASSERT_TRUE(eventually([&] { return http(port_, "GET", "/snapshot.png").status == 200; }, 20s))
       << daemon_->log();
+  // Warmed up first (the preview's renderer and a set's archive allocate once): what grows
+  // after is the attack's.
+  ASSERT_EQ(http(port_, "GET", "/sets/latest.tar?wait_ms=5000").status, 200);
   const std::size_t plain = http(port_, "GET", "/snapshot.png").body.size();
   ASSERT_GT(plain, 100u);
   std::string ranges = "Range: bytes=0-";
@@ -298,6 +305,8 @@ TEST_F(DaemonAbuse, RangesNeverMultiplyTheResponse) {
   EXPECT_EQ(header(tar, "Content-Length"), std::to_string(tar.body.size()));
   const HttpReply tar_plain = http(port_, "GET", "/sets/latest.tar?wait_ms=5000");
   EXPECT_LT(tar.body.size(), 2 * tar_plain.body.size());
+  std::printf("ranges: set archive %zu bytes with 2500 ranges, %zu without\n", tar.body.size(),
+              tar_plain.body.size());
 
   probe.stop();
   const long grown = rss_kb(daemon_->pid()) - rss0;
@@ -420,6 +429,9 @@ TEST_F(DaemonAbuse, WrongMethodsGet405WithAllow) {
   EXPECT_EQ(http(port_, "DELETE", "/cameras/cam00/features", "", "Content-Length: 0\r\n").status,
             405);
   EXPECT_EQ(http(port_, "GET", "/no/such/path").status, 404);
+  // A long path is refused before any pattern is matched against it.
+  const HttpReply path = http(port_, "GET", "/cameras/" + std::string(4000, 'a') + "/features");
+  EXPECT_EQ(path.status, 414) << path.body;
 }
 
 TEST_F(DaemonAbuse, ARecordStopRightAfterTheStartLeavesAValidTake) {
