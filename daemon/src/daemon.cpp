@@ -411,6 +411,9 @@ Result<void> Daemon::start() {
     o.sim_path = config_.sim.string();
     o.scene_path = config_.scene.string();
     label = config_.rig.string();
+    const json now = status_locked();
+    std::lock_guard<std::mutex> slock(starting_status_mutex_);
+    starting_status_ = now;
   }
   o.rendering = [](std::size_t done, std::size_t total) {
     if (done == 1 || done == total)
@@ -906,7 +909,24 @@ json Daemon::take_json() const {
 }
 
 json Daemon::status() const {
-  std::lock_guard<std::mutex> lock(control_);
+  std::unique_lock<std::mutex> lock(control_, std::try_to_lock);
+  if (!lock.owns_lock()) {
+    // The end of a start holds the control mutex for a second or so (the ring, the cameras, the
+    // preview's renderer): the status of its beginning is answered meanwhile, not waited for.
+    if (state_.load() == DaemonState::starting) {
+      std::lock_guard<std::mutex> slock(starting_status_mutex_);
+      if (!starting_status_.is_null()) {
+        json j = starting_status_;
+        j["uptime_s"] = seconds_between(created_, Clock::now());
+        return j;
+      }
+    }
+    lock.lock();
+  }
+  return status_locked();
+}
+
+json Daemon::status_locked() const {
   const DaemonState s = state_.load();
   json j;
   j["state"] = std::string(to_string(s));

@@ -394,6 +394,24 @@ TEST_F(DaemonAbuse, TheApiAnswersWhileTheCamerasStartAndSigtermDoesNotWaitForThe
               seconds_since(t2) * 1000);
   stop_within(2s);
   EXPECT_FALSE(fs::exists(dir_.path() / "takes" / "early"));
+
+  // Started again and left to start: /status answers within 1 s all along, to "streaming".
+  start("", 16, 512, /*wait_streaming=*/false);
+  double slowest = 0;
+  int asked = 0;
+  std::string state;
+  const auto t3 = Clock::now();
+  while (state != "streaming" && seconds_since(t3) < 20) {
+    const auto t4 = Clock::now();
+    state = http(port_, "GET", "/status").json().value("state", "");
+    slowest = std::max(slowest, seconds_since(t4));
+    ++asked;
+    std::this_thread::sleep_for(50ms);
+  }
+  std::printf("start-up: streaming after %.1f s; /status slowest %.0f ms of %d\n",
+              seconds_since(t3), slowest * 1000, asked);
+  EXPECT_EQ(state, "streaming") << daemon_->log();
+  EXPECT_LT(slowest, 1.0);
 }
 
 TEST_F(DaemonAbuse, OnceATokenIsSetLoopbackClientsNeedItToo) {

@@ -122,6 +122,8 @@ class Daemon {
   bool poll();
 
   [[nodiscard]] DaemonState state() const noexcept { return state_.load(); }
+  /// Never waits for the end of a start (which holds the control mutex while it starts the ring,
+  /// the cameras and the preview): it answers the status of the start's beginning meanwhile.
   [[nodiscard]] nlohmann::json status() const;
   /// The Prometheus text exposition format, version 0.0.4.
   [[nodiscard]] std::string metrics() const;
@@ -170,12 +172,16 @@ class Daemon {
   nlohmann::json drift_json() const;            // control mutex held
   void log_drift();                             // control mutex held
   nlohmann::json take_json() const;             // the open take now (control mutex held)
+  nlohmann::json status_locked() const;         // status() with the control mutex held
 
   mutable std::mutex control_;
   config::DaemonConfig config_;
   const config::Rig rig_;
   std::atomic<DaemonState> state_{DaemonState::idle};
   std::atomic<bool> cancel_start_{false};  // stop() asks a start() opening the cameras to give up
+  // status() at the beginning of the current start, answered while its end holds the mutex.
+  mutable std::mutex starting_status_mutex_;
+  nlohmann::json starting_status_;
   std::string fault_;
   const std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
 
