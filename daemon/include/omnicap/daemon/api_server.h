@@ -12,18 +12,19 @@
 // without the token, 403 a remote client when remote access is off, 404 an unknown path or
 // camera, 405 a known path with another method (Allow says which), 408 a request not read
 // within its deadline, 409 a request the daemon's state refuses (while starting, too), 411 a
-// body without Content-Length (chunked bodies are refused), 413 a body over max_body_bytes or a
-// request head over 64 KiB, 422 a camera that refuses a feature, 503 no panorama yet, or no
-// (newer) complete set (a /sets request waits up to wait_ms on its worker thread; at most four
-// wait at once, the rest get 503 at once, so that /status always finds a worker).
+// body without Content-Length (chunked bodies are refused), 413 a body over max_body_bytes,
+// 414 a path over 1024 bytes, 422 a camera that refuses a feature, 431 a request head over
+// 64 KiB, 503 no panorama yet, or no (newer) complete set (a /sets request waits up to wait_ms
+// on its worker thread; at most four wait at once, the rest get 503 at once, so that /status
+// always finds a worker).
 // Clients from other hosts are refused unless api.allow_remote. Once api.token is set every
 // client must send "Authorization: Bearer <api.token>", loopback included, unless
 // api.loopback_without_token.
 //
 // Limits (docs/daemon.md, "Limits"): each request must arrive whole within 5 s of its first
 // byte and each response be taken within 30 s, whatever the client's pace; a connection idle
-// for 2 s is closed; 64 worker threads; a listen backlog of 1024; multi-range requests are
-// answered with the whole content once (200), a single range as 206.
+// for 2 s is closed; 64 worker threads; a listen backlog of 1024; a Range of several ranges is
+// dropped (the whole content is sent once, 200), a single range answered as 206.
 //
 // Threading: create(), start() and stop() from the main thread; requests are served by a fixed
 // pool of worker threads (connections beyond it wait in the queue: a flood cannot make
