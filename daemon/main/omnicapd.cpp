@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <future>
 #include <iostream>
@@ -37,6 +38,8 @@ using namespace std::chrono_literals;
 constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;
 constexpr int kExitBadInput = 2;
+/// How long a SIGTERM during start-up waits for the start to give up before leaving without it.
+constexpr auto kStartGiveUp = std::chrono::milliseconds(500);
 
 struct Args {
   std::string config;
@@ -221,8 +224,17 @@ int run(const Args& a) {
     if (notifier.watchdog() && healthy) notify(notifier, "WATCHDOG=1");
   }
   notify(notifier, "STOPPING=1\nSTATUS=finalizing the take and stopping the cameras");
-  // stop() also ends a start still opening the cameras; that thread is then joined.
+  // stop() also ends a start still opening the cameras, between two sim cameras' renders.
   if (auto take = d.stop()) spdlog::info("take closed: {}", take->dump());
+  if (starting.valid() && starting.wait_for(kStartGiveUp) != std::future_status::ready) {
+    // One camera's render can take seconds on a loaded machine. No take is open and no camera
+    // streams yet: nothing is left to finalize, so the process ends without waiting for it
+    // (_Exit: the start thread still uses the Daemon that exit() would destroy).
+    (*api)->stop();
+    spdlog::info("stopped (the sim's images were still rendering: not waited for)");
+    spdlog::default_logger()->flush();
+    std::_Exit(kExitOk);
+  }
   if (starting.valid()) (void)starting.get();
   (*api)->stop();
   spdlog::info("stopped");
