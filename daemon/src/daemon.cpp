@@ -474,10 +474,40 @@ Result<void> Daemon::transition(DaemonEvent event) {
 }
 
 Result<void> Daemon::start() {
+  pipeline::RigCameraOptions o;
+  config::Rig rig = rig_;
+  std::string label;
+  {
+    std::lock_guard<std::mutex> lock(control_);
+    // A stop() that came before this start began (omnicapd starts on a thread of its own).
+    if (cancel_start_.exchange(false)) return fail("start", "stopped before the start began");
+    if (auto ok = transition(DaemonEvent::start); !ok) return ok;
+    fault_.clear();
+    o.simulate = config_.simulate;
+    o.sim_path = config_.sim.string();
+    o.scene_path = config_.scene.string();
+    label = config_.rig.string();
+    const json now = status_locked();
+    std::lock_guard<std::mutex> slock(starting_status_mutex_);
+    starting_status_ = now;
+  }
+  o.rendering = [](std::size_t done, std::size_t total) {
+    if (done == 1 || done == total)
+      spdlog::info("rendering the sim cameras' images: {}/{}", done, total);
+  };
+  o.cancelled = [this] { return cancel_start_.load(); };
+  // Opening the cameras takes seconds (the sim renders its images first): it runs without the
+  // control mutex, so that /status answers meanwhile, requests are refused (409: starting) and
+  // stop() does not wait for it. Nothing here touches the members; the state says "starting".
+  auto opened = pipeline::open_rig_cameras(rig, label, o);
   std::lock_guard<std::mutex> lock(control_);
-  if (auto ok = transition(DaemonEvent::start); !ok) return ok;
-  fault_.clear();
-  auto started = open_and_start();
+  if (state_.load() != DaemonState::starting) {
+    // stop() came meanwhile (the state is idle again): what was opened is closed here.
+    cancel_start_.store(false);
+    return fail("start", "stopped before the cameras had opened");
+  }
+  Result<void> started =
+      opened ? open_and_start(std::move(*opened)) : Result<void>(tl::unexpected(opened.error()));
   if (!started) {
     stop_streaming();
     enter_fault(started.error().message());
@@ -486,19 +516,8 @@ Result<void> Daemon::start() {
   return transition(DaemonEvent::started);
 }
 
-Result<void> Daemon::open_and_start() {
-  config::Rig rig = rig_;
-  pipeline::RigCameraOptions o;
-  o.simulate = config_.simulate;
-  o.sim_path = config_.sim.string();
-  o.scene_path = config_.scene.string();
-  o.rendering = [](std::size_t done, std::size_t total) {
-    if (done == 1 || done == total)
-      spdlog::info("rendering the sim cameras' images: {}/{}", done, total);
-  };
-  auto opened = pipeline::open_rig_cameras(rig, config_.rig.string(), o);
-  if (!opened) return tl::unexpected(opened.error());
-  drivers_ = std::make_unique<pipeline::RigCameras>(std::move(*opened));
+Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
+  drivers_ = std::make_unique<pipeline::RigCameras>(std::move(opened));
 
   pipeline::CaptureSettings s;
   s.camera = camera_config(config_.cameras);
@@ -632,9 +651,13 @@ void Daemon::enter_fault(const std::string& why) {
 }
 
 std::optional<json> Daemon::stop() {
+  // A start() opening the cameras gives up at the next camera; one about to begin, at once.
+  const DaemonState before = state_.load();
+  if (before == DaemonState::idle || before == DaemonState::starting) cancel_start_.store(true);
   std::lock_guard<std::mutex> lock(control_);
   const DaemonState s = state_.load();
   if (s == DaemonState::idle) return std::nullopt;
+  if (s != DaemonState::starting) cancel_start_.store(false);  // no start under way to cancel
   if (auto ok = transition(DaemonEvent::stop); !ok) return std::nullopt;
   std::optional<json> take = finish_take();
   stop_streaming();
@@ -715,12 +738,38 @@ ApiResult<json> Daemon::start_recording(const std::string& name) {
 }
 
 ApiResult<json> Daemon::stop_recording() {
+  // A take stopped before its first set reached the recorder would be left with no segment: the
+  // stop waits for that set (a few frame intervals; the control mutex is let go meanwhile).
+  const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+      std::min(5.0, 0.5 + 3.0 / std::max(config_.cameras.fps, 0.01))));
+  const auto until = Clock::now() + wait;
+  for (;;) {
+    {
+      std::lock_guard<std::mutex> lock(control_);
+      if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
+        return tl::unexpected(ApiError{409, next.error().reason});
+      }
+      if (!recorder_ || recorder_->stats().sets_written > 0 || Clock::now() >= until) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   std::lock_guard<std::mutex> lock(control_);
   if (auto next = next_daemon_state(state_.load(), DaemonEvent::record_stop); !next) {
     return tl::unexpected(ApiError{409, next.error().reason});
   }
+  const std::string path = take_path_;
   std::optional<json> take = finish_take();
   (void)transition(DaemonEvent::record_stop);
+  if (take && take->value("sets_written", std::uint64_t{0}) == 0) {
+    // Nothing was written: the take is not left behind as an empty folder that looks like one.
+    std::error_code ec;
+    const bool removed = fs::is_empty(path, ec) && fs::remove(path, ec);
+    (*take)["failed"] = true;
+    (*take)["error"] = fmt::format(
+        "no set reached the recorder within {:.1f} s of the stop: the take holds nothing{}",
+        std::chrono::duration<double>(wait).count(), removed ? " and its folder was removed" : "");
+    last_take_ = *take;
+  }
   return take.value_or(json::object());
 }
 
@@ -820,6 +869,11 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
   if (next.api.token != config_.api.token) {
     config_.api.token = next.api.token;
     r.applied.push_back("api.token");
+  }
+  if (next.api.loopback_without_token != config_.api.loopback_without_token) {
+    config_.api.loopback_without_token = next.api.loopback_without_token;
+    r.applied.push_back(
+        fmt::format("api.loopback_without_token ({})", next.api.loopback_without_token));
   }
   return r;
 }
@@ -933,7 +987,24 @@ json Daemon::take_json() const {
 }
 
 json Daemon::status() const {
-  std::lock_guard<std::mutex> lock(control_);
+  std::unique_lock<std::mutex> lock(control_, std::try_to_lock);
+  if (!lock.owns_lock()) {
+    // The end of a start holds the control mutex for a second or so (the ring, the cameras, the
+    // preview's renderer): the status of its beginning is answered meanwhile, not waited for.
+    if (state_.load() == DaemonState::starting) {
+      std::lock_guard<std::mutex> slock(starting_status_mutex_);
+      if (!starting_status_.is_null()) {
+        json j = starting_status_;
+        j["uptime_s"] = seconds_between(created_, Clock::now());
+        return j;
+      }
+    }
+    lock.lock();
+  }
+  return status_locked();
+}
+
+json Daemon::status_locked() const {
   const DaemonState s = state_.load();
   json j;
   j["state"] = std::string(to_string(s));
