@@ -19,6 +19,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "omnicap/calib/board.h"
+#include "lens_cv.h"
 #include "omnicap/calib/intrinsics.h"  // for_each_index
 
 namespace omnicap::calib::detail {
@@ -26,14 +27,6 @@ namespace omnicap::calib::detail {
 namespace {
 
 constexpr double kRadToDeg = 180.0 / M_PI;
-
-cv::Matx33d camera_matrix(const Intrinsics& k) {
-  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
-}
-
-cv::Mat distortion_of(const Distortion& d) {
-  return (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
-}
 
 /// A view's board in the world under the input rig: world_from_board, its centre, and how well
 /// its corners fit the board through the lens.
@@ -54,14 +47,25 @@ ViewPose view_pose(const config::Board& board, const config::CameraSpec& camera,
   }
   std::vector<cv::Point2d> image(view.image.begin(), view.image.end());
   const cv::Matx33d k = camera_matrix(camera.intrinsics);
-  const cv::Mat d = distortion_of(camera.distortion);
   cv::Mat rvec, tvec;
   // IPPE: the planar case's own solution (it needs 4 points or more); then Levenberg-Marquardt
-  // on the reprojection error.
-  cv::solvePnP(object, image, k, d, rvec, tvec, false, cv::SOLVEPNP_IPPE);
-  cv::solvePnPRefineLM(object, image, k, d, rvec, tvec);
+  // on the reprojection error. solvePnP knows only the pinhole lens: a fisheye view is posed from
+  // its corners undistorted (to the pixels of a lens without distortion and the same K), and its
+  // error measured through the fisheye projection.
+  if (camera.distortion.is_fisheye()) {
+    std::vector<cv::Point2f> undistorted;
+    undistort_points(camera.intrinsics, camera.distortion, view.image, undistorted, cv::noArray(),
+                     k);
+    const std::vector<cv::Point2d> pinhole(undistorted.begin(), undistorted.end());
+    cv::solvePnP(object, pinhole, k, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE);
+    cv::solvePnPRefineLM(object, pinhole, k, cv::noArray(), rvec, tvec);
+  } else {
+    const cv::Mat d = distortion_of(camera.distortion);
+    cv::solvePnP(object, image, k, d, rvec, tvec, false, cv::SOLVEPNP_IPPE);
+    cv::solvePnPRefineLM(object, image, k, d, rvec, tvec);
+  }
   std::vector<cv::Point2d> projected;
-  cv::projectPoints(object, rvec, tvec, k, d, projected);
+  project_points(object, rvec, tvec, camera.intrinsics, camera.distortion, projected);
   double sum = 0;
   for (std::size_t i = 0; i < image.size(); ++i) {
     const cv::Point2d e = projected[i] - image[i];

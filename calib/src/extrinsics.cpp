@@ -28,15 +28,14 @@
 #include "board_tracks.h"
 #include "median.h"
 #include "omnicap/calib/intrinsics.h"  // for_each_index
+#include "omnicap/core/lens.h"
 #include "pair_matching.h"
 
 namespace omnicap::calib {
 
 namespace {
 
-using detail::camera_matrix;
 using detail::detect_features;
-using detail::distortion_of;
 using detail::Features;
 using detail::match_pair;
 using detail::PairMatches;
@@ -62,11 +61,11 @@ struct Observation {
   cv::Point2f normalised;
 };
 
-/// Reprojection error in pixels through the rig's lens model (geometry.md: x_cam = R (X - C),
-/// OpenCV's k1 k2 p1 p2 k3 before K).
+/// Reprojection error in pixels through the camera's lens model (geometry.md: x_cam = R (X - C),
+/// then core's apply_lens, pinhole or fisheye, before K).
 struct Reprojection {
   double u, v;
-  std::array<double, 5> d;
+  Distortion d;
   template <typename T>
   bool operator()(const T* rotation, const T* centre, const T* point, const T* k,
                   T* residual) const {
@@ -76,10 +75,8 @@ struct Reprojection {
     // A point behind the camera gives a large residual rather than a mirrored image.
     const T z = x[2] > T(1e-6) ? x[2] : T(1e-6);
     const T xn = x[0] / z, yn = x[1] / z;
-    const T r2 = xn * xn + yn * yn;
-    const T radial = T(1) + r2 * (T(d[0]) + r2 * (T(d[1]) + r2 * T(d[4])));
-    const T xd = xn * radial + T(2 * d[2]) * xn * yn + T(d[3]) * (r2 + T(2) * xn * xn);
-    const T yd = yn * radial + T(d[2]) * (r2 + T(2) * yn * yn) + T(2 * d[3]) * xn * yn;
+    T xd, yd;
+    apply_lens(d, xn, yn, xd, yd);
     residual[0] = k[0] * xd + k[2] - T(u);
     residual[1] = k[1] * yd + k[3] - T(v);
     return true;
@@ -353,10 +350,8 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   for (const auto& m : matches) {
     if (m.xa.empty()) continue;
     std::vector<cv::Point2f> na, nb;
-    cv::undistortPoints(m.xa, na, camera_matrix(rig.cameras[m.a].intrinsics),
-                        distortion_of(rig.cameras[m.a].distortion));
-    cv::undistortPoints(m.xb, nb, camera_matrix(rig.cameras[m.b].intrinsics),
-                        distortion_of(rig.cameras[m.b].distortion));
+    detail::undistort_points(rig.cameras[m.a].intrinsics, rig.cameras[m.a].distortion, m.xa, na);
+    detail::undistort_points(rig.cameras[m.b].intrinsics, rig.cameras[m.b].distortion, m.xb, nb);
     for (std::size_t i = 0; i < m.xa.size(); ++i) {
       auto& obs = by_corner[{m.set, m.a, m.corner[i]}];
       if (obs.empty()) obs.push_back({m.a, m.xa[i], na[i]});
@@ -368,8 +363,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     if (m.xb.empty()) continue;
     const PairMatches& first = matches[m.set * pairs.size() + job % ring_pairs];
     std::vector<cv::Point2f> nc;
-    cv::undistortPoints(m.xb, nc, camera_matrix(rig.cameras[m.b].intrinsics),
-                        distortion_of(rig.cameras[m.b].distortion));
+    detail::undistort_points(rig.cameras[m.b].intrinsics, rig.cameras[m.b].distortion, m.xb, nc);
     for (std::size_t i = 0; i < m.xb.size(); ++i) {
       // m.corner[i] indexes first's matches; its corner of camera first.a starts the track.
       auto& obs = by_corner[{m.set, first.a, first.corner[m.corner[i]]}];
@@ -444,7 +438,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     const auto& d = rig.cameras[o.camera].distortion;
     const Eigen::Vector3d at = detail::board_corner(*options.board, o.corner);
     return detail::BoardCornerCost<Reprojection>{
-        Reprojection{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}},
+        Reprojection{o.pixel.x, o.pixel.y, d},
         {at.x(), at.y(), at.z()}};
   };
   ceres::Solver::Options solver;
@@ -454,7 +448,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   solver.function_tolerance = 1e-7;
   const auto residual_px = [&](std::size_t t, const Observation& o) {
     const auto& d = rig.cameras[o.camera].distortion;
-    const Reprojection r{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}};
+    const Reprojection r{o.pixel.x, o.pixel.y, d};
     std::array<double, 2> e{};
     r(rotation[o.camera].data(), centre[o.camera].data(), points[t].data(), k[o.camera].data(),
       e.data());
@@ -482,7 +476,7 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
       for (const Observation& o : track_list[t]) {
         const auto& d = rig.cameras[o.camera].distortion;
         auto* cost = new ceres::AutoDiffCostFunction<Reprojection, 2, 3, 3, 3, 4>(
-            new Reprojection{o.pixel.x, o.pixel.y, {d.k1, d.k2, d.p1, d.p2, d.k3}});
+            new Reprojection{o.pixel.x, o.pixel.y, d});
         blocks_of_camera[o.camera].push_back(problem->AddResidualBlock(
             cost, new ceres::HuberLoss(1.0), rotation[o.camera].data(), centre[o.camera].data(),
             points[t].data(), k[o.camera].data()));

@@ -23,12 +23,18 @@ namespace {
 /// The angle in degrees between the board's normal and the line of sight to its corners'
 /// centre, from a planar pose (IPPE, docs.opencv.org/4.6.0/d5/d1f/calib3d_solvePnP.html) under
 /// the nominal intrinsics without distortion: good to a few degrees, which is what screening
-/// needs.
-std::optional<double> tilt_deg(const BoardCorners& c, const Intrinsics& k) {
+/// needs. A fisheye's corners are first undistorted as an equidistant lens's (its coefficients
+/// are unknown yet, and small beside the projection itself): a pinhole reading of an image 75
+/// degrees wide would make every board near the rim look edge-on.
+std::optional<double> tilt_deg(const BoardCorners& c, const Intrinsics& k, LensModel model) {
   const cv::Matx33d K(k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+  std::vector<cv::Point2f> image = c.image;
+  if (model == LensModel::fisheye) {
+    cv::fisheye::undistortPoints(c.image, image, K, cv::Vec4d(0, 0, 0, 0), cv::noArray(), K);
+  }
   cv::Vec3d rvec, tvec;
   try {
-    if (!cv::solvePnP(c.object, c.image, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
+    if (!cv::solvePnP(c.object, image, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
       return std::nullopt;
     }
   } catch (const cv::Exception&) {
@@ -124,16 +130,6 @@ const char* const kCornerNames[4] = {"top-left", "top-right", "bottom-left", "bo
 
 }  // namespace
 
-std::string_view to_string(LensModel model) {
-  switch (model) {
-    case LensModel::pinhole:
-      return "pinhole";
-    case LensModel::fisheye:
-      return "fisheye";
-  }
-  return "?";
-}
-
 ViewDetection detect_view(const config::Board& board, std::string name, const cv::Mat& grey,
                           const Intrinsics& nominal, const IntrinsicsOptions& options) {
   ViewDetection v;
@@ -159,7 +155,7 @@ ViewDetection detect_view(const config::Board& board, std::string name, const cv
                              options.max_edge_width_px);
     return v;
   }
-  if (const auto tilt = tilt_deg(*corners, nominal)) {
+  if (const auto tilt = tilt_deg(*corners, nominal, options.model)) {
     v.tilt_deg = *tilt;
     if (*tilt > options.max_tilt_deg) {
       v.rejected = fmt::format(
@@ -321,14 +317,15 @@ Result<CameraIntrinsics> calibrate_intrinsics(std::string_view camera, const con
   }
 
   CameraIntrinsics out;
-  out.model = options.model;
   out.intrinsics =
       Intrinsics{nominal.width, nominal.height, e.K(0, 0), e.K(1, 1), e.K(0, 2), e.K(1, 2)};
   if (options.model == LensModel::pinhole) {
     const auto at = [&](std::size_t i) { return i < e.D.size() ? e.D[i] : 0.0; };
     out.distortion = Distortion{at(0), at(1), at(2), at(3), at(4)};
   } else {
-    for (std::size_t i = 0; i < 4 && i < e.D.size(); ++i) out.fisheye[i] = e.D[i];
+    std::array<double, 4> k{};
+    for (std::size_t i = 0; i < 4 && i < e.D.size(); ++i) k[i] = e.D[i];
+    out.distortion = Distortion::fisheye_lens(k);
   }
   out.rms_px = e.rms;
   for (std::size_t n = 0; n < used.size(); ++n) {

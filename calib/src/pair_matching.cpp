@@ -27,8 +27,7 @@ std::vector<std::optional<cv::Point2f>> at_infinity(const config::CameraSpec& fr
                                                     const CamFromWorld& pose_to,
                                                     const std::vector<cv::Point2f>& pixels) {
   std::vector<cv::Point2f> normalised;
-  cv::undistortPoints(pixels, normalised, camera_matrix(from.intrinsics),
-                      distortion_of(from.distortion));
+  undistort_points(from.intrinsics, from.distortion, pixels, normalised);
   const Eigen::Matrix3d to_from = pose_to.rotation * pose_from.rotation.transpose();
   std::vector<cv::Point3d> rays;
   std::vector<std::size_t> index;
@@ -41,8 +40,8 @@ std::vector<std::optional<cv::Point2f>> at_infinity(const config::CameraSpec& fr
   std::vector<std::optional<cv::Point2f>> out(pixels.size());
   if (rays.empty()) return out;
   std::vector<cv::Point2d> projected;  // of the rays' depth
-  cv::projectPoints(rays, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), camera_matrix(to.intrinsics),
-                    distortion_of(to.distortion), projected);
+  const cv::Mat zero = cv::Mat::zeros(3, 1, CV_64F);
+  project_points(rays, zero, zero, to.intrinsics, to.distortion, projected);
   for (std::size_t j = 0; j < index.size(); ++j)
     out[index[j]] =
         cv::Point2f(static_cast<float>(projected[j].x), static_cast<float>(projected[j].y));
@@ -57,14 +56,6 @@ cv::Mat grey8(const cv::Mat& image) {
   if (image.channels() == 4) cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
   if (grey.depth() == CV_16U) grey.convertTo(grey, CV_8U, 1.0 / 257);
   return grey;
-}
-
-cv::Matx33d camera_matrix(const Intrinsics& k) {
-  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
-}
-
-cv::Mat distortion_of(const Distortion& d) {
-  return (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3);
 }
 
 Features detect_features(const cv::Mat& image, int max_features) {
@@ -156,8 +147,8 @@ PairMatches match_pair(const config::CameraSpec& ca, const CamFromWorld& pa, con
   // matches instead is ill-conditioned here: ring neighbours' baselines are a few centimetres, so
   // the views are close to a pure rotation and any translation fits.
   std::vector<cv::Point2f> na, nb;
-  cv::undistortPoints(xa, na, camera_matrix(ca.intrinsics), distortion_of(ca.distortion));
-  cv::undistortPoints(xb, nb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion));
+  undistort_points(ca.intrinsics, ca.distortion, xa, na);
+  undistort_points(cb.intrinsics, cb.distortion, xb, nb);
   const Eigen::Vector3d t = pb.rotation * (pa.centre() - pb.centre());
   Eigen::Matrix3d tx;
   tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
@@ -189,13 +180,12 @@ std::vector<double> rectified_row_differences(const config::CameraSpec& ca, cons
     for (int j = 0; j < 3; ++j) rm.at<double>(i, j) = r(i, j);
   }
   const cv::Size size(ca.intrinsics.width, ca.intrinsics.height);
-  cv::Mat r1, r2, p1, p2, q;
-  cv::stereoRectify(camera_matrix(ca.intrinsics), distortion_of(ca.distortion),
-                    camera_matrix(cb.intrinsics), distortion_of(cb.distortion), size, rm, tm, r1,
-                    r2, p1, p2, q, cv::CALIB_ZERO_DISPARITY, -1);
+  cv::Mat r1, r2, p1, p2;
+  stereo_rectify(ca.intrinsics, ca.distortion, cb.intrinsics, cb.distortion, size, rm, tm, r1, r2,
+                 p1, p2);
   std::vector<cv::Point2f> ya, yb;
-  cv::undistortPoints(xa, ya, camera_matrix(ca.intrinsics), distortion_of(ca.distortion), r1, p1);
-  cv::undistortPoints(xb, yb, camera_matrix(cb.intrinsics), distortion_of(cb.distortion), r2, p2);
+  undistort_points(ca.intrinsics, ca.distortion, xa, ya, r1, p1);
+  undistort_points(cb.intrinsics, cb.distortion, xb, yb, r2, p2);
   // stereoRectify makes the baseline horizontal or vertical, whichever it is closer to; ring
   // neighbours are side by side, so rows are what must agree.
   const bool vertical = std::abs(p2.at<double>(1, 3)) > std::abs(p2.at<double>(0, 3));

@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "omnicap/config/rig.h"
+#include "lens_cv.h"
 #include "omnicap/core/camera_types.h"
 
 namespace omnicap::calib::detail {
@@ -35,8 +36,6 @@ struct PairMatches {
 
 /// 8-bit grey of an 8- or 16-bit grey, BGR or BGRA image (the same Mat when already so).
 [[nodiscard]] cv::Mat grey8(const cv::Mat& image);
-[[nodiscard]] cv::Matx33d camera_matrix(const Intrinsics& k);
-[[nodiscard]] cv::Mat distortion_of(const Distortion& d);
 
 /// Up to `max_features` corners of `image` (sub-pixel) and its pyramid.
 [[nodiscard]] Features detect_features(const cv::Mat& image, int max_features);

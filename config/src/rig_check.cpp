@@ -1,8 +1,10 @@
 // The value checks shared by parse_rig and validate_rig.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string>
+#include <vector>
 #include <unordered_map>
 #include <utility>
 
@@ -93,9 +95,23 @@ class Checker : public LocatedChecker {
       }
     }
     if (auto r = intrinsics(c.intrinsics, p + ".intrinsics"); !r) return r;
-    const auto coefficients = c.distortion.as_array();
+    const bool fisheye = c.distortion.is_fisheye();
+    if (c.distortion.model != LensModel::pinhole && !fisheye) {
+      return error(p + ".distortion", "unknown lens model (neither pinhole nor fisheye)");
+    }
+    // A rig built in code can set both; the file cannot say it, so neither may the rig.
+    if (fisheye && c.distortion.as_array() != std::array<double, 5>{}) {
+      return error(p + ".fisheye",
+                   "a fisheye lens with OpenCV's k1 k2 p1 p2 k3 set as well: a camera has "
+                   "`distortion` or `fisheye`, not both");
+    }
+    const auto pinhole = c.distortion.as_array();
+    const std::vector<double> coefficients =
+        fisheye ? std::vector<double>(c.distortion.fisheye.begin(), c.distortion.fisheye.end())
+                : std::vector<double>(pinhole.begin(), pinhole.end());
     for (std::size_t k = 0; k < coefficients.size(); ++k) {
-      const std::string path = fmt::format("{}.distortion[{}]", p, k);
+      const std::string path =
+          fmt::format("{}.{}[{}]", p, fisheye ? "fisheye" : "distortion", k);
       if (auto r = finite(path, coefficients[k]); !r) return r;
       if (std::abs(coefficients[k]) > kMaxDistortionCoefficient) {
         return error(path, fmt::format("absurd distortion coefficient {} (|k| <= {:g})",

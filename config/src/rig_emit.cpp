@@ -101,7 +101,11 @@ std::string rig_to_yaml(const Rig& rig) {
                        c.source.device.empty() ? std::string("\"\"") : text(c.source.device),
                        features.empty() ? "" : ", features: { " + features + " }");
     out += fmt::format("    intrinsics: {}\n", intrinsics(c.intrinsics));
-    if (c.distortion_given || !c.distortion.is_zero()) {
+    if (c.distortion.is_fisheye()) {
+      const auto& k = c.distortion.fisheye;
+      out += fmt::format("    fisheye: [{}, {}, {}, {}]\n", number(k[0]), number(k[1]),
+                         number(k[2]), number(k[3]));
+    } else if (c.distortion_given || !c.distortion.is_identity()) {
       const Distortion& d = c.distortion;
       out += fmt::format("    distortion: [{}, {}, {}, {}, {}]\n", number(d.k1), number(d.k2),
                          number(d.p1), number(d.p2), number(d.k3));

@@ -24,7 +24,8 @@ using detail::Names;
 // The fields each map of the format may hold (shared/spec/interfaces.md, "Rig file (YAML)").
 const Names kTopFields = {"rig", "cameras"};
 const Names kRigFields = {"name", "radius_m", "ideal"};
-const Names kCameraFields = {"id", "alpha_deg", "source", "intrinsics", "distortion", "pose"};
+const Names kCameraFields = {"id",         "alpha_deg", "source", "intrinsics",
+                             "distortion", "fisheye",   "pose"};
 const Names kSourceFields = {"driver", "device", "features"};
 const Names kIntrinsicsFields = {"width", "height", "fx", "fy", "cx", "cy"};
 const Names kPoseFields = {"R", "t"};
@@ -133,10 +134,22 @@ class RigReader : public detail::Reader {
     OMNICAP_TRY(intrinsics_field, required(fields, "intrinsics"));
     OMNICAP_TRY(c.intrinsics, intrinsics(*intrinsics_field));
 
+    const Field* fisheye = fields.find("fisheye");
     if (const Field* d = fields.find("distortion")) {
+      if (fisheye) {
+        return error(fisheye->pos, fisheye->path,
+                     "a camera has `distortion` (OpenCV's k1 k2 p1 p2 k3 model) or `fisheye` "
+                     "(OpenCV's fisheye model k1 k2 k3 k4), not both");
+      }
       std::vector<double> v;
       OMNICAP_TRY(v, numbers(*d, 5, "[k1, k2, p1, p2, k3]"));
       c.distortion = Distortion{v[0], v[1], v[2], v[3], v[4]};
+      c.distortion_given = true;
+    }
+    if (fisheye) {
+      std::vector<double> v;
+      OMNICAP_TRY(v, numbers(*fisheye, 4, "[k1, k2, k3, k4]"));
+      c.distortion = Distortion::fisheye_lens({v[0], v[1], v[2], v[3]});
       c.distortion_given = true;
     }
 

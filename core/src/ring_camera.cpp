@@ -7,6 +7,8 @@
 #include <fmt/core.h>
 #include <Eigen/Dense>
 
+#include "omnicap/core/lens.h"
+
 namespace omnicap {
 
 double wrap_two_pi(double angle_rad) {
@@ -64,16 +66,72 @@ DistortionEval evaluate_distortion(const Distortion& d, const Eigen::Vector2d& x
   return e;
 }
 
+// The angle from the optical axis that fisheye lens d images at distorted radius theta_d: the
+// root of theta_d(theta) = theta_d on the branch connected to the centre, below 90 degrees.
+Result<double> fisheye_angle(const Distortion& d, double theta_d) {
+  // Bracket the root by walking out from the axis, checking on the way that theta_d(theta)
+  // still rises (past a fold the polynomial sends farther rays back towards the centre).
+  constexpr int kSteps = 64;
+  constexpr double kStep = (kPi / 2) / kSteps;
+  double lo = 0, hi = 0;
+  bool bracketed = false;
+  for (int i = 1; i <= kSteps; ++i) {
+    const double theta = i == kSteps ? std::nextafter(kPi / 2, 0.0) : i * kStep;
+    const FisheyeRadius f = fisheye_radius(d, theta);
+    if (!(f.slope > 0))
+      return fail("", fmt::format("fisheye model folds over at {:.1f} degrees from the axis, "
+                                  "before this point (outside its valid radius)",
+                                  rad_to_deg(theta)));
+    if (f.value >= theta_d) {
+      hi = theta;
+      bracketed = true;
+      break;
+    }
+    lo = theta;
+  }
+  if (!bracketed)
+    return fail("", "this pixel's ray is at or beyond 90 degrees from the optical axis, which "
+                    "the fisheye model on normalised coordinates (x/z, y/z) cannot represent "
+                    "(lenses of more than about 170 degrees are out of scope)");
+  // Newton's method kept inside the bracket (a step that leaves it bisects instead).
+  double theta = 0.5 * (lo + hi);
+  for (int iteration = 0; iteration < 100; ++iteration) {
+    const FisheyeRadius f = fisheye_radius(d, theta);
+    const double g = f.value - theta_d;
+    if (std::abs(g) <= 1e-15 * (1 + theta_d)) return theta;
+    if (g > 0) hi = theta; else lo = theta;
+    double next = theta - g / f.slope;
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (next == theta) return theta;
+    theta = next;
+  }
+  return theta;
+}
+
+Result<Eigen::Vector2d> undistort_fisheye(const Distortion& d, const Eigen::Vector2d& distorted) {
+  const double theta_d = distorted.norm();
+  if (theta_d == 0) return Eigen::Vector2d(0, 0);
+  auto theta = fisheye_angle(d, theta_d);
+  if (!theta) return tl::unexpected(theta.error());
+  return Eigen::Vector2d(distorted * (std::tan(*theta) / theta_d));
+}
+
 }  // namespace
 
 Eigen::Vector2d distort_normalized(const Distortion& d, const Eigen::Vector2d& xy) {
+  if (d.is_fisheye()) {
+    Eigen::Vector2d out;
+    apply_lens(d, xy.x(), xy.y(), out.x(), out.y());
+    return out;
+  }
   return evaluate_distortion(d, xy).value;
 }
 
 Result<Eigen::Vector2d> undistort_normalized(const Distortion& d,
                                              const Eigen::Vector2d& distorted) {
-  if (d.is_zero()) return distorted;
+  if (d.is_identity()) return distorted;
   if (!distorted.allFinite()) return fail("", "pixel is not finite");
+  if (d.is_fisheye()) return undistort_fisheye(d, distorted);
   // Newton's method from the distorted point, with step halving so that a step never increases
   // the residual (OpenCV's fixed-point iteration diverges for strong distortion).
   constexpr double kTolerance = 1e-12;
@@ -143,6 +201,11 @@ Intrinsics scaled_intrinsics(const Intrinsics& k, double scale) {
 }
 
 bool distortion_is_monotonic_at(const Distortion& d, const Eigen::Vector2d& xy) {
+  if (d.is_fisheye()) {
+    // d(r_d)/dr = theta_d'(theta) / (1 + r^2): the slope of the polynomial in theta decides.
+    const FisheyeRadius f = fisheye_radius(d, std::atan(xy.norm()));
+    return f.value >= 0 && f.slope > 0;
+  }
   const double r2 = xy.squaredNorm();
   const double factor = 1 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3));
   const double slope = 1 + r2 * (3 * d.k1 + r2 * (5 * d.k2 + r2 * 7 * d.k3));

@@ -86,7 +86,8 @@ std::optional<Ray> lens_ray(const Intrinsics& k, const Distortion& d,
                             const CamFromWorld& cam_from_world, const Eigen::Vector2d& pixel) {
   auto ray = back_project(k, d, cam_from_world, pixel);
   if (!ray) return std::nullopt;
-  if (!d.is_zero()) {
+  // The fisheye inverse stays on the centre's branch by construction (undistort_normalized).
+  if (!d.is_identity() && !d.is_fisheye()) {
     // back_project's inverse can land on the far branch of the radial polynomial, where
     // 1 + k1 r^2 + k2 r^4 + k3 r^6 < 0 mirrors the point through the centre (and the Jacobian's
     // determinant is positive again): no lens images a ray there.

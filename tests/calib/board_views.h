@@ -36,6 +36,16 @@ inline Distortion truth_distortion() {
   return {-0.2, 0.05, 0.0007, -0.0004, 0.0};
 }
 
+/// A fisheye lens to film: OpenCV's fisheye model on a 1024 x 1024 image, about 150 degrees
+/// across the diagonal (75 degrees off the axis in the image's corners), principal point a
+/// little off centre.
+inline Intrinsics fisheye_truth_intrinsics() {
+  return {1024, 1024, 330.0, 330.8, 515.2, 508.6};
+}
+inline Distortion fisheye_truth_distortion() {
+  return Distortion::fisheye_lens({0.035, -0.012, 0.004, -0.0006});
+}
+
 inline config::Board chessboard() {
   config::Board b;
   b.type = config::BoardType::chessboard;
@@ -127,12 +137,26 @@ inline std::vector<BoardPose> spread_poses(const config::Board& board, const Int
                         .toRotationMatrix();
     const Eigen::Vector3d centre(board.width_m() / 2, board.height_m() / 2, 0);
     const double z = distance * (0.85 + 0.3 * ((i * 7) % 5) / 4.0);
+    const Eigen::Matrix3d turn = pose.rotation;
     for (double pull = partial ? 0.3 : 0.0; pull <= 1.0; pull += 0.01) {
       const Eigen::Vector2d target =
           (1 - pull) * Eigen::Vector2d(aim.x() * (k.width - 1), aim.y() * (k.height - 1)) +
           pull * Eigen::Vector2d(k.cx, k.cy);
-      const Eigen::Vector3d ray((target.x() - k.cx) / k.fx, (target.y() - k.cy) / k.fy, 1);
-      pose.translation = z * ray - pose.rotation * centre;
+      const Eigen::Vector2d normalised((target.x() - k.cx) / k.fx, (target.y() - k.cy) / k.fy);
+      if (d.is_fisheye()) {
+        // A fisheye sees up to 75 degrees off its axis: the board is aimed through the lens'
+        // own inverse, faces the line of sight (turned by the same angles about it, or it
+        // would be edge-on at the image's rim) and keeps its distance along the ray.
+        const Eigen::Vector2d xy = undistort_normalized(d, normalised).value();
+        const Eigen::Vector3d ray = Eigen::Vector3d(xy.x(), xy.y(), 1).normalized();
+        pose.rotation =
+            Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), ray).toRotationMatrix() *
+            turn;
+        pose.translation = z * ray - pose.rotation * centre;
+      } else {
+        const Eigen::Vector3d ray(normalised.x(), normalised.y(), 1);
+        pose.translation = z * ray - pose.rotation * centre;
+      }
       if (partial || board_inside(board, pose, k, d, 3)) break;
     }
     poses.push_back(pose);
@@ -173,22 +197,28 @@ inline Eigen::Vector2d truth_corner(const config::Board& board, const BoardPose&
       k, d, pose.apply(Eigen::Vector3d(i * board.square_m, j * board.square_m, 0)));
 }
 
-/// The views of spread_poses(board, truth lens, n), rendered with supersample 3 and noise 1
+/// The views of spread_poses(board, lens k and d, n), rendered with supersample 3 and noise 1
 /// (seed = view index + 1), as PNG files view_00.png ... in a folder of the build tree. They
 /// are rendered by the first test that asks and reused by the others (each test is its own
 /// process under CTest); every file is written under a temporary name and renamed, so tests
 /// running at once never read half a file. The folder's name holds every parameter and a
 /// version of the poses (v5; count it up when spread_poses changes): delete
 /// build/tests/calib-views after changing the renderer.
-inline std::vector<std::filesystem::path> cached_views(const config::Board& board, int n) {
+inline std::vector<std::filesystem::path> cached_views(const config::Board& board, int n,
+                                                      const Intrinsics& k = truth_intrinsics(),
+                                                      const Distortion& d = truth_distortion()) {
   namespace fs = std::filesystem;
-  const Intrinsics k = truth_intrinsics();
-  const Distortion d = truth_distortion();
+  // A fisheye lens' folder names its model and coefficients; the pinhole folders keep their
+  // names.
+  const std::string lens =
+      d.is_fisheye() ? fmt::format("-fisheye{}_{}_{}_{}", d.fisheye[0], d.fisheye[1],
+                                   d.fisheye[2], d.fisheye[3])
+                     : "";
   const fs::path dir =
       fs::path(OMNICAP_CALIB_VIEWS_DIR) /
-      fmt::format("v5-{}-{}x{}-{}-{}-{}-{}x{}-f{}-k{}_{}-n{}", to_string(board.type), board.cols,
+      fmt::format("v5-{}-{}x{}-{}-{}-{}-{}x{}-f{}-k{}_{}{}-n{}", to_string(board.type), board.cols,
                   board.rows, board.square_m, board.marker_m, board.dictionary, k.width, k.height,
-                  k.fx, d.k1, d.k2, n);
+                  k.fx, d.k1, d.k2, lens, n);
   fs::create_directories(dir);
   const auto poses = spread_poses(board, k, d, n);
   std::vector<fs::path> files;

@@ -67,6 +67,11 @@ std::string png_chunk(const std::vector<unsigned char>& png, const char* type) {
   return {};
 }
 
+std::string file_text(const fs::path& path) {
+  const std::vector<unsigned char> bytes = file_bytes(path);
+  return {bytes.begin(), bytes.end()};
+}
+
 class CalibrateCli : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -180,13 +185,83 @@ TEST_F(CalibrateCli, RefusesAMissingOrAnUnknownCameraFolder) {
   expect_refused(intrinsics(), "camera cam01 of " + rig_.string() + ": no folder");
 }
 
-TEST_F(CalibrateCli, RefusesAnImpossibleBoardAndTheFisheyeModel) {
+TEST_F(CalibrateCli, RefusesAnImpossibleBoard) {
   dir_.write("board.yaml",
              "{ type: charuco, cols: 9, rows: 6, square_m: 0.04, marker_m: 0.05, "
              "dictionary: DICT_5X5_100 }");
   expect_refused(intrinsics(), "marker_m: 0.05 must be smaller than square_m 0.04");
-  expect_refused(intrinsics({"--model", "fisheye"}),
-                 "--model fisheye: the rig file has no fisheye");
+}
+
+TEST_F(CalibrateCli, FisheyeModelWritesTheFisheyeFieldAndPinholeTheDistortion) {
+  // One fisheye camera of about 150 degrees (board_views.h), whose rig file still holds a
+  // pinhole `distortion`: --model fisheye replaces it with `fisheye`.
+  const Intrinsics truth = fisheye_truth_intrinsics();
+  const Distortion truth_d = fisheye_truth_distortion();
+  config::Rig rig = nominal_rig();
+  rig.cameras.resize(1);
+  rig.cameras[0].intrinsics = {1024, 1024, 340.0, 340.0, 511.5, 511.5};
+  rig.cameras[0].distortion = Distortion{-0.1, 0.01, 0, 0, 0};
+  rig.cameras[0].distortion_given = true;
+  rig.ideal = config::mean_intrinsics(rig.cameras);
+  ASSERT_TRUE(config::save_rig_file(rig, rig_));
+  fs::remove_all(images_);
+  fs::create_directories(images_ / "cam00");
+  for (const auto& f : cached_views(chessboard(), 20, truth, truth_d))
+    fs::copy(f, images_ / "cam00" / f.filename());
+
+  const auto r = intrinsics({"--model", "fisheye", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json report = json::parse(r.out);
+  EXPECT_EQ(report["model"], "fisheye");
+  ASSERT_EQ(report["cameras"].size(), 1u);
+  const json& c = report["cameras"][0];
+  EXPECT_EQ(c["model"], "fisheye");
+  EXPECT_EQ(c["fisheye"].size(), 4u);
+  EXPECT_FALSE(c.contains("distortion")) << c;
+  EXPECT_LT(c["rms_px"].get<double>(), 0.3);
+  const std::string text = file_text(out_);
+  EXPECT_THAT(text, HasSubstr("    fisheye: ["));
+  EXPECT_THAT(text, ::testing::Not(HasSubstr("distortion:")));
+  const auto written = config::load_rig_file(out_);
+  ASSERT_TRUE(written) << written.error().message();
+  const config::CameraSpec& cam = written->cameras[0];
+  EXPECT_EQ(cam.distortion.model, LensModel::fisheye);
+  EXPECT_EQ(cam.distortion.fisheye[0], c["fisheye"][0].get<double>());
+  EXPECT_NEAR(cam.intrinsics.fx / truth.fx, 1, 0.002);
+  EXPECT_NEAR(cam.intrinsics.fy / truth.fy, 1, 0.002);
+  EXPECT_NEAR(cam.intrinsics.cx, truth.cx, 2);
+  EXPECT_NEAR(cam.intrinsics.cy, truth.cy, 2);
+  EXPECT_LT(calib::max_model_difference_px(truth, truth_d, cam.intrinsics, cam.distortion, 8),
+            0.5);
+
+  // And back: a camera whose rig holds `fisheye`, calibrated with --model pinhole from the
+  // pinhole lens' views, gets `distortion` and loses `fisheye`.
+  config::Rig pinhole = nominal_rig();
+  pinhole.cameras.resize(1);
+  pinhole.cameras[0].distortion = Distortion::fisheye_lens({0.01, 0, 0, 0});
+  pinhole.ideal = config::mean_intrinsics(pinhole.cameras);
+  ASSERT_TRUE(config::save_rig_file(pinhole, rig_));
+  fs::remove_all(images_);
+  fs::create_directories(images_ / "cam00");
+  for (const auto& f : cached_views(chessboard(), kViews))
+    fs::copy(f, images_ / "cam00" / f.filename());
+  fs::remove(out_);
+  const auto p = intrinsics({"--model", "pinhole", "--json"});
+  ASSERT_EQ(p.exit_code, 0) << p.err;
+  const json pinhole_report = json::parse(p.out);
+  EXPECT_EQ(pinhole_report["model"], "pinhole");
+  EXPECT_EQ(pinhole_report["cameras"][0]["distortion"].size(), 5u);
+  EXPECT_FALSE(pinhole_report["cameras"][0].contains("fisheye"));
+  const std::string pinhole_text = file_text(out_);
+  EXPECT_THAT(pinhole_text, HasSubstr("    distortion: ["));
+  EXPECT_THAT(pinhole_text, ::testing::Not(HasSubstr("fisheye:")));
+  const auto back = config::load_rig_file(out_);
+  ASSERT_TRUE(back) << back.error().message();
+  EXPECT_EQ(back->cameras[0].distortion.model, LensModel::pinhole);
+  EXPECT_LT(calib::max_model_difference_px(truth_intrinsics(), truth_distortion(),
+                                           back->cameras[0].intrinsics,
+                                           back->cameras[0].distortion, 8),
+            0.5);
 }
 
 TEST(CalibrateBoardCli, WritesAPrintableBoardWithItsSize) {

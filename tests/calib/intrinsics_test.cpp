@@ -172,18 +172,80 @@ namespace {
 
 TEST(IntrinsicsViews, FisheyeModelFitsToo) {
   // OpenCV's fisheye model is not the lens the sim filmed (that is the 5-parameter one), but
-  // over a 56 degree field it fits it closely; the rig file cannot hold it yet (the CLI refuses).
+  // over a 56 degree field it fits it closely.
   const config::Board board = chessboard();
   std::vector<calib::ViewDetection> views = detect_all(board);
   calib::IntrinsicsOptions options;
-  options.model = calib::LensModel::fisheye;
+  options.model = LensModel::fisheye;
   const auto estimate = calib::calibrate_intrinsics("cam00", board, views, nominal(), options);
   ASSERT_TRUE(estimate) << estimate.error().message();
-  EXPECT_EQ(estimate->model, calib::LensModel::fisheye);
+  EXPECT_EQ(estimate->distortion.model, LensModel::fisheye);
   EXPECT_LT(estimate->rms_px, 0.5);
-  EXPECT_TRUE(estimate->distortion.is_zero());
-  EXPECT_NE(estimate->fisheye[0], 0.0);
+  EXPECT_EQ(estimate->distortion.as_array(), (std::array<double, 5>{}));
+  EXPECT_NE(estimate->distortion.fisheye[0], 0.0);
   EXPECT_NEAR(estimate->intrinsics.cx, truth_intrinsics().cx, 3);
+}
+
+constexpr int kFisheyeViews = 20;
+
+/// The fisheye's nominal values before calibration: a few % off, centred.
+Intrinsics fisheye_nominal() {
+  return {1024, 1024, 340.0, 340.0, 511.5, 511.5};
+}
+
+TEST(IntrinsicsFisheye, RecoversTheTruthFisheyeLens) {
+  // The sim films a fisheye of about 150 degrees across the diagonal (board_views.h); the
+  // estimate meets issue 26's bar for it as for the pinhole lens.
+  const config::Board board = chessboard();
+  const Intrinsics truth = fisheye_truth_intrinsics();
+  const Distortion truth_d = fisheye_truth_distortion();
+  calib::IntrinsicsOptions options;
+  options.model = LensModel::fisheye;
+  std::vector<calib::ViewDetection> views;
+  for (const auto& file : cached_views(board, kFisheyeViews, truth, truth_d)) {
+    const cv::Mat grey = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
+    views.push_back(
+        calib::detect_view(board, file.filename().string(), grey, fisheye_nominal(), options));
+  }
+  std::size_t usable = 0;
+  for (const auto& v : views) {
+    usable += v.rejected.empty();
+    EXPECT_EQ(v.rejected, "") << v.name;
+  }
+  const auto estimate =
+      calib::calibrate_intrinsics("cam00", board, views, fisheye_nominal(), options);
+  ASSERT_TRUE(estimate) << estimate.error().message();
+  EXPECT_EQ(estimate->distortion.model, LensModel::fisheye);
+  const Intrinsics& k = estimate->intrinsics;
+  EXPECT_NEAR(k.fx / truth.fx, 1, 0.002);
+  EXPECT_NEAR(k.fy / truth.fy, 1, 0.002);
+  EXPECT_NEAR(k.cx, truth.cx, 2);
+  EXPECT_NEAR(k.cy, truth.cy, 2);
+  // Over the whole image, out to 75 degrees off the axis in its corners.
+  const double model =
+      calib::max_model_difference_px(truth, truth_d, k, estimate->distortion, 8);
+  EXPECT_LT(model, 0.5);
+  EXPECT_LT(estimate->rms_px, 0.3);
+  EXPECT_FALSE(estimate->coverage.poor) << estimate->coverage.summary;
+  const auto& c = estimate->distortion.fisheye;
+  std::printf(
+      "fisheye: fx %.3f (%.4f %%) fy %.3f (%.4f %%) cx %.3f (%+.3f) cy %.3f (%+.3f) k %.5f %.5f "
+      "%.5f %.5f model %.3f px rms %.3f px views %zu of %zu usable\n",
+      k.fx, 100 * (k.fx / truth.fx - 1), k.fy, 100 * (k.fy / truth.fy - 1), k.cx, k.cx - truth.cx,
+      k.cy, k.cy - truth.cy, c[0], c[1], c[2], c[3], model, estimate->rms_px,
+      estimate->views.size(), usable);
+}
+
+TEST(IntrinsicsFisheye, ModelDifferenceComparesAcrossModels) {
+  // The measure follows each lens' own model: a fisheye against itself is 0, against a pinhole
+  // lens without distortion and the same K it is the fisheye's whole bending, large at the rim.
+  const Intrinsics k = fisheye_truth_intrinsics();
+  const Distortion d = fisheye_truth_distortion();
+  EXPECT_LT(calib::max_model_difference_px(k, d, k, d), 1e-9);
+  Intrinsics shifted = k;
+  shifted.cy += 0.5;
+  EXPECT_NEAR(calib::max_model_difference_px(k, d, shifted, d), 0.5, 1e-9);
+  EXPECT_GT(calib::max_model_difference_px(k, d, k, Distortion{}), 100);
 }
 
 }  // namespace

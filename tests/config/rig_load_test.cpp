@@ -56,7 +56,7 @@ TEST(DefaultRig, IsSim16) {
     EXPECT_EQ(c.intrinsics.cy, 511.5);
     // 80 degrees horizontal field of view, edge to edge of the outer pixels.
     EXPECT_NEAR(rad_to_deg(2 * std::atan(512.0 / c.intrinsics.fx)), 80.0, 1e-12);
-    EXPECT_TRUE(c.distortion.is_zero());
+    EXPECT_TRUE(c.distortion.is_identity());
     EXPECT_FALSE(c.pose.has_value());
     EXPECT_EQ(c.intrinsics, rig.ideal);
   }
@@ -160,6 +160,49 @@ TEST(RoundTrip, PosesDistortionAndStringsAreExact) {
   EXPECT_TRUE(again.cameras[0].pose.has_value());
   EXPECT_FALSE(again.cameras[2].pose.has_value());
   EXPECT_EQ(again.cameras[1].distortion.p1, 1e-7);
+}
+
+TEST(Fisheye, FieldLoadsAsTheFisheyeLensAndIsWrittenBack) {
+  const std::string yaml = R"(rig: { name: wide, radius_m: 0.2 }
+cameras:
+  - id: a
+    alpha_deg: 0
+    source: { driver: sim, device: "" }
+    intrinsics: { width: 1024, height: 1024, fx: 330, fy: 331, cx: 511.5, cy: 511.5 }
+    fisheye: [-0.0123456789, 0.002, -1e-4, 3.3e-5]   # OpenCV's fisheye model
+  - id: b
+    alpha_deg: 180
+    source: { driver: sim, device: "" }
+    intrinsics: { width: 1024, height: 1024, fx: 330, fy: 331, cx: 511.5, cy: 511.5 }
+    distortion: [-0.1, 0.01, 0, 0, 0]
+)";
+  const Rig rig = must(parse_rig(yaml, "wide.yaml"));
+  const Distortion& lens = rig.cameras[0].distortion;
+  EXPECT_EQ(lens.model, LensModel::fisheye);
+  EXPECT_EQ(lens.fisheye, (std::array<double, 4>{-0.0123456789, 0.002, -1e-4, 3.3e-5}));
+  EXPECT_EQ(lens.as_array(), (std::array<double, 5>{}));
+  EXPECT_TRUE(rig.cameras[0].distortion_given);
+  // The other camera's `distortion` keeps its meaning.
+  EXPECT_EQ(rig.cameras[1].distortion, (Distortion{-0.1, 0.01, 0, 0, 0}));
+  EXPECT_EQ(rig.cameras[1].distortion.model, LensModel::pinhole);
+
+  const std::string written = rig_to_yaml(rig);
+  EXPECT_NE(written.find("    fisheye: [-0.0123456789, 0.002, -0.0001, 3.3e-05]\n"),
+            std::string::npos)
+      << written;
+  const YAML::Node doc = YAML::Load(written);
+  EXPECT_FALSE(doc["cameras"][0]["distortion"]) << written;
+  EXPECT_FALSE(doc["cameras"][1]["fisheye"]) << written;
+  EXPECT_EQ(must(parse_rig(written, "again.yaml")), rig);
+
+  // A fisheye lens with zero coefficients is still a fisheye (the equidistant projection) and
+  // is written as one.
+  Rig equidistant = rig;
+  equidistant.cameras[0].distortion = Distortion::fisheye_lens({0, 0, 0, 0});
+  equidistant.cameras[0].distortion_given = false;
+  const std::string zero = rig_to_yaml(equidistant);
+  EXPECT_NE(zero.find("    fisheye: [0, 0, 0, 0]\n"), std::string::npos) << zero;
+  EXPECT_EQ(must(parse_rig(zero, "zero.yaml")).cameras[0].distortion.model, LensModel::fisheye);
 }
 
 TEST(RoundTrip, OutputIsBlockYamlWithFlowLeaves) {
@@ -317,6 +360,21 @@ TEST(Validate, CodeBuiltRigsGetFieldPaths) {
   r = validate_rig(nan_k, "built");
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().where, "built: cameras[2].distortion[3]");
+
+  Rig nan_fisheye = good;
+  nan_fisheye.cameras[2].distortion = Distortion::fisheye_lens({0.1, INFINITY, 0, 0});
+  r = validate_rig(nan_fisheye, "built");
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, "built: cameras[2].fisheye[1]");
+  EXPECT_EQ(r.error().reason, "not finite (inf)");
+
+  Rig both = good;
+  both.cameras[4].distortion = Distortion::fisheye_lens({0.1, 0, 0, 0});
+  both.cameras[4].distortion.k1 = -0.2;
+  r = validate_rig(both, "built");
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, "built: cameras[4].fisheye");
+  EXPECT_NE(r.error().reason.find("not both"), std::string::npos) << r.error().reason;
 
   Rig bad_driver = good;
   bad_driver.cameras[1].source.driver = static_cast<Driver>(7);

@@ -81,6 +81,8 @@ TEST_F(SaveRig, RoundTripOfEditedRigThroughTheFile) {
   Rig rig = rig_;
   rig.name = "edited";
   rig.cameras[3].distortion = Distortion{-0.25, 0.125, 1e-4, -2e-4, 0.01};
+  rig.cameras[5].distortion = Distortion::fisheye_lens({-0.03125, 0.004, -1.5e-4, 2e-5});
+  rig.cameras[5].distortion_given = true;
   CamFromWorld pose = rig.cam_from_world(3);
   pose.translation.x() += 0.003;
   rig.cameras[3].pose = pose;

@@ -217,6 +217,52 @@ TEST(Rectify, ShrinkAreaMatchesOpenCvsAreaResize) {
   EXPECT_LE(cv::norm(out, expected, cv::NORM_INF), 1.0);
 }
 
+TEST(Rectify, AFisheyeRingMatchesTheIdealCamerasAtInfinity) {
+  // Four fisheye cameras (OpenCV's fisheye model, about 130 degrees across, 128 px), each turned
+  // off its ideal pose: rectified, each matches what its ideal 80-degree camera sees.
+  config::Rig rig = test::small_rig(4, 128, 80);
+  const drivers::sim::SceneSnapshot scene(sky(), 0);
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    config::CameraSpec& c = rig.cameras[i];
+    c.intrinsics.fx = 70.0 + i;
+    c.intrinsics.fy = 70.5 + i;
+    c.intrinsics.cx += 1.5 - static_cast<double>(i);
+    c.distortion = Distortion::fisheye_lens({0.02 * static_cast<double>(i), -0.01, 0.002, 0});
+    c.distortion_given = true;
+    const CamFromWorld ideal = ideal_cam_from_world(deg_to_rad(c.alpha_deg), rig.radius_m);
+    CamFromWorld pose;
+    pose.rotation = Eigen::AngleAxisd(deg_to_rad(1.5 + 0.5 * static_cast<double>(i)),
+                                      Eigen::Vector3d(0.2, 1, -0.3 * static_cast<double>(i))
+                                          .normalized())
+                        .toRotationMatrix() *
+                    ideal.rotation;
+    pose.translation = ideal.translation;
+    c.pose = pose;
+  }
+  for (std::size_t i = 0; i < rig.cameras.size(); ++i) {
+    const cv::Mat input = *drivers::sim::render_rig_camera(scene, rig, i, fine());
+    const cv::Mat expected = truth(scene, rig, i, 1);
+    const auto map = make_rectify_map(rig, i);
+    ASSERT_TRUE(map) << map.error().message();
+    EXPECT_DOUBLE_EQ(map->coverage, 1.0) << i;  // the fisheye sees all of the ideal view
+    cv::Mat out;
+    cv::Mat scratch;
+    ASSERT_TRUE(rectify(*map, input, out, scratch));
+    const double aligned = psnr(out, expected, inner(*map, 3));
+    EXPECT_GT(aligned, 35) << "camera " << i << ": rectified vs the ideal camera";
+    RecordProperty("psnr_db_" + std::to_string(i), std::to_string(aligned));
+
+    // Read as a pinhole lens with the same K, the same image is far off: the model matters.
+    config::Rig as_pinhole = rig;
+    as_pinhole.cameras[i].distortion = Distortion{};
+    const auto wrong = make_rectify_map(as_pinhole, i);
+    ASSERT_TRUE(wrong);
+    cv::Mat wrong_out;
+    ASSERT_TRUE(rectify(*wrong, input, wrong_out, scratch));
+    EXPECT_LT(psnr(wrong_out, expected, inner(*map, 3) & inner(*wrong, 3)), aligned - 10) << i;
+  }
+}
+
 TEST(Rectify, PixelsPastTheLensFoldOrOutsideTheImageAreNotSampled) {
   config::Rig rig = test::small_rig(4, 64, 120);   // wide: the corners reach far out
   rig.cameras[0].distortion = {-0.3, 0, 0, 0, 0};  // folds at r^2 = 1/0.9

@@ -169,15 +169,6 @@ json intrinsics_json(const Intrinsics& k) {
 
 void run_intrinsics(const IntrinsicsCommand& o) {
   const auto started = Clock::now();
-  if (o.model == "fisheye") {
-    // calib/ estimates the fisheye model, but the rig file (interfaces.md) holds only OpenCV's
-    // k1 k2 p1 p2 k3, and core's projection knows no other: a rig written with it would be
-    // read as a pinhole lens by everything downstream.
-    throw BadInput(
-        "--model fisheye: the rig file has no fisheye lens model yet (its distortion is OpenCV's "
-        "k1 k2 p1 p2 k3), so a fisheye estimate cannot be written to a rig; see "
-        "docs/calibration.md, \"Intrinsics\"");
-  }
   const config::Board board = value_or_bad_input(config::load_board_file(o.board_path));
   const LoadedRig loaded = load_rig_or_default(o.rig_path);
   check_out_dir(o.out, "--out");
@@ -185,7 +176,7 @@ void run_intrinsics(const IntrinsicsCommand& o) {
   const std::vector<CameraFiles> cameras = list_views(o.images_dir, loaded);
 
   calib::IntrinsicsOptions options;
-  options.model = calib::LensModel::pinhole;
+  options.model = o.model == "fisheye" ? LensModel::fisheye : LensModel::pinhole;
   options.min_views = o.min_views;
   options.max_edge_width_px = o.max_blur_px;
   options.max_tilt_deg = o.max_tilt_deg;
@@ -263,13 +254,18 @@ void run_intrinsics(const IntrinsicsCommand& o) {
     const calib::CameraIntrinsics& e = *estimate;
     const Intrinsics& k = e.intrinsics;
     const Distortion& d = e.distortion;
+    const std::string lens =
+        d.is_fisheye()
+            ? fmt::format("fisheye k1 {:.5f} k2 {:.5f} k3 {:.5f} k4 {:.5f}", d.fisheye[0],
+                          d.fisheye[1], d.fisheye[2], d.fisheye[3])
+            : fmt::format("k1 {:.5f} k2 {:.5f} p1 {:.6f} p2 {:.6f} k3 {:.5f}", d.k1, d.k2, d.p1,
+                          d.p2, d.k3);
     fmt::print(report,
                "{}: rms {:.3f} px from {} of {} views; fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f}; "
-               "k1 {:.5f} k2 {:.5f} p1 {:.6f} p2 {:.6f} k3 {:.5f} (was fx {:.2f} fy {:.2f} cx "
-               "{:.2f} cy {:.2f})\n",
+               "{} (was fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f})\n",
                spec.id, e.rms_px, e.views.size(), detections[c].size(), k.fx, k.fy, k.cx, k.cy,
-               d.k1, d.k2, d.p1, d.p2, d.k3, spec.intrinsics.fx, spec.intrinsics.fy,
-               spec.intrinsics.cx, spec.intrinsics.cy);
+               lens, spec.intrinsics.fx, spec.intrinsics.fy, spec.intrinsics.cx,
+               spec.intrinsics.cy);
     std::string per_view;
     json views_json = json::array();
     for (const calib::ViewError& v : e.views) {
@@ -291,16 +287,20 @@ void run_intrinsics(const IntrinsicsCommand& o) {
                  "and corners\n",
                  spec.id, e.coverage.summary);
     }
-    json dist = json::array({d.k1, d.k2, d.p1, d.p2, d.k3});
+    // The lens as the rig file holds it: `distortion` (pinhole) or `fisheye`, never both.
+    const bool fisheye = d.is_fisheye();
+    const json coefficients =
+        fisheye ? json::array({d.fisheye[0], d.fisheye[1], d.fisheye[2], d.fisheye[3]})
+                : json::array({d.k1, d.k2, d.p1, d.p2, d.k3});
     cameras_json.push_back(
         {{"id", spec.id},
-         {"model", to_string(e.model)},
+         {"model", to_string(d.model)},
          {"rms_px", e.rms_px},
          {"views_used", e.views.size()},
          {"views_rejected", rejected},
          {"views", views_json},
          {"intrinsics", intrinsics_json(k)},
-         {"distortion", dist},
+         {fisheye ? "fisheye" : "distortion", coefficients},
          {"coverage",
           {{"cells", calib::kCoverageCols * calib::kCoverageRows},
            {"cells_filled", e.coverage.cells_filled},
@@ -336,6 +336,8 @@ void run_intrinsics(const IntrinsicsCommand& o) {
     if (!cv::imencode(".png", picture, png)) throw CommandFailed("cannot encode a coverage PNG");
     write_atomically(pictures / (spec.id + ".png"), png.data(), png.size());
     spec.intrinsics = e.intrinsics;
+    // The estimate replaces the lens whole: a fisheye one writes `fisheye` and drops any
+    // `distortion`, a pinhole one the other way round (rig_to_yaml writes the model's field).
     spec.distortion = e.distortion;
     spec.distortion_given = true;
   }
@@ -347,7 +349,8 @@ void run_intrinsics(const IntrinsicsCommand& o) {
   fmt::print(report, "wrote {} ({} cameras) and the coverage pictures in {}/ in {:.2f} s\n", o.out,
              cameras.size(), pictures.string(), seconds);
   if (o.json) {
-    const json out = {{"cameras", cameras_json},
+    const json out = {{"model", to_string(options.model)},
+                      {"cameras", cameras_json},
                       {"rms_px", corner_count ? std::sqrt(squared_sum / corner_count) : 0.0},
                       {"rig", o.out},
                       {"seconds", seconds},
@@ -378,10 +381,11 @@ void add_calibrate_intrinsics(CLI::App& calibrate) {
   auto i = std::make_shared<IntrinsicsCommand>();
   CLI::App* intrinsics = calibrate.add_subcommand(
       "intrinsics",
-      "Estimate each camera's intrinsics and distortion from views of a board: DIR holds "
+      "Estimate each camera's intrinsics and lens from views of a board: DIR holds "
       "<camera id>/*.png. Views without the board, blurred, too oblique or with too few corners "
-      "are rejected with the reason; writes the rig with each camera's intrinsics and "
-      "distortion replaced (everything else kept) and a coverage picture per camera in "
+      "are rejected with the reason; writes the rig with each camera's intrinsics and lens "
+      "replaced (`distortion` for --model pinhole, `fisheye` for --model fisheye; everything "
+      "else kept) and a coverage picture per camera in "
       "RIG_OUT.coverage/. Exit 2 naming the camera or file when the input cannot support an "
       "estimate; the rig is then not written.");
   intrinsics->add_option("--board", i->board_path, "Board file (YAML)")->required();
@@ -392,8 +396,9 @@ void add_calibrate_intrinsics(CLI::App& calibrate) {
   intrinsics->add_option("--out", i->out, "The rig file to write")->required();
   intrinsics
       ->add_option("--model", i->model,
-                   "Lens model: pinhole (OpenCV's k1 k2 p1 p2 k3) or fisheye (not yet writable "
-                   "to a rig file)")
+                   "Lens model: pinhole (OpenCV's k1 k2 p1 p2 k3, the rig's `distortion`) or "
+                   "fisheye (OpenCV's equidistant k1 k2 k3 k4, the rig's `fisheye`; fields of "
+                   "view up to about 170 degrees)")
       ->check(CLI::IsMember({"pinhole", "fisheye"}))
       ->capture_default_str();
   intrinsics->add_flag("--json", i->json, "Print the report as one JSON object on stdout");

@@ -19,11 +19,12 @@ void print_summary(const LoadedRig& loaded) {
   const config::Rig& rig = loaded.rig;
   const Intrinsics& k = rig.ideal;
   std::map<std::string, int> drivers;
-  int measured_poses = 0, distorted = 0;
+  int measured_poses = 0, distorted = 0, fisheye = 0;
   for (const auto& cam : rig.cameras) {
     ++drivers[std::string(config::to_string(cam.source.driver))];
     measured_poses += cam.pose.has_value();
-    distorted += !cam.distortion.is_zero();
+    distorted += !cam.distortion.is_identity();
+    fisheye += cam.distortion.is_fisheye();
   }
   std::string driver_list;
   for (const auto& [name, count] : drivers)
@@ -40,8 +41,9 @@ void print_summary(const LoadedRig& loaded) {
              rig.cameras.front().id, rig.cameras.back().id, rig.cameras.front().alpha_deg,
              rig.cameras.back().alpha_deg, rad_to_deg(widest_ring_gap_rad(rig)));
   fmt::print("  sources    {}\n", driver_list);
-  fmt::print("  poses      {} ideal, {} measured; {} with lens distortion\n",
-             rig.cameras.size() - measured_poses, measured_poses, distorted);
+  fmt::print("  poses      {} ideal, {} measured; {} with lens distortion{}\n",
+             rig.cameras.size() - measured_poses, measured_poses, distorted,
+             fisheye > 0 ? fmt::format(" ({} of them fisheye)", fisheye) : "");
 }
 
 }  // namespace

@@ -26,15 +26,8 @@
 
 namespace omnicap::calib {
 
-enum class LensModel {
-  pinhole,  // OpenCV's k1 k2 p1 p2 k3 (the rig file's model)
-  fisheye,  // OpenCV's fisheye model k1 k2 k3 k4 (cv::fisheye)
-};
-
-/// "pinhole" or "fisheye" ("?" outside the enum). Pure; any thread.
-[[nodiscard]] std::string_view to_string(LensModel model);
-
 struct IntrinsicsOptions {
+  /// The lens model estimated (core's LensModel: the rig file's `distortion` or `fisheye`).
   LensModel model = LensModel::pinhole;
   /// A camera needs at least this many usable views.
   int min_views = 8;
@@ -110,12 +103,10 @@ struct ViewError {
 
 /// A camera's estimated lens.
 struct CameraIntrinsics {
-  LensModel model = LensModel::pinhole;
-  Intrinsics intrinsics;            // width and height those of the views
-  Distortion distortion;            // pinhole model; zero for fisheye
-  std::array<double, 4> fisheye{};  // fisheye model k1..k4; zero for pinhole
-  double rms_px = 0;                // over every corner of the used views
-  std::vector<ViewError> views;     // the used views, in input order
+  Intrinsics intrinsics;         // width and height those of the views
+  Distortion distortion;         // the model asked for (distortion.model) and its coefficients
+  double rms_px = 0;             // over every corner of the used views
+  std::vector<ViewError> views;  // the used views, in input order
   /// Views dropped after the first estimate, with the reason ("reprojection error 2.31 px, over
   /// 3 x the median 0.12 px").
   std::vector<std::pair<std::string, std::string>> dropped;
@@ -133,7 +124,8 @@ struct CameraIntrinsics {
                                                             const Intrinsics& nominal,
                                                             const IntrinsicsOptions& options);
 
-/// Where the truth and an estimate of a pinhole lens differ most over the image: the largest
+/// Where the truth and an estimate of a lens differ most over the image (either model, the two
+/// need not share one: core's undistort and distort follow each lens' own): the largest
 /// distance between the pixels the two models project the same rays to, over a grid of about
 /// step-pixel spacing (the estimate's back-projection of each grid pixel, projected by the
 /// truth). Pure; any thread.

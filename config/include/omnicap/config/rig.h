@@ -56,10 +56,12 @@ struct CameraSpec {
   double alpha_deg = 0;
   Source source;
   Intrinsics intrinsics;
-  /// OpenCV k1 k2 p1 p2 k3; all zero when the file gives none.
+  /// The lens: the file's `distortion` (OpenCV's k1 k2 p1 p2 k3, model pinhole) or its
+  /// `fisheye` (OpenCV's fisheye k1 k2 k3 k4, model fisheye), never both; a pinhole lens
+  /// without distortion when the file gives neither.
   Distortion distortion;
-  /// Whether the file gave a `distortion` entry (rig_to_yaml writes it back only then, or when
-  /// the coefficients are not all zero).
+  /// Whether the file gave a `distortion` or `fisheye` entry (rig_to_yaml writes a pinhole lens
+  /// back only then, or when it is not the identity; a fisheye lens always).
   bool distortion_given = false;
   /// Measured world -> camera pose; nullopt = the ideal pose at alpha_deg (see
   /// Rig::cam_from_world).
@@ -113,7 +115,7 @@ struct Rig {
 /// style as in the spec, every number in the shortest form that reads back as the same double,
 /// so parse_rig(rig_to_yaml(rig)) == rig for every valid rig. `ideal` is written when it was
 /// given (or differs from the mean of the cameras), `distortion` when it was given or is
-/// non-zero. Does not validate (an invalid rig is written as it is). Pure; any thread.
+/// non-zero, `fisheye` for a fisheye lens. Does not validate (an invalid rig is written as it is). Pure; any thread.
 [[nodiscard]] std::string rig_to_yaml(const Rig& rig);
 
 /// Validates the rig, then writes rig_to_yaml(rig) to `path` atomically: the text goes to a

@@ -1,6 +1,7 @@
 #pragma once
 // The ring camera model of shared/spec/geometry.md (Schroers et al. Sec. 4.1, Eq. 1-3, 8-9):
-// ideal poses, projection and back-projection with OpenCV's distortion model, azimuth, the
+// ideal poses, projection and back-projection through the lens models of camera_types.h
+// (OpenCV's k1 k2 p1 p2 k3 and its fisheye model; the formulas are in lens.h), azimuth, the
 // cylindrical phi space, the slice column/row mapping and the eye angle. Pure functions, callable
 // from any thread.
 
@@ -44,13 +45,17 @@ inline constexpr double kTwoPi = 2.0 * kPi;
 [[nodiscard]] double azimuth(const Eigen::Vector3d& direction);
 
 // ---------------------------------------------------------------------------------------------
-// Projection (Eq. 1 and 3) with OpenCV's k1 k2 p1 p2 k3 model
+// Projection (Eq. 1 and 3) through the camera's lens model (pinhole or fisheye)
 
-/// Applies the distortion model to normalised image coordinates (x/z, y/z).
+/// Applies the lens model to normalised image coordinates (x/z, y/z) (apply_lens of lens.h).
 [[nodiscard]] Eigen::Vector2d distort_normalized(const Distortion& d, const Eigen::Vector2d& xy);
 
 /// Inverts distort_normalized by Newton's method. Fails when the model cannot be inverted at
-/// this point (it folds over, or the iteration does not converge to 1e-12).
+/// this point: it folds over (pinhole: or the iteration does not converge to 1e-12), or, for the
+/// fisheye model, the ray would be at or beyond 90 degrees from the optical axis, which
+/// normalised coordinates cannot hold. The fisheye inverse solves theta_d(theta) = |distorted|
+/// for theta on the branch connected to the centre (bracketed Newton), so it never returns a
+/// point past a fold; the centre maps to itself.
 [[nodiscard]] Result<Eigen::Vector2d> undistort_normalized(const Distortion& d,
                                                            const Eigen::Vector2d& distorted);
 
@@ -77,8 +82,9 @@ struct Ray {
 /// width*S and height*S rounded (at least 1). Pure; any thread.
 [[nodiscard]] Intrinsics scaled_intrinsics(const Intrinsics& k, double scale);
 
-/// Whether the lens model maps normalised point `xy` one to one near it: the radial factor
-/// 1 + k1 r^2 + k2 r^4 + k3 r^6 and its radial derivative (r times it, d/dr) are positive. Past
+/// Whether the lens model maps normalised point `xy` one to one near it: pinhole, the radial
+/// factor 1 + k1 r^2 + k2 r^4 + k3 r^6 and its radial derivative (r times it, d/dr) are
+/// positive; fisheye, theta_d(theta) at theta = atan(|xy|) is not negative and still rising. Past
 /// the first fold the polynomial sends farther rays back towards the centre, where they would
 /// sample the wrong pixels. Pure; any thread.
 [[nodiscard]] bool distortion_is_monotonic_at(const Distortion& d, const Eigen::Vector2d& xy);
