@@ -18,8 +18,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "omnicap/calib/board.h"
 #include "lens_cv.h"
+#include "omnicap/calib/board.h"
 #include "omnicap/calib/intrinsics.h"  // for_each_index
 
 namespace omnicap::calib::detail {

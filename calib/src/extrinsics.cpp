@@ -437,9 +437,8 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
   const auto board_cost = [&](const detail::BoardObservation& o) {
     const auto& d = rig.cameras[o.camera].distortion;
     const Eigen::Vector3d at = detail::board_corner(*options.board, o.corner);
-    return detail::BoardCornerCost<Reprojection>{
-        Reprojection{o.pixel.x, o.pixel.y, d},
-        {at.x(), at.y(), at.z()}};
+    return detail::BoardCornerCost<Reprojection>{Reprojection{o.pixel.x, o.pixel.y, d},
+                                                 {at.x(), at.y(), at.z()}};
   };
   ceres::Solver::Options solver;
   solver.linear_solver_type = ceres::DENSE_SCHUR;

@@ -10,8 +10,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "omnicap/config/rig.h"
 #include "lens_cv.h"
+#include "omnicap/config/rig.h"
 #include "omnicap/core/camera_types.h"
 
 namespace omnicap::calib::detail {

@@ -74,7 +74,7 @@ double widest_ring_gap_rad(const Rig& rig) {
 double narrowest_hfov_rad(const Rig& rig) {
   double narrowest = std::numeric_limits<double>::infinity();
   for (const auto& cam : rig.cameras)
-    narrowest = std::min(narrowest, horizontal_fov(cam.intrinsics));
+    narrowest = std::min(narrowest, horizontal_fov(cam.intrinsics, cam.distortion));
   return narrowest;
 }
 

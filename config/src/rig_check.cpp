@@ -4,9 +4,9 @@
 #include <array>
 #include <cmath>
 #include <string>
-#include <vector>
 #include <unordered_map>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <Eigen/Dense>
@@ -110,8 +110,7 @@ class Checker : public LocatedChecker {
         fisheye ? std::vector<double>(c.distortion.fisheye.begin(), c.distortion.fisheye.end())
                 : std::vector<double>(pinhole.begin(), pinhole.end());
     for (std::size_t k = 0; k < coefficients.size(); ++k) {
-      const std::string path =
-          fmt::format("{}.{}[{}]", p, fisheye ? "fisheye" : "distortion", k);
+      const std::string path = fmt::format("{}.{}[{}]", p, fisheye ? "fisheye" : "distortion", k);
       if (auto r = finite(path, coefficients[k]); !r) return r;
       if (std::abs(coefficients[k]) > kMaxDistortionCoefficient) {
         return error(path, fmt::format("absurd distortion coefficient {} (|k| <= {:g})",

@@ -12,6 +12,27 @@ double horizontal_fov(const Intrinsics& k) {
   return std::atan((k.cx + 0.5) / k.fx) + std::atan((k.width - 0.5 - k.cx) / k.fx);
 }
 
+double horizontal_fov(const Intrinsics& k, const Distortion& d) {
+  if (!d.is_fisheye()) return horizontal_fov(k);
+  // The angle from the axis of the ray through column u of the principal row.
+  const auto angle = [&](double u) -> std::optional<double> {
+    const auto xy = undistort_normalized(d, {(u - k.cx) / k.fx, 0});
+    if (!xy) return std::nullopt;
+    return std::atan(std::abs(xy->x()));
+  };
+  const auto side = [&](double edge) {
+    if (const auto a = angle(edge)) return *a;
+    // Bisect for the farthest column that still holds a ray.
+    double inside = k.cx, outside = edge;
+    for (int i = 0; i < 60; ++i) {
+      const double mid = 0.5 * (inside + outside);
+      (angle(mid) ? inside : outside) = mid;
+    }
+    return angle(inside).value_or(0);
+  };
+  return side(-0.5) + side(k.width - 0.5);
+}
+
 Result<StereoCoverage> minimum_visible_depth(int cameras, double radius_m, double hfov_rad) {
   if (cameras < 2)
     return fail("cameras", fmt::format("a ring needs at least 2 cameras (got {})", cameras));

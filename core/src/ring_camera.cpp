@@ -90,16 +90,20 @@ Result<double> fisheye_angle(const Distortion& d, double theta_d) {
     lo = theta;
   }
   if (!bracketed)
-    return fail("", "this pixel's ray is at or beyond 90 degrees from the optical axis, which "
-                    "the fisheye model on normalised coordinates (x/z, y/z) cannot represent "
-                    "(lenses of more than about 170 degrees are out of scope)");
+    return fail("",
+                "this pixel's ray is at or beyond 90 degrees from the optical axis, which "
+                "the fisheye model on normalised coordinates (x/z, y/z) cannot represent "
+                "(lenses of more than about 170 degrees are out of scope)");
   // Newton's method kept inside the bracket (a step that leaves it bisects instead).
   double theta = 0.5 * (lo + hi);
   for (int iteration = 0; iteration < 100; ++iteration) {
     const FisheyeRadius f = fisheye_radius(d, theta);
     const double g = f.value - theta_d;
     if (std::abs(g) <= 1e-15 * (1 + theta_d)) return theta;
-    if (g > 0) hi = theta; else lo = theta;
+    if (g > 0)
+      hi = theta;
+    else
+      lo = theta;
     double next = theta - g / f.slope;
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
     if (next == theta) return theta;

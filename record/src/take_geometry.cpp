@@ -71,20 +71,18 @@ std::string camera_calibration_json(const CameraGeometry& camera, std::uint64_t 
   // kannala_brandt (k1, k2, k3, k4) "matches the OpenCV fisheye model" (the rig file's `fisheye`):
   // docs.foxglove.dev/docs/sdk/schemas/camera-calibration, distortion_model.
   const json model = d.is_fisheye() ? json("kannala_brandt") : json("plumb_bob");
-  const json coefficients = d.is_fisheye()
-                                ? json::array({d.fisheye[0], d.fisheye[1], d.fisheye[2],
-                                               d.fisheye[3]})
-                                : json::array({d.k1, d.k2, d.p1, d.p2, d.k3});
-  const json j = {
-      {"timestamp", stamp(timestamp_ns)},
-      {"frame_id", camera.id},
-      {"width", k.width},
-      {"height", k.height},
-      {"distortion_model", model},
-      {"D", coefficients},
-      {"K", {k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0}},
-      {"R", {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0}},
-      {"P", {k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0}}};
+  const json coefficients =
+      d.is_fisheye() ? json::array({d.fisheye[0], d.fisheye[1], d.fisheye[2], d.fisheye[3]})
+                     : json::array({d.k1, d.k2, d.p1, d.p2, d.k3});
+  const json j = {{"timestamp", stamp(timestamp_ns)},
+                  {"frame_id", camera.id},
+                  {"width", k.width},
+                  {"height", k.height},
+                  {"distortion_model", model},
+                  {"D", coefficients},
+                  {"K", {k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0}},
+                  {"R", {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0}},
+                  {"P", {k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0}}};
   return j.dump();
 }
 

@@ -205,15 +205,14 @@ inline Eigen::Vector2d truth_corner(const config::Board& board, const BoardPose&
 /// version of the poses (v5; count it up when spread_poses changes): delete
 /// build/tests/calib-views after changing the renderer.
 inline std::vector<std::filesystem::path> cached_views(const config::Board& board, int n,
-                                                      const Intrinsics& k = truth_intrinsics(),
-                                                      const Distortion& d = truth_distortion()) {
+                                                       const Intrinsics& k = truth_intrinsics(),
+                                                       const Distortion& d = truth_distortion()) {
   namespace fs = std::filesystem;
   // A fisheye lens' folder names its model and coefficients; the pinhole folders keep their
   // names.
-  const std::string lens =
-      d.is_fisheye() ? fmt::format("-fisheye{}_{}_{}_{}", d.fisheye[0], d.fisheye[1],
-                                   d.fisheye[2], d.fisheye[3])
-                     : "";
+  const std::string lens = d.is_fisheye() ? fmt::format("-fisheye{}_{}_{}_{}", d.fisheye[0],
+                                                        d.fisheye[1], d.fisheye[2], d.fisheye[3])
+                                          : "";
   const fs::path dir =
       fs::path(OMNICAP_CALIB_VIEWS_DIR) /
       fmt::format("v5-{}-{}x{}-{}-{}-{}-{}x{}-f{}-k{}_{}{}-n{}", to_string(board.type), board.cols,

@@ -231,8 +231,7 @@ TEST_F(CalibrateCli, FisheyeModelWritesTheFisheyeFieldAndPinholeTheDistortion) {
   EXPECT_NEAR(cam.intrinsics.fy / truth.fy, 1, 0.002);
   EXPECT_NEAR(cam.intrinsics.cx, truth.cx, 2);
   EXPECT_NEAR(cam.intrinsics.cy, truth.cy, 2);
-  EXPECT_LT(calib::max_model_difference_px(truth, truth_d, cam.intrinsics, cam.distortion, 8),
-            0.5);
+  EXPECT_LT(calib::max_model_difference_px(truth, truth_d, cam.intrinsics, cam.distortion, 8), 0.5);
 
   // And back: a camera whose rig holds `fisheye`, calibrated with --model pinhole from the
   // pinhole lens' views, gets `distortion` and loses `fisheye`.
@@ -258,10 +257,10 @@ TEST_F(CalibrateCli, FisheyeModelWritesTheFisheyeFieldAndPinholeTheDistortion) {
   const auto back = config::load_rig_file(out_);
   ASSERT_TRUE(back) << back.error().message();
   EXPECT_EQ(back->cameras[0].distortion.model, LensModel::pinhole);
-  EXPECT_LT(calib::max_model_difference_px(truth_intrinsics(), truth_distortion(),
-                                           back->cameras[0].intrinsics,
-                                           back->cameras[0].distortion, 8),
-            0.5);
+  EXPECT_LT(
+      calib::max_model_difference_px(truth_intrinsics(), truth_distortion(),
+                                     back->cameras[0].intrinsics, back->cameras[0].distortion, 8),
+      0.5);
 }
 
 TEST(CalibrateBoardCli, WritesAPrintableBoardWithItsSize) {

@@ -117,6 +117,42 @@ TEST(Drift, AnUncalibratedRigIsSeenForWhatItIs) {
   EXPECT_THAT(r->warnings, ::testing::Not(IsEmpty()));
 }
 
+TEST(Drift, AFisheyeRingIsCheckedThroughItsOwnLens) {
+  // 8 fisheye cameras (OpenCV's fisheye model, 120 degrees across, 384 px), perturbed and
+  // filmed: under their true rig the pairs agree, a knocked camera is named, and the same frames
+  // read as pinhole lenses with the same K would be far off.
+  config::Rig nominal = small_rig(8, 384, 80);
+  for (config::CameraSpec& c : nominal.cameras) {
+    c.intrinsics.fx = c.intrinsics.fy = 192 / deg_to_rad(60.0);
+    c.distortion = Distortion::fisheye_lens({0.02, -0.005, 0.001, 0});
+    c.distortion_given = true;
+  }
+  const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 5);
+  const calib::FrameSet set = film(truth, scene_file("textured.yaml"), 1);
+  auto r = calib::check_drift(truth, set);
+  ASSERT_TRUE(r) << r.error().message();
+  print("fisheye true rig", truth, *r);
+  EXPECT_EQ(r->unchecked, 0u);
+  for (const auto& p : r->pairs) EXPECT_LT(p.vertical_residual_px, 0.5) << p.a;
+  EXPECT_THAT(r->suspects, IsEmpty());
+
+  config::Rig moved = truth;
+  moved.cameras[3].pose = drivers::sim::turned_on_mount(truth.cam_from_world(3), 0.4 * kDeg, 0, 0);
+  calib::FrameSet knocked = set;
+  knocked[3] = film(moved, scene_file("textured.yaml"), 1)[3];
+  auto k = calib::check_drift(truth, knocked);
+  ASSERT_TRUE(k) << k.error().message();
+  print("fisheye cam03 knocked", truth, *k);
+  EXPECT_THAT(k->suspects, ElementsAre(3u));
+
+  config::Rig as_pinhole = truth;
+  for (config::CameraSpec& c : as_pinhole.cameras) c.distortion = Distortion{};
+  auto w = calib::check_drift(as_pinhole, set);
+  ASSERT_TRUE(w) << w.error().message();
+  print("fisheye read as pinhole", truth, *w);
+  EXPECT_THAT(w->warnings, ::testing::Not(IsEmpty()));
+}
+
 TEST(Drift, APlainSceneLeavesPairsUncheckedWithoutFalseAlarms) {
   const config::Rig rig = small_rig(8, 256, 80);
   const calib::FrameSet set(rig.cameras.size(), cv::Mat(256, 256, CV_8UC3, cv::Scalar(120)));

@@ -222,8 +222,7 @@ TEST(IntrinsicsFisheye, RecoversTheTruthFisheyeLens) {
   EXPECT_NEAR(k.cx, truth.cx, 2);
   EXPECT_NEAR(k.cy, truth.cy, 2);
   // Over the whole image, out to 75 degrees off the axis in its corners.
-  const double model =
-      calib::max_model_difference_px(truth, truth_d, k, estimate->distortion, 8);
+  const double model = calib::max_model_difference_px(truth, truth_d, k, estimate->distortion, 8);
   EXPECT_LT(model, 0.5);
   EXPECT_LT(estimate->rms_px, 0.3);
   EXPECT_FALSE(estimate->coverage.poor) << estimate->coverage.summary;

@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 #include <opencv2/calib3d.hpp>
 
+#include "omnicap/core/coverage.h"
 #include "omnicap/core/lens.h"
 #include "omnicap/core/ring_camera.h"
 #include "support/random.h"
@@ -142,9 +143,9 @@ TEST(FisheyeLens, FoldOverIsRefusedAndNeverAnsweredFromTheFarBranch) {
 TEST(FisheyeLens, MonotonicAgreesWithTheSlopeOfTheDistortedRadius) {
   test::Random rnd(5);
   for (int i = 0; i < 2000; ++i) {
-    const Distortion d = Distortion::fisheye_lens(
-        {rnd.uniform(-0.4, 0.2), rnd.uniform(-0.1, 0.1), rnd.uniform(-0.05, 0.05),
-         rnd.uniform(-0.01, 0.01)});
+    const Distortion d =
+        Distortion::fisheye_lens({rnd.uniform(-0.4, 0.2), rnd.uniform(-0.1, 0.1),
+                                  rnd.uniform(-0.05, 0.05), rnd.uniform(-0.01, 0.01)});
     const double r = rnd.uniform(0.01, 6);
     const double h = 1e-6;
     const double slope =
@@ -156,6 +157,16 @@ TEST(FisheyeLens, MonotonicAgreesWithTheSlopeOfTheDistortedRadius) {
   }
 }
 
+TEST(FisheyeLens, HorizontalFieldOfViewFollowsTheModel) {
+  // Equidistant: the angle is the pixel distance over f, edge to edge.
+  const Distortion equidistant = Distortion::fisheye_lens({0, 0, 0, 0});
+  EXPECT_NEAR(horizontal_fov(kCamera, equidistant), 1024 / kCamera.fx, 1e-12);
+  EXPECT_EQ(horizontal_fov(kCamera, Distortion{}), horizontal_fov(kCamera));
+  // A lens too wide for its image: its edges lie past 90 degrees, which caps each side.
+  const Intrinsics wide{1024, 1024, 250, 250, 511.5, 511.5};
+  EXPECT_NEAR(horizontal_fov(wide, equidistant), kPi, 1e-9);
+}
+
 cv::Mat coefficients(const Distortion& d) {
   return (cv::Mat_<double>(1, 4) << d.fisheye[0], d.fisheye[1], d.fisheye[2], d.fisheye[3]);
 }
@@ -165,17 +176,21 @@ TEST(FisheyeLens, MatchesOpenCvFisheyeProjectPoints) {
   for (int i = 0; i < 2000; ++i) {
     const Eigen::Matrix3d rotation = rnd.rotation();
     const Eigen::Vector3d translation = rnd.vector(-1, 1);
-    const Intrinsics k{1024, 1024, rnd.uniform(250, 700), rnd.uniform(250, 700),
-                       rnd.uniform(450, 570), rnd.uniform(450, 570)};
-    const Distortion d = Distortion::fisheye_lens(
-        {rnd.uniform(-0.1, 0.1), rnd.uniform(-0.03, 0.03), rnd.uniform(-0.01, 0.01),
-         rnd.uniform(-0.002, 0.002)});
+    const Intrinsics k{1024,
+                       1024,
+                       rnd.uniform(250, 700),
+                       rnd.uniform(250, 700),
+                       rnd.uniform(450, 570),
+                       rnd.uniform(450, 570)};
+    const Distortion d =
+        Distortion::fisheye_lens({rnd.uniform(-0.1, 0.1), rnd.uniform(-0.03, 0.03),
+                                  rnd.uniform(-0.01, 0.01), rnd.uniform(-0.002, 0.002)});
     // Up to about 80 degrees off the axis.
     const Eigen::Vector3d in_cam(rnd.uniform(-4, 4), rnd.uniform(-4, 4), rnd.uniform(0.7, 5));
     const Eigen::Vector3d world = rotation.transpose() * (in_cam - translation);
     cv::Mat rmat(3, 3, CV_64F), rvec;
-    const cv::Mat tvec = (cv::Mat_<double>(3, 1) << translation.x(), translation.y(),
-                          translation.z());
+    const cv::Mat tvec =
+        (cv::Mat_<double>(3, 1) << translation.x(), translation.y(), translation.z());
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) rmat.at<double>(r, c) = rotation(r, c);
     cv::Rodrigues(rmat, rvec);

@@ -231,11 +231,11 @@ TEST(Rectify, AFisheyeRingMatchesTheIdealCamerasAtInfinity) {
     c.distortion_given = true;
     const CamFromWorld ideal = ideal_cam_from_world(deg_to_rad(c.alpha_deg), rig.radius_m);
     CamFromWorld pose;
-    pose.rotation = Eigen::AngleAxisd(deg_to_rad(1.5 + 0.5 * static_cast<double>(i)),
-                                      Eigen::Vector3d(0.2, 1, -0.3 * static_cast<double>(i))
-                                          .normalized())
-                        .toRotationMatrix() *
-                    ideal.rotation;
+    pose.rotation =
+        Eigen::AngleAxisd(deg_to_rad(1.5 + 0.5 * static_cast<double>(i)),
+                          Eigen::Vector3d(0.2, 1, -0.3 * static_cast<double>(i)).normalized())
+            .toRotationMatrix() *
+        ideal.rotation;
     pose.translation = ideal.translation;
     c.pose = pose;
   }

@@ -344,6 +344,14 @@ TEST(TakeGeometry, TheFrameTransformTakesARigPointWhereTheCamerasPoseSays) {
   EXPECT_EQ(cal["P"],
             json({500.5, 0.0, 319.75, 0.0, 0.0, 501.25, 240.125, 0.0, 0.0, 0.0, 1.0, 0.0}));
   EXPECT_EQ(cal["timestamp"]["nsec"], 123'456'789u);
+
+  // A fisheye lens goes out as Foxglove's kannala_brandt, OpenCV's fisheye k1 k2 k3 k4.
+  CameraGeometry wide = g;
+  wide.distortion = Distortion::fisheye_lens({0.03, -0.01, 0.002, -0.0004});
+  const json fisheye = json::parse(camera_calibration_json(wide, 0));
+  EXPECT_EQ(fisheye["distortion_model"], "kannala_brandt");
+  EXPECT_EQ(fisheye["D"], json({0.03, -0.01, 0.002, -0.0004}));
+  EXPECT_EQ(fisheye["K"], cal["K"]);
 }
 
 TEST(TakeGeometry, TheRigsIdealPosesPutEachCameraOnTheRingLookingOutward) {

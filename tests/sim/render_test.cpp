@@ -83,6 +83,45 @@ TEST(Render, LensDistortionIsHonoured) {
   }
 }
 
+TEST(Render, AFisheyeLensIsHonouredOutToItsRim) {
+  // OpenCV's fisheye model, 140 degrees across 128 px: markers up to 60 degrees off the axis
+  // land where core's fisheye projection says, far from where a pinhole reading would put them.
+  config::Rig rig = test::small_rig(4);
+  config::CameraSpec& cam = rig.cameras[1];
+  cam.intrinsics.fx = cam.intrinsics.fy = 64 / deg_to_rad(70.0);
+  cam.distortion = Distortion::fisheye_lens({0.03, -0.01, 0.002, 0});
+  cam.distortion_given = true;
+  const CamFromWorld pose = rig.cam_from_world(1);
+  const Intrinsics& k = cam.intrinsics;
+  test::Random random(9);
+  for (int n = 0; n < test::points(6); ++n) {
+    const double angle = random.uniform(0, kTwoPi);
+    const Eigen::Vector2d pixel =
+        Eigen::Vector2d(k.cx, k.cy) +
+        random.uniform(20, 52) * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+    const Ray ray = *back_project(k, cam.distortion, pose, pixel);
+    const Eigen::Vector3d world = ray.origin + random.uniform(0.8, 2) * ray.direction;
+    ASSERT_LT((*project_world_point(k, cam.distortion, pose, world) - pixel).norm(), 1e-9);
+    const auto as_pinhole = project_world_point(k, {}, pose, world);
+    ASSERT_TRUE(!as_pinhole || (*as_pinhole - pixel).norm() > 2.0);
+    const auto e = camera_error(k, cam.distortion, pose, world, kFine);
+    ASSERT_TRUE(e);
+    EXPECT_LT(e->norm(), 2 * kFine.tolerance_px) << pixel.transpose();
+  }
+  // Past 90 degrees there is no ray: a lens too wide for its image films its corners black.
+  config::Rig wide = test::small_rig(2, 64, 100);
+  wide.cameras[0].intrinsics.fx = wide.cameras[0].intrinsics.fy = 16;
+  wide.cameras[0].distortion = Distortion::fisheye_lens({0, 0, 0, 0});
+  config::Scene white;
+  white.name = "white";
+  white.background = config::Color(1, 1, 1);
+  RenderOptions o;
+  o.supersample = 1;
+  const cv::Mat image = *render_rig_camera(SceneSnapshot(white, 0), wide, 0, o);
+  EXPECT_EQ(image.at<cv::Vec3f>(32, 32), cv::Vec3f(1, 1, 1));
+  EXPECT_EQ(image.at<cv::Vec3f>(0, 0), cv::Vec3f(0, 0, 0));  // 2.0 rad off the axis
+}
+
 TEST(Render, MarkerLandsWhereProjectToSliceSaysInTheTruthSlices) {
   const config::Rig rig = test::small_rig();
   const Intrinsics& ideal = rig.ideal;

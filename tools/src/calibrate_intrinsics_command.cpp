@@ -255,11 +255,10 @@ void run_intrinsics(const IntrinsicsCommand& o) {
     const Intrinsics& k = e.intrinsics;
     const Distortion& d = e.distortion;
     const std::string lens =
-        d.is_fisheye()
-            ? fmt::format("fisheye k1 {:.5f} k2 {:.5f} k3 {:.5f} k4 {:.5f}", d.fisheye[0],
-                          d.fisheye[1], d.fisheye[2], d.fisheye[3])
-            : fmt::format("k1 {:.5f} k2 {:.5f} p1 {:.6f} p2 {:.6f} k3 {:.5f}", d.k1, d.k2, d.p1,
-                          d.p2, d.k3);
+        d.is_fisheye() ? fmt::format("fisheye k1 {:.5f} k2 {:.5f} k3 {:.5f} k4 {:.5f}",
+                                     d.fisheye[0], d.fisheye[1], d.fisheye[2], d.fisheye[3])
+                       : fmt::format("k1 {:.5f} k2 {:.5f} p1 {:.6f} p2 {:.6f} k3 {:.5f}", d.k1,
+                                     d.k2, d.p1, d.p2, d.k3);
     fmt::print(report,
                "{}: rms {:.3f} px from {} of {} views; fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f}; "
                "{} (was fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f})\n",

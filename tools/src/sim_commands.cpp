@@ -232,7 +232,8 @@ void add_sim_commands(CLI::App& app) {
       "perturb",
       "Write a rig whose poses are the ideal ones plus seeded random noise: each camera turned "
       "about a random axis by up to --rot-deg and moved in a random direction by up to "
-      "--trans-mm (both drawn uniformly). Intrinsics, lenses (distortion or fisheye) and ids are kept.");
+      "--trans-mm (both drawn uniformly). Intrinsics, lenses (distortion or fisheye) and ids are "
+      "kept.");
   perturb->add_option("--rig", p->rig_path, "Rig file (default: the built-in sim16)");
   perturb->add_option("--rot-deg", p->rot_deg, "Largest rotation error, degrees")
       ->check(CLI::Range(0.0, 180.0))

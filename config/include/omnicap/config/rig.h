@@ -115,7 +115,8 @@ struct Rig {
 /// style as in the spec, every number in the shortest form that reads back as the same double,
 /// so parse_rig(rig_to_yaml(rig)) == rig for every valid rig. `ideal` is written when it was
 /// given (or differs from the mean of the cameras), `distortion` when it was given or is
-/// non-zero, `fisheye` for a fisheye lens. Does not validate (an invalid rig is written as it is). Pure; any thread.
+/// non-zero, `fisheye` for a fisheye lens. Does not validate (an invalid rig is written as it is).
+/// Pure; any thread.
 [[nodiscard]] std::string rig_to_yaml(const Rig& rig);
 
 /// Validates the rig, then writes rig_to_yaml(rig) to `path` atomically: the text goes to a
@@ -139,7 +140,8 @@ struct Rig {
 /// the ideal camera of a rig whose file gives none. Pure; any thread.
 [[nodiscard]] Intrinsics mean_intrinsics(const std::vector<CameraSpec>& cameras);
 
-/// The smallest horizontal field of view among the rig's cameras.
+/// The smallest horizontal field of view among the rig's cameras, each through its own lens
+/// (core's horizontal_fov(k, d)).
 [[nodiscard]] double narrowest_hfov_rad(const Rig& rig);
 
 }  // namespace omnicap::config

@@ -13,6 +13,13 @@ namespace omnicap {
 /// (u = -0.5) to the right edge of the last column (u = width - 0.5); cx need not be centred.
 [[nodiscard]] double horizontal_fov(const Intrinsics& k);
 
+/// The horizontal field of view of a camera with lens d, along the row through the principal
+/// point, edge to edge as above. A pinhole lens gives horizontal_fov(k) (its distortion is not
+/// counted, as everywhere the field of view is asked for); a fisheye lens' field follows its own
+/// model (a pinhole reading of one would miss tens of degrees). A side whose edge pixel holds no
+/// ray (past the lens' fold, or at or beyond 90 degrees) counts up to the last pixel that does.
+[[nodiscard]] double horizontal_fov(const Intrinsics& k, const Distortion& d);
+
 /// Distances beyond which every direction on the ring plane is seen by two adjacent cameras of n
 /// evenly spaced ones (theta = 2 pi / n) with horizontal field of view beta:
 /// d = r sin(beta / 2) / sin(beta / 2 - theta) from the centre O, and d - r from the ring.

@@ -10,8 +10,8 @@
 // CameraCalibration: frame_id the camera's id (the same as its RawImage's, so the Image panel
 // pairs them), width and height, distortion_model "plumb_bob" with D = OpenCV's k1 k2 p1 p2 k3
 // (ours, geometry.md), or for a fisheye lens "kannala_brandt" with D = OpenCV's fisheye k1 k2 k3
-// k4 (Foxglove: "matches the OpenCV fisheye model"), K = [fx 0 cx; 0 fy cy; 0 0 1] row-major, R identity (no stereo
-// rectification), P = [K | 0] row-major, timestamp {sec, nsec}.
+// k4 (Foxglove: "matches the OpenCV fisheye model"), K = [fx 0 cx; 0 fy cy; 0 0 1] row-major, R
+// identity (no stereo rectification), P = [K | 0] row-major, timestamp {sec, nsec}.
 //
 // FrameTransform: "the position and orientation of a child frame within a parent frame": a point
 // p in the child's coordinates is `rotation * p + translation` in the parent's. The parent is the

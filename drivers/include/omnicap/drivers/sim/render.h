@@ -1,6 +1,6 @@
 #pragma once
 // The sim backend's renderer: supersampled ray casting of a scene (SceneSnapshot) into
-//  - the image of any camera of a rig, with the rig's real pose and lens distortion (every
+//  - the image of any camera of a rig, with the rig's real pose and lens, pinhole or fisheye (every
 //    sample's ray is core's back_project of its pixel), and
 //  - the ground-truth slices of shared/spec/geometry.md for any omega: slice pixel (c, k) holds
 //    the ray of the ideal camera at ring angle alpha = theta_c - omega (ideal pose, rig.ideal
@@ -39,8 +39,9 @@ struct RenderOptions {
 };
 
 /// The world ray a camera sees at pixel: core's back_project, refused (nullopt) where the lens
-/// model has no ray: where back_project fails, and where its inverse lands on the mirrored branch
-/// of the radial polynomial (1 + k1 r^2 + k2 r^4 + k3 r^6 <= 0). Pure; any thread.
+/// model has no ray: where back_project fails (a fisheye pixel past its fold or at or beyond 90
+/// degrees from the axis among them), and where a pinhole lens' inverse lands on the mirrored
+/// branch of the radial polynomial (1 + k1 r^2 + k2 r^4 + k3 r^6 <= 0). Pure; any thread.
 [[nodiscard]] std::optional<Ray> lens_ray(const Intrinsics& k, const Distortion& d,
                                           const CamFromWorld& cam_from_world,
                                           const Eigen::Vector2d& pixel);
