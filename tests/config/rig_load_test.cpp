@@ -201,7 +201,7 @@ cameras:
   equidistant.cameras[0].distortion = Distortion::fisheye_lens({0, 0, 0, 0});
   equidistant.cameras[0].distortion_given = false;
   const std::string zero = rig_to_yaml(equidistant);
-  EXPECT_NE(zero.find("    fisheye: [0, 0, 0, 0]\n"), std::string::npos) << zero;
+  EXPECT_NE(zero.find("    fisheye: [0.0, 0.0, 0.0, 0.0]\n"), std::string::npos) << zero;
   EXPECT_EQ(must(parse_rig(zero, "zero.yaml")).cameras[0].distortion.model, LensModel::fisheye);
 }
 

@@ -387,8 +387,8 @@ TEST(ScaledIntrinsics, FollowTheRenderScaleOfTheInterfacesSpec) {
 
 TEST(DistortionMonotonic, AgreesWithTheSlopeOfTheDistortedRadius) {
   // Brute force: the distorted radius along a ray must grow with the undistorted one.
-  for (const Distortion d : {Distortion{-0.3, 0, 0, 0, 0}, Distortion{-0.2, 0.05, 0, 0, -0.01},
-                             Distortion{0.1, 0, 0, 0, 0}}) {
+  for (const Distortion& d : {Distortion{-0.3, 0, 0, 0, 0}, Distortion{-0.2, 0.05, 0, 0, -0.01},
+                              Distortion{0.1, 0, 0, 0, 0}}) {
     for (double r = 0.05; r < 3; r += 0.05) {
       const Eigen::Vector2d xy(r * 0.6, r * 0.8);
       // The signed radial position of the distorted point (negative: mirrored through the centre).
