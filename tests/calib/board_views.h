@@ -40,7 +40,7 @@ inline Distortion truth_distortion() {
 /// across the diagonal (75 degrees off the axis in the image's corners), principal point a
 /// little off centre.
 inline Intrinsics fisheye_truth_intrinsics() {
-  return {1024, 1024, 330.0, 330.8, 515.2, 508.6};
+  return {1024, 1024, 540.0, 540.9, 515.2, 508.6};
 }
 inline Distortion fisheye_truth_distortion() {
   return Distortion::fisheye_lens({0.035, -0.012, 0.004, -0.0006});

@@ -199,7 +199,7 @@ TEST_F(CalibrateCli, FisheyeModelWritesTheFisheyeFieldAndPinholeTheDistortion) {
   const Distortion truth_d = fisheye_truth_distortion();
   config::Rig rig = nominal_rig();
   rig.cameras.resize(1);
-  rig.cameras[0].intrinsics = {1024, 1024, 340.0, 340.0, 511.5, 511.5};
+  rig.cameras[0].intrinsics = {1024, 1024, 550.0, 550.0, 511.5, 511.5};
   rig.cameras[0].distortion = Distortion{-0.1, 0.01, 0, 0, 0};
   rig.cameras[0].distortion_given = true;
   rig.ideal = config::mean_intrinsics(rig.cameras);

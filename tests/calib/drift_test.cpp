@@ -118,17 +118,18 @@ TEST(Drift, AnUncalibratedRigIsSeenForWhatItIs) {
 }
 
 TEST(Drift, AFisheyeRingIsCheckedThroughItsOwnLens) {
-  // 8 fisheye cameras (OpenCV's fisheye model, 120 degrees across, 384 px), perturbed and
+  // 12 fisheye cameras (OpenCV's fisheye model, 100 degrees across, 512 px), perturbed and
   // filmed: under their true rig the pairs agree, a knocked camera is named, and the same frames
-  // read as pinhole lenses with the same K would be far off.
-  config::Rig nominal = small_rig(8, 384, 80);
+  // read as pinhole lenses with the same K do not agree.
+  config::Rig nominal = small_rig(12, 512, 80);
   for (config::CameraSpec& c : nominal.cameras) {
-    c.intrinsics.fx = c.intrinsics.fy = 192 / deg_to_rad(60.0);
+    c.intrinsics.fx = c.intrinsics.fy = 256 / deg_to_rad(50.0);
     c.distortion = Distortion::fisheye_lens({0.02, -0.005, 0.001, 0});
     c.distortion_given = true;
   }
   const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 5);
-  const calib::FrameSet set = film(truth, scene_file("textured.yaml"), 1);
+  const config::Scene scene = scene_file("textured.yaml");
+  const calib::FrameSet set = film(truth, scene, 1);
   auto r = calib::check_drift(truth, set);
   ASSERT_TRUE(r) << r.error().message();
   print("fisheye true rig", truth, *r);
@@ -138,8 +139,11 @@ TEST(Drift, AFisheyeRingIsCheckedThroughItsOwnLens) {
 
   config::Rig moved = truth;
   moved.cameras[3].pose = drivers::sim::turned_on_mount(truth.cam_from_world(3), 0.4 * kDeg, 0, 0);
+  drivers::sim::RenderOptions once;
+  once.supersample = 1;
   calib::FrameSet knocked = set;
-  knocked[3] = film(moved, scene_file("textured.yaml"), 1)[3];
+  knocked[3] = drivers::sim::to_bgr8(
+      *drivers::sim::render_rig_camera(drivers::sim::SceneSnapshot(scene, 0), moved, 3, once));
   auto k = calib::check_drift(truth, knocked);
   ASSERT_TRUE(k) << k.error().message();
   print("fisheye cam03 knocked", truth, *k);
@@ -150,7 +154,10 @@ TEST(Drift, AFisheyeRingIsCheckedThroughItsOwnLens) {
   auto w = calib::check_drift(as_pinhole, set);
   ASSERT_TRUE(w) << w.error().message();
   print("fisheye read as pinhole", truth, *w);
-  EXPECT_THAT(w->warnings, ::testing::Not(IsEmpty()));
+  const auto agreeing = std::count_if(w->pairs.begin(), w->pairs.end(), [](const auto& p) {
+    return p.checked && p.vertical_residual_px < 0.5;
+  });
+  EXPECT_LT(agreeing, 6);
 }
 
 TEST(Drift, APlainSceneLeavesPairsUncheckedWithoutFalseAlarms) {

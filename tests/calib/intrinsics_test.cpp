@@ -190,7 +190,7 @@ constexpr int kFisheyeViews = 20;
 
 /// The fisheye's nominal values before calibration: a few % off, centred.
 Intrinsics fisheye_nominal() {
-  return {1024, 1024, 340.0, 340.0, 511.5, 511.5};
+  return {1024, 1024, 550.0, 550.0, 511.5, 511.5};
 }
 
 TEST(IntrinsicsFisheye, RecoversTheTruthFisheyeLens) {
