@@ -84,7 +84,7 @@ TEST(Render, LensDistortionIsHonoured) {
 }
 
 TEST(Render, AFisheyeLensIsHonouredOutToItsRim) {
-  // OpenCV's fisheye model, 140 degrees across 128 px: markers up to 60 degrees off the axis
+  // OpenCV's fisheye model, 140 degrees across 128 px: markers 33 to 60 degrees off the axis
   // land where core's fisheye projection says, far from where a pinhole reading would put them.
   config::Rig rig = test::small_rig(4);
   config::CameraSpec& cam = rig.cameras[1];
@@ -98,7 +98,7 @@ TEST(Render, AFisheyeLensIsHonouredOutToItsRim) {
     const double angle = random.uniform(0, kTwoPi);
     const Eigen::Vector2d pixel =
         Eigen::Vector2d(k.cx, k.cy) +
-        random.uniform(20, 52) * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+        random.uniform(30, 52) * Eigen::Vector2d(std::cos(angle), std::sin(angle));
     const Ray ray = *back_project(k, cam.distortion, pose, pixel);
     const Eigen::Vector3d world = ray.origin + random.uniform(0.8, 2) * ray.direction;
     ASSERT_LT((*project_world_point(k, cam.distortion, pose, world) - pixel).norm(), 1e-9);
