@@ -191,6 +191,17 @@ Result<ExtrinsicsResult> calibrate_extrinsics(const config::Rig& rig,
     if (progress) progress(s);
   };
   if (n < 2) return fail("rig " + rig.name, "extrinsics need at least 2 cameras");
+  // The matching and the adjustment go through the fisheye model, but on the sim's 12-camera
+  // fisheye ring the adjustment settles up to a degree off the true rotations, even when started
+  // at them (the pinhole ring: 0.09 degree): refused rather than a rig that looks calibrated.
+  for (std::size_t c = 0; c < n; ++c) {
+    if (rig.cameras[c].distortion.is_fisheye()) {
+      return fail(rig.cameras[c].id,
+                  "has a fisheye lens: calibrate extrinsics does not take fisheye rigs yet (on "
+                  "simulated fisheye rings its poses come out up to 1 degree off); the drift "
+                  "check, rectification and rendering do take them");
+    }
+  }
   if (sets.empty()) return fail("frames", "no set of frames given");
   for (std::size_t s = 0; s < sets.size(); ++s) {
     if (sets[s].size() != n) {

@@ -216,28 +216,16 @@ TEST(Extrinsics, ATwelveCameraRingAtLowResolutionCalibratesEndToEnd) {
   EXPECT_LT(*std::max_element(errors.begin(), errors.end()), 0.15);
 }
 
-TEST(Extrinsics, ATwelveCameraFisheyeRingCalibratesThroughItsLens) {
-  // The same ring with fisheye lenses (OpenCV's fisheye model, 120 degrees across 480 px): the
-  // matches are undistorted and the adjustment projects through the fisheye model.
-  config::Rig nominal = small_rig(12, 480, 100);
-  for (config::CameraSpec& c : nominal.cameras) {
-    c.intrinsics.fx = c.intrinsics.fy = 240 / deg_to_rad(60.0);
-    c.distortion = Distortion::fisheye_lens({0.02, -0.005, 0.001, 0});
-    c.distortion_given = true;
-  }
-  const config::Rig truth = drivers::sim::perturbed_rig(nominal, 1 * kDeg, 0.004, 2);
-  auto r = calib::calibrate_extrinsics(
-      nominal, std::vector<calib::FrameSet>{film(truth, scene_file("textured.yaml"))});
-  ASSERT_TRUE(r) << r.error().message();
-  const auto before = rotation_errors_deg(nominal, truth);
-  const auto errors = rotation_errors_deg(r->rig, truth);
-  std::printf(
-      "12 fisheye cameras of 480 px, 120 deg: error median %.4f max %.4f deg (nominal "
-      "%.4f)\n",
-      median(errors), *std::max_element(errors.begin(), errors.end()), median(before));
-  EXPECT_LT(median(errors), 0.1);
-  EXPECT_LT(*std::max_element(errors.begin(), errors.end()), 0.15);
-  EXPECT_EQ(r->rig.cameras[0].distortion, nominal.cameras[0].distortion);  // the lens is kept
+TEST(Extrinsics, AFisheyeRigIsRefusedNamingTheCamera) {
+  // Not yet calibrated through the fisheye model (extrinsics.cpp): refused, never a rig that
+  // only looks calibrated.
+  config::Rig rig = small_rig(4, 64, 100);
+  rig.cameras[2].distortion = Distortion::fisheye_lens({0.02, -0.005, 0.001, 0});
+  const calib::FrameSet set(4, cv::Mat(64, 64, CV_8UC3, cv::Scalar(100)));
+  auto r = calib::calibrate_extrinsics(rig, std::vector<calib::FrameSet>{set});
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, "cam02");
+  EXPECT_THAT(r.error().reason, HasSubstr("fisheye"));
 }
 
 TEST_F(TwelveCameras, NarrowLensesLeaveFewPointsSeenByThreeCamerasAndAreWarnedAbout) {
