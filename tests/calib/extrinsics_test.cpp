@@ -234,6 +234,18 @@ TEST(Extrinsics, ATwelveCameraRingAtLowResolutionCalibratesEndToEnd) {
   EXPECT_LT(*std::max_element(errors.begin(), errors.end()), 0.15);
 }
 
+TEST(Extrinsics, AFisheyeRigIsRefusedNamingTheCamera) {
+  // Not yet calibrated through the fisheye model (extrinsics.cpp): refused, never a rig that
+  // only looks calibrated.
+  config::Rig rig = small_rig(4, 64, 100);
+  rig.cameras[2].distortion = Distortion::fisheye_lens({0.02, -0.005, 0.001, 0});
+  const calib::FrameSet set(4, cv::Mat(64, 64, CV_8UC3, cv::Scalar(100)));
+  auto r = calib::calibrate_extrinsics(rig, std::vector<calib::FrameSet>{set});
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().where, "cam02");
+  EXPECT_THAT(r.error().reason, HasSubstr("fisheye"));
+}
+
 TEST_F(TwelveCameras, NarrowLensesLeaveFewPointsSeenByThreeCamerasAndAreWarnedAbout) {
   // 12 cameras of 80 degrees, 30 degrees apart: next-but-one neighbours share a sliver, few
   // points are seen by three cameras, and the turns about the vertical are poorly pinned
