@@ -47,7 +47,8 @@ std::string pair_name(const config::Rig& rig, const PairDrift& p) {
 }  // namespace
 
 Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
-                                const DriftOptions& options) {
+                                const DriftOptions& options, const std::atomic<bool>* cancel) {
+  const auto cancelled = [&] { return cancel != nullptr && cancel->load(); };
   const auto started = Clock::now();
   const std::size_t n = rig.cameras.size();
   if (n < 2) return fail("rig " + rig.name, "a drift check needs at least 2 cameras");
@@ -71,6 +72,7 @@ Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
   std::vector<detail::Features> features(n);
   cv::Mat small;
   for (std::size_t c = 0; c < n; ++c) {
+    if (cancelled()) return fail("drift check", "cancelled");
     Intrinsics& k = working.cameras[c].intrinsics;
     if (scale < 1) {
       k = scaled_intrinsics(k, scale);
@@ -86,6 +88,7 @@ Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
   DriftReport report;
   const std::size_t ring_pairs = n == 2 ? 1 : n;
   for (std::size_t a = 0; a < ring_pairs; ++a) {
+    if (cancelled()) return fail("drift check", "cancelled");
     PairDrift p;
     p.a = a;
     p.b = (a + 1) % n;
@@ -217,6 +220,7 @@ void DriftMonitor::start() {
     std::lock_guard lock(stop_mutex_);
     stop_ = false;
   }
+  cancel_.store(false);
   thread_ = std::thread([this] { run(); });
 }
 
@@ -225,6 +229,7 @@ void DriftMonitor::stop() {
     std::lock_guard lock(stop_mutex_);
     stop_ = true;
   }
+  cancel_.store(true);
   stop_cv_.notify_all();
   if (thread_.joinable()) thread_.join();
 }
@@ -264,8 +269,9 @@ void DriftMonitor::run() {
       pipeline::LivePreview::frame_image((*set)->members()[c].frame, scratch[c]).copyTo(frames[c]);
     }
     set.reset();
-    auto report = usable ? check_drift(rig_, frames, options_.check)
+    auto report = usable ? check_drift(rig_, frames, options_.check, &cancel_)
                          : Result<DriftReport>(fail("set", "not a set of this rig's cameras"));
+    if (cancel_.load()) break;  // stopping: a cut-off check is no finding
     {
       std::lock_guard slock(mutex_);
       ++status_.checks;

@@ -5,6 +5,7 @@
 // sanitizers too.
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -168,6 +169,18 @@ TEST(Drift, APlainSceneLeavesPairsUncheckedWithoutFalseAlarms) {
   EXPECT_EQ(r->unchecked, r->pairs.size());
   EXPECT_THAT(r->warnings, IsEmpty());
   for (const auto& p : r->pairs) EXPECT_LT(p.vertical_residual_px, 0);
+}
+
+TEST(Drift, ACancelledCheckGivesUpSayingSo) {
+  // What lets omnicapd stop at once while a check runs (DriftMonitor::stop sets the flag).
+  const config::Rig rig = small_rig(8, 256, 80);
+  const calib::FrameSet set(rig.cameras.size(), cv::Mat(256, 256, CV_8UC3, cv::Scalar(120)));
+  std::atomic<bool> cancel{true};
+  auto r = calib::check_drift(rig, set, {}, &cancel);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().reason, "cancelled");
+  cancel.store(false);
+  EXPECT_TRUE(calib::check_drift(rig, set, {}, &cancel));
 }
 
 TEST(Drift, BadInputIsRefusedNamingTheCamera) {

@@ -11,6 +11,7 @@
 // latest-only consumer of the frame ring: the live preview (`omnicap preview`) shows its warnings
 // in the HUD, omnicapd in /status and /metrics.
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstddef>
@@ -67,9 +68,12 @@ struct DriftReport {
 
 /// One check of `set` (per rig camera, in the rig's order, 8- or 16-bit grey or BGR, the
 /// camera's full size) under `rig`'s poses. Fails naming the camera when an image is missing or
-/// of the wrong size. Pure; any thread.
+/// of the wrong size, and with "cancelled" once `cancel` (when given) is set: it is read before
+/// each camera's features and each pair, so that a daemon stopping does not wait for a whole
+/// check. Pure; any thread.
 [[nodiscard]] Result<DriftReport> check_drift(const config::Rig& rig, const FrameSet& set,
-                                              const DriftOptions& options = {});
+                                              const DriftOptions& options = {},
+                                              const std::atomic<bool>* cancel = nullptr);
 
 struct DriftMonitorOptions {
   DriftOptions check;
@@ -111,7 +115,7 @@ class DriftMonitor {
   DriftMonitor& operator=(const DriftMonitor&) = delete;
 
   void start();  ///< the first check as soon as a set arrives
-  void stop();   ///< waits for a check in progress; idempotent
+  void stop();   ///< cancels a check in progress and waits for it to give up; idempotent
 
   [[nodiscard]] DriftStatus status() const;
   [[nodiscard]] const DriftMonitorOptions& options() const noexcept { return options_; }
@@ -128,6 +132,7 @@ class DriftMonitor {
   std::mutex stop_mutex_;  // with stop_cv_: wakes the wait between checks at once on stop()
   std::condition_variable stop_cv_;
   bool stop_ = false;
+  std::atomic<bool> cancel_{false};  // set by stop(): a check in progress gives up
 
   mutable std::mutex mutex_;  // guards status_
   DriftStatus status_;
