@@ -19,6 +19,7 @@
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
 #include "support/camera_events.h"
+#include "support/wait.h"
 
 namespace omnicap::drivers::aravis {
 namespace {
@@ -293,9 +294,10 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
   EXPECT_EQ(camera->state(), CameraState::streaming);
-  // 100 fps for 2.6 s: past the fake's first id 65400, through 65535, on to 1 and beyond, even
-  // when the fake sends at 60 % of its rate (seen in a full-suite run: 137 frames in 2.2 s).
-  std::this_thread::sleep_for(2600ms);
+  // 150 frames at 100 fps: past the fake's first id 65400, through 65535, on to 1 and beyond
+  // (1.5 s on an idle machine; the fake was seen sending at 60 % of its rate on a loaded one).
+  ASSERT_TRUE(collector.wait([&] { return collector.frames.size() >= 150; }, test::kWaitDeadline))
+      << collector.frame_count() << " frames";
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
   EXPECT_EQ((*pool)->in_use(), 0u);  // every buffer back in the pool after stop()
@@ -358,10 +360,15 @@ TEST_F(OneFake, ConsumersHoldingEveryBufferAreCountedAsNoBufferLossesNotCorrupti
   Collector collector(**pool);
   collector.hold(true);  // a consumer that holds every frame for a while
   ASSERT_TRUE(camera->start(**pool, collector));
-  std::this_thread::sleep_for(600ms);
+  ASSERT_TRUE(collector.wait([&] { return collector.frames.size() >= 16; }, test::kWaitDeadline))
+      << collector.frame_count() << " frames";
+  // Held on purpose for a while: the frames sent meanwhile have no buffer (the gap below), and
+  // none may overwrite a held one, which only watching for a while can show.
+  std::this_thread::sleep_for(500ms);
   EXPECT_EQ(collector.frame_count(), 16u);  // every buffer once, none overwritten
   collector.hold(false);                    // it lets go: the buffers go back to the stream
-  std::this_thread::sleep_for(600ms);
+  ASSERT_TRUE(collector.wait([&] { return collector.frames.size() > 40; }, test::kWaitDeadline))
+      << collector.frame_count() << " frames";
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
   const AravisCameraStats st = camera->stats();
@@ -399,13 +406,19 @@ TEST_F(OneFake, SoftwareTriggerGivesOneFrameWithItsSequencePerTrigger) {
   auto pool = pipeline::BufferPool::create("GV01", 16, frame_bytes(c));
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
+  // Nothing without a trigger: an absence can only be watched for a while, here 300 ms, three
+  // frame periods at 10 fps and seven of the fake's trigger polls.
   std::this_thread::sleep_for(300ms);
-  EXPECT_EQ(collector.frame_count(), 0u);  // nothing without a trigger
-  // The fake polls its trigger at 25 Hz: 8 Hz leaves every trigger its own poll.
+  EXPECT_EQ(collector.frame_count(), 0u);
+  // The fake polls its trigger at 25 Hz: a trigger sent once the previous one's frame came has
+  // its own poll.
   for (std::uint64_t s = 100; s < 108; ++s) {
     ASSERT_TRUE(camera->trigger(s));
-    std::this_thread::sleep_for(125ms);
+    const std::size_t n = s - 99;
+    ASSERT_TRUE(collector.wait([&] { return collector.frames.size() >= n; }, test::kWaitDeadline))
+        << "trigger " << s << ": " << collector.frame_count() << " frames, not " << n;
   }
+  // No frame without its trigger: watched for 200 ms, five trigger polls.
   std::this_thread::sleep_for(200ms);
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
@@ -456,7 +469,12 @@ TEST_F(OneLossyFake, LostPacketsFailBuffersThatAreCountedByStatusAndIdsStillAddU
   auto pool = pipeline::BufferPool::create("GV01", 32, frame_bytes(c));
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
-  std::this_thread::sleep_for(2500ms);
+  // 100 good frames and a failed one at least (2.5 s on an idle machine; at 0.2 % of 47 packets
+  // about one frame in eleven fails).
+  ASSERT_TRUE(
+      collector.wait([&] { return collector.frames.size() >= 100 && !collector.losses.empty(); },
+                     test::kWaitDeadline))
+      << collector.frame_count() << " frames";
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
   const AravisCameraStats st = camera->stats();

@@ -17,6 +17,7 @@
 #include "fake_camera.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/capture_session.h"
+#include "support/wait.h"
 
 namespace omnicap::drivers::aravis {
 namespace {
@@ -133,14 +134,22 @@ TEST(AravisRing, SixteenFakesStreamIntoCompleteSetsWithEveryFrameAccountedFor) {
   EXPECT_LT(rig.discovery_s, 4.0);
   ASSERT_TRUE(rig.session);
   rig.start();
-  std::this_thread::sleep_for(4s);
+  // 75 frames from every fake (3.75 s at 20 fps on an idle machine).
+  const bool streamed = test::wait_until([&] {
+    for (const auto& camera : rig.cameras) {
+      if (camera->stats().frames < 75) return false;
+    }
+    return true;
+  });
   rig.stop();
+  ASSERT_TRUE(streamed) << "not every fake sent 75 frames in " << test::kWaitDeadline.count()
+                        << " ms";
   EXPECT_EQ(rig.lost_sets, 0u);
   std::printf("sets: %llu complete, %llu incomplete; skew p99 %.2f ms\n",
               static_cast<unsigned long long>(rig.stats.sets_complete),
               static_cast<unsigned long long>(rig.stats.sets_incomplete),
               static_cast<double>(rig.stats.skew_p99_ns) / 1e6);
-  // The fakes time their frames on the host clock's period grid: ~80 sets in 4 s, nearly all
+  // The fakes time their frames on the host clock's period grid: ~80 sets, nearly all
   // complete (a fake that woke more than the tolerance late leaves its set incomplete).
   // (On a quiet machine 78 of 80; under ASan on a busy one 57 of 82.)
   EXPECT_GE(rig.stats.sets_complete, 50u);
@@ -173,9 +182,11 @@ TEST(AravisRing, SoftwareTriggeredFakesAreGroupedByTriggerSequence) {
   ASSERT_TRUE(rig.discovered);
   ASSERT_TRUE(rig.session);
   rig.start();
-  std::this_thread::sleep_for(4s);
+  // 20 triggers (4 s at 5 Hz on an idle machine).
+  const bool triggered = test::wait_until([&] { return rig.session->triggers_sent() >= 20; });
   rig.stop();
   const std::uint64_t triggers = rig.session->triggers_sent();
+  ASSERT_TRUE(triggered) << triggers << " triggers in " << test::kWaitDeadline.count() << " ms";
   EXPECT_GE(triggers, 16u);
   EXPECT_GE(rig.stats.sets_complete + 2, triggers);
   EXPECT_EQ(rig.stats.sets_incomplete, 0u);
@@ -196,19 +207,41 @@ TEST(AravisRing, AKilledFakeIsCountedReconnectsWhenBackAndTheOthersStreamOn) {
   ASSERT_TRUE(rig.discovered);
   ASSERT_TRUE(rig.session);
   rig.start();
-  std::this_thread::sleep_for(1500ms);
+  // Each camera's frames, once each has at least `at_least[i]`; empty at the deadline.
+  auto frames_once = [&](const std::vector<std::uint64_t>& at_least) {
+    std::vector<std::uint64_t> frames;
+    const bool reached = test::wait_until([&] {
+      frames.clear();
+      for (const auto& camera : rig.cameras) frames.push_back(camera->stats().frames);
+      for (std::size_t i = 0; i < frames.size(); ++i) {
+        if (frames[i] < at_least[i]) return false;
+      }
+      return true;
+    });
+    if (!reached) {
+      std::string seen;
+      for (std::uint64_t n : frames) seen += " " + std::to_string(n);
+      ADD_FAILURE() << "frames per camera:" << seen << " (deadline " << test::kWaitDeadline.count()
+                    << " ms)";
+      frames.clear();
+    }
+    return frames;
+  };
+  // 30 frames from every fake (1.5 s at 20 fps on an idle machine).
+  const std::vector<std::uint64_t> at_kill = frames_once({30, 30, 30, 30});
+  ASSERT_FALSE(at_kill.empty());
   rig.fakes[1]->kill();  // GV02: power gone
-  std::this_thread::sleep_for(1000ms);
+  // Gone while the others sent 20 frames (1 s).
+  ASSERT_FALSE(frames_once({at_kill[0] + 20, 0, at_kill[2] + 20, at_kill[3] + 20}).empty());
   rig.fakes[1]->start();  // back, a new process: it has forgotten us
   // Detection (a stall probe after 1 s, or Aravis' heartbeat), the reconnect tries every
   // 500 ms, then frames again.
-  const auto until = std::chrono::steady_clock::now() + 10s;
-  while (std::chrono::steady_clock::now() < until && rig.cameras[1]->stats().reconnects == 0) {
-    std::this_thread::sleep_for(100ms);
-  }
+  ASSERT_TRUE(test::wait_until([&] { return rig.cameras[1]->stats().reconnects > 0; }))
+      << "GV02 not reconnected in " << test::kWaitDeadline.count() << " ms";
   std::vector<std::uint64_t> frames_at_back;
   for (const auto& camera : rig.cameras) frames_at_back.push_back(camera->stats().frames);
-  std::this_thread::sleep_for(1500ms);
+  // The others send 30 frames more (1.5 s); GV02's own count is checked after the stop.
+  (void)frames_once({frames_at_back[0] + 30, 0, frames_at_back[2] + 30, frames_at_back[3] + 30});
   rig.stop();
   const AravisCameraStats killed = rig.cameras[1]->stats();
   EXPECT_EQ(killed.disconnects, 1u);

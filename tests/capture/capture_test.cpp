@@ -24,6 +24,7 @@
 #include "omnicap/pipeline/capture_session.h"
 #include "support/fake_v4l2.h"
 #include "support/small_rig.h"
+#include "support/wait.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -266,7 +267,9 @@ class CaptureRun {
     rig_->end();
   }
 
-  void run(std::chrono::milliseconds how_long, bool hardware_line = false) {
+  /// Captures until the consumer has taken `min_sets` sets (at the cameras' rate, about as long
+  /// as that many frame periods on an idle machine; longer, up to the deadline, on a loaded one).
+  void run(std::size_t min_sets, bool hardware_line = false) {
     std::thread consumer([this] {
       session_->ring().lossless(0).take_until_closed(
           [this](LosslessConsumer::Delivery& d) { record(*d.set, d.lost_before); });
@@ -278,7 +281,9 @@ class CaptureRun {
       line = rig_->trigger_line();
       ASSERT_TRUE(line->start(session_->configs()[0].frame_rate_hz));
     }
-    std::this_thread::sleep_for(how_long);
+    const bool reached = test::wait_until([&] { return sets_taken_.load() >= min_sets; });
+    EXPECT_TRUE(reached) << "the consumer took " << sets_taken_.load() << " sets, not " << min_sets
+                         << ", in " << test::kWaitDeadline.count() << " ms";
     if (line != nullptr) line->stop();
     session_->stop();
     rig_->end();
@@ -306,7 +311,10 @@ class CaptureRun {
       seen.exposure.push_back(m.frame ? rig_->exposure_of(m.frame) : std::nullopt);
     }
     sets.push_back(std::move(seen));
+    sets_taken_.fetch_add(1);
   }
+
+  std::atomic<std::size_t> sets_taken_{0};  // sets.size(), for the test's thread while it runs
 
   std::unique_ptr<Rig> rig_;
   std::unique_ptr<CaptureSession> session_;
@@ -400,7 +408,7 @@ INSTANTIATE_TEST_SUITE_P(Driver, Capture, ::testing::Values(Driver::sim, Driver:
 
 TEST_P(Capture, PerfectFreeRunningCamerasGiveCompleteSetsAndNoLoss) {
   CaptureRun cap({}, config_at(100), 4, 0, GetParam());
-  cap.run(1200ms);
+  cap.run(120);
   expect_sound(cap, 2'000'000);
   EXPECT_GE(cap.sets.size(), 100u);
   EXPECT_EQ(cap.stats.sets_incomplete, 0u);
@@ -434,7 +442,7 @@ TEST_P(Capture, EveryInjectedFaultIsCountedOnItsCameraAndSetsStayCorrect) {
   setup.cameras.push_back({"cam02", 0, 0, 0, 0, {{config::SimFaultKind::stall, 30, 1, 300}}});
   setup.cameras.push_back({"cam03", 0, 0, 0, 0, {{config::SimFaultKind::disconnect, 40, 1, 300}}});
   CaptureRun cap(setup, config_at(100), 4, 100'000'000, GetParam());
-  cap.run(1500ms);
+  cap.run(150);
   expect_sound(cap, 2'000'000);
   const auto& st = cap.stats.cameras;
   auto count = [&](std::size_t camera, MemberStatus status) {
@@ -490,7 +498,7 @@ TEST(CaptureSim, ADriftingClockIsEstimatedAndItsFramesStayInTheirSets) {
   // 40 ms ahead and 300 ppm fast: 0.4 ms of slide over the run, inside the 2 ms tolerance.
   setup.cameras.push_back({"cam01", 40.0, 300, 0, 0, {}});
   CaptureRun cap(setup, config_at(100));
-  cap.run(1300ms);
+  cap.run(130);
   expect_sound(cap, 2'000'000);
   for (std::size_t s = kSettlingSets; s < cap.sets.size(); ++s) {
     for (std::size_t c = 0; c < 4; ++c)
@@ -506,7 +514,7 @@ TEST(CaptureSim, AClockDriftingPastTheToleranceIsRefusedAndCountedNotMixedIn) {
   // 1 % fast: it gains 0.1 ms a frame and leaves the 2 ms tolerance within the run.
   setup.cameras.push_back({"cam02", 0, 10000, 0, 0, {}});
   CaptureRun cap(setup, config_at(100));
-  cap.run(1500ms);
+  cap.run(150);
   expect_sound(cap, 2'000'000);
   const CameraStats& drifting = cap.stats.cameras[2];
   EXPECT_GT(drifting.missing_in_sets + drifting.rejected, 0u);
@@ -522,7 +530,7 @@ TEST(CaptureSim, HardwareTriggeredCamerasAreGroupedByTriggerSequence) {
   drivers::CameraConfig c = config_at(100);
   c.trigger.mode = drivers::TriggerMode::hardware;
   CaptureRun cap({}, c);
-  cap.run(800ms, true);
+  cap.run(80, true);
   expect_sound(cap, 2'000'000);
   EXPECT_GE(cap.sets.size(), 50u);
   EXPECT_EQ(cap.stats.sets_incomplete, 0u);
@@ -542,7 +550,7 @@ TEST(CaptureSim, SoftwareTriggersFromTheSessionReachEveryCamera) {
   drivers::CameraConfig c = config_at(50);
   c.trigger.mode = drivers::TriggerMode::software;
   CaptureRun cap({}, c);
-  cap.run(800ms);
+  cap.run(40);  // 0.8 s at 50 Hz
   // Software triggers go out one camera after another from a user-space thread: on a loaded
   // 2-core machine the cameras' exposures of one trigger were seen 5.8 ms apart. The sets are
   // grouped by trigger number, checked below; the skew bound here is a sanity bound.

@@ -18,6 +18,7 @@
 #include "omnicap/pipeline/buffer_pool.h"
 #include "sim/sim_test_support.h"
 #include "support/camera_events.h"
+#include "support/wait.h"
 
 namespace omnicap::drivers::sim {
 namespace {
@@ -303,16 +304,23 @@ TEST(SimDriver, SoftwareTriggerExposesOneFramePerTriggerAndRefusesOverruns) {
   auto pool = pool_for(config);
   Recorder r;
   ASSERT_TRUE(camera->start(*pool, r));
+  // Nothing without a trigger: an absence can only be watched for a while. 50 ms is more than
+  // two frame periods at 30 Hz, in which a free-running camera would have sent one.
   std::this_thread::sleep_for(50ms);
-  EXPECT_TRUE(r.frames.empty());  // nothing without a trigger
+  EXPECT_EQ(r.frame_count(), 0u);
   for (std::uint64_t seq = 10; seq < 13; ++seq) {
     ASSERT_TRUE(camera->trigger(seq));
-    std::this_thread::sleep_for(40ms);
+    // Its frame delivered, its exposure is over: the next trigger is no overrun.
+    const std::size_t n = seq - 9;
+    ASSERT_TRUE(r.wait([&] { return r.frames.size() >= n; }, test::kWaitDeadline))
+        << "trigger " << seq << ": " << r.frame_count() << " frames, not " << n;
   }
-  ASSERT_TRUE(r.wait([&] { return r.frames.size() >= 3; }));
   ASSERT_TRUE(camera->trigger(13));
   ASSERT_TRUE(camera->trigger(14));  // 20 ms exposure still running: an overrun
-  ASSERT_TRUE(r.wait([&] { return r.frames.size() >= 4 && !r.errors.empty(); }));
+  ASSERT_TRUE(
+      r.wait([&] { return r.frames.size() >= 4 && !r.errors.empty(); }, test::kWaitDeadline))
+      << r.frame_count() << " frames";
+  // No frame for the ignored trigger: watched for 50 ms, two and a half exposures.
   std::this_thread::sleep_for(50ms);
   ASSERT_TRUE(camera->stop());
   ASSERT_EQ(r.frames.size(), 4u);
@@ -338,9 +346,14 @@ TEST(SimDriver, HardwareTriggerLineExposesEveryCameraOnTheSamePulse) {
     ASSERT_TRUE(cameras[i]->start(*pools[i], recorders[i]));
   }
   SimTriggerLine* line = *driver->trigger_line(0);
-  for (int p = 0; p < 3; ++p) {
+  for (std::size_t p = 0; p < 3; ++p) {
     ASSERT_TRUE(line->pulse());
-    std::this_thread::sleep_for(15ms);
+    // Every camera's frame of this pulse delivered before the next pulse.
+    for (std::size_t i = 0; i < 3; ++i) {
+      ASSERT_TRUE(
+          recorders[i].wait([&] { return recorders[i].frames.size() > p; }, test::kWaitDeadline))
+          << "camera " << i << " pulse " << p << ": " << recorders[i].frame_count() << " frames";
+    }
   }
   ASSERT_TRUE(line->start(100));
   EXPECT_FALSE(line->pulse());  // not by hand while the generator runs

@@ -163,13 +163,24 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
   const std::string api = d.api();
   const std::size_t ready = *notify.index_of("READY=1");
-  std::this_thread::sleep_for(1200ms);
-  notify.wait_for("never", 10ms);  // take what came meanwhile
+  const auto ready_at = Clock::now();
+  // A rate, measured on purpose: at half the watchdog period four pings take 1.2 s. The bound is
+  // four whole periods (2.4 s), slack for a loaded machine, yet a daemon that pinged only once a
+  // period (too late for systemd) or not at all fails it; the wait ends at the fourth ping.
   int watchdogs = 0;
-  for (std::size_t i = ready; i < notify.messages.size(); ++i) {
-    watchdogs += notify.messages[i] == "WATCHDOG=1" ? 1 : 0;
-  }
-  EXPECT_GE(watchdogs, 4) << "over 1.2 s with WatchdogSec=0.6";
+  const bool pinged = eventually(
+      [&] {
+        notify.wait_for("never", 10ms);  // take what came meanwhile
+        watchdogs = 0;
+        for (std::size_t i = ready; i < notify.messages.size(); ++i) {
+          watchdogs += notify.messages[i] == "WATCHDOG=1" ? 1 : 0;
+        }
+        return watchdogs >= 4;
+      },
+      kWaitDeadline);
+  const auto took = std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - ready_at);
+  ASSERT_TRUE(pinged) << watchdogs << " WATCHDOG=1 in " << kWaitDeadline.count() << " ms";
+  EXPECT_LE(took, 2400ms) << "4 WATCHDOG=1 took " << took.count() << " ms with WatchdogSec=0.6";
 
   ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"].get<int>() > 0; }, 10s));
   EXPECT_EQ(status_of(api)["preview"]["width"], expected_snapshot(rig, 0.25).width);

@@ -32,19 +32,16 @@
 #include "omnicap/config/rig.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
+#include "support/wait.h"
 
 namespace omnicap::test {
 
 using Clock = std::chrono::steady_clock;
 
-/// Polls `done` every 20 ms until it holds or `timeout` passes; whether it held.
+/// Polls `done` every 20 ms until it holds or `timeout` passes; whether it held (wait_until's
+/// poll for the daemon tests, whose conditions ask the daemon over HTTP).
 inline bool eventually(const std::function<bool()>& done, std::chrono::milliseconds timeout) {
-  const auto until = Clock::now() + timeout;
-  while (Clock::now() < until) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return done();
+  return wait_until(done, timeout, std::chrono::milliseconds(20));
 }
 
 /// systemd's end of the notify protocol: a bound unixgram socket; every datagram kept in order.

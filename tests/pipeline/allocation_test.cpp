@@ -22,6 +22,7 @@
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "pipeline/ring_support.h"
 #include "support/small_rig.h"
+#include "support/wait.h"
 
 // Our operator delete frees what our operator new malloc'ed; g++ sees only the new-expression and
 // free() meeting once it inlines them.
@@ -140,6 +141,7 @@ TEST(Allocation, NonePerFrameInSteadyState) {
 
   std::atomic<std::uint64_t> consumed{0};
   std::atomic<bool> done{false};
+  std::atomic<bool> abandon{false};  // a wait timed out: the producers give up too
   std::thread recorder([&] {
     std::uint64_t expected = 0;
     bool ok = true;
@@ -166,31 +168,44 @@ TEST(Allocation, NonePerFrameInSteadyState) {
   });
   std::vector<std::thread> producers;
   for (std::size_t c = 0; c < kCameras; ++c) {
-    producers.emplace_back([&ring, c] {
+    producers.emplace_back([&ring, &abandon, c] {
       std::uint64_t id = 65400;  // across the wrap
       for (std::uint64_t t = 0; t < kWarmup + kMeasured; ++t) {
         while (!testing::emit(ring, c, id, t, static_cast<std::int64_t>(t) * 1000,
                               FrameRing::now_ns(), t, false)) {
+          if (abandon.load(std::memory_order_acquire)) return;
           std::this_thread::yield();
         }
         id = id == 65535 ? 1 : id + 1;
       }
     });
   }
+  // Waits for the recorder to have taken n sets (a set out of order or incomplete sets
+  // `consumed` to 0, which ends the wait at the deadline too). Polling allocates nothing.
   auto wait_for = [&](std::uint64_t n) {
-    while (consumed.load(std::memory_order_acquire) < n) {
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    const bool reached =
+        test::wait_until([&] { return consumed.load(std::memory_order_acquire) >= n; },
+                         test::kWaitDeadline, std::chrono::microseconds(200));
+    if (!reached) {
+      ADD_FAILURE() << "the recorder took " << consumed.load() << " sets, not " << n << ", in "
+                    << test::kWaitDeadline.count() << " ms";
     }
+    return reached;
   };
-  wait_for(kWarmup);
-  const std::uint64_t before = g_allocations.load();
-  wait_for(kWarmup + kMeasured - 50);
-  const std::uint64_t after = g_allocations.load();
+  std::uint64_t before = 0, after = 0;
+  bool reached = wait_for(kWarmup);
+  if (reached) {
+    before = g_allocations.load();
+    reached = wait_for(kWarmup + kMeasured - 50);
+    after = g_allocations.load();
+  }
+  if (!reached) abandon = true;
   for (auto& p : producers) p.join();
   ring.stop();
   done = true;
   recorder.join();
   preview.join();
+  if (!reached) return;
 
   EXPECT_EQ(after - before, 0u) << "allocations while about " << (kMeasured - 50) * kCameras
                                 << " frames went through the ring";

@@ -7,6 +7,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -24,6 +25,7 @@
 #include "support/cli.h"
 #include "support/small_disk.h"
 #include "support/small_rig.h"
+#include "support/wait.h"
 
 namespace omnicap::test {
 namespace {
@@ -480,16 +482,31 @@ TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
   const fs::path take = dir.path() / "take";
   const fs::path shard = dir.path() / "shard";
   fs::create_directories(shard);
+  // The shard's folder goes once the recorder has written two segments there (about 0.5 s
+  // into the 3 s take on an idle machine), so that the recording goes on after it.
+  std::atomic<bool> recorded{false};
+  std::atomic<bool> removed{false};
   std::thread remover([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1800));
+    auto segments_there = [&] {
+      std::error_code ec;
+      std::size_t n = 0;
+      for (fs::directory_iterator it(shard / "take", ec), end; !ec && it != end; it.increment(ec))
+        ++n;
+      return n;
+    };
+    (void)test::wait_until([&] { return recorded.load() || segments_there() >= 2; });
+    if (recorded.load()) return;
     std::error_code ec;
     fs::remove_all(shard / "take", ec);
+    removed = true;
   });
   const auto r = omnicap({"record", "--rig", rig_file(dir), "--seconds", "3", "--fps", "50",
                           "--out", take.string(), "--shard", shard.string(), "--split-seconds",
                           "0.25", "--sync-ms", "100", "--json"});
+  recorded = true;
   remover.join();
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_TRUE(removed.load()) << "the recording ended before it wrote two segments on the shard";
   const auto j = json::parse(r.out);
   const auto lost = j["sets_lost_write"].get<std::uint64_t>();
   // remove_all can race the recorder creating its next segment there: the folder then stays,
