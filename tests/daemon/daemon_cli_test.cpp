@@ -164,9 +164,10 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   const std::string api = d.api();
   const std::size_t ready = *notify.index_of("READY=1");
   const auto ready_at = Clock::now();
-  // A rate, measured on purpose: at half the watchdog period four pings take 1.2 s. The bound is
-  // four whole periods (2.4 s), slack for a loaded machine, yet a daemon that pinged only once a
-  // period (too late for systemd) or not at all fails it; the wait ends at the fourth ping.
+  // A rate, measured on purpose: pinging at half the watchdog period (0.3 s), six pings come in
+  // 1.5-1.8 s. The bound, 2.7 s, leaves about a second for a loaded machine, yet a daemon that
+  // pinged only once a period (0.6 s, too late for systemd) needs 3 s and fails it; the wait
+  // ends at the sixth ping.
   int watchdogs = 0;
   const bool pinged = eventually(
       [&] {
@@ -175,12 +176,12 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
         for (std::size_t i = ready; i < notify.messages.size(); ++i) {
           watchdogs += notify.messages[i] == "WATCHDOG=1" ? 1 : 0;
         }
-        return watchdogs >= 4;
+        return watchdogs >= 6;
       },
       kWaitDeadline);
   const auto took = std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - ready_at);
   ASSERT_TRUE(pinged) << watchdogs << " WATCHDOG=1 in " << kWaitDeadline.count() << " ms";
-  EXPECT_LE(took, 2400ms) << "4 WATCHDOG=1 took " << took.count() << " ms with WatchdogSec=0.6";
+  EXPECT_LE(took, 2700ms) << "6 WATCHDOG=1 took " << took.count() << " ms with WatchdogSec=0.6";
 
   ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"].get<int>() > 0; }, 10s));
   EXPECT_EQ(status_of(api)["preview"]["width"], expected_snapshot(rig, 0.25).width);
