@@ -20,6 +20,7 @@
 #include <regex>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -463,12 +464,18 @@ Result<std::unique_ptr<ApiServer>> ApiServer::create(Daemon& daemon, const confi
 void ApiServer::start() {
   thread_ = std::thread([this] {
     if (!server_->listen_after_bind()) spdlog::error("api: the server stopped with an error");
+    listen_ended_.store(true);
   });
 }
 
 void ApiServer::stop() {
-  if (server_) server_->stop();
-  if (thread_.joinable()) thread_.join();
+  if (!thread_.joinable()) return;
+  // httplib's stop() does nothing until listen_after_bind has begun (is_running), after which
+  // the listener would accept forever: a SIGTERM right after start-up must wait for that.
+  while (!server_->is_running() && !listen_ended_.load())
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  server_->stop();
+  thread_.join();
 }
 
 void ApiServer::set_auth(std::string token, bool loopback_without_token) {

@@ -76,6 +76,7 @@ class ApiServer {
   const config::DaemonApi api_;
   std::unique_ptr<httplib::Server> server_;
   std::thread thread_;
+  std::atomic<bool> listen_ended_{false};  // listen_after_bind returned
   int port_ = 0;
   std::atomic<int> sets_waiting_{0};  // /sets/latest.tar requests being served
   mutable std::mutex token_mutex_;
