@@ -17,7 +17,6 @@
 #include <cstring>
 #include <limits>
 #include <optional>
-#include <regex>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -322,21 +321,33 @@ class HttpServer final : public httplib::Server {
 };
 
 /// The methods each path takes, for 405 and Allow (the handlers are registered in routes()).
+/// A `*` segment stands for any one non-empty segment. Plain segment matching, not std::regex:
+/// GCC 12 at -O1 with the sanitizers warns falsely inside <regex> (maybe-uninitialized).
 struct Route {
-  std::regex path;
-  std::string method;
+  std::string_view path;
+  std::string_view method;
 };
-const std::vector<Route>& known_routes() {
-  static const std::vector<Route> routes = {
-      {std::regex("/status"), "GET"},
-      {std::regex("/metrics"), "GET"},
-      {std::regex("/record/start"), "POST"},
-      {std::regex("/record/stop"), "POST"},
-      {std::regex("/cameras/[^/]+/features"), "POST"},
-      {std::regex("/sets/latest\\.tar"), "GET"},
-      {std::regex("/snapshot\\.(png|jpg)"), "GET"},
-  };
-  return routes;
+constexpr Route kRoutes[] = {
+    {"/status", "GET"},
+    {"/metrics", "GET"},
+    {"/record/start", "POST"},
+    {"/record/stop", "POST"},
+    {"/cameras/*/features", "POST"},
+    {"/sets/latest.tar", "GET"},
+    {"/snapshot.png", "GET"},
+    {"/snapshot.jpg", "GET"},
+};
+
+bool path_matches(std::string_view pattern, std::string_view path) {
+  while (!pattern.empty() && !path.empty()) {
+    const std::size_t p_end = std::min(pattern.find('/', 1), pattern.size());
+    const std::size_t s_end = std::min(path.find('/', 1), path.size());
+    const std::string_view p_seg = pattern.substr(0, p_end), s_seg = path.substr(0, s_end);
+    if (p_seg == "/*" ? s_seg.size() < 2 || s_seg[0] != '/' : p_seg != s_seg) return false;
+    pattern.remove_prefix(p_end);
+    path.remove_prefix(s_end);
+  }
+  return pattern.empty() && path.empty();
 }
 
 void send_json(httplib::Response& res, int status, const json& body) {
@@ -514,8 +525,8 @@ void ApiServer::routes() {
       return refuse(414, fmt::format("the path is longer than {} bytes", kMaxPath));
     }
     std::string allow;
-    for (const Route& r : known_routes()) {
-      if (!std::regex_match(req.path, r.path)) continue;
+    for (const Route& r : kRoutes) {
+      if (!path_matches(r.path, req.path)) continue;
       if (req.method == r.method || (req.method == "HEAD" && r.method == "GET")) {
         allow.clear();
         break;
