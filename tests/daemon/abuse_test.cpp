@@ -117,15 +117,6 @@ Flood flood(int port, const std::string& head, const std::string& filler, std::s
   return f;
 }
 
-/// The value of header `name` in `r` ("" if absent).
-std::string header(const HttpReply& r, const std::string& name) {
-  const std::string key = "\r\n" + name + ": ";
-  const std::size_t at = r.headers.find(key);
-  if (at == std::string::npos) return "";
-  const std::size_t from = at + key.size();
-  return r.headers.substr(from, r.headers.find("\r\n", from) - from);
-}
-
 /// A client that sends a request's head one line at a time, `every` apart, until the server
 /// answers or closes (or `give_up`): how long after its first byte that came.
 double slow_client(int port, std::chrono::milliseconds every, std::chrono::seconds give_up,

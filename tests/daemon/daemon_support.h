@@ -203,6 +203,15 @@ struct HttpReply {
   [[nodiscard]] nlohmann::json json() const { return nlohmann::json::parse(body, nullptr, false); }
 };
 
+/// The value of header `name` in `r` ("" if absent).
+inline std::string header(const HttpReply& r, const std::string& name) {
+  const std::string key = "\r\n" + name + ": ";
+  const std::size_t at = r.headers.find(key);
+  if (at == std::string::npos) return "";
+  const std::size_t from = at + key.size();
+  return r.headers.substr(from, r.headers.find("\r\n", from) - from);
+}
+
 /// A connected TCP socket to host:port, or -1.
 inline int connect_to(const std::string& host, int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);

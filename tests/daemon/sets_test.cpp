@@ -39,15 +39,6 @@ std::string source(const std::string& path) {
   return std::string(OMNICAP_SOURCE_DIR) + "/" + path;
 }
 
-/// The value of header `name` in `headers` ("" if absent).
-std::string header(const HttpReply& r, const std::string& name) {
-  const std::string key = "\r\n" + name + ": ";
-  const std::size_t at = r.headers.find(key);
-  if (at == std::string::npos) return "";
-  const std::size_t from = at + key.size();
-  return r.headers.substr(from, r.headers.find("\r\n", from) - from);
-}
-
 /// The set's sequence number, from the reply's header (-1 if none).
 long long sequence_of(const HttpReply& r) {
   const std::string s = header(r, "X-Omnicap-Set-Sequence");

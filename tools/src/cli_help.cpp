@@ -16,6 +16,7 @@
 #include <fmt/core.h>
 
 #include "cli.h"
+#include "omnicap/core/text.h"
 
 namespace omnicap::cli {
 namespace {
@@ -58,21 +59,6 @@ const CLI::Option* find_option(const CLI::App* app, const std::string& name) {
     if (const CLI::Option* o = a->get_option_no_throw(name)) return o;
   }
   return nullptr;
-}
-
-std::size_t edit_distance(const std::string& a, const std::string& b) {
-  std::vector<std::size_t> row(b.size() + 1);
-  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (std::size_t i = 1; i <= a.size(); ++i) {
-    std::size_t diagonal = row[0];
-    row[0] = i;
-    for (std::size_t j = 1; j <= b.size(); ++j) {
-      const std::size_t up = row[j];
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      diagonal = up;
-    }
-  }
-  return row[b.size()];
 }
 
 /// "; did you mean 'rig'?" for the nearest candidate (a typo's few edits, or a prefix), or "".
