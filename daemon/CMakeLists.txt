@@ -13,7 +13,7 @@ omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
 target_compile_definitions(omnicap_daemon PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 
 add_executable(omnicapd main/omnicapd.cpp)
-target_link_libraries(omnicapd PRIVATE omnicap::daemon CLI11::CLI11 spdlog::spdlog fmt::fmt)
+target_link_libraries(omnicapd PRIVATE omnicap::daemon CLI11::CLI11 spdlog::spdlog fmt::fmt opencv_core)
 target_compile_definitions(omnicapd PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicapd)
 

@@ -49,9 +49,21 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap
 # The Aravis driver against real arv-fake-gv-camera-0.8 processes over UDP. Each test process
 # moves into a private network namespace of its own (tests/aravis/fake_camera.h; needs root) so
 # its fakes get their own addresses; real time and the network, so they run alone too.
+# In process only, so that the TSan build (scripts/test-tsan) builds it without the CLI; the
+# CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
 omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config fmt::fmt
                             nlohmann_json::nlohmann_json)
-add_dependencies(test_aravis omnicap)
+add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
+target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
+                      GTest::gtest_main)
+target_include_directories(test_aravis_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+target_compile_definitions(test_aravis_cli PRIVATE
+  OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>")
+omnicap_settings(test_aravis_cli)
+add_dependencies(test_aravis_cli omnicap)
+gtest_discover_tests(test_aravis_cli TEST_PREFIX "aravis/" DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS aravis RUN_SERIAL TRUE)
 
 # The preview window (issue 10): the real omnicap preview under a real X server (Xvfb + Mesa),
 # capturing in real time, in-process and against the real omnicapd: alone, like capture/.

@@ -22,6 +22,7 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
+#include <opencv2/core.hpp>
 
 #include "omnicap/config/daemon_config.h"
 #include "omnicap/daemon/api_server.h"
@@ -106,6 +107,11 @@ int run(const Args& a) {
     std::cerr << "omnicapd: " << cfg.error().message() << "\n";
     return kExitBadInput;
   }
+#if defined(__SANITIZE_THREAD__)
+  // As in omnicap's main (tools/src/main.cpp): a TSan build runs OpenCV's loops on the calling
+  // thread, since TSan cannot see oneTBB's hand-offs; what it checks is our own threads.
+  cv::setNumThreads(0);
+#endif
   auto made = daemon::Daemon::create(*cfg);
   if (!made) {
     std::cerr << "omnicapd: " << made.error().message() << "\n";

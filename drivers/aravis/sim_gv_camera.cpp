@@ -34,8 +34,11 @@ std::optional<PixelFormat> format_of(ArvPixelFormat format) {
 struct SimGvCamera::Impl {
   cv::Mat radiance;
   ArvGvFakeCamera* fake = nullptr;
-  ArvFakeCamera* camera = nullptr;  // the fake's registers
-  std::mutex mutex;                 // the cached frame, against a destroy during a fill
+  // The fake's registers. Set after the fake's threads began, and published to its streaming
+  // thread by the fill callback's registration under GLib's mutex, which ThreadSanitizer cannot
+  // see: an atomic says the same in C++.
+  std::atomic<ArvFakeCamera*> camera{nullptr};
+  std::mutex mutex;  // the cached frame, against a destroy during a fill
   CameraConfig built_for;
   bool built = false;
   std::vector<std::byte> frame;
@@ -53,8 +56,9 @@ struct SimGvCamera::Impl {
     const auto format = format_of(pixel_format);
     guint32 width = 0;
     guint32 height = 0;
-    arv_fake_camera_read_register(self->camera, ARV_FAKE_CAMERA_REGISTER_WIDTH, &width);
-    arv_fake_camera_read_register(self->camera, ARV_FAKE_CAMERA_REGISTER_HEIGHT, &height);
+    ArvFakeCamera* registers = self->camera.load(std::memory_order_acquire);
+    arv_fake_camera_read_register(registers, ARV_FAKE_CAMERA_REGISTER_WIDTH, &width);
+    arv_fake_camera_read_register(registers, ARV_FAKE_CAMERA_REGISTER_HEIGHT, &height);
     if (out == nullptr || !format || width == 0 || height == 0) return;
     CameraConfig c;
     c.width = std::min(static_cast<int>(width), self->radiance.cols);
@@ -99,8 +103,9 @@ Result<std::unique_ptr<SimGvCamera>> SimGvCamera::create(const std::string& addr
     return fail("sim GigE camera " + serial,
                 "cannot serve on '" + address + "' (not an address of this host?)");
   }
-  impl->camera = arv_gv_fake_camera_get_fake_camera(impl->fake);
-  arv_fake_camera_set_fill_pattern(impl->camera, &Impl::fill, impl.get());
+  ArvFakeCamera* registers = arv_gv_fake_camera_get_fake_camera(impl->fake);
+  impl->camera.store(registers, std::memory_order_release);
+  arv_fake_camera_set_fill_pattern(registers, &Impl::fill, impl.get());
   return std::unique_ptr<SimGvCamera>(new SimGvCamera(std::move(impl)));
 }
 

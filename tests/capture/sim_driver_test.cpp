@@ -270,12 +270,18 @@ TEST(SimDriver, FreeRunningCamerasShareTheGridAndFollowTheirClocks) {
   std::sort(delays.begin(), delays.end());
   EXPECT_GE(delays.front(), 3'000'000);
   EXPECT_LT(delays[delays.size() / 2], 3'000'000 + 5'000'000);
-  // Device clock = host + 5 ms + 1 % of the time since the epoch.
-  const auto& last = f1.back().info;
-  const double since_epoch =
-      static_cast<double>(last.host_timestamp_ns - 3'000'000 - driver->epoch_ns());
-  EXPECT_NEAR(static_cast<double>(last.device_timestamp_ns - (last.host_timestamp_ns - 3'000'000)),
-              5e6 + 0.01 * since_epoch, 3e6);
+  // Device clock = host + 5 ms + 1 % of the time since the epoch: judged on the median frame,
+  // as above, since any one frame's delivery may have been held back.
+  std::vector<double> clock_errors;
+  for (const auto& f : f1) {
+    const double exposed = static_cast<double>(f.info.host_timestamp_ns - 3'000'000);
+    const double since_epoch = exposed - static_cast<double>(driver->epoch_ns());
+    clock_errors.push_back(static_cast<double>(f.info.device_timestamp_ns) - exposed -
+                           (5e6 + 0.01 * since_epoch));
+  }
+  std::nth_element(clock_errors.begin(), clock_errors.begin() + clock_errors.size() / 2,
+                   clock_errors.end());
+  EXPECT_NEAR(clock_errors[clock_errors.size() / 2], 0, 3e6);
   EXPECT_EQ(pool0->in_use(), 0u);
 }
 

@@ -468,10 +468,10 @@ TEST_F(DaemonAbuse, ARecordStopRightAfterTheStartLeavesAValidTake) {
 TEST(DaemonCommandLine, ApiAddressErrorsAreReportedUnderApi) {
   TempDir dir;
   const std::string rig = small_rig_file(dir, 4, 48);
-  const auto empty = run_process(OMNICAP_DAEMON_PATH, {"--rig", rig, "--api", ""});
+  const auto empty = run_process(daemon_path(), {"--rig", rig, "--api", ""});
   EXPECT_EQ(empty.exit_code, 2);
   EXPECT_NE(empty.err.find("--api: '': expected HOST:PORT"), std::string::npos) << empty.err;
-  const auto any = run_process(OMNICAP_DAEMON_PATH, {"--rig", rig, "--api", "0.0.0.0:0"});
+  const auto any = run_process(daemon_path(), {"--rig", rig, "--api", "0.0.0.0:0"});
   EXPECT_EQ(any.exit_code, 2);
   EXPECT_NE(any.err.find("omnicapd: --api (api.address): 0.0.0.0:0 is not a loopback address"),
             std::string::npos)

@@ -135,18 +135,18 @@ TEST(DaemonConfig, ApiAddresses) {
 TEST(DaemonConfig, OmnicapdRefusesABadConfigWithItsLocationAndExit2) {
   TempDir dir;
   const auto path = dir.write("omnicapd.yaml", "rig: rig.yaml\npreview:\n  rate_hz: -1\n");
-  const auto r = run_process(OMNICAP_DAEMON_PATH, {"--config", path.string()});
+  const auto r = run_process(daemon_path(), {"--config", path.string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(path.string() + ":3:12: preview.rate_hz: must be in (0, 60], got -1"),
             std::string::npos)
       << r.err;
   // A rig file that does not exist: named, exit 2, before anything starts.
   const auto missing = dir.write("m.yaml", "rig: nowhere.yaml\n");
-  const auto m = run_process(OMNICAP_DAEMON_PATH, {"--config", missing.string()});
+  const auto m = run_process(daemon_path(), {"--config", missing.string()});
   EXPECT_EQ(m.exit_code, 2);
   EXPECT_NE(m.err.find("nowhere.yaml"), std::string::npos) << m.err;
   // Neither --config nor --rig.
-  EXPECT_EQ(run_process(OMNICAP_DAEMON_PATH, {}).exit_code, 2);
+  EXPECT_EQ(run_process(daemon_path(), {}).exit_code, 2);
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 
 #include <cctype>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -101,6 +102,14 @@ class NotifySocket {
   int fd_ = -1;
 };
 
+/// The omnicapd the tests run: this build's, or the one OMNICAP_TEST_DAEMON names
+/// (scripts/test-tsan runs these tests against a ThreadSanitizer build of the daemon, the tests
+/// being its clients).
+inline const char* daemon_path() {
+  const char* other = std::getenv("OMNICAP_TEST_DAEMON");
+  return other != nullptr && *other != '\0' ? other : OMNICAP_DAEMON_PATH;
+}
+
 /// omnicapd running in the background; killed (SIGKILL) if the test did not end it.
 class DaemonProcess {
  public:
@@ -113,7 +122,7 @@ class DaemonProcess {
       if (s.rfind("NOTIFY_SOCKET=", 0) != 0 && s.rfind("WATCHDOG_", 0) != 0) all_env.push_back(s);
     }
     for (const auto& e : env) all_env.push_back(e);
-    std::vector<char*> argv{const_cast<char*>(OMNICAP_DAEMON_PATH)};
+    std::vector<char*> argv{const_cast<char*>(daemon_path())};
     for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
     std::vector<char*> envp;
@@ -125,7 +134,7 @@ class DaemonProcess {
       ::dup2(null_fd, 0);
       ::dup2(fd, 1);
       ::dup2(fd, 2);
-      ::execve(OMNICAP_DAEMON_PATH, argv.data(), envp.data());
+      ::execve(daemon_path(), argv.data(), envp.data());
       ::_exit(127);
     }
     ::close(fd);

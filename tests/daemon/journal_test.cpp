@@ -35,8 +35,8 @@ std::string run_daemon(const TempDir& dir, const fs::path& log,
   const std::string value = stream(log);
   if (!value.empty()) env.push_back("JOURNAL_STREAM=" + value);
   std::vector<std::string> args = {
-      OMNICAP_DAEMON_PATH, "--rig",        small_rig_file(dir, 4, 32),     "--api",
-      "127.0.0.1:0",       "--record-dir", (dir.path() / "takes").string()};
+      daemon_path(), "--rig",        small_rig_file(dir, 4, 32),     "--api",
+      "127.0.0.1:0", "--record-dir", (dir.path() / "takes").string()};
   std::vector<char*> argv, envp;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -46,7 +46,7 @@ std::string run_daemon(const TempDir& dir, const fs::path& log,
   if (pid == 0) {
     ::dup2(fd, 1);
     ::dup2(fd, 2);
-    ::execve(OMNICAP_DAEMON_PATH, argv.data(), envp.data());
+    ::execve(daemon_path(), argv.data(), envp.data());
     ::_exit(127);
   }
   ::close(fd);

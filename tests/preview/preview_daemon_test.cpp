@@ -178,7 +178,7 @@ TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIs
   EXPECT_EQ(d.wait(20s), 0) << d.log();
 }
 
-TEST(PreviewDaemon, WithoutADaemonNamesTheUrlAndRigAndApiExcludeEachOther) {
+TEST(PreviewDaemon, WithoutADaemonNamesTheUrlAndConflictingOptionsAreRefused) {
   ::unsetenv("DISPLAY");  // the daemon is asked before any window opens
   const auto r = omnicap({"preview", "--api", "http://127.0.0.1:1", "--seconds", "1"});
   EXPECT_EQ(r.exit_code, 1) << r.err;
@@ -188,6 +188,16 @@ TEST(PreviewDaemon, WithoutADaemonNamesTheUrlAndRigAndApiExcludeEachOther) {
   EXPECT_EQ(both.exit_code, 2) << both.err;
   EXPECT_NE(both.err.find("--rig, --scale: only for the in-process preview"), std::string::npos)
       << both.err;
+  // Waiting for drift checks is for a screenshot, and needs a check that runs.
+  const auto no_shot = omnicap({"preview", "--after-drift-checks", "2", "--seconds", "1"});
+  EXPECT_EQ(no_shot.exit_code, 2) << no_shot.err;
+  EXPECT_NE(no_shot.err.find("--after-drift-checks: needs --screenshot"), std::string::npos)
+      << no_shot.err;
+  const auto no_check = omnicap(
+      {"preview", "--screenshot", "x.png", "--after-drift-checks", "1", "--drift-interval", "0"});
+  EXPECT_EQ(no_check.exit_code, 2) << no_check.err;
+  EXPECT_NE(no_check.err.find("--after-drift-checks: the drift check is off"), std::string::npos)
+      << no_check.err;
 }
 
 }  // namespace

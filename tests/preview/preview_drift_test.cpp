@@ -70,11 +70,15 @@ class PreviewDrift : public ::testing::Test {
 
 TEST_F(PreviewDrift, InProcessTheHudNamesTheKnockedCamera) {
   const fs::path shot = dir_.path() / "shot.png";
-  const auto r =
-      omnicap({"preview", "--rig", rig_, "--sim", (dir_.path() / "sim.yaml").string(), "--scene",
-               std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/textured.yaml", "--fps", "10",
-               "--scale", "0.25", "--threads", "1", "--drift-interval", "1", "--screenshot",
-               shot.string(), "--after-seconds", "6"});
+  // The third check begins 3 s or more into the stream, on a set after the knock at 1.5 s,
+  // however late a loaded machine runs the checks (they run one after the other).
+  const std::string scene = std::string(OMNICAP_SOURCE_DIR) + "/config/scenes/textured.yaml";
+  const std::string sim = (dir_.path() / "sim.yaml").string();
+  std::vector<std::string> args = {"preview", "--rig", rig_, "--sim",   sim,   "--scene",
+                                   scene,     "--fps", "10", "--scale", "0.25"};
+  args.insert(args.end(), {"--threads", "1", "--drift-interval", "1", "--screenshot", shot.string(),
+                           "--after-seconds", "3", "--after-drift-checks", "3"});
+  const auto r = omnicap(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   expect_cam05_named(hud_of(shot));
 }

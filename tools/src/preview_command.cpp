@@ -58,6 +58,7 @@ struct PreviewArgs {
   unsigned threads = 0;
   std::string screenshot;
   double after_seconds = 3;
+  std::uint64_t after_drift_checks = 0;  // the screenshot also waits for this many checks
   std::string save_set;
   double seconds = 0;
   bool json = false;
@@ -146,6 +147,7 @@ class HudBuilder {
           std::chrono::duration_cast<std::chrono::nanoseconds>(now.time_since_epoch()).count();
       hud_.drift = calib::drift_summary(ds, drift_->options().check.threshold_px, now_ns);
       hud_.drift_warned = !ds.last.warnings.empty();
+      hud_.drift_checks = ds.checks;
       for (const std::string& w : ds.last.warnings) hud_.warnings.push_back(w);
     } else {
       hud_.drift = "drift check: off (--drift-interval 0)";
@@ -417,6 +419,8 @@ preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
     h.warnings.push_back(fmt::format("latency {:.0f} ms (over 100)", h.latency_ms));
   const nlohmann::json d = s.value("drift", nlohmann::json::object());
   if (d.contains("summary") && d["summary"].is_string()) h.drift = d["summary"].get<std::string>();
+  if (d.contains("checks") && d["checks"].is_number_unsigned())
+    h.drift_checks = d["checks"].get<std::uint64_t>();
   if (d.contains("warnings") && d["warnings"].is_array()) {
     for (const auto& w : d["warnings"]) {
       if (!w.is_string()) continue;
@@ -544,6 +548,12 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
   if (!a.save_set.empty() && !capture_screen) {
     throw BadInput("--save-set: needs --screenshot (it saves the set the screenshot shows)");
   }
+  if (a.after_drift_checks > 0 && !capture_screen) {
+    throw BadInput("--after-drift-checks: needs --screenshot (it says when to take it)");
+  }
+  if (a.after_drift_checks > 0 && !from_daemon && a.drift_interval_s <= 0) {
+    throw BadInput("--after-drift-checks: the drift check is off (--drift-interval 0)");
+  }
   pipeline::LivePreviewOptions lo;
   lo.scale = a.scale;
   lo.quality = value_or_bad_input(pipeline::parse_flow_preset(a.quality));
@@ -581,10 +591,13 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
   constexpr auto kHudPeriod = std::chrono::milliseconds(250);
   constexpr double kPollS = 0.002;
   auto last_draw = Clock::time_point{};
+  std::uint64_t drift_checks_drawn = 0;  // as the HUD last drawn says
   while (!(*window)->should_close()) {
     const bool fresh = source->latest(frame);
     if (fresh || (*window)->needs_draw() || Clock::now() - last_draw >= kHudPeriod) {
-      (*window)->draw(frame, source->hud());
+      const preview::Hud& hud = source->hud();
+      (*window)->draw(frame, hud);
+      drift_checks_drawn = hud.drift_checks;
       last_draw = Clock::now();
       ++shown.draws;
       if (fresh)
@@ -593,7 +606,8 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
       (*window)->wait_events(kPollS);
     }
     const double t = seconds_since_start();
-    if (capture_screen && t >= a.after_seconds && frame.version != 0) {
+    if (capture_screen && t >= a.after_seconds && frame.version != 0 &&
+        drift_checks_drawn >= a.after_drift_checks) {
       // Draw once more, keeping what is drawn: the frame just taken, whole.
       (*window)->keep_next_frame();
       (*window)->draw(frame, source->hud());
@@ -638,6 +652,14 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
                  percentile(shown.latency_ms, 0.5), percentile(shown.latency_ms, 0.95));
   }
   if (capture_screen && !shot) {
+    if (frame.version != 0) {
+      std::fprintf(stderr,
+                   "omnicap preview: the drift check ran %llu of the %llu times of "
+                   "--after-drift-checks within %.0f s of --after-seconds\n",
+                   static_cast<unsigned long long>(drift_checks_drawn),
+                   static_cast<unsigned long long>(a.after_drift_checks), kPanoramaWaitS);
+      throw Failed();
+    }
     std::fprintf(stderr, "omnicap preview: no panorama %s within %.0f s of --after-seconds (%s)\n",
                  from_daemon ? "came from omnicapd" : "was rendered", kPanoramaWaitS,
                  source->why_none().c_str());
@@ -710,6 +732,10 @@ void add_preview_command(CLI::App& app) {
                   "Write what the window shows to this PNG (and FILE.json) and exit");
   cmd->add_option("--after-seconds", args->after_seconds, "When to take the screenshot")
       ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
+  cmd->add_option("--after-drift-checks", args->after_drift_checks,
+                  "With --screenshot: wait also until the drift check has run this many times "
+                  "(the HUD then shows what it found; a loaded machine runs it later)")
       ->capture_default_str();
   cmd->add_option("--save-set", args->save_set,
                   "With --screenshot: write the shown set's frames as DIR/<id>.png");

@@ -71,7 +71,8 @@ struct Hud {
   double min_visible_depth_m = 0;
   /// The drift check's line (calib::drift_summary); empty when there is none.
   std::string drift;
-  bool drift_warned = false;  ///< its last check warned (the line is drawn in red)
+  bool drift_warned = false;       ///< its last check warned (the line is drawn in red)
+  std::uint64_t drift_checks = 0;  ///< checks done since the check began (not drawn)
   std::vector<std::string> warnings;
 };
 

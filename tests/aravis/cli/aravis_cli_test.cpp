@@ -13,7 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "fake_camera.h"
+#include "aravis/fake_camera.h"
 #include "support/process.h"
 
 namespace omnicap::test {
