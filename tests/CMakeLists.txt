@@ -79,8 +79,9 @@ add_test(NAME layout/layering
 # ...and it does catch a violation: a fixture tree where core/ includes config/ must fail.
 add_test(NAME layout/layering_catches_violations
          COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture")
+# One planted violation per rule; the order is the script's (layers bottom to top, then tools/).
 set_tests_properties(layout/layering_catches_violations PROPERTIES PASS_REGULAR_EXPRESSION
-  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/")
+  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/.*calib/uses_drivers\\.cpp:2: calib/ must not include omnicap/drivers/.*preview/uses_record\\.cpp:2: preview/ must not include omnicap/record/.*record/uses_tools\\.cpp:3: record/ must not include the CLI's sources")
 # The fixture's sources end in .txt in the repo so that no glob builds them; copy them as .cpp.
 file(GLOB_RECURSE layering_fixture RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture"
      "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture/*.cpp.txt")

@@ -57,7 +57,8 @@ using Collector = test::CameraEvents;
 /// Mono8 samples of the fake's diagonal ramp in `f`: (0,0), (1,0), (0,1), (5,7).
 std::array<int, 4> ramp_samples(const Collector::Frame& f) {
   const auto at = [&](int x, int y) {
-    return static_cast<int>(f.bytes.at(static_cast<std::size_t>(y * f.info.stride + x)));
+    return static_cast<int>(
+        f.bytes.at(static_cast<std::size_t>(y) * f.info.stride + static_cast<std::size_t>(x)));
   };
   return {at(0, 0), at(1, 0), at(0, 1), at(5, 7)};
 }

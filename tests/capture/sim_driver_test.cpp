@@ -164,7 +164,7 @@ TEST(SimDriver, PixelFormatsAreTheRenderInMonoRgbAndAnRggbMosaic) {
   for (int y = 0; y < 32; ++y) {
     for (int x = 0; x < 32; ++x) {
       const cv::Vec3f bgr = radiance.at<cv::Vec3f>(y, x) * 0.5f;
-      const auto p = static_cast<std::size_t>(y * 32 + x);
+      const auto p = static_cast<std::size_t>(y) * 32 + static_cast<std::size_t>(x);
       const double luma = 0.114 * bgr[0] + 0.587 * bgr[1] + 0.299 * bgr[2];
       EXPECT_NEAR(static_cast<double>(mono8[p]), luma * 255, 0.5 + 1e-3);
       const int m16 = static_cast<int>(mono16[2 * p]) | (static_cast<int>(mono16[2 * p + 1]) << 8);
