@@ -21,7 +21,9 @@ target_sources(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src/plot.cp
 target_include_directories(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src")
 target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::drivers omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
-target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Its --csv and --plot go to the build folder by default, not the current directory.
+target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           OMNICAP_BENCH_OUTPUT_DIR="${CMAKE_BINARY_DIR}")
 # Ichimura's virtual view of the sim16 ring: time per view against its error.
 target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::drivers omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs)

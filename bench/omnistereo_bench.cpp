@@ -8,9 +8,10 @@
 //  - the vertical disparity between the eyes (Huang Cor. 2.3: about zero), beside the truth's,
 //  - the unsupported fraction and how much of the images needed flow.
 // Prints a table and the targets, writes --csv and --plot (PSNR on near objects against
-// time per set). Rerun: build/bench/bench_omnistereo [--scene indoor|distant|too_close|FILE]
-//                        [--scales 0.25,0.5,1] [--reference-scales 0.25,0.5] [--repeat 3]
-//                        [--perturb DEG,MM,SEED [--calibrated]]
+// time per set; by default omnistereo_bench.csv and .svg in the build folder, never the current
+// directory). Rerun: build/bench/bench_omnistereo [--scene indoor|distant|too_close|FILE]
+//                    [--scales 0.25,0.5,1] [--reference-scales 0.25] [--repeat 3]
+//                    [--perturb DEG,MM,SEED [--calibrated]]
 
 #include <algorithm>
 #include <chrono>
@@ -120,8 +121,8 @@ int main(int argc, char** argv) {
   int repeat = 3;
   unsigned threads = 0;
   double near_m = 1.5;
-  std::string csv_path = "omnistereo_bench.csv";
-  std::string plot_path = "omnistereo_bench.svg";
+  std::string csv_path = OMNICAP_BENCH_OUTPUT_DIR "/omnistereo_bench.csv";
+  std::string plot_path = OMNICAP_BENCH_OUTPUT_DIR "/omnistereo_bench.svg";
   std::string save_dir;
   app.add_option("--scene", scene_name, "indoor, distant, too_close or a scene file")
       ->capture_default_str();
