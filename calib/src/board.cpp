@@ -61,8 +61,9 @@ Result<BoardCorners> detect_chessboard(const config::Board& board, const cv::Mat
   // quick search fails.
   const cv::Size pattern(board.inner_cols(), board.inner_rows());
   std::vector<cv::Point2f> corners;
-  // Large images are searched at half size (the search is what costs: 1 s a view at 1024 x
-  // 1024 on this machine), and the corners refined at full size below.
+  // Large images are searched at half size (the search is what costs: at full size it takes
+  // about ten times as long for a 1024 x 1024 view; build/bench/bench_calib_intrinsics), and the
+  // corners refined at full size below.
   const bool half = std::max(grey.cols, grey.rows) > 800;
   cv::Mat search = grey;
   if (half) cv::resize(grey, search, cv::Size(), 0.5, 0.5, cv::INTER_AREA);

@@ -15,8 +15,8 @@ namespace omnicap::record::mcap {
 
 std::uint32_t crc32(std::span<const std::byte> bytes, std::uint32_t crc) {
   // libdeflate's CRC-32 is zlib's (and MCAP's: the spec's "CRC32" is zlib's), computed with
-  // PCLMULQDQ where the CPU has it: 0.78 GB/s with zlib's table-driven one on these machines,
-  // which made the CRC the reader's main cost (20 of 26 ms per 16 MiB set).
+  // PCLMULQDQ where the CPU has it: zlib's table-driven one would be the take reader's main
+  // cost (scripts/bench-render-take times the read; bench/history.md has both figures).
   return libdeflate_crc32(crc, bytes.data(), bytes.size());
 }
 

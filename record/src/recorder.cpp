@@ -176,7 +176,8 @@ ChunkBlock* Recorder::new_block() {
   ChunkBlock* b = blocks_.back().get();
   // As large as the largest block so far (so that it need not grow and copy itself while
   // filling) and faulted in now: a block is new when the writer is behind, while the encoder
-  // must keep up with the cameras, and on this VM touching fresh memory is slow.
+  // must keep up with the cameras: page faults while it fills a fresh block cost frames at 30
+  // fps (build/bench/bench_record; bench/history.md).
   b->bytes.reserve(std::max<std::uint64_t>(options_.chunk_bytes, largest_block_) + (1u << 20));
   b->bytes.populate();
   b->member_status.assign(options_.camera_ids.size() * kMemberStatuses, 0);

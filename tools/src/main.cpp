@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
   using namespace omnicap::cli;
   // Keep freed blocks (frames, flow pyramids) in the process: glibc returns large ones to the
   // OS by default, and the page faults of taking them back made DIS 2x slower and stopped two
-  // threads from scaling (DESIGN.md, measured on these machines).
+  // threads from scaling (DESIGN.md).
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   // The renderers' images from the Mat pool (pipeline/mat_pool.h): taken from the heap once.

@@ -9,9 +9,9 @@
 // Statistics, Chunk Indexes, Metadata Indexes, grouped by opcode), Summary Offsets and the Footer
 // (with the summary CRC), fdatasync, and the rename to NAME.
 //
-// Direct writes (WriteOptions::direct). The kernel's page-cache copy of a buffered write() was
-// the recorder's largest CPU cost (about 43 % of it in copy_folio_from_iter_atomic at 16 x 1 MiB
-// a set), so a segment can be written with O_DIRECT instead. We follow open(2), NOTES, "O_DIRECT"
+// Direct writes (WriteOptions::direct). The kernel's page-cache copy of a buffered write() is
+// the recorder's largest CPU cost at 16 x 1 MiB a set (build/bench/bench_record --write both),
+// so a segment can be written with O_DIRECT instead. We follow open(2), NOTES, "O_DIRECT"
 // (man-pages 6.03): it "may impose alignment restrictions on the length and address of
 // user-space buffers and the file offset of I/Os", misaligned I/Os "can either fail with EINVAL
 // or fall back to buffered I/O", "since Linux 6.1, O_DIRECT support and alignment restrictions for
@@ -29,7 +29,7 @@
 // (mcap_reader.h). An appended block need not be copied: where its own buffer has room for the
 // tail in front of its bytes and that room starts on a page (ChunkBlock::bytes' front(), which
 // the recorder chooses so: recorder.h), the tail is copied there and the write goes out of the
-// block's buffer (the stage's copy was about a tenth of the writer's time at the maximum rate);
+// block's buffer (a staging copy would be 10-18 % of the writer's time at full rate; bench_record);
 // the bytes on disk are the same. close() writes the summary the same way, then ftruncate()s the
 // file to its true length before its fdatasync and rename: a segment killed in between is a
 // .partial whose Footer is followed by zeros, which recovery rebuilds. Where the filesystem refuses

@@ -15,21 +15,21 @@
 // fps) while the disk stalls or, at the maximum rate, always. An fdatasync starts every sync_ns
 // (5 s; on a thread of its own, so the writer goes on meanwhile), or once sync_bytes were written
 // since the last (off by default), so a power loss or a kernel crash costs at most that much
-// more plus the time the last sync took (0.3-4 s on this VM's disk) plus the queue. Why 5 s and
-// not 1 s: on this VM's disk (a virtio disk whose host flushes its cache on each fdatasync) a
-// flush costs 0.3-2 s almost whatever it follows, and writes wait meanwhile, so at the maximum
-// rate syncing every second wrote 4-18 % less than every 5 s in the same rounds (medians of
-// five runs, bench/README.md, bench_record); the 1 GiB queue rides out the longer flushes at 30
-// fps (up to 1.4 s there; it holds about 2 s of sets, the ring half a second more). The bound
-// is time, not bytes, because the operator thinks in seconds of take and because a flush here
-// cost about the same after 1 s or 5 s of writes; sync_bytes is there for a disk whose flush
-// grows with what it holds.
+// more plus the time the last sync took (0.3-4 s on the project's VM disk) plus the queue. Why
+// 5 s and not 1 s: on a disk whose host flushes its cache on each fdatasync (a VM's virtio disk)
+// a flush costs 0.3-2 s almost whatever it follows, and writes wait meanwhile, so at the maximum
+// rate syncing every second writes 4-18 % less than every 5 s (build/bench/bench_record
+// --compare-sync-ms 1000, bench/README.md); the 1 GiB queue rides out the longer flushes at 30
+// fps (it holds about 2 s of sets, the ring half a second more). The bound is time, not bytes,
+// because the operator thinks in seconds of take and because such a flush costs about the same
+// after 1 s or 5 s of writes; sync_bytes is there for a disk whose flush grows with what it
+// holds.
 //
 // The write queue. The ring holds a camera's few buffers (about half a second at 30 fps); the
 // blocks between the encoder and the writer hold seconds, allocated as the backlog first needs
 // them (as large as the largest block so far, faulted in at once: a new block is needed while
-// the writer is behind, and touching fresh memory then was slow enough here to cost frames at
-// 30 fps) and kept for the take (memory: what the deepest backlog needed, about
+// the writer is behind, and touching fresh memory then costs frames at 30 fps; bench_record)
+// and kept for the take (memory: what the deepest backlog needed, about
 // write_queue_bytes at most). The encoder begins each block in its buffer where the segment's
 // partial last block will sit in front of it, so that the writer writes the block out of its own
 // buffer without copying it (mcap_writer.h); after a new segment or an events block the blocks
