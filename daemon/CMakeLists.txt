@@ -6,7 +6,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
               nlohmann_json::nlohmann_json
-              PRIVATE_DEPS omnicap::calib PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt opencv_imgcodecs
+              PRIVATE_DEPS omnicap::calib omnicap::rig_cameras PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt opencv_imgcodecs
                            opencv_imgproc)
 
 # /metrics' omnicap_build_info{version}.

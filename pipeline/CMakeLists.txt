@@ -2,8 +2,14 @@
 # rectification (issue 6), and later flow, interpolate, slices, record. std::thread based (see
 # README.md); OpenCV for images.
 find_package(Threads REQUIRED)
-omnicap_layer(pipeline DEPS omnicap::drivers Threads::Threads opencv_core
+omnicap_layer(pipeline DEPS omnicap::drivers_interface omnicap::config Threads::Threads opencv_core
               PRIVATE_DEPS spdlog::spdlog fmt::fmt opencv_imgproc opencv_video opencv_calib3d)
+# Opening a rig's cameras from every driver a rig file names (rig_cameras/): a library of its own,
+# so that only what opens cameras (tools/, daemon/) links the device libraries (Aravis and GLib,
+# libjpeg) and the rest of the pipeline links the Camera interface alone.
+omnicap_layer(rig_cameras SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/rig_cameras/rig_cameras.cpp"
+              INCLUDE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/rig_cameras/include"
+              DEPS omnicap::drivers omnicap::config omnicap::core PRIVATE_DEPS fmt::fmt)
 # The per-pixel loops of rectification and the renderer: GCC 12's -O2 vectorizes only the
 # cheapest loops; -O3 made the block shrink of rectify 4x faster (see rectify.cpp).
 set_source_files_properties(src/rectify.cpp src/omnistereo_renderer.cpp src/flow.cpp

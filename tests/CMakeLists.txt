@@ -27,34 +27,45 @@ endfunction()
 
 omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
-omnicap_test_area(tools DEPS omnicap::pipeline omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
+omnicap_test_area(tools DEPS omnicap::pipeline omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
                               opencv_imgproc opencv_imgcodecs)
 add_dependencies(test_tools omnicap)
-omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers omnicap::config omnicap::core opencv_imgcodecs
+omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers_sim omnicap::config omnicap::core opencv_imgcodecs
                             nlohmann_json::nlohmann_json)
 add_dependencies(test_sim omnicap)
 # Calibration (issue 26): board files, boards filmed by the sim with a known lens, intrinsics
 # recovered from them; the ring's poses from sim16 filmed with perturbed rigs; in process and by
 # `omnicap calibrate` run as a user runs it.
-omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers omnicap::config omnicap::core fmt::fmt
+omnicap_test_area(calib DEPS omnicap::calib omnicap::drivers_sim omnicap::config omnicap::core fmt::fmt
                              nlohmann_json::nlohmann_json opencv_core opencv_imgproc
                              opencv_imgcodecs opencv_calib3d opencv_aruco)
 add_dependencies(test_calib omnicap)
 target_compile_definitions(test_calib PRIVATE OMNICAP_CALIB_VIEWS_DIR="${CMAKE_CURRENT_BINARY_DIR}/calib-views")
-omnicap_test_area(drivers DEPS omnicap::drivers omnicap::pipeline opencv_imgcodecs)
-omnicap_test_area(pipeline DEPS omnicap::pipeline opencv_imgproc)
+omnicap_test_area(drivers DEPS omnicap::drivers_v4l2 omnicap::pipeline opencv_imgcodecs)
+# The pipeline's tests film their scenes with the sim; no other backend (test_pipeline links no
+# Aravis, GLib or libjpeg).
+omnicap_test_area(pipeline DEPS omnicap::pipeline omnicap::drivers_sim opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone
 # (RUN_SERIAL): a render test on both cores beside them would hold their threads back.
-omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config)
+omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omnicap::drivers_v4l2
+                                      omnicap::config)
 # The Aravis driver against real arv-fake-gv-camera-0.8 processes over UDP. Each test process
 # moves into a private network namespace of its own (tests/aravis/fake_camera.h; needs root) so
 # its fakes get their own addresses; real time and the network, so they run alone too.
 # In process only, so that the TSan build (scripts/test-tsan) builds it without the CLI; the
 # CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
-omnicap_test_area(aravis SERIAL DEPS omnicap::pipeline omnicap::drivers omnicap::config fmt::fmt
-                            nlohmann_json::nlohmann_json)
+# omnicap::testing: the helpers that serve the sim over real GigE Vision (support/sim_gv_camera.h).
+add_library(omnicap_testing STATIC support/sim_gv_camera.cpp)
+target_include_directories(omnicap_testing PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}"
+                           PRIVATE "${PROJECT_SOURCE_DIR}/drivers/aravis")
+target_link_libraries(omnicap_testing PUBLIC omnicap::drivers_sim omnicap::core opencv_core
+                                      PRIVATE PkgConfig::ARAVIS)
+omnicap_settings(omnicap_testing)
+add_library(omnicap::testing ALIAS omnicap_testing)
+omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::pipeline omnicap::drivers_aravis
+                            omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
 add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
-target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
+target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
                       GTest::gtest_main)
 target_include_directories(test_aravis_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(test_aravis_cli PRIVATE
@@ -144,7 +155,7 @@ target_compile_definitions(test_daemon PRIVATE
 # (tests/aravis/fake_camera.cpp, entered at load) would hide the host's addresses from the test
 # of remote clients above. Its tests are named daemon/... too.
 add_executable(test_daemon_aravis daemon/aravis/daemon_aravis_test.cpp aravis/fake_camera.cpp)
-target_link_libraries(test_daemon_aravis PRIVATE omnicap::drivers omnicap::config fmt::fmt
+target_link_libraries(test_daemon_aravis PRIVATE omnicap::drivers_aravis omnicap::config fmt::fmt
                       nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(test_daemon_aravis PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(test_daemon_aravis PRIVATE

@@ -7,13 +7,13 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
-#include <unistd.h>
-
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 
 #include <fmt/format.h>
+
+#include "omnicap/drivers/unique_fd.h"
 
 namespace omnicap::drivers::aravis {
 namespace {
@@ -35,14 +35,6 @@ std::uint16_t get16(const std::uint8_t* p) {
 tl::unexpected<Error> socket_error(const char* call) {
   return fail("GVCP action command", fmt::format("{}: {}", call, std::strerror(errno)));
 }
-
-/// Closes the socket however send_action_command leaves.
-struct Socket {
-  int fd = -1;
-  ~Socket() {
-    if (fd >= 0) ::close(fd);
-  }
-};
 
 }  // namespace
 
@@ -79,11 +71,11 @@ Result<std::vector<ActionAck>> send_action_command(const ActionCommand& command,
   if (::inet_pton(AF_INET, destination.c_str(), &to.sin_addr) != 1) {
     return fail("GVCP action command", fmt::format("'{}' is not an IPv4 address", destination));
   }
-  Socket sock;
-  sock.fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
-  if (sock.fd < 0) return socket_error("socket");
+  // Closed however send_action_command leaves.
+  const UniqueFd sock(::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0));
+  if (!sock) return socket_error("socket");
   const int on = 1;
-  if (::setsockopt(sock.fd, SOL_SOCKET, SO_BROADCAST, &on, sizeof on) != 0) {
+  if (::setsockopt(sock.get(), SOL_SOCKET, SO_BROADCAST, &on, sizeof on) != 0) {
     return socket_error("setsockopt(SO_BROADCAST)");
   }
   if (!interface_address.empty()) {
@@ -93,12 +85,12 @@ Result<std::vector<ActionAck>> send_action_command(const ActionCommand& command,
       return fail("GVCP action command",
                   fmt::format("interface '{}' is not an IPv4 address", interface_address));
     }
-    if (::bind(sock.fd, reinterpret_cast<const sockaddr*>(&from), sizeof from) != 0) {
+    if (::bind(sock.get(), reinterpret_cast<const sockaddr*>(&from), sizeof from) != 0) {
       return socket_error("bind");
     }
   }
   const std::vector<std::uint8_t> packet = build_action_command(command);
-  if (::sendto(sock.fd, packet.data(), packet.size(), 0, reinterpret_cast<const sockaddr*>(&to),
+  if (::sendto(sock.get(), packet.data(), packet.size(), 0, reinterpret_cast<const sockaddr*>(&to),
                sizeof to) != static_cast<ssize_t>(packet.size())) {
     return socket_error("sendto");
   }
@@ -110,14 +102,14 @@ Result<std::vector<ActionAck>> send_action_command(const ActionCommand& command,
     const auto left =
         std::chrono::duration_cast<std::chrono::milliseconds>(until - Clock::now()).count();
     if (left <= 0) break;
-    pollfd p{sock.fd, POLLIN, 0};
+    pollfd p{sock.get(), POLLIN, 0};
     const int ready = ::poll(&p, 1, static_cast<int>(left));
     if (ready < 0 && errno != EINTR) return socket_error("poll");
     if (ready <= 0) continue;
     std::uint8_t reply[64];
     sockaddr_in sender{};
     socklen_t sender_size = sizeof sender;
-    const ssize_t n = ::recvfrom(sock.fd, reply, sizeof reply, 0,
+    const ssize_t n = ::recvfrom(sock.get(), reply, sizeof reply, 0,
                                  reinterpret_cast<sockaddr*>(&sender), &sender_size);
     // An acknowledge header: status, ACTION_ACK, length, ack_id (packet-gvcp.c, dissect_gvcp).
     if (n < 8 || get16(reply + 2) != kGvcpActionAck) continue;

@@ -24,6 +24,7 @@
 #include <fmt/format.h>
 
 #include "omnicap/drivers/camera_state.h"
+#include "omnicap/drivers/unique_fd.h"
 #include "v4l2_convert.h"
 
 namespace omnicap::drivers::v4l2 {
@@ -38,6 +39,18 @@ std::int64_t now_ns() {
 
 std::string errno_text(int e) {
   return std::strerror(e);
+}
+
+/// Closes a device node through the V4l2System that opened it.
+struct CloseDevice {
+  V4l2System* system = nullptr;
+  void operator()(int fd) const noexcept { (void)system->close_device(fd); }
+};
+using DeviceFd = BasicUniqueFd<CloseDevice>;
+
+/// Opens `path` through `system` (an invalid DeviceFd and errno when it cannot).
+DeviceFd open_device(V4l2System& system, const std::string& path) {
+  return DeviceFd(system.open_device(path), CloseDevice{&system});
 }
 
 std::string c_string(const __u8* text, std::size_t size) {
@@ -328,7 +341,7 @@ class V4l2Camera final : public Camera {
       if (auto ok = stop(); !ok) return ok;
     }
     if (auto ok = apply(CameraAction::close); !ok) return ok;
-    close_fd();
+    fd_.reset();
     return {};
   }
 
@@ -349,25 +362,20 @@ class V4l2Camera final : public Camera {
   // Opens the node and reads what it offers. On reconnection (the driver thread) the device is
   // taken to be the same one: what open() found stays, info() being readable from any thread.
   Result<void> open_and_probe(bool reconnecting = false) {
-    const int fd = sys_->open_device(info_.device);
-    if (fd < 0)
+    DeviceFd fd = open_device(*sys_, info_.device);
+    if (!fd)
       return fail(name(), fmt::format("cannot open {}: {}", info_.device, errno_text(errno)));
-    auto p = probe_fd(*sys_, fd, info_.device);
+    auto p = probe_fd(*sys_, fd.get(), info_.device);
     if (!p) {
-      sys_->close_device(fd);
+      fd.reset();
       return fail(name(), p.error().reason);
     }
-    fd_ = fd;
+    fd_ = std::move(fd);
     if (!reconnecting) {
       probe_ = std::move(*p);
       info_.capabilities = probe_.info.capabilities;
     }
     return {};
-  }
-
-  void close_fd() {
-    if (fd_ >= 0) sys_->close_device(fd_);
-    fd_ = -1;
   }
 
   // The device format that gives config_'s pixel format at its size, best first.
@@ -393,7 +401,7 @@ class V4l2Camera final : public Camera {
     format.fmt.pix.height = static_cast<__u32>(config_.height);
     format.fmt.pix.pixelformat = fourcc_;
     format.fmt.pix.field = V4L2_FIELD_NONE;
-    if (sys_->xioctl(fd_, VIDIOC_S_FMT, &format) != 0) {
+    if (sys_->xioctl(fd_.get(), VIDIOC_S_FMT, &format) != 0) {
       return fail(name() + ": pixel_format",
                   fmt::format("VIDIOC_S_FMT {} {}x{}: {}", fourcc_name(fourcc_), config_.width,
                               config_.height, errno_text(errno)));
@@ -414,7 +422,7 @@ class V4l2Camera final : public Camera {
       // 1 / rate as a fraction with a microsecond numerator.
       parm.parm.capture.timeperframe = {
           1000, static_cast<__u32>(std::lround(config_.frame_rate_hz * 1000))};
-      if (sys_->xioctl(fd_, VIDIOC_S_PARM, &parm) != 0) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_S_PARM, &parm) != 0) {
         return fail(
             name() + ": frame_rate_hz",
             fmt::format("VIDIOC_S_PARM {} fps: {}", config_.frame_rate_hz, errno_text(errno)));
@@ -428,8 +436,8 @@ class V4l2Camera final : public Camera {
       v4l2_control manual{V4L2_CID_EXPOSURE_AUTO, V4L2_EXPOSURE_MANUAL};
       v4l2_control value{V4L2_CID_EXPOSURE_ABSOLUTE,
                          static_cast<__s32>(std::lround(config_.exposure_us / 100))};
-      if (sys_->xioctl(fd_, VIDIOC_S_CTRL, &manual) != 0 ||
-          sys_->xioctl(fd_, VIDIOC_S_CTRL, &value) != 0) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_S_CTRL, &manual) != 0 ||
+          sys_->xioctl(fd_.get(), VIDIOC_S_CTRL, &value) != 0) {
         return fail(name() + ": exposure_us", fmt::format("{} us: VIDIOC_S_CTRL: {}",
                                                           config_.exposure_us, errno_text(errno)));
       }
@@ -442,10 +450,10 @@ class V4l2Camera final : public Camera {
   Result<void> set_control(__u32 id, std::string_view control, __s32 value,
                            std::string_view field) {
     v4l2_control c{id, value};
-    if (sys_->xioctl(fd_, VIDIOC_S_CTRL, &c) == 0) return {};
+    if (sys_->xioctl(fd_.get(), VIDIOC_S_CTRL, &c) == 0) return {};
     const int e = errno;
     std::string range;
-    if (auto q = query_control(*sys_, fd_, id)) {
+    if (auto q = query_control(*sys_, fd_.get(), id)) {
       range = fmt::format(" (the control takes {}..{})", q->minimum, q->maximum);
     }
     return fail(name() + ": " + std::string(field),
@@ -495,7 +503,7 @@ class V4l2Camera final : public Camera {
     request.count = kKernelBuffers;
     request.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     request.memory = V4L2_MEMORY_MMAP;
-    if (sys_->xioctl(fd_, VIDIOC_REQBUFS, &request) != 0 || request.count < 2) {
+    if (sys_->xioctl(fd_.get(), VIDIOC_REQBUFS, &request) != 0 || request.count < 2) {
       return fail(name(), fmt::format("cannot get streaming buffers (VIDIOC_REQBUFS: {})",
                                       request.count < 2 ? "fewer than 2" : errno_text(errno)));
     }
@@ -505,23 +513,23 @@ class V4l2Camera final : public Camera {
       b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
       b.memory = V4L2_MEMORY_MMAP;
       b.index = i;
-      if (sys_->xioctl(fd_, VIDIOC_QUERYBUF, &b) != 0) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_QUERYBUF, &b) != 0) {
         stop_streaming();
         return fail(name(), fmt::format("VIDIOC_QUERYBUF {}: {}", i, errno_text(errno)));
       }
-      void* address = sys_->map(fd_, b.length, b.m.offset);
+      void* address = sys_->map(fd_.get(), b.length, b.m.offset);
       if (address == nullptr) {
         stop_streaming();
         return fail(name(), fmt::format("cannot map buffer {}: {}", i, errno_text(errno)));
       }
       mapped_[i] = {address, b.length};
-      if (sys_->xioctl(fd_, VIDIOC_QBUF, &b) != 0) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_QBUF, &b) != 0) {
         stop_streaming();
         return fail(name(), fmt::format("VIDIOC_QBUF {}: {}", i, errno_text(errno)));
       }
     }
     int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (sys_->xioctl(fd_, VIDIOC_STREAMON, &type) != 0) {
+    if (sys_->xioctl(fd_.get(), VIDIOC_STREAMON, &type) != 0) {
       stop_streaming();
       return fail(name(), fmt::format("VIDIOC_STREAMON: {}", errno_text(errno)));
     }
@@ -530,19 +538,19 @@ class V4l2Camera final : public Camera {
   }
 
   void stop_streaming() {
-    if (fd_ >= 0) {
+    if (fd_) {
       int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-      (void)sys_->xioctl(fd_, VIDIOC_STREAMOFF, &type);
+      (void)sys_->xioctl(fd_.get(), VIDIOC_STREAMOFF, &type);
     }
     for (const Mapped& m : mapped_) {
       if (m.address != nullptr) sys_->unmap(m.address, m.length);
     }
     mapped_.clear();
-    if (fd_ >= 0) {
+    if (fd_) {
       v4l2_requestbuffers none{};
       none.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
       none.memory = V4L2_MEMORY_MMAP;
-      (void)sys_->xioctl(fd_, VIDIOC_REQBUFS, &none);
+      (void)sys_->xioctl(fd_.get(), VIDIOC_REQBUFS, &none);
     }
   }
 
@@ -550,7 +558,7 @@ class V4l2Camera final : public Camera {
 
   void run() noexcept {
     while (!stop_.load()) {
-      const int ready = sys_->wait_readable(fd_, 100);
+      const int ready = sys_->wait_readable(fd_.get(), 100);
       if (ready < 0) {
         if (errno == ENODEV || errno == ENXIO || errno == EIO) {
           lost(errno);
@@ -564,7 +572,7 @@ class V4l2Camera final : public Camera {
       v4l2_buffer b{};
       b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
       b.memory = V4L2_MEMORY_MMAP;
-      if (sys_->xioctl(fd_, VIDIOC_DQBUF, &b) != 0) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_DQBUF, &b) != 0) {
         const int e = errno;
         if (e == EAGAIN) continue;
         if (e == ENODEV || e == ENXIO || e == EIO) {
@@ -576,7 +584,7 @@ class V4l2Camera final : public Camera {
         continue;
       }
       deliver(b);
-      if (sys_->xioctl(fd_, VIDIOC_QBUF, &b) != 0 && errno != ENODEV) {
+      if (sys_->xioctl(fd_.get(), VIDIOC_QBUF, &b) != 0 && errno != ENODEV) {
         listener_->on_error(
             {false, fmt::format("{}: VIDIOC_QBUF {}: {}", name(), b.index, errno_text(errno))});
       }
@@ -636,7 +644,7 @@ class V4l2Camera final : public Camera {
 
   void lost(int e) {
     stop_streaming();
-    close_fd();
+    fd_.reset();
     (void)state_.apply(CameraAction::lose_connection);
     listener_->on_error({true, fmt::format("{}: device gone ({})", name(), errno_text(e))});
   }
@@ -649,7 +657,7 @@ class V4l2Camera final : public Camera {
       if (!open_and_probe(true)) continue;
       if (!apply_format() || !start_streaming()) {
         stop_streaming();
-        close_fd();
+        fd_.reset();
         continue;
       }
       (void)state_.apply(CameraAction::reconnect);
@@ -663,7 +671,7 @@ class V4l2Camera final : public Camera {
   CameraInfo info_;
   CameraStateMachine state_;
   Probe probe_;
-  int fd_ = -1;
+  DeviceFd fd_;  // after sys_, which closes it
   CameraConfig config_;
   unsigned fourcc_ = 0;
   int bytes_per_line_ = 0;
@@ -710,10 +718,10 @@ std::string fourcc_name(unsigned fourcc) {
 V4l2Driver::V4l2Driver(std::shared_ptr<V4l2System> system) : system_(std::move(system)) {}
 
 Result<CameraInfo> V4l2Driver::probe(const std::string& path) {
-  const int fd = system_->open_device(path);
-  if (fd < 0) return fail(path, fmt::format("cannot open: {}", errno_text(errno)));
-  auto p = probe_fd(*system_, fd, path);
-  system_->close_device(fd);
+  DeviceFd fd = open_device(*system_, path);
+  if (!fd) return fail(path, fmt::format("cannot open: {}", errno_text(errno)));
+  auto p = probe_fd(*system_, fd.get(), path);
+  fd.reset();
   if (!p) return tl::unexpected(p.error());
   return p->info;
 }

@@ -14,6 +14,8 @@
 #include <string>
 #include <system_error>
 
+#include "omnicap/drivers/unique_fd.h"
+
 namespace omnicap::drivers::v4l2 {
 namespace {
 
@@ -73,14 +75,14 @@ class RealV4l2System final : public V4l2System {
   }
 
   std::string read_text(const std::string& path, std::size_t max_bytes) override {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) return {};
+    UniqueFd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC));
+    if (!fd) return {};
     std::string text(max_bytes, '\0');
     ssize_t n = 0;
     do {
-      n = ::read(fd, text.data(), text.size());
+      n = ::read(fd.get(), text.data(), text.size());
     } while (n == -1 && errno == EINTR);
-    ::close(fd);
+    fd.reset();
     text.resize(n > 0 ? static_cast<std::size_t>(n) : 0);
     return text;
   }

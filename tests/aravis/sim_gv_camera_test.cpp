@@ -14,10 +14,10 @@
 #include "fake_camera.h"
 #include "omnicap/config/scene.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
-#include "omnicap/drivers/aravis/sim_gv_camera.h"
 #include "omnicap/drivers/sim/sim_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
 #include "support/camera_events.h"
+#include "support/sim_gv_camera.h"
 #include "support/small_rig.h"
 
 namespace omnicap::drivers::aravis {
@@ -45,7 +45,7 @@ TEST(SimGvCamera, ASimCameraOverGigEVisionDeliversWhatTheSimDriverDelivers) {
   ASSERT_TRUE(sim) << sim.error().message();
   auto images = (*sim)->images(1);
   ASSERT_TRUE(images) << images.error().message();
-  auto served = SimGvCamera::create(test::test_address(1), "SIM01", (**images)[0]);
+  auto served = test::SimGvCamera::create(test::test_address(1), "SIM01", (**images)[0]);
   ASSERT_TRUE(served) << served.error().message();
 
   CameraConfig c;

@@ -1,6 +1,6 @@
 // SimGvCamera (sim_gv_camera.h): an Aravis in-process GigE Vision fake filled with sim images.
 
-#include "omnicap/drivers/aravis/sim_gv_camera.h"
+#include "support/sim_gv_camera.h"
 
 #include <arv.h>
 
@@ -9,29 +9,21 @@
 #include <mutex>
 #include <vector>
 
+#include "aravis_support.h"  // drivers/aravis/: the driver's own ArvPixelFormat mapping
 #include "omnicap/drivers/sim/sim_driver.h"
 
-namespace omnicap::drivers::aravis {
-namespace {
+namespace omnicap::test {
 
-std::optional<PixelFormat> format_of(ArvPixelFormat format) {
-  switch (format) {
-    case ARV_PIXEL_FORMAT_MONO_8:
-      return PixelFormat::mono8;
-    case ARV_PIXEL_FORMAT_MONO_16:
-      return PixelFormat::mono16;
-    case ARV_PIXEL_FORMAT_RGB_8_PACKED:
-      return PixelFormat::rgb8;
-    case ARV_PIXEL_FORMAT_BAYER_RG_8:
-      return PixelFormat::bayer_rg8;
-    default:
-      return std::nullopt;
-  }
-}
-
-}  // namespace
+using drivers::bytes_per_pixel;
+using drivers::CameraConfig;
 
 struct SimGvCamera::Impl {
+  // Stops the fake's threads (a fill in progress included) before the members they use go;
+  // also when create() gives up on a fake that did not start.
+  ~Impl() {
+    if (fake != nullptr) g_object_unref(fake);
+  }
+
   cv::Mat radiance;
   ArvGvFakeCamera* fake = nullptr;
   // The fake's registers. Set after the fake's threads began, and published to its streaming
@@ -53,7 +45,7 @@ struct SimGvCamera::Impl {
     // this, that the buffer holds the payload of the configured region and format.
     size_t received = 0;
     auto* out = static_cast<std::byte*>(const_cast<void*>(arv_buffer_get_data(buffer, &received)));
-    const auto format = format_of(pixel_format);
+    const auto format = drivers::aravis::pixel_format_of(pixel_format);
     guint32 width = 0;
     guint32 height = 0;
     ArvFakeCamera* registers = self->camera.load(std::memory_order_acquire);
@@ -69,7 +61,7 @@ struct SimGvCamera::Impl {
     c.frame_rate_hz = 1;
     std::lock_guard lock(self->mutex);
     if (!self->built || !(self->built_for == c)) {
-      self->frame = sim::make_sim_frame(self->radiance, c, config::SimNoise{}, 0);
+      self->frame = drivers::sim::make_sim_frame(self->radiance, c, config::SimNoise{}, 0);
       self->built_for = c;
       self->built = true;
     }
@@ -86,9 +78,7 @@ struct SimGvCamera::Impl {
 
 SimGvCamera::SimGvCamera(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
-SimGvCamera::~SimGvCamera() {
-  if (impl_->fake != nullptr) g_object_unref(impl_->fake);  // stops its threads first
-}
+SimGvCamera::~SimGvCamera() = default;
 
 Result<std::unique_ptr<SimGvCamera>> SimGvCamera::create(const std::string& address,
                                                          const std::string& serial,
@@ -113,4 +103,4 @@ std::uint64_t SimGvCamera::frames_filled() const {
   return impl_->filled.load(std::memory_order_relaxed);
 }
 
-}  // namespace omnicap::drivers::aravis
+}  // namespace omnicap::test

@@ -1,8 +1,9 @@
 #pragma once
-// A simulated camera on real GigE Vision: an in-process Aravis fake camera
-// (arv_gv_fake_camera_new) whose pixels are a sim camera's image instead of Aravis' test ramp
-// (arv_fake_camera_set_fill_pattern). A simulated ring served this way streams real GVCP/GVSP
-// through the Aravis driver, the network stack and the whole capture chain.
+// A simulated camera on real GigE Vision, for the tests (omnicap::testing, built with them only,
+// not part of the drivers): an in-process Aravis fake camera (arv_gv_fake_camera_new) whose pixels
+// are a sim camera's image instead of Aravis' test ramp (arv_fake_camera_set_fill_pattern). A
+// simulated ring served this way streams real GVCP/GVSP through the Aravis driver, the network
+// stack and the whole capture chain.
 //
 // Each frame is the image converted as the sim driver converts it (make_sim_frame: the pixel
 // format and size the client configured, a centred region when smaller, the client's exposure
@@ -21,7 +22,7 @@
 
 #include "omnicap/core/error.h"
 
-namespace omnicap::drivers::aravis {
+namespace omnicap::test {
 
 class SimGvCamera {
  public:
@@ -44,4 +45,4 @@ class SimGvCamera {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace omnicap::drivers::aravis
+}  // namespace omnicap::test

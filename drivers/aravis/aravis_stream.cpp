@@ -1,0 +1,405 @@
+// Stream servicing (aravis_camera_impl.h): GigE stream tuning, pool buffers wrapped as ArvBuffers
+// and queued on the stream (zero copy), finished buffers turned into frames or counted losses,
+// block-id gaps, trigger numbers, and the probe of a camera that went silent. Driver thread.
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "aravis_camera_impl.h"
+#include "aravis_features.h"
+
+namespace omnicap::drivers::aravis {
+namespace {
+
+/// ArvBufferStatus -> its place in AravisCameraStats::failed_by_status.
+std::size_t status_slot(ArvBufferStatus status) {
+  switch (status) {
+    case ARV_BUFFER_STATUS_CLEARED:
+      return 0;
+    case ARV_BUFFER_STATUS_TIMEOUT:
+      return 1;
+    case ARV_BUFFER_STATUS_MISSING_PACKETS:
+      return 2;
+    case ARV_BUFFER_STATUS_WRONG_PACKET_ID:
+      return 3;
+    case ARV_BUFFER_STATUS_SIZE_MISMATCH:
+      return 4;
+    case ARV_BUFFER_STATUS_FILLING:
+      return 5;
+    case ARV_BUFFER_STATUS_ABORTED:
+      return 6;
+    default:
+      return 7;
+  }
+}
+
+LossReason loss_reason(ArvBufferStatus status) {
+  switch (status) {
+    case ARV_BUFFER_STATUS_MISSING_PACKETS:
+    case ARV_BUFFER_STATUS_WRONG_PACKET_ID:
+    case ARV_BUFFER_STATUS_SIZE_MISMATCH:
+      return LossReason::incomplete;
+    case ARV_BUFFER_STATUS_TIMEOUT:
+      return LossReason::timeout;
+    default:
+      return LossReason::other;
+  }
+}
+
+/// When the buffer's first packet came, on the steady clock: its system timestamp is that
+/// moment on the wall clock (`host_now` where it has none, or one in the future).
+std::int64_t arrival_ns(ArvBuffer* buffer, std::int64_t host_now) {
+  const auto system_ns = static_cast<std::int64_t>(arv_buffer_get_system_timestamp(buffer));
+  const std::int64_t wall_now = g_get_real_time() * 1000;
+  return system_ns > 0 && system_ns <= wall_now ? host_now - (wall_now - system_ns) : host_now;
+}
+
+/// The chunk data's timestamp and frame id, where the buffer has them, over `device_ns` and
+/// `id` (the buffer's own).
+void read_chunks(ArvChunkParser* parser, ArvBuffer* buffer, std::uint64_t& id,
+                 std::int64_t& device_ns) {
+  if (parser == nullptr || arv_buffer_has_chunks(buffer) == 0) return;
+  GErrorSlot err;
+  const gint64 chunk_ts =
+      arv_chunk_parser_get_integer_value(parser, buffer, "ChunkTimestamp", err.out());
+  if (!err.failed()) device_ns = chunk_ts;
+  const gint64 chunk_id =
+      arv_chunk_parser_get_integer_value(parser, buffer, "ChunkFrameID", err.out());
+  if (!err.failed()) id = static_cast<std::uint64_t>(chunk_id);
+}
+
+/// The GigE stream's tuning (AravisOptions::stream) on the camera, before the stream exists.
+Result<void> tune_gige_camera(ArvCamera* camera, const std::string& name, const StreamTuning& t) {
+  // As root Aravis would receive through a packet socket, which sees nothing on loopback.
+  arv_camera_gv_set_stream_options(camera, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
+  GErrorSlot err;
+  if (t.packet_size > 0) {
+    arv_camera_gv_set_packet_size(camera, t.packet_size, err.out());
+    if (err.failed()) {
+      return Features(camera, name)
+          .error("GevSCPSPacketSize",
+                 fmt::format("cannot set {} bytes: {}", t.packet_size, err.take()));
+    }
+  }
+  if (t.packet_delay_ns > 0) {
+    arv_camera_gv_set_packet_delay(camera, t.packet_delay_ns, err.out());
+    if (err.failed()) {
+      return Features(camera, name)
+          .error("GevSCPD", fmt::format("cannot set {} ns: {}", t.packet_delay_ns, err.take()));
+    }
+  }
+  return {};
+}
+
+/// ... and on the stream, once it exists.
+void tune_gige_stream(ArvStream* stream, const StreamTuning& t) {
+  if (t.socket_buffer_bytes == 0) {
+    g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
+  } else {
+    g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                 static_cast<gint>(t.socket_buffer_bytes), nullptr);
+  }
+  g_object_set(
+      stream, "packet-resend",
+      t.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
+      nullptr);
+  if (t.packet_timeout_us > 0) {
+    g_object_set(stream, "packet-timeout", static_cast<guint>(t.packet_timeout_us), nullptr);
+  }
+  if (t.frame_retention_us > 0) {
+    g_object_set(stream, "frame-retention", static_cast<guint>(t.frame_retention_us), nullptr);
+  }
+}
+
+}  // namespace
+
+std::uint32_t stream_buffer_count(double fps, double seconds) {
+  if (!(fps > 0) || !(seconds > 0)) return 4;
+  const double n = std::ceil(fps * seconds);
+  return static_cast<std::uint32_t>(std::clamp(n, 4.0, 64.0));
+}
+
+std::uint64_t hardware_trigger_sequence(std::optional<std::uint64_t> previous, bool ids_continuous,
+                                        std::uint32_t gap, std::int64_t elapsed_ns,
+                                        double rate_hz) {
+  if (!previous) return 0;
+  if (ids_continuous) return *previous + 1 + gap;
+  const double pulses = static_cast<double>(elapsed_ns) * rate_hz / 1e9;
+  return *previous + static_cast<std::uint64_t>(std::max(1.0, std::round(pulses)));
+}
+
+// ---- Opening and closing the stream ---------------------------------------------------------
+
+Result<void> AravisCamera::Impl::open_stream() {
+  if (gige) {
+    if (auto ok = tune_gige_camera(camera.get(), name, options.stream); !ok) return ok;
+  }
+  GErrorSlot err;
+  stream.reset(arv_camera_create_stream(camera.get(), &Impl::on_stream_event, this, err.out()));
+  if (stream == nullptr) return fail(name, "cannot create the stream: " + err.take());
+  if (gige && ARV_IS_GV_STREAM(stream.get())) tune_gige_stream(stream.get(), options.stream);
+  buffers_done.store(0);
+  popped = 0;
+  underruns_at_frame = 0;
+  failed_since_frame = 0;
+  queued = 0;
+  last_id.reset();
+  skip_left = config.trigger.mode == TriggerMode::free_running ? options.skip_first_frames : 0;
+  triggers.clear();
+  top_up();
+  arv_camera_start_acquisition(camera.get(), err.out());
+  if (err.failed()) {
+    std::string why = err.take();
+    close_stream();
+    return fail(name, "cannot start the acquisition: " + why);
+  }
+  last_buffer_ns = last_probe_ns = steady_ns();
+  return {};
+}
+
+void AravisCamera::Impl::close_stream() {
+  stream.reset();  // stops and joins the receive thread, drops its buffer refs
+  for (Slot& slot : slots) {
+    slot.lease.reset();
+    slot.arv.reset();
+    slot.memory = nullptr;
+  }
+  queued = 0;
+}
+
+void AravisCamera::Impl::top_up() {
+  while (stream != nullptr && queued < target) {
+    FrameBuffer lease = buffers->acquire(payload);
+    if (!lease) {
+      std::lock_guard lock(stats_mutex);
+      ++stats.no_pool_buffer;
+      return;
+    }
+    const std::uint32_t index = lease.index();
+    if (index >= slots.size()) slots.resize(index + 1);  // once per pool buffer, ever
+    Slot& slot = slots[index];
+    if (slot.arv == nullptr || slot.memory != lease.data().data()) {
+      slot.arv.reset();  // the old wrapper goes before the new one is made
+      slot.arv.reset(
+          arv_buffer_new_full(payload, lease.data().data(), GUINT_TO_POINTER(index + 1), nullptr));
+      slot.memory = lease.data().data();
+    }
+    slot.lease = std::move(lease);
+    g_object_ref(slot.arv.get());  // the stream's reference (push takes it over)
+    arv_stream_push_buffer(stream.get(), slot.arv.get());
+    ++queued;
+  }
+}
+
+// ---- Servicing it ----------------------------------------------------------------------------
+
+void AravisCamera::Impl::service() {
+  const std::int64_t now = steady_ns();
+  if (disconnected) {
+    if (now >= next_reconnect_ns) reconnect();
+    return;
+  }
+  if (!streaming) return;
+  if (control_lost.load(std::memory_order_acquire)) {
+    lose("the camera stopped answering its heartbeat (Aravis control-lost)");
+    return;
+  }
+  while (popped < buffers_done.load(std::memory_order_acquire)) {
+    // The reference pop hands us, dropped after handle(); the slot keeps its own.
+    const GObjectPtr<ArvBuffer> buffer(arv_stream_timeout_pop_buffer(stream.get(), 20000));
+    if (buffer == nullptr) break;
+    ++popped;
+    handle(buffer.get());
+  }
+  guint64 completed = 0;
+  guint64 failures = 0;
+  guint64 underruns = 0;
+  arv_stream_get_statistics(stream.get(), &completed, &failures, &underruns);
+  {
+    std::lock_guard lock(stats_mutex);
+    stats.underrun_packets = underruns;
+  }
+  if (gige && ARV_IS_GV_STREAM(stream.get())) {
+    guint64 resent = 0;
+    guint64 missing = 0;
+    arv_gv_stream_get_statistics(ARV_GV_STREAM(stream.get()), &resent, &missing);
+    std::lock_guard lock(stats_mutex);
+    stats.resent_packets = resent;
+    stats.missing_packets = missing;
+  }
+  top_up();
+  probe_if_stalled(steady_ns());
+}
+
+void AravisCamera::Impl::requeue(ArvBuffer* buffer) {
+  g_object_ref(buffer);
+  arv_stream_push_buffer(stream.get(), buffer);
+}
+
+void AravisCamera::Impl::handle(ArvBuffer* buffer) {
+  const auto index = static_cast<std::uint32_t>(GPOINTER_TO_UINT(arv_buffer_get_user_data(buffer)));
+  if (index == 0 || index > slots.size() || slots[index - 1].arv.get() != buffer)
+    return;  // not ours
+  Slot& slot = slots[index - 1];
+  const std::int64_t host_now = steady_ns();
+  last_buffer_ns = host_now;
+  const ArvBufferStatus status = arv_buffer_get_status(buffer);
+  // A frame answers a trigger by when it came, not by when this thread got to it: a trigger
+  // sent while the buffer waited in the queue is not the one it answers.
+  const std::int64_t arrived =
+      status == ARV_BUFFER_STATUS_SUCCESS ? arrival_ns(buffer, host_now) : host_now;
+  const std::optional<std::uint64_t> sequence = take_trigger(arrived);
+  if (status != ARV_BUFFER_STATUS_SUCCESS) {
+    // Its id and timestamp are those of the buffer's previous use: report the loss only.
+    {
+      std::lock_guard lock(stats_mutex);
+      ++stats.failed_by_status[status_slot(status)];
+      ++stats.failed;
+    }
+    ++failed_since_frame;
+    listener->on_lost({1, loss_reason(status), 0});
+    requeue(buffer);  // back on the stream at once, lease kept
+    return;
+  }
+  if (skip_left > 0) {
+    // Before any id is tracked: the ids the ring and the counts start from are the first
+    // delivered frame's, as the ring's own id tracking does.
+    --skip_left;
+    {
+      std::lock_guard lock(stats_mutex);
+      ++stats.skipped_at_start;
+    }
+    requeue(buffer);
+    return;
+  }
+  FrameInfo frame;
+  std::uint64_t id = arv_buffer_get_frame_id(buffer);
+  std::int64_t device_ns = static_cast<std::int64_t>(arv_buffer_get_timestamp(buffer));
+  read_chunks(chunk_parser.get(), buffer, id, device_ns);
+  const bool ids_continuous = last_id.has_value();
+  const std::uint32_t id_gap =
+      gige && id <= 0xffff ? track_block_ids(static_cast<std::uint16_t>(id)) : 0;
+  frame.frame_id = id;
+  frame.trigger_sequence = sequence;
+  if (config.trigger.mode == TriggerMode::hardware) {
+    hw_sequence = hardware_trigger_sequence(hw_sequence, ids_continuous, id_gap,
+                                            host_now - hw_host_ns, config.frame_rate_hz);
+    hw_host_ns = host_now;
+    frame.trigger_sequence = hw_sequence;
+  }
+  frame.device_timestamp_ns = device_ns;
+  frame.host_timestamp_ns = arrived;
+  frame.width = arv_buffer_get_image_width(buffer);
+  frame.height = arv_buffer_get_image_height(buffer);
+  const auto format = pixel_format_of(arv_buffer_get_image_pixel_format(buffer));
+  frame.pixel_format = format.value_or(config.pixel_format);
+  frame.stride = frame.width * static_cast<int>(bytes_per_pixel(frame.pixel_format));
+  size_t size = 0;
+  const void* data = arv_buffer_get_image_data(buffer, &size);
+  frame.bytes_used = size;
+  if (data != slot.memory || frame.width != config.width || frame.height != config.height ||
+      !format) {
+    {
+      std::lock_guard lock(stats_mutex);
+      ++stats.failed_by_status[status_slot(ARV_BUFFER_STATUS_SIZE_MISMATCH)];
+      ++stats.failed;
+    }
+    listener->on_lost({1, LossReason::other, id});
+    requeue(buffer);
+    return;
+  }
+  {
+    std::lock_guard lock(stats_mutex);
+    ++stats.frames;
+  }
+  --queued;
+  listener->on_frame(std::move(slot.lease), frame);  // the pixels are already in the pool
+}
+
+std::uint32_t AravisCamera::Impl::track_block_ids(std::uint16_t id) {
+  std::uint32_t id_gap = 0;
+  guint64 completed = 0;
+  guint64 failures = 0;
+  guint64 underruns = 0;
+  arv_stream_get_statistics(stream.get(), &completed, &failures, &underruns);
+  if (last_id) {
+    const std::uint32_t gap = frame_id_gap(*last_id, id);
+    if (gap < 65534) id_gap = gap;
+    if (failed_since_frame > id_gap) {
+      // More failed buffers than missing ids: the extra ones carried no frame of this gap.
+      std::lock_guard lock(stats_mutex);
+      stats.failed_outside_gaps += failed_since_frame - id_gap;
+    }
+    if (gap > 0 && gap < 65534) {
+      // Ids the failed buffers do not explain, lost while Aravis had no buffer to fill.
+      const std::uint64_t unexplained = gap - std::min<std::uint64_t>(gap, failed_since_frame);
+      const bool starved = underruns > underruns_at_frame;
+      {
+        std::lock_guard lock(stats_mutex);
+        stats.id_gaps += gap;
+        if (starved) stats.no_buffer_frames += unexplained;
+      }
+      if (starved && unexplained > 0) {
+        const std::uint64_t first = *last_id == 65535 ? 1 : *last_id + 1u;
+        listener->on_lost({static_cast<std::uint32_t>(unexplained), LossReason::no_buffer, first});
+      }
+    }
+  } else if (failed_since_frame > 0) {
+    // Before the first frame of this start: no id gap to belong to.
+    std::lock_guard lock(stats_mutex);
+    stats.failed_outside_gaps += failed_since_frame;
+  }
+  last_id = id;
+  underruns_at_frame = underruns;
+  failed_since_frame = 0;
+  return id_gap;
+}
+
+/// Software trigger mode: the trigger a frame that came at `host_ns` answers. Frames answer
+/// triggers in order and come later than theirs (and sooner than the next trigger period): the
+/// newest trigger sent before the frame; older ones still waiting got no frame.
+std::optional<std::uint64_t> AravisCamera::Impl::take_trigger(std::int64_t host_ns) {
+  if (config.trigger.mode != TriggerMode::software) return std::nullopt;
+  std::optional<std::uint64_t> out;
+  std::uint64_t unanswered = 0;
+  while (!triggers.empty() && triggers.front().host_ns <= host_ns) {
+    if (out) ++unanswered;
+    out = triggers.front().sequence;
+    triggers.pop_front();
+  }
+  if (unanswered > 0) {
+    std::lock_guard lock(stats_mutex);
+    stats.triggers_without_frame += unanswered;
+  }
+  return out;
+}
+
+void AravisCamera::Impl::probe_if_stalled(std::int64_t now) {
+  if (!gige || config.trigger.mode != TriggerMode::free_running) return;
+  const auto after = std::max<std::int64_t>(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(options.stall_probe_after).count(),
+      static_cast<std::int64_t>(4e9 / config.frame_rate_hz));
+  if (now - last_buffer_ns < after || now - last_probe_ns < after) return;
+  last_probe_ns = now;
+  guint32 value = 0;
+  GErrorSlot err;
+  // The control channel privilege register (GigE Vision bootstrap 0x0A00): a camera that
+  // does not answer is gone; one that answers without our control bits (exclusive 0x1,
+  // control 0x2) has restarted and forgotten us, and will send nothing until we connect again.
+  const bool answered =
+      arv_device_read_register(arv_camera_get_device(camera.get()), 0x0A00, &value, err.out()) != 0;
+  const std::string why = err.take("no answer");
+  const double silent_s = static_cast<double>(now - last_buffer_ns) / 1e9;
+  if (!answered) {
+    lose(fmt::format("no frame for {:.1f} s and no answer to a register read ({})", silent_s, why));
+  } else if ((value & 0x3u) == 0) {
+    lose(
+        fmt::format("no frame for {:.1f} s and the camera no longer has us as its controller "
+                    "(it restarted)",
+                    silent_s));
+  }
+}
+
+}  // namespace omnicap::drivers::aravis
