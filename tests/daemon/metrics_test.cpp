@@ -100,12 +100,22 @@ TEST(DaemonMetrics, PassPromtoolAndMeanWhatTheySay) {
   // (its mean is of the last 32, here all of them).
   EXPECT_EQ(at(a, "omnicap_pipeline_latency_seconds_bucket{le=\"10\"}"),
             at(a, "omnicap_pipeline_latency_seconds_count"));
-  const nlohmann::json st = http(port, "GET", "/status").json();
-  const double mean_s = at(a, "omnicap_pipeline_latency_seconds_sum") /
-                        at(a, "omnicap_pipeline_latency_seconds_count");
-  if (st["preview"]["renders"].get<double>() <= 32) {
-    EXPECT_NEAR(mean_s, st["pipeline"]["latency_ms"].get<double>() / 1e3, 0.25 * mean_s);
+  // Compared on the same samples: /status and /metrics read with no panorama between them (one
+  // between the two requests adds a sample to the second only; a loaded machine was seen to).
+  bool compared = false;
+  bool past_32 = false;  // /status's mean is of the last 32 panoramas only
+  for (int attempt = 0; attempt < 20 && !compared && !past_32; ++attempt) {
+    const nlohmann::json st = http(port, "GET", "/status").json();
+    const auto now = samples_of(http(port, "GET", "/metrics").body);
+    const double count = at(now, "omnicap_pipeline_latency_seconds_count");
+    const double renders = st["preview"]["renders"].get<double>();
+    past_32 = renders > 32;
+    if (past_32 || count != renders) continue;
+    const double mean_s = at(now, "omnicap_pipeline_latency_seconds_sum") / count;
+    EXPECT_NEAR(mean_s, st["pipeline"]["latency_ms"].get<double>() / 1e3, 0.01 * mean_s);
+    compared = true;
   }
+  EXPECT_TRUE(compared || past_32) << "no /status and /metrics of the same panoramas in 20 tries";
   EXPECT_GT(at(a, "omnicap_set_skew_seconds_count"),
             0.5 * at(a, "omnicap_sets_total{status=\"complete\"}"));
   EXPECT_GT(at(a, "omnicap_pipeline_latency_seconds_count"), 1);

@@ -83,6 +83,10 @@ TEST_F(PreviewDrift, InProcessTheHudNamesTheKnockedCamera) {
   expect_cam05_named(hud_of(shot));
 }
 
+// The daemon's check of the first set after the knock: one check took 22 s with two busy loops and
+// two builds beside the test.
+constexpr auto kDriftWait = 120s;
+
 TEST_F(PreviewDrift, AgainstOmnicapdTheHudShowsTheDaemonsCheck) {
   std::ofstream(dir_.path() / "omnicapd.yaml")
       << "rig: " << rig_ << "\nsim: sim.yaml\nscene: " << OMNICAP_SOURCE_DIR
@@ -100,7 +104,7 @@ TEST_F(PreviewDrift, AgainstOmnicapdTheHudShowsTheDaemonsCheck) {
         return s.is_object() && !s["drift"]["suspects"].empty() &&
                s["preview"]["renders"].get<int>() >= 1;
       },
-      40s))
+      kDriftWait))
       << s.dump() << d.log();
   // A failed assertion ends the test with the daemon SIGKILLed, which leaves its segment behind.
   struct UnlinkAtEnd {
