@@ -10,7 +10,11 @@ omnicap_layer(pipeline DEPS omnicap::drivers_interface omnicap::config Threads::
 omnicap_layer(rig_cameras SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/rig_cameras/rig_cameras.cpp"
               INCLUDE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/rig_cameras/include"
               DEPS omnicap::drivers omnicap::config omnicap::core PRIVATE_DEPS fmt::fmt)
-# The per-pixel loops of rectification and the renderer: GCC 12's -O2 vectorizes only the
-# cheapest loops; -O3 made the block shrink of rectify 4x faster (see rectify.cpp).
-set_source_files_properties(src/rectify.cpp src/omnistereo_renderer.cpp src/flow.cpp
-                            PROPERTIES COMPILE_OPTIONS "$<$<NOT:$<CONFIG:Debug>>:-O3>")
+# The per-pixel loops of rectification, the flow and the renderer (every file of its stages):
+# GCC 12's -O2 vectorizes only the cheapest loops; -O3 made the block shrink of rectify 4x faster
+# (see rectify.cpp).
+set_source_files_properties(
+  src/rectify.cpp src/flow.cpp src/omnistereo_renderer.cpp src/renderer_plan.cpp
+  src/slice_correspondence.cpp src/slice_rasterizer.cpp src/disocclusion_fill.cpp
+  src/slice_coverage.cpp
+  PROPERTIES COMPILE_OPTIONS "$<$<NOT:$<CONFIG:Debug>>:-O3>")

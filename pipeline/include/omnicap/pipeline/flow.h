@@ -26,7 +26,7 @@ namespace omnicap::pipeline {
 enum class FlowPreset : std::uint8_t {
   preview,   ///< DIS ultrafast, its patches kPreviewPatchStride apart
   balanced,  ///< DIS medium; in the renderer SGBM depth at half size instead, repaired at
-             ///< its depth edges (repair_flow_edges; omnistereo_renderer.cpp,
+             ///< its depth edges (repair_flow_edges; slice_correspondence.cpp,
              ///< stereo_downscale)
   best,      ///< DIS medium, then variational refinement; in the renderer the refinement
              ///< starts from SGBM depth instead (up to 512 px wide), repaired first

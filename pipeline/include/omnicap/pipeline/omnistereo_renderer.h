@@ -15,61 +15,66 @@
 // slice's ring camera sees it (ring_trajectory.h). The rays start where the rig's poses put the
 // cameras: the rectification turns each camera to its ideal orientation but cannot move it, so
 // a measured rig's cameras a few millimetres off the ring are crossed from where they are
-// (on sim16 with cameras moved by up to 2 mm: best +2.4 to +3.5 dB on near objects).
+// (bench_omnistereo --perturb 0.5,2,1 --calibrated, on near objects).
 // Trajectories::at_infinity (preview): Eq. 8-9, d -> infinity, the paper's approximation: in phi
 // space it moves linearly, omega(t) = (1 - t) omega(p) + t omega(q), s(t) likewise (Eq. 11 with t
 // of Eq. 7), so it crosses omega_u at t* = (omega(p) - omega_u) / (omega(p) - omega(q)) at row cy +
 // s(t*); its error grows as points come nearer (Sec. 5.4: 1.1 px at 1 m on a 512-pixel camera,
-// `omnicap analyze interp-error`), which on sim16's near objects cost 3-4 dB. The pixel grid of the
-// strip of I_i that crosses omega_u is rasterized as triangles into the slice (each pixel's
-// footprint is covered: no holes), weighted by 1 - t* (Eq. 12), and the same from I_j backwards
-// with weight t*; the sum is normalized by the weights. A triangle that spans a depth edge (its
-// corners move by different amounts) is torn rather than stretched, a z-test keeps the nearer
-// surface where the warp folds over, and correspondences that fail the forward-backward check are
-// not used. Slice pixels that nothing reaches have no support and are reported (SliceCoverage).
-// Most of them are disoccluded background beside a near object, which one camera sees and the other
-// hides (so the forward-backward check failed): a second pass over each slice row fills them from
-// the supported pixels beside them, sampling the cameras where they see the pixel's ray at the
-// parallax of the nearer one (point_on_slice_ray) where both cameras agree there (a gap in the
-// nearer surface) or where one camera's sample has the nearer one's colour (the nearer surface's
-// edge, which the torn triangles leave short), else at the farther one's (the background), taking
-// the camera whose sample matches it, or both samples' blend there where neither does; where
-// nothing supported is within Tuning::fill_reach_deg, or no camera sees the hypothesis, they keep
-// the homography-only value. The blend at infinity they held before ghosted the near object into
-// its own halo: on sim16 at scale 1 this pass gives best +2.5 dB overall and +2.7 dB on near
-// objects (bench/README.md). Correspondences are computed only in the strips the slices need.
+// `omnicap analyze interp-error`; on near objects, bench_omnistereo --trajectories at-infinity).
+// The pixel grid of the strip of I_i that crosses omega_u is rasterized as triangles into the
+// slice (each pixel's footprint is covered: no holes), weighted by 1 - t* (Eq. 12), and the same
+// from I_j backwards with weight t*; the sum is normalized by the weights. A triangle that spans a
+// depth edge (its corners move by different amounts) is torn rather than stretched, a z-test keeps
+// the nearer surface where the warp folds over, and correspondences that fail the
+// forward-backward check are not used. Slice pixels that nothing reaches have no support and are
+// reported (SliceCoverage). Most of them are disoccluded background beside a near object, which one
+// camera sees and the other hides (so the forward-backward check failed): a second pass over each
+// slice row fills them from the supported pixels beside them, sampling the cameras where they see
+// the pixel's ray at the parallax of the nearer one (point_on_slice_ray) where both cameras agree
+// there (a gap in the nearer surface) or where one camera's sample has the nearer one's colour (the
+// nearer surface's edge, which the torn triangles leave short), else at the farther one's (the
+// background), taking the camera whose sample matches it, or both samples' blend there where
+// neither does; where nothing supported is within RenderTuning::fill_reach_deg, or no camera sees
+// the hypothesis, they keep the homography-only value, not the blend at infinity, which ghosts the
+// near object into its own halo (bench_omnistereo --scene indoor --save DIR shows the halo in the
+// support masks). Correspondences are computed only in the strips the slices need.
 //
 // The other methods, for comparison (the speed-against-error benchmark):
 //  - reference: the straightforward method: the full intermediate view at every slice column's
 //    ring angle (every pixel of the strips forward-warped, with the same triangles, z-test and
 //    weights), then its column u cut out. The view is held in phi space (omega, s), where that
 //    column is one column of pixels: warping it back to image coordinates first would add a
-//    resampling that blurs the reference by about 0.8 dB on 192-pixel cameras.
+//    resampling that blurs the reference.
 //  - homography_only: the correspondence of the plane at infinity (u = 0 in Eq. 10; Fig. 10).
 //  - nearest_camera: the column of the nearest camera, no interpolation.
 //  - depth_sgbm: correspondences from OpenCV SGBM depth between neighbours (Sec. 6).
 //
 // Quality presets (RenderSettings::quality): preview is DIS flow (ultrafast). balanced and best
 // start from the correspondence of SGBM depth between the neighbours (depth_correspondence.h)
-// rather than from DIS: coarse-to-fine flow loses small near objects that move far (on sim16's
-// indoor scene, near objects: 24.6 dB with DIS + refinement, 32.5 dB so, when this was
-// measured), and Eq. 10 is not convex, so it needs a good start. balanced matches at half size
-// and takes the repaired matches as they are; best matches at up to 512 px wide and refines them
-// with the variational refinement of Eq. 10. Both first give the nearer surface back the matches
-// at depth edges where block matching carried the farther one's flow across the edge, where the
-// nearer flow clearly matches better (repair_flow_edges in flow.h; the fattened nearer edges it
-// leaves are what the z-test keeps a silhouette's rim with): what makes them more accurate than
-// the depth baseline they start from. The stereo is asked only for the strip around the slice
-// columns and for the rows that need flow (skip_agreeing_flow).
+// rather than from DIS: coarse-to-fine flow loses small near objects that move far
+// (bench_omnistereo --scene indoor, PSNR on near objects), and Eq. 10 is not convex, so it needs
+// a good start. balanced matches at half size and takes the repaired matches as they are; best
+// matches at up to 512 px wide and refines them with the variational refinement of Eq. 10. Both
+// first give the nearer surface back the matches at depth edges where block matching carried the
+// farther one's flow across the edge, where the nearer flow clearly matches better
+// (repair_flow_edges in flow.h; the fattened nearer edges it leaves are what the z-test keeps a
+// silhouette's rim with): what makes them more accurate than the depth baseline they start from.
+// The stereo is asked only for the strip around the slice columns and for the rows that need flow
+// (skip_agreeing_flow).
 //
 // Threading: create() is pure. An OmnistereoRenderer keeps its tables, solvers and buffers; one
 // thread calls render() at a time, which uses `threads` workers of its own. Its own buffers are
 // made once; the cv::Mat images OpenCV makes inside a render come from the Mat pool where the
 // program installed it (mat_pool.h: omnicap and omnicapd do), so a warm set takes no image
 // memory from the heap. What still allocates per set is OpenCV's bookkeeping outside cv::Mat
-// (a filter engine and its vectors per Sobel or resize call, DIS's internal containers): about
-// 3,940 operator-new calls a set for an 8-camera 96 px rig, against 5,080 without the pool
-// (tests/pipeline/allocation_test.cpp prints both).
+// (a filter engine and its vectors per Sobel or resize call, DIS's internal containers), fewer
+// with the pool than without (tests/pipeline/allocation_test.cpp prints both counts).
+//
+// The stages are in pipeline/src: renderer_plan.h (the tables create() makes),
+// slice_correspondence.h (the correspondences and their forward-backward check),
+// slice_rasterizer.h (slice mapping and the reference mode), disocclusion_fill.h (the second pass,
+// and the nearest-camera baseline), camera_samples.h (a slice column's point sampled in a pair's
+// cameras) and slice_coverage.h (SliceCoverage).
 
 #include <cstdint>
 #include <functional>
@@ -104,11 +109,12 @@ enum class RenderMethod : std::uint8_t {
 /// How a correspondence's point moves between the two cameras of a pair (Schroers Sec. 4.2).
 enum class Trajectories {
   /// at_infinity for preview, at_depth for balanced and best: with preview's flow the exact
-  /// trajectory gains little (sim16 at scale 0.25: +0.29 dB overall, -0.07 on near objects) and
-  /// costs a quarter more slice time (16 -> 21 ms) in the live preview's 33 ms.
+  /// trajectory gains little and costs a quarter more slice time in the live preview's 33 ms
+  /// (bench_omnistereo --presets preview --scales 0.25 --trajectories at-depth).
   by_preset,
   /// Eq. 6 with phi_d at the point's own depth, triangulated from the match: exact for every
-  /// depth (sim16's near objects at scale 0.5: best 35.09 -> 39.19 dB against at_infinity).
+  /// depth, and far better than at_infinity on near objects (bench_omnistereo --scales 0.5
+  /// --trajectories at-infinity against at-depth).
   at_depth,
   /// Eq. 8-9, d -> infinity: linear in the cylindrical phi space, whatever the depth. The
   /// paper's approximation, whose error grows as points come nearer (Sec. 5.4, Fig. 7;
