@@ -35,8 +35,9 @@ cv::Matx33d to_matx(const Eigen::Matrix3d& m) {
 }
 
 int auto_block_size(int width) {
-  // About one block per 110 px of width, odd, 3..11: small images need small blocks (on sim16
-  // at scales 0.25 and 0.5, 3 to 9 made no difference above 0.01 px).
+  // About one block per 110 px of width, odd, 3..11: small images need small blocks, and within
+  // that range the size hardly matters (bench_omnistereo --baselines depth-sgbm --scales
+  // 0.25,0.5).
   const int b = static_cast<int>(std::lround(width / 110.0));
   return std::clamp(b | 1, 3, 11);
 }
@@ -119,6 +120,95 @@ bool sample_disparity(const cv::Mat& disparity, float x, float y, int min_valid,
   return true;
 }
 
+// compute()'s inputs (its header says what it takes), with `columns` and `rows` made explicit and
+// `apart` the cameras' angle apart.
+Result<void> check_inputs(const cv::Mat& from, const cv::Mat& to, const Intrinsics& ideal,
+                          cv::Range columns, cv::Range rows, double radius_m, double alpha_from_rad,
+                          double apart) {
+  if (from.size() != to.size()) {
+    return fail(kWhere, fmt::format("needs two images of one size, got {}x{} and {}x{}", from.cols,
+                                    from.rows, to.cols, to.rows));
+  }
+  if (from.type() != to.type()) {
+    return fail(kWhere, fmt::format("needs two images of one type, got {} and {}",
+                                    cv::typeToString(from.type()), cv::typeToString(to.type())));
+  }
+  if (from.depth() != CV_8U || (from.channels() != 1 && from.channels() != 3)) {
+    return fail(kWhere, fmt::format("needs 8-bit grey or BGR images, got {}",
+                                    cv::typeToString(from.type())));
+  }
+  if (from.cols != ideal.width || from.rows != ideal.height) {
+    return fail(kWhere, fmt::format("the images are {}x{} but the ideal camera is {}x{}", from.cols,
+                                    from.rows, ideal.width, ideal.height));
+  }
+  if (columns.start < 0 || columns.end > from.cols || columns.start >= columns.end) {
+    return fail(kWhere, fmt::format("columns [{}, {}) are not inside the image's {}", columns.start,
+                                    columns.end, from.cols));
+  }
+  if (rows.start < 0 || rows.end > from.rows || rows.start >= rows.end) {
+    return fail(kWhere, fmt::format("rows [{}, {}) are not inside the image's {}", rows.start,
+                                    rows.end, from.rows));
+  }
+  if (!(radius_m > 0)) {
+    return fail(kWhere, fmt::format("the ring radius must be positive, got {} m", radius_m));
+  }
+  if (std::abs(2 * radius_m * std::sin(apart / 2)) < 1e-9) {
+    return fail(kWhere, fmt::format("no baseline: both cameras are at ring angle {} deg",
+                                    rad_to_deg(wrap_two_pi(alpha_from_rad))));
+  }
+  if (std::abs(apart) >= kPi / 2) {
+    return fail(kWhere, fmt::format("the cameras look {} deg apart; stereo needs less than 90",
+                                    rad_to_deg(std::abs(apart))));
+  }
+  return {};
+}
+
+// The rectified rows (of `height`) that columns x rows of `from` lie in, by where
+// `rectified_of` (Geometry::rectified_of) puts them, with a margin for the matching block (of
+// `block` pixels) and SGBM's vertical paths.
+cv::Range rectified_rows(const cv::Mat& rectified_of, cv::Range columns, cv::Range rows, int block,
+                         int height) {
+  float lo = std::numeric_limits<float>::max();
+  float hi = std::numeric_limits<float>::lowest();
+  const auto take = [&](int x, int y) {
+    const float v = rectified_of.at<cv::Vec2f>(y, x)[1];
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+  };
+  for (int x = columns.start; x < columns.end; ++x) {
+    take(x, rows.start);
+    take(x, rows.end - 1);
+  }
+  for (int y = rows.start; y < rows.end; ++y) {
+    take(columns.start, y);
+    take(columns.end - 1, y);
+  }
+  const int margin = block + kRowMargin;
+  return cv::Range(std::clamp(static_cast<int>(std::floor(lo)) - margin, 0, height - 1),
+                   std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1, height));
+}
+
+// SGBM's settings for blocks of `block` pixels of `channels` channels and the geometry's
+// disparity search, on images of the ideal camera's size.
+void configure_matcher(cv::StereoSGBM& matcher, int block, int channels, int min_disparity,
+                       int num_disparities, const Intrinsics& ideal) {
+  const int area = block * block * channels;
+  matcher.setMinDisparity(min_disparity);
+  matcher.setNumDisparities(num_disparities);
+  matcher.setBlockSize(block);
+  matcher.setP1(8 * area);  // stereo_match.cpp's smoothness penalties
+  matcher.setP2(32 * area);
+  matcher.setPreFilterCap(63);
+  matcher.setUniquenessRatio(10);
+  matcher.setDisp12MaxDiff(1);
+  // Speckles: blobs under ~0.04 % of the image whose disparity differs by more than 2 px.
+  matcher.setSpeckleWindowSize(std::max(25, ideal.width * ideal.height / 2500));
+  matcher.setSpeckleRange(2);
+  // The three-way variant, OpenCV's fastest, is also the more accurate on sim16's indoor scene
+  // (its end-point errors against MODE_SGBM's are in bench/history.md).
+  matcher.setMode(cv::StereoSGBM::MODE_SGBM_3WAY);
+}
+
 }  // namespace
 
 SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options) : options_(options) {
@@ -133,7 +223,7 @@ SgbmCorrespondence::SgbmCorrespondence(SgbmOptions options) : options_(options) 
 // The coarse correspondence as a flow (q - p, in coarse pixels), interpolated bilinearly where
 // its four neighbours agree within half a coarse pixel and taken from the nearest one where they
 // do not (a depth edge: a blend would be neither surface's), then scaled back up. Only the
-// columns asked for: the renderer uses the strips around its slice columns, 60 % of the image.
+// columns asked for: the renderer uses only the strips around its slice columns.
 void SgbmCorrespondence::upsample(cv::Size size, cv::Range columns, cv::Range rows, cv::Mat& out) {
   const cv::Mat& coarse = small_out_;
   const cv::Mat& coarse_valid = coarse_->valid();
@@ -316,44 +406,13 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
                                          const Intrinsics& ideal, double radius_m,
                                          double alpha_from_rad, double alpha_to_rad, cv::Mat& out,
                                          cv::Range columns, cv::Range rows) {
-  if (from.size() != to.size()) {
-    return fail(kWhere, fmt::format("needs two images of one size, got {}x{} and {}x{}", from.cols,
-                                    from.rows, to.cols, to.rows));
-  }
-  if (from.type() != to.type()) {
-    return fail(kWhere, fmt::format("needs two images of one type, got {} and {}",
-                                    cv::typeToString(from.type()), cv::typeToString(to.type())));
-  }
-  if (from.depth() != CV_8U || (from.channels() != 1 && from.channels() != 3)) {
-    return fail(kWhere, fmt::format("needs 8-bit grey or BGR images, got {}",
-                                    cv::typeToString(from.type())));
-  }
-  if (from.cols != ideal.width || from.rows != ideal.height) {
-    return fail(kWhere, fmt::format("the images are {}x{} but the ideal camera is {}x{}", from.cols,
-                                    from.rows, ideal.width, ideal.height));
-  }
   const bool every_row = rows == cv::Range::all();
   if (columns == cv::Range::all()) columns = cv::Range(0, from.cols);
   if (every_row) rows = cv::Range(0, from.rows);
-  if (columns.start < 0 || columns.end > from.cols || columns.start >= columns.end) {
-    return fail(kWhere, fmt::format("columns [{}, {}) are not inside the image's {}", columns.start,
-                                    columns.end, from.cols));
-  }
-  if (rows.start < 0 || rows.end > from.rows || rows.start >= rows.end) {
-    return fail(kWhere, fmt::format("rows [{}, {}) are not inside the image's {}", rows.start,
-                                    rows.end, from.rows));
-  }
-  if (!(radius_m > 0)) {
-    return fail(kWhere, fmt::format("the ring radius must be positive, got {} m", radius_m));
-  }
   const double apart = wrap_pi(alpha_to_rad - alpha_from_rad);
-  if (std::abs(2 * radius_m * std::sin(apart / 2)) < 1e-9) {
-    return fail(kWhere, fmt::format("no baseline: both cameras are at ring angle {} deg",
-                                    rad_to_deg(wrap_two_pi(alpha_from_rad))));
-  }
-  if (std::abs(apart) >= kPi / 2) {
-    return fail(kWhere, fmt::format("the cameras look {} deg apart; stereo needs less than 90",
-                                    rad_to_deg(std::abs(apart))));
+  if (auto ok = check_inputs(from, to, ideal, columns, rows, radius_m, alpha_from_rad, apart);
+      !ok) {
+    return ok;
   }
   if (coarse_) {
     const int factor = options_.downscale;
@@ -391,29 +450,10 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
   // outline to the outline of its image), with a margin for the matching block and SGBM's
   // vertical paths. Matching those rows only is what skipping the flow where the neighbours
   // agree saves here.
-  cv::Range rect_rows(0, g.rect_size.height);
-  if (!every_row) {
-    float lo = std::numeric_limits<float>::max();
-    float hi = std::numeric_limits<float>::lowest();
-    const auto take = [&](int x, int y) {
-      const float v = g.rectified_of.at<cv::Vec2f>(y, x)[1];
-      lo = std::min(lo, v);
-      hi = std::max(hi, v);
-    };
-    for (int x = columns.start; x < columns.end; ++x) {
-      take(x, rows.start);
-      take(x, rows.end - 1);
-    }
-    for (int y = rows.start; y < rows.end; ++y) {
-      take(columns.start, y);
-      take(columns.end - 1, y);
-    }
-    const int margin =
-        (options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width)) + kRowMargin;
-    rect_rows =
-        cv::Range(std::clamp(static_cast<int>(std::floor(lo)) - margin, 0, g.rect_size.height - 1),
-                  std::clamp(static_cast<int>(std::ceil(hi)) + margin + 1, 1, g.rect_size.height));
-  }
+  const int block = options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width);
+  const cv::Range rect_rows =
+      every_row ? cv::Range(0, g.rect_size.height)
+                : rectified_rows(g.rectified_of, columns, rows, block, g.rect_size.height);
   // Every buffer at the whole rectified size, the rows matched a view of it: sizes that change
   // from call to call would take new memory each time.
   const auto rows_of = [&](cv::Mat& buffer, int type) {
@@ -436,22 +476,7 @@ Result<void> SgbmCorrespondence::compute(const cv::Mat& from, const cv::Mat& to,
     cv::flip(rect_from, left, 1);
     cv::flip(rect_to, right, 1);
   }
-  const int block = options_.block_size > 0 ? options_.block_size : auto_block_size(ideal.width);
-  const int area = block * block * from.channels();
-  g.matcher->setMinDisparity(g.min_disparity);
-  g.matcher->setNumDisparities(g.num_disparities);
-  g.matcher->setBlockSize(block);
-  g.matcher->setP1(8 * area);  // stereo_match.cpp's smoothness penalties
-  g.matcher->setP2(32 * area);
-  g.matcher->setPreFilterCap(63);
-  g.matcher->setUniquenessRatio(10);
-  g.matcher->setDisp12MaxDiff(1);
-  // Speckles: blobs under ~0.04 % of the image whose disparity differs by more than 2 px.
-  g.matcher->setSpeckleWindowSize(std::max(25, ideal.width * ideal.height / 2500));
-  g.matcher->setSpeckleRange(2);
-  // The three-way variant (OpenCV's fastest) was also the more accurate one on sim16's indoor
-  // scene: median end-point error 0.072 px against 0.080 for MODE_SGBM at scale 0.25.
-  g.matcher->setMode(cv::StereoSGBM::MODE_SGBM_3WAY);
+  configure_matcher(*g.matcher, block, from.channels(), g.min_disparity, g.num_disparities, ideal);
   cv::Mat disparity = rows_of(g.disparity, CV_16S);
   if (g.flip) {
     cv::Mat mirrored = rows_of(g.mirrored, CV_16S);

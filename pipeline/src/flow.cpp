@@ -180,9 +180,9 @@ NeighbourFlow::NeighbourFlow(FlowPreset preset)
                                           : cv::DISOpticalFlow::PRESET_MEDIUM)) {
   if (preset == FlowPreset::best) refine_ = cv::VariationalRefinement::create();
   // Patches 6 px apart instead of ultrafast's 4 (they still overlap by 2 of their 8): DIS takes
-  // 0.30 ms instead of 0.43 for a 186 x 256 strip, the size preview's are at scale 0.25, and
-  // preview's error stays within DIS's own noise at scales 0.125 to 0.5 (bench/README.md,
-  // "Eighth session"; at scale 1, where preview is not the preset to use, it loses 0.7 dB).
+  // a third less time on preview's strips, and preview's error stays within DIS's own noise at
+  // scales 0.125 to 0.5, where it is the preset to use (bench_omnistereo --presets preview
+  // --scales 0.125,0.25,0.5).
   if (preset == FlowPreset::preview) dis_->setPatchStride(kPreviewPatchStride);
 }
 
@@ -302,9 +302,7 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
         return fail("flow", "the initial correspondence must be CV_32FC2 of the image's size");
       }
       from_initial(**matches, alignment, run.c0, run.c1);
-      // Before the refinement, whose smoothness would carry a fattened edge along (after it, or
-      // both before and after, was no better on sim16: 34.97 and 34.95 dB on near objects at
-      // scale 0.25 against 35.04, with the fill of that time).
+      // Before the refinement, whose smoothness would carry a fattened edge along.
       repair_flow_edges(band_from_, band_to_, band_flow_, FlowEdgeRepair{}, edge_buffers_);
     } else {
       // DIS takes a flow of the right size as its initial guess: one left from an earlier pair

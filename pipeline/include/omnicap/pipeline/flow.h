@@ -99,16 +99,14 @@ struct FlowEdgeRepair {
   float better = 0.8F;       ///< a neighbour's flow is taken where its cost is below this share
   float min_gain = 12.0F;    ///< of p's own, and lower by this many grey levels: a smaller gain
                              ///< is noise, and smooth content matches every flow about as well
-                             ///< (best on sim16's near objects at scale 0.25, with the fill
-                             ///< as it was then: 2 levels 34.03 dB, 12: 35.04, 24: 34.92)
+                             ///< (bench_omnistereo --presets best --scales 0.25, near objects)
   int window_radius_px = 1;  ///< the matching window: (2r + 1) squared pixels, shiftable by r
   /// Only a neighbour's flow longer than p's own is tried. Between pre-aligned images the flow
   /// is the parallax, so that gives the nearer surface back the pixels the farther one took and
   /// leaves a fattened nearer edge as it is: for rendering, a pixel at a silhouette (its colour
   /// mixes both surfaces) is better carried by the nearer surface, which the z-test then keeps
-  /// in front, than by the background, which thins the rim (best on sim16's near objects, both
-  /// ways against this: 35.44 -> 35.54 dB at scale 0.25, 34.88 -> 35.09 at 0.5, 34.16 -> 34.15
-  /// at 1; only shorter flows: 34.69 at 0.5).
+  /// in front, than by the background, which thins the rim (bench_omnistereo --presets best
+  /// --scales 0.25,0.5, near objects).
   bool longer_only = true;
 };
 
