@@ -1,19 +1,25 @@
-# The daemon layer (omnicap_daemon: state machine, daemon core, control API, sd_notify) and the
-# omnicapd executable. cpp-httplib is Debian's compiled library (libcpp-httplib-dev); the notify
-# protocol is our own (notify.h), so libsystemd is not needed.
+# The daemon layer and the omnicapd executable, in two libraries:
+#   omnicap_daemon         src/: the core (state machine, daemon, sd_notify, journald lines), no
+#                          HTTP; JSON only for a take's omnicap.config record (take_options.cpp)
+#   omnicap_daemon_api     api/: the control API (httplib), the core's answers as JSON, HTTP
+#                          statuses and the Prometheus text
+# cpp-httplib is Debian's compiled library (libcpp-httplib-dev); the notify protocol is our own
+# (notify.h), so libsystemd is not needed.
 find_package(PkgConfig REQUIRED)
 # GLOBAL: tools/ (the omnicap CLI's client) and tests/ use it too.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
-              nlohmann_json::nlohmann_json
-              PRIVATE_DEPS omnicap::calib omnicap::rig_cameras PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt opencv_imgcodecs
-                           opencv_imgproc)
-
+              PRIVATE_DEPS omnicap::calib omnicap::rig_cameras nlohmann_json::nlohmann_json
+                           spdlog::spdlog fmt::fmt opencv_imgcodecs opencv_imgproc)
+file(GLOB api_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/api/*.cpp")
+omnicap_layer(daemon_api SOURCES ${api_sources} DEPS omnicap::daemon nlohmann_json::nlohmann_json
+              PRIVATE_DEPS PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt)
 # /metrics' omnicap_build_info{version}.
-target_compile_definitions(omnicap_daemon PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(omnicap_daemon_api PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 
 add_executable(omnicapd main/omnicapd.cpp)
-target_link_libraries(omnicapd PRIVATE omnicap::daemon CLI11::CLI11 spdlog::spdlog fmt::fmt opencv_core)
+target_link_libraries(omnicapd PRIVATE omnicap::daemon_api CLI11::CLI11 spdlog::spdlog fmt::fmt
+                                       opencv_core)
 target_compile_definitions(omnicapd PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicapd)
 

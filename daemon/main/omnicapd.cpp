@@ -29,6 +29,7 @@
 #include "omnicap/daemon/daemon.h"
 #include "omnicap/daemon/journal.h"
 #include "omnicap/daemon/notify.h"
+#include "omnicap/daemon/status_json.h"
 #include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/preview_channel.h"
 
@@ -101,6 +102,59 @@ std::string monotonic_usec() {
   return std::to_string(static_cast<long long>(ts.tv_sec) * 1000000 + ts.tv_nsec / 1000);
 }
 
+/// Segments of daemons that were killed (SIGKILL, a crash), on any port: removed now. A live
+/// daemon's is kept (pipeline/preview_channel.h says how they are told apart).
+void remove_stale_preview_channels() {
+  for (const pipeline::StaleChannel& s : pipeline::remove_stale_preview_channels()) {
+    if (s.error.empty()) {
+      spdlog::info("preview: removed the stale shared-memory segment {} (writer pid {}): {}",
+                   s.path, s.writer_pid, s.why);
+    } else {
+      spdlog::warn(
+          "preview: cannot remove the stale shared-memory segment {} (writer pid {}, {}): "
+          "{}",
+          s.path, s.writer_pid, s.why, s.error);
+    }
+  }
+}
+
+/// SIGHUP: the config file read again, what can change now applied, the rest logged.
+void reload_config(const Args& a, daemon::Daemon& d, daemon::ApiServer& api) {
+  if (a.config.empty()) {
+    spdlog::info("SIGHUP: no config file (started with --rig): nothing to reload");
+  } else if (auto next = load_config(a); !next) {
+    spdlog::error("SIGHUP: {}: keeping the running config", next.error().message());
+  } else {
+    const daemon::Daemon::Reload r = d.reload(*next);
+    api.set_auth(next->api.token, next->api.loopback_without_token);
+    for (const auto& s : r.applied) spdlog::info("SIGHUP: reloaded {}", s);
+    for (const auto& s : r.errors) spdlog::error("SIGHUP: {}", s);
+    for (const auto& s : r.needs_restart) spdlog::warn("SIGHUP: {} changed: needs a restart", s);
+    if (r.applied.empty() && r.needs_restart.empty() && r.errors.empty()) {
+      spdlog::info("SIGHUP: the config is unchanged");
+    }
+  }
+}
+
+/// SIGTERM, SIGINT: the take finalized, the cameras and the API stopped. Exit 0.
+int shut_down(daemon::Daemon& d, daemon::ApiServer& api, std::future<Result<void>>& starting) {
+  // stop() also ends a start still opening the cameras, between two sim cameras' renders.
+  if (auto take = d.stop()) spdlog::info("take closed: {}", daemon::take_summary_json(take).dump());
+  if (starting.valid() && starting.wait_for(kStartGiveUp) != std::future_status::ready) {
+    // One camera's render can take seconds on a loaded machine. No take is open and no camera
+    // streams yet: nothing is left to finalize, so the process ends without waiting for it
+    // (_Exit: the start thread still uses the Daemon that exit() would destroy).
+    api.stop();
+    spdlog::info("stopped (the sim's images were still rendering: not waited for)");
+    spdlog::default_logger()->flush();
+    std::_Exit(kExitOk);
+  }
+  if (starting.valid()) (void)starting.get();
+  api.stop();
+  spdlog::info("stopped");
+  return kExitOk;
+}
+
 int run(const Args& a) {
   auto cfg = load_config(a);
   if (!cfg) {
@@ -132,19 +186,7 @@ int run(const Args& a) {
   (*api)->start();
   const std::string url = fmt::format("http://{}:{}", cfg->api.address.host, (*api)->port());
   spdlog::info("api: listening on {}", url);
-  // Segments of daemons that were killed (SIGKILL, a crash), on any port: removed now. A live
-  // daemon's is kept (pipeline/preview_channel.h says how they are told apart).
-  for (const pipeline::StaleChannel& s : pipeline::remove_stale_preview_channels()) {
-    if (s.error.empty()) {
-      spdlog::info("preview: removed the stale shared-memory segment {} (writer pid {}): {}",
-                   s.path, s.writer_pid, s.why);
-    } else {
-      spdlog::warn(
-          "preview: cannot remove the stale shared-memory segment {} (writer pid {}, {}): "
-          "{}",
-          s.path, s.writer_pid, s.why, s.error);
-    }
-  }
+  remove_stale_preview_channels();
   // The preview's shared-memory channel is named by the API's port, so that daemons on other
   // ports (tests, two rigs) do not share one; /status says the name (preview.shm).
   if (auto ok = d.set_preview_channel(pipeline::preview_channel_name((*api)->port())); !ok) {
@@ -161,20 +203,7 @@ int run(const Args& a) {
   std::string ready_status;
   const auto reload = [&] {
     notify(notifier, "RELOADING=1\nMONOTONIC_USEC=" + monotonic_usec() + "\nSTATUS=reloading");
-    if (a.config.empty()) {
-      spdlog::info("SIGHUP: no config file (started with --rig): nothing to reload");
-    } else if (auto next = load_config(a); !next) {
-      spdlog::error("SIGHUP: {}: keeping the running config", next.error().message());
-    } else {
-      const daemon::Daemon::Reload r = d.reload(*next);
-      (*api)->set_auth(next->api.token, next->api.loopback_without_token);
-      for (const auto& s : r.applied) spdlog::info("SIGHUP: reloaded {}", s);
-      for (const auto& s : r.errors) spdlog::error("SIGHUP: {}", s);
-      for (const auto& s : r.needs_restart) spdlog::warn("SIGHUP: {} changed: needs a restart", s);
-      if (r.applied.empty() && r.needs_restart.empty() && r.errors.empty()) {
-        spdlog::info("SIGHUP: the config is unchanged");
-      }
-    }
+    reload_config(a, d, **api);
     notify(notifier, "READY=1\n" + ready_status);
   };
 
@@ -206,7 +235,7 @@ int run(const Args& a) {
       }
       ready = true;
       ready_status =
-          fmt::format("STATUS=streaming {} cameras; API on {}", d.status()["cameras"].size(), url);
+          fmt::format("STATUS=streaming {} cameras; API on {}", d.status().cameras.size(), url);
       notify(notifier, "READY=1\n" + ready_status);
     }
     if (sig == SIGHUP && !ready) {
@@ -231,21 +260,7 @@ int run(const Args& a) {
     if (notifier.watchdog() && healthy) notify(notifier, "WATCHDOG=1");
   }
   notify(notifier, "STOPPING=1\nSTATUS=finalizing the take and stopping the cameras");
-  // stop() also ends a start still opening the cameras, between two sim cameras' renders.
-  if (auto take = d.stop()) spdlog::info("take closed: {}", take->dump());
-  if (starting.valid() && starting.wait_for(kStartGiveUp) != std::future_status::ready) {
-    // One camera's render can take seconds on a loaded machine. No take is open and no camera
-    // streams yet: nothing is left to finalize, so the process ends without waiting for it
-    // (_Exit: the start thread still uses the Daemon that exit() would destroy).
-    (*api)->stop();
-    spdlog::info("stopped (the sim's images were still rendering: not waited for)");
-    spdlog::default_logger()->flush();
-    std::_Exit(kExitOk);
-  }
-  if (starting.valid()) (void)starting.get();
-  (*api)->stop();
-  spdlog::info("stopped");
-  return kExitOk;
+  return shut_down(d, **api, starting);
 }
 
 }  // namespace

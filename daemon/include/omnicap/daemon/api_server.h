@@ -8,15 +8,17 @@
 //   GET  /sets/latest.tar[?after=SEQ][&wait_ms=MS]   the newest complete set at full resolution
 //                                   (record/set_archive.h), one newer than SEQ if asked
 //   GET  /metrics                   Prometheus text format
-// Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body, 401 a client
+// Errors are JSON {"error": "...", "status": N}: 400 a malformed or wrong body (or a take name
+// that is not one: the daemon core's Refusal::bad_input), 401 a client
 // without the token, 403 a remote client when remote access is off, 404 an unknown path or
-// camera, 405 a known path with another method (Allow says which), 408 a request not read
-// within its deadline, 409 a request the daemon's state refuses (while starting, too), 411 a
-// body without Content-Length (chunked bodies are refused), 413 a body over max_body_bytes,
-// 414 a path over 1024 bytes, 422 a camera that refuses a feature, 431 a request head over
-// 64 KiB, 503 no panorama yet, or no (newer) complete set (a /sets request waits up to wait_ms
-// on its worker thread; at most four wait at once, the rest get 503 at once, so that /status
-// always finds a worker).
+// camera (not_found), 405 a known path with another method (Allow says which), 408 a request
+// not read within its deadline, 409 a request the daemon's state refuses (while starting, too;
+// conflict), 411 a body without Content-Length (chunked bodies are refused), 413 a body over
+// max_body_bytes, 414 a path over 1024 bytes, 422 a camera that refuses a feature
+// (camera_refused), 431 a request head over 64 KiB, 500 what the daemon could not do (failed),
+// 503 no panorama yet, or no (newer) complete set (unavailable, with Retry-After: 1; a /sets
+// request waits up to wait_ms on its worker thread; at most four wait at once, the rest get 503
+// at once, so that /status always finds a worker).
 // Clients from other hosts are refused unless api.allow_remote. Once api.token is set every
 // client must send "Authorization: Bearer <api.token>", loopback included, unless
 // api.loopback_without_token.
@@ -44,7 +46,9 @@
 
 namespace httplib {
 class Server;
-}
+struct Request;
+struct Response;
+}  // namespace httplib
 
 namespace omnicap::daemon {
 
@@ -70,6 +74,10 @@ class ApiServer {
  private:
   ApiServer(Daemon& daemon, config::DaemonApi api);
   void routes();
+  /// Before routing: refuses (and answers) a client or a request head the API does not take;
+  /// true when it did. Limits the body to what the head says it is.
+  [[nodiscard]] bool screen(const httplib::Request& req, httplib::Response& res) const;
+  void latest_set(const httplib::Request& req, httplib::Response& res);
   [[nodiscard]] bool authorized(const std::string& remote, const std::string& authorization) const;
 
   Daemon& daemon_;

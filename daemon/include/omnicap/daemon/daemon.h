@@ -2,7 +2,9 @@
 // The capture daemon's core: a rig's cameras streaming into the frame ring, the recorder that
 // writes takes on request, and the live preview (a low-res stereo panorama of the newest set),
 // driven through the lifecycle state machine (state.h). The control API (api_server.h) and
-// omnicapd's main loop call it; it knows nothing of HTTP or signals.
+// omnicapd's main loop call it; it knows nothing of HTTP, JSON or signals: it answers plain
+// values (daemon_status.h) and refuses a request with a Refusal and its reason, which the API
+// maps to its JSON, its HTTP statuses and the Prometheus text.
 //
 //   cameras -> ring --lossless "recorder"--> Recorder (recording) | the sink thread (otherwise:
 //                  |                          the sets are let go at once, so nothing backs up)
@@ -38,12 +40,12 @@
 #include <thread>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <tl/expected.hpp>
 
 #include "omnicap/config/daemon_config.h"
 #include "omnicap/config/rig.h"
 #include "omnicap/core/error.h"
+#include "omnicap/daemon/daemon_status.h"
 #include "omnicap/daemon/state.h"
 #include "omnicap/pipeline/frame_ring.h"
 
@@ -59,14 +61,6 @@ class DriftMonitor;
 }
 
 namespace omnicap::daemon {
-
-/// A refused or failed request, with the HTTP status the API answers it with.
-struct ApiError {
-  int status = 500;     ///< 400 bad request, 404 unknown, 409 state conflict, 422, 503, 500
-  std::string message;  ///< says what was refused and why
-};
-template <typename T>
-using ApiResult = tl::expected<T, ApiError>;
 
 /// Whether `name` is a valid take name: 1..128 of [A-Za-z0-9_-]. Pure; any thread.
 [[nodiscard]] bool valid_take_name(std::string_view name);
@@ -85,24 +79,37 @@ class Daemon {
   /// applies the configured features, starts the ring, the cameras, the sink and the preview.
   /// On failure the state is fault, the error is returned and kept for status(). The cameras
   /// are opened without the control mutex: meanwhile status() answers "starting", requests are
-  /// refused (409), and stop() ends the start (within one sim camera's rendering) and returns
+  /// refused (conflict), and stop() ends the start (within one sim camera's rendering) and returns
   /// the daemon to idle; start() then returns an error, as it does after a stop() that came
   /// before it began. Call it on a thread of its own to keep serving signals (omnicapd does).
   [[nodiscard]] Result<void> start();
   /// -> stopping -> idle: finalizes the open take (no .partial left), stops the cameras and the
   /// threads. Returns the final stats of a take it closed, if any. Idempotent.
-  std::optional<nlohmann::json> stop();
+  std::optional<TakeSummary> stop();
 
-  /// streaming -> recording: a take `recording.dir/<name>`. 400 for a bad name, 409 when the
-  /// state does not allow it or the take exists, 500 when the take cannot be created.
-  [[nodiscard]] ApiResult<nlohmann::json> start_recording(const std::string& name);
-  /// recording -> streaming: closes the take; its summary. 409 when not recording.
-  [[nodiscard]] ApiResult<nlohmann::json> stop_recording();
-  /// Sets a GenICam feature on camera `id` now (Aravis cameras). 404 unknown camera, 409 not
-  /// streaming, 422 the camera has no such feature or refused the value.
-  [[nodiscard]] ApiResult<nlohmann::json> set_feature(const std::string& id,
-                                                      const std::string& name,
-                                                      const std::string& value);
+  /// A take just started.
+  struct TakeStarted {
+    std::string name;
+    std::string path;  ///< absolute
+  };
+  /// streaming -> recording: a take `recording.dir/<name>`. bad_input for a bad name, conflict
+  /// when the state does not allow it or the take exists, failed when the take cannot be
+  /// created.
+  [[nodiscard]] Reply<TakeStarted> start_recording(const std::string& name);
+  /// recording -> streaming: closes the take; its summary (none if no recorder was open).
+  /// conflict when not recording.
+  [[nodiscard]] Reply<std::optional<TakeSummary>> stop_recording();
+  /// A feature as the camera has it after setting it.
+  struct FeatureSet {
+    std::string camera;
+    std::string name;
+    std::string value;  ///< as read back (the value given, if it cannot be read)
+  };
+  /// Sets a GenICam feature on camera `id` now (Aravis cameras). not_found for an unknown
+  /// camera, conflict when not streaming, camera_refused when the camera has no such feature
+  /// or refused the value.
+  [[nodiscard]] Reply<FeatureSet> set_feature(const std::string& id, const std::string& name,
+                                              const std::string& value);
 
   /// What changed between the running config and `next`: what was applied (features re-set,
   /// preview settings, recording dir, API token) and what needs a restart (rig, sim, scene,
@@ -124,28 +131,30 @@ class Daemon {
   [[nodiscard]] DaemonState state() const noexcept { return state_.load(); }
   /// Never waits for the end of a start (which holds the control mutex while it starts the ring,
   /// the cameras and the preview): it answers the status of the start's beginning meanwhile.
-  [[nodiscard]] nlohmann::json status() const;
-  /// The Prometheus text exposition format, version 0.0.4.
-  [[nodiscard]] std::string metrics() const;
+  [[nodiscard]] DaemonStatus status() const;
+  /// The status and what /metrics shows beyond it (status() first, then the counters and the
+  /// histograms under the control mutex).
+  [[nodiscard]] DaemonMetrics metrics() const;
   /// The latest preview panorama (left eye on top, right below) encoded as "png" or "jpg".
-  /// 409 when the preview is off, 503 before the first panorama.
-  [[nodiscard]] ApiResult<std::vector<unsigned char>> snapshot(const std::string& format) const;
+  /// conflict when the preview is off, unavailable before the first panorama, failed when it
+  /// cannot be encoded.
+  [[nodiscard]] Reply<std::vector<unsigned char>> snapshot(const std::string& format) const;
   /// The newest complete synchronized set at full resolution, as a set archive
   /// (record/set_archive.h: a ustar archive of set.json and <camera id>.png): GET
   /// /sets/latest.tar. With `after`, a set whose sequence is greater; it waits up to `wait` for
   /// one (and for the first complete set), polling the ring's "sets" mailbox every 10 ms. Every
   /// camera's frame of the one set, never a mix: the set's frames are copied out of the ring
   /// under the control mutex (a memcpy per camera; the ring's slots are given back at once),
-  /// encoded afterwards on the caller's thread, once per set however many clients ask. 503 when
-  /// the cameras are not streaming, when no complete set has come (saying which cameras the
-  /// sets miss), or when none newer than `after` came within `wait`; 500 when a frame cannot be
-  /// encoded. Called on the API's worker threads.
+  /// encoded afterwards on the caller's thread, once per set however many clients ask.
+  /// unavailable when the cameras are not streaming, when no complete set has come (saying
+  /// which cameras the sets miss), or when none newer than `after` came within `wait`; failed
+  /// when a frame cannot be encoded. Called on the API's worker threads.
   struct SetArchiveReply {
     std::uint64_t sequence = 0;
     std::shared_ptr<const std::string> tar;
   };
-  [[nodiscard]] ApiResult<SetArchiveReply> latest_set(std::optional<std::uint64_t> after,
-                                                      std::chrono::milliseconds wait);
+  [[nodiscard]] Reply<SetArchiveReply> latest_set(std::optional<std::uint64_t> after,
+                                                  std::chrono::milliseconds wait);
   /// Names the shared-memory channel the preview publishes every frame into (omnicapd: from
   /// the API's port, preview_channel_name()); takes effect at the next start(). Without it the
   /// preview is served as /snapshot.png only. Fails for a name that is not a shm name.
@@ -162,17 +171,18 @@ class Daemon {
   Result<void> apply_features(const std::vector<config::FeatureSetting>& features);
   void start_sink();
   void stop_sink();
-  std::optional<nlohmann::json> finish_take();  // control mutex held
-  void enter_fault(const std::string& why);     // control mutex held
-  void stop_streaming();                        // control mutex held
-  void start_preview();                         // control mutex held; the session streams
-  void stop_preview();                          // control mutex held
-  void start_drift();                           // control mutex held; the session streams
-  void stop_drift();                            // control mutex held
-  nlohmann::json drift_json() const;            // control mutex held
-  void log_drift();                             // control mutex held
-  nlohmann::json take_json() const;             // the open take now (control mutex held)
-  nlohmann::json status_locked() const;         // status() with the control mutex held
+  std::optional<TakeSummary> finish_take();           // control mutex held
+  void enter_fault(const std::string& why);           // control mutex held
+  void stop_streaming();                              // control mutex held
+  void start_preview();                               // control mutex held; the session streams
+  void stop_preview();                                // control mutex held
+  void start_drift();                                 // control mutex held; the session streams
+  void stop_drift();                                  // control mutex held
+  DriftCheckStatus drift_status() const;              // control mutex held
+  void log_drift();                                   // control mutex held
+  std::optional<TakeProgress> take_progress() const;  // the open take now (control mutex held)
+  PreviewStatus preview_status(const pipeline::RingStats& ring) const;  // control mutex held
+  DaemonStatus status_locked() const;  // status() with the control mutex held
 
   mutable std::mutex control_;
   config::DaemonConfig config_;
@@ -181,7 +191,7 @@ class Daemon {
   std::atomic<bool> cancel_start_{false};  // stop() asks a start() opening the cameras to give up
   // status() at the beginning of the current start, answered while its end holds the mutex.
   mutable std::mutex starting_status_mutex_;
-  nlohmann::json starting_status_;
+  std::optional<DaemonStatus> starting_status_;
   std::string fault_;
   const std::chrono::steady_clock::time_point created_ = std::chrono::steady_clock::now();
 
@@ -192,7 +202,7 @@ class Daemon {
   std::string take_name_;
   std::string take_path_;
   std::chrono::steady_clock::time_point take_started_;
-  nlohmann::json last_take_;  // the summary of the last take closed
+  std::optional<TakeSummary> last_take_;  // the summary of the last take closed
   // Of the takes closed since the daemon started, for /metrics' counters (control mutex).
   std::uint64_t bytes_written_closed_ = 0;
   std::uint64_t sets_lost_closed_ = 0;
@@ -207,7 +217,7 @@ class Daemon {
   // The newest complete set latest_set() copied out of the ring (control mutex); reset when the
   // cameras stop (a new ring numbers its sets from 0 again).
   std::shared_ptr<GrabbedSet> grabbed_;
-  [[nodiscard]] ApiResult<std::shared_ptr<GrabbedSet>> grab(
+  [[nodiscard]] Reply<std::shared_ptr<GrabbedSet>> grab(
       const pipeline::RigFrameSet& set) const;            // control mutex held
   [[nodiscard]] std::string why_no_complete_set() const;  // control mutex held
 
