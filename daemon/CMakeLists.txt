@@ -1,12 +1,13 @@
-# The daemon layer and the omnicapd executable, in two libraries:
+# The daemon layer and the omnicapd executable, in three libraries:
 #   omnicap_daemon         src/: the core (state machine, daemon, sd_notify, journald lines), no
 #                          HTTP; JSON only for a take's omnicap.config record (take_options.cpp)
 #   omnicap_daemon_api     api/: the control API (httplib), the core's answers as JSON, HTTP
 #                          statuses and the Prometheus text
+#   omnicap_daemon_client  client/: the API's client, for the omnicap CLI (tools/)
 # cpp-httplib is Debian's compiled library (libcpp-httplib-dev); the notify protocol is our own
 # (notify.h), so libsystemd is not needed.
 find_package(PkgConfig REQUIRED)
-# GLOBAL: tools/ (the omnicap CLI's client) and tests/ use it too.
+# GLOBAL: tests/ and tools/ name it too.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
               PRIVATE_DEPS omnicap::calib omnicap::rig_cameras nlohmann_json::nlohmann_json
@@ -16,6 +17,9 @@ omnicap_layer(daemon_api SOURCES ${api_sources} DEPS omnicap::daemon nlohmann_js
               PRIVATE_DEPS PkgConfig::HTTPLIB spdlog::spdlog fmt::fmt)
 # /metrics' omnicap_build_info{version}.
 target_compile_definitions(omnicap_daemon_api PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
+file(GLOB client_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/client/*.cpp")
+omnicap_layer(daemon_client SOURCES ${client_sources} DEPS omnicap::config
+              PRIVATE_DEPS PkgConfig::HTTPLIB nlohmann_json::nlohmann_json fmt::fmt)
 
 add_executable(omnicapd main/omnicapd.cpp)
 target_link_libraries(omnicapd PRIVATE omnicap::daemon_api CLI11::CLI11 spdlog::spdlog fmt::fmt

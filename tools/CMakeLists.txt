@@ -6,6 +6,8 @@ target_link_libraries(omnicap PRIVATE omnicap::preview omnicap::render omnicap::
                                       nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt
                                       opencv_core opencv_imgproc opencv_imgcodecs
                                       yaml-cpp PkgConfig::HTTPLIB)
+# The daemon's API client (daemon/api_client.h), for the commands that talk to omnicapd.
+target_link_libraries(omnicap PRIVATE omnicap::daemon_client)
 target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)
 include(GNUInstallDirs)

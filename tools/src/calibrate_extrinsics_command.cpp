@@ -16,8 +16,8 @@
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
 
+#include "api_args.h"
 #include "cli.h"
-#include "daemon_client.h"
 #include "frame_files.h"
 #include "json_text.h"
 #include "omnicap/calib/extrinsics.h"
@@ -141,9 +141,7 @@ std::vector<calib::FrameSet> api_sets(const ExtrinsicsArgs& a, const LoadedRig& 
                   fmt::format("set {}/{} from {}{} ...", k, n, daemon,
                               after ? fmt::format(" (one newer than set {})", *after) : ""));
     // The daemon waits up to 5 s for a set newer than the last (wait_ms's default).
-    const std::string path =
-        after ? fmt::format("/sets/latest.tar?after={}", *after) : "/sets/latest.tar";
-    const std::string body = request(api, "GET", path);
+    const std::string body = body_or_throw(api, api_client(api).latest_set(after));
     auto archive = record::read_set_archive(body, daemon);
     if (!archive) throw CommandFailed(archive.error().message());
     if (k == 1) check_daemon_cameras(*archive, loaded, daemon);

@@ -1,4 +1,5 @@
-// The commands that drive a running omnicapd over its control API (daemon/api_server.h):
+// The commands that drive a running omnicapd over its control API (daemon/api_server.h), through
+// its client (daemon/api_client.h):
 // omnicap status, omnicap record start|stop, omnicap set, omnicap snapshot. Each takes --api URL
 // (default $OMNICAP_API, else http://127.0.0.1:8741) and --token (default $OMNICAP_API_TOKEN,
 // needed only from another host). A request the daemon refuses (4xx) exits 2 with its reason;
@@ -15,8 +16,8 @@
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
 
+#include "api_args.h"
 #include "cli.h"
-#include "daemon_client.h"
 
 namespace omnicap::cli {
 namespace {
@@ -78,7 +79,7 @@ void add_daemon_commands(CLI::App& app) {
         "status", "The running daemon (omnicapd): its state, each camera, the sets, the take");
     add_api_options(cmd, *a, true);
     cmd->callback([a] {
-      const std::string body = request(*a, "GET", "/status");
+      const std::string body = body_or_throw(*a, api_client(*a).status());
       if (a->json) {
         std::cout << body;
         return;
@@ -98,8 +99,8 @@ void add_daemon_commands(CLI::App& app) {
     cmd->add_option("VALUE", *value, "Its value, as text")->required();
     add_api_options(cmd, *a, true);
     cmd->callback([a, camera, feature, value] {
-      const std::string body = request(*a, "POST", "/cameras/" + *camera + "/features",
-                                       json{{"name", *feature}, {"value", *value}});
+      const std::string body =
+          body_or_throw(*a, api_client(*a).set_feature(*camera, *feature, *value));
       if (a->json) {
         std::cout << body;
         return;
@@ -131,7 +132,7 @@ void add_daemon_commands(CLI::App& app) {
                                    fs::exists(parent, ec) ? "is not a folder" : "does not exist"));
       }
       const std::string body =
-          request(*a, "GET", ext == ".png" ? "/snapshot.png" : "/snapshot.jpg");
+          body_or_throw(*a, api_client(*a).snapshot(ext == ".png" ? "png" : "jpg"));
       // Written beside and renamed: no half image under the name.
       const fs::path tmp = fs::path(*file).concat(".partial");
       {
@@ -165,7 +166,7 @@ void add_record_control_commands(CLI::App& record) {
     cmd->add_option("NAME", *name, "Take name: letters, digits, '_' and '-'")->required();
     add_api_options(cmd, *a, true);
     cmd->callback([a, name] {
-      const std::string body = request(*a, "POST", "/record/start", json{{"name", *name}});
+      const std::string body = body_or_throw(*a, api_client(*a).start_recording(*name));
       if (a->json) {
         std::cout << body;
         return;
@@ -180,7 +181,7 @@ void add_record_control_commands(CLI::App& record) {
     CLI::App* cmd = record.add_subcommand("stop", "Tell the running daemon to close its take");
     add_api_options(cmd, *a, true);
     cmd->callback([a] {
-      const std::string body = request(*a, "POST", "/record/stop");
+      const std::string body = body_or_throw(*a, api_client(*a).stop_recording());
       if (a->json) {
         std::cout << body;
         return;

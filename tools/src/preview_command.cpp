@@ -32,13 +32,11 @@
 #include "omnicap/calib/drift.h"
 #include "omnicap/config/daemon_config.h"
 #include "omnicap/core/ring_camera.h"
+#include "omnicap/daemon/api_client.h"
 #include "omnicap/pipeline/live_preview.h"
 #include "omnicap/pipeline/preview_channel.h"
 #include "omnicap/preview/preview_window.h"
 #include "sim_rig.h"
-
-// Last: <httplib.h> brings <resolv.h>, whose `_res` macro breaks Eigen's headers (via rig.h).
-#include <httplib.h>
 
 namespace omnicap::cli {
 namespace {
@@ -274,37 +272,38 @@ double number_or(const nlohmann::json& j, const char* key, double otherwise = 0)
   return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : otherwise;
 }
 
+/// The API client's options for --api: --token, and short timeouts (a poll twice a second).
+daemon::ApiClientOptions daemon_options(const PreviewArgs& a) {
+  daemon::ApiClientOptions o;
+  o.token = a.token;
+  o.connect_timeout = std::chrono::seconds(2);
+  o.read_timeout = std::chrono::seconds(5);
+  return o;
+}
+
 /// GET /status about twice a second on a thread of its own; the newest answer (or why there is
 /// none) for the window's thread. The first answer is waited for in create().
 class StatusPoller {
  public:
-  StatusPoller(config::ApiAddress address, std::string url, std::string token)
-      : address_(std::move(address)), url_(std::move(url)), token_(std::move(token)) {}
+  explicit StatusPoller(daemon::ApiClient client) : client_(std::move(client)) {}
   ~StatusPoller() { stop(); }
   StatusPoller(const StatusPoller&) = delete;
   StatusPoller& operator=(const StatusPoller&) = delete;
 
   /// One request now (the caller's thread): the status, or why there is none.
   Result<nlohmann::json> fetch() const {
-    httplib::Client client(address_.host, address_.port);
-    client.set_connection_timeout(2, 0);
-    client.set_read_timeout(5, 0);
-    httplib::Headers headers;
-    if (!token_.empty()) headers.emplace("Authorization", "Bearer " + token_);
-    httplib::Result r = client.Get("/status", headers);
-    if (!r) {
-      const std::string why = r.error() == httplib::Error::Connection
-                                  ? "cannot connect"
-                                  : httplib::to_string(r.error());
-      return fail("omnicap preview",
-                  fmt::format("cannot reach omnicapd at {}: {} (is it running?)", url_, why));
+    const auto r = client_.status();
+    if (!r && r.error().kind == daemon::ApiFailure::Kind::unreachable) {
+      return fail("omnicap preview", r.error().message);
     }
-    nlohmann::json j = nlohmann::json::parse(r->body, nullptr, false);
-    if (r->status != 200 || !j.is_object()) {
-      std::string why = r->body.substr(0, 300);
+    const int status = r ? r->status : r.error().status;
+    const std::string& body = r ? r->body : r.error().body;
+    nlohmann::json j = nlohmann::json::parse(body, nullptr, false);
+    if (status != 200 || !j.is_object()) {
+      std::string why = body.substr(0, 300);
       if (j.is_object() && j.contains("error") && j["error"].is_string()) why = j["error"];
-      return fail("omnicap preview",
-                  fmt::format("omnicapd at {} answered /status with {}: {}", url_, r->status, why));
+      return fail("omnicap preview", fmt::format("omnicapd at {} answered /status with {}: {}",
+                                                 client_.url(), status, why));
     }
     return j;
   }
@@ -329,7 +328,7 @@ class StatusPoller {
     status = status_;
     return true;
   }
-  [[nodiscard]] const std::string& url() const { return url_; }
+  [[nodiscard]] const std::string& url() const { return client_.url(); }
 
  private:
   void run() {
@@ -349,9 +348,7 @@ class StatusPoller {
     }
   }
 
-  config::ApiAddress address_;
-  std::string url_;
-  std::string token_;
+  daemon::ApiClient client_;
   std::thread thread_;
   std::atomic<bool> stop_{false};
   mutable std::mutex mutex_;  // guards the three below
@@ -434,7 +431,7 @@ preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
 class DaemonSource final : public FrameSource {
  public:
   explicit DaemonSource(const PreviewArgs& a)
-      : poller_(value_or_bad_input(config::parse_api_address(a.api, "--api")), a.api, a.token) {
+      : poller_(value_or_bad_input(daemon::ApiClient::create(a.api, daemon_options(a)))) {
     auto first = poller_.fetch();
     if (!first) {
       std::fprintf(stderr, "%s\n", first.error().message().c_str());
