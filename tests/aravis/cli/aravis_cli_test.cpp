@@ -103,11 +103,19 @@ TEST_F(CliWithFakes, CaptureRunsARigOfAravisCamerasIntoSets) {
   EXPECT_GE(j.at("sets_complete").get<int>(), 30) << r.out;
   EXPECT_LE(j.at("sets_incomplete").get<int>(), 6) << r.out;
   int missing = 0;
+  constexpr int kLossShareOnALoadedMachine = 10;
   ASSERT_EQ(j.at("cameras").size(), 2u);
   for (const json& c : j["cameras"]) {
     missing += c.at("missing_in_sets").get<int>();
     EXPECT_GE(c.at("frames").get<int>(), 33) << c.dump();
-    EXPECT_EQ(c.at("dropped").get<int>(), 0) << c.dump();
+    // Every loss is named: a dropped frame is a gap in the camera's block ids or a ring
+    // overflow, and two cameras at 20 fps never overflow the ring. The fake (a process of its
+    // own) can lose a frame when the receiving thread is not scheduled in time (seen in CI: 1
+    // of 39); a tenth is a stream that works, as in AravisCamera's wrap test.
+    EXPECT_EQ(c.at("overflow").get<int>(), 0) << c.dump();
+    EXPECT_EQ(c.at("dropped").get<int>(), c.at("id_gaps").get<int>()) << c.dump();
+    EXPECT_LE(c.at("dropped").get<int>(), c.at("frames").get<int>() / kLossShareOnALoadedMachine)
+        << c.dump();
   }
   EXPECT_GE(missing, j.at("sets_incomplete").get<int>()) << "an incomplete set lacks a camera";
   EXPECT_EQ(j["cameras"][0].at("id"), "Aravis-Fake-GV01");
