@@ -19,13 +19,13 @@ target_link_libraries(bench_rectify_flow PRIVATE omnicap::pipeline omnicap::driv
 # The renderer's speed against error; its plot is drawn by the CLI's plot writer.
 target_sources(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src/plot.cpp")
 target_include_directories(bench_omnistereo PRIVATE "${PROJECT_SOURCE_DIR}/tools/src")
-target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::drivers_sim omnicap::config
+target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::image_quality omnicap::drivers_sim omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
 # Its --csv and --plot go to the build folder by default, not the current directory.
 target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                            OMNICAP_BENCH_OUTPUT_DIR="${CMAKE_BINARY_DIR}")
 # Ichimura's virtual view of the sim16 ring: time per view against its error.
-target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::drivers_sim omnicap::config
+target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::image_quality omnicap::drivers_sim omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs)
 # The Aravis driver against real fake cameras in a private network namespace (needs root); it
 # shares the tests' fake-camera helper.

@@ -38,10 +38,10 @@
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
-#include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/mat_pool.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "plot.h"
+#include "support/image_quality.h"
 
 namespace {
 
@@ -235,7 +235,7 @@ int main(int argc, char** argv) {
         must(drivers::sim::render_truth_slice(scene, ideal, rig.radius_m, -eye, ro), "truth"));
     truth.left_masks = truth_masks(scene, rig, ideal, eye, near_m);
     truth.right_masks = truth_masks(scene, rig, ideal, -eye, near_m);
-    const auto tv = pipeline::vertical_disparity(truth.left, truth.right);
+    const auto tv = test::vertical_disparity(truth.left, truth.right);
     truth.vertical_median_px = tv ? tv->median_px : std::nan("");
     const double total = static_cast<double>(truth.left.total());
     std::printf(
@@ -319,14 +319,14 @@ int main(int argc, char** argv) {
       const Masks& ml = truth.left_masks;
       const Masks& mr = truth.right_masks;
       row.psnr_all =
-          mean_of(pipeline::psnr(l, truth.left, ml.seen), pipeline::psnr(r, truth.right, mr.seen));
+          mean_of(test::psnr(l, truth.left, ml.seen), test::psnr(r, truth.right, mr.seen));
       row.psnr_near =
-          mean_of(pipeline::psnr(l, truth.left, ml.near), pipeline::psnr(r, truth.right, mr.near));
+          mean_of(test::psnr(l, truth.left, ml.near), test::psnr(r, truth.right, mr.near));
       row.ssim_all =
-          mean_of(pipeline::ssim(l, truth.left, ml.seen), pipeline::ssim(r, truth.right, mr.seen));
+          mean_of(test::ssim(l, truth.left, ml.seen), test::ssim(r, truth.right, mr.seen));
       row.ssim_near =
-          mean_of(pipeline::ssim(l, truth.left, ml.near), pipeline::ssim(r, truth.right, mr.near));
-      const auto v = pipeline::vertical_disparity(l, r);
+          mean_of(test::ssim(l, truth.left, ml.near), test::ssim(r, truth.right, mr.near));
+      const auto v = test::vertical_disparity(l, r);
       row.vdisp_median = v ? v->median_px : std::nan("");
       row.vdisp_p90 = v ? v->p90_px : std::nan("");
       row.unsupported =

@@ -25,9 +25,9 @@
 #include "omnicap/config/sim_setup.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
-#include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/rectify.h"
 #include "omnicap/pipeline/virtual_view.h"
+#include "support/image_quality.h"
 
 namespace {
 
@@ -143,8 +143,8 @@ int main(int argc, char** argv) {
       const double ms = median(times);
       std::printf(
           "%9.2f %8s %9.2f %11.2f %9.1f %9.2f %8.4f %8.2f\n", offset, scaling ? "yes" : "no",
-          plan_ms, ms, 1e3 / ms, pipeline::psnr(out, truth, all).value_or(99),
-          pipeline::ssim(out, truth, all).value_or(0),
+          plan_ms, ms, 1e3 / ms, test::psnr(out, truth, all).value_or(99),
+          test::ssim(out, truth, all).value_or(0),
           100.0 * static_cast<double>(stats.black_pixels) / static_cast<double>(out.total()));
     }
   }

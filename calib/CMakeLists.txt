@@ -4,6 +4,6 @@
 # below record/render/preview/daemon and tools.
 find_package(Ceres 2.1 REQUIRED)
 find_package(ZLIB REQUIRED)  # the CRC of the PNG chunks of a printed board
-omnicap_layer(calib DEPS omnicap::pipeline omnicap::config omnicap::core opencv_core
+omnicap_layer(calib DEPS omnicap::pipeline_capture omnicap::config omnicap::core opencv_core
               PRIVATE_DEPS Ceres::ceres fmt::fmt opencv_calib3d opencv_video opencv_imgproc
                            opencv_imgcodecs opencv_aruco ZLIB::ZLIB)

@@ -28,7 +28,7 @@ endfunction()
 # headers under include/omnicap/NAME/. A folder with no sources yet is an INTERFACE library so that
 # its place in the layering already holds. SOURCES and INCLUDE_DIR name other sources and another
 # header folder, for a part of a folder with a library of its own (drivers/' backends,
-# pipeline/rig_cameras/).
+# pipeline/capture/rig_cameras/).
 function(omnicap_layer name)
   cmake_parse_arguments(ARG "" "INCLUDE_DIR" "DEPS;PRIVATE_DEPS;SOURCES" ${ARGN})
   if(ARG_SOURCES)

@@ -7,8 +7,7 @@
 # cpp-httplib is Debian's compiled library (libcpp-httplib-dev); the notify protocol is our own
 # (notify.h), so libsystemd is not needed.
 find_package(PkgConfig REQUIRED)
-# GLOBAL: tests/ and tools/ name it too.
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 omnicap_layer(daemon DEPS omnicap::record omnicap::pipeline omnicap::config
               PRIVATE_DEPS omnicap::calib omnicap::rig_cameras nlohmann_json::nlohmann_json
                            spdlog::spdlog fmt::fmt opencv_imgcodecs opencv_imgproc)

@@ -11,7 +11,7 @@
 #   omnicap::drivers_v4l2       v4l2/: Video4Linux behind a thin syscall interface; libjpeg-turbo
 #                               for MJPEG, private
 #   omnicap::drivers            every backend, for what opens cameras of any driver (the CLI,
-#                               pipeline/rig_cameras)
+#                               pipeline/capture/rig_cameras)
 # Each backend's public headers are under its own folder's include/, so that a target that does
 # not link a backend cannot include its headers either. The layer may use core, config and OpenCV.
 find_package(Threads REQUIRED)

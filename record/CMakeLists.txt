@@ -8,7 +8,7 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 # The CRC-32 of every record and chunk (mcap.cpp).
 pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
-omnicap_layer(record DEPS omnicap::pipeline omnicap::config
+omnicap_layer(record DEPS omnicap::pipeline_capture omnicap::config
               PRIVATE_DEPS ZLIB::ZLIB PkgConfig::DEFLATE PkgConfig::LIBAV PkgConfig::ZSTD PkgConfig::LZ4
                            spdlog::spdlog fmt::fmt opencv_imgproc nlohmann_json::nlohmann_json
                            opencv_imgcodecs yaml-cpp)

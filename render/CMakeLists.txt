@@ -3,6 +3,6 @@
 # and pipeline (the renderer, the equirectangular projection), below tools.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(RENDER_LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
-omnicap_layer(render DEPS omnicap::record omnicap::pipeline omnicap::config
+omnicap_layer(render DEPS omnicap::record omnicap::pipeline_stereo omnicap::config
               PRIVATE_DEPS PkgConfig::RENDER_LIBAV fmt::fmt nlohmann_json::nlohmann_json
                            opencv_imgcodecs opencv_imgproc)

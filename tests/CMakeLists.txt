@@ -27,7 +27,7 @@ endfunction()
 
 omnicap_test_area(core DEPS omnicap::core opencv_core opencv_calib3d)
 omnicap_test_area(config DEPS omnicap::config yaml-cpp)
-omnicap_test_area(tools DEPS omnicap::pipeline omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
+omnicap_test_area(tools DEPS omnicap::pipeline omnicap::image_quality omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json opencv_core
                               opencv_imgproc opencv_imgcodecs)
 add_dependencies(test_tools omnicap)
 omnicap_test_area(sim DEPS omnicap::pipeline omnicap::drivers_sim omnicap::config omnicap::core opencv_imgcodecs
@@ -44,7 +44,8 @@ target_compile_definitions(test_calib PRIVATE OMNICAP_CALIB_VIEWS_DIR="${CMAKE_C
 omnicap_test_area(drivers DEPS omnicap::drivers_v4l2 omnicap::pipeline opencv_imgcodecs)
 # The pipeline's tests film their scenes with the sim; no other backend (test_pipeline links no
 # Aravis, GLib or libjpeg).
-omnicap_test_area(pipeline DEPS omnicap::pipeline omnicap::drivers_sim opencv_imgproc)
+omnicap_test_area(pipeline DEPS omnicap::pipeline omnicap::drivers_sim omnicap::image_quality
+                           opencv_imgproc)
 # The sim camera driver and the capture path end to end. They run in real time, so they run alone
 # (RUN_SERIAL): a render test on both cores beside them would hold their threads back.
 omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omnicap::drivers_v4l2
@@ -54,14 +55,6 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omn
 # its fakes get their own addresses; real time and the network, so they run alone too.
 # In process only, so that the TSan build (scripts/test-tsan) builds it without the CLI; the
 # CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
-# omnicap::testing: the helpers that serve the sim over real GigE Vision (support/sim_gv_camera.h).
-add_library(omnicap_testing STATIC support/sim_gv_camera.cpp)
-target_include_directories(omnicap_testing PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}"
-                           PRIVATE "${PROJECT_SOURCE_DIR}/drivers/aravis")
-target_link_libraries(omnicap_testing PUBLIC omnicap::drivers_sim omnicap::core opencv_core
-                                      PRIVATE PkgConfig::ARAVIS)
-omnicap_settings(omnicap_testing)
-add_library(omnicap::testing ALIAS omnicap_testing)
 omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::pipeline omnicap::drivers_aravis
                             omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
 add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
@@ -92,10 +85,10 @@ add_test(NAME layout/layering_catches_violations
          COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture")
 # One planted violation per rule; the order is the script's (layers bottom to top, then tools/).
 set_tests_properties(layout/layering_catches_violations PROPERTIES PASS_REGULAR_EXPRESSION
-  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/.*calib/uses_drivers\\.cpp:2: calib/ must not include omnicap/drivers/.*preview/uses_record\\.cpp:2: preview/ must not include omnicap/record/.*record/uses_tools\\.cpp:3: record/ must not include the CLI's sources")
-# The fixture's sources end in .txt in the repo so that no glob builds them; copy them as .cpp.
+  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/.*pipeline/capture/uses_stereo\\.cpp:3: pipeline/capture/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*pipeline/stereo/uses_drivers\\.cpp:3: pipeline/stereo/ must not include omnicap/drivers/.*calib/uses_drivers\\.cpp:2: calib/ must not include omnicap/drivers/.*record/uses_stereo\\.cpp:3: record/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*preview/uses_record\\.cpp:2: preview/ must not include omnicap/record/.*record/uses_tools\\.cpp:3: record/ must not include the CLI's sources")
+# The fixture's files end in .txt in the repo so that no glob builds them; copy them as .cpp/.h.
 file(GLOB_RECURSE layering_fixture RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture"
-     "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture/*.cpp.txt")
+     "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture/*.txt")
 foreach(f ${layering_fixture})
   string(REGEX REPLACE "\\.txt$" "" out "${f}")
   configure_file("layout/fixture/${f}" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture/${out}" COPYONLY)

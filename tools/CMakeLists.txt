@@ -5,8 +5,9 @@ add_executable(omnicap ${sources})
 target_link_libraries(omnicap PRIVATE omnicap::preview omnicap::render omnicap::record omnicap::calib omnicap::pipeline omnicap::rig_cameras omnicap::drivers omnicap::config omnicap::core CLI11::CLI11
                                       nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt
                                       opencv_core opencv_imgproc opencv_imgcodecs
-                                      yaml-cpp PkgConfig::HTTPLIB)
-# The daemon's API client (daemon/api_client.h), for the commands that talk to omnicapd.
+                                      yaml-cpp)
+# The daemon's API client (daemon/api_client.h), for the commands that talk to omnicapd; the
+# HTTP library comes with it, the CLI itself includes none.
 target_link_libraries(omnicap PRIVATE omnicap::daemon_client)
 target_compile_definitions(omnicap PRIVATE OMNICAP_VERSION="${PROJECT_VERSION}")
 omnicap_settings(omnicap)

@@ -13,8 +13,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "median.h"
-#include "omnicap/core/ring_camera.h"       // scaled_intrinsics
-#include "omnicap/pipeline/live_preview.h"  // frame_image
+#include "omnicap/core/ring_camera.h"  // scaled_intrinsics
+#include "omnicap/pipeline/frame_image.h"
 #include "pair_matching.h"
 
 namespace omnicap::calib {
@@ -266,7 +266,7 @@ void DriftMonitor::run() {
     bool usable = (*set)->camera_count() == n;
     for (std::size_t c = 0; usable && c < n; ++c) {
       // Copied out, so that the frames go back to the cameras' pools before the check runs.
-      pipeline::LivePreview::frame_image((*set)->members()[c].frame, scratch[c]).copyTo(frames[c]);
+      pipeline::frame_image((*set)->members()[c].frame, scratch[c]).copyTo(frames[c]);
     }
     set.reset();
     auto report = usable ? check_drift(rig_, frames, options_.check, &cancel_)

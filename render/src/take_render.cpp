@@ -13,6 +13,7 @@
 #include <mutex>
 #include <sstream>
 #include <system_error>
+#include <thread>
 #include <utility>
 
 #include <fmt/format.h>
@@ -20,7 +21,6 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "omnicap/pipeline/bounded_queue.h"
-#include "omnicap/pipeline/worker_pool.h"
 
 namespace omnicap::render {
 
@@ -277,17 +277,17 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   }
   report.done_before = resume - o.range.first;
 
-  // The pipeline: reader -> (this thread) renderer -> encoder.
+  // The pipeline: reader thread -> (this thread) renderer -> encoder thread, through bounded
+  // queues. The threads are declared after the queues and joined before the queues go; a stage
+  // ends when its input is closed (the renderer has its own worker pool).
   report.setup_ms = ms_since(started);
   const auto pipeline_start = Clock::now();
-  auto pool = pipeline::WorkerPool::create("render", 2, 2);
-  if (!pool) return tl::unexpected(pool.error());
   pipeline::BoundedQueue<TakeSet> sets(2);
   pipeline::BoundedQueue<EncodeItem> frames(2);
   FirstError first_error;
   StageTime read_time, encode_time;
   const std::uint64_t read_from = resume - std::min(resume, kRepeatWindow);
-  (void)(*pool)->submit([&](std::stop_token token) {
+  std::jthread reader([&](std::stop_token token) {
     auto t0 = Clock::now();
     auto r = read_sets(take, read_from, o.range.end, [&](TakeSet&& s) {
       read_time.add(ms_since(t0));
@@ -301,7 +301,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
 
   // The encoder: images, or the video in parts (each closed, synced and renamed when whole).
   std::optional<fs::path> short_part;
-  (void)(*pool)->submit([&](std::stop_token) {
+  std::jthread encoder([&](std::stop_token token) {
     std::unique_ptr<VideoWriter> writer;
     fs::path open_path;
     VideoTags tags;
@@ -384,7 +384,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
       last_pts = pts;
       return writer->write(item.frame, pts, period);
     };
-    while (auto item = frames.pop()) {
+    while (auto item = frames.pop(token)) {
       if (first_error.get()) continue;  // drain, so that the renderer never waits on us
       const auto t0 = Clock::now();
       auto r = encode(*item);
@@ -395,6 +395,17 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
       if (auto r = close_part(); !r) first_error.set(r.error());
     }
   });
+
+  // However this thread leaves the loop below (an exception included), the stages see their
+  // queues closed and end.
+  struct CloseOnExit {
+    pipeline::BoundedQueue<TakeSet>& sets;
+    pipeline::BoundedQueue<EncodeItem>& frames;
+    ~CloseOnExit() {
+      frames.close();
+      sets.close();
+    }
+  } close_on_exit{sets, frames};
 
   // The renderer, on this thread.
   struct Shown {
@@ -532,9 +543,10 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
                 s > 0 ? static_cast<double>(report.frames) / s : 0});
     }
   }
-  frames.close();
+  frames.close();  // the encoder drains what is queued
   sets.close();
-  (*pool)->shutdown();
+  reader.join();
+  encoder.join();
   report.pipeline_ms = ms_since(pipeline_start);
   report.read_ms = read_time.ms.load();
   report.encode_ms = encode_time.ms.load();

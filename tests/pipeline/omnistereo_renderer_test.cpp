@@ -23,12 +23,15 @@
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/perturb.h"
 #include "omnicap/drivers/sim/render.h"
-#include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
+#include "support/image_quality.h"
 #include "support/small_rig.h"
 
 namespace omnicap::pipeline {
 namespace {
+
+using test::psnr;
+using test::vertical_disparity;
 
 constexpr double kNearM = 1.5;
 
@@ -133,10 +136,12 @@ TEST(OmnistereoRenderer,
   // error). It must still work: clearly better than the flow-free baselines.
   EXPECT_GT(depth.psnr_near, homography.psnr_near + 1.0);
   // `best` starts from that depth, repairs its matches at depth edges (repair_flow_edges) and
-  // refines them variationally: better than it on near objects (measured: +0.60 dB).
-  // bench/README.md has how much at each scale.
+  // refines them variationally: better than it on near objects (bench/README.md has how much
+  // at each scale). Measured +0.60 dB here; the margin is under half of it, and a refinement
+  // that did nothing would be at 0.
+  constexpr double kBestOverDepthOnNearDb = 0.25;
   const Score best = render_and_score(set, RenderMethod::slice_mapping, FlowPreset::best);
-  EXPECT_GT(best.psnr_near, depth.psnr_near + 0.25);
+  EXPECT_GT(best.psnr_near, depth.psnr_near + kBestOverDepthOnNearDb);
   // `balanced` (the default: `ours`) matches that stereo at half size and repairs it, without
   // the refinement: about the depth baseline's accuracy on near objects (measured: +0.08 dB;
   // DIS, which balanced was before, lost the near ball there: 24 dB on sim16), and below best.
@@ -189,20 +194,27 @@ TEST(OmnistereoRenderer, FillsDisoccludedBackgroundAndNearEdgesFromTheCameraThat
         return (ours.support[e] == kUnsupported) & set.seen[e] & ~set.near[e];
       },
       "background pixels");
+  // Measured +4.8 dB; a fill that took the wrong camera's surface gains nothing or loses.
+  constexpr double kMinBackgroundGainDb = 2.0;
   EXPECT_GT(background.count, 100);
-  EXPECT_GT(background.db, 2.0);  // measured: +4.8 dB
+  EXPECT_GT(background.db, kMinBackgroundGainDb);
   // The near objects' own unsupported pixels, at their edges: taken from the camera that still
   // sees the nearer surface there.
   const Gain edge =
       gain([&](int e) -> cv::Mat { return (ours.support[e] == kUnsupported) & set.near[e]; },
            "pixels on near objects");
   EXPECT_GT(edge.count, 100);
-  // Measured: +5.9 dB; +5.3 when only two cameras that agree may say the nearer surface goes on
-  // there (fill_unsupported's one-camera rule).
-  EXPECT_GT(edge.db, 5.6);
+  // Measured +5.9 dB; +5.3 when only two cameras that agree may say the nearer surface goes on
+  // there: the margin sits between the two, so it tells fill_unsupported's one-camera rule
+  // from the older one.
+  constexpr double kMinEdgeGainDb = 5.6;
+  EXPECT_GT(edge.db, kMinEdgeGainDb);
 }
 
-TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {
+// How much faster slice mapping is than the reference mode is the benchmark's to say
+// (build/bench/bench_omnistereo prints the slice stage's speed-up per preset and scale), not a
+// timed assertion here.
+TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceMode) {
   const Set& set = indoor();
   RenderSettings s;
   s.method = RenderMethod::slice_mapping;
@@ -214,14 +226,15 @@ TEST(OmnistereoRenderer, SliceMappingAgreesWithTheReferenceModeAndIsFarFaster) {
   std::printf("[ figures  ] slice mapping %.2f dB in %.1f ms, reference %.2f dB in %.1f ms\n",
               a.psnr, fast.timings.total_ms, b.psnr, slow.timings.total_ms);
   EXPECT_NEAR(a.psnr, b.psnr, 0.2);  // issue 6's target
-  // Pixel for pixel, too, on what both saw: the two are one interpolation computed two ways.
+  // Pixel for pixel, too, on what both saw: the two are one interpolation computed two ways,
+  // apart only by rounding (measured 80 and 76 dB).
+  constexpr double kMinAgreementDb = 50;
   for (int e = 0; e < 2; ++e) {
     const double agreement = *psnr(fast.slices[e], slow.slices[e], set.seen[e]);
     std::printf("[ figures  ] eye %d: slice mapping against the reference: %.2f dB\n", e,
                 agreement);
-    EXPECT_GT(agreement, 50.0) << "eye " << e;  // measured: 80 and 76 dB
+    EXPECT_GT(agreement, kMinAgreementDb) << "eye " << e;
   }
-  EXPECT_LT(fast.timings.slice_ms * 10, slow.timings.slice_ms);
 }
 
 // Each match's point moves along its true trajectory (Schroers Eq. 6 at its own depth:
@@ -457,6 +470,9 @@ objects:
   const std::vector<cv::Mat> frames = film(rig, scene);
   const RenderResult out = render(rig, frames, {});
   const double eye = *eye_angle(0.064, rig.radius_m);
+  // Measured 41.2 and 41.0 dB on the walls: the margin is for a change of flow preset, not for
+  // invented structure (which the excess gradient below catches).
+  constexpr double kMinWallPsnrDb = 38;
   for (int e = 0; e < 2; ++e) {
     const double omega = e == 0 ? eye : -eye;
     drivers::sim::RenderOptions o;
@@ -482,7 +498,7 @@ objects:
         "[ figures  ] textureless walls, eye %d: PSNR %.2f dB, mean excess gradient %.3f "
         "grey levels per pixel, unsupported %.2f %%\n",
         e, p, extra, 100 * out.coverage[e].unsupported_fraction);
-    EXPECT_GT(p, 38.0) << "eye " << e;  // measured: 41.2 and 41.0 dB
+    EXPECT_GT(p, kMinWallPsnrDb) << "eye " << e;
     EXPECT_LT(extra, 1.0) << "eye " << e;
   }
 }
@@ -510,7 +526,10 @@ TEST(OmnistereoRenderer, RendersGreyAndSixteenBitFramesInTheirOwnType) {
   out.slices[0].convertTo(as8, CV_8U, 1.0 / 257);
   const double same = *psnr(as8, out8.slices[0], set.seen[0]);
   std::printf("[ figures  ] 16-bit against 8-bit frames: %.2f dB\n", same);
-  EXPECT_GT(same, 60.0);  // measured 72.0 dB; 44.9 with 8-bit thresholds on 16-bit frames
+  // Measured 72.0 dB; 44.9 when the thresholds counted 8-bit levels on 16-bit frames, the bug
+  // this guards against.
+  constexpr double kMinSameDb = 60;
+  EXPECT_GT(same, kMinSameDb);
 }
 
 TEST(OmnistereoRenderer, IsDeterministicForAnyNumberOfThreads) {

@@ -16,12 +16,14 @@
 
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
-#include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/rectify.h"
+#include "support/image_quality.h"
 #include "support/small_rig.h"
 
 namespace omnicap::pipeline {
 namespace {
+
+using test::psnr;
 
 const config::Color kRed(0.9, 0.1, 0.1);
 

@@ -22,9 +22,9 @@
 #include "omnicap/config/virtual_view.h"
 #include "omnicap/core/ring_camera.h"
 #include "omnicap/drivers/sim/render.h"
-#include "omnicap/pipeline/image_quality.h"
 #include "omnicap/pipeline/virtual_view.h"
 #include "support/cli.h"
+#include "support/image_quality.h"
 #include "support/small_rig.h"
 
 namespace omnicap::test {
@@ -158,11 +158,10 @@ TEST_F(IbrCli, RendersTheViewBehindACameraPathAsTheLibraryDoesAndCloseToTheTruth
   // And the ray-traced view from the same pose.
   const cv::Mat truth = film(*snapshot_, spec->camera, 100, 80);
   const cv::Mat all(truth.size(), CV_8U, cv::Scalar(255));
-  const double scaled_db = pipeline::psnr(image, truth, all).value_or(99);
+  const double scaled_db = test::psnr(image, truth, all).value_or(99);
   const fs::path unscaled_out = dir_->path() / "unscaled.png";
   ASSERT_EQ(ibr_path(dir_->path() / "view.yaml", unscaled_out, {"--no-scaling"}).exit_code, 0);
-  const double unscaled_db =
-      pipeline::psnr(cv::imread(unscaled_out.string()), truth, all).value_or(99);
+  const double unscaled_db = test::psnr(cv::imread(unscaled_out.string()), truth, all).value_or(99);
   std::printf("[ figures  ] omnicap ibr, dolly: %.2f dB scaled, %.2f dB with --no-scaling\n",
               scaled_db, unscaled_db);
   EXPECT_GT(scaled_db, 32);
@@ -193,7 +192,7 @@ TEST_F(IbrCli, RendersAPerspectiveViewFromInsideTheRing) {
   const PlanarPinhole camera{{0.05, 0, deg_to_rad(120)}, 80};
   const cv::Mat truth = film(room, camera, 120, 90);
   const double db =
-      pipeline::psnr(image, truth, cv::Mat(truth.size(), CV_8U, cv::Scalar(255))).value_or(99);
+      test::psnr(image, truth, cv::Mat(truth.size(), CV_8U, cv::Scalar(255))).value_or(99);
   std::printf("[ figures  ] omnicap ibr, ring of 16 x 96 px, indoor: %.2f dB\n", db);
   EXPECT_GT(db, 20);
 }

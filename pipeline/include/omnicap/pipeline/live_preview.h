@@ -106,10 +106,6 @@ class LivePreview {
   /// Eq. 17: objects nearer than this have no stereo (the coverage overlay shows where), metres.
   [[nodiscard]] double minimum_visible_depth_m() const noexcept { return min_depth_m_; }
 
-  /// Turns one frame of the ring into what the renderer takes: Mono8/16 as they are, RGB8 as
-  /// BGR, BayerRG8 demosaiced to BGR. `scratch` is reused. Any thread.
-  static cv::Mat frame_image(const FrameRef& frame, cv::Mat& scratch);
-
  private:
   LivePreview(const config::Rig& rig, LatestConsumer& consumer, const LivePreviewOptions& options,
               PreviewFrameSink sink);

@@ -114,7 +114,7 @@ std::size_t repair_flow_edges(const cv::Mat& from, const cv::Mat& to, cv::Mat& f
       const cv::Vec2f own = f_row[x];
       int count = 0;
       const float own_length2 = own.dot(own);
-      auto consider = [&](cv::Vec2f g) {
+      auto consider = [&](const cv::Vec2f& g) {
         if (count == kMaxCandidates || !differs(g, own)) return;
         if (settings.longer_only && !(g.dot(g) > own_length2)) return;
         for (int i = 0; i < count; ++i) {

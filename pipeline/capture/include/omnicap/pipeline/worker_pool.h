@@ -1,28 +1,36 @@
 #pragma once
-// A fixed set of threads that runs `count` tasks of one function and returns when all are done:
-// the renderer's parallel loops (one task per camera, per flow direction, per slice strip).
-// Unlike cv::parallel_for_ it allocates nothing per call, and unlike the WorkerPool of
-// worker_pool.h it has no queues: a render is a few fork-join steps, each of a known size.
+// The worker pool of the pipeline's stages (DESIGN.md): a fixed set of threads that runs `count`
+// tasks of one function and returns when all are done. The renderer's stages are fork-join steps
+// of a known size (one task per camera, per flow direction, per slice strip), so the pool has no
+// queues and allocates nothing per run (unlike cv::parallel_for_). Stages that hand work on
+// between threads do it through a BoundedQueue (bounded_queue.h).
+//
+// Our own rather than oneTBB: the work comes in coarse pieces (a flow strip is milliseconds) that
+// run best one per core with OpenCV's own threads off, which is exactly a fixed pool; oneTBB is
+// not a dependency here, and a plain std::thread pool is what TSan models with no annotations.
 //
 // Threading: run() is called from one thread at a time (the owner), which takes part in the
-// work as worker 0; the tasks run on workers 0 .. size() - 1.
+// work as worker 0; the tasks run on workers 0 .. size() - 1. Construction and destruction from
+// the owner.
 
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <mutex>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
-namespace omnicap::pipeline::detail {
+namespace omnicap::pipeline {
 
-class TaskPool {
+class WorkerPool {
  public:
   /// `workers` threads in all, counting the caller of run(); at least 1.
-  explicit TaskPool(unsigned workers);
-  ~TaskPool();
-  TaskPool(const TaskPool&) = delete;
-  TaskPool& operator=(const TaskPool&) = delete;
+  explicit WorkerPool(unsigned workers);
+  /// Joins the workers (between runs: run() has returned).
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
 
   [[nodiscard]] unsigned size() const noexcept {
     return static_cast<unsigned>(threads_.size()) + 1;
@@ -59,4 +67,4 @@ class TaskPool {
   bool stop_ = false;
 };
 
-}  // namespace omnicap::pipeline::detail
+}  // namespace omnicap::pipeline

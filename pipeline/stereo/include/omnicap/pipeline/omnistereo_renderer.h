@@ -70,7 +70,7 @@
 // (a filter engine and its vectors per Sobel or resize call, DIS's internal containers), fewer
 // with the pool than without (tests/pipeline/allocation_test.cpp prints both counts).
 //
-// The stages are in pipeline/src: renderer_plan.h (the tables create() makes),
+// The stages are in pipeline/stereo/src: renderer_plan.h (the tables create() makes),
 // slice_correspondence.h (the correspondences and their forward-backward check),
 // slice_rasterizer.h (slice mapping and the reference mode), disocclusion_fill.h (the second pass,
 // and the nearest-camera baseline), camera_samples.h (a slice column's point sampled in a pair's

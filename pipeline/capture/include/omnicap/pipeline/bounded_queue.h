@@ -10,7 +10,7 @@
 //  - try_push() never waits: when full the item is dropped and counted (dropped()).
 //  - close() stops the queue: pushes are refused from then on, pops drain what is left and then
 //    return none, and every waiting thread wakes. Closing the first queue of a chain of stages
-//    stops the chain in order (see connect() in worker_pool.h).
+//    stops the chain in order (a take's render: reader -> renderer -> encoder).
 //  - A std::stop_token cancels a waiting push or pop (cancellation of a stage's job).
 //
 // Threading: every function from any thread.

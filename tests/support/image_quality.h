@@ -1,5 +1,6 @@
 #pragma once
-// Image quality against a ground truth, for the renderer's tests and benchmark: PSNR and SSIM
+// Image quality against a ground truth, for the renderer's tests and benchmarks (a testing
+// helper: no product code scores images): PSNR and SSIM
 // (Wang, Bovik, Sheikh, Simoncelli 2004, "Image quality assessment: from error visibility to
 // structural similarity", Eq. 13 with an 11x11 Gaussian window of sigma 1.5, K1 = 0.01,
 // K2 = 0.03), both optionally over a mask, and the vertical disparity of a stereo pair.
@@ -10,7 +11,7 @@
 
 #include <opencv2/core.hpp>
 
-namespace omnicap::pipeline {
+namespace omnicap::test {
 
 /// Peak signal-to-noise ratio in dB of `image` against `truth` (same size and type, 8- or 16-bit,
 /// any channels; the peak is 255 or 65535), over the pixels where `mask` (CV_8U, optional) is
@@ -35,4 +36,4 @@ struct VerticalDisparity {
 [[nodiscard]] std::optional<VerticalDisparity> vertical_disparity(const cv::Mat& left,
                                                                   const cv::Mat& right);
 
-}  // namespace omnicap::pipeline
+}  // namespace omnicap::test

@@ -1,6 +1,6 @@
 // psnr, ssim and vertical_disparity (image_quality.h).
 
-#include "omnicap/pipeline/image_quality.h"
+#include "support/image_quality.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
-namespace omnicap::pipeline {
+namespace omnicap::test {
 namespace {
 
 cv::Mat gray_float(const cv::Mat& image) {
@@ -124,4 +124,4 @@ std::optional<VerticalDisparity> vertical_disparity(const cv::Mat& left, const c
   return out;
 }
 
-}  // namespace omnicap::pipeline
+}  // namespace omnicap::test

@@ -1,18 +1,18 @@
-// TaskPool (task_pool.h).
+// WorkerPool (worker_pool.h).
 
-#include "task_pool.h"
+#include "omnicap/pipeline/worker_pool.h"
 
 #include <algorithm>
 
-namespace omnicap::pipeline::detail {
+namespace omnicap::pipeline {
 
-TaskPool::TaskPool(unsigned workers) {
+WorkerPool::WorkerPool(unsigned workers) {
   const unsigned helpers = std::max(1U, workers) - 1;
   threads_.reserve(helpers);
   for (unsigned i = 0; i < helpers; ++i) threads_.emplace_back([this, i] { loop(i + 1); });
 }
 
-TaskPool::~TaskPool() {
+WorkerPool::~WorkerPool() {
   {
     std::lock_guard lock(mutex_);
     stop_ = true;
@@ -21,14 +21,14 @@ TaskPool::~TaskPool() {
   for (std::thread& t : threads_) t.join();
 }
 
-void TaskPool::work(unsigned worker) {
+void WorkerPool::work(unsigned worker) {
   for (int i = next_.fetch_add(1, std::memory_order_relaxed); i < count_;
        i = next_.fetch_add(1, std::memory_order_relaxed)) {
     fn_(context_, i, worker);
   }
 }
 
-void TaskPool::run_erased(int count, Erased fn, void* context) {
+void WorkerPool::run_erased(int count, Erased fn, void* context) {
   if (count <= 0) return;
   {
     std::lock_guard lock(mutex_);
@@ -45,7 +45,7 @@ void TaskPool::run_erased(int count, Erased fn, void* context) {
   done_.wait(lock, [this] { return busy_ == 0; });
 }
 
-void TaskPool::loop(unsigned worker) {
+void WorkerPool::loop(unsigned worker) {
   std::uint64_t seen = 0;
   for (;;) {
     {
@@ -63,4 +63,4 @@ void TaskPool::loop(unsigned worker) {
   }
 }
 
-}  // namespace omnicap::pipeline::detail
+}  // namespace omnicap::pipeline

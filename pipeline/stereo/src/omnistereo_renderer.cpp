@@ -21,11 +21,11 @@
 
 #include "disocclusion_fill.h"
 #include "omnicap/pipeline/rectify.h"
+#include "omnicap/pipeline/worker_pool.h"
 #include "renderer_plan.h"
 #include "slice_correspondence.h"
 #include "slice_coverage.h"
 #include "slice_rasterizer.h"
-#include "task_pool.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -126,7 +126,7 @@ struct OmnistereoRenderer::Impl {
   std::vector<cv::Mat> slice_parallax;  // [slice], CV_32F: the parallax of each supported pixel
   std::vector<detail::CoverageBuffers> coverage_buffers;  // [slice]
   std::vector<RenderScratch> scratch;                     // [worker of the pool]
-  detail::TaskPool pool;
+  WorkerPool pool;
 };
 
 Result<void> OmnistereoRenderer::Impl::set_up() {
