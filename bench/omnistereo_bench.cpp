@@ -262,6 +262,7 @@ int main(int argc, char** argv) {
       FlowPreset preset;
     };
     std::vector<Config> configs;
+    configs.reserve(presets.size() * 2 + baselines.size());
     for (const auto& p : presets) {
       configs.push_back({RenderMethod::slice_mapping, must(pipeline::parse_flow_preset(p), p)});
     }
@@ -308,6 +309,7 @@ int main(int argc, char** argv) {
       row.scale = scale;
       auto med = [&](double pipeline::StageTimings::*field) {
         std::vector<double> v;
+        v.reserve(times.size());
         for (const auto& t : times) v.push_back(t.*field);
         return median(v);
       };

@@ -39,7 +39,8 @@ void refine(const cv::Mat& grey, const config::Board& board, BoardCorners& c, do
     for (const auto& [di, dj] :
          {std::pair{1, 0}, std::pair{-1, 0}, std::pair{0, 1}, std::pair{0, -1}}) {
       if (i + di < 0 || i + di >= cols || j + dj < 0 || j + dj >= board.inner_rows()) continue;
-      const int other = index[static_cast<std::size_t>((j + dj) * cols + i + di)];
+      const int other = index[static_cast<std::size_t>(j + dj) * static_cast<std::size_t>(cols) +
+                              static_cast<std::size_t>(i + di)];
       if (other >= 0)
         nearest =
             std::min(nearest, cv::norm(c.image[n] - c.image[static_cast<std::size_t>(other)]));
@@ -183,6 +184,7 @@ double edge_width_px(const cv::Mat& grey, const std::vector<cv::Point2f>& corner
   cv::convexHull(corners, hull_f);
   if (cv::contourArea(hull_f) < 1) return 0;
   std::vector<cv::Point> hull;
+  hull.reserve(hull_f.size());
   for (const cv::Point2f& p : hull_f) hull.emplace_back(cvRound(p.x), cvRound(p.y));
   const cv::Rect box = cv::boundingRect(hull) & cv::Rect(0, 0, grey.cols, grey.rows);
   if (box.area() == 0) return 0;

@@ -2,10 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 
 #include <opencv2/aruco/charuco.hpp>
 
 namespace omnicap::drivers::sim {
+namespace {
+
+// Row-major index of cell (i, j) in a grid `cols` wide; i, j >= 0.
+std::size_t square_index(int i, int j, int cols) {
+  return static_cast<std::size_t>(j) * static_cast<std::size_t>(cols) + static_cast<std::size_t>(i);
+}
+
+}  // namespace
 
 BoardPattern::BoardPattern(const config::Board& board) : board_(board) {
   if (board.type != config::BoardType::charuco) return;
@@ -19,7 +28,8 @@ BoardPattern::BoardPattern(const config::Board& board) : board_(board) {
                                       static_cast<float>(board.marker_m),
                                       cv::aruco::getPredefinedDictionary(dictionary->opencv_id));
   marker_bits_ = charuco->dictionary->markerSize;
-  marker_of_square_.assign(static_cast<std::size_t>(board.cols * board.rows), -1);
+  marker_of_square_.assign(
+      static_cast<std::size_t>(board.cols) * static_cast<std::size_t>(board.rows), -1);
   for (std::size_t k = 0; k < charuco->objPoints.size(); ++k) {
     const std::vector<cv::Point3f>& c = charuco->objPoints[k];
     const Eigen::Vector2d c0(c[0].x, c[0].y), c1(c[1].x, c[1].y), c3(c[3].x, c[3].y);
@@ -34,7 +44,7 @@ BoardPattern::BoardPattern(const config::Board& board) : board_(board) {
     const Eigen::Vector2d centre = (c0 + Eigen::Vector2d(c[2].x, c[2].y)) / 2;
     const int i = static_cast<int>(std::floor(centre.x() / board.square_m));
     const int j = static_cast<int>(std::floor(centre.y() / board.square_m));
-    marker_of_square_[static_cast<std::size_t>(j * board.cols + i)] = static_cast<int>(k);
+    marker_of_square_[square_index(i, j, board.cols)] = static_cast<int>(k);
     markers_.push_back(std::move(m));
   }
 }
@@ -46,7 +56,7 @@ double BoardPattern::value(double x, double y) const {
   const int j = std::min(static_cast<int>(y / s), board_.rows - 1);
   if ((i + j) % 2 == 0) return 0;
   if (markers_.empty()) return 1;
-  const int k = marker_of_square_[static_cast<std::size_t>(j * board_.cols + i)];
+  const int k = marker_of_square_[square_index(i, j, board_.cols)];
   if (k < 0) return 1;
   const Marker& m = markers_[static_cast<std::size_t>(k)];
   const Eigen::Vector2d d = Eigen::Vector2d(x, y) - m.origin;
@@ -57,7 +67,7 @@ double BoardPattern::value(double x, double y) const {
   const int cells = marker_bits_ + 2;
   const int cu = static_cast<int>(u * cells), cv_ = static_cast<int>(v * cells);
   if (cu < 1 || cv_ < 1 || cu > marker_bits_ || cv_ > marker_bits_) return 0;
-  return m.bits[static_cast<std::size_t>((cv_ - 1) * marker_bits_ + (cu - 1))] ? 1 : 0;
+  return m.bits[square_index(cu - 1, cv_ - 1, marker_bits_)] ? 1 : 0;
 }
 
 std::vector<Eigen::Vector3d> BoardPattern::inner_corners() const {

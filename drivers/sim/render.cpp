@@ -61,6 +61,7 @@ cv::Mat render(const cv::Rect& region, const RenderOptions& options, const Sampl
   cv::Mat image(region.height, region.width, CV_32FC3);
   const int s = options.supersample;
   std::vector<double> offsets;
+  offsets.reserve(static_cast<std::size_t>(std::max(s, 0)));
   for (int i = 0; i < s; ++i) offsets.push_back((i + 0.5) / s - 0.5);
   const double weight = 1.0 / (s * s);
   parallel_rows(region.height, render_threads(options), [&](int r) {

@@ -35,6 +35,7 @@ class RealV4l2System final : public V4l2System {
     }
     std::sort(found.begin(), found.end());
     std::vector<std::string> out;
+    out.reserve(found.size());
     for (auto& [n, path] : found) out.push_back(std::move(path));
     return out;
   }

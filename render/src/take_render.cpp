@@ -301,7 +301,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
 
   // The encoder: images, or the video in parts (each closed, synced and renamed when whole).
   std::optional<fs::path> short_part;
-  std::jthread encoder([&](std::stop_token token) {
+  std::jthread encoder([&](const std::stop_token& token) {
     std::unique_ptr<VideoWriter> writer;
     fs::path open_path;
     VideoTags tags;

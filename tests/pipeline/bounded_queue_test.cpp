@@ -3,8 +3,11 @@
 // render: reader -> renderer -> encoder) that delivers every item once and stops in order.
 
 // g++ 12 warns falsely inside <stop_token> once it inlines stop_source's reference counting
-// (-Wuse-after-free in _M_release_ownership): before any include on purpose.
+// (-Wuse-after-free in _M_release_ownership): before any include on purpose (GCC's own
+// warning, which clang does not know).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wuse-after-free"
+#endif
 
 #include <atomic>
 #include <chrono>
@@ -25,15 +28,13 @@ using namespace std::chrono_literals;
 TEST(BoundedQueue, DropsCountedWhenFullAndDrainsAfterClose) {
   BoundedQueue<int> q(3);
   for (int i = 0; i < 5; ++i) {
-    int v = i;
-    EXPECT_EQ(q.try_push(std::move(v)), i < 3 ? PushResult::ok : PushResult::dropped);
+    EXPECT_EQ(q.try_push(int{i}), i < 3 ? PushResult::ok : PushResult::dropped);
   }
   EXPECT_EQ(q.dropped(), 2u);
   EXPECT_EQ(q.high_water(), 3u);
   q.close();
-  int late = 9;
-  EXPECT_EQ(q.try_push(std::move(late)), PushResult::closed);
-  EXPECT_EQ(q.push(std::move(late)), PushResult::closed);
+  EXPECT_EQ(q.try_push(9), PushResult::closed);
+  EXPECT_EQ(q.push(9), PushResult::closed);
   EXPECT_EQ(q.pop(), 0);
   EXPECT_EQ(q.pop(), 1);
   EXPECT_EQ(q.pop(), 2);
@@ -74,14 +75,14 @@ TEST(BoundedQueue, AStopTokenCancelsAWait) {
 TEST(BoundedQueue, AChainOfStagesDeliversEveryItemOnceInOrderAndStopsWhenItsInputCloses) {
   BoundedQueue<int> in(2);
   BoundedQueue<long> out(2);
-  std::jthread square([&](std::stop_token token) {
+  std::jthread square([&](const std::stop_token& token) {
     while (std::optional<int> v = in.pop(token)) {
       if (out.push(static_cast<long>(*v) * *v, token) != PushResult::ok) break;
     }
     out.close();
   });
   std::vector<long> got;
-  std::jthread sink([&](std::stop_token token) {
+  std::jthread sink([&](const std::stop_token& token) {
     while (std::optional<long> v = out.pop(token)) got.push_back(*v);
   });
   for (int i = 0; i < 1000; ++i) ASSERT_EQ(in.push(int{i}), PushResult::ok);  // back-pressure
@@ -99,7 +100,7 @@ TEST(BoundedQueue, AStageWaitingOnAFullOutputIsStoppedByItsToken) {
   BoundedQueue<int> out(1);  // nobody reads: the stage blocks pushing its second item
   std::atomic<int> refused{0};
   {
-    std::jthread stage([&](std::stop_token token) {
+    std::jthread stage([&](const std::stop_token& token) {
       while (std::optional<int> v = in.pop(token)) {
         if (out.push(int{*v}, token) != PushResult::ok) ++refused;
       }

@@ -21,8 +21,7 @@ TEST(SpscQueue, BehavesLikeABoundedDeque) {
   int next = 0;
   for (int i = 0; i < 10000; ++i) {
     if (rng() % 2 == 0) {
-      int v = next;
-      const bool pushed = q.try_push(std::move(v));
+      const bool pushed = q.try_push(int{next});
       EXPECT_EQ(pushed, model.size() < 8);
       if (pushed) model.push_back(next++);
     } else {
@@ -43,8 +42,9 @@ TEST(SpscQueue, AFailedPushLeavesTheItem) {
   ASSERT_TRUE(q.try_push(std::make_unique<int>(2)));
   auto third = std::make_unique<int>(3);
   EXPECT_FALSE(q.try_push(std::move(third)));
-  ASSERT_NE(third, nullptr);  // NOLINT(bugprone-use-after-move): not moved on failure
-  EXPECT_EQ(*third, 3);
+  // NOLINTNEXTLINE(bugprone-use-after-move): what the test asserts, not moved on failure
+  ASSERT_NE(third, nullptr);
+  EXPECT_EQ(*third, 3);  // NOLINT(bugprone-use-after-move)
   EXPECT_EQ(**q.try_pop(), 1);
 }
 
@@ -53,8 +53,7 @@ TEST(SpscQueue, TwoThreadsExactlyOnceInOrder) {
   constexpr std::uint64_t kCount = 50000;
   std::thread producer([&] {
     for (std::uint64_t i = 0; i < kCount;) {
-      std::uint64_t v = i;
-      if (q.try_push(std::move(v))) {
+      if (q.try_push(std::uint64_t{i})) {
         ++i;
       } else {
         std::this_thread::yield();

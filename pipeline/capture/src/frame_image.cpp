@@ -12,9 +12,9 @@ cv::Mat frame_image(const FrameRef& frame, cv::Mat& scratch) {
   if (info.pixel_format == drivers::PixelFormat::mono16) type = CV_16UC1;
   if (info.pixel_format == drivers::PixelFormat::rgb8) type = CV_8UC3;
   // The ring's frames are immutable: the view is read-only in practice (const_cast for cv::Mat).
-  const cv::Mat view(info.height, info.width, type,
-                     const_cast<std::byte*>(frame.data().data()),  // NOLINT
-                     static_cast<std::size_t>(info.stride));
+  cv::Mat view(info.height, info.width, type,
+               const_cast<std::byte*>(frame.data().data()),  // NOLINT
+               static_cast<std::size_t>(info.stride));
   switch (info.pixel_format) {
     case drivers::PixelFormat::rgb8:
       cv::cvtColor(view, scratch, cv::COLOR_RGB2BGR);

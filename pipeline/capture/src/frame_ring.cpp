@@ -645,7 +645,9 @@ void FrameRing::deliver(const SetRef& set) {
       raise_to(l.queue_high_water_, static_cast<std::uint32_t>(l.queue_.size()));
       l.waker_.notify();
     } else if (l.backlog_size_ < l.backlog_.size()) {
-      // Back-pressure: hold it, in order, until the consumer has room.
+      // Back-pressure: hold it, in order, until the consumer has room. (try_push moves from d
+      // only when it succeeds.)
+      // NOLINTNEXTLINE(bugprone-use-after-move)
       l.backlog_[(l.backlog_head_ + l.backlog_size_) % l.backlog_.size()] = std::move(d);
       ++l.backlog_size_;
       l.lost_run_ = 0;

@@ -51,9 +51,7 @@ class SpscQueue {
       tail_cache_ = tail_.load(std::memory_order_acquire);
       if (head == tail_cache_) return std::nullopt;
     }
-    std::optional<T>& slot = slots_[head & mask_];
-    std::optional<T> item(std::move(slot));
-    slot.reset();
+    std::optional<T> item = std::exchange(slots_[head & mask_], std::nullopt);
     head_.store(head + 1, std::memory_order_release);
     return item;
   }
