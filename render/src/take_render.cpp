@@ -9,6 +9,7 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <mutex>
 #include <sstream>
@@ -141,12 +142,54 @@ Result<SetRange> parse_set_range(std::string_view text, std::uint64_t sets) {
 }
 
 Result<ShardSpec> parse_shard(std::string_view text) {
+  return parse_shard(text, [](const char* name) -> const char* { return std::getenv(name); });
+}
+
+Result<ShardSpec> parse_shard(std::string_view text, const EnvLookup& env) {
   const std::string where = fmt::format("--shard {}", text);
   const auto slash = text.find('/');
-  if (slash == std::string_view::npos) return fail(where, "give I/N, part I of N (0 <= I < N)");
-  const auto i = number(text.substr(0, slash));
+  if (slash == std::string_view::npos) {
+    return fail(where, "give I/N, part I of N (0 <= I < N), or auto/N");
+  }
+  const std::string_view index_text = text.substr(0, slash);
   const auto n = number(text.substr(slash + 1));
-  if (!i || !n) return fail(where, "give I/N, part I of N (0 <= I < N)");
+  std::optional<std::uint64_t> i;
+  if (index_text == "auto" && n && *n > 0) {
+    // The part this task of an array job is (kShardIndexVariables).
+    std::string source;
+    for (const char* name : kShardIndexVariables) {
+      const char* value = env(name);
+      if (value == nullptr || *value == '\0') continue;
+      const auto v = number(value);
+      if (!v) return fail(where, fmt::format("{}='{}' is not a part number", name, value));
+      if (i && *v != *i) {
+        return fail(where, fmt::format("{} and {}={} disagree on the part", source, name, value));
+      }
+      i = v;
+      source = fmt::format("{}={}", name, value);
+    }
+    if (!i) {
+      return fail(where, fmt::format("auto takes the part from {}, {}, {} or {}, and none is set: "
+                                     "run it as a task of an array job, or give I/N",
+                                     kShardIndexVariables[0], kShardIndexVariables[1],
+                                     kShardIndexVariables[2], kShardIndexVariables[3]));
+    }
+    if (*i >= *n) {
+      return fail(where, fmt::format("{} is not one of the {} parts 0..{}: the array's tasks "
+                                     "must be numbered 0 to N-1",
+                                     source, *n, *n - 1));
+    }
+    const char* slurm_id = env("SLURM_ARRAY_TASK_ID");
+    const char* slurm_count = env("SLURM_ARRAY_TASK_COUNT");
+    if (slurm_id != nullptr && slurm_count != nullptr && number(slurm_count) != n) {
+      return fail(where, fmt::format("the Slurm array has SLURM_ARRAY_TASK_COUNT={} tasks, but "
+                                     "this cuts {} parts: submit the array as 0-{}",
+                                     slurm_count, *n, *n - 1));
+    }
+  } else {
+    i = number(index_text);
+  }
+  if (!i || !n) return fail(where, "give I/N, part I of N (0 <= I < N), or auto/N");
   const ShardSpec shard{*i, *n};
   if (shard.count == 0 || shard.index >= shard.count) {
     return fail(where,

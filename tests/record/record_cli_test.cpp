@@ -290,13 +290,15 @@ TEST(RecordCli, ExportsASetForRenderARangeAsPngAndEachCameraAsFfv1) {
   mkv.read(reinterpret_cast<char*>(ebml), 4);
   EXPECT_EQ(ebml[0], 0x1a);  // the EBML magic of Matroska
   EXPECT_EQ(ebml[3], 0xa3);
-  // The container's duration counts the last frame: from the first frame's start to the last
-  // one's end (it shows as long as the one before it), not to the last one's start.
+  // The container's duration counts the last frame: to the last one's end (it shows as long as
+  // the one before it), not to the last one's start. Every camera's file is on the take's time
+  // line (pts 0 is the take's first frame), so a camera whose first frame came a set later (seen
+  // on a loaded machine: cam02 from 33 ms) starts there, and its duration still counts from 0.
   const json info = json_of({"video", "info", (video / "cam02.mkv").string(), "--json", "--pts"});
   const auto pts = info["pts"].get<std::vector<std::int64_t>>();
   ASSERT_GE(pts.size(), 10u) << info.dump();
   ASSERT_EQ(info["time_base"], "1/1000");
-  const double last_start_s = static_cast<double>(pts.back() - pts.front()) / 1000;
+  const double last_start_s = static_cast<double>(pts.back()) / 1000;
   const double last_interval_s = static_cast<double>(pts.back() - pts[pts.size() - 2]) / 1000;
   EXPECT_NEAR(info["duration_s"].get<double>(), last_start_s + last_interval_s, 0.0015)
       << info.dump();

@@ -12,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -26,6 +27,7 @@
 #include "omnicap/pipeline/equirect.h"
 #include "omnicap/record/mcap_reader.h"
 #include "omnicap/record/take.h"
+#include "omnicap/render/take_render.h"
 #include "omnicap/render/video.h"
 #include "support/cli.h"
 #include "support/small_rig.h"
@@ -107,7 +109,7 @@ class TakeRender : public ::testing::Test {
     if (std::find(extra.begin(), extra.end(), "--quality") == extra.end())
       args.insert(args.end(), {"--quality", "preview"});
     args.insert(args.end(), extra.begin(), extra.end());
-    return omnicap(args, send);
+    return omnicap(args, std::move(send));
   }
 
   static inline std::unique_ptr<TempDir> dir_;
@@ -339,7 +341,8 @@ TEST_F(TakeRender, ASetLostInTheTakeRepeatsTheFrameBeforeItAndKeepsTheTimeLine) 
   EXPECT_EQ(info["sets_repeated"], all.size() - left.size());
   EXPECT_EQ(info["sets_rendered"], left.size());
   std::vector<std::uint64_t> lost;
-  for (const auto& [sequence, time] : all) {
+  for (const auto& set : all) {
+    const std::uint64_t sequence = set.first;  // a copy: clang captures no structured binding
     if (std::none_of(left.begin(), left.end(), [&](const auto& s) { return s.first == sequence; }))
       lost.push_back(sequence - all.front().first);
   }
@@ -437,7 +440,7 @@ TEST_F(TakeRender, TwoShardsJoinedAreOneRunAndPartsThatDoNotFitAreRefused) {
     std::vector<std::string> args = {"--segment-sets", "3"};
     if (std::find(extra.begin(), extra.end(), "--crf") == extra.end())
       args.insert(args.end(), {"--crf", "0"});
-    const fs::path file = dir.path() / (name + ".mp4");
+    fs::path file = dir.path() / (name + ".mp4");
     args.insert(args.end(), {"--video", file.string()});
     args.insert(args.end(), extra.begin(), extra.end());
     const auto r = render(take("grey"), dir.path() / name, args);
@@ -482,6 +485,53 @@ TEST_F(TakeRender, TwoShardsJoinedAreOneRunAndPartsThatDoNotFitAreRefused) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr(other.string()));
   EXPECT_FALSE(fs::exists(refused));
+}
+
+// A task of an array job names no part: `--shard auto/N` takes it from the environment the
+// runner sets (here Slurm's variables, as sbatch --array sets them), and renders what
+// `--shard I/N` would.
+TEST_F(TakeRender, AnAutoShardRendersThePartItsArrayTaskIs) {
+  TempDir dir("omnicap-take-auto-shard");
+  const auto args = [&](const std::string& name, const std::string& shard) {
+    return std::vector<std::string>{"render",
+                                    "--take",
+                                    take("grey").string(),
+                                    "--out",
+                                    (dir.path() / name).string(),
+                                    "--quality",
+                                    "preview",
+                                    "--segment-sets",
+                                    "3",
+                                    "--crf",
+                                    "0",
+                                    "--video",
+                                    (dir.path() / (name + ".mp4")).string(),
+                                    "--shard",
+                                    shard};
+  };
+  const auto given = omnicap(args("given", "1/2"));
+  ASSERT_EQ(given.exit_code, 0) << given.err;
+  std::vector<std::string> in_array = {"SLURM_ARRAY_TASK_ID=1", "SLURM_ARRAY_TASK_COUNT=2",
+                                       OMNICAP_CLI_PATH};
+  for (const std::string& arg : args("auto", "auto/2")) in_array.push_back(arg);
+  const auto automatic = run_process("/usr/bin/env", in_array);
+  ASSERT_EQ(automatic.exit_code, 0) << automatic.err;
+  EXPECT_EQ(read_json(dir.path() / "auto" / "render.json").at("sets").at("shard"), "1/2");
+  const auto a = render::decode_video_bgr(dir.path() / "given.mp4");
+  const auto b = render::decode_video_bgr(dir.path() / "auto.mp4");
+  ASSERT_TRUE(a && b);
+  ASSERT_EQ(a->size(), b->size());
+  for (std::size_t i = 0; i < a->size(); ++i)
+    EXPECT_EQ(cv::norm((*a)[i], (*b)[i], cv::NORM_INF), 0) << "frame " << i;
+  // Outside an array job it says where it looked, and writes nothing.
+  std::vector<std::string> outside;
+  for (const char* name : render::kShardIndexVariables) outside.insert(outside.end(), {"-u", name});
+  outside.insert(outside.end(), {OMNICAP_CLI_PATH, "render", "--take", take("grey").string(),
+                                 "--out", (dir.path() / "alone").string(), "--shard", "auto/2"});
+  const auto alone = run_process("/usr/bin/env", outside);
+  EXPECT_EQ(alone.exit_code, 2) << alone.err;
+  EXPECT_THAT(alone.err, HasSubstr("none is set"));
+  EXPECT_FALSE(fs::exists(dir.path() / "alone"));
 }
 
 TEST_F(TakeRender, BadInputIsRefusedWithExitTwoAndNothingUnderTheFinalName) {

@@ -432,7 +432,9 @@ void add_render_command(CLI::App& app) {
                   "equirect: the width W per eye, even (default: the slice width, made even)");
   cmd->add_option("--sets", a->sets, "--take: the set indices A:B (half-open; default all)");
   cmd->add_option("--shard", a->shard,
-                  "--take: part I/N (0 <= I < N) of those sets, cut at whole video parts");
+                  "--take: part I/N (0 <= I < N) of those sets, cut at whole video parts; "
+                  "auto/N: I from an array job's task index (SLURM_ARRAY_TASK_ID, "
+                  "JOB_COMPLETION_INDEX, AWS_BATCH_JOB_ARRAY_INDEX or OMNICAP_SHARD_INDEX)");
   cmd->add_option("--video", a->video,
                   "--take: the video file (.mp4: H.264 or HEVC; .mov: ProRes); without it, an "
                   "image sequence");

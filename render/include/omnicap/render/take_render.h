@@ -25,6 +25,7 @@
 // threads of its own; `progress` is called on the caller's thread; `stop` may be set from any
 // thread (a signal handler included).
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
@@ -63,8 +64,20 @@ struct ShardSpec {
   std::uint64_t index = 0;
   std::uint64_t count = 1;
 };
-/// `--shard I/N`, 0 <= I < N. Fails naming the option.
+/// The environment variables `--shard auto/N` takes its part I from (docs/farm.md): ours, then
+/// the array runners' (Slurm job arrays, Kubernetes Indexed Jobs, AWS Batch array jobs), all
+/// counting from 0. Where more than one is set they must agree.
+inline constexpr std::array<const char*, 4> kShardIndexVariables = {
+    "OMNICAP_SHARD_INDEX", "SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX",
+    "AWS_BATCH_JOB_ARRAY_INDEX"};
+/// A variable's value, or null when it is not set (std::getenv's contract).
+using EnvLookup = std::function<const char*(const char*)>;
+/// `--shard I/N`, 0 <= I < N; or `--shard auto/N`, I from the environment
+/// (kShardIndexVariables; under Slurm, SLURM_ARRAY_TASK_COUNT must be N too). Fails naming the
+/// option and, for auto, the variable and its value.
 [[nodiscard]] Result<ShardSpec> parse_shard(std::string_view text);
+/// The same, reading the environment through `env` (tests).
+[[nodiscard]] Result<ShardSpec> parse_shard(std::string_view text, const EnvLookup& env);
 /// The I-th of N contiguous, near-equal parts of `range`, cut only at multiples of `unit` set
 /// indices (the video's parts). Fails when the range has fewer units than N.
 [[nodiscard]] Result<SetRange> shard_range(SetRange range, ShardSpec shard, std::uint64_t unit);
