@@ -18,6 +18,7 @@
 #include <utility>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -169,10 +170,9 @@ Result<ShardSpec> parse_shard(std::string_view text, const EnvLookup& env) {
       source = fmt::format("{}={}", name, value);
     }
     if (!i) {
-      return fail(where, fmt::format("auto takes the part from {}, {}, {} or {}, and none is set: "
-                                     "run it as a task of an array job, or give I/N",
-                                     kShardIndexVariables[0], kShardIndexVariables[1],
-                                     kShardIndexVariables[2], kShardIndexVariables[3]));
+      return fail(where, fmt::format("auto takes the part from one of {}, and none is set: run it "
+                                     "as a task of an array job, or give I/N",
+                                     fmt::join(kShardIndexVariables, ", ")));
     }
     if (*i >= *n) {
       return fail(where, fmt::format("{} is not one of the {} parts 0..{}: the array's tasks "
