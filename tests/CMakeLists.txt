@@ -85,7 +85,7 @@ add_test(NAME layout/layering_catches_violations
          COMMAND "${PROJECT_SOURCE_DIR}/scripts/check-layering" "${CMAKE_CURRENT_BINARY_DIR}/layering-fixture")
 # One planted violation per rule; the order is the script's (layers bottom to top, then tools/).
 set_tests_properties(layout/layering_catches_violations PROPERTIES PASS_REGULAR_EXPRESSION
-  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/.*pipeline/capture/uses_stereo\\.cpp:3: pipeline/capture/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*pipeline/stereo/uses_drivers\\.cpp:3: pipeline/stereo/ must not include omnicap/drivers/.*calib/uses_drivers\\.cpp:2: calib/ must not include omnicap/drivers/.*calib/uses_live_preview\\.cpp:3: calib/ must not include omnicap/pipeline/live_preview\\.h \\(pipeline/\\).*record/uses_stereo\\.cpp:3: record/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*render/uses_live_preview\\.cpp:3: render/ must not include omnicap/pipeline/live_preview\\.h \\(pipeline/\\).*preview/uses_record\\.cpp:2: preview/ must not include omnicap/record/.*record/uses_tools\\.cpp:3: record/ must not include the CLI's sources")
+  "core/uses_config\\.cpp:2: core/ must not include omnicap/config/.*config/uses_drivers\\.cpp:2: config/ must not include omnicap/drivers/.*pipeline/capture/uses_stereo\\.cpp:3: pipeline/capture/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*pipeline/stereo/uses_drivers\\.cpp:3: pipeline/stereo/ must not include omnicap/drivers/.*calib/uses_drivers\\.cpp:2: calib/ must not include omnicap/drivers/.*calib/uses_live_preview\\.cpp:3: calib/ must not include omnicap/pipeline/live_preview\\.h \\(pipeline/\\).*record/uses_stereo\\.cpp:3: record/ must not include omnicap/pipeline/flow\\.h \\(pipeline/stereo/\\).*render/uses_live_preview\\.cpp:3: render/ must not include omnicap/pipeline/live_preview\\.h \\(pipeline/\\).*farm/uses_drivers\\.cpp:2: farm/ must not include omnicap/drivers/.*preview/uses_record\\.cpp:2: preview/ must not include omnicap/record/.*record/uses_tools\\.cpp:3: record/ must not include the CLI's sources")
 # The fixture's files end in .txt in the repo so that no glob builds them; copy them as .cpp/.h.
 file(GLOB_RECURSE layering_fixture RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture"
      "${CMAKE_CURRENT_SOURCE_DIR}/layout/fixture/*.txt")
@@ -132,6 +132,13 @@ omnicap_test_area(render SERIAL DEPS omnicap::render omnicap::record omnicap::pi
                                      fmt::fmt nlohmann_json::nlohmann_json opencv_core
                                      opencv_imgcodecs opencv_imgproc)
 add_dependencies(test_render omnicap)
+# The farm (issue 29): its plan and Slurm's output read in process, and `omnicap farm` on a real
+# one-node Slurm cluster that the test starts (munged, slurmctld, slurmd; its files under the
+# build folder), rendering takes that `omnicap record` films: alone, like render/.
+omnicap_test_area(farm SERIAL DEPS omnicap::farm omnicap::render omnicap::config fmt::fmt
+                                   nlohmann_json::nlohmann_json opencv_core)
+target_compile_definitions(test_farm PRIVATE OMNICAP_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}")
+add_dependencies(test_farm omnicap)
 # omnicapd (issue 9): its state machine and config in process; the real daemon process driven
 # through the omnicap CLI and raw HTTP, its notify protocol and its systemd unit. Real time and
 # real processes: alone, like capture/ and record/.

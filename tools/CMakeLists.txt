@@ -2,7 +2,7 @@
 # arguments and formatting results.
 file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp")
 add_executable(omnicap ${sources})
-target_link_libraries(omnicap PRIVATE omnicap::preview omnicap::render omnicap::record omnicap::calib omnicap::pipeline omnicap::rig_cameras omnicap::drivers omnicap::config omnicap::core CLI11::CLI11
+target_link_libraries(omnicap PRIVATE omnicap::preview omnicap::farm omnicap::render omnicap::record omnicap::calib omnicap::pipeline omnicap::rig_cameras omnicap::drivers omnicap::config omnicap::core CLI11::CLI11
                                       nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt
                                       opencv_core opencv_imgproc opencv_imgcodecs
                                       yaml-cpp)

@@ -79,6 +79,12 @@ std::string part_name(std::uint64_t first, std::uint64_t end, VideoCodec codec, 
                      container_extension(codec));
 }
 
+/// The end of the video part that starts at set index `first` of `range`: parts end at multiples
+/// of `unit`, or where the range does.
+std::uint64_t part_end(std::uint64_t first, SetRange range, std::uint64_t unit) {
+  return std::min(range.end, (first / unit + 1) * unit);
+}
+
 /// A rendered frame on its way to the encoder.
 struct EncodeItem {
   std::uint64_t index = 0;
@@ -218,6 +224,24 @@ double TakeRenderReport::sets_per_s() const {
   return pipeline_ms > 0 ? static_cast<double>(frames) / (pipeline_ms / 1e3) : 0;
 }
 
+std::uint64_t sets_completed(const fs::path& out_dir, SetRange range, std::uint64_t segment_sets,
+                             std::optional<VideoCodec> video_codec) {
+  const std::uint64_t unit = std::max<std::uint64_t>(1, segment_sets);
+  std::error_code ec;
+  std::uint64_t done = range.first;
+  if (video_codec) {
+    const fs::path state_dir = out_dir / kStateDir;
+    while (done < range.end) {
+      const std::uint64_t end = part_end(done, range, unit);
+      if (!fs::exists(state_dir / part_name(done, end, *video_codec, true), ec)) break;
+      done = end;
+    }
+  } else {
+    while (done < range.end && fs::exists(out_dir / sequence_file_name(done), ec)) ++done;
+  }
+  return done - range.first;
+}
+
 std::string sequence_file_name(std::uint64_t index) {
   return fmt::format("stereo_tb_{:06d}.png", index);
 }
@@ -304,7 +328,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     }
     for (const fs::path& p : redone) fs::remove(p, ec);
     while (resume < o.range.end) {
-      const std::uint64_t end = std::min(o.range.end, (resume / unit + 1) * unit);
+      const std::uint64_t end = part_end(resume, o.range, unit);
       const fs::path part = state_dir / part_name(resume, end, codec, true);
       if (!fs::exists(part, ec)) break;
       auto info = probe_video(part);
@@ -348,13 +372,13 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     std::unique_ptr<VideoWriter> writer;
     fs::path open_path;
     VideoTags tags;
-    std::uint64_t part_end = 0;
+    std::uint64_t open_end = 0;  // the end of the part being written
     std::int64_t last_pts = -1;
     const auto period = std::max<std::int64_t>(
         1, static_cast<std::int64_t>(std::llround(take.period_s * kVideoTicksPerSecond)));
     const auto open_part = [&](const EncodeItem& item) -> Result<void> {
-      part_end = std::min(o.range.end, (item.index / unit + 1) * unit);
-      tags = {take.take_id, item.index, part_end - item.index, item.ticks,
+      open_end = part_end(item.index, o.range, unit);
+      tags = {take.take_id, item.index, open_end - item.index, item.ticks,
               std::string(to_string(o.projection))};
       VideoSettings vs;
       vs.codec = codec;
@@ -370,7 +394,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
       }
       vs.tags = tags;
       // Its extension last: the muxer goes by it.
-      open_path = state_dir / (".open-" + part_name(item.index, part_end, codec, true));
+      open_path = state_dir / (".open-" + part_name(item.index, open_end, codec, true));
       auto w = VideoWriter::create(open_path, vs);
       if (!w) return tl::unexpected(w.error());
       writer = std::move(*w);
@@ -416,7 +440,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
           return fail(path.string(), "cannot write the image" + (e ? ": " + e.message() : ""));
         return {};
       }
-      if (writer && item.index >= part_end) {
+      if (writer && item.index >= open_end) {
         if (auto r = close_part(); !r) return r;
       }
       if (!writer) {

@@ -66,6 +66,7 @@ int main(int argc, char** argv) {
   add_record_command(app);
   add_take_commands(app);
   add_video_commands(app);
+  add_farm_commands(app);
   add_cameras_command(app);
   add_preview_command(app);
   add_daemon_commands(app);

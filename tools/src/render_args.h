@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "omnicap/config/rig.h"
@@ -47,6 +48,25 @@ struct RenderArgs {
   std::string preset = "medium";
   unsigned segment_sets = 150;
 };
+
+/// Which command the options are for (their help texts differ).
+enum class RenderOptionsOf { render, farm };
+/// The options that decide how a take renders, which `render` and `farm submit` share: --rig,
+/// --take-shard, --quality, --method, --ipd-mm, --scale, --threads, --no-skip-flow,
+/// --projection, --crop, --width, --sets, --codec, --crf, --preset, --segment-sets.
+void add_shared_render_options(CLI::App& cmd, RenderArgs& a, RenderOptionsOf of);
+/// Those of them that differ from their defaults, as `omnicap render` arguments again (a farm's
+/// parts get them).
+[[nodiscard]] std::vector<std::string> shared_render_arguments(const RenderArgs& a);
+
+/// A take's render with every option checked (BadInput) and the take opened, before anything is
+/// written.
+struct PreparedTakeRender {
+  render::TakeSource take;
+  render::TakeRenderOptions options;
+  std::optional<render::ShardSpec> shard;
+};
+[[nodiscard]] PreparedTakeRender prepare_take_render(const RenderArgs& a);
 
 /// The renderer's settings from the options, each checked with the option's name (BadInput).
 [[nodiscard]] pipeline::RenderSettings settings_of(const RenderArgs& a, const config::Rig& rig);

@@ -386,6 +386,56 @@ void run_render(const RenderArgs& a) {
 
 }  // namespace
 
+void add_shared_render_options(CLI::App& cmd, RenderArgs& a, RenderOptionsOf of) {
+  const bool render = of == RenderOptionsOf::render;
+  cmd.add_option("--rig", a.rig_path,
+                 render ? "Rig file (default: --frames the built-in sim16, --take the take's own)"
+                        : "Rig file (default: the take's own), such as a calibrated one");
+  cmd.add_option("--take-shard", a.shard_dirs,
+                 "A folder of the take's segments on another disk (record --shard); repeatable");
+  cmd.add_option("--quality", a.quality, "Flow quality: preview, balanced or best")
+      ->capture_default_str();
+  cmd.add_option("--method", a.method,
+                 "slice-mapping, reference, homography-only, nearest-camera or depth-sgbm")
+      ->capture_default_str();
+  cmd.add_option("--ipd-mm", a.ipd_mm, "Interpupillary distance of the eyes")
+      ->capture_default_str();
+  cmd.add_option("--scale", a.scale, "Working scale S of the ideal camera, 0 < S <= 1")
+      ->capture_default_str();
+  cmd.add_option("--threads", a.threads,
+                 render ? "Render threads (0: one per core)"
+                        : "Render threads of each part (0: one per core it is given)")
+      ->capture_default_str();
+  cmd.add_flag("--no-skip-flow", a.no_skip_flow,
+               "Compute the flow even where the pre-aligned neighbours already agree");
+  cmd.add_option("--projection", a.projection,
+                 render ? "cylindrical (the slices as they are; --frames' default) or equirect "
+                          "(the full sphere, 2:1 per eye; --take's default)"
+                        : "equirect (the full sphere, 2:1 per eye; the default) or cylindrical "
+                          "(the slices as they are)");
+  cmd.add_flag("--crop", a.crop,
+               "equirect: only the rows with content (the video's metadata carries the crop)");
+  cmd.add_option("--width", a.width,
+                 "equirect: the width W per eye, even (default: the slice width, made even)");
+  cmd.add_option("--sets", a.sets,
+                 render ? "--take: the set indices A:B (half-open; default all)"
+                        : "The set indices A:B (half-open; default all)");
+  cmd.add_option("--codec", a.codec,
+                 render ? "h264, hevc or prores (default: prores for .mov, else h264)"
+                        : "h264, hevc (the video take.mp4) or prores (take.mov); default h264");
+  cmd.add_option("--crf", a.crf,
+                 "H.264/HEVC quality: constant rate factor (default 18 / 20; 0 "
+                 "with h264: lossless)");
+  cmd.add_option("--preset", a.preset, "x264/x265 speed preset (ultrafast .. veryslow)")
+      ->capture_default_str();
+  cmd.add_option("--segment-sets", a.segment_sets,
+                 render ? "--take --video: sets per resumable part of the video (a restart "
+                          "redoes at most one part)"
+                        : "Sets per resumable part of the video (a restart redoes at most one "
+                          "part; a farm's parts are whole ones)")
+      ->capture_default_str();
+}
+
 void add_render_command(CLI::App& app) {
   auto a = std::make_shared<RenderArgs>();
   CLI::App* cmd = app.add_subcommand(
@@ -397,40 +447,16 @@ void add_render_command(CLI::App& app) {
       "OUT/stereo_tb_NNNNNN.png, one per set index, and render.json; started again with the same "
       "command it continues where it stopped. Files appear only when complete, render.json "
       "last.");
-  cmd->add_option("--rig", a->rig_path,
-                  "Rig file (default: --frames the built-in sim16, --take the take's own)");
   auto* frames =
       cmd->add_option("--frames", a->frames_dir, "Directory holding <id>.png per camera");
   auto* take = cmd->add_option("--take", a->take_dir, "A recorded take's folder");
   frames->excludes(take);
-  cmd->add_option("--take-shard", a->shard_dirs,
-                  "A folder of the take's segments on another disk (record --shard); repeatable");
   cmd->add_option("--out", a->out_dir, "Output directory (created when missing)")->required();
-  cmd->add_option("--quality", a->quality, "Flow quality: preview, balanced or best")
-      ->capture_default_str();
-  cmd->add_option("--method", a->method,
-                  "slice-mapping, reference, homography-only, nearest-camera or depth-sgbm")
-      ->capture_default_str();
-  cmd->add_option("--ipd-mm", a->ipd_mm, "Interpupillary distance of the eyes")
-      ->capture_default_str();
-  cmd->add_option("--scale", a->scale, "Working scale S of the ideal camera, 0 < S <= 1")
-      ->capture_default_str();
+  add_shared_render_options(*cmd, *a, RenderOptionsOf::render);
   cmd->add_option("--slices", a->slices,
                   "Also K head-motion slices at omega evenly spaced over [-W, W] (K >= 2; "
                   "--frames)");
   cmd->add_option("--max-omega-deg", a->max_omega_deg, "W for --slices, in degrees");
-  cmd->add_option("--threads", a->threads, "Render threads (0: one per core)")
-      ->capture_default_str();
-  cmd->add_flag("--no-skip-flow", a->no_skip_flow,
-                "Compute the flow even where the pre-aligned neighbours already agree");
-  cmd->add_option("--projection", a->projection,
-                  "cylindrical (the slices as they are; --frames' default) or equirect (the "
-                  "full sphere, 2:1 per eye; --take's default)");
-  cmd->add_flag("--crop", a->crop,
-                "equirect: only the rows with content (the video's metadata carries the crop)");
-  cmd->add_option("--width", a->width,
-                  "equirect: the width W per eye, even (default: the slice width, made even)");
-  cmd->add_option("--sets", a->sets, "--take: the set indices A:B (half-open; default all)");
   cmd->add_option("--shard", a->shard,
                   "--take: part I/N (0 <= I < N) of those sets, cut at whole video parts; "
                   "auto/N: I from an array job's task index (SLURM_ARRAY_TASK_ID, "
@@ -438,17 +464,6 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--video", a->video,
                   "--take: the video file (.mp4: H.264 or HEVC; .mov: ProRes); without it, an "
                   "image sequence");
-  cmd->add_option("--codec", a->codec,
-                  "h264, hevc or prores (default: prores for .mov, else h264)");
-  cmd->add_option("--crf", a->crf,
-                  "H.264/HEVC quality: constant rate factor (default 18 / 20; 0 "
-                  "with h264: lossless)");
-  cmd->add_option("--preset", a->preset, "x264/x265 speed preset (ultrafast .. veryslow)")
-      ->capture_default_str();
-  cmd->add_option("--segment-sets", a->segment_sets,
-                  "--take --video: sets per resumable part of the video (a restart redoes at "
-                  "most one part)")
-      ->capture_default_str();
   cmd->add_flag("--json", a->json, "Also print render.json on stdout");
   cmd->callback([a] {
     if (!a->take_dir.empty()) {

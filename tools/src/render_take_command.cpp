@@ -138,8 +138,39 @@ std::string fingerprint(const RenderArgs& a, const render::TakeSource& take,
 
 }  // namespace
 
-void run_render_take(const RenderArgs& a) {
-  render::log_ffmpeg_errors_only();
+std::vector<std::string> shared_render_arguments(const RenderArgs& a) {
+  const RenderArgs defaults;
+  std::vector<std::string> args;
+  const auto text = [&](const char* option, const std::string& value, const std::string& fallback) {
+    if (value != fallback) args.insert(args.end(), {option, value});
+  };
+  // Numbers in their shortest form that reads back as the same value ({} of fmt).
+  const auto number = [&](const char* option, auto value, auto fallback) {
+    if (value != fallback) args.insert(args.end(), {option, fmt::format("{}", value)});
+  };
+  const auto flag = [&](const char* option, bool value) {
+    if (value) args.emplace_back(option);
+  };
+  text("--rig", a.rig_path, defaults.rig_path);
+  for (const std::string& dir : a.shard_dirs) args.insert(args.end(), {"--take-shard", dir});
+  text("--quality", a.quality, defaults.quality);
+  text("--method", a.method, defaults.method);
+  number("--ipd-mm", a.ipd_mm, defaults.ipd_mm);
+  number("--scale", a.scale, defaults.scale);
+  number("--threads", a.threads, defaults.threads);
+  flag("--no-skip-flow", a.no_skip_flow);
+  text("--projection", a.projection, defaults.projection);
+  flag("--crop", a.crop);
+  number("--width", a.width, defaults.width);
+  text("--sets", a.sets, defaults.sets);
+  text("--codec", a.codec, defaults.codec);
+  if (a.crf) args.insert(args.end(), {"--crf", std::to_string(*a.crf)});
+  text("--preset", a.preset, defaults.preset);
+  number("--segment-sets", a.segment_sets, defaults.segment_sets);
+  return args;
+}
+
+PreparedTakeRender prepare_take_render(const RenderArgs& a) {
   if (a.slices || a.max_omega_deg)
     throw BadInput("--slices goes with --frames (a take's video holds the two eyes)");
   const auto projection = value_or_bad_input(
@@ -155,19 +186,19 @@ void run_render_take(const RenderArgs& a) {
     rig_label = loaded.label;
   }
   std::vector<fs::path> shard_dirs(a.shard_dirs.begin(), a.shard_dirs.end());
-  const render::TakeSource take = value_or_bad_input(render::open_take_source(
-      record::TakeLocation(a.take_dir, shard_dirs), rig_override, rig_label));
-
-  for (const std::string& w : take.warnings) fmt::print(stderr, "render: warning: {}\n", w);
-
-  render::TakeRenderOptions o;
+  PreparedTakeRender p{value_or_bad_input(render::open_take_source(
+                           record::TakeLocation(a.take_dir, shard_dirs), rig_override, rig_label)),
+                       {},
+                       std::nullopt};
+  const render::TakeSource& take = p.take;
+  render::TakeRenderOptions& o = p.options;
   o.settings = settings_of(a, take.rig);
   o.range = a.sets.empty() ? render::SetRange{0, take.sets()}
                            : value_or_bad_input(render::parse_set_range(a.sets, take.sets()));
-  std::optional<render::ShardSpec> shard;
   if (!a.shard.empty()) {
-    shard = value_or_bad_input(render::parse_shard(a.shard));
-    o.range = value_or_bad_input(render::shard_range(o.range, *shard, video ? a.segment_sets : 1));
+    p.shard = value_or_bad_input(render::parse_shard(a.shard));
+    o.range =
+        value_or_bad_input(render::shard_range(o.range, *p.shard, video ? a.segment_sets : 1));
   }
   o.projection = projection;
   o.width = a.width;
@@ -176,6 +207,18 @@ void run_render_take(const RenderArgs& a) {
   o.out_dir = a.out_dir;
   o.segment_sets = a.segment_sets;
   o.fingerprint = fingerprint(a, take, o.range, projection, video);
+  return p;
+}
+
+void run_render_take(const RenderArgs& a) {
+  render::log_ffmpeg_errors_only();
+  const PreparedTakeRender prepared = prepare_take_render(a);
+  const render::TakeSource& take = prepared.take;
+  const render::TakeRenderOptions& o = prepared.options;
+  const std::optional<render::ShardSpec>& shard = prepared.shard;
+  const render::Projection projection = o.projection;
+  const std::optional<render::VideoOutput>& video = o.video;
+  for (const std::string& w : take.warnings) fmt::print(stderr, "render: warning: {}\n", w);
 
   fmt::print(
       stderr, "render: {} ({} sets, {}), sets {}:{}{} -> {}\n", a.take_dir, take.sets(),

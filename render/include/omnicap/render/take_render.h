@@ -154,6 +154,15 @@ struct TakeRenderProgress {
     const TakeSource& take, const TakeRenderOptions& options,
     const std::function<void(const TakeRenderProgress&)>& progress, const std::atomic<bool>& stop);
 
+/// The sets of `range` a render into `out_dir` has completed so far, counted from the range's
+/// start as a resumed run would count them: the video parts its state folder has closed
+/// (`video_codec`; parts of `segment_sets` sets) or, for an image sequence (none), its images.
+/// Only the names are looked at, not the files (render_take() checks each part before it builds
+/// on it): a progress figure for a render that runs elsewhere, such as a farm's part.
+[[nodiscard]] std::uint64_t sets_completed(const std::filesystem::path& out_dir, SetRange range,
+                                           std::uint64_t segment_sets,
+                                           std::optional<VideoCodec> video_codec);
+
 /// OUTDIR/stereo_tb_NNNNNN.png for set index i.
 [[nodiscard]] std::string sequence_file_name(std::uint64_t index);
 
