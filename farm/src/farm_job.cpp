@@ -43,8 +43,8 @@ std::string header(const FarmJob& job, std::string_view what) {
   return fmt::format(
       "#!/bin/bash\n"
       "# omnicap farm: {} of take {} ({}), sets {}:{} in {} parts (docs/farm.md).\n"
-      "# Written by `omnicap farm submit`; the plan is {}. `omnicap farm resume {}` submits\n"
-      "# it again for the parts that failed.\n",
+      "# Written by `omnicap farm submit`; the plan: {}\n"
+      "# `omnicap farm resume {}` submits it again for the parts that failed.\n",
       what, r.take_id, r.take.string(), r.sets.first, r.sets.end, job.parts.size(),
       job.farm_file().string(), shell_words({r.out_dir.string()}));
 }

@@ -39,7 +39,8 @@ std::vector<std::string> render_options(const std::string& quality) {
   return {"--quality", quality, "--segment-sets", "3", "--crf", "0"};
 }
 
-class FarmOnSlurm : public ::testing::Test {
+/// Takes that `omnicap record` films once per suite, and running the farm commands on them.
+class FarmTakes : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = std::make_unique<TempDir>("omnicap-farm");
@@ -48,15 +49,8 @@ class FarmOnSlurm : public ::testing::Test {
     // Larger frames, for parts that take seconds.
     ASSERT_TRUE(config::save_rig_file(small_rig(8, 256, 110), dir_->path() / "rig-256.yaml"));
     record("short", "1.2");
-    cluster_ = std::make_unique<SlurmCluster>(fs::path(OMNICAP_TEST_BUILD_DIR) /
-                                              fmt::format("farm-slurm-{}", ::getpid()));
-    why_not_ = cluster_->start();
   }
-  static void TearDownTestSuite() {
-    cluster_.reset();
-    dir_.reset();
-  }
-  void SetUp() override { ASSERT_TRUE(why_not_.empty()) << "Slurm did not start: " << why_not_; }
+  static void TearDownTestSuite() { dir_.reset(); }
 
   static fs::path take(const std::string& name) { return dir_->path() / ("take-" + name); }
 
@@ -129,7 +123,24 @@ class FarmOnSlurm : public ::testing::Test {
   }
 
   static inline std::unique_ptr<TempDir> dir_;
-  static inline std::unique_ptr<SlurmCluster> cluster_;
+  static inline std::unique_ptr<SlurmCluster> cluster_;  // FarmOnSlurm's
+};
+
+/// The same, with a one-node Slurm cluster of the suite's own.
+class FarmOnSlurm : public FarmTakes {
+ protected:
+  static void SetUpTestSuite() {
+    FarmTakes::SetUpTestSuite();
+    cluster_ = std::make_unique<SlurmCluster>(fs::path(OMNICAP_TEST_BUILD_DIR) /
+                                              fmt::format("farm-slurm-{}", ::getpid()));
+    why_not_ = cluster_->start();
+  }
+  static void TearDownTestSuite() {
+    cluster_.reset();
+    FarmTakes::TearDownTestSuite();
+  }
+  void SetUp() override { ASSERT_TRUE(why_not_.empty()) << "Slurm did not start: " << why_not_; }
+
   static inline std::string why_not_;
 };
 
@@ -233,7 +244,8 @@ TEST_F(FarmOnSlurm, APartCancelledWhileItRendersIsResumedWithTheSameResult) {
   expect_same_video(single_render("long", "single-long", "best"), out / "take.mp4");
 }
 
-TEST_F(FarmOnSlurm, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
+// No cluster: nothing here may reach Slurm.
+TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
   const fs::path out = dir_->path() / "farm-bad";
   struct Case {
     std::vector<std::string> args;

@@ -94,7 +94,9 @@ void check_slurm_request(const farm::SlurmRequest& s) {
   }
 }
 
-std::string eta_text(const std::optional<double>& eta_s) {
+std::string eta_text(const farm::FarmStatus& status) {
+  if (status.sets_done == status.sets_total) return "every set done";
+  const std::optional<double>& eta_s = status.eta_s;
   if (!eta_s) return "ETA unknown (nothing done yet)";
   const auto s = static_cast<long long>(*eta_s + 0.5);
   if (s >= 3600) return fmt::format("ETA {}h{:02d}m", s / 3600, (s / 60) % 60);
@@ -163,7 +165,7 @@ void run_submit(FarmArgs& a) {
   all.merge_again = true;
 
   if (a.dry_run) {
-    fmt::print("# {}\n{}\n# {}\n{}\n# submitted as (the merge job after the array's id):\n",
+    fmt::print("# {}\n{}\n# {}\n{}\n# submitted as (ARRAY: the job id the first sbatch answers):\n",
                job.render_script().string(), farm::render_batch_script(job),
                job.merge_script().string(), farm::merge_batch_script(job));
     const farm::SbatchArguments args = farm::sbatch_arguments(all);
@@ -247,8 +249,7 @@ void run_status(const FarmArgs& a) {
   fmt::print(
       "parts: {} done, {} running, {} pending, {} failed; sets {}/{}, {:.2f} sets/s over "
       "the farm since it was submitted, {}\n",
-      s.done, s.running, s.pending, s.failed, s.sets_done, s.sets_total, s.sets_per_s,
-      eta_text(s.eta_s));
+      s.done, s.running, s.pending, s.failed, s.sets_done, s.sets_total, s.sets_per_s, eta_text(s));
   fmt::print("merge: {} -> {}{}\n",
              s.merge_job.empty() ? std::string("not submitted")
                                  : fmt::format("job {} {}", s.merge_job,
