@@ -85,7 +85,7 @@ class FarmTakes : public ::testing::Test {
   /// One process's render of the same sets, as the reference.
   static fs::path single_render(const std::string& take_name, const std::string& name,
                                 const std::string& quality = "preview") {
-    const fs::path video = dir_->path() / (name + ".mp4");
+    fs::path video = dir_->path() / (name + ".mp4");
     if (fs::exists(video)) return video;
     std::vector<std::string> args = {
         "render",  "--take",      take(take_name).string(), "--out", (dir_->path() / name).string(),

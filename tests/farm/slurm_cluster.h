@@ -76,6 +76,9 @@ class SlurmCluster {
       return "munged did not start: " + tail("munged.log") + tail("munged.out");
 
     conf_ = path("slurm.conf");
+    const int controller_port = free_port();
+    const int node_port = free_port();
+    if (controller_port == 0 || node_port == 0) return "no free TCP port on 127.0.0.1";
     std::ofstream(conf_) << fmt::format(
         "ClusterName=omnicaptest\n"
         "SlurmctldHost=localhost(127.0.0.1)\n"
@@ -93,7 +96,7 @@ class SlurmCluster {
         "KillWait=10\n"
         "NodeName=localhost NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN\n"
         "PartitionName=test Nodes=localhost Default=YES MaxTime=INFINITE State=UP\n",
-        socket_, free_port(), free_port(), dir_.string());
+        socket_, controller_port, node_port, dir_.string());
     ::setenv("SLURM_CONF", conf_.c_str(), 1);
     slurmctld_ = spawn({"/usr/sbin/slurmctld", "-D", "-f", conf_}, "slurmctld.out");
     slurmd_ = spawn({"/usr/sbin/slurmd", "-D", "-f", conf_, "-N", "localhost"}, "slurmd.out");
@@ -164,11 +167,11 @@ class SlurmCluster {
     addr.sin_family = AF_INET;
     addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     addr.sin_port = 0;
-    ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
     socklen_t size = sizeof addr;
-    ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &size);
+    const bool bound = ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0 &&
+                       ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &size) == 0;
     ::close(fd);
-    return ntohs(addr.sin_port);
+    return bound ? ntohs(addr.sin_port) : 0;
   }
 
   std::filesystem::path dir_;

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -55,11 +56,11 @@ farm::Slurm find_slurm() {
 fs::path omnicap_executable(const std::string& given) {
   if (given.empty()) {
     std::error_code ec;
-    const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+    fs::path self = fs::read_symlink("/proc/self/exe", ec);
     if (ec) throw BadInput("cannot tell where this omnicap is (/proc/self/exe): give --omnicap");
     return self;
   }
-  const fs::path p(given);
+  fs::path p(given);
   if (!p.is_absolute()) {
     throw BadInput(
         fmt::format("--omnicap {}: a relative path: give the absolute path at which "
@@ -98,7 +99,7 @@ std::string eta_text(const farm::FarmStatus& status) {
   if (status.sets_done == status.sets_total) return "every set done";
   const std::optional<double>& eta_s = status.eta_s;
   if (!eta_s) return "ETA unknown (nothing done yet)";
-  const auto s = static_cast<long long>(*eta_s + 0.5);
+  const long long s = std::llround(*eta_s);
   if (s >= 3600) return fmt::format("ETA {}h{:02d}m", s / 3600, (s / 60) % 60);
   if (s >= 60) return fmt::format("ETA {}m{:02d}s", s / 60, s % 60);
   return fmt::format("ETA {} s", s);
