@@ -9,6 +9,8 @@
 #include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
+#include "write_file.h"
+
 namespace omnicap::farm {
 
 namespace fs = std::filesystem;
@@ -273,17 +275,21 @@ Result<void> save_farm_job(const FarmJob& job) {
       {"merge_log", job.merge_log().string()},
       {"submissions", submissions},
   };
-  const fs::path file = job.farm_file();
-  const fs::path temp = file.string() + ".tmp";
+  return write_file_atomically(job.farm_file(), j.dump(2) + "\n");
+}
+
+Result<void> write_file_atomically(const fs::path& path, const std::string& text, fs::perms perms) {
+  const fs::path temp = path.string() + ".tmp";
   {
     std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out << j.dump(2) << "\n";
+    out << text;
     out.close();
     if (!out) return fail(temp.string(), "cannot write");
   }
   std::error_code ec;
-  fs::rename(temp, file, ec);
-  if (ec) return fail(file.string(), "cannot write: " + ec.message());
+  fs::permissions(temp, perms, ec);
+  fs::rename(temp, path, ec);
+  if (ec) return fail(path.string(), "cannot write: " + ec.message());
   return {};
 }
 

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "omnicap/render/video.h"
+#include "write_file.h"
 
 namespace omnicap::farm {
 
@@ -173,25 +174,6 @@ SbatchArguments sbatch_arguments(const ResumePlan& plan) {
   return a;
 }
 
-namespace {
-
-Result<void> write_file(const fs::path& path, const std::string& text, fs::perms perms) {
-  const fs::path temp = path.string() + ".tmp";
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) return fail(temp.string(), "cannot write");
-  }
-  std::error_code ec;
-  fs::permissions(temp, perms, ec);
-  fs::rename(temp, path, ec);
-  if (ec) return fail(path.string(), "cannot write: " + ec.message());
-  return {};
-}
-
-}  // namespace
-
 Result<Submission> submit_farm(FarmJob& job, const Slurm& slurm, const ResumePlan& plan,
                                std::int64_t now_unix_s) {
   std::error_code ec;
@@ -201,9 +183,9 @@ Result<Submission> submit_farm(FarmJob& job, const Slurm& slurm, const ResumePla
   }
   const auto executable = fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
                           fs::perms::others_read | fs::perms::others_exec;
-  if (auto w = write_file(job.render_script(), render_batch_script(job), executable); !w)
+  if (auto w = write_file_atomically(job.render_script(), render_batch_script(job), executable); !w)
     return tl::unexpected(w.error());
-  if (auto w = write_file(job.merge_script(), merge_batch_script(job), executable); !w)
+  if (auto w = write_file_atomically(job.merge_script(), merge_batch_script(job), executable); !w)
     return tl::unexpected(w.error());
 
   const SbatchArguments args = sbatch_arguments(plan);
