@@ -157,10 +157,14 @@ TEST_F(FarmOnSlurm, ATakeInFourPartsMergesIntoTheVideoOfOneRender) {
   wait_for_video(out);
 
   const json s = status(out);
+  const fs::path single = single_render("short", "single-short");
+  // Recording in real time, a take of 1.2 s at 10 fps holds 12 or 13 sets.
+  const int sets =
+      read_json(dir_->path() / "single-short" / "render.json").at("sets").at("take_sets");
   EXPECT_EQ(s.at("done"), 4);
   EXPECT_EQ(s.at("failed"), 0);
-  EXPECT_EQ(s.at("sets_done"), 12);
-  EXPECT_EQ(s.at("sets_total"), 12);
+  EXPECT_EQ(s.at("sets_done"), sets);
+  EXPECT_EQ(s.at("sets_total"), sets);
   EXPECT_EQ(s.at("merge").at("job"), ids.at("merge_job"));
   EXPECT_EQ(s.at("merge").at("slurm_state"), "COMPLETED");
   for (const json& p : s.at("parts")) {
@@ -173,11 +177,12 @@ TEST_F(FarmOnSlurm, ATakeInFourPartsMergesIntoTheVideoOfOneRender) {
             .at("shard"),
         fmt::format("{}/4", p.at("index").get<int>()));
   }
-  expect_same_video(single_render("short", "single-short"), out / "take.mp4");
+  expect_same_video(single, out / "take.mp4");
   // The text form says the same.
   const auto text = omnicap({"farm", "status", out.string()});
   EXPECT_EQ(text.exit_code, 0) << text.err;
-  EXPECT_THAT(text.out, HasSubstr("4 done, 0 running, 0 pending, 0 failed; sets 12/12"));
+  EXPECT_THAT(text.out, HasSubstr(fmt::format("4 done, 0 running, 0 pending, 0 failed; sets {}/{}",
+                                              sets, sets)));
   EXPECT_THAT(text.out, HasSubstr("(complete)"));
   // Nothing left to do.
   const auto again = omnicap({"farm", "resume", out.string()});
@@ -256,9 +261,10 @@ TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
       {{"farm", "submit", "--take", "relative/take", "--out", out.string()},
        "--take relative/take: a relative path"},
       {{"farm", "submit", "--take", t, "--out", "out"}, "--out out: a relative path"},
-      {{"farm", "submit", "--take", t, "--out", out.string(), "--parts", "5", "--segment-sets",
+      {{"farm", "submit", "--take", t, "--out", out.string(), "--parts", "50", "--segment-sets",
         "3"},
-       "at most --parts 4"},
+       "video parts of 3 sets (--segment-sets), and a farm's part is whole ones: use at most "
+       "--parts "},
       {{"farm", "submit", "--take", t, "--out", out.string(), "--quality", "ultra"},
        "--quality ultra"},
       {{"farm", "submit", "--take", (dir_->path() / "none").string(), "--out", out.string()},
