@@ -289,9 +289,19 @@ TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_THAT(r.err, HasSubstr("sbatch: not found on PATH (/nonexistent)"));
   EXPECT_FALSE(fs::exists(out));
-  no_slurm.push_back("--dry-run");
+  // Every render option given reaches the parts as it was given (those at their defaults need
+  // not).
+  no_slurm.insert(no_slurm.end(),
+                  {"--dry-run", "--scale", "0.5", "--ipd-mm", "63.5", "--no-skip-flow", "--crop",
+                   "--width", "256", "--preset", "fast", "--method", "homography-only", "--sets",
+                   "1:", "--rig", (dir_->path() / "rig.yaml").string()});
   r = run_process("/usr/bin/env", no_slurm);
   EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              HasSubstr("--shard \"$index\"/4 --rig " + (dir_->path() / "rig.yaml").string() +
+                        " --quality preview --method homography-only --ipd-mm 63.5 "
+                        "--scale 0.5 --threads 1 --no-skip-flow --crop --width 256 "
+                        "--sets 1: --crf 0 --preset fast --segment-sets 3\n"));
   EXPECT_THAT(r.out, HasSubstr("--shard \"$index\"/4"));
   EXPECT_THAT(r.out, HasSubstr("sbatch --parsable --array=0,1,2,3 " +
                                (out / "farm" / "render.sbatch").string()));
