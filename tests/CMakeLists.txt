@@ -55,7 +55,7 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omn
 # its fakes get their own addresses; real time and the network, so they run alone too.
 # In process only, so that the TSan build (scripts/test-tsan) builds it without the CLI; the
 # CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
-omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::pipeline omnicap::drivers_aravis
+omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::gv_emulator omnicap::pipeline omnicap::drivers_aravis
                             omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
 add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
 target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
