@@ -17,7 +17,8 @@ omnicap_settings(omnicap_image_quality)
 add_library(omnicap::image_quality ALIAS omnicap_image_quality)
 # omnicap::gv_emulator: a GigE Vision camera of our own (issue 30; the program
 # omnicap-gv-emulator and the tests that take it apart): its clock with PTP, and the protocol.
-add_library(omnicap_gv_emulator STATIC gv_emulator/device_clock.cpp gv_emulator/gvcp.cpp)
+add_library(omnicap_gv_emulator STATIC gv_emulator/device_clock.cpp gv_emulator/gvcp.cpp
+                                       gv_emulator/registers.cpp)
 target_include_directories(omnicap_gv_emulator PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")
 omnicap_settings(omnicap_gv_emulator)
 add_library(omnicap::gv_emulator ALIAS omnicap_gv_emulator)
