@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "gv_emulator/gvcp.h"
+#include "gv_emulator/registers.h"
 #include "omnicap/drivers/aravis/gvcp_action.h"
 
 namespace omnicap::test::gv {
@@ -99,6 +100,38 @@ TEST(GvcpDevice, PacketResendReadsBothIdWidths) {
   EXPECT_EQ(r->block_id, 0x0000000100000002ULL);
   EXPECT_EQ(r->first_packet, 4U);
   EXPECT_EQ(r->last_packet, 5U);
+}
+
+TEST(GvRegisters, ReadsWritesAndTheMemoryAnswerAsGvcpSays) {
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> written;
+  RegisterSpace regs([&](std::uint32_t address, std::uint32_t value) {
+    written.emplace_back(address, value);
+    return value > 100 ? Status::invalid_parameter : Status::success;
+  });
+  regs.set(0x10000, 640);
+  regs.set(reg::kVersion, 0x00020000);
+  regs.protect(reg::kVersion);
+  regs.map_memory(0x100000, {'<', 'x', 'm', 'l', '/', '>'});
+  std::uint32_t v = 0;
+  EXPECT_EQ(regs.read(0x10000, v), Status::success);
+  EXPECT_EQ(v, 640U);
+  EXPECT_EQ(regs.read(0x10002, v), Status::bad_alignment);
+  EXPECT_EQ(regs.read(0x20000, v), Status::invalid_address);
+  EXPECT_EQ(regs.write(reg::kVersion, 1), Status::write_protect);
+  EXPECT_EQ(regs.write(0x10000, 101), Status::invalid_parameter);
+  EXPECT_EQ(regs.get(0x10000), 640U) << "a refused write leaves the value";
+  EXPECT_EQ(regs.write(0x10000, 64), Status::success);
+  EXPECT_EQ(regs.get(0x10000), 64U);
+  EXPECT_EQ(written.size(), 2U);
+  std::vector<std::uint8_t> bytes;
+  EXPECT_EQ(regs.read_memory(0x100000, 8, bytes), Status::success);
+  EXPECT_EQ(std::string(bytes.begin(), bytes.begin() + 6), "<xml/>");
+  EXPECT_EQ(bytes[6], 0) << "padded to whole registers";
+  EXPECT_EQ(regs.read_memory(0x100000, 12, bytes), Status::invalid_address) << "beyond it";
+  EXPECT_EQ(regs.read_memory(0x100000, 540, bytes), Status::invalid_parameter);
+  regs.set_string(reg::kSerialNumber, "EMU07", 16);
+  EXPECT_EQ(regs.read_memory(reg::kSerialNumber, 16, bytes), Status::success);
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(bytes.data())), "EMU07");
 }
 
 }  // namespace
