@@ -70,7 +70,7 @@ TEST(GvcpDevice, DiscoveryAckHoldsTheIdentityAtItsOffsets) {
   id.mac = {0x02, 0x00, 0x00, 0x00, 0x00, 0x07};
   id.ip = 0x7f000007;
   id.manufacturer = "omnicap";
-  id.model = "GV emulator";
+  id.model = "GVEmulator";
   id.serial = "EMU07";
   const std::vector<std::uint8_t> p = discovery_ack_payload(id);
   ASSERT_EQ(p.size(), kDiscoveryAckSize);
@@ -79,7 +79,7 @@ TEST(GvcpDevice, DiscoveryAckHoldsTheIdentityAtItsOffsets) {
   EXPECT_EQ(p[15], 0x07);
   EXPECT_EQ(get32(&p[36]), 0x7f000007U);
   EXPECT_EQ(std::string(reinterpret_cast<const char*>(&p[72])), "omnicap");
-  EXPECT_EQ(std::string(reinterpret_cast<const char*>(&p[104])), "GV emulator");
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(&p[104])), "GVEmulator");
   EXPECT_EQ(std::string(reinterpret_cast<const char*>(&p[216])), "EMU07");
 }
 

@@ -18,7 +18,12 @@ add_library(omnicap::image_quality ALIAS omnicap_image_quality)
 # omnicap::gv_emulator: a GigE Vision camera of our own (issue 30; the program
 # omnicap-gv-emulator and the tests that take it apart): its clock with PTP, and the protocol.
 add_library(omnicap_gv_emulator STATIC gv_emulator/device_clock.cpp gv_emulator/gvcp.cpp
-                                       gv_emulator/registers.cpp)
+                                       gv_emulator/registers.cpp gv_emulator/genicam_xml.cpp
+                                       gv_emulator/emulator.cpp)
 target_include_directories(omnicap_gv_emulator PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")
+target_link_libraries(omnicap_gv_emulator PUBLIC omnicap::core PRIVATE fmt::fmt Threads::Threads)
 omnicap_settings(omnicap_gv_emulator)
 add_library(omnicap::gv_emulator ALIAS omnicap_gv_emulator)
+add_executable(omnicap-gv-emulator gv_emulator/main.cpp)
+target_link_libraries(omnicap-gv-emulator PRIVATE omnicap::gv_emulator CLI11::CLI11 fmt::fmt)
+omnicap_settings(omnicap-gv-emulator)
