@@ -57,6 +57,10 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omn
 # CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
 omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::gv_emulator omnicap::pipeline omnicap::drivers_aravis
                             omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
+# The emulated cameras (tests/support/gv_emulator) run as processes of their own, as real ones.
+target_compile_definitions(test_aravis PRIVATE
+  OMNICAP_GV_EMULATOR_PATH="$<TARGET_FILE:omnicap-gv-emulator>")
+add_dependencies(test_aravis omnicap-gv-emulator)
 add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
 target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
                       GTest::gtest_main)

@@ -89,6 +89,25 @@ std::string test_address(int n) {
   return "127.0.0." + std::to_string(n + 1);
 }
 
+int spawn_camera(std::vector<std::string> args) {
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive a crashed test
+    if (::getppid() != parent) ::_exit(1);
+    const int null_fd = ::open("/dev/null", O_RDWR);
+    ::dup2(null_fd, 0);
+    ::dup2(null_fd, 1);
+    ::dup2(null_fd, 2);
+    ::execvp(argv[0], argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
 FakeCamera::FakeCamera(std::string address, std::string serial, int lost_per_thousand)
     : address_(std::move(address)),
       serial_(std::move(serial)),
@@ -107,31 +126,20 @@ void FakeCamera::start() {
     args.push_back("-r");
     args.push_back(std::to_string(lost_per_thousand_));
   }
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive a crashed test
-    if (::getppid() != parent) ::_exit(1);
-    const int null_fd = ::open("/dev/null", O_RDWR);
-    ::dup2(null_fd, 0);
-    ::dup2(null_fd, 1);
-    ::dup2(null_fd, 2);
-    ::execvp(argv[0], argv.data());
-    ::_exit(127);
-  }
-  pid_ = pid;
+  pid_ = spawn_camera(std::move(args));
   wait_until_bound();
 }
 
 void FakeCamera::wait_until_bound() const {
-  // The fake binds its GVCP port (3956) at start-up; a discovery sent before that misses it and
+  wait_until_gvcp_bound(address_);
+}
+
+void wait_until_gvcp_bound(const std::string& address) {
+  // A camera binds its GVCP port (3956) at start-up; a discovery sent before that misses it and
   // costs a second. /proc/net/udp lists bound sockets as HEXADDR:HEXPORT, the address as the
   // network-order word printed in host order (127.0.0.2 -> 0200007F).
   unsigned a = 0, b = 0, c = 0, d = 0;
-  if (std::sscanf(address_.c_str(), "%u.%u.%u.%u", &a, &b, &c, &d) != 4) return;
+  if (std::sscanf(address.c_str(), "%u.%u.%u.%u", &a, &b, &c, &d) != 4) return;
   char wanted[32];
   std::snprintf(wanted, sizeof wanted, "%02X%02X%02X%02X:0F74", d, c, b, a);
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(3);

@@ -57,6 +57,35 @@ class FakeCamera {
   int pid_ = -1;
 };
 
+/// Forks `args` (no shell: args[0] found on PATH) as a camera process that dies with this one,
+/// its output to /dev/null; its pid.
+int spawn_camera(std::vector<std::string> args);
+
+/// Waits (at most 3 s) until a camera process has bound `address`:3956.
+void wait_until_gvcp_bound(const std::string& address);
+
+/// One omnicap-gv-emulator process (tests/support/gv_emulator/emulator.h): a GigE Vision camera of
+/// our own with PTP, chunks and action commands. Killed (SIGKILL) and reaped by the destructor;
+/// it also dies with the test process.
+class EmulatedCamera {
+ public:
+  /// Starts one on `address` with `serial` and the emulator's further options (--fps 20,
+  /// --chunks, --clock-offset-ms 3, ...), and waits until its GVCP port is bound.
+  EmulatedCamera(std::string address, std::string serial, std::vector<std::string> options = {});
+  ~EmulatedCamera();
+  EmulatedCamera(const EmulatedCamera&) = delete;
+  EmulatedCamera& operator=(const EmulatedCamera&) = delete;
+
+  [[nodiscard]] const std::string& address() const { return address_; }
+  /// Aravis' device id for it: vendor-model-serial.
+  [[nodiscard]] std::string id() const { return "omnicap-GVEmulator-" + serial_; }
+
+ private:
+  std::string address_;
+  std::string serial_;
+  int pid_ = -1;
+};
+
 /// Waits until `driver`'s discovery lists every one of `ids` (starting a fake on an address that
 /// does not exist exits 0 after an error message, so waiting for discovery is the only check);
 /// the driver remembers what it found. False after `timeout_ms`.
