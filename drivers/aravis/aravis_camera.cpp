@@ -92,8 +92,9 @@ Result<void> AravisCamera::Impl::connect() {
   if (gige) {
     GErrorSlot err;
     const guint64 hz = arv_gv_device_get_timestamp_tick_frequency(ARV_GV_DEVICE(dev), err.out());
+    tick_hz = err.failed() ? 0 : hz;
     std::lock_guard lock(stats_mutex);
-    stats.timestamp_tick_hz = hz;
+    stats.timestamp_tick_hz = tick_hz;
   }
   return {};
 }

@@ -74,9 +74,11 @@ struct AravisCamera::Impl {
   std::uint32_t queued = 0;
   std::uint32_t target = 0;
   std::uint64_t popped = 0;
-  std::uint64_t underruns_at_frame = 0;  // Aravis' underrun count at the last SUCCESS frame
-  std::uint64_t failed_since_frame = 0;  // failed buffers since the last SUCCESS frame
-  std::optional<std::uint16_t> last_id;
+  std::uint64_t underruns_at_frame = 0;      // Aravis' underrun count at the last SUCCESS frame
+  std::uint64_t failed_since_frame = 0;      // failed buffers since the last SUCCESS frame
+  std::optional<std::uint64_t> last_id;      // the last SUCCESS frame's block or chunk frame id
+  bool last_id_is_chunk = false;             // ... a chunk frame id (ChunkFrameID)
+  std::uint64_t tick_hz = 0;                 // GigE: the device's timestamp tick frequency
   int skip_left = 0;                         // frames still to skip since the acquisition started
   std::optional<std::uint64_t> hw_sequence;  // hardware trigger: the last frame's pulse number
   std::int64_t hw_host_ns = 0;
@@ -147,9 +149,10 @@ struct AravisCamera::Impl {
   void service();
   /// One buffer the stream gave back: a frame, a loss, or a skipped start frame.
   void handle(ArvBuffer* buffer);
-  /// GigE: counts the block ids missing before frame `id` and reports those that no failed
-  /// buffer explains; the gap (0 when none, or after a start or a wrap it cannot tell).
-  std::uint32_t track_block_ids(std::uint16_t id);
+  /// GigE: counts the ids missing before frame `id` (its chunk frame id when `chunk_id`, else
+  /// its 16-bit block id) and reports those that no failed buffer explains; the gap (0 when
+  /// none, or after a start or a wrap it cannot tell).
+  std::uint32_t track_ids(std::uint64_t id, bool chunk_id);
   /// A failed buffer (or one we cannot use) goes back on the stream at once, its lease kept.
   void requeue(ArvBuffer* buffer);
   std::optional<std::uint64_t> take_trigger(std::int64_t host_ns);

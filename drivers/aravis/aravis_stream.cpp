@@ -56,18 +56,25 @@ std::int64_t arrival_ns(ArvBuffer* buffer, std::int64_t host_now) {
   return system_ns > 0 && system_ns <= wall_now ? host_now - (wall_now - system_ns) : host_now;
 }
 
-/// The chunk data's timestamp and frame id, where the buffer has them, over `device_ns` and
-/// `id` (the buffer's own).
-void read_chunks(ArvChunkParser* parser, ArvBuffer* buffer, std::uint64_t& id,
-                 std::int64_t& device_ns) {
-  if (parser == nullptr || arv_buffer_has_chunks(buffer) == 0) return;
+/// What a buffer's chunk data says, where it has it.
+struct ChunkValues {
+  std::optional<std::uint64_t> frame_id;  ///< ChunkFrameID
+  std::optional<std::int64_t> device_ns;  ///< ChunkTimestamp, in ns
+};
+
+/// The chunk data's timestamp (ticks of `tick_hz`, SFNC's ChunkTimestamp) and frame id.
+ChunkValues read_chunks(ArvChunkParser* parser, ArvBuffer* buffer, std::uint64_t tick_hz) {
+  ChunkValues v;
+  if (parser == nullptr || arv_buffer_has_chunks(buffer) == 0) return v;
   GErrorSlot err;
   const gint64 chunk_ts =
       arv_chunk_parser_get_integer_value(parser, buffer, "ChunkTimestamp", err.out());
-  if (!err.failed()) device_ns = chunk_ts;
+  if (!err.failed()) v.device_ns = ticks_to_ns(static_cast<std::uint64_t>(chunk_ts), tick_hz);
+  GErrorSlot id_err;
   const gint64 chunk_id =
-      arv_chunk_parser_get_integer_value(parser, buffer, "ChunkFrameID", err.out());
-  if (!err.failed()) id = static_cast<std::uint64_t>(chunk_id);
+      arv_chunk_parser_get_integer_value(parser, buffer, "ChunkFrameID", id_err.out());
+  if (!id_err.failed()) v.frame_id = static_cast<std::uint64_t>(chunk_id);
+  return v;
 }
 
 /// The GigE stream's tuning (AravisOptions::stream) on the camera, before the stream exists.
@@ -277,10 +284,14 @@ void AravisCamera::Impl::handle(ArvBuffer* buffer) {
   FrameInfo frame;
   std::uint64_t id = arv_buffer_get_frame_id(buffer);
   std::int64_t device_ns = static_cast<std::int64_t>(arv_buffer_get_timestamp(buffer));
-  read_chunks(chunk_parser.get(), buffer, id, device_ns);
+  // Chunk data, where the camera sends it, is the camera's own word on the frame: its frame
+  // counter counts a frame it took and never sent, which no block id shows.
+  const ChunkValues chunk = read_chunks(chunk_parser.get(), buffer, tick_hz);
+  if (chunk.device_ns) device_ns = *chunk.device_ns;
+  if (chunk.frame_id) id = *chunk.frame_id;
   const bool ids_continuous = last_id.has_value();
   const std::uint32_t id_gap =
-      gige && id <= 0xffff ? track_block_ids(static_cast<std::uint16_t>(id)) : 0;
+      gige && (chunk.frame_id || id <= 0xffff) ? track_ids(id, chunk.frame_id.has_value()) : 0;
   frame.frame_id = id;
   frame.trigger_sequence = sequence;
   if (config.trigger.mode == TriggerMode::hardware) {
@@ -318,15 +329,24 @@ void AravisCamera::Impl::handle(ArvBuffer* buffer) {
   listener->on_frame(std::move(slot.lease), frame);  // the pixels are already in the pool
 }
 
-std::uint32_t AravisCamera::Impl::track_block_ids(std::uint16_t id) {
+std::int64_t ticks_to_ns(std::uint64_t ticks, std::uint64_t tick_hz) {
+  if (tick_hz == 0 || tick_hz == 1'000'000'000) return static_cast<std::int64_t>(ticks);
+  __extension__ using Wide = unsigned __int128;  // ticks * 1e9 overflows 64 bits
+  return static_cast<std::int64_t>(static_cast<Wide>(ticks) * 1'000'000'000U / tick_hz);
+}
+
+std::uint32_t AravisCamera::Impl::track_ids(std::uint64_t id, bool chunk_id) {
   std::uint32_t id_gap = 0;
   guint64 completed = 0;
   guint64 failures = 0;
   guint64 underruns = 0;
   arv_stream_get_statistics(stream.get(), &completed, &failures, &underruns);
+  if (last_id && last_id_is_chunk != chunk_id) last_id.reset();  // chunks switched on or off
   if (last_id) {
-    const std::uint32_t gap = frame_id_gap(*last_id, id);
-    if (gap < 65534) id_gap = gap;
+    const std::uint64_t gap = chunk_id ? chunk_frame_id_gap(*last_id, id)
+                                       : frame_id_gap(static_cast<std::uint16_t>(*last_id),
+                                                      static_cast<std::uint16_t>(id));
+    if (gap < 65534) id_gap = static_cast<std::uint32_t>(gap);
     if (failed_since_frame > id_gap) {
       // More failed buffers than missing ids: the extra ones carried no frame of this gap.
       std::lock_guard lock(stats_mutex);
@@ -342,7 +362,7 @@ std::uint32_t AravisCamera::Impl::track_block_ids(std::uint16_t id) {
         if (starved) stats.no_buffer_frames += unexplained;
       }
       if (starved && unexplained > 0) {
-        const std::uint64_t first = *last_id == 65535 ? 1 : *last_id + 1u;
+        const std::uint64_t first = !chunk_id && *last_id == 65535 ? 1 : *last_id + 1u;
         listener->on_lost({static_cast<std::uint32_t>(unexplained), LossReason::no_buffer, first});
       }
     }
@@ -352,6 +372,7 @@ std::uint32_t AravisCamera::Impl::track_block_ids(std::uint16_t id) {
     stats.failed_outside_gaps += failed_since_frame;
   }
   last_id = id;
+  last_id_is_chunk = chunk_id;
   underruns_at_frame = underruns;
   failed_since_frame = 0;
   return id_gap;

@@ -589,7 +589,11 @@ struct Emulator::Impl {
         const double fps = std::max(0.1, get_double(feature::kAcquisitionFrameRate));
         next_free_run_ns = std::max(*due + static_cast<std::int64_t>(1e9 / fps), now);
       }
-      const std::uint64_t frame = ++frame_id;
+      const std::uint64_t frame = options.first_frame_id + frame_id++;
+      if (options.drop_every > 0 && frame_id % options.drop_every == 0) {
+        ++counters.frames_dropped;
+        continue;
+      }
       lock.unlock();
       send_frame(ticks, frame);
       lock.lock();

@@ -36,11 +36,17 @@ struct EmulatorOptions {
   PtpBehaviour ptp;
   bool chunks = false;  ///< chunk mode on from the start (the host may switch it too)
   std::uint64_t tick_frequency_hz = 125'000'000;
+  /// Every N-th frame is taken but never sent (0: none), as a camera whose buffer overflowed:
+  /// its frame counter (ChunkFrameID) moves on, its block ids do not show it.
+  std::uint64_t drop_every = 0;
+  /// The frame counter's first value (ChunkFrameID counts on from it; 64 bits).
+  std::uint64_t first_frame_id = 1;
 };
 
 /// What the emulator did, for tests.
 struct EmulatorCounters {
   std::uint64_t frames_sent = 0;
+  std::uint64_t frames_dropped = 0;  ///< drop_every's
   std::uint64_t actions_matched = 0;
   std::uint64_t actions_ignored = 0;  ///< keys or mask did not match
   std::uint64_t actions_late = 0;

@@ -37,6 +37,10 @@ int main(int argc, char** argv) {
   app.add_flag("--chunks", o.chunks, "Chunk mode (Timestamp, FrameID, ExposureTime) on at start");
   app.add_option("--tick-hz", o.tick_frequency_hz, "Timestamp tick frequency")
       ->capture_default_str();
+  app.add_option("--drop-every", o.drop_every,
+                 "Take every N-th frame but never send it (its frame counter moves on)");
+  app.add_option("--first-frame-id", o.first_frame_id, "The frame counter's first value")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   const auto behaviour = omnicap::test::gv::parse_ptp_behaviour(ptp);
   if (!behaviour) {

@@ -114,6 +114,19 @@ struct AravisOptions {
   return (n + 65535 - p - 1) % 65535;
 }
 
+/// The ids missing between two frames' chunk frame ids (ChunkFrameID: 64 bits, counting each
+/// frame the camera took, also one it never sent; no wrap): 0 for consecutive ids, and 0 when
+/// the ids went back (the camera started counting again: no gap it can tell). Pure; any thread.
+[[nodiscard]] constexpr std::uint64_t chunk_frame_id_gap(std::uint64_t previous,
+                                                         std::uint64_t next) {
+  return next > previous ? next - previous - 1 : 0;
+}
+
+/// A device timestamp in ticks of the camera's tick frequency (GevTimestampTickFrequency; the
+/// unit of ChunkTimestamp and of the GVSP leader's timestamp) in nanoseconds; `tick_hz` 0 (not
+/// known) takes the ticks as nanoseconds. Exact for any 64-bit tick count. Pure; any thread.
+[[nodiscard]] std::int64_t ticks_to_ns(std::uint64_t ticks, std::uint64_t tick_hz);
+
 /// Hardware trigger: the rig-wide trigger number (FrameInfo::trigger_sequence) of a frame, as
 /// the pulses since the take started. The first frame of a take is pulse 0; a frame whose block
 /// id follows the previous frame's (`ids_continuous`) is `gap` pulses after its successor; after
