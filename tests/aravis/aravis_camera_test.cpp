@@ -18,6 +18,7 @@
 #include "fake_camera.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
+#include "open_camera.h"
 #include "support/camera_events.h"
 #include "support/wait.h"
 
@@ -90,17 +91,7 @@ class OneFake : public ::testing::Test {
   virtual int lost_per_thousand() { return 0; }
   virtual AravisOptions options() { return {}; }
 
-  std::unique_ptr<AravisCamera> open_camera() {
-    auto info = driver_->find(fake_->id());
-    EXPECT_TRUE(info) << info.error().message();
-    if (!info) return nullptr;
-    auto camera = driver_->create_camera(*info);
-    EXPECT_TRUE(camera) << camera.error().message();
-    if (!camera) return nullptr;
-    auto opened = (*camera)->open();
-    EXPECT_TRUE(opened) << opened.error().message();
-    return std::move(*camera);
-  }
+  std::unique_ptr<AravisCamera> open_camera() { return test::open_camera(*driver_, fake_->id()); }
 
   std::unique_ptr<test::FakeCamera> fake_;
   std::unique_ptr<AravisDriver> driver_;

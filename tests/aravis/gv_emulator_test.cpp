@@ -13,6 +13,7 @@
 #include "fake_camera.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/pipeline/buffer_pool.h"
+#include "open_camera.h"
 #include "support/camera_events.h"
 #include "support/wait.h"
 
@@ -49,15 +50,7 @@ class OneEmulator : public ::testing::Test {
   virtual AravisOptions options() { return {}; }
 
   std::unique_ptr<AravisCamera> open_camera() {
-    auto info = driver_->find(emulator_->id());
-    EXPECT_TRUE(info) << info.error().message();
-    if (!info) return nullptr;
-    auto camera = driver_->create_camera(*info);
-    EXPECT_TRUE(camera) << camera.error().message();
-    if (!camera) return nullptr;
-    auto opened = (*camera)->open();
-    EXPECT_TRUE(opened) << opened.error().message();
-    return std::move(*camera);
+    return test::open_camera(*driver_, emulator_->id());
   }
 
   std::unique_ptr<test::EmulatedCamera> emulator_;
