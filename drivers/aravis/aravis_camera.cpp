@@ -362,6 +362,13 @@ Result<std::string> AravisCamera::ptp_status() {
   return impl_->call([&]() -> Result<std::string> {
     if (impl_->camera == nullptr) return fail(impl_->name, "not connected");
     const Features f(impl_->camera.get(), impl_->name);
+    // SFNC's PTP features report the data set as the last PtpDataSetLatch saw it.
+    for (const char* latch : {"PtpDataSetLatch", "GevIEEE1588DataSetLatch"}) {
+      if (f.has(latch)) {
+        if (auto ok = f.set(latch, ""); !ok) return tl::unexpected(ok.error());
+        break;
+      }
+    }
     for (const char* status : {"PtpStatus", "GevIEEE1588Status"}) {
       if (f.has(status)) return f.get(status);
     }

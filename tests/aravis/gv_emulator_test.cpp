@@ -6,12 +6,15 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <ctime>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "fake_camera.h"
 #include "omnicap/drivers/aravis/aravis_driver.h"
+#include "omnicap/drivers/aravis/gvcp_action.h"
 #include "omnicap/pipeline/buffer_pool.h"
 #include "open_camera.h"
 #include "support/camera_events.h"
@@ -171,6 +174,89 @@ TEST_F(OneEmulatorWithChunks, TimesAreTheChunksInNanosecondsAndADroppedFrameIsFo
   EXPECT_GE(dropped_ids, frames.size() / 7 - 1);
   EXPECT_GE(st.id_gaps, dropped_ids) << "the dropped frames are counted as lost";
   EXPECT_EQ(st.failed, 0U) << "no buffer failed: the block ids never showed the loss";
+}
+
+/// The PTP time line's now (the emulators' master is this host's CLOCK_REALTIME).
+std::int64_t ptp_now_ns() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+// Two cameras whose clocks start 5 ms apart and drift 100 ppm apart lock to the master; a
+// scheduled ACTION_CMD for one group exposes the camera armed for it at the action's time, on
+// its clock, and the camera armed for another group exposes nothing and does not acknowledge.
+TEST(TwoEmulatorsOnPtp, AScheduledActionExposesItsGroupAtItsTimeAndNoOtherCamera) {
+  if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+  const std::vector<std::string> size = {"--width", "256", "--height", "256", "--fps", "20"};
+  auto with = [&](std::vector<std::string> more) {
+    more.insert(more.end(), size.begin(), size.end());
+    return more;
+  };
+  test::EmulatedCamera a(test::test_address(1), "EMU01",
+                         with({"--clock-offset-ms", "3", "--drift-ppm", "50"}));
+  test::EmulatedCamera b(test::test_address(2), "EMU02",
+                         with({"--clock-offset-ms", "-2", "--drift-ppm", "-50"}));
+  AravisOptions o;
+  o.ptp = true;
+  auto driver = AravisDriver::create(o);
+  ASSERT_TRUE(driver);
+  ASSERT_TRUE(test::wait_for_devices(**driver, {a.id(), b.id()}));
+  auto cam_a = test::open_camera(**driver, a.id());
+  auto cam_b = test::open_camera(**driver, b.id());
+  ASSERT_TRUE(cam_a && cam_b);
+  CameraConfig c = emulator_config(256, 256, 20);
+  c.trigger.mode = TriggerMode::software;  // no frames but triggered ones
+  for (AravisCamera* cam : {cam_a.get(), cam_b.get()}) {
+    const auto configured = cam->configure(c);
+    ASSERT_TRUE(configured) << configured.error().message();
+  }
+  // Locked: Listening 0.5 s, then the servo takes a 3 ms offset below 1 us in about 2.4 s.
+  std::string state_a, state_b;
+  ASSERT_TRUE(test::wait_until(
+      [&] {
+        state_a = cam_a->ptp_status().value_or("?");
+        state_b = cam_b->ptp_status().value_or("?");
+        return state_a == "Slave" && state_b == "Slave";
+      },
+      std::chrono::seconds(10), std::chrono::milliseconds(100)))
+      << state_a << " " << state_b;
+  ASSERT_TRUE(cam_a->arm_action_trigger(1, 7, 1));
+  ASSERT_TRUE(cam_b->arm_action_trigger(1, 8, 1));  // another group
+  auto pool_a = pipeline::BufferPool::create("EMU01", 8, frame_bytes(c));
+  auto pool_b = pipeline::BufferPool::create("EMU02", 8, frame_bytes(c));
+  ASSERT_TRUE(pool_a && pool_b);
+  Collector frames_a(**pool_a), frames_b(**pool_b);
+  ASSERT_TRUE(cam_a->start(**pool_a, frames_a));
+  ASSERT_TRUE(cam_b->start(**pool_b, frames_b));
+
+  // 300 ms ahead on the PTP time line, in the cameras' 8 ns ticks.
+  const std::int64_t at_ns = (ptp_now_ns() + 300'000'000) / 8 * 8;
+  ActionCommand action;
+  action.device_key = 1;
+  action.group_key = 7;
+  action.group_mask = 1;
+  action.action_time = static_cast<std::uint64_t>(at_ns / 8);
+  action.ack_required = true;
+  // To each camera's address: the private network's loopback has no route for a broadcast
+  // (a rig broadcasts on its cameras' interface; the cameras decide alike).
+  std::vector<ActionAck> acks;
+  for (const std::string& to : {a.address(), b.address()}) {
+    auto answered = send_action_command(action, to, kGvcpPort, {}, 200);
+    ASSERT_TRUE(answered) << answered.error().message();
+    acks.insert(acks.end(), answered->begin(), answered->end());
+  }
+  ASSERT_EQ(acks.size(), 1U) << "only the camera of group 7 answers";
+  EXPECT_EQ(acks.front().from, a.address());
+  EXPECT_EQ(acks.front().status, 0);
+  ASSERT_TRUE(frames_a.wait([&] { return frames_a.frames.size() >= 1; }, test::kWaitDeadline));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // time for a wrong frame to come
+  ASSERT_TRUE(cam_a->stop());
+  ASSERT_TRUE(cam_b->stop());
+  const std::vector<FrameInfo> got = frames_a.infos();
+  ASSERT_EQ(got.size(), 1U) << "one action, one frame";
+  EXPECT_EQ(got[0].device_timestamp_ns, at_ns) << "exposed at the action's time, on its clock";
+  EXPECT_EQ(frames_b.frame_count(), 0U) << "the camera of group 8 exposed nothing";
 }
 
 }  // namespace

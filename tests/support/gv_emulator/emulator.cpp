@@ -219,8 +219,10 @@ struct Emulator::Impl {
     regs.protect(kPtpOffsetFromMaster);
     regs.protect(kPtpOffsetFromMaster + 4);
     regs.set(kActionDeviceKey, 0);
-    regs.set(kActionGroupKey, 0);
-    regs.set(kActionGroupMask, 0);
+    for (std::uint32_t signal = 0; signal < 2; ++signal) {
+      regs.set(kActionGroupKey + 16 * signal, 0);
+      regs.set(kActionGroupMask + 16 * signal, 0);
+    }
     update_payload_size();
   }
 
@@ -415,9 +417,16 @@ struct Emulator::Impl {
   void act(const CommandPacket& c, const sockaddr_in& from) {
     const auto action = parse_action(c);
     if (!action) return;
-    const bool matches = action->device_key == regs.get(feature::kActionDeviceKey) &&
-                         action->group_key == regs.get(feature::kActionGroupKey) &&
-                         (action->group_mask & regs.get(feature::kActionGroupMask)) != 0;
+    // Action signal i fires when the device key, signal i's group key and a bit of its mask
+    // match; TriggerSource Action1 (1) listens to signal 1, Action0 (2) to signal 0.
+    const auto fires = [&](std::uint32_t signal) {
+      return action->device_key == regs.get(feature::kActionDeviceKey) &&
+             action->group_key == regs.get(feature::kActionGroupKey + 16 * signal) &&
+             (action->group_mask & regs.get(feature::kActionGroupMask + 16 * signal)) != 0;
+    };
+    const std::uint32_t source = regs.get(feature::kTriggerSource);
+    const bool matches = fires(0) || fires(1);
+    const bool starts_frame = (source == 1 && fires(1)) || (source == 2 && fires(0));
     if (!matches) {
       const std::lock_guard lock(mutex);
       ++counters.actions_ignored;
@@ -440,8 +449,7 @@ struct Emulator::Impl {
       const std::lock_guard lock(mutex);
       ++counters.actions_matched;
     }
-    if (regs.get(feature::kTriggerMode) == 1 && regs.get(feature::kTriggerSource) == 1)
-      push_trigger(t);
+    if (regs.get(feature::kTriggerMode) == 1 && starts_frame) push_trigger(t);
     if ((c.flags & kFlagAckRequired) != 0) send_to(gvcp.get(), from, build_ack(c, status));
   }
 

@@ -176,7 +176,8 @@ std::string genicam_xml(const std::string& model, int sensor_width, int sensor_h
   x += float_feature("AcquisitionFrameRate", kAcquisitionFrameRate, 0.1, 200);
   x += enumeration("TriggerSelector", kTriggerSelector, {{"FrameStart", 0}});
   x += enumeration("TriggerMode", kTriggerMode, {{"Off", 0}, {"On", 1}});
-  x += enumeration("TriggerSource", kTriggerSource, {{"Software", 0}, {"Action1", 1}});
+  x += enumeration("TriggerSource", kTriggerSource,
+                   {{"Software", 0}, {"Action1", 1}, {"Action0", 2}});
   x += command("TriggerSoftware", kTriggerSoftware);
   x += float_feature("ExposureTime", kExposureTime, 10, 1'000'000);
   x += float_feature("Gain", kGain, 0, 24);
@@ -212,14 +213,16 @@ std::string genicam_xml(const std::string& model, int sensor_width, int sensor_h
   x += "<Integer Name=\"TimestampLatchValue\" NameSpace=\"Standard\">"
        "<pValue>TimestampLatchValueReg</pValue></Integer>\n" +
        int_reg("TimestampLatchValueReg", 0x0948, "RO", 8);
-  // Actions: one action signal (ActionSelector 0).
-  x += "<Integer Name=\"ActionSelector\" NameSpace=\"Standard\"><Value>0</Value><Min>0</Min>"
-       "<Max>0</Max></Integer>\n";
+  // Actions: two action signals, ActionSelector 0 and 1 (TriggerSource Action0 and Action1),
+  // each with its group key and mask.
+  x += "<Integer Name=\"ActionSelector\" NameSpace=\"Standard\"><pValue>ActionSelectorValue"
+       "</pValue><Min>0</Min><Max>1</Max></Integer>\n"
+       "<Integer Name=\"ActionSelectorValue\"><Value>0</Value></Integer>\n";
   x += integer("ActionDeviceKey", kActionDeviceKey, "");
   x += integer("ActionGroupKey", kActionGroupKey, "", "RW", 4,
-               "<pIndex Offset=\"16\">ActionSelector</pIndex>");
+               "<pIndex Offset=\"16\">ActionSelectorValue</pIndex>");
   x += integer("ActionGroupMask", kActionGroupMask, "", "RW", 4,
-               "<pIndex Offset=\"16\">ActionSelector</pIndex>");
+               "<pIndex Offset=\"16\">ActionSelectorValue</pIndex>");
   x += "<Port Name=\"Device\" NameSpace=\"Standard\"/>\n</RegisterDescription>\n";
   return x;
 }

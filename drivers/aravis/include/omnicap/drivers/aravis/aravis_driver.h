@@ -236,7 +236,8 @@ class AravisCamera final : public Camera {
   /// Action1. Open or configured; an error names the feature the camera lacks. Control thread.
   [[nodiscard]] Result<void> arm_action_trigger(std::uint32_t device_key, std::uint32_t group_key,
                                                 std::uint32_t group_mask);
-  /// PTP status ("Slave", "Master", ...) or "not available". Control thread.
+  /// PTP status ("Slave", "Master", ...; the data set latched first, PtpDataSetLatch, where the
+  /// camera has it: SFNC reports the latched state) or "not available". Control thread.
   [[nodiscard]] Result<std::string> ptp_status();
   /// Whether the camera delivers chunk timestamps and frame ids ("not available" otherwise).
   [[nodiscard]] bool chunks_active() const;
