@@ -114,6 +114,7 @@ Result<void> AravisCamera::Impl::apply_config(const CameraConfig& c) {
       apply_camera_config(camera.get(), name, c, info.capabilities, options, chunk_parser, chunks);
   if (!applied) return tl::unexpected(applied.error());
   payload = *applied;
+  configured_payload.store(payload);
   return {};
 }
 
@@ -374,6 +375,10 @@ Result<std::string> AravisCamera::ptp_status() {
     }
     return std::string("not available");
   });
+}
+
+std::size_t AravisCamera::frame_buffer_bytes(const CameraConfig& config) const {
+  return std::max(frame_bytes(config), impl_->configured_payload.load());
 }
 
 bool AravisCamera::chunks_active() const {

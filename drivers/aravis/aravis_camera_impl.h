@@ -67,6 +67,7 @@ struct AravisCamera::Impl {
   CameraConfig config;
   bool has_config = false;
   std::size_t payload = 0;
+  std::atomic<std::size_t> configured_payload{0};  // `payload`, for other threads
   BufferSource* buffers = nullptr;
   CameraListener* listener = nullptr;
   bool streaming = false;

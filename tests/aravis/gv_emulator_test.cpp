@@ -16,6 +16,7 @@
 #include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/drivers/aravis/gvcp_action.h"
 #include "omnicap/pipeline/buffer_pool.h"
+#include "omnicap/pipeline/capture_session.h"
 #include "open_camera.h"
 #include "support/camera_events.h"
 #include "support/wait.h"
@@ -174,6 +175,35 @@ TEST_F(OneEmulatorWithChunks, TimesAreTheChunksInNanosecondsAndADroppedFrameIsFo
   EXPECT_GE(dropped_ids, frames.size() / 7 - 1);
   EXPECT_GE(st.id_gaps, dropped_ids) << "the dropped frames are counted as lost";
   EXPECT_EQ(st.failed, 0U) << "no buffer failed: the block ids never showed the loss";
+}
+
+// A capture of a camera that sends chunk data sizes its buffers to the camera's payload (the
+// image and the chunks), not to the image: before, its start was refused.
+TEST_F(OneEmulatorWithChunks, ACaptureSizesItsBuffersToThePayloadWithTheChunks) {
+  auto info = driver_->find(emulator_->id());
+  ASSERT_TRUE(info);
+  auto camera = driver_->create_camera(*info);
+  ASSERT_TRUE(camera);
+  std::vector<std::unique_ptr<Camera>> list;
+  list.push_back(std::move(*camera));
+  pipeline::CaptureSettings settings;
+  settings.camera = emulator_config(256, 256, 50);
+  settings.buffers = 16;
+  settings.lossless.push_back({});
+  auto session = pipeline::CaptureSession::create(std::move(list), settings);
+  ASSERT_TRUE(session) << session.error().message();
+  const auto started = (*session)->start();
+  ASSERT_TRUE(started) << started.error().message();
+  std::uint64_t sets = 0;
+  std::thread consumer([&] {
+    (*session)->ring().lossless(0).take_until_closed(
+        [&](pipeline::LosslessConsumer::Delivery&) { ++sets; });
+  });
+  EXPECT_TRUE(test::wait_until([&] { return (*session)->ring().stats().sets_complete >= 10; }))
+      << "sets flow";
+  (*session)->stop();
+  consumer.join();
+  EXPECT_GE(sets, 10U);
 }
 
 /// The PTP time line's now (the emulators' master is this host's CLOCK_REALTIME).

@@ -57,7 +57,9 @@ Result<std::unique_ptr<CaptureSession>> CaptureSession::create(
     }
     session->configs_.push_back(config);
     shared_clock = shared_clock && caps.shared_clock;
-    ring.cameras.push_back({camera->info().device, settings.buffers, drivers::frame_bytes(config),
+    // The camera's whole payload: with chunk data a GigE camera's frames outgrow the image.
+    ring.cameras.push_back({camera->info().device, settings.buffers,
+                            camera->frame_buffer_bytes(config),
                             FrameIdSpace::from_cycle(caps.frame_id_cycle)});
   }
   ring.clock = shared_clock ? ClockDomain::shared : ClockDomain::per_camera;

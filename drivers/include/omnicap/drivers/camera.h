@@ -463,6 +463,12 @@ class Camera {
   [[nodiscard]] virtual Result<void> stop() = 0;
   /// any state but closed -> closed (stops first when streaming).
   [[nodiscard]] virtual Result<void> close() = 0;
+  /// Configured: the bytes each frame buffer must hold for the stream configured as `config`:
+  /// the camera's whole payload, the image and whatever the camera sends with it (chunk data).
+  /// Any thread. By default the image alone.
+  [[nodiscard]] virtual std::size_t frame_buffer_bytes(const CameraConfig& config) const {
+    return frame_bytes(config);
+  }
 };
 
 /// A driver: finds its cameras and makes Camera objects for them. Its functions may be called

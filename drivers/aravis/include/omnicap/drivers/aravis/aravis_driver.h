@@ -221,6 +221,9 @@ class AravisCamera final : public Camera {
   /// and the feature ("aravis:Aravis-Fake-GV01: feature 'GainRaw': 99 is above its maximum 10").
   [[nodiscard]] Result<void> configure(const CameraConfig& config) override;
   [[nodiscard]] Result<void> start(BufferSource& buffers, CameraListener& listener) override;
+  /// The camera's PayloadSize as the last configure() read it (with chunk data it exceeds the
+  /// image), at least the image's bytes.
+  [[nodiscard]] std::size_t frame_buffer_bytes(const CameraConfig& config) const override;
   /// Executes TriggerSoftware now (waits for the camera's acknowledge).
   [[nodiscard]] Result<void> trigger(std::uint64_t sequence) override;
   [[nodiscard]] Result<void> stop() override;
