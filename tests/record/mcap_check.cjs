@@ -76,9 +76,18 @@ async function check(file) {
   for (const k of Object.keys(frames)) out[`${k}_frames`] = [...frames[k]].sort();
   out.transform_parents = [...parents];
   out.channel_schemas = {};
+  out.missing_schemas = [];
   for (const c of indexed.channelsById.values()) {
-    const s = indexed.schemasById.get(c.schemaId);
-    out.channel_schemas[c.topic] = `${s.name} (${s.encoding}) ${c.messageEncoding}`;
+    // Schema id 0 is a channel without a schema (MCAP spec, "Channel"); any other id must be a
+    // schema the file holds: said, not dereferenced (a soak run once died on it here).
+    const s = c.schemaId === 0 ? undefined : indexed.schemasById.get(c.schemaId);
+    if (c.schemaId !== 0 && s === undefined) {
+      out.missing_schemas.push(
+        `channel ${c.id} ('${c.topic}') names schema ${c.schemaId}, which the file does not hold`);
+    }
+    out.channel_schemas[c.topic] = s
+      ? `${s.name} (${s.encoding}) ${c.messageEncoding}`
+      : `no schema (id ${c.schemaId}) ${c.messageEncoding}`;
   }
   for await (const _ of indexed.readMessages({ validateCrcs: true })) out.indexed_messages++;
   out.statistics_messages = indexed.statistics ? Number(indexed.statistics.messageCount) : -1;

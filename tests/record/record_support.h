@@ -152,6 +152,7 @@ inline void expect_read_cleanly(const nlohmann::json& m) {
   EXPECT_TRUE(m["data_crc_ok"].get<bool>()) << m;
   EXPECT_TRUE(m["summary_crc_ok"].get<bool>()) << m;
   EXPECT_EQ(m["stream_messages"], m["indexed_messages"]) << m;
+  EXPECT_TRUE(m["missing_schemas"].empty()) << "a channel names a schema the file lacks: " << m;
 }
 
 }  // namespace omnicap::test
