@@ -140,7 +140,6 @@ void run_submit(FarmArgs& a) {
   // Every render option as a part checks it: the first part's, which names the video's kind.
   const bool prores = r.codec == "prores";
   const std::string container = prores ? ".mov" : ".mp4";
-  if (!r.codec.empty() && !prores) (void)value_or_bad_input(render::parse_video_codec(r.codec));
   if (a.slurm.cpus_per_task > 0 && r.threads == 0) r.threads = a.slurm.cpus_per_task;
   RenderArgs first = r;
   first.out_dir = (out_dir / "parts" / "0000").string();
