@@ -271,6 +271,12 @@ TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
        "no such take folder"},
       {{"farm", "submit", "--take", t, "--out", out.string(), "--time", "2 hours"},
        "--time 2 hours"},
+      {{"farm", "submit", "--take", t, "--out", out.string(), "--time", "1:2:3:4"},
+       "--time 1:2:3:4"},
+      {{"farm", "submit", "--take", t, "--out", out.string(), "--time", "2-"}, "--time 2-"},
+      {{"farm", "submit", "--take", t, "--out", out.string(), "--time", "10:"}, "--time 10:"},
+      {{"farm", "submit", "--take", t, "--out", out.string(), "--partition", "gpu nodes"},
+       "--partition gpu nodes: not a partition name"},
       {{"farm", "submit", "--take", t, "--out", out.string(), "--omnicap", "bin/omnicap"},
        "--omnicap bin/omnicap: a relative path"},
       {{"farm", "status", out.string()}, "no farm.json"},
@@ -289,6 +295,15 @@ TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_THAT(r.err, HasSubstr("sbatch: not found on PATH (/nonexistent)"));
   EXPECT_FALSE(fs::exists(out));
+  // Each of sbatch's time forms is taken (sbatch(1), --time).
+  for (const char* time :
+       {"90", "90:30", "2:00:00", "1-12", "1-12:30", "1-12:30:00", "UNLIMITED"}) {
+    std::vector<std::string> args = no_slurm;
+    args.insert(args.end(), {"--dry-run", "--time", time});
+    r = run_process("/usr/bin/env", args);
+    EXPECT_EQ(r.exit_code, 0) << time << ": " << r.err;
+    EXPECT_THAT(r.out, HasSubstr(std::string("#SBATCH --time=") + time + "\n")) << time;
+  }
   // Every render option given reaches the parts as it was given (those at their defaults need
   // not).
   no_slurm.insert(no_slurm.end(),

@@ -4,14 +4,16 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
 #include <memory>
-#include <regex>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <fmt/core.h>
@@ -75,15 +77,41 @@ void check_shared_folder(const std::string& path, const char* option) {
   if (auto r = farm::check_node_path(path, option); !r) throw BadInput(r.error());
 }
 
+bool all_digits(std::string_view s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
+/// sbatch's forms: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM, D-HH:MM:SS (sbatch(1), --time).
+/// Hand-written rather than std::regex: GCC 12's <regex> trips -Wmaybe-uninitialized at -O1
+/// with the sanitizers, which the ASan build turns into an error.
+bool is_slurm_time(std::string_view t) {
+  if (t == "UNLIMITED" || t == "INFINITE") return true;
+  if (const auto dash = t.find('-'); dash != std::string_view::npos) {
+    if (!all_digits(t.substr(0, dash))) return false;
+    t.remove_prefix(dash + 1);
+  }
+  int fields = 0;
+  for (;;) {
+    const auto colon = t.find(':');
+    if (!all_digits(t.substr(0, colon)) || ++fields > 3) return false;
+    if (colon == std::string_view::npos) return true;
+    t.remove_prefix(colon + 1);
+  }
+}
+
+bool is_partition_name(std::string_view p) {
+  return !p.empty() && std::all_of(p.begin(), p.end(), [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == ',' ||
+           c == '-';
+  });
+}
+
 void check_slurm_request(const farm::SlurmRequest& s) {
-  // sbatch's forms: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM, D-HH:MM:SS (sbatch(1), --time).
-  static const std::regex kTime(R"(^(\d+-)?\d+(:\d+){0,2}$|^UNLIMITED$|^INFINITE$)");
-  if (!s.time_limit.empty() && !std::regex_match(s.time_limit, kTime)) {
+  if (!s.time_limit.empty() && !is_slurm_time(s.time_limit)) {
     throw BadInput(
         fmt::format("--time {}: sbatch takes MM, MM:SS, HH:MM:SS or D-HH:MM:SS", s.time_limit));
   }
-  static const std::regex kName(R"(^[A-Za-z0-9_.,-]+$)");
-  if (!s.partition.empty() && !std::regex_match(s.partition, kName))
+  if (!s.partition.empty() && !is_partition_name(s.partition))
     throw BadInput(fmt::format("--partition {}: not a partition name", s.partition));
   for (const std::string& o : s.sbatch_options) {
     if (o.rfind("--", 0) != 0 || o.find_first_of(" \t\n") != std::string::npos) {
