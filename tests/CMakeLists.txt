@@ -56,20 +56,23 @@ omnicap_test_area(capture SERIAL DEPS omnicap::pipeline omnicap::drivers_sim omn
 # In process only, so that the TSan build (scripts/test-tsan) builds it without the CLI; the
 # CLI's commands against the fakes are test_aravis_cli, its tests named aravis/... too.
 omnicap_test_area(aravis SERIAL DEPS omnicap::testing omnicap::gv_emulator omnicap::pipeline omnicap::drivers_aravis
-                            omnicap::drivers_sim omnicap::config fmt::fmt nlohmann_json::nlohmann_json)
+                            omnicap::rig_cameras omnicap::drivers_sim omnicap::config fmt::fmt
+                            nlohmann_json::nlohmann_json)
 # The emulated cameras (tests/support/gv_emulator) run as processes of their own, as real ones.
 target_compile_definitions(test_aravis PRIVATE
   OMNICAP_GV_EMULATOR_PATH="$<TARGET_FILE:omnicap-gv-emulator>")
 add_dependencies(test_aravis omnicap-gv-emulator)
-add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp)
+add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp
+                               aravis/emulated_camera.cpp)
 target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
                       GTest::gtest_main)
 target_include_directories(test_aravis_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(test_aravis_cli PRIVATE
   OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>")
+  OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>"
+  OMNICAP_GV_EMULATOR_PATH="$<TARGET_FILE:omnicap-gv-emulator>")
 omnicap_settings(test_aravis_cli)
-add_dependencies(test_aravis_cli omnicap)
+add_dependencies(test_aravis_cli omnicap omnicap-gv-emulator)
 gtest_discover_tests(test_aravis_cli TEST_PREFIX "aravis/" DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS aravis RUN_SERIAL TRUE)
 

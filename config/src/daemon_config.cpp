@@ -25,8 +25,11 @@ using detail::Reader;
 const Names kTopFields = {"rig",       "sim",     "scene", "simulate", "cameras",
                           "recording", "preview", "drift", "api"};
 const Names kDriftFields = {"enabled", "interval_s", "threshold_px"};
-const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db", "trigger",
-                             "trigger_line", "width",        "height",      "buffers", "features"};
+const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db",
+                             "trigger",      "trigger_line", "width",       "height",
+                             "buffers",      "features",     "ptp",         "ptp_tolerance_us",
+                             "shared_clock", "chunks",       "action"};
+const Names kActionFields = {"device_key", "group_key", "group_mask", "lead_ms"};
 const Names kFeatureFields = {"camera", "name", "value"};
 const Names kRecordingFields = {"dir",           "shards",  "chunk_ms",   "split_mb",
                                 "split_seconds", "backlog", "compression"};
@@ -36,7 +39,7 @@ const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm"};
 const Names kApiFields = {"address", "allow_remote", "token", "loopback_without_token",
                           "max_body_bytes"};
 const Names kPixelFormats = {"Mono8", "Mono16", "RGB8", "BayerRG8"};
-const Names kTriggers = {"free-running", "software", "hardware"};
+const Names kTriggers = {"free-running", "software", "hardware", "action"};
 
 std::string num(double v) {
   return fmt::format("{}", v);
@@ -151,6 +154,20 @@ class DaemonReader {
     if (auto ok = whole(fields, "width", c.width, 0, 1 << 16); !ok) return ok;
     if (auto ok = whole(fields, "height", c.height, 0, 1 << 16); !ok) return ok;
     if (auto ok = whole(fields, "buffers", c.buffers, 2, 4096); !ok) return ok;
+    for (auto [name, out] : {std::pair{"ptp", &c.ptp}, std::pair{"shared_clock", &c.shared_clock},
+                             std::pair{"chunks", &c.chunks}}) {
+      if (auto ok = boolean(fields, name, *out); !ok) return ok;
+    }
+    if (auto ok = number(fields, "ptp_tolerance_us", c.ptp_tolerance_us); !ok) return ok;
+    if (const Field* action = fields.find("action")) {
+      Fields af;
+      OMNICAP_TRY(af, reader_.map(*action, kActionFields, "the action command settings"));
+      constexpr long long kKeyMax = 0xffffffffLL;  // GVCP's keys are 32 bits
+      if (auto ok = whole(af, "device_key", c.action.device_key, 0, kKeyMax); !ok) return ok;
+      if (auto ok = whole(af, "group_key", c.action.group_key, 0, kKeyMax); !ok) return ok;
+      if (auto ok = whole(af, "group_mask", c.action.group_mask, 1, kKeyMax); !ok) return ok;
+      if (auto ok = whole(af, "lead_ms", c.action.lead_ms, 1, 10000); !ok) return ok;
+    }
     if (const Field* features = fields.find("features")) {
       std::vector<Field> items;
       OMNICAP_TRY(items, reader_.sequence(*features, "features"));
@@ -283,6 +300,14 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
                 fmt::format("must be >= 0 (0: half a frame), got {}", num(k.exposure_us)));
   }
   if (!std::isfinite(k.gain_db)) return fail("cameras.gain_db", "not finite");
+  if (!(k.ptp_tolerance_us > 0 && k.ptp_tolerance_us <= 1e6)) {
+    return fail("cameras.ptp_tolerance_us",
+                fmt::format("must be in (0, 1000000], got {}", num(k.ptp_tolerance_us)));
+  }
+  if (k.ptp && k.shared_clock) {
+    return fail("cameras.shared_clock",
+                "not with cameras.ptp: PTP decides whether the clocks are one; give one");
+  }
   for (std::size_t i = 0; i < k.features.size(); ++i) {
     if (k.features[i].name.empty()) {
       return fail(fmt::format("cameras.features[{}].name", i), "empty");

@@ -215,6 +215,19 @@ std::string metrics_text(const DaemonMetrics& m, std::string_view version) {
   f.family("omnicap_set_skew_seconds", "histogram",
            "Skew of the sets of two or more cameras (largest minus smallest frame time).");
   f.histogram("omnicap_set_skew_seconds", m.skew);
+  if (s.clock.open) {
+    f.family("omnicap_clock_shared", "gauge",
+             "1 while every camera's device clock is the rig's (PTP locked), 0 while each is "
+             "mapped onto the host's clock.");
+    f.sample("omnicap_clock_shared", "", s.clock.shared ? 1 : 0);
+    f.family("omnicap_camera_clock_shared", "gauge",
+             "1 for a camera whose device clock is the rig's, 0 for one that is not.");
+    for (const CameraStatus& c : s.cameras) {
+      const bool unlocked = std::find(s.clock.unlocked.begin(), s.clock.unlocked.end(), c.id) !=
+                            s.clock.unlocked.end();
+      f.sample("omnicap_camera_clock_shared", camera_label(c.id), unlocked ? 0 : 1);
+    }
+  }
   recorder_families(f, m);
   f.family("omnicap_preview_renders_total", "counter", "Preview panoramas rendered.");
   f.sample("omnicap_preview_renders_total", "", static_cast<double>(s.preview.renders));

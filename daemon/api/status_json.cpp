@@ -167,6 +167,13 @@ json status_json(const DaemonStatus& s) {
   for (const CameraStatus& c : s.cameras) cameras.push_back(camera_json(c));
   j["cameras"] = std::move(cameras);
   j["sets"] = sets_json(s.sets);
+  j["clock"] =
+      s.clock.open
+          ? json{{"shared", s.clock.shared},
+                 {"ptp", s.clock.ptp},
+                 {"unlocked", s.clock.unlocked},
+                 {"why", s.clock.why}}
+          : json{{"shared", nullptr}, {"ptp", nullptr}, {"unlocked", json::array()}, {"why", ""}};
   j["recorder"] = recorder_json(s.recorder);
   j["preview"] = preview_json(s.preview);
   j["pipeline"] = {{"latency_ms", or_null(s.preview.latency_ms)}};

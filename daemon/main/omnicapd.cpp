@@ -52,6 +52,8 @@ struct Args {
   bool api_given = false;  // --api '' is an error, not the default
   bool simulate = false;
   double fps = 0;
+  std::string trigger;  // empty: the config's
+  bool ptp = false;
   std::string log_level = "info";
 };
 
@@ -75,6 +77,8 @@ Result<config::DaemonConfig> load_config(const Args& a) {
   if (!a.record_dir.empty()) c.recording.dir = a.record_dir;
   if (a.simulate) c.simulate = true;
   if (a.fps > 0) c.cameras.fps = a.fps;
+  if (!a.trigger.empty()) c.cameras.trigger = a.trigger;
+  if (a.ptp) c.cameras.ptp = true;
   if (a.api_given) {
     auto address = config::parse_api_address(a.api, "--api");
     if (!address) return tl::unexpected(address.error());
@@ -90,6 +94,7 @@ Result<config::DaemonConfig> load_config(const Args& a) {
     if (!a.rig.empty() && field("rig")) option = "--rig";
     if (!a.record_dir.empty() && field("recording.dir")) option = "--record-dir";
     if (a.fps > 0 && field("cameras.fps")) option = "--fps";
+    if (a.ptp && field("cameras.shared_clock")) option = "--ptp";
     if (!option.empty()) return fail(option + " (" + where + ")", ok.error().reason);
     return fail(a.config.empty() ? where : a.config + ": " + where, ok.error().reason);
   }
@@ -291,6 +296,13 @@ int main(int argc, char** argv) {
   app.add_flag("--simulate", a.simulate, "Run every camera of the rig on the sim (a rehearsal)");
   app.add_option("--fps", a.fps, "Frame rate (overrides cameras.fps)")
       ->check(CLI::Range(0.01, 1000.0));
+  app.add_option("--trigger", a.trigger,
+                 "Trigger mode (overrides cameras.trigger): free-running, software, hardware, or "
+                 "action (scheduled GigE Vision action commands on the PTP clock, with --ptp)")
+      ->check(CLI::IsMember({"free-running", "software", "hardware", "action"}));
+  app.add_flag("--ptp", a.ptp,
+               "Enable PTP on the Aravis cameras (sets cameras.ptp); the rig is one clock once "
+               "every camera is locked");
   app.add_option("--log-level", a.log_level, "How much to log on stderr")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();

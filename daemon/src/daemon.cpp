@@ -5,6 +5,8 @@
 #include "omnicap/daemon/daemon.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <mutex>
 #include <string>
@@ -37,9 +39,9 @@ drivers::CameraConfig camera_config(const config::DaemonCameraSettings& s) {
   c.frame_rate_hz = s.fps;
   c.exposure_us = s.exposure_us > 0 ? s.exposure_us : std::min(10000.0, 0.5e6 / s.fps);
   c.gain_db = s.gain_db;
-  c.trigger.mode = s.trigger == "software"   ? drivers::TriggerMode::software
-                   : s.trigger == "hardware" ? drivers::TriggerMode::hardware
-                                             : drivers::TriggerMode::free_running;
+  // The config's checks took only the names parse_trigger_mode knows.
+  c.trigger.mode =
+      drivers::parse_trigger_mode(s.trigger).value_or(drivers::TriggerMode::free_running);
   c.trigger.line = s.trigger_line;
   return c;
 }
@@ -103,6 +105,13 @@ Result<void> Daemon::start() {
     if (auto ok = transition(DaemonEvent::start); !ok) return ok;
     fault_.clear();
     o.simulate = config_.simulate;
+    const config::DaemonCameraSettings& k = config_.cameras;
+    o.aravis.ptp = k.ptp;
+    o.aravis.ptp_tolerance_ns = static_cast<std::int64_t>(std::llround(k.ptp_tolerance_us * 1e3));
+    o.aravis.shared_clock = k.shared_clock;
+    o.aravis.chunks = k.chunks;
+    o.aravis.action = {k.action.device_key, k.action.group_key, k.action.group_mask};
+    o.aravis.action_lead = std::chrono::milliseconds(k.action.lead_ms);
     o.sim_path = config_.sim.string();
     o.scene_path = config_.scene.string();
     label = config_.rig.string();
@@ -149,6 +158,7 @@ Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
   // same one, mostly), so the others cost the cameras' pools no more buffers than the first.
   s.latest = {pipeline::LatestOptions{"preview", true}, pipeline::LatestOptions{"sets", true},
               pipeline::LatestOptions{"drift", true}};
+  s.make_rig_trigger = pipeline::action_trigger_factory(drivers_->aravis.get());
   auto session = pipeline::CaptureSession::create(std::move(drivers_->cameras), s);
   if (!session) return tl::unexpected(session.error());
   session_ = std::move(*session);

@@ -181,7 +181,20 @@ DaemonStatus Daemon::status_locked() const {
   s.sets.skew_p50_ns = st.skew_p50_ns;
   s.sets.skew_p99_ns = st.skew_p99_ns;
   s.sets.skew_max_ns = st.skew_max_ns;
-  if (session_) s.sets.tolerance_ns = session_->ring().config().tolerance_ns;
+  if (session_) {
+    s.sets.tolerance_ns = session_->ring().config().tolerance_ns;
+    const pipeline::ClockReport& clock = session_->clock();
+    s.clock.open = true;
+    s.clock.shared = clock.shared;
+    s.clock.why = clock.unlocked_text();
+    s.clock.ptp = std::any_of(clock.cameras.begin(), clock.cameras.end(),
+                              [](const auto& c) { return c.state.asked; });
+    for (std::size_t i = 0; i < clock.cameras.size() && i < rig_.cameras.size(); ++i) {
+      if (clock.cameras[i].state.kind != drivers::ClockState::Kind::shared) {
+        s.clock.unlocked.push_back(rig_.cameras[i].id);
+      }
+    }
+  }
   for (const auto& c : st.consumers) {
     if (c.lossless) s.recorder.sets_dropped_by_ring += c.overflow_sets;
   }

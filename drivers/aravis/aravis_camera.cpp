@@ -2,6 +2,9 @@
 // connecting to the camera, losing and regaining it, and the control calls of the Camera
 // interface, each run on the driver thread (aravis_camera_impl.h).
 
+#include <charconv>
+#include <cstdlib>
+#include <optional>
 #include <utility>
 
 #include <fmt/format.h>
@@ -344,14 +347,10 @@ Result<void> AravisCamera::arm_action_trigger(std::uint32_t device_key, std::uin
     if (impl_->camera == nullptr) return fail(impl_->name, "not connected");
     const Features f(impl_->camera.get(), impl_->name);
     // SFNC's action control: the keys first, then the trigger that listens to Action1.
-    for (const Feature& step :
-         std::initializer_list<Feature>{{"ActionDeviceKey", std::to_string(device_key)},
-                                        {"ActionSelector", "1"},
-                                        {"ActionGroupKey", std::to_string(group_key)},
-                                        {"ActionGroupMask", std::to_string(group_mask)},
-                                        {"TriggerSelector", "FrameStart"},
-                                        {"TriggerMode", "On"},
-                                        {"TriggerSource", "Action1"}}) {
+    if (auto ok = set_action_keys(f, {device_key, group_key, group_mask}); !ok) return ok;
+    for (const Feature& step : std::initializer_list<Feature>{{"TriggerSelector", "FrameStart"},
+                                                              {"TriggerMode", "On"},
+                                                              {"TriggerSource", "Action1"}}) {
       if (auto ok = f.set(step.name, step.value); !ok) return ok;
     }
     return {};
@@ -374,6 +373,88 @@ Result<std::string> AravisCamera::ptp_status() {
       if (f.has(status)) return f.get(status);
     }
     return std::string("not available");
+  });
+}
+
+namespace {
+
+/// An Integer feature's value (the GenICam node's text), or none.
+std::optional<std::int64_t> integer_of(const Result<std::string>& text) {
+  if (!text) return std::nullopt;
+  std::int64_t v = 0;
+  const char* end = text->data() + text->size();
+  const auto [p, ec] = std::from_chars(text->data(), end, v);
+  if (ec != std::errc{} || p != end) return std::nullopt;
+  return v;
+}
+
+}  // namespace
+
+Result<ClockState> AravisCamera::clock_state() {
+  ClockState s;
+  if (!impl_->options.ptp) {
+    s.kind = impl_->options.shared_clock ? ClockState::Kind::shared : ClockState::Kind::own;
+    if (!impl_->options.shared_clock) s.detail = "its own clock (PTP not enabled)";
+    return s;
+  }
+  s.asked = true;
+  auto status = ptp_status();  // latches the data set first
+  if (!status) return tl::unexpected(status.error());
+  const std::int64_t tolerance = impl_->options.ptp_tolerance_ns;
+  auto offset = impl_->call([&]() -> std::optional<std::int64_t> {
+    if (impl_->camera == nullptr) return std::nullopt;
+    const Features f(impl_->camera.get(), impl_->name);
+    if (!f.has("PtpOffsetFromMaster")) return std::nullopt;
+    return integer_of(f.get("PtpOffsetFromMaster"));
+  });
+  s.offset_from_master_ns = offset;
+  // IEEE 1588 port states as SFNC names them: Slave and Master are on the PTP time line;
+  // Initializing, Listening, PreMaster and Uncalibrated are on their way to it; Disabled,
+  // Faulty and Passive are not.
+  if (*status == "Slave" || *status == "Master") {
+    if (offset && std::abs(*offset) > tolerance) {
+      s.kind = ClockState::Kind::locking;
+      s.detail = fmt::format(
+          "PtpStatus {}, {:.3f} us from the master, above the tolerance of "
+          "{:.3f} us",
+          *status, static_cast<double>(*offset) / 1e3, static_cast<double>(tolerance) / 1e3);
+    } else {
+      s.kind = ClockState::Kind::shared;
+    }
+  } else if (*status == "Initializing" || *status == "Listening" || *status == "PreMaster" ||
+             *status == "Uncalibrated") {
+    s.kind = ClockState::Kind::locking;
+    s.detail = "PtpStatus " + *status;
+  } else {
+    s.kind = ClockState::Kind::own;
+    s.detail = "PtpStatus " + *status;
+  }
+  return s;
+}
+
+Result<AravisCamera::LatchedTime> AravisCamera::latch_time() {
+  if (!impl_->thread.joinable()) return fail(impl_->name, "camera is closed");
+  return impl_->call([&]() -> Result<LatchedTime> {
+    if (impl_->camera == nullptr) return fail(impl_->name, "not connected");
+    const Features f(impl_->camera.get(), impl_->name);
+    // SFNC 2.x names first, then GigE Vision 1.x's (GevTimestampControlLatch).
+    const bool sfnc = f.has("TimestampLatch");
+    const char* latch = sfnc ? "TimestampLatch" : "GevTimestampControlLatch";
+    const char* value = sfnc ? "TimestampLatchValue" : "GevTimestampValue";
+    if (!f.has(latch) || !f.has(value)) {
+      return f.error("TimestampLatch",
+                     "the camera cannot latch its time (neither TimestampLatch nor "
+                     "GevTimestampControlLatch)");
+    }
+    const std::int64_t before = steady_ns();
+    if (auto ok = f.set(latch, ""); !ok) return tl::unexpected(ok.error());
+    const std::int64_t after = steady_ns();
+    const auto ticks = integer_of(f.get(value));
+    if (!ticks || *ticks < 0) return f.error(value, "not a time in ticks");
+    LatchedTime t;
+    t.device_ns = ticks_to_ns(static_cast<std::uint64_t>(*ticks), impl_->tick_hz);
+    t.host_ns = before + (after - before) / 2;
+    return t;
   });
 }
 

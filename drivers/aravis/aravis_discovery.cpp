@@ -77,7 +77,7 @@ Result<DeviceEntry> find_device(const std::vector<DeviceEntry>& devices, std::st
 
 namespace {
 
-Result<CameraInfo> info_of(const DeviceEntry& device, bool ptp) {
+Result<CameraInfo> info_of(const DeviceEntry& device, const AravisOptions& options) {
   auto opened = open_arv_camera(device);
   if (!opened) return tl::unexpected(opened.error());
   ArvCamera* camera = opened->get();
@@ -87,10 +87,10 @@ Result<CameraInfo> info_of(const DeviceEntry& device, bool ptp) {
   info.vendor = device.vendor;
   info.model = device.model;
   info.serial = device.serial;
-  // One clock for the whole rig: PTP, or the host's wall clock, which is what Aravis' fake
-  // camera stamps its frames with (each fake's own offset estimate would differ by its latency).
-  const bool fake = device.vendor == "Aravis" && device.model.starts_with("Fake");
-  info.capabilities = read_capabilities(camera, arv_camera_is_gv_device(camera) != 0, ptp || fake);
+  // One clock by construction only where the user says so; PTP cameras join it once locked
+  // (AravisCamera::clock_state).
+  info.capabilities = read_capabilities(camera, arv_camera_is_gv_device(camera) != 0,
+                                        options.shared_clock && !options.ptp);
   return info;
 }
 
@@ -130,7 +130,7 @@ Result<std::vector<CameraInfo>> AravisDriver::discover() {
   if (!devices) return tl::unexpected(devices.error());
   std::vector<CameraInfo> out;
   for (const DeviceEntry& d : *devices) {
-    auto info = info_of(d, options_.ptp);
+    auto info = info_of(d, options_);
     if (info) out.push_back(std::move(*info));  // e.g. another program controls it
   }
   return out;
@@ -139,7 +139,7 @@ Result<std::vector<CameraInfo>> AravisDriver::discover() {
 Result<CameraInfo> AravisDriver::find(std::string_view device) {
   auto found = lookup(device);
   if (!found) return tl::unexpected(found.error());
-  return info_of(*found, options_.ptp);
+  return info_of(*found, options_);
 }
 
 Result<std::unique_ptr<Camera>> AravisDriver::create(const CameraInfo& info) {
@@ -157,7 +157,7 @@ Result<std::unique_ptr<AravisCamera>> AravisDriver::create_camera(
   if (!found) return tl::unexpected(found.error());
   CameraInfo full = info;
   if (full.capabilities == CameraCapabilities{}) {
-    auto read = info_of(*found, options_.ptp);
+    auto read = info_of(*found, options_);
     if (!read) return tl::unexpected(read.error());
     full = std::move(*read);
   }

@@ -141,6 +141,14 @@ CameraCapabilities read_capabilities(ArvCamera* camera, bool gige, bool shared_c
     const std::string_view s = sources[i];
     if (s.starts_with("Line")) ++caps.trigger_lines;  // Line0..LineN-1 (SFNC)
   }
+  // SFNC's action control: the keys, and a FrameStart trigger that listens to Action1.
+  caps.action_trigger = gige &&
+                        arv_camera_is_feature_available(camera, "ActionDeviceKey", nullptr) &&
+                        arv_camera_is_feature_available(camera, "ActionGroupKey", nullptr);
+  bool action1 = false;
+  for (guint i = 0; sources != nullptr && i < n; ++i)
+    action1 = action1 || std::string_view(sources[i]) == "Action1";
+  caps.action_trigger = caps.action_trigger && action1;
   caps.frame_id_cycle = gige ? 65535 : 0;  // GVSP 16-bit block ids; U3V ids are 64-bit
   caps.shared_clock = shared_clock;
   return caps;
@@ -317,11 +325,12 @@ Result<void> set_rate_exposure_gain(ArvCamera* camera, const Features& f, const 
   return {};
 }
 
-/// FrameStart triggered by software or a line (free-running leaves the triggers off).
+/// FrameStart triggered by software, a line or action 1 (free-running leaves the triggers off).
 Result<void> set_trigger(const Features& f, const CameraConfig& c) {
   if (c.trigger.mode == TriggerMode::free_running) return {};
-  const std::string source = c.trigger.mode == TriggerMode::software
-                                 ? std::string("Software")
+  const std::string source = c.trigger.mode == TriggerMode::software ? std::string("Software")
+                             : c.trigger.mode == TriggerMode::action
+                                 ? std::string("Action1")
                                  : fmt::format("Line{}", c.trigger.line);
   if (auto ok = f.set_enum("TriggerSelector", "FrameStart"); !ok) return ok;
   if (auto ok = f.set_enum("TriggerMode", "On"); !ok) return ok;
@@ -344,6 +353,20 @@ Result<void> set_standard(ArvCamera* camera, const Features& f, const CameraConf
   if (auto ok = set_rate_exposure_gain(camera, f, c); !ok) return ok;
   return set_trigger(f, c);
 }
+
+}  // namespace
+
+Result<void> set_action_keys(const Features& f, const ActionKeys& keys) {
+  // SFNC's action control: the device key, then action 1's group key and mask.
+  if (auto ok = f.set("ActionDeviceKey", std::to_string(keys.device_key)); !ok) return ok;
+  if (f.has("ActionSelector")) {
+    if (auto ok = f.set("ActionSelector", "1"); !ok) return ok;
+  }
+  if (auto ok = f.set("ActionGroupKey", std::to_string(keys.group_key)); !ok) return ok;
+  return f.set("ActionGroupMask", std::to_string(keys.group_mask));
+}
+
+namespace {
 
 Result<void> enable_ptp(const Features& f) {
   const char* enable = f.has("PtpEnable") ? "PtpEnable" : "GevIEEE1588";
@@ -382,6 +405,9 @@ Result<std::size_t> apply_camera_config(ArvCamera* camera, const std::string& na
   if (auto ok = set_standard(camera, f, c, capabilities); !ok) return tl::unexpected(ok.error());
   for (const Feature& feature : options.features) {
     if (auto ok = f.set(feature.name, feature.value); !ok) return tl::unexpected(ok.error());
+  }
+  if (c.trigger.mode == TriggerMode::action) {
+    if (auto ok = set_action_keys(f, options.action); !ok) return tl::unexpected(ok.error());
   }
   if (options.ptp) {
     if (auto ok = enable_ptp(f); !ok) return tl::unexpected(ok.error());

@@ -51,6 +51,9 @@ class Features {
 /// What discovery reports of an open camera.
 [[nodiscard]] CameraCapabilities read_capabilities(ArvCamera* camera, bool gige, bool shared_clock);
 
+/// Sets the action keys (ActionDeviceKey; ActionSelector 1: ActionGroupKey, ActionGroupMask).
+[[nodiscard]] Result<void> set_action_keys(const Features& f, const ActionKeys& keys);
+
 /// Applies `c` to an open camera (free-running first, then the region centred on the sensor,
 /// pixel format, frame rate, exposure, gain and trigger), then `options`' features, PTP and
 /// chunks. With chunks asked for, `chunk_parser` is made once and kept (it is the camera's);

@@ -129,7 +129,17 @@ TEST_F(OneFake, IsDiscoveredAndFoundByIdSerialAndAddress) {
   EXPECT_EQ(caps.trigger_lines, 1);  // the fake's TriggerSource: Software, Line0
   EXPECT_EQ(caps.frame_id_cycle, 65535u);
   EXPECT_GE(caps.max_frame_rate_hz, 100);
-  EXPECT_TRUE(caps.shared_clock);  // the fake stamps frames with the host's wall clock
+  // The fake stamps frames with the host's wall clock, but nothing about a camera says so: one
+  // clock without PTP is the user's word (AravisOptions::shared_clock), never a vendor string.
+  EXPECT_FALSE(caps.shared_clock);
+  EXPECT_FALSE(caps.action_trigger) << "the fake has no ActionControl";
+  AravisOptions declared;
+  declared.shared_clock = true;
+  auto shared = AravisDriver::create(declared);
+  ASSERT_TRUE(shared);
+  auto declared_info = (*shared)->find("GV01");
+  ASSERT_TRUE(declared_info) << declared_info.error().message();
+  EXPECT_TRUE(declared_info->capabilities.shared_clock);
 }
 
 TEST_F(OneFake, ConfigurationReachesTheCamera) {
@@ -228,6 +238,15 @@ TEST_F(OneFake, ArmingForActionCommandsNamesTheFeatureTheFakeLacks) {
                 "aravis:Aravis-Fake-GV01: feature 'ActionDeviceKey': the camera has no such"),
             std::string::npos)
       << armed.error().message();
+  // Nor does configure() take the action trigger mode from it.
+  CameraConfig c = small_config();
+  c.trigger.mode = TriggerMode::action;
+  auto refused = camera->configure(c);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message().find("trigger.mode"), std::string::npos)
+      << refused.error().message();
+  EXPECT_NE(refused.error().message().find("takes no action commands"), std::string::npos)
+      << refused.error().message();
 }
 
 TEST_F(OneFake, PtpAndChunksAreReportedNotAvailable) {

@@ -35,7 +35,11 @@ class FakeRig {
       fakes.push_back(
           std::make_unique<test::FakeCamera>(test::test_address(i), fmt::format("GV{:02}", i)));
     }
-    driver = std::move(*AravisDriver::create());
+    // The fakes stamp frames with the host's wall clock: one clock, which only the user can
+    // declare (no vendor string decides it).
+    AravisOptions options;
+    options.shared_clock = true;
+    driver = std::move(*AravisDriver::create(options));
     std::vector<std::string> ids;
     for (const auto& f : fakes) ids.push_back(f->id());
     const auto discovery_started = std::chrono::steady_clock::now();
@@ -61,6 +65,9 @@ class FakeRig {
     auto made = pipeline::CaptureSession::create(std::move(list), settings);
     EXPECT_TRUE(made) << made.error().message();
     if (made) session = std::move(*made);
+    if (session) {
+      EXPECT_TRUE(session->clock().shared) << session->clock().unlocked_text();
+    }
   }
 
   void start() {

@@ -95,26 +95,60 @@ std::string progress_line(double elapsed, double total, const pipeline::RingStat
       elapsed, total, st.sets_complete, st.sets_incomplete, ms(st.skew_p99_ns), drops, late);
 }
 
+/// "clock": whether the ring grouped device times as one clock, and the cameras that were not
+/// on it (their ids; "why" says what each reported).
+json clock_json(const pipeline::ClockReport& clock) {
+  json why = json::object();
+  for (const auto& c : clock.cameras) {
+    if (c.state.kind != drivers::ClockState::Kind::shared) why[c.id] = c.state.detail;
+  }
+  return {{"shared", clock.shared}, {"unlocked", clock.unlocked()}, {"why", why}};
+}
+
+std::string clock_line(const pipeline::ClockReport& clock) {
+  if (clock.shared) return "clock: one clock (every camera's device time on the rig's)";
+  return "clock: per camera (each camera's clock mapped onto the host's); not on one clock: " +
+         clock.unlocked_text();
+}
+
 json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool interrupted,
-                const pipeline::RingStats& st, const SetCounter& counter, std::uint64_t triggers) {
+                const pipeline::RingStats& st, const SetCounter& counter,
+                const pipeline::CaptureSession& session) {
+  const pipeline::TriggerStats triggers = session.trigger_stats();
+  const pipeline::ClockReport& clock = session.clock();
   json cameras = json::array();
-  for (const auto& c : st.cameras) {
-    cameras.push_back({{"id", c.id},
-                       {"frames", c.frames},
-                       {"dropped", dropped(c)},
-                       {"late", c.late},
-                       {"in_sets", c.in_sets},
-                       {"missing_in_sets", c.missing_in_sets},
-                       {"edge_sets", c.edge_sets},
-                       {"id_gaps", c.id_gaps},
-                       {"driver_lost", c.driver_lost},
-                       {"overflow", c.overflow},
-                       {"rejected", c.rejected},
-                       {"errors", c.errors},
-                       {"disconnects", c.disconnects},
-                       {"reconnects", c.reconnects},
-                       {"clock_offset_ms", ms(c.clock_offset_ns)},
-                       {"buffers_high_water", c.buffers_high_water}});
+  for (std::size_t i = 0; i < st.cameras.size(); ++i) {
+    const pipeline::CameraStats& c = st.cameras[i];
+    json clock_of = json::object();
+    if (i < clock.cameras.size()) {
+      const drivers::ClockState& cs = clock.cameras[i].state;
+      clock_of = {{"state", drivers::to_string(cs.kind)}, {"detail", cs.detail}};
+      if (cs.offset_from_master_ns) {
+        clock_of["offset_from_master_us"] = static_cast<double>(*cs.offset_from_master_ns) / 1e3;
+      }
+    }
+    json camera = {{"id", c.id},
+                   {"frames", c.frames},
+                   {"dropped", dropped(c)},
+                   {"late", c.late},
+                   {"in_sets", c.in_sets},
+                   {"missing_in_sets", c.missing_in_sets},
+                   {"edge_sets", c.edge_sets},
+                   {"id_gaps", c.id_gaps},
+                   {"driver_lost", c.driver_lost},
+                   {"overflow", c.overflow},
+                   {"rejected", c.rejected},
+                   {"errors", c.errors},
+                   {"disconnects", c.disconnects},
+                   {"reconnects", c.reconnects},
+                   {"clock_offset_ms", ms(c.clock_offset_ns)},
+                   {"clock", clock_of},
+                   {"buffers_high_water", c.buffers_high_water}};
+    if (i < triggers.unanswered.size()) {
+      camera["actions_unanswered"] = triggers.unanswered[i];
+      camera["actions_late"] = triggers.late[i];
+    }
+    cameras.push_back(std::move(camera));
   }
   return {{"rig", rig.label},
           {"seconds", seconds},
@@ -122,7 +156,8 @@ json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool
           {"fps", a.rig.fps},
           {"trigger", a.rig.trigger},
           {"pixel_format", a.rig.pixel_format},
-          {"triggers_sent", triggers},
+          {"triggers_sent", triggers.sent},
+          {"triggers_failed", triggers.failed},
           {"sets_complete", st.sets_complete},
           {"sets_incomplete", st.sets_incomplete},
           {"sets_cut_at_start", st.sets_cut_at_start},
@@ -135,12 +170,14 @@ json stats_json(const CaptureArgs& a, const LoadedRig& rig, double seconds, bool
            {{"p50", st.skew_p50_ns / 1e3},
             {"p99", st.skew_p99_ns / 1e3},
             {"max", st.skew_max_ns / 1e3}}},
+          {"clock", clock_json(clock)},
           {"synchronizer_cpu_ms", ms(st.synchronizer_cpu_ns)},
           {"cameras", cameras}};
 }
 
 void print_report(const LoadedRig& rig, double seconds, bool interrupted,
-                  const pipeline::RingStats& st, const SetCounter& counter) {
+                  const pipeline::RingStats& st, const SetCounter& counter,
+                  const pipeline::CaptureSession& session) {
   fmt::print("{} {}: {:.1f} s{}\n", "capture", rig.label, seconds,
              interrupted ? " (interrupted)" : "");
   fmt::print(
@@ -150,8 +187,21 @@ void print_report(const LoadedRig& rig, double seconds, bool interrupted,
       st.sets_skew_exceeded, st.sets_forced);
   fmt::print("skew: p50 {:.1f} us, p99 {:.1f} us, max {:.1f} us\n", st.skew_p50_ns / 1e3,
              st.skew_p99_ns / 1e3, st.skew_max_ns / 1e3);
+  fmt::print("{}\n", clock_line(session.clock()));
   fmt::print("recorder: {} sets taken in order, {} lost to overflow\n", counter.taken(),
              counter.lost());
+  const pipeline::TriggerStats triggers = session.trigger_stats();
+  for (std::size_t i = 0; i < triggers.unanswered.size() && i < st.cameras.size(); ++i) {
+    if (triggers.unanswered[i] > 0) {
+      fmt::print(
+          "{}: {} of {} action commands not acknowledged (its action keys, or it is "
+          "gone)\n",
+          st.cameras[i].id, triggers.unanswered[i], triggers.sent);
+    }
+  }
+  if (triggers.failed > 0) {
+    fmt::print("triggers: {} could not be sent ({})\n", triggers.failed, triggers.last_error);
+  }
   fmt::print("{:<10} {:>7} {:>7} {:>7} {:>5} {:>8} {:>8} {:>6} {:>8}\n", "camera", "frames",
              "in sets", "dropped", "late", "rejected", "missing", "errors", "offset_ms");
   for (const auto& c : st.cameras) {
@@ -195,11 +245,9 @@ void run_capture(const CaptureArgs& a) {
 
   const pipeline::RingStats st = session->ring().stats();
   if (a.json) {
-    std::cout
-        << stats_json(a, rig, seconds, interrupted, st, counter, session->triggers_sent()).dump(2)
-        << "\n";
+    std::cout << stats_json(a, rig, seconds, interrupted, st, counter, *session).dump(2) << "\n";
   } else {
-    print_report(rig, seconds, interrupted, st, counter);
+    print_report(rig, seconds, interrupted, st, counter, *session);
   }
   if (counter.out_of_order() > 0) {
     throw CommandFailed(
@@ -208,10 +256,17 @@ void run_capture(const CaptureArgs& a) {
   if (a.strict) {
     std::uint64_t drops = 0;
     for (const auto& c : st.cameras) drops += dropped(c) + c.late + c.rejected;
-    if (st.sets_incomplete > 0 || drops > 0 || counter.lost() > 0) {
+    std::uint64_t unanswered = 0;
+    for (std::uint64_t n : session->trigger_stats().unanswered) unanswered += n;
+    if (st.sets_incomplete > 0 || drops > 0 || counter.lost() > 0 || unanswered > 0) {
       throw CommandFailed(fmt::format(
-          "--strict: {} incomplete sets, {} frames dropped, late or rejected, {} sets lost",
-          st.sets_incomplete, drops, counter.lost()));
+          "--strict: {} incomplete sets, {} frames dropped, late or rejected, {} sets lost, {} "
+          "action commands not acknowledged",
+          st.sets_incomplete, drops, counter.lost(), unanswered));
+    }
+    if (a.rig.ptp && !session->clock().shared) {
+      throw CommandFailed("--strict: the rig was not on one clock: " +
+                          session->clock().unlocked_text());
     }
   }
 }
@@ -228,7 +283,8 @@ void add_capture_command(CLI::App& app) {
   cmd->add_option("--seconds", a->seconds, "How long to capture")->capture_default_str();
   cmd->add_flag("--json", a->json, "Print the statistics as one JSON object");
   cmd->add_flag("--strict", a->strict,
-                "Exit 1 when any set was incomplete or any frame dropped, late or rejected");
+                "Exit 1 when any set was incomplete, any frame dropped, late or rejected, any "
+                "action command unanswered, or (--ptp) the rig not on one clock");
   cmd->callback([a] { run_capture(*a); });
 }
 

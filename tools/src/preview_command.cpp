@@ -44,6 +44,11 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+/// The HUD's warning when PTP was asked for and a camera is not locked.
+std::string not_one_clock(const std::string& why) {
+  return "not on one clock (per-camera timing): " + why;
+}
+
 struct PreviewArgs {
   SimRigArgs rig;
   std::string mode = "stacked";
@@ -123,6 +128,10 @@ class HudBuilder {
       if (h.drops > 0) hud_.warnings.push_back(fmt::format("{} dropped {} frames", h.id, h.drops));
       hud_.cameras.push_back(h);
     }
+    const pipeline::ClockReport& clock = rig_.session->clock();
+    const bool ptp = std::any_of(clock.cameras.begin(), clock.cameras.end(),
+                                 [](const auto& c) { return c.state.asked; });
+    if (ptp && !clock.shared) hud_.warnings.push_back(not_one_clock(clock.unlocked_text()));
     hud_.skew_p99_ms = 1e-6 * static_cast<double>(st.skew_p99_ns);
     hud_.skew_tolerance_ms = 1e-6 * static_cast<double>(tolerance_ns());
     if (hud_.skew_tolerance_ms > 0 && hud_.skew_p99_ms > hud_.skew_tolerance_ms) {
@@ -383,6 +392,11 @@ preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
         h.warnings.push_back(fmt::format("{} dropped {} frames", cam.id, cam.drops));
       h.cameras.push_back(std::move(cam));
     }
+  }
+  const nlohmann::json clock = s.value("clock", nlohmann::json::object());
+  if (clock.value("ptp", nlohmann::json(false)) == true &&
+      clock.value("shared", nlohmann::json(true)) == false) {
+    h.warnings.push_back(not_one_clock(clock.value("why", std::string("?"))));
   }
   const nlohmann::json sets = s.value("sets", nlohmann::json::object());
   h.skew_p99_ms = number_or(sets, "skew_p99_ms");

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <climits>
+#include <cmath>
 #include <csignal>
 #include <cstdint>
 #include <cstdio>
@@ -58,9 +59,7 @@ drivers::CameraConfig camera_config(const SimRigArgs& a) {
     }
     c.white_balance = drivers::WhiteBalance{false, static_cast<int>(k)};
   }
-  c.trigger.mode = a.trigger == "software"   ? drivers::TriggerMode::software
-                   : a.trigger == "hardware" ? drivers::TriggerMode::hardware
-                                             : drivers::TriggerMode::free_running;
+  c.trigger.mode = value_or_bad_input(drivers::parse_trigger_mode(a.trigger));
   c.trigger.line = a.trigger_line;
   c.trigger.edge =
       a.trigger_edge == "falling" ? drivers::TriggerEdge::falling : drivers::TriggerEdge::rising;
@@ -79,6 +78,14 @@ drivers::aravis::AravisOptions aravis_options(const SimRigArgs& a) {
   }
   o.stream.packet_size = a.packet_size;
   o.stream.packet_delay_ns = a.packet_delay_ns;
+  o.ptp = a.ptp;
+  o.ptp_tolerance_ns = static_cast<std::int64_t>(std::llround(a.ptp_tolerance_us * 1e3));
+  o.shared_clock = a.shared_clock;
+  o.chunks = a.chunks;
+  o.action_lead = std::chrono::milliseconds(a.action_lead_ms);
+  if (a.ptp && a.shared_clock) {
+    throw BadInput("--shared-clock with --ptp: PTP decides whether the clocks are one; give one");
+  }
   return o;
 }
 
@@ -106,8 +113,10 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
                   "V4L2_CID_GAIN; default: the device's setting)");
   cmd->add_option("--white-balance", a.white_balance,
                   "auto, or a colour temperature in kelvin (default: the device's setting)");
-  cmd->add_option("--trigger", a.trigger, "free-running, software or hardware")
-      ->check(CLI::IsMember({"free-running", "software", "hardware"}))
+  cmd->add_option("--trigger", a.trigger,
+                  "free-running, software, hardware, or action (Aravis GigE cameras: one "
+                  "scheduled action command per set on the PTP clock; with --ptp)")
+      ->check(CLI::IsMember({"free-running", "software", "hardware", "action"}))
       ->capture_default_str();
   cmd->add_option("--trigger-line", a.trigger_line, "Hardware trigger input line")
       ->capture_default_str();
@@ -130,6 +139,25 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
                   "Aravis GigE cameras: GVSP packet size in bytes (default: the camera's)");
   cmd->add_option("--packet-delay-ns", a.packet_delay_ns,
                   "Aravis GigE cameras: inter-packet delay (GevSCPD)");
+  cmd->add_flag("--ptp", a.ptp,
+                "Aravis cameras: enable PTP (IEEE 1588); the rig is one clock once every camera "
+                "is locked within --ptp-tolerance-us, else each camera is mapped onto the host's "
+                "clock and the unlocked ones are named");
+  cmd->add_option("--ptp-tolerance-us", a.ptp_tolerance_us,
+                  "Aravis cameras: the largest offset from the PTP master a locked camera may "
+                  "have")
+      ->check(CLI::Range(0.001, 1e6))
+      ->capture_default_str();
+  cmd->add_flag("--shared-clock", a.shared_clock,
+                "Aravis cameras without PTP: their device clocks are one already (synchronised "
+                "by other means, or Aravis' fake cameras, which stamp the host's wall clock)");
+  cmd->add_flag("--chunks", a.chunks,
+                "Aravis cameras: chunk data, each frame's timestamp and frame id from the camera "
+                "(a frame dropped in the camera is then counted)");
+  cmd->add_option("--action-lead-ms", a.action_lead_ms,
+                  "--trigger action: how far ahead of its time each action command is sent")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
 }
 
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless,
@@ -163,6 +191,7 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   out.settings.deadline_ns = static_cast<std::int64_t>(a.deadline_ms * 1e6);
   out.settings.lossless = std::move(lossless);
   out.settings.latest = std::move(latest);
+  out.settings.make_rig_trigger = pipeline::action_trigger_factory(out.aravis.get());
   out.session =
       value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), out.settings));
   // The sim's trigger generator drives the sim cameras; Aravis cameras wait for a real one.

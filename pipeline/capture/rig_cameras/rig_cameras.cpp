@@ -9,6 +9,25 @@
 
 namespace omnicap::pipeline {
 
+std::function<Result<std::unique_ptr<drivers::RigTrigger>>(
+    const std::vector<std::unique_ptr<drivers::Camera>>&, std::size_t)>
+action_trigger_factory(const drivers::aravis::AravisDriver* aravis) {
+  return [aravis](const std::vector<std::unique_ptr<drivers::Camera>>& cameras,
+                  std::size_t time_source) -> Result<std::unique_ptr<drivers::RigTrigger>> {
+    std::vector<drivers::aravis::AravisCamera*> typed;
+    for (const auto& camera : cameras) {
+      auto* a = dynamic_cast<drivers::aravis::AravisCamera*>(camera.get());
+      if (a == nullptr || aravis == nullptr) {
+        return fail(camera->info().driver + ":" + camera->info().device,
+                    "trigger action: action commands are GigE Vision's, and this camera is not "
+                    "an Aravis one");
+      }
+      typed.push_back(a);
+    }
+    return aravis->action_trigger(typed, typed.at(time_source));
+  };
+}
+
 Result<RigCameras> open_rig_cameras(config::Rig& rig, const std::string& label,
                                     const RigCameraOptions& options) {
   RigCameras out;

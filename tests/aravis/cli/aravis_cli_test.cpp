@@ -92,12 +92,15 @@ TEST_F(CliWithFakes, CamerasFeaturesReportsValuesAndWhatIsNotAvailable) {
 }
 
 TEST_F(CliWithFakes, CaptureRunsARigOfAravisCamerasIntoSets) {
-  const ProcessResult r =
-      run_process(OMNICAP_CLI_PATH, {"capture", "--rig", rig_, "--seconds", "2", "--fps", "20",
-                                     "--json", "--width", "256", "--height", "256",
-                                     "--tolerance-ms", "12", "--feature", "TestRegister=7"});
+  const ProcessResult r = run_process(
+      OMNICAP_CLI_PATH,
+      {"capture", "--rig", rig_, "--seconds", "2", "--fps", "20", "--json", "--width", "256",
+       "--height", "256", "--tolerance-ms", "12", "--feature", "TestRegister=7", "--shared-clock"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json j = json::parse(r.out);
+  // The fakes stamp the host's wall clock, as --shared-clock declared.
+  EXPECT_EQ(j.at("clock").at("shared"), true) << r.out;
+  EXPECT_EQ(j.at("clock").at("unlocked").size(), 0U) << r.out;
   // A fake begins to send when its process next polls the acquisition register: on a busy
   // machine one began 200 ms (4 sets) after the other, a late start the sets count as missing.
   EXPECT_GE(j.at("sets_complete").get<int>(), 30) << r.out;

@@ -54,12 +54,28 @@ struct DaemonCameraSettings {
   std::string pixel_format = "Mono8";  ///< Mono8, Mono16, RGB8, BayerRG8
   double exposure_us = 0;              ///< 0: half a frame, at most 10 ms
   double gain_db = 0;
-  std::string trigger = "free-running";  ///< free-running, software, hardware
+  std::string trigger = "free-running";  ///< free-running, software, hardware, action
   int trigger_line = 0;
   int width = 0;  ///< 0: the sensor's
   int height = 0;
   std::uint32_t buffers = 32;
   std::vector<FeatureSetting> features;
+  /// Aravis cameras: PTP, and the offset from the master within which a camera counts as locked.
+  bool ptp = false;
+  double ptp_tolerance_us = 5;
+  /// Aravis cameras without PTP: their clocks are one already (drivers/aravis: shared_clock).
+  bool shared_clock = false;
+  /// Aravis cameras: chunk data (each frame's timestamp and frame id from the camera).
+  bool chunks = false;
+  /// trigger: action: the action command's keys and how far ahead each is sent.
+  struct Action {
+    std::uint32_t device_key = 1;
+    std::uint32_t group_key = 1;
+    std::uint32_t group_mask = 1;
+    int lead_ms = 30;
+    bool operator==(const Action&) const = default;
+  };
+  Action action;
   bool operator==(const DaemonCameraSettings&) const = default;
 };
 

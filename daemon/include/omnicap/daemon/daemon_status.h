@@ -100,6 +100,15 @@ struct SetsStatus {
   std::optional<std::int64_t> tolerance_ns;  ///< the ring's, while the cameras are open
 };
 
+/// Whether the rig's cameras are on one clock (pipeline's ClockReport), while they are open.
+struct ClockStatus {
+  bool open = false;    ///< the cameras are open (otherwise nothing below is known)
+  bool shared = false;  ///< every camera's device time is the rig's: sets grouped as they are
+  bool ptp = false;     ///< PTP was asked for (then not being shared is a fault to show)
+  std::vector<std::string> unlocked;  ///< cameras not on it (rig ids), in rig order
+  std::string why;                    ///< "cam03 (PtpStatus Listening after 20.0 s)"
+};
+
 struct RecorderStatus {
   std::optional<TakeProgress> take;  ///< while recording
   std::string dir;                   ///< recording.dir
@@ -168,6 +177,7 @@ struct DaemonStatus {
   std::optional<std::string> config;  ///< the config file, if any
   std::vector<CameraStatus> cameras;  ///< in rig order
   SetsStatus sets;
+  ClockStatus clock;
   RecorderStatus recorder;
   PreviewStatus preview;
   DriftCheckStatus drift;

@@ -83,6 +83,9 @@ enum class TriggerMode : std::uint8_t {
   free_running,  ///< the camera exposes at its own frame rate, on its own clock
   software,      ///< one frame per Camera::trigger() call
   hardware,      ///< one frame per edge on an input line (a rig's trigger generator)
+  /// one frame per GigE Vision action command the rig sends (RigTrigger), each scheduled at a
+  /// time on the cameras' shared (PTP) clock: the whole rig exposes at once without cables
+  action,
 };
 
 [[nodiscard]] constexpr std::string_view to_string(TriggerMode mode) {
@@ -93,8 +96,20 @@ enum class TriggerMode : std::uint8_t {
       return "software";
     case TriggerMode::hardware:
       return "hardware";
+    case TriggerMode::action:
+      return "action";
   }
   return "?";
+}
+
+/// The mode `name` names ("free-running", "software", "hardware", "action"); an error lists them.
+[[nodiscard]] inline Result<TriggerMode> parse_trigger_mode(std::string_view name) {
+  for (TriggerMode m : {TriggerMode::free_running, TriggerMode::software, TriggerMode::hardware,
+                        TriggerMode::action}) {
+    if (to_string(m) == name) return m;
+  }
+  return fail("trigger", "unknown trigger mode '" + std::string(name) +
+                             "' (free-running, software, hardware, action)");
 }
 
 enum class TriggerEdge : std::uint8_t { rising, falling };
@@ -177,9 +192,12 @@ struct CameraCapabilities {
   /// 0 = a 64-bit counter that does not wrap; 65535 = GigE Vision's 16-bit block id, which runs
   /// 1..65535 and skips 0 (Aravis' fake camera starts at 65400).
   std::uint64_t frame_id_cycle = 0;
-  /// Whether device timestamps of all cameras of this driver share one clock (PTP, or the host
-  /// clock as the Aravis fake and the sim do); otherwise each camera runs its own.
+  /// Whether device timestamps of all cameras of this driver share one clock by construction
+  /// (the sim's, V4L2's CLOCK_MONOTONIC, or Aravis cameras declared so). A camera that only
+  /// joins the shared clock once PTP locks says so in Camera::clock_state() instead.
   bool shared_clock = false;
+  /// Whether the camera can be triggered by action commands (TriggerMode::action).
+  bool action_trigger = false;
 
   bool operator==(const CameraCapabilities&) const = default;
 };
@@ -278,6 +296,11 @@ struct CameraInfo {
   }
   if (config.trigger.mode == TriggerMode::software && !caps.software_trigger) {
     return fail("trigger.mode", "the camera has no software trigger");
+  }
+  if (config.trigger.mode == TriggerMode::action && !caps.action_trigger) {
+    return fail("trigger.mode",
+                "the camera takes no action commands (a GigE Vision camera with ActionControl "
+                "and TriggerSource Action1 does)");
   }
   if (config.trigger.mode == TriggerMode::hardware &&
       (config.trigger.line < 0 || config.trigger.line >= caps.trigger_lines)) {
@@ -435,6 +458,38 @@ class CameraListener {
 
 // ---- The camera ---------------------------------------------------------------------------------
 
+/// Whether a camera's device timestamps are on the rig's one clock, as far as it can tell now.
+struct ClockState {
+  enum class Kind : std::uint8_t {
+    shared,   ///< on the rig's clock (by construction, or PTP locked within tolerance)
+    locking,  ///< PTP enabled and not (yet) locked within tolerance: it may become shared
+    own,      ///< its own clock: the ring maps it onto the host's, camera by camera
+  };
+  Kind kind = Kind::own;
+  /// Whether the camera was asked to join the rig's clock (PTP enabled): then not sharing it is
+  /// a fault to report, not the camera's nature.
+  bool asked = false;
+  /// Why it does not share the clock ("PtpStatus Listening", "3.2 us from the master, above the
+  /// tolerance of 1 us"); empty when it does.
+  std::string detail;
+  /// PTP: PtpOffsetFromMaster when the camera reports it.
+  std::optional<std::int64_t> offset_from_master_ns;
+
+  bool operator==(const ClockState&) const = default;
+};
+
+[[nodiscard]] constexpr std::string_view to_string(ClockState::Kind kind) {
+  switch (kind) {
+    case ClockState::Kind::shared:
+      return "shared";
+    case ClockState::Kind::locking:
+      return "locking";
+    case ClockState::Kind::own:
+      return "own";
+  }
+  return "?";
+}
+
 /// One camera of a driver. Control calls come from one control thread at a time (see the top);
 /// state() and info() from any thread. Destroying a camera stops and closes it.
 class Camera {
@@ -469,6 +524,37 @@ class Camera {
   [[nodiscard]] virtual std::size_t frame_buffer_bytes(const CameraConfig& config) const {
     return frame_bytes(config);
   }
+  /// Configured or streaming: whether its device clock is the rig's now (PTP cameras read their
+  /// port state and offset; a few milliseconds). Control thread. By default what
+  /// CameraCapabilities::shared_clock says.
+  [[nodiscard]] virtual Result<ClockState> clock_state() {
+    ClockState s;
+    s.kind = info().capabilities.shared_clock ? ClockState::Kind::shared : ClockState::Kind::own;
+    if (s.kind != ClockState::Kind::shared) s.detail = "its own clock";
+    return s;
+  }
+};
+
+/// What one RigTrigger::fire() found out.
+struct RigTriggerReport {
+  /// Cameras that did not acknowledge this trigger (their device ids): a wrong key, or gone.
+  std::vector<std::string> unanswered;
+  /// Cameras that said the trigger's time had passed when it came (they acted at once).
+  std::vector<std::string> late;
+};
+
+/// A trigger the whole rig shares: one message per set that every camera acts on (GigE Vision
+/// action commands), instead of one call per camera (Camera::trigger). One thread calls it (the
+/// capture session's trigger thread), which is the cameras' control thread meanwhile.
+class RigTrigger {
+ public:
+  virtual ~RigTrigger() = default;
+  /// Before the first fire(): reads the time line the triggers are scheduled on, for `rate_hz`
+  /// triggers a second.
+  [[nodiscard]] virtual Result<void> start(double rate_hz) = 0;
+  /// Waits until trigger `sequence` is due to be sent, then sends it; returns once sent and
+  /// acknowledged (or not, in the report). An error says what failed and which camera.
+  [[nodiscard]] virtual Result<RigTriggerReport> fire(std::uint64_t sequence) = 0;
 };
 
 /// A driver: finds its cameras and makes Camera objects for them. Its functions may be called

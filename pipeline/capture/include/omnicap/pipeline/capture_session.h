@@ -2,17 +2,26 @@
 // A capture session: a rig's cameras streaming into one synchronized frame ring. It opens and
 // configures every camera (one CameraConfig for all, the size defaulting to each sensor's),
 // derives the ring's configuration from what the cameras say (trigger sequence or timestamp
-// grouping, shared or per-camera clocks, frame-id wrap), and in software trigger mode sends the
-// rig-wide triggers itself at the frame rate. `omnicap capture` runs one; omnicapd will too.
+// grouping, frame-id wrap, and the clock: see below), and in software or action trigger mode
+// sends the rig-wide triggers itself at the frame rate. `omnicap capture` and omnicapd run one.
+//
+// The clock. The ring groups device timestamps as they are (ClockDomain::shared) only when every
+// camera's clock_state() is shared: cameras whose PTP is still locking are waited for (at most
+// clock_lock_timeout), and if one is not shared then, the session names it (clock(), a warning
+// in the log) and the ring maps each camera's clock onto the host's instead (per_camera), so the
+// take is still grouped, within the tolerance of that mapping rather than of PTP's.
 //
 // Threading: create(), start(), stop() and the destructor from one control thread. While it
-// runs, the session's trigger thread (software trigger mode) is the cameras' control thread for
-// trigger(); stop() ends it first. ring() and cameras() from any thread (the ring's own rules
-// apply to what is done with it).
+// runs, the session's trigger thread (software or action trigger mode) is the cameras' control
+// thread for trigger() and the rig trigger; stop() ends it first. ring(), cameras(), clock()
+// and trigger_stats() from any thread (the ring's own rules apply to what is done with it).
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -34,6 +43,38 @@ struct CaptureSettings {
   std::int64_t deadline_ns = 0;
   std::vector<LosslessOptions> lossless;
   std::vector<LatestOptions> latest;
+  /// How long create() waits for cameras whose PTP is locking to lock within tolerance.
+  std::chrono::milliseconds clock_lock_timeout{20000};
+  /// Action trigger mode: makes the rig's trigger for the configured cameras (their driver's:
+  /// rig_cameras.h's action_trigger_factory). `time_source` is the index of a camera whose clock
+  /// is shared, to read the time line from.
+  std::function<Result<std::unique_ptr<drivers::RigTrigger>>(
+      const std::vector<std::unique_ptr<drivers::Camera>>& cameras, std::size_t time_source)>
+      make_rig_trigger;
+};
+
+/// Whether the rig's cameras share one clock, as create() found it.
+struct ClockReport {
+  /// Every camera's clock is the rig's: the ring groups device times as they are.
+  bool shared = false;
+  struct Camera {
+    std::string id;  ///< the camera's device id
+    drivers::ClockState state;
+  };
+  std::vector<Camera> cameras;  ///< in ring order
+  /// The cameras whose clock is not the rig's (ids), in ring order.
+  [[nodiscard]] std::vector<std::string> unlocked() const;
+  /// "cam03 (PtpStatus Listening), cam07 (...)": the unlocked cameras and why.
+  [[nodiscard]] std::string unlocked_text() const;
+};
+
+/// The rig trigger's counts (action trigger mode), per camera in ring order.
+struct TriggerStats {
+  std::uint64_t sent = 0;
+  std::uint64_t failed = 0;               ///< fire() errors (a socket, the time line)
+  std::vector<std::uint64_t> unanswered;  ///< triggers a camera did not acknowledge
+  std::vector<std::uint64_t> late;        ///< triggers a camera got after their time
+  std::string last_error;
 };
 
 class CaptureSession {
@@ -62,17 +103,27 @@ class CaptureSession {
   [[nodiscard]] const std::vector<drivers::CameraConfig>& configs() const noexcept {
     return configs_;
   }
-  /// Software trigger mode: triggers sent to all cameras so far. Any thread.
+  /// Software or action trigger mode: triggers sent to all cameras so far. Any thread.
   [[nodiscard]] std::uint64_t triggers_sent() const noexcept {
     return triggers_sent_.load(std::memory_order_relaxed);
   }
+  /// What create() found of the cameras' clocks. Any thread.
+  [[nodiscard]] const ClockReport& clock() const noexcept { return clock_; }
+  /// Action trigger mode: the rig trigger's counts so far. Any thread.
+  [[nodiscard]] TriggerStats trigger_stats() const;
 
  private:
   CaptureSession() = default;
   void run_triggers();
+  void run_rig_trigger();
+  [[nodiscard]] Result<void> settle_clocks(std::chrono::milliseconds timeout);
 
   std::vector<std::unique_ptr<drivers::Camera>> cameras_;
+  std::unique_ptr<drivers::RigTrigger> rig_trigger_;  // uses cameras_: declared after them
   std::vector<drivers::CameraConfig> configs_;
+  ClockReport clock_;
+  mutable std::mutex trigger_mutex_;
+  TriggerStats trigger_stats_;  // guarded by trigger_mutex_
   std::unique_ptr<FrameRing> ring_;
   bool started_ = false;
   std::thread trigger_thread_;

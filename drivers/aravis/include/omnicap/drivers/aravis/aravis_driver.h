@@ -25,9 +25,17 @@
 // Time. Device timestamps are in nanoseconds of the camera's clock (Aravis scales GigE ticks by
 // the device's tick frequency); host timestamps are the steady clock when the frame's first
 // packet came. The frame ring maps each camera's clock onto the host's (ClockDomain::per_camera)
-// unless every camera reports a shared clock: PTP enabled (AravisOptions::ptp), or Aravis' fake
-// camera, whose clock is the host's wall clock (CameraCapabilities::shared_clock). Mixing PTP
-// cameras and fakes in one rig would wrongly claim one clock.
+// unless every camera's clock_state() is shared: with PTP (AravisOptions::ptp) a camera shares
+// the rig's clock only while its port is Slave (or Master) within ptp_tolerance_ns of the master,
+// as it reports (PtpStatus, PtpOffsetFromMaster after PtpDataSetLatch); without PTP only when
+// the user declares the clocks one (AravisOptions::shared_clock: Aravis' fake cameras, which
+// stamp frames with the host's wall clock, or cameras synchronised by other means).
+//
+// Action commands (TriggerMode::action). configure() arms each camera (AravisOptions::action's
+// keys, FrameStart from Action1); AravisDriver::action_trigger() gives the rig's RigTrigger,
+// which sends one scheduled ACTION_CMD per set to every camera, `action_lead` ahead on the PTP
+// time line (read from the first camera's TimestampLatch), and names the cameras that did not
+// acknowledge one.
 //
 // Connection loss. A camera whose heartbeat fails (control-lost, ~5 s after it died) or that
 // stops answering a register read after a stall of frames is reported with on_error
@@ -78,15 +86,37 @@ struct StreamTuning {
   bool operator==(const StreamTuning&) const = default;
 };
 
+/// The keys of a GigE Vision action command (GigE Vision 2.x, "Action commands").
+struct ActionKeys {
+  std::uint32_t device_key = 1;
+  std::uint32_t group_key = 1;
+  std::uint32_t group_mask = 1;
+
+  bool operator==(const ActionKeys&) const = default;
+};
+
 struct AravisOptions {
   StreamTuning stream;
   /// Set on every camera at configure(), in order, after the standard ones (camera.h's config).
   std::vector<Feature> features;
   /// Enable PTP (IEEE 1588) on each camera; a camera without it fails configure() saying so.
   bool ptp = false;
+  /// PTP: a camera shares the rig's clock once its port is Slave (or Master) and
+  /// |PtpOffsetFromMaster| is at most this.
+  std::int64_t ptp_tolerance_ns = 5000;
+  /// Without PTP: the cameras' device clocks are one already (synchronised by other means, or
+  /// Aravis' fake cameras, which stamp frames with the host's wall clock), so the ring groups
+  /// their timestamps as they are instead of mapping each camera onto the host's clock.
+  bool shared_clock = false;
   /// Turn on chunk data (timestamp and frame id per frame) where the camera has it; a camera
   /// without chunks fails configure() saying so.
   bool chunks = false;
+  /// Action commands (TriggerMode::action): the keys each camera is armed with and every
+  /// ACTION_CMD carries (a camera acts only when its device key, its group key and a bit of its
+  /// group mask match), and how far ahead of its time on the PTP time line each is sent: enough
+  /// for the packet to reach every camera on a loaded host.
+  ActionKeys action;
+  std::chrono::milliseconds action_lead{30};
   /// Free-running: frames dropped after each acquisition start, not reported as lost. The fake
   /// camera (and some real ones) sends its first frame the moment the acquisition starts, off
   /// its frame-period grid, and the frame ring lays its timestamp grid from the first frame it
@@ -242,6 +272,19 @@ class AravisCamera final : public Camera {
   /// PTP status ("Slave", "Master", ...; the data set latched first, PtpDataSetLatch, where the
   /// camera has it: SFNC reports the latched state) or "not available". Control thread.
   [[nodiscard]] Result<std::string> ptp_status();
+  /// Whether the camera's clock is the rig's now: with PTP its port state and offset (latched
+  /// first), within AravisOptions::ptp_tolerance_ns; without, AravisOptions::shared_clock.
+  /// Control thread.
+  [[nodiscard]] Result<ClockState> clock_state() override;
+  /// The camera's device time now, in ns (TimestampLatch, then TimestampLatchValue, in ticks of
+  /// the tick frequency; GevTimestampControlLatch and GevTimestampValue on older cameras), and
+  /// the host's steady clock (FrameRing::now_ns) half-way through the latch command. Control
+  /// thread.
+  struct LatchedTime {
+    std::int64_t device_ns = 0;
+    std::int64_t host_ns = 0;
+  };
+  [[nodiscard]] Result<LatchedTime> latch_time();
   /// Whether the camera delivers chunk timestamps and frame ids ("not available" otherwise).
   [[nodiscard]] bool chunks_active() const;
 
@@ -280,6 +323,14 @@ class AravisDriver final : public CameraDriver {
   /// driver-wide AravisOptions::features, in order.
   [[nodiscard]] Result<std::unique_ptr<AravisCamera>> create_camera(
       const CameraInfo& info, std::vector<Feature> extra_features = {});
+
+  /// The rig's action-command trigger (TriggerMode::action) for `cameras`, configured in action
+  /// mode: fire(k) sends each camera the ACTION_CMD of set k, scheduled at the first action's
+  /// time plus k periods on the PTP time line, read from `time_source` (one of them whose clock
+  /// is shared). The cameras must outlive it; its calls come from one thread (the capture
+  /// session's trigger thread), which is their control thread meanwhile.
+  [[nodiscard]] Result<std::unique_ptr<RigTrigger>> action_trigger(
+      std::vector<AravisCamera*> cameras, AravisCamera* time_source) const;
 
   [[nodiscard]] const AravisOptions& options() const noexcept { return options_; }
 

@@ -16,6 +16,7 @@
 //   20-27 action_time   scheduled only: the device clock time (ticks) to act at
 
 #include <array>
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -24,6 +25,7 @@
 #include <vector>
 
 #include "omnicap/core/error.h"
+#include "omnicap/drivers/unique_fd.h"
 
 namespace omnicap::drivers::aravis {
 
@@ -52,6 +54,26 @@ struct ActionAck {
   std::string from;  ///< the sender's IPv4 address
   std::uint16_t status = 0;
   std::uint16_t request_id = 0;
+};
+
+/// A UDP socket that sends action commands and reads the acknowledges that come back to it: one
+/// for a whole take (RigTrigger), instead of one per command. One thread at a time.
+class ActionSocket {
+ public:
+  /// From `interface_address` (the NIC the cameras are on) when given; SO_BROADCAST set.
+  [[nodiscard]] static Result<ActionSocket> open(const std::string& interface_address = {});
+  /// Sends `command` to `destination` (an IPv4 address, a camera's or a broadcast) on `port`.
+  [[nodiscard]] Result<void> send(const ActionCommand& command, const std::string& destination,
+                                  std::uint16_t port = kGvcpPort);
+  /// The acknowledges that come within `wait`, returning early once one for each of
+  /// `request_ids` has come (none given: wait the whole time). Acknowledges of other requests
+  /// (an earlier command's, come late) are returned too.
+  [[nodiscard]] Result<std::vector<ActionAck>> receive_acks(
+      std::chrono::milliseconds wait, std::span<const std::uint16_t> request_ids = {});
+
+ private:
+  ActionSocket() = default;
+  UniqueFd fd_;
 };
 
 /// Sends `command` from its own UDP socket to `destination` (an IPv4 address, by default the

@@ -48,6 +48,13 @@ struct RigCameras {
   std::vector<std::unique_ptr<drivers::Camera>> cameras;
 };
 
+/// CaptureSettings::make_rig_trigger for a rig whose cameras are all on `aravis` (action
+/// commands are GigE Vision's): an error names a camera of another driver. `aravis` may be null
+/// (no Aravis camera: every camera is named). The driver must outlive the trigger.
+[[nodiscard]] std::function<Result<std::unique_ptr<drivers::RigTrigger>>(
+    const std::vector<std::unique_ptr<drivers::Camera>>&, std::size_t)>
+action_trigger_factory(const drivers::aravis::AravisDriver* aravis);
+
 /// Opens the drivers and creates one camera per rig camera (`rig` is changed to the sim when
 /// options.simulate). `label` names the rig file in errors: "<label>: cameras[3] (cam03): ...".
 /// Renders the sim cameras' images first (seconds for a 16-camera rig).
