@@ -403,11 +403,13 @@ Result<std::size_t> apply_camera_config(ArvCamera* camera, const std::string& na
                                         std::atomic<bool>& chunks) {
   const Features f(camera, name);
   if (auto ok = set_standard(camera, f, c, capabilities); !ok) return tl::unexpected(ok.error());
-  for (const Feature& feature : options.features) {
-    if (auto ok = f.set(feature.name, feature.value); !ok) return tl::unexpected(ok.error());
-  }
+  // The keys before the user's features, which may set a camera's own (a rig file's
+  // ActionGroupKey for one camera).
   if (c.trigger.mode == TriggerMode::action) {
     if (auto ok = set_action_keys(f, options.action); !ok) return tl::unexpected(ok.error());
+  }
+  for (const Feature& feature : options.features) {
+    if (auto ok = f.set(feature.name, feature.value); !ok) return tl::unexpected(ok.error());
   }
   if (options.ptp) {
     if (auto ok = enable_ptp(f); !ok) return tl::unexpected(ok.error());

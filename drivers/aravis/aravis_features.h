@@ -55,7 +55,8 @@ class Features {
 [[nodiscard]] Result<void> set_action_keys(const Features& f, const ActionKeys& keys);
 
 /// Applies `c` to an open camera (free-running first, then the region centred on the sensor,
-/// pixel format, frame rate, exposure, gain and trigger), then `options`' features, PTP and
+/// pixel format, frame rate, exposure, gain and trigger, with the action keys in action mode),
+/// then `options`' features, PTP and
 /// chunks. With chunks asked for, `chunk_parser` is made once and kept (it is the camera's);
 /// `chunks` says whether they are on. The camera's PayloadSize (the bytes of one frame's buffer)
 /// afterwards; an error names the camera and the feature.

@@ -95,8 +95,8 @@ class EmulatedRig {
             for (const pipeline::SetMember& m : d.set->members()) {
               if (m.status != pipeline::MemberStatus::present) continue;
               ++present;
-              lo = std::min(lo, m.info.device_timestamp_ns);
-              hi = std::max(hi, m.info.device_timestamp_ns);
+              lo = std::min(lo, m.frame.info().device_timestamp_ns);
+              hi = std::max(hi, m.frame.info().device_timestamp_ns);
             }
             if (present == d.set->members().size()) {
               ++complete;
@@ -206,7 +206,7 @@ TEST(EmulatedRigOnPtp, ACameraWithAnotherGroupKeyExposesNothingAndIsNamed) {
   ASSERT_TRUE(rig.session) << rig.created.error().message();
   // Camera 2 listens to group 9 from now on: the rig's commands (group 1) are not for it.
   ASSERT_TRUE(rig.cameras[2]->set_feature({"ActionGroupKey", "9"}));
-  rig.run_for(10);
+  rig.run_for(10, false);  // none complete: the third camera is missing from every set
   const pipeline::TriggerStats triggers = rig.session->trigger_stats();
   ASSERT_EQ(triggers.unanswered.size(), 3U);
   EXPECT_EQ(triggers.unanswered[0], 0U);

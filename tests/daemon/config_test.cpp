@@ -28,6 +28,10 @@ cameras:
   width: 320
   height: 240
   buffers: 8
+  ptp: true
+  ptp_tolerance_us: 2.5
+  chunks: true
+  action: { device_key: 7, group_key: 3, group_mask: 6, lead_ms: 50 }
   features:
     - { name: ExposureAuto, value: "Off" }
     - { camera: cam01, name: Gain, value: 3 }
@@ -51,6 +55,11 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->cameras.pixel_format, "RGB8");
   EXPECT_EQ(c->cameras.trigger, "software");
   EXPECT_EQ(c->cameras.buffers, 8u);
+  EXPECT_TRUE(c->cameras.ptp);
+  EXPECT_EQ(c->cameras.ptp_tolerance_us, 2.5);
+  EXPECT_TRUE(c->cameras.chunks);
+  EXPECT_FALSE(c->cameras.shared_clock);
+  EXPECT_EQ(c->cameras.action, (config::DaemonCameraSettings::Action{7, 3, 6, 50}));
   ASSERT_EQ(c->cameras.features.size(), 2u);
   EXPECT_EQ(c->cameras.features[1], (config::FeatureSetting{"cam01", "Gain", "3"}));
   EXPECT_EQ(c->recording.dir, "/data/takes");
@@ -111,6 +120,14 @@ TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
        "d.yaml:2:24: drift.threshold_px: must be in (0, 100] pixels, got 0"},
       {"rig: r.yaml\ncameras:\n  buffers: 1\n",
        "d.yaml:3:12: cameras.buffers: must be an integer in [2, 4096], got 1"},
+      {"rig: r.yaml\ncameras:\n  trigger: actions\n",
+       "d.yaml:3:12: cameras.trigger: unknown trigger mode 'actions'"},
+      {"rig: r.yaml\ncameras:\n  ptp_tolerance_us: 0\n",
+       "d.yaml:3:21: cameras.ptp_tolerance_us: must be in (0, 1000000], got 0"},
+      {"rig: r.yaml\ncameras:\n  ptp: true\n  shared_clock: true\n",
+       "d.yaml:4:17: cameras.shared_clock: not with cameras.ptp"},
+      {"rig: r.yaml\ncameras:\n  action: { group_mask: 0 }\n",
+       "d.yaml:3:25: cameras.action.group_mask: must be an integer in [1, 4294967295], got 0"},
       {"rig: r.yaml\nrecording:\n  compression: gzip\n",
        "d.yaml:3:16: recording.compression: unknown compression 'gzip'"},
   };

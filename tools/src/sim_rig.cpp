@@ -148,6 +148,11 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
                   "have")
       ->check(CLI::Range(0.001, 1e6))
       ->capture_default_str();
+  cmd->add_option("--ptp-lock-timeout-s", a.ptp_lock_timeout_s,
+                  "With --ptp: how long to wait for every camera to lock before capturing "
+                  "without one clock")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
   cmd->add_flag("--shared-clock", a.shared_clock,
                 "Aravis cameras without PTP: their device clocks are one already (synchronised "
                 "by other means, or Aravis' fake cameras, which stamp the host's wall clock)");
@@ -192,6 +197,8 @@ SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> 
   out.settings.lossless = std::move(lossless);
   out.settings.latest = std::move(latest);
   out.settings.make_rig_trigger = pipeline::action_trigger_factory(out.aravis.get());
+  out.settings.clock_lock_timeout =
+      std::chrono::milliseconds(std::llround(a.ptp_lock_timeout_s * 1e3));
   out.session =
       value_or_bad_input(pipeline::CaptureSession::create(std::move(cameras), out.settings));
   // The sim's trigger generator drives the sim cameras; Aravis cameras wait for a real one.

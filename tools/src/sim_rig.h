@@ -43,6 +43,7 @@ struct SimRigArgs {
   std::int64_t packet_delay_ns = 0;
   bool ptp = false;
   double ptp_tolerance_us = 5;
+  double ptp_lock_timeout_s = 20;
   bool shared_clock = false;
   bool chunks = false;
   int action_lead_ms = 30;
@@ -51,7 +52,8 @@ struct SimRigArgs {
 /// Adds --rig, --sim, --scene, --simulate, --fps, --pixel-format, --exposure-us, --gain-db,
 /// --gain-units, --white-balance, --trigger*, --width, --height, --buffers, --tolerance-ms,
 /// --deadline-ms, and the Aravis cameras' --feature, --packet-size, --packet-delay-ns, --ptp,
-/// --ptp-tolerance-us, --shared-clock, --chunks and --action-lead-ms to cmd.
+/// --ptp-tolerance-us, --ptp-lock-timeout-s, --shared-clock, --chunks and --action-lead-ms to
+/// cmd.
 void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a);
 
 /// The rig's cameras, configured, in a session with these consumers (not started):

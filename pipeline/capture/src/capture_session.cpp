@@ -238,6 +238,26 @@ void CaptureSession::run_rig_trigger() {
   }
 }
 
+void CaptureSession::run_triggers() {
+  using Clock = std::chrono::steady_clock;
+  const auto period = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(1.0 / configs_.front().frame_rate_hz));
+  auto next = Clock::now();
+  for (std::uint64_t sequence = 0; !stop_triggers_.load(std::memory_order_relaxed); ++sequence) {
+    for (const auto& camera : cameras_) {
+      // A disconnected camera refuses: the ring counts it missing from the set.
+      if (auto ok = camera->trigger(sequence); !ok) {
+        spdlog::debug("trigger {}: {}", sequence, ok.error().message());
+      }
+    }
+    triggers_sent_.fetch_add(1, std::memory_order_relaxed);
+    // Held back (a loaded host): no burst to catch up, and never closer than 3/4 of a period to
+    // the last trigger, which would land in the exposure still running (an overrun).
+    next = std::max(next + period, Clock::now() + period * 3 / 4);
+    std::this_thread::sleep_until(next);
+  }
+}
+
 void CaptureSession::stop() {
   if (!started_) return;
   started_ = false;

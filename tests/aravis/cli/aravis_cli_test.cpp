@@ -9,7 +9,9 @@
 
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -185,6 +187,107 @@ TEST_F(CliWithFakes, CaptureNamesARigCameraWhoseDeviceIsNotConnected) {
       std::string::npos)
       << r.err;
   EXPECT_NE(r.err.find("Aravis-Fake-GV01"), std::string::npos) << r.err;  // what was found
+}
+
+/// Three of our GigE Vision emulators (tests/support/gv_emulator), their clocks milliseconds
+/// apart, in a rig file whose third camera gets `third_camera` ("ActionGroupKey: 9").
+class CliWithEmulators : public ::testing::Test {
+ protected:
+  void start(const std::vector<std::string>& third_options, const std::string& third_features) {
+    if (!private_network_ready()) GTEST_SKIP() << private_network_problem();
+    rig_ = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") +
+           "/omnicap-emulator-rig-" + std::to_string(::getpid()) + ".yaml";
+    std::ofstream out(rig_);
+    out << "rig: {name: three-emulators, radius_m: 0.2}\ncameras:\n";
+    for (int i = 0; i < 3; ++i) {
+      std::vector<std::string> options = {
+          "--width", "256", "--height",          "256",
+          "--fps",   "10",  "--clock-offset-ms", std::to_string(2 * i - 2)};
+      if (i == 2) options.insert(options.end(), third_options.begin(), third_options.end());
+      const std::string serial = "EMU0" + std::to_string(i + 1);
+      emulators_.push_back(std::make_unique<EmulatedCamera>(test_address(i + 1), serial, options));
+      out << "  - id: cam0" << i << "\n    alpha_deg: " << 120 * i
+          << "\n    source: {driver: aravis, device: " << serial
+          << (i == 2 ? third_features : std::string()) << "}\n"
+          << "    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, cy: 127.5}\n";
+    }
+  }
+  void TearDown() override {
+    if (!rig_.empty()) std::remove(rig_.c_str());
+  }
+  [[nodiscard]] std::vector<std::string> capture_args(std::vector<std::string> more) const {
+    std::vector<std::string> args = {"capture", "--rig", rig_,       "--ptp",     "--trigger",
+                                     "action",  "--fps", "10",       "--seconds", "2",
+                                     "--width", "256",   "--height", "256"};
+    args.insert(args.end(), more.begin(), more.end());
+    return args;
+  }
+
+  std::vector<std::unique_ptr<EmulatedCamera>> emulators_;
+  std::string rig_;
+};
+
+// --trigger action --ptp: one clock once the three lock, every camera's frame of a set at the
+// same device time; the camera set to another action group acknowledges none and exposes
+// nothing, and the report names it.
+TEST_F(CliWithEmulators, CaptureOnScheduledActionsNamesTheCameraThatIgnoresThem) {
+  start({}, ", features: {ActionGroupKey: 9}");
+  if (IsSkipped()) return;
+  const ProcessResult r = run_process(OMNICAP_CLI_PATH, capture_args({"--json"}));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j.at("trigger"), "action");
+  EXPECT_EQ(j.at("clock").at("shared"), true) << j.at("clock").dump();
+  EXPECT_EQ(j.at("clock").at("unlocked").size(), 0U);
+  const int sent = j.at("triggers_sent").get<int>();
+  EXPECT_GE(sent, 10) << r.out;
+  const json& cameras = j.at("cameras");
+  ASSERT_EQ(cameras.size(), 3U);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(cameras[i].at("actions_unanswered"), 0) << cameras[i].dump();
+    EXPECT_GE(cameras[i].at("frames").get<int>(), sent - 2) << cameras[i].dump();
+    EXPECT_EQ(cameras[i].at("clock").at("state"), "shared") << cameras[i].dump();
+  }
+  EXPECT_EQ(cameras[2].at("actions_unanswered"), sent) << cameras[2].dump();
+  EXPECT_EQ(cameras[2].at("frames"), 0) << cameras[2].dump();
+  EXPECT_LT(j.at("skew_us").at("max").get<double>(), 10.0) << r.out;
+
+  // The report says so in words, and --strict fails on it.
+  const ProcessResult text = run_process(OMNICAP_CLI_PATH, capture_args({"--strict"}));
+  EXPECT_EQ(text.exit_code, 1) << text.err;
+  EXPECT_NE(text.out.find("omnicap-GVEmulator-EMU03: "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("action commands not acknowledged"), std::string::npos) << text.out;
+  EXPECT_NE(text.err.find("action commands not acknowledged"), std::string::npos) << text.err;
+}
+
+// A camera that never locks: named with its PTP state, the rig captured on per-camera clocks
+// (clock.shared false), and --strict refuses the take as not on one clock.
+TEST_F(CliWithEmulators, ACameraThatNeverLocksIsNamedAndStrictRefusesTheRig) {
+  start({"--ptp", "never"}, "");
+  if (IsSkipped()) return;
+  const ProcessResult r =
+      run_process(OMNICAP_CLI_PATH, capture_args({"--json", "--ptp-lock-timeout-s", "6"}));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j.at("clock").at("shared"), false);
+  EXPECT_EQ(j.at("clock").at("unlocked"), json::array({"omnicap-GVEmulator-EMU03"}));
+  EXPECT_NE(j.at("clock")
+                .at("why")
+                .at("omnicap-GVEmulator-EMU03")
+                .get<std::string>()
+                .find("PtpStatus Listening after"),
+            std::string::npos)
+      << j.at("clock").dump();
+  EXPECT_NE(r.err.find("the rig is not on one clock: omnicap-GVEmulator-EMU03"), std::string::npos)
+      << r.err;
+
+  const ProcessResult strict =
+      run_process(OMNICAP_CLI_PATH, capture_args({"--strict", "--ptp-lock-timeout-s", "6"}));
+  EXPECT_EQ(strict.exit_code, 1) << strict.err;
+  EXPECT_NE(strict.out.find("clock: per camera"), std::string::npos) << strict.out;
+  EXPECT_NE(strict.err.find("not on one clock: omnicap-GVEmulator-EMU03 (PtpStatus Listening"),
+            std::string::npos)
+      << strict.err;
 }
 
 }  // namespace
