@@ -68,9 +68,7 @@ Result<std::unique_ptr<CaptureSession>> CaptureSession::create(
                             camera->frame_buffer_bytes(config),
                             FrameIdSpace::from_cycle(caps.frame_id_cycle)});
   }
-  if (auto ok = session->settle_clocks(settings.clock_lock_timeout); !ok) {
-    return tl::unexpected(ok.error());
-  }
+  session->settle_clocks(settings.clock_lock_timeout);
   ring.clock = session->clock_.shared ? ClockDomain::shared : ClockDomain::per_camera;
   if (wanted.trigger.mode == drivers::TriggerMode::action) {
     if (!settings.make_rig_trigger) {
@@ -116,7 +114,7 @@ std::string ClockReport::unlocked_text() const {
   return out;
 }
 
-Result<void> CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
+void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
   using Clock = std::chrono::steady_clock;
   const auto deadline = Clock::now() + timeout;
   const auto started = Clock::now();
@@ -127,7 +125,14 @@ Result<void> CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
     for (std::size_t i = 0; i < cameras_.size(); ++i) {
       if (settled[i]) continue;
       auto state = cameras_[i]->clock_state();
-      if (!state) return tl::unexpected(about(*cameras_[i], state.error()));
+      if (!state) {
+        // Not readable (the camera dropped off meanwhile, a register refused): not the rig's
+        // clock, said why; the capture goes on as with any camera on its own clock.
+        drivers::ClockState unknown;
+        unknown.asked = true;
+        unknown.detail = "its clock state could not be read: " + state.error().message();
+        state = unknown;
+      }
       clock_.cameras[i] = {cameras_[i]->info().device, *state};
       settled[i] = state->kind != drivers::ClockState::Kind::locking;
       waiting = waiting || !settled[i];
@@ -155,7 +160,6 @@ Result<void> CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
   } else if (asked) {
     spdlog::info("every camera is locked to the PTP master ({:.1f} s): one clock", waited_s);
   }
-  return {};
 }
 
 TriggerStats CaptureSession::trigger_stats() const {

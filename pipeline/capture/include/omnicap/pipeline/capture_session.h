@@ -116,7 +116,8 @@ class CaptureSession {
   CaptureSession() = default;
   void run_triggers();
   void run_rig_trigger();
-  [[nodiscard]] Result<void> settle_clocks(std::chrono::milliseconds timeout);
+  /// Fills clock_: each camera's clock state, waiting up to `timeout` for those locking.
+  void settle_clocks(std::chrono::milliseconds timeout);
 
   std::vector<std::unique_ptr<drivers::Camera>> cameras_;
   std::unique_ptr<drivers::RigTrigger> rig_trigger_;  // uses cameras_: declared after them
