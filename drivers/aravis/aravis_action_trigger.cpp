@@ -149,8 +149,8 @@ class ActionTrigger final : public RigTrigger {
 
 }  // namespace
 
-Result<std::unique_ptr<RigTrigger>> AravisDriver::action_trigger(std::vector<AravisCamera*> cameras,
-                                                                 AravisCamera* time_source) const {
+Result<std::unique_ptr<RigTrigger>> AravisDriver::action_trigger(
+    const std::vector<AravisCamera*>& cameras, AravisCamera* time_source) const {
   if (cameras.empty()) return fail("action trigger", "no camera to trigger");
   if (time_source == nullptr) return fail("action trigger", "no camera to read the time from");
   std::vector<ActionTrigger::Target> targets;

@@ -330,7 +330,7 @@ class AravisDriver final : public CameraDriver {
   /// is shared). The cameras must outlive it; its calls come from one thread (the capture
   /// session's trigger thread), which is their control thread meanwhile.
   [[nodiscard]] Result<std::unique_ptr<RigTrigger>> action_trigger(
-      std::vector<AravisCamera*> cameras, AravisCamera* time_source) const;
+      const std::vector<AravisCamera*>& cameras, AravisCamera* time_source) const;
 
   [[nodiscard]] const AravisOptions& options() const noexcept { return options_; }
 
