@@ -9,7 +9,7 @@
 #include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
-#include "write_file.h"
+#include "omnicap/render/atomic_file.h"
 
 namespace omnicap::farm {
 
@@ -275,22 +275,10 @@ Result<void> save_farm_job(const FarmJob& job) {
       {"merge_log", job.merge_log().string()},
       {"submissions", submissions},
   };
-  return write_file_atomically(job.farm_file(), j.dump(2) + "\n");
-}
-
-Result<void> write_file_atomically(const fs::path& path, const std::string& text, fs::perms perms) {
-  const fs::path temp = path.string() + ".tmp";
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) return fail(temp.string(), "cannot write");
-  }
-  std::error_code ec;
-  fs::permissions(temp, perms, ec);
-  fs::rename(temp, path, ec);
-  if (ec) return fail(path.string(), "cannot write: " + ec.message());
-  return {};
+  // Readable by every node's account, whatever the submitter's umask.
+  return render::write_text_atomically(job.farm_file(), j.dump(2) + "\n",
+                                       fs::perms::owner_read | fs::perms::owner_write |
+                                           fs::perms::group_read | fs::perms::others_read);
 }
 
 Result<FarmJob> load_farm_job(const fs::path& out_dir) {

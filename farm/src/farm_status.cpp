@@ -8,8 +8,8 @@
 #include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
+#include "omnicap/render/atomic_file.h"
 #include "omnicap/render/video.h"
-#include "write_file.h"
 
 namespace omnicap::farm {
 
@@ -183,9 +183,13 @@ Result<Submission> submit_farm(FarmJob& job, const Slurm& slurm, const ResumePla
   }
   const auto executable = fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
                           fs::perms::others_read | fs::perms::others_exec;
-  if (auto w = write_file_atomically(job.render_script(), render_batch_script(job), executable); !w)
+  if (auto w =
+          render::write_text_atomically(job.render_script(), render_batch_script(job), executable);
+      !w)
     return tl::unexpected(w.error());
-  if (auto w = write_file_atomically(job.merge_script(), merge_batch_script(job), executable); !w)
+  if (auto w =
+          render::write_text_atomically(job.merge_script(), merge_batch_script(job), executable);
+      !w)
     return tl::unexpected(w.error());
 
   const SbatchArguments args = sbatch_arguments(plan);

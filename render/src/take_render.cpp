@@ -23,6 +23,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "omnicap/pipeline/bounded_queue.h"
+#include "omnicap/render/atomic_file.h"
 
 namespace omnicap::render {
 
@@ -58,20 +59,6 @@ void sync_file_and_dir(const fs::path& file) {
     (void)::fsync(fd);
     ::close(fd);
   }
-}
-
-Result<void> write_text_atomically(const fs::path& path, const std::string& text) {
-  const fs::path temp = path.string() + ".tmp";
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) return fail(temp.string(), "cannot write");
-  }
-  std::error_code ec;
-  fs::rename(temp, path, ec);
-  if (ec) return fail(path.string(), "cannot write: " + ec.message());
-  return {};
 }
 
 std::string part_name(std::uint64_t first, std::uint64_t end, VideoCodec codec, bool whole) {
