@@ -187,8 +187,7 @@ DaemonStatus Daemon::status_locked() const {
     s.clock.open = true;
     s.clock.shared = clock.shared;
     s.clock.why = clock.unlocked_text();
-    s.clock.ptp = std::any_of(clock.cameras.begin(), clock.cameras.end(),
-                              [](const auto& c) { return c.state.asked; });
+    s.clock.ptp = clock.ptp;
     for (std::size_t i = 0; i < clock.cameras.size() && i < rig_.cameras.size(); ++i) {
       if (clock.cameras[i].state.kind != drivers::ClockState::Kind::shared) {
         s.clock.unlocked.push_back(rig_.cameras[i].id);

@@ -83,10 +83,9 @@ class ActionTrigger final : public RigTrigger {
     command.group_key = keys_.group_key;
     command.group_mask = keys_.group_mask;
     command.ack_required = true;
-    const std::uint16_t first_id = next_request_id();
     std::vector<std::uint16_t> ids;
     for (std::size_t i = 0; i < targets_.size(); ++i) {
-      command.request_id = i == 0 ? first_id : next_request_id();
+      command.request_id = next_request_id();
       command.action_time = ns_to_ticks(at_ns, targets_[i].tick_hz);
       ids.push_back(command.request_id);
       if (auto sent = socket_.send(command, targets_[i].address); !sent) {

@@ -264,7 +264,7 @@ void run_capture(const CaptureArgs& a) {
           "action commands not acknowledged",
           st.sets_incomplete, drops, counter.lost(), unanswered));
     }
-    if (a.rig.ptp && !session->clock().shared) {
+    if (session->clock().ptp && !session->clock().shared) {
       throw CommandFailed("--strict: the rig was not on one clock: " +
                           session->clock().unlocked_text());
     }

@@ -129,9 +129,7 @@ class HudBuilder {
       hud_.cameras.push_back(h);
     }
     const pipeline::ClockReport& clock = rig_.session->clock();
-    const bool ptp = std::any_of(clock.cameras.begin(), clock.cameras.end(),
-                                 [](const auto& c) { return c.state.asked; });
-    if (ptp && !clock.shared) hud_.warnings.push_back(not_one_clock(clock.unlocked_text()));
+    if (clock.ptp && !clock.shared) hud_.warnings.push_back(not_one_clock(clock.unlocked_text()));
     hud_.skew_p99_ms = 1e-6 * static_cast<double>(st.skew_p99_ns);
     hud_.skew_tolerance_ms = 1e-6 * static_cast<double>(tolerance_ns());
     if (hud_.skew_tolerance_ms > 0 && hud_.skew_p99_ms > hud_.skew_tolerance_ms) {

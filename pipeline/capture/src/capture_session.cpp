@@ -143,10 +143,10 @@ void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
   clock_.shared = std::all_of(clock_.cameras.begin(), clock_.cameras.end(), [](const auto& c) {
     return c.state.kind == drivers::ClockState::Kind::shared;
   });
-  const bool asked = std::any_of(clock_.cameras.begin(), clock_.cameras.end(),
-                                 [](const auto& c) { return c.state.asked; });
+  clock_.ptp = std::any_of(clock_.cameras.begin(), clock_.cameras.end(),
+                           [](const auto& c) { return c.state.asked; });
   const double waited_s = std::chrono::duration<double>(Clock::now() - started).count();
-  if (!clock_.shared && asked) {
+  if (!clock_.shared && clock_.ptp) {
     for (auto& c : clock_.cameras) {
       if (c.state.kind == drivers::ClockState::Kind::locking) {
         c.state.detail += fmt::format(" after {:.1f} s", waited_s);
@@ -157,7 +157,7 @@ void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
         "mapped onto the host's instead (sets grouped within that mapping's tolerance, not "
         "PTP's)",
         clock_.unlocked_text());
-  } else if (asked) {
+  } else if (clock_.ptp) {
     spdlog::info("every camera is locked to the PTP master ({:.1f} s): one clock", waited_s);
   }
 }

@@ -57,6 +57,9 @@ struct CaptureSettings {
 struct ClockReport {
   /// Every camera's clock is the rig's: the ring groups device times as they are.
   bool shared = false;
+  /// Some camera was asked to join the rig's clock (PTP): then not being shared is a fault to
+  /// show, not the rig's nature.
+  bool ptp = false;
   struct Camera {
     std::string id;  ///< the camera's device id
     drivers::ClockState state;
