@@ -64,7 +64,7 @@ target_compile_definitions(test_aravis PRIVATE
 add_dependencies(test_aravis omnicap-gv-emulator)
 add_executable(test_aravis_cli aravis/cli/aravis_cli_test.cpp aravis/fake_camera.cpp
                                aravis/emulated_camera.cpp)
-target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
+target_link_libraries(test_aravis_cli PRIVATE omnicap::drivers_aravis omnicap::record fmt::fmt nlohmann_json::nlohmann_json GTest::gtest
                       GTest::gtest_main)
 target_include_directories(test_aravis_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(test_aravis_cli PRIVATE

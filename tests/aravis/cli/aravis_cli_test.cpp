@@ -7,7 +7,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdio>
+#include <filesystem>
+#include <map>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -16,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "aravis/fake_camera.h"
+#include "omnicap/record/take.h"
 #include "support/process.h"
 
 namespace omnicap::test {
@@ -259,6 +264,36 @@ TEST_F(CliWithEmulators, CaptureOnScheduledActionsNamesTheCameraThatIgnoresThem)
   EXPECT_NE(text.out.find("omnicap-GVEmulator-EMU03: "), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("action commands not acknowledged"), std::string::npos) << text.out;
   EXPECT_NE(text.err.find("action commands not acknowledged"), std::string::npos) << text.err;
+}
+
+// The take says so too: `omnicap record --ptp --trigger action`, read back frame by frame, holds
+// each set's frames at one time (their image stamps, the rig time a take keeps per frame) and
+// each set's members' device times in its own message.
+TEST_F(CliWithEmulators, ARecordedTakeOnScheduledActionsHoldsEachSetAtOneTime) {
+  start({}, "");
+  if (IsSkipped()) return;
+  const std::string take = rig_ + ".take";
+  std::vector<std::string> args = capture_args({"--out", take});
+  args[0] = "record";
+  const ProcessResult r = run_process(OMNICAP_CLI_PATH, args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::map<std::uint64_t, std::vector<std::uint64_t>> stamps;  // set -> its frames' stamps
+  record::SetWalk walk;
+  walk.on_frame = [&](const record::TakeFrame& f) {
+    stamps[f.set_sequence].push_back(f.image.timestamp_ns);
+    return true;
+  };
+  const auto walked = record::walk_sets(std::filesystem::path(take), walk);
+  ASSERT_TRUE(walked) << walked.error().message();
+  std::size_t whole = 0;
+  for (const auto& [set, times] : stamps) {
+    if (times.size() != 3) continue;  // a set cut at the take's start or stop
+    ++whole;
+    const auto [lo, hi] = std::minmax_element(times.begin(), times.end());
+    EXPECT_LT(*hi - *lo, 10'000U) << "set " << set;
+  }
+  EXPECT_GE(whole, 10U) << "sets recorded with all three cameras";
+  std::filesystem::remove_all(take);
 }
 
 // A camera that never locks: named with its PTP state, the rig captured on per-camera clocks
