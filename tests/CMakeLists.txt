@@ -162,15 +162,17 @@ target_compile_definitions(test_daemon PRIVATE
 # ...and on fake GigE cameras: a binary of its own, since the fakes' private network namespace
 # (tests/aravis/fake_camera.cpp, entered at load) would hide the host's addresses from the test
 # of remote clients above. Its tests are named daemon/... too.
-add_executable(test_daemon_aravis daemon/aravis/daemon_aravis_test.cpp aravis/fake_camera.cpp)
+add_executable(test_daemon_aravis daemon/aravis/daemon_aravis_test.cpp aravis/fake_camera.cpp
+                                  aravis/emulated_camera.cpp)
 target_link_libraries(test_daemon_aravis PRIVATE omnicap::drivers_aravis omnicap::config fmt::fmt
                       nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_include_directories(test_daemon_aravis PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
 target_compile_definitions(test_daemon_aravis PRIVATE
   OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   OMNICAP_CLI_PATH="$<TARGET_FILE:omnicap>"
-  OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>")
+  OMNICAP_DAEMON_PATH="$<TARGET_FILE:omnicapd>"
+  OMNICAP_GV_EMULATOR_PATH="$<TARGET_FILE:omnicap-gv-emulator>")
 omnicap_settings(test_daemon_aravis)
-add_dependencies(test_daemon_aravis omnicap omnicapd)
+add_dependencies(test_daemon_aravis omnicap omnicapd omnicap-gv-emulator)
 gtest_discover_tests(test_daemon_aravis TEST_PREFIX "daemon/" DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS daemon RUN_SERIAL TRUE)

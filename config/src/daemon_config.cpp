@@ -28,7 +28,7 @@ const Names kDriftFields = {"enabled", "interval_s", "threshold_px"};
 const Names kCameraFields = {"fps",          "pixel_format", "exposure_us", "gain_db",
                              "trigger",      "trigger_line", "width",       "height",
                              "buffers",      "features",     "ptp",         "ptp_tolerance_us",
-                             "shared_clock", "chunks",       "action"};
+                             "shared_clock", "chunks",       "action",      "ptp_lock_timeout_s"};
 const Names kActionFields = {"device_key", "group_key", "group_mask", "lead_ms"};
 const Names kFeatureFields = {"camera", "name", "value"};
 const Names kRecordingFields = {"dir",           "shards",  "chunk_ms",   "split_mb",
@@ -159,6 +159,7 @@ class DaemonReader {
       if (auto ok = boolean(fields, name, *out); !ok) return ok;
     }
     if (auto ok = number(fields, "ptp_tolerance_us", c.ptp_tolerance_us); !ok) return ok;
+    if (auto ok = number(fields, "ptp_lock_timeout_s", c.ptp_lock_timeout_s); !ok) return ok;
     if (const Field* action = fields.find("action")) {
       Fields af;
       OMNICAP_TRY(af, reader_.map(*action, kActionFields, "the action command settings"));
@@ -303,6 +304,10 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
   if (!(k.ptp_tolerance_us > 0 && k.ptp_tolerance_us <= 1e6)) {
     return fail("cameras.ptp_tolerance_us",
                 fmt::format("must be in (0, 1000000], got {}", num(k.ptp_tolerance_us)));
+  }
+  if (!(k.ptp_lock_timeout_s >= 0 && k.ptp_lock_timeout_s <= 3600)) {
+    return fail("cameras.ptp_lock_timeout_s",
+                fmt::format("must be in [0, 3600] seconds, got {}", num(k.ptp_lock_timeout_s)));
   }
   if (k.ptp && k.shared_clock) {
     return fail("cameras.shared_clock",

@@ -138,6 +138,11 @@ Result<void> Daemon::start() {
       opened ? open_and_start(std::move(*opened)) : Result<void>(tl::unexpected(opened.error()));
   if (!started) {
     stop_streaming();
+    if (cancel_start_.exchange(false)) {
+      // stop() asked meanwhile (waiting for the mutex; the PTP wait gave up for it): not a
+      // fault. It finds the state "starting" and ends it.
+      return fail("start", "stopped while the cameras were being configured");
+    }
     enter_fault(started.error().message());
     return started;
   }
@@ -159,6 +164,11 @@ Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
   s.latest = {pipeline::LatestOptions{"preview", true}, pipeline::LatestOptions{"sets", true},
               pipeline::LatestOptions{"drift", true}};
   s.make_rig_trigger = pipeline::action_trigger_factory(drivers_->aravis.get());
+  // The PTP wait (up to clock_lock_timeout) holds the control mutex; stop() sets cancel_start_
+  // before it waits for the mutex, and the wait gives up for it.
+  s.cancelled = [this] { return cancel_start_.load(); };
+  s.clock_lock_timeout =
+      std::chrono::milliseconds(std::llround(config_.cameras.ptp_lock_timeout_s * 1e3));
   auto session = pipeline::CaptureSession::create(std::move(drivers_->cameras), s);
   if (!session) return tl::unexpected(session.error());
   session_ = std::move(*session);

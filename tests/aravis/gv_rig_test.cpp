@@ -202,6 +202,27 @@ TEST(EmulatedRigOnPtp, ACameraThatNeverLocksIsNamedAndTheRigIsNotTakenForOneCloc
   EXPECT_GE(rig.stats.cameras[2].frames, 10U);
 }
 
+// A camera that loses its lock while the rig streams (its cable to the grandmaster's switch
+// pulled): the clock watch names it, and the rig is no longer reported as one clock.
+TEST(EmulatedRigOnPtp, ACameraThatLosesItsLockWhileStreamingIsNamed) {
+  if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
+  // Slave about 3 s after PtpEnable, Listening again 2 s later: during the capture.
+  EmulatedRig rig(3, action_config(10), [](int i) {
+    return i == 1 ? std::vector<std::string>{"--ptp", "lose-after:2"} : std::vector<std::string>{};
+  });
+  ASSERT_TRUE(rig.discovered);
+  ASSERT_TRUE(rig.session) << rig.created.error().message();
+  ASSERT_TRUE(rig.session->clock().shared) << "all three locked at the start";
+  rig.run_for(50, false);  // 5 s at 10 fps
+  const pipeline::ClockReport clock = rig.session->clock();
+  EXPECT_FALSE(clock.shared);
+  EXPECT_EQ(clock.unlocked(), std::vector<std::string>{rig.emulators[1]->id()});
+  EXPECT_NE(clock.unlocked_text().find("lost its PTP lock"), std::string::npos)
+      << clock.unlocked_text();
+  EXPECT_NE(clock.unlocked_text().find("PtpStatus Listening"), std::string::npos)
+      << clock.unlocked_text();
+}
+
 TEST(EmulatedRigOnPtp, ACameraWithAnotherGroupKeyExposesNothingAndIsNamed) {
   if (!test::private_network_ready()) GTEST_SKIP() << test::private_network_problem();
   EmulatedRig rig(3, action_config(10));

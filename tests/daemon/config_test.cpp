@@ -30,6 +30,7 @@ cameras:
   buffers: 8
   ptp: true
   ptp_tolerance_us: 2.5
+  ptp_lock_timeout_s: 7
   chunks: true
   action: { device_key: 7, group_key: 3, group_mask: 6, lead_ms: 50 }
   features:
@@ -57,6 +58,7 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->cameras.buffers, 8u);
   EXPECT_TRUE(c->cameras.ptp);
   EXPECT_EQ(c->cameras.ptp_tolerance_us, 2.5);
+  EXPECT_EQ(c->cameras.ptp_lock_timeout_s, 7);
   EXPECT_TRUE(c->cameras.chunks);
   EXPECT_FALSE(c->cameras.shared_clock);
   EXPECT_EQ(c->cameras.action, (config::DaemonCameraSettings::Action{7, 3, 6, 50}));

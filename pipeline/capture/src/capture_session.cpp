@@ -68,7 +68,10 @@ Result<std::unique_ptr<CaptureSession>> CaptureSession::create(
                             camera->frame_buffer_bytes(config),
                             FrameIdSpace::from_cycle(caps.frame_id_cycle)});
   }
-  session->settle_clocks(settings.clock_lock_timeout);
+  if (auto ok = session->settle_clocks(settings.clock_lock_timeout, settings.cancelled); !ok) {
+    return tl::unexpected(ok.error());
+  }
+  session->clock_watch_interval_ = settings.clock_watch_interval;
   ring.clock = session->clock_.shared ? ClockDomain::shared : ClockDomain::per_camera;
   if (wanted.trigger.mode == drivers::TriggerMode::action) {
     if (!settings.make_rig_trigger) {
@@ -114,7 +117,8 @@ std::string ClockReport::unlocked_text() const {
   return out;
 }
 
-void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
+Result<void> CaptureSession::settle_clocks(std::chrono::milliseconds timeout,
+                                           const std::function<bool()>& cancelled) {
   using Clock = std::chrono::steady_clock;
   const auto deadline = Clock::now() + timeout;
   const auto started = Clock::now();
@@ -138,6 +142,9 @@ void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
       waiting = waiting || !settled[i];
     }
     if (!waiting || Clock::now() >= deadline) break;
+    if (cancelled && cancelled()) {
+      return fail("capture", "cancelled while waiting for the cameras' PTP lock");
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   clock_.shared = std::all_of(clock_.cameras.begin(), clock_.cameras.end(), [](const auto& c) {
@@ -159,6 +166,46 @@ void CaptureSession::settle_clocks(std::chrono::milliseconds timeout) {
         clock_.unlocked_text());
   } else if (clock_.ptp) {
     spdlog::info("every camera is locked to the PTP master ({:.1f} s): one clock", waited_s);
+  }
+  return {};
+}
+
+ClockReport CaptureSession::clock() const {
+  std::lock_guard lock(clock_mutex_);
+  return clock_;
+}
+
+void CaptureSession::run_clock_watch() {
+  const auto started = std::chrono::steady_clock::now();
+  std::unique_lock wait_lock(clock_watch_mutex_);
+  while (!clock_watch_wake_.wait_for(wait_lock, clock_watch_interval_,
+                                     [this] { return stop_clock_watch_; })) {
+    wait_lock.unlock();
+    for (std::size_t i = 0; i < cameras_.size(); ++i) {
+      {
+        std::lock_guard lock(clock_mutex_);
+        // Asked cameras still on the clock; one named already stays named for the take.
+        if (!clock_.cameras[i].state.asked ||
+            clock_.cameras[i].state.kind != drivers::ClockState::Kind::shared) {
+          continue;
+        }
+      }
+      auto state = cameras_[i]->clock_state();
+      // Not readable: a camera gone, which the ring counts as disconnected; not a clock fault.
+      if (!state || state->kind == drivers::ClockState::Kind::shared) continue;
+      const double after_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      state->detail =
+          fmt::format("lost its PTP lock {:.1f} s into the capture: {}", after_s, state->detail);
+      spdlog::warn(
+          "{} {}; the rig is no longer one clock (sets from now on may show its drift "
+          "as skew)",
+          cameras_[i]->info().device, state->detail);
+      std::lock_guard lock(clock_mutex_);
+      clock_.cameras[i].state = *state;
+      clock_.shared = false;
+    }
+    wait_lock.lock();
   }
 }
 
@@ -197,6 +244,13 @@ Result<void> CaptureSession::start() {
   } else if (configs_.front().trigger.mode == drivers::TriggerMode::software) {
     stop_triggers_.store(false);
     trigger_thread_ = std::thread([this] { run_triggers(); });
+  }
+  if (clock_.ptp && clock_.shared) {
+    {
+      std::lock_guard lock(clock_watch_mutex_);
+      stop_clock_watch_ = false;
+    }
+    clock_thread_ = std::thread([this] { run_clock_watch(); });
   }
   return {};
 }
@@ -267,6 +321,12 @@ void CaptureSession::stop() {
   started_ = false;
   stop_triggers_.store(true);
   if (trigger_thread_.joinable()) trigger_thread_.join();
+  {
+    std::lock_guard lock(clock_watch_mutex_);
+    stop_clock_watch_ = true;
+  }
+  clock_watch_wake_.notify_all();
+  if (clock_thread_.joinable()) clock_thread_.join();
   for (const auto& camera : cameras_) {
     if (auto ok = camera->stop(); !ok) spdlog::warn("{}", about(*camera, ok.error()).message());
   }

@@ -6,9 +6,11 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <csignal>
 #include <filesystem>
 #include <string>
+#include <thread>
 
 #include "aravis/fake_camera.h"
 #include "daemon/daemon_support.h"
@@ -108,6 +110,91 @@ TEST(DaemonAravis, StreamsSetsAFeatureAndRecordsFakeGigECameras) {
   EXPECT_EQ(j["ok"], true) << v.out << v.err;
   EXPECT_EQ(j["cameras"], 2);
   EXPECT_GE(j["sets"].get<int>(), 20);
+}
+
+/// A rig file of `n` emulators (EMU01.. on 127.0.0.2..) and a daemon config with PTP and the
+/// action trigger, waiting `lock_timeout_s` for the lock.
+std::string write_ptp_rig(TempDir& dir, int n, double lock_timeout_s) {
+  std::string rig = "rig: {name: emulators, radius_m: 0.2}\ncameras:\n";
+  for (int i = 0; i < n; ++i) {
+    rig += "  - id: cam0" + std::to_string(i) + "\n    alpha_deg: " + std::to_string(180 * i) +
+           "\n    source: {driver: aravis, device: EMU0" + std::to_string(i + 1) +
+           "}\n    intrinsics: {width: 256, height: 256, fx: 200, fy: 200, cx: 127.5, cy: 127.5}\n";
+  }
+  dir.write("rig.yaml", rig);
+  return dir
+      .write("omnicapd.yaml",
+             "rig: rig.yaml\n"
+             "cameras: {fps: 10, width: 256, height: 256, ptp: true, trigger: action, "
+             "ptp_lock_timeout_s: " +
+                 std::to_string(lock_timeout_s) +
+                 "}\n"
+                 "preview: {enabled: false}\n"
+                 "drift: {enabled: false}\n"
+                 "recording: {dir: takes}\n"
+                 "api: {address: \"127.0.0.1:0\"}\n")
+      .string();
+}
+
+// omnicapd on PTP with the action trigger: the status, the metrics and the log say whether the
+// rig is one clock and which camera is not locked.
+TEST(DaemonAravis, OnPtpTheStatusAndMetricsSayWhetherTheRigIsOneClock) {
+  if (!private_network_ready()) GTEST_SKIP() << private_network_problem();
+  EmulatedCamera a(test_address(1), "EMU01", {"--width", "256", "--height", "256", "--fps", "10"});
+  EmulatedCamera b(test_address(2), "EMU02",
+                   {"--width", "256", "--height", "256", "--fps", "10", "--ptp", "never"});
+  TempDir dir;
+  const std::string cfg = write_ptp_rig(dir, 2, 5);
+  NotifySocket notify(dir.path() / "notify.sock");
+  DaemonProcess d({"--config", cfg}, {"NOTIFY_SOCKET=" + notify.path()});
+  ASSERT_TRUE(notify.wait_for("READY=1", 30s)) << d.log();
+  const std::string api = d.api();
+  const json s = status_of(api);
+  ASSERT_TRUE(s.is_object()) << d.log();
+  EXPECT_EQ(s["state"], "streaming") << s.dump();
+  EXPECT_EQ(s["clock"]["shared"], false) << s["clock"].dump();
+  EXPECT_EQ(s["clock"]["ptp"], true);
+  EXPECT_EQ(s["clock"]["unlocked"], json::array({"cam01"}));
+  EXPECT_NE(s["clock"]["why"].get<std::string>().find("PtpStatus Listening after"),
+            std::string::npos)
+      << s["clock"].dump();
+  const HttpReply m = http(d.port(), "GET", "/metrics");
+  EXPECT_NE(m.body.find("omnicap_clock_shared 0"), std::string::npos) << m.body;
+  EXPECT_NE(m.body.find("omnicap_camera_clock_shared{camera=\"cam00\"} 1"), std::string::npos);
+  EXPECT_NE(m.body.find("omnicap_camera_clock_shared{camera=\"cam01\"} 0"), std::string::npos);
+  EXPECT_NE(d.log().find("the rig is not on one clock: omnicap-GVEmulator-EMU02"),
+            std::string::npos)
+      << d.log();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
+}
+
+// A stop while the start waits for a camera that never locks ends the wait at once: the daemon
+// exits as soon as it is told, not after the lock timeout.
+TEST(DaemonAravis, SigtermDuringThePtpLockWaitExitsAtOnce) {
+  if (!private_network_ready()) GTEST_SKIP() << private_network_problem();
+  EmulatedCamera a(test_address(1), "EMU01",
+                   {"--width", "256", "--height", "256", "--fps", "10", "--ptp", "never"});
+  TempDir dir;
+  const std::string cfg = write_ptp_rig(dir, 1, 60);
+  DaemonProcess d({"--config", cfg});
+  const std::string api = d.api();
+  // Starting: the camera is configured and the wait for its lock has begun.
+  ASSERT_TRUE(eventually(
+      [&] {
+        const json s = status_of(api);
+        return s.is_object() && s["state"] == "starting";
+      },
+      10s))
+      << d.log();
+  std::this_thread::sleep_for(2s);  // well into the 60 s wait
+  const auto signalled = std::chrono::steady_clock::now();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
+  const double took_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - signalled).count();
+  EXPECT_LT(took_s, 2.0) << d.log();
+  EXPECT_EQ(d.log().find("fault"), std::string::npos) << "a stop, not a fault: " << d.log();
 }
 
 }  // namespace

@@ -63,6 +63,8 @@ struct DaemonCameraSettings {
   /// Aravis cameras: PTP, and the offset from the master within which a camera counts as locked.
   bool ptp = false;
   double ptp_tolerance_us = 5;
+  /// How long the start waits for every PTP camera to lock before streaming without one clock.
+  double ptp_lock_timeout_s = 20;
   /// Aravis cameras without PTP: their clocks are one already (drivers/aravis: shared_clock).
   bool shared_clock = false;
   /// Aravis cameras: chunk data (each frame's timestamp and frame id from the camera).

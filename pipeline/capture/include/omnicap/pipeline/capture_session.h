@@ -9,15 +9,22 @@
 // camera's clock_state() is shared: cameras whose PTP is still locking are waited for (at most
 // clock_lock_timeout), and if one is not shared then, the session names it (clock(), a warning
 // in the log) and the ring maps each camera's clock onto the host's instead (per_camera), so the
-// take is still grouped, within the tolerance of that mapping rather than of PTP's.
+// take is still grouped, within the tolerance of that mapping rather than of PTP's. While a rig
+// that was one clock streams, the session's clock watch reads every PTP camera's state again
+// each clock_watch_interval; a camera that lost its lock (or drifted out of tolerance) is named
+// in clock() from then on, shared turns false and the log warns once (the ring cannot change
+// its grouping mid-take: sets after the loss may show the camera's drift as skew).
 //
 // Threading: create(), start(), stop() and the destructor from one control thread. While it
 // runs, the session's trigger thread (software or action trigger mode) is the cameras' control
-// thread for trigger() and the rig trigger; stop() ends it first. ring(), cameras(), clock()
-// and trigger_stats() from any thread (the ring's own rules apply to what is done with it).
+// thread for trigger() and the rig trigger; stop() ends it first. The clock watch thread reads
+// the cameras' clock_state() beside it (the Aravis driver runs each call on the camera's own
+// thread). ring(), cameras(), clock() and trigger_stats() from any thread (the ring's own rules
+// apply to what is done with it).
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -45,6 +52,11 @@ struct CaptureSettings {
   std::vector<LatestOptions> latest;
   /// How long create() waits for cameras whose PTP is locking to lock within tolerance.
   std::chrono::milliseconds clock_lock_timeout{20000};
+  /// Asked while create() waits for the cameras' PTP lock: true gives up (create fails saying
+  /// so), so that a daemon told to stop need not wait out clock_lock_timeout. May be empty.
+  std::function<bool()> cancelled;
+  /// While streaming, how often a rig that is one clock reads its PTP cameras' states again.
+  std::chrono::milliseconds clock_watch_interval{1000};
   /// Action trigger mode: makes the rig's trigger for the configured cameras (their driver's:
   /// rig_cameras.h's action_trigger_factory). `time_source` is the index of a camera whose clock
   /// is shared, to read the time line from.
@@ -110,8 +122,9 @@ class CaptureSession {
   [[nodiscard]] std::uint64_t triggers_sent() const noexcept {
     return triggers_sent_.load(std::memory_order_relaxed);
   }
-  /// What create() found of the cameras' clocks. Any thread.
-  [[nodiscard]] const ClockReport& clock() const noexcept { return clock_; }
+  /// What create() found of the cameras' clocks, and what the clock watch found since. Any
+  /// thread (a copy).
+  [[nodiscard]] ClockReport clock() const;
   /// Action trigger mode: the rig trigger's counts so far. Any thread.
   [[nodiscard]] TriggerStats trigger_stats() const;
 
@@ -119,13 +132,22 @@ class CaptureSession {
   CaptureSession() = default;
   void run_triggers();
   void run_rig_trigger();
-  /// Fills clock_: each camera's clock state, waiting up to `timeout` for those locking.
-  void settle_clocks(std::chrono::milliseconds timeout);
+  void run_clock_watch();
+  /// Fills clock_: each camera's clock state, waiting up to `timeout` for those locking (an
+  /// error only when `cancelled` says to give up).
+  [[nodiscard]] Result<void> settle_clocks(std::chrono::milliseconds timeout,
+                                           const std::function<bool()>& cancelled);
 
   std::vector<std::unique_ptr<drivers::Camera>> cameras_;
   std::unique_ptr<drivers::RigTrigger> rig_trigger_;  // uses cameras_: declared after them
   std::vector<drivers::CameraConfig> configs_;
-  ClockReport clock_;
+  mutable std::mutex clock_mutex_;
+  ClockReport clock_;  // guarded by clock_mutex_ once the clock watch runs
+  std::chrono::milliseconds clock_watch_interval_{1000};
+  std::thread clock_thread_;
+  std::mutex clock_watch_mutex_;
+  std::condition_variable clock_watch_wake_;
+  bool stop_clock_watch_ = false;  // guarded by clock_watch_mutex_
   mutable std::mutex trigger_mutex_;
   TriggerStats trigger_stats_;  // guarded by trigger_mutex_
   std::unique_ptr<FrameRing> ring_;
