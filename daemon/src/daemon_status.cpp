@@ -183,16 +183,16 @@ DaemonStatus Daemon::status_locked() const {
   s.sets.skew_max_ns = st.skew_max_ns;
   if (session_) {
     s.sets.tolerance_ns = session_->ring().config().tolerance_ns;
-    const pipeline::ClockReport& clock = session_->clock();
+    // The session names cameras by device; the daemon's status by the rig's ids.
+    pipeline::ClockReport clock = session_->clock();
+    for (std::size_t i = 0; i < clock.cameras.size() && i < rig_.cameras.size(); ++i) {
+      clock.cameras[i].id = rig_.cameras[i].id;
+    }
     s.clock.open = true;
     s.clock.shared = clock.shared;
-    s.clock.why = clock.unlocked_text();
     s.clock.ptp = clock.ptp;
-    for (std::size_t i = 0; i < clock.cameras.size() && i < rig_.cameras.size(); ++i) {
-      if (clock.cameras[i].state.kind != drivers::ClockState::Kind::shared) {
-        s.clock.unlocked.push_back(rig_.cameras[i].id);
-      }
-    }
+    s.clock.unlocked = clock.unlocked();
+    s.clock.why = clock.unlocked_text();
   }
   for (const auto& c : st.consumers) {
     if (c.lossless) s.recorder.sets_dropped_by_ring += c.overflow_sets;

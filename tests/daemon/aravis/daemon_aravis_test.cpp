@@ -8,12 +8,15 @@
 
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <thread>
 
 #include "aravis/fake_camera.h"
 #include "daemon/daemon_support.h"
+#include "support/xvfb.h"
 
 namespace omnicap::test {
 namespace {
@@ -129,7 +132,7 @@ std::string write_ptp_rig(TempDir& dir, int n, double lock_timeout_s) {
              "ptp_lock_timeout_s: " +
                  std::to_string(lock_timeout_s) +
                  "}\n"
-                 "preview: {enabled: false}\n"
+                 "preview: {scale: 0.25, rate_hz: 1}\n"
                  "drift: {enabled: false}\n"
                  "recording: {dir: takes}\n"
                  "api: {address: \"127.0.0.1:0\"}\n")
@@ -165,6 +168,24 @@ TEST(DaemonAravis, OnPtpTheStatusAndMetricsSayWhetherTheRigIsOneClock) {
   EXPECT_NE(d.log().find("the rig is not on one clock: omnicap-GVEmulator-EMU02"),
             std::string::npos)
       << d.log();
+  // The preview's HUD warns, from the daemon's status.
+  XvfbServer x;
+  ASSERT_FALSE(x.display().empty()) << x.error();
+  ::setenv("DISPLAY", x.display().c_str(), 1);
+  ::unsetenv("WAYLAND_DISPLAY");
+  const fs::path shot = dir.path() / "shot.png";
+  const auto r =
+      omnicap({"preview", "--api", api, "--screenshot", shot.string(), "--after-seconds", "1"});
+  ASSERT_EQ(r.exit_code, 0) << r.err << d.log();
+  std::ifstream hud_file(shot.string() + ".json");
+  const json hud = json::parse(hud_file, nullptr, false)["hud"];
+  bool warned = false;
+  for (const auto& w : hud["warnings"]) {
+    warned = warned || w.get<std::string>().find(
+                           "not on one clock (per-camera timing): "
+                           "cam01") != std::string::npos;
+  }
+  EXPECT_TRUE(warned) << hud.dump();
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(30s), 0) << d.log();
 }
