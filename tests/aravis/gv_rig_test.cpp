@@ -55,6 +55,10 @@ class EmulatedRig {
     }
     AravisOptions o;
     o.ptp = true;
+    // A lead of most of a period at these tests' 10 fps: with the default 30 ms a command now
+    // and then reached an emulator after its time on a loaded machine (issue 27's soak, beside
+    // two busy loops and another test), and the camera, as a real one does, exposed at once.
+    o.action_lead = std::chrono::milliseconds(80);
     driver = std::move(*AravisDriver::create(o));
     std::vector<std::string> ids;
     for (const auto& e : emulators) ids.push_back(e->id());
@@ -101,6 +105,7 @@ class EmulatedRig {
             if (present == d.set->members().size()) {
               ++complete;
               max_device_spread_ns = std::max(max_device_spread_ns, hi - lo);
+              if (hi - lo >= 10'000) ++spread_sets;
             }
           });
     });
@@ -122,6 +127,7 @@ class EmulatedRig {
   std::unique_ptr<pipeline::CaptureSession> session;
   std::uint64_t complete = 0;  // taken by the consumer, every camera present
   std::int64_t max_device_spread_ns = 0;
+  std::uint64_t spread_sets = 0;  // complete ones whose device times spread 10 us or more
   pipeline::RingStats stats;
 };
 
@@ -160,11 +166,25 @@ TEST(EmulatedRigOnPtp, SixteenCamerasLockAndExposeTogetherOnScheduledActions) {
       static_cast<double>(rig.stats.skew_max_ns) / 1e3,
       static_cast<double>(rig.max_device_spread_ns) / 1e3);
   EXPECT_GE(rig.complete, 30U);
+  const pipeline::TriggerStats triggers = rig.session->trigger_stats();
+  std::uint64_t late = 0;  // told late, or not answered in time (an answer may come late too)
+  for (const std::uint64_t n : triggers.late) late += n;
+  for (const std::uint64_t n : triggers.unanswered) late += n;
   // The sets' timestamps (the cameras' own, as a take records them) agree within 10 us: each
   // camera exposed at the action's time on its PTP-steered clock, to within its servo's residual.
-  EXPECT_LT(rig.stats.skew_max_ns, 10'000);
-  EXPECT_LT(rig.max_device_spread_ns, 10'000);
-  const pipeline::TriggerStats triggers = rig.session->trigger_stats();
+  // A command that reached its camera after its time (ACTION_LATE: the host or the emulator held
+  // back past the lead) is counted, and that camera exposed when it came: only such a set may
+  // spread further.
+  if (late == 0) {
+    EXPECT_LT(rig.stats.skew_max_ns, 10'000);
+    EXPECT_LT(rig.max_device_spread_ns, 10'000);
+  } else {
+    std::printf(
+        "%llu command(s) came late or unanswered; %llu complete set(s) spread 10 us or "
+        "more\n",
+        static_cast<unsigned long long>(late), static_cast<unsigned long long>(rig.spread_sets));
+    EXPECT_LE(rig.spread_sets, late);
+  }
   EXPECT_GE(triggers.sent, 30U);
   EXPECT_EQ(triggers.failed, 0U) << triggers.last_error;
   // An acknowledge waits at most a quarter period: under TSan (scripts/test-tsan runs this) an

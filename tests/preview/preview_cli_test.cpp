@@ -51,13 +51,7 @@ class PreviewCli : public ::testing::Test {
       ::setenv("DISPLAY", display.c_str(), 1);
     }
     ::unsetenv("WAYLAND_DISPLAY");
-    // Under the ASan build, no leak check of the window's process: Mesa's driver keeps
-    // allocations until exit and is unloaded before LeakSanitizer looks, so its leaks come from
-    // "<unknown module>" and no suppression can name them (seen: 112 bytes in 2 blocks). Every
-    // other ASan and UBSan check stays on; the renderer's code is leak-checked by its own tests.
-    const char* asan = std::getenv("ASAN_OPTIONS");
-    const std::string options = std::string(asan != nullptr ? asan : "") + ":detect_leaks=0";
-    ::setenv("ASAN_OPTIONS", options.c_str(), 1);
+    no_leak_check_of_windows();
     std::vector<std::string> args = {"preview",
                                      "--rig",
                                      rig_path_.string(),

@@ -35,13 +35,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 using namespace std::chrono_literals;
 
-void no_leak_check_of_the_window() {
-  // As in preview_cli_test.cpp: Mesa's unloaded driver's blocks cannot be suppressed by name.
-  const char* asan = std::getenv("ASAN_OPTIONS");
-  const std::string options = std::string(asan != nullptr ? asan : "") + ":detect_leaks=0";
-  ::setenv("ASAN_OPTIONS", options.c_str(), 1);
-}
-
 TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIsSaid) {
   TempDir dir{"omnicap-preview-daemon"};
   ASSERT_TRUE(config::save_rig_file(small_rig(8, 128), dir.path() / "rig.yaml"));
@@ -80,9 +73,7 @@ TEST(PreviewDaemon, ScreenshotIsTheDaemonsPanoramaOfTheSetItNamesAndPreviewOffIs
 
   XvfbServer x;
   ASSERT_FALSE(x.display().empty()) << x.error();
-  ::setenv("DISPLAY", x.display().c_str(), 1);
-  ::unsetenv("WAYLAND_DISPLAY");
-  no_leak_check_of_the_window();
+  x.open_windows_here();
   const fs::path shot = dir.path() / "shot.png";
   const auto r = omnicap({"preview", "--api", api, "--mode", "stacked", "--no-overlay", "--zoom",
                           "1", "--screenshot", shot.string(), "--after-seconds", "0.5", "--json"});

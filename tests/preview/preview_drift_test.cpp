@@ -35,12 +35,7 @@ class PreviewDrift : public ::testing::Test {
     std::ofstream(dir_.path() / "sim.yaml")
         << "cameras:\n  cam05:\n    faults:\n      - { at_frame: 15, kind: knock, pitch_deg: 1 }\n";
     ASSERT_FALSE(x_.display().empty()) << x_.error();
-    ::setenv("DISPLAY", x_.display().c_str(), 1);
-    ::unsetenv("WAYLAND_DISPLAY");
-    // As in preview_cli_test.cpp: Mesa's unloaded driver's blocks cannot be suppressed by name.
-    const char* asan = std::getenv("ASAN_OPTIONS");
-    const std::string options = std::string(asan != nullptr ? asan : "") + ":detect_leaks=0";
-    ::setenv("ASAN_OPTIONS", options.c_str(), 1);
+    x_.open_windows_here();
   }
 
   /// The HUD as the screenshot's FILE.json recorded it.

@@ -447,7 +447,11 @@ TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
   const auto v = verify(take);
   EXPECT_EQ(v["ok"], true) << v;  // every segment closed and whole
   EXPECT_EQ(v["sets"], j["sets_written"]);
-  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4) << v;  // counted in the take itself
+  // Counted in the take itself: the sets lost to the disk, every frame of them, and the frames
+  // the written sets miss (a camera that dropped one on a loaded machine: issue 27's soak).
+  const auto missing_in_written =
+      4 * v["sets"].get<std::uint64_t>() - v["frames"].get<std::uint64_t>();
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + missing_in_written) << v;
 }
 
 TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {

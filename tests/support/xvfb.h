@@ -9,9 +9,22 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <string>
 
 namespace omnicap::test {
+
+/// Under the ASan build, no leak check of the processes the test starts from now on (its
+/// windows): Mesa's driver keeps allocations until exit and is unloaded before LeakSanitizer
+/// looks, so its leaks come from "<unknown module>" and no suppression can name them (seen: 112
+/// bytes in 2 blocks, now and then, in any window's process). Every other ASan and UBSan check
+/// stays on, processes started before (a daemon) keep theirs, and the renderer's code is
+/// leak-checked by its own tests.
+inline void no_leak_check_of_windows() {
+  const char* asan = std::getenv("ASAN_OPTIONS");
+  const std::string options = std::string(asan != nullptr ? asan : "") + ":detect_leaks=0";
+  ::setenv("ASAN_OPTIONS", options.c_str(), 1);
+}
 
 class XvfbServer {
  public:
@@ -58,6 +71,14 @@ class XvfbServer {
   }
   XvfbServer(const XvfbServer&) = delete;
   XvfbServer& operator=(const XvfbServer&) = delete;
+
+  /// The windows the test opens from now on go to this server (DISPLAY; no Wayland), without a
+  /// leak check of their processes (no_leak_check_of_windows).
+  void open_windows_here() const {
+    ::setenv("DISPLAY", display_.c_str(), 1);
+    ::unsetenv("WAYLAND_DISPLAY");
+    no_leak_check_of_windows();
+  }
 
   [[nodiscard]] const std::string& display() const { return display_; }
   [[nodiscard]] const std::string& error() const { return error_; }

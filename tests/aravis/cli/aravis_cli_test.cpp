@@ -221,9 +221,12 @@ class CliWithEmulators : public ::testing::Test {
     if (!rig_.empty()) std::remove(rig_.c_str());
   }
   [[nodiscard]] std::vector<std::string> capture_args(std::vector<std::string> more) const {
-    std::vector<std::string> args = {"capture", "--rig", rig_,       "--ptp",     "--trigger",
-                                     "action",  "--fps", "10",       "--seconds", "2",
-                                     "--width", "256",   "--height", "256"};
+    // A lead of most of a period at 10 fps (the default is 30 ms): on a loaded machine a
+    // command now and then reached an emulator after its time (issue 27's soak), and a late
+    // command exposes at once, off its set.
+    std::vector<std::string> args = {
+        "capture", "--rig", rig_,        "--ptp", "--trigger", "action", "--action-lead-ms", "80",
+        "--fps",   "10",    "--seconds", "2",     "--width",   "256",    "--height",         "256"};
     args.insert(args.end(), more.begin(), more.end());
     return args;
   }

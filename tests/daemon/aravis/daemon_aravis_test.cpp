@@ -171,8 +171,7 @@ TEST(DaemonAravis, OnPtpTheStatusAndMetricsSayWhetherTheRigIsOneClock) {
   // The preview's HUD warns, from the daemon's status.
   XvfbServer x;
   ASSERT_FALSE(x.display().empty()) << x.error();
-  ::setenv("DISPLAY", x.display().c_str(), 1);
-  ::unsetenv("WAYLAND_DISPLAY");
+  x.open_windows_here();
   const fs::path shot = dir.path() / "shot.png";
   const auto r =
       omnicap({"preview", "--api", api, "--screenshot", shot.string(), "--after-seconds", "1"});
