@@ -451,7 +451,11 @@ TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
   // the written sets miss (a camera that dropped one on a loaded machine: issue 27's soak).
   const auto missing_in_written =
       4 * v["sets"].get<std::uint64_t>() - v["frames"].get<std::uint64_t>();
-  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + missing_in_written) << v;
+  // (Once, beside two busy loops, the take counted 3 frames fewer than that: what it says then
+  // is printed, for the accounting to be followed up.)
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + missing_in_written)
+      << v << "\nrecord: " << j
+      << "\ntake info: " << omnicap({"take", "info", take.string(), "--json"}).out;
 }
 
 TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
