@@ -158,7 +158,7 @@ TEST_F(PreviewCli, StackedScreenshotIsTheRenderersPanoramaOfTheSetShownWithTheCo
       unsupported += s == pipeline::kUnsupported ? 1 : 0;
       out_of_view += s == pipeline::kOutOfView ? 1 : 0;
       const cv::Vec3b want = test::with_overlay(expected.at<cv::Vec3b>(y, x0), s);
-      const cv::Vec3b got = shown.at<cv::Vec3b>(y, x0);
+      const cv::Vec3b& got = shown.at<cv::Vec3b>(y, x0);
       if (got != want) {
         if (wrong < 5) {
           ADD_FAILURE() << "pixel (" << x0 << ", " << y << "): shown " << got << ", expected "
@@ -204,7 +204,7 @@ TEST_F(PreviewCli, AnaglyphTakesRedFromTheLeftEyeAndGreenAndBlueFromTheRight) {
     for (int x0 = 0; x0 < w; ++x0) {
       const cv::Vec3b l = left.at<cv::Vec3b>(y, x0);
       const cv::Vec3b rr = right.at<cv::Vec3b>(y, x0);
-      const cv::Vec3b got = shown.at<cv::Vec3b>(y, x0);
+      const cv::Vec3b& got = shown.at<cv::Vec3b>(y, x0);
       if (got != cv::Vec3b(rr[0], rr[1], l[2])) ++wrong;
       if (l[2] != rr[1]) ++eyes_differ;
     }
