@@ -448,14 +448,15 @@ TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
   EXPECT_EQ(v["ok"], true) << v;  // every segment closed and whole
   EXPECT_EQ(v["sets"], j["sets_written"]);
   // Counted in the take itself: the sets lost to the disk, every frame of them, and the frames
-  // the written sets miss (a camera that dropped one on a loaded machine: issue 27's soak).
-  const auto missing_in_written =
-      4 * v["sets"].get<std::uint64_t>() - v["frames"].get<std::uint64_t>();
-  // (Once, beside two busy loops, the take counted 3 frames fewer than that: what it says then
-  // is printed, for the accounting to be followed up.)
-  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + missing_in_written)
-      << v << "\nrecord: " << j
-      << "\ntake info: " << omnicap({"take", "info", take.string(), "--json"}).out;
+  // the written sets lost on the way (a camera that dropped one on a loaded machine: issue 27's
+  // soak), which their notes count. A member of the take's first sets that had not started yet
+  // is the take's start, not a loss (`not-started`): the written sets may hold fewer frames
+  // than 4 each without a loss.
+  const json info = json_of({"take", "info", take.string(), "--json"});
+  EXPECT_EQ(info["sets_lost_by_recorder"].get<std::uint64_t>(), lost) << info;
+  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + info["lost_in_sets"].get<std::uint64_t>())
+      << v << "\n"
+      << info;
 }
 
 TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
