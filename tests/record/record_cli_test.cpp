@@ -498,11 +498,14 @@ TEST(RecordCli, ARemovedShardDirectoryIsCountedAndRecordingGoesOn) {
   std::atomic<bool> recorded{false};
   std::atomic<bool> removed{false};
   std::thread remover([&] {
+    // Segment files only (seg-NNNNN.mcap, .partial while open): the folder holds the reserve
+    // file and take.json(.tmp) from the start, and removing it then fails the start itself (a
+    // refusal, exit 2: nothing recorded yet), which is not this test's case.
     auto segments_there = [&] {
       std::error_code ec;
       std::size_t n = 0;
       for (fs::directory_iterator it(shard / "take", ec), end; !ec && it != end; it.increment(ec))
-        ++n;
+        n += it->path().filename().string().starts_with("seg-") ? 1 : 0;
       return n;
     };
     (void)test::wait_until([&] { return recorded.load() || segments_there() >= 2; });
