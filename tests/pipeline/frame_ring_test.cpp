@@ -513,6 +513,40 @@ TEST(FrameRing, AFirstFrameThatArrivedLateDoesNotShiftTheGridForTheWholeTake) {
   }
 }
 
+// A camera off its slot (a bad clock) is refused set after set; when a set holds nothing but its
+// refused frame (the others' frames for it lost, or late on a loaded host), the grid stays with
+// the rest of the rig: the other cameras are in every set after it, the bad one still refused.
+TEST(FrameRing, ASetHoldingOnlyARefusedFrameDoesNotMoveTheGrid) {
+  FrameRingConfig config = free_running(4);
+  config.clock = ClockDomain::shared;
+  config.tolerance_ns = 2 * kMs;
+  auto ring = make(config);
+  const std::int64_t start = 1'000'000'000;
+  constexpr std::uint64_t kFrames = 30;
+  constexpr std::uint64_t kAlone = 10;  // the set only camera 2 delivers to
+  for (std::uint64_t k = 0; k < kFrames; ++k) {
+    const std::int64_t t = start + static_cast<std::int64_t>(k) * kPeriod;
+    for (std::size_t c = 0; c < 4; ++c) {
+      if (k == kAlone && c != 2) continue;
+      // Camera 2 exposes 12 ms after the others: off its slot, within none.
+      const std::int64_t device = t + (c == 2 ? 12 * kMs : 0);
+      ASSERT_TRUE(emit(*ring, c, k + 1, std::nullopt, device, device + kMs, k));
+    }
+    ring->step(t + 2 * kMs);
+  }
+  ring->finish(start + static_cast<std::int64_t>(kFrames + 10) * kPeriod);
+  const auto got = take_all(*ring);
+  ASSERT_EQ(got.size(), kFrames);
+  EXPECT_EQ((*got[kAlone].set)[2].status, MemberStatus::rejected);
+  for (std::uint64_t k = 0; k < kFrames; ++k) {
+    for (std::size_t c : {0U, 1U, 3U}) {
+      if (k == kAlone) continue;
+      EXPECT_EQ((*got[k].set)[c].status, MemberStatus::present) << "camera " << c << " set " << k;
+    }
+    EXPECT_EQ((*got[k].set)[2].status, MemberStatus::rejected) << "camera 2 set " << k;
+  }
+}
+
 TEST(FrameRing, AFrameOutsideTheTimestampToleranceIsRejected) {
   FrameRingConfig config = free_running(2);
   config.clock = ClockDomain::shared;

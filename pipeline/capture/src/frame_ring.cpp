@@ -536,9 +536,12 @@ bool FrameRing::publish_ready(std::int64_t now_ns, bool everything) {
 
 // The grid's phase follows the cameras: the median of their times in a published set, so that
 // one camera drifting off (a bad clock) cannot drag the grid away from the others. Frames refused
-// for being off their slot count too: when every camera is off (the grid was anchored to a first
-// frame that came late, and its offset estimate then dropped), the grid moves to them at once
-// instead of rejecting the whole take.
+// for being off their slot count too: when most of the rig's cameras are off (the grid was
+// anchored to a first frame that came late, and its offset estimate then dropped), the grid moves
+// to them at once instead of rejecting the whole take. A set that holds no frame but a minority
+// of refused ones (the others late on a loaded host: the drifting camera alone) moves it not at
+// all: jumping to the drifting camera would refuse every other camera's frames until the grid
+// came back, a dozen sets (FrameRing.ASetHoldingOnlyARefusedFrameDoesNotMoveTheGrid).
 void FrameRing::follow_phase(const RigFrameSet& set) {
   std::size_t n = 0;
   for (const SetMember& m : set.members_) {
@@ -547,6 +550,7 @@ void FrameRing::follow_phase(const RigFrameSet& set) {
     }
   }
   if (n == 0) return;
+  if (set.present_ == 0 && 2 * n <= set.members_.size()) return;
   const auto middle = times_.begin() + static_cast<std::ptrdiff_t>(n / 2);
   std::nth_element(times_.begin(), middle, times_.begin() + static_cast<std::ptrdiff_t>(n));
   double median = *middle;
