@@ -502,7 +502,8 @@ TEST(CaptureSim, ADriftingClockIsEstimatedAndItsFramesStayInTheirSets) {
   expect_sound(cap, 2'000'000);
   for (std::size_t s = kSettlingSets; s < cap.sets.size(); ++s) {
     for (std::size_t c = 0; c < 4; ++c)
-      EXPECT_TRUE(at_home(cap.sets[s].status[c])) << s << " " << c;
+      EXPECT_TRUE(at_home(cap.sets[s].status[c]))
+          << "camera " << c << " set " << s << ": " << to_string(cap.sets[s].status[c]);
   }
   // host minus device: -40 ms, plus the exposure and transfer the host timestamps include.
   EXPECT_NEAR(ms_of(cap.stats.cameras[1].clock_offset_ns), -40.0 + 3.0, 3.0);
