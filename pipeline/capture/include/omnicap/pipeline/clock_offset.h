@@ -22,8 +22,7 @@ namespace omnicap::pipeline {
 
 class ClockOffsetEstimator {
  public:
-  explicit constexpr ClockOffsetEstimator(double rise_gain = 1.0 / 64,
-                                          double max_rise_rate = 1e-3)
+  explicit constexpr ClockOffsetEstimator(double rise_gain = 1.0 / 64, double max_rise_rate = 1e-3)
       : rise_gain_(rise_gain), max_rise_rate_(max_rise_rate) {}
 
   /// One frame's timestamps; returns the device timestamp on the host clock with the updated
