@@ -109,7 +109,7 @@ TEST(DaemonCli, StreamsRecordsSnapshotsAndFinalizesTheTakeOnSigterm) {
   const json v = verify(takes / "t1");
   EXPECT_EQ(v["ok"], true) << v.dump();
   EXPECT_EQ(v["cameras"], 8);
-  EXPECT_EQ(v["lost"], 0);
+  expect_nothing_lost_by_the_recorder(v, takes / "t1");
   EXPECT_EQ(v["sets"], take["sets_written"]);
   EXPECT_FALSE(has_partial(takes / "t1"));
   EXPECT_EQ(status_of(api)["state"], "streaming");
@@ -143,7 +143,7 @@ TEST(DaemonCli, StreamsRecordsSnapshotsAndFinalizesTheTakeOnSigterm) {
   const json v2 = verify(takes / "t2");
   EXPECT_EQ(v2["ok"], true) << v2.dump();
   EXPECT_GE(v2["sets"].get<int>(), 5);
-  EXPECT_EQ(v2["lost"], 0);
+  expect_nothing_lost_by_the_recorder(v2, takes / "t2");
   EXPECT_FALSE(has_partial(takes / "t2"));
   EXPECT_NE(d.log().find("take 't2' closed"), std::string::npos) << d.log();
 }

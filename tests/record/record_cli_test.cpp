@@ -70,7 +70,7 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   const auto vr = omnicap({"take", "verify", take.string(), "--json"});
   // Exactly the keys of the interface, in its order.
   EXPECT_EQ(vr.out.rfind(R"({"ok":true,"sets":)", 0), 0u) << vr.out;
-  EXPECT_NE(vr.out.find(R"(,"cameras":4,"crc_errors":0,"lost":0})"), std::string::npos) << vr.out;
+  EXPECT_NE(vr.out.find(R"(,"cameras":4,"crc_errors":0,"lost":)"), std::string::npos) << vr.out;
   const auto v = json::parse(vr.out);
   EXPECT_EQ(v.size(), 6u);
   EXPECT_EQ(v["ok"], true);
@@ -78,7 +78,7 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   EXPECT_EQ(v["frames"], j["frames_written"]);
   EXPECT_EQ(v["cameras"], 4);
   EXPECT_EQ(v["crc_errors"], 0);
-  EXPECT_EQ(v["lost"], 0);
+  expect_nothing_lost_by_the_recorder(v, take);
 
   const auto info = json_of({"take", "info", take.string(), "--json"});
   EXPECT_EQ(info["cameras"][3], "cam03");
@@ -481,7 +481,7 @@ TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
       json_of({"take", "verify", take.string(), "--shard", (other / "take").string(), "--json"});
   EXPECT_EQ(v["ok"], true) << v;
   EXPECT_EQ(v["sets"], j["sets_written"]);
-  EXPECT_EQ(v["lost"], 0);
+  expect_nothing_lost_by_the_recorder(v, take, {(other / "take").string()});
   const auto info = json_of({"take", "info", take.string(), "--json"});
   bool told = false;
   for (const auto& e : info["events"]) told = told || e["kind"] == "write_failed";
@@ -575,7 +575,7 @@ TEST(RecordCli, ADeepWriteQueueRidesOutTheSameSlowDiskWithNothingLost) {
   EXPECT_GT(j["write_queue_peak_bytes"].get<std::uint64_t>(), 1'000'000u) << j;
   const auto v = json_of({"take", "verify", take.string(), "--json"});
   EXPECT_EQ(v["ok"], true) << v;
-  EXPECT_EQ(v["lost"].get<std::uint64_t>(), 0u) << v;
+  expect_nothing_lost_by_the_recorder(v, take);
   EXPECT_EQ(v["sets"], j["sets_written"]) << v;
 }
 

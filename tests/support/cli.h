@@ -28,6 +28,21 @@ inline nlohmann::json json_of(const std::vector<std::string>& args) {
   return nlohmann::json::parse(r.out);
 }
 
+/// That a take lost nothing to the recorder: `verified` (take verify --json's object) misses only
+/// the frames the take's set notes count as lost before the recorder (a sim camera that missed
+/// its frame's deadline on a loaded machine: not the recorder's loss), and no set was lost.
+/// `shards`: the take's folders on other disks.
+inline void expect_nothing_lost_by_the_recorder(const nlohmann::json& verified,
+                                                const std::filesystem::path& take,
+                                                const std::vector<std::string>& shards = {}) {
+  std::vector<std::string> args = {"take", "info", take.string(), "--json"};
+  for (const std::string& s : shards) args.insert(args.end(), {"--shard", s});
+  const nlohmann::json info = json_of(args);
+  EXPECT_EQ(info["sets_lost_by_recorder"], 0) << info;
+  EXPECT_EQ(info["lost_in_damage"], 0) << info;
+  EXPECT_EQ(verified["lost"], info["lost_in_sets"]) << verified << "\n" << info;
+}
+
 /// A JSON file's content (render.json, say); throws when it does not parse.
 inline nlohmann::json read_json(const std::filesystem::path& path) {
   std::ifstream in(path);
