@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -18,7 +19,7 @@ namespace omnicap::test {
 
 /// Runs build/tools/omnicap (OMNICAP_CLI_PATH) with args.
 inline ProcessResult omnicap(const std::vector<std::string>& args, SignalAfter send = {}) {
-  return run_process(OMNICAP_CLI_PATH, args, send);
+  return run_process(OMNICAP_CLI_PATH, args, std::move(send));
 }
 
 /// Runs omnicap, expects exit 0, and parses its stdout as one JSON object.
