@@ -7,9 +7,9 @@
 // device clock lowers the samples, a slow one raises them) while latency spikes barely move it.
 // The rise is also at most `max_rise_rate` of the device time since the last frame (1000 ppm by
 // default, ten times a crystal's tolerance): only a slow clock needs it to rise, and by no more
-// than its drift, whereas a stretch of late frames (a host busy for a tenth of a second) raised
-// it by a 64th of their lateness per frame, ms within a few frames, and every frame after the
-// stretch was refused as off its slot until a prompt one came.
+// than its drift, whereas a stretch of late frames (a host busy for a tenth of a second) would
+// raise it by a 64th of their lateness per frame, ms within a few frames, and the frames after
+// the stretch would be refused as off their slot until a prompt one came.
 // What stays is the camera's smallest transfer latency, the same bias for every frame of it.
 //
 // Threading: one thread (the synchronizer's).
