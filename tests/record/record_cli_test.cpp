@@ -78,9 +78,7 @@ TEST(RecordCli, RecordsATakeThatVerifiesAndReportsProgress) {
   EXPECT_EQ(v["frames"], j["frames_written"]);
   EXPECT_EQ(v["cameras"], 4);
   EXPECT_EQ(v["crc_errors"], 0);
-  expect_nothing_lost_by_the_recorder(v, take);
-
-  const auto info = json_of({"take", "info", take.string(), "--json"});
+  const auto info = expect_nothing_lost_by_the_recorder(v, take);
   EXPECT_EQ(info["cameras"][3], "cam03");
   EXPECT_TRUE(info["metadata"].contains("omnicap.rig"));
   EXPECT_NE(info["metadata"]["omnicap.rig"]["yaml"].get<std::string>().find("cam03"),
@@ -452,11 +450,7 @@ TEST(RecordCli, AFullDiskStopsCleanlyAndTheTakeCountsWhatWasLost) {
   // soak), which their notes count. A member of the take's first sets that had not started yet
   // is the take's start, not a loss (`not-started`): the written sets may hold fewer frames
   // than 4 each without a loss.
-  const json info = json_of({"take", "info", take.string(), "--json"});
-  EXPECT_EQ(info["sets_lost_by_recorder"].get<std::uint64_t>(), lost) << info;
-  EXPECT_EQ(v["lost"].get<std::uint64_t>(), lost * 4 + info["lost_in_sets"].get<std::uint64_t>())
-      << v << "\n"
-      << info;
+  expect_losses_as_counted(v, take, lost);
 }
 
 TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
@@ -481,8 +475,7 @@ TEST(RecordCli, AFullDiskMovesToTheNextShardWithNothingLost) {
       json_of({"take", "verify", take.string(), "--shard", (other / "take").string(), "--json"});
   EXPECT_EQ(v["ok"], true) << v;
   EXPECT_EQ(v["sets"], j["sets_written"]);
-  expect_nothing_lost_by_the_recorder(v, take, {(other / "take").string()});
-  const auto info = json_of({"take", "info", take.string(), "--json"});
+  const auto info = expect_nothing_lost_by_the_recorder(v, take, {(other / "take").string()});
   bool told = false;
   for (const auto& e : info["events"]) told = told || e["kind"] == "write_failed";
   EXPECT_TRUE(told) << info["events"];

@@ -4,6 +4,7 @@
 
 #include <stdlib.h>
 
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -29,19 +30,33 @@ inline nlohmann::json json_of(const std::vector<std::string>& args) {
   return nlohmann::json::parse(r.out);
 }
 
-/// That a take lost nothing to the recorder: `verified` (take verify --json's object) misses only
-/// the frames the take's set notes count as lost before the recorder (a sim camera that missed
-/// its frame's deadline on a loaded machine: not the recorder's loss), and no set was lost.
-/// `shards`: the take's folders on other disks.
-inline void expect_nothing_lost_by_the_recorder(const nlohmann::json& verified,
-                                                const std::filesystem::path& take,
-                                                const std::vector<std::string>& shards = {}) {
+/// What a take lost, against its own `take info`: the recorder lost `sets_lost_by_recorder` whole
+/// sets (every frame of them counted), no chunk was damaged, and the rest of what `verified`
+/// (take verify --json's object) counts lost is what the set notes count lost before the
+/// recorder (a sim camera that missed its frame's deadline on a loaded machine: not the
+/// recorder's loss). `shards`: the take's folders on other disks. Returns take info's object.
+inline nlohmann::json expect_losses_as_counted(const nlohmann::json& verified,
+                                               const std::filesystem::path& take,
+                                               std::uint64_t sets_lost_by_recorder,
+                                               const std::vector<std::string>& shards = {}) {
   std::vector<std::string> args = {"take", "info", take.string(), "--json"};
   for (const std::string& s : shards) args.insert(args.end(), {"--shard", s});
-  const nlohmann::json info = json_of(args);
-  EXPECT_EQ(info["sets_lost_by_recorder"], 0) << info;
+  nlohmann::json info = json_of(args);
+  EXPECT_EQ(info["sets_lost_by_recorder"].get<std::uint64_t>(), sets_lost_by_recorder) << info;
   EXPECT_EQ(info["lost_in_damage"], 0) << info;
-  EXPECT_EQ(verified["lost"], info["lost_in_sets"]) << verified << "\n" << info;
+  EXPECT_EQ(verified["lost"].get<std::uint64_t>(),
+            sets_lost_by_recorder * verified["cameras"].get<std::uint64_t>() +
+                info["lost_in_sets"].get<std::uint64_t>())
+      << verified << "\n"
+      << info;
+  return info;
+}
+
+/// That a take lost nothing to the recorder (expect_losses_as_counted with no set lost).
+inline nlohmann::json expect_nothing_lost_by_the_recorder(
+    const nlohmann::json& verified, const std::filesystem::path& take,
+    const std::vector<std::string>& shards = {}) {
+  return expect_losses_as_counted(verified, take, 0, shards);
 }
 
 /// A JSON file's content (render.json, say); throws when it does not parse.
