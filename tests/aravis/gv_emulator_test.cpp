@@ -70,12 +70,17 @@ TEST_F(OneEmulator, StreamsEveryFrameWithItsImageAndItsClocksTime) {
   ASSERT_TRUE(pool);
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
-  ASSERT_TRUE(collector.wait([&] { return collector.frames.size() >= 30; }, test::kWaitDeadline))
+  // Two seconds at 50 fps: on a loaded host frames are lost in bursts (a receiver held back for
+  // a tenth of a second loses five), which a tenth of 30 frames did not hold beside two busy
+  // loops (4 of 33; bench/history.md, "issue 27's soak, run 11 failed").
+  constexpr std::size_t kFrames = 100;
+  ASSERT_TRUE(
+      collector.wait([&] { return collector.frames.size() >= kFrames; }, test::kWaitDeadline))
       << collector.frame_count() << " frames";
   ASSERT_TRUE(camera->stop());
   const AravisCameraStats st = camera->stats();
   const std::vector<FrameInfo> frames = collector.infos();
-  ASSERT_GE(frames.size(), 30U);
+  ASSERT_GE(frames.size(), kFrames);
   // Every block id is a frame or a counted gap (none on a quiet machine: frames of 256 x 256;
   // smaller ones overflow the socket buffer Aravis sizes to the payload, measured at 64 x 48).
   std::uint64_t gaps = 0;
