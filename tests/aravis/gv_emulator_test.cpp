@@ -71,8 +71,8 @@ TEST_F(OneEmulator, StreamsEveryFrameWithItsImageAndItsClocksTime) {
   Collector collector(**pool);
   ASSERT_TRUE(camera->start(**pool, collector));
   // Two seconds at 50 fps: on a loaded host frames are lost in bursts (a receiver held back for
-  // a tenth of a second loses five), which a tenth of 30 frames did not hold beside two busy
-  // loops (4 of 33; bench/history.md, "issue 27's soak, run 11 failed").
+  // a tenth of a second loses five), which a tenth of 30 frames cannot hold (bench/history.md,
+  // "issue 27's soak, run 11 failed").
   constexpr std::size_t kFrames = 100;
   ASSERT_TRUE(
       collector.wait([&] { return collector.frames.size() >= kFrames; }, test::kWaitDeadline))
