@@ -42,9 +42,9 @@ TEST(ClockOffsetEstimator, TracksADriftingClockThroughJitter) {
 }
 
 // A host busy for a while delivers a stretch of frames 30 ms late: the estimate stays with the
-// prompt frames (one that rose by a 64th of the lateness per frame would end the stretch ms off,
-// and map the frames after it that far off until a prompt one came). A clock 500 ppm slow, half
-// the rise allowed, is still tracked.
+// prompt frames (one that rose by a 64th of the lateness per frame would end the stretch
+// milliseconds off, and map the frames after it that far off until a prompt one came). A clock
+// 500 ppm slow, half the rise allowed, is still tracked.
 TEST(ClockOffsetEstimator, AStretchOfLateFramesDoesNotLiftTheEstimate) {
   for (double ppm : {0.0, -500.0}) {
     const auto late = [](int i) -> std::int64_t { return i >= 200 && i < 230 ? 30'000'000 : 0; };
