@@ -24,6 +24,11 @@ target_link_libraries(bench_omnistereo PRIVATE omnicap::pipeline omnicap::image_
 # Its --csv and --plot go to the build folder by default, not the current directory.
 target_compile_definitions(bench_omnistereo PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                            OMNICAP_BENCH_OUTPUT_DIR="${CMAKE_BINARY_DIR}")
+# The renderer's temporal reuse over a sequence of sim16 sets (issue 31).
+target_link_libraries(bench_reuse PRIVATE omnicap::pipeline omnicap::image_quality omnicap::drivers_sim omnicap::config
+                      CLI11::CLI11 fmt::fmt opencv_imgcodecs opencv_imgproc)
+target_compile_definitions(bench_reuse PRIVATE OMNICAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           OMNICAP_BENCH_OUTPUT_DIR="${CMAKE_BINARY_DIR}")
 # Ichimura's virtual view of the sim16 ring: time per view against its error.
 target_link_libraries(bench_virtual_view PRIVATE omnicap::pipeline omnicap::image_quality omnicap::drivers_sim omnicap::config
                       CLI11::CLI11 fmt::fmt opencv_imgcodecs)

@@ -364,7 +364,18 @@ int main(int argc, char** argv) {
     return nullptr;
   };
   if (const Row* r = find("slice-mapping", "preview", 0.25)) {
-    std::printf("  preview at 0.25: %.1f sets/s (target >= 30)\n", 1000 / r->time.total_ms);
+    std::printf(
+        "  preview at 0.25: %.1f sets/s from scratch (issue 6's target >= 30), near objects "
+        "%.2f dB\n",
+        1000 / r->time.total_ms, r->psnr_near);
+  }
+  // The live preview renders balanced and computes again only what changed (temporal reuse):
+  // a changed band gets this accuracy; its rate is bench_reuse's and scripts/bench-preview's.
+  if (const Row* r = find("slice-mapping", "balanced", 0.25)) {
+    std::printf(
+        "  the live preview's correspondence (balanced) at 0.25: near objects %.2f dB (issue "
+        "31's target >= 33), %.0f ms per set from scratch\n",
+        r->psnr_near, r->time.total_ms);
   }
   if (const Row* r = find("slice-mapping", "balanced", 1)) {
     std::printf("  balanced at 1: %.2f s per set (target < 2)\n", r->time.total_ms / 1000);

@@ -146,6 +146,9 @@ int main(int argc, char** argv) {
     o.out_dir = out;
     o.video = render::VideoOutput{out / "take.mp4", render::VideoCodec::h264, crf, preset};
     o.fingerprint = cfg;
+    // Every set on its own, as the renderer alone above: what the pipeline costs, not what the
+    // temporal reuse saves (bench_reuse).
+    o.reuse_sets = 1;
     const std::atomic<bool> stop{false};
     auto report = render::render_take(*take, o, {}, stop);
     std::error_code ec;

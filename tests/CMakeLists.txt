@@ -136,7 +136,7 @@ endif()
 # Rendering takes (issue 25): `omnicap render --take` and `omnicap video` on takes that `omnicap
 # record` films in real time (alone, like record/), read back through libavformat.
 omnicap_test_area(render SERIAL DEPS omnicap::render omnicap::record omnicap::pipeline omnicap::config
-                                     fmt::fmt nlohmann_json::nlohmann_json opencv_core
+                                     omnicap::image_quality fmt::fmt nlohmann_json::nlohmann_json opencv_core
                                      opencv_imgcodecs opencv_imgproc)
 add_dependencies(test_render omnicap)
 # The farm (issue 29): its plan and Slurm's output read in process, and `omnicap farm` on a real

@@ -35,7 +35,9 @@ const Names kRecordingFields = {"dir",           "shards",  "chunk_ms",   "split
                                 "split_seconds", "backlog", "compression"};
 // The names record/mcap_compression.h parses (config sits below record).
 const Names kCompressions = {"none", "zstd", "lz4"};
-const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm"};
+const Names kPreviewFields = {"enabled", "scale", "rate_hz", "ipd_mm", "quality"};
+// pipeline::parse_flow_preset's names (config sits below pipeline).
+const Names kQualities = {"preview", "balanced", "best"};
 const Names kApiFields = {"address", "allow_remote", "token", "loopback_without_token",
                           "max_body_bytes"};
 const Names kPixelFormats = {"Mono8", "Mono16", "RGB8", "BayerRG8"};
@@ -74,9 +76,12 @@ class DaemonReader {
       if (auto ok = boolean(p, "enabled", c.preview.enabled); !ok)
         return tl::unexpected(ok.error());
       for (auto [name, out] :
-           {std::pair{"scale", &c.preview.scale}, std::pair{"rate_hz", &c.preview.rate_hz},
-            std::pair{"ipd_mm", &c.preview.ipd_mm}}) {
-        if (auto ok = number(p, name, *out); !ok) return tl::unexpected(ok.error());
+           {std::pair{"scale", &c.preview.scale}, std::pair{"rate_hz", &c.preview.rate_hz}}) {
+        if (auto ok = number_or_auto(p, name, *out); !ok) return tl::unexpected(ok.error());
+      }
+      if (auto ok = number(p, "ipd_mm", c.preview.ipd_mm); !ok) return tl::unexpected(ok.error());
+      if (auto ok = choice(p, "quality", kQualities, "quality", c.preview.quality); !ok) {
+        return tl::unexpected(ok.error());
       }
     }
     if (const Field* f = top.find("drift")) {
@@ -100,6 +105,20 @@ class DaemonReader {
  private:
   Result<void> number(const Fields& fields, std::string_view name, double& out) {
     if (const Field* f = fields.find(name)) OMNICAP_TRY(out, reader_.number(*f));
+    return {};
+  }
+  // A number, or `auto` (none: chosen by the daemon).
+  Result<void> number_or_auto(const Fields& fields, std::string_view name,
+                              std::optional<double>& out) {
+    const Field* f = fields.find(name);
+    if (f == nullptr) return {};
+    if (auto text = reader_.scalar_text(*f); text && *text == "auto") {
+      out.reset();
+      return {};
+    }
+    double value = 0;
+    OMNICAP_TRY(value, reader_.number(*f));
+    out = value;
     return {};
   }
   Result<void> boolean(const Fields& fields, std::string_view name, bool& out) {
@@ -333,11 +352,12 @@ Result<void> check_daemon_config(const DaemonConfig& c) {
                 fmt::format("must be >= 0 (0: never), got {}", num(r.split_seconds)));
   }
   const DaemonPreview& p = c.preview;
-  if (!(p.scale > 0 && p.scale <= 1)) {
-    return fail("preview.scale", fmt::format("must be in (0, 1], got {}", num(p.scale)));
+  if (p.scale && !(*p.scale > 0 && *p.scale <= 1)) {
+    return fail("preview.scale", fmt::format("must be auto or in (0, 1], got {}", num(*p.scale)));
   }
-  if (!(p.rate_hz > 0 && p.rate_hz <= 60)) {
-    return fail("preview.rate_hz", fmt::format("must be in (0, 60], got {}", num(p.rate_hz)));
+  if (p.rate_hz && !(*p.rate_hz > 0 && *p.rate_hz <= 60)) {
+    return fail("preview.rate_hz",
+                fmt::format("must be auto or in (0, 60], got {}", num(*p.rate_hz)));
   }
   if (!(p.ipd_mm > 0 && p.ipd_mm <= 1000)) {
     return fail("preview.ipd_mm", fmt::format("must be in (0, 1000], got {}", num(p.ipd_mm)));

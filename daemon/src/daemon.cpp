@@ -462,9 +462,12 @@ Daemon::Reload Daemon::reload(const config::DaemonConfig& next) {
       preview_->settings = next.preview;
     }
     if (s == DaemonState::streaming || s == DaemonState::recording) start_preview();
-    r.applied.push_back(fmt::format("preview (enabled {}, scale {}, rate {} Hz)",
-                                    next.preview.enabled, next.preview.scale,
-                                    next.preview.rate_hz));
+    const auto or_auto = [](const std::optional<double>& v) {
+      return v ? fmt::format("{}", *v) : std::string("auto");
+    };
+    r.applied.push_back(fmt::format("preview (enabled {}, scale {}, rate {} Hz, quality {})",
+                                    next.preview.enabled, or_auto(next.preview.scale),
+                                    or_auto(next.preview.rate_hz), next.preview.quality));
   }
   if (next.drift != config_.drift) {
     stop_drift();

@@ -1,9 +1,11 @@
 // The daemon core's live preview (daemon.h): the LivePreview and its shared-memory channel, the
 // snapshot of its latest panorama, and the drift check that runs beside it while streaming.
 
+#include <algorithm>
 #include <cmath>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -38,11 +40,16 @@ void Daemon::start_preview() {
     }
   }
   pipeline::LivePreviewOptions o;
-  o.quality = pipeline::FlowPreset::preview;
-  o.scale = p.settings.scale;
+  // The config checked the name (config::DaemonPreview::quality).
+  if (auto quality = pipeline::parse_flow_preset(p.settings.quality)) o.quality = *quality;
+  const pipeline::PreviewPace pace = pipeline::automatic_preview_pace(
+      rig_, config_.cameras.fps, std::max(1U, std::thread::hardware_concurrency()));
+  o.scale = p.settings.scale.value_or(pace.scale);
   o.ipd_m = p.settings.ipd_mm / 1000;
-  o.threads = 1;  // the preview is best-effort: leave the cores to capture and recording
-  o.rate_hz = p.settings.rate_hz;
+  // Every core, at the preview's niceness (LivePreviewOptions::nice): the capture and the
+  // recording come first under load, and the preview takes what they leave.
+  o.threads = 0;
+  o.rate_hz = p.settings.rate_hz.value_or(pace.rate_hz);
   auto sink = [&p](const pipeline::PreviewFrame& frame) {
     std::lock_guard<std::mutex> clock(p.channel_mutex);
     if (!p.channel) return;
@@ -62,6 +69,7 @@ void Daemon::start_preview() {
   }
   p.error.clear();
   p.live = std::move(*made);
+  if (!p.live->quality_note().empty()) spdlog::warn("preview: {}", p.live->quality_note());
   p.eye_angle_deg = p.live->renderer().eye_angle_rad() * 180 / M_PI;
   p.min_visible_depth_m = p.live->minimum_visible_depth_m();
   p.live->start();

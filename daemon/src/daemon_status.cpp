@@ -108,14 +108,18 @@ PreviewStatus Daemon::preview_status(const pipeline::RingStats& ring) const {
     if (error.empty()) error = p.channel_error;
   }
   out.enabled = p.settings.enabled;
-  out.scale = p.settings.scale;
-  out.rate_hz = p.settings.rate_hz;
+  // In use: the settings, or what the preview chose at its start (0 until it first starts).
+  out.scale = p.live ? p.live->options().scale : p.settings.scale.value_or(0);
+  out.rate_hz = p.live ? p.live->options().rate_hz : p.settings.rate_hz.value_or(0);
   out.ipd_mm = p.settings.ipd_mm;
+  out.quality =
+      p.live ? std::string(pipeline::to_string(p.live->options().quality)) : p.settings.quality;
   out.renders = p.renders_before + ls.rendered;
   out.sequence = ls.sequence;
   out.width = ls.eye.width;
   out.height = 2 * ls.eye.height;
   out.render_ms = ls.render_ms_mean;
+  out.reused_fraction = ls.reused_mean;
   out.sets_skipped = skipped;
   if (p.live) {
     out.eye_angle_deg = p.eye_angle_deg;

@@ -6,14 +6,18 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <thread>
 #include <utility>
 
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
+#include "omnicap/config/rig.h"
 #include "omnicap/core/coverage.h"
+#include "omnicap/core/ring_camera.h"
 #include "omnicap/pipeline/frame_image.h"
 #include "omnicap/pipeline/rectify.h"
+#include "omnicap/pipeline/worker_pool.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -52,6 +56,17 @@ void to_display(const cv::Mat& in, cv::Mat& out) {
 
 }  // namespace
 
+PreviewPace automatic_preview_pace(const config::Rig& rig, double rig_fps, unsigned cores) {
+  constexpr double kEyePxOnTwoCores = 960;
+  const double full = slice_size(rig.ideal).width;  // an eye's width at scale 1
+  const double wanted =
+      std::clamp(kEyePxOnTwoCores * std::sqrt(std::max(1U, cores) / 2.0), 480.0, 1920.0);
+  PreviewPace p;
+  p.scale = full > 0 ? std::clamp(std::round(64 * wanted / full) / 64, 1.0 / 64, 1.0) : 1.0;
+  p.rate_hz = std::clamp(rig_fps > 0 ? rig_fps : 30.0, 1.0, 30.0);
+  return p;
+}
+
 Result<std::unique_ptr<LivePreview>> LivePreview::create(const config::Rig& rig,
                                                          LatestConsumer& consumer,
                                                          const LivePreviewOptions& options,
@@ -59,12 +74,33 @@ Result<std::unique_ptr<LivePreview>> LivePreview::create(const config::Rig& rig,
   if (!(options.rate_hz >= 0 && std::isfinite(options.rate_hz))) {
     return fail("preview rate", fmt::format("must be >= 0 per second, got {}", options.rate_hz));
   }
-  std::unique_ptr<LivePreview> p(new LivePreview(rig, consumer, options, std::move(sink)));
+  LivePreviewOptions resolved = options;
+  if (resolved.scale == 0) {
+    resolved.scale =
+        automatic_preview_pace(rig, 0, std::max(1U, std::thread::hardware_concurrency())).scale;
+  }
+  // balanced's and best's stereo matching needs neighbours less than 90 degrees apart (a
+  // rectified pair): on a rig of four cameras or fewer the preview shows preview's flow rather
+  // than nothing, and says so.
+  std::string quality_note;
+  const double widest_gap = config::widest_ring_gap_rad(rig);
+  if (resolved.quality != FlowPreset::preview && !(widest_gap < kPi / 2)) {
+    quality_note = fmt::format(
+        "quality {} needs neighbouring cameras less than 90 degrees apart, and this rig's widest "
+        "gap is {:.0f}: the preview renders at quality preview",
+        to_string(resolved.quality), widest_gap * 180 / kPi);
+    resolved.quality = FlowPreset::preview;
+  }
+  std::unique_ptr<LivePreview> p(new LivePreview(rig, consumer, resolved, std::move(sink)));
+  p->quality_note_ = std::move(quality_note);
   RenderSettings s;
-  s.quality = options.quality;
-  s.scale = options.scale;
-  s.ipd_m = options.ipd_m;
-  s.threads = options.threads;
+  s.quality = resolved.quality;
+  s.scale = resolved.scale;
+  s.ipd_m = resolved.ipd_m;
+  s.threads = resolved.threads;
+  s.reuse = resolved.reuse;
+  s.reuse_pixels = resolved.reuse;
+  s.worker_nice = resolved.nice;
   auto renderer = OmnistereoRenderer::create(rig, s);
   if (!renderer) return tl::unexpected(renderer.error());
   p->renderer_ = std::move(*renderer);
@@ -106,6 +142,8 @@ void LivePreview::stop() {
 }
 
 void LivePreview::run() {
+  // A failure leaves the thread at its creator's priority (raising niceness needs no privilege).
+  if (options_.nice != 0) (void)set_this_thread_nice(options_.nice);
   using Clock = std::chrono::steady_clock;
   const auto period = options_.rate_hz > 0
                           ? std::chrono::duration_cast<Clock::duration>(
@@ -165,7 +203,11 @@ void LivePreview::render_one(const SetRef& set) {
     const int w = std::max(1, options_.thumbnail_width);
     const int h = std::max(
         1, static_cast<int>(std::lround(static_cast<double>(in.rows) * w / std::max(1, in.cols))));
-    shrink_area(in, cv::Size(w, h), thumbnail_, thumbnail_scratch_);
+    // From the frame the renderer shrank to its working scale where that is still as large as
+    // the thumbnail: a sixteenth of the pixels to read at 0.25.
+    const cv::Mat& scaled = renderer_->scaled_frame(i);
+    const bool from_scaled = !scaled.empty() && scaled.cols >= w && scaled.rows >= h;
+    shrink_area(from_scaled ? scaled : in, cv::Size(w, h), thumbnail_, thumbnail_scratch_);
     to_display(thumbnail_, f.thumbnails[i]);
     if (options_.keep_inputs) in.copyTo(f.inputs[i]);
   }
@@ -184,9 +226,11 @@ void LivePreview::render_one(const SetRef& set) {
   stats_.eye = published_.left.size();
   push_window(render_ms_, result_.timings.total_ms);
   push_window(latency_ms_, latency_ms);
+  push_window(reused_, result_.flow_usage.reused_fraction);
   latency_.record(latency_ns);
   stats_.render_ms_mean = mean(render_ms_);
   stats_.latency_ms_mean = mean(latency_ms_);
+  stats_.reused_mean = mean(reused_);
 }
 
 bool LivePreview::latest(PreviewFrame& out) const {

@@ -285,7 +285,8 @@ struct PreviewWindow::Impl {
                 overlay ? " + coverage" : "");
     ImGui::Text("set %llu  shown %.1f panoramas/s", static_cast<unsigned long long>(frame.sequence),
                 fps());
-    ImGui::Text("latency %.0f ms  render %.0f ms", info.latency_ms, info.render_ms);
+    ImGui::Text("latency %.0f ms  render %.0f ms (%.0f %% kept)", info.latency_ms, info.render_ms,
+                100 * info.reused_fraction);
     ImGui::Text("sets skipped by the preview: %llu",
                 static_cast<unsigned long long>(info.sets_skipped));
     const bool skew_bad = info.skew_tolerance_ms > 0 && info.skew_p99_ms > info.skew_tolerance_ms;

@@ -244,7 +244,11 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
                                       o.range.end, take.sets()));
   const std::uint64_t unit = std::max<std::uint64_t>(1, o.segment_sets);
 
-  auto created = pipeline::OmnistereoRenderer::create(take.rig, o.settings);
+  pipeline::RenderSettings settings = o.settings;
+  const std::uint64_t key_every = std::max<std::uint64_t>(1, o.reuse_sets);
+  settings.reuse = key_every > 1;
+  const auto key_of = [key_every](std::uint64_t i) { return i - i % key_every; };
+  auto created = pipeline::OmnistereoRenderer::create(take.rig, settings);
   if (!created) return fail("render settings", created.error().message());
   pipeline::OmnistereoRenderer& renderer = **created;
   report.slice = renderer.slice_size();
@@ -340,7 +344,9 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   pipeline::BoundedQueue<EncodeItem> frames(2);
   FirstError first_error;
   StageTime read_time, encode_time;
-  const std::uint64_t read_from = resume - std::min(resume, kRepeatWindow);
+  // From the repeat window's start, or the key set before `resume` where that is earlier.
+  const std::uint64_t read_from =
+      std::min(resume - std::min(resume, kRepeatWindow), key_of(resume));
   std::jthread reader([&](std::stop_token token) {
     auto t0 = Clock::now();
     auto r = read_sets(take, read_from, o.range.end, [&](TakeSet&& s) {
@@ -474,10 +480,21 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   bool type_known = false;
   pipeline::RenderResult result;
   cv::Mat left, right;
+  std::optional<std::uint64_t> history_key;  // the key set the renderer's reuse started at
+  double reused_sum = 0;
+  std::uint64_t reused_count = 0;
   const auto render_set = [&](const TakeSet& s) -> Result<cv::Mat> {
+    if (history_key != key_of(s.index)) {
+      renderer.forget_history();
+      history_key = key_of(s.index);
+    }
     auto t0 = Clock::now();
     auto r = renderer.render(s.frames, result);
     report.render_ms += ms_since(t0);
+    if (r) {
+      reused_sum += result.flow_usage.reused_fraction;
+      ++reused_count;
+    }
     if (!r) {
       const Error& e = r.error();
       return fail(
@@ -502,6 +519,24 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     const double s = (static_cast<double>(time_ns) - static_cast<double>(take.first_time_ns)) / 1e9;
     return static_cast<std::int64_t>(std::llround(s * kVideoTicksPerSecond));
   };
+  // A set before `resume` rendered as one run rendered it: the complete sets since its key
+  // set first (read again: only a run that starts on lost sets repeats one from before the key
+  // set of its start, whose sets it did not render on the way).
+  const auto render_as_one_run = [&](const TakeSet& p) -> Result<cv::Mat> {
+    if (history_key != key_of(p.index) && key_of(p.index) < p.index) {
+      std::optional<Error> failed;
+      auto r = read_sets(take, key_of(p.index), p.index, [&](TakeSet&& s) {
+        if (!s.complete()) return true;
+        auto done = render_set(s);
+        if (!done) failed = done.error();
+        ++report.warmed;
+        return done.has_value();
+      });
+      if (!r) return tl::unexpected(r.error());
+      if (failed) return tl::unexpected(*failed);
+    }
+    return render_set(p);
+  };
   std::optional<Error> error;
   for (std::uint64_t i = resume; i < o.range.end && !error; ++i) {
     if (stop.load(std::memory_order_relaxed)) {
@@ -517,7 +552,19 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
       if (ahead) {
         if (ahead->index >= read_from && ahead->index < resume) {
           last_time = std::pair{ahead->index, ahead->time_ns};
-          if (ahead->complete()) prelude = std::move(*ahead);
+          if (ahead->complete() && key_every > 1 && ahead->index >= key_of(resume)) {
+            // The sets since the key set: the reuse of the first output sets, as in one run.
+            auto rendered = render_set(*ahead);
+            if (!rendered) {
+              error = rendered.error();
+              break;
+            }
+            shown = Shown{ahead->index, *rendered};
+            prelude.reset();
+            ++report.warmed;
+          } else if (ahead->complete()) {
+            prelude = std::move(*ahead);
+          }
         }
         ahead.reset();
       }
@@ -534,6 +581,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
         }
       }
     }
+    if (error) break;
     cv::Mat frame;
     std::int64_t ticks = 0;
     std::optional<std::string> why_not;
@@ -569,7 +617,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
     }
     if (why_not) {
       if (!shown && prelude) {
-        auto rendered = render_set(*prelude);
+        auto rendered = render_as_one_run(*prelude);
         if (!rendered) {
           error = rendered.error();
           break;
@@ -607,6 +655,7 @@ Result<TakeRenderReport> render_take(const TakeSource& take, const TakeRenderOpt
   if (!error) error = first_error.get();
   if (error) return tl::unexpected(*error);
 
+  report.reused_fraction = reused_count > 0 ? reused_sum / static_cast<double>(reused_count) : 0;
   report.complete = !report.interrupted;
   if (o.video) {
     // Join what is done: the whole video, or (stopped) a playable file of what was done.

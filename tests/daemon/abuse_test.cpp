@@ -246,7 +246,10 @@ TEST_F(DaemonAbuse, ChunkedOversizedAndEndlessRequestsAreRefusedBeforeTheyAreRea
 
 TEST_F(DaemonAbuse, RangesNeverMultiplyTheResponse) {
   // Eight 256-px cameras: a panorama of tens of KB, so that 2500 copies would be gigabytes.
-  start("", 8, 256);
+  // The scale is given: at the one `auto` picks for this rig (about 0.8) omnicapd built with TSan
+  // grows by tens of MB a second while it previews, idle, where the normal build stays flat, so
+  // the ceiling would measure TSan's memory rather than the attack's.
+  start("preview: { scale: 0.25 }\n", 8, 256);
   ASSERT_TRUE(eventually([&] { return http(port_, "GET", "/snapshot.png").status == 200; }, 20s))
       << daemon_->log();
   // Warmed up first (the preview's renderer and a set's archive allocate once): what grows

@@ -44,7 +44,7 @@ recording:
   split_seconds: 60
   backlog: 128
   compression: zstd
-preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60 }
+preview: { enabled: false, scale: 0.5, rate_hz: 4, ipd_mm: 60, quality: preview }
 drift: { enabled: false, interval_s: 10, threshold_px: 0.75 }
 api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", max_body_bytes: 4096 }
 )",
@@ -72,6 +72,7 @@ api: { address: "0.0.0.0:9000", allow_remote: true, token: "0123456789abcdef", m
   EXPECT_EQ(c->recording.compression, "zstd");
   EXPECT_FALSE(c->preview.enabled);
   EXPECT_EQ(c->preview.scale, 0.5);
+  EXPECT_EQ(c->preview.quality, "preview");
   EXPECT_EQ(c->drift, (config::DaemonDrift{false, 10, 0.75}));
   EXPECT_EQ(c->api.address, (config::ApiAddress{"0.0.0.0", 9000}));
   EXPECT_TRUE(c->api.allow_remote);
@@ -84,17 +85,34 @@ TEST(DaemonConfig, DefaultsForWhatIsNotGiven) {
   EXPECT_EQ(c->api.address.text(), "127.0.0.1:8741");
   EXPECT_FALSE(c->api.allow_remote);
   EXPECT_TRUE(c->preview.enabled);
+  EXPECT_FALSE(c->preview.scale) << "auto";
+  EXPECT_FALSE(c->preview.rate_hz) << "auto";
+  EXPECT_EQ(c->preview.quality, "balanced");
   EXPECT_EQ(c->drift, (config::DaemonDrift{true, 5, 1}));
   EXPECT_EQ(c->recording.dir, "takes");
   EXPECT_EQ(c->recording.compression, "none");
   EXPECT_EQ(c->cameras.fps, 30);
 }
 
+// The preview's scale and rate are `auto` (the daemon chooses: pipeline::automatic_preview_pace)
+// unless given, and may be said so.
+TEST(DaemonConfig, PreviewScaleAndRateAreAutoUnlessGiven) {
+  const auto c =
+      parse_daemon_config("rig: r.yaml\npreview: { scale: auto, rate_hz: 12 }\n", "d.yaml");
+  ASSERT_TRUE(c) << c.error().message();
+  EXPECT_FALSE(c->preview.scale);
+  EXPECT_EQ(c->preview.rate_hz, 12);
+  const auto bad = parse_daemon_config("rig: r.yaml\npreview: { scale: fast }\n", "d.yaml");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message().find("d.yaml:2:19: preview.scale"), std::string::npos)
+      << bad.error().message();
+}
+
 TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
   const std::pair<const char*, const char*> cases[] = {
       {"cameras: {}\n", "d.yaml:1:1: rig: missing required field 'rig'"},
       {"rig: r.yaml\npreview:\n  scale: 2\n",
-       "d.yaml:3:10: preview.scale: must be in (0, 1], got 2"},
+       "d.yaml:3:10: preview.scale: must be auto or in (0, 1], got 2"},
       {"rig: r.yaml\ncameras:\n  fps: 0\n", "d.yaml:3:8: cameras.fps: must be in (0, 1000], got 0"},
       {"rig: r.yaml\ncameras:\n  pixel_format: Mono9\n",
        "d.yaml:3:17: cameras.pixel_format: unknown pixel format 'Mono9'"},
@@ -130,6 +148,8 @@ TEST(DaemonConfig, BadFilesAreRefusedWithFileLineFieldAndReason) {
        "d.yaml:4:17: cameras.shared_clock: not with cameras.ptp"},
       {"rig: r.yaml\ncameras:\n  action: { group_mask: 0 }\n",
        "d.yaml:3:25: cameras.action.group_mask: must be an integer in [1, 4294967295], got 0"},
+      {"rig: r.yaml\npreview:\n  quality: fast\n",
+       "d.yaml:3:12: preview.quality: unknown quality 'fast'"},
       {"rig: r.yaml\nrecording:\n  compression: gzip\n",
        "d.yaml:3:16: recording.compression: unknown compression 'gzip'"},
   };
@@ -156,8 +176,9 @@ TEST(DaemonConfig, OmnicapdRefusesABadConfigWithItsLocationAndExit2) {
   const auto path = dir.write("omnicapd.yaml", "rig: rig.yaml\npreview:\n  rate_hz: -1\n");
   const auto r = run_process(daemon_path(), {"--config", path.string()});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find(path.string() + ":3:12: preview.rate_hz: must be in (0, 60], got -1"),
-            std::string::npos)
+  EXPECT_NE(
+      r.err.find(path.string() + ":3:12: preview.rate_hz: must be auto or in (0, 60], got -1"),
+      std::string::npos)
       << r.err;
   // A rig file that does not exist: named, exit 2, before anything starts.
   const auto missing = dir.write("m.yaml", "rig: nowhere.yaml\n");

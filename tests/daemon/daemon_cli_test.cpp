@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <csignal>
 #include <filesystem>
 #include <string>
@@ -17,6 +18,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "daemon_support.h"
+#include "omnicap/pipeline/live_preview.h"
 #include "omnicap/pipeline/omnistereo_renderer.h"
 #include "support/small_disk.h"
 
@@ -37,6 +39,14 @@ cv::Size expected_snapshot(const std::string& rig_path, double scale) {
   const auto r = pipeline::OmnistereoRenderer::create(*rig, s);
   EXPECT_TRUE(r) << r.error().message();
   return {(*r)->slice_size().width, 2 * (*r)->slice_size().height};
+}
+
+/// The preview's scale where the config leaves it `auto`: what the daemon chooses on this host.
+double automatic_scale(const std::string& rig_path) {
+  const auto rig = config::load_rig_file(rig_path);
+  return pipeline::automatic_preview_pace(*rig, 30,
+                                          std::max(1U, std::thread::hardware_concurrency()))
+      .scale;
 }
 
 json verify(const fs::path& take) {
@@ -114,19 +124,21 @@ TEST(DaemonCli, StreamsRecordsSnapshotsAndFinalizesTheTakeOnSigterm) {
   EXPECT_FALSE(has_partial(takes / "t1"));
   EXPECT_EQ(status_of(api)["state"], "streaming");
 
-  // The preview panorama: a PNG of the renderer's size at the default scale, not blank; a JPEG.
+  // The preview panorama: a PNG of the renderer's size at the scale `auto` chose, not blank; a
+  // JPEG.
   const fs::path png = dir.path() / "snap.png";
   const auto snap = omnicap({"snapshot", png.string(), "--api", api});
   ASSERT_EQ(snap.exit_code, 0) << snap.err;
   const cv::Mat image = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
   ASSERT_FALSE(image.empty());
-  EXPECT_EQ(image.size(), expected_snapshot(rig, 0.25));
+  EXPECT_EQ(image.size(), expected_snapshot(rig, automatic_scale(rig)));
   cv::Scalar mean, stddev;
   cv::meanStdDev(image, mean, stddev);
   EXPECT_GT(stddev[0], 1.0) << "a blank panorama";
   const json ps = status_of(api)["preview"];
   EXPECT_EQ(ps["width"], image.cols);
   EXPECT_EQ(ps["height"], image.rows);
+  EXPECT_EQ(ps["quality"], "balanced") << "the preview's default";
   EXPECT_FALSE(status_of(api)["pipeline"]["latency_ms"].is_null());
   const fs::path jpg = dir.path() / "snap.jpg";
   ASSERT_EQ(omnicap({"snapshot", jpg.string(), "--api", api}).exit_code, 0);
@@ -186,8 +198,9 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"].get<int>() > 0; }, 10s));
   EXPECT_EQ(status_of(api)["preview"]["width"], expected_snapshot(rig, 0.25).width);
 
-  // The preview scale reloads; a new API address needs a restart (the old one goes on).
-  write_config("preview:\n  scale: 0.5\napi:\n  address: 127.0.0.1:1\n");
+  // The preview scale and quality reload; a new API address needs a restart (the old one goes
+  // on).
+  write_config("preview:\n  scale: 0.5\n  quality: preview\napi:\n  address: 127.0.0.1:1\n");
   d.signal(SIGHUP);
   ASSERT_TRUE(notify.wait_for("RELOADING=1", 5s)) << d.log();
   const std::size_t reloading = *notify.index_of("RELOADING=1");
@@ -201,6 +214,7 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   ASSERT_TRUE(eventually([&] { return status_of(api)["preview"]["width"] == bigger.width; }, 10s))
       << d.log();
   EXPECT_EQ(status_of(api)["preview"]["scale"], 0.5);
+  EXPECT_EQ(status_of(api)["preview"]["quality"], "preview");
   const std::string log = d.log();
   EXPECT_NE(log.find("SIGHUP: reloaded preview"), std::string::npos) << log;
   EXPECT_NE(log.find("SIGHUP: api.address (127.0.0.1:0 -> 127.0.0.1:1) changed: needs a restart"),
@@ -215,7 +229,7 @@ TEST(DaemonCli, SighupReloadsWhatItCanAndNamesWhatNeedsARestart) {
   d.signal(SIGHUP);
   ASSERT_TRUE(eventually(
       [&] { return d.log().find("keeping the running config") != std::string::npos; }, 5s));
-  EXPECT_NE(d.log().find("preview.scale: must be in (0, 1], got 7"), std::string::npos);
+  EXPECT_NE(d.log().find("preview.scale: must be auto or in (0, 1], got 7"), std::string::npos);
   EXPECT_EQ(status_of(api)["state"], "streaming");
   EXPECT_EQ(status_of(api)["preview"]["scale"], 0.5);
 

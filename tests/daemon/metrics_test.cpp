@@ -48,6 +48,13 @@ TEST(DaemonMetrics, PassPromtoolAndMeanWhatTheySay) {
   ASSERT_TRUE(eventually(
       [&] { return http(port, "GET", "/status").json()["preview"]["renders"] >= 2; }, 20s))
       << daemon.log();
+  // Four cameras are 90 degrees apart, too far for balanced's stereo matching: the preview
+  // renders at quality preview instead of nothing, and the status and the log say so.
+  EXPECT_EQ(http(port, "GET", "/status").json()["preview"]["quality"], "preview");
+  EXPECT_NE(daemon.log().find("quality balanced needs neighbouring cameras less than 90 degrees "
+                              "apart, and this rig's widest gap is 90"),
+            std::string::npos)
+      << daemon.log();
   ASSERT_EQ(http(port, "POST", "/record/start", R"({"name":"m1"})").status, 200);
   ASSERT_TRUE(eventually(
       [&] { return http(port, "GET", "/status").json()["recorder"]["take"]["sets_written"] > 5; },

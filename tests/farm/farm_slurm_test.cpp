@@ -34,9 +34,10 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 /// The render options of every test here besides the quality: lossless (so that equal means
-/// equal), and video parts of 3 sets.
+/// equal), and video parts of 3 sets, each starting the temporal reuse afresh (a key set every
+/// part: no part renders sets before its own; tests/render covers parts that do).
 std::vector<std::string> render_options(const std::string& quality) {
-  return {"--quality", quality, "--segment-sets", "3", "--crf", "0"};
+  return {"--quality", quality, "--segment-sets", "3", "--reuse-sets", "3", "--crf", "0"};
 }
 
 /// Takes that `omnicap record` films once per suite, and running the farm commands on them.
@@ -316,7 +317,7 @@ TEST_F(FarmTakes, BadInputIsRefusedBeforeAnythingIsWrittenOrSubmitted) {
               HasSubstr("--shard \"$index\"/4 --rig " + (dir_->path() / "rig.yaml").string() +
                         " --quality preview --method homography-only --ipd-mm 63.5 "
                         "--scale 0.5 --threads 1 --no-skip-flow --crop --width 256 "
-                        "--sets 1: --crf 0 --preset fast --segment-sets 3\n"));
+                        "--sets 1: --crf 0 --preset fast --segment-sets 3 --reuse-sets 3\n"));
   EXPECT_THAT(r.out, HasSubstr("--shard \"$index\"/4"));
   EXPECT_THAT(r.out, HasSubstr("sbatch --parsable --array=0,1,2,3 " +
                                (out / "farm" / "render.sbatch").string()));

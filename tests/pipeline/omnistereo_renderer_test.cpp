@@ -400,6 +400,38 @@ TEST(OmnistereoRenderer, UsesTheRigsRealPosesCamerasMovedOffTheRingAreCrossedFro
   EXPECT_GT(right.psnr, wrong.psnr + 0.5);
 }
 
+// Where a pixel's direction at infinity is out of view of both cameras of its pair, near the top
+// and bottom of the slices (more so where pose errors turn a camera away), a near surface there is
+// often seen by a camera all the same: the pixel is taken from it at its neighbours' parallax,
+// not left black, and still reported out of view (issue 31, point 5). Every camera turned by up
+// to 1 degree and moved by up to 3 mm, its pose known; the scored pixels are those both cameras
+// see at the truth's depth.
+TEST(OmnistereoRenderer, NoPixelTheCamerasSeeIsLeftBlackWherePoseErrorsTurnThemAway) {
+  const config::Rig off =
+      drivers::sim::perturbed_rig(test::small_rig(16, 192, 80, 0.2), deg_to_rad(1.0), 0.003, 11);
+  const Set set(off, "indoor");
+  RenderSettings s;
+  const RenderResult out = render(off, set.frames, s);
+  std::size_t black = 0;
+  std::size_t seen = 0;
+  for (int e = 0; e < 2; ++e) {
+    cv::Mat grey;
+    cv::cvtColor(out.slices[static_cast<std::size_t>(e)], grey, cv::COLOR_BGR2GRAY);
+    black += static_cast<std::size_t>(cv::countNonZero((grey == 0) & set.seen[e]));
+    seen += static_cast<std::size_t>(cv::countNonZero(set.seen[e]));
+    // The truth is nowhere black there (the scene's darkest texture is above it).
+    cv::Mat truth_grey;
+    cv::cvtColor(set.truth[e], truth_grey, cv::COLOR_BGR2GRAY);
+    ASSERT_EQ(cv::countNonZero((truth_grey == 0) & set.seen[e]), 0);
+  }
+  const Score sc = score(set, out);
+  std::printf(
+      "[ figures  ] poses off by up to 1 degree and 3 mm: %zu of the %zu pixels both cameras see "
+      "are black; PSNR %.2f dB, near objects %.2f dB\n",
+      black, seen, sc.psnr, sc.psnr_near);
+  EXPECT_EQ(black, 0u);
+}
+
 TEST(OmnistereoRenderer, ReportsAnObjectInsideTheMinimumVisibleDepthAsUnsupported) {
   // too_close: a ball 0.28 .. 0.38 m from the centre at azimuth 11.25 degrees, inside the
   // ring's minimum visible depth (0.43 m): the coverage must report a region there.

@@ -278,6 +278,59 @@ TEST(Rectify, PixelsPastTheLensFoldOrOutsideTheImageAreNotSampled) {
   EXPECT_EQ(out.at<std::uint8_t>(32, 32), 255);  // the centre
 }
 
+// The rows beyond the ideal view (RectifyMap::margin_rows): the ideal view's rows are what they
+// are without them, and the margins hold what the ideal camera would see there with a taller
+// image; an ideal camera sees nothing there, a wider and turned one does.
+TEST(Rectify, MarginRowsHoldWhatTheCameraSeesBeyondTheIdealView) {
+  const config::Rig rig = off_rig();
+  const drivers::sim::SceneSnapshot scene(sky(), 0);
+  const cv::Mat input = *drivers::sim::render_rig_camera(scene, rig, 1, fine());
+  constexpr int kMargin = 12;
+  const auto plain = make_rectify_map(rig, 1);
+  const auto wide = make_rectify_map(rig, 1, 1, kMargin);
+  ASSERT_TRUE(plain && wide);
+  EXPECT_EQ(wide->coverage, plain->coverage) << "the margins are not counted";
+  cv::Mat out_plain;
+  cv::Mat out_wide;
+  cv::Mat scratch;
+  ASSERT_TRUE(rectify(*plain, input, out_plain, scratch));
+  ASSERT_TRUE(rectify(*wide, input, out_wide, scratch));
+  ASSERT_EQ(out_wide.size(), cv::Size(128, 128 + 2 * kMargin));
+  EXPECT_EQ(cv::norm(out_wide.rowRange(kMargin, kMargin + 128), out_plain, cv::NORM_INF), 0.0);
+
+  // 7 % wider and turned 2 degrees: it sees some rows above and below the ideal view.
+  const int used = used_margin_rows(*wide);
+  EXPECT_GT(used, 2);
+  EXPECT_LE(used, kMargin);
+  Intrinsics taller = rig.ideal;
+  taller.height += 2 * kMargin;
+  taller.cy += kMargin;
+  const cv::Mat expected = *drivers::sim::render_camera(
+      scene, taller, {}, ideal_cam_from_world(deg_to_rad(rig.cameras[1].alpha_deg), rig.radius_m),
+      fine());
+  cv::Mat margins = inner(*wide, 3);
+  margins.rowRange(kMargin, kMargin + 128).setTo(0);
+  ASSERT_GT(cv::countNonZero(margins), 0);
+  EXPECT_GT(psnr(out_wide, expected, margins), 36) << "the margins against a taller ideal camera";
+
+  // Kept only as far as used: the same rows.
+  const RectifyMap cropped = with_margin_rows(*wide, used);
+  EXPECT_EQ(cropped.margin_rows, used);
+  EXPECT_EQ(used_margin_rows(cropped), used);
+  cv::Mat out_cropped;
+  ASSERT_TRUE(rectify(cropped, input, out_cropped, scratch));
+  EXPECT_EQ(
+      cv::norm(out_cropped, out_wide.rowRange(kMargin - used, kMargin + 128 + used), cv::NORM_INF),
+      0.0);
+
+  // The ideal camera of a rig at its ideal poses has nothing there.
+  const config::Rig ideal_rig = test::small_rig(4, 64);
+  const auto ideal_map = make_rectify_map(ideal_rig, 2, 1, 8);
+  ASSERT_TRUE(ideal_map);
+  EXPECT_EQ(used_margin_rows(*ideal_map), 0);
+  EXPECT_FALSE(make_rectify_map(ideal_rig, 2, 1, -1));
+}
+
 TEST(Rectify, RefusesABadScaleCameraOrFrameSize) {
   const config::Rig rig = test::small_rig(4, 32);
   auto bad = make_rectify_map(rig, 0, 1.5);

@@ -1,8 +1,9 @@
 // The worker pool of the pipeline's stages (the renderer's): every index of a run exactly once,
 // on the caller and the pool's threads together, no two running tasks on one worker (the
-// renderer keeps scratch per worker), runs that really are parallel, and a pool of one that
-// runs on the caller alone.
+// renderer keeps scratch per worker), runs that really are parallel, a pool of one that runs on
+// the caller alone, and a pool whose threads give way (the live preview's niceness).
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <mutex>
@@ -84,6 +85,30 @@ TEST(WorkerPool, APoolOfOneRunsOnTheCallerAlone) {
     EXPECT_EQ(calls, 10);
     EXPECT_FALSE(elsewhere);
   }
+}
+
+// A pool made with a niceness runs its own threads at it; the caller, worker 0, keeps its own.
+// Three tasks that wait for each other: each worker runs one.
+TEST(WorkerPool, ItsThreadsRunAtTheNicenessAskedAndTheCallerKeepsItsOwn) {
+  const int own = this_thread_nice();
+  const int asked = std::min(19, own + 5);
+  ASSERT_GT(asked, own) << "the test runs at niceness 19 already";
+  WorkerPool pool(3, asked);
+  std::vector<int> nice(pool.size(), -100);
+  std::atomic<int> arrived{0};
+  pool.run(3, [&](int, unsigned worker) {
+    nice[worker] = this_thread_nice();  // one task per worker: no two write one element
+    arrived.fetch_add(1);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (arrived.load() < 3 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::yield();
+    }
+  });
+  ASSERT_EQ(arrived.load(), 3);
+  EXPECT_EQ(nice[0], own) << "the caller";
+  EXPECT_EQ(nice[1], asked);
+  EXPECT_EQ(nice[2], asked);
+  EXPECT_EQ(this_thread_nice(), own);
 }
 
 }  // namespace

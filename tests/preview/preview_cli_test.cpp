@@ -85,7 +85,7 @@ class PreviewCli : public ::testing::Test {
       ASSERT_FALSE(frames.back().empty()) << c.id;
     }
     pipeline::RenderSettings s;
-    s.quality = pipeline::FlowPreset::preview;
+    s.quality = pipeline::FlowPreset::balanced;  // the preview's default
     s.scale = kScale;
     s.ipd_m = 0.064;
     s.threads = 1;

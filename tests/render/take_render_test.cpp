@@ -3,10 +3,13 @@
 // frame, its time, its stereo and spherical metadata, and the same image as the render of its
 // own set), 16-bit image sequences, colour takes, a lost set, a render killed and resumed, one
 // stopped with SIGINT, shards joined, and bad input refused with nothing under the final name.
+// With temporal reuse (issue 31): a still take through sensor noise flickers less than its
+// noise, and image shards that start between key sets are each image of one run, byte for byte.
 
 #include <algorithm>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -30,6 +33,7 @@
 #include "omnicap/render/take_render.h"
 #include "omnicap/render/video.h"
 #include "support/cli.h"
+#include "support/image_quality.h"
 #include "support/small_rig.h"
 
 namespace omnicap::test {
@@ -88,6 +92,12 @@ class TakeRender : public ::testing::Test {
   static void TearDownTestSuite() { dir_.reset(); }
 
   static fs::path rig_path() { return dir_->path() / "rig.yaml"; }
+  /// A sim setup of a still (the scene's first instant) through the sensor's noise.
+  static fs::path noisy_sim() {
+    fs::path p = dir_->path() / "noisy-sim.yaml";
+    if (!fs::exists(p)) std::ofstream(p) << "sim:\n  noise: { variants: 8, seed: 3 }\n";
+    return p;
+  }
   static fs::path take(const std::string& name) { return dir_->path() / ("take-" + name); }
 
   /// `omnicap record` of 1.2 s at 10 fps into take(name), once.
@@ -534,6 +544,106 @@ TEST_F(TakeRender, AnAutoShardRendersThePartItsArrayTaskIs) {
   EXPECT_FALSE(fs::exists(dir.path() / "alone"));
 }
 
+// A still take through the sim's sensor noise: with temporal reuse (the default) most of the
+// strips are kept, and consecutive frames differ less than the noise makes consecutive sets of
+// the cameras differ, and less than frames rendered each on their own (--reuse-sets 1) do.
+TEST_F(TakeRender, AStillNoisyTakeWithReuseFlickersLessThanItsNoise) {
+  record("noisy", {"--pixel-format", "Mono8", "--sim", noisy_sim().string()});
+  TempDir dir("omnicap-take-flicker");
+  const auto flicker = [&](const fs::path& out, double& reused) {
+    const json info = read_json(out / "render.json");
+    reused = info["reuse"]["reused_fraction"].get<double>();
+    const auto first = info["sets"]["first"].get<std::uint64_t>();
+    const auto end = info["sets"]["end"].get<std::uint64_t>();
+    double sum = 0;
+    int pairs = 0;
+    for (std::uint64_t i = first; i + 1 < end; ++i) {
+      const cv::Mat a =
+          cv::imread((out / render::sequence_file_name(i)).string(), cv::IMREAD_UNCHANGED);
+      const cv::Mat b =
+          cv::imread((out / render::sequence_file_name(i + 1)).string(), cv::IMREAD_UNCHANGED);
+      if (a.empty() || b.empty()) continue;
+      sum += test::mean_abs_difference(a, b, (a > 0) & (b > 0)).value_or(0);  // what they see
+      ++pairs;
+    }
+    EXPECT_GT(pairs, 5);
+    return sum / std::max(1, pairs);
+  };
+  ASSERT_EQ(render(take("noisy"), dir.path() / "kept").exit_code, 0);
+  ASSERT_EQ(render(take("noisy"), dir.path() / "fresh", {"--reuse-sets", "1"}).exit_code, 0);
+  double reused = 0;
+  double none = 0;
+  const double kept = flicker(dir.path() / "kept", reused);
+  const double fresh = flicker(dir.path() / "fresh", none);
+  // The noise's own: consecutive sets of the take, camera by camera.
+  const auto sets = recorded_sets(take("noisy"));
+  ASSERT_GE(sets.size(), 8u);
+  double input = 0;
+  int pairs = 0;
+  for (std::size_t k = 0; k + 1 < 4; ++k) {
+    std::vector<fs::path> exported;
+    for (std::size_t j = k; j <= k + 1; ++j) {
+      exported.push_back(dir.path() / fmt::format("set{}", j));
+      if (fs::exists(exported.back())) continue;
+      ASSERT_EQ(omnicap({"take", "export", take("noisy").string(), "--set",
+                         std::to_string(sets[j].first), "--out", exported.back().string()})
+                    .exit_code,
+                0);
+    }
+    for (int c = 0; c < kCameras; ++c) {
+      const std::string name = fmt::format("cam{:02d}.png", c);
+      const cv::Mat a = cv::imread((exported[0] / name).string(), cv::IMREAD_UNCHANGED);
+      const cv::Mat b = cv::imread((exported[1] / name).string(), cv::IMREAD_UNCHANGED);
+      ASSERT_FALSE(a.empty() || b.empty()) << exported[0] / name;
+      input += *test::mean_abs_difference(a, b);
+      ++pairs;
+    }
+  }
+  input /= pairs;
+  std::printf(
+      "[ figures  ] still take through noise: %.1f %% of the strips kept; consecutive frames "
+      "differ by %.3f grey levels with reuse, %.3f each on its own; the cameras' sets by %.3f\n",
+      100 * reused, kept, fresh, input);
+  EXPECT_GT(reused, 0.5);
+  EXPECT_EQ(none, 0);
+  EXPECT_LE(kept, input);
+  EXPECT_LE(kept, fresh);
+}
+
+// Image sequences are sharded set by set, so shards start between key sets: each first renders
+// the sets since the key set before its start (not output, counted), and every image is the one
+// of a single run, byte for byte.
+TEST_F(TakeRender, ImageShardsStartedBetweenKeySetsGiveTheImagesOfOneRun) {
+  record("noisy", {"--pixel-format", "Mono8", "--sim", noisy_sim().string()});
+  TempDir dir("omnicap-take-key-sets");
+  const std::vector<std::string> reuse = {"--reuse-sets", "4"};
+  ASSERT_EQ(render(take("noisy"), dir.path() / "whole", reuse).exit_code, 0);
+  std::vector<fs::path> shards;
+  for (const char* shard : {"0/2", "1/2"}) {
+    auto args = reuse;
+    args.insert(args.end(), {"--shard", shard});
+    shards.push_back(dir.path() / fmt::format("shard{}", shards.size()));
+    const auto r = render(take("noisy"), shards.back(), args);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  const json second = read_json(shards[1] / "render.json");
+  const auto first = second["sets"]["first"].get<std::uint64_t>();
+  ASSERT_NE(first % 4, 0u) << "the second shard starts between key sets";
+  EXPECT_GT(second["reuse"]["sets_warmed"].get<std::uint64_t>(), 0u);
+  EXPECT_LE(second["reuse"]["sets_warmed"].get<std::uint64_t>(), first % 4);
+  int compared = 0;
+  for (const auto& e : fs::directory_iterator(dir.path() / "whole")) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("stereo_tb_", 0) != 0) continue;
+    const fs::path in0 = shards[0] / name;
+    const fs::path in1 = shards[1] / name;
+    ASSERT_TRUE(fs::exists(in0) != fs::exists(in1)) << name << " in exactly one shard";
+    EXPECT_EQ(bytes_of(e.path()), bytes_of(fs::exists(in0) ? in0 : in1)) << name;
+    ++compared;
+  }
+  EXPECT_GE(compared, 10);
+}
+
 TEST_F(TakeRender, BadInputIsRefusedWithExitTwoAndNothingUnderTheFinalName) {
   TempDir dir("omnicap-take-bad");
   const fs::path video = dir.path() / "v.mp4";
@@ -564,6 +674,7 @@ TEST_F(TakeRender, BadInputIsRefusedWithExitTwoAndNothingUnderTheFinalName) {
       {take("grey"),
        {"--video", video.string(), "--slices", "3", "--max-omega-deg", "10"},
        "--slices"},
+      {take("grey"), {"--video", video.string(), "--reuse-sets", "0"}, "--reuse-sets 0"},
   };
   for (const Case& c : cases) {
     const auto r = render(c.take, dir.path() / "out", c.args);

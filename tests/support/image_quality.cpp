@@ -1,4 +1,4 @@
-// psnr, ssim and vertical_disparity (image_quality.h).
+// psnr, mean_abs_difference, ssim and vertical_disparity (image_quality.h).
 
 #include "support/image_quality.h"
 
@@ -49,6 +49,17 @@ std::optional<double> psnr(const cv::Mat& image, const cv::Mat& truth, const cv:
   if (mse == 0) return std::numeric_limits<double>::infinity();
   const double peak = peak_of(image);
   return 10 * std::log10(peak * peak / mse);
+}
+
+std::optional<double> mean_abs_difference(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  CV_Assert(a.size() == b.size() && a.type() == b.type());
+  if (!mask.empty() && cv::countNonZero(mask) == 0) return std::nullopt;
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  const cv::Scalar m = cv::mean(diff, mask);
+  double sum = 0;
+  for (int c = 0; c < diff.channels(); ++c) sum += m[c];
+  return sum / diff.channels();
 }
 
 std::optional<double> ssim(const cv::Mat& image, const cv::Mat& truth, const cv::Mat& mask) {

@@ -19,6 +19,12 @@ namespace omnicap::test {
 [[nodiscard]] std::optional<double> psnr(const cv::Mat& image, const cv::Mat& truth,
                                          const cv::Mat& mask = {});
 
+/// The mean absolute difference of two images (same size and type, any channels) over the
+/// pixels where `mask` (CV_8U, optional) is non-zero, in levels, over every channel: how much
+/// consecutive frames of still content differ (flicker). nullopt when the mask selects nothing.
+[[nodiscard]] std::optional<double> mean_abs_difference(const cv::Mat& a, const cv::Mat& b,
+                                                        const cv::Mat& mask = {});
+
 /// Mean SSIM of the grey versions of the two images over the mask's pixels (the SSIM map is
 /// computed on the whole image). In [-1, 1], 1 for identical images; nullopt for an empty mask.
 [[nodiscard]] std::optional<double> ssim(const cv::Mat& image, const cv::Mat& truth,

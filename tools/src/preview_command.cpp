@@ -55,8 +55,8 @@ struct PreviewArgs {
   bool no_overlay = false;
   double zoom = 0;
   std::string window_size = "1280x720";
-  double scale = 0.25;
-  std::string quality = "preview";
+  std::string scale = "auto";        // or a number: the renderer's working scale
+  std::string quality = "balanced";  // LivePreviewOptions::quality's
   double ipd_mm = 64;
   unsigned threads = 0;
   std::string screenshot;
@@ -142,6 +142,7 @@ class HudBuilder {
     const pipeline::LivePreviewStats ps = live_.stats();
     hud_.latency_ms = ps.latency_ms_mean;
     hud_.render_ms = ps.render_ms_mean;
+    hud_.reused_fraction = ps.reused_mean;
     if (ps.render_errors > 0) hud_.warnings.push_back("render failed: " + ps.last_error);
     if (ps.latency_ms_mean > 100) {
       hud_.warnings.push_back(fmt::format("latency {:.0f} ms (over 100)", ps.latency_ms_mean));
@@ -209,6 +210,8 @@ class FrameSource {
   virtual void stop() = 0;
   virtual std::uint64_t sets_skipped() = 0;
   virtual double render_ms_mean() = 0;
+  /// The share of the strips the renderer kept from the panorama before (temporal reuse).
+  virtual double reused_mean() = 0;
   /// Why no panorama came (for the error when a screenshot found none).
   virtual std::string why_none() = 0;
   /// After the screenshot: what else to write (--save-set).
@@ -234,6 +237,9 @@ class InProcessSource final : public FrameSource {
           calib::DriftMonitor::create(rig_.rig.rig, rig_.session->ring().latest(1), d));
     }
     progress.end();
+    if (!live_->quality_note().empty()) {
+      std::fprintf(stderr, "omnicap preview: %s\n", live_->quality_note().c_str());
+    }
     if (auto ok = rig_.session->start(); !ok) {
       std::fprintf(stderr, "omnicap preview: %s\n", ok.error().message().c_str());
       throw Failed();
@@ -256,6 +262,9 @@ class InProcessSource final : public FrameSource {
     return skipped;
   }
   double render_ms_mean() override { return live_->stats().render_ms_mean; }
+  double reused_mean() override { return live_->stats().reused_mean; }
+  /// The quality rendered (the one asked for, or preview where the rig cannot take it).
+  std::string quality() const { return std::string(pipeline::to_string(live_->options().quality)); }
   std::string why_none() override {
     const pipeline::LivePreviewStats ps = live_->stats();
     return fmt::format("{} render errors{}{}", ps.render_errors, ps.last_error.empty() ? "" : ": ",
@@ -418,6 +427,7 @@ preview::Hud hud_from_status(const std::string& url, const nlohmann::json& s,
   const nlohmann::json p = s.value("preview", nlohmann::json::object());
   h.latency_ms = number_or(s.value("pipeline", nlohmann::json::object()), "latency_ms");
   h.render_ms = number_or(p, "render_ms");
+  h.reused_fraction = number_or(p, "reused_fraction");
   h.sets_skipped = static_cast<std::uint64_t>(number_or(p, "sets_skipped"));
   h.ipd_mm = number_or(p, "ipd_mm");
   h.eye_angle_deg = number_or(p, "eye_angle_deg");
@@ -483,6 +493,7 @@ class DaemonSource final : public FrameSource {
     return static_cast<std::uint64_t>(number_or(status_["preview"], "sets_skipped"));
   }
   double render_ms_mean() override { return number_or(status_["preview"], "render_ms"); }
+  double reused_mean() override { return number_or(status_["preview"], "reused_fraction"); }
   std::string why_none() override {
     std::string why = "omnicapd is " + status_.value("state", std::string("?"));
     if (!channel_error_.empty()) why += "; " + channel_error_;
@@ -564,7 +575,15 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
     throw BadInput("--after-drift-checks: the drift check is off (--drift-interval 0)");
   }
   pipeline::LivePreviewOptions lo;
-  lo.scale = a.scale;
+  if (a.scale != "auto") {
+    // 0 is LivePreviewOptions' "automatic": a number given must be a scale.
+    char* end = nullptr;
+    const double scale = std::strtod(a.scale.c_str(), &end);
+    if (a.scale.empty() || *end != '\0' || !(scale >= 0.05 && scale <= 1)) {
+      throw BadInput(fmt::format("--scale {}: auto, or a working scale in [0.05, 1]", a.scale));
+    }
+    lo.scale = scale;
+  }
   lo.quality = value_or_bad_input(pipeline::parse_flow_preset(a.quality));
   lo.ipd_m = a.ipd_mm / 1000;
   lo.threads = a.threads;
@@ -646,8 +665,13 @@ void run_preview(const PreviewArgs& a, const std::vector<std::string>& in_proces
                          {{"p50", percentile(shown.latency_ms, 0.5)},
                           {"p95", percentile(shown.latency_ms, 0.95)},
                           {"max", percentile(shown.latency_ms, 1.0)}}},
-                        {"render_ms_mean", source->render_ms_mean()}};
-    if (from_daemon) j["api"] = a.api;
+                        {"render_ms_mean", source->render_ms_mean()},
+                        {"reused_mean", source->reused_mean()}};
+    if (from_daemon) {
+      j["api"] = a.api;
+    } else {
+      j["quality"] = static_cast<const InProcessSource&>(*source).quality();
+    }
     if (shot) {
       j["screenshot"] = a.screenshot;
       j["set"] = frame.sequence;
@@ -706,8 +730,9 @@ void add_preview_command(CLI::App& app) {
   cmd->add_option("--zoom", args->zoom, "Screen pixels per panorama pixel (default: fit)")
       ->check(CLI::Range(0.1, 16.0));
   cmd->add_option("--window-size", args->window_size, "WIDTHxHEIGHT")->capture_default_str();
-  cmd->add_option("--scale", args->scale, "The renderer's working scale")
-      ->check(CLI::Range(0.05, 1.0))
+  cmd->add_option("--scale", args->scale,
+                  "The renderer's working scale, 0.05-1; auto: eyes of about 960 pixels on 2 "
+                  "cores, more with more (docs/preview.md)")
       ->capture_default_str();
   cmd->add_option("--quality", args->quality, "preview, balanced or best")
       ->check(CLI::IsMember({"preview", "balanced", "best"}))

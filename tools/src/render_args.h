@@ -47,13 +47,15 @@ struct RenderArgs {
   std::optional<int> crf;
   std::string preset = "medium";
   unsigned segment_sets = 150;
+  unsigned reuse_sets = 30;  // key sets of the temporal reuse (render/take_render.h); 1 = none
 };
 
 /// Which command the options are for (their help texts differ).
 enum class RenderOptionsOf { render, farm };
 /// The options that decide how a take renders, which `render` and `farm submit` share: --rig,
 /// --take-shard, --quality, --method, --ipd-mm, --scale, --threads, --no-skip-flow,
-/// --projection, --crop, --width, --sets, --codec, --crf, --preset, --segment-sets.
+/// --projection, --crop, --width, --sets, --codec, --crf, --preset, --segment-sets,
+/// --reuse-sets.
 void add_shared_render_options(CLI::App& cmd, RenderArgs& a, RenderOptionsOf of);
 /// Those of them that differ from their defaults, as `omnicap render` arguments again (a farm's
 /// parts get them).

@@ -434,6 +434,11 @@ void add_shared_render_options(CLI::App& cmd, RenderArgs& a, RenderOptionsOf of)
                         : "Sets per resumable part of the video (a restart redoes at most one "
                           "part; a farm's parts are whole ones)")
       ->capture_default_str();
+  cmd.add_option("--reuse-sets", a.reuse_sets,
+                 "--take: each set keeps the correspondences of what did not change since the "
+                 "set before, starting afresh every N sets (a shard or a restart renders as "
+                 "one run does; best a divisor of --segment-sets); 1: every set on its own")
+      ->capture_default_str();
 }
 
 void add_render_command(CLI::App& app) {

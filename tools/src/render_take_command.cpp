@@ -122,6 +122,7 @@ std::string fingerprint(const RenderArgs& a, const render::TakeSource& take,
             {"ipd_mm", a.ipd_mm},
             {"scale", a.scale},
             {"no_skip_flow", a.no_skip_flow},
+            {"reuse_sets", a.reuse_sets},
             {"projection", render::to_string(projection)},
             {"crop", a.crop},
             {"width", a.width},
@@ -167,6 +168,7 @@ std::vector<std::string> shared_render_arguments(const RenderArgs& a) {
   if (a.crf) args.insert(args.end(), {"--crf", std::to_string(*a.crf)});
   text("--preset", a.preset, defaults.preset);
   number("--segment-sets", a.segment_sets, defaults.segment_sets);
+  number("--reuse-sets", a.reuse_sets, defaults.reuse_sets);
   return args;
 }
 
@@ -178,6 +180,7 @@ PreparedTakeRender prepare_take_render(const RenderArgs& a) {
   check_projection_options(a, projection);
   const std::optional<render::VideoOutput> video = video_output(a);
   if (a.segment_sets == 0) throw BadInput("--segment-sets 0: at least 1");
+  if (a.reuse_sets == 0) throw BadInput("--reuse-sets 0: at least 1 (1: no reuse)");
   std::optional<config::Rig> rig_override;
   std::string rig_label;
   if (!a.rig_path.empty()) {
@@ -206,6 +209,7 @@ PreparedTakeRender prepare_take_render(const RenderArgs& a) {
   o.video = video;
   o.out_dir = a.out_dir;
   o.segment_sets = a.segment_sets;
+  o.reuse_sets = a.reuse_sets;
   o.fingerprint = fingerprint(a, take, o.range, projection, video);
   return p;
 }
@@ -297,6 +301,8 @@ void run_render_take(const RenderArgs& a) {
       {"sets_rendered", r.rendered},
       {"sets_repeated", r.repeated},
       {"sets_black", r.black},
+      {"reuse",
+       {{"sets", a.reuse_sets}, {"reused_fraction", r.reused_fraction}, {"sets_warmed", r.warmed}}},
       {"repeats", repeats},
       {"repeats_listed", repeats.size()},
       {"timings_ms",
@@ -317,11 +323,14 @@ void run_render_take(const RenderArgs& a) {
   if (a.json) std::cout << text;
   const std::uint64_t done = r.done_before + r.frames;
   fmt::print(stderr,
-             "render: {}/{} sets ({} rendered, {} repeated{}{}) in {:.1f} s, {:.2f} sets/s "
+             "render: {}/{} sets ({} rendered, {} repeated{}{}{}) in {:.1f} s, {:.2f} sets/s "
              "(render {:.1f} s, read {:.1f} s, encode {:.1f} s beside it) -> {}\n",
              done, o.range.size(), r.rendered, r.repeated,
              r.black > 0 ? fmt::format(", {} black", r.black) : "",
              r.done_before > 0 ? fmt::format(", {} done before", r.done_before) : "",
+             a.reuse_sets > 1 ? fmt::format("; {:.0f} % of the strips kept from the set before",
+                                            100 * r.reused_fraction)
+                              : "",
              r.wall_ms / 1e3, r.sets_per_s(), r.render_ms / 1e3, r.read_ms / 1e3, r.encode_ms / 1e3,
              video ? video->file.string() : a.out_dir);
   if (r.interrupted) {

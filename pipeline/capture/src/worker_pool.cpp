@@ -2,14 +2,35 @@
 
 #include "omnicap/pipeline/worker_pool.h"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 
 namespace omnicap::pipeline {
 
-WorkerPool::WorkerPool(unsigned workers) {
+// Linux's setpriority(PRIO_PROCESS, tid) sets one thread's niceness (setpriority(2), "BUGS": the
+// threads of a process do not share one, as POSIX would have it).
+bool set_this_thread_nice(int nice) {
+  return ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), nice) == 0;
+}
+
+int this_thread_nice() {
+  errno = 0;
+  return ::getpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()));
+}
+
+WorkerPool::WorkerPool(unsigned workers, int nice) {
   const unsigned helpers = std::max(1U, workers) - 1;
   threads_.reserve(helpers);
-  for (unsigned i = 0; i < helpers; ++i) threads_.emplace_back([this, i] { loop(i + 1); });
+  for (unsigned i = 0; i < helpers; ++i) {
+    threads_.emplace_back([this, i, nice] {
+      // A failure leaves the thread at its creator's priority: the work is done all the same.
+      if (nice != 0) (void)set_this_thread_nice(nice);
+      loop(i + 1);
+    });
+  }
 }
 
 WorkerPool::~WorkerPool() {

@@ -29,6 +29,23 @@ struct SupportedNeighbours {
   SupportedPixel<CN> nearer, farther;
 };
 
+// The neighbours of the two sides' found pixels (-1: none on that side), `pixel` reading one.
+template <int CN, typename Pixel>
+SupportedNeighbours<CN> neighbours_found(const std::array<int, 2>& found, const Pixel& pixel) {
+  SupportedNeighbours<CN> b;
+  if (found[0] < 0 && found[1] < 0) return b;
+  if (found[0] < 0 || found[1] < 0) {
+    b.count = 1;
+    b.nearer = b.farther = pixel(found[0] < 0 ? found[1] : found[0]);
+    return b;
+  }
+  b.count = 2;
+  b.nearer = pixel(found[0]);
+  b.farther = pixel(found[1]);
+  if (b.nearer.parallax < b.farther.parallax) std::swap(b.nearer, b.farther);
+  return b;
+}
+
 // The supported neighbours of pixel x in a slice row of `width` pixels (which wraps around at
 // 360 degrees), looking at most `reach` pixels away.
 template <typename T, int CN>
@@ -51,18 +68,34 @@ SupportedNeighbours<CN> supported_neighbours(const std::uint8_t* support, const 
     for (int k = 0; k < CN; ++k) n.colour[k] = static_cast<float>(image[c * CN + k]);
     return n;
   };
-  SupportedNeighbours<CN> b;
-  if (found[0] < 0 || found[1] < 0) {
-    if (found[0] < 0 && found[1] < 0) return b;
-    b.count = 1;
-    b.nearer = b.farther = pixel(found[0] < 0 ? found[1] : found[0]);
-    return b;
+  return neighbours_found<CN>(found, pixel);
+}
+
+// The supported pixels nearest to pixel (x, row) above and below it in its column, at most
+// `reach` rows away: for a pixel whose row has none near it (the top and bottom rows, where the
+// cameras' views end).
+template <typename T, int CN>
+SupportedNeighbours<CN> supported_in_column(const SliceTarget& target, int x, int row, int reach) {
+  const int rows = target.support.rows;
+  std::array<int, 2> found{-1, -1};  // above, below
+  for (int side = 0; side < 2; ++side) {
+    for (int k = 1; k <= reach; ++k) {
+      const int r = side == 0 ? row - k : row + k;
+      if (r < 0 || r >= rows) break;
+      if (target.support.ptr<std::uint8_t>(r)[x] == kSupported) {
+        found[side] = r;
+        break;
+      }
+    }
   }
-  b.count = 2;
-  b.nearer = pixel(found[0]);
-  b.farther = pixel(found[1]);
-  if (b.nearer.parallax < b.farther.parallax) std::swap(b.nearer, b.farther);
-  return b;
+  auto pixel = [&](int r) {
+    SupportedPixel<CN> n;
+    n.parallax = target.parallax.ptr<float>(r)[x];
+    const T* p = target.image.ptr<T>(r) + static_cast<std::ptrdiff_t>(x) * CN;
+    for (int k = 0; k < CN; ++k) n.colour[k] = static_cast<float>(p[k]);
+    return n;
+  };
+  return neighbours_found<CN>(found, pixel);
 }
 
 // An unsupported pixel (no correspondence reached it) beside supported ones is most often
@@ -149,22 +182,31 @@ bool fill_unsupported(const RenderPlan& plan, std::span<const CameraImages> imag
 }  // namespace
 
 // By slice mapping or the reference alike, so that both fill the same way. Pixels out of view
-// keep what the other camera sees at infinity.
+// of one camera keep what the other sees at infinity; those out of view of both at infinity
+// (kSeenByNeither: black so far) take what a camera sees of them at their neighbours' parallax,
+// in their row or else in their column (near the top and bottom, where the cameras' views end,
+// and more so where a pose error turns one away, a near surface is often seen by one camera
+// where its direction at infinity is seen by neither), and are labelled out of view.
 template <typename T, int CN>
 void fill_row(const RenderPlan& plan, std::span<const CameraImages> images, std::size_t slice,
               int row, const SliceTarget& target) {
   const int width = plan.size.width;
   const int reach = plan.fill_reach_columns();
   const bool at_depth = plan.trajectories_at_depth();
-  const auto* support_row = target.support.ptr<std::uint8_t>(row);
+  auto* support_row = target.support.ptr<std::uint8_t>(row);
   const auto* parallax_row = target.parallax.ptr<float>(row);
   T* out = target.image.ptr<T>(row);
   for (int x = 0; x < width; ++x) {
-    // Out of view the pass gains nothing measurable (against the truth there, depth-sgbm:
-    // bench/history.md) and they are more than half the pixels it would visit.
-    if (support_row[x] != kUnsupported) continue;
-    const SupportedNeighbours<CN> neighbours =
+    // Out of view of one camera the pass gains nothing measurable (against the truth there,
+    // depth-sgbm: bench/history.md) and they are more than half the pixels it would visit.
+    const std::uint8_t label = support_row[x];
+    if (label != kUnsupported && label != kSeenByNeither) continue;
+    SupportedNeighbours<CN> neighbours =
         supported_neighbours<T, CN>(support_row, parallax_row, out, width, x, reach);
+    if (label == kSeenByNeither) {
+      support_row[x] = kOutOfView;
+      if (neighbours.count == 0) neighbours = supported_in_column<T, CN>(target, x, row, reach);
+    }
     const SliceColumn& column = plan.slice_columns[slice][static_cast<std::size_t>(x)];
     std::array<float, CN> colour{};
     if (fill_unsupported<T, CN>(plan, images, plan.pairs[static_cast<std::size_t>(column.pair)],

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
+#include <cstdint>
 #include <limits>
 #include <string>
 
@@ -18,6 +20,21 @@ namespace {
 
 // The fewest rows OpenCV 4.6's DIS is given (flow_by_bands).
 constexpr int kMinDisRows = 32;
+
+// The most bands a strip is cut into (FlowSkip::bands).
+constexpr int kMaxBands = 64;
+
+// How many bands of rows compute_strip cuts a strip of `rows` into: FlowSkip::bands where it
+// skips or reuses by band, else one.
+int strip_band_count(const FlowSkip& skip, const FlowReuse& reuse, int rows) {
+  const bool banded = skip.enabled || reuse.history != nullptr;
+  return std::min(banded ? std::clamp(skip.bands, 1, rows) : 1, kMaxBands);
+}
+
+// The first row of band b of `count` over `rows` (band `count` is the end).
+int band_row(int b, int count, int rows) {
+  return b * rows / count;
+}
 
 Eigen::Matrix3d k_matrix(const Intrinsics& k) {
   Eigen::Matrix3d m;
@@ -173,17 +190,33 @@ Eigen::Matrix3d ring_homography(const Intrinsics& ideal, double alpha_from_rad,
   return k * r_from * r_to.transpose() * k.inverse();
 }
 
-NeighbourFlow::NeighbourFlow(FlowPreset preset)
-    : preset_(preset),
-      dis_(cv::DISOpticalFlow::create(preset == FlowPreset::preview
-                                          ? cv::DISOpticalFlow::PRESET_ULTRAFAST
-                                          : cv::DISOpticalFlow::PRESET_MEDIUM)) {
-  if (preset == FlowPreset::best) refine_ = cv::VariationalRefinement::create();
+namespace {
+
+cv::Ptr<cv::DISOpticalFlow> make_dis(FlowPreset preset) {
+  auto dis = cv::DISOpticalFlow::create(preset == FlowPreset::preview
+                                            ? cv::DISOpticalFlow::PRESET_ULTRAFAST
+                                            : cv::DISOpticalFlow::PRESET_MEDIUM);
   // Patches 6 px apart instead of ultrafast's 4 (they still overlap by 2 of their 8): DIS takes
   // a third less time on preview's strips, and preview's error stays within DIS's own noise at
   // scales 0.125 to 0.5, where it is the preset to use (bench_omnistereo --presets preview
   // --scales 0.125,0.25,0.5).
-  if (preset == FlowPreset::preview) dis_->setPatchStride(kPreviewPatchStride);
+  if (preset == FlowPreset::preview) dis->setPatchStride(kPreviewPatchStride);
+  return dis;
+}
+
+}  // namespace
+
+NeighbourFlow::NeighbourFlow(FlowPreset preset) : preset_(preset), dis_(make_dis(preset)) {
+  if (preset == FlowPreset::best) refine_ = cv::VariationalRefinement::create();
+}
+
+cv::DISOpticalFlow& NeighbourFlow::warm_dis(cv::Size size) {
+  for (auto& [s, dis] : warm_dis_) {
+    if (s == size) return *dis;
+  }
+  cv::Ptr<cv::DISOpticalFlow> dis = make_dis(preset_);
+  warm_dis_.emplace_back(size, dis);
+  return *dis;
 }
 
 Result<void> NeighbourFlow::compute(const cv::Mat& from, const cv::Mat& to,
@@ -219,19 +252,96 @@ void NeighbourFlow::from_initial(const cv::Mat& initial, const StripAlignment& a
   }
 }
 
-// flow_ over the window from_strip against warped_, band by band: with skip.enabled, a band
-// whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
+namespace {
+
+// Whether a tile of `changed` (FlowReuse's maps) that is not zero meets `box` (pixels of the
+// image the map is of); no map: every tile changed.
+bool meets_changed_tile(const cv::Mat* changed, int tile_px, const cv::Rect& box) {
+  if (changed == nullptr || changed->empty()) return true;
+  const int tile = std::max(1, tile_px);
+  const int tx0 = std::clamp(box.x / tile, 0, changed->cols);
+  const int tx1 = std::clamp((box.x + box.width + tile - 1) / tile, 0, changed->cols);
+  const int ty0 = std::clamp(box.y / tile, 0, changed->rows);
+  const int ty1 = std::clamp((box.y + box.height + tile - 1) / tile, 0, changed->rows);
+  for (int ty = ty0; ty < ty1; ++ty) {
+    const auto* row = changed->ptr<std::uint8_t>(ty);
+    if (std::any_of(row + tx0, row + tx1, [](std::uint8_t v) { return v != 0; })) return true;
+  }
+  return false;
+}
+
+// The box of `to` (pixels, inside the image, with a pixel more for the bilinear samples) that
+// the pre-alignment reads for rows [c0, c1) of the window: the bounds of the four corners'
+// images (a ring homography maps the window's rectangle to a quadrilateral).
+cv::Rect aligned_source_box(const StripAlignment& a, int c0, int c1) {
+  float x_min = std::numeric_limits<float>::max();
+  float y_min = x_min;
+  float x_max = std::numeric_limits<float>::lowest();
+  float y_max = x_max;
+  for (const int x : {a.window_x0, a.window_x1 - 1}) {
+    for (const int y : {c0, c1 - 1}) {
+      const cv::Vec2f q =
+          apply_homography(a.to_from_inverse, static_cast<float>(x), static_cast<float>(y));
+      x_min = std::min(x_min, q[0]);
+      x_max = std::max(x_max, q[0]);
+      y_min = std::min(y_min, q[1]);
+      y_max = std::max(y_max, q[1]);
+    }
+  }
+  const cv::Rect bounds(
+      cv::Point(static_cast<int>(std::floor(x_min)) - 1, static_cast<int>(std::floor(y_min)) - 1),
+      cv::Point(static_cast<int>(std::ceil(x_max)) + 2, static_cast<int>(std::ceil(y_max)) + 2));
+  return bounds & cv::Rect(cv::Point(0, 0), a.image);
+}
+
+}  // namespace
+
+// flow_ over the window from_strip against warped_, band by band: with reuse.history, a band
+// whose inputs did not change since its result was computed is kept (computed[b] false: its
+// rows of flow_ are not written, the caller keeps its rows of the result); with skip.enabled, a
+// band whose every tile of the strip proper (`width` columns from `inner`) agrees takes the
 // homography (zero flow); runs of bands that need flow are computed together, by DIS or, with
 // `initial`, from its matches.
 Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, int width,
                                           const FlowSkip& skip, const StripAlignment& alignment,
-                                          InitialCorrespondence* initial, FlowStripStats& stats) {
+                                          InitialCorrespondence* initial, const FlowReuse& reuse,
+                                          std::span<bool> computed, FlowStripStats& stats) {
   const int rows = from_strip.rows;
   // needs[b]: whether band b has a tile where the pre-aligned images disagree.
-  std::array<bool, 64> needs{};
-  const int band_count =
-      std::min(skip.enabled ? std::clamp(skip.bands, 1, rows) : 1, static_cast<int>(needs.size()));
-  auto band_begin = [&](int b) { return b * rows / band_count; };
+  std::array<bool, kMaxBands> needs{};
+  const bool banded = skip.enabled || reuse.history != nullptr;
+  const int band_count = strip_band_count(skip, reuse, rows);
+  auto band_begin = [&](int b) { return band_row(b, band_count, rows); };
+  const int context_rows = banded ? std::max(8, rows / band_count / 2) : 0;
+
+  // Temporal reuse: which bands keep their earlier result.
+  std::array<bool, kMaxBands> keep{};
+  StripHistory* history = reuse.history;
+  if (history != nullptr) {
+    if (history->image != alignment.image || history->window_x0 != alignment.window_x0 ||
+        history->window_x1 != alignment.window_x1 ||
+        history->bands.size() != static_cast<std::size_t>(band_count)) {
+      history->bands.assign(static_cast<std::size_t>(band_count), StripHistory::Band{});
+      history->image = alignment.image;
+      history->window_x0 = alignment.window_x0;
+      history->window_x1 = alignment.window_x1;
+      history->flow.release();
+    }
+    for (int b = 0; b < band_count && !reuse.reset; ++b) {
+      const StripHistory::Band& band = history->bands[static_cast<std::size_t>(b)];
+      keep[b] = band.valid &&
+                !meets_changed_tile(reuse.from_changed, reuse.change_tile_px, band.from_box) &&
+                !meets_changed_tile(reuse.to_changed, reuse.change_tile_px, band.to_box);
+    }
+  }
+  // DIS computes a band worse alone than in the whole strip (its pyramid follows the image's
+  // size): without an initial correspondence a strip is kept whole or computed whole.
+  if (initial == nullptr &&
+      std::find(keep.begin(), keep.begin() + band_count, false) != keep.begin() + band_count) {
+    keep.fill(false);
+  }
+  for (int b = 0; b < band_count; ++b) computed[static_cast<std::size_t>(b)] = !keep[b];
+
   if (skip.enabled) {
     // Agreement over the strip itself: the context may reach where `to` sees nothing.
     cv::absdiff(from_strip.colRange(inner, inner + width), warped_.colRange(inner, inner + width),
@@ -240,6 +350,7 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
     const cv::Size grid((width + tile - 1) / tile, (rows + tile - 1) / tile);
     cv::resize(diff_, tiles_, grid, 0, 0, cv::INTER_AREA);  // each tile's mean difference
     for (int b = 0; b < band_count; ++b) {
+      if (keep[b]) continue;
       const int t0 = band_begin(b) * grid.height / rows;
       const int t1 = std::max(t0 + 1, (band_begin(b + 1) * grid.height + rows - 1) / rows);
       for (int ty = t0; ty < std::min(t1, grid.height) && !needs[b]; ++ty) {
@@ -253,7 +364,7 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
       }
     }
   } else {
-    needs[0] = true;
+    for (int b = 0; b < band_count; ++b) needs[b] = !keep[b];
   }
 
   // The runs of bands that need flow: rows [r0, r1), computed over [c0, c1). Context rows above
@@ -261,9 +372,8 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
   struct Run {
     int r0, r1, c0, c1;
   };
-  std::array<Run, 64> runs{};
+  std::array<Run, kMaxBands> runs{};
   int run_count = 0;
-  const int context_rows = skip.enabled ? std::max(8, rows / band_count / 2) : 0;
   for (int b = 0; b < band_count;) {
     if (!needs[b]) {
       ++b;
@@ -286,10 +396,13 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
   }
 
   flow_.create(rows, from_strip.cols, CV_32FC2);
-  int next_row = 0;  // rows before it are done
+  // The bands computed without flow take the homography.
+  for (int b = 0; b < band_count; ++b) {
+    if (!keep[b] && !needs[b])
+      flow_.rowRange(band_begin(b), band_begin(b + 1)).setTo(cv::Scalar::all(0));
+  }
   for (int i = 0; i < run_count; ++i) {
     const Run& run = runs[static_cast<std::size_t>(i)];
-    flow_.rowRange(next_row, run.r0).setTo(cv::Scalar(0, 0));
     // DIS wants continuous images; the strip of a wider image is not.
     from_strip.rowRange(run.c0, run.c1).copyTo(band_from_);
     warped_.rowRange(run.c0, run.c1).copyTo(band_to_);
@@ -304,6 +417,12 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
       from_initial(**matches, alignment, run.c0, run.c1);
       // Before the refinement, whose smoothness would carry a fattened edge along.
       repair_flow_edges(band_from_, band_to_, band_flow_, FlowEdgeRepair{}, edge_buffers_);
+    } else if (history != nullptr && reuse.warm_start && !reuse.reset && run.c0 == 0 &&
+               run.c1 == rows && history->flow.size() == band_from_.size()) {
+      // Temporal reuse's warm start: the whole strip again, from its last flow (DIS takes a
+      // flow of the image's size as its initial guess).
+      history->flow.copyTo(band_flow_);
+      warm_dis(band_from_.size()).calc(band_from_, band_to_, band_flow_);
     } else {
       // DIS takes a flow of the right size as its initial guess: one left from an earlier pair
       // would make the result depend on what this solver computed before. A zeroed one would
@@ -315,10 +434,28 @@ Result<void> NeighbourFlow::flow_by_bands(const cv::Mat& from_strip, int inner, 
     if (refine_) refine_->calc(band_from_, band_to_, band_flow_);
     band_flow_.rowRange(run.r0 - run.c0, run.r1 - run.c0).copyTo(flow_.rowRange(run.r0, run.r1));
     stats.flowed_px += static_cast<std::size_t>(run.r1 - run.r0) * width;
-    next_row = run.r1;
   }
-  flow_.rowRange(next_row, rows).setTo(cv::Scalar(0, 0));
-  stats.skipped_px = stats.strip_px - stats.flowed_px;
+
+  if (history != nullptr && initial == nullptr && !keep[0]) {
+    flow_.copyTo(history->flow);  // DIS's strips are computed whole: the warm start's next flow
+  }
+  if (history != nullptr) {
+    // What the computed bands were computed from, for the next set.
+    for (int b = 0; b < band_count; ++b) {
+      if (keep[b]) {
+        stats.reused_px += static_cast<std::size_t>(band_begin(b + 1) - band_begin(b)) * width;
+        continue;
+      }
+      StripHistory::Band& band = history->bands[static_cast<std::size_t>(b)];
+      band.c0 = std::max(0, band_begin(b) - context_rows);
+      band.c1 = std::min(rows, band_begin(b + 1) + context_rows);
+      band.from_box = cv::Rect(alignment.window_x0, band.c0,
+                               alignment.window_x1 - alignment.window_x0, band.c1 - band.c0);
+      band.to_box = aligned_source_box(alignment, band.c0, band.c1);
+      band.valid = true;
+    }
+  }
+  stats.skipped_px = stats.strip_px - stats.flowed_px - stats.reused_px;
   return {};
 }
 
@@ -351,11 +488,9 @@ Result<StripAlignment> make_strip_alignment(cv::Size image, const Eigen::Matrix3
   return a;
 }
 
-Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
-                                                    const cv::Mat& to_gray,
-                                                    const StripAlignment& alignment,
-                                                    const FlowSkip& skip, cv::Mat& out,
-                                                    InitialCorrespondence* initial) {
+Result<FlowStripStats> NeighbourFlow::compute_strip(
+    const cv::Mat& from_gray, const cv::Mat& to_gray, const StripAlignment& alignment,
+    const FlowSkip& skip, cv::Mat& out, InitialCorrespondence* initial, const FlowReuse& reuse) {
   if (from_gray.size() != alignment.image || to_gray.size() != alignment.image ||
       from_gray.type() != CV_8UC1 || to_gray.type() != CV_8UC1) {
     return fail("flow", fmt::format("needs two 8-bit grey images of {}x{}, got {}x{} and {}x{}",
@@ -382,19 +517,32 @@ Result<FlowStripStats> NeighbourFlow::compute_strip(const cv::Mat& from_gray,
 
   FlowStripStats stats;
   stats.strip_px = static_cast<std::size_t>(x1 - x0) * rows;
-  if (auto ok = flow_by_bands(from_strip, inner, x1 - x0, skip, alignment, initial, stats); !ok) {
+  // An `out` of another size or type holds nothing to keep.
+  FlowReuse checked = reuse;
+  if (reuse.history != nullptr &&
+      (out.rows != rows || out.cols != x1 - x0 || out.type() != CV_32FC2)) {
+    checked.reset = true;
+  }
+  std::array<bool, kMaxBands> computed{};
+  if (auto ok = flow_by_bands(from_strip, inner, x1 - x0, skip, alignment, initial, checked,
+                              computed, stats);
+      !ok) {
     return tl::unexpected(ok.error());
   }
 
-  // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels.
+  // p + flow(p) is in `from`'s frame; H^-1 takes it to `to`'s pixels. Rows of kept bands stay.
   const std::array<float, 9>& h = alignment.to_from_inverse;
   out.create(rows, x1 - x0, CV_32FC2);
-  for (int y = 0; y < rows; ++y) {
-    const auto* f = flow_.ptr<cv::Vec2f>(y) + inner;
-    auto* o = out.ptr<cv::Vec2f>(y);
-    for (int x = 0; x < x1 - x0; ++x) {
-      o[x] = apply_homography(h, static_cast<float>(x0 + x) + f[x][0],
-                              static_cast<float>(y) + f[x][1]);
+  const int band_count = strip_band_count(skip, reuse, rows);
+  for (int b = 0; b < band_count; ++b) {
+    if (!computed[static_cast<std::size_t>(b)]) continue;
+    for (int y = band_row(b, band_count, rows); y < band_row(b + 1, band_count, rows); ++y) {
+      const auto* f = flow_.ptr<cv::Vec2f>(y) + inner;
+      auto* o = out.ptr<cv::Vec2f>(y);
+      for (int x = 0; x < x1 - x0; ++x) {
+        o[x] = apply_homography(h, static_cast<float>(x0 + x) + f[x][0],
+                                static_cast<float>(y) + f[x][1]);
+      }
     }
   }
   return stats;

@@ -26,6 +26,7 @@
 #include "slice_correspondence.h"
 #include "slice_coverage.h"
 #include "slice_rasterizer.h"
+#include "temporal_reuse.h"
 
 namespace omnicap::pipeline {
 namespace {
@@ -110,7 +111,7 @@ Trajectories resolve(Trajectories trajectories, FlowPreset quality) {
 
 struct OmnistereoRenderer::Impl {
   Impl(const config::Rig& r, const RenderSettings& s, unsigned threads)
-      : plan(r, s), pool(threads) {}
+      : plan(r, s), pool(threads, s.worker_nice) {}
 
   Result<void> set_up();
   Result<void> render(std::span<const cv::Mat> frames, RenderResult& out,
@@ -118,11 +119,34 @@ struct OmnistereoRenderer::Impl {
   Result<void> rectify_set(std::span<const cv::Mat> frames, int pixel_depth, int channels);
   Result<void> correspond_set();
   template <typename T, int CN>
-  void slice_set(RenderResult& out, const RenderProgress& progress);
+  void slice_set(RenderResult& out, const RenderProgress& progress, bool drawn_before);
+
+  // Temporal reuse (RenderSettings::reuse) applies to the methods that compute flow by strip.
+  [[nodiscard]] bool reusing() const {
+    const RenderMethod m = plan.settings.method;
+    return plan.settings.reuse &&
+           (m == RenderMethod::slice_mapping || m == RenderMethod::reference);
+  }
+  [[nodiscard]] bool reusing_pixels() const {
+    return reusing() && plan.settings.reuse_pixels &&
+           plan.settings.method == RenderMethod::slice_mapping;
+  }
 
   detail::RenderPlan plan;
-  std::vector<detail::CameraImages> images;       // [camera], this set's
-  std::vector<detail::DirectionMatches> matches;  // [direction], this set's
+  std::vector<detail::CameraImages> images;  // [camera], this set's
+  // [direction], this set's; with reuse, what the bands kept still holds an earlier set's.
+  std::vector<detail::DirectionMatches> matches;
+  std::vector<detail::CameraChange> changes;  // [camera], with reuse
+  std::vector<cv::Mat> seen_per_tile;         // [camera], with reuse (temporal_reuse.h)
+  std::vector<StripHistory> histories;        // [direction], with reuse
+  bool forget = false;                        // forget_history() since the last set
+  // With reuse_pixels: the slices as the rasterizer drew them (before the fill), [slice]; a
+  // pair's columns are kept where its correspondences all were (pair_kept, this set).
+  std::vector<cv::Mat> drawn_slices, drawn_support;
+  std::vector<char> pair_kept;  // [pair], with reuse: both correspondences kept whole
+  std::vector<char>
+      pair_finished;   // [pair], with reuse: finish_pair ran on its matches as they are
+  bool drawn = false;  // drawn_* hold the pixels of the last set rendered whole
   std::vector<cv::Mat> slice_parallax;  // [slice], CV_32F: the parallax of each supported pixel
   std::vector<detail::CoverageBuffers> coverage_buffers;  // [slice]
   std::vector<RenderScratch> scratch;                     // [worker of the pool]
@@ -138,6 +162,16 @@ Result<void> OmnistereoRenderer::Impl::set_up() {
     parallax.create(plan.size.height, plan.size.width, CV_32F);
   }
   coverage_buffers.resize(plan.slices.size());
+  if (reusing()) {
+    changes.resize(plan.cameras.size());
+    seen_per_tile.reserve(plan.cameras.size());
+    for (const detail::CameraPlan& c : plan.cameras) {
+      seen_per_tile.push_back(detail::seen_pixels_per_tile(c.mask));
+    }
+    histories.resize(plan.directions.size());
+    pair_kept.assign(plan.pairs.size(), 0);
+    pair_finished.assign(plan.pairs.size(), 0);
+  }
   const unsigned worker_count = pool.size();
   scratch.reserve(worker_count);
   for (unsigned i = 0; i < worker_count; ++i) scratch.emplace_back(plan);
@@ -157,9 +191,13 @@ Result<void> OmnistereoRenderer::Impl::rectify_set(std::span<const cv::Mat> fram
     const detail::CameraPlan& c = plan.cameras[i];
     detail::CameraImages& im = images[i];
     cv::Mat& rectify_scratch = scratch[worker].rectify_scratch;
-    auto ok = rectify(c.map, frames[i], im.rectified, rectify_scratch);
+    auto ok = rectify(c.map, frames[i], im.rectified_with_margins, im.shrunk);
     if (!ok && !failed.exchange(true)) first_error[0] = ok.error();
-    if (!ok || !need_gray) return;
+    if (!ok) return;
+    // Whole rows: a continuous image, as the stages after it take.
+    im.rectified =
+        im.rectified_with_margins.rowRange(plan.margin_rows, plan.margin_rows + plan.ideal.height);
+    if (!need_gray) return;
     const cv::Mat* src = &im.rectified;
     if (channels == 3) {
       cv::cvtColor(im.rectified, rectify_scratch, cv::COLOR_BGR2GRAY);
@@ -170,6 +208,7 @@ Result<void> OmnistereoRenderer::Impl::rectify_set(std::span<const cv::Mat> fram
     } else {
       src->copyTo(im.gray);
     }
+    if (reusing()) detail::measure_change(im.gray, seen_per_tile[i], changes[i]);
   });
   if (failed) return tl::unexpected(first_error[0]);
   return {};
@@ -180,24 +219,51 @@ Result<void> OmnistereoRenderer::Impl::correspond_set() {
   const bool check = plan.settings.method != RenderMethod::homography_only;
   std::array<Error, 1> first_error;
   std::atomic<bool> failed{false};
+  const bool reuse = reusing();
   pool.run(static_cast<int>(plan.pairs.size()), [&](int p, unsigned worker) {
     const detail::NeighbourPair& pair = plan.pairs[p];
+    const auto pi = static_cast<std::size_t>(p);
+    // Until this pair is finished again: a failure below leaves its matches half renewed.
+    const bool was_finished = reuse && pair_finished[pi] != 0;
+    if (reuse) pair_finished[pi] = 0;
     for (const int di : {pair.forward, pair.backward}) {
-      auto ok = detail::correspond(plan, plan.directions[di], images,
-                                   scratch[worker].correspondence, matches[di]);
+      const detail::Direction& d = plan.directions[di];
+      FlowReuse r;
+      if (reuse) {
+        const detail::CameraChange& from = changes[static_cast<std::size_t>(d.from)];
+        const detail::CameraChange& to = changes[static_cast<std::size_t>(d.to)];
+        r.history = &histories[static_cast<std::size_t>(di)];
+        r.from_changed = &from.changed;
+        r.to_changed = &to.changed;
+        r.change_tile_px = detail::kChangeTilePx;
+        r.reset = forget || from.whole || to.whole;
+        r.warm_start = plan.settings.warm_start;
+      }
+      auto ok = detail::correspond(plan, d, images, scratch[worker].correspondence, matches[di], r);
       if (!ok) {
         if (!failed.exchange(true)) first_error[0] = ok.error();
         return;
       }
     }
-    detail::finish_pair(plan, pair, check, matches);
+    if (reuse) {
+      const auto all_kept = [&](int di) {
+        const FlowStripStats& st = matches[static_cast<std::size_t>(di)].stats;
+        return st.strip_px > 0 && st.reused_px == st.strip_px;
+      };
+      pair_kept[pi] = all_kept(pair.forward) && all_kept(pair.backward);
+    }
+    // The check and phi depend on the pair's two correspondences alone: where both were kept
+    // whole, what the last set made of them stands.
+    if (!(was_finished && pair_kept[pi] != 0)) detail::finish_pair(plan, pair, check, matches);
+    if (reuse) pair_finished[pi] = 1;
   });
   if (failed) return tl::unexpected(first_error[0]);
   return {};
 }
 
 template <typename T, int CN>
-void OmnistereoRenderer::Impl::slice_set(RenderResult& out, const RenderProgress& progress) {
+void OmnistereoRenderer::Impl::slice_set(RenderResult& out, const RenderProgress& progress,
+                                         bool drawn_before) {
   const std::vector<SliceInfo>& slices = plan.slices;
   const SliceSize& size = plan.size;
   const RenderMethod method = plan.settings.method;
@@ -209,10 +275,28 @@ void OmnistereoRenderer::Impl::slice_set(RenderResult& out, const RenderProgress
     out.slices[s].create(size.height, size.width, type);
     out.support[s].create(size.height, size.width, CV_8U);
   }
+  // With reuse_pixels the rasterizer draws into drawn_*, where the pairs it leaves out keep
+  // the last set's pixels, and each slice is copied out before its fill.
+  const bool keep_pixels = reusing_pixels();
+  bool keep_before = false;
+  if (keep_pixels) {
+    drawn_slices.resize(slices.size());
+    drawn_support.resize(slices.size());
+    keep_before = drawn_before && drawn_slices[0].type() == type;
+    for (std::size_t s = 0; s < slices.size(); ++s) {
+      drawn_slices[s].create(size.height, size.width, type);
+      drawn_support[s].create(size.height, size.width, CV_8U);
+    }
+  }
   const detail::RasterInputs in{plan, images, matches};
   auto target = [&](std::size_t s) {
     return detail::SliceTarget{out.slices[s], out.support[s], slice_parallax[s]};
   };
+  auto draw_target = [&](std::size_t s) {
+    return keep_pixels ? detail::SliceTarget{drawn_slices[s], drawn_support[s], slice_parallax[s]}
+                       : target(s);
+  };
+  auto kept = [&](std::size_t pair) { return keep_before && pair_kept[pair] != 0; };
   const double done_before = uses_correspondences(method) ? 0.5 : 0.1;
   if (method == RenderMethod::reference) {
     for (std::size_t s = 0; s < slices.size(); ++s) {
@@ -240,25 +324,43 @@ void OmnistereoRenderer::Impl::slice_set(RenderResult& out, const RenderProgress
     const auto pair_count = static_cast<int>(plan.pairs.size());
     pool.run(static_cast<int>(slices.size()) * pair_count, [&](int task, unsigned worker) {
       const auto s = static_cast<std::size_t>(task / pair_count);
-      const detail::NeighbourPair& pair = plan.pairs[static_cast<std::size_t>(task % pair_count)];
+      const auto p = static_cast<std::size_t>(task % pair_count);
+      const detail::NeighbourPair& pair = plan.pairs[p];
       if (method == RenderMethod::nearest_camera) {
         detail::nearest_pair<T, CN>(plan, images, s, pair, target(s));
-      } else {
-        detail::slice_pair<T, CN>(in, s, pair, scratch[worker].raster, target(s));
+      } else if (!kept(p)) {
+        detail::slice_pair<T, CN>(in, s, pair, scratch[worker].raster, draw_target(s));
       }
     });
     if (progress) progress("slice", 0.95);
+  }
+  out.kept_columns_fraction = 0;
+  if (keep_before) {
+    std::size_t columns = 0;
+    for (std::size_t s = 0; s < slices.size(); ++s) {
+      for (std::size_t p = 0; p < plan.pairs.size(); ++p) {
+        if (kept(p))
+          columns += static_cast<std::size_t>(plan.columns[s][p].end - plan.columns[s][p].begin);
+      }
+    }
+    out.kept_columns_fraction =
+        static_cast<double>(columns) / static_cast<double>(slices.size() * size.width);
   }
   // A slice a task: its second pass, then its coverage (one round of the pool, whose wake-ups
   // show in the slice stage of bench_omnistereo --presets preview --scales 0.25).
   const bool fill = method != RenderMethod::nearest_camera;
   pool.run(static_cast<int>(slices.size()), [&](int task, unsigned /*worker*/) {
     const auto s = static_cast<std::size_t>(task);
+    if (keep_pixels) {
+      drawn_slices[s].copyTo(out.slices[s]);
+      drawn_support[s].copyTo(out.support[s]);
+    }
     if (fill) {
       for (int y = 0; y < size.height; ++y) detail::fill_row<T, CN>(plan, images, s, y, target(s));
     }
     detail::report_coverage(out.support[s], coverage_buffers[s], out.coverage[s]);
   });
+  drawn = keep_pixels;
 }
 
 Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, RenderResult& out,
@@ -293,6 +395,13 @@ Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, R
                                                cv::typeToString(type)));
   }
 
+  if (forget) {
+    for (detail::CameraChange& c : changes) detail::forget(c);
+  }
+  // The slices drawn before stay valid only if this set is rendered whole (a failure below may
+  // have renewed correspondences that their pixels were not drawn from).
+  const bool drawn_before = drawn;
+  drawn = false;
   if (auto ok = rectify_set(frames, pixel_depth, channels); !ok) return ok;
   out.timings.rectify_ms = ms_since(start);
   if (progress) progress("rectify", 0.1);
@@ -301,19 +410,26 @@ Result<void> OmnistereoRenderer::Impl::render(std::span<const cv::Mat> frames, R
   out.flow_usage = {};
   const bool correspondences = uses_correspondences(plan.settings.method);
   if (correspondences) {
-    if (auto ok = correspond_set(); !ok) return ok;
+    auto ok = correspond_set();
+    forget = false;  // a failed set leaves the histories as they were, or renewed
+    if (!ok) return ok;
     out.flow_usage = detail::flow_usage(plan, matches);
+    for (std::size_t i = 0; i < changes.size(); ++i) {
+      if (changes[i].had_previous && changes[i].whole) {
+        out.flow_usage.changed_cameras.push_back(static_cast<int>(i));
+      }
+    }
   }
   out.timings.flow_ms = ms_since(flow_start);
   if (progress) progress("flow", correspondences ? 0.5 : 0.1);
 
   const auto slice_start = Clock::now();
   if (pixel_depth == CV_8U) {
-    if (channels == 1) slice_set<std::uint8_t, 1>(out, progress);
-    if (channels == 3) slice_set<std::uint8_t, 3>(out, progress);
+    if (channels == 1) slice_set<std::uint8_t, 1>(out, progress, drawn_before);
+    if (channels == 3) slice_set<std::uint8_t, 3>(out, progress, drawn_before);
   } else {
-    if (channels == 1) slice_set<std::uint16_t, 1>(out, progress);
-    if (channels == 3) slice_set<std::uint16_t, 3>(out, progress);
+    if (channels == 1) slice_set<std::uint16_t, 1>(out, progress, drawn_before);
+    if (channels == 3) slice_set<std::uint16_t, 3>(out, progress, drawn_before);
   }
   out.timings.slice_ms = ms_since(slice_start);
   out.timings.total_ms = ms_since(start);
@@ -340,11 +456,18 @@ Result<void> OmnistereoRenderer::render(std::span<const cv::Mat> frames, RenderR
   return impl_->render(frames, out, progress);
 }
 
+void OmnistereoRenderer::forget_history() {
+  impl_->forget = true;
+}
+
 const std::vector<SliceInfo>& OmnistereoRenderer::slices() const {
   return impl_->plan.slices;
 }
 const Intrinsics& OmnistereoRenderer::ideal() const {
   return impl_->plan.ideal;
+}
+const cv::Mat& OmnistereoRenderer::scaled_frame(std::size_t camera) const {
+  return impl_->images.at(camera).shrunk;
 }
 SliceSize OmnistereoRenderer::slice_size() const {
   return impl_->plan.size;

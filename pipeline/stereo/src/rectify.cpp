@@ -127,7 +127,8 @@ void shrink_area(const cv::Mat& input, cv::Size size, cv::Mat& out, cv::Mat& scr
   cv::resize(input, out, size, 0, 0, cv::INTER_AREA);
 }
 
-Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, double scale) {
+Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, double scale,
+                                    int margin_rows) {
   if (camera >= rig.cameras.size()) {
     return fail("rectify", fmt::format("no camera {} in rig '{}' ({} cameras)", camera, rig.name,
                                        rig.cameras.size()));
@@ -135,11 +136,15 @@ Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, 
   if (!(scale > 0 && scale <= 1)) {
     return fail("scale", fmt::format("must be in (0, 1], got {}", scale));
   }
+  if (margin_rows < 0) {
+    return fail("rectify", fmt::format("margin rows must be >= 0, got {}", margin_rows));
+  }
   const config::CameraSpec& spec = rig.cameras[camera];
   RectifyMap out;
   out.ideal = scaled_intrinsics(rig.ideal, scale);
   out.input = spec.intrinsics;
   out.scale = scale;
+  out.margin_rows = margin_rows;
   // The input as it is remapped: shrunk by `scale` first (its pixel centres scale like the
   // intrinsics do).
   const Intrinsics source = scaled_intrinsics(spec.intrinsics, scale);
@@ -153,10 +158,11 @@ Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, 
       ideal_cam_from_world(deg_to_rad(spec.alpha_deg), rig.radius_m).rotation.transpose();
   const Intrinsics& k = out.ideal;
   const Intrinsics& ki = spec.intrinsics;
-  cv::Mat map(k.height, k.width, CV_32FC2);
+  cv::Mat map(k.height + 2 * margin_rows, k.width, CV_32FC2);
   std::size_t seen = 0;
-  for (int v = 0; v < k.height; ++v) {
-    auto* row = map.ptr<cv::Vec2f>(v);
+  for (int v = -margin_rows; v < k.height + margin_rows; ++v) {
+    auto* row = map.ptr<cv::Vec2f>(v + margin_rows);
+    const bool in_view = v >= 0 && v < k.height;
     for (int u = 0; u < k.width; ++u) {
       const Eigen::Vector3d d =
           cam_from_ideal * Eigen::Vector3d((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1);
@@ -168,14 +174,48 @@ Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera, 
       const double px = ki.fx * distorted.x() + ki.cx;
       const double py = ki.fy * distorted.y() + ki.cy;
       if (!(px >= -0.5 && px <= ki.width - 0.5 && py >= -0.5 && py <= ki.height - 0.5)) continue;
-      // Full-size pixel -> pixel of the shrunk input (pixel centres: (p + 0.5) s - 0.5).
-      row[u] = cv::Vec2f(static_cast<float>((px + 0.5) * sx - 0.5),
-                         static_cast<float>((py + 0.5) * sy - 0.5));
-      ++seen;
+      // Full-size pixel -> pixel of the shrunk input (pixel centres: (p + 0.5) s - 0.5). A
+      // source in the outer half of an edge pixel (a pixel covers half a pixel beyond its
+      // centre) takes that pixel, not a blend with the black beyond the image, which darkened
+      // the edge and left it out of the mask (issue 31, point 5: a rig with pose errors).
+      row[u] = cv::Vec2f(std::clamp(static_cast<float>((px + 0.5) * sx - 0.5), 0.0F,
+                                    static_cast<float>(source.width - 1)),
+                         std::clamp(static_cast<float>((py + 0.5) * sy - 0.5), 0.0F,
+                                    static_cast<float>(source.height - 1)));
+      if (in_view) ++seen;
     }
   }
   cv::convertMaps(map, cv::noArray(), out.map_xy, out.map_frac, CV_16SC2);
   out.coverage = static_cast<double>(seen) / (static_cast<double>(k.width) * k.height);
+  return out;
+}
+
+int used_margin_rows(const RectifyMap& map) {
+  // A pixel with no source holds the -1e6 above, saturated by convertMaps to -32768; one that
+  // has a source is at least 0 (sources are clamped into the image).
+  auto sees = [&](int r) {
+    const auto* row = map.map_xy.ptr<cv::Vec2s>(r);
+    for (int u = 0; u < map.map_xy.cols; ++u) {
+      if (row[u][0] > -2 && row[u][1] > -2) return true;
+    }
+    return false;
+  };
+  const int m = map.margin_rows;
+  const int rows = map.map_xy.rows;
+  int used = 0;
+  for (int k = 1; k <= m; ++k) {
+    if (sees(m - k) || sees(rows - m - 1 + k)) used = k;
+  }
+  return used;
+}
+
+RectifyMap with_margin_rows(const RectifyMap& map, int margin_rows) {
+  RectifyMap out = map;
+  const int drop = map.margin_rows - std::clamp(margin_rows, 0, map.margin_rows);
+  const cv::Range keep(drop, map.map_xy.rows - drop);
+  out.map_xy = map.map_xy.rowRange(keep).clone();
+  out.map_frac = map.map_frac.rowRange(keep).clone();
+  out.margin_rows = map.margin_rows - drop;
   return out;
 }
 

@@ -93,19 +93,28 @@ Result<void> RenderPlan::set_up_slices() {
 Result<void> RenderPlan::set_up_cameras() {
   const auto n = static_cast<int>(rig.cameras.size());
   cameras.resize(n);
+  // The maps with the largest margin first; then every camera keeps what the one that sees
+  // furthest beyond the ideal view uses.
+  const int most = static_cast<int>(std::ceil(kMaxMarginFraction * ideal.height));
+  margin_rows = 0;
   for (int i = 0; i < n; ++i) {
-    auto map = make_rectify_map(rig, static_cast<std::size_t>(i), settings.scale);
+    auto map = make_rectify_map(rig, static_cast<std::size_t>(i), settings.scale, most);
     if (!map) return tl::unexpected(map.error());
     CameraPlan& c = cameras[i];
     c.alpha = deg_to_rad(rig.cameras[i].alpha_deg);
     c.off_ring = ring_offset(rig, static_cast<std::size_t>(i));
     c.map = std::move(*map);
+    margin_rows = std::max(margin_rows, used_margin_rows(c.map));
+  }
+  for (CameraPlan& c : cameras) {
+    c.map = with_margin_rows(c.map, margin_rows);
     // Where the camera sees: its rectified image of an all-white frame.
     const cv::Mat white(c.map.input.height, c.map.input.width, CV_8U, cv::Scalar(255));
     cv::Mat scratch;
-    auto ok = rectify(c.map, white, c.mask, scratch);
+    auto ok = rectify(c.map, white, c.mask_with_margins, scratch);
     if (!ok) return tl::unexpected(ok.error());
-    cv::threshold(c.mask, c.mask, 254, 255, cv::THRESH_BINARY);
+    cv::threshold(c.mask_with_margins, c.mask_with_margins, 254, 255, cv::THRESH_BINARY);
+    c.mask = c.mask_with_margins.rowRange(margin_rows, margin_rows + ideal.height);
   }
   return {};
 }

@@ -45,8 +45,11 @@ struct RenderTuning {
 // A camera of the rig as the renderer sees it: its ring angle, rectification and where it sees.
 struct CameraPlan {
   double alpha = 0;
-  RectifyMap map;
-  cv::Mat mask;         // CV_8U: 255 where the camera sees (its rectified image of white)
+  RectifyMap map;  // with the plan's margin_rows
+  // CV_8U: 255 where the camera sees (its rectified image of white), over the ideal view and
+  // the margins; `mask` is the ideal view's rows of it.
+  cv::Mat mask_with_margins;
+  cv::Mat mask;
   RingOffset off_ring;  // where its centre is off the ideal ring (a measured pose)
 };
 
@@ -110,6 +113,13 @@ struct RenderPlan {
   RenderSettings settings;
   RenderTuning tuning;
   Intrinsics ideal;  // at the working scale
+  // Rows beyond the ideal view, above and below, that the cameras are rectified into as well:
+  // as many as the camera that sees furthest beyond it uses (0 on a rig at its ideal poses),
+  // at most kMaxMarginFraction of the height. Only the samples a slice pixel takes where the
+  // correspondences left it (camera_samples.h) read them: a camera turned away from its ideal
+  // pose sees there what the ideal view of its neighbour misses.
+  static constexpr double kMaxMarginFraction = 0.1;
+  int margin_rows = 0;
   SliceSize size;
   double eye = 0;
   std::vector<SliceInfo> slices;
@@ -165,15 +175,23 @@ struct RenderPlan {
 
 // ---- what the stages pass on per set ----------------------------------------------------------
 
-// A camera's frame of the set, rectified (the input's type), and the 8-bit grey the flow takes.
+// A camera's frame of the set, rectified (the input's type; `rectified` is the ideal view's rows
+// of `rectified_with_margins`: RenderPlan::margin_rows), and the 8-bit grey the flow takes.
 struct CameraImages {
+  cv::Mat shrunk;  // the frame at the working scale, before rectification (empty at scale 1)
+  cv::Mat rectified_with_margins;
   cv::Mat rectified;
   cv::Mat gray;
 };
 
 // A slice being written: its image (the frames' type), its support (CV_8U: kSupported,
-// kUnsupported, kOutOfView) and the parallax of each supported pixel (CV_32F), which the fill
-// reads.
+// kUnsupported, kOutOfView; and kSeenByNeither until the fill) and the parallax of each
+// supported pixel (CV_32F), which the fill reads.
+// The rasterizer's label of a pixel whose direction at infinity neither camera of its pair sees
+// (black so far): the fill takes it from a camera that sees it at its neighbours' parallax, and
+// labels it kOutOfView either way. It never leaves the renderer.
+inline constexpr std::uint8_t kSeenByNeither = 64;
+
 struct SliceTarget {
   cv::Mat& image;
   cv::Mat& support;

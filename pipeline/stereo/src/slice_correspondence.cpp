@@ -163,7 +163,7 @@ SgbmOptions stereo_options(const RenderSettings& settings, int ideal_width) {
 
 Result<void> correspond(const RenderPlan& plan, const Direction& d,
                         std::span<const CameraImages> images, CorrespondenceSolvers& solvers,
-                        DirectionMatches& out) {
+                        DirectionMatches& out, const FlowReuse& reuse) {
   const CameraPlan& from = plan.cameras[d.from];
   const CameraPlan& to = plan.cameras[d.to];
   const CameraImages& from_images = images[static_cast<std::size_t>(d.from)];
@@ -189,7 +189,7 @@ Result<void> correspond(const RenderPlan& plan, const Direction& d,
                            cv::Range(d.alignment.window_x0, d.alignment.window_x1));
       InitialCorrespondence* initial = settings.quality == FlowPreset::preview ? nullptr : &stereo;
       auto strip = solvers.flow.compute_strip(from_images.gray, to_images.gray, d.alignment, skip,
-                                              out.corr, initial);
+                                              out.corr, initial, reuse);
       if (!strip) return tl::unexpected(strip.error());
       out.stats = *strip;
       break;
@@ -238,10 +238,12 @@ FlowUsage flow_usage(const RenderPlan& plan, std::span<const DirectionMatches> m
   std::size_t strip = 0;
   std::size_t flowed = 0;
   std::size_t skipped = 0;
+  std::size_t reused = 0;
   for (const DirectionMatches& m : matches) {
     strip += m.stats.strip_px;
     flowed += m.stats.flowed_px;
     skipped += m.stats.skipped_px;
+    reused += m.stats.reused_px;
   }
   const double all =
       2.0 * static_cast<double>(plan.cameras.size()) * plan.ideal.width * plan.ideal.height;
@@ -250,6 +252,7 @@ FlowUsage flow_usage(const RenderPlan& plan, std::span<const DirectionMatches> m
   usage.flowed_fraction = static_cast<double>(flowed) / all;
   usage.skipped_fraction =
       strip > 0 ? static_cast<double>(skipped) / static_cast<double>(strip) : 0;
+  usage.reused_fraction = strip > 0 ? static_cast<double>(reused) / static_cast<double>(strip) : 0;
   return usage;
 }
 

@@ -40,10 +40,13 @@ struct DirectionMatches {
 // The stereo the solvers start balanced and best from (the depth baseline: at full size).
 [[nodiscard]] SgbmOptions stereo_options(const RenderSettings& settings, int ideal_width);
 
-// Direction d's matches of the set (`images`: one per camera), by the plan's method.
+// Direction d's matches of the set (`images`: one per camera), by the plan's method. With
+// reuse.history (slice mapping and the reference mode), `out` holds the last set's matches and
+// keeps them where the bands did not change (FlowReuse).
 [[nodiscard]] Result<void> correspond(const RenderPlan& plan, const Direction& d,
                                       std::span<const CameraImages> images,
-                                      CorrespondenceSolvers& solvers, DirectionMatches& out);
+                                      CorrespondenceSolvers& solvers, DirectionMatches& out,
+                                      const FlowReuse& reuse = {});
 
 // Both directions of `pair` once both are matched: which matches may be used (both cameras see
 // them and, with `check`, they pass the forward-backward check) and their phi-space coordinates.

@@ -18,6 +18,13 @@ namespace {
 // The per-vertex arithmetic's float / F4 helpers.
 using namespace lanes;
 
+// The label of a pixel nothing reached, by how many of its pair's cameras see its direction at
+// infinity: both (unsupported: the fill's), one (out of view), none (the fill's too, for what a
+// camera sees of it nearer than infinity).
+std::uint8_t out_of_support_label(int seen) {
+  return seen == 2 ? kUnsupported : (seen == 1 ? kOutOfView : kSeenByNeither);
+}
+
 // Accumulator of one output pixel: weighted colour, weight, and the parallax of what it holds.
 template <int CN>
 struct PixelAccumulator {
@@ -522,7 +529,7 @@ void slice_pair(const RasterInputs& in, std::size_t slice, const NeighbourPair& 
       } else {
         const int seen =
             sample_infinity<T, CN>(plan, in.images, pair, at[column].at_infinity, y, false, colour);
-        support_row[column] = seen == 2 ? kUnsupported : kOutOfView;
+        support_row[column] = out_of_support_label(seen);
       }
       store_pixel<T, CN>(colour, out_row + static_cast<std::ptrdiff_t>(column) * CN);
     }
@@ -602,7 +609,7 @@ void reference_column(const RasterInputs& in, std::size_t slice, std::size_t pi,
       out.parallax.at<float>(k, wrapped) = cell.parallax;
     } else {
       const int seen = sample_infinity<T, CN>(plan, in.images, pair, at, k, false, colour);
-      out.support.at<std::uint8_t>(k, wrapped) = seen == 2 ? kUnsupported : kOutOfView;
+      out.support.at<std::uint8_t>(k, wrapped) = out_of_support_label(seen);
     }
     store_pixel<T, CN>(colour, pixel);
   }

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -98,9 +99,17 @@ struct DaemonRecording {
 
 struct DaemonPreview {
   bool enabled = true;
-  double scale = 0.25;  ///< the renderer's working scale, (0, 1]
-  double rate_hz = 2;   ///< panoramas rendered per second at most
+  /// The renderer's working scale, (0, 1]; none (`auto`, the default): chosen from the rig's
+  /// resolution and the host's cores (pipeline::automatic_preview_pace).
+  std::optional<double> scale;
+  /// Panoramas rendered per second at most, (0, 60]; none (`auto`): the rig's frame rate, at
+  /// most 30.
+  std::optional<double> rate_hz;
   double ipd_mm = 64;
+  /// The renderer's quality preset (pipeline::FlowPreset's names): balanced, whose stereo
+  /// matching keeps near objects, affordable live because the preview keeps what did not change
+  /// (pipeline::LivePreviewOptions::quality).
+  std::string quality = "balanced";
   bool operator==(const DaemonPreview&) const = default;
 };
 

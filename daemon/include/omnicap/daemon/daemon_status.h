@@ -123,11 +123,13 @@ struct PreviewStatus {
   double scale = 0;
   double rate_hz = 0;
   double ipd_mm = 0;
+  std::string quality;         ///< the renderer's preset
   std::uint64_t renders = 0;   ///< panoramas rendered since the daemon started
   std::uint64_t sequence = 0;  ///< the set of the newest panorama
   int width = 0;               ///< of the panorama
   int height = 0;              ///< both eyes, left on top
   double render_ms = 0;        ///< mean, recent panoramas
+  double reused_fraction = 0;  ///< of the strips kept from the panorama before, likewise
   std::uint64_t sets_skipped = 0;
   std::optional<double> eye_angle_deg;        ///< while the renderer is set up
   std::optional<double> min_visible_depth_m;  ///< likewise

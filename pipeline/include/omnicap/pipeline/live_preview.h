@@ -26,9 +26,25 @@
 
 namespace omnicap::pipeline {
 
+/// What the preview renders when its scale and rate are not set (issue 31): the working scale
+/// that gives eyes of about 960 pixels on 2 cores (sim16: 0.25), wider with more cores by the
+/// square root of their number (the work grows with the pixels), 480 to 1920 pixels and never
+/// above the rig's own resolution, in steps of 1/64; and the rig's frame rate, at most 30
+/// panoramas a second.
+struct PreviewPace {
+  double scale = 0.25;
+  double rate_hz = 30;
+};
+[[nodiscard]] PreviewPace automatic_preview_pace(const config::Rig& rig, double rig_fps,
+                                                 unsigned cores);
+
 struct LivePreviewOptions {
-  double scale = 0.25;  ///< the renderer's working scale
-  FlowPreset quality = FlowPreset::preview;
+  /// The renderer's working scale; 0: automatic_preview_pace's for this host's cores.
+  double scale = 0;
+  /// balanced: its stereo matching keeps near objects that the preview preset's flow loses
+  /// (bench_omnistereo, near objects at 0.25), and with `reuse` it is computed only where the
+  /// scene changed, which leaves it the time the live rate needs (bench_reuse, bench-preview).
+  FlowPreset quality = FlowPreset::balanced;
   double ipd_m = 0.064;
   unsigned threads = 0;      ///< the renderer's workers; 0 = one per core
   int thumbnail_width = 96;  ///< pixels; the height keeps the camera's aspect
@@ -38,6 +54,13 @@ struct LivePreviewOptions {
   /// Panoramas rendered per second at most; 0 = as fast as the renderer goes. omnicapd limits
   /// it (preview.rate_hz) to leave the cores to capture and recording.
   double rate_hz = 0;
+  /// Keep the correspondences of what did not change since the last panorama, and the pixels
+  /// of the pairs whose correspondences were all kept (RenderSettings::reuse, reuse_pixels): on
+  /// set most of the scene stands still.
+  bool reuse = true;
+  /// The niceness of the render thread and the renderer's workers: above the capture's and the
+  /// recorder's (0), so that under load the preview gives way, never the take.
+  int nice = 10;
 };
 
 struct PreviewFrame;
@@ -74,7 +97,10 @@ struct LivePreviewStats {
   std::uint64_t rendered = 0;  ///< sets rendered and published
   std::uint64_t render_errors = 0;
   std::string last_error;
-  double render_ms_mean = 0;   ///< over the last 32 sets
+  double render_ms_mean = 0;  ///< over the last 32 sets
+  /// The share of the strips kept from the panorama before (LivePreviewOptions::reuse), mean
+  /// of the last 32 sets.
+  double reused_mean = 0;
   double latency_ms_mean = 0;  ///< capture to panorama ready, last 32 sets
   /// Every panorama's capture-to-ready latency at kLatencyBoundsNs, for /metrics.
   BoundedHistogram::Snapshot latency;
@@ -103,6 +129,11 @@ class LivePreview {
   [[nodiscard]] LivePreviewStats stats() const;  ///< any thread
 
   [[nodiscard]] const OmnistereoRenderer& renderer() const noexcept { return *renderer_; }
+  /// The options in use (the scale chosen where it was 0; the quality preview where the one
+  /// asked for cannot run on the rig: quality_note()).
+  [[nodiscard]] const LivePreviewOptions& options() const noexcept { return options_; }
+  /// Why the quality in use is not the one asked for, or empty.
+  [[nodiscard]] const std::string& quality_note() const noexcept { return quality_note_; }
   /// Eq. 17: objects nearer than this have no stereo (the coverage overlay shows where), metres.
   [[nodiscard]] double minimum_visible_depth_m() const noexcept { return min_depth_m_; }
 
@@ -130,10 +161,11 @@ class LivePreview {
   RenderResult result_;
   PreviewFrame building_;
 
+  std::string quality_note_;
   mutable std::mutex mutex_;  // guards published_ and stats_
   PreviewFrame published_;
   LivePreviewStats stats_;
-  std::vector<double> render_ms_, latency_ms_;  // the last 32
+  std::vector<double> render_ms_, latency_ms_, reused_;  // the last 32
   BoundedHistogram latency_{
       std::vector<std::int64_t>(kLatencyBoundsNs.begin(), kLatencyBoundsNs.end())};
 };

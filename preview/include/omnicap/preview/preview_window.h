@@ -65,6 +65,7 @@ struct Hud {
   std::optional<double> free_disk_gb;
   double latency_ms = 0;  ///< capture to panorama ready (mean of the last sets)
   double render_ms = 0;
+  double reused_fraction = 0;      ///< of the strips, kept from the panorama before
   std::uint64_t sets_skipped = 0;  ///< newer sets replaced them before the preview took them
   double ipd_mm = 0;
   double eye_angle_deg = 0;

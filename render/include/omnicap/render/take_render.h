@@ -21,6 +21,14 @@
 // merge_videos equal one run. A stop request (SIGINT, SIGTERM) ends the part in progress short
 // and joins what was done into a playable file; the short part is redone on the next start.
 //
+// Temporal reuse (RenderSettings::reuse, TakeRenderOptions::reuse_sets). Each set keeps the
+// correspondences of what did not change since the set before; the sets whose index is a
+// multiple of reuse_sets are key sets, which start afresh (the renderer forgets everything, the
+// cameras' noise included). So a set's frame depends only on the sets since its key set, and a
+// run that starts anywhere renders it as one run does: it first renders the sets since the key
+// set before its start (not output; none where reuse_sets divides segment_sets and the run
+// starts at a part), and a frame it repeats from before its start is rendered the same way.
+//
 // Threading: render_take() runs on its caller's thread (the renderer's), with a pool of two
 // threads of its own; `progress` is called on the caller's thread; `stop` may be set from any
 // thread (a signal handler included).
@@ -98,6 +106,9 @@ struct TakeRenderOptions {
   std::optional<VideoOutput> video;  ///< none: the image sequence
   std::filesystem::path out_dir;
   std::uint64_t segment_sets = 150;
+  /// Key sets of the temporal reuse every reuse_sets sets (see the top); 1 = no reuse, every set
+  /// on its own. settings.reuse is set from it.
+  std::uint64_t reuse_sets = 30;
   /// The settings as text (the command's options): a start continues only a render of the same.
   std::string fingerprint;
 };
@@ -122,6 +133,10 @@ struct TakeRenderReport {
   std::uint64_t rendered = 0;     ///< of them, rendered from their own set
   std::uint64_t repeated = 0;     ///< of them, a repeat of an earlier set's frame (or black)
   std::uint64_t black = 0;
+  /// Sets rendered only to rebuild the reuse of the run's first sets (not output; see the top).
+  std::uint64_t warmed = 0;
+  /// The mean share of the strips the rendered sets kept from the set before (temporal reuse).
+  double reused_fraction = 0;
   std::vector<RepeatedSet> repeats;
   bool complete = false;          ///< every set of the range is in the output
   bool interrupted = false;       ///< stopped by request

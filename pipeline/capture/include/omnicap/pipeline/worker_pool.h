@@ -12,6 +12,11 @@
 // Threading: run() is called from one thread at a time (the owner), which takes part in the
 // work as worker 0; the tasks run on workers 0 .. size() - 1. Construction and destruction from
 // the owner.
+//
+// Priority: a pool made with `nice` runs its threads at that niceness (Linux: setpriority(2) on
+// each thread, which is per thread there), so that the work of a pool that may give way (the
+// live preview's renderer) does, under load, and the capture and the recording do not. The
+// owner's thread, worker 0, keeps its own (set_this_thread_nice).
 
 #include <atomic>
 #include <condition_variable>
@@ -25,8 +30,9 @@ namespace omnicap::pipeline {
 
 class WorkerPool {
  public:
-  /// `workers` threads in all, counting the caller of run(); at least 1.
-  explicit WorkerPool(unsigned workers);
+  /// `workers` threads in all, counting the caller of run(); at least 1. The pool's own threads
+  /// at niceness `nice` (0: as their creator's).
+  explicit WorkerPool(unsigned workers, int nice = 0);
   /// Joins the workers (between runs: run() has returned).
   ~WorkerPool();
   WorkerPool(const WorkerPool&) = delete;
@@ -66,5 +72,11 @@ class WorkerPool {
   std::uint64_t generation_ = 0;
   bool stop_ = false;
 };
+
+/// The calling thread's niceness to `nice` (-20 .. 19; higher gives way); whether it did.
+/// Raising it needs no privilege, lowering it CAP_SYS_NICE.
+[[nodiscard]] bool set_this_thread_nice(int nice);
+/// The calling thread's niceness.
+[[nodiscard]] int this_thread_nice();
 
 }  // namespace omnicap::pipeline

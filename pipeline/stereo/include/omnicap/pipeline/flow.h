@@ -8,10 +8,14 @@
 // Threading: ring_homography is pure. A NeighbourFlow keeps its OpenCV solvers and buffers: one
 // thread uses it at a time; run one per worker for pairs in parallel.
 
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -62,6 +66,70 @@ struct FlowStripStats {
   std::size_t strip_px = 0;    ///< the strip's area
   std::size_t flowed_px = 0;   ///< where flow was computed (inner rows, without context)
   std::size_t skipped_px = 0;  ///< where the homography was taken because the images agreed
+  std::size_t reused_px = 0;   ///< where an earlier set's result was kept (FlowReuse)
+};
+
+/// What compute_strip keeps of one direction between sets for temporal reuse (FlowReuse): per
+/// band of the strip (FlowSkip::bands), whether `out`'s rows of it hold a result, and the boxes
+/// of `from` and of `to` (pixels) that result was computed from: the band's rows with their
+/// context over the flow's window, and where the pre-alignment took them from in `to`. Empty at
+/// first; compute_strip fills it and starts it afresh when the images' size or the window
+/// changes. One per direction, used by one thread at a time.
+struct StripHistory {
+  struct Band {
+    bool valid = false;  ///< `out`'s rows of the band hold a result computed from the boxes
+    int c0 = 0, c1 = 0;  ///< the rows of `from` compared: the band and its context rows
+    cv::Rect from_box, to_box;
+  };
+  std::vector<Band> bands;
+  cv::Size image;
+  int window_x0 = 0, window_x1 = 0;
+  /// The window's flow as DIS last computed it (FlowReuse::warm_start), or empty.
+  cv::Mat flow;
+};
+
+/// A camera's sensor noise as temporal reuse sees it: the mean squared difference of grey
+/// levels between two frames of still content, for each of kBins bands of brightness (shot
+/// noise grows with the signal), as the renderer measures it from set to set.
+struct FrameNoise {
+  static constexpr int kBins = 8;
+  /// A tile changed where its mean squared difference exceeds kFactor times its brightness's
+  /// noise plus kFloor: over a tile of 64 pixels still content's stays well below three times
+  /// its noise (a chi-squared of 64 degrees is 1 +- 0.18 of its mean; fewer where resampling
+  /// correlates the pixels), and kFloor keeps noiseless images (the sim's default) from calling
+  /// a grey level's rounding a change.
+  static constexpr float kFactor = 3;
+  static constexpr float kFloor = 1;
+  std::array<float, kBins> mean_square_diff{};
+
+  [[nodiscard]] static int bin(float brightness) {
+    return std::clamp(static_cast<int>(brightness) * kBins / 256, 0, kBins - 1);
+  }
+  /// Whether a tile of mean grey level `brightness` and mean squared difference `msd` from its
+  /// earlier self changed beyond this noise.
+  [[nodiscard]] bool changed(float brightness, float msd) const {
+    return msd > kFactor * mean_square_diff[static_cast<std::size_t>(bin(brightness))] + kFloor;
+  }
+};
+
+/// Temporal reuse (issue 31): a band of the strip whose inputs did not change keeps the result
+/// it has (its rows of compute_strip's `out`, which the caller passes back unchanged from the
+/// last call). The caller judges the images' change, once per camera and set, as a map of
+/// tiles of change_tile_px square (CV_8U, non-zero where the tile changed beyond the camera's
+/// noise: FrameNoise::changed); a band changed where a changed tile of `from` meets its rows
+/// (with their context) over the flow's window, or one of `to` meets where the pre-alignment
+/// takes those from. A tile must be marked in the first set that differs from what it held when
+/// it was last marked (the renderer's change maps do: pipeline/stereo/src/temporal_reuse.h), so
+/// that a kept band's inputs never drift from what it was computed from.
+struct FlowReuse {
+  StripHistory* history = nullptr;        ///< nullptr: everything is computed
+  const cv::Mat* from_changed = nullptr;  ///< nullptr: every tile of `from` changed
+  const cv::Mat* to_changed = nullptr;    ///< nullptr: every tile of `to` changed
+  int change_tile_px = 8;
+  bool reset = false;  ///< compute every band (a cut, a moved camera): the history is renewed
+  /// DIS (no initial correspondence): a strip computed again starts from its last flow
+  /// (history->flow) instead of from none, unless `reset`.
+  bool warm_start = false;
 };
 
 /// The pre-alignment of a strip of `from` (the columns [x0, x1) a slice needs): `to` seen from
@@ -163,22 +231,30 @@ class NeighbourFlow {
   /// computing flow. With `initial`, DIS is not run: the initial matches, their depth edges
   /// repaired (repair_flow_edges), are the flow, and for the `best` preset the starting point of
   /// the variational refinement.
+  /// With reuse.history, the bands whose inputs did not change since the last call keep their
+  /// rows of `out` (FlowReuse): pass the same `out` and history every set of a sequence.
   [[nodiscard]] Result<FlowStripStats> compute_strip(const cv::Mat& from_gray,
                                                      const cv::Mat& to_gray,
                                                      const StripAlignment& alignment,
                                                      const FlowSkip& skip, cv::Mat& out,
-                                                     InitialCorrespondence* initial = nullptr);
+                                                     InitialCorrespondence* initial = nullptr,
+                                                     const FlowReuse& reuse = {});
 
   [[nodiscard]] FlowPreset preset() const noexcept { return preset_; }
 
  private:
   void from_initial(const cv::Mat& initial, const StripAlignment& alignment, int c0, int c1);
+  // A DIS solver for initial flows of `size` only: OpenCV 4.6's DIS, once given an initial
+  // flow (a flow of the image's size passed in), crashes on a later call of another size.
+  [[nodiscard]] cv::DISOpticalFlow& warm_dis(cv::Size size);
   [[nodiscard]] Result<void> flow_by_bands(const cv::Mat& from_strip, int inner, int width,
                                            const FlowSkip& skip, const StripAlignment& alignment,
-                                           InitialCorrespondence* initial, FlowStripStats& stats);
+                                           InitialCorrespondence* initial, const FlowReuse& reuse,
+                                           std::span<bool> computed, FlowStripStats& stats);
 
   FlowPreset preset_;
   cv::Ptr<cv::DISOpticalFlow> dis_;
+  std::vector<std::pair<cv::Size, cv::Ptr<cv::DISOpticalFlow>>> warm_dis_;
   cv::Ptr<cv::VariationalRefinement> refine_;
   FlowEdgeBuffers edge_buffers_;
   cv::Mat from_gray_, to_gray_, warped_, flow_, band_from_, band_to_, band_flow_, diff_, tiles_;

@@ -143,6 +143,29 @@ struct RenderSettings {
   bool skip_agreeing_flow = true;
   /// Worker threads of render(); 0 = one per core.
   unsigned threads = 0;
+  /// The niceness of render()'s own workers (WorkerPool); the caller's thread keeps its own.
+  int worker_nice = 0;
+  /// Temporal reuse (issue 31), for a sequence of sets of the rig (the live preview, a take):
+  /// the bands of each strip whose content neither camera of the direction saw change since
+  /// their correspondence was computed (beyond the camera's sensor noise, which the renderer
+  /// measures from set to set) keep it; the rest is computed as without. A camera whose image
+  /// changed as a whole (a cut, a large exposure change, a moved camera) has its pairs computed
+  /// afresh; forget_history() makes the next set start from scratch. The first set is computed
+  /// whole, and so is the second where its cameras' noise cannot be told yet. Off: every set
+  /// is computed on its own. For slice mapping and the reference mode.
+  bool reuse = false;
+  /// With reuse, for slice mapping: a pair whose correspondences were all kept keeps its pixels
+  /// of the slices too (as drawn before the fill of unsupported pixels, which runs every set),
+  /// drawn from content within the cameras' noise of what they see now; only what changed is
+  /// drawn again. For the live preview, where that is the time it needs. Off (a take's render),
+  /// every set's pixels are its own frames' samples, so that the output's grain moves as the
+  /// footage's does instead of standing still.
+  bool reuse_pixels = false;
+  /// With reuse, for the preview preset (DIS): a strip computed again because its content
+  /// changed starts from its flow of the set before instead of from none. Off by default: on
+  /// the moving scene it scored 1.6 dB below a set from scratch on the walker in one set of three
+  /// (TemporalReuse's preview case, which holds within 0.3 dB without it); bench_reuse --warm.
+  bool warm_start = false;
 };
 
 /// One output slice.
@@ -180,11 +203,15 @@ inline constexpr std::uint8_t kOutOfView = 128;
 inline constexpr std::uint8_t kUnsupported = 0;
 inline constexpr std::size_t kMaxReportedRegions = 32;
 
-/// How much of the images the correspondence stage worked on (issue 6, item 5).
+/// How much of the images the correspondence stage worked on (issue 6, item 5; issue 31).
 struct FlowUsage {
   double strip_fraction = 0;    ///< of all camera pixels (both directions): inside the strips
   double flowed_fraction = 0;   ///< of all camera pixels: where flow was computed
   double skipped_fraction = 0;  ///< of the strips: skipped because the neighbours agreed
+  double reused_fraction = 0;   ///< of the strips: kept from an earlier set (RenderSettings::reuse)
+  /// With reuse: the cameras (rig indices) whose image changed as a whole since the last set,
+  /// whose pairs were computed afresh (not counted on a set with nothing before it).
+  std::vector<int> changed_cameras;
 };
 
 struct RenderResult {
@@ -196,6 +223,9 @@ struct RenderResult {
   std::vector<cv::Mat> support;
   std::vector<SliceCoverage> coverage;
   FlowUsage flow_usage;
+  /// With RenderSettings::reuse_pixels: the share of the slices' columns kept from the set
+  /// before (their pairs' correspondences all kept).
+  double kept_columns_fraction = 0;
   StageTimings timings;
 };
 
@@ -220,9 +250,19 @@ class OmnistereoRenderer {
   [[nodiscard]] Result<void> render(std::span<const cv::Mat> frames, RenderResult& out,
                                     const RenderProgress& progress = {});
 
+  /// With RenderSettings::reuse: the next render() keeps nothing from the sets before it, the
+  /// cameras' noise learnt included, so that it and the sets after it are rendered as if they
+  /// were the first (a seek, another take, a take render's key set).
+  void forget_history();
+
   /// left, right, then the head-motion slices.
   [[nodiscard]] const std::vector<SliceInfo>& slices() const;
   [[nodiscard]] const Intrinsics& ideal() const;  ///< at the working scale
+  /// Camera `camera`'s frame of the last render() at the working scale, before its
+  /// rectification (area-averaged, what the renderer worked from): for thumbnails that need not
+  /// read the full frame again. Empty at scale 1 (the frame itself) and before the first
+  /// render(). Valid until the next render(); camera < the rig's cameras.
+  [[nodiscard]] const cv::Mat& scaled_frame(std::size_t camera) const;
   [[nodiscard]] SliceSize slice_size() const;
   [[nodiscard]] double eye_angle_rad() const;
   [[nodiscard]] const RenderSettings& settings() const;

@@ -28,20 +28,34 @@ struct RectifyMap {
   Intrinsics ideal;  ///< the output camera: the rig's ideal camera at the working scale
   Intrinsics input;  ///< the camera's own intrinsics, as its frames come
   double scale = 1;  ///< the working scale: the input is shrunk by it before remapping
+  /// Rows of the ideal camera's image plane above and below its view that the maps cover too:
+  /// rectify's output has ideal.height + 2 margin_rows rows, the ideal view at rows
+  /// [margin_rows, margin_rows + ideal.height). A camera turned away from its ideal pose (or
+  /// with a taller view) sees some of them.
+  int margin_rows = 0;
   cv::Mat map_xy;    ///< CV_16SC2: integer source pixel per output pixel (cv::convertMaps)
   cv::Mat map_frac;  ///< CV_16UC1: its sub-pixel part; a pixel with no source maps outside
-  /// Fraction of output pixels the camera sees (inside its image, in front of it, where the lens
-  /// model is one to one).
+  /// Fraction of the ideal view's pixels the camera sees (inside its image, in front of it,
+  /// where the lens model is one to one); the margins are not counted.
   double coverage = 0;
 };
 
-/// The remap tables of rig camera `camera` at working scale `scale` (0 < scale <= 1). Fails for
-/// a camera index outside the rig or a bad scale, naming it.
+/// The remap tables of rig camera `camera` at working scale `scale` (0 < scale <= 1), with
+/// `margin_rows` rows beyond the ideal view above and below it (RectifyMap::margin_rows). Fails
+/// for a camera index outside the rig, a bad scale or a negative margin, naming it.
 [[nodiscard]] Result<RectifyMap> make_rectify_map(const config::Rig& rig, std::size_t camera,
-                                                  double scale = 1);
+                                                  double scale = 1, int margin_rows = 0);
+
+/// The outermost margin rows (RectifyMap::margin_rows) where `map` sees anything, above and
+/// below its ideal view: how much of its margin a camera uses (0 when it sees nothing there).
+[[nodiscard]] int used_margin_rows(const RectifyMap& map);
+
+/// `map` with only `margin_rows` (<= map.margin_rows) of its margin rows kept each side.
+[[nodiscard]] RectifyMap with_margin_rows(const RectifyMap& map, int margin_rows);
 
 /// Camera i's frame (`input`: its full size, any type cv::remap takes: 8- or 16-bit, 1 or 3
-/// channels) onto the ideal camera: `out` becomes map.ideal.width x height of the same type;
+/// channels) onto the ideal camera: `out` becomes map.ideal.width x (height + 2 margin_rows) of
+/// the same type;
 /// pixels the camera does not see are 0. Reuses `out` and `scratch` when their sizes fit (no
 /// allocation per frame in steady state). Fails when the input size is not map.input's.
 [[nodiscard]] Result<void> rectify(const RectifyMap& map, const cv::Mat& input, cv::Mat& out,
