@@ -135,9 +135,11 @@ Finding walk(const CLI::App& root, const std::vector<std::string>& args) {
       cur = *named;
       continue;
     }
-    const bool has_positionals =
-        std::any_of(cur->get_options().begin(), cur->get_options().end(),
-                    [](const CLI::Option* o) { return o->get_positional(); });
+    // get_options() returns a new vector at each call: one copy, as begin and end of two copies
+    // walk off the first (AddressSanitizer caught it).
+    const std::vector<const CLI::Option*> options = cur->get_options();
+    const bool has_positionals = std::any_of(
+        options.begin(), options.end(), [](const CLI::Option* o) { return o->get_positional(); });
     if (has_positionals) continue;
     std::vector<std::string> names;
     for (const CLI::App* s : subcommands_of(cur)) names.push_back(s->get_name());
