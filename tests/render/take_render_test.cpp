@@ -575,18 +575,27 @@ TEST_F(TakeRender, AStillNoisyTakeWithReuseFlickersLessThanItsNoise) {
   double none = 0;
   const double kept = flicker(dir.path() / "kept", reused);
   const double fresh = flicker(dir.path() / "fresh", none);
-  // The noise's own: consecutive sets of the take, camera by camera.
-  const auto sets = recorded_sets(take("noisy"));
-  ASSERT_GE(sets.size(), 8u);
+  // The noise's own: three pairs of consecutive complete sets of the take, camera by camera (a
+  // set whose frame a sim camera missed on a loaded host lacks that camera: seen in a run).
+  std::vector<std::uint64_t> complete;
+  record::SetWalk walk;
+  walk.on_set = [&](const record::TakeSetNote& n) {
+    if (n.complete) complete.push_back(n.sequence);
+    return true;
+  };
+  ASSERT_TRUE(record::walk_sets(take("noisy"), walk));
   double input = 0;
   int pairs = 0;
-  for (std::size_t k = 0; k + 1 < 4; ++k) {
+  int set_pairs = 0;
+  for (std::size_t k = 0; k + 1 < complete.size() && set_pairs < 3; ++k) {
+    if (complete[k + 1] != complete[k] + 1) continue;
+    ++set_pairs;
     std::vector<fs::path> exported;
-    for (std::size_t j = k; j <= k + 1; ++j) {
-      exported.push_back(dir.path() / fmt::format("set{}", j));
+    for (const std::uint64_t sequence : {complete[k], complete[k + 1]}) {
+      exported.push_back(dir.path() / fmt::format("set{}", sequence));
       if (fs::exists(exported.back())) continue;
       ASSERT_EQ(omnicap({"take", "export", take("noisy").string(), "--set",
-                         std::to_string(sets[j].first), "--out", exported.back().string()})
+                         std::to_string(sequence), "--out", exported.back().string()})
                     .exit_code,
                 0);
     }
@@ -599,6 +608,7 @@ TEST_F(TakeRender, AStillNoisyTakeWithReuseFlickersLessThanItsNoise) {
       ++pairs;
     }
   }
+  ASSERT_EQ(set_pairs, 3) << complete.size() << " complete sets";
   input /= pairs;
   std::printf(
       "[ figures  ] still take through noise: %.1f %% of the strips kept; consecutive frames "
