@@ -7,6 +7,8 @@
 //   build/bench/bench_aravis                       # 16 fakes at 512x512, 4 at 2048x2048
 //   build/bench/bench_aravis 8 1024 1024 20 5      # cameras width height fps seconds
 //   build/bench/bench_aravis 4 2048 2048 10 5 8192 # ... and the GVSP packet size (bytes)
+//   build/bench/bench_aravis 16 512 512 25 5 0 262144  # ... and the receive socket buffer
+//     (bytes; 0 = the driver's automatic one; a payload's is what Aravis' AUTO gave)
 
 #include <sys/resource.h>
 #include <unistd.h>
@@ -78,7 +80,8 @@ double pid_cpu_s(int pid) {
          static_cast<double>(::sysconf(_SC_CLK_TCK));
 }
 
-int run(int n, int width, int height, double fps, double seconds, int packet_size = 0) {
+int run(int n, int width, int height, double fps, double seconds, int packet_size = 0,
+        std::size_t socket_buffer = 0) {
   std::vector<std::unique_ptr<test::FakeCamera>> fakes;
   std::vector<std::string> ids;
   for (int i = 1; i <= n; ++i) {
@@ -88,6 +91,7 @@ int run(int n, int width, int height, double fps, double seconds, int packet_siz
   }
   aravis::AravisOptions options;
   options.stream.packet_size = packet_size;
+  options.stream.socket_buffer_bytes = socket_buffer;
   auto driver = std::move(*aravis::AravisDriver::create(options));
   if (!test::wait_for_devices(*driver, ids)) {
     std::fprintf(stderr, "bench_aravis: not all %d fakes were discovered\n", n);
@@ -131,10 +135,14 @@ int run(int n, int width, int height, double fps, double seconds, int packet_siz
   for (int i = 0; i < n; ++i) bytes[i] = counters[i]->bytes.load() - bytes0[i];
   for (auto& camera : cameras) (void)camera->stop();
 
-  fmt::print("{} fakes, {}x{} Mono8 at {} fps, {:.1f} s, packets of {} bytes, {} cores\n", n, width,
-             height, fps, wall,
-             packet_size > 0 ? std::to_string(packet_size) : std::string("1400 (the fake's)"),
-             std::thread::hardware_concurrency());
+  const aravis::AravisCameraStats first = cameras.front()->stats();
+  fmt::print(
+      "{} fakes, {}x{} Mono8 at {} fps, {:.1f} s, packets of {} bytes, socket buffers of {} "
+      "bytes{} (net.core.rmem_max {}), {} cores\n",
+      n, width, height, fps, wall,
+      packet_size > 0 ? std::to_string(packet_size) : std::string("1400 (the fake's)"),
+      first.socket_buffer_bytes, socket_buffer > 0 ? "" : " (automatic)", aravis::host_rmem_max(),
+      std::thread::hardware_concurrency());
   fmt::print("{:<16} {:>9} {:>8} {:>7} {:>8} {:>8} {:>9}\n", "camera", "MB/s", "frames*", "failed",
              "id gaps", "no buf", "fake CPU");
   double total = 0;
@@ -164,11 +172,13 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "bench_aravis: %s\n", test::private_network_problem().c_str());
     return 1;
   }
-  if (argc == 6 || argc == 7) {
+  if (argc >= 6 && argc <= 8) {
     return run(std::atoi(argv[1]), std::atoi(argv[2]), std::atoi(argv[3]), std::atof(argv[4]),
-               std::atof(argv[5]), argc == 7 ? std::atoi(argv[6]) : 0);
+               std::atof(argv[5]), argc >= 7 ? std::atoi(argv[6]) : 0,
+               argc == 8 ? std::strtoull(argv[7], nullptr, 10) : 0);
   }
-  std::printf("Rerun: build/bench/bench_aravis [cameras width height fps seconds]\n\n");
+  std::printf(
+      "Rerun: build/bench/bench_aravis [cameras width height fps seconds [packet [socket]]]\n\n");
   if (const int rc = run(16, 512, 512, 25, 5); rc != 0) return rc;
   std::printf("\n");
   if (const int rc = run(4, 2048, 2048, 10, 5); rc != 0) return rc;

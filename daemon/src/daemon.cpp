@@ -174,6 +174,7 @@ Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
   session_ = std::move(*session);
   if (auto ok = apply_features(config_.cameras.features); !ok) return ok;
   if (auto ok = session_->start(); !ok) return ok;
+  warn_of_receive_buffer_shortfalls();
   if (s.camera.trigger.mode == drivers::TriggerMode::hardware && drivers_->sim) {
     auto line = drivers_->sim->trigger_line(s.camera.trigger.line);
     if (!line) return tl::unexpected(line.error());
@@ -192,6 +193,17 @@ Result<void> Daemon::open_and_start(pipeline::RigCameras opened) {
   start_drift();
   spdlog::info("streaming: {} cameras at {} fps", n, config_.cameras.fps);
   return {};
+}
+
+// The streams exist once the session started: what the host granted their receive buffers is
+// known, and a cut one is the operator's to raise before frames go missing.
+void Daemon::warn_of_receive_buffer_shortfalls() const {
+  const auto& cameras = session_->cameras();
+  for (std::size_t i = 0; i < cameras.size() && i < rig_.cameras.size(); ++i) {
+    const std::string shortfall =
+        drivers::aravis::socket_buffer_shortfall(rig_.cameras[i].id, *cameras[i]);
+    if (!shortfall.empty()) spdlog::warn("{}", shortfall);
+  }
 }
 
 Result<void> Daemon::apply_features(const std::vector<config::FeatureSetting>& features) {

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -100,14 +102,15 @@ Result<void> tune_gige_camera(ArvCamera* camera, const std::string& name, const 
   return {};
 }
 
-/// ... and on the stream, once it exists.
-void tune_gige_stream(ArvStream* stream, const StreamTuning& t) {
-  if (t.socket_buffer_bytes == 0) {
-    g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
-  } else {
-    g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
-                 static_cast<gint>(t.socket_buffer_bytes), nullptr);
-  }
+/// ... and on the stream, once it exists, with a receive buffer of `socket_buffer` bytes.
+void tune_gige_stream(ArvStream* stream, const StreamTuning& t, std::size_t socket_buffer) {
+  // FIXED at our size rather than AUTO (Aravis sizes that to one payload): the buffer is all
+  // that holds the packets that come while the receive thread waits for a core, so a host busy
+  // for a frame's time lost the next frame (issue 27's soak: 4 frames of 33 at 50 fps).
+  const auto size =
+      static_cast<gint>(std::min<std::size_t>(socket_buffer, std::numeric_limits<gint>::max()));
+  g_object_set(stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+               size, nullptr);
   g_object_set(
       stream, "packet-resend",
       t.packet_resend ? ARV_GV_STREAM_PACKET_RESEND_ALWAYS : ARV_GV_STREAM_PACKET_RESEND_NEVER,
@@ -121,6 +124,40 @@ void tune_gige_stream(ArvStream* stream, const StreamTuning& t) {
 }
 
 }  // namespace
+
+std::size_t automatic_socket_buffer_bytes(std::size_t payload, double fps, double seconds) {
+  constexpr std::size_t kAtLeast = std::size_t{1} << 20;
+  const double rate = fps > 0 && std::isfinite(fps) ? fps : 30;
+  // Less a hair: 30 fps for a tenth of a second is 3 frames, whatever 30 * 0.1 rounds to.
+  const double frames = std::max(2.0, std::ceil(rate * std::max(0.0, seconds) - 1e-9));
+  const double bytes = frames * static_cast<double>(payload);
+  // A receive buffer beyond 1 GiB is no longer a buffer but a configuration error upstream.
+  return std::max(kAtLeast, static_cast<std::size_t>(
+                                std::min(bytes, static_cast<double>(std::size_t{1} << 30))));
+}
+
+std::size_t host_rmem_max() {
+  std::ifstream in("/proc/sys/net/core/rmem_max");
+  std::size_t v = 0;
+  if (!(in >> v)) return 0;
+  return v;
+}
+
+std::string socket_buffer_shortfall(std::string_view camera, const AravisCameraStats& stats) {
+  if (stats.socket_buffer_bytes >= stats.socket_buffer_wanted) return "";
+  const auto mib = [](std::size_t bytes) { return static_cast<double>(bytes) / (1 << 20); };
+  return fmt::format(
+      "{}: the GigE receive buffer is {:.2f} MiB, the host's net.core.rmem_max, of the {:.2f} "
+      "MiB it wants: frames that come while a busy host holds the receive thread back may be "
+      "lost; raise it (sysctl -w net.core.rmem_max={}; docs/aravis.md, \"The host\")",
+      camera, mib(stats.socket_buffer_bytes), mib(stats.socket_buffer_wanted),
+      stats.socket_buffer_wanted);
+}
+
+std::string socket_buffer_shortfall(std::string_view camera, const Camera& device) {
+  const auto* aravis = dynamic_cast<const AravisCamera*>(&device);
+  return aravis != nullptr ? socket_buffer_shortfall(camera, aravis->stats()) : "";
+}
 
 std::uint32_t stream_buffer_count(double fps, double seconds) {
   if (!(fps > 0) || !(seconds > 0)) return 4;
@@ -146,7 +183,19 @@ Result<void> AravisCamera::Impl::open_stream() {
   GErrorSlot err;
   stream.reset(arv_camera_create_stream(camera.get(), &Impl::on_stream_event, this, err.out()));
   if (stream == nullptr) return fail(name, "cannot create the stream: " + err.take());
-  if (gige && ARV_IS_GV_STREAM(stream.get())) tune_gige_stream(stream.get(), options.stream);
+  if (gige && ARV_IS_GV_STREAM(stream.get())) {
+    const std::size_t wanted = options.stream.socket_buffer_bytes > 0
+                                   ? options.stream.socket_buffer_bytes
+                                   : automatic_socket_buffer_bytes(payload, config.frame_rate_hz);
+    // Asked within the host's cap: Aravis checks what it got and, short of what it asked,
+    // asks again at every frame and warns each time (Aravis issue 994).
+    const std::size_t rmem_max = host_rmem_max();
+    const std::size_t granted = rmem_max > 0 ? std::min(wanted, rmem_max) : wanted;
+    tune_gige_stream(stream.get(), options.stream, granted);
+    std::lock_guard lock(stats_mutex);
+    stats.socket_buffer_wanted = wanted;
+    stats.socket_buffer_bytes = granted;
+  }
   buffers_done.store(0);
   popped = 0;
   underruns_at_frame = 0;

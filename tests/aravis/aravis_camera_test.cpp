@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cstddef>
 #include <memory>
 #include <set>
 #include <string>
@@ -20,6 +21,7 @@
 #include "omnicap/pipeline/buffer_pool.h"
 #include "open_camera.h"
 #include "support/camera_events.h"
+#include "support/process.h"
 #include "support/wait.h"
 
 namespace omnicap::drivers::aravis {
@@ -46,6 +48,32 @@ TEST(HardwareTriggerSequence, CountsPulsesByIdsAndAfterAReconnectByTime) {
   EXPECT_EQ(hardware_trigger_sequence(4, false, 0, 1'000, 10), 5u);  // at least the next one
 }
 
+TEST(AutomaticSocketBuffer, HoldsATenthOfASecondAtLeastTwoFramesAndOneMebibyte) {
+  constexpr std::size_t kMiB = std::size_t{1} << 20;
+  EXPECT_EQ(automatic_socket_buffer_bytes(4 * kMiB, 50), 5 * 4 * kMiB);  // 5 frames at 50 fps
+  EXPECT_EQ(automatic_socket_buffer_bytes(4 * kMiB, 10), 2 * 4 * kMiB);  // never below two
+  EXPECT_EQ(automatic_socket_buffer_bytes(3072, 200), kMiB);             // tiny frames, fast
+  EXPECT_EQ(automatic_socket_buffer_bytes(4 * kMiB, 0), 3 * 4 * kMiB);   // unknown rate: 30
+  EXPECT_EQ(automatic_socket_buffer_bytes(4 * kMiB, 25, 0.5), 13 * 4 * kMiB);
+  EXPECT_EQ(automatic_socket_buffer_bytes(std::size_t{1} << 30, 100), std::size_t{1} << 30);
+}
+
+TEST(SocketBufferShortfall, NamesTheCameraTheSizesAndHowToRaiseTheHostsCap) {
+  constexpr std::size_t kMiB = std::size_t{1} << 20;
+  AravisCameraStats cut;
+  cut.socket_buffer_wanted = 12 * kMiB;
+  cut.socket_buffer_bytes = 4 * kMiB;
+  EXPECT_EQ(socket_buffer_shortfall("cam03", cut),
+            "cam03: the GigE receive buffer is 4.00 MiB, the host's net.core.rmem_max, of the "
+            "12.00 MiB it wants: frames that come while a busy host holds the receive thread "
+            "back may be lost; raise it (sysctl -w net.core.rmem_max=12582912; docs/aravis.md, "
+            "\"The host\")");
+  AravisCameraStats whole = cut;
+  whole.socket_buffer_bytes = whole.socket_buffer_wanted;
+  EXPECT_EQ(socket_buffer_shortfall("cam03", whole), "");
+  EXPECT_EQ(socket_buffer_shortfall("cam03", AravisCameraStats{}), "");  // no GigE stream yet
+}
+
 TEST(StreamBufferCount, FollowsTheFrameRateWithinBounds) {
   EXPECT_EQ(stream_buffer_count(25), 7u);
   EXPECT_EQ(stream_buffer_count(1), 4u);
@@ -54,6 +82,20 @@ TEST(StreamBufferCount, FollowsTheFrameRateWithinBounds) {
 }
 
 using Collector = test::CameraEvents;
+
+/// The receive buffers of the UDP sockets in this network namespace (the test's own: its fakes
+/// and its streams), as `ss` shows them (skmem's rb: the kernel's sk_rcvbuf, twice what
+/// SO_RCVBUF granted: socket(7)).
+std::vector<std::size_t> udp_receive_buffers() {
+  const test::ProcessResult r = test::run_process("/usr/bin/ss", {"-uamnH"});
+  EXPECT_EQ(r.exit_code, 0) << "/usr/bin/ss -uamnH (iproute2): " << r.err;
+  std::vector<std::size_t> out;
+  for (std::size_t at = r.out.find(",rb"); at != std::string::npos;
+       at = r.out.find(",rb", at + 3)) {
+    out.push_back(std::stoull(r.out.substr(at + 3)));
+  }
+  return out;
+}
 
 /// Mono8 samples of the fake's diagonal ramp in `f`: (0,0), (1,0), (0,1), (5,7).
 std::array<int, 4> ramp_samples(const Collector::Frame& f) {
@@ -309,6 +351,19 @@ TEST_F(OneFake, StreamsZeroCopyWithEveryFrameIdAccountedForAcrossTheWrap) {
   // (1.5 s on an idle machine; the fake was seen sending at 60 % of its rate on a loaded one).
   ASSERT_TRUE(collector.wait([&] { return collector.frames.size() >= 150; }, test::kWaitDeadline))
       << collector.frame_count() << " frames";
+  // The stream's socket holds a tenth of a second of frames (at least 1 MiB), as far as the
+  // host's net.core.rmem_max allows, not the one frame of Aravis' AUTO.
+  const AravisCameraStats streaming = camera->stats();
+  EXPECT_EQ(streaming.socket_buffer_wanted, automatic_socket_buffer_bytes(65536, 100));
+  const std::size_t rmem_max = host_rmem_max();
+  EXPECT_EQ(streaming.socket_buffer_bytes, rmem_max > 0
+                                               ? std::min(streaming.socket_buffer_wanted, rmem_max)
+                                               : streaming.socket_buffer_wanted);
+  const std::vector<std::size_t> buffers = udp_receive_buffers();
+  EXPECT_NE(std::find(buffers.begin(), buffers.end(), 2 * streaming.socket_buffer_bytes),
+            buffers.end())
+      << "no UDP socket with a receive buffer of 2 x " << streaming.socket_buffer_bytes
+      << " bytes (net.core.rmem_max " << rmem_max << ")";
   ASSERT_TRUE(camera->stop());
   const std::vector<FrameInfo> frames = collector.infos();
   EXPECT_EQ((*pool)->in_use(), 0u);  // every buffer back in the pool after stop()

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstddef>
 #include <ctime>
 #include <memory>
 #include <string>
@@ -56,33 +57,43 @@ class OneEmulator : public ::testing::Test {
   std::unique_ptr<AravisCamera> open_camera() {
     return test::open_camera(*driver_, emulator_->id());
   }
+  /// Streams the emulator's Mono8 frames of width x height at fps into collector_ until `count`
+  /// came, and stops: camera_->stats() and collector_ then hold what came.
+  void stream(int width, int height, double fps, std::size_t count) {
+    camera_ = open_camera();
+    ASSERT_TRUE(camera_);
+    const CameraConfig c = emulator_config(width, height, fps);
+    ASSERT_TRUE(camera_->configure(c)) << "configure";
+    auto pool = pipeline::BufferPool::create("EMU01", 16, frame_bytes(c));
+    ASSERT_TRUE(pool);
+    pool_ = std::move(*pool);
+    collector_ = std::make_unique<Collector>(*pool_);
+    ASSERT_TRUE(camera_->start(*pool_, *collector_));
+    ASSERT_TRUE(
+        collector_->wait([&] { return collector_->frames.size() >= count; }, test::kWaitDeadline))
+        << collector_->frame_count() << " frames";
+    ASSERT_TRUE(camera_->stop());
+  }
 
   std::unique_ptr<test::EmulatedCamera> emulator_;
   std::unique_ptr<AravisDriver> driver_;
+  // Destroyed in reverse order: the collector before the pool it refers to, the camera before
+  // the driver.
+  std::unique_ptr<AravisCamera> camera_;
+  std::unique_ptr<pipeline::BufferPool> pool_;
+  std::unique_ptr<Collector> collector_;
 };
 
 TEST_F(OneEmulator, StreamsEveryFrameWithItsImageAndItsClocksTime) {
-  auto camera = open_camera();
-  ASSERT_TRUE(camera);
-  const CameraConfig c = emulator_config(256, 256, 50);
-  ASSERT_TRUE(camera->configure(c)) << "configure";
-  auto pool = pipeline::BufferPool::create("EMU01", 16, frame_bytes(c));
-  ASSERT_TRUE(pool);
-  Collector collector(**pool);
-  ASSERT_TRUE(camera->start(**pool, collector));
   // Two seconds at 50 fps: on a loaded host frames are lost in bursts (a receiver held back for
   // a tenth of a second loses five), which a tenth of 30 frames cannot hold (bench/history.md,
   // "issue 27's soak, run 11 failed").
   constexpr std::size_t kFrames = 100;
-  ASSERT_TRUE(
-      collector.wait([&] { return collector.frames.size() >= kFrames; }, test::kWaitDeadline))
-      << collector.frame_count() << " frames";
-  ASSERT_TRUE(camera->stop());
-  const AravisCameraStats st = camera->stats();
-  const std::vector<FrameInfo> frames = collector.infos();
+  ASSERT_NO_FATAL_FAILURE(stream(256, 256, 50, kFrames));
+  const AravisCameraStats st = camera_->stats();
+  const std::vector<FrameInfo> frames = collector_->infos();
   ASSERT_GE(frames.size(), kFrames);
-  // Every block id is a frame or a counted gap (none on a quiet machine: frames of 256 x 256;
-  // smaller ones overflow the socket buffer Aravis sizes to the payload, measured at 64 x 48).
+  // Every block id is a frame or a counted gap (none on a quiet machine).
   std::uint64_t gaps = 0;
   for (std::size_t i = 1; i < frames.size(); ++i) {
     const std::uint32_t gap = frame_id_gap(static_cast<std::uint16_t>(frames[i - 1].frame_id),
@@ -98,12 +109,35 @@ TEST_F(OneEmulator, StreamsEveryFrameWithItsImageAndItsClocksTime) {
   EXPECT_LE(gaps, frames.size() / 10) << "a tenth lost is a loaded machine, more a broken stream";
   EXPECT_EQ(st.timestamp_tick_hz, 125'000'000U) << "the emulator's tick frequency, read";
   // The emulator's ramp: (x + y + its frame count) mod 256.
-  for (const auto& f : collector.frames) {
+  for (const auto& f : collector_->frames) {
     const int base = f.bytes.at(0);
     EXPECT_EQ(f.bytes.at(1), static_cast<std::uint8_t>(base + 1));
     EXPECT_EQ(f.bytes.at(f.info.stride), static_cast<std::uint8_t>(base + 1));
     EXPECT_EQ(f.bytes.at(5 * f.info.stride + 7), static_cast<std::uint8_t>(base + 12));
   }
+}
+
+// Frames of 64 x 48 (3 kB, three packets): the stream's socket holds a tenth of a second of
+// them, 1 MiB at least (automatic_socket_buffer_bytes), where Aravis' AUTO sized it to one
+// payload, which nearly every such frame overflowed (bench/history.md has the figures).
+class OneTinyEmulator : public OneEmulator {
+ protected:
+  std::vector<std::string> emulator_options() override {
+    return {"--width", "64", "--height", "48", "--fps", "50"};
+  }
+};
+
+TEST_F(OneTinyEmulator, StreamsSmallFramesAsWellAsLargeOnes) {
+  ASSERT_NO_FATAL_FAILURE(stream(64, 48, 50, 100));
+  const AravisCameraStats st = camera_->stats();
+  EXPECT_EQ(st.socket_buffer_wanted, automatic_socket_buffer_bytes(64 * 48, 50));
+  EXPECT_EQ(st.socket_buffer_wanted, std::size_t{1} << 20);
+  // As OneEmulator's frames of 256 x 256: a tenth lost is a loaded machine, more a broken stream.
+  const std::size_t frames = collector_->frame_count();
+  // Lost: the ids missing between frames and the failed buffers outside those gaps.
+  EXPECT_LE(st.id_gaps + st.failed_outside_gaps, frames / 10)
+      << st.id_gaps << " ids missing, " << st.failed << " failed buffers ("
+      << st.failed_by_status[1] << " timed out), of " << frames << " frames";
 }
 
 TEST(ChunkIds, GapsCountEveryFrameTheCameraTookAndTicksBecomeNanoseconds) {

@@ -218,6 +218,7 @@ void run_capture(const CaptureArgs& a) {
   pipeline::CaptureSession* session = sim.session.get();
   drivers::sim::SimTriggerLine* line = sim.line;
   value_or_bad_input(session->start());
+  warn_of_receive_buffer_shortfalls(sim, "capture");
   // Started: the ring closes the consumer when it stops (sets wait in its queue meanwhile).
   SetCounter counter(session->ring().lossless(0));
   std::thread consumer([&] { counter.run(); });

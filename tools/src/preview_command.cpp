@@ -244,6 +244,7 @@ class InProcessSource final : public FrameSource {
       std::fprintf(stderr, "omnicap preview: %s\n", ok.error().message().c_str());
       throw Failed();
     }
+    warn_of_receive_buffer_shortfalls(rig_, "preview");
     live_->start();
     if (drift_) drift_->start();
     hud_ = std::make_unique<HudBuilder>(rig_, *live_, a.ipd_mm, drift_.get());

@@ -120,6 +120,7 @@ void run_record(const RecordArgs& a) {
   auto recorder = value_or_bad_input(record::Recorder::create(session.ring().lossless(0), o));
 
   value_or_bad_input(session.start());
+  warn_of_receive_buffer_shortfalls(sim, "record");
   recorder->start();
   struct Stopper {
     drivers::sim::SimTriggerLine* line;

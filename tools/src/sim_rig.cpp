@@ -165,6 +165,15 @@ void add_sim_rig_options(CLI::App* cmd, SimRigArgs& a) {
       ->capture_default_str();
 }
 
+void warn_of_receive_buffer_shortfalls(const SimRig& rig, const char* command) {
+  const auto& cameras = rig.session->cameras();
+  for (std::size_t i = 0; i < cameras.size() && i < rig.rig.rig.cameras.size(); ++i) {
+    const std::string shortfall =
+        drivers::aravis::socket_buffer_shortfall(rig.rig.rig.cameras[i].id, *cameras[i]);
+    if (!shortfall.empty()) fmt::print(stderr, "{}: warning: {}\n", command, shortfall);
+  }
+}
+
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless,
                     std::vector<pipeline::LatestOptions> latest) {
   SimRig out;

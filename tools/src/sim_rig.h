@@ -76,6 +76,10 @@ struct SimRig {
 SimRig open_sim_rig(const SimRigArgs& a, std::vector<pipeline::LosslessOptions> lossless,
                     std::vector<pipeline::LatestOptions> latest = {});
 
+/// Once `rig`'s session started: a warning on stderr (`COMMAND: warning: ...`) for each Aravis
+/// camera whose receive buffer the host cut (drivers::aravis::socket_buffer_shortfall).
+void warn_of_receive_buffer_shortfalls(const SimRig& rig, const char* command);
+
 struct RunTime {
   double seconds = 0;
   bool interrupted = false;

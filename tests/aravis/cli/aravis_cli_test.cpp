@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -17,9 +18,11 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "aravis/fake_camera.h"
+#include "omnicap/drivers/aravis/aravis_driver.h"
 #include "omnicap/record/take.h"
 #include "support/process.h"
 
@@ -27,6 +30,10 @@ namespace omnicap::test {
 namespace {
 
 using json = nlohmann::json;
+using drivers::aravis::automatic_socket_buffer_bytes;
+using drivers::aravis::host_rmem_max;
+
+constexpr std::size_t kMiB = std::size_t{1} << 20;
 
 class CliWithFakes : public ::testing::Test {
  protected:
@@ -130,6 +137,33 @@ TEST_F(CliWithFakes, CaptureRunsARigOfAravisCamerasIntoSets) {
   EXPECT_GE(missing, j.at("sets_incomplete").get<int>()) << "an incomplete set lacks a camera";
   EXPECT_EQ(j["cameras"][0].at("id"), "Aravis-Fake-GV01");
   EXPECT_EQ(j["cameras"][1].at("id"), "Aravis-Fake-GV02");
+  // Two 64 KiB frames want the least receive buffer, 1 MiB: a host that grants it hears nothing.
+  if (host_rmem_max() >= automatic_socket_buffer_bytes(256 * 256, 20)) {
+    EXPECT_EQ(r.err.find("receive buffer"), std::string::npos) << r.err;
+  }
+}
+
+TEST_F(CliWithFakes, CaptureWarnsOfAReceiveBufferTheHostCut) {
+  // 2048 x 2048 Mono8 at 5 fps: the receive buffer wants two frames, 8 MiB (a tenth of a second
+  // is less than one frame), more than this host's net.core.rmem_max grants.
+  const std::size_t wanted = automatic_socket_buffer_bytes(2048 * 2048, 5);
+  ASSERT_EQ(wanted, 8 * kMiB);
+  const std::size_t rmem_max = host_rmem_max();
+  if (rmem_max == 0 || rmem_max >= wanted) {
+    GTEST_SKIP() << "net.core.rmem_max is " << rmem_max << ": the host grants the whole buffer";
+  }
+  const ProcessResult r =
+      run_process(OMNICAP_CLI_PATH, {"capture", "--rig", rig_, "--seconds", "1", "--fps", "5",
+                                     "--width", "2048", "--height", "2048", "--shared-clock"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* id : {"cam00", "cam01"}) {
+    const std::string expected = fmt::format(
+        "capture: warning: {}: the GigE receive buffer is {:.2f} MiB, the host's "
+        "net.core.rmem_max, of the 8.00 MiB it wants",
+        id, static_cast<double>(rmem_max) / kMiB);
+    EXPECT_NE(r.err.find(expected), std::string::npos) << expected << "\n" << r.err;
+  }
+  EXPECT_NE(r.err.find("sysctl -w net.core.rmem_max=8388608"), std::string::npos) << r.err;
 }
 
 TEST_F(CliWithFakes, CaptureRefusesABadFeatureNamingTheCameraAndTheFeature) {

@@ -8,13 +8,17 @@
 
 #include <chrono>
 #include <csignal>
+#include <cstddef>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <thread>
 
+#include <fmt/format.h>
+
 #include "aravis/fake_camera.h"
 #include "daemon/daemon_support.h"
+#include "omnicap/drivers/aravis/aravis_driver.h"
 #include "support/xvfb.h"
 
 namespace omnicap::test {
@@ -112,6 +116,43 @@ TEST(DaemonAravis, StreamsSetsAFeatureAndRecordsFakeGigECameras) {
   EXPECT_EQ(j["ok"], true) << v.out << v.err;
   EXPECT_EQ(j["cameras"], 2);
   EXPECT_GE(j["sets"].get<int>(), 20);
+}
+
+// A GigE camera whose receive buffer the host cut is warned of in the journal when the cameras
+// start, naming it (docs/daemon.md): 2048 x 2048 fakes at 5 fps want two frames, 8 MiB.
+TEST(DaemonAravis, WarnsOfAReceiveBufferTheHostCutWhenTheCamerasStart) {
+  if (!private_network_ready()) GTEST_SKIP() << private_network_problem();
+  const std::size_t rmem_max = drivers::aravis::host_rmem_max();
+  if (rmem_max == 0 || rmem_max >= drivers::aravis::automatic_socket_buffer_bytes(2048 * 2048, 5)) {
+    GTEST_SKIP() << "net.core.rmem_max is " << rmem_max << ": the host grants the whole buffer";
+  }
+  FakeCamera a(test_address(1), "GV01");
+  TempDir dir;
+  dir.write("rig.yaml",
+            "rig: {name: one-fake, radius_m: 0.2}\n"
+            "cameras:\n"
+            "  - id: cam00\n"
+            "    alpha_deg: 0\n"
+            "    source: {driver: aravis, device: GV01}\n"
+            "    intrinsics: {width: 2048, height: 2048, fx: 1600, fy: 1600, cx: 1023.5, cy: "
+            "1023.5}\n");
+  const fs::path cfg = dir.write("omnicapd.yaml",
+                                 "rig: rig.yaml\n"
+                                 "cameras: {fps: 5, width: 2048, height: 2048}\n"
+                                 "preview: {enabled: false}\n"
+                                 "drift: {enabled: false}\n"
+                                 "recording: {dir: takes}\n"
+                                 "api: {address: \"127.0.0.1:0\"}\n");
+  DaemonProcess d({"--config", cfg.string()});
+  const std::string warning = fmt::format(
+      "[warning] cam00: the GigE receive buffer is {:.2f} MiB, the host's net.core.rmem_max, of "
+      "the 8.00 MiB it wants",
+      static_cast<double>(rmem_max) / (1 << 20));
+  EXPECT_TRUE(eventually([&] { return d.log().find(warning) != std::string::npos; }, 30s))
+      << warning << "\n"
+      << d.log();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(30s), 0) << d.log();
 }
 
 /// A rig file of `n` emulators (EMU01.. on 127.0.0.2..) and a daemon config with PTP and the

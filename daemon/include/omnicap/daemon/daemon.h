@@ -169,6 +169,7 @@ class Daemon {
   Result<void> transition(DaemonEvent event);                // control mutex held
   Result<void> open_and_start(pipeline::RigCameras opened);  // control mutex held
   Result<void> apply_features(const std::vector<config::FeatureSetting>& features);
+  void warn_of_receive_buffer_shortfalls() const;
   void start_sink();
   void stop_sink();
   std::optional<TakeSummary> finish_take();           // control mutex held

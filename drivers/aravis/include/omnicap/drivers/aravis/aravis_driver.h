@@ -77,7 +77,10 @@ struct StreamTuning {
   std::int64_t packet_delay_ns = 0;
   /// Ask the camera to resend missing packets (when it can; the fake cannot).
   bool packet_resend = true;
-  /// Receive socket buffer; 0 = AUTO (sized from the payload; a fixed small one loses packets).
+  /// Receive socket buffer, bytes; 0 = automatic_socket_buffer_bytes: room for a tenth of a
+  /// second of the stream (a fixed small one loses packets, and one frame's, Aravis' AUTO, loses
+  /// frames whenever a busy host holds the receive thread back for a frame's time). The host
+  /// grants at most net.core.rmem_max (AravisCameraStats::socket_buffer_bytes).
   std::size_t socket_buffer_bytes = 0;
   /// Aravis' packet timeout and frame retention, microseconds; 0 = Aravis' defaults.
   int packet_timeout_us = 0;
@@ -134,6 +137,16 @@ struct AravisOptions {
 /// Buffers the stream holds at `fps`: stream_buffer_seconds of frames, at least 4, at most 64.
 /// Pure; any thread.
 [[nodiscard]] std::uint32_t stream_buffer_count(double fps, double seconds = 0.25);
+
+/// The receive socket buffer a GigE stream of `payload`-byte frames at `fps` asks for where
+/// StreamTuning::socket_buffer_bytes is 0: `seconds` of its packets, at least two frames and
+/// 1 MiB (tiny frames come fast). The kernel grants at most net.core.rmem_max of it (without
+/// CAP_NET_ADMIN: socket(7), SO_RCVBUF). Pure; any thread.
+[[nodiscard]] std::size_t automatic_socket_buffer_bytes(std::size_t payload, double fps,
+                                                        double seconds = 0.1);
+/// The host's net.core.rmem_max (/proc/sys/net/core/rmem_max: one for the whole host, which
+/// other network namespaces see read-only), or 0 where it cannot be read. Any thread.
+[[nodiscard]] std::size_t host_rmem_max();
 
 /// The number of block ids missing between two consecutive GigE Vision frames `previous` and
 /// `next` (1..65535, wrapping past 65535 to 1; 0 is not an id). 0 for consecutive ids; a
@@ -228,8 +241,23 @@ struct AravisCameraStats {
   std::uint64_t triggers = 0;
   std::uint64_t triggers_without_frame = 0;  ///< software triggers no frame answered
   std::uint32_t stream_buffers = 0;          ///< buffers the stream holds when streaming
-  std::uint64_t timestamp_tick_hz = 0;       ///< GigE: the device's tick frequency; 0 unknown
+  /// GigE: the receive socket buffer asked for (StreamTuning::socket_buffer_bytes, or
+  /// automatic_socket_buffer_bytes), and what the host grants of it (at most its
+  /// net.core.rmem_max; the same where that cannot be read): less is the host's to raise
+  /// (docs/aravis.md, "The host").
+  std::size_t socket_buffer_wanted = 0;
+  std::size_t socket_buffer_bytes = 0;
+  std::uint64_t timestamp_tick_hz = 0;  ///< GigE: the device's tick frequency; 0 unknown
 };
+
+/// What to tell the operator where the host granted `camera`'s GigE stream less receive buffer
+/// than it wants (AravisCameraStats::socket_buffer_bytes below socket_buffer_wanted): the sizes
+/// and how to raise net.core.rmem_max; "" where it got all of it or has no such buffer. Pure.
+[[nodiscard]] std::string socket_buffer_shortfall(std::string_view camera,
+                                                  const AravisCameraStats& stats);
+/// The same for a camera of any driver once it streams ("" for cameras other than Aravis'), as
+/// omnicapd and the CLI warn of it. Any thread.
+[[nodiscard]] std::string socket_buffer_shortfall(std::string_view camera, const Camera& device);
 
 /// The names of ArvBufferStatus values in AravisCameraStats::failed_by_status order.
 inline constexpr std::array<std::string_view, 8> kFailedStatusNames = {
